@@ -1,0 +1,81 @@
+"""Reference rigs shared by every test, and a hypothesis strategy for random rigs."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings, strategies as st
+
+import tuner
+from tuner.rig import Ball, Magnet, Rig, Servo, ControllerSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+settings.register_profile("ci", derandomize=True, deadline=None, max_examples=60,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("ci")
+
+PUBLISHED = (-91745.97, -1326.62, 117989.58, 1601.62)
+
+
+@pytest.fixture(scope="session")
+def paper_rig() -> Rig:
+    return tuner.load_rig(PROBLEMS / "sun2018.yaml")
+
+
+@pytest.fixture(scope="session")
+def swapped_rig() -> Rig:
+    return tuner.load_rig(PROBLEMS / "sun2018-swapped.yaml")
+
+
+@pytest.fixture(scope="session")
+def three_rig() -> Rig:
+    return tuner.load_rig(PROBLEMS / "three-balls.yaml")
+
+
+def degenerate_rig() -> Rig:
+    """Two identical balls: equal a_j at every θ0, hence uncontrollable."""
+    b = Ball("a", 0.1, 4e-5, 1.8e-3, 1.8e-3)
+    return Rig(name="degenerate", balls=(b, Ball("b", 0.1, 4e-5, 1.8e-3, 1.8e-3)),
+               magnet=Magnet(math.radians(40)))
+
+
+@st.composite
+def rigs(draw, n_balls=None, servo=None, damping=False, controller=False):
+    """Random physically plausible rigs whose balls have a positive equilibrium gap."""
+    n = draw(st.integers(1, 4)) if n_balls is None else n_balls
+    theta0 = math.radians(draw(st.floats(10, 80)))
+    g = 9.81
+    balls = []
+    for j in range(n):
+        m = draw(st.floats(0.01, 0.5))
+        dd = draw(st.floats(0.5e-3, 3e-3))
+        d = draw(st.floats(0.5e-3, 3e-3))           # equilibrium gap
+        k = m * g * (dd + d) ** 2 / math.sin(theta0) ** 2
+        c = draw(st.floats(0, 0.5)) if damping else 0.0
+        balls.append(Ball(f"b{j}", m, k, dd, d * draw(st.floats(0.9, 1.1)), c))
+    use_servo = draw(st.booleans()) if servo is None else servo
+    sv = Servo(draw(st.floats(1e-4, 2e-3)), draw(st.floats(5, 100)), draw(st.floats(0.05, 1.0)),
+               draw(st.sampled_from(["error", "measurement"]))) if use_servo else None
+    ctl = ControllerSpec(draw(st.floats(2e-5, 5e-4)), draw(st.one_of(st.just(0.0), st.floats(1e-5, 1e-3))),
+                         draw(st.integers(0, 1))) \
+        if controller else None
+    return Rig(name="random", balls=tuple(balls), magnet=Magnet(theta0), gravity_m_s2=g, servo=sv, controller=ctl)
+
+
+def random_gains(rng: np.random.Generator, lin, scale: float = 1.0) -> tuner.Gains:
+    """Gains of the magnitude that matters for the rig: kp ~ a/b, kd ~ sqrt(a)/b."""
+    a, b = np.max(lin.a), np.min(np.abs(lin.b))
+    kp = rng.normal(0, 3 * a / b * scale, lin.n_balls)
+    kd = rng.normal(0, 3 * math.sqrt(a) / b * scale, lin.n_balls)
+    return tuner.Gains(kp=tuple(kp), kd=tuple(kd))
+
+
+def placed_gains(lin, poles) -> tuner.Gains:
+    """Full-state-feedback gains placing the ideal model's poles (a stable sample of the region)."""
+    import control
+    K = control.place(lin.A, lin.B, poles)
+    return tuner.Gains.from_vector(np.ravel(K))

@@ -1,0 +1,162 @@
+"""CLI: JSON interfaces, exit codes and the bad-input table (one line, exit 2, no traceback)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tuner.cli import main
+
+from conftest import PROBLEMS, PUBLISHED
+
+PAPER = str(PROBLEMS / "sun2018.yaml")
+GAINS = ",".join(str(x) for x in PUBLISHED)
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_model_json_keys(capsys):
+    code, out, _ = run(capsys, "model", PAPER, "--at", "stated", "--json")
+    assert code == 0
+    rep = json.loads(out)
+    for key in ("balls", "theta0_deg", "controllable", "A", "B", "equilibrium_mismatch"):
+        assert key in rep
+    assert {"name", "a", "b", "gap_m"} <= set(rep["balls"][0])
+    assert rep["balls"][0]["a"] == pytest.approx(4782.8, abs=0.05)
+    assert rep["balls"][1]["b"] == pytest.approx(23.3, abs=0.05)
+    assert rep["theta0_deg"] == 40.0 and rep["controllable"] is True
+    assert len(rep["A"]) == 4 and len(rep["B"]) == 4 and rep["servo"]["A"]
+
+
+def test_model_table(capsys):
+    code, out, _ = run(capsys, "model", PAPER)
+    assert code == 0 and "true equilibrium" in out and "2g·cot θ0" in out
+
+
+def test_check_json_unstable_is_exit_0(capsys):
+    code, out, _ = run(capsys, "check", PAPER, "--gains", GAINS, "--model", "ideal", "--json")
+    assert code == 0
+    rep = json.loads(out)
+    assert rep["stable"] is False and rep["spectral_abscissa"] > 0
+    assert all(set(c) >= {"name", "value", "ok"} for c in rep["conditions"])
+    assert len(rep["poles"]) == 4 and all(len(p) == 2 for p in rep["poles"])
+    assert "min_damping" in rep
+
+
+def test_check_gains_file_and_table(capsys):
+    code, out, _ = run(capsys, "check", PAPER, str(PROBLEMS / "gains" / "sun2018-published.yaml"))
+    assert code == 0 and "UNSTABLE" in out and "FAIL" in out and "model servo" in out
+
+
+def test_check_stable_gains(capsys):
+    # full-state-feedback gains placing the ideal poles at −40…−70 1/s
+    code, out, _ = run(capsys, "check", PAPER, "--gains", "-5688.02,-83.7195,6884.58,93.1283", "--model", "ideal", "--json")
+    rep = json.loads(out)
+    assert code == 0 and rep["stable"] is True and rep["spectral_abscissa"] < 0
+
+
+BAD_PARAMS = [
+    # (yaml text, expected fragment of the one-line message)
+    ("[1, 2]", "top level must be a mapping"),
+    ("", "top level must be a mapping"),
+    ("name: x\nballs: []\nmagnet: {theta0_deg: 40}\n", "balls must have at least 1 item"),
+    ("name: x\nmagnet: {theta0_deg: 40}\n", "balls is required"),
+    ("name: x\nballs:\n - {name: a, mass_kg: -0.1, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be > 0; got -0.1"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be > 0; got 0"),
+    ("name: x\nballs:\n - {name: a, mass_kg: .nan, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be finite"),
+    ("name: x\nballs:\n - {name: a, mass_kg: heavy, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be a number in kg"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 95}\n", "magnet.theta0_deg must be < 90; got 95"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 0}\n", "magnet.theta0_deg must be > 0; got 0"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     " - {name: a, mass_kg: 0.1, force_constant_N_m2: 4e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[1].name must be unique; got 'a'"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 9e-3}\n"
+     "magnet: {theta0_deg: 40}\n", "balls[0] must have a positive air gap at the equilibrium"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3, "
+     "colour: red}\nmagnet: {theta0_deg: 40}\n", "balls[0].colour is not a known key"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5}\nmagnet: {theta0_deg: 40}\n",
+     "balls[0].gap_compensation_m is required"),
+    ("name: x\nbals: []\n", "bals is not a known key"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\nservo: {inertia_kg_m2: 6e-4, kp3_N_m_per_rad: 47, kd3_N_m_s_per_rad: 0.3, "
+     "derivative_on: both}\n", "servo.derivative_on must be one of 'error', 'measurement'; got 'both'"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\nsensor: {range_m: [3e-3, 1e-3], resolution_m: 2e-6}\n",
+     "sensor.range_m must have low < high"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: -1e-4, derivative_filter_s: 0}\n",
+     "controller.sample_time_s must be > 0"),
+    ("name: x\nballs: [\n", "must be valid YAML"),
+    ("!!python/object:os.system {}\n", "must be valid YAML"),
+]
+
+
+@pytest.mark.parametrize("text,fragment", BAD_PARAMS)
+def test_bad_parameter_files(tmp_path, capsys, text, fragment):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    before = sorted(tmp_path.iterdir())
+    code, out, err = run(capsys, "model", str(f))
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert str(f) in err and fragment in err, err
+    assert sorted(tmp_path.iterdir()) == before          # nothing written
+
+
+def test_missing_file(capsys):
+    code, _, err = run(capsys, "model", "no/such/file.yaml")
+    assert code == 2 and "no/such/file.yaml: file must exist" in err
+
+
+def test_stated_needs_gaps(tmp_path, capsys):
+    f = tmp_path / "nogap.yaml"
+    f.write_text("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, "
+                 "gap_compensation_m: 2e-3}\nmagnet: {theta0_deg: 40}\n")
+    code, _, err = run(capsys, "model", str(f), "--at", "stated")
+    assert code == 2 and "balls[0].gap_m is required" in err
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["check", PAPER, "--gains", "1,2,3"], "must have 4 numbers"),
+    (["check", PAPER, "--gains", "1,2,3,abc"], "kd2 must be a number; got 'abc'"),
+    (["check", PAPER, "--gains", "1,2,3,nan"], "kd2 must be finite"),
+    (["check", PAPER, "--gains", GAINS, "--model", "fancy"], "invalid choice: 'fancy'"),
+    (["check", PAPER], "gains are required"),
+    (["model", PAPER, "--at", "nowhere"], "invalid choice"),
+])
+def test_bad_cli_input(capsys, argv, fragment):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == "" and err.count("\n") == 1 and fragment in err, err
+
+
+def test_bad_gains_file(tmp_path, capsys):
+    f = tmp_path / "g.yaml"
+    f.write_text("format: tuner-gains/1\ngains:\n  left: {kp_rad_per_m: 1, kd_rad_s_per_m: 2}\n")
+    code, _, err = run(capsys, "check", PAPER, str(f))
+    assert code == 2 and "gains.right is required" in err
+    f.write_text("format: tuner-gains/1\ngains:\n  left: {kp_rad_per_m: 1, kd_rad_s_per_m: 2}\n"
+                 "  middle: {kp_rad_per_m: 1, kd_rad_s_per_m: 2}\n")
+    code, _, err = run(capsys, "check", PAPER, str(f))
+    assert code == 2 and "gains.middle must be a ball of rig sun2018" in err
+
+
+def test_installed_command_runs():
+    exe = Path(sys.executable).with_name("tuner")
+    proc = subprocess.run([str(exe), "model", PAPER, "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["rig"] == "sun2018"
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "check" in proc.stdout and "rad/m" in proc.stdout

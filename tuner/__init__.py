@@ -1,0 +1,30 @@
+"""tuner — optimisation-based PD tuning for flux-path permanent-magnet suspension rigs.
+
+Typical use from a notebook::
+
+    import tuner
+    rig = tuner.load_rig("problems/sun2018.yaml")
+    op = tuner.operating_point(rig, at="equilibrium")
+    lin = tuner.linearise(op)
+    report = tuner.analyse(lin, tuner.Gains(kp=(-3e3, 4e3), kd=(-40.0, 45.0)), model="servo")
+"""
+from __future__ import annotations
+
+from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
+from .rig import Rig, load_rig, rig_from_mapping
+from .plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
+from .stability import Gains, analyse, classify, closed_loop_basis, closed_loop_matrix, parse_gains
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "GainsError", "ParameterError", "TunerError", "TunerInputError", "UncontrollableError",
+    "Rig", "load_rig", "rig_from_mapping", "LinearModel", "OperatingPoint", "equilibrium_gaps", "linearise",
+    "operating_point", "Gains", "analyse", "classify", "closed_loop_basis", "closed_loop_matrix", "parse_gains",
+    "model", "__version__",
+]
+
+
+def model(path, at: str = "equilibrium") -> LinearModel:
+    """Load a parameter file and return its linear model at ``at`` ("equilibrium" or "stated")."""
+    return linearise(operating_point(load_rig(path), at=at))

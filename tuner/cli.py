@@ -1,0 +1,254 @@
+"""Command-line interface: parses, calls the library, prints. Nothing else.
+
+Exit status: 0 success (also for an unstable verdict: the verdict is data),
+2 bad input (one line on stderr, nothing written), 3 a refusal or infeasible
+specification.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from . import __version__
+from .errors import TunerError, TunerInputError
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_INPUT, EXIT_REFUSED = 0, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), as every other bad input."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _fmt(x: float, digits: int = 6) -> str:
+    return f"{x:.{digits}g}"
+
+
+def _json(obj) -> str:
+    def default(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, (np.floating, np.integer)):
+            return o.item()
+        if isinstance(o, np.bool_):
+            return bool(o)
+        raise TypeError(type(o).__name__)
+    return json.dumps(obj, default=default, allow_nan=False)
+
+
+def _finite(x):
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+# ---------------------------------------------------------------- model
+def model_report(path: str, at: str) -> dict:
+    """The content of ``tuner model --json``."""
+    from .plant import linearise, operating_point
+    from .rig import load_rig
+
+    rig = load_rig(path)
+    op = operating_point(rig, at=at)
+    lin = linearise(op)
+    g = rig.gravity_m_s2
+    s = np.array([b.gap_compensation_m for b in rig.balls]) + op.gaps_m
+    out = {
+        "rig": rig.name, "file": str(path), "at": at,
+        "theta0_deg": math.degrees(op.theta0_rad),
+        "gravity_m_s2": g,
+        "balls": [{
+            "name": b.name, "a": float(lin.a[j]), "b": float(lin.b[j]), "gamma": float(lin.gamma[j]),
+            "gap_m": float(op.gaps_m[j]), "effective_gap_m": float(s[j]),
+            "equilibrium_gap_m": float(op.equilibrium_gaps_m[j]),
+            "stated_gap_m": b.gap_m, "mass_kg": b.mass_kg,
+            "lift_N": float(op.lift_N[j]), "weight_N": float(op.weight_N[j]),
+        } for j, b in enumerate(rig.balls)],
+        "units": {"a": "1/s^2", "b": "m/(s^2*rad)", "gamma": "1/s", "gap_m": "m", "A": "SI, states [z1, dz1, ...]",
+                  "B": "m/(s^2*rad) rows, input dtheta [rad]"},
+        "equilibrium_mismatch": [_finite(x) for x in op.equilibrium_mismatch],
+        "controllable": bool(lin.controllable),
+        "controllability_rank": lin.controllability_rank(),
+        "n_states": 2 * lin.n_balls,
+        "A": lin.A, "B": lin.B,
+        "invariants": {
+            "two_g_cot_theta0": 2 * g / math.tan(op.theta0_rad),
+            "a_times_effective_gap_over_2g": [float(x) for x in lin.a * s / (2 * g)],
+            "holds": bool(at == "equilibrium" or np.allclose(op.equilibrium_mismatch, 0, atol=1e-12)),
+        },
+    }
+    if lin.n_balls == 2:
+        out["det_controllability"] = float(np.linalg.det(lin.controllability_matrix()))
+    if rig.servo is not None:
+        ss = lin.statespace("servo")
+        out["servo"] = {"A": ss.A, "B": ss.B, "states": "[z1, dz1, ..., theta, xi]",
+                        "derivative_on": rig.servo.derivative_on}
+    return out
+
+
+def _print_model(rep: dict) -> None:
+    at = "the true equilibrium" if rep["at"] == "equilibrium" else "the stated gaps (as the paper does)"
+    print(f"rig {rep['rig']}: linearised at {at}, θ0 = {rep['theta0_deg']:.4f}°")
+    hdr = f"{'ball':<10}{'mass [kg]':>11}{'gap [mm]':>10}{'stated [mm]':>13}{'eq. gap [mm]':>14}" \
+          f"{'lift err':>10}{'a [1/s²]':>12}{'b [m/(s²·rad)]':>16}"
+    print(hdr)
+    for bl, mm in zip(rep["balls"], rep["equilibrium_mismatch"]):
+        st = "—" if bl["stated_gap_m"] is None else f"{bl['stated_gap_m'] * 1e3:.4f}"
+        err = "—" if mm is None else f"{mm * 100:+.2f} %"
+        print(f"{bl['name']:<10}{bl['mass_kg']:>11.4g}{bl['gap_m'] * 1e3:>10.4f}{st:>13}"
+              f"{bl['equilibrium_gap_m'] * 1e3:>14.4f}{err:>10}{bl['a']:>12.2f}{bl['b']:>16.4f}")
+    print("lift err = (lift at the stated gap − weight)/weight")
+    c = "yes" if rep["controllable"] else "NO — no gains can stabilise this rig (two balls share their dynamics)"
+    print(f"controllable: {c} (rank {rep['controllability_rank']} of {rep['n_states']})")
+    inv = rep["invariants"]
+    if rep["at"] == "equilibrium":
+        print(f"equilibrium invariants: b_j = 2g·cot θ0 = {inv['two_g_cot_theta0']:.4f}, a_j·(Δd_j + d_j) = 2g")
+    print("one input, N balls: the equilibria form a one-parameter family (one set of gaps per θ0)")
+
+
+# ---------------------------------------------------------------- check
+def _load_gains_arg(args, rig):
+    from .gainsfile import load_gains
+    from .stability import parse_gains
+
+    if args.gains is not None and args.gains_file is not None:
+        raise TunerInputError("command line", "gains", "give either --gains or a GAINS_FILE, not both",
+                              show_value=False)
+    if args.gains is not None:
+        return parse_gains(args.gains, rig.n_balls)
+    if args.gains_file is None:
+        raise TunerInputError("command line", "gains", "are required: --gains \"kp1,kd1,...\" or a GAINS_FILE",
+                              show_value=False)
+    return load_gains(args.gains_file, rig)
+
+
+def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
+    from .plant import linearise, operating_point
+    from .rig import load_rig
+    from .stability import analyse
+
+    rig = load_rig(path)
+    ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
+    gains = _load_gains_arg(ns, rig)
+    lin = linearise(operating_point(rig, at=at))
+    rep = analyse(lin, gains, model)
+    out = rep.to_json(rig.ball_names)
+    out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
+    return out
+
+
+def _print_check(rep: dict) -> None:
+    verdict = "STABLE" if rep["stable"] else "UNSTABLE"
+    print(f"rig {rep['rig']}, model {rep['model']}, linearised at {rep['at']}: {verdict}")
+    print("gains: " + ", ".join(f"{n} = {_fmt(v)}" for n, v in zip(rep["gain_names"], rep["gains"]))
+          + "  [kp: rad/m, kd: rad·s/m]")
+    print("Hurwitz conditions (each must be > 0):")
+    for c in rep["conditions"]:
+        print(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']:<8} = {c['value']:>14.6g}   {c['meaning']}")
+    print("closed-loop poles [1/s]:")
+    for re_, im in rep["poles"]:
+        print(f"  {re_:>14.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
+    print(f"spectral abscissa: {rep['spectral_abscissa']:.6g} 1/s;  minimum damping ratio: {rep['min_damping']:.4f}")
+    for a in rep["advice"]:
+        print(f"→ {a}")
+
+
+# ---------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
+                "Units: SI inside; kp in rad/m, kd in rad·s/m; Δθ = −Σ (kp_j z_j + kd_j ż_j), z up-positive.")
+    p.add_argument("--version", action="version", version=f"tuner {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    m = sub.add_parser("model", help="operating point and linear model of a rig",
+                       description="Solve the operating point and print the linear model (a_j, b_j, A, B).")
+    m.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+    m.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium",
+                   help="linearise at the true equilibrium of θ0 (default) or at the file's stated gaps")
+    m.add_argument("--json", action="store_true", help="print one JSON object")
+
+    c = sub.add_parser("check", help="exact stability verdict for a gain set",
+                       description="Routh–Hurwitz verdict, each condition, the poles and what would have to change. "
+                       "Exit 0 whether or not the gains are stable.")
+    c.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+    c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md)")
+    c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    c.add_argument("--model", choices=("ideal", "servo", "full"), default=None,
+                   help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
+                   "(Padé). Default: servo when the file has a servo, else ideal")
+    c.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium",
+                   help="operating point (default: equilibrium)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+
+    r = sub.add_parser("region", help="map of the stabilising gain region",
+                       description="Classify a grid of gain sets on 2-D slices, compute the exact kp polyhedron "
+                       "(ideal model, N = 2) and the volume fraction of the stabilising set in the gain box.")
+    r.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+    r.add_argument("--fix", help='the fixed gains of the slices, e.g. "kd1=-40,kd2=45" or "kp1=...,kp2=..."')
+    r.add_argument("--model", choices=("ideal", "servo", "full"), default=None, help="as for check")
+    r.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium")
+    r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--resolution", type=int, default=400, help="grid points per axis of each slice")
+    r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+_VALUE_OPTIONS = ("--gains", "--fix", "--step", "--min-decay", "--min-damping")
+
+
+def _glue_negative_values(argv: list[str]) -> list[str]:
+    """Let ``--gains -91745.97,-1326.62,…`` work: argparse would read the value as an option."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in _VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and argv[i + 1][1:2].isdigit() | argv[i + 1][1:2].startswith("."):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    argv = _glue_negative_values(list(sys.argv[1:] if argv is None else argv))
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a one-line usage error (exit 2)
+        return int(exc.code or 0)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        if args.command == "model":
+            rep = model_report(args.params, args.at)
+            print(_json(rep)) if args.json else _print_model(rep)
+        elif args.command == "check":
+            rep = check_report(args.params, args.gains, args.gains_file, args.model, args.at)
+            print(_json(rep)) if args.json else _print_check(rep)
+        elif args.command == "region":
+            from .region import region_cli
+            rep = region_cli(args)
+            print(_json(rep)) if args.json else print(rep["summary"])
+        return EXIT_OK
+    except TunerInputError as exc:
+        print(f"tuner: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except TunerError as exc:
+        print(f"tuner: refused: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

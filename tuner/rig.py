@@ -1,0 +1,322 @@
+"""The rig: a frozen, validated description read from a parameter file.
+
+A parameter file is YAML (loaded with ``yaml.safe_load`` only). Every key names
+its unit; inside the package every quantity is SI with angles in radians. See
+``docs/parameter-file.md`` for the full key reference.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from . import schema
+from .errors import ParameterError
+
+__all__ = [
+    "Ball", "Magnet", "Servo", "Sensor", "ControllerSpec", "Uncertainty", "MagneticCircuit",
+    "TuningDefaults", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
+]
+
+RPM = 2.0 * math.pi / 60.0
+
+
+@dataclass(frozen=True)
+class Ball:
+    """One levitated ball (SI units).
+
+    The lift is ``F = force_constant_N_m2 * sin(θ)**2 / (gap_compensation_m + gap)**2``.
+    """
+
+    name: str
+    mass_kg: float
+    force_constant_N_m2: float
+    gap_compensation_m: float
+    gap_m: float | None = None
+    damping_N_s_per_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Magnet:
+    """Operating angle θ0 and allowed angle range, in radians."""
+
+    theta0_rad: float
+    angle_range_rad: tuple[float, float] = (0.0, math.pi / 2)
+
+
+@dataclass(frozen=True)
+class Servo:
+    """Angle loop ``J θ̈ = kp3 (θ_ref − θ) + kd3 (θ̇_ref − θ̇)`` (or ``− kd3 θ̇``)."""
+
+    inertia_kg_m2: float
+    kp3_N_m_per_rad: float
+    kd3_N_m_s_per_rad: float
+    derivative_on: str = "error"
+    max_speed_rad_s: float | None = None
+    max_torque_N_m: float | None = None
+    angle_limits_rad: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """Gap sensor: measurable gap range [m] and resolution [m]."""
+
+    range_m: tuple[float, float]
+    resolution_m: float
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Digital controller: sample time [s], derivative filter time constant [s], delay [samples]."""
+
+    sample_time_s: float
+    derivative_filter_s: float
+    computation_delay_samples: int = 1
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Relative half-widths of the uncertainty box (0 means exactly known)."""
+
+    mass_rel: float = 0.0
+    force_constant_rel: float = 0.0
+    gap_compensation_rel: float = 0.0
+    theta0_rel: float = 0.0
+
+
+@dataclass(frozen=True)
+class MagneticCircuit:
+    """Geometry of the flux path (SI; arc angle in radians)."""
+
+    magnet_radius_m: float
+    magnet_axial_thickness_m: float
+    arc_angle_rad: float
+    yoke_gap_m: float
+    yoke_thickness_m: float
+    leg_width_m: float
+    peak_mmf_A: float
+    leakage_length_m: float
+    arc_permeance: str = "logarithmic"
+
+
+@dataclass(frozen=True)
+class TuningDefaults:
+    """Gain box used by region maps and the tuner (None: derived from the rig)."""
+
+    kp_bound_rad_per_m: float | None = None
+    kd_bound_rad_s_per_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A validated rig description. Build it with :func:`load_rig` or :func:`rig_from_mapping`."""
+
+    name: str
+    balls: tuple[Ball, ...]
+    magnet: Magnet
+    gravity_m_s2: float = 9.81
+    servo: Servo | None = None
+    sensor: Sensor | None = None
+    controller: ControllerSpec | None = None
+    uncertainty: Uncertainty = Uncertainty()
+    magnetic_circuit: MagneticCircuit | None = None
+    tuning: TuningDefaults = TuningDefaults()
+    source: str = "api"
+    sha256: str | None = None
+
+    @property
+    def n_balls(self) -> int:
+        return len(self.balls)
+
+    @property
+    def ball_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.balls)
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        """``("kp1", "kd1", "kp2", "kd2", …)`` in file order."""
+        return tuple(f"{k}{j + 1}" for j in range(self.n_balls) for k in ("kp", "kd"))
+
+    def replace(self, **changes: Any) -> "Rig":
+        """A copy with fields replaced (the copy is not re-validated against a file)."""
+        return dataclasses.replace(self, **changes)
+
+    def perturbed(self, mass=1.0, force_constant=1.0, gap_compensation=1.0, theta0=1.0) -> "Rig":
+        """A copy with every ball's mass, k_j, Δd_j and θ0 multiplied by the given factors.
+
+        Each factor may be a scalar or a sequence with one entry per ball (θ0: scalar only).
+        """
+        def per_ball(f, j):
+            return f[j] if isinstance(f, (list, tuple)) or hasattr(f, "__len__") else f
+        balls = tuple(dataclasses.replace(
+            b, mass_kg=b.mass_kg * per_ball(mass, j),
+            force_constant_N_m2=b.force_constant_N_m2 * per_ball(force_constant, j),
+            gap_compensation_m=b.gap_compensation_m * per_ball(gap_compensation, j))
+            for j, b in enumerate(self.balls))
+        return dataclasses.replace(self, balls=balls,
+                                   magnet=dataclasses.replace(self.magnet, theta0_rad=self.magnet.theta0_rad * theta0))
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``2e5`` and ``1.0E+3`` as floats (YAML 1.2), as engineers write them."""
+
+
+_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def safe_load(text: str) -> Any:
+    """``yaml.safe_load`` with YAML 1.2 floats (no arbitrary object construction)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file safely; raise :class:`ParameterError` for a missing or malformed file."""
+    p = Path(path)
+    if not p.exists():
+        raise ParameterError(str(path), "file", "must exist", str(path), show_value=False)
+    if not p.is_file():
+        raise ParameterError(str(path), "file", "must be a regular file", show_value=False)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(str(path), "file", f"must be readable UTF-8 text ({exc.__class__.__name__})",
+                             show_value=False) from None
+    try:
+        return safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "file"
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        raise ParameterError(str(path), where, f"must be valid YAML ({problem})", show_value=False) from None
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Load and validate a parameter file.
+
+    Raises
+    ------
+    ParameterError
+        With one line naming the file, the key, the rule and the value.
+    """
+    data = read_yaml(path)
+    raw = Path(path).read_bytes()
+    rig = rig_from_mapping(data, source=str(path))
+    return dataclasses.replace(rig, sha256=hashlib.sha256(raw).hexdigest())
+
+
+def _deg_pair(p):
+    return None if p is None else (math.radians(p[0]), math.radians(p[1]))
+
+
+def rig_from_mapping(data: Any, source: str = "api") -> Rig:
+    """Validate a parsed parameter mapping and build a :class:`Rig`.
+
+    The checks go beyond each key's own rule: ball names must be unique; a ball
+    needs ``force_constant_N_m2`` and ``gap_compensation_m`` unless the file has
+    a ``magnetic_circuit``; θ0 must lie inside the magnet's angle range; every
+    ball must have a positive gap at the equilibrium of θ0.
+    """
+    if not isinstance(data, Mapping):
+        kind = "empty" if data is None else type(data).__name__
+        raise ParameterError(source, "top level", "must be a mapping of keys to values", kind)
+    top = schema.validate_section(source, "", schema.RIG, data)
+    sec = {}
+    for key in ("magnet", "servo", "sensor", "controller", "uncertainty", "magnetic_circuit", "tuning"):
+        if top[key] is not None:
+            sec[key] = schema.validate_section(source, key, schema.SECTIONS[key], top[key])
+
+    mc = None
+    if "magnetic_circuit" in sec:
+        m = sec["magnetic_circuit"]
+        mc = MagneticCircuit(
+            magnet_radius_m=m["magnet_radius_m"], magnet_axial_thickness_m=m["magnet_axial_thickness_m"],
+            arc_angle_rad=math.radians(m["arc_angle_deg"]), yoke_gap_m=m["yoke_gap_m"],
+            yoke_thickness_m=m["yoke_thickness_m"], leg_width_m=m["leg_width_m"], peak_mmf_A=m["peak_mmf_A"],
+            leakage_length_m=m["leakage_length_m"] or m["yoke_gap_m"], arc_permeance=m["arc_permeance"])
+
+    raw_balls = []
+    names: set[str] = set()
+    for j, item in enumerate(top["balls"]):
+        b = schema.validate_section(source, f"balls[{j}]", schema.BALL, item)
+        if b["name"] in names:
+            raise ParameterError(source, f"balls[{j}].name", "must be unique", b["name"])
+        names.add(b["name"])
+        for key in ("force_constant_N_m2", "gap_compensation_m"):
+            if mc is None and b[key] is None:
+                raise ParameterError(source, f"balls[{j}].{key}", "is required when there is no magnetic_circuit",
+                                     show_value=False)
+            if mc is not None and b[key] is not None:
+                raise ParameterError(source, f"balls[{j}].{key}",
+                                     "must not be given with magnetic_circuit (it is derived from the geometry)",
+                                     b[key])
+        raw_balls.append(b)
+
+    if mc is not None:
+        from .magnetics import circuit_constants  # local: magnetics imports Rig types
+
+        for j, b in enumerate(raw_balls):
+            if b["gap_m"] is None:
+                raise ParameterError(source, f"balls[{j}].gap_m",
+                                     "is required with magnetic_circuit (the leakage σ2 is evaluated at the stated gaps)",
+                                     show_value=False)
+        k, dd = circuit_constants(mc, [b["gap_m"] for b in raw_balls])
+        for b in raw_balls:
+            b["force_constant_N_m2"], b["gap_compensation_m"] = k, dd
+
+    balls = tuple(Ball(name=b["name"], mass_kg=b["mass_kg"], force_constant_N_m2=b["force_constant_N_m2"],
+                       gap_compensation_m=b["gap_compensation_m"], gap_m=b["gap_m"],
+                       damping_N_s_per_m=b["damping_N_s_per_m"]) for b in raw_balls)
+
+    mg = sec["magnet"]
+    magnet = Magnet(theta0_rad=math.radians(mg["theta0_deg"]), angle_range_rad=_deg_pair(mg["angle_range_deg"]))
+    lo, hi = magnet.angle_range_rad
+    if not lo < magnet.theta0_rad < hi:
+        raise ParameterError(source, "magnet.theta0_deg", f"must lie inside magnet.angle_range_deg "
+                             f"({mg['angle_range_deg'][0]:g}, {mg['angle_range_deg'][1]:g})", mg["theta0_deg"])
+
+    servo = None
+    if "servo" in sec:
+        s = sec["servo"]
+        servo = Servo(inertia_kg_m2=s["inertia_kg_m2"], kp3_N_m_per_rad=s["kp3_N_m_per_rad"],
+                      kd3_N_m_s_per_rad=s["kd3_N_m_s_per_rad"], derivative_on=s["derivative_on"],
+                      max_speed_rad_s=None if s["max_speed_rpm"] is None else s["max_speed_rpm"] * RPM,
+                      max_torque_N_m=s["max_torque_N_m"],
+                      angle_limits_rad=_deg_pair(s["angle_limits_deg"]) or magnet.angle_range_rad)
+    sensor = None
+    if "sensor" in sec:
+        sensor = Sensor(range_m=sec["sensor"]["range_m"], resolution_m=sec["sensor"]["resolution_m"])
+    controller = None
+    if "controller" in sec:
+        c = sec["controller"]
+        controller = ControllerSpec(sample_time_s=c["sample_time_s"], derivative_filter_s=c["derivative_filter_s"],
+                                    computation_delay_samples=c["computation_delay_samples"])
+    unc = Uncertainty(**sec["uncertainty"]) if "uncertainty" in sec else Uncertainty()
+    tuning = TuningDefaults(**sec["tuning"]) if "tuning" in sec else TuningDefaults()
+
+    rig = Rig(name=top["name"], balls=balls, magnet=magnet, gravity_m_s2=top["gravity_m_s2"], servo=servo,
+              sensor=sensor, controller=controller, uncertainty=unc, magnetic_circuit=mc, tuning=tuning,
+              source=source)
+
+    # Every ball must hang below its yoke with a positive gap at the equilibrium of θ0.
+    from .plant import equilibrium_gaps  # local import: plant depends on this module
+
+    gaps = equilibrium_gaps(rig)
+    for j, (b, d) in enumerate(zip(balls, gaps)):
+        if not d > 0:
+            raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
+                                 f"theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))
+    return rig

@@ -1,0 +1,270 @@
+"""Validation written as data: the fields of every section of the parameter file.
+
+Each :class:`Field` declares a key, its unit, what it must be and what it means.
+:func:`validate_section` applies the declarations to a parsed YAML mapping and
+raises :class:`~tuner.errors.ParameterError` naming the file, the key, the rule
+and the value on the first violation. The same declarations generate the
+reference table in ``docs/parameter-file.md`` (``python -m tuner.schema``), so
+the documentation cannot drift from the code.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+from .errors import ParameterError
+
+__all__ = ["Field", "Section", "validate_section", "SECTIONS", "render_markdown"]
+
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a section.
+
+    kind is one of ``"number"``, ``"int"``, ``"str"``, ``"pair"`` (two numbers
+    ``[low, high]`` with low < high), ``"choice"``, ``"list"`` or ``"section"``.
+    """
+
+    key: str
+    kind: str
+    unit: str = ""
+    doc: str = ""
+    required: bool = False
+    default: Any = _MISSING
+    low: float | None = None          # bound for numbers (and both ends of a pair)
+    high: float | None = None
+    low_open: bool = False            # True: value must be > low (else >= low)
+    high_open: bool = False
+    choices: Sequence[Any] = ()
+    min_items: int = 0
+
+    def rule_text(self) -> str:
+        parts = []
+        if self.kind == "choice":
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.low is not None:
+            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high is not None:
+            parts.append(f"{'<' if self.high_open else '<='} {self.high:g}")
+        return " and ".join(parts)
+
+
+@dataclass(frozen=True)
+class Section:
+    """A mapping of the parameter file with a fixed set of keys."""
+
+    name: str
+    doc: str
+    fields: tuple[Field, ...] = field(default_factory=tuple)
+
+    def field(self, key: str) -> Field:
+        for f in self.fields:
+            if f.key == key:
+                return f
+        raise KeyError(key)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_number(source: str, path: str, f: Field, v: Any) -> float:
+    if not _is_number(v):
+        raise ParameterError(source, path, "must be a number" + (f" in {f.unit}" if f.unit else ""), v)
+    x = float(v)
+    if not math.isfinite(x):
+        raise ParameterError(source, path, "must be finite", v)
+    if f.low is not None and (x <= f.low if f.low_open else x < f.low):
+        raise ParameterError(source, path, f"must be {'>' if f.low_open else '>='} {f.low:g}", v)
+    if f.high is not None and (x >= f.high if f.high_open else x > f.high):
+        raise ParameterError(source, path, f"must be {'<' if f.high_open else '<='} {f.high:g}", v)
+    return x
+
+
+def validate_value(source: str, path: str, f: Field, v: Any) -> Any:
+    """Check one value against its declaration and return it normalised."""
+    if f.kind == "number":
+        return _check_number(source, path, f, v)
+    if f.kind == "int":
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise ParameterError(source, path, "must be an integer", v)
+        _check_number(source, path, f, v)
+        return int(v)
+    if f.kind == "str":
+        if not isinstance(v, str) or not v.strip():
+            raise ParameterError(source, path, "must be a non-empty string", v)
+        return v.strip()
+    if f.kind == "choice":
+        if v not in f.choices:
+            raise ParameterError(source, path, "must be " + f.rule_text(), v)
+        return v
+    if f.kind == "pair":
+        if not isinstance(v, (list, tuple)) or len(v) != 2:
+            raise ParameterError(source, path, f"must be a list [low, high] in {f.unit}", v)
+        lo = _check_number(source, f"{path}[0]", f, v[0])
+        hi = _check_number(source, f"{path}[1]", f, v[1])
+        if not lo < hi:
+            raise ParameterError(source, path, "must have low < high", v)
+        return (lo, hi)
+    if f.kind == "list":
+        if not isinstance(v, list):
+            raise ParameterError(source, path, "must be a list", v)
+        if len(v) < f.min_items:
+            raise ParameterError(source, path, f"must have at least {f.min_items} item(s)", len(v))
+        return v
+    if f.kind == "section":
+        if not isinstance(v, dict):
+            raise ParameterError(source, path, "must be a mapping", v)
+        return v
+    raise AssertionError(f"unknown field kind {f.kind}")  # programming error, not user input
+
+
+def validate_section(source: str, path: str, section: Section, data: Any,
+                     extra_check: Callable[[dict], None] | None = None) -> dict:
+    """Validate ``data`` against ``section``; return a dict with defaults filled in.
+
+    Unknown keys, missing required keys and values that break their rule raise
+    :class:`ParameterError`.
+    """
+    where = path or "top level"
+    if not isinstance(data, Mapping):
+        raise ParameterError(source, where, "must be a mapping", data if not isinstance(data, str) else data[:40])
+    known = {f.key for f in section.fields}
+    for k in data:
+        if k not in known:
+            raise ParameterError(source, f"{path}.{k}" if path else str(k),
+                                 f"is not a known key of {section.name} (known: {', '.join(sorted(known))})",
+                                 show_value=False)
+    out: dict[str, Any] = {}
+    for f in section.fields:
+        p = f"{path}.{f.key}" if path else f.key
+        if f.key in data and data[f.key] is not None:
+            out[f.key] = validate_value(source, p, f, data[f.key])
+        elif f.required:
+            raise ParameterError(source, p, "is required" + (f" ({f.unit})" if f.unit else ""), show_value=False)
+        else:
+            out[f.key] = None if f.default is _MISSING else f.default
+    if extra_check is not None:
+        extra_check(out)
+    return out
+
+
+def N(key, unit, doc, **kw) -> Field:  # noqa: N802 - short constructor for the tables below
+    return Field(key, "number", unit, doc, **kw)
+
+
+RIG = Section("the rig (top level)", "The whole parameter file.", (
+    Field("name", "str", "", "Rig name, used in reports and exports.", required=True),
+    N("gravity_m_s2", "m/s²", "Gravitational acceleration.", default=9.81, low=0, low_open=True),
+    Field("balls", "list", "", "The balls, in order; this order is the gain order kp1, kd1, kp2, kd2, …",
+          required=True, min_items=1),
+    Field("magnet", "section", "", "The rotating permanent magnet.", required=True),
+    Field("servo", "section", "", "The servo that turns the magnet; absent means an ideal actuator (θ = θ_ref)."),
+    Field("sensor", "section", "", "The displacement sensors (one per ball)."),
+    Field("controller", "section", "", "The discrete-time PD controller."),
+    Field("uncertainty", "section", "", "Relative uncertainty of the physical parameters."),
+    Field("magnetic_circuit", "section", "",
+          "Derive every ball's force constant and gap compensation from geometry (paper eqs. 1–12)."),
+    Field("tuning", "section", "", "Defaults for the gain search and the region maps."),
+))
+
+BALL = Section("a ball", "One entry of `balls`.", (
+    Field("name", "str", "", "Ball name; unique.", required=True),
+    N("mass_kg", "kg", "Ball mass m_j.", required=True, low=0, low_open=True),
+    N("force_constant_N_m2", "N·m²", "Force constant k_j of the lift law F_j = k_j sin²θ / (Δd_j + d_j)². "
+      "Required unless `magnetic_circuit` is given.", low=0, low_open=True),
+    N("gap_compensation_m", "m", "Gap compensation Δd_j. Required unless `magnetic_circuit` is given.", low=0),
+    N("gap_m", "m", "Stated air gap d_j at the operating point (optional; needed for `--at stated`).",
+      low=0, low_open=True),
+    N("damping_N_s_per_m", "N·s/m", "Air damping c_j.", default=0.0, low=0),
+))
+
+MAGNET = Section("magnet", "The rotating magnet.", (
+    N("theta0_deg", "deg", "Operating angle θ0; must lie in (0°, 90°).", required=True,
+      low=0, high=90, low_open=True, high_open=True),
+    Field("angle_range_deg", "pair", "deg", "Allowed magnet angle range [low, high].", default=(0.0, 90.0),
+          low=-360, high=360),
+))
+
+SERVO = Section("servo", "Servo loop J θ̈ = kp3 e + kd3 ė with e = θ_ref − θ (or ė → −θ̇).", (
+    N("inertia_kg_m2", "kg·m²", "Moment of inertia J at the magnet shaft.", required=True, low=0, low_open=True),
+    N("kp3_N_m_per_rad", "N·m/rad", "Proportional gain of the angle loop (PD3).", required=True, low=0, low_open=True),
+    N("kd3_N_m_s_per_rad", "N·m·s/rad", "Derivative gain of the angle loop (PD3).", required=True, low=0),
+    Field("derivative_on", "choice", "", "`error`: kd3 acts on ė = θ̇_ref − θ̇; `measurement`: on −θ̇ only.",
+          default="error", choices=("error", "measurement")),
+    N("max_speed_rpm", "r/min", "Maximum magnet speed.", low=0, low_open=True),
+    N("max_torque_N_m", "N·m", "Maximum servo torque (optional).", low=0, low_open=True),
+    Field("angle_limits_deg", "pair", "deg", "Mechanical angle limits [low, high]; default: the magnet's range.",
+          low=-360, high=360),
+))
+
+SENSOR = Section("sensor", "Displacement sensor measuring each ball's air gap.", (
+    Field("range_m", "pair", "m", "Measurable gap range [low, high].", required=True, low=0),
+    N("resolution_m", "m", "Resolution (quantisation step).", required=True, low=0, low_open=True),
+))
+
+CONTROLLER = Section("controller", "The digital PD controller Δθ = −Σ (kp_j z_j + kd_j ż_j).", (
+    N("sample_time_s", "s", "Sample time T.", required=True, low=0, low_open=True),
+    N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1).",
+      required=True, low=0),
+    Field("computation_delay_samples", "int", "samples", "Computation delay: 0 or 1 sample.", default=1,
+          low=0, high=1),
+))
+
+UNCERTAINTY = Section("uncertainty", "Relative half-widths: each value lies in nominal·[1 − r, 1 + r].", (
+    N("mass_rel", "1", "Ball masses.", default=0.0, low=0, high=1, high_open=True),
+    N("force_constant_rel", "1", "Force constants k_j.", default=0.0, low=0, high=1, high_open=True),
+    N("gap_compensation_rel", "1", "Gap compensations Δd_j.", default=0.0, low=0, high=1, high_open=True),
+    N("theta0_rel", "1", "Operating angle θ0.", default=0.0, low=0, high=1, high_open=True),
+))
+
+MAGNETIC_CIRCUIT = Section("magnetic_circuit", "Geometry of the flux path (paper eqs. 1–12).", (
+    N("magnet_radius_m", "m", "Disk magnet radius r.", required=True, low=0, low_open=True),
+    N("magnet_axial_thickness_m", "m", "Axial thickness α_r of the radially magnetised disk.", required=True,
+      low=0, low_open=True),
+    N("arc_angle_deg", "deg", "Arc angle φ of the magnet–yoke gap.", required=True, low=0, high=360,
+      low_open=True),
+    N("yoke_gap_m", "m", "Radial gap l_g between magnet and yoke.", required=True, low=0, low_open=True),
+    N("yoke_thickness_m", "m", "Yoke thickness a_p.", required=True, low=0, low_open=True),
+    N("leg_width_m", "m", "Yoke leg width b.", required=True, low=0, low_open=True),
+    N("peak_mmf_A", "A", "Peak magnetomotive force U_m of the equivalent magnet.", required=True,
+      low=0, low_open=True),
+    N("leakage_length_m", "m", "Radial leakage length l_c of eq. (6); default l_g as in the paper.",
+      low=0, low_open=True),
+    Field("arc_permeance", "choice", "", "`logarithmic`: Λ_g = μ0 α_r φ / ln((r + l_g)/r) (concentric "
+          "cylinders); `printed`: eq. (5) as printed, without the logarithm.", default="logarithmic",
+          choices=("logarithmic", "printed")),
+))
+
+TUNING = Section("tuning", "Gain bounds used by the region maps and the tuner.", (
+    N("kp_bound_rad_per_m", "rad/m", "Search box |kp_j| ≤ bound.", default=None, low=0, low_open=True),
+    N("kd_bound_rad_s_per_m", "rad·s/m", "Search box |kd_j| ≤ bound.", default=None, low=0, low_open=True),
+))
+
+SECTIONS: dict[str, Section] = {
+    "": RIG, "balls[]": BALL, "magnet": MAGNET, "servo": SERVO, "sensor": SENSOR,
+    "controller": CONTROLLER, "uncertainty": UNCERTAINTY, "magnetic_circuit": MAGNETIC_CIRCUIT,
+    "tuning": TUNING,
+}
+
+
+def render_markdown() -> str:
+    """The key reference of the parameter file, generated from the declarations."""
+    lines = []
+    for path, sec in SECTIONS.items():
+        title = path or "top level"
+        lines += [f"### `{title}`", "", sec.doc, "", "| key | unit | required | default | rule | meaning |",
+                  "|---|---|---|---|---|---|"]
+        for f in sec.fields:
+            default = "" if f.default is _MISSING or f.default is None else repr(f.default)
+            lines.append(f"| `{f.key}` | {f.unit} | {'yes' if f.required else 'no'} | {default} | "
+                         f"{f.rule_text()} | {f.doc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(render_markdown())
