@@ -160,3 +160,8 @@ def test_installed_command_runs():
     assert json.loads(proc.stdout)["rig"] == "sun2018"
     proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "check" in proc.stdout and "rad/m" in proc.stdout
+
+
+def test_parameter_docs_are_generated_from_the_schema():
+    from tuner.schema import docs_text
+    assert (Path(__file__).resolve().parents[1] / "docs" / "parameter-file.md").read_text() == docs_text()

@@ -199,6 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--resolution", type=int, default=400, help="grid points per axis of each slice")
     r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
+    r.add_argument("--mark", metavar="GAINS_FILE", action="append",
+                   help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 

@@ -266,5 +266,35 @@ def render_markdown() -> str:
     return "\n".join(lines)
 
 
+DOC_HEADER = """# Parameter file reference
+
+Generated from `tuner/schema.py` by `python -m tuner.schema > docs/parameter-file.md`; a test checks
+that this file is current.
+
+A parameter file is YAML, read with a safe loader only (no object construction). Unknown keys are
+errors. Every key carries its unit in its name (`_kg`, `_m`, `_deg`, `_s`, …); inside the package
+every quantity is SI with angles in radians. Floats may be written `2e5` or `2.0e-3`.
+
+The balls are listed in order; that order is the gain order `kp1, kd1, kp2, kd2, …` everywhere.
+Either every ball gives `force_constant_N_m2` and `gap_compensation_m`, or the file has a
+`magnetic_circuit` section and neither (they are then derived from the geometry, paper eqs. 1–12,
+the same for every ball, with the leakage σ2 evaluated at the stated gaps, so each ball needs
+`gap_m`).
+
+Besides each key's own rule: ball names are unique; θ0 lies inside `magnet.angle_range_deg`; at the
+equilibrium of θ0 every ball has a positive air gap, d_j = sin θ0 · sqrt(k_j/(m_j g)) − Δd_j > 0.
+
+Operating points: with one input the equilibria form a one-parameter family (one set of gaps per
+θ0). `--at equilibrium` (default) linearises at the true equilibrium of θ0; `--at stated` at the
+file's `gap_m` values, as the paper does, where lift and weight differ slightly.
+
+"""
+
+
+def docs_text() -> str:
+    """The whole of ``docs/parameter-file.md``."""
+    return DOC_HEADER + render_markdown()
+
+
 if __name__ == "__main__":  # pragma: no cover
-    print(render_markdown())
+    print(docs_text(), end="")

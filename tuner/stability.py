@@ -345,7 +345,8 @@ def n2_ideal_conditions(lin: LinearModel, gains: Gains) -> list[Condition]:
     With x_j = b_j kd_j, y_j = b_j kp_j and a_s < a_l the smaller and the larger of
     a_1, a_2 (ball s has the larger equilibrium gap, since a_j = 2g/s_j):
 
-    * kd_s < 0 < kd_l and a_s/a_l < −x_s/x_l < 1 (from c1 > 0 and c3 > 0);
+    * kd_s < 0 < kd_l and a_s/a_l < −x_s/x_l < 1 (from c3 > 0 and c1 > 0, the
+      coefficients of s and s³ of the monic quartic s⁴ + c1 s³ + c2 s² + c3 s + c4);
     * the kp pair lies in the wedge  a_l y_s + a_s y_l < a_s a_l  (c4 > 0) and
       Δ3 > 0, both linear in kp at fixed kd; these imply
       kp_s < −a_s²/(b_s (a_l − a_s)) < 0 and kp_l > a_l²/(b_l (a_l − a_s)) > 0.
@@ -363,11 +364,12 @@ def n2_ideal_conditions(lin: LinearModel, gains: Gains) -> list[Condition]:
     y = b * np.asarray(gains.kp)
     kds, kdl = gains.kd[s], gains.kd[l]
     ratio = -x[s] / x[l] if x[l] != 0 else -np.inf
-    c3 = x[0] + x[1]
-    c1 = -(a[1] * x[0] + a[0] * x[1])
+    # monic quartic s⁴ + c1 s³ + c2 s² + c3 s + c4 (Hurwitz naming; the paper calls them a3, a2, a1, a0)
+    c1 = x[0] + x[1]
+    c3 = -(a[1] * x[0] + a[0] * x[1])
     c4 = a[0] * a[1] - a[1] * y[0] - a[0] * y[1]
     c2 = y[0] + y[1] - a[0] - a[1]
-    d3 = c1 * (c3 * c2 - c1) - c4 * c3 ** 2
+    d3 = c3 * (c1 * c2 - c3) - c4 * c1 ** 2
     kps_max = -a[s] ** 2 / (b[s] * (a[l] - a[s]))
     kpl_min = a[l] ** 2 / (b[l] * (a[l] - a[s]))
     S, L = s + 1, l + 1
@@ -375,8 +377,8 @@ def n2_ideal_conditions(lin: LinearModel, gains: Gains) -> list[Condition]:
         Condition(f"kd{S}<0", float(-kds), bool(kds < 0), f"ball {S} has the smaller a: its kd is negative"),
         Condition(f"kd{L}>0", float(kdl), bool(kdl > 0), f"ball {L} has the larger a: its kd is positive"),
         Condition("kd_ratio>a_s/a_l", float(ratio - a[s] / a[l]), bool(ratio > a[s] / a[l]),
-                  f"-b{S}kd{S}/(b{L}kd{L}) > a{S}/a{L} (c1 > 0)"),
-        Condition("kd_ratio<1", float(1 - ratio), bool(ratio < 1), f"-b{S}kd{S}/(b{L}kd{L}) < 1 (c3 > 0)"),
+                  f"-b{S}kd{S}/(b{L}kd{L}) > a{S}/a{L} (c3 > 0, coefficient of s)"),
+        Condition("kd_ratio<1", float(1 - ratio), bool(ratio < 1), f"-b{S}kd{S}/(b{L}kd{L}) < 1 (c1 > 0, coefficient of s³)"),
         Condition(f"kp{S}<kp{S}_max", float(kps_max - gains.kp[s]), bool(gains.kp[s] < kps_max),
                   f"kp{S} < -a{S}²/(b{S}(a{L}-a{S})) = {kps_max:.6g} rad/m"),
         Condition(f"kp{L}>kp{L}_min", float(gains.kp[l] - kpl_min), bool(gains.kp[l] > kpl_min),

@@ -1,0 +1,112 @@
+"""Matplotlib figures. Never imported by the core; the CLI and the results scripts call it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .region import slice_grid  # noqa: E402
+from .stability import Gains  # noqa: E402
+
+__all__ = ["plot_region_slices", "save_figure"]
+
+_COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write atomically (temporary file, then rename) so that no half-written PNG is left behind."""
+    from .errors import TunerInputError
+
+    path = Path(path)
+    if not path.parent.exists():
+        raise TunerInputError("--plot", "plot", "must be in an existing directory", str(path.parent))
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fig.savefig(tmp, dpi=130, format=path.suffix.lstrip(".") or "png")
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise TunerInputError("--plot", "plot", f"must be writable ({exc.strerror})", str(path)) from None
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _panel(ax, lin, model, centre, axes, ranges, resolution, names, marks, title):
+    X, Y, vals = slice_grid(lin, model, centre, axes, ranges, resolution)
+    ax.contourf(X, Y, vals["stable"].astype(float), levels=[0.5, 1.5], colors=["#b9e4b0"])
+    handles = []
+    conds = {k: np.where(np.isfinite(v), v, np.nan) for k, v in vals.items() if k != "stable"}
+    failing = np.stack([~(v > 0) for v in conds.values()])
+    only = failing & (failing.sum(axis=0) == 1)     # points where this condition alone fails
+    i = 0
+    for (name, V), alone in zip(conds.items(), only):
+        if not np.nanmin(V) < 0 < np.nanmax(V):
+            continue
+        if alone.any():      # an active boundary of the stable set: drawn in colour and labelled
+            col = _COLOURS[i % len(_COLOURS)]
+            i += 1
+            ax.contour(X, Y, np.sign(V), levels=[0.0], colors=[col], linewidths=1.4)
+            handles.append(plt.Line2D([], [], color=col, label=f"{name} = 0"))
+        else:
+            ax.contour(X, Y, np.sign(V), levels=[0.0], colors=["0.6"], linewidths=0.6, linestyles="dotted")
+    handles.append(plt.Line2D([], [], color="0.6", ls="dotted", label="other (inactive) conditions"))
+    for label, g, style in marks:
+        x, y = g.vector[axes[0]], g.vector[axes[1]]
+        inside = ranges[0][0] <= x <= ranges[0][1] and ranges[1][0] <= y <= ranges[1][1]
+        h = ax.plot(x, y, style, ms=8, label=label + ("" if inside else " (outside view)"))[0]
+        if not inside:
+            h.set_visible(False)
+            handles.append(plt.Line2D([], [], color=h.get_color(), marker=style[-1], ls="", label=h.get_label()))
+        else:
+            handles.append(h)
+    handles.append(plt.Rectangle((0, 0), 1, 1, fc="#b9e4b0", label="stable"))
+    ax.set_xlabel(f"{names[axes[0]]} [{'rad/m' if names[axes[0]].startswith('kp') else 'rad·s/m'}]")
+    ax.set_ylabel(f"{names[axes[1]]} [{'rad/m' if names[axes[1]].startswith('kp') else 'rad·s/m'}]")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlim(*ranges[0])
+    ax.set_ylim(*ranges[1])
+    ax.ticklabel_format(style="sci", scilimits=(-3, 4))
+    ax.legend(handles=handles, fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+
+
+def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: int = 400, polyhedron=None,
+                       marks=None) -> Path:
+    """(kp1, kp2) over the gain box and zoomed, and (kd1, kd2) around the slice point.
+
+    ``marks``: extra (label, Gains, matplotlib style) points, e.g. the published and tuned gains.
+    """
+    names = list(lin.rig.gain_names)
+    marks = [("slice point", centre, "k+")] + list(marks or [])
+    fig, axs = plt.subplots(1, 3, figsize=(16, 5.2))
+    kpB, kdB = box.kp_bound, box.kd_bound
+    kp_fixed = ", ".join(f"{names[i]}={centre.vector[i]:.4g}" for i in range(len(names)) if i not in (0, 2))
+    kd_fixed = ", ".join(f"{names[i]}={centre.vector[i]:.4g}" for i in range(len(names)) if i not in (1, 3))
+    _panel(axs[0], lin, model, centre, (0, 2), [(-kpB, kpB), (-kpB, kpB)], resolution, names, marks,
+           f"({names[0]}, {names[2]}) over the gain box at {kp_fixed}")
+    if polyhedron and polyhedron.get("vertices"):
+        v = np.array(polyhedron["vertices"])
+        axs[0].fill(v[:, 0], v[:, 1], fill=False, ec="k", ls="--", lw=1)
+        if polyhedron.get("chebyshev_centre"):
+            c = polyhedron["chebyshev_centre"]
+            r = polyhedron["chebyshev_radius_rad_per_m"]
+            axs[0].add_patch(plt.Circle(c, r, fill=False, ec="k", lw=0.8))
+            axs[0].plot(*c, "kx", ms=7)
+    s0, s2 = abs(centre.vector[0]), abs(centre.vector[2])
+    zx = (centre.vector[0] - 2.5 * s0, centre.vector[0] + 2.5 * s0)
+    zy = (centre.vector[2] - 2.5 * s2, centre.vector[2] + 2.5 * s2)
+    _panel(axs[1], lin, model, centre, (0, 2), [zx, zy], resolution, names, marks,
+           f"({names[0]}, {names[2]}) around the slice point, model {model}")
+    d1, d3 = abs(centre.vector[1]), abs(centre.vector[3])
+    _panel(axs[2], lin, model, centre, (1, 3),
+           [(centre.vector[1] - 2.5 * d1, centre.vector[1] + 2.5 * d1),
+            (centre.vector[3] - 2.5 * d3, centre.vector[3] + 2.5 * d3)], resolution, names, marks,
+           f"({names[1]}, {names[3]}) at {kd_fixed}")
+    fig.suptitle(f"Stabilising region of {lin.rig.name}: model {model}, linearised at {lin.op.at}", fontsize=11)
+    fig.tight_layout()
+    return save_figure(fig, path)

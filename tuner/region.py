@@ -1,0 +1,299 @@
+"""The stabilising gain region: slices, the exact kp polyhedron, volume fraction.
+
+For N = 2 balls, the ideal actuator and no damping, the odd coefficients of
+the closed-loop quartic, c1 = b1 kd1 + b2 kd2 and c3 = −(a2 b1 kd1 + a1 b2 kd2),
+depend on kd only. At fixed kd the remaining Hurwitz quantities
+
+    c2, c4 (affine in kp),  Δ2 = c1 c2 − c3 (affine),  Δ3 = c3 Δ2 − c4 c1² (affine)
+
+are all affine in kp, so the stabilising kp set is the (open) polyhedron
+{c2 > 0, c4 > 0, Δ2 > 0, Δ3 > 0}, empty unless c1 > 0 and c3 > 0. Without a
+gain box it is an unbounded wedge; inside the box its vertices are computed
+exactly (intersections of the boundary lines) and its Chebyshev centre — the
+kp farthest from every boundary — by a linear programme in CVXPY (Clarabel).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TunerInputError
+from .plant import LinearModel
+from .stability import Gains, closed_loop_basis, default_model, routh_first_column
+
+__all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron", "chebyshev_centre",
+           "volume_fraction", "slice_grid", "region_cli"]
+
+
+@dataclass(frozen=True)
+class GainBox:
+    """|kp_j| ≤ kp_bound [rad/m], |kd_j| ≤ kd_bound [rad·s/m]."""
+
+    kp_bound: float
+    kd_bound: float
+
+    def bounds(self, n_balls: int) -> tuple[np.ndarray, np.ndarray]:
+        hi = np.tile([self.kp_bound, self.kd_bound], n_balls)
+        return -hi, hi
+
+
+def gain_box(lin: LinearModel) -> GainBox:
+    """The file's ``tuning`` bounds, or 50× the rig's natural scales a/b and sqrt(a)/b."""
+    t = lin.rig.tuning
+    a, b = float(np.max(lin.a)), float(np.min(np.abs(lin.b)))
+    return GainBox(t.kp_bound_rad_per_m or 50 * a / b, t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b)
+
+
+def reference_gains(lin: LinearModel) -> Gains:
+    """A stabilising reference design for the ideal model: poles at −ω0·(1, 1.25, 1.5, …), ω0 = sqrt(max a).
+
+    Used as the default point through which region slices are cut.
+    """
+    import control
+
+    w0 = math.sqrt(float(np.max(lin.a)))
+    poles = -w0 * (1 + 0.25 * np.arange(2 * lin.n_balls))
+    return Gains.from_vector(np.ravel(control.place(lin.A, lin.B, poles)))
+
+
+@dataclass(frozen=True)
+class KpPolyhedron:
+    """{kp : G kp < h} at fixed kd (inside the gain box), with named rows and its vertices."""
+
+    kd: tuple[float, ...]
+    G: np.ndarray
+    h: np.ndarray
+    names: tuple[str, ...]
+    vertices: np.ndarray          # (V, 2), counter-clockwise; empty when the slice is empty
+    empty_reason: str | None
+
+    @property
+    def area(self) -> float:
+        v = self.vertices
+        if len(v) < 3:
+            return 0.0
+        x, y = v[:, 0], v[:, 1]
+        return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _require_polyhedral(lin: LinearModel, model: str) -> None:
+    if model != "ideal" or lin.n_balls != 2 or np.any(lin.gamma != 0):
+        raise TunerInputError("api", "region", "the exact kp polyhedron needs N = 2, the ideal model and no "
+                              "damping (otherwise the kp slice is not a polyhedron)",
+                              f"N={lin.n_balls}, model={model}")
+
+
+def kp_polyhedron(lin: LinearModel, kd, box: GainBox | None = None) -> KpPolyhedron:
+    """The exact stabilising kp set at fixed kd (ideal model, N = 2, no damping)."""
+    _require_polyhedral(lin, "ideal")
+    box = box or gain_box(lin)
+    kd = np.asarray(kd, float)
+    basis = closed_loop_basis(lin, "ideal")
+    p0, Q = basis.p0, basis.Q
+    base = p0 + kd @ Q[1::2]          # kd contribution
+    W = Q[0::2]                        # (2, 5): d c / d kp_j
+    c1, c3 = base[1], base[3]
+    # affine forms f(kp) = u + w·kp, each must be > 0
+    u2, w2 = base[2], W[:, 2]
+    u4, w4 = base[4], W[:, 4]
+    forms = {
+        "c2": (u2, w2),
+        "c4": (u4, w4),
+        "Delta2": (c1 * u2 - c3, c1 * w2),
+        "Delta3": (c3 * (c1 * u2 - c3) - c1 ** 2 * u4, c3 * c1 * w2 - c1 ** 2 * w4),
+    }
+    names = list(forms)
+    G = [-w for _, w in forms.values()]
+    h = [u for u, _ in forms.values()]
+    for j in range(2):
+        for sgn in (1.0, -1.0):
+            row = np.zeros(2)
+            row[j] = sgn
+            G.append(row)
+            h.append(box.kp_bound)
+            names.append(f"{'kp' + str(j + 1)} {'<=' if sgn > 0 else '>='} {'+' if sgn > 0 else '-'}{box.kp_bound:g}")
+    G, h = np.array(G), np.array(h)
+    reason = None
+    if not c1 > 0:
+        reason = f"c1 = b1 kd1 + b2 kd2 = {c1:.6g} is not > 0 at this kd: no kp stabilises"
+    elif not c3 > 0:
+        reason = f"c3 = -(a2 b1 kd1 + a1 b2 kd2) = {c3:.6g} is not > 0 at this kd: no kp stabilises"
+    verts = _polygon_vertices(G, h) if reason is None else np.zeros((0, 2))
+    if reason is None and len(verts) < 3:
+        reason = "the kp polyhedron does not meet the gain box"
+    return KpPolyhedron(kd=tuple(kd), G=G, h=h, names=tuple(names), vertices=verts, empty_reason=reason)
+
+
+def _polygon_vertices(G: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Vertices of {x ∈ R²: G x ≤ h}, by intersecting every pair of boundary lines (exact up to round-off)."""
+    pts = []
+    scale = np.abs(h) + np.linalg.norm(G, axis=1)
+    for i in range(len(G)):
+        for j in range(i + 1, len(G)):
+            M = np.array([G[i], G[j]])
+            det = np.linalg.det(M)
+            if abs(det) < 1e-14 * np.linalg.norm(G[i]) * np.linalg.norm(G[j]):
+                continue
+            x = np.linalg.solve(M, [h[i], h[j]])
+            if np.all(G @ x <= h + 1e-9 * scale):
+                pts.append(x)
+    if not pts:
+        return np.zeros((0, 2))
+    pts = np.unique(np.round(np.array(pts), 9), axis=0)
+    c = pts.mean(axis=0)
+    order = np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
+    return pts[order]
+
+
+def chebyshev_centre(poly: KpPolyhedron) -> tuple[np.ndarray, float, dict]:
+    """Centre and radius [rad/m] of the largest disc inside the kp polyhedron (LP, CVXPY + Clarabel).
+
+    The radius is measured in kp units; rows are normalised so that each
+    constraint's slack is a Euclidean distance.
+    """
+    import cvxpy as cp
+
+    if poly.empty_reason is not None:
+        return np.full(2, np.nan), 0.0, {"status": "infeasible", "reason": poly.empty_reason}
+    # Scale for the solver: unit-norm rows (slack = distance) and kp in units of the vertex spread.
+    norms = np.linalg.norm(poly.G, axis=1)
+    Gn, hn = poly.G / norms[:, None], poly.h / norms
+    scale = float(np.max(np.abs(poly.vertices)))
+    x = cp.Variable(2)
+    r = cp.Variable()
+    prob = cp.Problem(cp.Maximize(r), [Gn @ x + r <= hn / scale, r >= 0])
+    prob.solve(solver=cp.CLARABEL)
+    info = {"status": prob.status, "solver": "CLARABEL", "solve_time_s": prob.solver_stats.solve_time}
+    if prob.status != "optimal":
+        return np.full(2, np.nan), 0.0, info
+    return scale * np.asarray(x.value, float), scale * float(r.value), info
+
+
+def volume_fraction(lin: LinearModel, model: str, box: GainBox, samples: int, seed: int = 0,
+                    chunk: int = 1 << 18) -> dict:
+    """Fraction of the gain box that stabilises, by uniform sampling, with a 95 % Wilson interval."""
+    from .stability import classify
+
+    if samples < 1:
+        raise TunerInputError("--samples", "samples", "must be >= 1", samples)
+    rng = np.random.default_rng(seed)
+    lo, hi = box.bounds(lin.n_balls)
+    basis = closed_loop_basis(lin, model)
+    hits = 0
+    done = 0
+    while done < samples:
+        m = min(chunk, samples - done)
+        K = lo + (hi - lo) * rng.random((m, lo.size))
+        hits += int(classify(basis, K).sum())
+        done += m
+    p = hits / samples
+    z = 1.959963984540054
+    den = 1 + z * z / samples
+    centre = (p + z * z / (2 * samples)) / den
+    half = z * math.sqrt(p * (1 - p) / samples + z * z / (4 * samples * samples)) / den
+    return {"fraction": p, "ci95": [max(0.0, centre - half), min(1.0, centre + half)], "samples": samples,
+            "stable_samples": hits, "seed": seed}
+
+
+def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int], ranges, resolution: int):
+    """Condition values on a 2-D grid through ``centre``, varying gain indices ``axes``.
+
+    Returns (X, Y, values) where values maps condition name → (res, res) array
+    and ``values["stable"]`` is the verdict.
+    """
+    basis = closed_loop_basis(lin, model)
+    xs = np.linspace(*ranges[0], resolution)
+    ys = np.linspace(*ranges[1], resolution)
+    X, Y = np.meshgrid(xs, ys)
+    K = np.tile(centre.vector, (X.size, 1))
+    K[:, axes[0]] = X.ravel()
+    K[:, axes[1]] = Y.ravel()
+    c = basis.coefficients(K)
+    r = routh_first_column(c)
+    n = basis.degree
+    vals = {f"c{k}": c[:, k].reshape(X.shape) for k in range(1, n + 1)}
+    with np.errstate(over="ignore", invalid="ignore"):
+        delta = np.cumprod(r, axis=1)
+    for k in range(2, n):
+        vals[f"Delta{k}"] = delta[:, k - 1].reshape(X.shape)
+    vals["stable"] = np.all(r > 0, axis=1).reshape(X.shape)
+    return X, Y, vals
+
+
+def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
+    v = base.vector.copy()
+    if not text:
+        return base
+    names = [f"{k}{j + 1}" for j in range(lin.n_balls) for k in ("kp", "kd")]
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        if "=" not in item:
+            raise TunerInputError("--fix", "fix", "must be NAME=VALUE pairs like kd1=-40,kd2=45", item)
+        k, val = (s.strip() for s in item.split("=", 1))
+        if k not in names:
+            raise TunerInputError("--fix", k, f"must be one of {', '.join(names)}", k)
+        try:
+            x = float(val)
+        except ValueError:
+            raise TunerInputError("--fix", k, "must be a number", val) from None
+        if not math.isfinite(x):
+            raise TunerInputError("--fix", k, "must be finite", val)
+        v[names.index(k)] = x
+    return Gains.from_vector(v)
+
+
+_MARK_STYLES = ("r*", "bs", "m^", "cD", "yv", "ko")
+
+
+def region_cli(args) -> dict:
+    """``tuner region``: JSON-ready report (and the optional plot)."""
+    from .plant import linearise, operating_point
+    from .rig import load_rig
+
+    rig = load_rig(args.params)
+    if rig.n_balls < 2:
+        raise TunerInputError(args.params, "balls", "must have at least 2 balls for region slices", rig.n_balls)
+    if args.resolution < 10 or args.resolution > 4000:
+        raise TunerInputError("--resolution", "resolution", "must be between 10 and 4000", args.resolution)
+    lin = linearise(operating_point(rig, at=args.at))
+    model = args.model or default_model(lin)
+    box = gain_box(lin)
+    centre = _parse_fix(args.fix, lin, reference_gains(lin))
+    out = {"rig": rig.name, "model": model, "at": args.at, "gain_names": list(rig.gain_names),
+           "slice_point": [float(x) for x in centre.vector],
+           "box": {"kp_bound_rad_per_m": box.kp_bound, "kd_bound_rad_s_per_m": box.kd_bound}}
+    lines = [f"rig {rig.name}, model {model}, at {args.at}; slices through "
+             + ", ".join(f"{n}={v:.6g}" for n, v in zip(rig.gain_names, centre.vector))]
+    if rig.n_balls == 2 and np.all(lin.gamma == 0):
+        poly = kp_polyhedron(lin, centre.kd, box)
+        cc, rad, info = chebyshev_centre(poly)
+        out["kp_polyhedron"] = {
+            "model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
+            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
+            "empty_reason": poly.empty_reason,
+            "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
+            "chebyshev_radius_rad_per_m": rad, "solver": info}
+        if poly.empty_reason:
+            lines.append(f"kp slice (ideal model) at kd={poly.kd}: empty — {poly.empty_reason}")
+        else:
+            lines.append(f"kp slice (ideal model) at kd = ({poly.kd[0]:.6g}, {poly.kd[1]:.6g}) rad·s/m: polygon with "
+                         f"{len(poly.vertices)} vertices inside the box, Chebyshev centre kp = ({cc[0]:.6g}, "
+                         f"{cc[1]:.6g}) rad/m, radius {rad:.6g} rad/m")
+    vf = volume_fraction(lin, model, box, args.samples, args.seed)
+    out["volume_fraction"] = vf
+    lines.append(f"stabilising fraction of the box |kp| ≤ {box.kp_bound:g} rad/m, |kd| ≤ {box.kd_bound:g} rad·s/m: "
+                 f"{vf['fraction']:.3e} (95 % CI {vf['ci95'][0]:.3e} … {vf['ci95'][1]:.3e}, {vf['samples']} samples)")
+    if args.plot:
+        from .gainsfile import load_gains
+        from .plots import plot_region_slices
+        marks = [(Path(f).stem, load_gains(f, rig), st) for f, st in zip(args.mark or [], _MARK_STYLES)]
+        path = plot_region_slices(lin, model, centre, box, args.plot, resolution=args.resolution,
+                                  polyhedron=out.get("kp_polyhedron"), marks=marks)
+        out["plot"] = str(path)
+        lines.append(f"plot written to {path}")
+    out["summary"] = "\n".join(lines)
+    return out
