@@ -47,7 +47,7 @@ def _panel(ax, lin, model, centre, axes, ranges, resolution, names, marks, title
     for (name, V), alone in zip(conds.items(), only):
         if not np.nanmin(V) < 0 < np.nanmax(V):
             continue
-        if alone.any():      # an active boundary of the stable set: drawn in colour and labelled
+        if alone.any() or not vals["stable"].any():   # an active boundary (or nothing is stable): labelled
             col = _COLOURS[i % len(_COLOURS)]
             i += 1
             ax.contour(X, Y, np.sign(V), levels=[0.0], colors=[col], linewidths=1.4)
@@ -67,6 +67,8 @@ def _panel(ax, lin, model, centre, axes, ranges, resolution, names, marks, title
     handles.append(plt.Rectangle((0, 0), 1, 1, fc="#b9e4b0", label="stable"))
     ax.set_xlabel(f"{names[axes[0]]} [{'rad/m' if names[axes[0]].startswith('kp') else 'rad·s/m'}]")
     ax.set_ylabel(f"{names[axes[1]]} [{'rad/m' if names[axes[1]].startswith('kp') else 'rad·s/m'}]")
+    if not vals["stable"].any():
+        title += "\nno stabilising gains in this slice"
     ax.set_title(title, fontsize=9)
     ax.set_xlim(*ranges[0])
     ax.set_ylim(*ranges[1])

@@ -25,7 +25,7 @@ from .plant import LinearModel
 from .stability import Gains, closed_loop_basis, default_model, routh_first_column
 
 __all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron", "chebyshev_centre",
-           "volume_fraction", "slice_grid", "region_cli"]
+           "volume_fraction", "slice_grid", "polyhedron_report", "region_cli"]
 
 
 @dataclass(frozen=True)
@@ -249,6 +249,17 @@ def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
 _MARK_STYLES = ("r*", "bs", "m^", "cD", "yv", "ko")
 
 
+def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
+    """JSON-ready description of the kp polyhedron at ``kd`` and its Chebyshev centre."""
+    poly = kp_polyhedron(lin, kd, box)
+    cc, rad, info = chebyshev_centre(poly)
+    return {"model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
+            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
+            "empty_reason": poly.empty_reason,
+            "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
+            "chebyshev_radius_rad_per_m": rad, "solver": info}
+
+
 def region_cli(args) -> dict:
     """``tuner region``: JSON-ready report (and the optional plot)."""
     from .plant import linearise, operating_point
@@ -269,14 +280,10 @@ def region_cli(args) -> dict:
     lines = [f"rig {rig.name}, model {model}, at {args.at}; slices through "
              + ", ".join(f"{n}={v:.6g}" for n, v in zip(rig.gain_names, centre.vector))]
     if rig.n_balls == 2 and np.all(lin.gamma == 0):
+        out["kp_polyhedron"] = polyhedron_report(lin, centre.kd, box)
         poly = kp_polyhedron(lin, centre.kd, box)
-        cc, rad, info = chebyshev_centre(poly)
-        out["kp_polyhedron"] = {
-            "model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
-            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
-            "empty_reason": poly.empty_reason,
-            "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
-            "chebyshev_radius_rad_per_m": rad, "solver": info}
+        cc = out["kp_polyhedron"]["chebyshev_centre"]
+        rad = out["kp_polyhedron"]["chebyshev_radius_rad_per_m"]
         if poly.empty_reason:
             lines.append(f"kp slice (ideal model) at kd={poly.kd}: empty — {poly.empty_reason}")
         else:

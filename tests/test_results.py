@@ -1,0 +1,48 @@
+"""The committed numbers in results/ still hold (regenerate with `python -m tuner.results`)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tuner.results import coefficients, paper_audit, published_audit
+
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "sun2018"
+
+
+def _load(name):
+    return json.loads((RESULTS / f"{name}.json").read_text())
+
+
+def test_coefficients_still_hold(paper_rig):
+    committed = _load("coefficients")
+    fresh = json.loads(json.dumps(coefficients(paper_rig)))
+    for at in ("stated", "equilibrium"):
+        for k in ("a21", "a43", "b1", "b2"):
+            assert fresh[at][k] == pytest.approx(committed[at][k], rel=1e-9)
+    for k, v in committed["printed"].items():           # the reproduction itself, to printed precision
+        assert committed["stated"][k] == pytest.approx(v, abs=0.05)
+
+
+def test_published_gain_audit_still_holds(paper_rig):
+    committed = _load("published-gains")
+    fresh = json.loads(json.dumps(published_audit(paper_rig)))
+    assert fresh["any_stable"] is committed["any_stable"] is False
+    for old, new in zip(committed["rows"], fresh["rows"]):
+        assert (old["reading"], old["at"], old["model"], old["stable"]) == \
+               (new["reading"], new["at"], new["model"], new["stable"])
+        assert new["spectral_abscissa_1_s"] == pytest.approx(old["spectral_abscissa_1_s"], rel=1e-6)
+        assert new["eigenvalues_agree"]
+
+
+def test_paper_audit_verdicts_still_hold():
+    committed = _load("paper-audit")
+    fresh = paper_audit(n_rigs=committed["rigs"], per_rig=committed["samples_per_rig"] // 2, seed=committed["seed"])
+    for name, s in committed["statements"].items():
+        assert fresh["statements"][name]["necessary"] == s["necessary"], name
+        assert fresh["statements"][name]["sufficient"] == s["sufficient"], name
+        assert fresh["statements"][name]["violated_by_stable"] == pytest.approx(s["violated_by_stable"], abs=5)
+    assert fresh["sign_rule"]["smaller_a_ball_negative_fails_on_rigs"] == 0
+    assert fresh["sign_rule"]["lighter_ball_negative_fails_on_rigs"] == \
+        pytest.approx(committed["sign_rule"]["lighter_ball_negative_fails_on_rigs"], abs=2)

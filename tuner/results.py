@@ -1,0 +1,356 @@
+"""Regenerate everything in ``results/``: ``python -m tuner.results [--out results]``.
+
+Each artefact is text (JSON, Markdown) or a PNG; the JSON files are checked by
+``tests/test_results.py``, so a change that moves a committed number fails CI
+until the results are regenerated and committed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .plant import linearise, operating_point
+from .rig import Ball, Magnet, Rig, load_rig
+from .stability import Gains, analyse, closed_loop_basis, n2_ideal_conditions
+
+__all__ = ["coefficients", "published_audit", "paper_audit", "place_by_basis", "main"]
+
+ROOT = Path(__file__).resolve().parents[1]
+PRINTED = {"a21": 4782.8, "a43": 5427.1, "b1": 23.9, "b2": 23.3}
+PUBLISHED = (-91745.97, -1326.62, 117989.58, 1601.62)
+UNIT_READINGS = {  # factor that converts the printed number to rad/m (kp) and rad·s/m (kd)
+    "rad/m (SI)": 1.0,
+    "deg/m (angle in degrees)": math.pi / 180,
+    "rad/mm (displacement in millimetres)": 1e3,
+    "deg/mm (degrees and millimetres)": math.pi / 180 * 1e3,
+}
+
+
+def _r(x, nd=10):
+    return float(f"{float(x):.{nd}g}")
+
+
+def coefficients(rig: Rig) -> dict:
+    """Printed a21, a43, b1, b2 beside the values at the stated gaps and at the true equilibrium."""
+    out = {"printed": PRINTED, "units": {"a": "1/s^2", "b": "m/(s^2*rad)", "gap": "m"}}
+    for at in ("stated", "equilibrium"):
+        lin = linearise(operating_point(rig, at))
+        out[at] = {"a21": _r(lin.a[0]), "a43": _r(lin.a[1]), "b1": _r(lin.b[0]), "b2": _r(lin.b[1]),
+                   "gaps_m": [_r(x) for x in lin.op.gaps_m]}
+    op = operating_point(rig, "stated")
+    out["equilibrium_mismatch"] = {b.name: _r(m) for b, m in zip(rig.balls, op.equilibrium_mismatch)}
+    out["equilibrium_gaps_m"] = {b.name: _r(d) for b, d in zip(rig.balls, op.equilibrium_gaps_m)}
+    return out
+
+
+def published_audit(rig: Rig) -> dict:
+    """The published gains under every model, operating point and unit reading, with poles."""
+    rows = []
+    for reading, f in UNIT_READINGS.items():
+        g = Gains.from_vector(np.array(PUBLISHED) * f)
+        for at in ("stated", "equilibrium"):
+            lin = linearise(operating_point(rig, at))
+            for model in ("ideal", "servo", "full"):
+                rep = analyse(lin, g, model)
+                rows.append({"reading": reading, "at": at, "model": model, "stable": rep.stable,
+                             "eigenvalues_agree": rep.stable == rep.eig_stable,
+                             "spectral_abscissa_1_s": _r(rep.spectral_abscissa, 8),
+                             "failed_conditions": [c.name for c in rep.conditions if not c.ok],
+                             "poles_1_s": [[_r(p.real, 8), _r(p.imag, 8)] for p in rep.poles]})
+    lin = linearise(operating_point(rig, "stated"))
+    a1, a2 = lin.a
+    b1, b2 = lin.b
+    kp1, kd1, kp2, kd2 = PUBLISHED
+    need = a1 * b2 / (a2 * b1)
+    closed = [{"name": c.name, "ok": c.ok, "meaning": c.meaning} for c in n2_ideal_conditions(lin, Gains.from_vector(PUBLISHED))]
+    return {
+        "gains": dict(zip(("kp1", "kd1", "kp2", "kd2"), PUBLISHED)),
+        "rows": rows,
+        "any_stable": any(r["stable"] for r in rows),
+        "ratio_test_at_stated": {
+            "required_min_of_abs_kd1_over_kd2": _r(need), "abs_kd1_over_kd2": _r(abs(kd1) / kd2),
+            "required_min_of_abs_kp1_over_kp2_for_large_gains": _r(need), "abs_kp1_over_kp2": _r(abs(kp1) / kp2),
+            "note": "both conditions are homogeneous in the gains, so no uniform change of units can satisfy them",
+        },
+        "closed_form_conditions_stated_ideal": closed,
+        "printed_eq31_satisfied": bool(_printed_31(lin.a, lin.b, np.array([PUBLISHED]))[0]),
+    }
+
+
+# ---------------------------------------------------------------- printed statements of section 4
+def _printed(a, b, K):
+    """Truth of each printed inequality (26)–(30) for gain rows K = [kp1, kd1, kp2, kd2]."""
+    a21, a43 = a
+    b1, b2 = b
+    kp1, kd1, kp2, kd2 = K.T
+    return {
+        "eq26": (-b2 * kd2 < b1 * kd1) & (b1 * kd1 < -(a21 / a43) * b2 * kd2),
+        "eq27": (a21 + a43 - b2 * kp2 < b1 * kp1) & (b1 * kp1 < a21 + (a21 / a43) * b2 * kp2),
+        "eq28": (a21 + a43 - b1 * kp1 < b2 * kp2) & (b2 * kp2 < a43 - (a43 / a21) * b1 * kp1),
+        "eq29": b1 * kd1 * a43 + b2 * kd2 * a21 > 0,
+        "eq30": (a21 - a43) * b1 * b2 * ((a21 - a43) * kd1 * kd2 + (b1 * kd1 + b2 * kd2) * (kd1 * kp2 - kd2 * kp1)) > 0,
+        "derived_kp1_bound": kp1 < -a21 / (b2 * (a43 / a21 - 1)),
+        "derived_kp2_bound": kp2 > a43 / (b2 * (a21 / a43 + 1)),
+        "derived_kd1kp2_minus_kd2kp1_positive": kd1 * kp2 - kd2 * kp1 > 0,
+    }
+
+
+def _printed_31(a, b, K):
+    a21, a43 = a
+    b1, b2 = b
+    kp1, kd1, kp2, kd2 = K.T
+    return (kp1 < 0) & (kp2 > 0) & (kd1 < 0) & (kd2 > 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21)) & (kp1 / kd1 < kp2 / kd2)
+
+
+def _printed_32(a, b, K):
+    a21, a43 = a
+    b1, b2 = b
+    kp1, kd1, kp2, kd2 = K.T
+    return (kp1 > 0) & (kp2 < 0) & (kd1 > 0) & (kd2 < 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21)) & (kp1 / kd1 > kp2 / kd2)
+
+
+def place_by_basis(basis, poles) -> np.ndarray:
+    """Gains giving the closed-loop poles ``poles`` (ideal model): solve the affine map p0 + K Q = Π(s − λ)."""
+    target = np.real(np.poly(poles))
+    return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
+
+
+def _random_rig(rng) -> Rig:
+    th = math.radians(rng.uniform(15, 75))
+    balls = []
+    for j in range(2):
+        m, dd, d = rng.uniform(0.02, 0.3), rng.uniform(0.5e-3, 3e-3), rng.uniform(0.5e-3, 3e-3)
+        # stated gap off the equilibrium by up to ±10 %, as in the paper: b1 ≠ b2 at the stated gaps
+        balls.append(Ball(f"b{j}", m, m * 9.81 * (dd + d) ** 2 / math.sin(th) ** 2, dd, d * rng.uniform(0.9, 1.1)))
+    return Rig(name="random", balls=tuple(balls), magnet=Magnet(th))
+
+
+def paper_audit(n_rigs: int = 400, per_rig: int = 60, seed: int = 2018) -> dict:
+    """Check every printed statement of section 4 against the Hurwitz verdict over random rigs.
+
+    For each rig (N = 2, ideal actuator, no damping, linearised at stated gaps
+    within ±10 % of its equilibrium, as the paper does, so that b1 ≠ b2):
+    ``per_rig`` stabilising gain sets by pole placement (real or complex poles
+    with random decay) and ``per_rig`` random gain sets of the rig's scale.
+    A printed inequality is *necessary* if it holds at every stabilising sample,
+    *sufficient* if every sample that satisfies it is stable.
+    """
+    from .stability import classify
+
+    rng = np.random.default_rng(seed)
+    names = list(_printed(np.array([1.0, 2.0]), np.ones(2), np.zeros((1, 4))).keys()) + ["eq31_or_eq32_as_printed"]
+    stats = {n: {"violated_by_stable": 0, "satisfied_by_unstable": 0, "satisfied": 0} for n in names}
+    stable_total = unstable_total = 0
+    sign_mass_fail = sign_gap_fail = rigs_mass_rule = 0
+    for _ in range(n_rigs):
+        rig = _random_rig(rng)
+        lin = linearise(operating_point(rig, "stated"))
+        basis = closed_loop_basis(lin, "ideal")
+        w = math.sqrt(float(np.max(lin.a)))
+        Ks = []
+        for _k in range(per_rig):
+            re = -w * rng.uniform(0.2, 3.0, 2)
+            im = w * rng.uniform(0, 2.0, 2) * (rng.random(2) < 0.5)
+            poles = np.concatenate([re + 1j * im, re - 1j * im])
+            Ks.append(place_by_basis(basis, poles))
+        Kst = np.array(Ks)
+        a, b = lin.a, lin.b
+        Kr = np.column_stack([rng.normal(0, 3 * w * w / b[0], per_rig), rng.normal(0, 3 * w / b[0], per_rig),
+                              rng.normal(0, 3 * w * w / b[1], per_rig), rng.normal(0, 3 * w / b[1], per_rig)])
+        K = np.vstack([Kst, Kr])
+        st = classify(basis, K)
+        stable_total += int(st.sum())
+        unstable_total += int((~st).sum())
+        with np.errstate(divide="ignore", invalid="ignore"):
+            truth = _printed(a, b, K)
+            truth["eq31_or_eq32_as_printed"] = np.where(a[0] < a[1], _printed_31(a, b, K), _printed_32(a, b, K))
+        for n, t in truth.items():
+            if n.startswith("derived") and not a[0] < a[1]:
+                continue          # the paper derives these steps for a21 < a43 only
+            stats[n]["violated_by_stable"] += int((st & ~t).sum())
+            stats[n]["satisfied_by_unstable"] += int((~st & t).sum())
+            stats[n]["satisfied"] += int(t.sum())
+        # conclusion: "the smaller ball's gains are negative"
+        light = int(np.argmin([bb.mass_kg for bb in rig.balls]))
+        small_a = int(np.argmin(a))
+        Kok = K[st]
+        if len(Kok):
+            rigs_mass_rule += 1
+            neg = lambda j: np.all((Kok[:, 2 * j] < 0) & (Kok[:, 2 * j + 1] < 0))  # noqa: E731
+            sign_mass_fail += int(not neg(light))
+            sign_gap_fail += int(not neg(small_a))
+    for n, s in stats.items():
+        s["necessary"] = s["violated_by_stable"] == 0
+        s["sufficient"] = s["satisfied_by_unstable"] == 0
+    return {"seed": seed, "rigs": n_rigs, "samples_per_rig": 2 * per_rig, "stable_samples": stable_total,
+            "unstable_samples": unstable_total, "statements": stats,
+            "sign_rule": {"rigs": rigs_mass_rule,
+                          "lighter_ball_negative_fails_on_rigs": sign_mass_fail,
+                          "smaller_a_ball_negative_fails_on_rigs": sign_gap_fail}}
+
+
+def _md_coefficients(c: dict) -> str:
+    rows = ["| coefficient | printed | at stated gaps | at true equilibrium |", "|---|---|---|---|"]
+    for k in ("a21", "a43", "b1", "b2"):
+        rows.append(f"| {k} | {c['printed'][k]} | {c['stated'][k]:.6g} | {c['equilibrium'][k]:.6g} |")
+    mm = ", ".join(f"{n}: {v * 100:+.3f} %" for n, v in c["equilibrium_mismatch"].items())
+    eq = ", ".join(f"{n}: {v * 1e3:.4f} mm" for n, v in c["equilibrium_gaps_m"].items())
+    return "\n".join([
+        "# sun2018: linear coefficients", "",
+        "Produced by `python -m tuner.results` (also: `tuner model problems/sun2018.yaml --at stated --json`).", "",
+        *rows, "",
+        "a in 1/s², b in m/(s²·rad). The printed values are reproduced to their printed precision at the",
+        "stated gaps (2.2 mm, 1.8 mm), which is where the paper linearised.", "",
+        f"The stated gaps are not an equilibrium: lift − weight at the stated gaps, relative to the weight: {mm}.",
+        f"The true equilibrium gaps at θ0 = 40° are {eq}. There b1 = b2 = 2g·cot θ0 exactly and",
+        "a_j = 2g/(Δd_j + d_j); the printed b1 ≠ b2 is an artefact of the off-equilibrium gaps.", ""])
+
+
+def _md_published(p: dict) -> str:
+    lines = ["# sun2018: audit of the published gains", "",
+             "kp1 = −91 745.97, kd1 = −1 326.62, kp2 = 117 989.58, kd2 = 1 601.62 (section 5.2). "
+             "Produced by `python -m tuner.results`; poles in `published-gains.json`.", "",
+             "| unit reading | at | model | stable | spectral abscissa [1/s] | failed conditions |", "|---|---|---|---|---|---|"]
+    for r in p["rows"]:
+        lines.append(f"| {r['reading']} | {r['at']} | {r['model']} | {'yes' if r['stable'] else '**no**'} | "
+                     f"{r['spectral_abscissa_1_s']:.5g} | {', '.join(r['failed_conditions'])} |")
+    rt = p["ratio_test_at_stated"]
+    lines += ["", "**Finding: the published gains do not stabilise the paper's own linear model under any of these",
+              "readings, with or without the servo loop, at the stated gaps or at the true equilibrium.** The",
+              "eigenvalues agree with the Hurwitz verdict in every row (a real pole near +40 1/s in SI).", "",
+              "Why no choice of units can help: two of the exact conditions are homogeneous in the gains.",
+              f"With the ideal actuator at the stated gaps, stability needs |kd1|/kd2 > a21·b2/(a43·b1) = "
+              f"{rt['required_min_of_abs_kd1_over_kd2']:.4f} (coefficient of s positive) and, for gains this large,",
+              f"|kp1|/kp2 > the same {rt['required_min_of_abs_kp1_over_kp2_for_large_gains']:.4f} (constant "
+              f"coefficient positive). The published ratios are |kd1|/kd2 = {rt['abs_kd1_over_kd2']:.4f} and "
+              f"|kp1|/kp2 = {rt['abs_kp1_over_kp2']:.4f}.", "",
+              f"The published gains do satisfy the paper's printed condition set (31): {p['printed_eq31_satisfied']}. "
+              "The printed (29) has the wrong sign (see `paper-audit.md`): it asks for kd2 > 1544.6 where",
+              "stability needs kd2 < 1544.6 at kd1 = −1326.62 — the published kd2 = 1601.62 sits on the wrong side.",
+              "The section-5.2 claim that the gains satisfy (32) is also inconsistent: with a21 < a43 the",
+              "applicable set is (31).", "",
+              "The rig did levitate in the experiment, so the printed gains cannot be the ones that ran in SI",
+              "units on this model: a different scaling per ball or per term, a sign convention on the sensor",
+              "that the paper does not state, or a transcription error are all possible; the paper does not say.", ""]
+    return "\n".join(lines)
+
+
+def _md_audit(a: dict) -> str:
+    st = a["statements"]
+
+    def row(key, label, printed_text, verdict):
+        s = st[key]
+        return (f"| {label} | {printed_text} | {'yes' if s['necessary'] else 'no'} ({s['violated_by_stable']}) | "
+                f"{'yes' if s['sufficient'] else 'no'} ({s['satisfied_by_unstable']}) | {verdict} |")
+    sr = a["sign_rule"]
+    return "\n".join([
+        "# Audit of the paper's printed formulas", "",
+        "Produced by `python -m tuner.results`. Symbolic checks live in `tests/test_stability.py` and",
+        "`tests/test_plant.py` (sympy, CasADi AD); the numeric check below uses "
+        "(linearised, like the paper, at stated gaps within ±10 % of the equilibrium, so b1 ≠ b2) "
+        f"{a['rigs']} random two-ball rigs (seed {a['seed']}), each with {a['samples_per_rig'] // 2} stabilising gain sets "
+        f"(pole placement) and {a['samples_per_rig'] // 2} random ones: {a['stable_samples']} stable and "
+        f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test (which agrees with eigenvalues;",
+        "see the tests).", "",
+        "## Model (section 3)", "",
+        "| item | printed | verdict |", "|---|---|---|",
+        "| eq. (12) lift | F = k sin²θ/(Δd + Σd_j)² | the circuit of eqs. (3), (7), (11) does put both gaps in series "
+        "(Σd = d1 + d2), but the printed a21, a43 use each ball's own gap; `tuner` uses the per-ball law, which "
+        "reproduces the printed numbers |",
+        "| eq. (5) arc permeance | μ0 α_r φ / ((r + l_g)/r) | missing logarithm: the concentric-gap permeance is "
+        "μ0 α_r φ / ln((r + l_g)/r) (default in `tuner`; `arc_permeance: printed` keeps the print) |",
+        "| eq. (10) gap energy | Φ²/Λ | the energy of a linear gap is Φ²/(2Λ); eq. (11) is the gap derivative of the "
+        "printed (10) (checked with CasADi), so the printed K is twice the textbook value |",
+        "| eq. (15)–(16) | −2k sin²θ0/(…)³ Δz | correct for Δz = change of *gap*; with z up-positive (the paper's own "
+        "convention) the sign is +, as the printed positive a21 = k_m1/m1 implies |",
+        "| eq. (18) | a22 = c1/m1 | sign: damping enters as −c_j ż_j, so a22 = −c1/m1 |",
+        "| eq. (20) det P_c | ((a43 − a21)² + (a21 a44 + a22 a43)(a44 − a22)) b1² b2² | holds only when a22 = a44 "
+        "(equal damping ratios c/m, e.g. c = 0 as the paper assumes). Correct: ((a43 − a21)² + (a22 − a44)(a21 a44 − "
+        "a22 a43)) b1² b2² |",
+        "| §3.3 claim | controllable when a21 ≠ a43 and a22 ≠ a44 | with c = 0 the condition is a21 ≠ a43 alone; "
+        "a22 ≠ a44 is neither needed nor sufficient |",
+        "| §5.2 a21, a43, b1, b2 | 4782.8, 5427.1, 23.9, 23.3 | reproduced at the stated gaps; see `coefficients.md` |",
+        "", "## Closed loop (section 4), N = 2, ideal actuator, c = 0", "",
+        "| item | printed | verdict |", "|---|---|---|",
+        "| eq. (23) a3, a2, a1 | b1kd1 + b2kd2; −a21 − a43 + b1kp1 + b2kp2; −a43b1kd1 − a21b2kd2 | hold (sympy) |",
+        "| eq. (23) a0 | a21a43 − a43b1kp1 + a21b2kp2 | **sign error**: a0 = a21a43 − a43b1kp1 − a21b2kp2 |",
+        "| eq. (24) a2a3 − a1 | as printed | holds (sympy) |",
+        "| eq. (25) a1(a2a3 − a1) − a0a3² | as printed | holds (sympy, with the correct a0) |",
+        "", "Each printed inequality against the exact verdict. *Necessary*: holds at every stable sample (count of "
+        "stable samples that violate it). *Sufficient*: every sample satisfying it is stable (count of unstable "
+        "samples that satisfy it).", "",
+        "| statement | printed | necessary | sufficient | verdict |", "|---|---|---|---|---|",
+        row("eq26", "(26)", "−b2kd2 < b1kd1 < −(a21/a43) b2kd2", "correct (it is a3 > 0 and a1 > 0)"),
+        row("eq27", "(27)", "a21 + a43 − b2kp2 < b1kp1 < a21 + (a21/a43) b2kp2",
+            "upper bound wrong (inherits the a0 sign error): b1kp1 < a21 − (a21/a43) b2kp2"),
+        row("eq28", "(28)", "a21 + a43 − b1kp1 < b2kp2 < a43 − (a43/a21) b1kp1", "correct (a2 > 0 and a0 > 0)"),
+        row("eq29", "(29)", "b1kd1a43 + b2kd2a21 > 0", "**wrong sign**: a1 > 0 means b1kd1a43 + b2kd2a21 < 0"),
+        row("eq30", "(30)", "(a21 − a43) b1b2((a21 − a43)kd1kd2 + (b1kd1 + b2kd2)(kd1kp2 − kd2kp1)) > 0",
+            "correct (it is Δ3 > 0)"),
+        row("derived_kp1_bound", "§4 step", "kp1 < −a21/(b2(a43/a21 − 1))",
+            "the derivation gives b1, not b2: kp1 < −a21²/(b1(a43 − a21)) (a21 < a43); the slip is harmless at a "
+            "true equilibrium (b1 = b2) and no stable sample here violated the printed form"),
+        row("derived_kp2_bound", "§4 step", "kp2 > a43/(b2(a21/a43 + 1))",
+            "derived from the wrong (27); it is implied by the tight bound kp2 > a43²/(b2(a43 − a21)), "
+            "so it is a true but loose necessary condition"),
+        row("derived_kd1kp2_minus_kd2kp1_positive", "§4 step", "kd1kp2 − kd2kp1 > 0",
+            "wrong sign (a21 < a43): Δ3 > 0 forces kd1kp2 − kd2kp1 < 0; dividing by kd1kd2 < 0 then gives "
+            "the printed kp1/kd1 < kp2/kd2, which is right"),
+        row("eq31_or_eq32_as_printed", "(31)/(32)", "signs, kd2 > −b1a43kd1/(b2a21), ratio of kp/kd",
+            "neither necessary nor sufficient: the kd2 bound comes from the wrong (29) and points the wrong way; "
+            "the correct closed form is in `tuner.stability.n2_ideal_conditions`"),
+        "", "Counts for (26)–(30) and (31)/(32) are over rigs of both orderings (a21 < a43 and a21 > a43; (31) applies to "
+        "the first, (32) to the second); the intermediate steps, which the paper derives for a21 < a43, only over those "
+        "rigs. Every statement is evaluated exactly as printed.",
+        "", "## Conclusion: \"the smaller ball's gains are negative\"", "",
+        f"Over the {sr['rigs']} random rigs, the lighter ball's kp and kd were *not* both negative at every stabilising "
+        f"sample on {sr['lighter_ball_negative_fails_on_rigs']} rigs; the rule \"the ball with the smaller a_j has "
+        f"negative kp and kd\" failed on {sr['smaller_a_ball_negative_fails_on_rigs']}.", "",
+        "The sign is set by a_j, not by the mass. At a true equilibrium a_j = 2g/(Δd_j + d_j), so the ball that hangs",
+        "with the larger effective gap needs the negative gains; and because Δd_j + d_j = sin θ0·sqrt(k_j/(m_j g)),",
+        "that is the ball with the larger k_j/m_j — whatever θ0. On the paper's rig the small ball has",
+        "k1/m1 = 4.29e−4 > k2/m2 = 3.06e−4 N·m²/kg, so the paper's observation is right for that rig, for this reason.",
+        "Corrected statement: *the ball with the smaller a_j (larger equilibrium gap, larger k_j/m_j) gets negative",
+        "kp and kd; with equal a_j no gains stabilise.*", ""])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tuner.results", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "results"), help="results directory (default: results/)")
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    args = ap.parse_args(argv)
+    out = Path(args.out) / "sun2018"
+    out.mkdir(parents=True, exist_ok=True)
+    rig = load_rig(ROOT / "problems" / "sun2018.yaml")
+    c = coefficients(rig)
+    p = published_audit(rig)
+    a = paper_audit()
+    for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
+                          ("paper-audit", a, _md_audit(a))):
+        (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
+        (out / f"{name}.md").write_text(md)
+        print(f"wrote {out / name}.json, .md")
+    if not args.no_plots:
+        from .plots import plot_region_slices
+        from .region import gain_box, polyhedron_report, reference_gains
+
+        pub = Gains.from_vector(PUBLISHED)
+        lin = linearise(operating_point(rig, "equilibrium"))
+        ref = reference_gains(lin)
+        for model in ("ideal", "servo"):
+            path = plot_region_slices(lin, model, ref, gain_box(lin), out / f"region-{model}.png",
+                                      polyhedron=polyhedron_report(lin, ref.kd, gain_box(lin)),
+                                      marks=[("published", pub, "r*")])
+            print(f"wrote {path}")
+        lin_s = linearise(operating_point(rig, "stated"))
+        path = plot_region_slices(lin_s, "ideal", pub, gain_box(lin_s), out / "region-through-published.png")
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
