@@ -161,6 +161,83 @@ def _print_check(rep: dict) -> None:
         print(f"→ {a}")
 
 
+# ---------------------------------------------------------------- tune
+def _atomic_write(path: str, text: str, force: bool = True) -> None:
+    """Write text to path via a temporary file and a rename; refuse a missing directory."""
+    target = Path(path)
+    if not target.parent.exists():
+        raise TunerInputError("--out", "out", "must be in an existing directory", str(target.parent))
+    if target.exists() and not force:
+        raise TunerInputError("--out", "out", "already exists (use --force to replace it)", str(target))
+    tmp = target.with_name(f".{target.name}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(target)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise TunerInputError("--out", "out", f"must be writable ({exc.strerror})", str(target)) from None
+
+
+def _progress(i: int, n: int) -> None:
+    if sys.stderr.isatty():
+        print(f"\rtuner: start {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
+
+
+def tune_report(args) -> tuple[dict, int]:
+    from .rig import load_rig
+    from .tuning import problem_from_rig, tune
+
+    rig = load_rig(args.params)
+    prob = problem_from_rig(rig, objective=args.objective, min_damping=args.min_damping, min_decay=args.min_decay,
+                            max_natural_frequency=args.max_natural_frequency,
+                            max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
+                            starts=args.starts, seed=args.seed, time_limit_s=args.time_limit)
+    if args.out and not Path(args.out).parent.exists():   # refuse before a long run
+        raise TunerInputError("--out", "out", "must be in an existing directory", str(Path(args.out).parent))
+    res = tune(prob, method=args.method, progress=_progress)
+    rep = res.to_json()
+    rep["file"] = str(args.params)
+    if res.ok and args.out:
+        from .gainsfile import dump_gains
+        _atomic_write(args.out, dump_gains(res.gains, rig))
+        rep["out"] = str(args.out)
+    return rep, (EXIT_OK if res.ok else EXIT_REFUSED)
+
+
+def _print_tune(rep: dict) -> None:
+    sp = rep["spec"]
+    print(f"rig {rep['rig']}: objective {sp['objective']}, model {sp['model']}, at {sp['at']}, method {rep['method']}")
+    cons = [f"ζ ≥ {sp['min_damping']}", f"α ≥ {sp['min_decay_1_s']} 1/s"]
+    if sp["max_natural_frequency_rad_s"]:
+        cons.append(f"|λ| ≤ {sp['max_natural_frequency_rad_s']} rad/s")
+    if sp["max_static_sensitivity"]:
+        cons.append(f"static sensitivity ≤ {sp['max_static_sensitivity']}")
+    cons.append(f"|kp| ≤ {sp['kp_bound_rad_per_m']:g} rad/m, |kd| ≤ {sp['kd_bound_rad_s_per_m']:g} rad·s/m")
+    print("constraints: " + ", ".join(cons))
+    print(f"status: {rep['status'].upper()}" + (f" — {rep['reason']}" if rep["reason"] else ""))
+    if rep["gains"] is not None:
+        print("gains: " + ", ".join(f"{n} = {_fmt(v)}" for n, v in zip(rep["gain_names"], rep["gains"]))
+              + "  [kp: rad/m, kd: rad·s/m]")
+        print(f"decay rate α = {rep['decay_rate']:.6g} 1/s, minimum damping ζ = {rep['min_damping']:.4f}, "
+              f"max |λ| = {rep['max_natural_frequency_rad_s']:.6g} rad/s, static sensitivity "
+              f"{rep['static_sensitivity']:.4g} m/m")
+        print("poles [1/s]: " + ", ".join(f"{r:.5g}{'+' if i >= 0 else '-'}{abs(i):.5g}j" for r, i in rep["poles"]))
+        if rep.get("worst_vertex"):
+            w = rep["worst_vertex"]
+            print(f"worst uncertainty vertex #{w['index']}: α = {w['decay_rate_1_s']:.6g} 1/s, ζ = {w['min_damping']:.4f}")
+    lim = rep.get("limits") or {}
+    if lim.get("max_decay_rate_1_s"):
+        frac = lim.get("fraction_of_limit")
+        print(f"limit: α ≤ {lim['max_decay_rate_1_s']:.6g} 1/s ({lim['reason']})"
+              + (f"; this design reaches {frac:.2%} of it" if frac else ""))
+    ms = rep.get("multistart") or {}
+    if ms:
+        print(f"multi-start: {ms['verified']} of {ms['starts']} starts verified; {ms['reached_best_within_1e-6']} "
+              f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3")
+    if rep.get("out"):
+        print(f"gains written to {rep['out']}")
+
+
 # ---------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
@@ -202,6 +279,29 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mark", metavar="GAINS_FILE", action="append",
                    help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains")
     r.add_argument("--json", action="store_true", help="print one JSON object")
+    t = sub.add_parser("tune", help="optimise the gains (CasADi/IPOPT, CVXPY/Clarabel)",
+                       description="Search the stabilising region for the best damping and decay. Exit 0 when a "
+                       "result meeting the specification was found (and verified by eigenvalues), 3 when none was "
+                       "(with the reason), 2 on bad input.")
+    t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
+    t.add_argument("--objective", choices=("decay", "damping", "robust", "center"),
+                   help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
+                   "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model)")
+    t.add_argument("--min-damping", type=float, metavar="Z", help="ζ_min (default from the file, else 0.5)")
+    t.add_argument("--min-decay", type=float, metavar="A", help="α_min in 1/s (default 0)")
+    t.add_argument("--max-natural-frequency", type=float, metavar="W", help="ω_max in rad/s (optional)")
+    t.add_argument("--max-static-sensitivity", type=float, metavar="S",
+                   help="bound on |steady-state displacement| per unit sensor offset, m/m (optional)")
+    t.add_argument("--model", choices=("ideal", "servo", "full"), help="as for check")
+    t.add_argument("--at", choices=("equilibrium", "stated"), help="operating point (default: equilibrium)")
+    t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",
+                   help="casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi, "
+                   "seeded with the LMI design on the ideal model")
+    t.add_argument("--starts", type=int, help="multi-start count (default 24)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the start points")
+    t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
+    t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
 
@@ -239,6 +339,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "check":
             rep = check_report(args.params, args.gains, args.gains_file, args.model, args.at)
             print(_json(rep)) if args.json else _print_check(rep)
+        elif args.command == "tune":
+            rep, code = tune_report(args)
+            print(_json(rep)) if args.json else _print_tune(rep)
+            if code != EXIT_OK:
+                print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
+            return code
         elif args.command == "region":
             from .region import region_cli
             rep = region_cli(args)

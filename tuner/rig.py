@@ -107,10 +107,19 @@ class MagneticCircuit:
 
 @dataclass(frozen=True)
 class TuningDefaults:
-    """Gain box used by region maps and the tuner (None: derived from the rig)."""
+    """The ``tuning`` section: gain box (None: derived from the rig) and tuner defaults."""
 
     kp_bound_rad_per_m: float | None = None
     kd_bound_rad_s_per_m: float | None = None
+    objective: str = "decay"
+    model: str | None = None
+    at: str = "equilibrium"
+    min_damping: float = 0.5
+    min_decay_1_s: float = 0.0
+    max_natural_frequency_rad_s: float | None = None
+    max_static_sensitivity: float | None = None
+    starts: int = 24
+    time_limit_s: float = 120.0
 
 
 @dataclass(frozen=True)

@@ -239,9 +239,26 @@ MAGNETIC_CIRCUIT = Section("magnetic_circuit", "Geometry of the flux path (paper
           choices=("logarithmic", "printed")),
 ))
 
-TUNING = Section("tuning", "Gain bounds used by the region maps and the tuner.", (
-    N("kp_bound_rad_per_m", "rad/m", "Search box |kp_j| ≤ bound.", default=None, low=0, low_open=True),
-    N("kd_bound_rad_s_per_m", "rad·s/m", "Search box |kd_j| ≤ bound.", default=None, low=0, low_open=True),
+TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the command line) and the gain box.", (
+    N("kp_bound_rad_per_m", "rad/m", "Gain box |kp_j| ≤ bound (default 50·max a_j / min b_j).", default=None,
+      low=0, low_open=True),
+    N("kd_bound_rad_s_per_m", "rad·s/m", "Gain box |kd_j| ≤ bound (default 50·sqrt(max a_j) / min b_j).",
+      default=None, low=0, low_open=True),
+    Field("objective", "choice", "", "decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay "
+          "on every vertex of the uncertainty box; center: Chebyshev centre of the kp slice.", default="decay",
+          choices=("decay", "damping", "robust", "center")),
+    Field("model", "choice", "", "Model tuned on (default: servo when the file has one, else ideal).",
+          default=None, choices=("ideal", "servo", "full")),
+    Field("at", "choice", "", "Operating point.", default="equilibrium", choices=("equilibrium", "stated")),
+    N("min_damping", "1", "ζ_min: every closed-loop pole has damping ratio ≥ ζ_min.", default=0.5, low=0, high=1,
+      high_open=True),
+    N("min_decay_1_s", "1/s", "α_min: every closed-loop pole has Re λ ≤ −α_min.", default=0.0, low=0),
+    N("max_natural_frequency_rad_s", "rad/s", "ω_max: every closed-loop pole has |λ| ≤ ω_max (optional).",
+      default=None, low=0, low_open=True),
+    N("max_static_sensitivity", "m/m", "Bound on every ball's steady-state displacement per metre of sensor "
+      "offset (or reference step) on any ball (optional).", default=None, low=0, low_open=True),
+    Field("starts", "int", "", "Multi-start count of the NLP.", default=24, low=1, high=10000),
+    N("time_limit_s", "s", "Wall-time limit of one tuning run.", default=120.0, low=0, low_open=True),
 ))
 
 SECTIONS: dict[str, Section] = {

@@ -1,0 +1,193 @@
+"""Tuning: known optima, structural limits, verification, infeasibility reasons, CLI."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from tuner.cli import main
+from tuner.plant import linearise, operating_point
+from tuner.stability import Gains, closed_loop_basis, closed_loop_matrix
+from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, tune, verify
+from tuner.tuning.polynomial import disk_map, routh_column, sector_product, shift
+
+from conftest import PROBLEMS, degenerate_rig, random_gains, rigs
+
+
+def _roots(rng, n):
+    k = n // 2
+    re = -rng.uniform(0.1, 3, k)
+    im = rng.uniform(0, 3, k)
+    return np.concatenate([re + 1j * im, re - 1j * im])
+
+
+@given(st.integers(0, 2 ** 32 - 1), st.sampled_from([2, 4, 6]))
+def test_region_transforms_match_roots(seed, n):
+    rng = np.random.default_rng(seed)
+    lam = _roots(rng, n)
+    c = list(np.real(np.poly(lam)))
+    alpha = rng.uniform(0, 3)
+    assert all(r > 0 for r in routh_column(shift(c, alpha))) == bool(np.all(lam.real < -alpha))
+    zeta = rng.uniform(0.05, 0.95)
+    z = -lam.real / np.abs(lam)
+    if abs(z.min() - zeta) > 1e-6:
+        assert all(r > 0 for r in routh_column(sector_product(c, math.asin(zeta)))) == bool(z.min() > zeta)
+    R = rng.uniform(0.5, 4)
+    if np.min(np.abs(np.abs(lam) - R)) > 1e-6:
+        assert all(r > 0 for r in routh_column(disk_map(c, R))) == bool(np.all(np.abs(lam) < R))
+
+
+@given(rigs(servo=True, damping=True), st.integers(0, 2 ** 32 - 1))
+def test_servo_pole_sum_does_not_depend_on_gains(rig, seed):
+    lin = linearise(operating_point(rig))
+    rng = np.random.default_rng(seed)
+    sums = [np.sum(np.linalg.eigvals(closed_loop_matrix(lin, random_gains(rng, lin), "servo"))).real
+            for _ in range(3)]
+    expected = -(rig.servo.kd3_N_m_s_per_rad / rig.servo.inertia_kg_m2 + np.sum(lin.gamma))
+    np.testing.assert_allclose(sums, expected, rtol=1e-6)
+    lim = limits(lin, "servo")
+    assert lim.max_decay == pytest.approx(-expected / (2 * lin.n_balls + 2))
+
+
+@given(rigs(n_balls=2, servo=False), st.integers(0, 2 ** 32 - 1))
+def test_static_sensitivity_matches_closed_loop_dc_gain(rig, seed):
+    lin = linearise(operating_point(rig))
+    g = random_gains(np.random.default_rng(seed), lin)
+    S = static_sensitivity(lin, g)
+    # independent: steady state of ẋ = (A − BK)x − B K E n, with E mapping offsets to the z states
+    K = g.vector[None, :]
+    A = lin.A - lin.B @ K
+    if abs(np.linalg.det(A)) < 1e-12 * np.linalg.norm(A) ** 4:
+        return
+    E = np.zeros((4, 2))
+    E[0, 0] = E[2, 1] = 1.0
+    X = np.linalg.solve(A, lin.B @ K @ E)       # x_ss = A⁻¹ B K E n
+    np.testing.assert_allclose(X[[0, 2], :], S, rtol=1e-7, atol=1e-12 * np.max(np.abs(S)))
+
+
+def test_ideal_decay_reaches_the_analytic_optimum(paper_rig):
+    # every pole inside |λ| ≤ ω_max and in the sector ζ ≥ ζ_min: α ≤ ζ_min ω_max, reached by a
+    # double pole pair at ω_max e^{±j(π − acos ζ_min)} (full state feedback can place it)
+    prob = problem_from_rig(paper_rig, model="ideal", objective="decay", min_damping=0.7,
+                            max_natural_frequency=200.0, starts=4)
+    res = tune(prob)
+    assert res.ok, res.reason
+    assert res.metrics["decay_rate_1_s"] == pytest.approx(140.0, rel=5e-3)
+    assert res.metrics["decay_rate_1_s"] <= 140.0 * (1 + 1e-6)
+    assert res.metrics["min_damping"] >= 0.7 - 1e-6
+    assert res.certificate["lmi"]["status"] == "optimal"
+    assert res.certificate["lmi"]["alpha_certified_1_s"] <= res.metrics["decay_rate_1_s"]
+
+
+def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
+    res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=4))
+    assert res.ok, res.reason
+    lim = res.limits["max_decay_rate_1_s"]
+    assert lim == pytest.approx((0.29 / 6.3e-4) / 6)
+    assert res.metrics["decay_rate_1_s"] == pytest.approx(lim, rel=1e-6)
+    np.testing.assert_allclose(res.poles.real, -lim, rtol=1e-4)      # all six poles on one vertical line
+    assert res.multistart["reached_best_within_1e-6"] == res.multistart["starts"]
+
+
+def test_damping_objective_beats_random_search(paper_rig):
+    prob = problem_from_rig(paper_rig, model="servo", objective="damping", min_decay=20.0, starts=4)
+    res = tune(prob)
+    assert res.ok, res.reason
+    best = res.metrics["min_damping"]
+    lin = prob.nominal()
+    rng = np.random.default_rng(7)
+    K = res.gains.vector * (1 + 0.05 * rng.standard_normal((3000, 4)))
+    for k in K:
+        lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), "servo"))
+        if np.max(lam.real) < -20.0:
+            assert np.min(-lam.real / np.abs(lam)) <= best + 1e-6
+
+
+def test_infeasible_decay_beyond_the_limit_has_a_reason(paper_rig):
+    res = tune(problem_from_rig(paper_rig, model="servo", min_decay=80.0, starts=2))
+    assert res.status == "infeasible" and res.gains is None
+    assert "poles' sum is fixed" in res.reason and "76.7" in res.reason
+
+
+def test_infeasible_sensitivity_bound_names_the_constraint(paper_rig):
+    res = tune(problem_from_rig(paper_rig, model="servo", min_damping=0.5, max_static_sensitivity=5.0, starts=2))
+    assert res.status == "infeasible" and "static sensitivity" in res.reason
+
+
+def test_uncontrollable_rig_is_infeasible():
+    rig = degenerate_rig()
+    res = tune(problem_from_rig(rig, model="ideal", starts=2, max_natural_frequency=100.0))
+    assert res.status == "infeasible" and "uncontrollable" in res.reason
+
+
+def test_verification_demotes_a_bad_result(paper_rig):
+    prob = problem_from_rig(paper_rig, model="servo", starts=1)
+    bad = TuningResult(status="optimal", problem=prob, gains=Gains.from_vector([-91745.97, -1326.62, 117989.58,
+                                                                                1601.62]))
+    out = verify(bad)
+    assert out.status == "verification_failed" and out.gains is None and "unstable" in out.reason
+
+
+def test_lmi_backend_certifies_and_refuses(paper_rig):
+    prob = problem_from_rig(paper_rig, model="ideal", objective="decay", min_damping=0.5,
+                            max_natural_frequency=150.0)
+    res = tune(prob, method="cvxpy")
+    assert res.ok and res.metrics["decay_rate_1_s"] >= res.objective_value * (1 - 1e-6)
+    assert min(res.certificate["X_eigenvalues"]) >= 1 - 1e-6
+    bad = tune(replace(prob, min_decay=160.0), method="cvxpy")    # beyond ω_max
+    assert bad.status == "infeasible" and bad.gains is None
+
+
+def test_robust_design_holds_on_every_vertex(paper_rig):
+    prob = problem_from_rig(paper_rig, model="servo", objective="robust", min_damping=0.2, starts=3)
+    res = tune(prob)
+    assert res.ok, res.reason
+    for lin in prob.plants():
+        lam = np.linalg.eigvals(closed_loop_matrix(lin, res.gains, "servo"))
+        assert np.min(-lam.real / np.abs(lam)) >= 0.2 - 1e-6
+    assert len(prob.plants()) == 1 + 2 ** 3           # k/m of each ball and θ0: 8 vertices
+
+
+def test_center_objective_is_inside_the_polyhedron(paper_rig):
+    res = tune(problem_from_rig(paper_rig, model="ideal", objective="center", min_damping=0.5,
+                                max_natural_frequency=200.0, starts=2))
+    assert res.ok and res.certificate["radius_rad_per_m"] > 0
+    assert res.metrics["decay_rate_1_s"] > 0
+
+
+def test_tune_cli_json_and_out(tmp_path, capsys):
+    out = tmp_path / "gains.yaml"
+    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--starts", "2", "--out", str(out), "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 0 and rep["status"] == "optimal"
+    for key in ("status", "gains", "decay_rate", "min_damping", "poles", "static_sensitivity"):
+        assert key in rep
+    assert len(rep["gains"]) == 4 and out.exists() and "tuner-gains/1" in out.read_text()
+    code = main(["check", str(PROBLEMS / "sun2018.yaml"), str(out), "--json"])
+    assert json.loads(capsys.readouterr().out)["stable"] is True
+
+
+def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "gains.yaml"
+    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--min-decay", "90", "--out", str(out), "--json"])
+    cap = capsys.readouterr()
+    assert code == 3 and json.loads(cap.out)["status"] == "infeasible" and not out.exists()
+    assert list(tmp_path.iterdir()) == [] and "poles' sum" in cap.err
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["--min-damping", "1.5"], "min_damping must be in [0, 1)"),
+    (["--min-decay", "-1"], "min_decay must be a finite number >= 0"),
+    (["--starts", "0"], "starts must be >= 1"),
+    (["--out", "/no/such/dir/g.yaml"], "must be in an existing directory"),
+    (["--objective", "center"], "center needs --model ideal"),
+    (["--method", "cvxpy"], "cvxpy synthesises full state feedback and needs --model ideal"),
+])
+def test_tune_bad_input(capsys, argv, fragment):
+    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and fragment in err and err.count("\n") == 1, err

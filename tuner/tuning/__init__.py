@@ -1,0 +1,135 @@
+"""Optimisation-based tuning: problem in, verified result out.
+
+    from tuner.tuning import problem_from_rig, tune
+    prob = problem_from_rig(rig, objective="decay", min_damping=0.7, model="servo")
+    res = tune(prob)            # res.status, res.gains, res.metrics, res.poles, res.certificate
+
+Methods: ``casadi`` (IPOPT, multi-start; any model), ``cvxpy`` (Clarabel LMI
+synthesis; ideal model), ``auto`` (casadi, seeded with the LMI design when the
+model is ideal). Every returned result has been verified by eigenvalues.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import TunerInputError
+from ..stability import Gains, classify, closed_loop_basis
+from .problem import (OBJECTIVES, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
+                      static_sensitivity, uncertainty_vertices, verify)
+
+__all__ = ["OBJECTIVES", "STATUSES", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
+           "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices", "verify"]
+
+METHODS = ("auto", "casadi", "cvxpy")
+
+
+def _place(basis, poles) -> np.ndarray:
+    target = np.real(np.poly(poles))
+    return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
+
+
+def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) -> list[np.ndarray]:
+    """Diverse starting gains: ideal-model pole placements at random speeds and damping, seeded.
+
+    The first start is the reference design (poles at −ω0·(1, 1.25, 1.5, …), ω0 = sqrt(max a)).
+    Starts outside the gain box are dropped; for the servo model, stable starts come first.
+    """
+    lin = problem.nominal()
+    basis = closed_loop_basis(lin, "ideal")
+    w0 = math.sqrt(float(np.max(lin.a)))
+    n = 2 * lin.n_balls
+    rng = np.random.default_rng(problem.seed)
+    cands = [_place(basis, -w0 * (1 + 0.25 * np.arange(n)))] + list(extra or [])
+    tries = 0
+    while len(cands) < 6 * problem.starts and tries < 50 * problem.starts:
+        tries += 1
+        k = n // 2
+        re = -w0 * rng.uniform(0.3, 2.5, k)
+        im = -re * np.tan(rng.uniform(0, math.acos(max(problem.min_damping, 0.05)), k))
+        poles = np.concatenate([re + 1j * im, re - 1j * im])
+        cands.append(_place(basis, poles))
+    box = np.tile([problem.kp_bound, problem.kd_bound], lin.n_balls)
+    cands = [c for c in cands if np.all(np.abs(c) <= box)]
+    if not cands:
+        raise TunerInputError("tuning", "gain box", "contains no stabilising pole-placement start; enlarge "
+                              "kp_bound_rad_per_m / kd_bound_rad_s_per_m", show_value=False)
+    if problem.model != "ideal":
+        ok = classify(closed_loop_basis(lin, problem.model), np.array(cands))
+        cands = [c for c, s in zip(cands, ok) if s] + [c for c, s in zip(cands, ok) if not s]
+    return [cands[0]] + cands[1:problem.starts]
+
+
+def _center(problem: TuningProblem, method: str) -> TuningResult:
+    """kp at the Chebyshev centre of the ideal-model kp slice, at the kd of the decay-optimal ideal design."""
+    from ..region import GainBox, chebyshev_centre, kp_polyhedron
+    from dataclasses import replace
+
+    lin = problem.nominal()
+    if problem.model != "ideal":
+        raise TunerInputError("--objective", "objective", "center needs --model ideal: the kp slice is a polyhedron "
+                              "only for the ideal actuator (with the servo it is not, and its Chebyshev centre "
+                              "in the gain box is not a stabilising design)", problem.model)
+    if lin.n_balls != 2 or np.any(lin.gamma != 0):
+        raise TunerInputError("--objective", "objective", "center needs N = 2 balls without damping (the kp slice "
+                              "is a polyhedron only then)", f"N={lin.n_balls}")
+    decay = tune(replace(problem, objective="decay"), method=method, simulate=False)
+    if not decay.ok:
+        return replace(decay, problem=problem, reason="center: the decay design that fixes kd failed: " + decay.reason)
+    kd = decay.gains.kd
+    poly = kp_polyhedron(lin, kd, GainBox(problem.kp_bound, problem.kd_bound))
+    c, r, info = chebyshev_centre(poly)
+    if poly.empty_reason or not np.all(np.isfinite(c)):
+        return TuningResult(status="infeasible", problem=problem, method="cvxpy",
+                            reason=poly.empty_reason or "Chebyshev LP failed", solver_stats=info)
+    g = Gains(kp=tuple(c), kd=kd)
+    res = TuningResult(status="optimal", problem=problem, gains=g, objective_value=r, method="cvxpy (LP)",
+                       solver_stats=info, certificate={"kind": "Chebyshev disc inside the exact kp polyhedron",
+                                                       "radius_rad_per_m": r, "vertices": poly.vertices.tolist(),
+                                                       "kd_from_decay_design": list(kd)},
+                       limits=decay.limits)
+    return verify(res)
+
+
+def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
+    """Solve a tuning problem and return a verified :class:`TuningResult`.
+
+    ``simulate`` is reserved for the nonlinear-simulation check (a later stage);
+    eigenvalue verification always runs. ``progress(i, n)`` is called after each start.
+    """
+    if method not in METHODS:
+        raise TunerInputError("--method", "method", f"must be one of {', '.join(METHODS)}", method)
+    nominal = problem.nominal()
+    if not nominal.controllable:
+        return TuningResult(status="infeasible", problem=problem, method=method,
+                            reason="the rig is uncontrollable (two balls share their dynamics, e.g. equal a_j): "
+                                   "no gains can stabilise it")
+    lim = limits(nominal, problem.model, problem.max_natural_frequency)
+    if lim.max_decay is not None and problem.min_decay >= lim.max_decay:
+        return TuningResult(status="infeasible", problem=problem, method=method,
+                            reason=f"min decay {problem.min_decay:g} 1/s cannot be reached: {lim.reason} = "
+                                   f"{lim.max_decay:.6g} 1/s",
+                            limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
+    if problem.objective == "center":
+        return _center(problem, method)
+    if method == "cvxpy":
+        return solve_lmi_checked(problem)
+    from .casadi_backend import solve_casadi
+
+    extra = []
+    lmi = None
+    if problem.model == "ideal" and problem.objective in ("decay", "robust"):
+        lmi = solve_lmi_checked(problem)
+        if lmi.ok:
+            extra.append(lmi.gains.vector)
+    res = solve_casadi(problem, start_points(problem, extra), progress=progress)
+    if lmi is not None:
+        res.certificate["lmi"] = {"status": lmi.status, "alpha_certified_1_s": lmi.objective_value,
+                                  "reason": lmi.reason}
+    return res
+
+
+def solve_lmi_checked(problem: TuningProblem) -> TuningResult:
+    from .cvxpy_backend import solve_lmi
+    return solve_lmi(problem)

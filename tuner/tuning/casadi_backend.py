@@ -1,0 +1,340 @@
+"""CasADi/IPOPT backend: D-region conditions as Hurwitz conditions, solved from many starts.
+
+In scaled variables (gains K = K̃ ⊙ k_scale, frequencies in units of ω_ref, so
+that the coefficients of p(σ) = p(ω_ref σ)/ω_ref^n are O(1)) the problem is::
+
+    maximise   t
+    subject to Routh(p(σ − α̃))             > 0  (α̃ = t for decay/robust, α_min/ω_ref for damping)
+               Routh(p(e^{jφ}σ) p(e^{−jφ}σ)) > 0  (φ = asin ζ_min, or φ = t for damping)
+               Routh(disk map of p, ω_max/ω_ref) > 0                 (if ω_max is given)
+               S_max (−1)^N (1 − Σ kp_l b_l/a_l) ± (b_j/a_j) kp_i > 0   (if S_max is given)
+               box on K
+    on the nominal plant, or on every vertex of the uncertainty box (robust).
+
+Routh entries are rational in the gains and blow up where a pivot crosses zero,
+so an infeasible-start method that leaves the feasible set is lost. The solve
+therefore follows a strictly feasible path:
+
+1. **phases**: from a start that meets no spec yet, barrier solves first push
+   the decay rate up until the loop is stable, then the damping up to ζ_min,
+   then the natural frequency down to ω_max and the static sensitivity down to
+   S_max, each keeping what the earlier phases reached (the Routh entries enter
+   as −μ Σ log r_k; a trial step that leaves the region evaluates to NaN and
+   IPOPT cuts it back);
+2. **objective**: a barrier continuation μ = 10⁻¹ … 10⁻⁸ on the objective;
+3. **polish**: IPOPT with the Routh entries as explicit constraints r_k ≥ 0,
+   started at the barrier optimum; kept when it verifies and improves.
+
+No eigenvalue appears in any NLP; eigenvalues only verify the answers. The
+optimum is nonsmooth in K (poles coalesce); the multi-start records how many
+starts reach the best value.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..stability import Gains, closed_loop_basis
+from .polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
+from .problem import TuningProblem, TuningResult, limits, metrics, verify
+
+__all__ = ["solve_casadi", "IPOPT_STATUS"]
+
+IPOPT_STATUS = {
+    "Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal",
+    "Infeasible_Problem_Detected": "infeasible", "Maximum_WallTime_Exceeded": "time_limit",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+}
+_MARGIN = 1e-6        # relative safety margin on every spec, so that the verified result meets it
+HESS = "exact"  # exact Hessians of the barrier; tested faster and more reliable here than L-BFGS
+_MUS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+_IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 400,
+          "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8, "error_on_fail": False,
+          "ipopt.hessian_approximation": HESS, "show_eval_warnings": False,
+          # start exactly where the phase starts: a pushed start could leave the region
+          "ipopt.bound_push": 1e-12, "ipopt.bound_frac": 1e-12, "ipopt.mu_init": 1e-3}
+
+
+class _Formulation:
+    """Symbolic Routh entries of every D-region polynomial, with each region's parameter free or = t.
+
+    ``modes`` maps a region ("decay", "damping", "disk", "sens") to "t" (the
+    optimised scalar) or "p" (a fixed parameter).
+    """
+
+    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, modes: dict):
+        self.problem = problem
+        n_k = kscale.size
+        self.Ks = ca.SX.sym("K", n_k)
+        self.t = ca.SX.sym("t")
+        self.par = ca.SX.sym("par", 4)          # fixed α̃, φ, R̃, S
+        K = self.Ks * ca.DM(kscale)
+        val = {r: (self.t if modes.get(r) == "t" else self.par[i])
+               for i, r in enumerate(("decay", "damping", "disk", "sens"))}
+        entries, names = [], []
+        for idx, lin in enumerate(problem.plants()):
+            basis = closed_loop_basis(lin, problem.model)
+            c = [float(basis.p0[k]) + ca.dot(K, ca.DM(basis.Q[:, k])) for k in range(basis.degree + 1)]
+            c = scale_frequency(c, omega)
+            tag = "" if idx == 0 else f"@vertex{idx}"
+            if "decay" in modes:
+                entries += routh_column(shift(c, val["decay"]))
+                names += [f"decay{tag}"] * basis.degree
+            if "damping" in modes:
+                entries += routh_column(sector_product(c, val["damping"], cos=ca.cos))
+                names += [f"damping{tag}"] * (2 * basis.degree)
+            if "disk" in modes:
+                entries += routh_column(disk_map(c, val["disk"]))
+                names += [f"natural_frequency{tag}"] * basis.degree
+            if "sens" in modes:
+                kp = K[0::2]
+                ratio = lin.b / lin.a
+                den = (1 - ca.dot(kp, ca.DM(ratio))) * (-1) ** lin.n_balls
+                for j in range(lin.n_balls):
+                    for i in range(lin.n_balls):
+                        entries += [val["sens"] * den - ratio[j] * kp[i], val["sens"] * den + ratio[j] * kp[i]]
+                        names += [f"static_sensitivity{tag}"] * 2
+        self.g = ca.vertcat(*entries)
+        self.names = names
+        self.scale = ca.SX.sym("gscale", self.g.numel())
+        self.mu = ca.SX.sym("mu")
+        self.sign = 1.0 if modes.get("objective_sign", 1) > 0 else -1.0
+        self.g_fun = ca.Function("g", [self.Ks, self.t, self.par], [self.g])
+        x = ca.vertcat(self.Ks, self.t)
+        p = ca.vertcat(self.par, self.mu, self.scale)
+        gn = self.g / self.scale
+        barrier = -self.sign * self.t - self.mu * ca.sum1(ca.log(gn))
+        self.barrier = ca.nlpsol("barrier", "ipopt", {"x": x, "p": p, "f": barrier}, _IPOPT)
+        self.polish = ca.nlpsol("polish", "ipopt", {"x": x, "p": p, "f": -self.sign * self.t, "g": gn},
+                                {**_IPOPT, "ipopt.max_iter": 100})
+
+    def values(self, ks, t, par) -> np.ndarray:
+        return np.array(self.g_fun(ks, t, par)).ravel()
+
+
+def _solve_phase(form: _Formulation, ks, t, par, lbx, ubx, deadline: float):
+    """Barrier continuation from a strictly feasible (ks, t); returns (ks, t, ok, iterations)."""
+    g0 = form.values(ks, t, par)
+    if not np.all(np.isfinite(g0)) or np.any(g0 <= 0):
+        return ks, t, False, 0
+    scale = np.maximum(np.abs(g0), 1e-12)
+    x = np.concatenate([ks, [t]])
+    iters = 0
+    for mu in _MUS:
+        if time.perf_counter() > deadline:
+            break
+        sol = form.barrier(x0=x, p=np.concatenate([par, [mu], scale]), lbx=lbx, ubx=ubx)
+        st = form.barrier.stats()
+        iters += int(st.get("iter_count", 0))
+        xn = np.array(sol["x"]).ravel()
+        gv = form.values(xn[:-1], xn[-1], par)
+        if np.all(np.isfinite(gv)) and np.all(gv > 0):
+            x = xn
+    return x[:-1], float(x[-1]), True, iters
+
+
+def _polish(form: _Formulation, ks, t, par, lbx, ubx):
+    g0 = form.values(ks, t, par)
+    scale = np.maximum(np.abs(g0), 1e-12)
+    sol = form.polish(x0=np.concatenate([ks, [t]]), p=np.concatenate([par, [0.0], scale]), lbx=lbx, ubx=ubx,
+                      lbg=0.0, ubg=np.inf)
+    st = form.polish.stats()
+    x = np.array(sol["x"]).ravel()
+    return x[:-1], float(x[-1]), st.get("return_status", "unknown"), int(st.get("iter_count", 0))
+
+
+def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None) -> TuningResult:
+    """Multi-start phased barrier + polish; the best verified local optimum is returned."""
+    t_begin = time.perf_counter()
+    deadline = t_begin + problem.time_limit_s
+    p = problem
+    nominal = p.nominal()
+    ref = Gains.from_vector(starts[0])
+    basis = closed_loop_basis(nominal, p.model)
+    omega = float(abs(basis.coefficients(ref.vector[None, :])[0][-1]) ** (1.0 / basis.degree))
+    kscale = np.maximum(np.abs(ref.vector), 1e-6 * np.max(np.abs(ref.vector)))
+    kb = np.tile([p.kp_bound, p.kd_bound], nominal.n_balls) / kscale
+    lim = limits(nominal, p.model, p.max_natural_frequency)
+    phi_min = math.asin(min(p.min_damping * (1 + _MARGIN), 0.999999)) if p.min_damping > 0 else 0.0
+    alpha_min = p.min_decay * (1 + _MARGIN) / omega
+    R = p.max_natural_frequency / omega * (1 - _MARGIN) if p.max_natural_frequency else None
+    S = p.max_static_sensitivity * (1 - _MARGIN) if p.max_static_sensitivity else None
+
+    def modes(**kw):
+        return kw
+
+    extra = {k: "p" for k, v in (("disk", R), ("sens", S)) if v is not None}
+    forms = {
+        "stabilise": _Formulation(p, omega, kscale, modes(decay="t")),
+        "damp": _Formulation(p, omega, kscale, modes(decay="p", damping="t")) if phi_min > 0 else None,
+        "disk": _Formulation(p, omega, kscale, modes(decay="p", damping="p", disk="t", objective_sign=-1)
+                             if phi_min > 0 else modes(decay="p", disk="t", objective_sign=-1)) if R else None,
+        "sens": _Formulation(p, omega, kscale, {**({"damping": "p"} if phi_min > 0 else {}), "decay": "p",
+                                                **({"disk": "p"} if R else {}), "sens": "t",
+                                                "objective_sign": -1}) if S else None,
+    }
+    if p.objective == "damping":
+        forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", "damping": "t", **extra})
+    else:
+        forms["objective"] = _Formulation(p, omega, kscale,
+                                          {"decay": "t", **({"damping": "p"} if phi_min > 0 else {}), **extra})
+    plants = p.plants()
+
+    def worst(ks_):
+        """Worst metrics over the problem's plants (the nominal one, or every vertex)."""
+        ms = [metrics(lin, Gains.from_vector(ks_ * kscale), p.model) for lin in plants]
+        return {"decay_rate_1_s": min(m["decay_rate_1_s"] for m in ms),
+                "min_damping": min(m["min_damping"] for m in ms),
+                "max_natural_frequency_rad_s": max(m["max_natural_frequency_rad_s"] for m in ms),
+                "static_sensitivity": max(m["static_sensitivity"] for m in ms)}
+
+    reached = {"decay_rate_1_s": -np.inf, "min_damping": -np.inf, "max_natural_frequency_rad_s": np.inf,
+               "static_sensitivity": np.inf}
+    runs = []
+    for i_start, s in enumerate(starts):
+        if progress is not None:
+            progress(i_start, len(starts))
+        if time.perf_counter() > deadline:
+            break
+        ks = s / kscale
+        m = worst(ks)
+        par = np.array([0.0, 0.0, 0.0, 0.0])   # α̃, φ, R̃, S
+        iters = 0
+        ok = True
+        # phase 1: decay up to max(α_min, a little above zero)
+        a0 = m["decay_rate_1_s"] / omega - 0.05
+        target = max(alpha_min, 1e-3)
+        if a0 < target:
+            ks, a, ok, it = _solve_phase(forms["stabilise"], ks, a0, par, np.concatenate([-kb, [a0]]),
+                                         np.concatenate([kb, [target * 1.01]]), deadline)
+            iters += it
+            ok = ok and a >= target
+        else:
+            a = min(a0, 10 * target + a0)
+        par[0] = min(a, max(target * 1.01, alpha_min))
+        # phase 2: damping up to ζ_min
+        if ok and forms["damp"] is not None:
+            zeta = worst(ks)["min_damping"]
+            f0 = math.asin(max(min(zeta, 0.999), 1e-3)) - 1e-3
+            if f0 < phi_min:
+                ks, f, ok, it = _solve_phase(forms["damp"], ks, f0, par, np.concatenate([-kb, [f0]]),
+                                             np.concatenate([kb, [phi_min * 1.0001]]), deadline)
+                iters += it
+                ok = ok and f >= phi_min
+            par[1] = phi_min
+        # phase 3 and 4: natural frequency down to ω_max, static sensitivity down to S_max
+        for key, idx, target_v in (("disk", 2, R), ("sens", 3, S)):
+            if ok and forms[key] is not None:
+                mm = worst(ks)
+                v0 = (mm["max_natural_frequency_rad_s"] / omega if key == "disk" else mm["static_sensitivity"]) * 1.01
+                if v0 > target_v:
+                    ks, v, ok, it = _solve_phase(forms[key], ks, v0, par, np.concatenate([-kb, [target_v * 0.9999]]),
+                                                 np.concatenate([kb, [v0]]), deadline)
+                    iters += it
+                    ok = ok and v <= target_v
+                par[idx] = target_v
+        if not ok:
+            w = worst(ks)
+            for k2, better in (("decay_rate_1_s", max), ("min_damping", max), ("max_natural_frequency_rad_s", min),
+                               ("static_sensitivity", min)):
+                reached[k2] = better(reached[k2], w[k2])
+            runs.append({"status": "phase_failed", "iterations": iters})
+            continue
+        # objective
+        form = forms["objective"]
+        if p.objective == "damping":
+            par[0] = alpha_min
+            zeta = worst(ks)["min_damping"]
+            t0 = max(math.asin(max(min(zeta, 0.999), 1e-4)) - 1e-4, 1e-5)
+            lbt, ubt = 0.0, math.pi / 2 - 1e-6
+        else:
+            par[1] = phi_min
+            cur = worst(ks)["decay_rate_1_s"] / omega
+            t0 = max(par[0], 0.95 * cur)
+            lbt, ubt = par[0], (lim.max_decay / omega if lim.max_decay else 1e3)
+        lbx, ubx = np.concatenate([-kb, [lbt]]), np.concatenate([kb, [ubt]])
+        ks, t, ok, it = _solve_phase(form, ks, t0, par, lbx, ubx, deadline)
+        iters += it
+        run = {"status": "barrier", "t": t, "gains": ks * kscale, "iterations": iters}
+        ks2, t2, st2, it2 = _polish(form, ks, t, par, lbx, ubx)
+        run["iterations"] += it2
+        run["polish"] = st2
+        if IPOPT_STATUS.get(st2) == "optimal" and t2 > t:
+            run["polished"] = {"t": t2, "gains": ks2 * kscale}
+        runs.append(run)
+    if progress is not None:
+        progress(len(starts), len(starts))
+    wall = time.perf_counter() - t_begin
+
+    def value(t):
+        return t * omega if p.objective != "damping" else math.sin(t)
+
+    candidates = []
+    for r in runs:
+        if "gains" not in r:
+            continue
+        for key in ("polished", None):
+            src = r.get(key) if key else r
+            if src:
+                res = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(src["gains"]),
+                                          objective_value=value(src["t"]), method="casadi"))
+                if res.ok:
+                    candidates.append(res)
+                    break
+    stats = {"solver": "ipopt (casadi), barrier continuation + polish", "starts": len(runs),
+             "wall_time_s": wall, "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
+             "polish_statuses": sorted({r.get("polish", "") for r in runs} - {""}),
+             "phase_failures": sum(r["status"] == "phase_failed" for r in runs)}
+    lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
+    if not candidates:
+        timed_out = time.perf_counter() > deadline
+        reason = ("no start reached a point meeting the specification "
+                  f"({stats['phase_failures']} of {len(runs)} starts failed to meet a constraint)")
+        return TuningResult(status="time_limit" if timed_out and not runs else "infeasible", problem=p,
+                            method="casadi", reason=reason + _which(p, reached, lim), solver_stats=stats,
+                            limits=lim_json)
+    best = max(candidates, key=lambda r: r.objective_value)
+    top = best.objective_value
+    vals = np.array([c.objective_value for c in candidates])
+    best.solver_stats = stats
+    best.limits = lim_json
+    if lim.max_decay:
+        best.limits["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
+    best.multistart = {"starts": len(runs), "verified": len(candidates), "best": top,
+                       "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
+                       "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),
+                       "values": sorted((float(v) for v in vals), reverse=True)}
+    form = forms["objective"]
+    ks = best.gains.vector / kscale
+    t = (top / omega) if p.objective != "damping" else math.asin(top)
+    par = np.array([alpha_min if p.objective == "damping" else 0.0, phi_min, R or 0.0, S or 0.0])
+    g = form.values(ks, t, par)
+    cert = {}
+    for name, v in zip(form.names, g):
+        cert[name] = min(cert.get(name, np.inf), float(v))
+    best.certificate = {"kind": "Routh first columns of the D-region polynomials at the optimum "
+                                "(minimum per region; > 0 holds, ≈ 0 is an active region)",
+                        "routh_min": cert}
+    return best
+
+
+def _which(p: TuningProblem, reached: dict, lim) -> str:
+    """Which constraint the failed starts could not meet, and the best value they reached (worst plant)."""
+    where = " over the uncertainty vertices" if p.robust else ""
+    if lim.max_decay is not None and p.min_decay >= lim.max_decay:
+        return f"; min decay {p.min_decay} 1/s is beyond the limit ({lim.reason})"
+    parts = []
+    if reached["decay_rate_1_s"] < max(p.min_decay, 0.0) + 1e-12:
+        parts.append(f"stability/decay: best worst-case decay {reached['decay_rate_1_s']:.6g} 1/s{where}")
+    elif p.min_damping and reached["min_damping"] < p.min_damping:
+        parts.append(f"damping ζ ≥ {p.min_damping}: best worst-case ζ {reached['min_damping']:.6g}{where}")
+    elif p.max_natural_frequency and reached["max_natural_frequency_rad_s"] > p.max_natural_frequency:
+        parts.append(f"natural frequency ≤ {p.max_natural_frequency} rad/s: best reached "
+                     f"{reached['max_natural_frequency_rad_s']:.6g}{where}")
+    elif p.max_static_sensitivity and reached["static_sensitivity"] > p.max_static_sensitivity:
+        parts.append(f"static sensitivity ≤ {p.max_static_sensitivity}: best reached "
+                     f"{reached['static_sensitivity']:.6g}{where}")
+    return ("; failing constraint: " + "; ".join(parts)) if parts else ""

@@ -1,0 +1,285 @@
+"""Tuning problem and result objects, metrics, limits and eigenvalue verification.
+
+A :class:`TuningProblem` says what to optimise (objective), subject to what
+(minimum damping ζ_min, minimum decay rate α_min, natural-frequency bound,
+static-sensitivity bound, gain box), on which model and at which operating
+point, and for which set of plants (the nominal one, or every vertex of the
+uncertainty box). Backends return a :class:`TuningResult` with one of the
+shared statuses in :data:`STATUSES`; :func:`verify` re-checks every result by
+the eigenvalues of the assembled closed loop of every plant before it is
+returned, and a result that fails is turned into ``verification_failed``
+without gains.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import TunerInputError
+from ..plant import LinearModel, linearise, operating_point
+from ..rig import Rig
+from ..stability import Gains, closed_loop_matrix, default_model, min_damping, spectral_abscissa
+
+__all__ = ["OBJECTIVES", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
+           "limits", "uncertainty_vertices", "verify", "problem_from_rig"]
+
+OBJECTIVES = ("decay", "damping", "robust", "center")
+STATUSES = ("optimal", "infeasible", "solver_failure", "time_limit", "verification_failed")
+
+
+@dataclass(frozen=True)
+class TuningProblem:
+    """What to tune. Rates in 1/s, frequencies in rad/s, gains in rad/m and rad·s/m.
+
+    objective : "decay" (max α s.t. ζ ≥ ζ_min), "damping" (max ζ s.t. α ≥ α_min),
+        "robust" (max α s.t. ζ ≥ ζ_min on every vertex of the uncertainty box),
+        "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design).
+    """
+
+    rig: Rig
+    model: str
+    at: str = "equilibrium"
+    objective: str = "decay"
+    min_damping: float = 0.5
+    min_decay: float = 0.0
+    max_natural_frequency: float | None = None
+    max_static_sensitivity: float | None = None
+    kp_bound: float = 1e5
+    kd_bound: float = 1e3
+    starts: int = 24
+    seed: int = 0
+    time_limit_s: float = 120.0
+
+    @property
+    def robust(self) -> bool:
+        return self.objective == "robust"
+
+    def plants(self) -> list[LinearModel]:
+        """The nominal linear model, or (robust) the models at every vertex of the uncertainty box."""
+        nominal = linearise(operating_point(self.rig, self.at))
+        if not self.robust:
+            return [nominal]
+        return [nominal] + [linearise(operating_point(r, self.at)) for r in uncertainty_vertices(self.rig, self.at)]
+
+    def nominal(self) -> LinearModel:
+        return linearise(operating_point(self.rig, self.at))
+
+    def spec(self) -> dict:
+        return {"objective": self.objective, "model": self.model, "at": self.at, "min_damping": self.min_damping,
+                "min_decay_1_s": self.min_decay, "max_natural_frequency_rad_s": self.max_natural_frequency,
+                "max_static_sensitivity": self.max_static_sensitivity, "kp_bound_rad_per_m": self.kp_bound,
+                "kd_bound_rad_s_per_m": self.kd_bound}
+
+
+@dataclass
+class TuningResult:
+    """Outcome of a tuning run. ``gains`` is None unless ``status == "optimal"``."""
+
+    status: str
+    problem: TuningProblem
+    gains: Gains | None = None
+    objective_value: float | None = None
+    metrics: dict = field(default_factory=dict)
+    poles: np.ndarray | None = None
+    method: str = ""
+    reason: str = ""
+    solver_stats: dict = field(default_factory=dict)
+    certificate: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=dict)
+    multistart: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal"
+
+    def to_json(self) -> dict:
+        rig = self.problem.rig
+        m = self.metrics
+        return {
+            "status": self.status, "reason": self.reason, "method": self.method, "rig": rig.name,
+            "spec": self.problem.spec(),
+            "gain_names": list(rig.gain_names),
+            "gains": None if self.gains is None else [float(x) for x in self.gains.vector],
+            "gain_units": {"kp": "rad/m", "kd": "rad*s/m"},
+            "objective_value": self.objective_value,
+            "decay_rate": m.get("decay_rate_1_s"), "decay_rate_units": "1/s",
+            "min_damping": m.get("min_damping"),
+            "max_natural_frequency_rad_s": m.get("max_natural_frequency_rad_s"),
+            "static_sensitivity": m.get("static_sensitivity"),
+            "static_sensitivity_matrix": m.get("static_sensitivity_matrix"),
+            "poles": None if self.poles is None else [[float(p.real), float(p.imag)] for p in self.poles],
+            "pole_units": "1/s",
+            "worst_vertex": m.get("worst_vertex"),
+            "limits": self.limits, "multistart": self.multistart,
+            "solver_stats": self.solver_stats, "certificate": self.certificate,
+        }
+
+
+def static_sensitivity(lin: LinearModel, gains: Gains) -> np.ndarray:
+    """S[j, i] = steady-state displacement of ball j [m] per metre of sensor offset on ball i.
+
+    With u = −Σ kp_i (z_i + n_i) and, at rest, a_j z_j + b_j u = 0 (damping and the
+    servo do not act at DC): S_ji = (b_j/a_j) kp_i / (1 − Σ_l kp_l b_l/a_l). A reference
+    step of +r on ball i is an offset of −r: the same matrix with the opposite sign.
+    """
+    kp = np.asarray(gains.kp)
+    ratio = lin.b / lin.a
+    den = 1.0 - float(np.dot(kp, ratio))
+    return np.outer(ratio, kp) / den
+
+
+def metrics(lin: LinearModel, gains: Gains, model: str) -> dict:
+    """Decay rate, damping, natural frequency and static sensitivity of one closed loop (by eigenvalues)."""
+    poles = np.linalg.eigvals(closed_loop_matrix(lin, gains, model))
+    S = static_sensitivity(lin, gains)
+    return {"decay_rate_1_s": -spectral_abscissa(poles), "min_damping": min_damping(poles),
+            "max_natural_frequency_rad_s": float(np.max(np.abs(poles))),
+            "static_sensitivity": float(np.max(np.abs(S))), "static_sensitivity_matrix": S.tolist(),
+            "poles": poles}
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Bounds no gain set can beat, with their reasons."""
+
+    max_decay: float | None
+    reason: str
+
+
+def limits(lin: LinearModel, model: str, max_natural_frequency: float | None = None) -> Limits:
+    """With the servo the s^{n−1} coefficient is kd3/J + Σγ_j whatever the gains (the gains enter
+    the polynomial two degrees lower), so the poles' sum is fixed and α ≤ (kd3/J + Σγ_j)/n.
+    With the ideal actuator the gains place every pole; only a natural-frequency bound ω_max
+    limits α (α ≤ ω_max)."""
+    n = 2 * lin.n_balls
+    bounds = []
+    if model in ("servo", "full") and lin.rig.servo is not None:
+        sv = lin.rig.servo
+        total = sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2 + float(np.sum(lin.gamma))
+        deg = n + 2
+        if model == "full":
+            from ..stability import closed_loop_basis
+            b = closed_loop_basis(lin, "full")
+            total, deg = float(b.p0[1]), b.degree
+        bounds.append((total / deg, f"the poles' sum is fixed at −{total:.6g} 1/s by the servo (gains do not "
+                                    f"enter the s^{deg - 1} coefficient), so α ≤ {total:.6g}/{deg}"))
+    if max_natural_frequency is not None:
+        bounds.append((max_natural_frequency, "every pole inside |λ| ≤ ω_max has Re λ ≥ −ω_max"))
+    if not bounds:
+        return Limits(None, "ideal actuator without a natural-frequency bound: the gains place every pole, "
+                            "only the gain box limits α")
+    best = min(bounds, key=lambda x: x[0])
+    return Limits(best[0], best[1])
+
+
+def uncertainty_vertices(rig: Rig, at: str = "equilibrium") -> list[Rig]:
+    """Rigs at every vertex of the uncertainty box that can change the linear model.
+
+    Masses and force constants enter the linear model only through k_j/m_j
+    (a_j = 2 k_j sin²θ0/(m_j s_j³), b_j = k_j sin 2θ0/(m_j s_j²)), so each ball
+    contributes its two extreme ratios. At a true equilibrium Δd_j drops out too
+    (a_j = 2g/s_j with s_j = sin θ0 sqrt(k_j/(m_j g))): it moves only the gap. At
+    the stated gaps s_j = Δd_j + d_j, so Δd_j's extremes are added.
+    """
+    u = rig.uncertainty
+    lo = (1 - u.force_constant_rel) / (1 + u.mass_rel)
+    hi = (1 + u.force_constant_rel) / (1 - u.mass_rel)
+    ratios = [(lo, hi) if (u.force_constant_rel or u.mass_rel) else (1.0,)] * rig.n_balls
+    gaps = [(1 - u.gap_compensation_rel, 1 + u.gap_compensation_rel)
+            if (at == "stated" and u.gap_compensation_rel) else (1.0,)] * rig.n_balls
+    thetas = (1 - u.theta0_rel, 1 + u.theta0_rel) if u.theta0_rel else (1.0,)
+    out = []
+    n = rig.n_balls
+    for combo in itertools.product(*ratios, *gaps, thetas):
+        r, d, th = combo[:n], combo[n:2 * n], combo[-1]
+        if all(x == 1.0 for x in combo):
+            continue
+        v = rig.perturbed(force_constant=list(r), gap_compensation=list(d), theta0=th)
+        from ..plant import equilibrium_gaps
+        if np.any(equilibrium_gaps(v) <= 0):
+            raise TunerInputError(rig.source, "uncertainty", "must keep a positive equilibrium gap at every vertex "
+                                  "of the box (a vertex puts a ball against its yoke)", show_value=False)
+        out.append(v)
+    return out
+
+
+def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
+    """Re-check an optimal result by eigenvalues on every plant; demote it if it fails."""
+    if result.status != "optimal" or result.gains is None:
+        return result
+    p = result.problem
+    worst = None
+    failures = []
+    for idx, lin in enumerate(p.plants()):
+        m = metrics(lin, result.gains, p.model)
+        if worst is None or m["decay_rate_1_s"] < worst[1]["decay_rate_1_s"]:
+            worst = (idx, m)
+        where = "nominal plant" if idx == 0 else f"uncertainty vertex {idx}"
+        if m["decay_rate_1_s"] <= 0:
+            failures.append(f"unstable at the {where} (spectral abscissa {-m['decay_rate_1_s']:.6g} 1/s)")
+        if p.objective in ("decay", "robust") and m["min_damping"] < p.min_damping - tol:
+            failures.append(f"damping {m['min_damping']:.6g} < {p.min_damping} at the {where}")
+        if p.objective == "center":
+            continue      # the centre design promises stability (checked above) and the box, nothing more
+        if m["decay_rate_1_s"] < p.min_decay * (1 - tol):
+            failures.append(f"decay rate {m['decay_rate_1_s']:.6g} < {p.min_decay} 1/s at the {where}")
+        if p.max_natural_frequency and m["max_natural_frequency_rad_s"] > p.max_natural_frequency * (1 + tol):
+            failures.append(f"natural frequency {m['max_natural_frequency_rad_s']:.6g} > {p.max_natural_frequency}")
+        if p.max_static_sensitivity and m["static_sensitivity"] > p.max_static_sensitivity * (1 + tol):
+            failures.append(f"static sensitivity {m['static_sensitivity']:.6g} > {p.max_static_sensitivity}")
+    g = result.gains.vector
+    if np.any(np.abs(g[0::2]) > p.kp_bound * (1 + tol)) or np.any(np.abs(g[1::2]) > p.kd_bound * (1 + tol)):
+        failures.append("gains outside the gain box")
+    nominal = metrics(p.plants()[0], result.gains, p.model)
+    result.poles = nominal.pop("poles")
+    result.metrics = nominal
+    if p.robust:
+        result.metrics["worst_vertex"] = {"index": worst[0], "decay_rate_1_s": worst[1]["decay_rate_1_s"],
+                                          "min_damping": worst[1]["min_damping"]}
+    if failures:
+        return replace(result, status="verification_failed", gains=None,
+                       reason="eigenvalue verification failed: " + "; ".join(failures))
+    return result
+
+
+def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
+    """A problem from the parameter file's ``tuning`` section, with keyword overrides (None = keep)."""
+    t = rig.tuning
+    nominal = linearise(operating_point(rig, overrides.get("at") or t.at))
+    a, b = float(np.max(nominal.a)), float(np.min(np.abs(nominal.b)))
+    base = dict(model=t.model or default_model(nominal), at=t.at, objective=t.objective,
+                min_damping=t.min_damping, min_decay=t.min_decay_1_s,
+                max_natural_frequency=t.max_natural_frequency_rad_s,
+                max_static_sensitivity=t.max_static_sensitivity,
+                kp_bound=t.kp_bound_rad_per_m or 50 * a / b,
+                kd_bound=t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b,
+                starts=t.starts, time_limit_s=t.time_limit_s)
+    for k, v in overrides.items():
+        if v is not None:
+            base[k] = v
+    prob = TuningProblem(rig=rig, **base)
+    _validate(prob)
+    return prob
+
+
+def _validate(p: TuningProblem) -> None:
+    if p.objective not in OBJECTIVES:
+        raise TunerInputError("--objective", "objective", f"must be one of {', '.join(OBJECTIVES)}", p.objective)
+    if not 0 <= p.min_damping < 1:
+        raise TunerInputError("--min-damping", "min_damping", "must be in [0, 1)", p.min_damping)
+    if not (math.isfinite(p.min_decay) and p.min_decay >= 0):
+        raise TunerInputError("--min-decay", "min_decay", "must be a finite number >= 0 (1/s)", p.min_decay)
+    for key, v in (("max_natural_frequency", p.max_natural_frequency),
+                   ("max_static_sensitivity", p.max_static_sensitivity)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise TunerInputError("api", key, "must be > 0", v)
+    if p.starts < 1:
+        raise TunerInputError("--starts", "starts", "must be >= 1", p.starts)
+    if p.model not in ("ideal", "servo", "full"):
+        raise TunerInputError("--model", "model", "must be one of ideal, servo, full", p.model)
+    if p.model != "ideal" and p.rig.servo is None and p.model == "servo":
+        raise TunerInputError(p.rig.source, "servo", "is required for --model servo", show_value=False)
