@@ -46,3 +46,38 @@ def test_paper_audit_verdicts_still_hold():
     assert fresh["sign_rule"]["smaller_a_ball_negative_fails_on_rigs"] == 0
     assert fresh["sign_rule"]["lighter_ball_negative_fails_on_rigs"] == \
         pytest.approx(committed["sign_rule"]["lighter_ball_negative_fails_on_rigs"], abs=2)
+
+
+def test_committed_tuned_designs_still_verify(paper_rig):
+    """Every committed design still meets its spec by eigenvalues, with the committed metrics."""
+    from tuner.plant import linearise, operating_point
+    from tuner.stability import Gains
+    from tuner.tuning import problem_from_rig
+    from tuner.tuning.problem import metrics
+
+    committed = _load("tuning")
+    for name, d in committed["designs"].items():
+        if not d["gains"]:
+            assert d["status"] == "infeasible" and d["reason"]
+            continue
+        prob = problem_from_rig(paper_rig, model="servo", **{k: v for k, v in {
+            "objective": d["spec"]["objective"], "min_damping": d["spec"]["min_damping"],
+            "min_decay": d["spec"]["min_decay_1_s"],
+            "max_static_sensitivity": d["spec"]["max_static_sensitivity"]}.items() if v is not None})
+        g = Gains.from_vector(d["gains"])
+        m = metrics(linearise(operating_point(paper_rig)), g, "servo")
+        assert m["decay_rate_1_s"] == pytest.approx(d["decay_rate"], rel=1e-6), name
+        assert m["min_damping"] == pytest.approx(d["min_damping"], rel=1e-6), name
+        for lin in prob.plants():
+            mm = metrics(lin, g, "servo")
+            assert mm["decay_rate_1_s"] > 0
+            if prob.objective in ("decay", "robust"):
+                assert mm["min_damping"] >= prob.min_damping - 1e-6, name
+
+
+def test_decay_design_is_reproduced(paper_rig):
+    from tuner.tuning import problem_from_rig, tune
+
+    committed = _load("tuning")["designs"]["decay-zeta0.5"]
+    res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=2))
+    assert res.metrics["decay_rate_1_s"] == pytest.approx(committed["decay_rate"], rel=1e-6)

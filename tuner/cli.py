@@ -233,7 +233,9 @@ def _print_tune(rep: dict) -> None:
     ms = rep.get("multistart") or {}
     if ms:
         print(f"multi-start: {ms['verified']} of {ms['starts']} starts verified; {ms['reached_best_within_1e-6']} "
-              f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3")
+              f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3"
+              + ("; stopped early: the structural limit is reached, so the optimum is global"
+                 if ms.get("stopped_at_structural_limit") else ""))
     if rep.get("out"):
         print(f"gains written to {rep['out']}")
 

@@ -100,8 +100,8 @@ def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: in
             axs[0].add_patch(plt.Circle(c, r, fill=False, ec="k", lw=0.8))
             axs[0].plot(*c, "kx", ms=7)
     s0, s2 = abs(centre.vector[0]), abs(centre.vector[2])
-    zx = (centre.vector[0] - 2.5 * s0, centre.vector[0] + 2.5 * s0)
-    zy = (centre.vector[2] - 2.5 * s2, centre.vector[2] + 2.5 * s2)
+    zx = (centre.vector[0] - 0.6 * s0, centre.vector[0] + 0.6 * s0)
+    zy = (centre.vector[2] - 0.6 * s2, centre.vector[2] + 0.6 * s2)
     _panel(axs[1], lin, model, centre, (0, 2), [zx, zy], resolution, names, marks,
            f"({names[0]}, {names[2]}) around the slice point, model {model}")
     d1, d3 = abs(centre.vector[1]), abs(centre.vector[3])

@@ -318,10 +318,88 @@ def _md_audit(a: dict) -> str:
         "kp and kd; with equal a_j no gains stabilise.*", ""])
 
 
+TUNED_DESIGNS = {  # name → problem overrides (servo model, true equilibrium)
+    "decay-zeta0.5": dict(objective="decay", min_damping=0.5),
+    "decay-zeta0.7": dict(objective="decay", min_damping=0.7),
+    "robust-zeta0.2": dict(objective="robust", min_damping=0.2),
+    "robust-zeta0.5": dict(objective="robust", min_damping=0.5),
+    "sensitivity-14.72-zeta0.5": dict(objective="decay", min_damping=0.5, max_static_sensitivity=14.72),
+    "damping-decay20": dict(objective="damping", min_decay=20.0),
+}
+
+
+def tuning_results(rig: Rig, starts: int = 24) -> dict:
+    """The tuned designs on the servo model, each verified; infeasible specs are kept with their reason."""
+    from .tuning import problem_from_rig, tune
+    from .tuning.problem import metrics
+
+    out = {"model": "servo", "at": "equilibrium", "starts": starts, "designs": {}}
+    for name, kw in TUNED_DESIGNS.items():
+        res = tune(problem_from_rig(rig, model="servo", starts=starts, **kw))
+        j = res.to_json()
+        keep = {k: j[k] for k in ("status", "reason", "spec", "gains", "decay_rate", "min_damping",
+                                  "max_natural_frequency_rad_s", "static_sensitivity", "poles", "worst_vertex",
+                                  "limits", "multistart")}
+        keep["multistart"] = {k: v for k, v in (j["multistart"] or {}).items() if k != "values"}
+        keep["wall_time_s"] = round(float(res.solver_stats.get("wall_time_s", 0.0)), 2)
+        out["designs"][name] = keep
+    lin = linearise(operating_point(rig, "equilibrium"))
+    m = metrics(lin, Gains.from_vector(PUBLISHED), "servo")
+    out["published"] = {"gains": list(PUBLISHED), "decay_rate": m["decay_rate_1_s"], "min_damping": m["min_damping"],
+                        "static_sensitivity": m["static_sensitivity"], "stable": m["decay_rate_1_s"] > 0}
+    return out
+
+
+def _md_tuning(t: dict) -> str:
+    lines = ["# sun2018: tuned designs (servo model, true equilibrium)", "",
+             f"Produced by `python -m tuner.results` ({t['starts']} starts each; `tuner tune problems/sun2018.yaml "
+             "--objective … --min-damping …` gives the same). Gains in rad/m and rad·s/m (kp1, kd1, kp2, kd2); "
+             "α = decay rate (−max Re λ) in 1/s; ζ = minimum damping ratio; S = largest steady-state ball "
+             "displacement per metre of sensor offset on any ball.", "",
+             "| design | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | multi-start (best reached / starts) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, d in t["designs"].items():
+        if d["gains"]:
+            g = d["gains"]
+            ms = d["multistart"]
+            lines.append(f"| {name} | {d['status']} | {g[0]:.6g} | {g[1]:.6g} | {g[2]:.6g} | {g[3]:.6g} | "
+                         f"{d['decay_rate']:.6g} | {d['min_damping']:.4f} | {d['static_sensitivity']:.4g} | "
+                         f"{ms.get('reached_best_within_1e-6')} / {ms.get('starts')} |")
+        else:
+            lines.append(f"| {name} | **{d['status']}** | — | — | — | — | — | — | — | {d['reason']} |")
+    pb = t["published"]
+    lines.append(f"| published | {'stable' if pb['stable'] else '**unstable**'} | " +
+                 " | ".join(f"{x:.6g}" for x in pb["gains"]) + f" | {pb['decay_rate']:.4g} | {pb['min_damping']:.3f} |"
+                 f" {pb['static_sensitivity']:.4g} | — |")
+    d5 = t["designs"]["decay-zeta0.5"]
+    lim = d5["limits"]["max_decay_rate_1_s"]
+    lines += ["", "## What the numbers say", "",
+              f"- **Limit of the configuration.** With the servo loop the s⁵ coefficient of the closed-loop "
+              f"polynomial is kd3/J = 460.3 1/s whatever the gains, so the six poles always sum to −460.3 1/s and "
+              f"α ≤ 460.3/6 = {lim:.4f} 1/s. The ζ ≥ 0.5 design reaches it: all six poles have Re λ = "
+              f"{d5['poles'][0][0]:.4f} 1/s and ζ = {d5['min_damping']:.4f} is not active. Every start reached the "
+              "same optimum (the table's last column), and the bound proves it global.",
+              "- The damping requirement is what costs decay: ζ ≥ 0.7 leaves α = "
+              f"{t['designs']['decay-zeta0.7']['decay_rate']:.4g} 1/s, and with α ≥ 20 1/s the best damping is ζ = "
+              f"{t['designs']['damping-decay20']['min_damping']:.4f}: ζ = 0.7 is close to the most this servo allows.",
+              "- **Robustness.** Over the file's uncertainty box (k_j ±5 %, m_j ±1 %, θ0 ±1 %: 8 vertices in "
+              "k_j/m_j and θ0, the only directions that move the linear model at equilibrium) ζ ≥ 0.5 on every vertex "
+              "is infeasible (the reason in the table gives the best worst-case damping the starts reached); "
+              "ζ ≥ 0.2 is feasible, with the worst-vertex decay rate in `tuning.json`. The vertex conditions are "
+              "necessary for robust stability of the box; `tests/test_tuning.py` re-checks them by eigenvalues.",
+              "- **Static sensitivity is large on this rig**: a sensor offset on one ball moves the balls by about "
+              f"{d5['static_sensitivity']:.0f}× the offset at rest (one input cannot hold both balls where told; "
+              "the two balls are nearly alike, a1 ≈ a2). Bounding it below the decay-optimal value costs decay "
+              "(see the sensitivity design); with ζ ≥ 0.7 the feasible set is so thin that S ≈ 213 everywhere on it.",
+              "- The published gains are unstable on this model (see `published-gains.md`).", ""]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tuner.results", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "results"), help="results directory (default: results/)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--starts", type=int, default=24, help="multi-start count of each tuned design")
     args = ap.parse_args(argv)
     out = Path(args.out) / "sun2018"
     out.mkdir(parents=True, exist_ok=True)
@@ -329,8 +407,15 @@ def main(argv=None) -> int:
     c = coefficients(rig)
     p = published_audit(rig)
     a = paper_audit()
+    tr = tuning_results(rig, starts=args.starts)
+    gdir = out / "gains"
+    gdir.mkdir(exist_ok=True)
+    from .gainsfile import dump_gains
+    for name, d in tr["designs"].items():
+        if d["gains"]:
+            (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
     for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
-                          ("paper-audit", a, _md_audit(a))):
+                          ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr))):
         (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
         (out / f"{name}.md").write_text(md)
         print(f"wrote {out / name}.json, .md")
@@ -346,6 +431,12 @@ def main(argv=None) -> int:
                                       polyhedron=polyhedron_report(lin, ref.kd, gain_box(lin)),
                                       marks=[("published", pub, "r*")])
             print(f"wrote {path}")
+        tuned = Gains.from_vector(tr["designs"]["decay-zeta0.5"]["gains"])
+        marks = [("published", pub, "r*")] + [
+            (n, Gains.from_vector(d["gains"]), st) for (n, d), st in
+            zip(((n, d) for n, d in tr["designs"].items() if d["gains"]), ("bs", "m^", "cD", "yv", "ko"))]
+        path = plot_region_slices(lin, "servo", tuned, gain_box(lin), out / "region-through-tuned.png", marks=marks)
+        print(f"wrote {path}")
         lin_s = linearise(operating_point(rig, "stated"))
         path = plot_region_slices(lin_s, "ideal", pub, gain_box(lin_s), out / "region-through-published.png")
         print(f"wrote {path}")

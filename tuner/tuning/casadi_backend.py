@@ -50,7 +50,7 @@ IPOPT_STATUS = {
 }
 _MARGIN = 1e-6        # relative safety margin on every spec, so that the verified result meets it
 HESS = "exact"  # exact Hessians of the barrier; tested faster and more reliable here than L-BFGS
-_MUS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+_MUS = (1e-1, 1e-3, 1e-5, 1e-7, 1e-9)
 _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 400,
           "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8, "error_on_fail": False,
           "ipopt.hessian_approximation": HESS, "show_eval_warnings": False,
@@ -109,7 +109,7 @@ class _Formulation:
         barrier = -self.sign * self.t - self.mu * ca.sum1(ca.log(gn))
         self.barrier = ca.nlpsol("barrier", "ipopt", {"x": x, "p": p, "f": barrier}, _IPOPT)
         self.polish = ca.nlpsol("polish", "ipopt", {"x": x, "p": p, "f": -self.sign * self.t, "g": gn},
-                                {**_IPOPT, "ipopt.max_iter": 100})
+                                {**_IPOPT, "ipopt.max_iter": 30})
 
     def values(self, ks, t, par) -> np.ndarray:
         return np.array(self.g_fun(ks, t, par)).ravel()
@@ -194,6 +194,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     reached = {"decay_rate_1_s": -np.inf, "min_damping": -np.inf, "max_natural_frequency_rad_s": np.inf,
                "static_sensitivity": np.inf}
     runs = []
+    stopped_at_limit = False
     for i_start, s in enumerate(starts):
         if progress is not None:
             progress(i_start, len(starts))
@@ -265,6 +266,12 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if IPOPT_STATUS.get(st2) == "optimal" and t2 > t:
             run["polished"] = {"t": t2, "gains": ks2 * kscale}
         runs.append(run)
+        # a start that reaches the structural limit is a proof of global optimality: stop there
+        if lim.max_decay and p.objective in ("decay", "robust") and len(runs) >= 2:
+            best_t = max(r.get("polished", r)["t"] for r in runs if "t" in r)
+            if best_t * omega >= lim.max_decay * (1 - 1e-7):
+                stopped_at_limit = True
+                break
     if progress is not None:
         progress(len(starts), len(starts))
     wall = time.perf_counter() - t_begin
@@ -287,7 +294,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     stats = {"solver": "ipopt (casadi), barrier continuation + polish", "starts": len(runs),
              "wall_time_s": wall, "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
              "polish_statuses": sorted({r.get("polish", "") for r in runs} - {""}),
-             "phase_failures": sum(r["status"] == "phase_failed" for r in runs)}
+             "phase_failures": sum(r["status"] == "phase_failed" for r in runs),
+             "stopped_at_limit": stopped_at_limit}
     lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if not candidates:
         timed_out = time.perf_counter() > deadline
@@ -304,6 +312,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     if lim.max_decay:
         best.limits["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
     best.multistart = {"starts": len(runs), "verified": len(candidates), "best": top,
+                       "stopped_at_structural_limit": stopped_at_limit,
                        "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
                        "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),
                        "values": sorted((float(v) for v in vals), reverse=True)}

@@ -1,0 +1,84 @@
+"""Tuner vs scipy differential evolution on the same objective, in the same run.
+
+Run: .venv/bin/python benchmarks/bench_tune.py [--repeat 3] [--de-maxiter 400]
+
+Problems: the paper rig, servo model, maximise the decay rate α subject to ζ ≥ 0.5 and (harder, a thin
+feasible set) ζ ≥ 0.7, gains in the
+file's box. DE minimises the eigenvalue-based penalty  −α(K) + 1e3·max(0, ζ_min − ζ(K))·ω0  over the
+same box. Prints the optimum each reaches, its wall time (median of --repeat runs), the gap to the
+best optimum any method found, and the time ratio. Target (issue 4): within 0.5 % of the best, at
+≥ 20× less wall time than DE.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import tuner  # noqa: E402
+from tuner.stability import Gains, closed_loop_matrix  # noqa: E402
+from tuner.tuning import problem_from_rig, tune  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--starts", type=int, default=8)
+    ap.add_argument("--de-maxiter", type=int, default=400)
+    ap.add_argument("--de-popsize", type=int, default=30)
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    for zmin in (0.5, 0.7):
+        run_case(rig, zmin, args)
+
+
+def run_case(rig, zmin, args):
+    prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=zmin, starts=args.starts)
+    lin = prob.nominal()
+    w0 = float(np.sqrt(np.max(lin.a)))
+
+    t_times, t_vals = [], []
+    for _ in range(args.repeat):
+        t = time.perf_counter()
+        res = tune(prob)
+        t_times.append(time.perf_counter() - t)
+        t_vals.append(res.metrics["decay_rate_1_s"] if res.ok else float("nan"))
+
+    def penalty(k):
+        lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), "servo"))
+        alpha = -np.max(lam.real)
+        zeta = np.min(-lam.real / np.abs(lam))
+        return -alpha + 1e3 * max(0.0, zmin - zeta) * w0
+
+    box = [(-prob.kp_bound, prob.kp_bound), (-prob.kd_bound, prob.kd_bound)] * lin.n_balls
+    d_times, d_vals, d_evals = [], [], []
+    for seed in range(args.repeat):
+        t = time.perf_counter()
+        out = differential_evolution(penalty, box, seed=seed, maxiter=args.de_maxiter, popsize=args.de_popsize,
+                                     tol=1e-10, polish=True)
+        d_times.append(time.perf_counter() - t)
+        lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(out.x), "servo"))
+        ok = np.min(-lam.real / np.abs(lam)) >= zmin - 1e-6
+        d_vals.append(-np.max(lam.real) if ok else float("nan"))
+        d_evals.append(out.nfev)
+    best = np.nanmax(t_vals + d_vals)
+    tt, td = statistics.median(t_times), statistics.median(d_times)
+    print(f"[zeta >= {zmin}] tuner (casadi, {args.starts} starts): alpha = {np.nanmedian(t_vals):.6g} 1/s (gap to best "
+          f"{(best - np.nanmedian(t_vals)) / best:.2e}), median wall {tt:.2f} s over {args.repeat} runs")
+    print(f"differential evolution (popsize {args.de_popsize}, maxiter {args.de_maxiter}): alpha per run = "
+          + ", ".join(f"{v:.6g}" for v in d_vals) + f" 1/s (best gap {(best - np.nanmax(d_vals)) / best:.2e}), "
+          f"median wall {td:.2f} s, median {int(statistics.median(d_evals))} evaluations")
+    print(f"[zeta >= {zmin}] time ratio DE/tuner = {td / tt:.1f}x; structural limit (pole sum) = "
+          f"{res.limits['max_decay_rate_1_s']:.6g} 1/s")
+
+
+if __name__ == "__main__":
+    main()
