@@ -36,10 +36,12 @@ controller:
   # effort, and 0.1 ms is 1/50 of the fastest open-loop time constant (1/sqrt(a) ≈ 14 ms)
   # and far below the servo loop's time constant (J/kd3 ≈ 2.2 ms).
   sample_time_s: 1.0e-4
-  # Derivative from a filtered difference: τ = 0.5 ms keeps the filter pole (2 kHz) a decade
-  # above the servo bandwidth while cutting the 2 µm quantisation steps (which the raw
-  # difference would turn into 20 mm/s velocity spikes at 10 kHz) by a factor of five.
-  derivative_filter_s: 5.0e-4
+  # Derivative from a filtered difference s/(τs + 1). The nonlinear simulation decides τ: the
+  # 2 µm quantisation steps become kd·2 µm/(τ + T) angle spikes, which the servo's derivative on
+  # the error turns into speed-limit saturation. With τ ≤ 2 ms every design tuned here loses a
+  # ball at rest (results/sun2018/simulation.md); τ = 5 ms holds them, at the price of phase lag
+  # that the `full` model accounts for (tuning.model below).
+  derivative_filter_s: 5.0e-3
   computation_delay_samples: 1  # output written one sample after the reading, as on dSPACE
 uncertainty:                    # plausible tolerances, not from the paper
   mass_rel: 0.01                # balls weighed to ±1 %
@@ -47,5 +49,11 @@ uncertainty:                    # plausible tolerances, not from the paper
   gap_compensation_rel: 0.05
   theta0_rel: 0.01
 tuning:
+  model: full                   # tune with the filter and the sampling delay (see derivative_filter_s)
+  min_damping: 0.3
+  # With one input a sensor offset on one ball moves both balls by S times the offset at rest.
+  # On the full model S cannot go much below ~44 (results/sun2018/tuning.md); S ≤ 50 keeps a
+  # 2 µm disturbance to 0.1 mm and is what lets the design survive the nonlinear simulation.
+  max_static_sensitivity: 50
   kp_bound_rad_per_m: 2.0e5     # the box the region maps and the tuner search; it contains
   kd_bound_rad_s_per_m: 4.0e3   # the published gains (|kp| ≤ 1.2e5, |kd| ≤ 1.6e3)

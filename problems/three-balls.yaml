@@ -34,7 +34,7 @@ sensor:
   resolution_m: 2.0e-6
 controller:
   sample_time_s: 1.0e-4         # as for sun2018.yaml
-  derivative_filter_s: 5.0e-4
+  derivative_filter_s: 5.0e-3   # see sun2018.yaml: quantisation noise through kd
   computation_delay_samples: 1
 uncertainty:
   mass_rel: 0.01
@@ -42,5 +42,6 @@ uncertainty:
   gap_compensation_rel: 0.05
   theta0_rel: 0.01
 tuning:
+  model: full
   kp_bound_rad_per_m: 5.0e5
   kd_bound_rad_s_per_m: 1.0e4

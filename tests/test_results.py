@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -60,16 +61,16 @@ def test_committed_tuned_designs_still_verify(paper_rig):
         if not d["gains"]:
             assert d["status"] == "infeasible" and d["reason"]
             continue
-        prob = problem_from_rig(paper_rig, model="servo", **{k: v for k, v in {
+        prob = problem_from_rig(paper_rig, model=d["spec"]["model"], **{k: v for k, v in {
             "objective": d["spec"]["objective"], "min_damping": d["spec"]["min_damping"],
             "min_decay": d["spec"]["min_decay_1_s"],
-            "max_static_sensitivity": d["spec"]["max_static_sensitivity"]}.items() if v is not None})
+            "max_static_sensitivity": d["spec"]["max_static_sensitivity"] or math.inf}.items() if v is not None})
         g = Gains.from_vector(d["gains"])
-        m = metrics(linearise(operating_point(paper_rig)), g, "servo")
+        m = metrics(linearise(operating_point(paper_rig)), g, d["spec"]["model"])
         assert m["decay_rate_1_s"] == pytest.approx(d["decay_rate"], rel=1e-6), name
         assert m["min_damping"] == pytest.approx(d["min_damping"], rel=1e-6), name
         for lin in prob.plants():
-            mm = metrics(lin, g, "servo")
+            mm = metrics(lin, g, prob.model)
             assert mm["decay_rate_1_s"] > 0
             if prob.objective in ("decay", "robust"):
                 assert mm["min_damping"] >= prob.min_damping - 1e-6, name
@@ -79,5 +80,6 @@ def test_decay_design_is_reproduced(paper_rig):
     from tuner.tuning import problem_from_rig, tune
 
     committed = _load("tuning")["designs"]["decay-zeta0.5"]
-    res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=2))
+    res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=2,
+                                max_static_sensitivity=math.inf), simulate=False)
     assert res.metrics["decay_rate_1_s"] == pytest.approx(committed["decay_rate"], rel=1e-6)

@@ -12,10 +12,27 @@ from hypothesis import given, strategies as st
 from tuner.cli import main
 from tuner.plant import linearise, operating_point
 from tuner.stability import Gains, closed_loop_basis, closed_loop_matrix
-from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, tune, verify
+from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, verify
+from tuner.tuning import tune as _tune
+
+INF = math.inf
 from tuner.tuning.polynomial import disk_map, routh_column, sector_product, shift
 
 from conftest import PROBLEMS, degenerate_rig, random_gains, rigs
+
+
+def tune(problem, **kw):
+    """The optimisation alone: these tests check optima and certificates, not the nonlinear check."""
+    return _tune(problem, simulate=False, **kw)
+
+
+def test_tune_runs_the_nonlinear_check(paper_rig):
+    res = _tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="decay",
+                                 min_damping=0.5, starts=2))
+    # the servo-model optimum (kd ≈ 140 rad·s/m) is eigenvalue-stable but loses a ball to quantisation
+    assert res.status == "verification_failed" and "nonlinear simulation failed" in res.reason
+    ok = _tune(problem_from_rig(paper_rig, starts=2))          # the file's defaults: full model, S ≤ 50
+    assert ok.ok and ok.certificate["simulation"]["passed"]
 
 
 def _roots(rng, n):
@@ -72,7 +89,7 @@ def test_static_sensitivity_matches_closed_loop_dc_gain(rig, seed):
 def test_ideal_decay_reaches_the_analytic_optimum(paper_rig):
     # every pole inside |λ| ≤ ω_max and in the sector ζ ≥ ζ_min: α ≤ ζ_min ω_max, reached by a
     # double pole pair at ω_max e^{±j(π − acos ζ_min)} (full state feedback can place it)
-    prob = problem_from_rig(paper_rig, model="ideal", objective="decay", min_damping=0.7,
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay", min_damping=0.7,
                             max_natural_frequency=200.0, starts=4)
     res = tune(prob)
     assert res.ok, res.reason
@@ -84,7 +101,7 @@ def test_ideal_decay_reaches_the_analytic_optimum(paper_rig):
 
 
 def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
-    res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=4))
+    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="decay", min_damping=0.5, starts=4))
     assert res.ok, res.reason
     lim = res.limits["max_decay_rate_1_s"]
     assert lim == pytest.approx((0.29 / 6.3e-4) / 6)
@@ -94,7 +111,7 @@ def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
 
 
 def test_damping_objective_beats_random_search(paper_rig):
-    prob = problem_from_rig(paper_rig, model="servo", objective="damping", min_decay=20.0, starts=4)
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="damping", min_decay=20.0, starts=4)
     res = tune(prob)
     assert res.ok, res.reason
     best = res.metrics["min_damping"]
@@ -108,7 +125,7 @@ def test_damping_objective_beats_random_search(paper_rig):
 
 
 def test_infeasible_decay_beyond_the_limit_has_a_reason(paper_rig):
-    res = tune(problem_from_rig(paper_rig, model="servo", min_decay=80.0, starts=2))
+    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", min_decay=80.0, starts=2))
     assert res.status == "infeasible" and res.gains is None
     assert "poles' sum is fixed" in res.reason and "76.7" in res.reason
 
@@ -125,7 +142,7 @@ def test_uncontrollable_rig_is_infeasible():
 
 
 def test_verification_demotes_a_bad_result(paper_rig):
-    prob = problem_from_rig(paper_rig, model="servo", starts=1)
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", starts=1)
     bad = TuningResult(status="optimal", problem=prob, gains=Gains.from_vector([-91745.97, -1326.62, 117989.58,
                                                                                 1601.62]))
     out = verify(bad)
@@ -133,7 +150,7 @@ def test_verification_demotes_a_bad_result(paper_rig):
 
 
 def test_lmi_backend_certifies_and_refuses(paper_rig):
-    prob = problem_from_rig(paper_rig, model="ideal", objective="decay", min_damping=0.5,
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay", min_damping=0.5,
                             max_natural_frequency=150.0)
     res = tune(prob, method="cvxpy")
     assert res.ok and res.metrics["decay_rate_1_s"] >= res.objective_value * (1 - 1e-6)
@@ -143,7 +160,7 @@ def test_lmi_backend_certifies_and_refuses(paper_rig):
 
 
 def test_robust_design_holds_on_every_vertex(paper_rig):
-    prob = problem_from_rig(paper_rig, model="servo", objective="robust", min_damping=0.2, starts=3)
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="robust", min_damping=0.2, starts=3)
     res = tune(prob)
     assert res.ok, res.reason
     for lin in prob.plants():
@@ -153,7 +170,7 @@ def test_robust_design_holds_on_every_vertex(paper_rig):
 
 
 def test_center_objective_is_inside_the_polyhedron(paper_rig):
-    res = tune(problem_from_rig(paper_rig, model="ideal", objective="center", min_damping=0.5,
+    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="center", min_damping=0.5,
                                 max_natural_frequency=200.0, starts=2))
     assert res.ok and res.certificate["radius_rad_per_m"] > 0
     assert res.metrics["decay_rate_1_s"] > 0
@@ -173,7 +190,8 @@ def test_tune_cli_json_and_out(tmp_path, capsys):
 
 def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
-    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--min-decay", "90", "--out", str(out), "--json"])
+    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--model", "servo", "--min-decay", "90", "--out", str(out),
+                 "--json"])
     cap = capsys.readouterr()
     assert code == 3 and json.loads(cap.out)["status"] == "infeasible" and not out.exists()
     assert list(tmp_path.iterdir()) == [] and "poles' sum" in cap.err

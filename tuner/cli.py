@@ -236,8 +236,113 @@ def _print_tune(rep: dict) -> None:
               f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3"
               + ("; stopped early: the structural limit is reached, so the optimum is global"
                  if ms.get("stopped_at_structural_limit") else ""))
+    sim = (rep.get("certificate") or {}).get("simulation")
+    if sim and sim.get("ran"):
+        print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (rest with quantisation and a "
+              f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s)")
     if rep.get("out"):
         print(f"gains written to {rep['out']}")
+
+
+# ---------------------------------------------------------------- simulate / validate
+def _controller_gains(args, rig):
+    """Gains from --gains or --controller (a gains file; an exported controller file once export exists)."""
+    from .gainsfile import load_gains
+    from .stability import parse_gains
+
+    if (args.gains is None) == (args.controller is None):
+        raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "
+                              "FILE", show_value=False)
+    if args.gains is not None:
+        return parse_gains(args.gains, rig.n_balls)
+    return load_gains(args.controller, rig)
+
+
+def simulate_report(args) -> dict:
+    from .plant import linearise, operating_point
+    from .rig import load_rig
+    from .simulate import (controller_config, linear_final_displacement, parse_step, settling_metrics, simulate,
+                           terminal_progress)
+
+    rig = load_rig(args.params)
+    gains = _controller_gains(args, rig)
+    steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
+    if not (math.isfinite(args.step_time) and 0 <= args.step_time < args.duration):
+        raise TunerInputError("--step-time", "step_time", "must be in [0, duration)", args.step_time)
+    if args.plot and not Path(args.plot).parent.exists():
+        raise TunerInputError("--plot", "plot", "must be in an existing directory", str(Path(args.plot).parent))
+    cfg = controller_config(rig, gains)
+    r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
+                 progress=terminal_progress("simulating"))
+    lin = linearise(operating_point(rig))
+    pred = linear_final_displacement(lin, gains, steps)
+    res_q = rig.sensor.resolution_m if rig.sensor else 0.0
+    sm = settling_metrics(r.t, r.z, r.final_displacement_m[0], args.step_time if steps else 0.0, res_q)
+    tail = r.theta_ref[int(0.8 * len(r.theta_ref)):]
+    out = {
+        "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
+        "gains": [float(x) for x in gains.vector],
+        "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
+                  for s in steps],
+        "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
+        "levitated": bool(r.levitated[0]), "failure": r.failure[0],
+        "failure_time_s": None if np.isnan(r.failure_time_s[0]) else float(r.failure_time_s[0]),
+        "final_displacement_m": {n: float(x) for n, x in zip(rig.ball_names, r.final_displacement_m[0])},
+        "linear_final_displacement_m": {n: float(x) for n, x in zip(rig.ball_names, pred)},
+        "settling_time_s": sm["settling_time_s"] if r.levitated[0] else None,
+        "overshoot_percent": dict(zip(rig.ball_names, sm["overshoot_percent"])) if r.levitated[0] else None,
+        "max_angle_excursion_rad": float(r.max_angle_excursion_rad[0]),
+        "max_speed_rad_s": float(r.max_speed_rad_s[0]),
+        "servo_saturation_time_s": float(r.saturation_time_s[0]),
+        "angle_noise_rms_rad": float(np.std(tail)) if r.levitated[0] else None,
+        "units": {"displacement": "m, up-positive from the setpoint gap", "angle": "rad", "time": "s"},
+    }
+    if args.plot:
+        from .plots import plot_time_response
+        out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"])))
+    return out
+
+
+def _print_simulate(rep: dict) -> None:
+    print(f"rig {rep['rig']}: {'LEVITATED' if rep['levitated'] else 'FAILED — ' + str(rep['failure'])}"
+          + ("" if rep["levitated"] else f" at t = {rep['failure_time_s']:.4f} s"))
+    for n in rep["final_displacement_m"]:
+        print(f"  {n:<8} final displacement {rep['final_displacement_m'][n] * 1e3:+.4f} mm "
+              f"(linear model: {rep['linear_final_displacement_m'][n] * 1e3:+.4f} mm)")
+    if rep["levitated"]:
+        print(f"  settling time {rep['settling_time_s']:.4f} s; overshoot "
+              + ", ".join(f"{k} {v:.1f} %" for k, v in rep["overshoot_percent"].items()))
+        print(f"  angle noise (RMS over the last 20 %) {rep['angle_noise_rms_rad']:.3e} rad")
+    print(f"  peak angle excursion {rep['max_angle_excursion_rad']:.4g} rad, peak speed {rep['max_speed_rad_s']:.4g} "
+          f"rad/s, servo saturated for {rep['servo_saturation_time_s']:.4f} s")
+    if rep.get("plot"):
+        print(f"plot written to {rep['plot']}")
+
+
+def validate_report(args) -> dict:
+    from .rig import load_rig
+    from .simulate import controller_config, monte_carlo, parse_step, terminal_progress
+
+    rig = load_rig(args.params)
+    gains = _controller_gains(args, rig)
+    steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
+    mc = monte_carlo(rig, controller_config(rig, gains), args.trials, args.seed, steps=steps,
+                     duration_s=args.duration, progress=terminal_progress("Monte Carlo"))
+    mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
+               "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
+    return mc
+
+
+def _print_validate(rep: dict) -> None:
+    print(f"rig {rep['rig']}: {rep['levitated']} of {rep['trials']} trials levitated "
+          f"({rep['levitated_fraction']:.1%}), seed {rep['seed']}, {rep['duration_s']} s each")
+    if rep["failures"]:
+        print("  failures: " + ", ".join(f"{k}: {v}" for k, v in rep["failures"].items()))
+    w = rep["worst_trial"]
+    print(f"  worst trial #{w['trial']}: {w['failure'] or 'levitated'}; masses {w['mass_kg']} kg, k "
+          f"{w['force_constant_N_m2']} N·m², Δd {w['gap_compensation_m']} m, θ offset {w['theta_offset_rad']:.3g} rad")
 
 
 # ---------------------------------------------------------------- main
@@ -304,6 +409,26 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
     t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
     t.add_argument("--json", action="store_true", help="print one JSON object")
+    for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),
+                           ("validate", "Monte Carlo over the parameter file's uncertainty box")):
+        sp_ = sub.add_parser(name, help=helptext, description=helptext + ". The PD law runs as the discrete "
+                             "controller (sample time, filter, delay of the file) with the servo's limits and the "
+                             "sensor's range and quantisation.")
+        sp_.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+        sp_.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+        sp_.add_argument("--controller", metavar="FILE", help="gains file (or exported controller file)")
+        sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
+                         help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
+                         "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
+        sp_.add_argument("--step-time", type=float, default=0.1, help="time of the steps in s (default 0.1)")
+        sp_.add_argument("--duration", type=float, default=1.0, help="simulated time in s (default 1)")
+        sp_.add_argument("--json", action="store_true", help="print one JSON object")
+        if name == "simulate":
+            sp_.add_argument("--plot", metavar="FILE.png", help="ball positions, angle command and angle vs time")
+            sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
+        else:
+            sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")
+            sp_.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
     return p
 
 
@@ -347,6 +472,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             if code != EXIT_OK:
                 print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
             return code
+        elif args.command == "simulate":
+            rep = simulate_report(args)
+            print(_json(rep)) if args.json else _print_simulate(rep)
+        elif args.command == "validate":
+            rep = validate_report(args)
+            print(_json(rep)) if args.json else _print_validate(rep)
         elif args.command == "region":
             from .region import region_cli
             rep = region_cli(args)

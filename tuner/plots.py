@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from .region import slice_grid  # noqa: E402
 from .stability import Gains  # noqa: E402
 
-__all__ = ["plot_region_slices", "save_figure"]
+__all__ = ["plot_region_slices", "plot_time_response", "save_figure"]
 
 _COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -110,5 +110,27 @@ def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: in
             (centre.vector[3] - 2.5 * d3, centre.vector[3] + 2.5 * d3)], resolution, names, marks,
            f"({names[1]}, {names[3]}) at {kd_fixed}")
     fig.suptitle(f"Stabilising region of {lin.rig.name}: model {model}, linearised at {lin.op.at}", fontsize=11)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_time_response(rig, result, config, path, title: str = "") -> Path:
+    """Ball displacements [mm], angle command and angle [deg] of trial 0 on shared time axes."""
+    t = result.t
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for j, name in enumerate(rig.ball_names):
+        a1.plot(t, result.z[:, j] * 1e3, label=f"{name} (up-positive)")
+    a1.axhline(0, color="0.6", lw=0.6)
+    a1.set_ylabel("ball displacement z [mm]")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    a2.plot(t, np.degrees(result.theta_ref), lw=0.8, label="angle command θ_ref")
+    a2.plot(t, np.degrees(result.theta), lw=1.2, label="magnet angle θ")
+    a2.set_ylabel("angle [deg]")
+    a2.set_xlabel("time [s]")
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3)
+    status = "levitated" if result.levitated[0] else f"FAILED: {result.failure[0]} at {result.failure_time_s[0]:.3f} s"
+    fig.suptitle(f"{rig.name}: {title} — {status}", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -318,13 +318,15 @@ def _md_audit(a: dict) -> str:
         "kp and kd; with equal a_j no gains stabilise.*", ""])
 
 
-TUNED_DESIGNS = {  # name → problem overrides (servo model, true equilibrium)
-    "decay-zeta0.5": dict(objective="decay", min_damping=0.5),
-    "decay-zeta0.7": dict(objective="decay", min_damping=0.7),
-    "robust-zeta0.2": dict(objective="robust", min_damping=0.2),
-    "robust-zeta0.5": dict(objective="robust", min_damping=0.5),
-    "sensitivity-14.72-zeta0.5": dict(objective="decay", min_damping=0.5, max_static_sensitivity=14.72),
-    "damping-decay20": dict(objective="damping", min_decay=20.0),
+TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes the file's S bound
+    "decay-zeta0.5": dict(model="servo", objective="decay", min_damping=0.5, max_static_sensitivity=math.inf),
+    "decay-zeta0.7": dict(model="servo", objective="decay", min_damping=0.7, max_static_sensitivity=math.inf),
+    "robust-zeta0.2": dict(model="servo", objective="robust", min_damping=0.2, max_static_sensitivity=math.inf),
+    "robust-zeta0.5": dict(model="servo", objective="robust", min_damping=0.5, max_static_sensitivity=math.inf),
+    "sensitivity-14.72-zeta0.5": dict(model="servo", objective="decay", min_damping=0.5,
+                                      max_static_sensitivity=14.72),
+    "damping-decay20": dict(model="servo", objective="damping", min_decay=20.0, max_static_sensitivity=math.inf),
+    "full-default": dict(),        # the file's tuning section: full model, ζ ≥ 0.3, S ≤ 50
 }
 
 
@@ -333,15 +335,20 @@ def tuning_results(rig: Rig, starts: int = 24) -> dict:
     from .tuning import problem_from_rig, tune
     from .tuning.problem import metrics
 
-    out = {"model": "servo", "at": "equilibrium", "starts": starts, "designs": {}}
+    from .simulate import validate_design
+
+    out = {"at": "equilibrium", "starts": starts, "designs": {}}
     for name, kw in TUNED_DESIGNS.items():
-        res = tune(problem_from_rig(rig, model="servo", starts=starts, **kw))
+        res = tune(problem_from_rig(rig, starts=starts, **kw), simulate=False)
         j = res.to_json()
         keep = {k: j[k] for k in ("status", "reason", "spec", "gains", "decay_rate", "min_damping",
                                   "max_natural_frequency_rad_s", "static_sensitivity", "poles", "worst_vertex",
                                   "limits", "multistart")}
         keep["multistart"] = {k: v for k, v in (j["multistart"] or {}).items() if k != "values"}
         keep["wall_time_s"] = round(float(res.solver_stats.get("wall_time_s", 0.0)), 2)
+        if res.ok:
+            v = validate_design(rig, res.gains)
+            keep["simulation"] = {"passed": v["passed"], "failures": v["failures"]}
         out["designs"][name] = keep
     lin = linearise(operating_point(rig, "equilibrium"))
     m = metrics(lin, Gains.from_vector(PUBLISHED), "servo")
@@ -351,26 +358,33 @@ def tuning_results(rig: Rig, starts: int = 24) -> dict:
 
 
 def _md_tuning(t: dict) -> str:
-    lines = ["# sun2018: tuned designs (servo model, true equilibrium)", "",
+    lines = ["# sun2018: tuned designs (true equilibrium)", "",
              f"Produced by `python -m tuner.results` ({t['starts']} starts each; `tuner tune problems/sun2018.yaml "
              "--objective … --min-damping …` gives the same). Gains in rad/m and rad·s/m (kp1, kd1, kp2, kd2); "
              "α = decay rate (−max Re λ) in 1/s; ζ = minimum damping ratio; S = largest steady-state ball "
              "displacement per metre of sensor offset on any ball.", "",
-             "| design | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | multi-start (best reached / starts) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "The last column is the nonlinear check `tuner tune` runs (rest with 2 µm quantisation, a 2 µm "
+             "reference step on each ball, `tuner.simulate.validate_design`).", "",
+             "| design | model | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | best reached / starts | "
+             "nonlinear check |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, d in t["designs"].items():
         if d["gains"]:
             g = d["gains"]
             ms = d["multistart"]
-            lines.append(f"| {name} | {d['status']} | {g[0]:.6g} | {g[1]:.6g} | {g[2]:.6g} | {g[3]:.6g} | "
-                         f"{d['decay_rate']:.6g} | {d['min_damping']:.4f} | {d['static_sensitivity']:.4g} | "
-                         f"{ms.get('reached_best_within_1e-6')} / {ms.get('starts')} |")
+            sim = d.get("simulation", {})
+            simtxt = "passed" if sim.get("passed") else "**fails**: " + "; ".join(sim.get("failures", []))
+            lines.append(f"| {name} | {d['spec']['model']} | {d['status']} | {g[0]:.6g} | {g[1]:.6g} | {g[2]:.6g} | "
+                         f"{g[3]:.6g} | {d['decay_rate']:.6g} | {d['min_damping']:.4f} | "
+                         f"{d['static_sensitivity']:.4g} | {ms.get('reached_best_within_1e-6')} / {ms.get('starts')} | "
+                         f"{simtxt} |")
         else:
-            lines.append(f"| {name} | **{d['status']}** | — | — | — | — | — | — | — | {d['reason']} |")
+            lines.append(f"| {name} | {d['spec']['model']} | **{d['status']}** | — | — | — | — | — | — | — | — | "
+                         f"{d['reason']} |")
     pb = t["published"]
-    lines.append(f"| published | {'stable' if pb['stable'] else '**unstable**'} | " +
+    lines.append(f"| published | servo | {'stable' if pb['stable'] else '**unstable**'} | " +
                  " | ".join(f"{x:.6g}" for x in pb["gains"]) + f" | {pb['decay_rate']:.4g} | {pb['min_damping']:.3f} |"
-                 f" {pb['static_sensitivity']:.4g} | — |")
+                 f" {pb['static_sensitivity']:.4g} | — | — |")
     d5 = t["designs"]["decay-zeta0.5"]
     lim = d5["limits"]["max_decay_rate_1_s"]
     lines += ["", "## What the numbers say", "",
@@ -391,8 +405,130 @@ def _md_tuning(t: dict) -> str:
               f"{d5['static_sensitivity']:.0f}× the offset at rest (one input cannot hold both balls where told; "
               "the two balls are nearly alike, a1 ≈ a2). Bounding it below the decay-optimal value costs decay "
               "(see the sensitivity design); with ζ ≥ 0.7 the feasible set is so thin that S ≈ 213 everywhere on it.",
+              "- **The nonlinear check decides.** Every servo-model design above is stable by eigenvalues, but with "
+              "the sensor's 2 µm quantisation its derivative term (kd·2 µm/(τ + T) per step) kicks the servo into its "
+              "speed limit and a ball is lost; the `full` model (filter τ = 5 ms, sampling delay as Padé) with "
+              "S ≤ 50 gives the design that survives (`full-default`, what `tuner tune problems/sun2018.yaml` "
+              "returns). See `simulation.md`.",
               "- The published gains are unstable on this model (see `published-gains.md`).", ""]
     return "\n".join(lines)
+
+
+def simulation_results(out: Path, plots: bool = True, starts: int = 12) -> dict:
+    """Section 5.2 reproduced in simulation, the derivative-filter study and Monte Carlo validation."""
+    from dataclasses import replace as _replace
+
+    from .simulate import Step, controller_config, linear_final_displacement, monte_carlo, simulate
+    from .tuning import problem_from_rig, tune
+
+    res: dict = {"experiments": {}, "filter_study": [], "monte_carlo": {}}
+    for name in ("sun2018", "sun2018-swapped"):
+        rig = load_rig(ROOT / "problems" / f"{name}.yaml")
+        design = tune(problem_from_rig(rig, starts=starts))
+        if not design.ok:
+            res["experiments"][name] = {"status": design.status, "reason": design.reason}
+            continue
+        g = design.gains
+        lin = linearise(operating_point(rig))
+        rows = []
+        for kind in ("reference", "sensor"):
+            for value in (2e-6, 6e-5):
+                for j, ball in enumerate(rig.ball_names):
+                    st = [Step(kind, j, value, 0.1)]
+                    r = simulate(rig, controller_config(rig, g), steps=st, duration_s=1.0)
+                    pred = linear_final_displacement(lin, g, st)
+                    rows.append({"kind": kind, "ball": ball, "value_m": value, "levitated": bool(r.levitated[0]),
+                                 "failure": r.failure[0],
+                                 "final_displacement_m": dict(zip(rig.ball_names, map(float, r.final_displacement_m[0]))),
+                                 "linear_final_displacement_m": dict(zip(rig.ball_names, map(float, pred))),
+                                 "directions": {b: ("up" if x > 0 else "down") for b, x in zip(rig.ball_names, pred)}})
+                    if plots and kind == "reference":
+                        from .plots import plot_time_response
+                        plot_time_response(rig, r, controller_config(rig, g),
+                                           out / f"step-{name}-{ball}-{value * 1e6:.0f}um.png",
+                                           title=f"+{value * 1e6:.0f} µm reference step on the {ball} ball")
+        res["experiments"][name] = {"gains": [float(x) for x in g.vector], "static_sensitivity":
+                                    design.metrics["static_sensitivity"], "rows": rows}
+    rig = load_rig(ROOT / "problems" / "sun2018.yaml")
+    servo = tune(problem_from_rig(rig, model="servo", objective="decay", min_damping=0.5, starts=2,
+                                  max_static_sensitivity=math.inf), simulate=False)
+    full = Gains.from_vector(res["experiments"]["sun2018"]["gains"])
+    for label, g in (("servo decay ζ≥0.5", servo.gains), ("full default", full)):
+        for tau in (5e-4, 2e-3, 5e-3):
+            rr = rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
+            r = simulate(rr, controller_config(rr, g), duration_s=1.0)
+            lin_t = linearise(operating_point(rr))
+            stable = analyse(lin_t, g, "full").stable
+            res["filter_study"].append({"design": label, "tau_s": tau, "linear_full_model_stable": stable,
+                                        "levitated_at_rest_with_quantisation": bool(r.levitated[0]),
+                                        "failure": r.failure[0]})
+    for label, unc in (("file box (m ±1 %, k ±5 %, Δd ±5 %, θ0 ±1 %)", rig.uncertainty),
+                       ("tight box (m ±0.1 %, k ±0.2 %, Δd ±0.5 %, θ0 ±0.05 %)",
+                        _replace(rig.uncertainty, mass_rel=0.001, force_constant_rel=0.002, gap_compensation_rel=0.005,
+                                 theta0_rel=0.0005))):
+        res["monte_carlo"][label] = monte_carlo(rig.replace(uncertainty=unc), controller_config(rig, full), 1000,
+                                                seed=2018, duration_s=1.0)
+    return res
+
+
+def _md_simulation(s: dict) -> str:
+    L = ["# sun2018: nonlinear simulation and the experiments of section 5.2", "",
+         "Produced by `python -m tuner.results`. Each rig gets the design of its own file's tuning section "
+         "(`tuner tune problems/<rig>.yaml`: full model, ζ ≥ 0.3, static sensitivity ≤ 50), then a step at "
+         "t = 0.1 s, 1 s simulated, 2 µm quantisation. Displacements up-positive, in mm.", ""]
+    for name, e in s["experiments"].items():
+        if "rows" not in e:
+            L += [f"## {name}: no design ({e['status']}: {e['reason']})", ""]
+            continue
+        L += [f"## {name} (gains {', '.join(f'{x:.5g}' for x in e['gains'])}; S = {e['static_sensitivity']:.3g})", "",
+              "| step | on | size | outcome | final displacement (sim) | linear model | direction of both balls |",
+              "|---|---|---|---|---|---|---|"]
+        for r in e["rows"]:
+            fin = ", ".join(f"{b} {v * 1e3:+.4f}" for b, v in r["final_displacement_m"].items()) if r["levitated"] else "—"
+            lin = ", ".join(f"{b} {v * 1e3:+.4f}" for b, v in r["linear_final_displacement_m"].items())
+            L.append(f"| {r['kind']} | {r['ball']} | {r['value_m'] * 1e6:.0f} µm | "
+                     f"{'levitated' if r['levitated'] else '**' + str(r['failure']) + '**'} | {fin} | {lin} | "
+                     f"{', '.join(f'{b} {d}' for b, d in r['directions'].items())} |")
+        L.append("")
+    L += ["## Against the paper", "",
+          "- **Both balls always move the same way.** At rest a_j z_j + b_j u = 0 gives z_1/z_2 = "
+          "(b1/a1)/(b2/a2) > 0 for any gains: one angle moves both balls in the same direction. The body of "
+          "section 5.2 agrees (both balls move up, or both down); the abstract's claim that the left ball moves "
+          "with the disturbance and the right one against it cannot happen in this model.",
+          "- **Which way depends on where the step enters.** A +step of a ball's *reference* moves both balls up "
+          "when it is on the ball with the negative gains (left, a21 < a43) and down when on the other; a +step "
+          "*added to the sensor reading* does the opposite. The paper reports right step: both up, left step: both "
+          "down, which matches a disturbance added to the measured position (our `sensor` kind), not a reference "
+          "step. With the balls swapped the same rule, applied to the new ball order, reverses the outcome, as "
+          "Fig. 7 reports.",
+          "- **The 0.06 mm step cannot be reproduced with this model.** Every design's static sensitivity S ≥ ~44 "
+          "on the full model (≈ 14.7 on the servo model, where no design survives quantisation), so a 0.06 mm "
+          "step asks for a new rest ≥ 2.6 mm away — beyond the 1.8–2.2 mm gaps: the simulation strikes a yoke "
+          "or loses a ball, as the linear prediction says it must. At 2 µm the same designs settle where the "
+          "linear model predicts (table). Either the real rig's a1 and a2 differ more than the printed parameters "
+          "give (S ≈ a_l/(a_l − a_s) grows as the balls become alike), or the step was smaller or entered "
+          "elsewhere than the paper says.", "",
+          "## Derivative filter and quantisation (at rest, 1 s)", "",
+          "| design | τ [ms] | linear full model | nonlinear, 2 µm quantisation |", "|---|---|---|---|"]
+    for f in s["filter_study"]:
+        L.append(f"| {f['design']} | {f['tau_s'] * 1e3:g} | {'stable' if f['linear_full_model_stable'] else 'unstable'} "
+                 f"| {'levitated' if f['levitated_at_rest_with_quantisation'] else '**' + str(f['failure']) + '**'} |")
+    L += ["", "Linear stability is not enough: with τ ≤ 2 ms the quantisation steps reach the servo as angle "
+          "spikes of kd·2 µm/(τ + T), the PD3 derivative on the error turns each into a speed kick beyond the "
+          "180 r/min limit, and the ball is lost. This is why `problems/sun2018.yaml` uses τ = 5 ms and tunes on "
+          "the `full` model.", "", "## Monte Carlo (1000 trials, seed 2018, 1 s, at rest)", "",
+          "| uncertainty | levitated | failures | worst trial |", "|---|---|---|---|"]
+    for label, mc in s["monte_carlo"].items():
+        w = mc["worst_trial"]
+        L.append(f"| {label} | {mc['levitated_fraction']:.1%} | "
+                 f"{', '.join(f'{k}: {v}' for k, v in mc['failures'].items()) or '—'} | "
+                 f"#{w['trial']}: {w['failure'] or 'levitated'} |")
+    L += ["", "With the file's tolerances almost no trial levitates: a 5 % error in k_j shifts ball j's equilibrium "
+          "gap by ~2.5 % (≈ 0.1 mm), which the PD loop, holding both balls with one angle and no integral action, "
+          "amplifies by S ≈ 50 into millimetres. A PD design on this rig needs its parameters known to a few "
+          "tenths of a percent (tight box), or an integral action / a reference that follows the true equilibrium "
+          "(the paper's balls do settle at new gaps after each step, consistent with this).", ""]
+    return "\n".join(L)
 
 
 def main(argv=None) -> int:
@@ -414,8 +550,10 @@ def main(argv=None) -> int:
     for name, d in tr["designs"].items():
         if d["gains"]:
             (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
+    sim = simulation_results(out, plots=not args.no_plots)
     for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
-                          ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr))):
+                          ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr)),
+                          ("simulation", sim, _md_simulation(sim))):
         (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
         (out / f"{name}.md").write_text(md)
         print(f"wrote {out / name}.json, .md")

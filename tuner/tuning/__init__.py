@@ -74,7 +74,7 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
     if lin.n_balls != 2 or np.any(lin.gamma != 0):
         raise TunerInputError("--objective", "objective", "center needs N = 2 balls without damping (the kp slice "
                               "is a polyhedron only then)", f"N={lin.n_balls}")
-    decay = tune(replace(problem, objective="decay"), method=method, simulate=False)
+    decay = _tune(replace(problem, objective="decay"), method=method)
     if not decay.ok:
         return replace(decay, problem=problem, reason="center: the decay design that fixes kd failed: " + decay.reason)
     kd = decay.gains.kd
@@ -95,9 +95,26 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
     """Solve a tuning problem and return a verified :class:`TuningResult`.
 
-    ``simulate`` is reserved for the nonlinear-simulation check (a later stage);
-    eigenvalue verification always runs. ``progress(i, n)`` is called after each start.
+    Every result is verified by the eigenvalues of the closed loop on every plant; with
+    ``simulate`` (default) an optimal result must also survive the nonlinear simulation of
+    :func:`tuner.simulate.validate_design` (rest with quantisation, a small reference step on
+    each ball), else it is returned as ``verification_failed`` without gains.
+    ``progress(i, n)`` is called after each start.
     """
+    res = _tune(problem, method, progress)
+    if simulate and res.ok and problem.rig.servo is not None and problem.rig.controller is not None:
+        from dataclasses import replace as _replace
+        from ..simulate import validate_design
+        v = validate_design(problem.rig, res.gains)
+        res.certificate["simulation"] = v
+        if not v["passed"]:
+            return _replace(res, status="verification_failed", gains=None,
+                            reason="nonlinear simulation failed: " + "; ".join(v["failures"]))
+    return res
+
+
+def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> TuningResult:
+    """The optimisation itself (no simulation)."""
     if method not in METHODS:
         raise TunerInputError("--method", "method", f"must be one of {', '.join(METHODS)}", method)
     nominal = problem.nominal()

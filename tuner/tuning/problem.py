@@ -247,7 +247,10 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
 
 
 def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
-    """A problem from the parameter file's ``tuning`` section, with keyword overrides (None = keep)."""
+    """A problem from the parameter file's ``tuning`` section, with keyword overrides.
+
+    None keeps the file's value; ``math.inf`` for a bound removes it.
+    """
     t = rig.tuning
     nominal = linearise(operating_point(rig, overrides.get("at") or t.at))
     a, b = float(np.max(nominal.a)), float(np.min(np.abs(nominal.b)))
@@ -261,6 +264,9 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     for k, v in overrides.items():
         if v is not None:
             base[k] = v
+    for k in ("max_natural_frequency", "max_static_sensitivity"):   # inf clears a bound of the file
+        if base[k] is not None and math.isinf(base[k]):
+            base[k] = None
     prob = TuningProblem(rig=rig, **base)
     _validate(prob)
     return prob

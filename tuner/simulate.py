@@ -1,0 +1,404 @@
+"""Nonlinear closed-loop simulation of the rig, vectorised over Monte Carlo trials.
+
+Plant (per trial, per ball j; z_j up-positive displacement from the setpoint gap d_j0)::
+
+    m_j z̈_j = k_j sin²(θ + δθ) / (Δd_j + d_j0 − z_j)² − m_j g − c_j ż_j + f_j(t)
+    J θ̈     = kp3 (θ_ref − θ) + kd3 (θ̇_ref − θ̇)      (or − kd3 θ̇: derivative on the measurement)
+
+θ_ref is held between samples (zero-order hold), so with the derivative on the
+error each new sample's jump Δθ_ref gives the impulse kd3·Δθ_ref, i.e. an
+instantaneous Δθ̇ = (kd3/J)·Δθ_ref — the exact continuous response to a staircase
+reference. Between samples the state advances by fixed-step RK4 (``substeps``
+per sample). Limits: the servo speed is clipped to ±max_speed, the torque
+(continuous part) to ±max_torque, the angle stays inside its limits. δθ is the
+trial's offset of the magnetic angle from the servo's (θ0 uncertainty).
+
+The sensor reads each gap, adds the sensor offset of the scenario, and
+quantises to its resolution; a reading outside its range means the ball is
+**lost**, a gap that reaches zero means it **struck** the yoke: either ends the
+trial as a failure. The controller is :class:`tuner.controller.RigController`,
+the same object the exported YAML builds.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .controller import ControllerConfig, RigController
+from .errors import TunerInputError
+from .plant import equilibrium_gaps
+from .rig import Rig
+
+__all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
+           "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "validate_design",
+           "settling_metrics", "terminal_progress"]
+
+KINDS = ("reference", "sensor", "force", "impulse")
+
+
+@dataclass(frozen=True)
+class Step:
+    """A disturbance at ``time_s``: reference or sensor offset [m, up-positive], force [N, up], impulse [N·s, up]."""
+
+    kind: str
+    ball: int
+    value: float
+    time_s: float = 0.05
+    trial: int | None = None      # None: every trial; else only that trial of a vectorised run
+
+
+def parse_step(text: str, rig: Rig, time_s: float = 0.05) -> Step:
+    """Parse ``KIND:BALL:VALUE`` (VALUE in SI: m for reference/sensor, N for force, N·s for impulse)."""
+    parts = str(text).split(":")
+    if len(parts) != 3:
+        raise TunerInputError("--step", "step", "must be KIND:BALL:VALUE, e.g. reference:left:6e-5", text)
+    kind, ball, value = (p.strip() for p in parts)
+    if kind not in KINDS:
+        raise TunerInputError("--step", "step kind", f"must be one of {', '.join(KINDS)}", kind)
+    if ball not in rig.ball_names:
+        raise TunerInputError("--step", "step ball", f"must be a ball of rig {rig.name} ({', '.join(rig.ball_names)})",
+                              ball)
+    try:
+        v = float(value)
+    except ValueError:
+        raise TunerInputError("--step", "step value", "must be a number in SI units (m, N or N·s)", value) from None
+    if not math.isfinite(v):
+        raise TunerInputError("--step", "step value", "must be finite", value)
+    return Step(kind, rig.ball_names.index(ball), v, time_s)
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """Physical parameters of ``trials`` rigs, arrays of shape (trials, N) or (trials,)."""
+
+    mass_kg: np.ndarray
+    force_constant_N_m2: np.ndarray
+    gap_compensation_m: np.ndarray
+    damping_N_s_per_m: np.ndarray
+    theta_offset_rad: np.ndarray
+
+    @property
+    def trials(self) -> int:
+        return self.mass_kg.shape[0]
+
+
+def nominal_sample(rig: Rig, trials: int = 1) -> PlantSample:
+    def col(attr):
+        return np.tile([getattr(b, attr) for b in rig.balls], (trials, 1)).astype(float)
+    return PlantSample(col("mass_kg"), col("force_constant_N_m2"), col("gap_compensation_m"),
+                       col("damping_N_s_per_m"), np.zeros(trials))
+
+
+def sample_uncertainty(rig: Rig, trials: int, seed: int = 0) -> PlantSample:
+    """Uniform draws from the file's uncertainty box (every ball and θ0 independently), seeded."""
+    rng = np.random.default_rng(seed)
+    u = rig.uncertainty
+    nom = nominal_sample(rig, trials)
+    n = rig.n_balls
+
+    def draw(rel, shape):
+        return 1 + rel * (2 * rng.random(shape) - 1)
+    return PlantSample(nom.mass_kg * draw(u.mass_rel, (trials, n)),
+                       nom.force_constant_N_m2 * draw(u.force_constant_rel, (trials, n)),
+                       nom.gap_compensation_m * draw(u.gap_compensation_rel, (trials, n)),
+                       nom.damping_N_s_per_m,
+                       rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1))
+
+
+def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) -> ControllerConfig:
+    """The discrete controller for ``gains`` on ``rig``: setpoints at the true equilibrium of θ0."""
+    ctl = rig.controller
+    if ctl is None and sample_time_s is None:
+        raise TunerInputError(rig.source, "controller", "is required for simulation (sample time, derivative filter)",
+                              show_value=False)
+    T = sample_time_s or ctl.sample_time_s
+    limits = rig.servo.angle_limits_rad if rig.servo is not None and rig.servo.angle_limits_rad \
+        else rig.magnet.angle_range_rad
+    return ControllerConfig(sample_time_s=T, kp_rad_per_m=tuple(gains.kp), kd_rad_s_per_m=tuple(gains.kd),
+                            derivative_filter_s=ctl.derivative_filter_s if ctl else 0.0,
+                            computation_delay_samples=ctl.computation_delay_samples if ctl else 0,
+                            setpoint_gaps_m=tuple(float(x) for x in equilibrium_gaps(rig)),
+                            theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits))
+
+
+@dataclass
+class SimResult:
+    """Outcome of a simulation of ``trials`` rigs (traces only when recorded)."""
+
+    levitated: np.ndarray                 # (trials,) bool
+    failure: list                         # per trial: None, "struck yoke: <ball>", "lost: <ball> left the sensor range"
+    failure_time_s: np.ndarray
+    final_displacement_m: np.ndarray      # (trials, N), mean over the last 10 % of the run
+    max_angle_excursion_rad: np.ndarray   # (trials,)
+    max_speed_rad_s: np.ndarray
+    saturation_time_s: np.ndarray
+    max_displacement_m: np.ndarray        # (trials,) largest |z| of any ball
+    final_speed_m_s: np.ndarray           # (trials,) largest |ż| over the last 10 %
+    final_span_m: np.ndarray              # (trials,) largest (max − min) of any ball's z over the last 10 %
+    t: np.ndarray | None = None
+    z: np.ndarray | None = None           # (samples, N) displacement of trial 0 [m]
+    theta_ref: np.ndarray | None = None   # (samples,) [rad]
+    theta: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
+             plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
+             progress: Callable[[float], None] | None = None, controller: RigController | None = None) -> SimResult:
+    """Run the closed loop for ``duration_s`` with the disturbances ``steps``; see the module docstring."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise TunerInputError("--duration", "duration", "must be > 0 s", duration_s)
+    if rig.servo is None:
+        raise TunerInputError(rig.source, "servo", "is required for the nonlinear simulation (the rig's actuator)",
+                              show_value=False)
+    T = config.sample_time_s
+    if not (math.isfinite(T) and T > 0):
+        raise TunerInputError("controller", "sample_time_s", "must be > 0", T)
+    P = plant or nominal_sample(rig)
+    M, N = P.mass_kg.shape
+    g = rig.gravity_m_s2
+    sv = rig.servo
+    J, kp3, kd3 = sv.inertia_kg_m2, sv.kp3_N_m_per_rad, sv.kd3_N_m_s_per_rad
+    on_error = sv.derivative_on == "error"
+    wmax = sv.max_speed_rad_s or np.inf
+    tmax = sv.max_torque_N_m or np.inf
+    th_lo, th_hi = sv.angle_limits_rad or rig.magnet.angle_range_rad
+    sensor = rig.sensor
+    res_q = sensor.resolution_m if (sensor is not None and quantise) else 0.0
+    s_lo, s_hi = sensor.range_m if sensor is not None else (0.0, np.inf)
+    d0 = np.asarray(config.setpoint_gaps_m, float)[None, :]
+    m, k, dd, c = P.mass_kg, P.force_constant_N_m2, P.gap_compensation_m, P.damping_N_s_per_m
+    off = P.theta_offset_rad
+
+    ctl = controller or RigController(config, trials=M)
+    n_samples = int(round(duration_s / T))
+    h = T / substeps
+    # state
+    z = np.zeros((M, N))
+    v = np.zeros((M, N))
+    th = np.full(M, config.theta0_rad)
+    om = np.zeros(M)
+    th_ref = np.full(M, config.theta0_rad)
+    alive = np.ones(M, bool)
+    failure = [None] * M
+    fail_t = np.full(M, np.nan)
+    ref = np.zeros((M, N))
+    n_off = np.zeros((M, N))
+    f_ext = np.zeros((M, N))
+    max_exc = np.zeros(M)
+    max_w = np.zeros(M)
+    sat = np.zeros(M)
+    max_z = np.zeros(M)
+    tail_from = int(0.9 * n_samples)
+    tail_sum = np.zeros((M, N))
+    tail_n = 0
+    tail_v = np.zeros(M)
+    tail_lo = np.full((M, N), np.inf)
+    tail_hi = np.full((M, N), -np.inf)
+    rec_z = np.empty((n_samples, N)) if record else None
+    rec_tr = np.empty(n_samples) if record else None
+    rec_th = np.empty(n_samples) if record else None
+    pending = sorted(steps, key=lambda s: s.time_s)
+
+    def deriv(z_, v_, th_, om_):
+        gap = dd + d0 - z_
+        lift = k * np.sin(th_ + off)[:, None] ** 2 / gap ** 2
+        a = (lift - m * g - c * v_ + f_ext) / m
+        torque = np.clip(kp3 * (th_ref - th_) - kd3 * om_, -tmax, tmax)
+        return v_, a, om_, torque / J
+
+    every = max(1, n_samples // 100)
+    for i in range(n_samples):
+        t = i * T
+        while pending and pending[0].time_s <= t + 1e-12:
+            s = pending.pop(0)
+            rows = slice(None) if s.trial is None else slice(s.trial, s.trial + 1)
+            if s.kind == "reference":
+                ref[rows, s.ball] += s.value
+            elif s.kind == "sensor":
+                n_off[rows, s.ball] += s.value
+            elif s.kind == "force":
+                f_ext[rows, s.ball] += s.value
+            else:  # impulse: momentum change
+                v[rows, s.ball] += s.value / m[rows, s.ball]
+        gap = d0 - z
+        y = gap - n_off                        # an up-positive offset n on z reads as a smaller gap
+        if res_q:
+            y = np.round(y / res_q) * res_q
+        struck = alive & np.any(gap <= 0, axis=1)
+        lost = alive & ~struck & np.any((y < s_lo) | (y > s_hi), axis=1)
+        for idx in np.flatnonzero(struck | lost):
+            j = int(np.argmax(gap[idx] <= 0)) if struck[idx] else int(np.argmax((y[idx] < s_lo) | (y[idx] > s_hi)))
+            failure[idx] = (f"struck yoke: {rig.ball_names[j]}" if struck[idx]
+                            else f"lost: {rig.ball_names[j]} left the sensor range")
+            fail_t[idx] = t
+        alive &= ~(struck | lost)
+        new_ref = ctl.step(y, ref)
+        if on_error:
+            om = om + (kd3 / J) * (new_ref - th_ref) * alive
+        th_ref = np.where(alive, new_ref, th_ref)
+        for _ in range(substeps):
+            k1 = deriv(z, v, th, om)
+            k2 = deriv(z + 0.5 * h * k1[0], v + 0.5 * h * k1[1], th + 0.5 * h * k1[2], om + 0.5 * h * k1[3])
+            k3 = deriv(z + 0.5 * h * k2[0], v + 0.5 * h * k2[1], th + 0.5 * h * k2[2], om + 0.5 * h * k2[3])
+            k4 = deriv(z + h * k3[0], v + h * k3[1], th + h * k3[2], om + h * k3[3])
+            a_ = alive[:, None]
+            z = np.where(a_, z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), z)
+            v = np.where(a_, v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), v)
+            th = np.where(alive, th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), th)
+            om = np.where(alive, om + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]), om)
+            om = np.clip(om, -wmax, wmax)
+            hit = (th < th_lo) | (th > th_hi)
+            th = np.clip(th, th_lo, th_hi)
+            om = np.where(hit, 0.0, om)
+        saturated = (np.abs(om) >= wmax * (1 - 1e-9)) | (th <= th_lo) | (th >= th_hi)
+        sat += saturated * alive * T
+        max_exc = np.maximum(max_exc, np.abs(th - config.theta0_rad) * alive)
+        max_w = np.maximum(max_w, np.abs(om) * alive)
+        max_z = np.maximum(max_z, np.max(np.abs(z), axis=1) * alive)
+        if i >= tail_from:
+            tail_sum += z
+            tail_n += 1
+            tail_v = np.maximum(tail_v, np.max(np.abs(v), axis=1))
+            tail_lo = np.minimum(tail_lo, z)
+            tail_hi = np.maximum(tail_hi, z)
+        if record:
+            rec_z[i] = z[0]
+            rec_tr[i] = th_ref[0]
+            rec_th[i] = th[0]
+        if progress is not None and (i % every == 0 or i == n_samples - 1):
+            progress((i + 1) / n_samples)
+    final = tail_sum / max(tail_n, 1)
+    return SimResult(levitated=alive.copy(), failure=failure, failure_time_s=fail_t, final_displacement_m=final,
+                     max_angle_excursion_rad=max_exc, max_speed_rad_s=max_w, saturation_time_s=sat,
+                     max_displacement_m=max_z, final_speed_m_s=tail_v,
+                     final_span_m=np.max(tail_hi - tail_lo, axis=1),
+                     t=np.arange(n_samples) * T if record else None, z=rec_z, theta_ref=rec_tr, theta=rec_th)
+
+
+def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:
+    """Steady-state displacement [m] of each ball predicted by the linear model for the steps.
+
+    At rest a_j z_j + b_j u + f_j/m_j = 0 and u = −Σ kp_i (z_i − r_i + n_i); solved as N + 1
+    linear equations (damping, servo and derivative terms vanish at DC; impulses leave no offset).
+    """
+    N = lin.n_balls
+    r, n, f = np.zeros(N), np.zeros(N), np.zeros(N)
+    for s in steps:
+        {"reference": r, "sensor": n, "force": f}.get(s.kind, np.zeros(N))[s.ball] += s.value
+    kp = np.asarray(gains.kp)
+    masses = np.array([b.mass_kg for b in lin.rig.balls])
+    A = np.zeros((N + 1, N + 1))
+    rhs = np.zeros(N + 1)
+    for j in range(N):
+        A[j, j] = lin.a[j]
+        A[j, N] = lin.b[j]
+        rhs[j] = -f[j] / masses[j]
+    A[N, :N] = kp
+    A[N, N] = 1.0
+    rhs[N] = float(np.dot(kp, r - n))
+    return np.linalg.solve(A, rhs)[:N]
+
+
+def settling_metrics(t: np.ndarray, z: np.ndarray, final: np.ndarray, t0: float, resolution: float) -> dict:
+    """Settling time (2 % band of each ball's change, at least 2 sensor steps) and overshoot after t0."""
+    mask = t >= t0
+    tt, zz = t[mask], z[mask]
+    settle, overshoot = 0.0, []
+    for j in range(z.shape[1]):
+        change = final[j] - zz[0, j]
+        band = max(0.02 * abs(change), 2 * resolution, 1e-9)
+        outside = np.flatnonzero(np.abs(zz[:, j] - final[j]) > band)
+        settle = max(settle, (tt[outside[-1]] - t0 + (tt[1] - tt[0])) if outside.size else 0.0)
+        if abs(change) > 2 * resolution:
+            peak = np.max((zz[:, j] - zz[0, j]) * np.sign(change))
+            overshoot.append(max(0.0, (peak - abs(change)) / abs(change) * 100))
+        else:
+            overshoot.append(0.0)
+    return {"settling_time_s": settle, "overshoot_percent": overshoot}
+
+
+def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
+                duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
+    """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks)."""
+    if trials < 1:
+        raise TunerInputError("--trials", "trials", "must be >= 1", trials)
+    P = sample_uncertainty(rig, trials, seed)
+    lev = np.zeros(trials, bool)
+    fails, worst = [], None
+    max_z = np.zeros(trials)
+    for s in range(0, trials, chunk):
+        sl = slice(s, min(trials, s + chunk))
+        part = PlantSample(P.mass_kg[sl], P.force_constant_N_m2[sl], P.gap_compensation_m[sl],
+                           P.damping_N_s_per_m[sl], P.theta_offset_rad[sl])
+        done = s / trials
+        frac = (sl.stop - sl.start) / trials
+        r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=part, record=False,
+                     progress=(lambda x, d=done, fr=frac: progress(d + fr * x)) if progress else None)
+        ok = r.levitated & (r.final_span_m <= settle_band(rig))
+        lev[sl] = ok
+        fails += [f or ("still moving at the end" if not o else None) for f, o in zip(r.failure, ok)]
+        max_z[sl] = np.where(r.levitated, r.max_displacement_m, np.inf)
+    w = int(np.argmax(max_z))
+    worst = {"trial": w, "levitated": bool(lev[w]), "failure": fails[w],
+             "max_displacement_m": None if not np.isfinite(max_z[w]) else float(max_z[w]),
+             "mass_kg": P.mass_kg[w].tolist(), "force_constant_N_m2": P.force_constant_N_m2[w].tolist(),
+             "gap_compensation_m": P.gap_compensation_m[w].tolist(), "theta_offset_rad": float(P.theta_offset_rad[w])}
+    reasons: dict = {}
+    for f in fails:
+        if f:
+            key = f.split(":")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+    return {"trials": trials, "seed": seed, "levitated_fraction": float(lev.mean()), "levitated": int(lev.sum()),
+            "failures": reasons, "worst_trial": worst}
+
+
+def terminal_progress(label: str):
+    """A progress bar on stderr when it is a terminal (else silent)."""
+    if not sys.stderr.isatty():
+        return None
+    state = {"last": -1}
+
+    def show(x: float):
+        pct = int(100 * x)
+        if pct != state["last"]:
+            state["last"] = pct
+            bar = "#" * (pct // 4)
+            print(f"\r{label} [{bar:<25}] {pct:3d}%", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
+    return show
+
+
+def settle_band(rig: Rig) -> float:
+    """At rest means every ball's z spans at most this band [m] over the last 10 % of a run.
+
+    Quantisation keeps a PD loop in a limit cycle whose amplitude is about the static
+    sensitivity times the resolution (tens of µm on the paper's rig), so the band is 5 % of
+    the smallest equilibrium gap, and at least 10 sensor resolutions.
+    """
+    res = rig.sensor.resolution_m if rig.sensor else 1e-6
+    return max(10 * res, 0.05 * float(np.min(equilibrium_gaps(rig))))
+
+
+def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: float = 1.0) -> dict:
+    """The nonlinear check ``tuner tune`` runs before it reports success.
+
+    N trials in one vectorised run: trial j holds the rig at rest with the sensor's
+    quantisation, then steps ball j's reference by ``step_resolutions`` sensor steps
+    at 0.2 s. Passes when every trial stays levitated and is at rest at the end (:func:`settle_band`).
+    """
+    if rig.servo is None or rig.controller is None:
+        return {"ran": False, "reason": "the rig has no servo or no controller section: nothing to simulate"}
+    res = rig.sensor.resolution_m if rig.sensor else 1e-6
+    steps = [Step("reference", j, step_resolutions * res, 0.2, trial=j) for j in range(rig.n_balls)]
+    r = simulate(rig, controller_config(rig, gains), steps=steps, duration_s=duration_s,
+                 plant=nominal_sample(rig, rig.n_balls), record=False)
+    ok = r.levitated & (r.final_span_m <= settle_band(rig))
+    fails = [f"trial {j} ({rig.ball_names[j]} reference step): " + (r.failure[j] or "still moving at the end")
+             for j in range(rig.n_balls) if not ok[j]]
+    return {"ran": True, "passed": bool(ok.all()), "failures": fails, "step_m": step_resolutions * res,
+            "duration_s": duration_s, "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),
+            "max_displacement_m": float(np.max(r.max_displacement_m))}
