@@ -55,3 +55,6 @@ tuning:
   max_static_sensitivity: 50
   kp_bound_rad_per_m: 2.0e5     # the box the region maps and the tuner search; it contains
   kd_bound_rad_s_per_m: 4.0e3   # the published gains (|kp| ≤ 1.2e5, |kd| ≤ 1.6e3)
+rig_units:                      # the dSPACE I/O: sensor amplifier and servo-drive command (assumed)
+  sensor_V_per_m: 2857.0        # 10 V over the 3.5 mm range
+  angle_command: deg

@@ -163,19 +163,8 @@ def _print_check(rep: dict) -> None:
 
 # ---------------------------------------------------------------- tune
 def _atomic_write(path: str, text: str, force: bool = True) -> None:
-    """Write text to path via a temporary file and a rename; refuse a missing directory."""
-    target = Path(path)
-    if not target.parent.exists():
-        raise TunerInputError("--out", "out", "must be in an existing directory", str(target.parent))
-    if target.exists() and not force:
-        raise TunerInputError("--out", "out", "already exists (use --force to replace it)", str(target))
-    tmp = target.with_name(f".{target.name}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(target)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise TunerInputError("--out", "out", f"must be writable ({exc.strerror})", str(target)) from None
+    from .fileio import atomic_write_text
+    atomic_write_text(path, text, force=force)
 
 
 def _progress(i: int, n: int) -> None:
@@ -197,10 +186,21 @@ def tune_report(args) -> tuple[dict, int]:
     res = tune(prob, method=args.method, progress=_progress)
     rep = res.to_json()
     rep["file"] = str(args.params)
+    if args.export:
+        _check_out(args.export, force=True)
     if res.ok and args.out:
         from .gainsfile import dump_gains
         _atomic_write(args.out, dump_gains(res.gains, rig))
         rep["out"] = str(args.out)
+    if res.ok and args.export:
+        from .export import ExportRefused, build_export, write_export
+        try:
+            write_export(build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec()), args.export,
+                         force=True)
+            rep["export"] = str(args.export)
+        except ExportRefused as exc:
+            rep["export_refused"] = str(exc)
+            return rep, EXIT_REFUSED
     return rep, (EXIT_OK if res.ok else EXIT_REFUSED)
 
 
@@ -255,6 +255,13 @@ def _controller_gains(args, rig):
                               "FILE", show_value=False)
     if args.gains is not None:
         return parse_gains(args.gains, rig.n_balls)
+    from .rig import read_yaml
+    from .stability import Gains
+    data = read_yaml(args.controller)
+    if isinstance(data, dict) and data.get("format") == "tuner-controller":
+        from .export import read_controller
+        cfg = read_controller(args.controller, None).config
+        return Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m)
     return load_gains(args.controller, rig)
 
 
@@ -345,6 +352,44 @@ def _print_validate(rep: dict) -> None:
           f"{w['force_constant_N_m2']} N·m², Δd {w['gap_compensation_m']} m, θ offset {w['theta_offset_rad']:.3g} rad")
 
 
+# ---------------------------------------------------------------- export / verify
+def export_report(args) -> tuple[dict, int]:
+    from .export import ExportRefused, build_export, write_export
+    from .rig import load_rig
+
+    rig = load_rig(args.params)
+    ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file)
+    gains = _load_gains_arg(ns, rig)
+    _check_out(args.out, args.force)
+    try:
+        content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed)
+    except ExportRefused as exc:
+        return {"ok": False, "reason": str(exc), "out": None}, EXIT_REFUSED
+    write_export(content, args.out, force=args.force)
+    v = content["validation"]
+    return {"ok": True, "out": str(args.out), "checksum": content["checksum"]["value"],
+            "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
+            "simulation_passed": v["simulation"]["passed"]}, EXIT_OK
+
+
+def _check_out(out: str, force: bool) -> None:
+    p = Path(out)
+    if not p.parent.exists():
+        raise TunerInputError("--out", "out", "must be in an existing directory", str(p.parent))
+    if p.exists() and not force:
+        raise TunerInputError("--out", "out", "already exists (use --force to replace it)", str(p))
+
+
+def verify_report(args) -> dict:
+    from .export import verify_file
+    from .rig import load_rig
+
+    sha = load_rig(args.params).sha256 if args.params else None
+    rep = verify_file(args.file, sha)
+    rep["file"] = str(args.file)
+    return rep
+
+
 # ---------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
@@ -408,6 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="seed of the start points")
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
     t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
+    t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
+    t.add_argument("--timestamp", default="unspecified", help="provenance timestamp of --export")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),
                            ("validate", "Monte Carlo over the parameter file's uncertainty box")):
@@ -416,7 +463,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "sensor's range and quantisation.")
         sp_.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
         sp_.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-        sp_.add_argument("--controller", metavar="FILE", help="gains file (or exported controller file)")
+        sp_.add_argument("--controller", metavar="FILE", help="gains file or exported controller file (checked as "
+                         "tuner verify does)")
         sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
                          help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
                          "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
@@ -429,6 +477,26 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")
             sp_.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
+    e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
+                       description="Validate the gains (full-model Hurwitz test and the nonlinear simulation) and "
+                       "write the versioned controller YAML (docs/export-format.md) atomically. Exit 3 and nothing "
+                       "written when the gains are unstable or fail validation.")
+    e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML)")
+    e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
+    e.add_argument("--force", action="store_true", help="replace an existing file")
+    e.add_argument("--timestamp", default="unspecified",
+                   help="provenance timestamp (caller-supplied, so that the output is reproducible)")
+    e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    vf = sub.add_parser("verify", help="check an exported controller file",
+                        description="Refuse a file whose version, units, keys, numbers, checksum or stability "
+                        "re-check is off; with --params, also one whose parameter file changed since export.")
+    vf.add_argument("file", metavar="FILE", help="exported controller file")
+    vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match (SHA-256)")
+    vf.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
 
@@ -478,6 +546,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "validate":
             rep = validate_report(args)
             print(_json(rep)) if args.json else _print_validate(rep)
+        elif args.command == "export":
+            rep, code = export_report(args)
+            print(_json(rep)) if args.json else print(
+                f"wrote {rep['out']} (checksum {rep['checksum'][:16]}…)" if rep["ok"] else f"refused: {rep['reason']}")
+            if code != EXIT_OK:
+                print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
+            return code
+        elif args.command == "verify":
+            rep = verify_report(args)
+            print(_json(rep)) if args.json else print(
+                f"{rep['file']}: OK" if rep["ok"] else f"{rep['file']}: REFUSED\n" + "\n".join(f"  - {r}" for r in rep["reasons"]))
+            return EXIT_OK if rep["ok"] else EXIT_REFUSED
         elif args.command == "region":
             from .region import region_cli
             rep = region_cli(args)

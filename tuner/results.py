@@ -551,6 +551,11 @@ def main(argv=None) -> int:
         if d["gains"]:
             (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
     sim = simulation_results(out, plots=not args.no_plots)
+    from .export import build_export, write_export
+    full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
+    write_export(build_export(rig, full, timestamp="2026-12-12T00:00:00Z", spec=tr["designs"]["full-default"]["spec"],
+                              trials=200, seed=2018), out / "controller.yaml", force=True)
+    print(f"wrote {out / 'controller.yaml'}")
     for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
                           ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr)),
                           ("simulation", sim, _md_simulation(sim))):

@@ -21,7 +21,7 @@ from .errors import ParameterError
 
 __all__ = [
     "Ball", "Magnet", "Servo", "Sensor", "ControllerSpec", "Uncertainty", "MagneticCircuit",
-    "TuningDefaults", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
+    "TuningDefaults", "RigUnits", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
 ]
 
 RPM = 2.0 * math.pi / 60.0
@@ -123,6 +123,15 @@ class TuningDefaults:
 
 
 @dataclass(frozen=True)
+class RigUnits:
+    """Hardware signal units: sensor volts per metre, angle command unit (and counts per radian)."""
+
+    sensor_V_per_m: float
+    angle_command: str = "rad"
+    counts_per_rad: float | None = None
+
+
+@dataclass(frozen=True)
 class Rig:
     """A validated rig description. Build it with :func:`load_rig` or :func:`rig_from_mapping`."""
 
@@ -136,6 +145,7 @@ class Rig:
     uncertainty: Uncertainty = Uncertainty()
     magnetic_circuit: MagneticCircuit | None = None
     tuning: TuningDefaults = TuningDefaults()
+    rig_units: RigUnits | None = None
     source: str = "api"
     sha256: str | None = None
 
@@ -244,7 +254,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         raise ParameterError(source, "top level", "must be a mapping of keys to values", kind)
     top = schema.validate_section(source, "", schema.RIG, data)
     sec = {}
-    for key in ("magnet", "servo", "sensor", "controller", "uncertainty", "magnetic_circuit", "tuning"):
+    for key in ("magnet", "servo", "sensor", "controller", "uncertainty", "magnetic_circuit", "tuning", "rig_units"):
         if top[key] is not None:
             sec[key] = schema.validate_section(source, key, schema.SECTIONS[key], top[key])
 
@@ -315,10 +325,17 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                                     computation_delay_samples=c["computation_delay_samples"])
     unc = Uncertainty(**sec["uncertainty"]) if "uncertainty" in sec else Uncertainty()
     tuning = TuningDefaults(**sec["tuning"]) if "tuning" in sec else TuningDefaults()
+    rig_units = None
+    if "rig_units" in sec:
+        ru = sec["rig_units"]
+        if ru["angle_command"] == "counts" and ru["counts_per_rad"] is None:
+            raise ParameterError(source, "rig_units.counts_per_rad", "is required when angle_command is counts",
+                                 show_value=False)
+        rig_units = RigUnits(**ru)
 
     rig = Rig(name=top["name"], balls=balls, magnet=magnet, gravity_m_s2=top["gravity_m_s2"], servo=servo,
               sensor=sensor, controller=controller, uncertainty=unc, magnetic_circuit=mc, tuning=tuning,
-              source=source)
+              rig_units=rig_units, source=source)
 
     # Every ball must hang below its yoke with a positive gap at the equilibrium of θ0.
     from .plant import equilibrium_gaps  # local import: plant depends on this module

@@ -169,6 +169,14 @@ RIG = Section("the rig (top level)", "The whole parameter file.", (
     Field("magnetic_circuit", "section", "",
           "Derive every ball's force constant and gap compensation from geometry (paper eqs. 1–12)."),
     Field("tuning", "section", "", "Defaults for the gain search and the region maps."),
+    Field("rig_units", "section", "", "What the hardware reads and writes; the export converts the gains."),
+))
+
+RIG_UNITS = Section("rig_units", "Units of the real-time hardware's signals (used by `tuner export`).", (
+    N("sensor_V_per_m", "V/m", "Sensor output per metre of gap.", required=True, low=0, low_open=True),
+    Field("angle_command", "choice", "", "Unit of the angle command the servo drive takes.", default="rad",
+          choices=("rad", "deg", "counts")),
+    N("counts_per_rad", "counts/rad", "Encoder counts per radian (required for `counts`).", low=0, low_open=True),
 ))
 
 BALL = Section("a ball", "One entry of `balls`.", (
@@ -264,7 +272,7 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
 SECTIONS: dict[str, Section] = {
     "": RIG, "balls[]": BALL, "magnet": MAGNET, "servo": SERVO, "sensor": SENSOR,
     "controller": CONTROLLER, "uncertainty": UNCERTAINTY, "magnetic_circuit": MAGNETIC_CIRCUIT,
-    "tuning": TUNING,
+    "tuning": TUNING, "rig_units": RIG_UNITS,
 }
 
 
