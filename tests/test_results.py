@@ -83,3 +83,19 @@ def test_decay_design_is_reproduced(paper_rig):
     res = tune(problem_from_rig(paper_rig, model="servo", objective="decay", min_damping=0.5, starts=2,
                                 max_static_sensitivity=math.inf), simulate=False)
     assert res.metrics["decay_rate_1_s"] == pytest.approx(committed["decay_rate"], rel=1e-6)
+
+
+def test_committed_robustness_numbers_still_hold(paper_rig):
+    from tuner.plant import linearise, operating_point
+    from tuner.robustness import margins
+    from tuner.stability import Gains
+
+    committed = _load("robustness")
+    tuned = _load("tuning")["designs"]
+    lin = linearise(operating_point(paper_rig))
+    for row in committed["rows"]:
+        if row["design"] == "published" or row["margins"]["disk_margin"] is None:
+            continue
+        m = margins(lin, Gains.from_vector(tuned[row["design"]]["gains"]), row["model"])
+        assert m["disk_margin"] == pytest.approx(row["margins"]["disk_margin"], rel=1e-6)
+        assert m["phase_margin_deg"] == pytest.approx(row["margins"]["phase_margin_deg"], rel=1e-6)

@@ -7,6 +7,7 @@ specification.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -140,6 +141,14 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
     gains = _load_gains_arg(ns, rig)
     lin = linearise(operating_point(rig, at=at))
     rep = analyse(lin, gains, model)
+    from .robustness import margins, noise_angle_rms, robustness_radius
+    m = margins(lin, gains, rep.model)
+    noise = noise_angle_rms(rig, gains)
+    radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
+        {"value": None, "reason": "the closed loop is unstable"}
+    rep = dataclasses.replace(rep, robustness={
+        "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
+        "robustness_radius": radius["value"], "robustness": radius})
     out = rep.to_json(rig.ball_names)
     out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
     return out
@@ -157,6 +166,18 @@ def _print_check(rep: dict) -> None:
     for re_, im in rep["poles"]:
         print(f"  {re_:>14.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"spectral abscissa: {rep['spectral_abscissa']:.6g} 1/s;  minimum damping ratio: {rep['min_damping']:.4f}")
+    m = rep.get("margins") or {}
+    if m.get("disk_margin") is not None:
+        gl, gh = m["gain_margin"]
+        print(f"margins at the angle command: gain ({gl:.4g}, {'∞' if gh is None else f'{gh:.4g}'}), phase "
+              f"{m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, delay {m['delay_margin_s'] * 1e3:.3g} ms, "
+              f"disk {m['disk_margin']:.3g}, Ms {m['sensitivity_peak']:.3g}")
+    elif m:
+        print(f"margins: {m.get('reason')}")
+    if rep.get("noise_angle_rms_rad") is not None:
+        print(f"angle noise from sensor quantisation: {rep['noise_angle_rms_rad']:.3g} rad RMS")
+    if rep.get("robustness_radius") is not None:
+        print(f"parametric robustness radius (m, k, θ0 within ±ρ): ρ = {rep['robustness_radius']:.4g}")
     for a in rep["advice"]:
         print(f"→ {a}")
 

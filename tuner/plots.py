@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from .region import slice_grid  # noqa: E402
 from .stability import Gains  # noqa: E402
 
-__all__ = ["plot_region_slices", "plot_time_response", "save_figure"]
+__all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_figure"]
 
 _COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -132,5 +132,55 @@ def plot_time_response(rig, result, config, path, title: str = "") -> Path:
     a2.grid(alpha=0.3)
     status = "levitated" if result.levitated[0] else f"FAILED: {result.failure[0]} at {result.failure_time_s[0]:.3f} s"
     fig.suptitle(f"{rig.name}: {title} — {status}", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_margins(num, den, m: dict, path, title: str = "") -> Path:
+    """Nyquist (with the −1 point, the unit circle and the disk-margin disk) and Bode of L(jω)."""
+    w = np.logspace(-1, 5, 6000)
+    L = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    fig = plt.figure(figsize=(13, 5.2))
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot(L.real, L.imag, lw=1.2, label="L(jω), ω > 0")
+    ax.plot(L.real, -L.imag, lw=0.8, ls="--", color="C0", alpha=0.5, label="ω < 0")
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.6, label="|L| = 1")
+    ax.plot(-1, 0, "rx", ms=9, label="−1")
+    if m.get("disk_margin"):
+        a = m["disk_margin"]
+        # balanced disk margin α: the loop tolerates every gain in the disk of diameter
+        # [(1 − α/2)/(1 + α/2), (1 + α/2)/(1 − α/2)]; shown as the excluded disk around −1
+        lo, hi = (1 - a / 2) / (1 + a / 2), (1 + a / 2) / (1 - a / 2)
+        c, r = -(1 / lo + 1 / hi) / 2, (1 / lo - 1 / hi) / 2
+        ax.add_patch(plt.Circle((c, 0), r, color="r", alpha=0.15, label=f"disk margin α = {a:.3g}"))
+    ax.set_xlim(-2.0, 1.0)
+    ax.set_ylim(-1.2, 1.2)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title("Nyquist, loop broken at the angle command", fontsize=9)
+    a1 = fig.add_subplot(2, 2, 2)
+    a2 = fig.add_subplot(2, 2, 4, sharex=a1)
+    a1.semilogx(w, 20 * np.log10(np.abs(L)))
+    a1.axhline(0, color="0.6", lw=0.6)
+    a1.set_ylabel("|L| [dB]")
+    ph = np.degrees(np.unwrap(np.angle(L)))
+    a2.semilogx(w, ph)
+    a2.set_ylabel("∠L [deg]")
+    a2.set_xlabel("ω [rad/s]")
+    for c in m.get("crossovers", []):
+        a1.axvline(c["omega_rad_s"], color="r", lw=0.6, ls=":")
+        a2.axvline(c["omega_rad_s"], color="r", lw=0.6, ls=":")
+    if m.get("phase_margin_deg") is not None:
+        gl, gh = m["gain_margin"]
+        a1.set_title(f"PM {m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, GM ({gl:.3g}, "
+                     f"{'∞' if gh is None else f'{gh:.3g}'}), delay margin {m['delay_margin_s'] * 1e3:.3g} ms, "
+                     f"Ms {m['sensitivity_peak']:.3g}", fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3, which="both")
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

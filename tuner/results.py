@@ -531,6 +531,79 @@ def _md_simulation(s: dict) -> str:
     return "\n".join(L)
 
 
+def robustness_results(tr: dict, out: Path, plots: bool = True) -> dict:
+    """Every design (and the published gains) on every robustness metric, servo and full models."""
+    from .robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
+    from .simulate import controller_config, monte_carlo
+    from .tuning.problem import metrics
+
+    rig = load_rig(ROOT / "problems" / "sun2018.yaml")
+    lin = linearise(operating_point(rig))
+    designs = {"published": list(PUBLISHED)}
+    designs.update({n: d["gains"] for n, d in tr["designs"].items() if d["gains"]})
+    rows = []
+    for name, gv in designs.items():
+        g = Gains.from_vector(gv)
+        for model in ("servo", "full"):
+            m = metrics(lin, g, model)
+            mg = margins(lin, g, model)
+            rr = robustness_radius(lin, g, model, samples=5000) if m["decay_rate_1_s"] > 0 else {"value": None}
+            rows.append({"design": name, "model": model, "decay_rate_1_s": m["decay_rate_1_s"],
+                         "min_damping": m["min_damping"], "static_sensitivity": m["static_sensitivity"],
+                         "margins": {k: v for k, v in mg.items() if k not in ("crossovers", "loop")},
+                         "robustness_radius": rr["value"]})
+        noise = noise_angle_rms(rig, g)["value_rad"]
+        for r in rows[-2:]:
+            r["noise_angle_rms_rad"] = noise
+    full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
+    from .simulate import simulate
+    sim = simulate(rig, controller_config(rig, full), duration_s=1.0)
+    tail = sim.theta_ref[int(0.5 * len(sim.theta_ref)):]
+    check = {"predicted_rms_rad": noise_angle_rms(rig, full)["value_rad"], "simulated_rms_rad": float(np.std(tail)),
+             "note": "simulated: std of the angle command over the last half of 1 s at rest (nonlinear loop)"}
+    if plots:
+        from .plots import plot_margins
+        for name in ("full-default", "decay-zeta0.5"):
+            g = Gains.from_vector(designs[name])
+            model = "full" if name == "full-default" else "servo"
+            num, den = loop_transfer(lin, g, model)
+            plot_margins(num, den, margins(lin, g, model), out / f"margins-{name}.png",
+                         title=f"sun2018, design {name}, {model} model")
+    return {"rows": rows, "noise_check": check}
+
+
+def _md_robustness(r: dict) -> str:
+    def f(x, fmt=".3g"):
+        return "—" if x is None else format(x, fmt)
+    L = ["# sun2018: robustness of every design", "",
+         "Produced by `python -m tuner.results` (`tuner check … --json` gives the same per design). Margins with the "
+         "loop broken at the angle command; gain margin = factors on L (the open loop is unstable, so the lower one "
+         "matters); ρ = largest uniform relative perturbation of masses, force constants and θ0 that keeps the loop "
+         "stable (bisection on vertices and 5000 samples); noise = RMS of the angle command from the 2 µm "
+         "quantisation through the discrete PD law. Undefined metrics (unstable loops) are shown as —.", "",
+         "| design | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | ρ | "
+         "noise [rad] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for x in r["rows"]:
+        m = x["margins"]
+        gl, gh = (m["gain_margin"] or [None, None])
+        L.append(f"| {x['design']} | {x['model']} | {x['decay_rate_1_s']:.4g} | {x['min_damping']:.3f} | "
+                 f"{x['static_sensitivity']:.3g} | {f(gl)} | {f(gh) if m['gain_margin'] else '—'} | "
+                 f"{f(m['phase_margin_deg'])} | {f(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3)} | "
+                 f"{f(m['disk_margin'])} | {f(m['sensitivity_peak'])} | {f(x['robustness_radius'])} | "
+                 f"{x['noise_angle_rms_rad']:.3g} |")
+    c = r["noise_check"]
+    L += ["", f"Noise check on the default design: predicted {c['predicted_rms_rad']:.3g} rad RMS, simulated "
+          f"{c['simulated_rms_rad']:.3g} rad RMS ({c['note']}).", "",
+          "What it says: every design here is fragile. Disk margins of 0.05–0.2 and phase margins of a few "
+          "degrees mean that a few percent of actuator gain error or a millisecond of extra delay destabilise the "
+          "loop, and ρ of a fraction of a percent matches the Monte Carlo of `simulation.md`. That is the price of "
+          "one input for two nearly alike balls (a1 ≈ a2): the loop must separate two modes that the magnet moves "
+          "almost identically. `margins-*.png` show the Nyquist and Bode plots with the margins marked.", "",
+          "Not done here: tuning *for* the disk margin or ρ (issue 7, item 5); the `robust` objective of "
+          "`tuner tune` is the vertex formulation of the tuning issue.", ""]
+    return "\n".join(L)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tuner.results", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "results"), help="results directory (default: results/)")
@@ -551,6 +624,7 @@ def main(argv=None) -> int:
         if d["gains"]:
             (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
     sim = simulation_results(out, plots=not args.no_plots)
+    rob = robustness_results(tr, out, plots=not args.no_plots)
     from .export import build_export, write_export
     full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
     write_export(build_export(rig, full, timestamp="2026-12-12T00:00:00Z", spec=tr["designs"]["full-default"]["spec"],
@@ -558,7 +632,7 @@ def main(argv=None) -> int:
     print(f"wrote {out / 'controller.yaml'}")
     for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
                           ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr)),
-                          ("simulation", sim, _md_simulation(sim))):
+                          ("simulation", sim, _md_simulation(sim)), ("robustness", rob, _md_robustness(rob))):
         (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
         (out / f"{name}.md").write_text(md)
         print(f"wrote {out / name}.json, .md")

@@ -362,6 +362,8 @@ class StabilityReport:
     min_damping: float
     advice: tuple[str, ...]
 
+    robustness: dict | None = None
+
     def to_json(self, names: Sequence[str]) -> dict:
         return {
             "model": self.model, "at": self.at,
@@ -377,6 +379,7 @@ class StabilityReport:
             "spectral_abscissa": self.spectral_abscissa,
             "min_damping": self.min_damping,
             "advice": list(self.advice),
+            **(self.robustness or {}),
         }
 
 

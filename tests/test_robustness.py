@@ -1,0 +1,110 @@
+"""Margins, noise and the parametric radius against independent computations."""
+from __future__ import annotations
+
+import json
+
+import control
+import numpy as np
+import pytest
+
+from tuner.cli import main
+from tuner.controller import ControllerConfig, RigController
+from tuner.plant import linearise, operating_point
+from tuner.robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
+from tuner.stability import Gains, closed_loop_matrix
+
+from conftest import PROBLEMS, PUBLISHED
+
+FULL = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])       # the file's default design
+SERVO = Gains.from_vector([-14045.66, -139.548, 15598.34, 146.09])     # servo ζ ≥ 0.5 optimum
+
+
+@pytest.fixture(scope="module")
+def lin(paper_rig):
+    return linearise(operating_point(paper_rig))
+
+
+def _stable(lin, g, model, k=1.0):
+    return np.max(np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(g.vector * k), model)).real) < 0
+
+
+@pytest.mark.parametrize("g,model", [(FULL, "servo"), (FULL, "full"), (SERVO, "servo"), (SERVO, "ideal")])
+def test_margins_against_python_control_and_eigenvalues(lin, g, model):
+    m = margins(lin, g, model)
+    num, den = loop_transfer(lin, g, model)
+    L = control.tf(num, den)
+    dm = control.disk_margins(L, np.logspace(-1, 5, 20000))[0]
+    assert m["disk_margin"] == pytest.approx(float(dm), rel=2e-3)
+    _, pm, *_ = control.stability_margins(L)
+    assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-3)
+    lo, hi = m["gain_margin"]
+    # L scales with the gains: the loop k·L is the gain set k·K
+    assert _stable(lin, g, model, lo * 1.001) and not _stable(lin, g, model, lo * 0.999)
+    if hi is not None:
+        assert _stable(lin, g, model, hi * 0.999) and not _stable(lin, g, model, hi * 1.001)
+    assert m["sensitivity_peak"] >= 1 / m["disk_margin"] - 1e-9 or m["sensitivity_peak"] > 1
+
+
+def test_delay_margin_by_pade(lin):
+    m = margins(lin, FULL, "servo")
+    num, den = loop_transfer(lin, FULL, "servo")
+    L = control.tf(num, den)
+    for f, expect in ((0.9, True), (1.1, False)):
+        pn, pd = control.pade(f * m["delay_margin_s"], 8)
+        cl = control.feedback(L * control.tf(pn, pd), 1)
+        assert (np.max(np.real(cl.poles())) < 0) == expect
+
+
+def test_unstable_gains_have_no_margins(lin):
+    m = margins(lin, Gains.from_vector(PUBLISHED), "servo")
+    assert m["disk_margin"] is None and m["gain_margin"] is None and "unstable" in m["reason"]
+
+
+def test_noise_rms_matches_a_direct_simulation_of_the_law(paper_rig):
+    pred = noise_angle_rms(paper_rig, FULL)["value_rad"]
+    c = paper_rig.controller
+    cfg = ControllerConfig(c.sample_time_s, FULL.kp, FULL.kd, c.derivative_filter_s, 0, (2e-3, 2e-3), 0.7, (-9, 9))
+    ctl = RigController(cfg, trials=200)
+    q = paper_rig.sensor.resolution_m
+    rng = np.random.default_rng(0)
+    out = np.array([ctl.step(2e-3 + rng.uniform(-q / 2, q / 2, (200, 2))) for _ in range(3000)])[500:]
+    assert np.std(out) == pytest.approx(pred, rel=0.02)
+
+
+def test_radius_is_tight(paper_rig, lin):
+    r = robustness_radius(lin, FULL, "full", samples=4000)
+    rho = r["value"]
+    assert 0 < rho < 0.1
+    rng = np.random.default_rng(5)
+
+    def worst(scale, n):
+        out = []
+        for _ in range(n):
+            f = 1 + scale * (2 * rng.random(5) - 1)
+            rig = paper_rig.perturbed(mass=list(f[:2]), force_constant=list(f[2:4]), theta0=f[4])
+            l2 = linearise(operating_point(rig))
+            out.append(np.max(np.linalg.eigvals(closed_loop_matrix(l2, FULL, "full")).real))
+        return max(out)
+    assert worst(0.5 * rho, 60) < 0                # inside: stable (m and k each within ±ρ/2 keep k/m within ±ρ)
+    # just outside the radius some rig is unstable: search the extreme k/m ratios
+    hit = False
+    for s1 in (-1, 1):
+        for s2 in (-1, 1):
+            for st in (-1, 1):
+                f = 1.02 * rho
+                rig = paper_rig.perturbed(mass=[1 - s1 * f, 1 - s2 * f], force_constant=[1 + s1 * f, 1 + s2 * f],
+                                          theta0=1 + st * f)
+                l2 = linearise(operating_point(rig))
+                hit |= np.max(np.linalg.eigvals(closed_loop_matrix(l2, FULL, "full")).real) >= 0
+    assert hit or not r["vertices_suffice_here"]
+
+
+def test_check_json_has_robustness_keys(capsys):
+    code = main(["check", str(PROBLEMS / "sun2018.yaml"), "--gains", ",".join(map(str, FULL.vector)), "--model",
+                 "full", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 0 and rep["stable"]
+    assert set(rep["margins"]) >= {"disk_margin", "gain_margin", "phase_margin_deg", "delay_margin_s",
+                                   "sensitivity_peak"}
+    assert len(rep["margins"]["gain_margin"]) == 2
+    assert rep["noise_angle_rms_rad"] > 0 and 0 < rep["robustness_radius"] < 1

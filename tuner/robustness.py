@@ -1,0 +1,240 @@
+"""Robustness: loop margins at the actuator input, quantisation noise, parametric radius.
+
+**Loop.** Broken at the angle command, the loop transfer is L(s) = N(s)/P0(s) with
+P0 = p(s; K = 0) and N = K·Q from :func:`tuner.stability.closed_loop_basis`, so that
+the closed-loop polynomial is P0 + N (negative feedback, 1 + L = 0). The open loop
+is unstable (the balls fall), so the *lower* gain margin matters: the loop stays
+stable for a gain k·L exactly for k in (gm_low, gm_high), found on the Hurwitz test
+of P0 + k N by bracketing and bisection. Phase margin and delay margin come from
+the crossings |L(jω)| = 1; the (balanced, σ = 0) disk margin is
+α = 2 / max_ω |S(jω) − T(jω)| with S = 1/(1 + L), T = L/(1 + L), checked in the
+tests against ``control.disk_margins``; Ms = max_ω |S(jω)|.
+
+**Noise.** Sensor quantisation q as white noise of variance q²/12 per ball and per
+sample, through the discrete filtered PD law of :mod:`tuner.controller`: the RMS of
+the angle command is q/√12 · sqrt(Σ_j ‖C_j‖₂²), ‖C_j‖₂² = Σ_k h_j[k]² of its impulse
+response (open loop: the law alone, not the loop's reaction).
+
+**Parametric radius.** ρ is the largest uniform relative perturbation of the masses,
+force constants and θ0 for which the loop stays stable. At a true equilibrium the
+linear model depends on them only through k_j/m_j and θ0 (a_j = 2g/s_j,
+s_j = sin θ0 sqrt(k_j/(m_j g)), b = 2g cot θ0). The closed-loop coefficients are
+multilinear in (a_1 … a_N) and affine in b, so they are computed exactly by
+multilinear interpolation from the 2^(N+1) corners of the (a, b) box. Vertex
+stability is *necessary* but not sufficient for a multilinear family (its value set
+need not be convex), so ρ is bisected on the vertices *and* on dense uniform samples
+of the box; the confidence statement is that a destabilising subset of relative
+volume ε escapes n samples with probability (1 − ε)^n.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+
+from .plant import LinearModel
+from .stability import Gains, _routh_stable_rows, closed_loop_basis
+
+__all__ = ["loop_transfer", "gain_margins", "frequency_margins", "margins", "noise_angle_rms",
+           "robustness_radius"]
+
+
+def loop_transfer(lin: LinearModel, gains: Gains, model: str) -> tuple[np.ndarray, np.ndarray]:
+    """(numerator, denominator) of L(s), descending powers."""
+    basis = closed_loop_basis(lin, model)
+    num = gains.vector @ basis.Q
+    return num, basis.p0.copy()
+
+
+def _stable(c: np.ndarray) -> bool:
+    with np.errstate(all="ignore"):
+        return bool(_routh_stable_rows(np.asarray(c[1:] / c[0], float)[:, None])[0])
+
+
+def gain_margins(num: np.ndarray, den: np.ndarray, k_max: float = 1e6) -> tuple[float | None, float | None]:
+    """(low, high): the loop k·L is stable for k in (low, high) ∋ 1 (None = no bound found up to k_max)."""
+    def st(k):
+        return _stable(den + k * num)
+    if not st(1.0):
+        return None, None
+
+    def edge(k_in, k_out):
+        for _ in range(200):
+            mid = math.sqrt(k_in * k_out)
+            if st(mid):
+                k_in = mid
+            else:
+                k_out = mid
+            if abs(math.log(k_out / k_in)) < 1e-12:
+                break
+        return math.sqrt(k_in * k_out)
+    lo = hi = None
+    k = 1.0
+    while k > 1 / k_max:
+        if not st(k / 2):
+            lo = edge(k, k / 2)
+            break
+        k /= 2
+    k = 1.0
+    while k < k_max:
+        if not st(k * 2):
+            hi = edge(k, k * 2)
+            break
+        k *= 2
+    return (lo if lo is not None else 0.0), hi
+
+
+def _freqs(num, den):
+    roots = np.concatenate([np.roots(den), np.roots(num) if np.any(num) else []])
+    mags = np.abs(roots[np.abs(roots) > 0])
+    lo = max(1e-2, mags.min() / 100) if mags.size else 1e-2
+    hi = mags.max() * 100 if mags.size else 1e5
+    return np.logspace(math.log10(lo), math.log10(hi), 20000)
+
+
+def frequency_margins(num: np.ndarray, den: np.ndarray) -> dict:
+    """Phase margin [deg], its crossover [rad/s], delay margin [s], disk margin, Ms on a dense log grid
+    (crossings refined by bisection)."""
+    w = _freqs(num, den)
+    L = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    S = 1 / (1 + L)
+    T = L * S
+    ms = float(np.max(np.abs(S)))
+    disk = float(2 / np.max(np.abs(S - T)))
+    mag = np.abs(L) - 1
+    idx = np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))
+    pms, dms, wcs = [], [], []
+    for i in idx:
+        a, b = w[i], w[i + 1]
+        for _ in range(80):
+            m = math.sqrt(a * b)
+            fm = abs(np.polyval(num, 1j * m) / np.polyval(den, 1j * m)) - 1
+            if np.sign(fm) == np.sign(mag[i]):
+                a = m
+            else:
+                b = m
+        wc = math.sqrt(a * b)
+        Lc = np.polyval(num, 1j * wc) / np.polyval(den, 1j * wc)
+        pm = (math.degrees(np.angle(Lc)) + 180.0 + 180.0) % 360.0 - 180.0   # distance of ∠L from −180°
+        pms.append(pm)
+        wcs.append(wc)
+        # a delay τ adds the lag ωτ: this crossing reaches −180° after a lag of pm mod 360°
+        dms.append(math.radians(pm % 360.0 or 360.0) / wc)
+    if not pms:
+        return {"phase_margin_deg": None, "crossover_rad_s": None, "delay_margin_s": None, "disk_margin": disk,
+                "sensitivity_peak": ms}
+    k = int(np.argmin(np.abs(pms)))
+    return {"phase_margin_deg": float(pms[k]), "crossover_rad_s": float(wcs[k]),
+            "delay_margin_s": float(min(dms)), "disk_margin": disk, "sensitivity_peak": ms,
+            "crossovers": [{"omega_rad_s": float(x), "phase_margin_deg": float(y)} for x, y in zip(wcs, pms)]}
+
+
+def margins(lin: LinearModel, gains: Gains, model: str) -> dict:
+    """All loop margins, or nulls with a reason when the closed loop is unstable."""
+    num, den = loop_transfer(lin, gains, model)
+    if not _stable(den + num):
+        return {"disk_margin": None, "gain_margin": None, "phase_margin_deg": None, "delay_margin_s": None,
+                "sensitivity_peak": None, "reason": "the closed loop is unstable: margins are undefined"}
+    lo, hi = gain_margins(num, den)
+    out = frequency_margins(num, den)
+    out["gain_margin"] = [lo, hi]
+    out["loop"] = "broken at the angle command (actuator input); gain margins are factors on L"
+    return out
+
+
+def noise_angle_rms(rig, gains: Gains, samples: int = 20000) -> dict:
+    """RMS [rad] of the angle command from the sensor's quantisation, through the discrete PD law."""
+    if rig.sensor is None or rig.controller is None:
+        return {"value_rad": None, "reason": "needs the sensor and controller sections"}
+    q = rig.sensor.resolution_m
+    T, tau = rig.controller.sample_time_s, rig.controller.derivative_filter_s
+    total = 0.0
+    for kp, kd in zip(gains.kp, gains.kd):
+        h = np.zeros(samples)
+        v_prev, n_prev = 0.0, 0.0
+        for k in range(samples):
+            n = 1.0 if k == 0 else 0.0
+            v = (tau * v_prev + n - n_prev) / (tau + T)
+            h[k] = kp * n + kd * v
+            v_prev, n_prev = v, n
+            if k > 10 and abs(v) < 1e-16:
+                break
+        total += float(np.sum(h ** 2))
+    return {"value_rad": q / math.sqrt(12) * math.sqrt(total), "quantisation_m": q,
+            "model": "white noise of variance q²/12 per ball and sample through the filtered PD law (open loop)"}
+
+
+def _ab(lin: LinearModel, ratio: np.ndarray, theta_f: np.ndarray):
+    """(a (M, N), b (M,)) at k_j/m_j scaled by ratio (M, N) and θ0 scaled by theta_f (M,)."""
+    rig = lin.rig
+    g = rig.gravity_m_s2
+    th0 = rig.magnet.theta0_rad
+    km = np.array([b.force_constant_N_m2 / b.mass_kg for b in rig.balls])
+    th = th0 * theta_f
+    s = np.sin(th)[:, None] * np.sqrt(km[None, :] * ratio / g)
+    return 2 * g / s, 2 * g / np.tan(th)
+
+
+def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int = 20000, seed: int = 0,
+                      include_theta0: bool = True, tol: float = 1e-4) -> dict:
+    """Largest ρ such that every rig with m, k (and θ0) within ±ρ relative stays stable (see module doc)."""
+    N = lin.n_balls
+    if np.any(lin.gamma != 0):
+        return {"value": None, "reason": "the radius assumes no air damping (c_j = 0)"}
+    if not _stable(closed_loop_basis(lin, model).coefficients(gains.vector[None, :])[0]):
+        return {"value": None, "reason": "the nominal closed loop is unstable"}
+    rng = np.random.default_rng(seed)
+    U = rng.random((samples, N + 1))
+
+    def coeffs(a, b):
+        """Closed-loop coefficients for rows of (a, b), by multilinear interpolation from box corners."""
+        a_lo, a_hi = a.min(axis=0), a.max(axis=0)
+        b_lo, b_hi = b.min(), b.max()
+        a_hi = np.where(a_hi > a_lo, a_hi, a_lo + 1e-9 * np.abs(a_lo))
+        b_hi = b_hi if b_hi > b_lo else b_lo + 1e-9 * abs(b_lo)
+        ta = (a - a_lo) / (a_hi - a_lo)
+        tb = (b - b_lo) / (b_hi - b_lo)
+        out = 0.0
+        for corner in itertools.product((0, 1), repeat=N + 1):
+            av = np.where(np.array(corner[:N]) == 1, a_hi, a_lo)
+            bv = b_hi if corner[N] else b_lo
+            lv = dataclasses.replace(lin, a=av, b=np.full(N, bv))
+            c = closed_loop_basis(lv, model).coefficients(gains.vector[None, :])[0]
+            w = np.prod([ta[:, j] if corner[j] else 1 - ta[:, j] for j in range(N)], axis=0)
+            w = w * (tb if corner[N] else 1 - tb)
+            out = out + w[:, None] * c[None, :]
+        return out
+
+    def stable_at(rho, pts):
+        lo_r, hi_r = (1 - rho) / (1 + rho), (1 + rho) / (1 - rho)
+        ratio = lo_r + (hi_r - lo_r) * pts[:, :N]
+        th = (1 - rho) + 2 * rho * pts[:, N] if include_theta0 else np.ones(len(pts))
+        a, b = _ab(lin, ratio, th)
+        c = coeffs(a, b)
+        with np.errstate(all="ignore"):
+            return bool(np.all(_routh_stable_rows(np.ascontiguousarray((c[:, 1:] / c[:, :1]).T))))
+
+    vertices = np.array(list(itertools.product((0.0, 1.0), repeat=N + 1)))
+
+    def bisect(pts):
+        lo, hi = 0.0, 0.95
+        if stable_at(hi, pts):
+            return hi
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            if stable_at(mid, pts):
+                lo = mid
+            else:
+                hi = mid
+        return lo
+    rho_v = bisect(vertices)
+    rho_s = bisect(np.vstack([vertices, U]))
+    return {"value": rho_s, "vertex_radius": rho_v, "samples": samples, "seed": seed,
+            "parameters": "masses and force constants" + (" and theta0" if include_theta0 else ""),
+            "method": "bisection on the Hurwitz test at the box vertices and at uniform samples",
+            "confidence": f"a destabilising subset of relative volume eps at the reported radius escapes all "
+                          f"{samples} samples with probability (1 - eps)^{samples} (eps = 1e-3: "
+                          f"{(1 - 1e-3) ** samples:.1e})",
+            "vertices_suffice_here": bool(abs(rho_v - rho_s) <= tol)}
