@@ -198,3 +198,43 @@ def test_unknown_model(paper_rig):
     lin = linearise(operating_point(paper_rig))
     with pytest.raises(TunerInputError, match="model must be one of"):
         analyse(lin, Gains.from_vector(PUBLISHED), "fancy")
+
+
+@pytest.mark.parametrize("name", ["sun2018", "sun2018-swapped", "three-balls"])
+@pytest.mark.parametrize("model", ["ideal", "servo", "full"])
+def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
+    """From a stabilising design, walk towards the published-like unstable corner: just inside the first
+    boundary crossed the verdict is stable, just outside unstable, by Hurwitz and by eigenvalues."""
+    import tuner
+    from tuner.region import reference_gains
+
+    lin = tuner.model(f"problems/{name}.yaml")
+    basis = closed_loop_basis(lin, model)
+    ref = None
+    for w in np.linspace(1.0, 0.2, 81):          # slower ideal-model pole placements until one is stable here
+        import control
+        poles = -w * np.sqrt(np.max(lin.a)) * (1 + 0.25 * np.arange(2 * lin.n_balls))
+        cand = np.ravel(control.place(lin.A, lin.B, poles))
+        if classify(basis, cand[None, :])[0]:
+            ref = cand
+            break
+    if ref is None:
+        pytest.skip(f"no pole-placement design is stable on the {model} model of {name}")
+    for direction in np.eye(ref.size):
+        lo, hi = 0.0, 1.0
+        step = direction * np.abs(ref).max()
+        while classify(basis, (ref + hi * step)[None, :])[0] and hi < 1e6:
+            hi *= 2
+        if hi >= 1e6:
+            continue
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if classify(basis, (ref + mid * step)[None, :])[0]:
+                lo = mid
+            else:
+                hi = mid
+        inside, outside = ref + lo * step * 0.999, ref + hi * step * 1.001 + step * 1e-9
+        for k, expect in ((inside, True), (outside, False)):
+            assert analyse(lin, Gains.from_vector(k), model).stable == expect
+            lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), model))
+            assert (np.max(lam.real) < 0) == expect

@@ -204,7 +204,7 @@ def tune_report(args) -> tuple[dict, int]:
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit)
     if args.out and not Path(args.out).parent.exists():   # refuse before a long run
         raise TunerInputError("--out", "out", "must be in an existing directory", str(Path(args.out).parent))
-    res = tune(prob, method=args.method, progress=_progress)
+    res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
     if args.export:
@@ -475,6 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
     t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
     t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
+    t.add_argument("--no-simulate", action="store_true",
+                   help="skip the nonlinear-simulation check of the result (eigenvalue verification always runs)")
     t.add_argument("--timestamp", default="unspecified", help="provenance timestamp of --export")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),

@@ -133,7 +133,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         "validation": {
             "model": model, "poles_1_s": [[float(p.real), float(p.imag)] for p in rep.poles],
             "decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping,
-            "margins": None, "margins_reason": "loop margins are not computed by this version",
+            "margins": _margins_summary(lin, gains, model),
             "simulation": {"passed": sim["passed"], "test": f"rest with quantisation and a {sim['step_m']:.3g} m "
                            f"reference step on each ball, {sim['duration_s']} s"},
             "monte_carlo": mc or {"note": "not run (export --trials N runs it)"},
@@ -147,6 +147,14 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}
     return content
+
+
+def _margins_summary(lin, gains, model: str) -> dict:
+    from .robustness import margins
+
+    m = margins(lin, gains, model)
+    return {k: m.get(k) for k in ("gain_margin", "phase_margin_deg", "crossover_rad_s", "delay_margin_s",
+                                  "disk_margin", "sensitivity_peak")}
 
 
 def _rig_units(rig, gains) -> dict | None:
