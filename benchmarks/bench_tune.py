@@ -41,14 +41,15 @@ def main():
 
 
 def run_case(rig, zmin, args):
-    prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=zmin, starts=args.starts)
+    prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=zmin, starts=args.starts,
+                            max_static_sensitivity=float("inf"))   # the optimisation alone, without the file's S bound
     lin = prob.nominal()
     w0 = float(np.sqrt(np.max(lin.a)))
 
     t_times, t_vals = [], []
     for _ in range(args.repeat):
         t = time.perf_counter()
-        res = tune(prob)
+        res = tune(prob, simulate=False)      # DE gets no simulation either
         t_times.append(time.perf_counter() - t)
         t_vals.append(res.metrics["decay_rate_1_s"] if res.ok else float("nan"))
 

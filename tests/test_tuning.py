@@ -209,3 +209,23 @@ def test_tune_bad_input(capsys, argv, fragment):
     code = main(["tune", str(PROBLEMS / "sun2018.yaml"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and err.count("\n") == 1, err
+
+
+def test_margin_objective_beats_the_decay_design_and_its_neighbours(paper_rig):
+    from tuner.robustness import margins
+
+    prob = problem_from_rig(paper_rig, objective="margin", starts=3)       # full model, ζ ≥ 0.3, S ≤ 50
+    res = tune(prob)
+    assert res.ok, res.reason
+    lin = prob.nominal()
+    best = margins(lin, res.gains, "full")["disk_margin"]
+    assert res.objective_value == pytest.approx(best, rel=1e-3)
+    decay = tune(problem_from_rig(paper_rig, objective="decay", starts=2))
+    assert best > margins(lin, decay.gains, "full")["disk_margin"]
+    rng = np.random.default_rng(3)
+    from tuner.tuning.problem import metrics
+    for _ in range(40):                     # feasible neighbours do not do better (local optimality)
+        g = Gains.from_vector(res.gains.vector * (1 + 0.01 * rng.standard_normal(4)))
+        m = metrics(lin, g, "full")
+        if m["min_damping"] >= 0.3 and m["static_sensitivity"] <= 50 and m["decay_rate_1_s"] > 0:
+            assert margins(lin, g, "full")["disk_margin"] <= best * (1 + 1e-3)

@@ -327,6 +327,7 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
                                       max_static_sensitivity=14.72),
     "damping-decay20": dict(model="servo", objective="damping", min_decay=20.0, max_static_sensitivity=math.inf),
     "full-default": dict(),        # the file's tuning section: full model, ζ ≥ 0.3, S ≤ 50
+    "margin-full": dict(objective="margin"),   # max disk margin, same model and constraints
 }
 
 
@@ -599,8 +600,12 @@ def _md_robustness(r: dict) -> str:
           "loop, and ρ of a fraction of a percent matches the Monte Carlo of `simulation.md`. That is the price of "
           "one input for two nearly alike balls (a1 ≈ a2): the loop must separate two modes that the magnet moves "
           "almost identically. `margins-*.png` show the Nyquist and Bode plots with the margins marked.", "",
-          "Not done here: tuning *for* the disk margin or ρ (issue 7, item 5); the `robust` objective of "
-          "`tuner tune` is the vertex formulation of the tuning issue.", ""]
+          "Tuning *for* the margin: `tuner tune --objective margin` maximises the disk margin subject to the same "
+          "ζ, α and S constraints (the disk condition |P0 + N|² > β²|P0 − N|² imposed on a 240-point frequency "
+          "grid in the NLP, the reported value from a dense 20 000-point check). On the full model it raises the "
+          "disk margin of the default design from 0.056 to the `margin-full` row's value, at a lower decay rate. "
+          "The `robust` objective stays the vertex formulation of the tuning issue; maximising ρ directly is not "
+          "implemented.", ""]
     return "\n".join(L)
 
 

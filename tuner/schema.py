@@ -253,8 +253,8 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
     N("kd_bound_rad_s_per_m", "rad·s/m", "Gain box |kd_j| ≤ bound (default 50·sqrt(max a_j) / min b_j).",
       default=None, low=0, low_open=True),
     Field("objective", "choice", "", "decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay "
-          "on every vertex of the uncertainty box; center: Chebyshev centre of the kp slice.", default="decay",
-          choices=("decay", "damping", "robust", "center")),
+          "on every vertex of the uncertainty box; center: Chebyshev centre of the kp slice; margin: max disk margin "
+          "s.t. ζ ≥ ζ_min and α ≥ α_min.", default="decay", choices=("decay", "damping", "robust", "center", "margin")),
     Field("model", "choice", "", "Model tuned on (default: servo when the file has one, else ideal).",
           default=None, choices=("ideal", "servo", "full")),
     Field("at", "choice", "", "Operating point.", default="equilibrium", choices=("equilibrium", "stated")),

@@ -110,8 +110,15 @@ validation:
     - 89.42567325459098
   decay_rate_1_s: 29.30992681570541
   min_damping: 0.31145504490438847
-  margins: null
-  margins_reason: loop margins are not computed by this version
+  margins:
+    gain_margin:
+    - 0.9363403404187085
+    - 1.3844784441679692
+    phase_margin_deg: 3.7264518784119502
+    crossover_rad_s: 103.50016320916608
+    delay_margin_s: 0.0006283937404424889
+    disk_margin: 0.05641969326044382
+    sensitivity_peak: 17.38901071060489
   simulation:
     passed: true
     test: rest with quantisation and a 2e-06 m reference step on each ball, 0.6 s
@@ -176,4 +183,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: e751cf1d58982f9d4db445420e08d1b21b04047cf17aa834f79eb965ea178720
+  value: 074a8f85fddcca8b5bd2544d8300b1b40b44d345f0b8a88d28435b633857ebf5

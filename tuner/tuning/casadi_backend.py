@@ -74,6 +74,7 @@ class _Formulation:
         K = self.Ks * ca.DM(kscale)
         val = {r: (self.t if modes.get(r) == "t" else self.par[i])
                for i, r in enumerate(("decay", "damping", "disk", "sens"))}
+        sigma = np.logspace(-3, 3, 240)          # frequency grid, in units of ω_ref
         entries, names = [], []
         for idx, lin in enumerate(problem.plants()):
             basis = closed_loop_basis(lin, problem.model)
@@ -89,6 +90,23 @@ class _Formulation:
             if "disk" in modes:
                 entries += routh_column(disk_map(c, val["disk"]))
                 names += [f"natural_frequency{tag}"] * basis.degree
+            if "dmargin" in modes:
+                # disk margin ≥ 2β  ⟺  |P0 + N|² − β² |P0 − N|² > 0 at every frequency (zero exclusion
+                # for the gain disk (1 + δ)/(1 − δ), |δ| ≤ β); imposed on the grid, verified densely after
+                p0 = scale_frequency([float(x) for x in basis.p0], omega)
+                beta = self.t
+                for w in sigma:
+                    cr, ci, pr, pi = 0.0, 0.0, 0.0, 0.0
+                    n = len(c) - 1
+                    for k_, (ck, pk) in enumerate(zip(c, p0)):
+                        power = n - k_
+                        re_f, im_f = [(1, 0), (0, 1), (-1, 0), (0, -1)][power % 4]
+                        mag = w ** power
+                        cr, ci = cr + ck * re_f * mag, ci + ck * im_f * mag
+                        pr, pi = pr + pk * re_f * mag, pi + pk * im_f * mag
+                    dr, di = 2 * pr - cr, 2 * pi - ci        # P0 − N = 2 P0 − (P0 + N)
+                    entries.append(cr * cr + ci * ci - beta * beta * (dr * dr + di * di))
+                    names.append(f"disk_margin{tag}")
             if "sens" in modes:
                 kp = K[0::2]
                 ratio = lin.b / lin.a
@@ -178,6 +196,9 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     }
     if p.objective == "damping":
         forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", "damping": "t", **extra})
+    elif p.objective == "margin":
+        forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0
+                                                                              else {}), "dmargin": "t", **extra})
     else:
         forms["objective"] = _Formulation(p, omega, kscale,
                                           {"decay": "t", **({"damping": "p"} if phi_min > 0 else {}), **extra})
@@ -246,7 +267,14 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             continue
         # objective
         form = forms["objective"]
-        if p.objective == "damping":
+        if p.objective == "margin":
+            from ..robustness import margins as _margins
+            par[0], par[1] = max(alpha_min, 1e-9), phi_min
+            dm = min((_margins(lin, Gains.from_vector(ks * kscale), p.model)["disk_margin"] or 0.0)
+                     for lin in plants)
+            t0 = max(0.45 * dm, 1e-4)
+            lbt, ubt = 0.0, 0.999
+        elif p.objective == "damping":
             par[0] = alpha_min
             zeta = worst(ks)["min_damping"]
             t0 = max(math.asin(max(min(zeta, 0.999), 1e-4)) - 1e-4, 1e-5)
@@ -277,6 +305,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     wall = time.perf_counter() - t_begin
 
     def value(t):
+        if p.objective == "margin":
+            return 2 * t
         return t * omega if p.objective != "damping" else math.sin(t)
 
     candidates = []
@@ -318,8 +348,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                        "values": sorted((float(v) for v in vals), reverse=True)}
     form = forms["objective"]
     ks = best.gains.vector / kscale
-    t = (top / omega) if p.objective != "damping" else math.asin(top)
-    par = np.array([alpha_min if p.objective == "damping" else 0.0, phi_min, R or 0.0, S or 0.0])
+    t = {"damping": math.asin(min(top, 1.0)), "margin": top / 2}.get(p.objective, top / omega)
+    par = np.array([alpha_min if p.objective in ("damping", "margin") else 0.0, phi_min, R or 0.0, S or 0.0])
     g = form.values(ks, t, par)
     cert = {}
     for name, v in zip(form.names, g):

@@ -27,7 +27,7 @@ from ..stability import Gains, closed_loop_matrix, default_model, min_damping, s
 __all__ = ["OBJECTIVES", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
            "limits", "uncertainty_vertices", "verify", "problem_from_rig"]
 
-OBJECTIVES = ("decay", "damping", "robust", "center")
+OBJECTIVES = ("decay", "damping", "robust", "center", "margin")
 STATUSES = ("optimal", "infeasible", "solver_failure", "time_limit", "verification_failed")
 
 
@@ -37,7 +37,8 @@ class TuningProblem:
 
     objective : "decay" (max α s.t. ζ ≥ ζ_min), "damping" (max ζ s.t. α ≥ α_min),
         "robust" (max α s.t. ζ ≥ ζ_min on every vertex of the uncertainty box),
-        "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design).
+        "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design),
+        "margin" (max the disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min).
     """
 
     rig: Rig
@@ -111,6 +112,7 @@ class TuningResult:
             "max_natural_frequency_rad_s": m.get("max_natural_frequency_rad_s"),
             "static_sensitivity": m.get("static_sensitivity"),
             "static_sensitivity_matrix": m.get("static_sensitivity_matrix"),
+            "disk_margin": m.get("disk_margin"),
             "poles": None if self.poles is None else [[float(p.real), float(p.imag)] for p in self.poles],
             "pole_units": "1/s",
             "worst_vertex": m.get("worst_vertex"),
@@ -221,7 +223,7 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
         where = "nominal plant" if idx == 0 else f"uncertainty vertex {idx}"
         if m["decay_rate_1_s"] <= 0:
             failures.append(f"unstable at the {where} (spectral abscissa {-m['decay_rate_1_s']:.6g} 1/s)")
-        if p.objective in ("decay", "robust") and m["min_damping"] < p.min_damping - tol:
+        if p.objective in ("decay", "robust", "margin") and m["min_damping"] < p.min_damping - tol:
             failures.append(f"damping {m['min_damping']:.6g} < {p.min_damping} at the {where}")
         if p.objective == "center":
             continue      # the centre design promises stability (checked above) and the box, nothing more
@@ -237,6 +239,13 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
     nominal = metrics(p.plants()[0], result.gains, p.model)
     result.poles = nominal.pop("poles")
     result.metrics = nominal
+    if p.objective == "margin":
+        from ..robustness import margins
+        dm = margins(p.plants()[0], result.gains, p.model)["disk_margin"]
+        result.metrics["disk_margin"] = dm
+        if dm is not None and result.objective_value is not None:
+            # the NLP imposes the disk condition on a frequency grid: report the dense value if lower
+            result.objective_value = min(result.objective_value, dm)
     if p.robust:
         result.metrics["worst_vertex"] = {"index": worst[0], "decay_rate_1_s": worst[1]["decay_rate_1_s"],
                                           "min_damping": worst[1]["min_damping"]}
