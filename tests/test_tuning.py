@@ -229,3 +229,21 @@ def test_margin_objective_beats_the_decay_design_and_its_neighbours(paper_rig):
         m = metrics(lin, g, "full")
         if m["min_damping"] >= 0.3 and m["static_sensitivity"] <= 50 and m["decay_rate_1_s"] > 0:
             assert margins(lin, g, "full")["disk_margin"] <= best * (1 + 1e-3)
+
+
+@pytest.mark.parametrize("kw,check", [
+    ({"min_disk_margin": 0.065}, "disk"),
+    ({"max_noise_rad": 0.008}, "noise"),
+])
+def test_margin_and_noise_constraints_hold_on_any_objective(paper_rig, kw, check):
+    from tuner.robustness import margins, noise_angle_rms
+
+    res = tune(problem_from_rig(paper_rig, starts=2, **kw))          # decay objective, file defaults
+    assert res.ok, res.reason
+    lin = linearise(operating_point(paper_rig))
+    if check == "disk":
+        assert margins(lin, res.gains, "full")["disk_margin"] >= 0.065
+    else:
+        assert noise_angle_rms(paper_rig, res.gains)["value_rad"] <= 0.008 * (1 + 1e-9)
+    free = tune(problem_from_rig(paper_rig, starts=2))
+    assert res.metrics["decay_rate_1_s"] <= free.metrics["decay_rate_1_s"] * (1 + 1e-6)   # a constraint costs

@@ -201,7 +201,8 @@ def tune_report(args) -> tuple[dict, int]:
     prob = problem_from_rig(rig, objective=args.objective, min_damping=args.min_damping, min_decay=args.min_decay,
                             max_natural_frequency=args.max_natural_frequency,
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
-                            starts=args.starts, seed=args.seed, time_limit_s=args.time_limit)
+                            starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
+                            min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise)
     if args.out and not Path(args.out).parent.exists():   # refuse before a long run
         raise TunerInputError("--out", "out", "must be in an existing directory", str(Path(args.out).parent))
     res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
@@ -466,6 +467,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-natural-frequency", type=float, metavar="W", help="ω_max in rad/s (optional)")
     t.add_argument("--max-static-sensitivity", type=float, metavar="S",
                    help="bound on |steady-state displacement| per unit sensor offset, m/m (optional)")
+    t.add_argument("--min-disk-margin", type=float, metavar="D", help="disk margin at the angle command ≥ D")
+    t.add_argument("--max-noise", type=float, metavar="RAD",
+                   help="RMS angle command from sensor quantisation ≤ RAD (through the discrete PD law)")
     t.add_argument("--model", choices=("ideal", "servo", "full"), help="as for check")
     t.add_argument("--at", choices=("equilibrium", "stated"), help="operating point (default: equilibrium)")
     t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",

@@ -70,10 +70,10 @@ class _Formulation:
         n_k = kscale.size
         self.Ks = ca.SX.sym("K", n_k)
         self.t = ca.SX.sym("t")
-        self.par = ca.SX.sym("par", 4)          # fixed α̃, φ, R̃, S
+        self.par = ca.SX.sym("par", 6)          # fixed α̃, φ, R̃, S, β (disk margin / 2), noise bound [rad]
         K = self.Ks * ca.DM(kscale)
         val = {r: (self.t if modes.get(r) == "t" else self.par[i])
-               for i, r in enumerate(("decay", "damping", "disk", "sens"))}
+               for i, r in enumerate(("decay", "damping", "disk", "sens", "dmargin", "noise"))}
         sigma = np.logspace(-3, 3, 240)          # frequency grid, in units of ω_ref
         entries, names = [], []
         for idx, lin in enumerate(problem.plants()):
@@ -94,7 +94,7 @@ class _Formulation:
                 # disk margin ≥ 2β  ⟺  |P0 + N|² − β² |P0 − N|² > 0 at every frequency (zero exclusion
                 # for the gain disk (1 + δ)/(1 − δ), |δ| ≤ β); imposed on the grid, verified densely after
                 p0 = scale_frequency([float(x) for x in basis.p0], omega)
-                beta = self.t
+                beta = val["dmargin"]
                 for w in sigma:
                     cr, ci, pr, pi = 0.0, 0.0, 0.0, 0.0
                     n = len(c) - 1
@@ -107,6 +107,15 @@ class _Formulation:
                     dr, di = 2 * pr - cr, 2 * pi - ci        # P0 − N = 2 P0 − (P0 + N)
                     entries.append(cr * cr + ci * ci - beta * beta * (dr * dr + di * di))
                     names.append(f"disk_margin{tag}")
+            if "noise" in modes and idx == 0 and problem.rig.sensor is not None:
+                # RMS² of the angle command from quantisation (open-loop PD law, see tuner.robustness):
+                # q²/12 Σ_j (kp_j² + 2 kp_j kd_j h0 + kd_j² H), h0, H from the filter's impulse response
+                h0, H, q2 = problem.noise_terms
+                rms2 = 0
+                for j in range(lin.n_balls):
+                    rms2 = rms2 + K[2 * j] ** 2 + 2 * K[2 * j] * K[2 * j + 1] * h0 + K[2 * j + 1] ** 2 * H
+                entries.append(val["noise"] ** 2 - q2 / 12 * rms2)
+                names.append("noise")
             if "sens" in modes:
                 kp = K[0::2]
                 ratio = lin.b / lin.a
@@ -184,7 +193,10 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     def modes(**kw):
         return kw
 
-    extra = {k: "p" for k, v in (("disk", R), ("sens", S)) if v is not None}
+    # the disk condition holds on a frequency grid: ask 1 % more so that the dense check passes
+    B = p.min_disk_margin / 2 * 1.01 if p.min_disk_margin else None
+    Z = p.max_noise_rad * (1 - _MARGIN) if p.max_noise_rad else None
+    extra = {k: "p" for k, v in (("disk", R), ("sens", S), ("dmargin", B), ("noise", Z)) if v is not None}
     forms = {
         "stabilise": _Formulation(p, omega, kscale, modes(decay="t")),
         "damp": _Formulation(p, omega, kscale, modes(decay="p", damping="t")) if phi_min > 0 else None,
@@ -194,11 +206,20 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                                 **({"disk": "p"} if R else {}), "sens": "t",
                                                 "objective_sign": -1}) if S else None,
     }
+    if Z is not None:
+        forms["noise"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
+                                                         **{k: v for k, v in extra.items() if k not in ("noise",
+                                                                                                      "dmargin")},
+                                                         "noise": "t", "objective_sign": -1})
+    if B is not None:
+        forms["dmargin"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
+                                                           **{k: v for k, v in extra.items() if k != "dmargin"},
+                                                           "dmargin": "t"})
     if p.objective == "damping":
         forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", "damping": "t", **extra})
     elif p.objective == "margin":
         forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0
-                                                                              else {}), "dmargin": "t", **extra})
+                                                                              else {}), **extra, "dmargin": "t"})
     else:
         forms["objective"] = _Formulation(p, omega, kscale,
                                           {"decay": "t", **({"damping": "p"} if phi_min > 0 else {}), **extra})
@@ -223,7 +244,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             break
         ks = s / kscale
         m = worst(ks)
-        par = np.array([0.0, 0.0, 0.0, 0.0])   # α̃, φ, R̃, S
+        par = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])   # α̃, φ, R̃, S, β, noise
         iters = 0
         ok = True
         # phase 1: decay up to max(α_min, a little above zero)
@@ -258,6 +279,25 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                     iters += it
                     ok = ok and v <= target_v
                 par[idx] = target_v
+        if ok and Z is not None:
+            from ..robustness import noise_angle_rms as _noise
+            nz = _noise(p.rig, Gains.from_vector(ks * kscale))["value_rad"] * 1.01
+            if nz > Z:
+                ks, v_, ok, it = _solve_phase(forms["noise"], ks, nz, par, np.concatenate([-kb, [Z * 0.9999]]),
+                                              np.concatenate([kb, [nz]]), deadline)
+                iters += it
+                ok = ok and v_ <= Z
+            par[5] = Z
+        if ok and B is not None:
+            from ..robustness import margins as _margins
+            dm = min((_margins(lin, Gains.from_vector(ks * kscale), p.model)["disk_margin"] or 0.0) for lin in plants)
+            if dm / 2 < B:
+                f0 = max(0.45 * dm, 1e-4)
+                ks, b_, ok, it = _solve_phase(forms["dmargin"], ks, f0, par, np.concatenate([-kb, [f0]]),
+                                              np.concatenate([kb, [B * 1.0001]]), deadline)
+                iters += it
+                ok = ok and b_ >= B
+            par[4] = B
         if not ok:
             w = worst(ks)
             for k2, better in (("decay_rate_1_s", max), ("min_damping", max), ("max_natural_frequency_rad_s", min),
@@ -349,7 +389,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     form = forms["objective"]
     ks = best.gains.vector / kscale
     t = {"damping": math.asin(min(top, 1.0)), "margin": top / 2}.get(p.objective, top / omega)
-    par = np.array([alpha_min if p.objective in ("damping", "margin") else 0.0, phi_min, R or 0.0, S or 0.0])
+    par = np.array([alpha_min if p.objective in ("damping", "margin") else 0.0, phi_min, R or 0.0, S or 0.0,
+                    B or 0.0, Z or 0.0])
     g = form.values(ks, t, par)
     cert = {}
     for name, v in zip(form.names, g):

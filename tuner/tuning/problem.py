@@ -54,6 +54,24 @@ class TuningProblem:
     starts: int = 24
     seed: int = 0
     time_limit_s: float = 120.0
+    min_disk_margin: float | None = None
+    max_noise_rad: float | None = None
+
+    @property
+    def noise_terms(self) -> tuple[float, float, float]:
+        """(h0, H, q²): the filter's first impulse-response sample and energy, and the quantisation step²."""
+        c, sn = self.rig.controller, self.rig.sensor
+        T, tau = c.sample_time_s, c.derivative_filter_s
+        h, v_prev, n_prev, energy = [], 0.0, 0.0, 0.0
+        for k in range(100000):
+            n = 1.0 if k == 0 else 0.0
+            v = (tau * v_prev + n - n_prev) / (tau + T)
+            h.append(v)
+            energy += v * v
+            v_prev, n_prev = v, n
+            if k > 10 and abs(v) < 1e-16:
+                break
+        return h[0], energy, sn.resolution_m ** 2
 
     @property
     def robust(self) -> bool:
@@ -72,7 +90,8 @@ class TuningProblem:
     def spec(self) -> dict:
         return {"objective": self.objective, "model": self.model, "at": self.at, "min_damping": self.min_damping,
                 "min_decay_1_s": self.min_decay, "max_natural_frequency_rad_s": self.max_natural_frequency,
-                "max_static_sensitivity": self.max_static_sensitivity, "kp_bound_rad_per_m": self.kp_bound,
+                "max_static_sensitivity": self.max_static_sensitivity, "min_disk_margin": self.min_disk_margin,
+                "max_noise_angle_rms_rad": self.max_noise_rad, "kp_bound_rad_per_m": self.kp_bound,
                 "kd_bound_rad_s_per_m": self.kd_bound}
 
 
@@ -233,6 +252,16 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
             failures.append(f"natural frequency {m['max_natural_frequency_rad_s']:.6g} > {p.max_natural_frequency}")
         if p.max_static_sensitivity and m["static_sensitivity"] > p.max_static_sensitivity * (1 + tol):
             failures.append(f"static sensitivity {m['static_sensitivity']:.6g} > {p.max_static_sensitivity}")
+    if p.min_disk_margin or p.max_noise_rad:
+        from ..robustness import margins, noise_angle_rms
+        if p.min_disk_margin:
+            dm = margins(p.plants()[0], result.gains, p.model)["disk_margin"]
+            if dm is None or dm < p.min_disk_margin * (1 - 1e-3):
+                failures.append(f"disk margin {dm} < {p.min_disk_margin} (dense frequency check)")
+        if p.max_noise_rad:
+            nz = noise_angle_rms(p.rig, result.gains)["value_rad"]
+            if nz > p.max_noise_rad * (1 + tol):
+                failures.append(f"angle noise {nz:.6g} rad > {p.max_noise_rad}")
     g = result.gains.vector
     if np.any(np.abs(g[0::2]) > p.kp_bound * (1 + tol)) or np.any(np.abs(g[1::2]) > p.kd_bound * (1 + tol)):
         failures.append("gains outside the gain box")
@@ -269,7 +298,7 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
                 max_static_sensitivity=t.max_static_sensitivity,
                 kp_bound=t.kp_bound_rad_per_m or 50 * a / b,
                 kd_bound=t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b,
-                starts=t.starts, time_limit_s=t.time_limit_s)
+                starts=t.starts, time_limit_s=t.time_limit_s, min_disk_margin=None, max_noise_rad=None)
     for k, v in overrides.items():
         if v is not None:
             base[k] = v
@@ -292,6 +321,12 @@ def _validate(p: TuningProblem) -> None:
                    ("max_static_sensitivity", p.max_static_sensitivity)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise TunerInputError("api", key, "must be > 0", v)
+    if p.min_disk_margin is not None and not 0 < p.min_disk_margin < 2:
+        raise TunerInputError("--min-disk-margin", "min_disk_margin", "must be in (0, 2)", p.min_disk_margin)
+    if p.max_noise_rad is not None and not (math.isfinite(p.max_noise_rad) and p.max_noise_rad > 0):
+        raise TunerInputError("--max-noise", "max_noise", "must be > 0 rad", p.max_noise_rad)
+    if p.max_noise_rad is not None and (p.rig.sensor is None or p.rig.controller is None):
+        raise TunerInputError(p.rig.source, "sensor/controller", "are required for a noise bound", show_value=False)
     if p.starts < 1:
         raise TunerInputError("--starts", "starts", "must be >= 1", p.starts)
     if p.model not in ("ideal", "servo", "full"):
