@@ -247,3 +247,22 @@ def test_margin_and_noise_constraints_hold_on_any_objective(paper_rig, kw, check
         assert noise_angle_rms(paper_rig, res.gains)["value_rad"] <= 0.008 * (1 + 1e-9)
     free = tune(problem_from_rig(paper_rig, starts=2))
     assert res.metrics["decay_rate_1_s"] <= free.metrics["decay_rate_1_s"] * (1 + 1e-6)   # a constraint costs
+
+
+def test_radius_objective_enlarges_the_certified_box(paper_rig):
+    from tuner.robustness import robustness_radius
+
+    prob = problem_from_rig(paper_rig, objective="radius", min_damping=0.05, starts=2)
+    res = tune(prob)
+    assert res.ok, res.reason
+    rho = res.objective_value
+    assert rho > 0.01
+    # every vertex of the designed box meets ζ ≥ 0.05, by eigenvalues
+    box = paper_rig.replace(uncertainty=paper_rig.uncertainty.__class__(rho, rho, 0.0, rho))
+    from tuner.tuning import uncertainty_vertices
+    for rig in uncertainty_vertices(box):
+        lam = np.linalg.eigvals(closed_loop_matrix(linearise(operating_point(rig)), res.gains, "full"))
+        assert np.min(-lam.real / np.abs(lam)) >= 0.05 - 1e-6
+    base = tune(problem_from_rig(paper_rig, starts=2))
+    assert robustness_radius(prob.nominal(), res.gains, "full", samples=2000)["value"] > \
+        robustness_radius(prob.nominal(), base.gains, "full", samples=2000)["value"]

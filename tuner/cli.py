@@ -458,10 +458,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "result meeting the specification was found (and verified by eigenvalues), 3 when none was "
                        "(with the reason), 2 on bad input.")
     t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
-    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin"),
+    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "
-                   "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min")
+                   "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform relative "
+                   "uncertainty ρ of m, k, θ0 whose box vertices all meet the spec (bisection)")
     t.add_argument("--min-damping", type=float, metavar="Z", help="ζ_min (default from the file, else 0.5)")
     t.add_argument("--min-decay", type=float, metavar="A", help="α_min in 1/s (default 0)")
     t.add_argument("--max-natural-frequency", type=float, metavar="W", help="ω_max in rad/s (optional)")

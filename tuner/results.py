@@ -328,6 +328,7 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
     "damping-decay20": dict(model="servo", objective="damping", min_decay=20.0, max_static_sensitivity=math.inf),
     "full-default": dict(),        # the file's tuning section: full model, ζ ≥ 0.3, S ≤ 50
     "margin-full": dict(objective="margin"),   # max disk margin, same model and constraints
+    "radius-full": dict(objective="radius", min_damping=0.05, max_static_sensitivity=math.inf),
 }
 
 
@@ -604,8 +605,10 @@ def _md_robustness(r: dict) -> str:
           "ζ, α and S constraints (the disk condition |P0 + N|² > β²|P0 − N|² imposed on a 240-point frequency "
           "grid in the NLP, the reported value from a dense 20 000-point check). On the full model it raises the "
           "disk margin of the default design from 0.056 to the `margin-full` row's value, at a lower decay rate. "
-          "The `robust` objective stays the vertex formulation of the tuning issue; maximising ρ directly is not "
-          "implemented.", ""]
+          "`--objective radius` maximises ρ itself: bisection on the box radius, each step the vertex (robust) "
+          "design of that box; with ζ ≥ 0.05 on every vertex it certifies the `radius-full` row's box on its "
+          "vertices, and the sampled ρ of the result (column ρ) confirms it. The `robust` objective stays the "
+          "vertex formulation of the tuning issue (max α on the file's box).", ""]
     return "\n".join(L)
 
 

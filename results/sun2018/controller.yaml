@@ -87,6 +87,8 @@ provenance:
     min_decay_1_s: 0.0
     max_natural_frequency_rad_s: null
     max_static_sensitivity: 50.0
+    min_disk_margin: null
+    max_noise_angle_rms_rad: null
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
 validation:
@@ -183,4 +185,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 074a8f85fddcca8b5bd2544d8300b1b40b44d345f0b8a88d28435b633857ebf5
+  value: 014feabd6e8c4c302cd5f1de34f065682389b6e771d477a544395b8c4eb51497

@@ -92,6 +92,41 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
     return verify(res)
 
 
+def _radius(problem: TuningProblem, method: str, progress=None, iterations: int = 8) -> TuningResult:
+    """Maximise ρ: the largest box m, k, θ0 ∈ nominal·[1 − ρ, 1 + ρ] whose vertices all meet the spec.
+
+    Bisection on ρ; each step is the robust (vertex) design of the box. The vertices are
+    necessary for the whole box (see :mod:`tuner.robustness`); the returned metrics carry the
+    sampled radius of the final gains as the check.
+    """
+    from dataclasses import replace
+
+    from ..rig import Uncertainty
+    from ..robustness import robustness_radius
+
+    lo, hi, best = 0.0, 0.5, None
+    for i in range(iterations):
+        rho = 0.5 * (lo + hi) if best is not None or i else 0.05
+        rig = problem.rig.replace(uncertainty=Uncertainty(mass_rel=rho, force_constant_rel=rho, theta0_rel=rho))
+        res = _tune(replace(problem, rig=rig, objective="robust"), method)
+        if progress is not None:
+            progress(i + 1, iterations)
+        if res.ok:
+            best, lo = (rho, res), rho
+        else:
+            hi = rho
+    if best is None:
+        return TuningResult(status="infeasible", problem=problem, method="casadi (bisection on the vertex design)",
+                            reason=f"no box radius ≥ {hi:.3g} meets the specification on all its vertices")
+    rho, res = best
+    sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
+    res = replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)")
+    res.metrics["robustness_radius"] = sampled["value"]
+    res.metrics["vertex_radius_designed"] = rho
+    res.certificate["radius"] = {"designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}
+    return res
+
+
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
     """Solve a tuning problem and return a verified :class:`TuningResult`.
 
@@ -130,6 +165,8 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
                             limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
     if problem.objective == "center":
         return _center(problem, method)
+    if problem.objective == "radius":
+        return _radius(problem, method, progress)
     if method == "cvxpy":
         return solve_lmi_checked(problem)
     from .casadi_backend import solve_casadi

@@ -27,7 +27,7 @@ from ..stability import Gains, closed_loop_matrix, default_model, min_damping, s
 __all__ = ["OBJECTIVES", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
            "limits", "uncertainty_vertices", "verify", "problem_from_rig"]
 
-OBJECTIVES = ("decay", "damping", "robust", "center", "margin")
+OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
 STATUSES = ("optimal", "infeasible", "solver_failure", "time_limit", "verification_failed")
 
 
@@ -38,7 +38,8 @@ class TuningProblem:
     objective : "decay" (max α s.t. ζ ≥ ζ_min), "damping" (max ζ s.t. α ≥ α_min),
         "robust" (max α s.t. ζ ≥ ζ_min on every vertex of the uncertainty box),
         "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design),
-        "margin" (max the disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min).
+        "margin" (max the disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min),
+        "radius" (max the uniform relative box ρ on m, k, θ0 whose vertices all meet the spec).
     """
 
     rig: Rig
@@ -135,6 +136,7 @@ class TuningResult:
             "poles": None if self.poles is None else [[float(p.real), float(p.imag)] for p in self.poles],
             "pole_units": "1/s",
             "worst_vertex": m.get("worst_vertex"),
+            "robustness_radius": m.get("robustness_radius"),
             "limits": self.limits, "multistart": self.multistart,
             "solver_stats": self.solver_stats, "certificate": self.certificate,
         }
