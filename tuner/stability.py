@@ -270,11 +270,11 @@ def _routh_stable_rows(C: np.ndarray) -> np.ndarray:
 def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, threads: int | None = None) -> np.ndarray:
     """Stable (True) or not, for a batch of gain vectors K (M, 2N).
 
-    Chunked (memory bounded by ``chunk``, independent of M) and spread over
-    ``threads`` worker threads (numpy releases the GIL in its vector kernels).
-    NaN in a Routh entry (a zero pivot) counts as not stable.
+    Chunked (memory bounded by ``chunk``, independent of M), optionally spread over
+    ``threads`` worker threads (numpy releases the GIL in its vector kernels). Points
+    with a non-positive coefficient are rejected before the Routh recursion (a
+    necessary condition). NaN in a Routh entry (a zero pivot) counts as not stable.
     """
-    import os
     from concurrent.futures import ThreadPoolExecutor
 
     K = np.atleast_2d(np.asarray(K, dtype=float))
@@ -285,11 +285,18 @@ def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, thread
     def work(s: int) -> None:
         C = Qt @ K[s:s + chunk].T
         C += p
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out[s:s + chunk] = _routh_stable_rows(C)
+        # every coefficient > 0 is necessary: run the Routh recursion only on the points that pass
+        idx = np.flatnonzero(np.all(C > 0, axis=0))
+        res = np.zeros(C.shape[1], dtype=bool)
+        if idx.size:
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                res[idx] = _routh_stable_rows(np.ascontiguousarray(C[:, idx]))
+        out[s:s + chunk] = res
 
     starts = range(0, K.shape[0], chunk)
-    threads = threads or min(2, os.cpu_count() or 1)
+    # one thread by default: measured faster than two on this 2-core machine (the kernels are
+    # memory-bound and short; see benchmarks/README.md)
+    threads = threads or 1
     if threads == 1 or len(starts) == 1:
         for s in starts:
             work(s)
