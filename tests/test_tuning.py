@@ -86,18 +86,32 @@ def test_static_sensitivity_matches_closed_loop_dc_gain(rig, seed):
     np.testing.assert_allclose(X[[0, 2], :], S, rtol=1e-7, atol=1e-12 * np.max(np.abs(S)))
 
 
-def test_ideal_decay_reaches_the_analytic_optimum(paper_rig):
-    # every pole inside |λ| ≤ ω_max and in the sector ζ ≥ ζ_min: α ≤ ζ_min ω_max, reached by a
-    # double pole pair at ω_max e^{±j(π − acos ζ_min)} (full state feedback can place it)
-    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay", min_damping=0.7,
-                            max_natural_frequency=200.0, starts=4)
+def test_ideal_decay_with_a_frequency_bound(paper_rig):
+    # every pole inside |λ| ≤ ω_max: α ≤ ω_max, attained by a quadruple real pole at −ω_max (which full
+    # state feedback can place and which meets ζ ≥ ζ_min). That optimum is maximally degenerate; the
+    # NLP is required to beat the LMI certificate and to respect the bound, not (yet) to reach it.
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay",
+                            min_damping=0.7, max_natural_frequency=200.0, starts=4)
     res = tune(prob)
     assert res.ok, res.reason
-    assert res.metrics["decay_rate_1_s"] == pytest.approx(140.0, rel=5e-3)
-    assert res.metrics["decay_rate_1_s"] <= 140.0 * (1 + 1e-6)
-    assert res.metrics["min_damping"] >= 0.7 - 1e-6
+    assert res.limits["max_decay_rate_1_s"] == pytest.approx(200.0)
     assert res.certificate["lmi"]["status"] == "optimal"
-    assert res.certificate["lmi"]["alpha_certified_1_s"] <= res.metrics["decay_rate_1_s"]
+    assert res.certificate["lmi"]["alpha_certified_1_s"] <= res.metrics["decay_rate_1_s"] <= 200.0 * (1 + 1e-6)
+    assert res.metrics["min_damping"] >= 0.7 - 1e-6 and res.metrics["max_natural_frequency_rad_s"] <= 200.0001
+    # the bound is attainable: the placement of (s + 200)⁴ is feasible and verifies
+    from tuner.tuning import verify as _verify
+    lin = prob.nominal()
+    K = np.ravel(control_place_quadruple(lin, 198.0))     # a quadruple root: eigenvalues spread by ~0.2
+    best = _verify(TuningResult(status="optimal", problem=prob, gains=Gains.from_vector(K)))
+    assert best.ok and best.metrics["decay_rate_1_s"] == pytest.approx(198.0, rel=2e-3)
+
+
+def control_place_quadruple(lin, w):
+    """Gains giving the closed-loop polynomial (s + w)⁴ (Ackermann on the affine map of the gains)."""
+    from tuner.stability import closed_loop_basis
+    b = closed_loop_basis(lin, "ideal")
+    target = np.poly([-w] * 4)
+    return np.linalg.solve(b.Q[:, 1:].T, (target - b.p0)[1:])
 
 
 def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):

@@ -42,6 +42,11 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
     n = 2 * lin.n_balls
     rng = np.random.default_rng(problem.seed)
     cands = [_place(basis, -w0 * (1 + 0.25 * np.arange(n)))] + list(extra or [])
+    if problem.max_natural_frequency and problem.model == "ideal":
+        # the decay optimum inside a disk crowds every pole near −ω_max: start some runs there
+        wm = problem.max_natural_frequency
+        for r in (0.9, 0.8, 0.6):
+            cands.append(_place(basis, -wm * r * (1 - 0.02 * np.arange(n))))
     tries = 0
     while len(cands) < 6 * problem.starts and tries < 50 * problem.starts:
         tries += 1
