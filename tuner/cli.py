@@ -415,7 +415,17 @@ def verify_report(args) -> dict:
 # ---------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
-                "Units: SI inside; kp in rad/m, kd in rad·s/m; Δθ = −Σ (kp_j z_j + kd_j ż_j), z up-positive.")
+                "Units: SI inside; kp in rad/m, kd in rad·s/m; Δθ = −Σ (kp_j z_j + kd_j ż_j), z up-positive.",
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+                epilog="typical session:\n"
+                       "  tuner model problems/sun2018.yaml                 # operating point, a_j, b_j\n"
+                       "  tuner tune problems/sun2018.yaml --out g.yaml     # optimal, verified gains\n"
+                       "  tuner check problems/sun2018.yaml g.yaml          # verdict, poles, margins\n"
+                       "  tuner simulate problems/sun2018.yaml --controller g.yaml --step reference:left:2e-6 "
+                       "--plot step.png\n"
+                       "  tuner export problems/sun2018.yaml g.yaml --out controller.yaml\n"
+                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused/infeasible\n"
+                       "every reporting command takes --json; each command has its own --help")
     p.add_argument("--version", action="version", version=f"tuner {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
