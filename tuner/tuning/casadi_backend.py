@@ -51,6 +51,7 @@ IPOPT_STATUS = {
 _MARGIN = 1e-6        # relative safety margin on every spec, so that the verified result meets it
 HESS = "exact"  # exact Hessians of the barrier; tested faster and more reliable here than L-BFGS
 _MUS = (1e-1, 1e-3, 1e-5, 1e-7, 1e-9)
+_MUS_FINE = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)   # robust: many plants, a rougher landscape
 _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 400,
           "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8, "error_on_fail": False,
           "ipopt.hessian_approximation": HESS, "show_eval_warnings": False,
@@ -143,14 +144,18 @@ class _Formulation:
 
 
 def _solve_phase(form: _Formulation, ks, t, par, lbx, ubx, deadline: float):
-    """Barrier continuation from a strictly feasible (ks, t); returns (ks, t, ok, iterations)."""
+    """Barrier continuation from a strictly feasible (ks, t); returns (ks, t, ok, iterations).
+
+    The robust problem (every uncertainty vertex) follows a finer μ schedule: with the
+    coarse one its starts scatter over several local optima.
+    """
     g0 = form.values(ks, t, par)
     if not np.all(np.isfinite(g0)) or np.any(g0 <= 0):
         return ks, t, False, 0
     scale = np.maximum(np.abs(g0), 1e-12)
     x = np.concatenate([ks, [t]])
     iters = 0
-    for mu in _MUS:
+    for mu in (_MUS_FINE if form.problem.robust else _MUS):
         if time.perf_counter() > deadline:
             break
         sol = form.barrier(x0=x, p=np.concatenate([par, [mu], scale]), lbx=lbx, ubx=ubx)
