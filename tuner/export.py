@@ -118,7 +118,6 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
             "u[k] = -sum_j (kp_j*(z_j[k] - r_j[k]) + kd_j*v_j[k])       (r: reference, m)",
             "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
         ],
-        "computation_delay_samples": None,  # placeholder replaced below (kept inside the servo section)
         "servo": {"kp3_N_m_per_rad": sv.kp3_N_m_per_rad, "kd3_N_m_s_per_rad": sv.kd3_N_m_s_per_rad,
                   "derivative_on": sv.derivative_on, "computation_delay_samples": cfg.computation_delay_samples},
         "safety": {"angle_range_rad": list(cfg.angle_limits_rad),
@@ -142,7 +141,6 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
                               "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
                                       "every root of c must have a negative real part"},
     }
-    del content["computation_delay_samples"]
     content = _clean(content)
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}

@@ -172,7 +172,7 @@ class Rig:
         Each factor may be a scalar or a sequence with one entry per ball (θ0: scalar only).
         """
         def per_ball(f, j):
-            return f[j] if isinstance(f, (list, tuple)) or hasattr(f, "__len__") else f
+            return f[j] if hasattr(f, "__len__") else f
         balls = tuple(dataclasses.replace(
             b, mass_kg=b.mass_kg * per_ball(mass, j),
             force_constant_N_m2=b.force_constant_N_m2 * per_ball(force_constant, j),

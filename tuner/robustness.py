@@ -38,6 +38,7 @@ from .plant import LinearModel
 from .stability import Gains, _routh_stable_rows, closed_loop_basis
 
 __all__ = ["loop_transfer", "gain_margins", "frequency_margins", "margins", "noise_angle_rms",
+           "derivative_filter_response",
            "robustness_radius"]
 
 
@@ -144,24 +145,28 @@ def margins(lin: LinearModel, gains: Gains, model: str) -> dict:
     return out
 
 
-def noise_angle_rms(rig, gains: Gains, samples: int = 20000) -> dict:
-    """RMS [rad] of the angle command from the sensor's quantisation, through the discrete PD law."""
+def derivative_filter_response(sample_time_s: float, tau_s: float) -> tuple[float, float]:
+    """(h0, H): first sample and energy Σ h[k]² of the impulse response of the discrete derivative
+    v[k] = (τ v[k−1] + n[k] − n[k−1])/(τ + T) of :mod:`tuner.controller`.
+
+    With b = 1/(τ + T), a = τ/(τ + T): h[0] = b, h[1] = b(a − 1), h[k] = a h[k−1] (k ≥ 2), so
+    H = b² + b²(1 − a)²/(1 − a²) = 2b²/(1 + a).
+    """
+    b = 1.0 / (tau_s + sample_time_s)
+    a = tau_s * b
+    return b, 2 * b * b / (1 + a)
+
+
+def noise_angle_rms(rig, gains: Gains) -> dict:
+    """RMS [rad] of the angle command from the sensor's quantisation, through the discrete PD law.
+
+    Per ball the law's impulse response is kp·δ + kd·h, so its energy is kp² + 2 kp kd h0 + kd² H.
+    """
     if rig.sensor is None or rig.controller is None:
         return {"value_rad": None, "reason": "needs the sensor and controller sections"}
     q = rig.sensor.resolution_m
-    T, tau = rig.controller.sample_time_s, rig.controller.derivative_filter_s
-    total = 0.0
-    for kp, kd in zip(gains.kp, gains.kd):
-        h = np.zeros(samples)
-        v_prev, n_prev = 0.0, 0.0
-        for k in range(samples):
-            n = 1.0 if k == 0 else 0.0
-            v = (tau * v_prev + n - n_prev) / (tau + T)
-            h[k] = kp * n + kd * v
-            v_prev, n_prev = v, n
-            if k > 10 and abs(v) < 1e-16:
-                break
-        total += float(np.sum(h ** 2))
+    h0, H = derivative_filter_response(rig.controller.sample_time_s, rig.controller.derivative_filter_s)
+    total = sum(kp * kp + 2 * kp * kd * h0 + kd * kd * H for kp, kd in zip(gains.kp, gains.kd))
     return {"value_rad": q / math.sqrt(12) * math.sqrt(total), "quantisation_m": q,
             "model": "white noise of variance q²/12 per ball and sample through the filtered PD law (open loop)"}
 

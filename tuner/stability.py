@@ -475,8 +475,3 @@ def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> Stabili
                            eig_stable=bool(spectral_abscissa(poles) < 0), conditions=tuple(conds), coefficients=c,
                            poles=poles, spectral_abscissa=spectral_abscissa(poles), min_damping=min_damping(poles),
                            advice=tuple(_advice(lin, model, conds, gains)))
-
-
-def batch_poles(lin: LinearModel, K: Iterable[Sequence[float]], model: str) -> list[np.ndarray]:
-    """Eigenvalues per gain vector (the slow, independent oracle used by tests and benchmarks)."""
-    return [np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), model)) for k in K]

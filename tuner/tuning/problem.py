@@ -60,19 +60,12 @@ class TuningProblem:
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
-        """(h0, H, q²): the filter's first impulse-response sample and energy, and the quantisation step²."""
-        c, sn = self.rig.controller, self.rig.sensor
-        T, tau = c.sample_time_s, c.derivative_filter_s
-        h, v_prev, n_prev, energy = [], 0.0, 0.0, 0.0
-        for k in range(100000):
-            n = 1.0 if k == 0 else 0.0
-            v = (tau * v_prev + n - n_prev) / (tau + T)
-            h.append(v)
-            energy += v * v
-            v_prev, n_prev = v, n
-            if k > 10 and abs(v) < 1e-16:
-                break
-        return h[0], energy, sn.resolution_m ** 2
+        """(h0, H, q²) of :func:`tuner.robustness.derivative_filter_response` and the quantisation step²."""
+        from ..robustness import derivative_filter_response
+
+        c = self.rig.controller
+        return (*derivative_filter_response(c.sample_time_s, c.derivative_filter_s),
+                self.rig.sensor.resolution_m ** 2)
 
     @property
     def robust(self) -> bool:
@@ -235,12 +228,10 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
     if result.status != "optimal" or result.gains is None:
         return result
     p = result.problem
-    worst = None
     failures = []
-    for idx, lin in enumerate(p.plants()):
-        m = metrics(lin, result.gains, p.model)
-        if worst is None or m["decay_rate_1_s"] < worst[1]["decay_rate_1_s"]:
-            worst = (idx, m)
+    plants = p.plants()
+    all_metrics = [metrics(lin, result.gains, p.model) for lin in plants]
+    for idx, m in enumerate(all_metrics):
         where = "nominal plant" if idx == 0 else f"uncertainty vertex {idx}"
         if m["decay_rate_1_s"] <= 0:
             failures.append(f"unstable at the {where} (spectral abscissa {-m['decay_rate_1_s']:.6g} 1/s)")
@@ -254,29 +245,29 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
             failures.append(f"natural frequency {m['max_natural_frequency_rad_s']:.6g} > {p.max_natural_frequency}")
         if p.max_static_sensitivity and m["static_sensitivity"] > p.max_static_sensitivity * (1 + tol):
             failures.append(f"static sensitivity {m['static_sensitivity']:.6g} > {p.max_static_sensitivity}")
-    if p.min_disk_margin or p.max_noise_rad:
-        from ..robustness import margins, noise_angle_rms
-        if p.min_disk_margin:
-            dm = margins(p.plants()[0], result.gains, p.model)["disk_margin"]
-            if dm is None or dm < p.min_disk_margin * (1 - 1e-3):
-                failures.append(f"disk margin {dm} < {p.min_disk_margin} (dense frequency check)")
-        if p.max_noise_rad:
-            nz = noise_angle_rms(p.rig, result.gains)["value_rad"]
-            if nz > p.max_noise_rad * (1 + tol):
-                failures.append(f"angle noise {nz:.6g} rad > {p.max_noise_rad}")
+    dm = None
+    if p.min_disk_margin or p.objective == "margin":
+        from ..robustness import margins
+        dm = margins(plants[0], result.gains, p.model)["disk_margin"]
+        if p.min_disk_margin and (dm is None or dm < p.min_disk_margin * (1 - 1e-3)):
+            failures.append(f"disk margin {dm} < {p.min_disk_margin} (dense frequency check)")
+    if p.max_noise_rad:
+        from ..robustness import noise_angle_rms
+        nz = noise_angle_rms(p.rig, result.gains)["value_rad"]
+        if nz > p.max_noise_rad * (1 + tol):
+            failures.append(f"angle noise {nz:.6g} rad > {p.max_noise_rad}")
     g = result.gains.vector
     if np.any(np.abs(g[0::2]) > p.kp_bound * (1 + tol)) or np.any(np.abs(g[1::2]) > p.kd_bound * (1 + tol)):
         failures.append("gains outside the gain box")
-    nominal = metrics(p.plants()[0], result.gains, p.model)
+    nominal = dict(all_metrics[0])
     result.poles = nominal.pop("poles")
     result.metrics = nominal
     if p.objective == "margin":
-        from ..robustness import margins
-        dm = margins(p.plants()[0], result.gains, p.model)["disk_margin"]
         result.metrics["disk_margin"] = dm
         if dm is not None and result.objective_value is not None:
             # the NLP imposes the disk condition on a frequency grid: report the dense value if lower
             result.objective_value = min(result.objective_value, dm)
+    worst = min(enumerate(all_metrics), key=lambda im: im[1]["decay_rate_1_s"])
     if p.robust:
         result.metrics["worst_vertex"] = {"index": worst[0], "decay_rate_1_s": worst[1]["decay_rate_1_s"],
                                           "min_damping": worst[1]["min_damping"]}
