@@ -1,13 +1,15 @@
 """Tuner vs scipy differential evolution on the same objective, in the same run.
 
-Run: .venv/bin/python benchmarks/bench_tune.py [--repeat 3] [--de-maxiter 400]
+Run: .venv/bin/python benchmarks/bench_tune.py [--repeat 3] [--de-maxiter 400] [--formulations factor,routh]
 
 Problems: the paper rig, servo model, maximise the decay rate α subject to ζ ≥ 0.5 and (harder, a thin
 feasible set) ζ ≥ 0.7, gains in the
 file's box. DE minimises the eigenvalue-based penalty  −α(K) + 1e3·max(0, ζ_min − ζ(K))·ω0  over the
 same box. Prints the optimum each reaches, its wall time (median of --repeat runs), the gap to the
 best optimum any method found, and the time ratio. Target (issue 4): within 0.5 % of the best, at
-≥ 20× less wall time than DE.
+≥ 20× less wall time than DE. The tuner runs with each NLP formulation asked (``factor`` is what
+``tuner tune`` uses; ``routh`` is the barrier continuation it falls back to), each timed the same way
+(the whole ``tune`` call: start points, NLP construction, multi-start, eigenvalue verification).
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ def main():
     ap.add_argument("--starts", type=int, default=8)
     ap.add_argument("--de-maxiter", type=int, default=400)
     ap.add_argument("--de-popsize", type=int, default=30)
+    ap.add_argument("--formulations", default="factor,routh")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
@@ -41,17 +44,19 @@ def main():
 
 
 def run_case(rig, zmin, args):
-    prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=zmin, starts=args.starts,
-                            max_static_sensitivity=float("inf"))   # the optimisation alone, without the file's S bound
+    tuned = {}
+    for form in args.formulations.split(","):
+        prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=zmin, starts=args.starts,
+                                max_static_sensitivity=float("inf"), formulation=form)  # without the file's S bound
+        times, vals = [], []
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            res = tune(prob, simulate=False)      # DE gets no simulation either
+            times.append(time.perf_counter() - t)
+            vals.append(res.metrics["decay_rate_1_s"] if res.ok else float("nan"))
+        tuned[form] = (times, vals, res)
     lin = prob.nominal()
     w0 = float(np.sqrt(np.max(lin.a)))
-
-    t_times, t_vals = [], []
-    for _ in range(args.repeat):
-        t = time.perf_counter()
-        res = tune(prob, simulate=False)      # DE gets no simulation either
-        t_times.append(time.perf_counter() - t)
-        t_vals.append(res.metrics["decay_rate_1_s"] if res.ok else float("nan"))
 
     def penalty(k):
         lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), "servo"))
@@ -70,15 +75,17 @@ def run_case(rig, zmin, args):
         ok = np.min(-lam.real / np.abs(lam)) >= zmin - 1e-6
         d_vals.append(-np.max(lam.real) if ok else float("nan"))
         d_evals.append(out.nfev)
-    best = np.nanmax(t_vals + d_vals)
-    tt, td = statistics.median(t_times), statistics.median(d_times)
-    print(f"[zeta >= {zmin}] tuner (casadi, {args.starts} starts): alpha = {np.nanmedian(t_vals):.6g} 1/s (gap to best "
-          f"{(best - np.nanmedian(t_vals)) / best:.2e}), median wall {tt:.2f} s over {args.repeat} runs")
-    print(f"differential evolution (popsize {args.de_popsize}, maxiter {args.de_maxiter}): alpha per run = "
-          + ", ".join(f"{v:.6g}" for v in d_vals) + f" 1/s (best gap {(best - np.nanmax(d_vals)) / best:.2e}), "
+    best = np.nanmax(sum((v for _, v, _ in tuned.values()), []) + d_vals)
+    td = statistics.median(d_times)
+    print(f"[zeta >= {zmin}] differential evolution (popsize {args.de_popsize}, maxiter {args.de_maxiter}): alpha "
+          "per run = " + ", ".join(f"{v:.6g}" for v in d_vals) + f" 1/s (best gap {(best - np.nanmax(d_vals)) / best:.2e}), "
           f"median wall {td:.2f} s, median {int(statistics.median(d_evals))} evaluations")
-    print(f"[zeta >= {zmin}] time ratio DE/tuner = {td / tt:.1f}x; structural limit (pole sum) = "
-          f"{res.limits['max_decay_rate_1_s']:.6g} 1/s")
+    for form, (times, vals, res) in tuned.items():
+        tt = statistics.median(times)
+        print(f"[zeta >= {zmin}] tuner ({form}, {args.starts} starts, {res.multistart.get('starts')} run): alpha = "
+              f"{np.nanmedian(vals):.6g} 1/s (gap to best {(best - np.nanmedian(vals)) / best:.2e}), median wall "
+              f"{tt:.3f} s over {args.repeat} runs; time ratio DE/tuner = {td / tt:.1f}x")
+    print(f"[zeta >= {zmin}] structural limit (pole sum) = {res.limits['max_decay_rate_1_s']:.6g} 1/s")
 
 
 if __name__ == "__main__":

@@ -88,16 +88,19 @@ def test_static_sensitivity_matches_closed_loop_dc_gain(rig, seed):
 
 def test_ideal_decay_with_a_frequency_bound(paper_rig):
     # every pole inside |λ| ≤ ω_max: α ≤ ω_max, attained by a quadruple real pole at −ω_max (which full
-    # state feedback can place and which meets ζ ≥ ζ_min). That optimum is maximally degenerate; the
-    # NLP is required to beat the LMI certificate and to respect the bound, not (yet) to reach it.
+    # state feedback can place and which meets ζ ≥ ζ_min). That optimum is maximally degenerate: the
+    # factored NLP must get within the 0.5 % of the issue, beat the LMI certificate and respect the bound
+    # (its quadruple pole is ill-conditioned, so it backs off the bounds until the eigenvalues verify).
     prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay",
                             min_damping=0.7, max_natural_frequency=200.0, starts=4)
     res = tune(prob)
     assert res.ok, res.reason
+    assert res.solver_stats["formulation"] == "factor"
     assert res.limits["max_decay_rate_1_s"] == pytest.approx(200.0)
     assert res.certificate["lmi"]["status"] == "optimal"
-    assert res.certificate["lmi"]["alpha_certified_1_s"] <= res.metrics["decay_rate_1_s"] <= 200.0 * (1 + 1e-6)
+    assert res.certificate["lmi"]["alpha_certified_1_s"] < 0.995 * 200.0 <= res.metrics["decay_rate_1_s"] <= 200.0
     assert res.metrics["min_damping"] >= 0.7 - 1e-6 and res.metrics["max_natural_frequency_rad_s"] <= 200.0001
+    assert res.certificate["relative_margin_on_bounds"] > 1e-6         # backed off: a multiple pole
     # the bound is attainable: the placement of (s + 200)⁴ is feasible and verifies
     from tuner.tuning import verify as _verify
     lin = prob.nominal()
@@ -119,9 +122,11 @@ def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
     assert res.ok, res.reason
     lim = res.limits["max_decay_rate_1_s"]
     assert lim == pytest.approx((0.29 / 6.3e-4) / 6)
-    assert res.metrics["decay_rate_1_s"] == pytest.approx(lim, rel=1e-6)
+    # the factored NLP lands on a limit design with a (near) triple complex pair, whose eigenvalues are
+    # accurate to ~ε^(1/3) only: the verified α is at the bound within 1e-4, which ends the multi-start
+    assert res.metrics["decay_rate_1_s"] == pytest.approx(lim, rel=1e-4) and res.metrics["decay_rate_1_s"] <= lim
     np.testing.assert_allclose(res.poles.real, -lim, rtol=1e-4)      # all six poles on one vertical line
-    assert res.multistart["reached_best_within_1e-6"] == res.multistart["starts"]
+    assert res.multistart["stopped_at_structural_limit"]
 
 
 def test_damping_objective_beats_random_search(paper_rig):

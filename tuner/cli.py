@@ -202,7 +202,8 @@ def tune_report(args) -> tuple[dict, int]:
                             max_natural_frequency=args.max_natural_frequency,
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
-                            min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise)
+                            min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
+                            formulation=args.formulation)
     if args.out and not Path(args.out).parent.exists():   # refuse before a long run
         raise TunerInputError("--out", "out", "must be in an existing directory", str(Path(args.out).parent))
     res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
@@ -486,6 +487,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",
                    help="casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi, "
                    "seeded with the LMI design on the ideal model")
+    t.add_argument("--formulation", choices=("auto", "factor", "routh"), default="auto",
+                   help="NLP of the casadi method: factor (the real factors of the closed-loop polynomial, each "
+                   "with its Hurwitz conditions; fast, regular at coalescing poles), routh (barrier continuation "
+                   "on the Routh entries of the whole polynomial; reports which constraint fails), auto: factor, "
+                   "then routh if no factored start verifies")
     t.add_argument("--starts", type=int, help="multi-start count (default 24)")
     t.add_argument("--seed", type=int, default=0, help="seed of the start points")
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")

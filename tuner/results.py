@@ -329,6 +329,9 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
     "full-default": dict(),        # the file's tuning section: full model, ζ ≥ 0.3, S ≤ 50
     "margin-full": dict(objective="margin"),   # max disk margin, same model and constraints
     "radius-full": dict(objective="radius", min_damping=0.05, max_static_sensitivity=math.inf),
+    # a model study: full state feedback inside |λ| ≤ 200 rad/s, whose optimum is a quadruple pole at −200
+    "ideal-zeta0.7-wmax200": dict(model="ideal", objective="decay", min_damping=0.7, max_natural_frequency=200.0,
+                                  max_static_sensitivity=math.inf),
 }
 
 
@@ -348,6 +351,9 @@ def tuning_results(rig: Rig, starts: int = 24) -> dict:
                                   "limits", "multistart")}
         keep["multistart"] = {k: v for k, v in (j["multistart"] or {}).items() if k != "values"}
         keep["wall_time_s"] = round(float(res.solver_stats.get("wall_time_s", 0.0)), 2)
+        keep["formulation"] = res.solver_stats.get("formulation")
+        if "lmi" in res.certificate:
+            keep["lmi_alpha_certified_1_s"] = res.certificate["lmi"].get("alpha_certified_1_s")
         if res.ok:
             v = validate_design(rig, res.gains)
             keep["simulation"] = {"passed": v["passed"], "failures": v["failures"]}
@@ -392,9 +398,19 @@ def _md_tuning(t: dict) -> str:
     lines += ["", "## What the numbers say", "",
               f"- **Limit of the configuration.** With the servo loop the s⁵ coefficient of the closed-loop "
               f"polynomial is kd3/J = 460.3 1/s whatever the gains, so the six poles always sum to −460.3 1/s and "
-              f"α ≤ 460.3/6 = {lim:.4f} 1/s. The ζ ≥ 0.5 design reaches it: all six poles have Re λ = "
-              f"{d5['poles'][0][0]:.4f} 1/s and ζ = {d5['min_damping']:.4f} is not active. Every start reached the "
-              "same optimum (the table's last column), and the bound proves it global.",
+              f"α ≤ 460.3/6 = {lim:.4f} 1/s. The ζ ≥ 0.5 design reaches it to {(lim - d5['decay_rate']) / lim:.1e} "
+              f"(relative): all six poles have Re λ ≈ {d5['poles'][0][0]:.4f} 1/s and ζ = {d5['min_damping']:.4f} is "
+              "not active, and the bound proves it global. The factored NLP lands on a limit design whose three pole "
+              "pairs nearly coincide (a triple pair), and the eigenvalues of a triple root are accurate to about "
+              "ε^(1/3) only: that, not the optimiser, is the gap. The set of limit designs is larger (the Routh "
+              "formulation, `--formulation routh`, finds one with three distinct pairs at 76.7196 1/s).",
+              f"- **How the optima are found.** Each design is a multi-start IPOPT solve of the factored NLP "
+              "(`tuner/tuning/factor_backend.py`): gains and the real quadratic factors of every plant's closed-loop "
+              "polynomial are the variables, the factorisation is an equality constraint and the D-region Hurwitz "
+              "conditions hold factor by factor. The ζ ≥ 0.7 optimum is a double complex pair at the corner of the "
+              f"sector and the decay line (poles {_pole_text(t['designs']['decay-zeta0.7'])}): a point where the "
+              "Routh entries of the whole polynomial vanish to high order, but a regular point of the factored "
+              "problem. Column 'best reached / starts' counts starts within 1e-6 of the best.",
               "- The damping requirement is what costs decay: ζ ≥ 0.7 leaves α = "
               f"{t['designs']['decay-zeta0.7']['decay_rate']:.4g} 1/s, and with α ≥ 20 1/s the best damping is ζ = "
               f"{t['designs']['damping-decay20']['min_damping']:.4f}: ζ = 0.7 is close to the most this servo allows.",
@@ -413,7 +429,21 @@ def _md_tuning(t: dict) -> str:
               "S ≤ 50 gives the design that survives (`full-default`, what `tuner tune problems/sun2018.yaml` "
               "returns). See `simulation.md`.",
               "- The published gains are unstable on this model (see `published-gains.md`).", ""]
+    di = t["designs"].get("ideal-zeta0.7-wmax200")
+    if di and di["gains"]:
+        lines[-1:-1] = [f"- **A degenerate optimum (model study).** With the ideal actuator, ζ ≥ 0.7 and |λ| ≤ 200 "
+                        "rad/s, the bound α ≤ ω_max = 200 1/s is attained only by a quadruple real pole at −200. The "
+                        f"factored NLP reaches α = {di['decay_rate']:.2f} 1/s ({di['decay_rate'] / 2:.2f} % of the "
+                        "bound): a quadruple pole moves by ε^(1/4) under a coefficient error ε, so the solver backs "
+                        "its bounds off until the eigenvalues verify. The LMI synthesis (common Lyapunov matrix, "
+                        f"conservative) certifies {di.get('lmi_alpha_certified_1_s') or float('nan'):.1f} 1/s, and the "
+                        "Routh barrier continuation (`--formulation routh`) gets about 160 1/s."]
     return "\n".join(lines)
+
+
+def _pole_text(d: dict) -> str:
+    poles = sorted({(round(re, 3), round(abs(im), 3)) for re, im in d["poles"]})
+    return ", ".join(f"{re:g} ± {im:g}j" for re, im in poles)
 
 
 def simulation_results(out: Path, plots: bool = True, starts: int = 12) -> dict:

@@ -21,12 +21,12 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3372.388985420491
-  kd_rad_s_per_m: -36.9984186417791
+  kp_rad_per_m: -3372.3914980600516
+  kd_rad_s_per_m: -36.99850591317151
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4125.439903298651
-  kd_rad_s_per_m: 40.190947575117335
+  kp_rad_per_m: 4125.442808245013
+  kd_rad_s_per_m: 40.191038979434396
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
   time_constant_s: 0.005
@@ -66,11 +66,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -67.63166109240457
-    kd: -0.7419857321778404
+    kp: -67.63171148219885
+    kd: -0.7419874823642099
   - name: right
-    kp: 82.7337399698534
-    kd: 0.8060103852592837
+    kp: 82.73379822717446
+    kd: 0.806012218329496
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -94,44 +94,44 @@ provenance:
 validation:
   model: full
   poles_1_s:
-  - - -13333.159810514375
+  - - -13333.15981036188
     - 0.0
-  - - -365.8814812379651
+  - - -365.8815927645384
     - 0.0
-  - - -136.84771467282397
+  - - -136.8478253013335
     - 0.0
-  - - -40.52207951933518
+  - - -40.521856065173985
     - 0.0
-  - - -29.309927037438538
-    - -89.4127778253301
-  - - -29.309927037438538
-    - 89.4127778253301
-  - - -29.30992681570541
-    - -89.42567325459098
-  - - -29.30992681570541
-    - 89.42567325459098
-  decay_rate_1_s: 29.30992681570541
-  min_damping: 0.31145504490438847
+  - - -29.30993244407062
+    - -89.41938777048344
+  - - -29.30993244407062
+    - 89.41938777048344
+  - - -29.309922134865552
+    - -89.41931483380402
+  - - -29.309922134865552
+    - 89.41931483380402
+  decay_rate_1_s: 29.309922134865552
+  min_damping: 0.3114748678672762
   margins:
     gain_margin:
-    - 0.9363403404187085
-    - 1.3844784441679692
-    phase_margin_deg: 3.7264518784119502
-    crossover_rad_s: 103.50016320916608
-    delay_margin_s: 0.0006283937404424889
-    disk_margin: 0.05641969326044382
-    sensitivity_peak: 17.38901071060489
+    - 0.9363402498931009
+    - 1.3844778385624166
+    phase_margin_deg: 3.7264512264506493
+    crossover_rad_s: 103.50025651869504
+    delay_margin_s: 0.0006283930639804434
+    disk_margin: 0.056419722054239764
+    sensitivity_peak: 17.389002377857
   simulation:
     passed: true
     test: rest with quantisation and a 2e-06 m reference step on each ball, 0.6 s
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.055
+    levitated_fraction: 0.05
     failures:
-      lost: 106
-      struck yoke: 82
-      still moving at the end: 1
+      lost: 105
+      struck yoke: 83
+      still moving at the end: 2
 stability_recheck:
   model: full
   p0:
@@ -185,4 +185,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 014feabd6e8c4c302cd5f1de34f065682389b6e771d477a544395b8c4eb51497
+  value: 5e08d199dc8cf61d2eacea035da98a5fad82ca49d7e288abb9cf8582832488b1

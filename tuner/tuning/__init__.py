@@ -6,7 +6,10 @@
 
 Methods: ``casadi`` (IPOPT, multi-start; any model), ``cvxpy`` (Clarabel LMI
 synthesis; ideal model), ``auto`` (casadi, seeded with the LMI design when the
-model is ideal). Every returned result has been verified by eigenvalues.
+model is ideal). The casadi NLP is the factored one (:mod:`.factor_backend`), or
+the Routh barrier continuation (:mod:`.casadi_backend`) with
+``problem.formulation = "routh"``; ``"auto"`` falls back to Routh when no factored
+start verifies. Every returned result has been verified by eigenvalues.
 """
 from __future__ import annotations
 
@@ -16,10 +19,10 @@ import numpy as np
 
 from ..errors import TunerInputError
 from ..stability import Gains, classify, closed_loop_basis
-from .problem import (OBJECTIVES, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
+from .problem import (FORMULATIONS, OBJECTIVES, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
                       static_sensitivity, uncertainty_vertices, verify)
 
-__all__ = ["OBJECTIVES", "STATUSES", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
            "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices", "verify"]
 
 METHODS = ("auto", "casadi", "cvxpy")
@@ -182,7 +185,17 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         lmi = solve_lmi_checked(problem)
         if lmi.ok:
             extra.append(lmi.gains.vector)
-    res = solve_casadi(problem, start_points(problem, extra), progress=progress)
+    starts = start_points(problem, extra)
+    if problem.formulation == "routh":
+        res = solve_casadi(problem, starts, progress=progress)
+    else:
+        from .factor_backend import solve_factor
+        res = solve_factor(problem, starts, progress=progress)
+        if not res.ok and problem.formulation == "auto":
+            first = res
+            res = solve_casadi(problem, starts, progress=progress)
+            res.solver_stats["factor_attempt"] = {"status": first.status, "reason": first.reason,
+                                                  "wall_time_s": first.solver_stats.get("wall_time_s")}
     if lmi is not None:
         res.certificate["lmi"] = {"status": lmi.status, "alpha_certified_1_s": lmi.objective_value,
                                   "reason": lmi.reason}

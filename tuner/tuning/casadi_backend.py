@@ -1,4 +1,9 @@
-"""CasADi/IPOPT backend: D-region conditions as Hurwitz conditions, solved from many starts.
+"""CasADi/IPOPT backend on the Routh entries of the whole closed-loop polynomial (``--formulation routh``).
+
+The default formulation is the factored one (:mod:`.factor_backend`), which is one to two orders of
+magnitude faster at the coalescing-pole optima these problems have; this one is its fallback when no
+factored start verifies, because its phases say which constraint could not be met and how close the
+starts came (the reason of an infeasible result), and an independent cross-check in the tests.
 
 In scaled variables (gains K = K̃ ⊙ k_scale, frequencies in units of ω_ref, so
 that the coefficients of p(σ) = p(ω_ref σ)/ω_ref^n are O(1)) the problem is::
@@ -41,7 +46,7 @@ from ..stability import Gains, closed_loop_basis
 from .polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
 from .problem import TuningProblem, TuningResult, limits, metrics, verify
 
-__all__ = ["solve_casadi", "IPOPT_STATUS"]
+__all__ = ["solve_casadi", "IPOPT_STATUS", "best_of", "gain_only_entries", "reference_scaling"]
 
 IPOPT_STATUS = {
     "Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal",
@@ -57,6 +62,60 @@ _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt
           "ipopt.hessian_approximation": HESS, "show_eval_warnings": False,
           # start exactly where the phase starts: a pushed start could leave the region
           "ipopt.bound_push": 1e-12, "ipopt.bound_frac": 1e-12, "ipopt.mu_init": 1e-3}
+
+
+def reference_scaling(problem: TuningProblem, reference: np.ndarray) -> tuple[float, np.ndarray]:
+    """ω_ref (the geometric mean pole magnitude of the reference gains) and the gain scales."""
+    basis = closed_loop_basis(problem.nominal(), problem.model)
+    omega = float(abs(basis.coefficients(reference[None, :])[0][-1]) ** (1.0 / basis.degree))
+    kscale = np.maximum(np.abs(reference), 1e-6 * np.max(np.abs(reference)))
+    return omega, kscale
+
+
+def gain_only_entries(problem: TuningProblem, idx: int, lin, basis, K, c, omega: float, val: dict):
+    """Constraints (each > 0) that depend on the gains alone: static sensitivity, disk margin, noise.
+
+    ``c`` are the frequency-scaled closed-loop coefficients of plant ``idx`` (expressions in K);
+    ``val`` gives the bound of each ("sens", "dmargin", "noise"), None where not imposed.
+    """
+    entries, names = [], []
+    tag = "" if idx == 0 else f"@vertex{idx}"
+    if val.get("dmargin") is not None:
+        # disk margin ≥ 2β  ⟺  |P0 + N|² − β² |P0 − N|² > 0 at every frequency (zero exclusion
+        # for the gain disk (1 + δ)/(1 − δ), |δ| ≤ β); imposed on the grid, verified densely after
+        p0 = scale_frequency([float(x) for x in basis.p0], omega)
+        beta = val["dmargin"]
+        n = len(c) - 1
+        for w in np.logspace(-3, 3, 240):          # frequency grid, in units of ω_ref
+            cr, ci, pr, pi = 0.0, 0.0, 0.0, 0.0
+            for k_, (ck, pk) in enumerate(zip(c, p0)):
+                power = n - k_
+                re_f, im_f = [(1, 0), (0, 1), (-1, 0), (0, -1)][power % 4]
+                mag = w ** power
+                cr, ci = cr + ck * re_f * mag, ci + ck * im_f * mag
+                pr, pi = pr + pk * re_f * mag, pi + pk * im_f * mag
+            dr, di = 2 * pr - cr, 2 * pi - ci        # P0 − N = 2 P0 − (P0 + N)
+            size = (1 + w * w) ** n                  # |p(jw)|² grows like w^2n: keep every entry O(1)
+            entries.append((cr * cr + ci * ci - beta * beta * (dr * dr + di * di)) / size)
+            names.append(f"disk_margin{tag}")
+    if val.get("noise") is not None and idx == 0 and problem.rig.sensor is not None:
+        # RMS² of the angle command from quantisation (open-loop PD law, see tuner.robustness):
+        # q²/12 Σ_j (kp_j² + 2 kp_j kd_j h0 + kd_j² H), h0, H from the filter's impulse response
+        h0, H, q2 = problem.noise_terms
+        rms2 = 0
+        for j in range(lin.n_balls):
+            rms2 = rms2 + K[2 * j] ** 2 + 2 * K[2 * j] * K[2 * j + 1] * h0 + K[2 * j + 1] ** 2 * H
+        entries.append(val["noise"] ** 2 - q2 / 12 * rms2)
+        names.append("noise")
+    if val.get("sens") is not None:
+        kp = K[0::2]
+        ratio = lin.b / lin.a
+        den = (1 - ca.dot(kp, ca.DM(ratio))) * (-1) ** lin.n_balls
+        for j in range(lin.n_balls):
+            for i in range(lin.n_balls):
+                entries += [val["sens"] * den - ratio[j] * kp[i], val["sens"] * den + ratio[j] * kp[i]]
+                names += [f"static_sensitivity{tag}"] * 2
+    return entries, names
 
 
 class _Formulation:
@@ -75,7 +134,6 @@ class _Formulation:
         K = self.Ks * ca.DM(kscale)
         val = {r: (self.t if modes.get(r) == "t" else self.par[i])
                for i, r in enumerate(("decay", "damping", "disk", "sens", "dmargin", "noise"))}
-        sigma = np.logspace(-3, 3, 240)          # frequency grid, in units of ω_ref
         entries, names = [], []
         for idx, lin in enumerate(problem.plants()):
             basis = closed_loop_basis(lin, problem.model)
@@ -91,40 +149,10 @@ class _Formulation:
             if "disk" in modes:
                 entries += routh_column(disk_map(c, val["disk"]))
                 names += [f"natural_frequency{tag}"] * basis.degree
-            if "dmargin" in modes:
-                # disk margin ≥ 2β  ⟺  |P0 + N|² − β² |P0 − N|² > 0 at every frequency (zero exclusion
-                # for the gain disk (1 + δ)/(1 − δ), |δ| ≤ β); imposed on the grid, verified densely after
-                p0 = scale_frequency([float(x) for x in basis.p0], omega)
-                beta = val["dmargin"]
-                for w in sigma:
-                    cr, ci, pr, pi = 0.0, 0.0, 0.0, 0.0
-                    n = len(c) - 1
-                    for k_, (ck, pk) in enumerate(zip(c, p0)):
-                        power = n - k_
-                        re_f, im_f = [(1, 0), (0, 1), (-1, 0), (0, -1)][power % 4]
-                        mag = w ** power
-                        cr, ci = cr + ck * re_f * mag, ci + ck * im_f * mag
-                        pr, pi = pr + pk * re_f * mag, pi + pk * im_f * mag
-                    dr, di = 2 * pr - cr, 2 * pi - ci        # P0 − N = 2 P0 − (P0 + N)
-                    entries.append(cr * cr + ci * ci - beta * beta * (dr * dr + di * di))
-                    names.append(f"disk_margin{tag}")
-            if "noise" in modes and idx == 0 and problem.rig.sensor is not None:
-                # RMS² of the angle command from quantisation (open-loop PD law, see tuner.robustness):
-                # q²/12 Σ_j (kp_j² + 2 kp_j kd_j h0 + kd_j² H), h0, H from the filter's impulse response
-                h0, H, q2 = problem.noise_terms
-                rms2 = 0
-                for j in range(lin.n_balls):
-                    rms2 = rms2 + K[2 * j] ** 2 + 2 * K[2 * j] * K[2 * j + 1] * h0 + K[2 * j + 1] ** 2 * H
-                entries.append(val["noise"] ** 2 - q2 / 12 * rms2)
-                names.append("noise")
-            if "sens" in modes:
-                kp = K[0::2]
-                ratio = lin.b / lin.a
-                den = (1 - ca.dot(kp, ca.DM(ratio))) * (-1) ** lin.n_balls
-                for j in range(lin.n_balls):
-                    for i in range(lin.n_balls):
-                        entries += [val["sens"] * den - ratio[j] * kp[i], val["sens"] * den + ratio[j] * kp[i]]
-                        names += [f"static_sensitivity{tag}"] * 2
+            e, nm = gain_only_entries(problem, idx, lin, basis, K, c, omega,
+                                      {k: (val[k] if k in modes else None) for k in ("sens", "dmargin", "noise")})
+            entries += e
+            names += nm
         self.g = ca.vertcat(*entries)
         self.names = names
         self.scale = ca.SX.sym("gscale", self.g.numel())
@@ -184,10 +212,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     deadline = t_begin + problem.time_limit_s
     p = problem
     nominal = p.nominal()
-    ref = Gains.from_vector(starts[0])
-    basis = closed_loop_basis(nominal, p.model)
-    omega = float(abs(basis.coefficients(ref.vector[None, :])[0][-1]) ** (1.0 / basis.degree))
-    kscale = np.maximum(np.abs(ref.vector), 1e-6 * np.max(np.abs(ref.vector)))
+    omega, kscale = reference_scaling(p, np.asarray(starts[0], dtype=float))
     kb = np.tile([p.kp_bound, p.kd_bound], nominal.n_balls) / kscale
     lim = limits(nominal, p.model, p.max_natural_frequency)
     phi_min = math.asin(min(p.min_damping * (1 + _MARGIN), 0.999999)) if p.min_damping > 0 else 0.0
@@ -366,7 +391,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                 if res.ok:
                     candidates.append(res)
                     break
-    stats = {"solver": "ipopt (casadi), barrier continuation + polish", "starts": len(runs),
+    stats = {"solver": "ipopt (casadi), barrier continuation + polish", "formulation": "routh", "starts": len(runs),
              "wall_time_s": wall, "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
              "polish_statuses": sorted({r.get("polish", "") for r in runs} - {""}),
              "phase_failures": sum(r["status"] == "phase_failed" for r in runs),
@@ -379,18 +404,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
         return TuningResult(status="time_limit" if timed_out and not runs else "infeasible", problem=p,
                             method="casadi", reason=reason + _which(p, reached, lim), solver_stats=stats,
                             limits=lim_json)
-    best = max(candidates, key=lambda r: r.objective_value)
+    best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
     top = best.objective_value
-    vals = np.array([c.objective_value for c in candidates])
-    best.solver_stats = stats
-    best.limits = lim_json
-    if lim.max_decay:
-        best.limits["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
-    best.multistart = {"starts": len(runs), "verified": len(candidates), "best": top,
-                       "stopped_at_structural_limit": stopped_at_limit,
-                       "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
-                       "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),
-                       "values": sorted((float(v) for v in vals), reverse=True)}
     form = forms["objective"]
     ks = best.gains.vector / kscale
     t = {"damping": math.asin(min(top, 1.0)), "margin": top / 2}.get(p.objective, top / omega)
@@ -403,6 +418,23 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     best.certificate = {"kind": "Routh first columns of the D-region polynomials at the optimum "
                                 "(minimum per region; > 0 holds, ≈ 0 is an active region)",
                         "routh_min": cert}
+    return best
+
+
+def best_of(candidates: list[TuningResult], n_runs: int, stats: dict, lim, stopped_at_limit: bool) -> TuningResult:
+    """The best verified candidate, with the solver statistics, the limits and the multi-start agreement."""
+    best = max(candidates, key=lambda r: r.objective_value)
+    top = best.objective_value
+    vals = np.array([c.objective_value for c in candidates])
+    best.solver_stats = stats
+    best.limits = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
+    if lim.max_decay:
+        best.limits["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
+    best.multistart = {"starts": n_runs, "verified": len(candidates), "best": top,
+                       "stopped_at_structural_limit": stopped_at_limit,
+                       "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
+                       "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),
+                       "values": sorted((float(v) for v in vals), reverse=True)}
     return best
 
 

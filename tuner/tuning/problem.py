@@ -24,10 +24,13 @@ from ..plant import LinearModel, linearise, operating_point
 from ..rig import Rig
 from ..stability import Gains, closed_loop_matrix, default_model, min_damping, spectral_abscissa
 
-__all__ = ["OBJECTIVES", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
            "limits", "uncertainty_vertices", "verify", "problem_from_rig"]
 
 OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
+# NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or
+# (auto) the factored one with the Routh one as fallback when no factored start verifies
+FORMULATIONS = ("auto", "factor", "routh")
 STATUSES = ("optimal", "infeasible", "solver_failure", "time_limit", "verification_failed")
 
 
@@ -57,6 +60,7 @@ class TuningProblem:
     time_limit_s: float = 120.0
     min_disk_margin: float | None = None
     max_noise_rad: float | None = None
+    formulation: str = "auto"
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
@@ -320,6 +324,9 @@ def _validate(p: TuningProblem) -> None:
         raise TunerInputError("--max-noise", "max_noise", "must be > 0 rad", p.max_noise_rad)
     if p.max_noise_rad is not None and (p.rig.sensor is None or p.rig.controller is None):
         raise TunerInputError(p.rig.source, "sensor/controller", "are required for a noise bound", show_value=False)
+    if p.formulation not in FORMULATIONS:
+        raise TunerInputError("--formulation", "formulation", f"must be one of {', '.join(FORMULATIONS)}",
+                              p.formulation)
     if p.starts < 1:
         raise TunerInputError("--starts", "starts", "must be >= 1", p.starts)
     if p.model not in ("ideal", "servo", "full"):

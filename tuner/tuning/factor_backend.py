@@ -1,0 +1,281 @@
+"""CasADi/IPOPT on the factored closed-loop polynomial: a smooth NLP at a nonsmooth optimum.
+
+The decay-optimal design typically has coalescing poles (a double complex pair at the
+corner of the damping sector and the decay line, or every pole on Re λ = −α). There the
+Routh entries of the whole polynomial vanish to high order in the gains and any barrier
+on them crawls (see :mod:`.casadi_backend`). Written in the coefficients of the real
+factors of p instead, the same optimum is a regular point of a smooth problem.
+
+Variables (frequencies in units of ω_ref, gains scaled by k_scale): the gains K, for every
+plant the factors of its closed-loop polynomial p(σ) = Π_i (σ² + b_i σ + c_i) [·(σ + a)],
+and the optimised scalar t. Constraints:
+
+* **factorisation** (equalities): the coefficients of the product equal p0 + Qᵀ K of that
+  plant, so the factors are those of the closed loop the gains make;
+* **D-region, factor by factor**: p(σ − α) is Hurwitz iff every shifted factor is, and a
+  quadratic is Hurwitz iff its two coefficients are positive — the Hurwitz conditions of
+  each shifted, rotated and disk-mapped factor, in closed form:
+
+  ===============  =======================================  ===========
+  region           quadratic σ² + bσ + c                     linear σ + a
+  ===============  =======================================  ===========
+  Re λ < −α        b − 2α > 0,  α² − bα + c > 0              a − α > 0
+  ζ(λ) ≥ ζ_min     b ≥ 0,  b² − 4ζ_min² c ≥ 0                a ≥ 0
+  |λ| < R          R² ∓ bR + c > 0,  R² − c > 0              R ∓ a > 0
+  ===============  =======================================  ===========
+
+  (the sector row is the Hurwitz test of q(e^{jφ}σ)q(e^{−jφ}σ), φ = asin ζ_min, for a
+  quadratic; ``tests/test_tuning.py`` checks every row against the Routh column of the
+  transformed polynomial);
+* the gain-only constraints of :mod:`.casadi_backend` (static sensitivity, disk margin on a
+  frequency grid, quantisation noise) and the gain box.
+
+IPOPT may start infeasible (every function is a polynomial, defined everywhere), so there
+are no phases; starts are factorisations of the multi-start gains. Every answer is verified
+by eigenvalues like every other result; a start that ends anywhere else is dropped.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..stability import Gains, closed_loop_basis
+from .casadi_backend import IPOPT_STATUS, best_of, gain_only_entries, reference_scaling
+from .polynomial import poly_mul, scale_frequency
+from .problem import TuningProblem, TuningResult, limits, verify
+
+__all__ = ["solve_factor", "factor_conditions", "factorise"]
+
+_MARGINS = (1e-6, 1e-4, 1e-3, 1e-2)   # relative margins on every bound, tried in turn (see solve_factor)
+_AT_LIMIT = 1e-4     # a verified decay rate this close (relative) to the structural bound ends the multi-start
+_IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
+          "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
+          "ipopt.acceptable_constr_viol_tol": 1e-9, "error_on_fail": False}
+
+
+def factor_conditions(factor, alpha=None, zeta=None, radius=None) -> dict:
+    """Hurwitz conditions (each ≥ 0) of one real factor [1, b, c] or [1, a] for each region asked.
+
+    Returns {"decay": [...], "damping": [...], "natural_frequency": [...]}; entries may be
+    CasADi expressions.
+    """
+    out = {}
+    if len(factor) == 3:
+        b, c = factor[1], factor[2]
+        if alpha is not None:
+            out["decay"] = [b - 2 * alpha, alpha * alpha - b * alpha + c]
+        if zeta is not None:
+            out["damping"] = [b, b * b - 4 * zeta * zeta * c]
+        if radius is not None:
+            out["natural_frequency"] = [radius * radius - b * radius + c, radius * radius - c,
+                                        radius * radius + b * radius + c]
+    else:
+        a = factor[1]
+        if alpha is not None:
+            out["decay"] = [a - alpha]
+        if zeta is not None:
+            out["damping"] = [a]
+        if radius is not None:
+            out["natural_frequency"] = [radius - a, radius + a]
+    return out
+
+
+def factorise(coefficients: np.ndarray) -> list[list[float]]:
+    """Real factors [1, b, c] (and one [1, a] for odd degree) of a monic polynomial, for a start point.
+
+    Complex pairs give their quadratic; real roots are paired in order of their real part.
+    """
+    roots = np.roots(coefficients)
+    pairs = sorted((z for z in roots if z.imag > 1e-9 * max(1.0, abs(z))), key=lambda z: z.real)
+    reals = sorted(float(z.real) for z in roots if abs(z.imag) <= 1e-9 * max(1.0, abs(z)))
+    out = [[1.0, -2 * z.real, abs(z) ** 2] for z in pairs]
+    while len(reals) >= 2:
+        r1, r2 = reals.pop(), reals.pop()
+        out.append([1.0, -(r1 + r2), r1 * r2])
+    if reals:
+        out.append([1.0, -reals.pop()])
+    return out
+
+
+class _FactorNLP:
+    """One NLP for a problem and a choice of the optimised scalar ``t`` (decay, damping or margin)."""
+
+    KEYS = ("alpha", "zeta", "radius", "sens", "dmargin", "noise")
+
+    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, imposed: set):
+        """``imposed``: the spec keys (of :attr:`KEYS`) with a bound; their values are NLP parameters."""
+        self.problem, self.omega, self.kscale = problem, omega, kscale
+        self.plants = problem.plants()
+        n_k = kscale.size
+        Ks, t = ca.SX.sym("K", n_k), ca.SX.sym("t")
+        par = ca.SX.sym("spec", len(self.KEYS))
+        K = Ks * ca.DM(kscale)
+        spec = {k: (par[i] if k in imposed else None) for i, k in enumerate(self.KEYS)}
+        alpha = t if problem.objective in ("decay", "robust") else spec["alpha"]
+        zeta = t if problem.objective == "damping" else spec["zeta"]
+        val = {"sens": spec["sens"], "dmargin": t if problem.objective == "margin" else spec["dmargin"],
+               "noise": spec["noise"]}
+        xs, eqs, ineqs, names = [Ks], [], [], []
+        self.shapes = []
+        for idx, lin in enumerate(self.plants):
+            basis = closed_loop_basis(lin, problem.model)
+            n = basis.degree
+            m, odd = divmod(n, 2)
+            fv = ca.SX.sym(f"f{idx}", 2 * m + odd)
+            xs.append(fv)
+            self.shapes.append((m, odd))
+            factors = [[1.0, fv[2 * i], fv[2 * i + 1]] for i in range(m)] + ([[1.0, fv[2 * m]]] if odd else [])
+            prod = [1.0]
+            for f in factors:
+                prod = poly_mul(prod, f)
+            c = [float(basis.p0[k]) + ca.dot(K, ca.DM(basis.Q[:, k])) for k in range(n + 1)]
+            c = scale_frequency(c, omega)
+            eqs += [prod[k] - c[k] for k in range(1, n + 1)]
+            tag = "" if idx == 0 else f"@vertex{idx}"
+            for f in factors:
+                conds = factor_conditions(f, alpha=alpha, zeta=zeta, radius=spec.get("radius"))
+                for region, entries in conds.items():
+                    ineqs += entries
+                    names += [f"{region}{tag}"] * len(entries)
+            e, nm = gain_only_entries(problem, idx, lin, basis, K, c, omega, val)
+            ineqs += e
+            names += nm
+        self.names = names
+        self.n_eq = len(eqs)
+        x = ca.vertcat(*xs, t)
+        g = ca.vertcat(*eqs, *ineqs)
+        self.x_size = x.numel()
+        self.g_fun = ca.Function("g", [x, par], [g])
+        self.solver = ca.nlpsol("factor", "ipopt", {"x": x, "p": par, "f": -t, "g": g}, _IPOPT)
+        self.lbg = np.concatenate([np.zeros(len(eqs)), np.zeros(len(ineqs))])
+        self.ubg = np.concatenate([np.zeros(len(eqs)), np.full(len(ineqs), np.inf)])
+
+    def start(self, K: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Start vector without t, and the worst scaled decay rate and damping of the start gains."""
+        parts = [K / self.kscale]
+        alpha, zeta = np.inf, np.inf
+        for lin, (m, odd) in zip(self.plants, self.shapes):
+            coeffs = np.array(scale_frequency(list(closed_loop_basis(lin, self.problem.model)
+                                                   .coefficients(K[None, :])[0]), self.omega))
+            parts.append([v for f in factorise(coeffs) for v in f[1:]])
+            roots = np.roots(coeffs)
+            alpha = min(alpha, float(-np.max(roots.real)))
+            zeta = min(zeta, float(np.min(-roots.real / np.abs(roots))))
+        return np.concatenate(parts), alpha, zeta
+
+    def solve(self, x0, spec: np.ndarray, lbx, ubx):
+        sol = self.solver(x0=x0, p=spec, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        st = self.solver.stats()
+        return np.array(sol["x"]).ravel(), st.get("return_status", "unknown"), int(st.get("iter_count", 0))
+
+    def certificate(self, x, spec: np.ndarray) -> dict:
+        g = np.array(self.g_fun(x, spec)).ravel()
+        out = {"factorisation_residual": float(np.max(np.abs(g[:self.n_eq]))) if self.n_eq else 0.0}
+        for name, v in zip(self.names, g[self.n_eq:]):
+            out[name] = min(out.get(name, np.inf), float(v))
+        return out
+
+
+def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None) -> TuningResult:
+    """Multi-start IPOPT on the factored formulation; the best verified local optimum is returned."""
+    t_begin = time.perf_counter()
+    deadline = t_begin + problem.time_limit_s
+    p = problem
+    nominal = p.nominal()
+    omega, kscale = reference_scaling(p, starts[0])
+    lim = limits(nominal, p.model, p.max_natural_frequency)
+    bounds = {"alpha": max(p.min_decay, 1e-9 * omega) / omega, "zeta": p.min_damping or None,
+              "radius": p.max_natural_frequency / omega if p.max_natural_frequency else None,
+              "sens": p.max_static_sensitivity, "dmargin": p.min_disk_margin / 2 * 1.01 if p.min_disk_margin else None,
+              "noise": p.max_noise_rad}
+    tighten = {"alpha": 1, "zeta": 1, "dmargin": 1, "radius": -1, "sens": -1, "noise": -1}
+
+    def spec(margin: float) -> np.ndarray:
+        """Every bound moved inwards by the relative ``margin`` (so that the verified result meets it)."""
+        out = [(bounds[k] * (1 + tighten[k] * margin) if bounds[k] is not None else 0.0) for k in _FactorNLP.KEYS]
+        out[1] = min(out[1], 0.999999)
+        return np.array(out)
+
+    nlp = _FactorNLP(p, omega, kscale, {k for k, v in bounds.items() if v is not None})
+    kb = np.tile([p.kp_bound, p.kd_bound], nominal.n_balls) / kscale
+    if p.objective in ("decay", "robust"):
+        # no upper bound at the structural limit: where it holds it follows from the factorisation, and a
+        # bound on t as well would make the active constraints there linearly dependent
+        t_lo, t_hi = bounds["alpha"], np.inf
+    elif p.objective == "damping":
+        t_lo, t_hi = 0.0, 0.999999
+    else:                                     # margin: β = disk margin / 2
+        t_lo, t_hi = 0.0, 0.999
+    lbx = np.full(nlp.x_size, -np.inf)
+    ubx = np.full(nlp.x_size, np.inf)
+    lbx[:kb.size], ubx[:kb.size] = -kb, kb
+    lbx[-1], ubx[-1] = t_lo, t_hi
+
+    def value(res: TuningResult) -> float:
+        m = res.metrics
+        if p.objective == "damping":
+            return m["min_damping"]
+        if p.objective == "margin":
+            return res.objective_value
+        return m["worst_vertex"]["decay_rate_1_s"] if p.robust else m["decay_rate_1_s"]
+
+    candidates, runs = [], []
+    stopped_at_limit = False
+    for i, s in enumerate(starts):
+        if progress is not None:
+            progress(i, len(starts))
+        if time.perf_counter() > deadline:
+            break
+        x0, alpha0, zeta0 = nlp.start(s)
+        t0 = {"decay": alpha0, "robust": alpha0, "damping": zeta0}.get(p.objective, 0.01)
+        x0 = np.concatenate([x0, [min(max(t0, t_lo), t_hi if math.isfinite(t_hi) else t0)]])
+        # a multiple pole at the optimum is ill-conditioned (a coefficient error ε moves it by ε^(1/m)):
+        # when the eigenvalues miss a bound, re-solve from there with every bound moved further in
+        res, iters, status = None, 0, "not run"
+        for margin in _MARGINS:
+            x, status, it = nlp.solve(x0, spec(margin), lbx, ubx)
+            iters += it
+            if IPOPT_STATUS.get(status) != "optimal":
+                break
+            t = float(x[-1])
+            obj = {"damping": t, "margin": 2 * t}.get(p.objective, t * omega)
+            res = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(x[:kb.size] * kscale),
+                                      objective_value=obj, method="casadi"))
+            if res.ok:
+                break
+            status, x0 = "verification_failed", x
+        run = {"status": status, "iterations": iters, "margin": margin}
+        runs.append(run)
+        if res is None or not res.ok:
+            continue
+        if p.objective != "margin":
+            res.objective_value = value(res)
+        res.certificate = {"x": x, "spec": spec(margin), "margin": margin}
+        candidates.append(res)
+        if (lim.max_decay and p.objective in ("decay", "robust")
+                and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT)):
+            stopped_at_limit = True          # the structural bound is reached: a proof of global optimality
+            break
+    if progress is not None:
+        progress(len(starts), len(starts))
+    wall = time.perf_counter() - t_begin
+    stats = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
+             "starts": len(runs), "wall_time_s": wall, "omega_ref_rad_s": omega,
+             "iterations": [r["iterations"] for r in runs],
+             "statuses": sorted({r["status"] for r in runs}), "stopped_at_limit": stopped_at_limit}
+    lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
+    if not candidates:
+        return TuningResult(status="infeasible", problem=p, method="casadi",
+                            reason=f"no start of the factored NLP reached a verified point meeting the "
+                                   f"specification ({len(runs)} starts; IPOPT statuses "
+                                   f"{', '.join(stats['statuses'])})", solver_stats=stats, limits=lim_json)
+    best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
+    best.certificate = {"kind": "real factors of the closed-loop polynomial of every plant, with the "
+                                "Hurwitz conditions of each shifted/rotated/disk-mapped factor (minimum per "
+                                "region; ≥ 0 holds, ≈ 0 is an active region) and the factorisation residual",
+                        "factor_conditions": nlp.certificate(best.certificate["x"], best.certificate["spec"]),
+                        "relative_margin_on_bounds": best.certificate["margin"]}
+    return best
