@@ -5,13 +5,16 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from tuner.cli import main
+from tuner.errors import TunerInputError
 from tuner.tuning import problem_from_rig
 from tuner.tuning import tune as _tune
 from tuner.tuning.factor_backend import factor_conditions, factorise
 from tuner.tuning.polynomial import disk_map, poly_mul, routh_column, sector_product, shift
+
+from conftest import rigs
 
 INF = math.inf
 
@@ -124,3 +127,29 @@ def test_cli_formulation_option(capsys):
     assert out["decay_rate"] == pytest.approx(26.195, rel=1e-4)
     assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--formulation", "eigen"]) == 2
     assert "--formulation" in capsys.readouterr().err
+
+
+@settings(max_examples=20)
+@given(rigs(n_balls=2, servo=True), st.integers(0, 2 ** 32 - 1))
+def test_factored_optimum_on_random_rigs_beats_its_neighbourhood(rig, seed):
+    from tuner.stability import Gains, closed_loop_matrix
+
+    prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=0.6, starts=3,
+                            max_static_sensitivity=INF, formulation="factor")
+    try:
+        res = tune(prob)
+    except TunerInputError:           # nearly alike balls: no pole-placement start inside the default gain box
+        assume(False)
+    assume(res.ok)
+    lin = prob.nominal()
+    alpha = res.metrics["decay_rate_1_s"]
+    assert alpha <= res.limits["max_decay_rate_1_s"] * (1 + 1e-9)
+    rng = np.random.default_rng(seed)
+    best_neighbour = -np.inf
+    for scale in (0.05, 0.005):
+        for _ in range(300):
+            k = res.gains.vector * (1 + scale * rng.standard_normal(4))
+            lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), "servo"))
+            if np.min(-lam.real / np.abs(lam)) >= 0.6:
+                best_neighbour = max(best_neighbour, -np.max(lam.real))
+    assert best_neighbour <= alpha * (1 + 1e-6)
