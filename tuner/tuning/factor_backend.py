@@ -230,7 +230,11 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if time.perf_counter() > deadline:
             break
         x0, alpha0, zeta0 = nlp.start(s)
-        t0 = {"decay": alpha0, "robust": alpha0, "damping": zeta0}.get(p.objective, 0.01)
+        if p.objective == "margin":       # β = half the disk margin of the start (0 when it is unstable)
+            from ..robustness import margins
+            t0 = 0.5 * (margins(nominal, Gains.from_vector(s), p.model)["disk_margin"] or 0.0) if alpha0 > 0 else 0.0
+        else:
+            t0 = {"decay": alpha0, "robust": alpha0, "damping": zeta0}[p.objective]
         x0 = np.concatenate([x0, [min(max(t0, t_lo), t_hi if math.isfinite(t_hi) else t0)]])
         # a multiple pole at the optimum is ill-conditioned (a coefficient error ε moves it by ε^(1/m)):
         # when the eigenvalues miss a bound, re-solve from there with every bound moved further in
