@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -50,6 +51,7 @@ from .problem import TuningProblem, TuningResult, limits, verify
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
 _MARGINS = (1e-6, 1e-4, 1e-3, 1e-2)   # relative margins on every bound, tried in turn (see solve_factor)
+_STABLE = 0.05       # decay rate (units of ω_ref) the stabilising retry of a lost start aims for
 _AT_LIMIT = 1e-4     # a verified decay rate this close (relative) to the structural bound ends the multi-start
 _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
           "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
@@ -214,6 +216,13 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     lbx[:kb.size], ubx[:kb.size] = -kb, kb
     lbx[-1], ubx[-1] = t_lo, t_hi
 
+    pre = None
+    if p.objective == "margin":
+        pre = _FactorNLP(replace(p, objective="decay"), omega, kscale,
+                         {k for k, v in bounds.items() if v is not None} - {"dmargin"})
+        pre_lbx, pre_ubx = lbx.copy(), ubx.copy()
+        pre_lbx[-1], pre_ubx[-1] = bounds["alpha"], np.inf
+
     def value(res: TuningResult) -> float:
         m = res.metrics
         if p.objective == "damping":
@@ -222,23 +231,31 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             return res.objective_value
         return m["worst_vertex"]["decay_rate_1_s"] if p.robust else m["decay_rate_1_s"]
 
-    candidates, runs = [], []
-    stopped_at_limit = False
-    for i, s in enumerate(starts):
-        if progress is not None:
-            progress(i, len(starts))
-        if time.perf_counter() > deadline:
-            break
-        x0, alpha0, zeta0 = nlp.start(s)
-        if p.objective == "margin":       # β = half the disk margin of the start (0 when it is unstable)
+    stab = _FactorNLP(replace(p, objective="robust" if p.robust else "decay", min_damping=0.0, max_natural_frequency=None,
+                              max_static_sensitivity=None, min_disk_margin=None, max_noise_rad=None),
+                      omega, kscale, set())
+    stab_lbx, stab_ubx = lbx.copy(), ubx.copy()
+    stab_lbx[-1], stab_ubx[-1] = -np.inf, max(2 * bounds["alpha"], _STABLE)
+
+    def attempt(x0, alpha0, zeta0):
+        """One start: (result or None, last IPOPT status, iterations, x, margin used)."""
+        iters = 0
+        if pre is not None:
+            # the disk-margin grid makes a poor start crawl: first the decay design of the same spec, then
+            # the margin from there, starting at half the disk margin it has
             from ..robustness import margins
-            t0 = 0.5 * (margins(nominal, Gains.from_vector(s), p.model)["disk_margin"] or 0.0) if alpha0 > 0 else 0.0
+            xp, st_pre, iters = pre.solve(np.concatenate([x0, [max(alpha0, pre_lbx[-1])]]), spec(_MARGINS[0]),
+                                          pre_lbx, pre_ubx)
+            if IPOPT_STATUS.get(st_pre) != "optimal":
+                return None, st_pre, iters, None, None
+            x0 = xp[:-1]
+            t0 = 0.5 * (margins(nominal, Gains.from_vector(xp[:kb.size] * kscale), p.model)["disk_margin"] or 0.0)
         else:
             t0 = {"decay": alpha0, "robust": alpha0, "damping": zeta0}[p.objective]
         x0 = np.concatenate([x0, [min(max(t0, t_lo), t_hi if math.isfinite(t_hi) else t0)]])
         # a multiple pole at the optimum is ill-conditioned (a coefficient error ε moves it by ε^(1/m)):
         # when the eigenvalues miss a bound, re-solve from there with every bound moved further in
-        res, iters, status = None, 0, "not run"
+        res, status, x = None, "not run", None
         for margin in _MARGINS:
             x, status, it = nlp.solve(x0, spec(margin), lbx, ubx)
             iters += it
@@ -249,11 +266,32 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             res = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(x[:kb.size] * kscale),
                                       objective_value=obj, method="casadi"))
             if res.ok:
-                break
+                return res, status, iters, x, margin
             status, x0 = "verification_failed", x
-        run = {"status": status, "iterations": iters, "margin": margin}
+        return None, status, iters, x, None
+
+    candidates, runs = [], []
+    stopped_at_limit = False
+    for i, s in enumerate(starts):
+        if progress is not None:
+            progress(i, len(starts))
+        if time.perf_counter() > deadline:
+            break
+        x0, alpha0, zeta0 = nlp.start(s)
+        res, status, iters, x, margin = attempt(x0, alpha0, zeta0)
+        run = {"status": status, "iterations": iters, "stabilised": False}
+        if res is None and status != "verification_failed":
+            # IPOPT got lost from this start (typically an unstable one, far from the spec): first
+            # stabilise it (max α with no other constraint, from t = its own α, which is feasible), retry
+            xs, st_s, it_s = stab.solve(np.concatenate([x0, [alpha0]]), spec(_MARGINS[0]), stab_lbx, stab_ubx)
+            run["iterations"] += it_s
+            if IPOPT_STATUS.get(st_s) == "optimal":
+                x0, alpha0, zeta0 = nlp.start(xs[:kb.size] * kscale)
+                res, status, iters, x, margin = attempt(x0, alpha0, zeta0)
+                run.update(status=status, stabilised=True)
+                run["iterations"] += iters
         runs.append(run)
-        if res is None or not res.ok:
+        if res is None:
             continue
         if p.objective != "margin":
             res.objective_value = value(res)
@@ -269,7 +307,8 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     stats = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
              "starts": len(runs), "wall_time_s": wall, "omega_ref_rad_s": omega,
              "iterations": [r["iterations"] for r in runs],
-             "statuses": sorted({r["status"] for r in runs}), "stopped_at_limit": stopped_at_limit}
+             "statuses": sorted({r["status"] for r in runs}), "stopped_at_limit": stopped_at_limit,
+             "stabilised_retries": sum(r["stabilised"] for r in runs)}
     lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if not candidates:
         return TuningResult(status="infeasible", problem=p, method="casadi",
