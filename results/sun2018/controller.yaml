@@ -21,12 +21,12 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3372.3914980600516
-  kd_rad_s_per_m: -36.99850591317151
+  kp_rad_per_m: -3372.3914980600393
+  kd_rad_s_per_m: -36.998505913171236
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4125.442808245013
-  kd_rad_s_per_m: 40.191038979434396
+  kp_rad_per_m: 4125.442808245
+  kd_rad_s_per_m: 40.19103897943412
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
   time_constant_s: 0.005
@@ -66,11 +66,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -67.63171148219885
-    kd: -0.7419874823642099
+    kp: -67.6317114821986
+    kd: -0.7419874823642043
   - name: right
-    kp: 82.73379822717446
-    kd: 0.806012218329496
+    kp: 82.7337982271742
+    kd: 0.8060122183294904
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -94,44 +94,44 @@ provenance:
 validation:
   model: full
   poles_1_s:
-  - - -13333.15981036188
+  - - -13333.159810361876
     - 0.0
-  - - -365.8815927645384
+  - - -365.881592764539
     - 0.0
-  - - -136.8478253013335
+  - - -136.84782530134177
     - 0.0
-  - - -40.521856065173985
+  - - -40.52185606514563
     - 0.0
-  - - -29.30993244407062
-    - -89.41938777048344
-  - - -29.30993244407062
-    - 89.41938777048344
-  - - -29.309922134865552
-    - -89.41931483380402
-  - - -29.309922134865552
-    - 89.41931483380402
-  decay_rate_1_s: 29.309922134865552
-  min_damping: 0.3114748678672762
+  - - -29.309928042701316
+    - -89.41932527917602
+  - - -29.309928042701316
+    - 89.41932527917602
+  - - -29.309926536245342
+    - -89.41937732512748
+  - - -29.309926536245342
+    - 89.41937732512748
+  decay_rate_1_s: 29.309926536245342
+  min_damping: 0.3114748440305388
   margins:
     gain_margin:
     - 0.9363402498931009
     - 1.3844778385624166
-    phase_margin_deg: 3.7264512264506493
-    crossover_rad_s: 103.50025651869504
-    delay_margin_s: 0.0006283930639804434
-    disk_margin: 0.056419722054239764
-    sensitivity_peak: 17.389002377857
+    phase_margin_deg: 3.726451226450763
+    crossover_rad_s: 103.50025651869531
+    delay_margin_s: 0.000628393063980461
+    disk_margin: 0.05641972205424261
+    sensitivity_peak: 17.389002377856173
   simulation:
     passed: true
     test: rest with quantisation and a 2e-06 m reference step on each ball, 0.6 s
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.05
+    levitated_fraction: 0.055
     failures:
       lost: 105
       struck yoke: 83
-      still moving at the end: 2
+      still moving at the end: 1
 stability_recheck:
   model: full
   p0:
@@ -185,4 +185,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 5e08d199dc8cf61d2eacea035da98a5fad82ca49d7e288abb9cf8582832488b1
+  value: c1c9238e686a79f7daca461ee84544e4f1fa8a4d2602761cf5fca97ac5f4600b

@@ -1,5 +1,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:  # kp in rad/m, kd in rad*s/m
-  left: {kp_rad_per_m: -3372.3914980600516, kd_rad_s_per_m: -36.99850591317151}
-  right: {kp_rad_per_m: 4125.442808245013, kd_rad_s_per_m: 40.191038979434396}
+  left: {kp_rad_per_m: -3372.3914980600393, kd_rad_s_per_m: -36.998505913171236}
+  right: {kp_rad_per_m: 4125.442808245, kd_rad_s_per_m: 40.19103897943412}

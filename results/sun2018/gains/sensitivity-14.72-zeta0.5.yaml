@@ -1,5 +1,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:  # kp in rad/m, kd in rad*s/m
-  left: {kp_rad_per_m: -14089.657972658073, kd_rad_s_per_m: -139.89006176080247}
-  right: {kp_rad_per_m: 15644.121346939304, kd_rad_s_per_m: 146.4357726845139}
+  left: {kp_rad_per_m: -14089.657972658124, kd_rad_s_per_m: -139.89006176080255}
+  right: {kp_rad_per_m: 15644.121346939359, kd_rad_s_per_m: 146.43577268451398}
