@@ -90,7 +90,7 @@ def test_ideal_decay_with_a_frequency_bound(paper_rig):
     # every pole inside |λ| ≤ ω_max: α ≤ ω_max, attained by a quadruple real pole at −ω_max (which full
     # state feedback can place and which meets ζ ≥ ζ_min). That optimum is maximally degenerate: the
     # factored NLP must get within the 0.5 % of the issue, beat the LMI certificate and respect the bound
-    # (its quadruple pole is ill-conditioned, so it backs off the bounds until the eigenvalues verify).
+    # (its quadruple pole is ill-conditioned, so it caps t below it until the eigenvalues verify).
     prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay",
                             min_damping=0.7, max_natural_frequency=200.0, starts=4)
     res = tune(prob)
@@ -100,7 +100,8 @@ def test_ideal_decay_with_a_frequency_bound(paper_rig):
     assert res.certificate["lmi"]["status"] == "optimal"
     assert res.certificate["lmi"]["alpha_certified_1_s"] < 0.995 * 200.0 <= res.metrics["decay_rate_1_s"] <= 200.0
     assert res.metrics["min_damping"] >= 0.7 - 1e-6 and res.metrics["max_natural_frequency_rad_s"] <= 200.0001
-    assert res.certificate["relative_margin_on_bounds"] > 1e-6         # backed off: a multiple pole
+    # the NLP optimum is the quadruple pole itself, whose eigenvalues do not verify: t was capped below it
+    assert res.certificate["relative_cap_below_the_nlp_optimum"] > 0
     # the bound is attainable: the placement of (s + 200)⁴ is feasible and verifies
     from tuner.tuning import verify as _verify
     lin = prob.nominal()

@@ -31,8 +31,14 @@ and the optimised scalar t. Constraints:
   frequency grid, quantisation noise) and the gain box.
 
 IPOPT may start infeasible (every function is a polynomial, defined everywhere), so there
-are no phases; starts are factorisations of the multi-start gains. Every answer is verified
-by eigenvalues like every other result; a start that ends anywhere else is dropped.
+are no phases; starts are factorisations of the multi-start gains, and a start IPOPT loses
+is stabilised first (max α with no other constraint) and tried again. Every answer is
+verified by eigenvalues like every other result.
+
+At a multiple pole the eigenvalues of the returned gains are only accurate to about ε^(1/m)
+(ε: the factorisation residual), so they can miss a bound or fall short of t. Then t is
+capped at 10⁻⁵ … 10⁻² (relative) below the NLP optimum and the start solved again, keeping
+the best verified design; as a last resort every bound is moved inwards.
 """
 from __future__ import annotations
 
@@ -51,6 +57,7 @@ from .problem import TuningProblem, TuningResult, limits, verify
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
 _MARGINS = (1e-6, 1e-4, 1e-3, 1e-2)   # relative margins on every bound, tried in turn (see solve_factor)
+_BACKOFF = (1e-5, 1e-4, 1e-3, 1e-2)   # relative caps on t below a degenerate optimum (see solve_factor)
 _STABLE = 0.05       # decay rate (units of ω_ref) the stabilising retry of a lost start aims for
 _AT_LIMIT = 1e-4     # a verified decay rate this close (relative) to the structural bound ends the multi-start
 _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
@@ -237,8 +244,20 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     stab_lbx, stab_ubx = lbx.copy(), ubx.copy()
     stab_lbx[-1], stab_ubx[-1] = -np.inf, max(2 * bounds["alpha"], _STABLE)
 
+    def objective(t: float) -> float:
+        return {"damping": t, "margin": 2 * t}.get(p.objective, t * omega)
+
+    def check(x) -> TuningResult | None:
+        """The verified result at x (its objective value from the eigenvalues), or None."""
+        r = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(x[:kb.size] * kscale),
+                                objective_value=objective(float(x[-1])), method="casadi"))
+        if not r.ok:
+            return None
+        r.objective_value = value(r)
+        return r
+
     def attempt(x0, alpha0, zeta0):
-        """One start: (result or None, last IPOPT status, iterations, x, margin used)."""
+        """One start: (result or None, last IPOPT status, iterations, x, (bound margin, cap on t) used)."""
         iters = 0
         if pre is not None:
             # the disk-margin grid makes a poor start crawl: first the decay design of the same spec, then
@@ -253,22 +272,47 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         else:
             t0 = {"decay": alpha0, "robust": alpha0, "damping": zeta0}[p.objective]
         x0 = np.concatenate([x0, [min(max(t0, t_lo), t_hi if math.isfinite(t_hi) else t0)]])
-        # a multiple pole at the optimum is ill-conditioned (a coefficient error ε moves it by ε^(1/m)):
-        # when the eigenvalues miss a bound, re-solve from there with every bound moved further in
-        res, status, x = None, "not run", None
-        for margin in _MARGINS:
-            x, status, it = nlp.solve(x0, spec(margin), lbx, ubx)
-            iters += it
-            if IPOPT_STATUS.get(status) != "optimal":
+        x, status, it = nlp.solve(x0, spec(_MARGINS[0]), lbx, ubx)
+        iters += it
+        if IPOPT_STATUS.get(status) != "optimal":
+            return None, status, iters, x, None
+        res = check(x)
+        t_star = float(x[-1])
+        if res is not None and (p.objective == "margin"       # (its dense check is below the grid's value)
+                                or res.objective_value >= objective(t_star) * (1 - 1e-6)):
+            return res, status, iters, x, (_MARGINS[0], 0.0)
+        # A multiple pole at the optimum is ill-conditioned (a coefficient error ε moves it by ε^(1/m)),
+        # so its eigenvalues miss a bound or fall short of t. Cap t just below the optimum: the optimal
+        # face then has an interior, where the interior-point solver lands, away from the coalescence.
+        found = [(res, x, (_MARGINS[0], 0.0))] if res is not None else []
+        for backoff in _BACKOFF:
+            cap = t_star * (1 - backoff)
+            if cap <= t_lo:
                 break
-            t = float(x[-1])
-            obj = {"damping": t, "margin": 2 * t}.get(p.objective, t * omega)
-            res = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(x[:kb.size] * kscale),
-                                      objective_value=obj, method="casadi"))
-            if res.ok:
-                return res, status, iters, x, margin
-            status, x0 = "verification_failed", x
-        return None, status, iters, x, None
+            ub = ubx.copy()
+            ub[-1] = cap
+            x2, st2, it2 = nlp.solve(x, spec(_MARGINS[0]), lbx, ub)
+            iters += it2
+            r2 = check(x2) if IPOPT_STATUS.get(st2) == "optimal" else None
+            if r2 is not None:
+                found.append((r2, x2, (_MARGINS[0], backoff)))
+                if p.objective == "margin" or r2.objective_value >= objective(cap) * (1 - 1e-6):
+                    break
+        if not found:
+            # last resort: every bound moved further in, from the best point so far
+            for margin in _MARGINS[1:]:
+                x, status, it = nlp.solve(x, spec(margin), lbx, ubx)
+                iters += it
+                if IPOPT_STATUS.get(status) != "optimal":
+                    break
+                res = check(x)
+                if res is not None:
+                    found.append((res, x, (margin, 0.0)))
+                    break
+        if not found:
+            return None, "verification_failed", iters, x, None
+        res, x, used = max(found, key=lambda f: f[0].objective_value)
+        return res, "Solve_Succeeded", iters, x, used
 
     candidates, runs = [], []
     stopped_at_limit = False
@@ -293,9 +337,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         runs.append(run)
         if res is None:
             continue
-        if p.objective != "margin":
-            res.objective_value = value(res)
-        res.certificate = {"x": x, "spec": spec(margin), "margin": margin}
+        res.certificate = {"x": x, "spec": spec(margin[0]), "margin": margin}
         candidates.append(res)
         if (lim.max_decay and p.objective in ("decay", "robust")
                 and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT)):
@@ -320,5 +362,6 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                 "Hurwitz conditions of each shifted/rotated/disk-mapped factor (minimum per "
                                 "region; ≥ 0 holds, ≈ 0 is an active region) and the factorisation residual",
                         "factor_conditions": nlp.certificate(best.certificate["x"], best.certificate["spec"]),
-                        "relative_margin_on_bounds": best.certificate["margin"]}
+                        "relative_margin_on_bounds": best.certificate["margin"][0],
+                        "relative_cap_below_the_nlp_optimum": best.certificate["margin"][1]}
     return best
