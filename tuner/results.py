@@ -433,9 +433,10 @@ def _md_tuning(t: dict) -> str:
     if di and di["gains"]:
         lines[-1:-1] = [f"- **A degenerate optimum (model study).** With the ideal actuator, ζ ≥ 0.7 and |λ| ≤ 200 "
                         "rad/s, the bound α ≤ ω_max = 200 1/s is attained only by a quadruple real pole at −200. The "
-                        f"factored NLP reaches α = {di['decay_rate']:.2f} 1/s ({di['decay_rate'] / 2:.2f} % of the "
-                        "bound): a quadruple pole moves by ε^(1/4) under a coefficient error ε, so the solver backs "
-                        "its bounds off until the eigenvalues verify. The LMI synthesis (common Lyapunov matrix, "
+                        f"factored NLP reaches α = {di['decay_rate']:.3f} 1/s "
+                        f"({100 * di['decay_rate'] / di['spec']['max_natural_frequency_rad_s']:.3f} % of the "
+                        "bound): a quadruple pole moves by ε^(1/4) under a coefficient error ε, so the solver caps α "
+                        "just below the NLP optimum until the eigenvalues verify. The LMI synthesis (common Lyapunov matrix, "
                         f"conservative) certifies {di.get('lmi_alpha_certified_1_s') or float('nan'):.1f} 1/s, and the "
                         "Routh barrier continuation (`--formulation routh`) gets about 160 1/s."]
     return "\n".join(lines)

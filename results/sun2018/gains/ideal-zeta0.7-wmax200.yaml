@@ -1,5 +1,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:  # kp in rad/m, kd in rad*s/m
-  left: {kp_rad_per_m: -137739.81266327814, kd_rad_s_per_m: -1801.9784400723238}
-  right: {kp_rad_per_m: 148414.53040323054, kd_rad_s_per_m: 1836.1582782596481}
+  left: {kp_rad_per_m: -138173.66776125183, kd_rad_s_per_m: -1806.9948597163843}
+  right: {kp_rad_per_m: 148868.76503513433, kd_rad_s_per_m: 1841.208620399784}
