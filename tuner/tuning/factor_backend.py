@@ -56,7 +56,7 @@ from .problem import TuningProblem, TuningResult, limits, verify
 
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
-_MARGINS = (1e-6, 1e-4, 1e-3, 1e-2)   # relative margins on every bound, tried in turn (see solve_factor)
+_MARGINS = (1e-6, 1e-4, 1e-3, 1e-2)   # relative margins on every bound: the first always, the rest last
 _BACKOFF = (1e-5, 1e-4, 1e-3, 1e-2)   # relative caps on t below a degenerate optimum (see solve_factor)
 _STABLE = 0.05       # decay rate (units of ω_ref) the stabilising retry of a lost start aims for
 _AT_LIMIT = 1e-4     # a verified decay rate this close (relative) to the structural bound ends the multi-start
@@ -238,9 +238,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             return res.objective_value
         return m["worst_vertex"]["decay_rate_1_s"] if p.robust else m["decay_rate_1_s"]
 
-    stab = _FactorNLP(replace(p, objective="robust" if p.robust else "decay", min_damping=0.0, max_natural_frequency=None,
-                              max_static_sensitivity=None, min_disk_margin=None, max_noise_rad=None),
-                      omega, kscale, set())
+    stab = None          # the stabilising NLP, built when a start first needs it
     stab_lbx, stab_ubx = lbx.copy(), ubx.copy()
     stab_lbx[-1], stab_ubx[-1] = -np.inf, max(2 * bounds["alpha"], _STABLE)
 
@@ -327,6 +325,10 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if res is None and status != "verification_failed":
             # IPOPT got lost from this start (typically an unstable one, far from the spec): first
             # stabilise it (max α with no other constraint, from t = its own α, which is feasible), retry
+            if stab is None:
+                stab = _FactorNLP(replace(p, objective="robust" if p.robust else "decay", min_damping=0.0,
+                                          max_natural_frequency=None, max_static_sensitivity=None,
+                                          min_disk_margin=None, max_noise_rad=None), omega, kscale, set())
             xs, st_s, it_s = stab.solve(np.concatenate([x0, [alpha0]]), spec(_MARGINS[0]), stab_lbx, stab_ubx)
             run["iterations"] += it_s
             if IPOPT_STATUS.get(st_s) == "optimal":
