@@ -97,7 +97,10 @@ def factorise(coefficients: np.ndarray) -> list[list[float]]:
 
     Complex pairs give their quadratic; real roots are paired in order of their real part.
     """
-    roots = np.roots(coefficients)
+    return _factors_of_roots(np.roots(coefficients))
+
+
+def _factors_of_roots(roots: np.ndarray) -> list[list[float]]:
     pairs = sorted((z for z in roots if z.imag > 1e-9 * max(1.0, abs(z))), key=lambda z: z.real)
     reals = sorted(float(z.real) for z in roots if abs(z.imag) <= 1e-9 * max(1.0, abs(z)))
     out = [[1.0, -2 * z.real, abs(z) ** 2] for z in pairs]
@@ -128,14 +131,14 @@ class _FactorNLP:
         val = {"sens": spec["sens"], "dmargin": t if problem.objective == "margin" else spec["dmargin"],
                "noise": spec["noise"]}
         xs, eqs, ineqs, names = [Ks], [], [], []
-        self.shapes = []
+        self.bases = []
         for idx, lin in enumerate(self.plants):
             basis = closed_loop_basis(lin, problem.model)
             n = basis.degree
             m, odd = divmod(n, 2)
             fv = ca.SX.sym(f"f{idx}", 2 * m + odd)
             xs.append(fv)
-            self.shapes.append((m, odd))
+            self.bases.append(basis)
             factors = [[1.0, fv[2 * i], fv[2 * i + 1]] for i in range(m)] + ([[1.0, fv[2 * m]]] if odd else [])
             prod = [1.0]
             for f in factors:
@@ -166,11 +169,9 @@ class _FactorNLP:
         """Start vector without t, and the worst scaled decay rate and damping of the start gains."""
         parts = [K / self.kscale]
         alpha, zeta = np.inf, np.inf
-        for lin, (m, odd) in zip(self.plants, self.shapes):
-            coeffs = np.array(scale_frequency(list(closed_loop_basis(lin, self.problem.model)
-                                                   .coefficients(K[None, :])[0]), self.omega))
-            parts.append([v for f in factorise(coeffs) for v in f[1:]])
-            roots = np.roots(coeffs)
+        for basis in self.bases:
+            roots = np.roots(scale_frequency(list(basis.coefficients(K[None, :])[0]), self.omega))
+            parts.append([v for f in _factors_of_roots(roots) for v in f[1:]])
             alpha = min(alpha, float(-np.max(roots.real)))
             zeta = min(zeta, float(np.min(-roots.real / np.abs(roots))))
         return np.concatenate(parts), alpha, zeta
@@ -320,7 +321,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if time.perf_counter() > deadline:
             break
         x0, alpha0, zeta0 = nlp.start(s)
-        res, status, iters, x, margin = attempt(x0, alpha0, zeta0)
+        res, status, iters, x, used = attempt(x0, alpha0, zeta0)
         run = {"status": status, "iterations": iters, "stabilised": False}
         if res is None and status != "verification_failed":
             # IPOPT got lost from this start (typically an unstable one, far from the spec): first
@@ -333,13 +334,14 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             run["iterations"] += it_s
             if IPOPT_STATUS.get(st_s) == "optimal":
                 x0, alpha0, zeta0 = nlp.start(xs[:kb.size] * kscale)
-                res, status, iters, x, margin = attempt(x0, alpha0, zeta0)
+                res, status, iters, x, used = attempt(x0, alpha0, zeta0)
                 run.update(status=status, stabilised=True)
                 run["iterations"] += iters
         runs.append(run)
         if res is None:
             continue
-        res.certificate = {"x": x, "spec": spec(margin[0]), "margin": margin}
+        bound_margin, cap = used
+        res.certificate = {"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap}
         candidates.append(res)
         if (lim.max_decay and p.objective in ("decay", "robust")
                 and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT)):
@@ -364,6 +366,6 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                 "Hurwitz conditions of each shifted/rotated/disk-mapped factor (minimum per "
                                 "region; ≥ 0 holds, ≈ 0 is an active region) and the factorisation residual",
                         "factor_conditions": nlp.certificate(best.certificate["x"], best.certificate["spec"]),
-                        "relative_margin_on_bounds": best.certificate["margin"][0],
-                        "relative_cap_below_the_nlp_optimum": best.certificate["margin"][1]}
+                        "relative_margin_on_bounds": best.certificate["bound_margin"],
+                        "relative_cap_below_the_nlp_optimum": best.certificate["cap"]}
     return best
