@@ -113,7 +113,8 @@ def test_export_cli(tmp_path, capsys):
     assert main(["export", params, str(gains), "--out", str(out)]) == 2            # exists, no --force
     assert "already exists" in capsys.readouterr().err
     assert main(["verify", str(out), "--params", params, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"ok": True, "reasons": [], "file": str(out)}
+    assert json.loads(capsys.readouterr().out) == {"ok": True, "reasons": [], "file": str(out),
+                                                   "checked": "integrity and the parameter file"}
     bad = tmp_path / "bad.yaml"
     assert main(["export", params, "--gains", ",".join(map(str, PUBLISHED)), "--out", str(bad)]) == 3
     assert not bad.exists() and list(tmp_path.glob(".*.tmp")) == []

@@ -263,39 +263,49 @@ def _print_tune(rep: dict) -> None:
     if sim and sim.get("ran"):
         print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (rest with quantisation and a "
               f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s)")
+    elif sim:
+        print(f"nonlinear simulation: NOT RUN — {sim['reason']}")
     if rep.get("out"):
         print(f"gains written to {rep['out']}")
 
 
 # ---------------------------------------------------------------- simulate / validate
-def _controller_gains(args, rig):
-    """Gains from --gains or --controller (a gains file; an exported controller file once export exists)."""
+def _controller_from_args(args, rig):
+    """(gains, controller config, what it came from) from --gains or --controller.
+
+    --controller takes a gains file (the controller is built from the parameter file) or an
+    exported controller file, which then runs itself: its sample time, filter, delay, setpoints,
+    limits and trip rule, read by :func:`tuner.export.read_controller` after the checks of
+    ``tuner verify --params`` (a file that does not match the parameter file is refused).
+    """
     from .gainsfile import load_gains
-    from .stability import parse_gains
+    from .simulate import controller_config
+    from .stability import Gains, parse_gains
 
     if (args.gains is None) == (args.controller is None):
         raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "
                               "FILE", show_value=False)
     if args.gains is not None:
-        return parse_gains(args.gains, rig.n_balls)
+        gains = parse_gains(args.gains, rig.n_balls)
+        return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
     from .rig import read_yaml
-    from .stability import Gains
     data = read_yaml(args.controller)
     if isinstance(data, dict) and data.get("format") == "tuner-controller":
         from .export import read_controller
-        cfg = read_controller(args.controller, None).config
-        return Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m)
-    return load_gains(args.controller, rig)
+        cfg = read_controller(args.controller, rig=rig).config
+        return Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m), cfg, f"exported controller file {args.controller}"
+    gains = load_gains(args.controller, rig)
+    return gains, controller_config(rig, gains), f"gains file {args.controller}, controller built from the " \
+        "parameter file"
 
 
 def simulate_report(args) -> dict:
     from .plant import linearise, operating_point
     from .rig import load_rig
-    from .simulate import (controller_config, linear_final_displacement, parse_step, settling_metrics, simulate,
-                           terminal_progress)
+    from .simulate import linear_final_displacement, parse_step, settling_metrics, simulate, terminal_progress
 
     rig = load_rig(args.params)
-    gains = _controller_gains(args, rig)
+    gains, cfg, source = _controller_from_args(args, rig)
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
@@ -303,7 +313,6 @@ def simulate_report(args) -> dict:
         raise TunerInputError("--step-time", "step_time", "must be in [0, duration)", args.step_time)
     if args.plot and not Path(args.plot).parent.exists():
         raise TunerInputError("--plot", "plot", "must be in an existing directory", str(Path(args.plot).parent))
-    cfg = controller_config(rig, gains)
     r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
                  progress=terminal_progress("simulating"))
     lin = linearise(operating_point(rig))
@@ -317,6 +326,13 @@ def simulate_report(args) -> dict:
         "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
                   for s in steps],
         "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
+        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "computation_delay_samples": cfg.computation_delay_samples,
+                       "setpoint_gaps_m": list(cfg.setpoint_gaps_m), "theta0_rad": cfg.theta0_rad,
+                       "angle_limits_rad": list(cfg.angle_limits_rad),
+                       "trip_saturated_samples": cfg.trip_saturated_samples},
+        "sensor": r.extras.get("sensor"),
         "levitated": bool(r.levitated[0]), "failure": r.failure[0],
         "failure_time_s": None if np.isnan(r.failure_time_s[0]) else float(r.failure_time_s[0]),
         "final_displacement_m": {n: float(x) for n, x in zip(rig.ball_names, r.final_displacement_m[0])},
@@ -338,6 +354,8 @@ def simulate_report(args) -> dict:
 def _print_simulate(rep: dict) -> None:
     print(f"rig {rep['rig']}: {'LEVITATED' if rep['levitated'] else 'FAILED — ' + str(rep['failure'])}"
           + ("" if rep["levitated"] else f" at t = {rep['failure_time_s']:.4f} s"))
+    print(f"  controller: {rep['controller']['source']} (T = {rep['controller']['sample_time_s']:g} s); "
+          f"sensor: {rep['sensor']}")
     for n in rep["final_displacement_m"]:
         print(f"  {n:<8} final displacement {rep['final_displacement_m'][n] * 1e3:+.4f} mm "
               f"(linear model: {rep['linear_final_displacement_m'][n] * 1e3:+.4f} mm)")
@@ -353,14 +371,15 @@ def _print_simulate(rep: dict) -> None:
 
 def validate_report(args) -> dict:
     from .rig import load_rig
-    from .simulate import controller_config, monte_carlo, parse_step, terminal_progress
+    from .simulate import monte_carlo, parse_step, terminal_progress
 
     rig = load_rig(args.params)
-    gains = _controller_gains(args, rig)
+    gains, cfg, source = _controller_from_args(args, rig)
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
-    mc = monte_carlo(rig, controller_config(rig, gains), args.trials, args.seed, steps=steps,
+    mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
                      duration_s=args.duration, progress=terminal_progress("Monte Carlo"))
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
+               "controller": {"source": source, "sample_time_s": cfg.sample_time_s},
                "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
     return mc
 
@@ -385,14 +404,17 @@ def export_report(args) -> tuple[dict, int]:
     gains = _load_gains_arg(ns, rig)
     _check_out(args.out, args.force)
     try:
-        content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed)
+        content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
+                               min_levitated_fraction=args.min_levitated_fraction,
+                               allow_failed_validation=args.allow_failed_validation)
     except ExportRefused as exc:
         return {"ok": False, "reason": str(exc), "out": None}, EXIT_REFUSED
     write_export(content, args.out, force=args.force)
     v = content["validation"]
     return {"ok": True, "out": str(args.out), "checksum": content["checksum"]["value"],
             "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
-            "simulation_passed": v["simulation"]["passed"]}, EXIT_OK
+            "simulation_passed": v["simulation"]["passed"], "validation_passed": v["passed"],
+            "forced": v["forced"], "checks": v["checks"]}, EXIT_OK
 
 
 def _check_out(out: str, force: bool) -> None:
@@ -407,8 +429,8 @@ def verify_report(args) -> dict:
     from .export import verify_file
     from .rig import load_rig
 
-    sha = load_rig(args.params).sha256 if args.params else None
-    rep = verify_file(args.file, sha)
+    rig = load_rig(args.params) if args.params else None
+    rep = verify_file(args.file, rig=rig)
     rep["file"] = str(args.file)
     return rep
 
@@ -508,8 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "sensor's range and quantisation.")
         sp_.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
         sp_.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-        sp_.add_argument("--controller", metavar="FILE", help="gains file or exported controller file (checked as "
-                         "tuner verify does)")
+        sp_.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that "
+                         "file then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after "
+                         "the checks of tuner verify --params (a mismatch is refused, exit 2)")
         sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
                          help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
                          "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
@@ -523,9 +546,10 @@ def build_parser() -> argparse.ArgumentParser:
             sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")
             sp_.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
     e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
-                       description="Validate the gains (full-model Hurwitz test and the nonlinear simulation) and "
-                       "write the versioned controller YAML (docs/export-format.md) atomically. Exit 3 and nothing "
-                       "written when the gains are unstable or fail validation.")
+                       description="Validate the gains (full-model Hurwitz test, the nonlinear simulation and, with "
+                       "--trials, a Monte Carlo) and write the versioned controller YAML (docs/export-format.md) "
+                       "atomically, with every check's criterion and value. Exit 3 and nothing written when the gains "
+                       "are unstable or a check fails (unless --allow-failed-validation).")
     e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML)")
     e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
@@ -535,12 +559,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="provenance timestamp (caller-supplied, so that the output is reproducible)")
     e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--min-levitated-fraction", type=float, default=0.95, metavar="F",
+                   help="Monte Carlo criterion: at least this fraction of --trials must levitate (default 0.95)")
+    e.add_argument("--allow-failed-validation", action="store_true",
+                   help="write the file although a validation check fails (the file records forced: true); "
+                   "unstable gains are never written")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     vf = sub.add_parser("verify", help="check an exported controller file",
                         description="Refuse a file whose version, units, keys, numbers, checksum or stability "
-                        "re-check is off; with --params, also one whose parameter file changed since export.")
+                        "re-check is off (integrity only: the checksum detects accidents, anyone can recompute it). "
+                        "With --params, also recompute from the parameter file everything it determines (rig, balls, "
+                        "sample time, filter, delay, servo, θ0, setpoints, safety limits, rig units, the stability "
+                        "polynomial rebuilt from the rig and the file's gains) and refuse every mismatch.")
     vf.add_argument("file", metavar="FILE", help="exported controller file")
-    vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match (SHA-256)")
+    vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match")
     vf.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
@@ -594,14 +626,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "export":
             rep, code = export_report(args)
             print(_json(rep)) if args.json else print(
-                f"wrote {rep['out']} (checksum {rep['checksum'][:16]}…)" if rep["ok"] else f"refused: {rep['reason']}")
+                f"wrote {rep['out']} (checksum {rep['checksum'][:16]}…)" + (
+                    "; FORCED: validation failed (" + ", ".join(c["name"] for c in rep["checks"] if not c["passed"])
+                    + "), recorded in the file" if rep["forced"] else "") if rep["ok"] else f"refused: {rep['reason']}")
             if code != EXIT_OK:
                 print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
             return code
         elif args.command == "verify":
             rep = verify_report(args)
             print(_json(rep)) if args.json else print(
-                f"{rep['file']}: OK" if rep["ok"] else f"{rep['file']}: REFUSED\n" + "\n".join(f"  - {r}" for r in rep["reasons"]))
+                f"{rep['file']}: OK ({rep['checked']}"
+                + (": give --params PARAMS to check it against the parameter file)" if rep["checked"] ==
+                   "integrity only" else ")")
+                if rep["ok"] else f"{rep['file']}: REFUSED ({rep['checked']})\n"
+                + "\n".join(f"  - {r}" for r in rep["reasons"]))
             return EXIT_OK if rep["ok"] else EXIT_REFUSED
         elif args.command == "region":
             from .region import region_cli

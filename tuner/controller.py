@@ -11,6 +11,12 @@ Per sample k (period T), for each ball j, with the measured gap y_j[k]::
     u[k]    = −Σ_j (kp_j (z_j[k] − r_j[k]) + kd_j v_j[k])
     θ_ref   = clip(θ0 + u[k − D], θ_min, θ_max)            (D = computation delay, 0 or 1 sample)
 
+**Trip rule** (the file's ``safety``): the controller trips when a measured gap leaves
+the trip window (``gap_window_m`` ∩ ``sensor_range_m``), or when the raw command
+θ0 + u[k] lies at or beyond an end of the angle limits for more than
+``trip_saturated_samples`` consecutive samples. A trip is latched: from that sample on
+the command is 0 rad (no flux through the balls), with no computation delay.
+
 r_j is the ball's reference (up-positive, m). The derivative acts on the
 measurement only, so a reference step does not kick the magnet (a derivative of
 the error would turn a 2 µm step into a 0.5 rad command spike at these gains);
@@ -23,7 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ControllerConfig", "RigController", "DISCRETISATION"]
+__all__ = ["ControllerConfig", "RigController", "DISCRETISATION", "TRIP_SATURATED_SAMPLES"]
+
+#: the trip rule's default: more than this many consecutive saturated samples trips the controller
+TRIP_SATURATED_SAMPLES = 50
 
 DISCRETISATION = "backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)"
 
@@ -40,6 +49,10 @@ class ControllerConfig:
     setpoint_gaps_m: tuple[float, ...]
     theta0_rad: float
     angle_limits_rad: tuple[float, float]
+    #: trip when a measured gap leaves [lo, hi] (None: no gap trip)
+    trip_gap_window_m: tuple[float, float] | None = None
+    #: trip when the command stays saturated for more than this many consecutive samples (None: never)
+    trip_saturated_samples: int | None = None
 
     @property
     def n_balls(self) -> int:
@@ -63,6 +76,14 @@ class RigController:
         self._v = np.zeros((self.trials, n))
         self._first = True
         self._pending = np.full(self.trials, self.config.theta0_rad)
+        self._saturated = np.zeros(self.trials, int)
+        self.tripped = np.zeros(self.trials, bool)
+        self.trip_reason: list[str | None] = [None] * self.trials
+
+    def _trip(self, rows: np.ndarray, reason: str) -> None:
+        for i in np.flatnonzero(rows & ~self.tripped):
+            self.trip_reason[i] = reason
+        self.tripped |= rows
 
     def step(self, measured_gaps_m: np.ndarray, reference_m: np.ndarray | None = None) -> np.ndarray:
         """One sample: measured gaps (trials, N) [m] → angle command θ_ref (trials,) [rad]."""
@@ -76,8 +97,22 @@ class RigController:
         self._z_prev = z
         e = z if reference_m is None else z - np.asarray(reference_m, float)
         u = -(e @ self._kp + self._v @ self._kd)
-        cmd = np.clip(c.theta0_rad + u, *c.angle_limits_rad)
+        raw = c.theta0_rad + u
+        cmd = np.clip(raw, *c.angle_limits_rad)
+        if c.trip_gap_window_m is not None:
+            lo, hi = c.trip_gap_window_m
+            self._trip(np.any((y < lo) | (y > hi), axis=1), "a measured gap left the trip window")
+        if c.trip_saturated_samples is not None:
+            lo, hi = c.angle_limits_rad
+            sat = (raw <= lo) | (raw >= hi)
+            self._saturated = np.where(sat, self._saturated + 1, 0)
+            self._trip(self._saturated > c.trip_saturated_samples,
+                       f"angle command saturated for more than {c.trip_saturated_samples} samples")
         if c.computation_delay_samples:
             out, self._pending = self._pending, cmd
-            return out
-        return cmd
+        else:
+            out = cmd
+        if self.tripped.any():
+            out = np.where(self.tripped, 0.0, out)
+            self._pending = np.where(self.tripped, 0.0, self._pending)
+        return out

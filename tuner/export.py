@@ -1,12 +1,16 @@
-"""The exported controller file (``tuner-controller`` version 1): write, read, verify.
+"""The exported controller file (``tuner-controller`` version 1.1): write, read, verify.
 
 The file is what the rig's real-time controller loads; ``docs/export-format.md``
 documents every key and ``docs/export-schema.json`` is its JSON Schema. The
 reader side (:func:`read_controller`, :func:`verify_file`, :func:`load_rig_controller`)
 needs only numpy and PyYAML: it refuses a file whose format or version, unit
 names, keys, numbers, checksum or stability re-check is off, each with its own
-reason. The nonlinear simulation runs the :class:`~tuner.controller.RigController`
-that :func:`load_rig_controller` builds, so what is validated is what ships.
+reason. The checksum only detects accidents (anyone can recompute it), so given
+the parameter file (:func:`check_against_rig`) every value the parameter file
+determines is recomputed and compared, and the stability polynomial is rebuilt
+from the rig and the file's gains. The nonlinear simulation runs the
+:class:`~tuner.controller.RigController` that :func:`load_rig_controller` builds,
+so what is validated is what ships.
 """
 from __future__ import annotations
 
@@ -20,14 +24,20 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .controller import DISCRETISATION, ControllerConfig, RigController
+from .controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from .errors import TunerError, TunerInputError
 
-__all__ = ["FORMAT", "VERSION", "UNITS", "ExportRefused", "build_export", "write_export", "read_controller",
-           "verify_file", "load_rig_controller", "canonical_checksum", "ControllerRefused", "check_content"]
+__all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export", "write_export",
+           "read_controller", "verify_file", "load_rig_controller", "canonical_checksum", "ControllerRefused",
+           "check_content", "check_against_rig", "MIN_LEVITATED_FRACTION"]
 
 FORMAT = "tuner-controller"
-VERSION = 1
+#: 1.1 adds safety.trip_saturated_samples (the trip rule is run by the controller) and validation.checks
+VERSION = 1.1
+#: the versions this reader reads (a 1.0 file's trip rule is read as 50 saturated samples, as its text says)
+READS = (1, 1.1)
+#: the Monte Carlo check's default criterion: at least this fraction of the uncertainty box's trials levitate
+MIN_LEVITATED_FRACTION = 0.95
 #: the unit of every quantity in the file; a reader refuses a file whose units differ
 UNITS = {
     "kp": "rad/m", "kd": "rad*s/m", "gap": "m", "angle": "rad", "angular_rate": "rad/s", "time": "s",
@@ -72,64 +82,112 @@ def canonical_checksum(content: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials: int = 0, seed: int = 0) -> dict:
-    """The export content for ``gains`` on ``rig``, validated; raises :class:`ExportRefused`."""
-    from . import __version__
+def _determined(rig, gains) -> dict:
+    """Every key of the file that the parameter file determines (with the file's gains), as written."""
     from .plant import linearise, operating_point
-    from .simulate import controller_config, monte_carlo, validate_design
-    from .stability import analyse, closed_loop_basis, default_model
+    from .simulate import controller_config
+    from .stability import closed_loop_basis
 
-    if rig.controller is None or rig.servo is None or rig.sensor is None:
-        raise TunerInputError(rig.source, "controller/servo/sensor", "are all required to export a controller",
-                              show_value=False)
-    lin = linearise(operating_point(rig))
-    model = "full"
-    rep = analyse(lin, gains, model)
-    if not rep.stable:
-        raise ExportRefused(f"gains are unstable on the {model} model (spectral abscissa "
-                            f"{rep.spectral_abscissa:.6g} 1/s): nothing written")
-    sim = validate_design(rig, gains)
-    if not sim["passed"]:
-        raise ExportRefused("gains fail the nonlinear validation: " + "; ".join(sim["failures"]) + ": nothing written")
     cfg = controller_config(rig, gains)
-    mc = None
-    if trials:
-        mc = monte_carlo(rig, cfg, trials, seed)
-        mc = {"trials": mc["trials"], "seed": mc["seed"], "levitated_fraction": mc["levitated_fraction"],
-              "failures": mc["failures"]}
-    basis = closed_loop_basis(lin, model)
-    T = cfg.sample_time_s
+    basis = closed_loop_basis(linearise(operating_point(rig)), "full")
     sv = rig.servo
-    rig_units = _rig_units(rig, gains)
-    content = {
-        "format": FORMAT, "format_version": VERSION,
+    return _clean({
         "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "ball_order": list(rig.ball_names)},
-        "units": dict(UNITS),
-        "sample_time_s": T,
+        "sample_time_s": cfg.sample_time_s,
         "balls": [{"name": n, "kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d), "setpoint_gap_m": float(g)}
                   for n, p, d, g in zip(rig.ball_names, gains.kp, gains.kd, cfg.setpoint_gaps_m)],
         "derivative_filter": {"time_constant_s": cfg.derivative_filter_s, "discretisation": DISCRETISATION},
         "operating_point": {"theta0_rad": cfg.theta0_rad, "theta0_deg": math.degrees(cfg.theta0_rad),
                             "equilibrium_gaps_m": list(cfg.setpoint_gaps_m),
                             "setpoint": "the equilibrium gaps: z_j = setpoint_gap_m - measured gap"},
-        "difference_equations": [
-            "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
-            "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
-            "u[k] = -sum_j (kp_j*(z_j[k] - r_j[k]) + kd_j*v_j[k])       (r: reference, m)",
-            "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
-        ],
         "servo": {"kp3_N_m_per_rad": sv.kp3_N_m_per_rad, "kd3_N_m_s_per_rad": sv.kd3_N_m_s_per_rad,
                   "derivative_on": sv.derivative_on, "computation_delay_samples": cfg.computation_delay_samples},
         "safety": {"angle_range_rad": list(cfg.angle_limits_rad),
                    "max_rate_rad_s": sv.max_speed_rad_s,
                    "gap_window_m": [0.0, float(rig.sensor.range_m[1])],
                    "sensor_range_m": list(rig.sensor.range_m),
-                   "trip_rule": "trip (magnet to 0 rad) when any measured gap leaves gap_window_m or sensor_range_m, "
-                                "or when the angle command saturates at angle_range_rad for more than 50 samples"},
-        "rig_units": rig_units,
+                   "trip_saturated_samples": cfg.trip_saturated_samples,
+                   "trip_rule": "trip (angle command 0 rad from that sample on, latched) when any measured gap leaves "
+                                "gap_window_m or sensor_range_m, or when the raw angle command theta0 + u[k] lies at "
+                                "or beyond an end of angle_range_rad for more than trip_saturated_samples "
+                                "consecutive samples"},
+        "rig_units": _rig_units(rig, gains),
+        "stability_recheck": {"model": "full", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(),
+                              "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
+                                      "every root of c must have a negative real part"},
+    })
+
+
+def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials: int = 0, seed: int = 0,
+                 min_levitated_fraction: float = MIN_LEVITATED_FRACTION,
+                 allow_failed_validation: bool = False) -> dict:
+    """The export content for ``gains`` on ``rig``, validated; raises :class:`ExportRefused`.
+
+    The validation runs the checks it records in ``validation.checks`` (name, criterion, value,
+    passed): the full model's Hurwitz test (never waived: unstable gains are not written), the
+    nonlinear simulation check and, with ``trials``, a Monte Carlo over the uncertainty box
+    (levitated fraction ≥ ``min_levitated_fraction``). When a check fails the export is refused
+    unless ``allow_failed_validation``; the file then records ``validation.forced: true``.
+    """
+    from . import __version__
+    from .plant import linearise, operating_point
+    from .simulate import controller_config, monte_carlo, validate_design
+    from .stability import analyse
+
+    if rig.controller is None or rig.servo is None or rig.sensor is None:
+        raise TunerInputError(rig.source, "controller/servo/sensor", "are all required to export a controller",
+                              show_value=False)
+    if not (isinstance(min_levitated_fraction, (int, float)) and 0 <= min_levitated_fraction <= 1):
+        raise TunerInputError("--min-levitated-fraction", "min_levitated_fraction", "must be in [0, 1]",
+                              min_levitated_fraction)
+    lin = linearise(operating_point(rig))
+    model = "full"
+    rep = analyse(lin, gains, model)
+    if not rep.stable:
+        raise ExportRefused(f"gains are unstable on the {model} model (spectral abscissa "
+                            f"{rep.spectral_abscissa:.6g} 1/s): nothing written")
+    checks = [{"name": "stability", "criterion": f"spectral abscissa of the {model} model < 0 1/s",
+               "value": rep.spectral_abscissa, "passed": True}]
+    sim = validate_design(rig, gains)
+    n_sim = rig.n_balls
+    checks.append({"name": "nonlinear_simulation",
+                   "criterion": f"all {n_sim} trials levitated and at rest at the end (trial j: rest with "
+                                f"quantisation, a {sim['step_m']:.3g} m reference step on ball j at 0.2 s, "
+                                f"{sim['duration_s']} s)",
+                   "value": (n_sim - len(sim["failures"])) / n_sim, "passed": bool(sim["passed"]),
+                   "failures": sim["failures"]})
+    cfg = controller_config(rig, gains)
+    mc = None
+    not_checked = []
+    if trials:
+        mc = monte_carlo(rig, cfg, trials, seed)
+        ok = mc["levitated_fraction"] >= min_levitated_fraction
+        mc = {"trials": mc["trials"], "seed": mc["seed"], "levitated_fraction": mc["levitated_fraction"],
+              "failures": mc["failures"], "min_levitated_fraction": float(min_levitated_fraction), "passed": ok}
+        checks.append({"name": "monte_carlo",
+                       "criterion": f"levitated fraction >= {min_levitated_fraction:g} over {trials} trials drawn "
+                                    f"from the parameter file's uncertainty box (seed {seed}, 1 s at rest)",
+                       "value": mc["levitated_fraction"], "passed": ok})
+    else:
+        not_checked.append("monte_carlo: not run (export --trials N runs it)")
+    failed = [c for c in checks if not c["passed"]]
+    if failed and not allow_failed_validation:
+        raise ExportRefused("the file's own validation fails: " + "; ".join(_failed_text(c) for c in failed)
+                            + ": nothing written (--allow-failed-validation writes it, marked forced)")
+    content = {
+        "format": FORMAT, "format_version": VERSION,
+        "units": dict(UNITS),
+        "difference_equations": [
+            "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
+            "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
+            "u[k] = -sum_j (kp_j*(z_j[k] - r_j[k]) + kd_j*v_j[k])       (r: reference, m)",
+            "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
+        ],
         "provenance": {"tool": "tuner", "tool_version": __version__, "timestamp": timestamp,
                        "objective_and_constraints": spec or {"note": "gains given by the user"}},
         "validation": {
+            "passed": not failed, "forced": bool(failed),
+            "checks": checks, "not_checked": not_checked,
             "model": model, "poles_1_s": [[float(p.real), float(p.imag)] for p in rep.poles],
             "decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping,
             "margins": _margins_summary(lin, gains, model),
@@ -137,14 +195,21 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
                            f"reference step on each ball, {sim['duration_s']} s"},
             "monte_carlo": mc or {"note": "not run (export --trials N runs it)"},
         },
-        "stability_recheck": {"model": model, "p0": basis.p0.tolist(), "Q": basis.Q.tolist(),
-                              "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
-                                      "every root of c must have a negative real part"},
     }
-    content = _clean(content)
+    content.update(_determined(rig, gains))
+    order = ["format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
+             "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
+             "stability_recheck"]
+    content = _clean({k: content[k] for k in order})
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}
     return content
+
+
+def _failed_text(check: dict) -> str:
+    if check.get("failures"):
+        return f"{check['name']}: " + "; ".join(check["failures"])
+    return f"{check['name']}: {check['value']:.4g} does not meet {check['criterion']}"
 
 
 def _margins_summary(lin, gains, model: str) -> dict:
@@ -204,8 +269,9 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
         return ["not a mapping (truncated or not a controller file)"]
     if content.get("format") != FORMAT:
         reasons.append(f"format is {content.get('format')!r}, expected {FORMAT!r}")
-    if content.get("format_version") != VERSION:
-        reasons.append(f"format_version is {content.get('format_version')!r}, this reader reads {VERSION}")
+    fv = content.get("format_version")
+    if isinstance(fv, bool) or fv not in READS:
+        reasons.append(f"format_version is {fv!r}, this reader reads {', '.join(map(str, READS))}")
     missing = sorted(_TOP_KEYS - set(content))
     unknown = sorted(set(content) - _TOP_KEYS)
     if missing:
@@ -239,8 +305,13 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     return reasons
 
 
-def read_controller(path: str | Path, params_sha256: str | None = None) -> ExportedController:
-    """Load and check an exported file; raise :class:`TunerInputError` listing every reason to refuse."""
+def read_controller(path: str | Path, params_sha256: str | None = None, rig=None) -> ExportedController:
+    """Load and check an exported file; raise :class:`ControllerRefused` listing every reason to refuse.
+
+    With ``rig`` (the parameter file, loaded) the file is also checked against it as
+    ``tuner verify --params`` does (:func:`check_against_rig`); that check needs the rest of
+    the package, the plain reader only numpy and PyYAML.
+    """
     from .rig import safe_load
 
     p = Path(path)
@@ -252,11 +323,27 @@ def read_controller(path: str | Path, params_sha256: str | None = None) -> Expor
         content = safe_load(text)
     except yaml.YAMLError:
         raise ControllerRefused(str(path), ["not valid YAML (truncated or damaged)"]) from None
+    if rig is not None and params_sha256 is None:
+        params_sha256 = rig.sha256
     reasons = check_content(content, params_sha256)
+    if not reasons and rig is not None:
+        reasons = check_against_rig(content, rig)
     if reasons:
         raise ControllerRefused(str(path), reasons)
+    try:
+        cfg = _config(content)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ControllerRefused(str(path), [f"cannot build the controller ({exc.__class__.__name__}: {exc})"]) \
+            from None
+    return ExportedController(content=content, config=cfg)
+
+
+def _config(content: dict) -> ControllerConfig:
     b = content["balls"]
-    cfg = ControllerConfig(
+    sf = content["safety"]
+    gw, sr = sf["gap_window_m"], sf["sensor_range_m"]
+    n_sat = sf.get("trip_saturated_samples", TRIP_SATURATED_SAMPLES)   # 1.0 files: the 50 of their trip_rule
+    return ControllerConfig(
         sample_time_s=float(content["sample_time_s"]),
         kp_rad_per_m=tuple(float(x["kp_rad_per_m"]) for x in b),
         kd_rad_s_per_m=tuple(float(x["kd_rad_s_per_m"]) for x in b),
@@ -264,19 +351,127 @@ def read_controller(path: str | Path, params_sha256: str | None = None) -> Expor
         computation_delay_samples=int(content["servo"]["computation_delay_samples"]),
         setpoint_gaps_m=tuple(float(x["setpoint_gap_m"]) for x in b),
         theta0_rad=float(content["operating_point"]["theta0_rad"]),
-        angle_limits_rad=tuple(float(x) for x in content["safety"]["angle_range_rad"]))
-    return ExportedController(content=content, config=cfg)
+        angle_limits_rad=tuple(float(x) for x in sf["angle_range_rad"]),
+        trip_gap_window_m=(max(float(gw[0]), float(sr[0])), min(float(gw[1]), float(sr[1]))),
+        trip_saturated_samples=None if n_sat is None else int(n_sat))
 
 
-def load_rig_controller(path: str | Path, trials: int = 1, params_sha256: str | None = None) -> RigController:
-    """The reference rig controller for an exported file (refuses a bad file)."""
-    return RigController(read_controller(path, params_sha256).config, trials=trials)
+#: prose the tool writes beside the numbers; not compared against the parameter file
+_PROSE = {"discretisation", "setpoint", "trip_rule", "rule", "note"}
+#: keys a 1.0 file does not have (the reader then uses the value its text states)
+_OPTIONAL = {"safety.trip_saturated_samples"}
 
 
-def verify_file(path: str | Path, params_sha256: str | None = None) -> dict:
-    """``{"ok": bool, "reasons": [...]}`` for ``tuner verify``."""
+def _numbers(x) -> bool:
+    return isinstance(x, list) and len(x) > 0 and all(
+        (isinstance(v, (int, float)) and not isinstance(v, bool)) or _numbers(v) for v in x)
+
+
+def _differs(got, want) -> bool:
+    if isinstance(want, bool) or isinstance(got, bool) or isinstance(want, str) or want is None:
+        return got != want or type(got) is not type(want)
+    if isinstance(want, (int, float)):
+        return not (isinstance(got, (int, float)) and math.isclose(got, want, rel_tol=1e-12, abs_tol=1e-300))
+    return True
+
+
+def _compare(got, want, path: str, reasons: list[str]) -> None:
+    if isinstance(want, dict):
+        if not isinstance(got, dict):
+            reasons.append(f"{path} is not a mapping; the parameter file determines it")
+            return
+        for k, w in want.items():
+            sub = f"{path}.{k}" if path else k
+            if k in _PROSE:
+                continue
+            if k not in got:
+                if sub not in _OPTIONAL:
+                    reasons.append(f"{sub} is missing; the parameter file gives {json.dumps(w)}")
+                continue
+            _compare(got[k], w, sub, reasons)
+    elif _numbers(want):
+        g, w = np.asarray(got, dtype=object), np.asarray(want, float)
+        try:
+            g = np.asarray(got, float)
+        except (TypeError, ValueError):
+            reasons.append(f"{path} is not an array of numbers; the parameter file determines it")
+            return
+        if g.shape != w.shape:
+            reasons.append(f"{path} has shape {g.shape}, the parameter file gives {w.shape}")
+            return
+        bad = ~np.isclose(g, w, rtol=1e-12, atol=0.0)
+        if bad.any():
+            i = tuple(int(x) for x in np.argwhere(bad)[0])
+            idx = "".join(f"[{x}]" for x in i)
+            reasons.append(f"{path}{idx} is {g[i]!r}, the parameter file gives {w[i]!r}"
+                           + (f" ({int(bad.sum())} entries differ)" if bad.sum() > 1 else ""))
+    elif isinstance(want, list):
+        if not isinstance(got, list) or len(got) != len(want):
+            reasons.append(f"{path} has {len(got) if isinstance(got, list) else 'no'} entries, the parameter file "
+                           f"gives {len(want)}")
+            return
+        for i, (g_, w_) in enumerate(zip(got, want)):
+            _compare(g_, w_, f"{path}[{i}]", reasons)
+    elif _differs(got, want):
+        reasons.append(f"{path} is {got!r}, the parameter file gives {want!r}")
+
+
+def check_against_rig(content: dict, rig) -> list[str]:
+    """Every reason the file does not match the parameter file (empty: it matches).
+
+    Recomputes from ``rig`` and the file's gains everything the parameter file determines — rig
+    name, ball order and names, sample time, filter, delay, servo gains, θ0, setpoint gaps,
+    safety limits, the rig-unit conversion and the stability polynomial — compares each value
+    with the file's, and rebuilds the full model's closed-loop polynomial from the rig (not
+    from the file) to check that the file's gains are stable on it.
+    """
+    from .stability import Gains
+
+    reasons: list[str] = []
+    names = [b.get("name") if isinstance(b, dict) else None for b in content["balls"]]
+    if content["rig"].get("name") != rig.name:
+        reasons.append(f"rig.name is {content['rig'].get('name')!r}: the file was made for another rig than "
+                       f"{rig.name!r}")
+    if len(names) != rig.n_balls:
+        reasons.append(f"balls has {len(names)} ball(s), rig {rig.name!r} has {rig.n_balls}: made for another rig")
+        return reasons
+    if names != list(rig.ball_names):
+        reasons.append(f"balls names are {names}, rig {rig.name!r} has {list(rig.ball_names)} (in this order)")
+    if rig.controller is None or rig.servo is None or rig.sensor is None:
+        reasons.append(f"{rig.source}: the parameter file has no controller/servo/sensor section to check against")
+        return reasons
     try:
-        read_controller(path, params_sha256)
-        return {"ok": True, "reasons": []}
+        gains = Gains(kp=tuple(float(b["kp_rad_per_m"]) for b in content["balls"]),
+                      kd=tuple(float(b["kd_rad_s_per_m"]) for b in content["balls"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        return reasons + [f"balls: gains unreadable ({exc.__class__.__name__})"]
+    want = _determined(rig, gains)
+    del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
+    for key, w in want.items():
+        _compare(content.get(key), w, key, reasons)
+    from .stability import closed_loop_basis
+    from .plant import linearise, operating_point
+
+    c = closed_loop_basis(linearise(operating_point(rig)), "full").coefficients(gains.vector[None, :])[0]
+    roots = np.roots(c)
+    if not np.all(roots.real < 0):
+        reasons.append(f"stability: the closed-loop polynomial rebuilt from the parameter file and the file's gains "
+                       f"has a root with real part {roots.real.max():.6g} 1/s (unstable)")
+    return list(dict.fromkeys(reasons))
+
+
+def load_rig_controller(path: str | Path, trials: int = 1, params_sha256: str | None = None,
+                        rig=None) -> RigController:
+    """The reference rig controller for an exported file (refuses a bad file)."""
+    return RigController(read_controller(path, params_sha256, rig).config, trials=trials)
+
+
+def verify_file(path: str | Path, params_sha256: str | None = None, rig=None) -> dict:
+    """``{"ok": bool, "reasons": [...], "checked": ...}`` for ``tuner verify``."""
+    checked = "integrity only" if rig is None and params_sha256 is None else \
+        "integrity and the parameter file's SHA-256" if rig is None else "integrity and the parameter file"
+    try:
+        read_controller(path, params_sha256, rig)
+        return {"ok": True, "reasons": [], "checked": checked}
     except ControllerRefused as exc:
-        return {"ok": False, "reasons": exc.reasons}
+        return {"ok": False, "reasons": exc.reasons, "checked": checked}

@@ -15,9 +15,15 @@ trial's offset of the magnetic angle from the servo's (θ0 uncertainty).
 
 The sensor reads each gap, adds the sensor offset of the scenario, and
 quantises to its resolution; a reading outside its range means the ball is
-**lost**, a gap that reaches zero means it **struck** the yoke: either ends the
-trial as a failure. The controller is :class:`tuner.controller.RigController`,
+**lost**, a gap that reaches zero means it **struck** the yoke, and a controller
+that trips (its safety rule, :mod:`tuner.controller`) has **tripped**: each ends
+the trial as a failure. The controller is :class:`tuner.controller.RigController`,
 the same object the exported YAML builds.
+
+A file without a ``sensor`` section is simulated with an ideal sensor (no
+quantisation, no range) and the result says so (``SimResult.extras["sensor"]``);
+no resolution is invented. The nonlinear design check (:func:`validate_design`)
+needs the sensor's resolution for its step and does not run without one.
 """
 from __future__ import annotations
 
@@ -28,7 +34,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .controller import ControllerConfig, RigController
+from .controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from .errors import TunerInputError
 from .plant import equilibrium_gaps
 from .rig import Rig
@@ -118,11 +124,13 @@ def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) ->
     T = sample_time_s or ctl.sample_time_s
     limits = rig.servo.angle_limits_rad if rig.servo is not None and rig.servo.angle_limits_rad \
         else rig.magnet.angle_range_rad
+    window = None if rig.sensor is None else (max(0.0, float(rig.sensor.range_m[0])), float(rig.sensor.range_m[1]))
     return ControllerConfig(sample_time_s=T, kp_rad_per_m=tuple(gains.kp), kd_rad_s_per_m=tuple(gains.kd),
                             derivative_filter_s=ctl.derivative_filter_s if ctl else 0.0,
                             computation_delay_samples=ctl.computation_delay_samples if ctl else 0,
                             setpoint_gaps_m=tuple(float(x) for x in equilibrium_gaps(rig)),
-                            theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits))
+                            theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits),
+                            trip_gap_window_m=window, trip_saturated_samples=TRIP_SATURATED_SAMPLES)
 
 
 @dataclass
@@ -238,6 +246,11 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             fail_t[idx] = t
         alive &= ~(struck | lost)
         new_ref = ctl.step(y, ref)
+        tripped = alive & getattr(ctl, "tripped", np.zeros(M, bool))
+        for idx in np.flatnonzero(tripped):
+            failure[idx] = f"tripped: {ctl.trip_reason[idx]}"
+            fail_t[idx] = t
+        alive &= ~tripped
         if on_error:
             om = om + (kd3 / J) * (new_ref - th_ref) * alive
         th_ref = np.where(alive, new_ref, th_ref)
@@ -277,7 +290,11 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                      max_angle_excursion_rad=max_exc, max_speed_rad_s=max_w, saturation_time_s=sat,
                      max_displacement_m=max_z, final_speed_m_s=tail_v,
                      final_span_m=np.max(tail_hi - tail_lo, axis=1),
-                     t=np.arange(n_samples) * T if record else None, z=rec_z, theta_ref=rec_tr, theta=rec_th)
+                     t=np.arange(n_samples) * T if record else None, z=rec_z, theta_ref=rec_tr, theta=rec_th,
+                     extras={"sensor": ("ideal: the file has no sensor section (no quantisation, no range)"
+                                        if sensor is None else
+                                        f"quantised to {sensor.resolution_m:g} m" if res_q else
+                                        "not quantised (quantise=False)")})
 
 
 def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:
@@ -379,7 +396,7 @@ def settle_band(rig: Rig) -> float:
     sensitivity times the resolution (tens of µm on the paper's rig), so the band is 5 % of
     the smallest equilibrium gap, and at least 10 sensor resolutions.
     """
-    res = rig.sensor.resolution_m if rig.sensor else 1e-6
+    res = rig.sensor.resolution_m if rig.sensor else 0.0      # no sensor: no resolution to widen the band
     return max(10 * res, 0.05 * float(np.min(equilibrium_gaps(rig))))
 
 
@@ -390,9 +407,13 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
     quantisation, then steps ball j's reference by ``step_resolutions`` sensor steps
     at 0.2 s. Passes when every trial stays levitated and is at rest at the end (:func:`settle_band`).
     """
-    if rig.servo is None or rig.controller is None:
-        return {"ran": False, "reason": "the rig has no servo or no controller section: nothing to simulate"}
-    res = rig.sensor.resolution_m if rig.sensor else 1e-6
+    missing = [k for k in ("servo", "controller", "sensor") if getattr(rig, k) is None]
+    if missing:
+        return {"ran": False, "passed": None,
+                "reason": f"not verified by simulation: the parameter file has no {' and no '.join(missing)} "
+                          "section (the check simulates the servo, the discrete controller and the sensor's "
+                          "quantisation)"}
+    res = rig.sensor.resolution_m
     steps = [Step("reference", j, step_resolutions * res, 0.2, trial=j) for j in range(rig.n_balls)]
     r = simulate(rig, controller_config(rig, gains), steps=steps, duration_s=duration_s,
                  plant=nominal_sample(rig, rig.n_balls), record=False)

@@ -145,12 +145,15 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
     ``progress(i, n)`` is called after each start.
     """
     res = _tune(problem, method, progress)
-    if simulate and res.ok and problem.rig.servo is not None and problem.rig.controller is not None:
+    if res.ok and not simulate:
+        res.certificate["simulation"] = {"ran": False, "passed": None,
+                                         "reason": "not verified by simulation: skipped on request (--no-simulate)"}
+    elif res.ok:
         from dataclasses import replace as _replace
         from ..simulate import validate_design
-        v = validate_design(problem.rig, res.gains)
+        v = validate_design(problem.rig, res.gains)      # ran: False with the reason when a section is missing
         res.certificate["simulation"] = v
-        if not v["passed"]:
+        if v["ran"] and not v["passed"]:
             return _replace(res, status="verification_failed", gains=None,
                             reason="nonlinear simulation failed: " + "; ".join(v["failures"]))
     return res
