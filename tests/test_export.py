@@ -125,8 +125,8 @@ def test_export_cli(tmp_path, capsys):
 
 
 def test_committed_controller_file_verifies(paper_rig):
-    rep = verify_file(COMMITTED, paper_rig.sha256)
-    assert rep == {"ok": True, "reasons": []}
+    rep = verify_file(COMMITTED, rig=paper_rig)
+    assert rep == {"ok": True, "reasons": [], "checked": "integrity and the parameter file"}
 
 
 def test_committed_controller_matches_the_json_schema():
@@ -134,3 +134,186 @@ def test_committed_controller_matches_the_json_schema():
 
     schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "export-schema.json").read_text())
     jsonschema.validate(yaml.safe_load(COMMITTED.read_text()), schema)
+
+
+# ---------------------------------------------------------------- the shipped controller is the simulated one
+def _edited_params(tmp_path, old, new):
+    text = (PROBLEMS / "sun2018.yaml").read_text()
+    assert old in text
+    path = tmp_path / "sun2018-edited.yaml"
+    path.write_text(text.replace(old, new))
+    return str(path)
+
+
+@pytest.mark.parametrize("command", ["simulate", "validate"])
+def test_simulate_controller_refuses_an_edited_parameter_file(exported, tmp_path, capsys, command):
+    # the export was made at T = 0.1 ms; the edited file says 0.2 ms
+    params = _edited_params(tmp_path, "sample_time_s: 1.0e-4", "sample_time_s: 2.0e-4")
+    extra = ["--trials", "2"] if command == "validate" else []
+    code = main([command, params, "--controller", str(exported), "--duration", "0.05", "--json", *extra])
+    cap = capsys.readouterr()
+    assert code == 2 and cap.out == ""
+    assert len(cap.err.strip().splitlines()) == 1 and "Traceback" not in cap.err
+    assert "parameter file changed since export" in cap.err
+    # and tuner verify refuses the same pair
+    assert main(["verify", str(exported), "--params", params]) == 3
+
+
+def test_simulate_controller_runs_the_file_itself(exported, paper_rig, capsys):
+    params = str(PROBLEMS / "sun2018.yaml")
+    assert main(["simulate", params, "--controller", str(exported), "--duration", "0.3", "--step",
+                 "reference:left:2e-6", "--step-time", "0.05", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    cfg = yaml.safe_load(exported.read_text())
+    assert rep["sample_time_s"] == cfg["sample_time_s"] == 1e-4
+    assert rep["controller"]["source"].startswith("exported controller file")
+    direct = simulate(paper_rig, read_controller(exported).config, steps=[Step("reference", 0, 2e-6, 0.05)],
+                      duration_s=0.3)
+    assert rep["final_displacement_m"] == {n: float(x) for n, x in zip(paper_rig.ball_names,
+                                                                        direct.final_displacement_m[0])}
+
+
+# ---------------------------------------------------------------- the file's own validation
+@pytest.fixture(scope="module")
+def mc_export(paper_rig):
+    """A 10-trial Monte Carlo over the file's box: the design levitates in few of them."""
+    with pytest.raises(ExportRefused, match="monte_carlo") as exc:
+        build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018)
+    forced = build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018, allow_failed_validation=True)
+    return str(exc.value), forced
+
+
+def test_failed_monte_carlo_refuses_the_export_unless_forced(mc_export):
+    reason, content = mc_export
+    v = content["validation"]
+    mc = [c for c in v["checks"] if c["name"] == "monte_carlo"][0]
+    frac = v["monte_carlo"]["levitated_fraction"]
+    assert mc["value"] == frac and frac < 0.95 and mc["passed"] is False and ">= 0.95" in mc["criterion"]
+    assert v["passed"] is False and v["forced"] is True
+    assert {c["name"] for c in v["checks"]} == {"stability", "nonlinear_simulation", "monte_carlo"}
+    assert all(set(c) >= {"name", "criterion", "value", "passed"} for c in v["checks"])
+    assert "levitated fraction" in reason and "--allow-failed-validation" in reason
+    assert content["checksum"]["value"] == canonical_checksum(content)
+
+
+def test_passing_validation_is_not_forced(exported):
+    v = yaml.safe_load(exported.read_text())["validation"]
+    assert v["passed"] is True and v["forced"] is False and all(c["passed"] for c in v["checks"])
+    assert v["not_checked"] == ["monte_carlo: not run (export --trials N runs it)"]
+
+
+def test_export_cli_refuses_a_failed_validation(tmp_path, capsys):
+    params = str(PROBLEMS / "sun2018.yaml")
+    g = ",".join(map(str, DESIGN.vector))
+    out = tmp_path / "c.yaml"
+    assert main(["export", params, "--gains", g, "--out", str(out), "--trials", "4", "--seed", "2018"]) == 3
+    assert "monte_carlo" in capsys.readouterr().err and not out.exists()
+    assert main(["export", params, "--gains", g, "--out", str(out), "--trials", "4", "--seed", "2018",
+                 "--allow-failed-validation", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["forced"] is True and rep["validation_passed"] is False
+    assert yaml.safe_load(out.read_text())["validation"]["forced"] is True
+    assert main(["verify", str(out), "--params", params]) == 0
+
+
+# ---------------------------------------------------------------- verify: integrity only, or against the rig
+def test_verify_without_params_says_integrity_only(exported, capsys):
+    assert main(["verify", str(exported), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["checked"] == "integrity only"
+    assert main(["verify", str(exported)]) == 0
+    assert "integrity only" in capsys.readouterr().out
+
+
+def _forge(path: Path, tmp_path: Path, edit) -> Path:
+    data = yaml.safe_load(path.read_text())
+    edit(data)
+    data["checksum"]["value"] = canonical_checksum(data)
+    out = tmp_path / "forged.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def _stable_p0_q_for(data):
+    """p0, Q under which the file's own re-check passes whatever its gains: Q = 0, p0 = (s + 1)^n."""
+    n = len(data["stability_recheck"]["p0"]) - 1
+    data["stability_recheck"]["p0"] = np.poly(-np.ones(n)).tolist()
+    data["stability_recheck"]["Q"] = np.zeros_like(np.asarray(data["stability_recheck"]["Q"])).tolist()
+
+
+def _set(*keys, value=None, scale=None):
+    def edit(d):
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = d[keys[-1]] * scale if scale is not None else value
+    return edit
+
+
+def _unstable_forged(d):
+    for b, (kp, kd) in zip(d["balls"], np.reshape(PUBLISHED, (2, 2))):
+        b["kp_rad_per_m"], b["kd_rad_s_per_m"] = float(kp), float(kd)
+    _stable_p0_q_for(d)
+
+
+def _rename(d):
+    d["balls"][0]["name"] = "middle"
+    d["rig"]["ball_order"][0] = "middle"
+
+
+# (what is tampered, edit, fragment the reason must contain)
+TAMPER = [
+    ("sample time ×100", _set("sample_time_s", scale=100), "sample_time_s"),
+    ("filter τ = 0", _set("derivative_filter", "time_constant_s", value=0.0), "derivative_filter.time_constant_s"),
+    ("delay", _set("servo", "computation_delay_samples", value=0), "servo.computation_delay_samples"),
+    ("servo kp3", _set("servo", "kp3_N_m_per_rad", scale=2), "servo.kp3_N_m_per_rad"),
+    ("servo derivative", _set("servo", "derivative_on", value="measurement"), "servo.derivative_on"),
+    ("θ0 rad", _set("operating_point", "theta0_rad", scale=1.1), "operating_point.theta0_rad"),
+    ("θ0 deg", _set("operating_point", "theta0_deg", value=45.0), "operating_point.theta0_deg"),
+    ("setpoint moved", lambda d: d["balls"][0].__setitem__("setpoint_gap_m", 2.5e-3), "balls[0].setpoint_gap_m"),
+    ("equilibrium gaps", lambda d: d["operating_point"]["equilibrium_gaps_m"].__setitem__(1, 1e-3),
+     "operating_point.equilibrium_gaps_m[1]"),
+    ("ball order", lambda d: d["rig"]["ball_order"].reverse(), "rig.ball_order"),
+    ("ball name", _rename, "balls[0].name"),
+    ("angle limits ±100 rad", _set("safety", "angle_range_rad", value=[-100.0, 100.0]), "safety.angle_range_rad"),
+    ("rate limit", _set("safety", "max_rate_rad_s", scale=10), "safety.max_rate_rad_s"),
+    ("gap window", _set("safety", "gap_window_m", value=[0.0, 0.01]), "safety.gap_window_m"),
+    ("sensor range", _set("safety", "sensor_range_m", value=[0.0, 0.01]), "safety.sensor_range_m"),
+    ("trip samples", _set("safety", "trip_saturated_samples", value=5000), "safety.trip_saturated_samples"),
+    ("p0 forged", _stable_p0_q_for, "stability_recheck.p0[1]"),
+    ("Q forged", lambda d: d["stability_recheck"]["Q"][0].__setitem__(3, 0.0), "stability_recheck.Q[0][3]"),
+    ("recheck model", _set("stability_recheck", "model", value="ideal"), "stability_recheck.model"),
+    ("unstable gains, forged p0/Q", _unstable_forged, "rebuilt from the parameter file"),
+    ("rig-unit gain", lambda d: d["rig_units"]["gains"][1].__setitem__("kp", 1.0), "rig_units.gains[1].kp"),
+    ("rig-unit scale", _set("rig_units", "sensor_V_per_m", value=1000.0), "rig_units.sensor_V_per_m"),
+    ("rig-unit command", _set("rig_units", "angle_command_per_rad", value=1.0), "rig_units.angle_command_per_rad"),
+    ("another rig", _set("rig", "name", value="sun2019"), "rig.name"),
+    ("ball count", lambda d: (d["balls"].pop(), d["rig"]["ball_order"].pop(), _stable_p0_q_for(d),
+                              d["stability_recheck"].__setitem__("Q", d["stability_recheck"]["Q"][:2])),
+     "balls has 1 ball(s)"),
+]
+
+
+@pytest.mark.parametrize("name,edit,fragment", TAMPER, ids=[t[0] for t in TAMPER])
+def test_verify_params_refuses_every_tampered_field(exported, tmp_path, capsys, name, edit, fragment):
+    forged = _forge(exported, tmp_path, edit)
+    assert verify_file(forged)["ok"] is True, "integrity alone passes: the checksum was recomputed"
+    params = str(PROBLEMS / "sun2018.yaml")
+    assert main(["verify", str(forged), "--params", params, "--json"]) == 3
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["ok"] is False and rep["checked"] == "integrity and the parameter file"
+    assert any(fragment in r for r in rep["reasons"]), rep["reasons"]
+
+
+def test_untampered_file_verifies_against_its_parameter_file(exported, capsys):
+    assert main(["verify", str(exported), "--params", str(PROBLEMS / "sun2018.yaml"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+@pytest.mark.parametrize("other,fragment", [("sun2018-swapped.yaml", "another rig"),
+                                            ("three-balls.yaml", "balls has 2 ball(s), rig 'three-balls' has 3")])
+def test_controller_file_for_another_rig_is_refused(exported, capsys, other, fragment):
+    params = str(PROBLEMS / other)
+    assert main(["verify", str(exported), "--params", params, "--json"]) == 3
+    assert any(fragment in r for r in json.loads(capsys.readouterr().out)["reasons"])
+    assert main(["simulate", params, "--controller", str(exported), "--duration", "0.05"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and fragment in err

@@ -323,9 +323,7 @@ def read_controller(path: str | Path, params_sha256: str | None = None, rig=None
         content = safe_load(text)
     except yaml.YAMLError:
         raise ControllerRefused(str(path), ["not valid YAML (truncated or damaged)"]) from None
-    if rig is not None and params_sha256 is None:
-        params_sha256 = rig.sha256
-    reasons = check_content(content, params_sha256)
+    reasons = check_content(content, None if rig is not None else params_sha256)
     if not reasons and rig is not None:
         reasons = check_against_rig(content, rig)
     if reasons:
@@ -428,15 +426,19 @@ def check_against_rig(content: dict, rig) -> list[str]:
     from .stability import Gains
 
     reasons: list[str] = []
+    sha_differs = rig.sha256 is not None and content["rig"].get("parameter_file_sha256") != rig.sha256
     names = [b.get("name") if isinstance(b, dict) else None for b in content["balls"]]
     if content["rig"].get("name") != rig.name:
         reasons.append(f"rig.name is {content['rig'].get('name')!r}: the file was made for another rig than "
                        f"{rig.name!r}")
     if len(names) != rig.n_balls:
         reasons.append(f"balls has {len(names)} ball(s), rig {rig.name!r} has {rig.n_balls}: made for another rig")
-        return reasons
+        return reasons + (["parameter file changed since export (its SHA-256 differs from the one recorded)"]
+                          if sha_differs else [])
     if names != list(rig.ball_names):
         reasons.append(f"balls names are {names}, rig {rig.name!r} has {list(rig.ball_names)} (in this order)")
+    if sha_differs:     # an edited or another parameter file: say so, not every value that moved with it
+        return reasons + ["parameter file changed since export (its SHA-256 differs from the one recorded)"]
     if rig.controller is None or rig.servo is None or rig.sensor is None:
         reasons.append(f"{rig.source}: the parameter file has no controller/servo/sensor section to check against")
         return reasons
