@@ -36,16 +36,24 @@ def test_small_steps_settle_where_the_linear_model_says(paper_rig, kind, value):
 
 
 def test_published_gains_drop_the_balls(paper_rig):
-    r = simulate(paper_rig, controller_config(paper_rig, Gains.from_vector(PUBLISHED)),
+    cfg = controller_config(paper_rig, Gains.from_vector(PUBLISHED))
+    r = simulate(paper_rig, replace(cfg, trip_saturated_samples=None),        # the plant's own failure
                  steps=[Step("reference", 0, 2e-6, 0.01)], duration_s=0.5)
     assert not r.levitated[0] and r.failure[0].split(":")[0] in ("struck yoke", "lost")
     assert 0 < r.failure_time_s[0] < 0.5
+    tripped = simulate(paper_rig, cfg, steps=[Step("reference", 0, 2e-6, 0.01)], duration_s=0.5)
+    assert tripped.failure[0].split(":")[0] in ("struck yoke", "lost", "tripped")
+    assert tripped.failure_time_s[0] <= r.failure_time_s[0]
 
 
 def test_large_force_strikes_the_yoke(paper_rig):
-    r = simulate(paper_rig, controller_config(paper_rig, DESIGN), steps=[Step("force", 1, 2.0, 0.01)],
+    cfg = controller_config(paper_rig, DESIGN)
+    r = simulate(paper_rig, replace(cfg, trip_saturated_samples=None), steps=[Step("force", 1, 2.0, 0.01)],
                  duration_s=0.3)
     assert not r.levitated[0] and r.failure[0] == "struck yoke: right"
+    # with the shipped trip rule the saturated command trips the controller first
+    t = simulate(paper_rig, cfg, steps=[Step("force", 1, 2.0, 0.01)], duration_s=0.3)
+    assert t.failure[0].startswith("tripped: angle command saturated") and t.failure_time_s[0] < r.failure_time_s[0]
 
 
 def test_vectorised_trials_equal_single_runs(paper_rig):
@@ -128,3 +136,54 @@ def test_simulate_needs_exactly_one_gain_source(capsys):
 def test_parse_step(paper_rig):
     s = parse_step("force:right:0.5", paper_rig, 0.2)
     assert (s.kind, s.ball, s.value, s.time_s) == ("force", 1, 0.5, 0.2)
+
+
+# ---------------------------------------------------------------- the trip rule of the exported safety section
+def test_trip_after_more_than_n_saturated_samples():
+    # kp = 2 rad/m, a 1 m displacement asks for θ0 − 2 rad: saturated at the lower limit every sample
+    cfg = ControllerConfig(1e-3, (2.0,), (0.0,), 0.0, 0, (1.0,), 0.7, (0.0, 1.5), trip_saturated_samples=3)
+    c = RigController(cfg)
+    out = [float(c.step(np.array([[0.0]]))[0]) for _ in range(6)]
+    # samples 0..3 are the 1st..4th saturated samples: the 4th is "more than 3" and trips
+    assert out == [0.0, 0.0, 0.0, 0.0, 0.0, 0.0] and c.tripped[0]
+    c.reset()
+    out = [float(c.step(np.array([[y]]))[0]) for y in (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)]
+    assert not c.tripped[0] and out[3] == pytest.approx(0.7)     # the count restarts after an unsaturated sample
+    hold = RigController(replace(cfg, angle_limits_rad=(0.5, 1.5)))
+    seq = [float(hold.step(np.array([[0.0]]))[0]) for _ in range(5)]
+    assert seq[:3] == [0.5, 0.5, 0.5] and seq[3:] == [0.0, 0.0]    # clipped at 0.5, then tripped to 0 rad
+
+
+def test_trip_when_a_measured_gap_leaves_the_window():
+    cfg = ControllerConfig(1e-3, (2.0, 3.0), (0.5, 0.25), 4e-3, 1, (1e-3, 2e-3), 0.7, (0.0, 1.5),
+                           trip_gap_window_m=(0.0, 3.5e-3))
+    c = RigController(cfg, trials=2)
+    c.step(np.array([[1e-3, 2e-3], [1e-3, 2e-3]]))
+    out = c.step(np.array([[1e-3, 2e-3], [1e-3, 3.6e-3]]))
+    assert list(c.tripped) == [False, True] and out[1] == 0.0 and out[0] == pytest.approx(0.7)
+
+
+def test_simulation_trips_when_the_rule_says(paper_rig):
+    th0 = paper_rig.magnet.theta0_rad
+    cfg = replace(controller_config(paper_rig, DESIGN), angle_limits_rad=(th0 - 2e-3, th0 + 2e-3),
+                  computation_delay_samples=0)
+    steps = [Step("reference", 0, 60e-6, 0.01)]
+    free = simulate(paper_rig, replace(cfg, trip_saturated_samples=None), steps=steps, duration_s=0.1)
+    # independent of the controller's counter: the first sample that ends 51 consecutive samples at a limit
+    at_limit = (np.abs(free.theta_ref - (th0 - 2e-3)) < 1e-15) | (np.abs(free.theta_ref - (th0 + 2e-3)) < 1e-15)
+    run = np.convolve(at_limit.astype(int), np.ones(51, int), mode="full")[:len(at_limit)]
+    k = int(np.argmax(run == 51))
+    assert run[k] == 51 and (free.levitated[0] or k * cfg.sample_time_s < free.failure_time_s[0])
+    r = simulate(paper_rig, cfg, steps=steps, duration_s=0.1)
+    assert not r.levitated[0] and r.failure[0].startswith("tripped: angle command saturated for more than 50")
+    assert r.failure_time_s[0] == pytest.approx(k * cfg.sample_time_s, abs=1e-12)
+    # the exported file ships the same rule
+    assert controller_config(paper_rig, DESIGN).trip_saturated_samples == 50
+
+
+def test_no_sensor_simulates_without_quantisation_and_says_so(paper_rig):
+    rig = paper_rig.replace(sensor=None)
+    r = simulate(rig, controller_config(rig, DESIGN), duration_s=0.05)
+    assert "no sensor section" in r.extras["sensor"]
+    v = validate_design(rig, DESIGN)
+    assert v["ran"] is False and v["passed"] is None and "no sensor section" in v["reason"]
