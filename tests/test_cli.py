@@ -165,3 +165,44 @@ def test_installed_command_runs():
 def test_parameter_docs_are_generated_from_the_schema():
     from tuner.schema import docs_text
     assert (Path(__file__).resolve().parents[1] / "docs" / "parameter-file.md").read_text() == docs_text()
+
+
+# ---------------------------------------------------------------- no silent substitutes
+def _without(tmp_path, *sections):
+    import yaml
+
+    data = yaml.safe_load(Path(PAPER).read_text())
+    for s in sections:
+        data.pop(s)
+    path = tmp_path / ("sun2018-no-" + "-".join(sections) + ".yaml")
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def test_full_model_without_servo_is_refused(tmp_path, capsys):
+    params = _without(tmp_path, "servo")
+    for argv in (["check", params, "--gains", GAINS, "--model", "full"],
+                 ["tune", params, "--model", "full", "--starts", "1"]):
+        code, out, err = run(capsys, *argv)
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+        assert "servo" in err and "--model full" in err
+
+
+def test_tune_says_when_it_did_not_verify_by_simulation(tmp_path, capsys):
+    params = _without(tmp_path, "sensor")
+    code, out, _ = run(capsys, "tune", params, "--model", "ideal", "--starts", "1", "--json")
+    sim = json.loads(out)["certificate"]["simulation"]
+    assert code == 0 and sim["ran"] is False and "not verified by simulation" in sim["reason"]
+    assert "sensor" in sim["reason"]
+    code, out, _ = run(capsys, "tune", params, "--model", "ideal", "--starts", "1")
+    assert code == 0 and "NOT RUN" in out and "not verified by simulation" in out
+    code, out, _ = run(capsys, "tune", PAPER, "--model", "ideal", "--starts", "1", "--no-simulate", "--json")
+    sim = json.loads(out)["certificate"]["simulation"]
+    assert sim["ran"] is False and "--no-simulate" in sim["reason"]
+
+
+def test_simulate_without_sensor_says_so(tmp_path, capsys):
+    params = _without(tmp_path, "sensor")
+    code, out, _ = run(capsys, "simulate", params, "--gains", "-3372.39,-36.9984,4125.44,40.1909", "--duration",
+                       "0.2", "--json")
+    assert code == 0 and "no sensor section" in json.loads(out)["sensor"]

@@ -150,7 +150,7 @@ def test_simulate_controller_refuses_an_edited_parameter_file(exported, tmp_path
     # the export was made at T = 0.1 ms; the edited file says 0.2 ms
     params = _edited_params(tmp_path, "sample_time_s: 1.0e-4", "sample_time_s: 2.0e-4")
     extra = ["--trials", "2"] if command == "validate" else []
-    code = main([command, params, "--controller", str(exported), "--duration", "0.05", "--json", *extra])
+    code = main([command, params, "--controller", str(exported), "--duration", "0.2", "--json", *extra])
     cap = capsys.readouterr()
     assert code == 2 and cap.out == ""
     assert len(cap.err.strip().splitlines()) == 1 and "Traceback" not in cap.err
@@ -314,6 +314,6 @@ def test_controller_file_for_another_rig_is_refused(exported, capsys, other, fra
     params = str(PROBLEMS / other)
     assert main(["verify", str(exported), "--params", params, "--json"]) == 3
     assert any(fragment in r for r in json.loads(capsys.readouterr().out)["reasons"])
-    assert main(["simulate", params, "--controller", str(exported), "--duration", "0.05"]) == 2
+    assert main(["simulate", params, "--controller", str(exported), "--duration", "0.2"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and fragment in err

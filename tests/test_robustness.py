@@ -108,3 +108,37 @@ def test_check_json_has_robustness_keys(capsys):
                                    "sensitivity_peak"}
     assert len(rep["margins"]["gain_margin"]) == 2
     assert rep["noise_angle_rms_rad"] > 0 and 0 < rep["robustness_radius"] < 1
+
+
+def test_radius_honours_the_stated_gaps(paper_rig):
+    """--at stated: the perturbed rigs are linearised at the stated gaps too (checked by eigenvalues)."""
+    import itertools
+
+    from conftest import placed_gains
+
+    lin = linearise(operating_point(paper_rig, "stated"))
+    g = placed_gains(lin, [-40, -50, -60, -70])              # stable on the servo model at the stated gaps
+    r = robustness_radius(lin, g, "servo", samples=2000)
+    rho = r["value"]
+    assert r["at"] == "stated" and 0 < rho < 0.5
+
+    def worst(f):
+        out = []
+        for s in itertools.product((-1, 1), repeat=3):      # the extreme k/m ratios and θ0 of the ±f box
+            rig = paper_rig.perturbed(mass=[1 - s[0] * f, 1 - s[1] * f], force_constant=[1 + s[0] * f, 1 + s[1] * f],
+                                      theta0=1 + s[2] * f)
+            l2 = linearise(operating_point(rig, "stated"))
+            out.append(np.max(np.linalg.eigvals(closed_loop_matrix(l2, g, "servo")).real))
+        return max(out)
+    assert worst(0.97 * rho) < 0 < worst(1.03 * rho)
+
+
+def test_gain_margins_are_none_where_no_bound_exists():
+    from tuner.robustness import gain_margins
+
+    # L = 2/(s + 1): stable for every k > −1/2, so no lower bound above 0 and no upper bound
+    lo, hi = gain_margins(np.array([0.0, 2.0]), np.array([1.0, 1.0]))
+    assert lo is None and hi is None
+    # L = 2/(s − 1): stable iff 2k > 1, so k > 1/2 (lower margin 0.5) and no upper bound
+    lo, hi = gain_margins(np.array([0.0, 2.0]), np.array([1.0, -1.0]))
+    assert lo == pytest.approx(0.5, rel=1e-9) and hi is None

@@ -70,9 +70,11 @@ def test_paper_coefficients_eq23_to_25():
 
 @given(rigs(damping=True, controller=True), st.sampled_from(["ideal", "servo", "full"]), st.integers(0, 2 ** 32 - 1))
 def test_polynomial_roots_are_the_closed_loop_eigenvalues(rig, model, seed):
-    if model in ("servo", "full") and rig.servo is None:
-        model = "ideal" if model == "servo" else model
     lin = linearise(operating_point(rig))
+    if model in ("servo", "full") and rig.servo is None:
+        with pytest.raises(TunerInputError, match="servo"):     # never a silent servo-less "full"
+            closed_loop_basis(lin, model)
+        model = "ideal"
     g = random_gains(np.random.default_rng(seed), lin)
     basis = closed_loop_basis(lin, model)
     c = basis.coefficients(g.vector[None, :])[0]
@@ -87,7 +89,7 @@ def test_polynomial_roots_are_the_closed_loop_eigenvalues(rig, model, seed):
 @given(rigs(damping=True, controller=True), st.sampled_from(["ideal", "servo", "full"]), st.integers(0, 2 ** 32 - 1),
        st.floats(0.05, 3.0))
 def test_hurwitz_verdict_agrees_with_eigenvalues(rig, model, seed, scale):
-    if model == "servo" and rig.servo is None:
+    if model in ("servo", "full") and rig.servo is None:
         model = "ideal"
     lin = linearise(operating_point(rig))
     rng = np.random.default_rng(seed)

@@ -169,7 +169,8 @@ def _print_check(rep: dict) -> None:
     m = rep.get("margins") or {}
     if m.get("disk_margin") is not None:
         gl, gh = m["gain_margin"]
-        print(f"margins at the angle command: gain ({gl:.4g}, {'∞' if gh is None else f'{gh:.4g}'}), phase "
+        print(f"margins at the angle command: gain ({'none' if gl is None else f'{gl:.4g}'}, "
+              f"{'none' if gh is None else f'{gh:.4g}'}), phase "
               f"{m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, delay {m['delay_margin_s'] * 1e3:.3g} ms, "
               f"disk {m['disk_margin']:.3g}, Ms {m['sensitivity_peak']:.3g}")
     elif m:

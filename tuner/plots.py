@@ -176,8 +176,8 @@ def plot_margins(num, den, m: dict, path, title: str = "") -> Path:
         a2.axvline(c["omega_rad_s"], color="r", lw=0.6, ls=":")
     if m.get("phase_margin_deg") is not None:
         gl, gh = m["gain_margin"]
-        a1.set_title(f"PM {m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, GM ({gl:.3g}, "
-                     f"{'∞' if gh is None else f'{gh:.3g}'}), delay margin {m['delay_margin_s'] * 1e3:.3g} ms, "
+        a1.set_title(f"PM {m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, GM ({'none' if gl is None else f'{gl:.3g}'}, "
+                     f"{'none' if gh is None else f'{gh:.3g}'}), delay margin {m['delay_margin_s'] * 1e3:.3g} ms, "
                      f"Ms {m['sensitivity_peak']:.3g}", fontsize=8)
     for a in (a1, a2):
         a.grid(alpha=0.3, which="both")

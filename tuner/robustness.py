@@ -84,7 +84,7 @@ def gain_margins(num: np.ndarray, den: np.ndarray, k_max: float = 1e6) -> tuple[
             hi = edge(k, k * 2)
             break
         k *= 2
-    return (lo if lo is not None else 0.0), hi
+    return lo, hi
 
 
 def _freqs(num, den):
@@ -172,19 +172,34 @@ def noise_angle_rms(rig, gains: Gains) -> dict:
 
 
 def _ab(lin: LinearModel, ratio: np.ndarray, theta_f: np.ndarray):
-    """(a (M, N), b (M,)) at k_j/m_j scaled by ratio (M, N) and θ0 scaled by theta_f (M,)."""
+    """(a (M, N), b) at k_j/m_j scaled by ratio (M, N) and θ0 scaled by theta_f (M,).
+
+    At the true equilibrium (``lin.op.at == "equilibrium"``) the gaps move with k/m and θ0, so
+    a_j = 2g/s_j, s_j = sin θ0 sqrt(k_j/(m_j g)) and b = 2g cot θ0 is one value (M,). At the
+    stated gaps (``"stated"``) the gaps stay where the file states them (s_j = Δd_j + d_j),
+    so a_j = 2 (k_j/m_j) sin²θ0 / s_j³ and b_j = (k_j/m_j) sin 2θ0 / s_j², one per ball (M, N).
+    """
     rig = lin.rig
     g = rig.gravity_m_s2
     th0 = rig.magnet.theta0_rad
     km = np.array([b.force_constant_N_m2 / b.mass_kg for b in rig.balls])
     th = th0 * theta_f
+    if lin.op.at == "stated":
+        s = np.asarray(lin.op.gaps_m, float) + np.array([b.gap_compensation_m for b in rig.balls])
+        km_r = km[None, :] * ratio
+        return 2 * km_r * np.sin(th)[:, None] ** 2 / s ** 3, km_r * np.sin(2 * th)[:, None] / s ** 2
     s = np.sin(th)[:, None] * np.sqrt(km[None, :] * ratio / g)
     return 2 * g / s, 2 * g / np.tan(th)
 
 
 def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int = 20000, seed: int = 0,
                       include_theta0: bool = True, tol: float = 1e-4) -> dict:
-    """Largest ρ such that every rig with m, k (and θ0) within ±ρ relative stays stable (see module doc)."""
+    """Largest ρ such that every rig with m, k (and θ0) within ±ρ relative stays stable (see module doc).
+
+    Honours the operating point of ``lin``: at the true equilibrium the perturbed rig is
+    linearised at its own equilibrium; at the stated gaps (``--at stated``) at the same stated
+    gaps (see :func:`_ab`).
+    """
     N = lin.n_balls
     if np.any(lin.gamma != 0):
         return {"value": None, "reason": "the radius assumes no air damping (c_j = 0)"}
@@ -194,21 +209,22 @@ def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int =
     U = rng.random((samples, N + 1))
 
     def coeffs(a, b):
-        """Closed-loop coefficients for rows of (a, b), by multilinear interpolation from box corners."""
-        a_lo, a_hi = a.min(axis=0), a.max(axis=0)
-        b_lo, b_hi = b.min(), b.max()
-        a_hi = np.where(a_hi > a_lo, a_hi, a_lo + 1e-9 * np.abs(a_lo))
-        b_hi = b_hi if b_hi > b_lo else b_lo + 1e-9 * abs(b_lo)
-        ta = (a - a_lo) / (a_hi - a_lo)
-        tb = (b - b_lo) / (b_hi - b_lo)
+        """Closed-loop coefficients for rows of (a, b), by multilinear interpolation from box corners.
+
+        The coefficients are multilinear in (a_1 … a_N, b_1 … b_N); with one b for every ball
+        (the equilibrium) the box has N + 1 dimensions, else 2N.
+        """
+        X = np.hstack([a, b if b.ndim == 2 else b[:, None]])
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        hi = np.where(hi > lo, hi, lo + 1e-9 * np.abs(lo))
+        t = (X - lo) / (hi - lo)
         out = 0.0
-        for corner in itertools.product((0, 1), repeat=N + 1):
-            av = np.where(np.array(corner[:N]) == 1, a_hi, a_lo)
-            bv = b_hi if corner[N] else b_lo
-            lv = dataclasses.replace(lin, a=av, b=np.full(N, bv))
+        for corner in itertools.product((0, 1), repeat=X.shape[1]):
+            v = np.where(np.array(corner) == 1, hi, lo)
+            bv = v[N:] if b.ndim == 2 else np.full(N, v[N])
+            lv = dataclasses.replace(lin, a=v[:N], b=bv)
             c = closed_loop_basis(lv, model).coefficients(gains.vector[None, :])[0]
-            w = np.prod([ta[:, j] if corner[j] else 1 - ta[:, j] for j in range(N)], axis=0)
-            w = w * (tb if corner[N] else 1 - tb)
+            w = np.prod([t[:, j] if corner[j] else 1 - t[:, j] for j in range(X.shape[1])], axis=0)
             out = out + w[:, None] * c[None, :]
         return out
 
@@ -236,8 +252,9 @@ def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int =
         return lo
     rho_v = bisect(vertices)
     rho_s = bisect(np.vstack([vertices, U]))
-    return {"value": rho_s, "vertex_radius": rho_v, "samples": samples, "seed": seed,
-            "parameters": "masses and force constants" + (" and theta0" if include_theta0 else ""),
+    return {"value": rho_s, "vertex_radius": rho_v, "samples": samples, "seed": seed, "at": lin.op.at,
+            "parameters": "masses and force constants" + (" and theta0" if include_theta0 else "")
+                          + (" (linearised at the stated gaps)" if lin.op.at == "stated" else ""),
             "method": "bisection on the Hurwitz test at the box vertices and at uniform samples",
             "confidence": f"a destabilising subset of relative volume eps at the reported radius escapes all "
                           f"{samples} samples with probability (1 - eps)^{samples} (eps = 1e-3: "

@@ -93,6 +93,10 @@ def _check_model(lin: LinearModel, model: str) -> None:
     if model == "servo" and lin.rig.servo is None:
         raise TunerInputError(lin.rig.source, "servo", "is required for --model servo (the file has no servo "
                               "section)", show_value=False)
+    if model == "full" and lin.rig.servo is None:
+        raise TunerInputError(lin.rig.source, "servo", "is required for --model full (the full model is the servo "
+                              "model plus the derivative filter and the sampling delay; the file has no servo "
+                              "section)", show_value=False)
     if model == "full" and lin.rig.controller is None:
         raise TunerInputError(lin.rig.source, "controller", "is required for --model full (sample time, "
                               "derivative filter)", show_value=False)
