@@ -3,7 +3,7 @@
 Format (``docs/gains-file.md``)::
 
     format: tuner-gains/1          # required
-    rig: sun2018                   # optional, informational
+    rig: sun2018                   # optional; when present it must be the rig's name
     gains:                         # one entry per ball of the rig, any order
       left:  {kp_rad_per_m: -91745.97, kd_rad_s_per_m: -1326.62}
       right: {kp_rad_per_m: 117989.58, kd_rad_s_per_m: 1601.62}
@@ -11,10 +11,13 @@ Format (``docs/gains-file.md``)::
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
-from .errors import GainsError
+import yaml
+
+from .errors import GainsError, TunerInputError
 from .rig import Rig, read_yaml
 from .stability import Gains
 
@@ -33,6 +36,9 @@ def gains_from_mapping(data: Any, rig: Rig, source: str = "api") -> Gains:
         raise GainsError(source, sorted(unknown)[0], "is not a known key (format, rig, gains)", show_value=False)
     if data.get("format") != GAINS_FORMAT:
         raise GainsError(source, "format", f"must be {GAINS_FORMAT!r}", data.get("format"))
+    if "rig" in data and data["rig"] != rig.name:
+        raise GainsError(source, "rig", f"is {data['rig']!r}: the gains were made for another rig than "
+                         f"{rig.name!r} (the parameter file's name)", show_value=False)
     g = data.get("gains")
     if not isinstance(g, dict):
         raise GainsError(source, "gains", "must be a mapping of ball name to {kp_rad_per_m, kd_rad_s_per_m}", g)
@@ -62,14 +68,29 @@ def load_gains(path: str | Path, rig: Rig) -> Gains:
     """Read a gains file; raise :class:`GainsError` naming the file and key on any problem."""
     try:
         data = read_yaml(path)
-    except Exception as exc:  # ParameterError from read_yaml: re-type for the gains file
-        raise GainsError(str(path), "file", str(exc).split(": ", 2)[-1], show_value=False) from None
+    except TunerInputError as exc:      # the YAML reader's error, re-typed for a gains file from its fields
+        raise GainsError(str(path), exc.key, exc.rule, exc.value, show_value=False) from None
     return gains_from_mapping(data, rig, source=str(path))
 
 
+class _Dumper(yaml.SafeDumper):
+    """Quotes every string that is not a plain identifier, so no name reads back as anything else."""
+
+
+_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_./-]*\Z")
+
+
+def _str(dumper: yaml.SafeDumper, text: str):
+    return dumper.represent_scalar("tag:yaml.org,2002:str", text, style=None if _PLAIN.match(text) else '"')
+
+
+_Dumper.add_representer(str, _str)
+
+
 def dump_gains(gains: Gains, rig: Rig) -> str:
-    """YAML text of a gains file for ``rig``."""
-    lines = [f"format: {GAINS_FORMAT}", f"rig: {rig.name}", "gains:  # kp in rad/m, kd in rad*s/m"]
-    for n, p, d in zip(rig.ball_names, gains.kp, gains.kd):
-        lines.append(f"  {n}: {{kp_rad_per_m: {p!r}, kd_rad_s_per_m: {d!r}}}")
-    return "\n".join(lines) + "\n"
+    """YAML text of a gains file for ``rig`` (a YAML emitter: valid for any ball or rig name)."""
+    data = {"format": GAINS_FORMAT, "rig": rig.name,
+            "gains": {n: {"kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d)}
+                      for n, p, d in zip(rig.ball_names, gains.kp, gains.kd)}}
+    return "# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m\n" + yaml.dump(
+        data, Dumper=_Dumper, sort_keys=False, default_flow_style=None, allow_unicode=True, width=10 ** 6)
