@@ -666,8 +666,10 @@ def main(argv=None) -> int:
     rob = robustness_results(tr, out, plots=not args.no_plots)
     from .export import build_export, write_export
     full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
+    # the default design levitates in few of the box's trials: the file says so (validation.passed false,
+    # forced true) rather than being withheld from the results
     write_export(build_export(rig, full, timestamp="2026-12-12T00:00:00Z", spec=tr["designs"]["full-default"]["spec"],
-                              trials=200, seed=2018), out / "controller.yaml", force=True)
+                              trials=200, seed=2018, allow_failed_validation=True), out / "controller.yaml", force=True)
     print(f"wrote {out / 'controller.yaml'}")
     for name, obj, md in (("coefficients", c, _md_coefficients(c)), ("published-gains", p, _md_published(p)),
                           ("paper-audit", a, _md_audit(a)), ("tuning", tr, _md_tuning(tr)),
