@@ -388,6 +388,7 @@ def validate_report(args) -> dict:
 def _print_validate(rep: dict) -> None:
     print(f"rig {rep['rig']}: {rep['levitated']} of {rep['trials']} trials levitated "
           f"({rep['levitated_fraction']:.1%}), seed {rep['seed']}, {rep['duration_s']} s each")
+    print(f"  controller: {rep['controller']['source']} (T = {rep['controller']['sample_time_s']:g} s)")
     if rep["failures"]:
         print("  failures: " + ", ".join(f"{k}: {v}" for k, v in rep["failures"].items()))
     w = rep["worst_trial"]
@@ -527,8 +528,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),
                            ("validate", "Monte Carlo over the parameter file's uncertainty box")):
         sp_ = sub.add_parser(name, help=helptext, description=helptext + ". The PD law runs as the discrete "
-                             "controller (sample time, filter, delay of the file) with the servo's limits and the "
-                             "sensor's range and quantisation.")
+                             "controller (sample time, filter, delay of the file, or of an exported --controller "
+                             "file, with its trip rule) with the servo's limits and the sensor's range and "
+                             "quantisation. A file without a sensor section is simulated with an ideal sensor (no "
+                             "quantisation, no range), and the output says so.")
         sp_.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
         sp_.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
         sp_.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that "
