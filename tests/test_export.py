@@ -174,17 +174,14 @@ def test_simulate_controller_runs_the_file_itself(exported, paper_rig, capsys):
 
 
 # ---------------------------------------------------------------- the file's own validation
-@pytest.fixture(scope="module")
-def mc_export(paper_rig):
-    """A 10-trial Monte Carlo over the file's box: the design levitates in few of them."""
-    with pytest.raises(ExportRefused, match="monte_carlo") as exc:
+def test_failed_monte_carlo_refuses_the_export_unless_forced(paper_rig, monkeypatch):
+    # a 10-trial Monte Carlo over the file's box: the design levitates in few of them
+    content = build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018, allow_failed_validation=True)
+    monkeypatch.setattr("tuner.simulate.monte_carlo", lambda rig, cfg, trials, seed: {
+        k: content["validation"]["monte_carlo"][k] for k in ("trials", "seed", "levitated_fraction", "failures")})
+    with pytest.raises(ExportRefused, match="monte_carlo") as exc:      # the same finding, not forced
         build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018)
-    forced = build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018, allow_failed_validation=True)
-    return str(exc.value), forced
-
-
-def test_failed_monte_carlo_refuses_the_export_unless_forced(mc_export):
-    reason, content = mc_export
+    reason = str(exc.value)
     v = content["validation"]
     mc = [c for c in v["checks"] if c["name"] == "monte_carlo"][0]
     frac = v["monte_carlo"]["levitated_fraction"]
@@ -202,7 +199,12 @@ def test_passing_validation_is_not_forced(exported):
     assert v["not_checked"] == ["monte_carlo: not run (export --trials N runs it)"]
 
 
-def test_export_cli_refuses_a_failed_validation(tmp_path, capsys):
+def test_export_cli_refuses_a_failed_validation(tmp_path, capsys, monkeypatch):
+    import tuner.simulate
+
+    # the real Monte Carlo is exercised by mc_export; here a stand-in finds 1 of 4 trials levitated
+    monkeypatch.setattr(tuner.simulate, "monte_carlo", lambda rig, cfg, trials, seed: {
+        "trials": trials, "seed": seed, "levitated_fraction": 0.25, "levitated": 1, "failures": {"lost": 3}})
     params = str(PROBLEMS / "sun2018.yaml")
     g = ",".join(map(str, DESIGN.vector))
     out = tmp_path / "c.yaml"
@@ -212,6 +214,7 @@ def test_export_cli_refuses_a_failed_validation(tmp_path, capsys):
                  "--allow-failed-validation", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["forced"] is True and rep["validation_passed"] is False
+    assert [c["value"] for c in rep["checks"] if c["name"] == "monte_carlo"] == [0.25]
     assert yaml.safe_load(out.read_text())["validation"]["forced"] is True
     assert main(["verify", str(out), "--params", params]) == 0
 
