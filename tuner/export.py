@@ -392,7 +392,7 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
                 continue
             _compare(got[k], w, sub, reasons)
     elif _numbers(want):
-        g, w = np.asarray(got, dtype=object), np.asarray(want, float)
+        w = np.asarray(want, float)
         try:
             g = np.asarray(got, float)
         except (TypeError, ValueError):
@@ -429,6 +429,8 @@ def check_against_rig(content: dict, rig) -> list[str]:
     """
     from .stability import Gains
 
+    if not isinstance(content.get("rig"), dict) or not isinstance(content.get("balls"), list):
+        return ["rig must be a mapping and balls a list"]
     reasons: list[str] = []
     sha_differs = rig.sha256 is not None and content["rig"].get("parameter_file_sha256") != rig.sha256
     names = [b.get("name") if isinstance(b, dict) else None for b in content["balls"]]
