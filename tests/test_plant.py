@@ -12,7 +12,7 @@ from hypothesis import given, strategies as st
 import tuner
 from tuner.plant import equilibrium_gaps, lift, linearise, operating_point
 
-from conftest import degenerate_rig, rigs
+from conftest import PROBLEMS, degenerate_rig, rigs
 
 PRINTED = {"a21": 4782.8, "a43": 5427.1, "b1": 23.9, "b2": 23.3}
 
@@ -68,7 +68,7 @@ def test_equilibrium_invariants(rig):
 
 @pytest.mark.parametrize("name,n", [("sun2018", 2), ("sun2018-swapped", 2), ("three-balls", 3)])
 def test_reference_rigs_are_controllable(name, n):
-    lin = tuner.model(f"problems/{name}.yaml")
+    lin = tuner.model(PROBLEMS / f"{name}.yaml")
     assert lin.n_balls == n
     assert lin.controllable and lin.controllability_rank() == 2 * n
 

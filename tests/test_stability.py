@@ -14,7 +14,7 @@ from tuner.stability import (Gains, analyse, classify, closed_loop_basis, closed
                              n2_ideal_conditions, parse_gains, routh_first_column)
 from tuner.errors import GainsError, TunerInputError
 
-from conftest import PUBLISHED, degenerate_rig, placed_gains, random_gains, rigs
+from conftest import PROBLEMS, PUBLISHED, degenerate_rig, placed_gains, random_gains, rigs
 
 
 def _symbolic_ideal_poly(n):
@@ -208,7 +208,7 @@ def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
     import tuner
     from tuner.region import reference_gains
 
-    lin = tuner.model(f"problems/{name}.yaml")
+    lin = tuner.model(PROBLEMS / f"{name}.yaml")
     basis = closed_loop_basis(lin, model)
     ref = None
     for w in np.linspace(1.0, 0.2, 81):          # slower ideal-model pole placements until one is stable here

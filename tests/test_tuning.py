@@ -269,6 +269,7 @@ def test_margin_and_noise_constraints_hold_on_any_objective(paper_rig, kw, check
     assert res.metrics["decay_rate_1_s"] <= free.metrics["decay_rate_1_s"] * (1 + 1e-6)   # a constraint costs
 
 
+@pytest.mark.slow                 # ~30–55 s: eight robust designs in the bisection on ρ
 def test_radius_objective_enlarges_the_certified_box(paper_rig):
     from tuner.robustness import robustness_radius
 

@@ -563,6 +563,9 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")    # the CLI only writes files; importing tuner.plots leaves a notebook's backend alone
     parser = build_parser()
     argv = _glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:

@@ -1,16 +1,17 @@
-"""Matplotlib figures. Never imported by the core; the CLI and the results scripts call it."""
+"""Matplotlib figures. Never imported by the core; the CLI and the results scripts call it.
+
+Importing this module leaves the matplotlib backend alone (a notebook keeps its own); the CLI
+selects the non-interactive ``Agg`` backend itself before it draws.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .region import slice_grid  # noqa: E402
-from .stability import Gains  # noqa: E402
+from .region import slice_grid
+from .stability import Gains
 
 __all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_figure"]
 
