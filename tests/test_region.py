@@ -48,7 +48,18 @@ def test_chebyshev_centre_beats_a_global_grid_search(paper_rig):
     c, r, info = chebyshev_centre(poly)
     assert info["status"] == "optimal"
     norms = np.linalg.norm(poly.G, axis=1)
+    # the disc of radius r about c is inside the polyhedron: G_i c ≤ h_i − r ‖G_i‖ for every row
+    assert np.all(poly.G @ c <= poly.h - r * norms + 1e-6 * r * norms), (poly.G @ c - poly.h + r * norms) / norms
     assert np.min((poly.h - poly.G @ c) / norms) == pytest.approx(r, rel=1e-6)
+    # the radius against an independent LP (scipy/HiGHS): max ρ s.t. Ĝ x + ρ ≤ ĥ (unit-norm rows, kp in units
+    # of the box so that every coefficient is O(1))
+    from scipy.optimize import linprog
+
+    u = gain_box(lin).kp_bound
+    Gn, hn = poly.G / norms[:, None], poly.h / norms / u
+    lp = linprog([0, 0, -1], A_ub=np.column_stack([Gn, np.ones(len(Gn))]), b_ub=hn, bounds=[(None, None)] * 2 + [(0, None)],
+                 method="highs")
+    assert lp.status == 0 and u * lp.x[2] == pytest.approx(r, rel=1e-6)
     # brute force over a dense grid of the polygon's bounding box: no point is deeper than r
     v = poly.vertices
     xs = np.linspace(v[:, 0].min(), v[:, 0].max(), 600)
@@ -77,16 +88,22 @@ def test_empty_slice_is_reported(paper_rig):
 
 
 def test_volume_fraction_matches_a_direct_count(paper_rig):
+    from scipy.stats import binomtest
+
     lin = linearise(operating_point(paper_rig))
     box = GainBox(2e4, 400.0)
-    vf = volume_fraction(lin, "ideal", box, 40000, seed=3, chunk=7000)
+    n, chunk = 40000, 7000
+    vf = volume_fraction(lin, "ideal", box, n, seed=3, chunk=chunk)
+    # the same draws (same generator, same chunks), classified by eigenvalues of A − B K in one batched call
     rng = np.random.default_rng(3)
     lo, hi = box.bounds(2)
-    K = lo + (hi - lo) * rng.random((7000, 4))
-    assert vf["ci95"][0] <= vf["fraction"] <= vf["ci95"][1]
-    assert 0 < vf["stable_samples"] < 40000
-    first = classify(closed_loop_basis(lin, "ideal"), K).mean()
-    assert abs(first - vf["fraction"]) < 5 * np.sqrt(vf["fraction"] / 7000)
+    K = np.concatenate([lo + (hi - lo) * rng.random((min(chunk, n - s), 4)) for s in range(0, n, chunk)])
+    lam = np.linalg.eigvals(lin.A[None] - lin.B[None] @ K[:, None, :])
+    stable = int(np.sum(np.max(lam.real, axis=1) < 0))
+    assert 0 < stable < n
+    assert vf["stable_samples"] == stable and vf["fraction"] == stable / n
+    ci = binomtest(stable, n).proportion_ci(confidence_level=0.95, method="wilson")    # scipy's Wilson interval
+    assert vf["ci95"] == pytest.approx([ci.low, ci.high], rel=1e-9)
 
 
 def test_slice_grid_verdict_matches_classify(paper_rig):

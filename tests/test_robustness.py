@@ -42,7 +42,9 @@ def test_margins_against_python_control_and_eigenvalues(lin, g, model):
     assert _stable(lin, g, model, lo * 1.001) and not _stable(lin, g, model, lo * 0.999)
     if hi is not None:
         assert _stable(lin, g, model, hi * 0.999) and not _stable(lin, g, model, hi * 1.001)
-    assert m["sensitivity_peak"] >= 1 / m["disk_margin"] - 1e-9 or m["sensitivity_peak"] > 1
+    # Ms = max |1/(1 + L(jω))| = 1/(python-control's stability margin, the least distance of L(jω) to −1)
+    sm = control.stability_margins(L)[2]
+    assert m["sensitivity_peak"] == pytest.approx(1 / sm, rel=1e-4)
 
 
 def test_delay_margin_by_pade(lin):

@@ -80,10 +80,25 @@ def test_validate_design_passes_and_fails(paper_rig):
 
 def test_monte_carlo_reports(paper_rig):
     rep = monte_carlo(paper_rig, controller_config(paper_rig, DESIGN), 20, seed=3, duration_s=0.3)
-    assert rep["trials"] == 20 and 0 <= rep["levitated_fraction"] <= 1
+    assert rep["trials"] == 20 and rep["levitated"] == round(20 * rep["levitated_fraction"])
     assert set(rep["worst_trial"]) >= {"trial", "mass_kg", "force_constant_N_m2", "failure"}
     again = monte_carlo(paper_rig, controller_config(paper_rig, DESIGN), 20, seed=3, duration_s=0.3)
     assert again == rep                                                    # seeded
+
+
+@pytest.mark.parametrize("gains", [DESIGN, Gains.from_vector(PUBLISHED)], ids=["design", "published"])
+def test_monte_carlo_fraction_follows_the_eigenvalues_without_uncertainty(paper_rig, gains):
+    """With a zero-width box every trial is the nominal rig: all levitate if the (full-model) linear loop
+    is stable by its eigenvalues, none if it is unstable."""
+    from tuner.rig import Uncertainty
+    from tuner.stability import closed_loop_matrix
+
+    lam = np.linalg.eigvals(closed_loop_matrix(linearise(operating_point(paper_rig)), gains, "full"))
+    stable = bool(np.max(lam.real) < 0)
+    exact = paper_rig.replace(uncertainty=Uncertainty(0.0, 0.0, 0.0, 0.0))
+    rep = monte_carlo(exact, controller_config(paper_rig, gains), 4, seed=1, duration_s=0.5,
+                      steps=[Step("reference", 0, 2e-6, 0.01)])
+    assert rep["levitated_fraction"] == (1.0 if stable else 0.0), rep
 
 
 def test_simulate_cli(tmp_path, capsys):

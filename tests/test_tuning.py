@@ -175,8 +175,20 @@ def test_lmi_backend_certifies_and_refuses(paper_rig):
     res = tune(prob, method="cvxpy")
     assert res.ok and res.metrics["decay_rate_1_s"] >= res.objective_value * (1 - 1e-6)
     assert min(res.certificate["X_eigenvalues"]) >= 1 - 1e-6
-    bad = tune(replace(prob, min_decay=160.0), method="cvxpy")    # beyond ω_max
-    assert bad.status == "infeasible" and bad.gains is None
+    lam = np.linalg.eigvals(closed_loop_matrix(prob.nominal(), res.gains, "ideal"))     # the certified spec
+    assert -np.max(lam.real) >= res.objective_value * (1 - 1e-6) and np.max(np.abs(lam)) <= 150.0 * (1 + 1e-6)
+    assert np.min(-lam.real / np.abs(lam)) >= 0.5 - 1e-6
+    # Refused by the LMI itself (no structural limit applies without ω_max), for a decay rate that no gains in
+    # the box reach: the poles' product is c4 = a1 a2 − a2 b1 kp1 − a1 b2 kp2 ≥ α⁴ (every |λ| ≥ α), so
+    # α ≤ (a1 a2 + (|a2 b1| + |a1 b2|) kp_bound)^(1/4).
+    free = replace(prob, max_natural_frequency=None)
+    lin = free.nominal()
+    a, b = lin.a, lin.b
+    alpha_box = (a[0] * a[1] + (abs(a[1] * b[0]) + abs(a[0] * b[1])) * free.kp_bound) ** 0.25
+    assert limits(lin, "ideal", None).max_decay is None
+    bad = tune(replace(free, min_decay=1.05 * alpha_box), method="cvxpy")
+    assert bad.status != "optimal" and bad.gains is None
+    assert "cvxpy_status" in bad.solver_stats and bad.solver_stats["solver"] == "clarabel (cvxpy)", bad.solver_stats
 
 
 def test_robust_design_holds_on_every_vertex(paper_rig):
