@@ -27,8 +27,13 @@ def test_stated_gaps_reproduce_printed_coefficients(paper_rig):
 
 def test_stated_gaps_are_not_an_equilibrium(paper_rig):
     op = operating_point(paper_rig, "stated")
-    # lift at the stated gaps: left ball +2.4 % too strong, right ball -0.4 % too weak
-    assert op.equilibrium_mismatch[0] == pytest.approx(0.02384, abs=1e-4)
+    # lift at the stated gaps: left ball +2.4 % too strong, right ball -0.4 % too weak (F = k sin²θ0/(Δd + d)²)
+    th = paper_rig.magnet.theta0_rad
+    for j, b in enumerate(paper_rig.balls):
+        expect = b.force_constant_N_m2 * math.sin(th) ** 2 / (b.gap_compensation_m + b.gap_m) ** 2 \
+            / (b.mass_kg * paper_rig.gravity_m_s2) - 1
+        assert op.equilibrium_mismatch[j] == pytest.approx(expect, rel=1e-9)
+    assert op.equilibrium_mismatch[0] == pytest.approx(0.02384, abs=1e-4)        # the figures quoted above
     assert op.equilibrium_mismatch[1] == pytest.approx(-0.00420, abs=1e-4)
     eq = operating_point(paper_rig, "equilibrium")
     np.testing.assert_allclose(eq.lift_N, eq.weight_N, rtol=1e-12)
