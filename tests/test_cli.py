@@ -29,7 +29,8 @@ def test_model_json_keys(capsys):
     for key in ("balls", "theta0_deg", "controllable", "A", "B", "equilibrium_mismatch"):
         assert key in rep
     assert {"name", "a", "b", "gap_m"} <= set(rep["balls"][0])
-    assert rep["balls"][0]["a"] == pytest.approx(4782.8, abs=0.05)     # the paper's printed a21 and b2 (from table 1 and eqs. 16, 18)
+    # the paper's printed a21 and b2 (from its table 1 and eqs. 16, 18)
+    assert rep["balls"][0]["a"] == pytest.approx(4782.8, abs=0.05)
     assert rep["balls"][1]["b"] == pytest.approx(23.3, abs=0.05)
     assert rep["theta0_deg"] == 40.0 and rep["controllable"] is True
     assert len(rep["A"]) == 4 and len(rep["B"]) == 4 and rep["servo"]["A"]

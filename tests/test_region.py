@@ -57,8 +57,8 @@ def test_chebyshev_centre_beats_a_global_grid_search(paper_rig):
 
     u = gain_box(lin).kp_bound
     Gn, hn = poly.G / norms[:, None], poly.h / norms / u
-    lp = linprog([0, 0, -1], A_ub=np.column_stack([Gn, np.ones(len(Gn))]), b_ub=hn, bounds=[(None, None)] * 2 + [(0, None)],
-                 method="highs")
+    lp = linprog([0, 0, -1], A_ub=np.column_stack([Gn, np.ones(len(Gn))]), b_ub=hn,
+                 bounds=[(None, None), (None, None), (0, None)], method="highs")
     assert lp.status == 0 and u * lp.x[2] == pytest.approx(r, rel=1e-6)
     # brute force over a dense grid of the polygon's bounding box: no point is deeper than r
     v = poly.vertices

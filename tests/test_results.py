@@ -104,7 +104,8 @@ def test_committed_tuned_designs_still_verify(paper_rig):
         alpha, zeta, wn = -np.max(lam.real), np.min(-lam.real / np.abs(lam)), np.max(np.abs(lam))
         S = np.max(np.abs(_dc_offset_sensitivity(lin, g, model)))
         tol = 1e-6
-        assert np.all(np.abs(g.kp) <= spec["kp_bound_rad_per_m"]) and np.all(np.abs(g.kd) <= spec["kd_bound_rad_s_per_m"])
+        assert np.all(np.abs(g.kp) <= spec["kp_bound_rad_per_m"])
+        assert np.all(np.abs(g.kd) <= spec["kd_bound_rad_s_per_m"])
         assert alpha > 0 and alpha >= spec["min_decay_1_s"] * (1 - tol), (name, alpha)
         assert zeta >= spec["min_damping"] - tol, (name, zeta)
         checked |= {"box", "alpha", "zeta"}
