@@ -238,3 +238,29 @@ def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
             assert analyse(lin, Gains.from_vector(k), model).stable == expect
             lam = np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(k), model))
             assert (np.max(lam.real) < 0) == expect
+
+
+def test_classify_runs_blas_on_one_thread(paper_rig, monkeypatch):
+    """BLAS threads inside classify collapse its throughput when another job holds a core: one thread
+    inside, whatever the caller set, and the caller's setting back afterwards."""
+    import threadpoolctl
+
+    import tuner.stability as stability
+
+    def blas_threads():
+        return max(i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas")
+
+    seen, real = [], stability._routh_stable_rows
+
+    def spy(C):
+        seen.append(blas_threads())
+        return real(C)
+
+    monkeypatch.setattr(stability, "_routh_stable_rows", spy)
+    lin = linearise(operating_point(paper_rig))
+    K = placed_gains(lin, [-60, -70, -80, -90]).vector * (1 + 0.1 * np.random.default_rng(0).standard_normal((5000, 4)))
+    with threadpoolctl.threadpool_limits(2, user_api="blas"):
+        before = blas_threads()
+        stable = classify(closed_loop_basis(lin, "servo"), K, chunk=1000)
+        after = blas_threads()
+    assert stable.any() and len(seen) == 5 and set(seen) == {1} and after == before

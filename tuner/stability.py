@@ -24,6 +24,7 @@ classifier.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -267,6 +268,24 @@ def _routh_stable_rows(C: np.ndarray) -> np.ndarray:
     return ok
 
 
+@functools.cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """Context in which the BLAS libraries loaded so far run on one thread (restored on exit).
+
+    The coefficient product in :func:`classify` is a (n × 2N)·(2N × chunk) product, far too thin
+    for BLAS threads to pay: with two OpenBLAS threads on a 2-core machine, one busy core
+    made classification 5–10× slower (the threads wait for each other). The limit is
+    process-wide while it holds.
+    """
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
 def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, threads: int | None = None) -> np.ndarray:
     """Stable (True) or not, for a batch of gain vectors K (M, 2N).
 
@@ -274,7 +293,13 @@ def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, thread
     ``threads`` worker threads (numpy releases the GIL in its vector kernels). Points
     with a non-positive coefficient are rejected before the Routh recursion (a
     necessary condition). NaN in a Routh entry (a zero pivot) counts as not stable.
+    BLAS runs single-threaded inside (see :func:`_one_blas_thread`).
     """
+    with _one_blas_thread():
+        return _classify(basis, K, chunk, threads)
+
+
+def _classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int, threads: int | None) -> np.ndarray:
     from concurrent.futures import ThreadPoolExecutor
 
     K = np.atleast_2d(np.asarray(K, dtype=float))
