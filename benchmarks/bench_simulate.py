@@ -2,11 +2,18 @@
 
 Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3] [--repeat 3]
 
-1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the file's default design, the
-file's uncertainty box, no quantisation so that both integrators see the same smooth problem). The
-baseline integrates the same continuous model with solve_ivp (RK45, rtol 1e-9) between samples, one
-trial at a time, with the same RigController; it runs on --baseline trials and is scaled to the full
-count. Prints the wall time (median of --repeat), the ratio, and the largest difference between the
+1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the file's default design, a
+small uncertainty box, no quantisation so that both integrators see the same smooth problem). The
+baseline integrates the same continuous model with solve_ivp (RK45) between samples (the zero-order
+hold changes the input at every sample, so each sample is one solve_ivp call), one trial at a time,
+with the same RigController; it runs on --baseline trials and is scaled to the full count.
+
+The baseline's tolerance matches the vectorised run's accuracy: on trial 0 a reference trajectory is
+computed with DOP853 at rtol 1e-12; the vectorised run's error is its largest |z − z_ref|; the
+baseline uses the loosest rtol of 1e-3, 1e-4, … whose own error against the reference is no larger
+(atol = rtol × the largest magnitude of each state component), so it is neither more accurate (and
+slower) nor less accurate than the run it is compared with. Prints the machine and the BLAS, the
+wall time (median of --repeat), the calibration, the ratio, and the largest difference between the
 two trajectories. Targets (issue 5): ≤ 10 s, ≥ 100× the per-trial loop.
 """
 from __future__ import annotations
@@ -21,7 +28,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
+from _env import describe  # noqa: E402
 from tuner.controller import RigController  # noqa: E402
 from tuner.simulate import PlantSample, controller_config, sample_uncertainty, simulate  # noqa: E402
 from tuner.stability import Gains  # noqa: E402
@@ -29,8 +38,8 @@ from tuner.stability import Gains  # noqa: E402
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
 
 
-def ivp_trial(rig, cfg, P, i, duration):
-    """One trial with solve_ivp between samples; returns z of every sample (samples, N)."""
+def ivp_trial(rig, cfg, P, i, duration, rtol, atol, method="RK45"):
+    """One trial with solve_ivp between samples; returns the state after every sample (samples, 2N + 2)."""
     sv = rig.servo
     J, kp3, kd3 = sv.inertia_kg_m2, sv.kp3_N_m_per_rad, sv.kd3_N_m_s_per_rad
     m, k, dd = P.mass_kg[i], P.force_constant_N_m2[i], P.gap_compensation_m[i]
@@ -55,11 +64,39 @@ def ivp_trial(rig, cfg, P, i, duration):
         new = ctl.step(y[None, :])[0]
         x[2 * N + 1] += (kd3 / J) * (new - th_ref)
         th_ref = new
-        sol = solve_ivp(f, (0, T), x, rtol=1e-9, atol=1e-12)
+        sol = solve_ivp(f, (0, T), x, method=method, rtol=rtol, atol=atol)
         x = sol.y[:, -1]
         x[2 * N + 1] = np.clip(x[2 * N + 1], -wmax, wmax)
-        out.append(x[:N].copy())
+        out.append(x.copy())
     return np.array(out)
+
+
+def single(P, i):
+    return PlantSample(*(np.asarray(getattr(P, f))[i:i + 1] for f in P.__dataclass_fields__))
+
+
+def calibrate(rig, cfg, P, duration):
+    """The loosest RK45 rtol whose trial-0 error is at most the vectorised run's; returns (rtol, atol, report)."""
+    N = rig.n_balls
+    rough = ivp_trial(rig, cfg, P, 0, duration, 1e-6, 1e-12)
+    scale = np.maximum(np.max(np.abs(rough), axis=0), 1e-300)
+    ref = ivp_trial(rig, cfg, P, 0, duration, 1e-12, 1e-12 * scale, method="DOP853")
+    vec = simulate(rig, cfg, plant=single(P, 0), duration_s=duration, record=True, quantise=False).z
+    err_vec = float(np.max(np.abs(vec - ref[:, :N])))
+    ladder = []
+    for e in range(3, 13):
+        rtol = 10.0 ** -e
+        t = time.perf_counter()
+        z = ivp_trial(rig, cfg, P, 0, duration, rtol, rtol * scale)[:, :N]
+        ladder.append((rtol, float(np.max(np.abs(z - ref[:, :N]))), time.perf_counter() - t))
+        if ladder[-1][1] <= err_vec:
+            break
+    rtol = ladder[-1][0]
+    report = (f"calibration on trial 0 against DOP853 at rtol 1e-12: vectorised error {err_vec:.2e} m; RK45 error "
+              + ", ".join(f"{e:.1e} m at rtol {r:.0e} ({dt:.1f} s)" for r, e, dt in ladder)
+              + f" -> baseline rtol {rtol:.0e}" + ("" if ladder[-1][1] <= err_vec else " (the tightest tried: none "
+                                                  "matched the vectorised run's accuracy)"))
+    return rtol, rtol * scale, report
 
 
 def main():
@@ -69,6 +106,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=1.0)
     args = ap.parse_args()
+    print(describe())
     rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     rig = rig.replace(uncertainty=rig.uncertainty.__class__(0.001, 0.002, 0.005, 0.0005))  # a box that levitates
     cfg = controller_config(rig, DESIGN)
@@ -79,19 +117,20 @@ def main():
         r = simulate(rig, cfg, plant=P, duration_s=args.duration, record=False, quantise=False)
         times.append(time.perf_counter() - t)
     fast = statistics.median(times)
+    print(f"vectorised: {args.trials} trials × {args.duration} s at {cfg.sample_time_s * 1e3:g} ms in {fast:.2f} s "
+          f"(median of {args.repeat}); {r.levitated.mean():.1%} levitated")
+    rtol, atol, report = calibrate(rig, cfg, P, args.duration)
+    print(report)
     t = time.perf_counter()
     worst = 0.0
     for i in range(args.baseline):
-        zi = ivp_trial(rig, cfg, P, i, args.duration)
-        one = PlantSample(*(np.asarray(getattr(P, f))[i:i + 1] for f in P.__dataclass_fields__))
-        ri = simulate(rig, cfg, plant=one, duration_s=args.duration, record=True, quantise=False)
+        zi = ivp_trial(rig, cfg, P, i, args.duration, rtol, atol)[:, :rig.n_balls]
+        ri = simulate(rig, cfg, plant=single(P, i), duration_s=args.duration, record=True, quantise=False)
         worst = max(worst, float(np.max(np.abs(ri.z - zi))))
     slow_per_trial = (time.perf_counter() - t) / args.baseline
     slow = slow_per_trial * args.trials
-    print(f"vectorised: {args.trials} trials × {args.duration} s at {cfg.sample_time_s * 1e3:g} ms in {fast:.2f} s "
-          f"(median of {args.repeat}); {r.levitated.mean():.1%} levitated")
-    print(f"solve_ivp per-trial loop: {slow_per_trial:.2f} s per trial (on {args.baseline}, includes one vectorised "
-          f"single-trial run for the comparison), {slow:.0f} s scaled to {args.trials} trials")
+    print(f"solve_ivp per-trial loop (RK45, rtol {rtol:.0e}): {slow_per_trial:.2f} s per trial (on {args.baseline}, "
+          f"includes one vectorised single-trial run for the comparison), {slow:.0f} s scaled to {args.trials} trials")
     print(f"ratio {slow / fast:.0f}x; largest trajectory difference {worst * 1e6:.3g} µm "
           f"(tolerance 1 µm = half the sensor resolution)")
 

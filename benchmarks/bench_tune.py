@@ -6,7 +6,7 @@ Problems: the paper rig, servo model, maximise the decay rate α subject to ζ �
 feasible set) ζ ≥ 0.7, gains in the
 file's box. DE minimises the eigenvalue-based penalty  −α(K) + 1e3·max(0, ζ_min − ζ(K))·ω0  over the
 same box. Prints the optimum each reaches, its wall time (median of --repeat runs), the gap to the
-best optimum any method found, and the time ratio. Target (issue 4): within 0.5 % of the best, at
+best optimum any method found, and the time ratio, after the machine, the BLAS and its threads. Target (issue 4): within 0.5 % of the best, at
 ≥ 20× less wall time than DE. The tuner runs with each NLP formulation asked (``factor`` is what
 ``tuner tune`` uses; ``routh`` is the barrier continuation it falls back to), each timed the same way
 (the whole ``tune`` call: start points, NLP construction, multi-start, eigenvalue verification).
@@ -24,7 +24,9 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
+from _env import describe  # noqa: E402
 from tuner.stability import Gains, closed_loop_matrix  # noqa: E402
 from tuner.tuning import problem_from_rig, tune  # noqa: E402
 
@@ -38,6 +40,7 @@ def main():
     ap.add_argument("--formulations", default="factor,routh")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    print(describe())
     rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     for zmin in (0.5, 0.7):
         run_case(rig, zmin, args)
