@@ -98,7 +98,8 @@ def main():
             rel = np.abs(np.max(lam.real, axis=1)) / np.max(np.abs(lam), axis=1)
             worst = float(np.max(rel[dis])) if dis.size else 0.0
             ctl_agree = sum((np.max(p.real) < 0) == v for p, v in zip(poles, verdict[:args.baseline]))
-            print(f"[{model}, {load}{' (one other core busy)' if load == 'busy' else ''}] classify: {fast:.3e} points/s "
+            label = "busy (one other core busy)" if load == "busy" else load
+            print(f"[{model}, {label}] classify: {fast:.3e} points/s "
                   f"(median of {args.repeat}, {args.points} points, {verdict.mean():.1%} stable; "
                   f"{args.points / c_fast:.3e} per CPU second) | batched numpy eigvals: {eig:.3e} points/s "
                   f"({args.eig} matrices {A.shape[1]}x{A.shape[2]} in one call; {args.eig / c_eig:.3e} per CPU "

@@ -121,19 +121,24 @@ def main():
           f"(median of {args.repeat}); {r.levitated.mean():.1%} levitated")
     rtol, atol, report = calibrate(rig, cfg, P, args.duration)
     print(report)
-    t = time.perf_counter()
-    worst = 0.0
+    worst, t_ivp, t_old = 0.0, 0.0, 0.0
     for i in range(args.baseline):
+        t = time.perf_counter()
         zi = ivp_trial(rig, cfg, P, i, args.duration, rtol, atol)[:, :rig.n_balls]
+        t_ivp += time.perf_counter() - t
         ri = simulate(rig, cfg, plant=single(P, i), duration_s=args.duration, record=True, quantise=False)
         worst = max(worst, float(np.max(np.abs(ri.z - zi))))
-    slow_per_trial = (time.perf_counter() - t) / args.baseline
+    t = time.perf_counter()
+    ivp_trial(rig, cfg, P, 0, args.duration, 1e-9, 1e-12)        # the old baseline's tolerance, one trial
+    t_old = time.perf_counter() - t
+    slow_per_trial = t_ivp / args.baseline
     slow = slow_per_trial * args.trials
-    print(f"solve_ivp per-trial loop (RK45, rtol {rtol:.0e}): {slow_per_trial:.2f} s per trial (on {args.baseline}, "
-          f"includes one vectorised single-trial run for the comparison), {slow:.0f} s scaled to {args.trials} trials")
-    print(f"ratio {slow / fast:.0f}x; largest trajectory difference {worst * 1e6:.3g} µm "
-          f"(tolerance 1 µm = half the sensor resolution)")
-
+    print(f"solve_ivp per-trial loop (RK45, rtol {rtol:.0e}): {slow_per_trial:.2f} s per trial "
+          f"(mean of {args.baseline}), "
+          f"{slow:.0f} s scaled to {args.trials} trials; old baseline (rtol 1e-9, atol 1e-12): {t_old:.2f} s per trial "
+          f"(trial 0)")
+    print(f"ratio {slow / fast:.0f}x (fair), {t_old * args.trials / fast:.0f}x (old, rtol 1e-9); largest trajectory "
+          f"difference {worst * 1e6:.3g} µm (tolerance 1 µm = half the sensor resolution)")
 
 if __name__ == "__main__":
     main()
