@@ -111,14 +111,15 @@ def main():
     rig = rig.replace(uncertainty=rig.uncertainty.__class__(0.001, 0.002, 0.005, 0.0005))  # a box that levitates
     cfg = controller_config(rig, DESIGN)
     P = sample_uncertainty(rig, args.trials, seed=1)
-    times = []
+    times, cpu = [], []
     for _ in range(args.repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = simulate(rig, cfg, plant=P, duration_s=args.duration, record=False, quantise=False)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     fast = statistics.median(times)
     print(f"vectorised: {args.trials} trials × {args.duration} s at {cfg.sample_time_s * 1e3:g} ms in {fast:.2f} s "
-          f"(median of {args.repeat}); {r.levitated.mean():.1%} levitated")
+          f"(median of {args.repeat}; {statistics.median(cpu):.2f} s of CPU); {r.levitated.mean():.1%} levitated")
     rtol, atol, report = calibrate(rig, cfg, P, args.duration)
     print(report)
     worst, t_ivp, t_old = 0.0, 0.0, 0.0
