@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -599,9 +600,12 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")    # the CLI only writes files; importing tuner.plots leaves a notebook's backend alone
+    # the CLI only writes files: the non-interactive backend, chosen without importing matplotlib
+    # (importing tuner.plots leaves a notebook's backend alone)
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
     parser = build_parser()
     argv = _glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
