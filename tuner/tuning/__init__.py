@@ -9,20 +9,24 @@ synthesis; ideal model), ``auto`` (casadi, seeded with the LMI design when the
 model is ideal). The casadi NLP is the factored one (:mod:`.factor_backend`), or
 the Routh barrier continuation (:mod:`.casadi_backend`) with
 ``problem.formulation = "routh"``; ``"auto"`` falls back to Routh when no factored
-start verifies. Every returned result has been verified by eigenvalues.
+start verifies. Every returned result has been verified by eigenvalues. Statuses are those of
+:data:`STATUS_TABLE`: ``infeasible`` only with a proof, the other failures with their reason and
+the best point reached; the time limit holds for the whole run (LMI seed, both formulations).
 """
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import replace
 
 import numpy as np
 
 from ..errors import TunerInputError
 from ..stability import Gains, classify, closed_loop_basis
-from .problem import (FORMULATIONS, OBJECTIVES, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
-                      static_sensitivity, uncertainty_vertices, verify)
+from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
+                      best_point, static_sensitivity, uncertainty_vertices, verify)
 
-__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
            "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices", "verify"]
 
 METHODS = ("auto", "casadi", "cvxpy")
@@ -89,8 +93,11 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
     poly = kp_polyhedron(lin, kd, GainBox(problem.kp_bound, problem.kd_bound))
     c, r, info = chebyshev_centre(poly)
     if poly.empty_reason or not np.all(np.isfinite(c)):
-        return TuningResult(status="infeasible", problem=problem, method="cvxpy",
-                            reason=poly.empty_reason or "Chebyshev LP failed", solver_stats=info)
+        # the verified decay design's kp lies in this polyhedron: empty or no centre is numerical trouble
+        return TuningResult(status="solver_failure", problem=problem, method="cvxpy",
+                            reason="solver failure: " + (poly.empty_reason or "Chebyshev LP failed")
+                                   + " although the decay design's kp lies in the kp polyhedron",
+                            solver_stats=info, best_point=best_point(problem, [decay.gains.vector]))
     g = Gains(kp=tuple(c), kd=kd)
     res = TuningResult(status="optimal", problem=problem, gains=g, objective_value=r, method="cvxpy (LP)",
                        solver_stats=info, certificate={"kind": "Chebyshev disc inside the exact kp polyhedron",
@@ -124,8 +131,10 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
         else:
             hi = rho
     if best is None:
-        return TuningResult(status="infeasible", problem=problem, method="casadi (bisection on the vertex design)",
-                            reason=f"no box radius ≥ {hi:.3g} meets the specification on all its vertices")
+        return TuningResult(status="no_solution_found", problem=problem,
+                            method="casadi (bisection on the vertex design)",
+                            reason=f"no solution found (not a proof of infeasibility): no robust design verified "
+                                   f"for any box radius tried (the smallest {hi:.3g})")
     rho, res = best
     sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
     res = replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)")
@@ -151,7 +160,10 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
         v = validate_design(problem.rig, res.gains)
         res.certificate["simulation"] = v
         if not v["passed"]:
-            return _replace(res, status="verification_failed", gains=None,
+            point = best_point(problem, [res.gains.vector])
+            point["fails"] = point.get("fails", []) + ["nonlinear simulation: " + "; ".join(v["failures"])]
+            point["meets_spec"] = False
+            return _replace(res, status="verification_failed", gains=None, best_point=point,
                             reason="nonlinear simulation failed: " + "; ".join(v["failures"]))
     return res
 
@@ -160,48 +172,58 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
     """The optimisation itself (no simulation)."""
     if method not in METHODS:
         raise TunerInputError("--method", "method", f"must be one of {', '.join(METHODS)}", method)
+    deadline = time.perf_counter() + problem.time_limit_s
     nominal = problem.nominal()
     if not nominal.controllable:
         return TuningResult(status="infeasible", problem=problem, method=method,
-                            reason="the rig is uncontrollable (two balls share their dynamics, e.g. equal a_j): "
-                                   "no gains can stabilise it")
+                            reason="infeasible (proof: the linear model is uncontrollable): two balls share their "
+                                   "dynamics (e.g. equal a_j), so no gains can stabilise the rig",
+                            certificate={"kind": "proof of infeasibility", "proof": "uncontrollable linear model"})
     lim = limits(nominal, problem.model, problem.max_natural_frequency)
-    if lim.max_decay is not None and problem.min_decay >= lim.max_decay:
+    if lim.max_decay is not None and problem.min_decay > lim.max_decay:
         return TuningResult(status="infeasible", problem=problem, method=method,
-                            reason=f"min decay {problem.min_decay:g} 1/s cannot be reached: {lim.reason} = "
-                                   f"{lim.max_decay:.6g} 1/s",
-                            limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
+                            reason=f"infeasible (proof: structural limit): min decay {problem.min_decay:g} 1/s "
+                                   f"cannot be reached: {lim.reason} = {lim.max_decay:.6g} 1/s",
+                            limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason},
+                            certificate={"kind": "proof of infeasibility", "proof": "structural limit",
+                                         "max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
     if problem.objective == "center":
         return _center(problem, method)
     if problem.objective == "radius":
         return _radius(problem, method, progress)
     if method == "cvxpy":
-        return solve_lmi_checked(problem)
+        return solve_lmi_checked(problem, deadline)
     from .casadi_backend import solve_casadi
 
     extra = []
     lmi = None
     if problem.model == "ideal" and problem.objective in ("decay", "robust"):
-        lmi = solve_lmi_checked(problem)
+        # only a seed: whatever the LMI says (its infeasibility is never a proof, see cvxpy_backend), the NLP tries
+        lmi = solve_lmi_checked(problem, deadline)
         if lmi.ok:
             extra.append(lmi.gains.vector)
     starts = start_points(problem, extra)
     if problem.formulation == "routh":
-        res = solve_casadi(problem, starts, progress=progress)
+        res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
     else:
         from .factor_backend import solve_factor
-        res = solve_factor(problem, starts, progress=progress)
-        if not res.ok and problem.formulation == "auto":
+        res = solve_factor(problem, starts, progress=progress, deadline=deadline)
+        if not res.ok and problem.formulation == "auto" and time.perf_counter() <= deadline:
             first = res
-            res = solve_casadi(problem, starts, progress=progress)
+            res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
             res.solver_stats["factor_attempt"] = {"status": first.status, "reason": first.reason,
-                                                  "wall_time_s": first.solver_stats.get("wall_time_s")}
+                                                  "wall_time_s": first.solver_stats.get("wall_time_s"),
+                                                  "runs": first.solver_stats.get("runs")}
+            if not res.ok and not res.best_point:
+                res.best_point = first.best_point
     if lmi is not None:
         res.certificate["lmi"] = {"status": lmi.status, "alpha_certified_1_s": lmi.objective_value,
                                   "reason": lmi.reason}
+        res.solver_stats["lmi_seed"] = {"status": lmi.status, "reason": lmi.reason,
+                                        "solver_statuses": lmi.solver_stats.get("solver_statuses")}
     return res
 
 
-def solve_lmi_checked(problem: TuningProblem) -> TuningResult:
+def solve_lmi_checked(problem: TuningProblem, deadline: float | None = None) -> TuningResult:
     from .cvxpy_backend import solve_lmi
-    return solve_lmi(problem)
+    return solve_lmi(problem, deadline=deadline)

@@ -44,15 +44,83 @@ import numpy as np
 
 from ..stability import Gains, closed_loop_basis
 from .polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
-from .problem import TuningProblem, TuningResult, limits, metrics, verify
+from .problem import TuningProblem, TuningResult, best_point, limits, metrics, verify
 
-__all__ = ["solve_casadi", "IPOPT_STATUS", "best_of", "gain_only_entries", "reference_scaling"]
+__all__ = ["solve_casadi", "IPOPT_STATUS", "ipopt_outcome", "ipopt_options", "start_outcome",
+           "failed_status", "best_of",
+           "gain_only_entries", "reference_scaling"]
 
+# IPOPT return_status -> the shared status of one solve; anything else (Maximum_Iterations_Exceeded,
+# Restoration_Failed, Error_In_Step_Computation, Invalid_Number_Detected, …) is a solver failure.
+# IPOPT's "Infeasible_Problem_Detected" is a local infeasibility (converged to a point of minimal
+# violation), not a proof that no gains exist.
 IPOPT_STATUS = {
     "Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal",
-    "Infeasible_Problem_Detected": "infeasible", "Maximum_WallTime_Exceeded": "time_limit",
-    "Maximum_CpuTime_Exceeded": "time_limit",
+    "Infeasible_Problem_Detected": "no_solution_found", "Maximum_WallTime_Exceeded": "time_limit",
+    "Maximum_CpuTime_Exceeded": "time_limit", "User_Requested_Stop": "time_limit",   # the deadline callback
+    "verification_failed": "no_solution_found", "phase_failed": "no_solution_found",  # this package's own
 }
+
+
+def ipopt_outcome(status: str) -> str:
+    """The shared status of one IPOPT return status (see :data:`IPOPT_STATUS`)."""
+    return IPOPT_STATUS.get(status, "solver_failure")
+
+
+class _Deadline(ca.Callback):
+    """IPOPT iteration callback that stops the solve (User_Requested_Stop) once ``deadline`` has passed."""
+
+    def __init__(self, deadline: float, nx: int, ng: int, np_: int):
+        ca.Callback.__init__(self)
+        self.deadline, self.sizes = deadline, {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
+        self.construct("deadline", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.sizes.get(ca.nlpsol_out(i), 0), 1)
+
+    def eval(self, arg):
+        return [1 if time.perf_counter() > self.deadline else 0]
+
+
+def ipopt_options(base: dict, deadline: float, nx: int, ng: int, np_: int) -> tuple[dict, "_Deadline"]:
+    """``base`` with IPOPT's own wall-time and CPU-time limits set to the time left before ``deadline``
+    (perf_counter seconds) and an iteration callback that stops at the deadline, so that one solve
+    overruns it by at most an iteration. Keep the returned callback alive as long as the solver."""
+    left = max(deadline - time.perf_counter(), 1e-3)
+    cb = _Deadline(deadline, nx, ng, np_)
+    return {**base, "ipopt.max_wall_time": left, "ipopt.max_cpu_time": left, "iteration_callback": cb}, cb
+
+
+def start_outcome(statuses: list[str]) -> str:
+    """The outcome of one start that has not (yet) verified, from the IPOPT return status of its solves."""
+    outs = [ipopt_outcome(st) for st in statuses]
+    if "time_limit" in outs:
+        return "time_limit"
+    if outs and all(o == "solver_failure" for o in outs):
+        return "solver_failure"
+    return "no_solution_found"
+
+
+def failed_status(outcomes: list[str], timed_out: bool) -> str:
+    """Status of a multi-start that found no verified design: the time limit if it cut the run short,
+    a solver failure if every start failed in the solver, else no_solution_found. Never a proof."""
+    if timed_out or "time_limit" in outcomes:
+        return "time_limit"
+    if outcomes and all(o == "solver_failure" for o in outcomes):
+        return "solver_failure"
+    return "no_solution_found"
 _MARGIN = 1e-6        # relative safety margin on every spec, so that the verified result meets it
 HESS = "exact"  # exact Hessians of the barrier; tested faster and more reliable here than L-BFGS
 _MUS = (1e-1, 1e-3, 1e-5, 1e-7, 1e-9)
@@ -125,7 +193,7 @@ class _Formulation:
     optimised scalar) or "p" (a fixed parameter).
     """
 
-    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, modes: dict):
+    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, modes: dict, deadline: float):
         self.problem = problem
         n_k = kscale.size
         self.Ks = ca.SX.sym("K", n_k)
@@ -163,31 +231,39 @@ class _Formulation:
         p = ca.vertcat(self.par, self.mu, self.scale)
         gn = self.g / self.scale
         barrier = -self.sign * self.t - self.mu * ca.sum1(ca.log(gn))
-        self.barrier = ca.nlpsol("barrier", "ipopt", {"x": x, "p": p, "f": barrier}, _IPOPT)
-        self.polish = ca.nlpsol("polish", "ipopt", {"x": x, "p": p, "f": -self.sign * self.t, "g": gn},
-                                {**_IPOPT, "ipopt.max_iter": 30})
+        opts, self._cb_barrier = ipopt_options(_IPOPT, deadline, x.numel(), 0, p.numel())
+        self.barrier = ca.nlpsol("barrier", "ipopt", {"x": x, "p": p, "f": barrier}, opts)
+        opts, self._cb_polish = ipopt_options({**_IPOPT, "ipopt.max_iter": 30}, deadline, x.numel(), gn.numel(),
+                                              p.numel())
+        self.polish = ca.nlpsol("polish", "ipopt", {"x": x, "p": p, "f": -self.sign * self.t, "g": gn}, opts)
 
     def values(self, ks, t, par) -> np.ndarray:
         return np.array(self.g_fun(ks, t, par)).ravel()
 
 
-def _solve_phase(form: _Formulation, ks, t, par, lbx, ubx, deadline: float):
+def _solve_phase(form: _Formulation, ks, t, par, lbx, ubx, deadline: float, statuses: list | None = None):
     """Barrier continuation from a strictly feasible (ks, t); returns (ks, t, ok, iterations).
 
     The robust problem (every uncertainty vertex) follows a finer μ schedule: with the
-    coarse one its starts scatter over several local optima.
+    coarse one its starts scatter over several local optima. The IPOPT return status of every
+    barrier solve is appended to ``statuses`` (when given); a start past the deadline adds
+    "Maximum_WallTime_Exceeded".
     """
+    statuses = [] if statuses is None else statuses
     g0 = form.values(ks, t, par)
     if not np.all(np.isfinite(g0)) or np.any(g0 <= 0):
+        statuses.append("phase_failed")
         return ks, t, False, 0
     scale = np.maximum(np.abs(g0), 1e-12)
     x = np.concatenate([ks, [t]])
     iters = 0
     for mu in (_MUS_FINE if form.problem.robust else _MUS):
         if time.perf_counter() > deadline:
+            statuses.append("Maximum_WallTime_Exceeded")
             break
         sol = form.barrier(x0=x, p=np.concatenate([par, [mu], scale]), lbx=lbx, ubx=ubx)
         st = form.barrier.stats()
+        statuses.append(st.get("return_status", "unknown"))
         iters += int(st.get("iter_count", 0))
         xn = np.array(sol["x"]).ravel()
         gv = form.values(xn[:-1], xn[-1], par)
@@ -206,10 +282,15 @@ def _polish(form: _Formulation, ks, t, par, lbx, ubx):
     return x[:-1], float(x[-1]), st.get("return_status", "unknown"), int(st.get("iter_count", 0))
 
 
-def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None) -> TuningResult:
-    """Multi-start phased barrier + polish; the best verified local optimum is returned."""
+def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None,
+                 deadline: float | None = None) -> TuningResult:
+    """Multi-start phased barrier + polish; the best verified local optimum is returned.
+
+    ``deadline`` (time.perf_counter() seconds; default: now + the problem's time limit) ends the
+    multi-start and, through IPOPT's wall-time limit and an iteration callback, every solve.
+    """
     t_begin = time.perf_counter()
-    deadline = t_begin + problem.time_limit_s
+    deadline = t_begin + problem.time_limit_s if deadline is None else deadline
     p = problem
     nominal = p.nominal()
     omega, kscale = reference_scaling(p, np.asarray(starts[0], dtype=float))
@@ -223,36 +304,38 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     def modes(**kw):
         return kw
 
+    def F(mode):
+        return _Formulation(p, omega, kscale, mode, deadline)
+
     # the disk condition holds on a frequency grid: ask 1 % more so that the dense check passes
     B = p.min_disk_margin / 2 * 1.01 if p.min_disk_margin else None
     Z = p.max_noise_rad * (1 - _MARGIN) if p.max_noise_rad else None
     extra = {k: "p" for k, v in (("disk", R), ("sens", S), ("dmargin", B), ("noise", Z)) if v is not None}
     forms = {
-        "stabilise": _Formulation(p, omega, kscale, modes(decay="t")),
-        "damp": _Formulation(p, omega, kscale, modes(decay="p", damping="t")) if phi_min > 0 else None,
-        "disk": _Formulation(p, omega, kscale, modes(decay="p", damping="p", disk="t", objective_sign=-1)
+        "stabilise": F(modes(decay="t")),
+        "damp": F(modes(decay="p", damping="t")) if phi_min > 0 else None,
+        "disk": F(modes(decay="p", damping="p", disk="t", objective_sign=-1)
                              if phi_min > 0 else modes(decay="p", disk="t", objective_sign=-1)) if R else None,
-        "sens": _Formulation(p, omega, kscale, {**({"damping": "p"} if phi_min > 0 else {}), "decay": "p",
+        "sens": F({**({"damping": "p"} if phi_min > 0 else {}), "decay": "p",
                                                 **({"disk": "p"} if R else {}), "sens": "t",
                                                 "objective_sign": -1}) if S else None,
     }
     if Z is not None:
-        forms["noise"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
+        forms["noise"] = F({"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
                                                          **{k: v for k, v in extra.items() if k not in ("noise",
                                                                                                       "dmargin")},
                                                          "noise": "t", "objective_sign": -1})
     if B is not None:
-        forms["dmargin"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
+        forms["dmargin"] = F({"decay": "p", **({"damping": "p"} if phi_min > 0 else {}),
                                                            **{k: v for k, v in extra.items() if k != "dmargin"},
                                                            "dmargin": "t"})
     if p.objective == "damping":
-        forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", "damping": "t", **extra})
+        forms["objective"] = F({"decay": "p", "damping": "t", **extra})
     elif p.objective == "margin":
-        forms["objective"] = _Formulation(p, omega, kscale, {"decay": "p", **({"damping": "p"} if phi_min > 0
+        forms["objective"] = F({"decay": "p", **({"damping": "p"} if phi_min > 0
                                                                               else {}), **extra, "dmargin": "t"})
     else:
-        forms["objective"] = _Formulation(p, omega, kscale,
-                                          {"decay": "t", **({"damping": "p"} if phi_min > 0 else {}), **extra})
+        forms["objective"] = F({"decay": "t", **({"damping": "p"} if phi_min > 0 else {}), **extra})
     plants = p.plants()
 
     def worst(ks_):
@@ -266,12 +349,14 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     reached = {"decay_rate_1_s": -np.inf, "min_damping": -np.inf, "max_natural_frequency_rad_s": np.inf,
                "static_sensitivity": np.inf}
     runs = []
-    stopped_at_limit = False
+    stopped_at_limit = cut_short = False
     for i_start, s in enumerate(starts):
         if progress is not None:
             progress(i_start, len(starts))
         if time.perf_counter() > deadline:
+            cut_short = True
             break
+        sts = []                    # the IPOPT return status of every solve of this start
         ks = s / kscale
         m = worst(ks)
         par = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])   # α̃, φ, R̃, S, β, noise
@@ -282,7 +367,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
         target = max(alpha_min, 1e-3)
         if a0 < target:
             ks, a, ok, it = _solve_phase(forms["stabilise"], ks, a0, par, np.concatenate([-kb, [a0]]),
-                                         np.concatenate([kb, [target * 1.01]]), deadline)
+                                         np.concatenate([kb, [target * 1.01]]), deadline, sts)
             iters += it
             ok = ok and a >= target
         else:
@@ -294,7 +379,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             f0 = math.asin(max(min(zeta, 0.999), 1e-3)) - 1e-3
             if f0 < phi_min:
                 ks, f, ok, it = _solve_phase(forms["damp"], ks, f0, par, np.concatenate([-kb, [f0]]),
-                                             np.concatenate([kb, [phi_min * 1.0001]]), deadline)
+                                             np.concatenate([kb, [phi_min * 1.0001]]), deadline, sts)
                 iters += it
                 ok = ok and f >= phi_min
             par[1] = phi_min
@@ -305,7 +390,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                 v0 = (mm["max_natural_frequency_rad_s"] / omega if key == "disk" else mm["static_sensitivity"]) * 1.01
                 if v0 > target_v:
                     ks, v, ok, it = _solve_phase(forms[key], ks, v0, par, np.concatenate([-kb, [target_v * 0.9999]]),
-                                                 np.concatenate([kb, [v0]]), deadline)
+                                                 np.concatenate([kb, [v0]]), deadline, sts)
                     iters += it
                     ok = ok and v <= target_v
                 par[idx] = target_v
@@ -314,7 +399,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             nz = _noise(p.rig, Gains.from_vector(ks * kscale))["value_rad"] * 1.01
             if nz > Z:
                 ks, v_, ok, it = _solve_phase(forms["noise"], ks, nz, par, np.concatenate([-kb, [Z * 0.9999]]),
-                                              np.concatenate([kb, [nz]]), deadline)
+                                              np.concatenate([kb, [nz]]), deadline, sts)
                 iters += it
                 ok = ok and v_ <= Z
             par[5] = Z
@@ -324,7 +409,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             if dm / 2 < B:
                 f0 = max(0.45 * dm, 1e-4)
                 ks, b_, ok, it = _solve_phase(forms["dmargin"], ks, f0, par, np.concatenate([-kb, [f0]]),
-                                              np.concatenate([kb, [B * 1.0001]]), deadline)
+                                              np.concatenate([kb, [B * 1.0001]]), deadline, sts)
                 iters += it
                 ok = ok and b_ >= B
             par[4] = B
@@ -333,7 +418,8 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             for k2, better in (("decay_rate_1_s", max), ("min_damping", max), ("max_natural_frequency_rad_s", min),
                                ("static_sensitivity", min)):
                 reached[k2] = better(reached[k2], w[k2])
-            runs.append({"status": "phase_failed", "iterations": iters})
+            runs.append({"status": "phase_failed", "iterations": iters, "ipopt_return_status": sts,
+                         "reached": ks * kscale})
             continue
         # objective
         form = forms["objective"]
@@ -355,10 +441,11 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
             t0 = max(par[0], 0.95 * cur)
             lbt, ubt = par[0], (lim.max_decay / omega if lim.max_decay else 1e3)
         lbx, ubx = np.concatenate([-kb, [lbt]]), np.concatenate([kb, [ubt]])
-        ks, t, ok, it = _solve_phase(form, ks, t0, par, lbx, ubx, deadline)
+        ks, t, ok, it = _solve_phase(form, ks, t0, par, lbx, ubx, deadline, sts)
         iters += it
-        run = {"status": "barrier", "t": t, "gains": ks * kscale, "iterations": iters}
+        run = {"status": "barrier", "t": t, "gains": ks * kscale, "iterations": iters, "ipopt_return_status": sts}
         ks2, t2, st2, it2 = _polish(form, ks, t, par, lbx, ubx)
+        sts.append(st2)
         run["iterations"] += it2
         run["polish"] = st2
         if IPOPT_STATUS.get(st2) == "optimal" and t2 > t:
@@ -381,6 +468,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
 
     candidates = []
     for r in runs:
+        r["outcome"] = start_outcome(r["ipopt_return_status"])
         if "gains" not in r:
             continue
         for key in ("polished", None):
@@ -390,20 +478,27 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                           objective_value=value(src["t"]), method="casadi"))
                 if res.ok:
                     candidates.append(res)
+                    r["outcome"] = "optimal"
                     break
     stats = {"solver": "ipopt (casadi), barrier continuation + polish", "formulation": "routh", "starts": len(runs),
-             "wall_time_s": wall, "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
+             "starts_planned": len(starts), "wall_time_s": wall, "time_limit_s": p.time_limit_s,
+             "time_limit_reached": cut_short or any(r["outcome"] == "time_limit" for r in runs),
+             "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
              "polish_statuses": sorted({r.get("polish", "") for r in runs} - {""}),
              "phase_failures": sum(r["status"] == "phase_failed" for r in runs),
+             "runs": [{"start": k, "outcome": r["outcome"], "ipopt_return_status": r["ipopt_return_status"]}
+                      for k, r in enumerate(runs)],
              "stopped_at_limit": stopped_at_limit}
     lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if not candidates:
-        timed_out = time.perf_counter() > deadline
-        reason = ("no start reached a point meeting the specification "
-                  f"({stats['phase_failures']} of {len(runs)} starts failed to meet a constraint)")
-        return TuningResult(status="time_limit" if timed_out and not runs else "infeasible", problem=p,
-                            method="casadi", reason=reason + _which(p, reached, lim), solver_stats=stats,
-                            limits=lim_json)
+        status = failed_status([r["outcome"] for r in runs], cut_short)
+        reason = (f"no start reached a verified point meeting the specification "
+                  f"({len(runs)} of {len(starts)} starts run in {wall:.3g} s of the {p.time_limit_s:g} s limit; "
+                  f"{stats['phase_failures']} failed to meet a constraint)")
+        return TuningResult(status=status, problem=p, method="casadi",
+                            reason=reason + (_which(p, reached, lim) if runs else ""), solver_stats=stats,
+                            limits=lim_json, best_point=best_point(p, [r.get("reached", r.get("gains"))
+                                                                       for r in runs]))
     best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
     top = best.objective_value
     form = forms["objective"]

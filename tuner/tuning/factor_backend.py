@@ -50,9 +50,10 @@ import casadi as ca
 import numpy as np
 
 from ..stability import Gains, closed_loop_basis
-from .casadi_backend import IPOPT_STATUS, best_of, gain_only_entries, reference_scaling
+from .casadi_backend import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options,
+                             reference_scaling, start_outcome)
 from .polynomial import poly_mul, scale_frequency
-from .problem import TuningProblem, TuningResult, limits, verify
+from .problem import TuningProblem, TuningResult, best_point, limits, verify
 
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
@@ -117,8 +118,11 @@ class _FactorNLP:
 
     KEYS = ("alpha", "zeta", "radius", "sens", "dmargin", "noise")
 
-    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, imposed: set):
-        """``imposed``: the spec keys (of :attr:`KEYS`) with a bound; their values are NLP parameters."""
+    def __init__(self, problem: TuningProblem, omega: float, kscale: np.ndarray, imposed: set, deadline: float,
+                 log: list | None = None):
+        """``imposed``: the spec keys (of :attr:`KEYS`) with a bound; their values are NLP parameters.
+        Every solve ends by ``deadline`` (perf_counter s) and appends its IPOPT return status to ``log``."""
+        self.log = [] if log is None else log
         self.problem, self.omega, self.kscale = problem, omega, kscale
         self.plants = problem.plants()
         n_k = kscale.size
@@ -161,7 +165,8 @@ class _FactorNLP:
         g = ca.vertcat(*eqs, *ineqs)
         self.x_size = x.numel()
         self.g_fun = ca.Function("g", [x, par], [g])
-        self.solver = ca.nlpsol("factor", "ipopt", {"x": x, "p": par, "f": -t, "g": g}, _IPOPT)
+        opts, self._deadline_cb = ipopt_options(_IPOPT, deadline, x.numel(), g.numel(), par.numel())
+        self.solver = ca.nlpsol("factor", "ipopt", {"x": x, "p": par, "f": -t, "g": g}, opts)
         self.lbg = np.concatenate([np.zeros(len(eqs)), np.zeros(len(ineqs))])
         self.ubg = np.concatenate([np.zeros(len(eqs)), np.full(len(ineqs), np.inf)])
 
@@ -179,6 +184,7 @@ class _FactorNLP:
     def solve(self, x0, spec: np.ndarray, lbx, ubx):
         sol = self.solver(x0=x0, p=spec, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         st = self.solver.stats()
+        self.log.append(st.get("return_status", "unknown"))
         return np.array(sol["x"]).ravel(), st.get("return_status", "unknown"), int(st.get("iter_count", 0))
 
     def certificate(self, x, spec: np.ndarray) -> dict:
@@ -189,10 +195,16 @@ class _FactorNLP:
         return out
 
 
-def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None) -> TuningResult:
-    """Multi-start IPOPT on the factored formulation; the best verified local optimum is returned."""
+def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None,
+                 deadline: float | None = None) -> TuningResult:
+    """Multi-start IPOPT on the factored formulation; the best verified local optimum is returned.
+
+    ``deadline`` (time.perf_counter() seconds; default: now + the problem's time limit) ends the
+    multi-start and, through IPOPT's wall-time limit and an iteration callback, every solve.
+    """
     t_begin = time.perf_counter()
-    deadline = t_begin + problem.time_limit_s
+    deadline = t_begin + problem.time_limit_s if deadline is None else deadline
+    log = []                     # IPOPT return status of every solve of the current start
     p = problem
     nominal = p.nominal()
     omega, kscale = reference_scaling(p, starts[0])
@@ -209,7 +221,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         out[1] = min(out[1], 0.999999)
         return np.array(out)
 
-    nlp = _FactorNLP(p, omega, kscale, {k for k, v in bounds.items() if v is not None})
+    nlp = _FactorNLP(p, omega, kscale, {k for k, v in bounds.items() if v is not None}, deadline, log)
     kb = np.tile([p.kp_bound, p.kd_bound], nominal.n_balls) / kscale
     if p.objective in ("decay", "robust"):
         # no upper bound at the structural limit: where it holds it follows from the factorisation, and a
@@ -227,7 +239,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     pre = None
     if p.objective == "margin":
         pre = _FactorNLP(replace(p, objective="decay"), omega, kscale,
-                         {k for k, v in bounds.items() if v is not None} - {"dmargin"})
+                         {k for k, v in bounds.items() if v is not None} - {"dmargin"}, deadline, log)
         pre_lbx, pre_ubx = lbx.copy(), ubx.copy()
         pre_lbx[-1], pre_ubx[-1] = bounds["alpha"], np.inf
 
@@ -313,23 +325,26 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         res, x, used = max(found, key=lambda f: f[0].objective_value)
         return res, "Solve_Succeeded", iters, x, used
 
-    candidates, runs = [], []
-    stopped_at_limit = False
+    candidates, runs, reached = [], [], []
+    stopped_at_limit = cut_short = False
     for i, s in enumerate(starts):
         if progress is not None:
             progress(i, len(starts))
         if time.perf_counter() > deadline:
+            cut_short = True
             break
+        log.clear()
         x0, alpha0, zeta0 = nlp.start(s)
         res, status, iters, x, used = attempt(x0, alpha0, zeta0)
         run = {"status": status, "iterations": iters, "stabilised": False}
-        if res is None and status != "verification_failed":
+        if res is None and status != "verification_failed" and time.perf_counter() <= deadline:
             # IPOPT got lost from this start (typically an unstable one, far from the spec): first
             # stabilise it (max α with no other constraint, from t = its own α, which is feasible), retry
             if stab is None:
                 stab = _FactorNLP(replace(p, objective="robust" if p.robust else "decay", min_damping=0.0,
                                           max_natural_frequency=None, max_static_sensitivity=None,
-                                          min_disk_margin=None, max_noise_rad=None), omega, kscale, set())
+                                          min_disk_margin=None, max_noise_rad=None), omega, kscale, set(),
+                                 deadline, log)
             xs, st_s, it_s = stab.solve(np.concatenate([x0, [alpha0]]), spec(_MARGINS[0]), stab_lbx, stab_ubx)
             run["iterations"] += it_s
             if IPOPT_STATUS.get(st_s) == "optimal":
@@ -337,8 +352,12 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                 res, status, iters, x, used = attempt(x0, alpha0, zeta0)
                 run.update(status=status, stabilised=True)
                 run["iterations"] += iters
+        run["ipopt_return_status"] = list(log) + (["verification_failed"] if status == "verification_failed" else [])
+        run["outcome"] = "optimal" if res is not None else start_outcome(run["ipopt_return_status"])
         runs.append(run)
         if res is None:
+            if x is not None:
+                reached.append(x[:kb.size] * kscale)
             continue
         bound_margin, cap = used
         res.certificate = {"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap}
@@ -351,16 +370,22 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         progress(len(starts), len(starts))
     wall = time.perf_counter() - t_begin
     stats = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
-             "starts": len(runs), "wall_time_s": wall, "omega_ref_rad_s": omega,
-             "iterations": [r["iterations"] for r in runs],
+             "starts": len(runs), "starts_planned": len(starts), "wall_time_s": wall, "time_limit_s": p.time_limit_s,
+             "time_limit_reached": cut_short or any(r["outcome"] == "time_limit" for r in runs),
+             "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
              "statuses": sorted({r["status"] for r in runs}), "stopped_at_limit": stopped_at_limit,
-             "stabilised_retries": sum(r["stabilised"] for r in runs)}
+             "stabilised_retries": sum(r["stabilised"] for r in runs),
+             "runs": [{"start": k, "outcome": r["outcome"], "ipopt_return_status": r["ipopt_return_status"]}
+                      for k, r in enumerate(runs)]}
     lim_json = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if not candidates:
-        return TuningResult(status="infeasible", problem=p, method="casadi",
-                            reason=f"no start of the factored NLP reached a verified point meeting the "
-                                   f"specification ({len(runs)} starts; IPOPT statuses "
-                                   f"{', '.join(stats['statuses'])})", solver_stats=stats, limits=lim_json)
+        status = failed_status([r["outcome"] for r in runs], cut_short)
+        return TuningResult(status=status, problem=p, method="casadi",
+                            reason=f"no start of the factored NLP reached a verified point "
+                                   f"meeting the specification ({len(runs)} of {len(starts)} starts run in "
+                                   f"{wall:.3g} s of the {p.time_limit_s:g} s limit; IPOPT statuses "
+                                   f"{', '.join(stats['statuses']) or 'none'})", solver_stats=stats,
+                            limits=lim_json, best_point=best_point(p, reached))
     best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
     best.certificate = {"kind": "real factors of the closed-loop polynomial of every plant, with the "
                                 "Hurwitz conditions of each shifted/rotated/disk-mapped factor (minimum per "

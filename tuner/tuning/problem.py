@@ -5,10 +5,11 @@ A :class:`TuningProblem` says what to optimise (objective), subject to what
 static-sensitivity bound, gain box), on which model and at which operating
 point, and for which set of plants (the nominal one, or every vertex of the
 uncertainty box). Backends return a :class:`TuningResult` with one of the
-shared statuses in :data:`STATUSES`; :func:`verify` re-checks every result by
-the eigenvalues of the assembled closed loop of every plant before it is
-returned, and a result that fails is turned into ``verification_failed``
-without gains.
+shared statuses in :data:`STATUSES` (meanings in :data:`STATUS_TABLE`); :func:`verify`
+re-checks every result by the eigenvalues of the assembled closed loop of every plant
+before it is returned, and a result that fails is turned into ``verification_failed``
+without gains. A result that is not ``optimal`` carries the best point reached (if any)
+in ``best_point``, labelled as not meeting the specification.
 """
 from __future__ import annotations
 
@@ -24,14 +25,29 @@ from ..plant import LinearModel, linearise, operating_point
 from ..rig import Rig
 from ..stability import Gains, closed_loop_matrix, default_model, min_damping, spectral_abscissa
 
-__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
-           "limits", "uncertainty_vertices", "verify", "problem_from_rig"]
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
+           "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
 
 OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
 # NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or
 # (auto) the factored one with the Routh one as fallback when no factored start verifies
 FORMULATIONS = ("auto", "factor", "routh")
-STATUSES = ("optimal", "infeasible", "solver_failure", "time_limit", "verification_failed")
+STATUSES = ("optimal", "infeasible", "no_solution_found", "solver_failure", "time_limit", "verification_failed")
+# status -> (meaning, exit status of `tuner tune`, when it is a proof); the CLI's --help and the README show it
+STATUS_TABLE = {
+    "optimal": ("a design meeting every bound of the specification, verified by eigenvalues (and by the nonlinear "
+                "simulation unless --no-simulate); the best of the starts, a local optimum unless it reaches the "
+                "structural limit", 0, "of feasibility (the verified design); of global optimality only at the limit"),
+    "infeasible": ("no gains can meet the specification", 3,
+                   "always: a structural limit (the servo's fixed pole sum, ω_max, an uncontrollable rig) or a checked "
+                   "Clarabel infeasibility certificate of an LMI that is exact for the problem"),
+    "no_solution_found": ("the budget of starts ended without a verified design; the specification may still be "
+                          "attainable (more --starts, another --method or --formulation)", 3, "never"),
+    "solver_failure": ("the solver failed (IPOPT error or iteration limit on every start, an inaccurate conic solve, "
+                       "numerical trouble)", 3, "never"),
+    "time_limit": ("--time-limit ran out before a verified design was found", 3, "never"),
+    "verification_failed": ("the solver's design fails the eigenvalue or the nonlinear-simulation check", 3, "never"),
+}
 
 
 @dataclass(frozen=True)
@@ -95,7 +111,11 @@ class TuningProblem:
 
 @dataclass
 class TuningResult:
-    """Outcome of a tuning run. ``gains`` is None unless ``status == "optimal"``."""
+    """Outcome of a tuning run. ``gains`` is None unless ``status == "optimal"``.
+
+    ``best_point`` (non-optimal results): the best gains reached, their metrics and the bounds they
+    miss, ``{"gains": [...], "meets_spec": False, ...}``; empty when no point was reached.
+    """
 
     status: str
     problem: TuningProblem
@@ -109,6 +129,7 @@ class TuningResult:
     certificate: dict = field(default_factory=dict)
     limits: dict = field(default_factory=dict)
     multistart: dict = field(default_factory=dict)
+    best_point: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -136,6 +157,7 @@ class TuningResult:
             "robustness_radius": m.get("robustness_radius"),
             "limits": self.limits, "multistart": self.multistart,
             "solver_stats": self.solver_stats, "certificate": self.certificate,
+            "proof": self.status == "infeasible", "best_point": self.best_point or None,
         }
 
 
@@ -277,8 +299,36 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
                                           "min_damping": worst[1]["min_damping"]}
     if failures:
         return replace(result, status="verification_failed", gains=None,
-                       reason="eigenvalue verification failed: " + "; ".join(failures))
+                       reason="eigenvalue verification failed: " + "; ".join(failures),
+                       best_point=_point(result, failures))
     return result
+
+
+def _point(result: TuningResult, failures: list[str]) -> dict:
+    """The ``best_point`` entry of a verified (``result.metrics``, ``result.poles``) gain set."""
+    m = {k: v for k, v in result.metrics.items() if k != "static_sensitivity_matrix"}
+    return {"meets_spec": not failures, "fails": list(failures),
+            "gains": [float(x) for x in result.gains.vector], "metrics": m,
+            "poles": [[float(p.real), float(p.imag)] for p in result.poles]}
+
+
+def best_point(problem: TuningProblem, points) -> dict:
+    """The best of ``points`` (gain vectors an unsuccessful run reached) for ``TuningResult.best_point``.
+
+    Each point is checked as :func:`verify` checks a result; the best one misses the fewest bounds, then
+    has the largest decay rate. Empty when there is no finite point.
+    """
+    best, key = {}, None
+    for K in points:
+        K = None if K is None else np.asarray(K, dtype=float)
+        if K is None or K.size != 2 * problem.rig.n_balls or not np.all(np.isfinite(K)):
+            continue
+        r = verify(TuningResult(status="optimal", problem=problem, gains=Gains.from_vector(K)))
+        bp = r.best_point if not r.ok else _point(r, [])
+        k = (len(bp["fails"]), -bp["metrics"]["decay_rate_1_s"])
+        if key is None or k < key:
+            best, key = bp, k
+    return best
 
 
 def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
