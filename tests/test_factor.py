@@ -109,9 +109,9 @@ def test_damping_objective_agrees_across_formulations(paper_rig):
 def test_auto_falls_back_to_routh_for_the_infeasibility_reason(paper_rig):
     res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="robust",
                                 min_damping=0.5, starts=2))
-    assert res.status == "infeasible"
+    assert res.status == "no_solution_found"          # two starts that fail prove nothing
     assert res.solver_stats["formulation"] == "routh"
-    assert res.solver_stats["factor_attempt"]["status"] == "infeasible"
+    assert res.solver_stats["factor_attempt"]["status"] == "no_solution_found"
     assert "damping ζ ≥ 0.5" in res.reason and "uncertainty vertices" in res.reason
 
 

@@ -150,9 +150,11 @@ def test_infeasible_decay_beyond_the_limit_has_a_reason(paper_rig):
     assert "poles' sum is fixed" in res.reason and "76.7" in res.reason
 
 
-def test_infeasible_sensitivity_bound_names_the_constraint(paper_rig):
+def test_unmet_sensitivity_bound_names_the_constraint(paper_rig):
+    # two starts that find nothing prove nothing: not "infeasible", and the best point is reported
     res = tune(problem_from_rig(paper_rig, model="servo", min_damping=0.5, max_static_sensitivity=5.0, starts=2))
-    assert res.status == "infeasible" and "static sensitivity" in res.reason
+    assert res.status == "no_solution_found" and "static sensitivity" in res.reason
+    assert res.gains is None and res.best_point["meets_spec"] is False and len(res.best_point["gains"]) == 4
 
 
 def test_uncontrollable_rig_is_infeasible():

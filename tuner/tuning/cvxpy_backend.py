@@ -99,7 +99,7 @@ def _check_certificate(cons, X, Y) -> dict:
         coef.append(f(X0, E) - c0)
     X.value, Y.value = None, None
     gnorm = float(np.linalg.norm(coef))
-    bound = (-c0 / gnorm if gnorm > 0 else math.inf) if c0 < 0 else 0.0
+    bound = (-c0 / gnorm if gnorm > 0 else None) if c0 < 0 else 0.0      # None: no bound (exact certificate)
     return {"certificate": bool(c0 < 0), "constant": c0, "linear_coefficient_norm": gnorm,
             "min_dual_eigenvalue_rel_before_projection": min_eig / max(zmax, 1e-300),
             "excludes_norm_X_plus_Y_below": bound, "is_proof": bool(c0 < 0 and gnorm == 0.0)}
@@ -189,8 +189,9 @@ def solve_lmi(problem: TuningProblem, *, rel_tol: float = 1e-3, deadline: float 
         clar = info.get("cvxpy_status")
         chk = info.get("certificate_check") or {}
         bound = (f"; its dual certificate, checked, only excludes Lyapunov matrices with ‖X‖_F + ‖Y‖_F < "
-                 f"{chk['excludes_norm_X_plus_Y_below']:.3g} (scaled units), while designs with poles near a "
-                 f"multiple pole need a far more ill-conditioned X" if chk.get("certificate") else "")
+                 f"{chk['excludes_norm_X_plus_Y_below']:.3g} (scaled units, X ⪰ I), while designs with poles near "
+                 f"a multiple pole need a far more ill-conditioned X"
+                 if chk.get("certificate") and chk.get("excludes_norm_X_plus_Y_below") else "")
         why = {"no_solution_found": f"the LMIs gave no design at α = {lo:g} 1/s (Clarabel: {clar})"
                                     + ("; its design is outside the gain box, another Lyapunov matrix may not be"
                                        if info.get("outside_box") else

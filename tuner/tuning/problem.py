@@ -306,7 +306,8 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
 
 def _point(result: TuningResult, failures: list[str]) -> dict:
     """The ``best_point`` entry of a verified (``result.metrics``, ``result.poles``) gain set."""
-    m = {k: v for k, v in result.metrics.items() if k != "static_sensitivity_matrix"}
+    m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)       # JSON has no inf
+         for k, v in result.metrics.items() if k != "static_sensitivity_matrix"}
     return {"meets_spec": not failures, "fails": list(failures),
             "gains": [float(x) for x in result.gains.vector], "metrics": m,
             "poles": [[float(p.real), float(p.imag)] for p in result.poles]}
@@ -323,7 +324,8 @@ def best_point(problem: TuningProblem, points) -> dict:
         K = None if K is None else np.asarray(K, dtype=float)
         if K is None or K.size != 2 * problem.rig.n_balls or not np.all(np.isfinite(K)):
             continue
-        r = verify(TuningResult(status="optimal", problem=problem, gains=Gains.from_vector(K)))
+        with np.errstate(all="ignore"):     # a point a failed run reached may sit on 1 − Σ kp_l b_l/a_l = 0
+            r = verify(TuningResult(status="optimal", problem=problem, gains=Gains.from_vector(K)))
         bp = r.best_point if not r.ok else _point(r, [])
         k = (len(bp["fails"]), -bp["metrics"]["decay_rate_1_s"])
         if key is None or k < key:
