@@ -237,7 +237,27 @@ def _print_tune(rep: dict) -> None:
         cons.append(f"static sensitivity ≤ {sp['max_static_sensitivity']}")
     cons.append(f"|kp| ≤ {sp['kp_bound_rad_per_m']:g} rad/m, |kd| ≤ {sp['kd_bound_rad_s_per_m']:g} rad·s/m")
     print("constraints: " + ", ".join(cons))
-    print(f"status: {rep['status'].upper()}" + (f" — {rep['reason']}" if rep["reason"] else ""))
+    words = {"optimal": "optimal", "infeasible": "infeasible (proved)", "no_solution_found": "no solution found "
+             "(not a proof of infeasibility)", "solver_failure": "solver failure", "time_limit": "time limit reached",
+             "verification_failed": "verification failed"}
+    print(f"status: {rep['status'].upper()}: {words.get(rep['status'], rep['status'])}"
+          + (f" — {rep['reason']}" if rep["reason"] else ""))
+    bp = rep.get("best_point")
+    if bp:
+        m = bp["metrics"]
+        print("best point reached, NOT meeting the specification: "
+              + ", ".join(f"{n} = {_fmt(v)}" for n, v in zip(rep["gain_names"], bp["gains"]))
+              + "  [kp: rad/m, kd: rad·s/m]")
+        print(f"  its decay rate α = {m['decay_rate_1_s']:.6g} 1/s, minimum damping ζ = {m['min_damping']:.4f}, "
+              f"max |λ| = {m['max_natural_frequency_rad_s']:.6g} rad/s, static sensitivity "
+              + (f"{m['static_sensitivity']:.4g} m/m" if m.get("static_sensitivity") is not None else "unbounded")
+              + ("; fails: " + "; ".join(bp["fails"]) if bp.get("fails") else ""))
+    runs = (rep.get("solver_stats") or {}).get("runs")
+    if rep["status"] != "optimal" and runs is not None:
+        st = rep["solver_stats"]
+        print(f"solver: {st.get('starts')} of {st.get('starts_planned')} starts in {st.get('wall_time_s', 0):.3g} s "
+              f"(limit {st.get('time_limit_s')} s); outcomes: "
+              + (", ".join(f"{k}×{o}" for o, k in _count(r["outcome"] for r in runs)) or "none"))
     if rep["gains"] is not None:
         print("gains: " + ", ".join(f"{n} = {_fmt(v)}" for n, v in zip(rep["gain_names"], rep["gains"]))
               + "  [kp: rad/m, kd: rad·s/m]")
@@ -265,6 +285,28 @@ def _print_tune(rep: dict) -> None:
               f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s)")
     if rep.get("out"):
         print(f"gains written to {rep['out']}")
+
+
+def _count(items) -> list[tuple[str, int]]:
+    out: dict = {}
+    for x in items:
+        out[x] = out.get(x, 0) + 1
+    return list(out.items())
+
+
+def _status_epilog() -> str:
+    """The status table of ``tuner tune --help`` (from :data:`tuner.tuning.STATUS_TABLE`)."""
+    import textwrap
+
+    from .tuning.problem import STATUS_TABLE
+
+    lines = textwrap.wrap("statuses (the JSON key \"status\"; \"reason\" says why, \"solver_stats\" has every "
+                          "solver return status, \"best_point\" the best gains a failed run reached, labelled as not "
+                          "meeting the specification):", 100)
+    for name, (meaning, code, proof) in STATUS_TABLE.items():
+        lines += textwrap.wrap(f"{meaning}. Proof: {proof}.", 100, initial_indent=f"  {name:<20} exit {code}  ",
+                               subsequent_indent=" " * 31)
+    return "\n".join(lines) + "\nexit status: 0 optimal, 2 bad input, 3 any other status (nothing written)"
 
 
 # ---------------------------------------------------------------- simulate / validate
@@ -467,7 +509,9 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("tune", help="optimise the gains (CasADi/IPOPT, CVXPY/Clarabel)",
                        description="Search the stabilising region for the best damping and decay. Exit 0 when a "
                        "result meeting the specification was found (and verified by eigenvalues), 3 when none was "
-                       "(with the reason), 2 on bad input.")
+                       "(with the status, the reason and the best point reached), 2 on bad input. Only the status "
+                       "infeasible is a proof that no gains exist.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_status_epilog())
     t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
     t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
@@ -494,7 +538,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "then routh if no factored start verifies")
     t.add_argument("--starts", type=int, help="multi-start count (default 24)")
     t.add_argument("--seed", type=int, default=0, help="seed of the start points")
-    t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
+    t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s of the whole search (default "
+                   "120): it ends the multi-start and, through IPOPT's own wall-time limit, each solve; status "
+                   "time_limit when it ran out before a verified design")
     t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
     t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
     t.add_argument("--no-simulate", action="store_true",

@@ -192,7 +192,10 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
     if problem.objective == "radius":
         return _radius(problem, method, progress)
     if method == "cvxpy":
-        return solve_lmi_checked(problem, deadline)
+        res = solve_lmi_checked(problem, deadline)
+        if not res.ok:
+            res.reason += "; --method auto or casadi lets the NLP try"
+        return res
     from .casadi_backend import solve_casadi
 
     extra = []

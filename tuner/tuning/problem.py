@@ -39,14 +39,15 @@ STATUS_TABLE = {
                 "simulation unless --no-simulate); the best of the starts, a local optimum unless it reaches the "
                 "structural limit", 0, "of feasibility (the verified design); of global optimality only at the limit"),
     "infeasible": ("no gains can meet the specification", 3,
-                   "always: a structural limit (the servo's fixed pole sum, ω_max, an uncontrollable rig) or a checked "
-                   "Clarabel infeasibility certificate of an LMI that is exact for the problem"),
-    "no_solution_found": ("the budget of starts ended without a verified design; the specification may still be "
-                          "attainable (more --starts, another --method or --formulation)", 3, "never"),
-    "solver_failure": ("the solver failed (IPOPT error or iteration limit on every start, an inaccurate conic solve, "
-                       "numerical trouble)", 3, "never"),
+                   "always: a structural limit (α ≤ the servo's fixed pole sum / degree, α ≤ ω_max) or an "
+                   "uncontrollable rig, named in the reason; an infeasible LMI or NLP is never taken as one"),
+    "no_solution_found": ("the budget of starts (or the LMI) ended without a verified design; the specification "
+                          "may still be attainable (more --starts, another --method or --formulation)", 3, "never"),
+    "solver_failure": ("the solver failed (IPOPT error or iteration limit on every start, an inaccurate conic "
+                       "solve, numerical trouble)", 3, "never"),
     "time_limit": ("--time-limit ran out before a verified design was found", 3, "never"),
-    "verification_failed": ("the solver's design fails the eigenvalue or the nonlinear-simulation check", 3, "never"),
+    "verification_failed": ("the solver's design fails the eigenvalue or the nonlinear-simulation check", 3,
+                            "never"),
 }
 
 
@@ -139,7 +140,8 @@ class TuningResult:
         rig = self.problem.rig
         m = self.metrics
         return {
-            "status": self.status, "reason": self.reason, "method": self.method, "rig": rig.name,
+            "status": self.status, "status_meaning": STATUS_TABLE.get(self.status, ("",))[0],
+            "reason": self.reason, "method": self.method, "rig": rig.name,
             "spec": self.problem.spec(),
             "gain_names": list(rig.gain_names),
             "gains": None if self.gains is None else [float(x) for x in self.gains.vector],
