@@ -59,7 +59,7 @@ def test_committed_tuned_designs_still_verify(paper_rig):
     committed = _load("tuning")
     for name, d in committed["designs"].items():
         if not d["gains"]:
-            assert d["status"] == "infeasible" and d["reason"]
+            assert d["status"] != "optimal" and d["reason"]      # infeasible only with a proof (tests/test_status.py)
             continue
         prob = problem_from_rig(paper_rig, model=d["spec"]["model"], **{k: v for k, v in {
             "objective": d["spec"]["objective"], "min_damping": d["spec"]["min_damping"],

@@ -237,10 +237,10 @@ def _print_tune(rep: dict) -> None:
         cons.append(f"static sensitivity ≤ {sp['max_static_sensitivity']}")
     cons.append(f"|kp| ≤ {sp['kp_bound_rad_per_m']:g} rad/m, |kd| ≤ {sp['kd_bound_rad_s_per_m']:g} rad·s/m")
     print("constraints: " + ", ".join(cons))
-    words = {"optimal": "optimal", "infeasible": "infeasible (proved)", "no_solution_found": "no solution found "
+    words = {"infeasible": "infeasible (proved)", "no_solution_found": "no solution found "
              "(not a proof of infeasibility)", "solver_failure": "solver failure", "time_limit": "time limit reached",
              "verification_failed": "verification failed"}
-    print(f"status: {rep['status'].upper()}: {words.get(rep['status'], rep['status'])}"
+    print(f"status: {rep['status'].upper()}" + (f": {words[rep['status']]}" if rep["status"] in words else "")
           + (f" — {rep['reason']}" if rep["reason"] else ""))
     bp = rep.get("best_point")
     if bp:
@@ -253,6 +253,10 @@ def _print_tune(rep: dict) -> None:
               + (f"{m['static_sensitivity']:.4g} m/m" if m.get("static_sensitivity") is not None else "unbounded")
               + ("; fails: " + "; ".join(bp["fails"]) if bp.get("fails") else ""))
     runs = (rep.get("solver_stats") or {}).get("runs")
+    if rep["status"] == "optimal" and (rep.get("solver_stats") or {}).get("time_limit_reached"):
+        st = rep["solver_stats"]
+        print(f"time limit: reached after {st.get('starts')} of {st.get('starts_planned', '?')} starts; the best "
+              f"verified design so far is reported")
     if rep["status"] != "optimal" and runs is not None:
         st = rep["solver_stats"]
         print(f"solver: {st.get('starts')} of {st.get('starts_planned')} starts in {st.get('wall_time_s', 0):.3g} s "
