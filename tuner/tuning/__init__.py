@@ -23,11 +23,12 @@ import numpy as np
 
 from ..errors import TunerInputError
 from ..stability import Gains, classify, closed_loop_basis
-from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, limits, metrics, problem_from_rig,
-                      best_point, static_sensitivity, uncertainty_vertices, verify)
+from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, best_point, limits,
+                      metrics, problem_from_rig, static_sensitivity, uncertainty_vertices, verify)
 
-__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult", "problem_from_rig", "tune",
-           "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices", "verify"]
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult",
+           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices",
+           "verify"]
 
 METHODS = ("auto", "casadi", "cvxpy")
 

@@ -30,6 +30,11 @@ and the optimised scalar t. Constraints:
 * the gain-only constraints of :mod:`.casadi_backend` (static sensitivity, disk margin on a
   frequency grid, quantisation noise) and the gain box.
 
+Every IPOPT solve is bounded by the time left (``ipopt.max_wall_time``/``max_cpu_time`` and an
+iteration callback, :func:`.casadi_backend.ipopt_options`) and its ``return_status`` is recorded
+per start in ``solver_stats["runs"]``; a run without a verified start is ``time_limit``,
+``solver_failure`` (IPOPT failed on every start) or ``no_solution_found``, never ``infeasible``.
+
 IPOPT may start infeasible (every function is a polynomial, defined everywhere), so there
 are no phases; starts are factorisations of the multi-start gains, and a start IPOPT loses
 is stabilised first (max α with no other constraint) and tried again. Every answer is

@@ -25,8 +25,8 @@ from ..plant import LinearModel, linearise, operating_point
 from ..rig import Rig
 from ..stability import Gains, closed_loop_matrix, default_model, min_damping, spectral_abscissa
 
-__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits", "static_sensitivity", "metrics",
-           "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
+           "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
 
 OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
 # NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or
