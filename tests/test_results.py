@@ -1,54 +1,153 @@
-"""The committed numbers in results/ still hold (regenerate with `python -m tuner.results`)."""
+"""The committed results/ still hold (regenerate with `python scripts/make_results.py`).
+
+Every Markdown file and the README's findings block must be what the script renders from the
+committed JSON; every committed JSON file is checked against a fresh computation: cheap parts
+fully, expensive parts (multi-start tunings, bisections, Monte Carlo) at the committed gains,
+with the full recomputation marked slow.
+"""
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from tuner.results import coefficients, paper_audit, published_audit
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+PROBLEMS = ROOT / "problems"
 
-RESULTS = Path(__file__).resolve().parents[1] / "results" / "sun2018"
+
+def _script():
+    spec = importlib.util.spec_from_file_location("make_results", ROOT / "scripts" / "make_results.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+mr = _script()
 
 
 def _load(name):
-    return json.loads((RESULTS / f"{name}.json").read_text())
+    return json.loads((RESULTS / "sun2018" / f"{name}.json").read_text())
 
 
-def test_coefficients_still_hold(paper_rig):
+# ---------------------------------------------------------------- rendered, not typed
+def test_every_committed_json_file_is_checked_here():
+    assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
+
+
+def test_markdown_is_rendered_from_the_committed_json():
+    J = mr.load_json(RESULTS)
+    for name, text in mr.render_all(J).items():
+        assert (RESULTS / "sun2018" / name).read_text() == text, f"{name}: rerun scripts/make_results.py --render-only"
+    assert (RESULTS / "README.md").read_text() == mr.render_results_readme(J)
+
+
+def test_readme_findings_block_is_rendered_from_the_committed_json():
+    text = (ROOT / "README.md").read_text()
+    start, end = text.index(mr.MARKERS[0]), text.index(mr.MARKERS[1]) + len(mr.MARKERS[1])
+    assert text[start:end] == mr.readme_block(mr.load_json(RESULTS))
+
+
+def test_renderers_follow_the_json():
+    """A changed number in the JSON changes the rendered text (nothing is typed into the prose)."""
+    J = mr.load_json(RESULTS)
+    before = mr.render_findings(J)
+    J["simulation"]["monte_carlo"]["tight"]["levitated_fraction"] = 0.123456
+    f = J["simulation"]["static_sensitivity_floors"][0]
+    f["floor"] = 98.7654
+    after = mr.render_findings(J)
+    assert after != before and "12.3 %" in after and "98.8" in after
+
+
+def test_unknown_tune_statuses_are_rendered_as_they_come():
+    J = mr.load_json(RESULTS)
+    d = J["tuning"]["designs"]["robust-zeta0.5"]
+    d.update(status="no_solution_found", cli_status="no_solution_found", gains=None, reason="budget spent")
+    assert "**no_solution_found**" in mr.render_tuning(J["tuning"])
+    J["tuning"]["three_balls"]["cli_status"] = "time_limit"
+    assert "`time_limit`" in mr.render_findings(J)
+
+
+# ---------------------------------------------------------------- coefficients.json, published-gains.json
+def test_coefficients_still_hold():
     committed = _load("coefficients")
-    fresh = json.loads(json.dumps(coefficients(paper_rig)))
+    fresh = json.loads(json.dumps(mr.coefficients(PROBLEMS)))
     for at in ("stated", "equilibrium"):
         for k in ("a21", "a43", "b1", "b2"):
             assert fresh[at][k] == pytest.approx(committed[at][k], rel=1e-9)
+    assert fresh["reproduced_at_stated"] == committed["reproduced_at_stated"]
+    assert fresh["two_g_cot_theta0"] == pytest.approx(2 * 9.81 / math.tan(math.radians(40)), rel=1e-3)
     for k, v in committed["printed"].items():           # the reproduction itself, to printed precision
         assert committed["stated"][k] == pytest.approx(v, abs=0.05)
 
 
-def test_published_gain_audit_still_holds(paper_rig):
+def test_published_gain_audit_still_holds():
     committed = _load("published-gains")
-    fresh = json.loads(json.dumps(published_audit(paper_rig)))
+    fresh = json.loads(json.dumps(mr.published_audit(PROBLEMS)))
     assert fresh["any_stable"] is committed["any_stable"] is False
+    assert len(fresh["rows"]) == len(committed["rows"])
     for old, new in zip(committed["rows"], fresh["rows"]):
         assert (old["reading"], old["at"], old["model"], old["stable"]) == \
                (new["reading"], new["at"], new["model"], new["stable"])
         assert new["spectral_abscissa_1_s"] == pytest.approx(old["spectral_abscissa_1_s"], rel=1e-6)
         assert new["eigenvalues_agree"]
+    assert fresh["eq29_kd2_boundary_at_published_kd1"] == pytest.approx(committed["eq29_kd2_boundary_at_published_kd1"])
 
 
+def test_published_gains_in_deg_per_m_have_an_unstable_complex_pair(paper_rig):
+    """Independent: numpy eigenvalues of the ideal closed loop at the stated gaps, gains read in deg/m."""
+    from tuner.plant import linearise, operating_point
+    lin = linearise(operating_point(paper_rig, "stated"))
+    K = np.array(mr.PUBLISHED) * math.pi / 180
+    lam = np.linalg.eigvals(lin.A - lin.B @ K[None, :])
+    worst = lam[np.argmax(lam.real)]
+    row = mr._row(_load("published-gains"), "deg/m (angle in degrees)")
+    assert abs(worst.imag) > 1 and worst.real == pytest.approx(row["spectral_abscissa_1_s"], rel=1e-6)
+    assert "complex pair" in mr._unstable_poles(row["poles_1_s"])
+
+
+# ---------------------------------------------------------------- paper-audit.json
 def test_paper_audit_verdicts_still_hold():
     committed = _load("paper-audit")
-    fresh = paper_audit(n_rigs=committed["rigs"], per_rig=committed["samples_per_rig"] // 2, seed=committed["seed"])
+    fresh = json.loads(json.dumps(mr.paper_audit(PROBLEMS, n_rigs=committed["rigs"],
+                                                 per_rig=committed["samples_per_rig"] // 2, seed=committed["seed"])))
     for name, s in committed["statements"].items():
-        assert fresh["statements"][name]["necessary"] == s["necessary"], name
-        assert fresh["statements"][name]["sufficient"] == s["sufficient"], name
-        assert fresh["statements"][name]["violated_by_stable"] == pytest.approx(s["violated_by_stable"], abs=5)
+        f = fresh["statements"][name]
+        for k in ("necessary", "sufficient", "exact_is_necessary"):
+            assert f[k] == s[k], (name, k)
+        for k in ("violated_by_stable", "agrees_with_exact", "disagrees_with_exact"):   # boundary round-off
+            assert f[k] == pytest.approx(s[k], abs=5), (name, k)
+    assert fresh["symbolic"] == committed["symbolic"]
     assert fresh["sign_rule"]["smaller_a_ball_negative_fails_on_rigs"] == 0
     assert fresh["sign_rule"]["lighter_ball_negative_fails_on_rigs"] == \
         pytest.approx(committed["sign_rule"]["lighter_ball_negative_fails_on_rigs"], abs=2)
 
 
+def test_eq20_verdict_by_an_independent_determinant():
+    """The controllability determinant by numpy at random damped points, against the committed verdict."""
+    e20 = _load("paper-audit")["symbolic"]["eq20"]
+    rng = np.random.default_rng(1)
+
+    def dets(a21, a22, a43, a44, b1=1.3, b2=0.7):
+        A = np.array([[0, 1, 0, 0], [a21, a22, 0, 0], [0, 0, 0, 1], [0, 0, a43, a44]], float)
+        B = np.array([0, b1, 0, b2], float)
+        P = np.column_stack([B, A @ B, A @ A @ B, A @ A @ A @ B])
+        printed = ((a43 - a21) ** 2 + (a21 * a44 + a22 * a43) * (a44 - a22)) * b1 ** 2 * b2 ** 2
+        return np.linalg.det(P), printed
+    a21, a43 = rng.uniform(1, 5, 2)
+    for key, (a22, a44) in {"exact_when_a22_eq_a44": (-0.8, -0.8), "exact_when_ball1_undamped": (0.0, -0.9),
+                            "exact_when_ball2_undamped": (-0.9, 0.0)}.items():
+        true, printed = dets(a21, a22, a43, a44)
+        assert math.isclose(true, printed, rel_tol=1e-9, abs_tol=1e-12) == e20[key], key
+    assert not e20["holds"]
+
+
+# ---------------------------------------------------------------- tuning.json
 def test_committed_tuned_designs_still_verify(paper_rig):
     """Every committed design still meets its spec by eigenvalues, with the committed metrics."""
     from tuner.plant import linearise, operating_point
@@ -59,7 +158,7 @@ def test_committed_tuned_designs_still_verify(paper_rig):
     committed = _load("tuning")
     for name, d in committed["designs"].items():
         if not d["gains"]:
-            assert d["status"] == "infeasible" and d["reason"]
+            assert d["status"] != "optimal" and d["reason"]
             continue
         prob = problem_from_rig(paper_rig, model=d["spec"]["model"], **{k: v for k, v in {
             "objective": d["spec"]["objective"], "min_damping": d["spec"]["min_damping"],
@@ -69,11 +168,38 @@ def test_committed_tuned_designs_still_verify(paper_rig):
         m = metrics(linearise(operating_point(paper_rig)), g, d["spec"]["model"])
         assert m["decay_rate_1_s"] == pytest.approx(d["decay_rate"], rel=1e-6), name
         assert m["min_damping"] == pytest.approx(d["min_damping"], rel=1e-6), name
+        assert m["static_sensitivity"] == pytest.approx(d["static_sensitivity"], rel=1e-9), name
         for lin in prob.plants():
             mm = metrics(lin, g, prob.model)
             assert mm["decay_rate_1_s"] > 0
             if prob.objective in ("decay", "robust"):
                 assert mm["min_damping"] >= prob.min_damping - 1e-6, name
+
+
+def test_committed_nonlinear_checks_and_cli_statuses_still_hold(paper_rig):
+    """validate_design at the committed gains gives the committed verdict, hence the committed CLI status."""
+    from tuner.simulate import validate_design
+    from tuner.stability import Gains
+
+    for name, d in _load("tuning")["designs"].items():
+        if not d.get("simulation"):
+            assert d["cli_status"] == d["status"], name
+            continue
+        v = validate_design(paper_rig, Gains.from_vector(d["gains"]))
+        assert v["passed"] == d["simulation"]["passed"], name
+        assert d["cli_status"] == ("optimal" if v["passed"] else "verification_failed"), name
+
+
+def test_cli_status_is_what_tune_with_simulation_reports(paper_rig):
+    """The script's cli_status against tune(simulate=True), the CLI's own path, on a cheap design."""
+    from tuner.tuning import problem_from_rig, tune
+
+    prob = problem_from_rig(paper_rig, starts=2, **mr.TUNED_DESIGNS["decay-zeta0.5"])
+    with_sim = tune(prob, simulate=True)
+    without = tune(prob, simulate=False)
+    from tuner.simulate import validate_design
+    assert mr.cli_status(without, validate_design(paper_rig, without.gains)) == with_sim.status
+    assert with_sim.status == _load("tuning")["designs"]["decay-zeta0.5"]["cli_status"]
 
 
 def test_decay_design_is_reproduced(paper_rig):
@@ -86,17 +212,100 @@ def test_decay_design_is_reproduced(paper_rig):
     assert res.metrics["decay_rate_1_s"] == pytest.approx(committed["decay_rate"], rel=1e-4)
 
 
+def test_servo_pole_sum_is_kd3_over_j(paper_rig):
+    t = _load("tuning")
+    sv = paper_rig.servo
+    assert t["servo_pole_sum_1_s"] == pytest.approx(sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2, rel=1e-9)
+
+
+# ---------------------------------------------------------------- simulation.json
+def test_one_committed_simulation_is_reproduced(paper_rig):
+    """The first row of the sun2018 table, simulated again at the committed gains."""
+    s = _load("simulation")
+    e = s["experiments"]["sun2018"]
+    row = e["rows"][0]
+    rep = mr._simulate_cli(PROBLEMS / "sun2018.yaml", e["gains"], f"{row['kind']}:{row['ball']}:{row['value_m']!r}")
+    assert rep["levitated"] == row["levitated"] and rep["failure"] == row["failure"]
+    for b, v in row["final_displacement_m"].items():     # deterministic run: tolerance for BLAS round-off only
+        assert rep["final_displacement_m"][b] == pytest.approx(v, rel=1e-6, abs=1e-10)
+        assert rep["linear_final_displacement_m"][b] == pytest.approx(row["linear_final_displacement_m"][b], rel=1e-9)
+
+
+def test_one_committed_filter_study_row_is_reproduced(paper_rig):
+    from tuner.plant import linearise, operating_point
+    from tuner.simulate import controller_config, simulate
+    from tuner.stability import Gains, analyse
+
+    f = _load("simulation")["filter_study"][-1]
+    rr = paper_rig.replace(controller=replace(paper_rig.controller, derivative_filter_s=f["tau_s"]))
+    g = Gains.from_vector(f["gains"])
+    r = simulate(rr, controller_config(rr, g), duration_s=_load("simulation")["duration_s"])
+    assert bool(r.levitated[0]) == f["levitated_at_rest_with_quantisation"] and r.failure[0] == f["failure"]
+    assert float(r.saturation_time_s[0]) == pytest.approx(f["servo_saturation_time_s"], abs=1e-9)
+    assert analyse(linearise(operating_point(rr)), g, "full").stable == f["linear_full_model_stable"]
+
+
+def test_sensitivity_floor_designs_meet_their_specs(paper_rig):
+    """Each committed floor: its design meets ζ ≥ ζ_min, α > 0 by numpy eigenvalues, with S = the floor."""
+    from tuner.plant import linearise, operating_point
+    from tuner.stability import Gains, closed_loop_matrix
+    from tuner.tuning.problem import static_sensitivity
+
+    floors = _load("simulation")["static_sensitivity_floors"]
+    assert floors and all(f["floor"] is not None for f in floors)
+    for f in floors:
+        rr = paper_rig.replace(controller=replace(paper_rig.controller, derivative_filter_s=f["derivative_filter_s"]))
+        lin = linearise(operating_point(rr))
+        g = Gains.from_vector(f["gains"])
+        lam = np.linalg.eigvals(closed_loop_matrix(lin, g, f["model"]))
+        assert lam.real.max() < 0
+        assert np.min(-lam.real / np.abs(lam)) >= f["min_damping"] - 1e-6
+        assert np.max(np.abs(static_sensitivity(lin, g))) == pytest.approx(f["floor"], rel=1e-9)
+        lo, hi = f["bracket"]
+        assert lo < hi <= lo * (1 + f["rel_tol"]) and f["floor"] <= hi * (1 + 1e-6)
+
+
+@pytest.mark.slow
+def test_sensitivity_floor_of_the_file_spec_is_reproduced(paper_rig):
+    f = _load("simulation")["static_sensitivity_floors"][0]
+    fresh = mr.sensitivity_floor(paper_rig, f["model"], f["min_damping"], upper=4 * 50.0, starts=f["starts"],
+                                 rel_tol=f["rel_tol"])
+    assert fresh["floor"] == pytest.approx(f["floor"], rel=0.05)
+
+
+@pytest.mark.slow
+def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
+    from tuner.simulate import controller_config, monte_carlo
+    from tuner.stability import Gains
+
+    s = _load("simulation")
+    g = Gains.from_vector(s["experiments"]["sun2018"]["gains"])
+    for label, mc in s["monte_carlo"].items():
+        box = replace(paper_rig.uncertainty, **{f"{k}_rel": v for k, v in mc["box_rel"].items()})
+        fresh = monte_carlo(paper_rig.replace(uncertainty=box), controller_config(paper_rig, g), mc["trials"],
+                            seed=mc["seed"], duration_s=s["duration_s"])
+        assert fresh["levitated_fraction"] == pytest.approx(mc["levitated_fraction"], abs=0.005), label
+
+
+# ---------------------------------------------------------------- robustness.json
 def test_committed_robustness_numbers_still_hold(paper_rig):
     from tuner.plant import linearise, operating_point
-    from tuner.robustness import margins
+    from tuner.robustness import margins, noise_angle_rms
     from tuner.stability import Gains
+    from tuner.tuning.problem import metrics
 
     committed = _load("robustness")
     tuned = _load("tuning")["designs"]
     lin = linearise(operating_point(paper_rig))
     for row in committed["rows"]:
-        if row["design"] == "published" or row["margins"]["disk_margin"] is None:
+        gv = mr.PUBLISHED if row["design"] == "published" else tuned[row["design"]]["gains"]
+        g = Gains.from_vector(gv)
+        m = metrics(lin, g, row["model"])
+        assert m["decay_rate_1_s"] == pytest.approx(row["decay_rate_1_s"], rel=1e-6)
+        assert m["static_sensitivity"] == pytest.approx(row["static_sensitivity"], rel=1e-9)
+        assert noise_angle_rms(paper_rig, g)["value_rad"] == pytest.approx(row["noise_angle_rms_rad"], rel=1e-6)
+        if row["margins"]["disk_margin"] is None:
             continue
-        m = margins(lin, Gains.from_vector(tuned[row["design"]]["gains"]), row["model"])
-        assert m["disk_margin"] == pytest.approx(row["margins"]["disk_margin"], rel=1e-6)
-        assert m["phase_margin_deg"] == pytest.approx(row["margins"]["phase_margin_deg"], rel=1e-6)
+        mg = margins(lin, g, row["model"])
+        assert mg["disk_margin"] == pytest.approx(row["margins"]["disk_margin"], rel=1e-6)
+        assert mg["phase_margin_deg"] == pytest.approx(row["margins"]["phase_margin_deg"], rel=1e-6)
