@@ -466,18 +466,18 @@ def sensitivity_floor(rig: Rig, model: str, min_damping: float, upper: float, st
     best = attempt(upper)
     if not best.ok:
         return {"floor": None, "reason": f"no design at S ≤ {upper:g}: {best.reason}"}
-    lo, hi, evals = 1.0, upper, 1
+    lo, hi, evals = 1.0, min(upper, best.metrics["static_sensitivity"]), 1
     while hi / lo > 1 + rel_tol:
         mid = math.sqrt(lo * hi)
         r = attempt(mid)
         evals += 1
         if r.ok:
-            hi, best = mid, r
+            hi, best = min(mid, r.metrics["static_sensitivity"]), r
         else:
             lo = mid
     return {"floor": best.metrics["static_sensitivity"], "bracket": [lo, hi], "tune_calls": evals,
             "gains": [float(x) for x in best.gains.vector], "decay_rate_1_s": best.metrics["decay_rate_1_s"],
-            "min_damping": best.metrics["min_damping"]}
+            "achieved_min_damping": best.metrics["min_damping"]}
 
 
 def sensitivity_floors(problems: Path) -> list[dict]:
@@ -491,7 +491,8 @@ def sensitivity_floors(problems: Path) -> list[dict]:
     out = []
     for zeta, tau in cases:
         rr = rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
-        f = sensitivity_floor(rr, t.model, zeta, upper=4 * (t.max_static_sensitivity or 50.0))
+        f = sensitivity_floor(rr, t.model, zeta, upper=4 * (t.max_static_sensitivity or 50.0), starts=FLOOR_STARTS,
+                              rel_tol=FLOOR_REL_TOL)
         row = {"rig": rig.name, "model": t.model, "min_damping": zeta, "derivative_filter_s": tau,
                "starts": FLOOR_STARTS, "rel_tol": FLOOR_REL_TOL, **f}
         if f["floor"] is not None:
@@ -644,6 +645,17 @@ def _unstable_poles(poles) -> str:
     return ", ".join(parts) or "none"
 
 
+def _cond(text: str) -> str:
+    """sympy's 'Eq(a22 - a44, 0)' as 'a22 = a44', 'Eq(a44, 0)' as 'a44 = 0'."""
+    x = text.removeprefix("Eq(").removesuffix(", 0)")
+    return " = ".join(x.split(" - ", 1)) if " - " in x else f"{x} = 0"
+
+
+def _exact_when(e20: dict) -> str:
+    conds = [_cond(w) for w in e20["exact_when"]]
+    return " or ".join(conds) + (" (a21 > 0 on every rig)" if "a21 = 0" in conds else "")
+
+
 def _row(p, reading, at="stated", model="ideal"):
     return next(r for r in p["rows"] if r["reading"] == reading and r["at"] == at and r["model"] == model)
 
@@ -715,6 +727,13 @@ def render_published(p: dict) -> str:
 
 def _statement_verdict(s: dict, exact: str) -> str:
     n = s["samples"]
+    if exact.startswith("the Hurwitz verdict"):
+        if s["necessary"] and s["sufficient"]:
+            return "correct: equivalent to the Hurwitz verdict on every sample"
+        return ("**wrong**: " + ("necessary" if s["necessary"] else "not necessary") + " and "
+                + ("sufficient" if s["sufficient"] else "not sufficient")
+                + f" for stability ({s['violated_by_stable']} stable samples violate it, {s['satisfied_by_unstable']} "
+                "unstable ones satisfy it); `tuner.stability.n2_ideal_conditions` gives the exact closed form")
     nec = f"necessary: {'yes' if s['necessary'] else 'no'} ({s['violated_by_stable']} stable samples violate it)"
     if s["agrees_with_exact"] == n:
         return f"correct: equivalent to {exact} on all {n} samples"
@@ -747,7 +766,7 @@ def render_audit(a: dict, c: dict) -> str:
     e18 = sy["eq18"]
     e23 = sy["eq23"]
     reproduced = all(c["reproduced_at_stated"].values())
-    when20 = " or ".join(f"`{w}`" for w in e20["exact_when"])
+    when20 = _exact_when(e20)
     undamped = [n for n, k in (("ball 1", "exact_when_ball1_undamped"), ("ball 2", "exact_when_ball2_undamped"))
                 if e20[k]]
     cx = ctl["counterexample_to_sufficiency"]
@@ -781,13 +800,13 @@ def render_audit(a: dict, c: dict) -> str:
         f"{e18['mass_kg']:g} kg is {e18['package_a22']:.6g} = −c1/m1: "
         + ("the printed sign holds" if e18["printed_sign_holds"] else "**sign**: a22 = −c1/m1") + " |",
         f"| eq. (20) det P_c | ((a43 − a21)² + (a21 a44 + a22 a43)(a44 − a22)) b1² b2² | sympy: printed − true = "
-        f"{e20['printed_minus_true']}, so the print is "
+        f"`{e20['printed_minus_true']}`, so the print is "
         + ("exact" if e20["holds"] else f"exact only when {when20}")
         + (f"; with an undamped {' or '.join(undamped)} it is exact" if undamped else "")
         + ("" if e20["exact_when_ball1_undamped"] else ", not when only ball 1 is undamped")
-        + f". True: {e20['true_det']} |",
+        + f". True: `{e20['true_det']}` |",
         f"| §3.3 claim | controllable when a21 ≠ a43 and a22 ≠ a44 | sympy: with c = 0 the determinant is "
-        f"{ctl['det_without_damping']}, so a22 ≠ a44 is {'needed' if ctl['a22_ne_a44_needed'] else 'not needed'}; "
+        f"`{ctl['det_without_damping']}`, so a22 ≠ a44 is {'needed' if ctl['a22_ne_a44_needed'] else 'not needed'}; "
         + ("the pair of conditions is sufficient" if ctl["claim_sufficient"] else
            f"nor sufficient: a43 = {cx['a43']}, a22 = {cx['a22']}, a44 = {cx['a44']} (b = 1) give det = 0 at a21 = "
            + ", ".join(f"{x:g}" for x in cx["a21_with_det_zero"]))
@@ -1032,7 +1051,7 @@ def render_simulation(s: dict, t: dict) -> str:
         txt = (f"- **The {step_mm:g} mm step of the paper, with the file's specification.** With "
                f"{_spec_text(e0['spec'] | {'max_static_sensitivity': None})} and τ = {rig['derivative_filter_s'] * 1e3:g} ms "
                f"the smallest S for which `tuner tune` still finds a design is {f0['floor']:.3g} (bisection on "
-               f"`--max-static-sensitivity`, {f0['starts']} starts per bound, to {f0['rel_tol']:.0%}), so a "
+               f"`--max-static-sensitivity`, {f0['starts']} starts per bound, to {_pct(f0['rel_tol'], 0)}), so a "
                f"{step_mm:g} mm step asks for a new rest ≥ {step_mm * f0['floor']:.2g} mm away, against gaps of "
                f"{min(gaps) * 1e3:g}–{max(gaps) * 1e3:g} mm.")
         lost_big = sum(not r["levitated"] for r in big)
@@ -1067,7 +1086,7 @@ def render_simulation(s: dict, t: dict) -> str:
     if small:
         dev = max(abs(v - r["linear_final_displacement_m"][b]) / abs(r["linear_final_displacement_m"][b])
                   for r in small for b, v in r["final_displacement_m"].items())
-        L.append(f"- At {res_um:g} µm every levitated row settles within {dev:.0%} of the linear prediction. Either "
+        L.append(f"- At {res_um:g} µm every levitated row settles within {_pct(dev, 0)} of the linear prediction. Either "
                  "the real rig's parameters differ from the printed ones, or the paper's step was smaller or entered "
                  "elsewhere than the paper says.")
     L += ["", "## Derivative filter and quantisation (at rest, 1 s)", "",
@@ -1090,18 +1109,18 @@ def render_simulation(s: dict, t: dict) -> str:
           "`full-default`)", "", "| uncertainty box | levitated | failures | worst trial |", "|---|---|---|---|"]
     for label, mc in mcs.items():
         w = mc["worst_trial"]
-        L.append(f"| {label} ({_box_text(mc['box_rel'])}) | {mc['levitated_fraction']:.1%} | "
+        L.append(f"| {label} ({_box_text(mc['box_rel'])}) | {_pct(mc['levitated_fraction'], 1)} | "
                  f"{', '.join(f'{k}: {v}' for k, v in mc['failures'].items()) or '—'} | "
                  f"#{w['trial']}: {w['failure'] or 'levitated'} |")
     if "file" in mcs and "rows" in e0:
         k = mcs["file"]["box_rel"]["force_constant"]
         shift = math.sqrt(1 + k) - 1
         gap = max(rig["equilibrium_gaps_m"])
-        L += ["", f"With the file's box {mcs['file']['levitated_fraction']:.1%} of the trials levitate: a "
-              f"{k:.0%} error in k_j shifts ball j's equilibrium gap by {shift:.1%} (gap ∝ sqrt(k), ≈ "
+        L += ["", f"With the file's box {_pct(mcs['file']['levitated_fraction'], 1)} of the trials levitate: a "
+              f"{_pct(k, 0)} error in k_j shifts ball j's equilibrium gap by {_pct(shift, 1)} (gap ∝ sqrt(k), ≈ "
               f"{shift * gap * 1e3:.2g} mm), which the PD loop, holding both balls with one angle and no integral "
               f"action, amplifies by S = {e0['static_sensitivity']:.3g}."
-              + (f" In the tight box {mcs['tight']['levitated_fraction']:.1%} levitate." if "tight" in mcs else "")
+              + (f" In the tight box {_pct(mcs['tight']['levitated_fraction'], 1)} levitate." if "tight" in mcs else "")
               + " A PD design on this rig needs its parameters known far better than the file's box, or an integral "
               "action / a reference that follows the true equilibrium."]
     L.append("")
@@ -1139,7 +1158,7 @@ def render_robustness(r: dict) -> str:
         L.append(f"What it says: every design here is fragile. Over the {len(ok)} stable rows the disk margin is "
                  f"{min(dm):.3g}–{max(dm):.3g}"
                  + (f", the phase margin {min(pm):.3g}–{max(pm):.3g}°" if pm else "")
-                 + (f" and ρ {min(rho):.2%}–{max(rho):.2%}" if rho else "")
+                 + (f" and ρ {_pct(min(rho), 2)}–{_pct(max(rho), 2)}" if rho else "")
                  + ": a few percent of actuator gain error or a millisecond of extra delay destabilise the loop. That "
                  "is the price of one input for two nearly alike balls (a1 ≈ a2). `margins-*.png` show the Nyquist and "
                  "Bode plots with the margins marked.")
@@ -1181,8 +1200,7 @@ def render_findings(J: dict) -> str:
             wrong.append(f"{labels[k]} ({v.split('**')[1]})")
     e20 = sy["eq20"]
     if not e20["holds"]:
-        wrong.append("eq. 20 (exact only when " + " or ".join(e20["exact_when"]).replace("Eq(", "").replace(", 0)", " = 0")
-                     .replace(", ", " = ").replace(")", "") + ")")
+        wrong.append(f"eq. 20 (exact only when {_exact_when(e20)})")
     if not sy["eq18"]["printed_sign_holds"]:
         wrong.append("eq. 18 (sign of a22)")
     B.append("- Printed formulas that do not hold (sympy and " + f"{a['stable_samples'] + a['unstable_samples']} "
@@ -1221,8 +1239,8 @@ def render_findings(J: dict) -> str:
     mcs = s["monte_carlo"]
     if "file" in mcs:
         B.append(f"- Monte Carlo over the file's uncertainty box ({_box_text(mcs['file']['box_rel'])}): "
-                 f"{mcs['file']['levitated_fraction']:.1%} of {mcs['file']['trials']} trials levitate"
-                 + (f"; {mcs['tight']['levitated_fraction']:.1%} in a tight box ({_box_text(mcs['tight']['box_rel'])})"
+                 f"{_pct(mcs['file']['levitated_fraction'], 1)} of {mcs['file']['trials']} trials levitate"
+                 + (f"; {_pct(mcs['tight']['levitated_fraction'], 1)} in a tight box ({_box_text(mcs['tight']['box_rel'])})"
                     if "tight" in mcs else "") + ".")
     tb = t.get("three_balls")
     if tb:
