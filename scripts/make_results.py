@@ -653,7 +653,8 @@ def _cond(text: str) -> str:
 
 def _exact_when(e20: dict) -> str:
     conds = [_cond(w) for w in e20["exact_when"]]
-    return " or ".join(conds) + (" (a21 > 0 on every rig)" if "a21 = 0" in conds else "")
+    real = [c for c in conds if c != "a21 = 0"]        # a21 > 0 on every rig
+    return " or ".join(real) + (" (or a21 = 0, which no rig has)" if len(real) < len(conds) else "")
 
 
 def _row(p, reading, at="stated", model="ideal"):
@@ -688,7 +689,7 @@ def render_coefficients(c: dict) -> str:
 def render_published(p: dict) -> str:
     g = p["gains"]
     lines = ["# sun2018: audit of the published gains", "",
-             ", ".join(f"{k} = {v:g}" for k, v in g.items()) + " (section 5.2), through `tuner check --model M --at A "
+             ", ".join(f"{k} = {v:.2f}" for k, v in g.items()) + " (section 5.2), through `tuner check --model M --at A "
              f"--json` with each unit reading's factor applied. Produced by `{COMMAND}`; all poles in "
              "`published-gains.json`.", "",
              "| unit reading | at | model | stable | spectral abscissa [1/s] | unstable poles [1/s] | failed conditions |",
@@ -713,8 +714,8 @@ def render_published(p: dict) -> str:
               f"coefficient positive). The published ratios are |kd1|/kd2 = {rt['abs_kd1_over_kd2']:.4f} and "
               f"|kp1|/kp2 = {rt['abs_kp1_over_kp2']:.4f}.", "",
               f"The published gains {'satisfy' if p['printed_eq31_satisfied'] else 'do not satisfy'} the paper's printed "
-              f"condition set (31). At the published kd1 = {g['kd1']:g}, the printed (29) asks for kd2 > {kd2b:.5g}, "
-              f"while c1 > 0 needs kd2 < {kd2b:.5g}; the published kd2 = {g['kd2']:g} is "
+              f"condition set (31). At the published kd1 = {g['kd1']:.2f}, the printed (29) asks for kd2 > {kd2b:.5g}, "
+              f"while c1 > 0 needs kd2 < {kd2b:.5g}; the published kd2 = {g['kd2']:.2f} is "
               f"{'above' if g['kd2'] > kd2b else 'below'} it (see `paper-audit.md` for (29)). "
               + ("With a21 < a43 at the stated gaps the applicable set is (31), not the (32) that section 5.2 cites."
                  if p["a21_less_than_a43_at_stated"] else "With a21 > a43 at the stated gaps the applicable set is (32)."),
@@ -847,7 +848,7 @@ def render_audit(a: dict, c: dict) -> str:
         "that is the ball with the larger k_j/m_j, whatever θ0. On the paper's rig "
         + ", ".join(f"k/m = {v:.3g} N·m²/kg for {n}" for n, v in zip(pn, kpm))
         + f"; the lighter ball is {lighter}"
-        + (f", which has the larger k/m, so the paper's observation holds on that rig for this reason."
+        + (", which has the larger k/m, so the paper's observation holds on that rig for this reason."
            if pn[int(np.argmax(kpm))] == lighter else ", which does not have the larger k/m.")
         + " Corrected statement: *the ball with the smaller a_j (larger equilibrium gap, larger k_j/m_j) gets "
         "negative kp and kd; with equal a_j no gains stabilise.*", ""])
@@ -1155,12 +1156,15 @@ def render_robustness(r: dict) -> str:
         dm = [x["margins"]["disk_margin"] for x in ok]
         pm = [x["margins"]["phase_margin_deg"] for x in ok if x["margins"]["phase_margin_deg"] is not None]
         rho = [x["robustness_radius"] for x in ok if x["robustness_radius"] is not None]
+        gl = [1 - x["margins"]["gain_margin"][0] for x in ok if x["margins"]["gain_margin"]]
+        dl = [x["margins"]["delay_margin_s"] for x in ok if x["margins"]["delay_margin_s"] is not None]
         L.append(f"What it says: every design here is fragile. Over the {len(ok)} stable rows the disk margin is "
                  f"{min(dm):.3g}–{max(dm):.3g}"
                  + (f", the phase margin {min(pm):.3g}–{max(pm):.3g}°" if pm else "")
                  + (f" and ρ {_pct(min(rho), 2)}–{_pct(max(rho), 2)}" if rho else "")
-                 + ": a few percent of actuator gain error or a millisecond of extra delay destabilise the loop. That "
-                 "is the price of one input for two nearly alike balls (a1 ≈ a2). `margins-*.png` show the Nyquist and "
+                 + (f"; a loss of loop gain of {_pct(min(gl), 0)}–{_pct(max(gl), 0)} (GM low) or an extra delay of "
+                    f"{min(dl) * 1e3:.2g}–{max(dl) * 1e3:.2g} ms (delay margin) destabilises the loop" if gl and dl else "")
+                 + ". That is the price of one input for two nearly alike balls (a1 ≈ a2). `margins-*.png` show the Nyquist and "
                  "Bode plots with the margins marked.")
     by = {(x["design"], x["model"]): x for x in rows}
     fd, mf, rf = by.get(("full-default", "full")), by.get(("margin-full", "full")), by.get(("radius-full", "full"))
@@ -1233,8 +1237,8 @@ def render_findings(J: dict) -> str:
         txt += (f" One input holding two nearly alike balls has a large static sensitivity: at ζ ≥ "
                 f"{e0['spec']['min_damping']:g}, τ = {rig['derivative_filter_s'] * 1e3:g} ms the smallest S `tuner tune` "
                 f"reaches is {f0['floor']:.3g}"
-                + (f" (bare stability: {fb['floor']:.3g}" if fb and fb.get("floor") else " (")
-                + "".join(f"; τ = {f['derivative_filter_s'] * 1e3:g} ms: {f['floor']:.3g}" for f in taus) + ").")
+                + (f" (with bare stability, ζ ≥ 0: {fb['floor']:.3g}" if fb and fb.get("floor") else " (")
+                + "".join(f"; at τ = {f['derivative_filter_s'] * 1e3:g} ms: {f['floor']:.3g}" for f in taus) + ").")
     B.append(txt)
     mcs = s["monte_carlo"]
     if "file" in mcs:
