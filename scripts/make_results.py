@@ -42,6 +42,7 @@ STEP_TIME_S, SIM_DURATION_S = 0.1, 1.0
 MC_TRIALS, MC_SEED = 1000, 2018
 TIGHT_BOX = dict(mass_rel=0.001, force_constant_rel=0.002, gap_compensation_rel=0.005, theta0_rel=0.0005)
 FILTER_TAUS_S = (5e-4, 2e-3, 5e-3)
+STATED_GAP_SPREAD = 0.1             # random rigs of the audit: stated gap within ±10 % of the equilibrium gap
 FLOOR_STARTS, FLOOR_REL_TOL = 8, 0.01
 MARKERS = ("<!-- findings:start -->", "<!-- findings:end -->")
 COMMAND = "python scripts/make_results.py"
@@ -211,7 +212,8 @@ def _random_rig(rng) -> Rig:
     for j in range(2):
         m, dd, d = rng.uniform(0.02, 0.3), rng.uniform(0.5e-3, 3e-3), rng.uniform(0.5e-3, 3e-3)
         # stated gap off the equilibrium by up to ±10 %, as in the paper: b1 ≠ b2 at the stated gaps
-        balls.append(Ball(f"b{j}", m, m * 9.81 * (dd + d) ** 2 / math.sin(th) ** 2, dd, d * rng.uniform(0.9, 1.1)))
+        balls.append(Ball(f"b{j}", m, m * 9.81 * (dd + d) ** 2 / math.sin(th) ** 2, dd,
+                          d * rng.uniform(1 - STATED_GAP_SPREAD, 1 + STATED_GAP_SPREAD)))
     return Rig(name="random", balls=tuple(balls), magnet=Magnet(th))
 
 
@@ -286,6 +288,7 @@ def paper_audit(problems: Path, n_rigs: int = 400, per_rig: int = 60, seed: int 
         s["exact_is_necessary"] = s["exact_violated_by_stable"] == 0
     paper = load_rig(problems / "sun2018.yaml")
     return {"seed": seed, "rigs": n_rigs, "samples_per_rig": 2 * per_rig, "stable_samples": stable_total,
+            "stated_gap_spread_rel": STATED_GAP_SPREAD,
             "unstable_samples": unstable_total, "statements": stats,
             "exact_counterparts": {n: COUNTERPART_TEXT[n] for n in names},
             "sign_rule": {"rigs": rigs_mass_rule,
@@ -781,7 +784,8 @@ def render_audit(a: dict, c: dict) -> str:
     return "\n".join([
         "# Audit of the paper's printed formulas", "",
         f"Produced by `{COMMAND}`: the symbolic verdicts below come from sympy in that script, the numeric ones "
-        "from random rigs (linearised, like the paper, at stated gaps within ±10 % of the equilibrium, so b1 ≠ b2): "
+        f"from random rigs (linearised, like the paper, at stated gaps within ±{_pct(a['stated_gap_spread_rel'], 0)} of the "
+        "equilibrium, so b1 ≠ b2): "
         f"{a['rigs']} random two-ball rigs (seed {a['seed']}), each with {a['samples_per_rig'] // 2} stabilising gain "
         f"sets (pole placement) and {a['samples_per_rig'] // 2} random ones: {a['stable_samples']} stable and "
         f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test (`tuner.stability.classify`).", "",
@@ -1090,7 +1094,7 @@ def render_simulation(s: dict, t: dict) -> str:
         L.append(f"- At {res_um:g} µm every levitated row settles within {_pct(dev, 0)} of the linear prediction. Either "
                  "the real rig's parameters differ from the printed ones, or the paper's step was smaller or entered "
                  "elsewhere than the paper says.")
-    L += ["", "## Derivative filter and quantisation (at rest, 1 s)", "",
+    L += ["", f"## Derivative filter and quantisation (at rest, {s['duration_s']:g} s)", "",
           "| design | τ [ms] | linear full model | nonlinear, quantised | servo at its speed limit [s] |",
           "|---|---|---|---|---|"]
     for f in s["filter_study"]:

@@ -176,18 +176,32 @@ def test_committed_tuned_designs_still_verify(paper_rig):
                 assert mm["min_damping"] >= prob.min_damping - 1e-6, name
 
 
-def test_committed_nonlinear_checks_and_cli_statuses_still_hold(paper_rig):
-    """validate_design at the committed gains gives the committed verdict, hence the committed CLI status."""
+def _check_nonlinear(paper_rig, names):
     from tuner.simulate import validate_design
     from tuner.stability import Gains
 
-    for name, d in _load("tuning")["designs"].items():
+    designs = _load("tuning")["designs"]
+    for name in names:
+        d = designs[name]
         if not d.get("simulation"):
             assert d["cli_status"] == d["status"], name
             continue
         v = validate_design(paper_rig, Gains.from_vector(d["gains"]))
         assert v["passed"] == d["simulation"]["passed"], name
         assert d["cli_status"] == ("optimal" if v["passed"] else "verification_failed"), name
+
+
+def test_committed_nonlinear_checks_and_cli_statuses_still_hold(paper_rig):
+    """validate_design at the committed gains gives the committed verdict, hence the committed CLI status:
+    one design that fails, one that passes, and every design without a simulation."""
+    designs = _load("tuning")["designs"]
+    _check_nonlinear(paper_rig, ["decay-zeta0.5", "full-default"] + [n for n, d in designs.items()
+                                                                      if not d.get("simulation")])
+
+
+@pytest.mark.slow
+def test_every_committed_nonlinear_check_still_holds(paper_rig):
+    _check_nonlinear(paper_rig, list(_load("tuning")["designs"]))
 
 
 def test_cli_status_is_what_tune_with_simulation_reports(paper_rig):
