@@ -1132,8 +1132,9 @@ def render_simulation(s: dict, t: dict) -> str:
     return "\n".join(L)
 
 
-def render_robustness(r: dict) -> str:
+def render_robustness(r: dict, t: dict) -> str:
     rows = r["rows"]
+    status = {n: d.get("cli_status", d["status"]) for n, d in t["designs"].items()}
     samples = {x["robustness_radius_samples"] for x in rows if x["robustness_radius_samples"]}
     c = r["noise_check"]
     L = ["# sun2018: robustness of every design", "",
@@ -1143,12 +1144,13 @@ def render_robustness(r: dict) -> str:
          f"stable (bisection on vertices and {', '.join(str(x) for x in sorted(samples)) or 'no'} samples); noise = RMS "
          f"of the angle command from the {c['sensor_resolution_m'] * 1e6:g} µm quantisation through the discrete PD "
          "law. Undefined metrics (unstable loops) are shown as —.", "",
-         "| design | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | ρ | "
-         "noise [rad] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+         "*Status* is what `tuner tune` reports for the design (`tuning.md`); the published gains are not tuned.", "",
+         "| design | status | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | ρ | "
+         "noise [rad] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         m = x["margins"]
         gl, gh = (m["gain_margin"] or [None, None])
-        L.append(f"| {x['design']} | {x['model']} | {x['decay_rate_1_s']:.4g} | {x['min_damping']:.3f} | "
+        L.append(f"| {x['design']} | {status.get(x['design'], '—')} | {x['model']} | {x['decay_rate_1_s']:.4g} | {x['min_damping']:.3f} | "
                  f"{x['static_sensitivity']:.3g} | {_f(gl)} | {_f(gh) if m['gain_margin'] else '—'} | "
                  f"{_f(m['phase_margin_deg'])} | {_f(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3)} | "
                  f"{_f(m['disk_margin'])} | {_f(m['sensitivity_peak'])} | {_f(x['robustness_radius'])} | "
@@ -1309,7 +1311,7 @@ def render_all(J: dict) -> dict[str, str]:
             "paper-audit.md": render_audit(J["paper-audit"], J["coefficients"]),
             "tuning.md": render_tuning(J["tuning"]),
             "simulation.md": render_simulation(J["simulation"], J["tuning"]),
-            "robustness.md": render_robustness(J["robustness"])}
+            "robustness.md": render_robustness(J["robustness"], J["tuning"])}
 
 
 def load_json(out: Path) -> dict:

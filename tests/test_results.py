@@ -323,3 +323,13 @@ def test_committed_robustness_numbers_still_hold(paper_rig):
         mg = margins(lin, g, row["model"])
         assert mg["disk_margin"] == pytest.approx(row["margins"]["disk_margin"], rel=1e-6)
         assert mg["phase_margin_deg"] == pytest.approx(row["margins"]["phase_margin_deg"], rel=1e-6)
+
+
+def test_results_generation_is_not_part_of_the_installed_package():
+    """The package never looks for a checkout: results generation lives in scripts/, with explicit paths."""
+    import importlib.util as iu
+    assert iu.find_spec("tuner.results") is None
+    assert mr.CHECKOUT == ROOT
+    args = ["--problems", str(PROBLEMS), "--out", "/nonexistent-out", "--readme", "", "--render-only"]
+    with pytest.raises(FileNotFoundError, match="nonexistent-out"):
+        mr.main(args)
