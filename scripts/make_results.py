@@ -560,8 +560,10 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                   "equilibrium_gaps_m": [float(x) for x in operating_point(rig).gaps_m]}
     servo = tune(problem_from_rig(rig, model="servo", objective="decay", min_damping=0.5, starts=2,
                                   max_static_sensitivity=math.inf), simulate=False)
-    full = Gains.from_vector(res["experiments"]["sun2018"]["gains"])
-    for label, g in (("servo decay ζ≥0.5", servo.gains), ("full default", full)):
+    gv = res["experiments"]["sun2018"].get("gains")
+    full = Gains.from_vector(gv) if gv is not None else None
+    studied = [(lb, g) for lb, g in (("servo decay ζ≥0.5", servo.gains), ("full default", full)) if g is not None]
+    for label, g in studied:
         for tau in FILTER_TAUS_S:
             rr = rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
             r = simulate(rr, controller_config(rr, g), duration_s=SIM_DURATION_S)
@@ -573,7 +575,7 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                                         "servo_saturation_time_s": float(r.saturation_time_s[0]),
                                         "max_speed_rad_s": float(r.max_speed_rad_s[0])})
     boxes = (("file", rig.uncertainty), ("tight", _replace(rig.uncertainty, **TIGHT_BOX)))
-    for label, unc in boxes:
+    for label, unc in boxes if full is not None else ():
         mc = monte_carlo(rig.replace(uncertainty=unc), controller_config(rig, full), MC_TRIALS,
                          seed=MC_SEED, duration_s=SIM_DURATION_S)
         mc["box_rel"] = {"mass": unc.mass_rel, "force_constant": unc.force_constant_rel,
@@ -608,15 +610,17 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
                          "robustness_radius": rep["robustness_radius"],
                          "robustness_radius_samples": (rep.get("robustness") or {}).get("samples"),
                          "noise_angle_rms_rad": rep["noise_angle_rms_rad"]})
-    full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
-    sim = simulate(rig, controller_config(rig, full), duration_s=SIM_DURATION_S)
-    tail = sim.theta_ref[int(0.5 * len(sim.theta_ref)):]
-    check = {"predicted_rms_rad": noise_angle_rms(rig, full)["value_rad"], "simulated_rms_rad": float(np.std(tail)),
-             "duration_s": SIM_DURATION_S, "sensor_resolution_m": rig.sensor.resolution_m,
-             "note": "simulated: std of the angle command over the last half of the run at rest (nonlinear loop)"}
+    check = None
+    if designs.get("full-default") is not None:
+        full = Gains.from_vector(designs["full-default"])
+        sim = simulate(rig, controller_config(rig, full), duration_s=SIM_DURATION_S)
+        tail = sim.theta_ref[int(0.5 * len(sim.theta_ref)):]
+        check = {"predicted_rms_rad": noise_angle_rms(rig, full)["value_rad"], "simulated_rms_rad": float(np.std(tail)),
+                 "duration_s": SIM_DURATION_S, "sensor_resolution_m": rig.sensor.resolution_m,
+                 "note": "simulated: std of the angle command over the last half of the run at rest (nonlinear loop)"}
     if plots:
         from tuner.plots import plot_margins
-        for name in ("full-default", "decay-zeta0.5"):
+        for name in (n for n in ("full-default", "decay-zeta0.5") if n in designs):
             g = Gains.from_vector(designs[name])
             model = "full" if name == "full-default" else "servo"
             num, den = loop_transfer(lin, g, model)
@@ -1034,8 +1038,8 @@ def render_simulation(s: dict, t: dict) -> str:
           "the same direction whatever the gains. The body of section 5.2 agrees (both balls move up, or both down); "
           "the abstract's claim that the left ball moves with the disturbance and the right one against it cannot "
           "happen in this model."]
+    big = [r for r in e0.get("rows", []) if math.isclose(r["value_m"], s["paper_step_m"])]
     if "rows" in e0:
-        big = [r for r in e0["rows"] if math.isclose(r["value_m"], s["paper_step_m"])]
         match = [k for k in ("reference", "sensor")
                  if all(set(r["directions"].values()) == {s["paper_directions"][r["ball"]]}
                         for r in big if r["kind"] == k and r["ball"] in s["paper_directions"])]
@@ -1059,8 +1063,9 @@ def render_simulation(s: dict, t: dict) -> str:
                f"`--max-static-sensitivity`, {f0['starts']} starts per bound, to {_pct(f0['rel_tol'], 0)}), so a "
                f"{step_mm:g} mm step asks for a new rest ≥ {step_mm * f0['floor']:.2g} mm away, against gaps of "
                f"{min(gaps) * 1e3:g}–{max(gaps) * 1e3:g} mm.")
-        lost_big = sum(not r["levitated"] for r in big)
-        txt += f" {lost_big} of the {len(big)} {step_mm * 1e3:g} µm rows above strike a yoke or lose a ball."
+        if big:
+            lost_big = sum(not r["levitated"] for r in big)
+            txt += f" {lost_big} of the {len(big)} {step_mm * 1e3:g} µm rows above strike a yoke or lose a ball."
         others = []
         if fb and fb.get("floor"):
             others.append(f"bare stability (ζ ≥ 0) allows S = {fb['floor']:.3g} ({step_mm * fb['floor']:.2g} mm)")
@@ -1109,7 +1114,7 @@ def render_simulation(s: dict, t: dict) -> str:
           f"the servo ran at its speed limit ({vmax * 60 / (2 * math.pi):.4g} r/min). `problems/sun2018.yaml` uses "
           f"τ = {rig['derivative_filter_s'] * 1e3:g} ms and tunes on the `full` model.", ""]
     mcs = s["monte_carlo"]
-    any_mc = next(iter(mcs.values()))
+    any_mc = next(iter(mcs.values()), {"trials": 0, "seed": None})
     L += [f"## Monte Carlo ({any_mc['trials']} trials, seed {any_mc['seed']}, {s['duration_s']:g} s, at rest, design "
           "`full-default`)", "", "| uncertainty box | levitated | failures | worst trial |", "|---|---|---|---|"]
     for label, mc in mcs.items():
@@ -1136,13 +1141,13 @@ def render_robustness(r: dict, t: dict) -> str:
     rows = r["rows"]
     status = {n: d.get("cli_status", d["status"]) for n, d in t["designs"].items()}
     samples = {x["robustness_radius_samples"] for x in rows if x["robustness_radius_samples"]}
-    c = r["noise_check"]
+    c = r["noise_check"] or {}
     L = ["# sun2018: robustness of every design", "",
          f"Produced by `{COMMAND}` from `tuner check PARAMS --gains … --model M --json` per design. Margins with the "
          "loop broken at the angle command; gain margin = factors on L (the open loop is unstable, so the lower one "
          "matters); ρ = largest uniform relative perturbation of masses, force constants and θ0 that keeps the loop "
          f"stable (bisection on vertices and {', '.join(str(x) for x in sorted(samples)) or 'no'} samples); noise = RMS "
-         f"of the angle command from the {c['sensor_resolution_m'] * 1e6:g} µm quantisation through the discrete PD "
+         "of the angle command from the sensor's quantisation through the discrete PD "
          "law. Undefined metrics (unstable loops) are shown as —.", "",
          "*Status* is what `tuner tune` reports for the design (`tuning.md`); the published gains are not tuned.", "",
          "| design | status | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | ρ | "
@@ -1155,8 +1160,11 @@ def render_robustness(r: dict, t: dict) -> str:
                  f"{_f(m['phase_margin_deg'])} | {_f(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3)} | "
                  f"{_f(m['disk_margin'])} | {_f(m['sensitivity_peak'])} | {_f(x['robustness_radius'])} | "
                  f"{x['noise_angle_rms_rad']:.3g} |")
-    L += ["", f"Noise check on the default design: predicted {c['predicted_rms_rad']:.3g} rad RMS, simulated "
-          f"{c['simulated_rms_rad']:.3g} rad RMS ({c['note']}, {c['duration_s']:g} s).", ""]
+    if c:
+        L += ["", f"Noise check on the default design ({c['sensor_resolution_m'] * 1e6:g} µm quantisation): predicted "
+              f"{c['predicted_rms_rad']:.3g} rad RMS, simulated {c['simulated_rms_rad']:.3g} rad RMS ({c['note']}, "
+              f"{c['duration_s']:g} s)."]
+    L.append("")
     ok = [x for x in rows if x["margins"]["disk_margin"] is not None]
     if ok:
         dm = [x["margins"]["disk_margin"] for x in ok]
@@ -1372,10 +1380,13 @@ def main(argv=None) -> int:
     objs["simulation"] = simulation_results(problems, out, plots=not args.no_plots)
     objs["robustness"] = robustness_results(problems, tr, out, plots=not args.no_plots)
     from tuner.export import build_export, write_export
-    full = Gains.from_vector(tr["designs"]["full-default"]["gains"])
-    write_export(build_export(rig, full, timestamp="2026-12-12T00:00:00Z", spec=tr["designs"]["full-default"]["spec"],
-                              trials=200, seed=2018), out / "controller.yaml", force=True)
-    print(f"wrote {out / 'controller.yaml'}")
+    fd = tr["designs"]["full-default"]
+    if fd["gains"] is not None and fd.get("cli_status") == "optimal":
+        write_export(build_export(rig, Gains.from_vector(fd["gains"]), timestamp="2026-12-12T00:00:00Z",
+                                  spec=fd["spec"], trials=200, seed=2018), out / "controller.yaml", force=True)
+        print(f"wrote {out / 'controller.yaml'}")
+    else:
+        print(f"no controller.yaml: full-default is {fd.get('cli_status', fd['status'])}")
     for name, obj in objs.items():
         (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
         print(f"wrote {out / name}.json")
@@ -1392,7 +1403,8 @@ def main(argv=None) -> int:
                                       polyhedron=polyhedron_report(lin, ref.kd, gain_box(lin)),
                                       marks=[("published", pub, "r*")])
             print(f"wrote {path}")
-        tuned = Gains.from_vector(tr["designs"]["decay-zeta0.5"]["gains"])
+        d5 = tr["designs"]["decay-zeta0.5"]["gains"]
+        tuned = Gains.from_vector(d5) if d5 is not None else ref
         marks = [("published", pub, "r*")] + [
             (n, Gains.from_vector(d["gains"]), st) for (n, d), st in
             zip(((n, d) for n, d in tr["designs"].items() if d["gains"]), ("bs", "m^", "cD", "yv", "ko"))]

@@ -71,6 +71,15 @@ def test_unknown_tune_statuses_are_rendered_as_they_come():
     assert "**no_solution_found**" in mr.render_tuning(J["tuning"])
     J["tuning"]["three_balls"]["cli_status"] = "time_limit"
     assert "`time_limit`" in mr.render_findings(J)
+    fd = J["tuning"]["designs"]["full-default"]
+    fd.update(status="solver_failure", cli_status="solver_failure", gains=None, reason="IPOPT: restoration failed")
+    J["simulation"]["experiments"]["sun2018"] = {"status": "solver_failure", "reason": "IPOPT: restoration failed",
+                                                 "spec": fd["spec"]}
+    J["simulation"]["monte_carlo"] = {}
+    J["robustness"]["noise_check"] = None
+    texts = mr.render_all(J)
+    assert "`solver_failure`" in mr.render_findings(J) and "**solver_failure**" in texts["tuning.md"]
+    assert "no design (solver_failure: IPOPT: restoration failed)" in texts["simulation.md"]
 
 
 # ---------------------------------------------------------------- coefficients.json, published-gains.json
