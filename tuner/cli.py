@@ -2,7 +2,7 @@
 
 Exit status: 0 success (also for an unstable verdict: the verdict is data),
 2 bad input (one line on stderr, nothing written), 3 a refusal or infeasible
-specification.
+specification, 130 interrupted (Ctrl-C: one line, nothing written).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from .errors import TunerError, TunerInputError
 
 __all__ = ["main"]
 
-EXIT_OK, EXIT_INPUT, EXIT_REFUSED = 0, 2, 3
+EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,16 +35,35 @@ def _fmt(x: float, digits: int = 6) -> str:
     return f"{x:.{digits}g}"
 
 
+def _plain(o, path: str, non_finite: dict):
+    """Plain JSON values; a NaN or infinite number becomes null and its path goes to ``non_finite``."""
+    if isinstance(o, dict):
+        return {k: _plain(v, f"{path}.{k}" if path else str(k), non_finite) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_plain(v, f"{path}[{i}]", non_finite) for i, v in enumerate(o)]
+    if isinstance(o, np.ndarray):
+        return _plain(o.tolist(), path, non_finite)
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (np.integer, int)):
+        return int(o)
+    if isinstance(o, (np.floating, float)):
+        x = float(o)
+        if not math.isfinite(x):
+            non_finite[path] = "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+            return None
+        return x
+    return o
+
+
 def _json(obj) -> str:
-    def default(o):
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, (np.floating, np.integer)):
-            return o.item()
-        if isinstance(o, np.bool_):
-            return bool(o)
-        raise TypeError(type(o).__name__)
-    return json.dumps(obj, default=default, allow_nan=False)
+    """One JSON object; every non-finite number is written as null and named in ``non_finite``
+    (path → "nan", "inf" or "-inf"), so the output is always valid JSON."""
+    non_finite: dict = {}
+    out = _plain(obj, "", non_finite)
+    if non_finite and isinstance(out, dict):
+        out["non_finite"] = non_finite
+    return json.dumps(out, allow_nan=False)
 
 
 def _finite(x):
@@ -136,11 +155,13 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
     from .rig import load_rig
     from .stability import analyse
 
+    from .stability import default_model
+
     rig = load_rig(path)
     ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
     gains = _load_gains_arg(ns, rig)
-    lin = linearise(operating_point(rig, at=at))
-    rep = analyse(lin, gains, model)
+    lin = linearise(operating_point(rig, at=at or rig.tuning.at))
+    rep = analyse(lin, gains, model or default_model(rig))
     from .robustness import margins, noise_angle_rms, robustness_radius
     m = margins(lin, gains, rep.model)
     noise = noise_angle_rms(rig, gains)
@@ -183,11 +204,6 @@ def _print_check(rep: dict) -> None:
 
 
 # ---------------------------------------------------------------- tune
-def _atomic_write(path: str, text: str, force: bool = True) -> None:
-    from .fileio import atomic_write_text
-    atomic_write_text(path, text, force=force)
-
-
 def _progress(i: int, n: int) -> None:
     if sys.stderr.isatty():
         print(f"\rtuner: start {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
@@ -204,26 +220,29 @@ def tune_report(args) -> tuple[dict, int]:
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
                             min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
                             formulation=args.formulation)
-    if args.out and not Path(args.out).parent.exists():   # refuse before a long run
-        raise TunerInputError("--out", "out", "must be in an existing directory", str(Path(args.out).parent))
+    from .fileio import atomic_write_text
+    _check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
-    if args.export:
-        _check_out(args.export, force=True)
-    if res.ok and args.out:
-        from .gainsfile import dump_gains
-        _atomic_write(args.out, dump_gains(res.gains, rig))
-        rep["out"] = str(args.out)
-    if res.ok and args.export:
+    content = refused = None
+    if res.ok and args.export:              # built (and validated) before anything is written
         from .export import ExportRefused, build_export, write_export
         try:
-            write_export(build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec()), args.export,
-                         force=True)
-            rep["export"] = str(args.export)
+            content = build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec())
         except ExportRefused as exc:
-            rep["export_refused"] = str(exc)
-            return rep, EXIT_REFUSED
+            refused = str(exc)
+    if res.ok and args.out:
+        from .gainsfile import dump_gains
+        atomic_write_text(args.out, dump_gains(res.gains, rig), force=args.force, option="--out",
+                          inputs=(args.params,))
+        rep["out"] = str(args.out)
+    if content is not None:
+        write_export(content, args.export, force=args.force, inputs=(args.params,), option="--export")
+        rep["export"] = str(args.export)
+    if refused is not None:
+        rep["export_refused"] = refused
+        return rep, EXIT_REFUSED
     return rep, (EXIT_OK if res.ok else EXIT_REFUSED)
 
 
@@ -301,11 +320,11 @@ def simulate_report(args) -> dict:
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
     if not (math.isfinite(args.step_time) and 0 <= args.step_time < args.duration):
         raise TunerInputError("--step-time", "step_time", "must be in [0, duration)", args.step_time)
-    if args.plot and not Path(args.plot).parent.exists():
-        raise TunerInputError("--plot", "plot", "must be in an existing directory", str(Path(args.plot).parent))
+    _check_outputs(args, ("plot",), (args.params, args.controller))
     cfg = controller_config(rig, gains)
     r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
                  progress=terminal_progress("simulating"))
+    from .stability import default_model
     lin = linearise(operating_point(rig))
     pred = linear_final_displacement(lin, gains, steps)
     res_q = rig.sensor.resolution_m if rig.sensor else 0.0
@@ -313,7 +332,7 @@ def simulate_report(args) -> dict:
     tail = r.theta_ref[int(0.8 * len(r.theta_ref)):]
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
-        "gains": [float(x) for x in gains.vector],
+        "gains": [float(x) for x in gains.vector], "model": default_model(rig),
         "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
                   for s in steps],
         "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
@@ -331,16 +350,19 @@ def simulate_report(args) -> dict:
     }
     if args.plot:
         from .plots import plot_time_response
-        out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"])))
+        out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"]),
+                                             force=args.force, inputs=(args.params, args.controller)))
     return out
 
 
 def _print_simulate(rep: dict) -> None:
     print(f"rig {rep['rig']}: {'LEVITATED' if rep['levitated'] else 'FAILED — ' + str(rep['failure'])}"
           + ("" if rep["levitated"] else f" at t = {rep['failure_time_s']:.4f} s"))
+    def mm(x):
+        return "—" if x is None or not math.isfinite(x) else f"{x * 1e3:+.4f} mm"
     for n in rep["final_displacement_m"]:
-        print(f"  {n:<8} final displacement {rep['final_displacement_m'][n] * 1e3:+.4f} mm "
-              f"(linear model: {rep['linear_final_displacement_m'][n] * 1e3:+.4f} mm)")
+        print(f"  {n:<8} final displacement {mm(rep['final_displacement_m'][n])} "
+              f"(linear model {rep['model']}: {mm(rep['linear_final_displacement_m'][n])})")
     if rep["levitated"]:
         print(f"  settling time {rep['settling_time_s']:.4f} s; overshoot "
               + ", ".join(f"{k} {v:.1f} %" for k, v in rep["overshoot_percent"].items()))
@@ -360,7 +382,9 @@ def validate_report(args) -> dict:
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     mc = monte_carlo(rig, controller_config(rig, gains), args.trials, args.seed, steps=steps,
                      duration_s=args.duration, progress=terminal_progress("Monte Carlo"))
+    from .stability import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
+               "model": default_model(rig),
                "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
     return mc
 
@@ -383,24 +407,31 @@ def export_report(args) -> tuple[dict, int]:
     rig = load_rig(args.params)
     ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file)
     gains = _load_gains_arg(ns, rig)
-    _check_out(args.out, args.force)
+    from .stability import default_model
+    inputs = (args.params, args.gains_file)
+    _check_outputs(args, ("out",), inputs)
     try:
         content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed)
     except ExportRefused as exc:
-        return {"ok": False, "reason": str(exc), "out": None}, EXIT_REFUSED
-    write_export(content, args.out, force=args.force)
+        return {"ok": False, "reason": str(exc), "out": None, "model": default_model(rig)}, EXIT_REFUSED
+    write_export(content, args.out, force=args.force, inputs=inputs)
     v = content["validation"]
-    return {"ok": True, "out": str(args.out), "checksum": content["checksum"]["value"],
+    return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
             "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
             "simulation_passed": v["simulation"]["passed"]}, EXIT_OK
 
 
-def _check_out(out: str, force: bool) -> None:
-    p = Path(out)
-    if not p.parent.exists():
-        raise TunerInputError("--out", "out", "must be in an existing directory", str(p.parent))
-    if p.exists() and not force:
-        raise TunerInputError("--out", "out", "already exists (use --force to replace it)", str(p))
+def _check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -> None:
+    """The one overwrite rule (:mod:`tuner.fileio`) for every output option of a command, before any work."""
+    from .fileio import check_target
+
+    given = [(o, getattr(args, o)) for o in options if getattr(args, o, None)]
+    for o, path in given:
+        check_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
+    for i, (o, path) in enumerate(given):
+        for o2, path2 in given[i + 1:]:
+            if Path(path).resolve() == Path(path2).resolve():
+                raise TunerInputError(f"--{o2}", o2, f"must differ from --{o}", path2)
 
 
 def verify_report(args) -> dict:
@@ -425,7 +456,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "  tuner simulate problems/sun2018.yaml --controller g.yaml --step reference:left:2e-6 "
                        "--plot step.png\n"
                        "  tuner export problems/sun2018.yaml g.yaml --out controller.yaml\n"
-                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused/infeasible\n"
+                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused/infeasible, "
+                       "130 interrupted\n"
                        "every reporting command takes --json; each command has its own --help")
     p.add_argument("--version", action="version", version=f"tuner {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -445,9 +477,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
     c.add_argument("--model", choices=("ideal", "servo", "full"), default=None,
                    help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
-                   "(Padé). Default: servo when the file has a servo, else ideal")
-    c.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium",
-                   help="operating point (default: equilibrium)")
+                   "(Padé). Default, as for every command: the file's tuning.model, else the richest model the "
+                   "file supports (full with a controller section, servo with a servo, else ideal)")
+    c.add_argument("--at", choices=("equilibrium", "stated"), default=None,
+                   help="operating point (default: the file's tuning.at, else equilibrium)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
 
     r = sub.add_parser("region", help="map of the stabilising gain region",
@@ -456,11 +489,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     r.add_argument("--fix", help='the fixed gains of the slices, e.g. "kd1=-40,kd2=45" or "kp1=...,kp2=..."')
     r.add_argument("--model", choices=("ideal", "servo", "full"), default=None, help="as for check")
-    r.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium")
+    r.add_argument("--at", choices=("equilibrium", "stated"), default=None,
+                   help="operating point (default: the file's tuning.at, else equilibrium)")
     r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--resolution", type=int, default=400, help="grid points per axis of each slice")
     r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
+    r.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     r.add_argument("--mark", metavar="GAINS_FILE", action="append",
                    help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains")
     r.add_argument("--json", action="store_true", help="print one JSON object")
@@ -497,6 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s (default 120)")
     t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
     t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
+    t.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     t.add_argument("--no-simulate", action="store_true",
                    help="skip the nonlinear-simulation check of the result (eigenvalue verification always runs)")
     t.add_argument("--timestamp", default="unspecified", help="provenance timestamp of --export")
@@ -518,6 +554,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp_.add_argument("--json", action="store_true", help="print one JSON object")
         if name == "simulate":
             sp_.add_argument("--plot", metavar="FILE.png", help="ball positions, angle command and angle vs time")
+            sp_.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
             sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
         else:
             sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")
@@ -530,7 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML)")
     e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
     e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
-    e.add_argument("--force", action="store_true", help="replace an existing file")
+    e.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     e.add_argument("--timestamp", default="unspecified",
                    help="provenance timestamp (caller-supplied, so that the output is reproducible)")
     e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
@@ -572,6 +609,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_INPUT
+    old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
     try:
         if args.command == "model":
             rep = model_report(args.params, args.at)
@@ -608,12 +646,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = region_cli(args)
             print(_json(rep)) if args.json else print(rep["summary"])
         return EXIT_OK
+    except KeyboardInterrupt:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)          # end a progress line
+        print("tuner: interrupted (Ctrl-C): nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except TunerInputError as exc:
         print(f"tuner: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except TunerError as exc:
         print(f"tuner: refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED
+    finally:
+        np.seterr(**old_err)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -40,9 +40,15 @@ class TunerInputError(TunerError, ValueError):
         self.key = str(key)
         self.rule = str(rule)
         self.value = value
-        got = f"; got {value!r}" if show_value else ""
+        got = f"; got {_short_repr(value)}" if show_value else ""
         text = f"{self.source}: {self.key} {self.rule}{got}"
         super().__init__(" ".join(text.split()))
+
+
+def _short_repr(value: object, limit: int = 100) -> str:
+    """``repr`` cut to ``limit`` characters: a message never carries a whole (expanded) tree."""
+    r = repr(value)
+    return r if len(r) <= limit else r[:limit - 1] + "…"
 
 
 class ParameterError(TunerInputError):

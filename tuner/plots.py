@@ -17,23 +17,26 @@ __all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_fig
 _COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    """Write atomically (temporary file, then rename) so that no half-written PNG is left behind."""
+def save_figure(fig, path: str | Path, *, force: bool = True, inputs=(), option: str = "--plot") -> Path:
+    """Render to bytes, then write atomically (:mod:`tuner.fileio`): no half-written image is left behind."""
+    import io
+
     from .errors import TunerInputError
+    from .fileio import atomic_write_bytes, check_target
 
     path = Path(path)
-    if not path.parent.exists():
-        raise TunerInputError("--plot", "plot", "must be in an existing directory", str(path.parent))
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        fig.savefig(tmp, dpi=130, format=path.suffix.lstrip(".") or "png")
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise TunerInputError("--plot", "plot", f"must be writable ({exc.strerror})", str(path)) from None
+        fmt = path.suffix.lstrip(".").lower() or "png"
+        if fmt not in fig.canvas.get_supported_filetypes():
+            raise TunerInputError(option, option.lstrip("-"), "must end in an image suffix ("
+                                  + ", ".join(f".{k}" for k in sorted(fig.canvas.get_supported_filetypes())) + ")",
+                                  str(path))
+        check_target(path, force=force, option=option, inputs=inputs)    # refuse before rendering
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=130, format=fmt)
+        return atomic_write_bytes(path, buf.getvalue(), force=force, option=option, inputs=inputs)
     finally:
         plt.close(fig)
-    return path
 
 
 def _panel(ax, lin, model, centre, axes, ranges, resolution, names, marks, title):
@@ -78,7 +81,7 @@ def _panel(ax, lin, model, centre, axes, ranges, resolution, names, marks, title
 
 
 def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: int = 400, polyhedron=None,
-                       marks=None) -> Path:
+                       marks=None, **write) -> Path:
     """(kp1, kp2) over the gain box and zoomed, and (kd1, kd2) around the slice point.
 
     ``marks``: extra (label, Gains, matplotlib style) points, e.g. the published and tuned gains.
@@ -111,10 +114,10 @@ def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: in
            f"({names[1]}, {names[3]}) at {kd_fixed}")
     fig.suptitle(f"Stabilising region of {lin.rig.name}: model {model}, linearised at {lin.op.at}", fontsize=11)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, **write)
 
 
-def plot_time_response(rig, result, config, path, title: str = "") -> Path:
+def plot_time_response(rig, result, config, path, title: str = "", **write) -> Path:
     """Ball displacements [mm], angle command and angle [deg] of trial 0 on shared time axes."""
     t = result.t
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
@@ -133,10 +136,10 @@ def plot_time_response(rig, result, config, path, title: str = "") -> Path:
     status = "levitated" if result.levitated[0] else f"FAILED: {result.failure[0]} at {result.failure_time_s[0]:.3f} s"
     fig.suptitle(f"{rig.name}: {title} — {status}", fontsize=10)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, **write)
 
 
-def plot_margins(num, den, m: dict, path, title: str = "") -> Path:
+def plot_margins(num, den, m: dict, path, title: str = "", **write) -> Path:
     """Nyquist (with the −1 point, the unit circle and the disk-margin disk) and Bode of L(jω)."""
     w = np.logspace(-1, 5, 6000)
     L = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
@@ -183,4 +186,4 @@ def plot_margins(num, den, m: dict, path, title: str = "") -> Path:
         a.grid(alpha=0.3, which="both")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, **write)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from .errors import TunerInputError
 from .plant import LinearModel
 from .stability import Gains, closed_loop_basis, default_model, routh_first_column
@@ -177,8 +178,8 @@ def volume_fraction(lin: LinearModel, model: str, box: GainBox, samples: int, se
     """Fraction of the gain box that stabilises, by uniform sampling, with a 95 % Wilson interval."""
     from .stability import classify
 
-    if samples < 1:
-        raise TunerInputError("--samples", "samples", "must be >= 1", samples)
+    if samples < 1 or samples > limits.MAX_REGION_SAMPLES:
+        raise TunerInputError("--samples", "samples", f"must be between 1 and {limits.MAX_REGION_SAMPLES}", samples)
     rng = np.random.default_rng(seed)
     lo, hi = box.bounds(lin.n_balls)
     basis = closed_loop_basis(lin, model)
@@ -265,19 +266,29 @@ def region_cli(args) -> dict:
     from .plant import linearise, operating_point
     from .rig import load_rig
 
+    from .fileio import check_target
+
     rig = load_rig(args.params)
+    at = args.at or rig.tuning.at
+    if not 1 <= args.samples <= limits.MAX_REGION_SAMPLES:
+        raise TunerInputError("--samples", "samples", f"must be between 1 and {limits.MAX_REGION_SAMPLES}",
+                              args.samples)
+    inputs = (args.params, *(args.mark or []))
+    if args.plot:                           # refuse before the work
+        check_target(args.plot, force=args.force, option="--plot", inputs=inputs)
     if rig.n_balls < 2:
         raise TunerInputError(args.params, "balls", "must have at least 2 balls for region slices", rig.n_balls)
-    if args.resolution < 10 or args.resolution > 4000:
-        raise TunerInputError("--resolution", "resolution", "must be between 10 and 4000", args.resolution)
-    lin = linearise(operating_point(rig, at=args.at))
-    model = args.model or default_model(lin)
+    if not 10 <= args.resolution <= limits.MAX_REGION_RESOLUTION:
+        raise TunerInputError("--resolution", "resolution", f"must be between 10 and {limits.MAX_REGION_RESOLUTION}",
+                              args.resolution)
+    lin = linearise(operating_point(rig, at=at))
+    model = args.model or default_model(rig)
     box = gain_box(lin)
     centre = _parse_fix(args.fix, lin, reference_gains(lin))
-    out = {"rig": rig.name, "model": model, "at": args.at, "gain_names": list(rig.gain_names),
+    out = {"rig": rig.name, "model": model, "at": at, "gain_names": list(rig.gain_names),
            "slice_point": [float(x) for x in centre.vector],
            "box": {"kp_bound_rad_per_m": box.kp_bound, "kd_bound_rad_s_per_m": box.kd_bound}}
-    lines = [f"rig {rig.name}, model {model}, at {args.at}; slices through "
+    lines = [f"rig {rig.name}, model {model}, at {at}; slices through "
              + ", ".join(f"{n}={v:.6g}" for n, v in zip(rig.gain_names, centre.vector))]
     if rig.n_balls == 2 and np.all(lin.gamma == 0):
         out["kp_polyhedron"] = polyhedron_report(lin, centre.kd, box)
@@ -299,7 +310,7 @@ def region_cli(args) -> dict:
         from .plots import plot_region_slices
         marks = [(Path(f).stem, load_gains(f, rig), st) for f, st in zip(args.mark or [], _MARK_STYLES)]
         path = plot_region_slices(lin, model, centre, box, args.plot, resolution=args.resolution,
-                                  polyhedron=out.get("kp_polyhedron"), marks=marks)
+                                  polyhedron=out.get("kp_polyhedron"), marks=marks, force=args.force, inputs=inputs)
         out["plot"] = str(path)
         lines.append(f"plot written to {path}")
     out["summary"] = "\n".join(lines)

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from . import schema
+from . import limits, schema
 from .errors import ParameterError
 
 __all__ = [
@@ -182,8 +182,115 @@ class Rig:
                                    magnet=dataclasses.replace(self.magnet, theta0_rad=self.magnet.theta0_rad * theta0))
 
 
+class YAMLRefused(yaml.YAMLError):
+    """A YAML document refused before it is used: beyond a limit of :mod:`tuner.limits`, or a duplicate key.
+
+    ``rule`` is the one-line reason; ``key`` what it is about (a key name or ``line N``).
+    """
+
+    def __init__(self, key: str, rule: str, mark=None):
+        self.key, self.rule, self.problem_mark = key, rule, mark
+        super().__init__(f"{key} {rule}")
+
+
+def _line(node) -> int:
+    return node.start_mark.line + 1
+
+
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads ``2e5`` and ``1.0E+3`` as floats (YAML 1.2), as engineers write them."""
+    """SafeLoader that reads ``2e5`` and ``1.0E+3`` as floats (YAML 1.2), as engineers write them.
+
+    It also refuses, while composing and before any value is built: nesting deeper than
+    ``MAX_YAML_DEPTH``, more than ``MAX_YAML_ALIASES`` aliases, an alias inside its own anchor, a
+    document of more than ``MAX_YAML_NODES`` values once every alias is expanded, integer literals
+    of more than ``MAX_INT_DIGITS`` digits and duplicate keys (:class:`YAMLRefused`).
+    """
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent, index):
+        mark = self.peek_event().start_mark
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > limits.MAX_YAML_ALIASES:
+                raise YAMLRefused(f"line {mark.line + 1}", f"has too many aliases (at most "
+                                  f"{limits.MAX_YAML_ALIASES} per file)", mark)
+        self._depth += 1
+        try:
+            if self._depth > limits.MAX_YAML_DEPTH:
+                raise YAMLRefused(f"line {mark.line + 1}", f"nests too deeply (at most {limits.MAX_YAML_DEPTH} "
+                                  "levels of mappings and lists)", mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            _check_expansion(node)
+        return node
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge" or not isinstance(key_node, yaml.ScalarNode):
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:
+                    continue            # an unhashable key: SafeConstructor refuses it below
+                if first is not None:
+                    raise YAMLRefused(str(key)[:60], f"is given twice in one mapping (lines {first} and "
+                                      f"{_line(key_node)}); give each key once", key_node.start_mark)
+                seen[key] = _line(key_node)
+        return super().construct_mapping(node, deep)
+
+
+def _children(node):
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [n for kv in node.value for n in kv]
+    return ()
+
+
+def _check_expansion(root) -> None:
+    """Refuse an alias inside its own anchor and a document that expands to too many values (iterative)."""
+    size: dict[int, int] = {}
+    grey: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        k = id(node)
+        if done:
+            n = 1 + sum(size[id(c)] for c in _children(node))
+            if n > limits.MAX_YAML_NODES:
+                raise YAMLRefused(f"line {_line(node)}", f"expands to more than {limits.MAX_YAML_NODES} values "
+                                  "through its aliases", node.start_mark)
+            size[k] = n
+            grey.discard(k)
+            continue
+        if k in size:
+            continue
+        if k in grey:
+            raise YAMLRefused(f"line {_line(node)}", "uses an alias inside its own anchor (a recursive value)",
+                              node.start_mark)
+        grey.add(k)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node))
+
+
+def _construct_int(loader, node):
+    digits = sum(ch.isdigit() for ch in str(node.value))
+    if digits > limits.MAX_INT_DIGITS:
+        raise YAMLRefused(f"line {_line(node)}", f"has an integer of {digits} digits (at most "
+                          f"{limits.MAX_INT_DIGITS})", node.start_mark)
+    return yaml.SafeLoader.construct_yaml_int(loader, node)
 
 
 _Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
@@ -195,27 +302,41 @@ _Loader.add_implicit_resolver(
     |[-+]?\.(?:inf|Inf|INF)
     |\.(?:nan|NaN|NAN))$""", re.X),
     list("-+0123456789."))
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
 def safe_load(text: str) -> Any:
-    """``yaml.safe_load`` with YAML 1.2 floats (no arbitrary object construction)."""
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+    """``yaml.safe_load`` with YAML 1.2 floats and the limits of :mod:`tuner.limits` (no object construction).
+
+    Raises a :class:`yaml.YAMLError` (:class:`YAMLRefused` for a refused limit or a duplicate key).
+    """
+    if len(text) > limits.MAX_FILE_BYTES:
+        raise YAMLRefused("file", f"is too large (at most {limits.MAX_FILE_BYTES} bytes)")
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+    except RecursionError:
+        raise YAMLRefused("file", f"nests too deeply (at most {limits.MAX_YAML_DEPTH} levels)") from None
 
 
 def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file safely; raise :class:`ParameterError` for a missing or malformed file."""
+    """Read a YAML file safely; raise :class:`ParameterError` for a missing, malformed or refused file."""
     p = Path(path)
     if not p.exists():
         raise ParameterError(str(path), "file", "must exist", str(path), show_value=False)
     if not p.is_file():
         raise ParameterError(str(path), "file", "must be a regular file", show_value=False)
     try:
+        if p.stat().st_size > limits.MAX_FILE_BYTES:
+            raise ParameterError(str(path), "file", f"must be at most {limits.MAX_FILE_BYTES} bytes",
+                                 p.stat().st_size)
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(str(path), "file", f"must be readable UTF-8 text ({exc.__class__.__name__})",
                              show_value=False) from None
     try:
         return safe_load(text)
+    except YAMLRefused as exc:
+        raise ParameterError(str(path), exc.key, exc.rule, show_value=False) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "file"

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
+from . import limits
 from .errors import ParameterError
 
 __all__ = ["Field", "Section", "validate_section", "SECTIONS", "render_markdown"]
@@ -40,11 +41,15 @@ class Field:
     high_open: bool = False
     choices: Sequence[Any] = ()
     min_items: int = 0
+    max_items: int | None = None
 
     def rule_text(self) -> str:
         parts = []
         if self.kind == "choice":
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "list":
+            return f"{self.min_items} to {self.max_items} items" if self.max_items else \
+                (f"at least {self.min_items} item(s)" if self.min_items else "")
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
         if self.high is not None:
@@ -114,6 +119,8 @@ def validate_value(source: str, path: str, f: Field, v: Any) -> Any:
             raise ParameterError(source, path, "must be a list", v)
         if len(v) < f.min_items:
             raise ParameterError(source, path, f"must have at least {f.min_items} item(s)", len(v))
+        if f.max_items is not None and len(v) > f.max_items:
+            raise ParameterError(source, path, f"must have at most {f.max_items} items", len(v))
         return v
     if f.kind == "section":
         if not isinstance(v, dict):
@@ -160,7 +167,7 @@ RIG = Section("the rig (top level)", "The whole parameter file.", (
     Field("name", "str", "", "Rig name, used in reports and exports.", required=True),
     N("gravity_m_s2", "m/s²", "Gravitational acceleration.", default=9.81, low=0, low_open=True),
     Field("balls", "list", "", "The balls, in order; this order is the gain order kp1, kd1, kp2, kd2, …",
-          required=True, min_items=1),
+          required=True, min_items=1, max_items=limits.MAX_BALLS),
     Field("magnet", "section", "", "The rotating permanent magnet.", required=True),
     Field("servo", "section", "", "The servo that turns the magnet; absent means an ideal actuator (θ = θ_ref)."),
     Field("sensor", "section", "", "The displacement sensors (one per ball)."),
@@ -319,7 +326,7 @@ file's `gap_m` values, as the paper does, where lift and weight differ slightly.
 
 def docs_text() -> str:
     """The whole of ``docs/parameter-file.md``."""
-    return DOC_HEADER + render_markdown()
+    return DOC_HEADER + render_markdown() + "\n" + limits.render_markdown()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -28,6 +28,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import limits
 from .controller import ControllerConfig, RigController
 from .errors import TunerInputError
 from .plant import equilibrium_gaps
@@ -38,6 +39,23 @@ __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "samp
            "settling_metrics", "terminal_progress"]
 
 KINDS = ("reference", "sensor", "force", "impulse")
+DIVERGED = "diverged: the state became NaN or infinite"
+
+
+def check_samples(duration_s: float, sample_time_s: float, option: str = "--duration") -> int:
+    """The number of controller samples of a run; refuse a run beyond ``limits.MAX_SIM_SAMPLES``."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise TunerInputError(option, "duration", "must be > 0 s", duration_s)
+    n = duration_s / sample_time_s
+    if not n <= limits.MAX_SIM_SAMPLES:
+        raise TunerInputError(option, "duration", f"must be at most {limits.MAX_SIM_SAMPLES} samples of "
+                              f"{sample_time_s:g} s, i.e. {limits.MAX_SIM_SAMPLES * sample_time_s:g} s (the limit of "
+                              "one run)", duration_s)
+    n = int(round(n))
+    if n < 2:
+        raise TunerInputError(option, "duration", f"must be at least 2 samples of {sample_time_s:g} s",
+                              duration_s)
+    return n
 
 
 @dataclass(frozen=True)
@@ -130,7 +148,8 @@ class SimResult:
     """Outcome of a simulation of ``trials`` rigs (traces only when recorded)."""
 
     levitated: np.ndarray                 # (trials,) bool
-    failure: list                         # per trial: None, "struck yoke: <ball>", "lost: <ball> left the sensor range"
+    failure: list                         # per trial: None, "struck yoke: <ball>", "lost: <ball> left the sensor
+    #                                       range" or "diverged: ..." (the state became NaN or infinite)
     failure_time_s: np.ndarray
     final_displacement_m: np.ndarray      # (trials, N), mean over the last 10 % of the run
     max_angle_excursion_rad: np.ndarray   # (trials,)
@@ -174,8 +193,8 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     m, k, dd, c = P.mass_kg, P.force_constant_N_m2, P.gap_compensation_m, P.damping_N_s_per_m
     off = P.theta_offset_rad
 
+    n_samples = check_samples(duration_s, T)
     ctl = controller or RigController(config, trials=M)
-    n_samples = int(round(duration_s / T))
     h = T / substeps
     # state
     z = np.zeros((M, N))
@@ -212,67 +231,81 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
         return v_, a, om_, torque / J
 
     every = max(1, n_samples // 100)
-    for i in range(n_samples):
-        t = i * T
-        while pending and pending[0].time_s <= t + 1e-12:
-            s = pending.pop(0)
-            rows = slice(None) if s.trial is None else slice(s.trial, s.trial + 1)
-            if s.kind == "reference":
-                ref[rows, s.ball] += s.value
-            elif s.kind == "sensor":
-                n_off[rows, s.ball] += s.value
-            elif s.kind == "force":
-                f_ext[rows, s.ball] += s.value
-            else:  # impulse: momentum change
-                v[rows, s.ball] += s.value / m[rows, s.ball]
-        gap = d0 - z
-        y = gap - n_off                        # an up-positive offset n on z reads as a smaller gap
-        if res_q:
-            y = np.round(y / res_q) * res_q
-        struck = alive & np.any(gap <= 0, axis=1)
-        lost = alive & ~struck & np.any((y < s_lo) | (y > s_hi), axis=1)
-        for idx in np.flatnonzero(struck | lost):
-            j = int(np.argmax(gap[idx] <= 0)) if struck[idx] else int(np.argmax((y[idx] < s_lo) | (y[idx] > s_hi)))
-            failure[idx] = (f"struck yoke: {rig.ball_names[j]}" if struck[idx]
-                            else f"lost: {rig.ball_names[j]} left the sensor range")
+
+    def diverge(t):
+        """End every live trial whose state is no longer finite (a failure, never a levitation)."""
+        finite = np.isfinite(z).all(axis=1) & np.isfinite(v).all(axis=1) & np.isfinite(th) & np.isfinite(om)
+        bad = alive & ~finite
+        for idx in np.flatnonzero(bad):
+            failure[idx] = DIVERGED
             fail_t[idx] = t
-        alive &= ~(struck | lost)
-        new_ref = ctl.step(y, ref)
-        if on_error:
-            om = om + (kd3 / J) * (new_ref - th_ref) * alive
-        th_ref = np.where(alive, new_ref, th_ref)
-        for _ in range(substeps):
-            k1 = deriv(z, v, th, om)
-            k2 = deriv(z + 0.5 * h * k1[0], v + 0.5 * h * k1[1], th + 0.5 * h * k1[2], om + 0.5 * h * k1[3])
-            k3 = deriv(z + 0.5 * h * k2[0], v + 0.5 * h * k2[1], th + 0.5 * h * k2[2], om + 0.5 * h * k2[3])
-            k4 = deriv(z + h * k3[0], v + h * k3[1], th + h * k3[2], om + h * k3[3])
-            a_ = alive[:, None]
-            z = np.where(a_, z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), z)
-            v = np.where(a_, v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), v)
-            th = np.where(alive, th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), th)
-            om = np.where(alive, om + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]), om)
-            om = np.clip(om, -wmax, wmax)
-            hit = (th < th_lo) | (th > th_hi)
-            th = np.clip(th, th_lo, th_hi)
-            om = np.where(hit, 0.0, om)
-        saturated = (np.abs(om) >= wmax * (1 - 1e-9)) | (th <= th_lo) | (th >= th_hi)
-        sat += saturated * alive * T
-        max_exc = np.maximum(max_exc, np.abs(th - config.theta0_rad) * alive)
-        max_w = np.maximum(max_w, np.abs(om) * alive)
-        max_z = np.maximum(max_z, np.max(np.abs(z), axis=1) * alive)
-        if i >= tail_from:
-            tail_sum += z
-            tail_n += 1
-            tail_v = np.maximum(tail_v, np.max(np.abs(v), axis=1))
-            tail_lo = np.minimum(tail_lo, z)
-            tail_hi = np.maximum(tail_hi, z)
-        if record:
-            rec_z[i] = z[0]
-            rec_tr[i] = th_ref[0]
-            rec_th[i] = th[0]
-        if progress is not None and (i % every == 0 or i == n_samples - 1):
-            progress((i + 1) / n_samples)
-    final = tail_sum / max(tail_n, 1)
+        alive[bad] = False
+
+    # overflow and NaN are expected when a run blows up: they become the verdict "diverged", not warnings
+    with np.errstate(all="ignore"):
+        for i in range(n_samples):
+            t = i * T
+            while pending and pending[0].time_s <= t + 1e-12:
+                s = pending.pop(0)
+                rows = slice(None) if s.trial is None else slice(s.trial, s.trial + 1)
+                if s.kind == "reference":
+                    ref[rows, s.ball] += s.value
+                elif s.kind == "sensor":
+                    n_off[rows, s.ball] += s.value
+                elif s.kind == "force":
+                    f_ext[rows, s.ball] += s.value
+                else:  # impulse: momentum change
+                    v[rows, s.ball] += s.value / m[rows, s.ball]
+            diverge(t)
+            gap = d0 - z
+            y = gap - n_off                        # an up-positive offset n on z reads as a smaller gap
+            if res_q:
+                y = np.round(y / res_q) * res_q
+            struck = alive & np.any(gap <= 0, axis=1)
+            lost = alive & ~struck & np.any((y < s_lo) | (y > s_hi), axis=1)
+            for idx in np.flatnonzero(struck | lost):
+                j = int(np.argmax(gap[idx] <= 0)) if struck[idx] else int(np.argmax((y[idx] < s_lo) | (y[idx] > s_hi)))
+                failure[idx] = (f"struck yoke: {rig.ball_names[j]}" if struck[idx]
+                                else f"lost: {rig.ball_names[j]} left the sensor range")
+                fail_t[idx] = t
+            alive &= ~(struck | lost)
+            new_ref = ctl.step(y, ref)
+            if on_error:
+                om = om + (kd3 / J) * (new_ref - th_ref) * alive
+            th_ref = np.where(alive, new_ref, th_ref)
+            for _ in range(substeps):
+                k1 = deriv(z, v, th, om)
+                k2 = deriv(z + 0.5 * h * k1[0], v + 0.5 * h * k1[1], th + 0.5 * h * k1[2], om + 0.5 * h * k1[3])
+                k3 = deriv(z + 0.5 * h * k2[0], v + 0.5 * h * k2[1], th + 0.5 * h * k2[2], om + 0.5 * h * k2[3])
+                k4 = deriv(z + h * k3[0], v + h * k3[1], th + h * k3[2], om + h * k3[3])
+                a_ = alive[:, None]
+                z = np.where(a_, z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), z)
+                v = np.where(a_, v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), v)
+                th = np.where(alive, th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), th)
+                om = np.where(alive, om + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]), om)
+                om = np.clip(om, -wmax, wmax)
+                hit = (th < th_lo) | (th > th_hi)
+                th = np.clip(th, th_lo, th_hi)
+                om = np.where(hit, 0.0, om)
+            saturated = (np.abs(om) >= wmax * (1 - 1e-9)) | (th <= th_lo) | (th >= th_hi)
+            sat += saturated * alive * T
+            max_exc = np.maximum(max_exc, np.abs(th - config.theta0_rad) * alive)
+            max_w = np.maximum(max_w, np.abs(om) * alive)
+            max_z = np.maximum(max_z, np.max(np.abs(z), axis=1) * alive)
+            if i >= tail_from:
+                tail_sum += z
+                tail_n += 1
+                tail_v = np.maximum(tail_v, np.max(np.abs(v), axis=1))
+                tail_lo = np.minimum(tail_lo, z)
+                tail_hi = np.maximum(tail_hi, z)
+            if record:
+                rec_z[i] = z[0]
+                rec_tr[i] = th_ref[0]
+                rec_th[i] = th[0]
+            if progress is not None and (i % every == 0 or i == n_samples - 1):
+                progress((i + 1) / n_samples)
+        diverge(n_samples * T)
+        final = tail_sum / max(tail_n, 1)
     return SimResult(levitated=alive.copy(), failure=failure, failure_time_s=fail_t, final_displacement_m=final,
                      max_angle_excursion_rad=max_exc, max_speed_rad_s=max_w, saturation_time_s=sat,
                      max_displacement_m=max_z, final_speed_m_s=tail_v,
@@ -297,11 +330,15 @@ def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:
     for j in range(N):
         A[j, j] = lin.a[j]
         A[j, N] = lin.b[j]
-        rhs[j] = -f[j] / masses[j]
     A[N, :N] = kp
     A[N, N] = 1.0
-    rhs[N] = float(np.dot(kp, r - n))
-    return np.linalg.solve(A, rhs)[:N]
+    with np.errstate(all="ignore"):     # an absurd step gives a non-finite prediction (reported as null), no warning
+        rhs[N] = float(np.dot(kp, r - n))
+        for j in range(N):
+            rhs[j] = -f[j] / masses[j]
+        if not np.all(np.isfinite(rhs)):
+            return np.full(N, np.nan)
+        return np.linalg.solve(A, rhs)[:N]
 
 
 def settling_metrics(t: np.ndarray, z: np.ndarray, final: np.ndarray, t0: float, resolution: float) -> dict:
@@ -325,8 +362,15 @@ def settling_metrics(t: np.ndarray, z: np.ndarray, final: np.ndarray, t0: float,
 def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
                 duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
     """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks)."""
-    if trials < 1:
-        raise TunerInputError("--trials", "trials", "must be >= 1", trials)
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
+        raise TunerInputError("--trials", "trials", "must be an integer >= 1", trials)
+    if trials > limits.MAX_TRIALS:
+        raise TunerInputError("--trials", "trials", f"must be at most {limits.MAX_TRIALS}", trials)
+    n = check_samples(duration_s, config.sample_time_s)
+    if trials * n > limits.MAX_TRIAL_SAMPLES:
+        raise TunerInputError("--trials", "trials", f"times the {n} samples of each run must be at most "
+                              f"{limits.MAX_TRIAL_SAMPLES:.0e} (at most {limits.MAX_TRIAL_SAMPLES // n} trials of "
+                              f"{duration_s:g} s)", trials)
     P = sample_uncertainty(rig, trials, seed)
     lev = np.zeros(trials, bool)
     fails, worst = [], None

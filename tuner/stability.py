@@ -82,9 +82,20 @@ def parse_gains(text: str, n_balls: int, source: str = "--gains") -> Gains:
     return Gains.from_vector(vals)
 
 
-def default_model(lin: LinearModel) -> str:
-    """``servo`` when the rig has a servo, else ``ideal``."""
-    return "servo" if lin.rig.servo is not None else "ideal"
+def default_model(lin_or_rig) -> str:
+    """The model every command uses when none is asked for (one rule, one verdict).
+
+    The parameter file's ``tuning.model`` when it names one, else the richest model the file
+    supports: ``full`` with a controller section, ``servo`` with a servo section, else ``ideal``.
+    Accepts a :class:`~tuner.plant.LinearModel` or a :class:`~tuner.rig.Rig`.
+    """
+    rig = getattr(lin_or_rig, "rig", lin_or_rig)
+    tuning = getattr(rig, "tuning", None)
+    if tuning is not None and tuning.model:
+        return tuning.model
+    if rig.controller is not None:
+        return "full"
+    return "servo" if rig.servo is not None else "ideal"
 
 
 def _check_model(lin: LinearModel, model: str) -> None:

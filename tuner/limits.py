@@ -1,0 +1,46 @@
+"""Resource limits: inputs beyond these are refused up front (exit status 2), never run.
+
+Each limit keeps one command within seconds to minutes and well under a gigabyte of memory;
+``docs/parameter-file.md`` lists them (generated from :data:`TABLE` by ``python -m tuner.schema``).
+"""
+from __future__ import annotations
+
+__all__ = ["MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
+           "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
+           "MAX_REGION_RESOLUTION", "TABLE", "render_markdown"]
+
+MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
+MAX_YAML_DEPTH = 64               # nesting of mappings and lists
+MAX_YAML_ALIASES = 100            # uses of an anchor (*name)
+MAX_YAML_NODES = 100_000          # values after expanding every alias
+MAX_INT_DIGITS = 30               # digits of an integer literal (|x| < 1e30)
+MAX_BALLS = 16                    # balls of a rig
+MAX_SIM_SAMPLES = 2_000_000       # controller samples of one simulated run (duration / sample time)
+MAX_TRIALS = 1_000_000            # Monte Carlo trials (validate, export --trials)
+MAX_TRIAL_SAMPLES = 10_000_000_000  # trials x samples of one Monte Carlo run
+MAX_REGION_SAMPLES = 100_000_000  # region --samples
+MAX_REGION_RESOLUTION = 2000      # region --resolution (grid points per axis of each slice)
+
+TABLE = (
+    ("any YAML file (parameter, gains, controller file)", f"at most {MAX_FILE_BYTES} bytes"),
+    ("nesting of mappings and lists", f"at most {MAX_YAML_DEPTH} levels"),
+    ("aliases (`*name`)", f"at most {MAX_YAML_ALIASES}; an alias inside its own anchor is refused"),
+    ("values after expanding every alias", f"at most {MAX_YAML_NODES}"),
+    ("an integer literal", f"at most {MAX_INT_DIGITS} digits"),
+    ("duplicate keys in one mapping", "refused, naming the key and both lines"),
+    ("balls", f"at most {MAX_BALLS}"),
+    ("samples of one simulated run (`simulate --duration` / sample time)", f"at most {MAX_SIM_SAMPLES}"),
+    ("Monte Carlo trials (`validate --trials`, `export --trials`)", f"at most {MAX_TRIALS}"),
+    ("trials × samples of one Monte Carlo run", f"at most {MAX_TRIAL_SAMPLES:.0e}"),
+    ("`region --samples`", f"at most {MAX_REGION_SAMPLES:.0e}"),
+    ("`region --resolution`", f"10 to {MAX_REGION_RESOLUTION}"),
+)
+
+
+def render_markdown() -> str:
+    lines = ["## Limits", "",
+             "Inputs beyond these limits are refused before anything runs (one line, exit status 2); each keeps "
+             "a command within minutes and well under a gigabyte of memory (`tuner/limits.py`).", "",
+             "| what | limit |", "|---|---|"]
+    lines += [f"| {what} | {limit} |" for what, limit in TABLE]
+    return "\n".join(lines) + "\n"
