@@ -52,7 +52,7 @@ def test_check_json_unstable_is_exit_0(capsys):
 
 def test_check_gains_file_and_table(capsys):
     code, out, _ = run(capsys, "check", PAPER, str(PROBLEMS / "gains" / "sun2018-published.yaml"))
-    assert code == 0 and "UNSTABLE" in out and "FAIL" in out and "model servo" in out
+    assert code == 0 and "UNSTABLE" in out and "FAIL" in out and "model full" in out   # the file's tuning.model
 
 
 def test_check_stable_gains(capsys):

@@ -101,7 +101,8 @@ def test_slice_grid_verdict_matches_classify(paper_rig):
 
 def test_region_cli(tmp_path, capsys):
     png = tmp_path / "r.png"
-    code = main(["region", str(PROBLEMS / "sun2018.yaml"), "--samples", "20000", "--resolution", "60",
+    # --model servo: the file's default (tuning.model: full) has a far smaller stabilising fraction
+    code = main(["region", str(PROBLEMS / "sun2018.yaml"), "--model", "servo", "--samples", "20000", "--resolution", "60",
                  "--plot", str(png), "--mark", str(PROBLEMS / "gains" / "sun2018-published.yaml"), "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and png.stat().st_size > 10000

@@ -10,6 +10,8 @@ import argparse
 import dataclasses
 import json
 import math
+import os
+import signal
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -410,6 +412,9 @@ def export_report(args) -> tuple[dict, int]:
     from .stability import default_model
     inputs = (args.params, args.gains_file)
     _check_outputs(args, ("out",), inputs)
+    if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
+        from .simulate import check_trials
+        check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
         content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed)
     except ExportRefused as exc:
@@ -427,6 +432,9 @@ def _check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -
 
     given = [(o, getattr(args, o)) for o in options if getattr(args, o, None)]
     for o, path in given:
+        if o == "plot":
+            from .plots import check_plot_target
+            check_plot_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
         check_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
     for i, (o, path) in enumerate(given):
         for o2, path2 in given[i + 1:]:
@@ -646,6 +654,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = region_cli(args)
             print(_json(rep)) if args.json else print(rep["summary"])
         return EXIT_OK
+    except BrokenPipeError:                 # the reader went away (e.g. `| head`): stop quietly, as a pipe does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except KeyboardInterrupt:
         if sys.stderr.isatty():
             print(file=sys.stderr)          # end a progress line

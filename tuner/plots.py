@@ -12,26 +12,38 @@ import numpy as np  # noqa: E402
 from .region import slice_grid  # noqa: E402
 from .stability import Gains  # noqa: E402
 
-__all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_figure"]
+__all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_figure", "check_plot_target"]
 
 _COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def check_plot_target(path: str | Path, *, force: bool, inputs=(), option: str = "--plot") -> str:
+    """Refuse a plot path before any work: an image suffix matplotlib writes, and the rule of :mod:`tuner.fileio`.
+
+    Returns the image format.
+    """
+    from .errors import TunerInputError
+    from .fileio import check_target
+
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower()
+    supported = plt.figure().canvas.get_supported_filetypes()
+    plt.close("all")
+    if fmt not in supported:
+        raise TunerInputError(option, option.lstrip("-"), "must end in an image suffix ("
+                              + ", ".join(f".{k}" for k in sorted(supported)) + ")", str(path))
+    check_target(path, force=force, option=option, inputs=inputs)
+    return fmt
 
 
 def save_figure(fig, path: str | Path, *, force: bool = True, inputs=(), option: str = "--plot") -> Path:
     """Render to bytes, then write atomically (:mod:`tuner.fileio`): no half-written image is left behind."""
     import io
 
-    from .errors import TunerInputError
-    from .fileio import atomic_write_bytes, check_target
+    from .fileio import atomic_write_bytes
 
-    path = Path(path)
     try:
-        fmt = path.suffix.lstrip(".").lower() or "png"
-        if fmt not in fig.canvas.get_supported_filetypes():
-            raise TunerInputError(option, option.lstrip("-"), "must end in an image suffix ("
-                                  + ", ".join(f".{k}" for k in sorted(fig.canvas.get_supported_filetypes())) + ")",
-                                  str(path))
-        check_target(path, force=force, option=option, inputs=inputs)    # refuse before rendering
+        fmt = check_plot_target(path, force=force, inputs=inputs, option=option)
         buf = io.BytesIO()
         fig.savefig(buf, dpi=130, format=fmt)
         return atomic_write_bytes(path, buf.getvalue(), force=force, option=option, inputs=inputs)

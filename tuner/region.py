@@ -178,8 +178,10 @@ def volume_fraction(lin: LinearModel, model: str, box: GainBox, samples: int, se
     """Fraction of the gain box that stabilises, by uniform sampling, with a 95 % Wilson interval."""
     from .stability import classify
 
-    if samples < 1 or samples > limits.MAX_REGION_SAMPLES:
-        raise TunerInputError("--samples", "samples", f"must be between 1 and {limits.MAX_REGION_SAMPLES}", samples)
+    if samples < 1:
+        raise TunerInputError("--samples", "samples", "must be >= 1", samples)
+    if samples > limits.MAX_REGION_SAMPLES:
+        raise TunerInputError("--samples", "samples", f"must be at most {limits.MAX_REGION_SAMPLES}", samples)
     rng = np.random.default_rng(seed)
     lo, hi = box.bounds(lin.n_balls)
     basis = closed_loop_basis(lin, model)
@@ -266,16 +268,14 @@ def region_cli(args) -> dict:
     from .plant import linearise, operating_point
     from .rig import load_rig
 
-    from .fileio import check_target
-
     rig = load_rig(args.params)
     at = args.at or rig.tuning.at
-    if not 1 <= args.samples <= limits.MAX_REGION_SAMPLES:
-        raise TunerInputError("--samples", "samples", f"must be between 1 and {limits.MAX_REGION_SAMPLES}",
-                              args.samples)
+    if args.samples > limits.MAX_REGION_SAMPLES:     # before any work (volume_fraction checks it too)
+        raise TunerInputError("--samples", "samples", f"must be at most {limits.MAX_REGION_SAMPLES}", args.samples)
     inputs = (args.params, *(args.mark or []))
     if args.plot:                           # refuse before the work
-        check_target(args.plot, force=args.force, option="--plot", inputs=inputs)
+        from .plots import check_plot_target
+        check_plot_target(args.plot, force=args.force, inputs=inputs)
     if rig.n_balls < 2:
         raise TunerInputError(args.params, "balls", "must have at least 2 balls for region slices", rig.n_balls)
     if not 10 <= args.resolution <= limits.MAX_REGION_RESOLUTION:

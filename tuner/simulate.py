@@ -35,7 +35,8 @@ from .plant import equilibrium_gaps
 from .rig import Rig
 
 __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
-           "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "validate_design",
+           "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "validate_design", "check_samples",
+           "check_trials",
            "settling_metrics", "terminal_progress"]
 
 KINDS = ("reference", "sensor", "force", "impulse")
@@ -359,18 +360,25 @@ def settling_metrics(t: np.ndarray, z: np.ndarray, final: np.ndarray, t0: float,
     return {"settling_time_s": settle, "overshoot_percent": overshoot}
 
 
-def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
-                duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
-    """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks)."""
-    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
-        raise TunerInputError("--trials", "trials", "must be an integer >= 1", trials)
+def check_trials(trials: int, duration_s: float, sample_time_s: float) -> None:
+    """Refuse a Monte Carlo run beyond ``limits.MAX_TRIALS`` trials or ``limits.MAX_TRIAL_SAMPLES`` trial-samples."""
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)):
+        raise TunerInputError("--trials", "trials", "must be an integer", trials)
+    if trials < 1:
+        raise TunerInputError("--trials", "trials", "must be >= 1", trials)
     if trials > limits.MAX_TRIALS:
         raise TunerInputError("--trials", "trials", f"must be at most {limits.MAX_TRIALS}", trials)
-    n = check_samples(duration_s, config.sample_time_s)
+    n = check_samples(duration_s, sample_time_s)
     if trials * n > limits.MAX_TRIAL_SAMPLES:
         raise TunerInputError("--trials", "trials", f"times the {n} samples of each run must be at most "
                               f"{limits.MAX_TRIAL_SAMPLES:.0e} (at most {limits.MAX_TRIAL_SAMPLES // n} trials of "
                               f"{duration_s:g} s)", trials)
+
+
+def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
+                duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
+    """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks)."""
+    check_trials(trials, duration_s, config.sample_time_s)
     P = sample_uncertainty(rig, trials, seed)
     lev = np.zeros(trials, bool)
     fails, worst = [], None

@@ -1,0 +1,453 @@
+"""Hostile input and faults (issue 16), through the installed CLI in a subprocess with a time limit.
+
+Every case of the table runs ``python -m tuner …`` in a fresh temporary directory holding copies of
+its inputs and asserts: the exit status; for a refusal, exactly one line on stderr, no traceback and
+the expected fragment; and the file system unchanged (every entry's type, size, mtime and content,
+hidden temporary files included). The newcomer bad-value cases of ``test_cli.py`` run here too.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS, PUBLISHED
+from test_cli import BAD_PARAMS
+
+PAPER_TEXT = (PROBLEMS / "sun2018.yaml").read_text()
+# the file's own tuned design (results/sun2018/gains/full-default.yaml): stable on the full model
+DESIGN = (-3372.3914980600393, -36.998505913171236, 4125.442808245, 40.19103897943412)
+DESIGN_S = ",".join(repr(x) for x in DESIGN)
+PUB_S = ",".join(str(x) for x in PUBLISHED)
+TIMEOUT = 60
+IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
+
+
+def gains_text(g, extra: str = "") -> str:
+    return (f"format: tuner-gains/1\nrig: sun2018\ngains:\n  left: {{kp_rad_per_m: {g[0]!r}, kd_rad_s_per_m: {g[1]!r}}}\n"
+            f"{extra}  right: {{kp_rad_per_m: {g[2]!r}, kd_rad_s_per_m: {g[3]!r}}}\n")
+
+
+@lru_cache(maxsize=1)
+def controller_text() -> str:
+    """An exported controller file of the design (built once, in this process)."""
+    import yaml
+
+    import tuner
+    from tuner.export import build_export
+
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    content = build_export(rig, tuner.Gains.from_vector(DESIGN), timestamp="2026-01-01T00:00:00Z")
+    return yaml.safe_dump(content, sort_keys=False, width=1000)
+
+
+def cli(args, cwd, *, timeout=TIMEOUT, preamble: str | None = None, **kw) -> subprocess.CompletedProcess:
+    """``python -m tuner ARGS`` (or, with ``preamble``, that code first, then the CLI) in ``cwd``."""
+    if preamble is None:
+        cmd = [sys.executable, "-m", "tuner", *args]
+    else:
+        cmd = [sys.executable, "-c", preamble + "\nimport sys\nfrom tuner.cli import main\nsys.exit(main(sys.argv[1:]))",
+               *args]
+    env = {**os.environ, "PYTHONWARNINGS": "default"}      # a leaked warning would show on stderr
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env, **kw)
+
+
+def snapshot(d: Path) -> dict:
+    """Every entry under ``d`` (hidden ones too): type, size, mtime and a hash of regular files."""
+    out = {}
+    for root, dirs, files in os.walk(d):
+        for name in dirs + files:
+            p = Path(root, name)
+            st = os.lstat(p)
+            digest = hashlib.sha256(p.read_bytes()).hexdigest() if stat.S_ISREG(st.st_mode) else None
+            out[str(p.relative_to(d))] = (stat.S_IFMT(st.st_mode), st.st_size, st.st_mtime_ns, st.st_ino, digest)
+    return out
+
+
+# ---------------------------------------------------------------- setups: files a case needs
+def _paper(d: Path) -> None:
+    (d / "p.yaml").write_text(PAPER_TEXT)
+    (d / "g.yaml").write_text(gains_text(DESIGN))
+
+
+def with_files(**files: str | Callable[[], str]):
+    def setup(d: Path) -> None:
+        _paper(d)
+        for name, text in files.items():
+            (d / name.replace("__", ".")).write_text(text() if callable(text) else text)
+    return setup
+
+
+def bomb() -> str:
+    """Billion laughs under a real key: 9 levels of 9 aliases (9**9 values once expanded)."""
+    lines = ["  - &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    lines += [f"  - &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+    return PAPER_TEXT.replace("name: sun2018", "name:\n" + "\n".join(lines))
+
+
+def many_balls() -> str:
+    ball = "  - {name: b%d, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2.0e-3}\n"
+    return "name: many\nballs:\n" + "".join(ball % j for j in range(17)) + "magnet: {theta0_deg: 40}\n"
+
+
+def hard_link(d: Path) -> None:
+    _paper(d)
+    os.link(d / "p.yaml", d / "link.yaml")
+
+
+def symlink(d: Path) -> None:
+    _paper(d)
+    os.symlink(d / "target.yaml", d / "sym.yaml")      # dangling: the write would create target.yaml
+
+
+def fifo(d: Path) -> None:
+    _paper(d)
+    os.mkfifo(d / "fifo.yaml")
+
+
+def devices(d: Path) -> None:
+    """Private nodes of /dev/full (1, 7) and /dev/null (1, 3): a regression replaces these, never the real ones."""
+    _paper(d)
+    os.mknod(d / "full", 0o666 | stat.S_IFCHR, os.makedev(1, 7))
+    os.mknod(d / "null", 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+
+
+def existing(d: Path) -> None:
+    _paper(d)
+    (d / "out.yaml").write_text("precious\n")
+    (d / "out.png").write_text("precious\n")
+
+
+def not_a_dir(d: Path) -> None:
+    _paper(d)
+    (d / "file").write_text("x\n")
+
+
+ENOSPC = """
+import errno, os
+def _full(fd):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+os.fsync = _full
+"""
+
+
+@dataclass
+class Case:
+    id: str
+    args: list                          # "{d}" is replaced by the temporary directory
+    setup: Callable[[Path], None] = _paper
+    code: int = 2
+    fragment: str = ""                  # expected in the one line on stderr
+    preamble: str | None = None         # Python run before the CLI (fault injection)
+    marks: tuple = field(default_factory=tuple)
+
+
+P, G = "{d}/p.yaml", "{d}/g.yaml"
+EXPORT = ["export", P, G, "--timestamp", "t"]
+
+CASES = [
+    # -- never hang, never explode: the YAML loader
+    Case("alias-bomb", ["model", "{d}/bomb.yaml"], with_files(bomb__yaml=bomb), fragment="expands to more than"),
+    Case("alias-recursive", ["model", "{d}/rec.yaml"], with_files(rec__yaml="name: &a [*a]\n"),
+         fragment="alias inside its own anchor"),
+    Case("alias-count", ["model", "{d}/al.yaml"],
+         with_files(al__yaml="a: &a 1\nname: [" + ", ".join(["*a"] * 101) + "]\n"), fragment="too many aliases"),
+    Case("deep-nesting", ["model", "{d}/deep.yaml"],
+         with_files(deep__yaml="name: " + "[" * 100_000 + "]" * 100_000 + "\n"), fragment="nests too deeply"),
+    Case("deep-nesting-mappings", ["model", "{d}/deep.yaml"],
+         with_files(deep__yaml="".join("  " * i + f"k{i}:\n" for i in range(200)) + "  " * 200 + "x: 1\n"),
+         fragment="nests too deeply"),
+    Case("integer-400-digits", ["model", "{d}/int.yaml"],
+         with_files(int__yaml=PAPER_TEXT.replace("mass_kg: 0.0597", "mass_kg: 1" + "0" * 400)),
+         fragment="integer of 401 digits"),
+    Case("integer-5000-digits", ["model", "{d}/int.yaml"],
+         with_files(int__yaml=PAPER_TEXT.replace("mass_kg: 0.0597", "mass_kg: 1" + "0" * 5000)),
+         fragment="integer of 5001 digits"),
+    Case("file-too-large", ["model", "{d}/big.yaml"],
+         with_files(big__yaml=lambda: PAPER_TEXT + "#" * (2 << 20) + "\n"), fragment="must be at most 1048576 bytes"),
+    Case("too-many-balls", ["model", "{d}/many.yaml"], with_files(many__yaml=many_balls),
+         fragment="balls must have at most 16 items"),
+    Case("gains-file-alias-bomb", ["check", P, "{d}/gb.yaml"],
+         with_files(gb__yaml="format: tuner-gains/1\na0: &a0 [x, x, x, x, x, x, x, x, x]\n"
+                    + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 9))
+                    + "gains: *a8\n"), fragment="expands to more than"),
+    # -- duplicate keys, in every YAML the tool reads
+    Case("duplicate-top-key", ["model", "{d}/dup.yaml"],
+         with_files(dup__yaml=PAPER_TEXT.replace("name: sun2018", "name: sun2018\nname: other")),
+         fragment="name is given twice in one mapping (lines 4 and 5)"),
+    Case("duplicate-ball-key", ["check", "{d}/dup.yaml", G],
+         with_files(dup__yaml=PAPER_TEXT.replace("    mass_kg: 0.0597", "    mass_kg: 0.0597\n    mass_kg: 0.5")),
+         fragment="mass_kg is given twice in one mapping (lines 8 and 9)"),
+    Case("duplicate-flow-key", ["model", "{d}/dup.yaml"], with_files(dup__yaml="{name: a, name: b}\n"),
+         fragment="name is given twice in one mapping (lines 1 and 1)"),
+    Case("duplicate-gains-key", ["check", P, "{d}/gd.yaml"],
+         with_files(gd__yaml=gains_text(DESIGN, "  left: {kp_rad_per_m: 1, kd_rad_s_per_m: 2}\n")),
+         fragment="left is given twice in one mapping (lines 4 and 5)"),
+    Case("duplicate-controller-key", ["simulate", P, "--controller", "{d}/c.yaml", "--duration", "0.01"],
+         with_files(c__yaml=lambda: controller_text() + "sample_time_s: 0.001\n"),
+         fragment="sample_time_s is given twice in one mapping"),
+    # -- never explode: absurd sizes refused up front, with the limit
+    Case("simulate-duration-huge", ["simulate", P, "--gains", DESIGN_S, "--duration", "1e9"],
+         fragment="duration must be at most 2000000 samples"),
+    Case("simulate-duration-tiny", ["simulate", P, "--gains", DESIGN_S, "--duration", "1e-9", "--step-time", "0"],
+         fragment="duration must be at least 2 samples"),
+    Case("validate-trials-huge", ["validate", P, "--gains", DESIGN_S, "--trials", "1000000000"],
+         fragment="trials must be at most 1000000"),
+    Case("validate-trial-samples", ["validate", P, "--gains", DESIGN_S, "--trials", "1000000", "--duration", "100"],
+         fragment="times the 1000000 samples of each run must be at most"),
+    Case("export-trials-huge", [*EXPORT, "--out", "{d}/c.yaml", "--trials", "1000000000"],
+         fragment="trials must be at most 1000000"),
+    Case("region-resolution-huge", ["region", P, "--resolution", "100000"], fragment="resolution must be between 10"),
+    Case("region-samples-huge", ["region", P, "--samples", "1000000000000"], fragment="samples must be at most"),
+    # -- never destroy: one overwrite rule for every output
+    Case("export-out-is-params", [*EXPORT, "--out", P, "--force"], fragment="must not be one of the command's inputs"),
+    Case("export-out-is-gains-file", [*EXPORT, "--out", G, "--force"], fragment="must not be one of the command's"),
+    Case("export-out-hard-link-to-params", [*EXPORT, "--out", "{d}/link.yaml", "--force"], hard_link,
+         fragment="must not be one of the command's inputs"),
+    Case("export-out-exists", [*EXPORT, "--out", "{d}/out.yaml"], existing, fragment="already exists (use --force"),
+    Case("export-out-symlink", [*EXPORT, "--out", "{d}/sym.yaml", "--force"], symlink,
+         fragment="must not be a symbolic link"),
+    Case("export-out-fifo", [*EXPORT, "--out", "{d}/fifo.yaml", "--force"], fifo, fragment="it is a FIFO"),
+    Case("export-out-directory", [*EXPORT, "--out", "{d}", "--force"], fragment="it is a directory"),
+    Case("export-out-parent-is-file", [*EXPORT, "--out", "{d}/file/c.yaml"], not_a_dir,
+         fragment="its parent is not a directory"),
+    Case("export-out-parent-missing", [*EXPORT, "--out", "{d}/no/c.yaml"], fragment="must be in an existing directory"),
+    Case("export-out-unwritable-dir", [*EXPORT, "--out", "/proc/tuner-c.yaml"], fragment="must be writable"),
+    Case("export-out-disk-full", [*EXPORT, "--out", "{d}/c.yaml"], preamble=ENOSPC,
+         fragment="must be writable (No space left on device)"),
+    Case("export-out-dev-full", [*EXPORT, "--out", "{d}/full", "--force"], devices, fragment="it is a device",
+         marks=(pytest.mark.skipif(not IS_ROOT, reason="only root can make (and could replace) a device node"),)),
+    Case("export-out-dev-null", [*EXPORT, "--out", "{d}/null", "--force"], devices, fragment="it is a device",
+         marks=(pytest.mark.skipif(not IS_ROOT, reason="only root can make (and could replace) a device node"),)),
+    Case("tune-export-dev-full", ["tune", P, "--export", "{d}/full", "--force"], devices, fragment="it is a device",
+         marks=(pytest.mark.skipif(not IS_ROOT, reason="only root can make (and could replace) a device node"),)),
+    Case("tune-out-is-params", ["tune", P, "--out", P, "--force"], fragment="must not be one of the command's inputs"),
+    Case("tune-out-exists", ["tune", P, "--out", "{d}/out.yaml"], existing, fragment="already exists (use --force"),
+    Case("tune-out-equals-export", ["tune", P, "--out", "{d}/x.yaml", "--export", "{d}/x.yaml"],
+         fragment="--export: export must differ from --out"),
+    Case("simulate-plot-is-params", ["simulate", P, "--gains", DESIGN_S, "--plot", P, "--force"],
+         fragment="must end in an image suffix"),
+    Case("simulate-plot-is-controller", ["simulate", P, "--controller", "{d}/g.png", "--plot", "{d}/g.png", "--force"],
+         with_files(g__png=gains_text(DESIGN)), fragment="must not be one of the command's inputs"),
+    Case("simulate-plot-exists", ["simulate", P, "--gains", DESIGN_S, "--plot", "{d}/out.png"], existing,
+         fragment="already exists (use --force"),
+    Case("simulate-plot-not-an-image", ["simulate", P, "--gains", DESIGN_S, "--plot", "{d}/x.yaml"],
+         fragment="must end in an image suffix"),
+    Case("region-plot-exists", ["region", P, "--plot", "{d}/out.png"], existing, fragment="already exists"),
+    Case("region-plot-disk-full", ["region", P, "--samples", "100", "--resolution", "10", "--plot", "{d}/r.png"],
+         preamble=ENOSPC, fragment="must be writable (No space left on device)", marks=(pytest.mark.slow,)),
+]
+
+# the newcomer bad-value cases that already exit 2 (tests/test_cli.py), kept
+NEWCOMER = [Case(f"newcomer-params-{i}", ["model", "{d}/bad.yaml"], with_files(bad__yaml=text), fragment=frag)
+            for i, (text, frag) in enumerate(BAD_PARAMS)]
+NEWCOMER += [
+    Case("newcomer-gains-count", ["check", P, "--gains", "1,2,3"], fragment="must have 4 numbers"),
+    Case("newcomer-gains-word", ["check", P, "--gains", "1,2,3,abc"], fragment="kd2 must be a number; got 'abc'"),
+    Case("newcomer-gains-nan", ["check", P, "--gains", "1,2,3,nan"], fragment="kd2 must be finite"),
+    Case("newcomer-model-choice", ["check", P, "--gains", PUB_S, "--model", "fancy"], fragment="invalid choice"),
+    Case("newcomer-no-gains", ["check", P], fragment="gains are required"),
+    Case("newcomer-at-choice", ["model", P, "--at", "nowhere"], fragment="invalid choice"),
+    Case("newcomer-missing-file", ["model", "{d}/no/such.yaml"], fragment="file must exist"),
+    Case("newcomer-gains-missing-ball", ["check", P, "{d}/g1.yaml"],
+         with_files(g1__yaml="format: tuner-gains/1\ngains:\n  left: {kp_rad_per_m: 1, kd_rad_s_per_m: 2}\n"),
+         fragment="gains.right is required"),
+    Case("newcomer-stated-needs-gaps", ["model", "{d}/ng.yaml", "--at", "stated"],
+         with_files(ng__yaml="name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, "
+                    "gap_compensation_m: 2e-3}\nmagnet: {theta0_deg: 40}\n"), fragment="balls[0].gap_m is required"),
+]
+
+
+def _params(cases):
+    return [pytest.param(c, id=c.id, marks=c.marks) for c in cases]
+
+
+@pytest.mark.parametrize("case", _params(CASES + NEWCOMER))
+def test_refused_cleanly_and_nothing_changes(tmp_path, case):
+    case.setup(tmp_path)
+    before = snapshot(tmp_path)
+    t0 = time.monotonic()
+    proc = cli([a.replace("{d}", str(tmp_path)) for a in case.args], tmp_path, preamble=case.preamble)
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == case.code, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr[-2000:]
+    assert case.fragment in proc.stderr, proc.stderr
+    assert len(proc.stderr) < 600                            # never an expanded tree in the message
+    assert proc.stdout == ""
+    assert snapshot(tmp_path) == before                      # nothing written, nothing left behind
+    assert elapsed < 30, f"{case.id} took {elapsed:.1f} s"
+    assert not Path("/proc/tuner-c.yaml").exists()
+
+
+# ---------------------------------------------------------------- a failure is a failure
+def test_non_finite_simulation_is_diverged_and_json_is_valid(tmp_path):
+    _paper(tmp_path)
+    before = snapshot(tmp_path)
+    args = ["simulate", "p.yaml", "--gains", DESIGN_S, "--step", "force:left:1e308", "--duration", "0.2"]
+    proc = cli([*args, "--json"], tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr    # no traceback, no numpy warning
+    rep = json.loads(proc.stdout)
+    assert rep["levitated"] is False and rep["failure"].startswith("diverged")
+    assert rep["failure_time_s"] == pytest.approx(0.1, abs=1e-3)      # the step time
+    assert rep["final_displacement_m"]["left"] is None and rep["non_finite"]["final_displacement_m.left"] == "nan"
+    assert rep["model"] == "full"
+    text = cli(args, tmp_path)
+    assert text.returncode == 0 and text.stderr == "" and "diverged" in text.stdout and "LEVITATED" not in text.stdout
+    assert "nan" not in text.stdout.split("peak")[0]
+    assert snapshot(tmp_path) == before
+
+
+def test_non_finite_trials_are_failures_in_validate(tmp_path):
+    _paper(tmp_path)
+    exact = PAPER_TEXT.replace("mass_rel: 0.01", "mass_rel: 0").replace("force_constant_rel: 0.05", "force_constant_rel: 0")
+    exact = exact.replace("gap_compensation_rel: 0.05", "gap_compensation_rel: 0").replace("theta0_rel: 0.01", "theta0_rel: 0")
+    (tmp_path / "p.yaml").write_text(exact)     # every trial the nominal rig: each levitates until the step
+    proc = cli(["validate", "p.yaml", "--gains", DESIGN_S, "--trials", "3", "--duration", "0.15", "--step-time",
+                "0.1", "--step", "force:left:1e308", "--json"], tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    rep = json.loads(proc.stdout)
+    assert rep["levitated"] == 0 and rep["failures"] == {"diverged": 3}
+
+
+# ---------------------------------------------------------------- Ctrl-C and progress
+@pytest.mark.parametrize("args", [
+    ["validate", "p.yaml", "--gains", DESIGN_S, "--trials", "2000", "--duration", "5"],
+    ["export", "p.yaml", "g.yaml", "--out", "c.yaml", "--trials", "5000", "--timestamp", "t"],
+], ids=["validate", "export-with-monte-carlo"])
+def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args):
+    _paper(tmp_path)
+    before = snapshot(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "tuner", *args], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(2.5)                                   # imports done, the simulation running
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err, err
+    assert out == ""
+    assert snapshot(tmp_path) == before
+
+
+def test_progress_only_on_a_terminal(tmp_path):
+    import pty
+
+    _paper(tmp_path)
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "tuner", "simulate", "p.yaml", "--gains", DESIGN_S,
+                               "--duration", "0.15", "--step-time", "0", "--json"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=slave,
+                              timeout=TIMEOUT)
+        os.close(slave)
+        slave = None
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        if slave is not None:
+            os.close(slave)
+        os.close(master)
+    assert proc.returncode == 0 and json.loads(proc.stdout)["levitated"] is True
+    assert b"simulating [" in seen and b"100%" in seen
+    piped = cli(["simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "0.15", "--step-time", "0", "--json"], tmp_path)
+    assert piped.returncode == 0 and piped.stderr == ""        # no progress into a pipe or a log
+
+
+# ---------------------------------------------------------------- writes that succeed follow the same rule
+def test_force_replaces_a_regular_file_atomically(tmp_path):
+    existing(tmp_path)
+    proc = cli(["export", "p.yaml", "g.yaml", "--out", "out.yaml", "--force", "--timestamp", "t"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out.yaml").read_text().startswith("# tuner-controller v1")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.yaml", "out.png", "out.yaml", "p.yaml"]   # no temp
+
+
+def test_atomic_write_leaves_nothing_on_any_failure(tmp_path, monkeypatch):
+    """The API side: an interrupt or a full disk mid-write removes the unique temporary file."""
+    import errno
+
+    from tuner.errors import TunerInputError
+    from tuner.fileio import atomic_write_text
+
+    target = tmp_path / "x.yaml"
+    target.write_text("old\n")
+    real_write = os.write
+    for exc in (OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt()):
+        def boom(fd, data, exc=exc):
+            real_write(fd, bytes(data)[:3])
+            raise exc
+        monkeypatch.setattr(os, "write", boom)
+        with pytest.raises((TunerInputError, KeyboardInterrupt)):
+            atomic_write_text(target, "new content\n", force=True)
+        monkeypatch.setattr(os, "write", real_write)
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["x.yaml"] and target.read_text() == "old\n"
+
+
+# ---------------------------------------------------------------- one model, one verdict
+def _decay(poles) -> float:
+    return -max(re for re, _ in poles)
+
+
+def test_tune_then_check_give_the_same_model_and_decay(tmp_path):
+    _paper(tmp_path)
+    tuned = cli(["tune", "p.yaml", "--out", "t.yaml", "--no-simulate", "--json"], tmp_path)
+    assert tuned.returncode == 0, tuned.stderr
+    t = json.loads(tuned.stdout)
+    checked = cli(["check", "p.yaml", "t.yaml", "--json"], tmp_path)
+    c = json.loads(checked.stdout)
+    assert c["model"] == t["spec"]["model"] == "full"
+    # the decay recomputed independently: eigenvalues of the full model's closed-loop matrix
+    import tuner
+    from tuner.stability import closed_loop_matrix
+    lin = tuner.linearise(tuner.operating_point(tuner.load_rig(tmp_path / "p.yaml")))
+    alpha = -np.max(np.linalg.eigvals(closed_loop_matrix(lin, tuner.Gains.from_vector(t["gains"]), "full")).real)
+    assert _decay(c["poles"]) == pytest.approx(t["decay_rate"], rel=1e-6) == pytest.approx(alpha, rel=1e-6)
+    assert alpha > 20        # the tuned design, not the servo model's 7.7 1/s of the old default
+
+
+@pytest.mark.slow
+def test_three_balls_verdict_is_the_same_in_tune_and_check(tmp_path):
+    f = str(PROBLEMS / "three-balls.yaml")
+    tuned = cli(["tune", f, "--out", "t.yaml", "--no-simulate", "--json"], tmp_path, timeout=300)
+    t = json.loads(tuned.stdout)
+    assert tuned.returncode == 0 and t["status"] == "optimal", tuned.stderr
+    c = json.loads(cli(["check", f, "t.yaml", "--json"], tmp_path).stdout)
+    assert c["model"] == t["spec"]["model"] and c["stable"] is True
+    assert _decay(c["poles"]) == pytest.approx(t["decay_rate"], rel=1e-6)
+
+
+def test_three_balls_default_model_is_the_files(tmp_path):
+    f = str(PROBLEMS / "three-balls.yaml")
+    rep = json.loads(cli(["check", f, "--gains", ",".join(["1"] * 6), "--json"], tmp_path).stdout)
+    assert rep["model"] == "full"
+
+
+README_GAINS = "-5688.0,-83.72,6884.6,93.13"        # the README's API example (kp1, kd1, kp2, kd2)
+
+
+def test_readme_gains_get_one_verdict_from_check_and_export(tmp_path):
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "kp=(-5688.0, 6884.6), kd=(-83.72, 93.13)" in readme
+    _paper(tmp_path)
+    c = json.loads(cli(["check", "p.yaml", "--gains", README_GAINS, "--json"], tmp_path).stdout)
+    e = cli(["export", "p.yaml", "--gains", README_GAINS, "--out", "c.yaml", "--json"], tmp_path)
+    exported = e.returncode == 0
+    assert c["stable"] == exported, (c["stable"], e.stdout, e.stderr)
+    assert json.loads(e.stdout)["model"] == c["model"] == "full"
