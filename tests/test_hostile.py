@@ -211,6 +211,10 @@ CASES = [
          fragment="trials must be at most 1000000"),
     Case("region-resolution-huge", ["region", P, "--resolution", "100000"], fragment="resolution must be between 10"),
     Case("region-samples-huge", ["region", P, "--samples", "1000000000000"], fragment="samples must be at most"),
+    Case("check-gains-1e308", ["check", P, "--gains", "-1e308,1e308,-1e308,1e308"],
+         fragment="kp1 must be at most 1e+12 in magnitude"),
+    Case("check-gains-file-1e300", ["check", P, "{d}/gh.yaml"], with_files(gh__yaml=gains_text((1e300, 2, 1, 2))),
+         fragment="kp1 must be at most 1e+12 in magnitude"),
     # -- never destroy: one overwrite rule for every output
     Case("export-out-is-params", [*EXPORT, "--out", P, "--force"], fragment="must not be one of the command's inputs"),
     Case("export-out-is-gains-file", [*EXPORT, "--out", G, "--force"], fragment="must not be one of the command's"),

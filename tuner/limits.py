@@ -6,7 +6,7 @@ Each limit keeps one command within seconds to minutes and well under a gigabyte
 from __future__ import annotations
 
 __all__ = ["MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
-           "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
+           "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
            "MAX_REGION_RESOLUTION", "TABLE", "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
@@ -14,6 +14,7 @@ MAX_YAML_DEPTH = 64               # nesting of mappings and lists
 MAX_YAML_ALIASES = 100            # uses of an anchor (*name)
 MAX_YAML_NODES = 100_000          # values after expanding every alias
 MAX_INT_DIGITS = 30               # digits of an integer literal (|x| < 1e30)
+MAX_GAIN = 1e12                   # |kp| [rad/m] and |kd| [rad·s/m]: beyond, the polynomial overflows
 MAX_BALLS = 16                    # balls of a rig
 MAX_SIM_SAMPLES = 2_000_000       # controller samples of one simulated run (duration / sample time)
 MAX_TRIALS = 1_000_000            # Monte Carlo trials (validate, export --trials)
@@ -29,6 +30,7 @@ TABLE = (
     ("an integer literal", f"at most {MAX_INT_DIGITS} digits"),
     ("duplicate keys in one mapping", "refused, naming the key and both lines"),
     ("balls", f"at most {MAX_BALLS}"),
+    ("a gain (`--gains`, gains files)", f"at most {MAX_GAIN:g} in magnitude (kp in rad/m, kd in rad·s/m)"),
     ("samples of one simulated run (`simulate --duration` / sample time)", f"at most {MAX_SIM_SAMPLES}"),
     ("Monte Carlo trials (`validate --trials`, `export --trials`)", f"at most {MAX_TRIALS}"),
     ("trials × samples of one Monte Carlo run", f"at most {MAX_TRIAL_SAMPLES:.0e}"),

@@ -79,7 +79,18 @@ def parse_gains(text: str, n_balls: int, source: str = "--gains") -> Gains:
         if not math.isfinite(x):
             raise GainsError(source, name, "must be finite", p)
         vals.append(x)
-    return Gains.from_vector(vals)
+    return check_gain_magnitude(Gains.from_vector(vals), source)
+
+
+def check_gain_magnitude(gains: Gains, source: str = "gains") -> Gains:
+    """Refuse a gain beyond ``limits.MAX_GAIN`` in magnitude (its polynomial would overflow); return the gains."""
+    from . import limits
+
+    for i, x in enumerate(gains.vector):
+        if not abs(x) <= limits.MAX_GAIN:
+            raise GainsError(source, f"{'kp' if i % 2 == 0 else 'kd'}{i // 2 + 1}",
+                             f"must be at most {limits.MAX_GAIN:g} in magnitude (rad/m, rad·s/m)", float(x))
+    return gains
 
 
 def default_model(lin_or_rig) -> str:
@@ -474,6 +485,7 @@ def _advice(lin: LinearModel, model: str, conds: Sequence[Condition], gains: Gai
 def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> StabilityReport:
     """Hurwitz verdict, named conditions, poles (eigenvalues of the assembled closed loop) and advice."""
     model = model or default_model(lin)
+    check_gain_magnitude(gains)
     if len(gains.kp) != lin.n_balls or len(gains.kd) != lin.n_balls:
         raise GainsError("api", "gains", f"must have {lin.n_balls} kp and kd values", len(gains.kp))
     basis = closed_loop_basis(lin, model)
