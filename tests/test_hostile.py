@@ -344,6 +344,23 @@ def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args):
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow       # the interrupt takes effect at the next progress report (~10 s into a radius run)
+def test_ctrl_c_inside_the_solver_is_not_an_infeasible_verdict(tmp_path):
+    """IPOPT swallows the KeyboardInterrupt of its callback; tuner still stops: exit 130, nothing written."""
+    _paper(tmp_path)
+    before = snapshot(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "tuner", "tune", "p.yaml", "--objective", "radius", "--out",
+                             "t.yaml"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    # CasADi itself prints a WARNING line when it catches the interrupt; tuner adds exactly one
+    ours = [line for line in err.splitlines() if not line.startswith("CasADi")]
+    assert ours == ["tuner: interrupted (Ctrl-C): nothing written"], err
+    assert out == "" and snapshot(tmp_path) == before
+
+
 def test_progress_only_on_a_terminal(tmp_path):
     import pty
 

@@ -207,6 +207,8 @@ def _print_check(rep: dict) -> None:
 
 # ---------------------------------------------------------------- tune
 def _progress(i: int, n: int) -> None:
+    from .interrupt import check
+    check()                                 # a Ctrl-C the solver swallowed stops here
     if sys.stderr.isatty():
         print(f"\rtuner: start {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
@@ -617,7 +619,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_INPUT
+    from . import interrupt
     old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
+    old_sigint = interrupt.install()
     try:
         if args.command == "model":
             rep = model_report(args.params, args.at)
@@ -670,6 +674,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_REFUSED
     finally:
         np.seterr(**old_err)
+        interrupt.restore(old_sigint)
 
 
 if __name__ == "__main__":  # pragma: no cover

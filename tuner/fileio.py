@@ -68,6 +68,9 @@ def check_target(path: str | Path, *, force: bool, option: str = "--out",
 def atomic_write_bytes(path: str | Path, data: bytes, *, force: bool = False, option: str = "--out",
                        inputs: Iterable[str | Path | None] = ()) -> Path:
     """Write ``data`` to ``path`` atomically under the rules of this module; return the path."""
+    from .interrupt import check
+
+    check()                     # after a Ctrl-C (even one a solver swallowed) nothing is written
     inputs = tuple(inputs)
     target = check_target(path, force=force, option=option, inputs=inputs)
     key = option.lstrip("-")
@@ -85,6 +88,7 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, force: bool = False, op
         finally:
             os.close(fd)
         check_target(path, force=force, option=option, inputs=inputs)   # nothing changed meanwhile
+        check()
         os.replace(tmp, target)
         tmp = None
         try:

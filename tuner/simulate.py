@@ -416,6 +416,8 @@ def terminal_progress(label: str):
     state = {"last": -1}
 
     def show(x: float):
+        from .interrupt import check
+        check()
         pct = int(100 * x)
         if pct != state["last"]:
             state["last"] = pct
