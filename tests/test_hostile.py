@@ -183,6 +183,8 @@ CASES = [
          with_files(gb__yaml="format: tuner-gains/1\na0: &a0 [x, x, x, x, x, x, x, x, x]\n"
                     + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 9))
                     + "gains: *a8\n"), fragment="expands to more than"),
+    Case("params-fifo", ["model", "{d}/fifo.yaml"], fifo, fragment="file must be a regular file"),
+    Case("gains-file-fifo", ["check", P, "{d}/fifo.yaml"], fifo, fragment="must be a regular file"),
     # -- duplicate keys, in every YAML the tool reads
     Case("duplicate-top-key", ["model", "{d}/dup.yaml"],
          with_files(dup__yaml=PAPER_TEXT.replace("name: sun2018", "name: sun2018\nname: other")),
@@ -293,6 +295,12 @@ def test_refused_cleanly_and_nothing_changes(tmp_path, case):
     assert snapshot(tmp_path) == before                      # nothing written, nothing left behind
     assert elapsed < 30, f"{case.id} took {elapsed:.1f} s"
     assert not Path("/proc/tuner-c.yaml").exists()
+
+
+def test_verify_of_a_fifo_is_refused_without_blocking(tmp_path):
+    fifo(tmp_path)
+    proc = cli(["verify", "fifo.yaml"], tmp_path, timeout=20)
+    assert proc.returncode == 3 and "not a regular file" in proc.stdout and "Traceback" not in proc.stderr
 
 
 # ---------------------------------------------------------------- a failure is a failure

@@ -229,6 +229,7 @@ def tune_report(args) -> tuple[dict, int]:
     res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
+    rep.setdefault("model", prob.model)
     content = refused = None
     if res.ok and args.export:              # built (and validated) before anything is written
         from .export import ExportRefused, build_export, write_export
@@ -394,7 +395,7 @@ def validate_report(args) -> dict:
 
 
 def _print_validate(rep: dict) -> None:
-    print(f"rig {rep['rig']}: {rep['levitated']} of {rep['trials']} trials levitated "
+    print(f"rig {rep['rig']} (model {rep['model']}): {rep['levitated']} of {rep['trials']} trials levitated "
           f"({rep['levitated_fraction']:.1%}), seed {rep['seed']}, {rep['duration_s']} s each")
     if rep["failures"]:
         print("  failures: " + ", ".join(f"{k}: {v}" for k, v in rep["failures"].items()))
@@ -644,7 +645,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "export":
             rep, code = export_report(args)
             print(_json(rep)) if args.json else print(
-                f"wrote {rep['out']} (checksum {rep['checksum'][:16]}…)" if rep["ok"] else f"refused: {rep['reason']}")
+                f"wrote {rep['out']} (model {rep['model']}, checksum {rep['checksum'][:16]}…)" if rep["ok"]
+                else f"refused: {rep['reason']}")
             if code != EXIT_OK:
                 print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
             return code

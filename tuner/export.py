@@ -244,6 +244,8 @@ def read_controller(path: str | Path, params_sha256: str | None = None) -> Expor
     from .rig import safe_load
 
     p = Path(path)
+    if p.exists() and not p.is_file():      # a FIFO or a device would block or never end
+        raise ControllerRefused(str(path), ["not a regular file"])
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
