@@ -155,9 +155,7 @@ def _load_gains_arg(args, rig):
 def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
     from .plant import linearise, operating_point
     from .rig import load_rig
-    from .stability import analyse
-
-    from .stability import default_model
+    from .stability import analyse, default_model
 
     rig = load_rig(path)
     ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)

@@ -21,7 +21,7 @@ from .errors import ParameterError
 
 __all__ = [
     "Ball", "Magnet", "Servo", "Sensor", "ControllerSpec", "Uncertainty", "MagneticCircuit",
-    "TuningDefaults", "RigUnits", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
+    "TuningDefaults", "RigUnits", "Rig", "load_rig", "rig_from_mapping", "read_yaml", "safe_load", "YAMLRefused",
 ]
 
 RPM = 2.0 * math.pi / 60.0
