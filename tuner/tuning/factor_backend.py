@@ -71,6 +71,9 @@ _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt
           "ipopt.acceptable_constr_viol_tol": 1e-9, "error_on_fail": False}
 
 
+_POLISH = 3          # restarts of a converged start from its own gains (see solve_factor)
+
+
 def factor_conditions(factor, alpha=None, zeta=None, radius=None) -> dict:
     """Hurwitz conditions (each ≥ 0) of one real factor [1, b, c] or [1, a] for each region asked.
 
@@ -364,6 +367,18 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             if x is not None:
                 reached.append(x[:kb.size] * kscale)
             continue
+        # an interior-point run can stop at a degenerate KKT point of the factored NLP (e.g. a double real
+        # pole on the decay line) that is not a local optimum in the gains: restart from its gains with
+        # a fresh factorisation and barrier until the restart no longer improves (at most _POLISH times)
+        for _ in range(_POLISH):
+            if time.perf_counter() > deadline:
+                break
+            res2, _st, it2, x2, used2 = attempt(*nlp.start(res.gains.vector))
+            run["iterations"] += it2
+            if res2 is None or res2.objective_value <= res.objective_value * (1 + 1e-6):
+                break
+            run["polished"] = run.get("polished", 0) + 1
+            res, x, used = res2, x2, used2
         bound_margin, cap = used
         res.certificate = {"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap}
         candidates.append(res)
