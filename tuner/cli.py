@@ -1,8 +1,8 @@
 """Command-line interface: parses, calls the library, prints. Nothing else.
 
 Exit status: 0 success (also for an unstable verdict: the verdict is data),
-2 bad input (one line on stderr, nothing written), 3 a refusal or infeasible
-specification, 130 interrupted (Ctrl-C: one line, nothing written).
+2 bad input (one line on stderr, nothing written), 3 a refusal or no design (a
+tuning status other than optimal), 130 interrupted (Ctrl-C: one line, nothing written).
 """
 from __future__ import annotations
 
@@ -534,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "  tuner simulate problems/sun2018.yaml --controller g.yaml --step reference:left:2e-6 "
                        "--plot step.png\n"
                        "  tuner export problems/sun2018.yaml g.yaml --out controller.yaml\n"
-                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused/infeasible, "
+                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused or no design, "
                        "130 interrupted\n"
                        "every reporting command takes --json; each command has its own --help")
     p.add_argument("--version", action="version", version=f"tuner {__version__}")
