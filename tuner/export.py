@@ -463,12 +463,44 @@ def check_against_rig(content: dict, rig) -> list[str]:
     from .stability import closed_loop_basis
     from .plant import linearise, operating_point
 
-    c = closed_loop_basis(linearise(operating_point(rig)), "full").coefficients(gains.vector[None, :])[0]
+    lin = linearise(operating_point(rig))
+    c = closed_loop_basis(lin, "full").coefficients(gains.vector[None, :])[0]
     roots = np.roots(c)
     if not np.all(roots.real < 0):
         reasons.append(f"stability: the closed-loop polynomial rebuilt from the parameter file and the file's gains "
                        f"has a root with real part {roots.real.max():.6g} 1/s (unstable)")
+    reasons += _check_validation_figures(content.get("validation"), lin, gains)
     return list(dict.fromkeys(reasons))
+
+
+def _check_validation_figures(v, lin, gains) -> list[str]:
+    """The validation's eigenvalue figures (model, decay, damping, poles), recomputed from the rig and the
+    file's gains. The simulation and Monte Carlo records are not re-run here (that is `tuner validate`)."""
+    from .stability import analyse
+
+    if not isinstance(v, dict):
+        return ["validation is not a mapping"]
+    if v.get("model") != "full":
+        return [f"validation.model is {v.get('model')!r}; the export checks the full model"]
+    rep = analyse(lin, gains, "full")
+    want = {"decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping}
+    out = []
+    for key, w in want.items():
+        try:
+            ok = math.isclose(float(v.get(key)), w, rel_tol=1e-9, abs_tol=1e-12)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            out.append(f"validation.{key} is {v.get(key)!r}; recomputed from the parameter file and the file's "
+                       f"gains: {w:.12g}")
+    try:
+        got = np.sort_complex(np.array([complex(re, im) for re, im in v.get("poles_1_s")]))
+        same = got.shape == rep.poles.shape and np.allclose(got, np.sort_complex(rep.poles), rtol=1e-9, atol=1e-9)
+    except (TypeError, ValueError):
+        same = False
+    if not same:
+        out.append("validation.poles_1_s differ from the poles recomputed from the parameter file and the file's gains")
+    return out
 
 
 def load_rig_controller(path: str | Path, trials: int = 1, params_sha256: str | None = None,
