@@ -381,8 +381,13 @@ def _validate(p: TuningProblem) -> None:
     if p.formulation not in FORMULATIONS:
         raise TunerInputError("--formulation", "formulation", f"must be one of {', '.join(FORMULATIONS)}",
                               p.formulation)
-    if p.starts < 1:
-        raise TunerInputError("--starts", "starts", "must be >= 1", p.starts)
+    from .. import limits
+
+    if not 1 <= p.starts <= limits.MAX_STARTS:
+        raise TunerInputError("--starts", "starts", f"must be in 1 … {limits.MAX_STARTS}", p.starts)
+    if not (math.isfinite(p.time_limit_s) and 0 < p.time_limit_s <= limits.MAX_TIME_LIMIT_S):
+        raise TunerInputError("--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
+                              p.time_limit_s)
     if p.model not in ("ideal", "servo", "full"):
         raise TunerInputError("--model", "model", "must be one of ideal, servo, full", p.model)
     if p.model != "ideal" and p.rig.servo is None and p.model == "servo":
