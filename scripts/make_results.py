@@ -514,7 +514,7 @@ def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None)
     if step:
         argv += ["--step", step]
     if plot is not None:
-        argv += ["--plot", str(plot)]
+        argv += ["--plot", str(plot), "--force"]
     return simulate_report(build_parser().parse_args(argv))
 
 
