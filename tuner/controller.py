@@ -60,13 +60,25 @@ class ControllerConfig:
 
 
 class RigController:
-    """Vectorised over ``trials`` independent controllers (one per Monte Carlo trial)."""
+    """Vectorised over ``trials`` independent controllers (one per Monte Carlo trial).
 
-    def __init__(self, config: ControllerConfig, trials: int = 1):
+    ``kp``, ``kd`` (shape (trials, N)) and ``derivative_filter_s`` (shape (trials,)) optionally
+    give every trial its own gains and filter τ (a survival envelope of many designs in one run);
+    the rest of ``config`` is shared. Without them every trial runs ``config``'s gains.
+    """
+
+    def __init__(self, config: ControllerConfig, trials: int = 1, *, kp=None, kd=None, derivative_filter_s=None):
         self.config = config
         self.trials = int(trials)
+        n = config.n_balls
+        self._per_trial = kp is not None or kd is not None
         self._kp = np.asarray(config.kp_rad_per_m, float)
         self._kd = np.asarray(config.kd_rad_s_per_m, float)
+        if self._per_trial:
+            self._kp = np.broadcast_to(np.asarray(self._kp if kp is None else kp, float), (self.trials, n)).copy()
+            self._kd = np.broadcast_to(np.asarray(self._kd if kd is None else kd, float), (self.trials, n)).copy()
+        self._tau = config.derivative_filter_s if derivative_filter_s is None else \
+            np.broadcast_to(np.asarray(derivative_filter_s, float), (self.trials,))[:, None].copy()
         self._d0 = np.asarray(config.setpoint_gaps_m, float)
         self.reset()
 
@@ -93,10 +105,13 @@ class RigController:
         if self._first:
             self._z_prev = z.copy()
             self._first = False
-        self._v = (c.derivative_filter_s * self._v + (z - self._z_prev)) / (c.derivative_filter_s + c.sample_time_s)
+        self._v = (self._tau * self._v + (z - self._z_prev)) / (self._tau + c.sample_time_s)
         self._z_prev = z
         e = z if reference_m is None else z - np.asarray(reference_m, float)
-        u = -(e @ self._kp + self._v @ self._kd)
+        if self._per_trial:
+            u = -(np.einsum("ij,ij->i", e, self._kp) + np.einsum("ij,ij->i", self._v, self._kd))
+        else:
+            u = -(e @ self._kp + self._v @ self._kd)
         raw = c.theta0_rad + u
         cmd = np.clip(raw, *c.angle_limits_rad)
         if c.trip_gap_window_m is not None:

@@ -207,6 +207,15 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     tail_v = np.zeros(M)
     tail_lo = np.full((M, N), np.inf)
     tail_hi = np.full((M, N), -np.inf)
+    # first time each limit was reached (survival's bound_by) and the command's statistics at rest
+    first_speed = np.full(M, np.nan)
+    first_angle = np.full(M, np.nan)
+    first_cmd = np.full(M, np.nan)
+    cmd_lo, cmd_hi = config.angle_limits_rad
+    tail_tr = np.zeros(M)
+    tail_tr2 = np.zeros(M)
+    tail_tr_lo = np.full(M, np.inf)
+    tail_tr_hi = np.full(M, -np.inf)
     rec_z = np.empty((n_samples, N)) if record else None
     rec_tr = np.empty(n_samples) if record else None
     rec_th = np.empty(n_samples) if record else None
@@ -270,6 +279,9 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             om = np.where(hit, 0.0, om)
         saturated = (np.abs(om) >= wmax * (1 - 1e-9)) | (th <= th_lo) | (th >= th_hi)
         sat += saturated * alive * T
+        first_speed = np.where(np.isnan(first_speed) & alive & (np.abs(om) >= wmax * (1 - 1e-9)), t, first_speed)
+        first_angle = np.where(np.isnan(first_angle) & alive & ((th <= th_lo) | (th >= th_hi)), t, first_angle)
+        first_cmd = np.where(np.isnan(first_cmd) & alive & ((th_ref <= cmd_lo) | (th_ref >= cmd_hi)), t, first_cmd)
         max_exc = np.maximum(max_exc, np.abs(th - config.theta0_rad) * alive)
         max_w = np.maximum(max_w, np.abs(om) * alive)
         max_z = np.maximum(max_z, np.max(np.abs(z), axis=1) * alive)
@@ -279,6 +291,10 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             tail_v = np.maximum(tail_v, np.max(np.abs(v), axis=1))
             tail_lo = np.minimum(tail_lo, z)
             tail_hi = np.maximum(tail_hi, z)
+            tail_tr += th_ref
+            tail_tr2 += th_ref ** 2
+            tail_tr_lo = np.minimum(tail_tr_lo, th_ref)
+            tail_tr_hi = np.maximum(tail_tr_hi, th_ref)
         if record:
             rec_z[i] = z[0]
             rec_tr[i] = th_ref[0]
@@ -286,12 +302,17 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
         if progress is not None and (i % every == 0 or i == n_samples - 1):
             progress((i + 1) / n_samples)
     final = tail_sum / max(tail_n, 1)
+    tr_mean = tail_tr / max(tail_n, 1)
+    extras = {"first_speed_limit_s": first_speed, "first_angle_limit_s": first_angle,
+              "first_command_limit_s": first_cmd, "final_span_per_ball_m": tail_hi - tail_lo,
+              "command_rms_at_end_rad": np.sqrt(np.maximum(tail_tr2 / max(tail_n, 1) - tr_mean ** 2, 0.0)),
+              "command_span_at_end_rad": tail_tr_hi - tail_tr_lo}
     return SimResult(levitated=alive.copy(), failure=failure, failure_time_s=fail_t, final_displacement_m=final,
                      max_angle_excursion_rad=max_exc, max_speed_rad_s=max_w, saturation_time_s=sat,
                      max_displacement_m=max_z, final_speed_m_s=tail_v,
                      final_span_m=np.max(tail_hi - tail_lo, axis=1),
                      t=np.arange(n_samples) * T if record else None, z=rec_z, theta_ref=rec_tr, theta=rec_th,
-                     extras={"sensor": ("ideal: the file has no sensor section (no quantisation, no range)"
+                     extras={**extras, "sensor": ("ideal: the file has no sensor section (no quantisation, no range)"
                                         if sensor is None else
                                         f"quantised to {sensor.resolution_m:g} m" if res_q else
                                         "not quantised (quantise=False)")})

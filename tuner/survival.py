@@ -1,0 +1,541 @@
+"""Survival envelope: the largest disturbance of each kind a design survives on the nonlinear rig.
+
+For every disturbance kind (sensor offset, reference step, force step, impulse), every ball and
+both signs, :func:`survival_envelope` finds the largest magnitude after which the nonlinear closed
+loop of :func:`tuner.simulate.simulate` (servo speed, torque and angle limits, sampling, delay,
+derivative filter, quantisation, sensor range, the trip rule) keeps every ball levitated and comes
+back to rest.
+
+**Survived** means: no ball struck the yoke, no measured gap left the sensor range, the controller
+did not trip, the state stayed finite, and the run ends **at rest**: over the rest window (the last
+10 % of the run, the window of :class:`tuner.simulate.SimResult`'s ``final_*`` fields) every ball's
+peak-to-peak displacement is within its **rest band** ``max(settle_band(rig), 1.5 · j0_j)``, where
+``j0_j`` is the same design's rest jitter (peak-to-peak of ball j over the same window in an
+undisturbed run of the same length, simulated in the same vectorised run) and ``settle_band`` is
+the rest band of :func:`tuner.simulate.validate_design` (5 % of the smallest equilibrium gap, at
+least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle, so "at rest" is
+"no more restless than the design is anyway".
+
+**Search.** Each case starts from a physically scaled guess (sensor and reference: 0.5 % of the
+ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap
+times sqrt(a_j), the open-loop rate), brackets by geometric growth, then narrows the bracket by
+multi-section (``points`` magnitudes per case per round, geometrically spaced) until
+hi/lo ≤ 1 + ``tolerance``. Every case of every design advances in the same round: one vectorised
+:func:`tuner.simulate.simulate` per round, with per-trial disturbances and per-trial gains and
+filter τ (:class:`tuner.controller.RigController`). The disturbance is applied at ``step_time_s``
+(0.1 s, as ``tuner simulate``'s default): the quantisation limit cycle makes the envelope depend
+on the phase it meets, so the time is part of the definition.
+
+With each limit: ``failure_mode`` of the run at the smallest failing magnitude found (``struck
+yoke``, ``left the sensor range``, ``tripped``, ``diverged``, ``still moving``), and ``bound_by``,
+the constraint reached first in that run after the disturbance: ``speed limit`` (servo speed at
+its maximum), ``angle range`` (magnet at a mechanical limit or the command clipped), else the one
+that ended it (``gap room`` for a strike, ``sensor range`` for a lost ball or a gap trip) or
+``rest band`` (no limit reached, still moving).
+
+The linear predictors (:func:`linear_peaks`) give, per unit disturbance, the peaks of the sampled
+linear closed loop and the magnitude at which the first room (gap room to the yoke, sensor range,
+speed limit, angle range) would be used up.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .errors import TunerInputError
+from .plant import equilibrium_gaps, linearise, operating_point
+from .rig import Rig
+from .stability import Gains
+
+__all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
+           "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "require_sections"]
+
+SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")
+UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
+REST_JITTER_FACTOR = 1.5
+
+
+class SurvivalInputError(TunerInputError):
+    """Bad input to the survival envelope (kind, tolerance, missing section)."""
+
+
+def check_kinds(kinds, source: str = "--kinds") -> tuple[str, ...]:
+    if isinstance(kinds, str):
+        kinds = [k.strip() for k in kinds.split(",") if k.strip()]
+    kinds = tuple(kinds)
+    if not kinds:
+        raise SurvivalInputError(source, "kinds", f"must name at least one of {', '.join(SURVIVAL_KINDS)}", kinds)
+    for k in kinds:
+        if k not in SURVIVAL_KINDS:
+            raise SurvivalInputError(source, "kind", f"must be one of {', '.join(SURVIVAL_KINDS)}", k)
+    return tuple(dict.fromkeys(kinds))
+
+
+def check_tolerance(tol, source: str = "--tolerance") -> float:
+    try:
+        t = float(tol)
+    except (TypeError, ValueError):
+        raise SurvivalInputError(source, "tolerance", "must be a number in (0, 1)", tol) from None
+    if not (math.isfinite(t) and 0 < t < 1):
+        raise SurvivalInputError(source, "tolerance", "must be in (0, 1) (relative)", tol)
+    return t
+
+
+def require_sections(rig: Rig) -> None:
+    """The envelope simulates the servo, the discrete controller and the sensor: each is required."""
+    for key, why in (("servo", "the actuator's speed and angle limits"),
+                     ("controller", "sample time, derivative filter, delay"),
+                     ("sensor", "range and quantisation")):
+        if getattr(rig, key) is None:
+            raise SurvivalInputError(rig.source, key, f"is required for the survival envelope ({why})",
+                                     show_value=False)
+
+
+def _designs(rig: Rig, designs_or_gains, derivative_filter_s):
+    """(kp (D, N), kd (D, N), tau (D,)) from Gains, a list of Gains or an array (D, 2N) of gain vectors."""
+    N = rig.n_balls
+    if isinstance(designs_or_gains, Gains):
+        items = [designs_or_gains]
+    elif isinstance(designs_or_gains, np.ndarray) or (
+            isinstance(designs_or_gains, (list, tuple)) and designs_or_gains
+            and not isinstance(designs_or_gains[0], Gains)):
+        K = np.atleast_2d(np.asarray(designs_or_gains, float))
+        if K.shape[1] != 2 * N:
+            raise SurvivalInputError("api", "gains", f"must have {2 * N} columns (kp1, kd1, …)", K.shape)
+        items = [Gains.from_vector(row) for row in K]
+    else:
+        items = list(designs_or_gains)
+    if not items:
+        raise SurvivalInputError("api", "designs", "must hold at least one design", designs_or_gains)
+    kp = np.array([np.asarray(g.kp, float) for g in items])
+    kd = np.array([np.asarray(g.kd, float) for g in items])
+    if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd))):
+        raise SurvivalInputError("api", "gains", "must be finite", show_value=False)
+    tau = np.broadcast_to(np.asarray(rig.controller.derivative_filter_s if derivative_filter_s is None
+                                     else derivative_filter_s, float), (len(items),)).copy()
+    if np.any(~np.isfinite(tau) | (tau < 0)):
+        raise SurvivalInputError("api", "derivative_filter_s", "must be finite and >= 0", tau.tolist())
+    return kp, kd, tau
+
+
+def _first_guess(rig: Rig, kind: str, ball: int) -> float:
+    d = float(equilibrium_gaps(rig)[ball])
+    b = rig.balls[ball]
+    if kind in ("sensor", "reference"):
+        return 0.005 * d
+    if kind == "force":
+        return 0.02 * b.mass_kg * rig.gravity_m_s2
+    a = float(linearise(operating_point(rig)).a[ball])
+    return b.mass_kg * 0.005 * d * math.sqrt(abs(a))
+
+
+def _mode(failure: str | None) -> str:
+    if failure is None:
+        return "still moving"
+    head = failure.split(":")[0]
+    return {"struck yoke": "struck yoke", "lost": "left the sensor range", "tripped": "tripped"}.get(head, head)
+
+
+def _bound_by(failure: str | None, fail_t: float, t0: float, speed_t: float, angle_t: float) -> str:
+    own = "rest band"
+    if failure is not None:
+        if failure.startswith("struck"):
+            own = "gap room"
+        elif failure.startswith("lost") or "gap left" in failure:
+            own = "sensor range"
+        elif "saturated" in failure:
+            own = "angle range"
+        else:
+            own = "divergence"
+    end = fail_t if math.isfinite(fail_t) else math.inf
+    cands = [(t, name) for t, name in ((speed_t, "speed limit"), (angle_t, "angle range"))
+             if math.isfinite(t) and t >= t0 - 1e-12 and t <= end]
+    return min(cands)[1] if cands else own
+
+
+@dataclass
+class Envelope:
+    """Survival envelope of ``designs`` designs: one entry per (design, kind, ball, sign) case.
+
+    ``max_magnitude`` (designs, cases) [SI: m, N, N·s] is the largest magnitude survived (0 when the
+    smallest tried failed; inf when the largest tried survived); ``failing_magnitude`` the smallest
+    failing one. ``cases[i] = (kind, ball, sign)``.
+    """
+
+    rig: Rig
+    cases: list
+    max_magnitude: np.ndarray
+    failing_magnitude: np.ndarray
+    failure_mode: list          # [design][case]
+    bound_by: list
+    rest: list                  # per design: rest_metrics dict
+    tolerance: float
+    duration_s: float
+    step_time_s: float
+    rounds: int = 0
+    trials_simulated: int = 0
+    trial_seconds: float = 0.0
+    wall_time_s: float = 0.0
+    predicted: np.ndarray | None = None       # (designs, cases) linear prediction
+    predicted_bound_by: list | None = None
+    extras: dict = field(default_factory=dict)
+
+    def entries(self, design: int = 0) -> list[dict]:
+        out = []
+        for i, (kind, ball, sign) in enumerate(self.cases):
+            mm = float(self.max_magnitude[design, i])
+            e = {"kind": kind, "ball": self.rig.ball_names[ball], "sign": "+" if sign > 0 else "-",
+                 "max_magnitude": mm if math.isfinite(mm) else None, "unit": UNITS[kind],
+                 "failing_magnitude": _f(self.failing_magnitude[design, i]),
+                 "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i]}
+            if self.predicted is not None:
+                e["predicted_max_magnitude"] = _f(self.predicted[design, i])
+                e["predicted_bound_by"] = self.predicted_bound_by[design][i]
+            out.append(e)
+        return out
+
+    def worst(self, design: int = 0) -> dict:
+        """Per kind, the entry with the smallest ``max_magnitude``."""
+        out: dict = {}
+        for e, mm in zip(self.entries(design), self.max_magnitude[design]):
+            k = e["kind"]
+            if k not in out or mm < out[k][1]:
+                out[k] = (e, mm)
+        return {k: v[0] for k, v in out.items()}
+
+    def worst_magnitudes(self, kinds: Sequence[str] | None = None) -> np.ndarray:
+        """(designs, kinds) smallest ``max_magnitude`` per kind: the objective of a survival search."""
+        kinds = kinds or list(dict.fromkeys(c[0] for c in self.cases))
+        cols = [[i for i, c in enumerate(self.cases) if c[0] == k] for k in kinds]
+        return np.stack([self.max_magnitude[:, c].min(axis=1) for c in cols], axis=1)
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
+    """Rest jitter (peak-to-peak of each ball over the rest window, m) and the angle command's noise there."""
+    span = result.extras["final_span_per_ball_m"]
+    rms = result.extras["command_rms_at_end_rad"]
+    p2p = result.extras["command_span_at_end_rad"]
+    rows = range(span.shape[0]) if rows is None else rows
+    return [{"rest_jitter_m": {n: float(span[r, j]) for j, n in enumerate(rig.ball_names)},
+             "angle_noise_rms_rad": float(rms[r]), "angle_noise_peak_to_peak_rad": float(p2p[r]),
+             "levitated": bool(result.levitated[r])} for r in rows]
+
+
+def survivable(rig: Rig, result, rest_rows: np.ndarray) -> np.ndarray:
+    """Per trial: survived (levitated and at rest, see the module docstring); rest_rows[i] is its design's rest trial."""
+    from .simulate import settle_band
+    span = result.extras["final_span_per_ball_m"]
+    band = np.maximum(settle_band(rig), REST_JITTER_FACTOR * span[rest_rows])
+    return result.levitated & np.all(np.isfinite(span) & (span <= band), axis=1)
+
+
+def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
+    from .controller import RigController
+    from .simulate import nominal_sample, simulate
+    M = len(design_of)
+    ctl = RigController(base_cfg, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
+    return simulate(rig, base_cfg, steps=steps, duration_s=duration_s, plant=nominal_sample(rig, M),
+                    record=False, controller=ctl)
+
+
+def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
+                      balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
+                      step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
+                      max_rounds: int = 12, predict: bool = True) -> Envelope:
+    """The survival envelope of one design or many (see the module docstring).
+
+    ``designs_or_gains``: a :class:`~tuner.stability.Gains`, a list of them, or an array
+    (designs, 2N) of gain vectors kp1, kd1, kp2, kd2, …; ``derivative_filter_s``: None (the file's
+    τ) or one τ per design [s]. ``config``: the shared discrete controller (default: built from the
+    parameter file; an exported controller file's config runs that file). Raises
+    :class:`SurvivalInputError` for an unknown kind, a tolerance outside (0, 1), or a file without
+    servo, controller or sensor section.
+    """
+    import time
+
+    from .simulate import Step, controller_config
+    kinds = check_kinds(kinds, "api")
+    tolerance = check_tolerance(tolerance, "api")
+    require_sections(rig)
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise SurvivalInputError("--duration", "duration", "must be > 0 s", duration_s)
+    if not (math.isfinite(step_time_s) and 0 <= step_time_s < 0.9 * duration_s):
+        raise SurvivalInputError("api", "step_time_s", "must be in [0, 0.9·duration) (before the rest window)",
+                                 step_time_s)
+    t_start = time.perf_counter()
+    kp, kd, tau = _designs(rig, designs_or_gains, derivative_filter_s)
+    if config is None:
+        config = controller_config(rig, Gains(kp=tuple(kp[0]), kd=tuple(kd[0])))
+    D = kp.shape[0]
+    balls = list(range(rig.n_balls)) if balls is None else list(balls)
+    cases = [(k, j, s) for k in kinds for j in balls for s in signs]
+    C = len(cases)
+    guess = np.array([_first_guess(rig, k, j) for k, j, _ in cases])
+    lo = np.zeros((D, C))
+    hi = np.full((D, C), np.inf)
+    mode = [[None] * C for _ in range(D)]
+    bound = [[None] * C for _ in range(D)]
+    # round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then multi-section
+    survived = [[[] for _ in range(C)] for _ in range(D)]
+    rest = None
+    rest_row = np.arange(D)
+    rounds = trials = 0
+    for rnd in range(max_rounds):
+        todo = []   # (design, case, magnitudes)
+        for d in range(D):
+            for c in range(C):
+                l, h = lo[d, c], hi[d, c]
+                if rnd == 0:
+                    mags = guess[c] * 2.0 ** np.arange(-3, points - 3)
+                elif math.isinf(h):
+                    mags = l * 2.0 ** np.arange(1, points + 1)
+                elif l == 0:
+                    mags = h * 2.0 ** -np.arange(1, points + 1)
+                elif h / l > 1 + tolerance:
+                    mags = l * (h / l) ** (np.arange(1, points + 1) / (points + 1))
+                else:
+                    continue
+                todo.append((d, c, mags))
+        if not todo:
+            break
+        design_of = list(range(D))       # the rest trial of every design comes first
+        steps = []
+        owner = []
+        for d, c, mags in todo:
+            kind, j, s = cases[c]
+            for mval in mags:
+                i = len(design_of)
+                design_of.append(d)
+                steps.append(Step(kind, j, s * float(mval), step_time_s, trial=i))
+                owner.append((d, c, float(mval), i))
+        design_of = np.array(design_of)
+        r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
+        rounds += 1
+        trials += len(design_of)
+        if rest is None:
+            rest = rest_metrics(rig, r, range(D))
+            jit = r.extras["final_span_per_ball_m"][:D].copy()
+        # survival with the rest band of each design's first rest run
+        from .simulate import settle_band
+        span = r.extras["final_span_per_ball_m"]
+        band = np.maximum(settle_band(rig), REST_JITTER_FACTOR * jit[design_of])
+        ok = r.levitated & np.all(np.isfinite(span) & (span <= band), axis=1)
+        for d, c, mval, i in owner:
+            if ok[i]:
+                survived[d][c].append(mval)
+            elif mval < hi[d, c]:
+                hi[d, c] = mval
+                mode[d][c] = _mode(r.failure[i])
+                bound[d][c] = _bound_by(r.failure[i], float(r.failure_time_s[i]), step_time_s,
+                                        float(r.extras["first_speed_limit_s"][i]),
+                                        float(np.fmin(r.extras["first_angle_limit_s"][i],
+                                                      r.extras["first_command_limit_s"][i])))
+        # lo: the largest survived magnitude below the smallest failing one (a survival above a
+        # failure, where the response is not monotone in the magnitude, is not counted)
+        for d in range(D):
+            for c in range(C):
+                below = [x for x in survived[d][c] if x < hi[d, c]]
+                lo[d, c] = max(below) if below else 0.0
+    maxm = np.where(np.isinf(hi), np.inf, lo)
+    env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
+                   bound_by=bound, rest=rest, tolerance=tolerance, duration_s=duration_s, step_time_s=step_time_s,
+                   rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s)
+    if predict:
+        pred = np.zeros((D, C))
+        pb = [[None] * C for _ in range(D)]
+        for d in range(D):
+            lp = linear_peaks(rig, Gains(kp=tuple(kp[d]), kd=tuple(kd[d])), derivative_filter_s=float(tau[d]),
+                              kinds=kinds, config=config)
+            for c, (kind, j, s) in enumerate(cases):
+                e = lp[(kind, j, s)]
+                pred[d, c] = e["predicted_max_magnitude"]
+                pb[d][c] = e["bound_by"]
+        env.predicted, env.predicted_bound_by = pred, pb
+    env.wall_time_s = time.perf_counter() - t_start
+    return env
+
+
+# ---------------------------------------------------------------- linear predictors
+def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
+    """Exact ZOH discretisation of balls + servo; the discrete PD law with its filter and delay closed around it.
+
+    Returns (Phi, G_dist, out) with the loop state w = [x (plant+servo), v (filter), zm_prev, pending]:
+    ``w[k+1] = Phi w[k] + G · d`` for a constant disturbance d = [n (N), r (N), f (N)] held from k = 0.
+    """
+    from scipy.signal import cont2discrete
+
+    from .plant import servo_realisation
+    lin = linearise(operating_point(rig))
+    N = rig.n_balls
+    A, B = lin.A, lin.B
+    As, Bs, Cs = servo_realisation(rig)
+    n = 2 * N
+    nx = n + 2
+    Ac = np.zeros((nx, nx))
+    Ac[:n, :n] = A
+    Ac[:n, n:] = B @ Cs
+    Ac[n:, n:] = As
+    m = np.array([b.mass_kg for b in rig.balls])
+    Bc = np.zeros((nx, 1 + N))            # inputs: θ_ref, forces f_j
+    Bc[n:, 0] = Bs[:, 0]
+    for j in range(N):
+        Bc[2 * j + 1, 1 + j] = 1.0 / m[j]
+    T = config.sample_time_s
+    Ad, Bd, *_ = cont2discrete((Ac, Bc, np.eye(nx), np.zeros((nx, 1 + N))), T, method="zoh")
+    Cz = np.zeros((N, nx))
+    Cz[np.arange(N), 2 * np.arange(N)] = 1.0
+    kp, kd = np.asarray(gains.kp, float), np.asarray(gains.kd, float)
+    delay = config.computation_delay_samples
+    a_f, b_f = tau / (tau + T), 1.0 / (tau + T)
+    # w = [x (nx), v (N), zp (N), p (1)]; zm[k] = Cz x[k] + n
+    nw = nx + 2 * N + 1
+    Phi = np.zeros((nw, nw))
+    G = np.zeros((nw, 3 * N))
+    ix, iv, iz, ip = slice(0, nx), slice(nx, nx + N), slice(nx + N, nx + 2 * N), nx + 2 * N
+    # v[k] = a_f v[k-1] + b_f (zm[k] − zp)   (zp = zm[k−1])
+    Vx = b_f * Cz                     # coefficient of x[k]
+    Vv = a_f * np.eye(N)
+    Vz = -b_f * np.eye(N)
+    Vn = b_f * np.eye(N)
+    # u[k] = −kp·(zm − r) − kd·v[k]
+    Ux = -(kp @ Cz) - kd @ Vx
+    Uv = -kd @ Vv
+    Uz = -kd @ Vz
+    Un = -kp - kd @ Vn
+    Ur = kp
+    # applied command: delay ? p : u[k]
+    Bth = Bd[:, :1]
+    Bf = Bd[:, 1:]
+    # x[k+1] = Ad x + Bth·applied + Bf f
+    Phi[ix, ix] = Ad
+    if delay:
+        Phi[ix, ip] = Bth[:, 0]
+        Phi[ip, ix] = Ux
+        Phi[ip, iv] = Uv
+        Phi[ip, iz] = Uz
+        G[ip, :N] = Un
+        G[ip, N:2 * N] = Ur
+    else:
+        Phi[ix, ix] += Bth @ Ux[None, :]
+        Phi[ix, iv] = Bth @ Uv[None, :]
+        Phi[ix, iz] = Bth @ Uz[None, :]
+        G[ix, :N] = Bth @ Un[None, :]
+        G[ix, N:2 * N] = Bth @ Ur[None, :]
+    G[ix, 2 * N:] = Bf
+    Phi[iv, ix] = Vx
+    Phi[iv, iv] = Vv
+    Phi[iv, iz] = Vz
+    G[iv, :N] = Vn
+    Phi[iz, ix] = Cz
+    G[iz, :N] = np.eye(N)
+    # outputs at sample k: z, Δθ, Δθ̇ (= Cs' x + D·applied), applied command
+    Cth = np.zeros(nx)
+    Cth[n] = 1.0
+    if rig.servo.derivative_on == "error":
+        Cw = np.zeros(nx)
+        Cw[n + 1] = 1.0
+        Dw = rig.servo.kd3_N_m_s_per_rad / rig.servo.inertia_kg_m2
+    else:
+        Cw = np.zeros(nx)
+        Cw[n + 1] = 1.0
+        Dw = 0.0
+    return dict(Phi=Phi, G=G, nx=nx, N=N, Cz=Cz, Cth=Cth, Cw=Cw, Dw=Dw, Ux=Ux, Uv=Uv, Uz=Uz, Un=Un, Ur=Ur,
+                Vx=Vx, Vv=Vv, Vz=Vz, Vn=Vn, ip=ip, iv=iv, iz=iz, delay=delay, m=m)
+
+
+def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = None,
+                 kinds: Sequence[str] = SURVIVAL_KINDS, duration_s: float = 1.0, config=None) -> dict:
+    """Per unit disturbance (kind, ball, sign): peaks of the sampled linear closed loop and the predicted limit.
+
+    The loop is the exact zero-order-hold discretisation of balls and servo (scipy's
+    ``cont2discrete``) with the discrete PD law of :mod:`tuner.controller` (filter, delay) closed
+    around it; no quantisation, no limits. Peaks are taken at the samples (the servo speed just after
+    each command update, including the jump kd3/J·Δθ_ref of a derivative on the error). For sign s and
+    magnitude M each response scales by s·M; the predicted survivable magnitude is the smallest ratio
+    room/peak over: the gap room to the yoke (z_j < d_j0), the sensor range (the measured gap
+    d_j0 − z_j − n_j within the range), the speed limit and the angle range (of the magnet angle).
+    """
+    from .simulate import controller_config
+    kinds = check_kinds(kinds, "api")
+    require_sections(rig)
+    if config is None:
+        config = controller_config(rig, gains)
+    tau = config.derivative_filter_s if derivative_filter_s is None else float(derivative_filter_s)
+    L = _sampled_loop(rig, gains, tau, config)
+    N, nx = L["N"], L["nx"]
+    nw = L["Phi"].shape[0]
+    cols = [(k, j) for k in kinds for j in range(N)]
+    W = np.zeros((nw, len(cols)))
+    Dv = np.zeros((3 * N, len(cols)))     # constant disturbance per column
+    nv = np.zeros((N, len(cols)))
+    for c, (k, j) in enumerate(cols):
+        if k == "sensor":
+            Dv[j, c] = 1.0
+            nv[j, c] = 1.0
+        elif k == "reference":
+            Dv[N + j, c] = 1.0
+        elif k == "force":
+            Dv[2 * N + j, c] = 1.0
+        else:
+            W[2 * j + 1, c] = 1.0 / L["m"][j]     # impulse: the momentum change at k = 0
+    GD = L["G"] @ Dv
+    Phi = L["Phi"]
+    n_steps = int(round(duration_s / config.sample_time_s))
+    pk = {name: (np.zeros((N, len(cols))), np.zeros((N, len(cols)))) for name in ("z", "meas")}
+    pk_th = [np.zeros(len(cols)), np.zeros(len(cols))]
+    pk_w = np.zeros(len(cols))
+    iv, iz, ip = L["iv"], L["iz"], L["ip"]
+    for _ in range(n_steps):
+        x = W[:nx]
+        z = L["Cz"] @ x
+        zm = z + nv
+        th = L["Cth"] @ x
+        if L["delay"]:
+            applied = W[ip]
+        else:
+            v_new = L["Vx"] @ x + L["Vv"] @ W[iv] + L["Vz"] @ W[iz] + L["Vn"] @ nv
+            applied = L["Ux"] @ x + L["Uv"] @ W[iv] + L["Uz"] @ W[iz] + L["Un"] @ nv + L["Ur"] @ (Dv[N:2 * N])
+        w = L["Cw"] @ x + L["Dw"] * applied
+        for arr, val in ((pk["z"], z), (pk["meas"], zm)):
+            np.maximum(arr[0], val, out=arr[0])
+            np.maximum(arr[1], -val, out=arr[1])
+        np.maximum(pk_th[0], th, out=pk_th[0])
+        np.maximum(pk_th[1], -th, out=pk_th[1])
+        np.maximum(pk_w, np.abs(w), out=pk_w)
+        W = Phi @ W + GD
+    d0 = np.asarray(config.setpoint_gaps_m, float)
+    s_lo, s_hi = rig.sensor.range_m
+    wmax = rig.servo.max_speed_rad_s or math.inf
+    th_lo, th_hi = config.angle_limits_rad
+    th0 = config.theta0_rad
+    out = {}
+    for c, (k, j) in enumerate(cols):
+        for s in (1, -1):
+            up, dn = (0, 1) if s > 0 else (1, 0)
+            rooms = []
+            for b in range(N):
+                rooms.append(("gap room", d0[b] / pk["z"][up][b, c] if pk["z"][up][b, c] > 0 else math.inf))
+                # measured gap d0 − zm must stay ≥ s_lo (zm up) and ≤ s_hi (zm down)
+                rooms.append(("sensor range", (d0[b] - max(s_lo, 0.0)) / pk["meas"][up][b, c]
+                              if pk["meas"][up][b, c] > 0 else math.inf))
+                rooms.append(("sensor range", (s_hi - d0[b]) / pk["meas"][dn][b, c]
+                              if pk["meas"][dn][b, c] > 0 else math.inf))
+            rooms.append(("speed limit", wmax / pk_w[c] if pk_w[c] > 0 else math.inf))
+            rooms.append(("angle range", (th_hi - th0) / pk_th[up][c] if pk_th[up][c] > 0 else math.inf))
+            rooms.append(("angle range", (th0 - th_lo) / pk_th[dn][c] if pk_th[dn][c] > 0 else math.inf))
+            name, val = min(rooms, key=lambda r: r[1])
+            out[(k, j, s)] = {"peak_displacement_m_per_unit": {rig.ball_names[b]: float(max(pk["z"][0][b, c],
+                                                                                           pk["z"][1][b, c]))
+                                                               for b in range(N)},
+                              "peak_angle_rad_per_unit": float(max(pk_th[0][c], pk_th[1][c])),
+                              "peak_speed_rad_s_per_unit": float(pk_w[c]),
+                              "predicted_max_magnitude": float(val), "bound_by": name}
+    return out
