@@ -21,8 +21,15 @@ __all__ = [
     "GainsError", "ParameterError", "TunerError", "TunerInputError", "UncontrollableError",
     "Rig", "load_rig", "rig_from_mapping", "LinearModel", "OperatingPoint", "equilibrium_gaps", "linearise",
     "operating_point", "Gains", "analyse", "classify", "closed_loop_basis", "closed_loop_matrix", "parse_gains",
-    "model", "__version__",
+    "model", "survival_envelope", "__version__",
 ]
+
+
+def __getattr__(name):  # lazy: the survival envelope pulls in the simulation only when asked for
+    if name == "survival_envelope":
+        from .survival import survival_envelope
+        return survival_envelope
+    raise AttributeError(f"module 'tuner' has no attribute {name!r}")
 
 
 def model(path, at: str = "equilibrium") -> LinearModel:

@@ -443,6 +443,113 @@ def _print_validate(rep: dict) -> None:
           f"{w['force_constant_N_m2']} N·m², Δd {w['gap_compensation_m']} m, θ offset {w['theta_offset_rad']:.3g} rad")
 
 
+# ---------------------------------------------------------------- survive
+def survive_report(args) -> dict:
+    """The content of ``tuner survive --json``: the survival envelope of one design (tuner.survival)."""
+    from .rig import load_rig
+    from .survival import check_kinds, check_tolerance, require_sections, survival_envelope
+
+    rig = load_rig(args.params)
+    kinds = check_kinds(args.kinds)
+    tol = check_tolerance(args.tolerance)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
+    if not (math.isfinite(args.step_time) and 0 <= args.step_time < 0.9 * args.duration):
+        raise TunerInputError("--step-time", "step_time", "must be in [0, 0.9·duration) (before the rest window)",
+                              args.step_time)
+    require_sections(rig)
+    if args.plot and not Path(args.plot).parent.exists():
+        raise TunerInputError("--plot", "plot", "must be in an existing directory", str(Path(args.plot).parent))
+    gains, cfg, source = _controller_from_args(args, rig)
+    env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
+                            derivative_filter_s=cfg.derivative_filter_s, config=cfg)
+    out = {
+        "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
+        "gains": [float(x) for x in gains.vector],
+        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "computation_delay_samples": cfg.computation_delay_samples},
+        "envelope": env.entries(0), "worst": env.worst(0), "rest": env.rest[0],
+        "model": {"simulated": "nonlinear closed loop of tuner simulate (servo speed/torque/angle limits, "
+                               "sampling, delay, derivative filter, quantisation, sensor range, trip rule), "
+                               "nominal rig",
+                  "predicted": "sampled linear closed loop (exact ZOH of balls and servo, the discrete PD law); "
+                               "first room used up (gap, sensor range, speed limit, angle range)",
+                  "survived": "levitated, not tripped, and at rest: every ball's peak-to-peak over the last 10 % "
+                              "of the run within max(5 % of the smallest gap or 10 resolutions, 1.5 × the "
+                              "design's rest jitter)"},
+        "tolerance": tol, "duration_s": env.duration_s, "step_time_s": env.step_time_s,
+        "rounds": env.rounds, "trials_simulated": env.trials_simulated,
+        "simulated_trial_seconds": env.trial_seconds, "wall_time_s": env.wall_time_s,
+        "units": {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s", "rest_jitter": "m",
+                  "angle_noise": "rad"},
+    }
+    if args.plot:
+        from .plots import plot_survival_envelope
+        out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot,
+                                                 title=f"{rig.name}: survival envelope ({source})"))
+    return out
+
+
+def _survive_value(x, unit):
+    if x is None:
+        return "—"
+    return {"m": f"{x * 1e6:.3g} µm", "N": f"{x:.3g} N", "N·s": f"{x:.3g} N·s"}[unit]
+
+
+def _print_survive(rep: dict) -> None:
+    print(f"rig {rep['rig']}: survival envelope of {rep['controller']['source']} (tolerance {rep['tolerance']:.0%}, "
+          f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
+    print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'survives':>12}{'linear pred.':>14}  failure beyond (bound by)")
+    for e in rep["envelope"]:
+        print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{_survive_value(e['max_magnitude'], e['unit']):>12}"
+              f"{_survive_value(e.get('predicted_max_magnitude'), e['unit']):>14}  "
+              f"{e['failure_mode'] or 'none found'} ({e['bound_by'] or '—'})")
+    print("  worst: " + "; ".join(f"{k} {_survive_value(w['max_magnitude'], w['unit'])} ({w['ball']} {w['sign']})"
+                                  for k, w in rep["worst"].items()))
+    r = rep["rest"]
+    print("  at rest: jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in r["rest_jitter_m"].items())
+          + f" peak-to-peak; angle command noise {r['angle_noise_rms_rad']:.3g} rad RMS, "
+          f"{r['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
+    print(f"  {rep['trials_simulated']} trials in {rep['rounds']} vectorised rounds "
+          f"({rep['simulated_trial_seconds']:g} simulated trial-seconds), {rep['wall_time_s']:.1f} s")
+    if rep.get("plot"):
+        print(f"plot written to {rep['plot']}")
+
+
+def _add_survive_parser(sub) -> None:
+    sv = sub.add_parser(
+        "survive", help="survival envelope: the largest disturbance of each kind a design survives",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="For every disturbance kind, every ball and both signs, the largest magnitude after which the "
+        "nonlinear closed loop (as tuner simulate: servo limits, sampling, delay, filter, quantisation, sensor range, "
+        "trip rule) keeps every ball levitated and comes back to rest, found by bracketing and bisection to the "
+        "relative --tolerance, all cases in one vectorised simulation per round. Each limit comes with the failure "
+        "mode just beyond it (struck yoke, left the sensor range, tripped, still moving), the constraint reached "
+        "first in that run (gap room, speed limit, angle range, sensor range, rest band) and the prediction of the "
+        "sampled linear loop. Also reports the rest jitter (peak-to-peak ball motion at rest under quantisation) "
+        "and the angle command's noise at rest.",
+        epilog="kinds and units: sensor = sensor offset [m], reference = reference step [m] (both shown in µm), "
+        "force = force step [N], impulse = momentum [N·s]; up-positive.\n"
+        "at rest: over the last 10 % of the run every ball's peak-to-peak stays within max(5 % of the smallest "
+        "gap or 10 sensor resolutions, 1.5 × the design's own rest jitter).\n"
+        "example:\n  tuner survive problems/sun2018.yaml --gains=-3372.39,-36.9985,4125.44,40.191 --kinds sensor")
+    sv.add_argument("params", metavar="PARAMS", help="parameter file (YAML) with servo, sensor and controller sections")
+    sv.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    sv.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file (which then runs "
+                    "itself, after the checks of tuner verify --params)")
+    sv.add_argument("--kinds", default=",".join(("sensor", "reference", "force", "impulse")),
+                    help="comma-separated disturbance kinds (default: sensor,reference,force,impulse)")
+    sv.add_argument("--tolerance", type=float, default=0.02, metavar="R",
+                    help="relative tolerance of each limit, in (0, 1) (default 0.02)")
+    sv.add_argument("--duration", type=float, default=1.0, metavar="S",
+                    help="simulated time of each run in s (default 1; the last 10 %% is the rest window)")
+    sv.add_argument("--step-time", type=float, default=0.1, metavar="S",
+                    help="time of the disturbance in s (default 0.1, as tuner simulate)")
+    sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
+    sv.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 # ---------------------------------------------------------------- export / verify
 def export_report(args) -> tuple[dict, int]:
     from .export import ExportRefused, build_export, write_export
@@ -620,6 +727,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the file although a validation check fails (the file records forced: true); "
                    "unstable gains are never written")
     e.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_survive_parser(sub)
     vf = sub.add_parser("verify", help="check an exported controller file",
                         description="Refuse a file whose version, units, keys, numbers, checksum or stability "
                         "re-check is off (integrity only: the checksum detects accidents, anyone can recompute it). "
@@ -681,6 +789,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "simulate":
             rep = simulate_report(args)
             print(_json(rep)) if args.json else _print_simulate(rep)
+        elif args.command == "survive":
+            rep = survive_report(args)
+            print(_json(rep)) if args.json else _print_survive(rep)
         elif args.command == "validate":
             rep = validate_report(args)
             print(_json(rep)) if args.json else _print_validate(rep)

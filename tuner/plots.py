@@ -13,7 +13,7 @@ import numpy as np
 from .region import slice_grid
 from .stability import Gains
 
-__all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "save_figure"]
+__all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "plot_survival_envelope", "save_figure"]
 
 _COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -183,5 +183,33 @@ def plot_margins(num, den, m: dict, path, title: str = "") -> Path:
     for a in (a1, a2):
         a.grid(alpha=0.3, which="both")
     fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_survival_envelope(rig, entries, path, title: str = "") -> Path:
+    """One panel per disturbance kind: the survived magnitude per ball and sign (bars), the linear prediction (marks)."""
+    kinds = list(dict.fromkeys(e["kind"] for e in entries))
+    scale = {"m": (1e6, "µm"), "N": (1.0, "N"), "N·s": (1.0, "N·s")}
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds) + 1, 3.8), squeeze=False)
+    for ax, kind in zip(axes[0], kinds):
+        rows = [e for e in entries if e["kind"] == kind]
+        f, unit = scale[rows[0]["unit"]]
+        labels = [f"{e['ball']} {e['sign']}" for e in rows]
+        vals = [(e["max_magnitude"] or 0.0) * f for e in rows]
+        x = np.arange(len(rows))
+        bars = ax.bar(x, vals, color=[_COLOURS[0] if e["sign"] == "+" else _COLOURS[1] for e in rows])
+        for b, e in zip(bars, rows):
+            ax.annotate(e["failure_mode"] or "", (b.get_x() + b.get_width() / 2, b.get_height()), fontsize=6,
+                        ha="center", va="bottom", rotation=90, xytext=(0, 2), textcoords="offset points")
+        pred = [e.get("predicted_max_magnitude") for e in rows]
+        if any(p is not None for p in pred):
+            ax.plot(x, [np.nan if p is None else p * f for p in pred], "k_", ms=18, mew=2, label="linear prediction")
+            ax.legend(fontsize=7, loc="lower right")
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.set_title(kind, fontsize=9)
+        ax.set_ylabel(f"largest survived [{unit}]", fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(title or f"{rig.name}: survival envelope", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
