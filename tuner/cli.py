@@ -391,12 +391,21 @@ def simulate_report(args) -> dict:
         "max_speed_rad_s": float(r.max_speed_rad_s[0]),
         "servo_saturation_time_s": float(r.saturation_time_s[0]),
         "angle_noise_rms_rad": float(np.std(tail)) if r.levitated[0] else None,
+        # rest means rest: the motion left over the last 10 % of the run (tuner.survival.rest_metrics)
+        "rest": ({**_rest(rig, r), "window": "last 10 % of the run"} if r.levitated[0] else None),
         "units": {"displacement": "m, up-positive from the setpoint gap", "angle": "rad", "time": "s"},
     }
     if args.plot:
         from .plots import plot_time_response
         out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"])))
     return out
+
+
+def _rest(rig, r) -> dict:
+    from .survival import rest_metrics
+    m = rest_metrics(rig, r, [0])[0]
+    m.pop("levitated")
+    return m
 
 
 def _print_simulate(rep: dict) -> None:
@@ -411,6 +420,11 @@ def _print_simulate(rep: dict) -> None:
         print(f"  settling time {rep['settling_time_s']:.4f} s; overshoot "
               + ", ".join(f"{k} {v:.1f} %" for k, v in rep["overshoot_percent"].items()))
         print(f"  angle noise (RMS over the last 20 %) {rep['angle_noise_rms_rad']:.3e} rad")
+        rr = rep["rest"]
+        print("  at rest (last 10 %): jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in
+                                                           rr["rest_jitter_m"].items())
+              + f" peak-to-peak; angle command {rr['angle_noise_rms_rad']:.3g} rad RMS, "
+              f"{rr['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
     print(f"  peak angle excursion {rep['max_angle_excursion_rad']:.4g} rad, peak speed {rep['max_speed_rad_s']:.4g} "
           f"rad/s, servo saturated for {rep['servo_saturation_time_s']:.4f} s")
     if rep.get("plot"):
@@ -487,7 +501,7 @@ def survive_report(args) -> dict:
     if args.plot:
         from .plots import plot_survival_envelope
         out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot,
-                                                 title=f"{rig.name}: survival envelope ({source})"))
+                                                 title=f"{rig.name}: survival envelope"))
     return out
 
 

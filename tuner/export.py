@@ -151,10 +151,11 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     sim = validate_design(rig, gains)
     n_sim = rig.n_balls
     checks.append({"name": "nonlinear_simulation",
-                   "criterion": f"all {n_sim} trials levitated and at rest at the end (trial j: rest with "
-                                f"quantisation, a {sim['step_m']:.3g} m reference step on ball j at 0.2 s, "
-                                f"{sim['duration_s']} s)",
-                   "value": (n_sim - len(sim["failures"])) / n_sim, "passed": bool(sim["passed"]),
+                   "criterion": sim.get("test") or f"all {n_sim} trials levitated and at rest at the end "
+                                f"(trial j: rest with quantisation, a {sim['step_m']:.3g} m reference step on ball j "
+                                f"at 0.2 s, {sim['duration_s']} s)",
+                   "value": (n_sim - len(sim["failures"])) / n_sim if "spec" not in sim else
+                   sim["runs_passed"] / sim["runs"], "passed": bool(sim["passed"]),
                    "failures": sim["failures"]})
     cfg = controller_config(rig, gains)
     mc = None
@@ -191,8 +192,9 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
             "model": model, "poles_1_s": [[float(p.real), float(p.imag)] for p in rep.poles],
             "decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping,
             "margins": _margins_summary(lin, gains, model),
-            "simulation": {"passed": sim["passed"], "test": f"rest with quantisation and a {sim['step_m']:.3g} m "
-                           f"reference step on each ball, {sim['duration_s']} s"},
+            "simulation": {"passed": sim["passed"], "test": sim.get("test") or f"rest with quantisation and a "
+                           f"{sim['step_m']:.3g} m reference step on each ball, {sim['duration_s']} s",
+                           **({"spec": sim["spec"], "rest": sim["rest"]} if "spec" in sim else {})},
             "monte_carlo": mc or {"note": "not run (export --trials N runs it)"},
         },
     }

@@ -21,7 +21,7 @@ from .errors import ParameterError
 
 __all__ = [
     "Ball", "Magnet", "Servo", "Sensor", "ControllerSpec", "Uncertainty", "MagneticCircuit",
-    "TuningDefaults", "RigUnits", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
+    "TuningDefaults", "Disturbance", "RigUnits", "Rig", "load_rig", "rig_from_mapping", "read_yaml",
 ]
 
 RPM = 2.0 * math.pi / 60.0
@@ -120,6 +120,39 @@ class TuningDefaults:
     max_static_sensitivity: float | None = None
     starts: int = 24
     time_limit_s: float = 120.0
+    #: the acceptance check's disturbances (empty: the one-step check); see :class:`Disturbance`
+    disturbances: tuple = ()
+    max_rest_jitter_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """One entry of ``tuning.disturbances``: kind, ball name (or ``"each"``), magnitude [m, N or N·s]."""
+
+    kind: str
+    ball: str
+    magnitude: float
+
+
+_MAGNITUDE_KEY = {"sensor": "magnitude_m", "reference": "magnitude_m", "force": "magnitude_n",
+                  "impulse": "magnitude_n_s"}
+
+
+def _disturbances(source: str, items, ball_names) -> tuple:
+    out = []
+    for i, item in enumerate(items or ()):
+        path = f"tuning.disturbances[{i}]"
+        d = schema.validate_section(source, path, schema.DISTURBANCE, item)
+        if d["ball"] != "each" and d["ball"] not in ball_names:
+            raise ParameterError(source, f"{path}.ball", f"must be a ball name ({', '.join(ball_names)}) or each",
+                                 d["ball"])
+        key = _MAGNITUDE_KEY[d["kind"]]
+        given = [k for k in set(_MAGNITUDE_KEY.values()) if d[k] is not None]
+        if given != [key]:
+            raise ParameterError(source, f"{path}.{key}", f"is required for kind {d['kind']} (and the only magnitude "
+                                 "key)", sorted(given) or None)
+        out.append(Disturbance(d["kind"], d["ball"], float(d[key])))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -324,6 +357,9 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         controller = ControllerSpec(sample_time_s=c["sample_time_s"], derivative_filter_s=c["derivative_filter_s"],
                                     computation_delay_samples=c["computation_delay_samples"])
     unc = Uncertainty(**sec["uncertainty"]) if "uncertainty" in sec else Uncertainty()
+    if "tuning" in sec:
+        sec["tuning"]["disturbances"] = _disturbances(source, sec["tuning"]["disturbances"],
+                                                      [b.name for b in balls])
     tuning = TuningDefaults(**sec["tuning"]) if "tuning" in sec else TuningDefaults()
     rig_units = None
     if "rig_units" in sec:

@@ -268,12 +268,32 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
       "offset (or reference step) on any ball (optional).", default=None, low=0, low_open=True),
     Field("starts", "int", "", "Multi-start count of the NLP.", default=24, low=1, high=10000),
     N("time_limit_s", "s", "Wall-time limit of one tuning run.", default=120.0, low=0, low_open=True),
+    Field("disturbances", "list", "", "The disturbances a design must survive, each with both signs, in the "
+          "nonlinear simulation: the acceptance check of `tune` and `export` (entries: `tuning.disturbances[]`). "
+          "Absent: the check is rest plus a one-resolution reference step on each ball (5 % rest band).",
+          default=None, min_items=1),
+    N("max_rest_jitter_m", "m", "Bound on every ball's rest jitter (peak-to-peak at rest under quantisation, last "
+      "10 % of a 1 s run); checked with `disturbances` (optional; absent: no bound).", default=None,
+      low=0, low_open=True),
+))
+
+DISTURBANCE = Section("tuning.disturbances[]", "One disturbance of the acceptance check: applied at 0.1 s of a 1 s "
+                      "nominal-rig simulation with each sign; survived means levitated, not tripped and back at rest "
+                      "(every ball's peak-to-peak over the last 10 % within max(5 % of the smallest gap or 10 "
+                      "resolutions, 1.5 × the design's rest jitter), as `tuner survive`. Give exactly the magnitude "
+                      "key of the kind's unit.", (
+    Field("kind", "choice", "", "sensor: sensor offset; reference: reference step; force: force step; impulse: "
+          "momentum change.", required=True, choices=("sensor", "reference", "force", "impulse")),
+    Field("ball", "str", "", "A ball name, or `each` (every ball in turn).", required=True),
+    N("magnitude_m", "m", "Magnitude of a sensor offset or reference step.", low=0, low_open=True),
+    N("magnitude_n", "N", "Magnitude of a force step.", low=0, low_open=True),
+    N("magnitude_n_s", "N·s", "Magnitude of an impulse.", low=0, low_open=True),
 ))
 
 SECTIONS: dict[str, Section] = {
     "": RIG, "balls[]": BALL, "magnet": MAGNET, "servo": SERVO, "sensor": SENSOR,
     "controller": CONTROLLER, "uncertainty": UNCERTAINTY, "magnetic_circuit": MAGNETIC_CIRCUIT,
-    "tuning": TUNING, "rig_units": RIG_UNITS,
+    "tuning": TUNING, "tuning.disturbances[]": DISTURBANCE, "rig_units": RIG_UNITS,
 }
 
 

@@ -427,6 +427,9 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
     N trials in one vectorised run: trial j holds the rig at rest with the sensor's
     quantisation, then steps ball j's reference by ``step_resolutions`` sensor steps
     at 0.2 s. Passes when every trial stays levitated and is at rest at the end (:func:`settle_band`).
+    A file with ``tuning.disturbances`` is checked against them instead
+    (:func:`tuner.survival.check_disturbance_spec`: each disturbance with each sign must be
+    survived, and the rest jitter must meet ``tuning.max_rest_jitter_m``).
     """
     missing = [k for k in ("servo", "controller", "sensor") if getattr(rig, k) is None]
     if missing:
@@ -434,6 +437,9 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
                 "reason": f"not verified by simulation: the parameter file has no {' and no '.join(missing)} "
                           "section (the check simulates the servo, the discrete controller and the sensor's "
                           "quantisation)"}
+    if rig.tuning.disturbances:      # the file's own disturbance spec (tuning.disturbances)
+        from .survival import check_disturbance_spec
+        return check_disturbance_spec(rig, gains)
     res = rig.sensor.resolution_m
     steps = [Step("reference", j, step_resolutions * res, 0.2, trial=j) for j in range(rig.n_balls)]
     r = simulate(rig, controller_config(rig, gains), steps=steps, duration_s=duration_s,

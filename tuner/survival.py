@@ -20,7 +20,12 @@ least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle,
 ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap
 times sqrt(a_j), the open-loop rate), brackets by geometric growth, then narrows the bracket by
 multi-section (``points`` magnitudes per case per round, geometrically spaced) until
-hi/lo ≤ 1 + ``tolerance``. Every case of every design advances in the same round: one vectorised
+hi/lo ≤ 1 + ``tolerance``, then checks ``points`` magnitudes below the limit, lo·(1 − tol)^k: a
+failure there becomes the new upper end and the search goes on. Near the edge survival is not
+monotone in the magnitude (the disturbance meets the quantisation limit cycle, which is chaotic:
+even rounding differences change the outcome), so ``max_magnitude`` is the largest survived
+magnitude below the smallest failing one found, with every tried magnitude down to
+max·(1 − tol)^points survived. Every case of every design advances in the same round: one vectorised
 :func:`tuner.simulate.simulate` per round, with per-trial disturbances and per-trial gains and
 filter τ (:class:`tuner.controller.RigController`). The disturbance is applied at ``step_time_s``
 (0.1 s, as ``tuner simulate``'s default): the quantisation limit cycle makes the envelope depend
@@ -179,6 +184,7 @@ class Envelope:
     trials_simulated: int = 0
     trial_seconds: float = 0.0
     wall_time_s: float = 0.0
+    converged: np.ndarray | None = None       # (designs, cases): bracket within tolerance and checked below
     predicted: np.ndarray | None = None       # (designs, cases) linear prediction
     predicted_bound_by: list | None = None
     extras: dict = field(default_factory=dict)
@@ -190,7 +196,8 @@ class Envelope:
             e = {"kind": kind, "ball": self.rig.ball_names[ball], "sign": "+" if sign > 0 else "-",
                  "max_magnitude": mm if math.isfinite(mm) else None, "unit": UNITS[kind],
                  "failing_magnitude": _f(self.failing_magnitude[design, i]),
-                 "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i]}
+                 "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i],
+                 "converged": bool(self.converged[design, i])}
             if self.predicted is not None:
                 e["predicted_max_magnitude"] = _f(self.predicted[design, i])
                 e["predicted_bound_by"] = self.predicted_bound_by[design][i]
@@ -285,11 +292,14 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     bound = [[None] * C for _ in range(D)]
     # round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then multi-section
     survived = [[[] for _ in range(C)] for _ in range(D)]
+    verified = np.zeros((D, C), bool)
     rest = None
     rest_row = np.arange(D)
     rounds = trials = 0
     for rnd in range(max_rounds):
         todo = []   # (design, case, magnitudes)
+        checking = np.zeros((D, C), bool)
+        hi_before = hi.copy()
         for d in range(D):
             for c in range(C):
                 l, h = lo[d, c], hi[d, c]
@@ -301,6 +311,11 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                     mags = h * 2.0 ** -np.arange(1, points + 1)
                 elif h / l > 1 + tolerance:
                     mags = l * (h / l) ** (np.arange(1, points + 1) / (points + 1))
+                elif not verified[d, c]:
+                    # converged: check the magnitudes just below the limit too (the limit cycle of the
+                    # quantised loop makes survival non-monotone near the edge)
+                    mags = l * (1 - tolerance) ** np.arange(1, points + 1)
+                    checking[d, c] = True
                 else:
                     continue
                 todo.append((d, c, mags))
@@ -344,9 +359,10 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             for c in range(C):
                 below = [x for x in survived[d][c] if x < hi[d, c]]
                 lo[d, c] = max(below) if below else 0.0
+        verified |= checking & (hi == hi_before)
     maxm = np.where(np.isinf(hi), np.inf, lo)
     env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
-                   bound_by=bound, rest=rest, tolerance=tolerance, duration_s=duration_s, step_time_s=step_time_s,
+                   bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance, duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s)
     if predict:
         pred = np.zeros((D, C))
@@ -539,3 +555,52 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
                               "peak_speed_rad_s_per_unit": float(pk_w[c]),
                               "predicted_max_magnitude": float(val), "bound_by": name}
     return out
+
+
+# ---------------------------------------------------------------- the file's acceptance check
+def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
+                           step_time_s: float = 0.1) -> dict:
+    """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
+
+    Trial 0 rests; then each disturbance (on each ball for ``each``) with each sign at
+    ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
+    ``max_rest_jitter_m``, every ball's rest jitter of trial 0 is within the bound.
+    """
+    from .simulate import Step, controller_config
+    require_sections(rig)
+    spec = rig.tuning.disturbances
+    if config is None:
+        config = controller_config(rig, gains)
+    steps, labels = [], []
+    for dist in spec:
+        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
+            for s in (1, -1):
+                steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=len(steps) + 1))
+                labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
+                              f"{rig.ball_names[j]}")
+    M = len(steps) + 1
+    kp = np.asarray(gains.kp, float)[None, :]
+    kd = np.asarray(gains.kd, float)[None, :]
+    tau = np.array([config.derivative_filter_s])
+    r = _run(rig, config, kp, kd, tau, np.zeros(M, int), steps, duration_s)
+    ok = survivable(rig, r, np.zeros(M, int))
+    failures = [f"{lab}: " + (_mode(r.failure[i + 1]) if r.failure[i + 1] else "still moving at the end")
+                for i, lab in enumerate(labels) if not ok[i + 1]]
+    rest = rest_metrics(rig, r, [0])[0]
+    if not r.levitated[0]:
+        failures.insert(0, f"at rest: {r.failure[0]}")
+    bound = rig.tuning.max_rest_jitter_m
+    if bound is not None:
+        for n, v in rest["rest_jitter_m"].items():
+            if v > bound:
+                failures.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
+    rest_ok = bool(r.levitated[0]) and (bound is None or max(rest["rest_jitter_m"].values()) <= bound)
+    return {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
+            "runs": M, "runs_passed": int(np.sum(ok[1:])) + int(rest_ok),
+            "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
+            "max_rest_jitter_m": bound, "rest": rest,
+            "test": f"the parameter file's tuning.disturbances ({len(steps)} disturbed runs, each sign, at "
+                    f"{step_time_s:g} s of {duration_s:g} s) and rest"
+                    + (f" with rest jitter <= {bound:g} m" if bound is not None else ""),
+            "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),
+            "max_displacement_m": float(np.max(r.max_displacement_m))}
