@@ -527,6 +527,7 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
         np.maximum(pk_th[1], -th, out=pk_th[1])
         np.maximum(pk_w, np.abs(w), out=pk_w)
         W = Phi @ W + GD
+    z_end = L["Cz"] @ W[:nx]
     d0 = np.asarray(config.setpoint_gaps_m, float)
     s_lo, s_hi = rig.sensor.range_m
     wmax = rig.servo.max_speed_rad_s or math.inf
@@ -551,6 +552,8 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
             out[(k, j, s)] = {"peak_displacement_m_per_unit": {rig.ball_names[b]: float(max(pk["z"][0][b, c],
                                                                                            pk["z"][1][b, c]))
                                                                for b in range(N)},
+                              "final_displacement_m_per_unit": {rig.ball_names[b]: float(z_end[b, c])
+                                                                for b in range(N)},
                               "peak_angle_rad_per_unit": float(max(pk_th[0][c], pk_th[1][c])),
                               "peak_speed_rad_s_per_unit": float(pk_w[c]),
                               "predicted_max_magnitude": float(val), "bound_by": name}

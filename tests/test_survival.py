@@ -1,0 +1,272 @@
+"""Survival envelope (issue 14): bisection against independent scalar runs, rest metrics, the file's
+disturbance spec, the linear predictors, the CLI's bad input."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tuner
+from tuner.cli import main
+from tuner.controller import RigController
+from tuner.plant import linearise, operating_point
+from tuner.rig import read_yaml, rig_from_mapping
+from tuner.simulate import Step, controller_config, linear_final_displacement, nominal_sample, simulate, validate_design
+from tuner.stability import Gains
+from tuner.survival import SurvivalInputError, linear_peaks, survival_envelope
+
+from conftest import PROBLEMS, ROOT
+
+# the design of issue 14 (tuner tune problems/sun2018.yaml): a 6 µm sensor offset on the right ball strikes
+REFERENCE = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
+GAINS_ARG = "--gains=-3372.39,-36.9985,4125.44,40.191"
+
+
+def _scalar(rig, kind, ball, value):
+    """One trial through the plain simulate() path (the file's controller, no per-trial gains)."""
+    return simulate(rig, controller_config(rig, REFERENCE), steps=[Step(kind, ball, value, 0.1)], duration_s=1.0,
+                    record=False)
+
+
+def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
+    """Bisection (5 %) on one case, checked by two single-trial simulate() calls at (1 − tol) and (1 + 2 tol)."""
+    tol = 0.05
+    env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
+                            predict=False)
+    e = env.entries()[0]
+    assert e["converged"] and e["unit"] == "m"
+    m = e["max_magnitude"]
+    assert 5.2e-6 < m < 6.2e-6          # issue 14: the largest survived sensor offset is 5.7 µm
+    below = _scalar(paper_rig, "sensor", 1, m * (1 - tol))
+    above = _scalar(paper_rig, "sensor", 1, m * (1 + 2 * tol))
+    assert below.levitated[0] and below.failure[0] is None
+    assert not above.levitated[0]            # beyond the edge the mode changes (here: tripped at 1.1×)
+    first = _scalar(paper_rig, "sensor", 1, e["failing_magnitude"])
+    assert e["failing_magnitude"] <= m * (1 + tol)
+    assert e["failure_mode"] == "struck yoke" and first.failure[0].startswith("struck yoke")
+    assert e["bound_by"] == "speed limit" and first.extras["first_speed_limit_s"][0] < first.failure_time_s[0]
+
+
+@pytest.mark.slow
+def test_reference_design_at_two_percent(paper_rig):
+    """The issue's figures: 5.7 µm of sensor offset on the right ball (here 5.69 µm), struck yoke beyond."""
+    env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor", "reference"), balls=[1], signs=(1,),
+                            predict=False)
+    sensor, reference = env.entries()
+    assert sensor["max_magnitude"] == pytest.approx(5.7e-6, rel=0.03)
+    assert sensor["failure_mode"] == "struck yoke"
+    for e in (sensor, reference):
+        assert e["failing_magnitude"] <= e["max_magnitude"] * 1.02 + 1e-18
+        r = _scalar(paper_rig, e["kind"], 1, e["max_magnitude"] * 0.98)
+        assert r.levitated[0]
+
+
+def test_per_trial_gains_match_a_hand_computed_control_law(paper_rig):
+    """RigController with per-trial kp, kd, τ: u = −Σ kp (z − r) − kd v, v the backward-Euler filter, by hand."""
+    cfg = controller_config(paper_rig, REFERENCE)
+    rng = np.random.default_rng(1)
+    kp, kd, tau = rng.normal(0, 4e3, (3, 2)), rng.normal(0, 40, (3, 2)), np.array([0.0, 1e-3, 5e-3])
+    ctl = RigController(cfg._replace() if hasattr(cfg, "_replace") else cfg, trials=3, kp=kp, kd=kd,
+                        derivative_filter_s=tau)
+    d0 = np.array(cfg.setpoint_gaps_m)
+    T = cfg.sample_time_s
+    y0 = d0 + rng.normal(0, 2e-6, (3, 2))
+    y1 = d0 + rng.normal(0, 2e-6, (3, 2))
+    ctl.step(y0)
+    out = ctl.step(y1)                          # the delay: out is the command of sample 0
+    z0 = d0 - y0
+    np.testing.assert_allclose(out, np.clip(cfg.theta0_rad - np.sum(kp * z0, axis=1), *cfg.angle_limits_rad))
+    z1 = d0 - y1
+    v1 = (z1 - z0) / (tau[:, None] + T)
+    out2 = ctl.step(y1)
+    np.testing.assert_allclose(out2, np.clip(cfg.theta0_rad - np.sum(kp * z1 + kd * v1, axis=1),
+                                             *cfg.angle_limits_rad))
+
+
+def test_designs_in_one_run_are_independent(paper_rig):
+    """Two designs advancing together give what each gives alone (rows do not interact)."""
+    other = Gains(kp=(-3000.0, 3800.0), kd=(-35.0, 38.0))
+    both = survival_envelope(paper_rig, [REFERENCE, other], kinds=("impulse",), balls=[0], signs=(1,),
+                             tolerance=0.3, duration_s=0.6, predict=False, max_rounds=2)
+    alone = survival_envelope(paper_rig, other, kinds=("impulse",), balls=[0], signs=(1,), tolerance=0.3,
+                              duration_s=0.6, predict=False, max_rounds=2)
+    assert both.max_magnitude[1, 0] == alone.max_magnitude[0, 0]
+    assert both.worst_magnitudes().shape == (2, 1)
+
+
+def test_rest_metrics_are_the_trace_statistics(paper_rig):
+    r = simulate(paper_rig, controller_config(paper_rig, REFERENCE), duration_s=0.3, record=True)
+    tail = slice(int(0.9 * len(r.t)), None)
+    np.testing.assert_allclose(r.extras["final_span_per_ball_m"][0], np.ptp(r.z[tail], axis=0))
+    np.testing.assert_allclose(r.extras["command_span_at_end_rad"][0], np.ptp(r.theta_ref[tail]))
+    np.testing.assert_allclose(r.extras["command_rms_at_end_rad"][0], np.std(r.theta_ref[tail]), rtol=1e-6)
+    assert np.all(r.extras["final_span_per_ball_m"][0] > 0)      # quantisation: the balls never stop
+
+
+def test_simulate_cli_reports_rest(capsys):
+    assert main(["simulate", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--duration", "0.3", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert set(rep["rest"]["rest_jitter_m"]) == {"left", "right"}
+    assert rep["rest"]["angle_noise_rms_rad"] > 0 and rep["rest"]["angle_noise_peak_to_peak_rad"] > 0
+    assert "angle_noise_rms_rad" in rep                           # the existing key stays
+    assert main(["simulate", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--duration", "0.3"]) == 0
+    assert "at rest (last 10 %): jitter left" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- linear predictors
+def test_linear_final_value_is_the_static_solution(paper_rig):
+    """The sampled loop's end value per unit offset equals the N + 1 static equations (linear_final_displacement)."""
+    lp = linear_peaks(paper_rig, REFERENCE, kinds=("sensor", "force"), duration_s=3.0)
+    lin = linearise(operating_point(paper_rig))
+    for kind in ("sensor", "force"):
+        for j in range(2):
+            exp = linear_final_displacement(lin, REFERENCE, [Step(kind, j, 1.0)])
+            got = lp[(kind, j, 1)]["final_displacement_m_per_unit"]
+            np.testing.assert_allclose([got["left"], got["right"]], exp, rtol=1e-3)
+
+
+def test_linear_peak_matches_an_unquantised_small_impulse(paper_rig):
+    """Far from every limit and without quantisation the nonlinear peak is the linear peak × magnitude."""
+    P = 1e-7
+    lp = linear_peaks(paper_rig, REFERENCE, kinds=("impulse",), duration_s=0.5)
+    r = simulate(paper_rig, controller_config(paper_rig, REFERENCE), steps=[Step("impulse", 0, P, 0.05)],
+                 duration_s=0.55, quantise=False, record=False)
+    peak = max(lp[("impulse", 0, 1)]["peak_displacement_m_per_unit"].values()) * P
+    assert r.max_displacement_m[0] == pytest.approx(peak, rel=0.02)
+    assert r.max_speed_rad_s[0] == pytest.approx(lp[("impulse", 0, 1)]["peak_speed_rad_s_per_unit"] * P, rel=0.1)
+
+
+@pytest.mark.slow
+def test_predictor_against_the_simulated_envelope_on_committed_designs(paper_rig, capsys):
+    """How well the linear prediction predicts the simulated envelope (all committed designs, one run).
+
+    Reported, not bounded tightly: the prediction is the first room used up (mostly the speed limit),
+    which the nonlinear loop can exceed and survive, or fail before (the quantisation limit cycle).
+    """
+    from tuner.gainsfile import load_gains
+    files = sorted((ROOT / "results" / "sun2018" / "gains").glob("*.yaml"))
+    designs = [load_gains(f, paper_rig) for f in files]
+    stable = [i for i, g in enumerate(designs) if tuner.analyse(linearise(operating_point(paper_rig)), g,
+                                                                "full").stable]
+    env = survival_envelope(paper_rig, [designs[i] for i in stable], kinds=("sensor", "reference", "force", "impulse"))
+    ratio = env.predicted / env.max_magnitude
+    ok = np.isfinite(ratio) & (env.max_magnitude > 0)
+    with capsys.disabled():
+        print(f"\npredicted/simulated over {ok.sum()} entries of {len(stable)} designs: "
+              f"{np.min(ratio[ok]):.3g} … {np.max(ratio[ok]):.3g} (median {np.median(ratio[ok]):.3g})")
+        for k in ("sensor", "reference", "force", "impulse"):
+            cols = [c for c, case in enumerate(env.cases) if case[0] == k]
+            rk = ratio[:, cols][ok[:, cols]]
+            print(f"  {k}: {np.min(rk):.3g} … {np.max(rk):.3g}")
+    assert ok.any() and np.all(ratio[ok] > 0)
+
+
+# ---------------------------------------------------------------- the file's disturbance spec
+def _spec_rig(tmp_path, disturbances, jitter=None):
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data["tuning"]["disturbances"] = disturbances
+    if jitter is not None:
+        data["tuning"]["max_rest_jitter_m"] = jitter
+    import yaml
+    p = tmp_path / "spec.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_disturbance_spec_drives_validate_design(tmp_path):
+    ok = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "sensor", "ball": "each", "magnitude_m": 3e-6}]))
+    v = validate_design(ok, REFERENCE)
+    assert v["passed"] and v["runs"] == 5 and v["spec"][0]["ball"] == "each"
+    bad = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "sensor", "ball": "right", "magnitude_m": 9e-6}]))
+    v = validate_design(bad, REFERENCE)
+    assert not v["passed"] and any("on right" in f for f in v["failures"])
+    tight = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "force", "ball": "left", "magnitude_n": 1e-4}], jitter=1e-6))
+    v = validate_design(tight, REFERENCE)
+    assert not v["passed"] and any("rest jitter" in f for f in v["failures"])
+
+
+def test_without_spec_validate_design_is_unchanged(paper_rig):
+    assert "spec" not in validate_design(paper_rig, REFERENCE)
+
+
+@pytest.mark.parametrize("entry,key", [
+    ({"kind": "bump", "ball": "each", "magnitude_m": 1e-6}, "tuning.disturbances[0].kind"),
+    ({"kind": "sensor", "ball": "middle", "magnitude_m": 1e-6}, "tuning.disturbances[0].ball"),
+    ({"kind": "sensor", "ball": "each", "magnitude_n": 1e-6}, "tuning.disturbances[0].magnitude_m"),
+    ({"kind": "force", "ball": "each", "magnitude_n": 0.0}, "tuning.disturbances[0].magnitude_n"),
+    ({"kind": "impulse", "ball": "each", "magnitude_n_s": float("nan")}, "tuning.disturbances[0].magnitude_n_s"),
+    ({"kind": "sensor", "ball": "each", "magnitude_m": 1e-6, "sign": "+"}, "tuning.disturbances[0].sign"),
+])
+def test_bad_disturbance_spec_exits_2(tmp_path, capsys, entry, key):
+    p = _spec_rig(tmp_path, [entry])
+    assert main(["model", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert key in err and len(err.splitlines()) == 1
+
+
+# ---------------------------------------------------------------- CLI
+def _without(tmp_path, section):
+    import yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data.pop(section)
+    if section == "controller":
+        data["tuning"].pop("model")
+    p = tmp_path / f"no-{section}.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--kinds", "sensor,bump"], "kind must be one of"),
+    (["--kinds", ""], "kinds must name"),
+    (["--tolerance", "0"], "tolerance must be in (0, 1)"),
+    (["--tolerance", "1"], "tolerance must be in (0, 1)"),
+    (["--tolerance", "nan"], "tolerance must be in (0, 1)"),
+    (["--duration", "-1"], "duration must be > 0"),
+])
+def test_survive_bad_options_exit_2(capsys, args, needle):
+    assert main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("section", ["servo", "controller", "sensor"])
+def test_survive_needs_servo_controller_sensor(tmp_path, capsys, section):
+    assert main(["survive", str(_without(tmp_path, section)), GAINS_ARG]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{section} is required" in err and len(err.splitlines()) == 1
+    with pytest.raises(SurvivalInputError):
+        survival_envelope(tuner.load_rig(_without(tmp_path, section)), REFERENCE)
+
+
+def test_api_rejects_bad_kind_and_tolerance(paper_rig):
+    with pytest.raises(SurvivalInputError):
+        survival_envelope(paper_rig, REFERENCE, kinds=("sensor", "wind"))
+    with pytest.raises(SurvivalInputError):
+        survival_envelope(paper_rig, REFERENCE, tolerance=1.5)
+    assert tuner.survival_envelope is survival_envelope
+
+
+@pytest.mark.slow
+def test_survive_cli_runs_the_exported_controller(tmp_path, capsys):
+    ctl = ROOT / "results" / "sun2018" / "controller.yaml"
+    png = tmp_path / "env.png"
+    assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--controller", str(ctl), "--kinds", "sensor",
+                 "--tolerance", "0.2", "--plot", str(png), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["controller"]["source"].startswith("exported controller file")
+    assert len(rep["envelope"]) == 4 and set(rep["worst"]) == {"sensor"}
+    w = rep["worst"]["sensor"]
+    assert w["max_magnitude"] == min(e["max_magnitude"] for e in rep["envelope"])
+    for e in rep["envelope"]:
+        assert {"kind", "ball", "sign", "max_magnitude", "unit", "failure_mode", "bound_by",
+                "predicted_max_magnitude"} <= set(e)
+    assert set(rep["rest"]["rest_jitter_m"]) == {"left", "right"} and "model" in rep
+    assert png.stat().st_size > 0
+    assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--controller", str(ctl), "--kinds", "sensor",
+                 "--tolerance", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "µm" in out and "worst: sensor" in out
