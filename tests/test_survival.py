@@ -31,8 +31,25 @@ def _scalar(rig, kind, ball, value):
                     record=False)
 
 
+def test_envelope_fast_check(paper_rig):
+    """The default run's envelope test: one case at 10 %, single-trial simulate() at (1 − tol) and (1 + 2 tol)."""
+    tol = 0.1
+    env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
+                            predict=False)
+    e = env.entries()[0]
+    m = e["max_magnitude"]
+    assert 4.0e-6 < m < 6.3e-6          # coarse: the edge is fuzzy (chaotic limit cycle)
+    assert e["failing_magnitude"] <= m * (1 + tol)
+    assert _scalar(paper_rig, "sensor", 1, m * (1 - tol)).levitated[0]
+    first = _scalar(paper_rig, "sensor", 1, e["failing_magnitude"])
+    assert not first.levitated[0]
+    assert {"struck": "struck yoke", "lost": "left the sensor range", "tripped": "tripped"}[
+        first.failure[0].split(":")[0].split()[0]] == e["failure_mode"]
+
+
+@pytest.mark.slow
 def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
-    """Bisection (5 %) on one case, checked by two single-trial simulate() calls at (1 − tol) and (1 + 2 tol)."""
+    """Bisection (5 %) on one case, checked by single-trial simulate() calls at (1 − tol) and (1 + 2 tol)."""
     tol = 0.05
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
                             predict=False)

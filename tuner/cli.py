@@ -404,7 +404,8 @@ def simulate_report(args) -> dict:
 def _rest(rig, r) -> dict:
     from .survival import rest_metrics
     m = rest_metrics(rig, r, [0])[0]
-    m.pop("levitated")
+    for k in ("levitated", "rest_trials", "rest_jitter_median_m"):
+        m.pop(k)
     return m
 
 
@@ -490,8 +491,9 @@ def survive_report(args) -> dict:
                   "predicted": "sampled linear closed loop (exact ZOH of balls and servo, the discrete PD law); "
                                "first room used up (gap, sensor range, speed limit, angle range)",
                   "survived": "levitated, not tripped, and at rest: every ball's peak-to-peak over the last 10 % "
-                              "of the run within max(5 % of the smallest gap or 10 resolutions, 1.5 × the "
-                              "design's rest jitter)"},
+                              "of the run within max(5 % of the smallest gap or 10 resolutions, 3 × the "
+                              "design's rest jitter: the largest peak-to-peak of 8 rest runs at 8 phases of the "
+                              "quantisation)"},
         "tolerance": tol, "duration_s": env.duration_s, "step_time_s": env.step_time_s,
         "rounds": env.rounds, "trials_simulated": env.trials_simulated,
         "simulated_trial_seconds": env.trial_seconds, "wall_time_s": env.wall_time_s,
@@ -523,7 +525,7 @@ def _print_survive(rep: dict) -> None:
                                   for k, w in rep["worst"].items()))
     r = rep["rest"]
     print("  at rest: jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in r["rest_jitter_m"].items())
-          + f" peak-to-peak; angle command noise {r['angle_noise_rms_rad']:.3g} rad RMS, "
+          + f" peak-to-peak (largest of {r['rest_trials']} quantisation phases); angle command noise {r['angle_noise_rms_rad']:.3g} rad RMS, "
           f"{r['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
     print(f"  {rep['trials_simulated']} trials in {rep['rounds']} vectorised rounds "
           f"({rep['simulated_trial_seconds']:g} simulated trial-seconds), {rep['wall_time_s']:.1f} s")
@@ -546,7 +548,7 @@ def _add_survive_parser(sub) -> None:
         epilog="kinds and units: sensor = sensor offset [m], reference = reference step [m] (both shown in µm), "
         "force = force step [N], impulse = momentum [N·s]; up-positive.\n"
         "at rest: over the last 10 % of the run every ball's peak-to-peak stays within max(5 % of the smallest "
-        "gap or 10 sensor resolutions, 1.5 × the design's own rest jitter).\n"
+        "gap or 10 sensor resolutions, 3 × the design's own rest jitter).\n"
         "example:\n  tuner survive problems/sun2018.yaml --gains=-3372.39,-36.9985,4125.44,40.191 --kinds sensor")
     sv.add_argument("params", metavar="PARAMS", help="parameter file (YAML) with servo, sensor and controller sections")
     sv.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')

@@ -280,7 +280,7 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
 DISTURBANCE = Section("tuning.disturbances[]", "One disturbance of the acceptance check: applied at 0.1 s of a 1 s "
                       "nominal-rig simulation with each sign; survived means levitated, not tripped and back at rest "
                       "(every ball's peak-to-peak over the last 10 % within max(5 % of the smallest gap or 10 "
-                      "resolutions, 1.5 × the design's rest jitter), as `tuner survive`. Give exactly the magnitude "
+                      "resolutions, 3 × the design's rest jitter), as `tuner survive`. Give exactly the magnitude "
                       "key of the kind's unit.", (
     Field("kind", "choice", "", "sensor: sensor offset; reference: reference step; force: force step; impulse: "
           "momentum change.", required=True, choices=("sensor", "reference", "force", "impulse")),

@@ -9,9 +9,12 @@ back to rest.
 **Survived** means: no ball struck the yoke, no measured gap left the sensor range, the controller
 did not trip, the state stayed finite, and the run ends **at rest**: over the rest window (the last
 10 % of the run, the window of :class:`tuner.simulate.SimResult`'s ``final_*`` fields) every ball's
-peak-to-peak displacement is within its **rest band** ``max(settle_band(rig), 1.5 · j0_j)``, where
-``j0_j`` is the same design's rest jitter (peak-to-peak of ball j over the same window in an
-undisturbed run of the same length, simulated in the same vectorised run) and ``settle_band`` is
+peak-to-peak displacement is within its **rest band** ``max(settle_band(rig), 3 · j0_j)``, where
+``j0_j`` is the same design's **rest jitter**: the largest peak-to-peak of ball j over the same window
+among 8 rest runs of the same length (sensor offsets of 0, 1/8, …, 7/8 of a resolution from t = 0,
+i.e. 8 phases of the quantisation; simulated in the first vectorised round; on sun2018 the
+peak-to-peak of a 0.1 s window varies from about 12 to 125 µm from phase to phase, and a run
+after a survived disturbance can reach 2× the largest of the 8: hence the factor 3), and ``settle_band`` is
 the rest band of :func:`tuner.simulate.validate_design` (5 % of the smallest equilibrium gap, at
 least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle, so "at rest" is
 "no more restless than the design is anyway".
@@ -20,12 +23,14 @@ least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle,
 ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap
 times sqrt(a_j), the open-loop rate), brackets by geometric growth, then narrows the bracket by
 multi-section (``points`` magnitudes per case per round, geometrically spaced) until
-hi/lo ≤ 1 + ``tolerance``, then checks ``points`` magnitudes below the limit, lo·(1 − tol)^k: a
-failure there becomes the new upper end and the search goes on. Near the edge survival is not
-monotone in the magnitude (the disturbance meets the quantisation limit cycle, which is chaotic:
-even rounding differences change the outcome), so ``max_magnitude`` is the largest survived
-magnitude below the smallest failing one found, with every tried magnitude down to
-max·(1 − tol)^points survived. Every case of every design advances in the same round: one vectorised
+hi/lo ≤ 1 + ``tolerance``, then checks the grid lo·(1 − tol)^k below the limit down to
+``check_below``·lo (default half of it): a failure there becomes the new upper end and the search
+goes on. Survival is not monotone in the magnitude (the disturbance meets the quantisation limit
+cycle, which is chaotic: even rounding differences change the outcome; on sun2018 the issue's
+design survives 4.93 and 5.38 µm of sensor offset on the right ball but trips at 4.57 µm), so
+``max_magnitude`` is the largest survived magnitude below the smallest failing one found, with
+every magnitude of that grid survived. Islands of failure below ``check_below``·max are not
+searched for. Every case of every design advances in the same round: one vectorised
 :func:`tuner.simulate.simulate` per round, with per-trial disturbances and per-trial gains and
 filter τ (:class:`tuner.controller.RigController`). The disturbance is applied at ``step_time_s``
 (0.1 s, as ``tuner simulate``'s default): the quantisation limit cycle makes the envelope depend
@@ -60,7 +65,8 @@ __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "surviva
 
 SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")
 UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
-REST_JITTER_FACTOR = 1.5
+REST_JITTER_FACTOR = 3.0
+REST_TRIALS = 8
 
 
 class SurvivalInputError(TunerInputError):
@@ -226,22 +232,49 @@ def _f(x) -> float | None:
 
 
 def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
-    """Rest jitter (peak-to-peak of each ball over the rest window, m) and the angle command's noise there."""
+    """Rest jitter and angle noise of each group of rest trials (a group: one design's rest trials).
+
+    ``rows``: a list of trial indices (one group each) or of lists of indices. Per group: the rest
+    jitter of each ball, the largest peak-to-peak over the rest window among the group's trials [m]
+    (and the median); the angle command's RMS (median over the trials) and peak-to-peak (largest) there
+    [rad].
+    """
     span = result.extras["final_span_per_ball_m"]
     rms = result.extras["command_rms_at_end_rad"]
     p2p = result.extras["command_span_at_end_rad"]
     rows = range(span.shape[0]) if rows is None else rows
-    return [{"rest_jitter_m": {n: float(span[r, j]) for j, n in enumerate(rig.ball_names)},
-             "angle_noise_rms_rad": float(rms[r]), "angle_noise_peak_to_peak_rad": float(p2p[r]),
-             "levitated": bool(result.levitated[r])} for r in rows]
+    out = []
+    for g in rows:
+        g = np.atleast_1d(np.asarray(g, int))
+        out.append({"rest_jitter_m": {n: float(np.max(span[g, j])) for j, n in enumerate(rig.ball_names)},
+                    "rest_jitter_median_m": {n: float(np.median(span[g, j])) for j, n in enumerate(rig.ball_names)},
+                    "angle_noise_rms_rad": float(np.median(rms[g])),
+                    "angle_noise_peak_to_peak_rad": float(np.max(p2p[g])),
+                    "rest_trials": int(g.size), "levitated": bool(np.all(result.levitated[g]))})
+    return out
 
 
-def survivable(rig: Rig, result, rest_rows: np.ndarray) -> np.ndarray:
-    """Per trial: survived (levitated and at rest, see the module docstring); rest_rows[i] is its design's rest trial."""
+def _rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
+    """n rest trials from ``first_trial`` on: sensor offsets k/n of a resolution on the first ball from t = 0.
+
+    Each sits at another phase of the quantisation, so the group samples the limit cycle (its
+    amplitude over a window varies several-fold from phase to phase).
+    """
+    from .simulate import Step
+    res = rig.sensor.resolution_m
+    return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
+
+
+def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
+    """The rest band [m] per ball for a design whose rest jitter is ``jitter_m`` (module docstring)."""
     from .simulate import settle_band
+    return np.maximum(settle_band(rig), REST_JITTER_FACTOR * np.asarray(jitter_m, float))
+
+
+def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
+    """Per trial: survived (levitated and at rest); ``jitter_m`` (trials, N): its design's rest jitter."""
     span = result.extras["final_span_per_ball_m"]
-    band = np.maximum(settle_band(rig), REST_JITTER_FACTOR * span[rest_rows])
-    return result.levitated & np.all(np.isfinite(span) & (span <= band), axis=1)
+    return result.levitated & np.all(np.isfinite(span) & (span <= rest_band(rig, jitter_m)), axis=1)
 
 
 def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
@@ -256,7 +289,7 @@ def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
-                      max_rounds: int = 12, predict: bool = True) -> Envelope:
+                      check_below: float = 0.5, max_rounds: int = 16, predict: bool = True) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     ``designs_or_gains``: a :class:`~tuner.stability.Gains`, a list of them, or an array
@@ -291,6 +324,9 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     mode = [[None] * C for _ in range(D)]
     bound = [[None] * C for _ in range(D)]
     # round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then multi-section
+    if not (0 < check_below < 1):
+        raise SurvivalInputError("api", "check_below", "must be in (0, 1)", check_below)
+    n_check = max(1, math.ceil(math.log(check_below) / math.log(1 - tolerance)))
     survived = [[[] for _ in range(C)] for _ in range(D)]
     verified = np.zeros((D, C), bool)
     rest = None
@@ -314,16 +350,20 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                 elif not verified[d, c]:
                     # converged: check the magnitudes just below the limit too (the limit cycle of the
                     # quantised loop makes survival non-monotone near the edge)
-                    mags = l * (1 - tolerance) ** np.arange(1, points + 1)
+                    mags = l * (1 - tolerance) ** np.arange(1, n_check + 1)
                     checking[d, c] = True
                 else:
                     continue
                 todo.append((d, c, mags))
         if not todo:
             break
-        design_of = list(range(D))       # the rest trial of every design comes first
         steps = []
         owner = []
+        design_of = []
+        if rnd == 0:                     # the rest trials of every design come first
+            for d in range(D):
+                steps += _rest_steps(rig, len(design_of))
+                design_of += [d] * REST_TRIALS
         for d, c, mags in todo:
             kind, j, s = cases[c]
             for mval in mags:
@@ -336,13 +376,10 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         rounds += 1
         trials += len(design_of)
         if rest is None:
-            rest = rest_metrics(rig, r, range(D))
-            jit = r.extras["final_span_per_ball_m"][:D].copy()
-        # survival with the rest band of each design's first rest run
-        from .simulate import settle_band
-        span = r.extras["final_span_per_ball_m"]
-        band = np.maximum(settle_band(rig), REST_JITTER_FACTOR * jit[design_of])
-        ok = r.levitated & np.all(np.isfinite(span) & (span <= band), axis=1)
+            groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
+            rest = rest_metrics(rig, r, groups)
+            jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
+        ok = survivable(rig, r, jit[design_of])
         for d, c, mval, i in owner:
             if ok[i]:
                 survived[d][c].append(mval)
@@ -565,9 +602,9 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
                            step_time_s: float = 0.1) -> dict:
     """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
 
-    Trial 0 rests; then each disturbance (on each ball for ``each``) with each sign at
+    The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with each sign at
     ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
-    ``max_rest_jitter_m``, every ball's rest jitter of trial 0 is within the bound.
+    ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
     """
     from .simulate import Step, controller_config
     require_sections(rig)
@@ -578,28 +615,33 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     for dist in spec:
         for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
             for s in (1, -1):
-                steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=len(steps) + 1))
+                steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s,
+                                  trial=len(steps) + REST_TRIALS))
                 labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
                               f"{rig.ball_names[j]}")
-    M = len(steps) + 1
+    M = len(steps) + REST_TRIALS
+    n_dist = len(steps)
+    steps = _rest_steps(rig, 0) + steps
     kp = np.asarray(gains.kp, float)[None, :]
     kd = np.asarray(gains.kd, float)[None, :]
     tau = np.array([config.derivative_filter_s])
     r = _run(rig, config, kp, kd, tau, np.zeros(M, int), steps, duration_s)
-    ok = survivable(rig, r, np.zeros(M, int))
-    failures = [f"{lab}: " + (_mode(r.failure[i + 1]) if r.failure[i + 1] else "still moving at the end")
-                for i, lab in enumerate(labels) if not ok[i + 1]]
-    rest = rest_metrics(rig, r, [0])[0]
-    if not r.levitated[0]:
-        failures.insert(0, f"at rest: {r.failure[0]}")
+    rest = rest_metrics(rig, r, [list(range(REST_TRIALS))])[0]
+    jit = np.array([rest["rest_jitter_m"][n] for n in rig.ball_names])
+    ok = survivable(rig, r, np.tile(jit, (M, 1)))
+    R = REST_TRIALS
+    failures = [f"{lab}: " + (_mode(r.failure[i + R]) if r.failure[i + R] else "still moving at the end")
+                for i, lab in enumerate(labels) if not ok[i + R]]
+    if not rest["levitated"]:
+        failures.insert(0, "at rest: " + next(f for f in r.failure[:R] if f))
     bound = rig.tuning.max_rest_jitter_m
     if bound is not None:
         for n, v in rest["rest_jitter_m"].items():
             if v > bound:
                 failures.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
-    rest_ok = bool(r.levitated[0]) and (bound is None or max(rest["rest_jitter_m"].values()) <= bound)
+    rest_ok = rest["levitated"] and (bound is None or max(rest["rest_jitter_m"].values()) <= bound)
     return {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
-            "runs": M, "runs_passed": int(np.sum(ok[1:])) + int(rest_ok),
+            "runs": n_dist + 1, "runs_passed": int(np.sum(ok[R:])) + int(rest_ok),
             "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
             "max_rest_jitter_m": bound, "rest": rest,
             "test": f"the parameter file's tuning.disturbances ({len(steps)} disturbed runs, each sign, at "
