@@ -287,3 +287,14 @@ def test_survive_cli_runs_the_exported_controller(tmp_path, capsys):
                  "--tolerance", "0.2"]) == 0
     out = capsys.readouterr().out
     assert "µm" in out and "worst: sensor" in out
+
+
+def test_export_records_the_spec_it_met(tmp_path):
+    from tuner.export import build_export
+    rig = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "reference", "ball": "each", "magnitude_m": 2e-6}]))
+    content = build_export(rig, REFERENCE, timestamp="t")
+    sim = content["validation"]["simulation"]
+    assert sim["passed"] and sim["spec"] == [{"kind": "reference", "ball": "each", "magnitude": 2e-6, "unit": "m"}]
+    assert "tuning.disturbances" in sim["test"] and set(sim["rest"]["rest_jitter_m"]) == {"left", "right"}
+    check = next(c for c in content["validation"]["checks"] if c["name"] == "nonlinear_simulation")
+    assert check["passed"] and check["value"] == 1.0
