@@ -330,7 +330,6 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     survived = [[[] for _ in range(C)] for _ in range(D)]
     verified = np.zeros((D, C), bool)
     rest = None
-    rest_row = np.arange(D)
     rounds = trials = 0
     for rnd in range(max_rounds):
         todo = []   # (design, case, magnitudes)
