@@ -234,7 +234,7 @@ def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
 @pytest.mark.parametrize("argv,fragment", [
     (["--min-damping", "1.5"], "min_damping must be in [0, 1)"),
     (["--min-decay", "-1"], "min_decay must be a finite number >= 0"),
-    (["--starts", "0"], "starts must be >= 1"),
+    (["--starts", "0"], "starts must be in 1 … 10000"),
     (["--out", "/no/such/dir/g.yaml"], "must be in an existing directory"),
     (["--objective", "center"], "center needs --model ideal"),
     (["--method", "cvxpy"], "cvxpy synthesises full state feedback and needs --model ideal"),

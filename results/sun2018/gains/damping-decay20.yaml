@@ -1,5 +1,6 @@
+# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m
 format: tuner-gains/1
 rig: sun2018
-gains:  # kp in rad/m, kd in rad*s/m
+gains:
   left: {kp_rad_per_m: -1626.407191770122, kd_rad_s_per_m: -18.965373871535213}
   right: {kp_rad_per_m: 2153.5605324321427, kd_rad_s_per_m: 21.985188107915967}

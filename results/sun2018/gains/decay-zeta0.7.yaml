@@ -1,5 +1,6 @@
+# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m
 format: tuner-gains/1
 rig: sun2018
-gains:  # kp in rad/m, kd in rad*s/m
+gains:
   left: {kp_rad_per_m: -2183.4245341004194, kd_rad_s_per_m: -27.560183970631734}
   right: {kp_rad_per_m: 2801.004423569044, kd_rad_s_per_m: 31.451017464894125}

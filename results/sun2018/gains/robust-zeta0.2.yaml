@@ -1,5 +1,6 @@
+# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m
 format: tuner-gains/1
 rig: sun2018
-gains:  # kp in rad/m, kd in rad*s/m
+gains:
   left: {kp_rad_per_m: -24859.654560908337, kd_rad_s_per_m: -345.9587061892993}
   right: {kp_rad_per_m: 27405.08703233091, kd_rad_s_per_m: 358.554698413461}
