@@ -142,6 +142,18 @@ def _full(fd):
 os.fsync = _full
 """
 
+# the disk fills between the two files of one command: the first write (file and directory fsync) succeeds
+ENOSPC_SECOND_WRITE = """
+import errno, os
+_fsync, _calls = os.fsync, [0]
+def _full(fd):
+    _calls[0] += 1
+    if _calls[0] > 2:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    return _fsync(fd)
+os.fsync = _full
+"""
+
 
 @dataclass
 class Case:
@@ -235,6 +247,9 @@ CASES = [
     Case("export-out-parent-missing", [*EXPORT, "--out", "{d}/no/c.yaml"], fragment="must be in an existing directory"),
     Case("export-out-unwritable-dir", [*EXPORT, "--out", "/proc/tuner-c.yaml"], fragment="must be writable"),
     Case("export-out-disk-full", [*EXPORT, "--out", "{d}/c.yaml"], preamble=ENOSPC,
+         fragment="must be writable (No space left on device)"),
+    Case("tune-export-disk-full-after-out", ["tune", P, "--starts", "1", "--out", "{d}/g2.yaml",
+                                              "--export", "{d}/c2.yaml"], preamble=ENOSPC_SECOND_WRITE,
          fragment="must be writable (No space left on device)"),
     Case("export-out-dev-full", [*EXPORT, "--out", "{d}/full", "--force"], devices, fragment="it is a device",
          marks=(pytest.mark.skipif(not IS_ROOT, reason="only root can make (and could replace) a device node"),)),

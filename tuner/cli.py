@@ -236,13 +236,20 @@ def tune_report(args) -> tuple[dict, int]:
             content = build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec())
         except ExportRefused as exc:
             refused = str(exc)
+    out_existed = bool(args.out) and os.path.lexists(args.out)
     if res.ok and args.out:
         from .gainsfile import dump_gains
         atomic_write_text(args.out, dump_gains(res.gains, rig), force=args.force, option="--out",
                           inputs=(args.params,))
         rep["out"] = str(args.out)
     if content is not None:
-        write_export(content, args.export, force=args.force, inputs=(args.params,), option="--export")
+        try:
+            write_export(content, args.export, force=args.force, inputs=(args.params,), option="--export")
+        except BaseException:
+            # the pair is one result: a failed --export write takes back the --out file written just before
+            if rep.get("out") and not out_existed:
+                Path(args.out).unlink(missing_ok=True)
+            raise
         rep["export"] = str(args.export)
     if refused is not None:
         rep["export_refused"] = refused
