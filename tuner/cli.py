@@ -452,15 +452,18 @@ def _print_simulate(rep: dict) -> None:
         print(f"  settling time {rep['settling_time_s']:.4f} s; overshoot "
               + ", ".join(f"{k} {v:.1f} %" for k, v in rep["overshoot_percent"].items()))
         print(f"  angle noise (RMS over the last 20 %) {rep['angle_noise_rms_rad']:.3e} rad")
-        rr = rep["rest"]
-        print("  at rest (last 10 %): jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in
-                                                           rr["rest_jitter_m"].items())
-              + f" peak-to-peak; angle command {rr['angle_noise_rms_rad']:.3g} rad RMS, "
-              f"{rr['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
+        print(_rest_line(rep["rest"], "at rest (last 10 %)", ""))
     print(f"  peak angle excursion {rep['max_angle_excursion_rad']:.4g} rad, peak speed {rep['max_speed_rad_s']:.4g} "
           f"rad/s, servo saturated for {rep['servo_saturation_time_s']:.4f} s")
     if rep.get("plot"):
         print(f"plot written to {rep['plot']}")
+
+
+def _rest_line(rest: dict, label: str, note: str) -> str:
+    """One text line of the rest figures of simulate and survive (jitter in µm, angle noise in rad)."""
+    return (f"  {label}: jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in rest["rest_jitter_m"].items())
+            + f" peak-to-peak{note}; angle command {rest['angle_noise_rms_rad']:.3g} rad RMS, "
+            f"{rest['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
 
 
 def validate_report(args) -> dict:
@@ -556,10 +559,7 @@ def _print_survive(rep: dict) -> None:
               f"{e['failure_mode'] or 'none found'} ({e['bound_by'] or '—'})")
     print("  worst: " + "; ".join(f"{k} {_survive_value(w['max_magnitude'], w['unit'])} ({w['ball']} {w['sign']})"
                                   for k, w in rep["worst"].items()))
-    r = rep["rest"]
-    print("  at rest: jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in r["rest_jitter_m"].items())
-          + f" peak-to-peak (largest of {r['rest_trials']} quantisation phases); angle command noise {r['angle_noise_rms_rad']:.3g} rad RMS, "
-          f"{r['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
+    print(_rest_line(rep["rest"], "at rest", f" (largest of {rep['rest']['rest_trials']} quantisation phases)"))
     print(f"  {rep['trials_simulated']} trials in {rep['rounds']} vectorised rounds "
           f"({rep['simulated_trial_seconds']:g} simulated trial-seconds), {rep['wall_time_s']:.1f} s")
     if rep.get("plot"):
