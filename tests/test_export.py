@@ -324,3 +324,12 @@ def test_controller_file_for_another_rig_is_refused(exported, capsys, other, fra
     assert main(["simulate", params, "--controller", str(exported), "--duration", "0.2"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and fragment in err
+
+
+def test_export_monte_carlo_reports_progress(paper_rig):
+    """A long export (--trials) reports its Monte Carlo's progress, ending at 1."""
+    seen = []
+    content = build_export(paper_rig, DESIGN, timestamp="t", trials=3, seed=1, allow_failed_validation=True,
+                           progress=seen.append)
+    assert seen and seen[-1] == pytest.approx(1.0) and seen == sorted(seen)
+    assert content["validation"]["monte_carlo"]["trials"] == 3

@@ -614,9 +614,11 @@ def export_report(args) -> tuple[dict, int]:
         from .simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
+        from .simulate import terminal_progress
         content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
                                min_levitated_fraction=args.min_levitated_fraction,
-                               allow_failed_validation=args.allow_failed_validation)
+                               allow_failed_validation=args.allow_failed_validation,
+                               progress=terminal_progress("Monte Carlo") if args.trials else None)
     except ExportRefused as exc:
         return {"ok": False, "reason": str(exc), "out": None, "model": "full"}, EXIT_REFUSED
     write_export(content, args.out, force=args.force, inputs=inputs)

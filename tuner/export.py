@@ -120,8 +120,10 @@ def _determined(rig, gains) -> dict:
 
 def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials: int = 0, seed: int = 0,
                  min_levitated_fraction: float = MIN_LEVITATED_FRACTION,
-                 allow_failed_validation: bool = False) -> dict:
+                 allow_failed_validation: bool = False, progress=None) -> dict:
     """The export content for ``gains`` on ``rig``, validated; raises :class:`ExportRefused`.
+
+    ``progress(fraction)`` is called as the Monte Carlo (``trials``) advances.
 
     The validation runs the checks it records in ``validation.checks`` (name, criterion, value,
     passed): the full model's Hurwitz test (never waived: unstable gains are not written), the
@@ -161,7 +163,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     mc = None
     not_checked = []
     if trials:
-        mc = monte_carlo(rig, cfg, trials, seed)
+        mc = monte_carlo(rig, cfg, trials, seed, progress=progress)
         ok = mc["levitated_fraction"] >= min_levitated_fraction
         mc = {"trials": mc["trials"], "seed": mc["seed"], "levitated_fraction": mc["levitated_fraction"],
               "failures": mc["failures"], "min_levitated_fraction": float(min_levitated_fraction), "passed": ok}
