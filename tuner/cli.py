@@ -566,6 +566,15 @@ def _print_survive(rep: dict) -> None:
         print(f"plot written to {rep['plot']}")
 
 
+def _add_design_source(parser, params_help: str) -> None:
+    """PARAMS and the design to run (--gains or --controller) of simulate, validate and survive."""
+    parser.add_argument("params", metavar="PARAMS", help=params_help)
+    parser.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    parser.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that file "
+                        "then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after the "
+                        "checks of tuner verify --params (a mismatch is refused, exit 2)")
+
+
 def _add_survive_parser(sub) -> None:
     sv = sub.add_parser(
         "survive", help="survival envelope: the largest disturbance of each kind a design survives",
@@ -583,10 +592,7 @@ def _add_survive_parser(sub) -> None:
         "at rest: over the last 10 % of the run every ball's peak-to-peak stays within max(5 % of the smallest "
         "gap or 10 sensor resolutions, 3 × the design's own rest jitter).\n"
         "example:\n  tuner survive problems/sun2018.yaml --gains=-3372.39,-36.9985,4125.44,40.191 --kinds sensor")
-    sv.add_argument("params", metavar="PARAMS", help="parameter file (YAML) with servo, sensor and controller sections")
-    sv.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    sv.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file (which then runs "
-                    "itself, after the checks of tuner verify --params)")
+    _add_design_source(sv, "parameter file (YAML) with servo, sensor and controller sections")
     sv.add_argument("--kinds", default=",".join(("sensor", "reference", "force", "impulse")),
                     help="comma-separated disturbance kinds (default: sensor,reference,force,impulse)")
     sv.add_argument("--tolerance", type=float, default=0.02, metavar="R",
@@ -759,11 +765,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "file, with its trip rule) with the servo's limits and the sensor's range and "
                              "quantisation. A file without a sensor section is simulated with an ideal sensor (no "
                              "quantisation, no range), and the output says so.")
-        sp_.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-        sp_.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-        sp_.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that "
-                         "file then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after "
-                         "the checks of tuner verify --params (a mismatch is refused, exit 2)")
+        _add_design_source(sp_, "parameter file (YAML)")
         sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
                          help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
                          "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
