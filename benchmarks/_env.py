@@ -38,7 +38,7 @@ def describe() -> str:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return (f"machine: {cpu_model()}, {os.cpu_count()} logical CPUs, load average {load[0]:.2f} {load[1]:.2f} "
             f"{load[2]:.2f}; python {platform.python_version()}, numpy {np.__version__}; BLAS: {blas()} "
-            f"(tuner.stability.classify limits BLAS to 1 thread inside)")
+            f"(tuner.analysis.stability.classify limits BLAS to 1 thread inside)")
 
 
 @contextlib.contextmanager

@@ -6,7 +6,7 @@ Run: .venv/bin/python benchmarks/bench_classify.py [--points 20000000] [--eig 20
 All methods classify the *same* gain sets (drawn around the stabilising region of the paper rig so that
 both verdicts occur):
 
-* ``classify`` — the vectorised Routh test on the affine closed-loop polynomial (``tuner.stability``);
+* ``classify`` — the vectorised Routh test on the affine closed-loop polynomial (``tuner.analysis.stability``);
 * the fair baseline — ``numpy.linalg.eigvals`` over the stacked closed-loop state matrices of the first
   ``--eig`` points in one call (the matrices are built beforehand and not timed; verdict max Re λ < 0);
 * the old baseline — a python-control ``StateSpace`` built per point and its ``poles()`` (first
@@ -34,8 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
 from _env import busy_core, describe  # noqa: E402
-from tuner.region import GainBox, reference_gains, volume_fraction  # noqa: E402
-from tuner.stability import Gains, classify, closed_loop_basis, closed_loop_matrix  # noqa: E402
+from tuner.analysis.region import GainBox, reference_gains, volume_fraction  # noqa: E402
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
+from tuner.analysis.stability import classify  # noqa: E402
 
 
 def gain_sets(lin, n, seed):

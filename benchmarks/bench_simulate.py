@@ -31,9 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
 from _env import describe  # noqa: E402
-from tuner.controller import RigController  # noqa: E402
-from tuner.simulate import PlantSample, controller_config, sample_uncertainty, simulate  # noqa: E402
-from tuner.stability import Gains  # noqa: E402
+from tuner.rigside.controller import RigController  # noqa: E402
+from tuner.sim.simulate import PlantSample, controller_config, sample_uncertainty, simulate  # noqa: E402
+from tuner.model.closed_loop import Gains  # noqa: E402
 
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
 

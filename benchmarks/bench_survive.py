@@ -3,7 +3,7 @@
 Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--repeat 1]
 
 The design of issue 14 (results/sun2018/gains/full-default.yaml) on problems/sun2018.yaml: 4 kinds ×
-2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.survival). Prints
+2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.sim.survival). Prints
 the machine and the BLAS, the wall time (median of --repeat), the rounds, the trials and the simulated
 trial-seconds, and the linear predictor's share. Target (issue 14): ≤ 3 s for the envelope.
 """
@@ -20,8 +20,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import tuner  # noqa: E402
-from tuner.stability import Gains  # noqa: E402
-from tuner.survival import linear_peaks, survival_envelope  # noqa: E402
+from tuner.model.closed_loop import Gains  # noqa: E402
+from tuner.sim.survival import linear_peaks, survival_envelope  # noqa: E402
 
 from _env import describe  # noqa: E402
 

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
 from _env import describe  # noqa: E402
-from tuner.stability import Gains, closed_loop_matrix  # noqa: E402
+from tuner.model.closed_loop import Gains, closed_loop_matrix  # noqa: E402
 from tuner.tuning import problem_from_rig, tune  # noqa: E402
 
 

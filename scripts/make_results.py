@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from tuner.cli import build_parser, check_report, model_report, simulate_report
-from tuner.plant import linearise, operating_point
-from tuner.rig import Ball, Magnet, Rig, load_rig
-from tuner.stability import Gains, classify, closed_loop_basis
+from tuner.model.plant import linearise, operating_point
+from tuner.model.rig import Ball, Magnet, Rig, load_rig
+from tuner.model.closed_loop import Gains, closed_loop_basis
+from tuner.analysis.stability import classify
 
 CHECKOUT = Path(__file__).resolve().parents[1]
 PRINTED = {"a21": 4782.8, "a43": 5427.1, "b1": 23.9, "b2": 23.3}        # section 5.2 of the paper
@@ -103,7 +104,7 @@ def published_audit(problems: Path) -> dict:
     b1, b2 = lin.b
     kp1, kd1, kp2, kd2 = PUBLISHED
     need = a1 * b2 / (a2 * b1)
-    from tuner.stability import n2_ideal_conditions
+    from tuner.analysis.stability import n2_ideal_conditions
     closed = [{"name": c.name, "ok": c.ok, "meaning": c.meaning}
               for c in n2_ideal_conditions(lin, Gains.from_vector(PUBLISHED))]
     return {
@@ -182,7 +183,7 @@ COUNTERPART_TEXT = {
     "derived_kp1_bound": "kp1 < −a21²/(b1(a43 − a21))",
     "derived_kp2_bound": "kp2 > a43²/(b2(a43 − a21))",
     "derived_kd1kp2_minus_kd2kp1_positive": "kd1kp2 − kd2kp1 < 0",
-    "eq31_or_eq32_as_printed": "the Hurwitz verdict itself (`tuner.stability.n2_ideal_conditions` gives its closed form)",
+    "eq31_or_eq32_as_printed": "the Hurwitz verdict itself (`tuner.analysis.stability.n2_ideal_conditions` gives its closed form)",
 }
 
 
@@ -390,7 +391,7 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
 def cli_status(res, simulation: dict | None) -> str:
     """The status ``tuner tune`` (with its nonlinear check) reports for a result of ``tune(simulate=False)``.
 
-    ``tune`` runs :func:`tuner.simulate.validate_design` on an ``optimal`` result only, and turns a
+    ``tune`` runs :func:`tuner.sim.simulate.validate_design` on an ``optimal`` result only, and turns a
     failed check into ``verification_failed``; every other status is reported as the solver gave it.
     (``tests/test_results.py`` checks this against ``tune(simulate=True)``.)
     """
@@ -411,7 +412,7 @@ def _keep(res) -> dict:
 
 def tuning_results(problems: Path, starts: int = 24) -> dict:
     """The tuned designs, each verified by eigenvalues and by the nonlinear check ``tuner tune`` runs."""
-    from tuner.simulate import validate_design
+    from tuner.sim.simulate import validate_design
     from tuner.tuning import problem_from_rig, tune
     from tuner.tuning.problem import metrics, uncertainty_vertices
 
@@ -485,7 +486,7 @@ def sensitivity_floor(rig: Rig, model: str, min_damping: float, upper: float, st
 
 def sensitivity_floors(problems: Path) -> list[dict]:
     """Floors of S on the file's model: at the file's ζ and τ, at bare stability, and at other τ."""
-    from tuner.simulate import validate_design
+    from tuner.sim.simulate import validate_design
 
     rig = load_rig(problems / "sun2018.yaml")
     t = rig.tuning
@@ -520,8 +521,8 @@ def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None)
 
 def simulation_results(problems: Path, out: Path, plots: bool = True, starts: int = 12) -> dict:
     """Section 5.2 reproduced in simulation, the derivative-filter study and Monte Carlo validation."""
-    from tuner.simulate import controller_config, monte_carlo, simulate
-    from tuner.stability import analyse
+    from tuner.sim.simulate import controller_config, monte_carlo, simulate
+    from tuner.analysis.stability import analyse
     from tuner.tuning import problem_from_rig, tune
 
     res: dict = {"step_time_s": STEP_TIME_S, "duration_s": SIM_DURATION_S, "paper_step_m": PAPER_STEP_M,
@@ -589,8 +590,8 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
 # ---------------------------------------------------------------- robustness (tuner check)
 def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) -> dict:
     """Every design (and the published gains) through ``tuner check --json``, servo and full models."""
-    from tuner.robustness import loop_transfer, margins, noise_angle_rms
-    from tuner.simulate import controller_config, simulate
+    from tuner.analysis.robustness import loop_transfer, margins, noise_angle_rms
+    from tuner.sim.simulate import controller_config, simulate
     from tuner.tuning.problem import metrics
 
     path = problems / "sun2018.yaml"
@@ -619,7 +620,7 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
                  "duration_s": SIM_DURATION_S, "sensor_resolution_m": rig.sensor.resolution_m,
                  "note": "simulated: std of the angle command over the last half of the run at rest (nonlinear loop)"}
     if plots:
-        from tuner.plots import plot_margins
+        from tuner.report.plots import plot_margins
         for name in (n for n in ("full-default", "decay-zeta0.5") if n in designs):
             g = Gains.from_vector(designs[name])
             model = "full" if name == "full-default" else "servo"
@@ -741,7 +742,7 @@ def _statement_verdict(s: dict, exact: str) -> str:
         return ("**wrong**: " + ("necessary" if s["necessary"] else "not necessary") + " and "
                 + ("sufficient" if s["sufficient"] else "not sufficient")
                 + f" for stability ({s['violated_by_stable']} stable samples violate it, {s['satisfied_by_unstable']} "
-                "unstable ones satisfy it); `tuner.stability.n2_ideal_conditions` gives the exact closed form")
+                "unstable ones satisfy it); `tuner.analysis.stability.n2_ideal_conditions` gives the exact closed form")
     nec = f"necessary: {'yes' if s['necessary'] else 'no'} ({s['violated_by_stable']} stable samples violate it)"
     if s["agrees_with_exact"] == n:
         return f"correct: equivalent to {exact} on all {n} samples"
@@ -792,7 +793,7 @@ def render_audit(a: dict, c: dict) -> str:
         "equilibrium, so b1 ≠ b2): "
         f"{a['rigs']} random two-ball rigs (seed {a['seed']}), each with {a['samples_per_rig'] // 2} stabilising gain "
         f"sets (pole placement) and {a['samples_per_rig'] // 2} random ones: {a['stable_samples']} stable and "
-        f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test (`tuner.stability.classify`).", "",
+        f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test (`tuner.analysis.stability.classify`).", "",
         "## Model (section 3)", "",
         "| item | printed | verdict |", "|---|---|---|",
         "| eq. (12) lift | F = k sin²θ/(Δd + Σd_j)² | the printed a21, a43 use each ball's own gap: `tuner`'s per-ball "
@@ -893,7 +894,7 @@ def render_tuning(t: dict) -> str:
              "displacement per metre of sensor offset on any ball.", "",
              "*Status* is what `tuner tune` reports with its nonlinear check (rest with "
              f"{res_um:g} µm quantisation, a {res_um:g} µm reference step on each ball, "
-             "`tuner.simulate.validate_design`): a design that is optimal on its linear model but fails the check is "
+             "`tuner.sim.simulate.validate_design`): a design that is optimal on its linear model but fails the check is "
              "`verification_failed`, and the CLI refuses it. Its gains and metrics are listed so that the other "
              "files can study it.", "",
              "| design | spec | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | best reached / starts | "
@@ -1276,7 +1277,7 @@ RESULTS_FILES = [
     ("published-gains.md`, `.json", "the published gains through `tuner check` under every model, operating point "
                                     "and unit reading: verdict, unstable poles, failed conditions"),
     ("region-ideal.png`, `region-servo.png", "slices of the stabilising region through a reference design "
-                                             "(`tuner.region.reference_gains`), with the exact kp polyhedron"),
+                                             "(`tuner.analysis.region.reference_gains`), with the exact kp polyhedron"),
     ("region-through-published.png", "the same slices through the published gains (ideal model, stated gaps)"),
     ("region-through-tuned.png", "slices (servo model) through the decay design, every tuned design marked"),
     ("tuning.md`, `.json`, `gains/*.yaml", "the tuned designs with the status `tuner tune` reports, poles, limits, "
@@ -1373,7 +1374,7 @@ def main(argv=None) -> int:
     tr = objs["tuning"] = tuning_results(problems, starts=args.starts)
     gdir = out / "gains"
     gdir.mkdir(exist_ok=True)
-    from tuner.gainsfile import dump_gains
+    from tuner.model.gainsfile import dump_gains
     for name, d in tr["designs"].items():
         if d["gains"]:
             (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
@@ -1395,8 +1396,8 @@ def main(argv=None) -> int:
         print(f"wrote {out / name}.json")
     write_markdown(root, readme)
     if not args.no_plots:
-        from tuner.plots import plot_region_slices
-        from tuner.region import gain_box, polyhedron_report, reference_gains
+        from tuner.report.plots import plot_region_slices
+        from tuner.analysis.region import gain_box, polyhedron_report, reference_gains
 
         pub = Gains.from_vector(PUBLISHED)
         lin = linearise(operating_point(rig, "equilibrium"))

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, settings, strategies as st
 
 import tuner
-from tuner.rig import Ball, Magnet, Rig, Servo, ControllerSpec
+from tuner.model.rig import Ball, Magnet, Rig, Servo, ControllerSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"

@@ -164,7 +164,7 @@ def test_installed_command_runs():
 
 
 def test_parameter_docs_are_generated_from_the_schema():
-    from tuner.schema import docs_text
+    from tuner.model.schema import docs_text
     assert (Path(__file__).resolve().parents[1] / "docs" / "parameter-file.md").read_text() == docs_text()
 
 

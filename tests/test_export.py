@@ -9,11 +9,11 @@ import pytest
 import yaml
 
 from tuner.cli import main
-from tuner.controller import RigController
+from tuner.rigside.controller import RigController
 from tuner.export import (UNITS, ControllerRefused, ExportRefused, build_export, canonical_checksum,
                           load_rig_controller, read_controller, verify_file, write_export)
-from tuner.simulate import Step, controller_config, simulate
-from tuner.stability import Gains
+from tuner.sim.simulate import Step, controller_config, simulate
+from tuner.model.closed_loop import Gains
 
 from conftest import PROBLEMS, PUBLISHED
 
@@ -177,7 +177,7 @@ def test_simulate_controller_runs_the_file_itself(exported, paper_rig, capsys):
 def test_failed_monte_carlo_refuses_the_export_unless_forced(paper_rig, monkeypatch):
     # a 10-trial Monte Carlo over the file's box: the design levitates in few of them
     content = build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018, allow_failed_validation=True)
-    monkeypatch.setattr("tuner.simulate.monte_carlo", lambda rig, cfg, trials, seed, **kw: {
+    monkeypatch.setattr("tuner.sim.simulate.monte_carlo", lambda rig, cfg, trials, seed, **kw: {
         k: content["validation"]["monte_carlo"][k] for k in ("trials", "seed", "levitated_fraction", "failures")})
     with pytest.raises(ExportRefused, match="monte_carlo") as exc:      # the same finding, not forced
         build_export(paper_rig, DESIGN, timestamp="t", trials=10, seed=2018)
@@ -200,10 +200,10 @@ def test_passing_validation_is_not_forced(exported):
 
 
 def test_export_cli_refuses_a_failed_validation(tmp_path, capsys, monkeypatch):
-    import tuner.simulate
+    import tuner.sim.simulate
 
     # the real Monte Carlo is exercised by mc_export; here a stand-in finds 1 of 4 trials levitated
-    monkeypatch.setattr(tuner.simulate, "monte_carlo", lambda rig, cfg, trials, seed, **kw: {
+    monkeypatch.setattr(tuner.sim.simulate, "monte_carlo", lambda rig, cfg, trials, seed, **kw: {
         "trials": trials, "seed": seed, "levitated_fraction": 0.25, "levitated": 1, "failures": {"lost": 3}})
     params = str(PROBLEMS / "sun2018.yaml")
     g = ",".join(map(str, DESIGN.vector))

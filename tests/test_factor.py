@@ -11,7 +11,7 @@ from tuner.cli import main
 from tuner.errors import TunerInputError
 from tuner.tuning import problem_from_rig
 from tuner.tuning import tune as _tune
-from tuner.tuning.factor_backend import factor_conditions, factorise
+from tuner.tuning.backends.factor_backend import factor_conditions, factorise
 from tuner.tuning.polynomial import disk_map, poly_mul, routh_column, sector_product, shift
 
 from conftest import rigs
@@ -135,7 +135,7 @@ def test_cli_formulation_option(capsys):
 @settings(max_examples=20)
 @given(rigs(n_balls=2, servo=True), st.integers(0, 2 ** 32 - 1))
 def test_factored_optimum_on_random_rigs_beats_its_neighbourhood(rig, seed):
-    from tuner.stability import Gains, closed_loop_matrix
+    from tuner.model.closed_loop import Gains, closed_loop_matrix
 
     prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=0.6, starts=3,
                             max_static_sensitivity=INF, formulation="factor")

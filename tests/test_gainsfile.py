@@ -8,9 +8,9 @@ import yaml
 
 from tuner.cli import main
 from tuner.errors import GainsError
-from tuner.gainsfile import dump_gains, load_gains
-from tuner.rig import read_yaml, rig_from_mapping
-from tuner.stability import Gains
+from tuner.model.gainsfile import dump_gains, load_gains
+from tuner.model.rig import read_yaml, rig_from_mapping
+from tuner.model.closed_loop import Gains
 
 from conftest import PROBLEMS
 

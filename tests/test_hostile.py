@@ -462,7 +462,7 @@ def test_tune_then_check_give_the_same_model_and_decay(tmp_path):
     assert c["model"] == t["spec"]["model"] == "full"
     # the decay recomputed independently: eigenvalues of the full model's closed-loop matrix
     import tuner
-    from tuner.stability import closed_loop_matrix
+    from tuner.model.closed_loop import closed_loop_matrix
     lin = tuner.linearise(tuner.operating_point(tuner.load_rig(tmp_path / "p.yaml")))
     alpha = -np.max(np.linalg.eigvals(closed_loop_matrix(lin, tuner.Gains.from_vector(t["gains"]), "full")).real)
     assert _decay(c["poles"]) == pytest.approx(t["decay_rate"], rel=1e-6) == pytest.approx(alpha, rel=1e-6)

@@ -46,8 +46,8 @@ def test_slow_tests_are_marked_and_deselected_by_default():
 
 
 def test_importing_the_plots_does_not_switch_the_backend():
-    """A notebook user's backend survives `import tuner.plots`; only the CLI selects Agg."""
-    code = ("import matplotlib; matplotlib.use('svg'); import tuner.plots, tuner.cli; "
+    """A notebook user's backend survives `import tuner.report.plots`; only the CLI selects Agg."""
+    code = ("import matplotlib; matplotlib.use('svg'); import tuner.report.plots, tuner.cli; "
             "print(matplotlib.get_backend())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "svg", out.stdout + out.stderr

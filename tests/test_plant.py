@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 import tuner
-from tuner.plant import equilibrium_gaps, lift, linearise, operating_point
+from tuner.model.plant import equilibrium_gaps, lift, linearise, operating_point
 
 from conftest import PROBLEMS, degenerate_rig, rigs
 

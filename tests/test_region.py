@@ -8,10 +8,11 @@ import pytest
 from hypothesis import given, strategies as st
 
 from tuner.cli import main
-from tuner.plant import linearise, operating_point
-from tuner.region import (GainBox, chebyshev_centre, gain_box, kp_polyhedron, reference_gains, slice_grid,
-                          volume_fraction)
-from tuner.stability import Gains, classify, closed_loop_basis
+from tuner.model.plant import linearise, operating_point
+from tuner.analysis.region import (GainBox, chebyshev_centre, gain_box, kp_polyhedron, reference_gains, slice_grid,
+                                   volume_fraction)
+from tuner.model.closed_loop import Gains, closed_loop_basis
+from tuner.analysis.stability import classify
 
 from conftest import PROBLEMS, placed_gains, rigs
 

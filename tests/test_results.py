@@ -110,7 +110,7 @@ def test_published_gain_audit_still_holds():
 
 def test_published_gains_in_deg_per_m_have_an_unstable_complex_pair(paper_rig):
     """Independent: numpy eigenvalues of the ideal closed loop at the stated gaps, gains read in deg/m."""
-    from tuner.plant import linearise, operating_point
+    from tuner.model.plant import linearise, operating_point
     lin = linearise(operating_point(paper_rig, "stated"))
     K = np.array(mr.PUBLISHED) * math.pi / 180
     lam = np.linalg.eigvals(lin.A - lin.B @ K[None, :])
@@ -141,7 +141,7 @@ def _dc_offset_sensitivity(lin, g, model):
     """S[j, i]: steady displacement of ball j per metre of offset on sensor i, from the assembled closed loop
     (the offset enters wherever z_i enters the control law: the column of z_i with kp_i, kd_i minus that
     column without them), solved with numpy. Independent of the closed-form b/a formula."""
-    from tuner.stability import Gains, closed_loop_matrix
+    from tuner.model.closed_loop import Gains, closed_loop_matrix
 
     A = closed_loop_matrix(lin, g, model)
     S = np.zeros((lin.n_balls, lin.n_balls))
@@ -155,7 +155,7 @@ def _dc_offset_sensitivity(lin, g, model):
 
 def _noise_rms_by_simulation(rig, g):
     """RMS of the angle command for uniform quantisation noise on every sensor, by running the controller."""
-    from tuner.controller import ControllerConfig, RigController
+    from tuner.rigside.controller import ControllerConfig, RigController
 
     c, q = rig.controller, rig.sensor.resolution_m
     n = rig.n_balls
@@ -190,9 +190,9 @@ def test_committed_tuned_designs_still_verify(paper_rig):
     (robust designs: ζ and α on every vertex), and its committed metrics are those eigenvalues'."""
     import control
 
-    from tuner.plant import linearise, operating_point
-    from tuner.robustness import loop_transfer
-    from tuner.stability import Gains, closed_loop_matrix
+    from tuner.model.plant import linearise, operating_point
+    from tuner.analysis.robustness import loop_transfer
+    from tuner.model.closed_loop import Gains, closed_loop_matrix
     from tuner.tuning import problem_from_rig
 
     def poles(lin, g, model):
@@ -248,8 +248,8 @@ def test_committed_tuned_designs_still_verify(paper_rig):
 
 
 def _check_nonlinear(paper_rig, names):
-    from tuner.simulate import validate_design
-    from tuner.stability import Gains
+    from tuner.sim.simulate import validate_design
+    from tuner.model.closed_loop import Gains
 
     designs = _load("tuning")["designs"]
     for name in names:
@@ -282,7 +282,7 @@ def test_cli_status_is_what_tune_with_simulation_reports(paper_rig):
     prob = problem_from_rig(paper_rig, starts=2, **mr.TUNED_DESIGNS["decay-zeta0.5"])
     with_sim = tune(prob, simulate=True)
     without = tune(prob, simulate=False)
-    from tuner.simulate import validate_design
+    from tuner.sim.simulate import validate_design
     assert mr.cli_status(without, validate_design(paper_rig, without.gains)) == with_sim.status
     assert with_sim.status == _load("tuning")["designs"]["decay-zeta0.5"]["cli_status"]
 
@@ -317,9 +317,10 @@ def test_one_committed_simulation_is_reproduced(paper_rig):
 
 
 def test_one_committed_filter_study_row_is_reproduced(paper_rig):
-    from tuner.plant import linearise, operating_point
-    from tuner.simulate import controller_config, simulate
-    from tuner.stability import Gains, analyse
+    from tuner.model.plant import linearise, operating_point
+    from tuner.sim.simulate import controller_config, simulate
+    from tuner.model.closed_loop import Gains
+    from tuner.analysis.stability import analyse
 
     f = _load("simulation")["filter_study"][-1]
     rr = paper_rig.replace(controller=replace(paper_rig.controller, derivative_filter_s=f["tau_s"]))
@@ -332,8 +333,8 @@ def test_one_committed_filter_study_row_is_reproduced(paper_rig):
 
 def test_sensitivity_floor_designs_meet_their_specs(paper_rig):
     """Each committed floor: its design meets ζ ≥ ζ_min, α > 0 by numpy eigenvalues, with S = the floor."""
-    from tuner.plant import linearise, operating_point
-    from tuner.stability import Gains, closed_loop_matrix
+    from tuner.model.plant import linearise, operating_point
+    from tuner.model.closed_loop import Gains, closed_loop_matrix
     from tuner.tuning.problem import static_sensitivity
 
     floors = _load("simulation")["static_sensitivity_floors"]
@@ -360,8 +361,8 @@ def test_sensitivity_floor_of_the_file_spec_is_reproduced(paper_rig):
 
 @pytest.mark.slow
 def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
-    from tuner.simulate import controller_config, monte_carlo
-    from tuner.stability import Gains
+    from tuner.sim.simulate import controller_config, monte_carlo
+    from tuner.model.closed_loop import Gains
 
     s = _load("simulation")
     g = Gains.from_vector(s["experiments"]["sun2018"]["gains"])
@@ -374,9 +375,9 @@ def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
 
 # ---------------------------------------------------------------- robustness.json
 def test_committed_robustness_numbers_still_hold(paper_rig):
-    from tuner.plant import linearise, operating_point
-    from tuner.robustness import margins, noise_angle_rms
-    from tuner.stability import Gains
+    from tuner.model.plant import linearise, operating_point
+    from tuner.analysis.robustness import margins, noise_angle_rms
+    from tuner.model.closed_loop import Gains
     from tuner.tuning.problem import metrics
 
     committed = _load("robustness")

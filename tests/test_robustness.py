@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from tuner.cli import main
-from tuner.controller import ControllerConfig, RigController
-from tuner.plant import linearise, operating_point
-from tuner.robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
-from tuner.stability import Gains, closed_loop_matrix
+from tuner.rigside.controller import ControllerConfig, RigController
+from tuner.model.plant import linearise, operating_point
+from tuner.analysis.robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
+from tuner.model.closed_loop import Gains, closed_loop_matrix
 
 from conftest import PROBLEMS, PUBLISHED
 
@@ -136,7 +136,7 @@ def test_radius_honours_the_stated_gaps(paper_rig):
 
 
 def test_gain_margins_are_none_where_no_bound_exists():
-    from tuner.robustness import gain_margins
+    from tuner.analysis.robustness import gain_margins
 
     # L = 2/(s + 1): stable for every k > −1/2, so no lower bound above 0 and no upper bound
     lo, hi = gain_margins(np.array([0.0, 2.0]), np.array([1.0, 1.0]))

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from tuner.cli import main
-from tuner.controller import ControllerConfig, RigController
-from tuner.plant import linearise, operating_point
-from tuner.simulate import (PlantSample, Step, controller_config, linear_final_displacement, monte_carlo,
-                            nominal_sample, parse_step, sample_uncertainty, simulate, validate_design)
-from tuner.stability import Gains
+from tuner.rigside.controller import ControllerConfig, RigController
+from tuner.model.plant import linearise, operating_point
+from tuner.sim.simulate import (PlantSample, Step, controller_config, linear_final_displacement, monte_carlo,
+                                nominal_sample, parse_step, sample_uncertainty, simulate, validate_design)
+from tuner.model.closed_loop import Gains
 
 from conftest import PROBLEMS, PUBLISHED
 
@@ -98,8 +98,8 @@ def test_monte_carlo_reports(paper_rig):
 def test_monte_carlo_fraction_follows_the_eigenvalues_without_uncertainty(paper_rig, gains):
     """With a zero-width box every trial is the nominal rig: all levitate if the (full-model) linear loop
     is stable by its eigenvalues, none if it is unstable."""
-    from tuner.rig import Uncertainty
-    from tuner.stability import closed_loop_matrix
+    from tuner.model.rig import Uncertainty
+    from tuner.model.closed_loop import closed_loop_matrix
 
     lam = np.linalg.eigvals(closed_loop_matrix(linearise(operating_point(paper_rig)), gains, "full"))
     stable = bool(np.max(lam.real) < 0)

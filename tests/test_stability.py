@@ -9,9 +9,10 @@ import sympy as sp
 from hypothesis import given, strategies as st
 
 import tuner
-from tuner.plant import linearise, operating_point
-from tuner.stability import (Gains, analyse, classify, closed_loop_basis, closed_loop_matrix, hurwitz_conditions,
-                             n2_ideal_conditions, parse_gains, routh_first_column)
+from tuner.model.plant import linearise, operating_point
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+from tuner.analysis.stability import analyse, classify, hurwitz_conditions, n2_ideal_conditions
+from tuner.analysis.routh import routh_first_column
 from tuner.errors import GainsError, TunerInputError
 
 from conftest import PROBLEMS, PUBLISHED, degenerate_rig, placed_gains, random_gains, rigs
@@ -208,7 +209,7 @@ def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
     """From a stabilising design, walk towards the published-like unstable corner: just inside the first
     boundary crossed the verdict is stable, just outside unstable, by Hurwitz and by eigenvalues."""
     import tuner
-    from tuner.region import reference_gains
+    from tuner.analysis.region import reference_gains
 
     lin = tuner.model(PROBLEMS / f"{name}.yaml")
     basis = closed_loop_basis(lin, model)
@@ -247,18 +248,18 @@ def test_classify_runs_blas_on_one_thread(paper_rig, monkeypatch):
     inside, whatever the caller set, and the caller's setting back afterwards."""
     import threadpoolctl
 
-    import tuner.stability as stability
+    import tuner.analysis.stability as stability
 
     def blas_threads():
         return max(i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas")
 
-    seen, real = [], stability._routh_stable_rows
+    seen, real = [], stability.routh_stable_rows
 
     def spy(C):
         seen.append(blas_threads())
         return real(C)
 
-    monkeypatch.setattr(stability, "_routh_stable_rows", spy)
+    monkeypatch.setattr(stability, "routh_stable_rows", spy)
     lin = linearise(operating_point(paper_rig))
     K = placed_gains(lin, [-60, -70, -80, -90]).vector * (1 + 0.1 * np.random.default_rng(0).standard_normal((5000, 4)))
     with threadpoolctl.threadpool_limits(2, user_api="blas"):

@@ -17,8 +17,8 @@ import pytest
 import yaml
 
 from tuner.cli import main
-from tuner.plant import linearise, operating_point
-from tuner.stability import Gains
+from tuner.model.plant import linearise, operating_point
+from tuner.model.closed_loop import Gains
 from tuner.tuning import STATUSES, TuningResult, problem_from_rig, tune, verify
 
 from conftest import PROBLEMS, PUBLISHED
@@ -38,7 +38,7 @@ def _cli(argv, capsys):
 
 def _placed(poles):
     """Gains placing the ideal closed loop's poles (Ackermann, numpy only) and the open-loop model."""
-    from tuner.rig import load_rig
+    from tuner.model.rig import load_rig
     lin = linearise(operating_point(load_rig(SUN)))
     A, B = lin.A, lin.B
     n = A.shape[0]
@@ -78,8 +78,8 @@ def test_time_limit_through_the_cli_in_a_subprocess():
 
 def test_time_limit_stops_a_running_ipopt_solve(paper_rig):
     """IPOPT's own limit and the deadline callback end a solve that is running, not only between starts."""
-    from tuner.tuning.casadi_backend import ipopt_outcome
-    from tuner.tuning.factor_backend import _FactorNLP
+    from tuner.tuning.backends.casadi_backend import ipopt_outcome
+    from tuner.tuning.backends.factor_backend import _FactorNLP
 
     prob = problem_from_rig(paper_rig, starts=1)
     log = []
@@ -129,7 +129,7 @@ def test_infeasible_only_with_a_proof_that_the_reason_names(paper_rig, capsys):
 
 
 def test_solver_failure_when_ipopt_fails_on_every_start(monkeypatch, capsys):
-    from tuner.tuning import factor_backend
+    from tuner.tuning.backends import factor_backend
 
     monkeypatch.setitem(factor_backend._IPOPT, "ipopt.max_iter", 0)
     code, rep, err = _cli(["tune", SUN, "--model", "servo", "--max-static-sensitivity", "inf", "--starts", "2",

@@ -11,12 +11,13 @@ import pytest
 
 import tuner
 from tuner.cli import main
-from tuner.controller import RigController
-from tuner.plant import linearise, operating_point
-from tuner.rig import read_yaml, rig_from_mapping
-from tuner.simulate import Step, controller_config, linear_final_displacement, nominal_sample, simulate, validate_design
-from tuner.stability import Gains
-from tuner.survival import SurvivalInputError, linear_peaks, survival_envelope
+from tuner.rigside.controller import RigController
+from tuner.model.plant import linearise, operating_point
+from tuner.model.rig import read_yaml, rig_from_mapping
+from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, nominal_sample, simulate,
+                                validate_design)
+from tuner.model.closed_loop import Gains
+from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelope
 
 from conftest import PROBLEMS, ROOT
 
@@ -163,7 +164,7 @@ def test_predictor_against_the_simulated_envelope_on_committed_designs(paper_rig
     Reported, not bounded tightly: the prediction is the first room used up (mostly the speed limit),
     which the nonlinear loop can exceed and survive, or fail before (the quantisation limit cycle).
     """
-    from tuner.gainsfile import load_gains
+    from tuner.model.gainsfile import load_gains
     files = sorted((ROOT / "results" / "sun2018" / "gains").glob("*.yaml"))
     designs = [load_gains(f, paper_rig) for f in files]
     stable = [i for i, g in enumerate(designs) if tuner.analyse(linearise(operating_point(paper_rig)), g,

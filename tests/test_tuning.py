@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from tuner.cli import main
-from tuner.plant import linearise, operating_point
-from tuner.stability import Gains, closed_loop_basis, closed_loop_matrix
+from tuner.model.plant import linearise, operating_point
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
 from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, verify
 from tuner.tuning import tune as _tune
 
@@ -112,7 +112,7 @@ def test_ideal_decay_with_a_frequency_bound(paper_rig):
 
 def control_place_quadruple(lin, w):
     """Gains giving the closed-loop polynomial (s + w)⁴ (Ackermann on the affine map of the gains)."""
-    from tuner.stability import closed_loop_basis
+    from tuner.model.closed_loop import closed_loop_basis
     b = closed_loop_basis(lin, "ideal")
     target = np.poly([-w] * 4)
     return np.linalg.solve(b.Q[:, 1:].T, (target - b.p0)[1:])
@@ -246,7 +246,7 @@ def test_tune_bad_input(capsys, argv, fragment):
 
 
 def test_margin_objective_beats_the_decay_design_and_its_neighbours(paper_rig):
-    from tuner.robustness import margins
+    from tuner.analysis.robustness import margins
 
     prob = problem_from_rig(paper_rig, objective="margin", starts=3)       # full model, ζ ≥ 0.3, S ≤ 50
     res = tune(prob)
@@ -270,7 +270,7 @@ def test_margin_objective_beats_the_decay_design_and_its_neighbours(paper_rig):
     ({"max_noise_rad": 0.008}, "noise"),
 ])
 def test_margin_and_noise_constraints_hold_on_any_objective(paper_rig, kw, check):
-    from tuner.robustness import margins, noise_angle_rms
+    from tuner.analysis.robustness import margins, noise_angle_rms
 
     res = tune(problem_from_rig(paper_rig, starts=2, **kw))          # decay objective, file defaults
     assert res.ok, res.reason
@@ -285,7 +285,7 @@ def test_margin_and_noise_constraints_hold_on_any_objective(paper_rig, kw, check
 
 @pytest.mark.slow                 # ~30–55 s: eight robust designs in the bisection on ρ
 def test_radius_objective_enlarges_the_certified_box(paper_rig):
-    from tuner.robustness import robustness_radius
+    from tuner.analysis.robustness import robustness_radius
 
     prob = problem_from_rig(paper_rig, objective="radius", min_damping=0.05, starts=2)
     res = tune(prob)

@@ -11,9 +11,10 @@ Typical use from a notebook::
 from __future__ import annotations
 
 from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
-from .rig import Rig, load_rig, rig_from_mapping
-from .plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
-from .stability import Gains, analyse, classify, closed_loop_basis, closed_loop_matrix, parse_gains
+from .model.rig import Rig, load_rig, rig_from_mapping
+from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
+from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+from .analysis.stability import analyse, classify
 
 __version__ = "0.1.0"
 
@@ -27,7 +28,7 @@ __all__ = [
 
 def __getattr__(name):  # lazy: the survival envelope pulls in the simulation only when asked for
     if name == "survival_envelope":
-        from .survival import survival_envelope
+        from .sim.survival import survival_envelope
         return survival_envelope
     raise AttributeError(f"module 'tuner' has no attribute {name!r}")
 

@@ -75,8 +75,8 @@ def _finite(x):
 # ---------------------------------------------------------------- model
 def model_report(path: str, at: str) -> dict:
     """The content of ``tuner model --json``."""
-    from .plant import linearise, operating_point
-    from .rig import load_rig
+    from .model.plant import linearise, operating_point
+    from .model.rig import load_rig
 
     rig = load_rig(path)
     op = operating_point(rig, at=at)
@@ -138,8 +138,8 @@ def _print_model(rep: dict) -> None:
 
 # ---------------------------------------------------------------- check
 def _load_gains_arg(args, rig):
-    from .gainsfile import load_gains
-    from .stability import parse_gains
+    from .model.gainsfile import load_gains
+    from .model.closed_loop import parse_gains
 
     if args.gains is not None and args.gains_file is not None:
         raise TunerInputError("command line", "gains", "give either --gains or a GAINS_FILE, not both",
@@ -153,16 +153,17 @@ def _load_gains_arg(args, rig):
 
 
 def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
-    from .plant import linearise, operating_point
-    from .rig import load_rig
-    from .stability import analyse, default_model
+    from .model.plant import linearise, operating_point
+    from .model.rig import load_rig
+    from .analysis.stability import analyse
+    from .model.closed_loop import default_model
 
     rig = load_rig(path)
     ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
     gains = _load_gains_arg(ns, rig)
     lin = linearise(operating_point(rig, at=at or rig.tuning.at))
     rep = analyse(lin, gains, model or default_model(rig))
-    from .robustness import margins, noise_angle_rms, robustness_radius
+    from .analysis.robustness import margins, noise_angle_rms, robustness_radius
     m = margins(lin, gains, rep.model)
     noise = noise_angle_rms(rig, gains)
     radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
@@ -213,7 +214,7 @@ def _progress(i: int, n: int) -> None:
 
 
 def tune_report(args) -> tuple[dict, int]:
-    from .rig import load_rig
+    from .model.rig import load_rig
     from .tuning import problem_from_rig, tune
 
     rig = load_rig(args.params)
@@ -238,7 +239,7 @@ def tune_report(args) -> tuple[dict, int]:
             refused = str(exc)
     out_existed = bool(args.out) and os.path.lexists(args.out)
     if res.ok and args.out:
-        from .gainsfile import dump_gains
+        from .model.gainsfile import dump_gains
         atomic_write_text(args.out, dump_gains(res.gains, rig), force=args.force, option="--out",
                           inputs=(args.params,))
         rep["out"] = str(args.out)
@@ -354,9 +355,9 @@ def _controller_from_args(args, rig):
     limits and trip rule, read by :func:`tuner.export.read_controller` after the checks of
     ``tuner verify --params`` (a file that does not match the parameter file is refused).
     """
-    from .gainsfile import load_gains
-    from .simulate import controller_config
-    from .stability import Gains, parse_gains
+    from .model.gainsfile import load_gains
+    from .sim.simulate import controller_config
+    from .model.closed_loop import Gains, parse_gains
 
     if (args.gains is None) == (args.controller is None):
         raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "
@@ -364,7 +365,7 @@ def _controller_from_args(args, rig):
     if args.gains is not None:
         gains = parse_gains(args.gains, rig.n_balls)
         return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
-    from .rig import read_yaml
+    from .model.rig import read_yaml
     data = read_yaml(args.controller)
     if isinstance(data, dict) and data.get("format") == "tuner-controller":
         from .export import read_controller
@@ -376,9 +377,9 @@ def _controller_from_args(args, rig):
 
 
 def simulate_report(args) -> dict:
-    from .plant import linearise, operating_point
-    from .rig import load_rig
-    from .simulate import linear_final_displacement, parse_step, settling_metrics, simulate, terminal_progress
+    from .model.plant import linearise, operating_point
+    from .model.rig import load_rig
+    from .sim.simulate import linear_final_displacement, parse_step, settling_metrics, simulate, terminal_progress
 
     rig = load_rig(args.params)
     gains, cfg, source = _controller_from_args(args, rig)
@@ -390,7 +391,7 @@ def simulate_report(args) -> dict:
     _check_outputs(args, ("plot",), (args.params, args.controller))
     r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
                  progress=terminal_progress("simulating"))
-    from .stability import default_model
+    from .model.closed_loop import default_model
     lin = linearise(operating_point(rig))
     pred = linear_final_displacement(lin, gains, steps)
     res_q = rig.sensor.resolution_m if rig.sensor else 0.0
@@ -419,19 +420,19 @@ def simulate_report(args) -> dict:
         "max_speed_rad_s": float(r.max_speed_rad_s[0]),
         "servo_saturation_time_s": float(r.saturation_time_s[0]),
         "angle_noise_rms_rad": float(np.std(tail)) if r.levitated[0] else None,
-        # rest means rest: the motion left over the last 10 % of the run (tuner.survival.rest_metrics)
+        # rest means rest: the motion left over the last 10 % of the run (tuner.sim.survival.rest_metrics)
         "rest": ({**_rest(rig, r), "window": "last 10 % of the run"} if r.levitated[0] else None),
         "units": {"displacement": "m, up-positive from the setpoint gap", "angle": "rad", "time": "s"},
     }
     if args.plot:
-        from .plots import plot_time_response
+        from .report.plots import plot_time_response
         out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"]),
                                              force=args.force, inputs=(args.params, args.controller)))
     return out
 
 
 def _rest(rig, r) -> dict:
-    from .survival import rest_metrics
+    from .sim.survival import rest_metrics
     m = rest_metrics(rig, r, [0])[0]
     for k in ("levitated", "rest_trials", "rest_jitter_median_m"):
         m.pop(k)
@@ -467,15 +468,15 @@ def _rest_line(rest: dict, label: str, note: str) -> str:
 
 
 def validate_report(args) -> dict:
-    from .rig import load_rig
-    from .simulate import monte_carlo, parse_step, terminal_progress
+    from .model.rig import load_rig
+    from .sim.simulate import monte_carlo, parse_step, terminal_progress
 
     rig = load_rig(args.params)
     gains, cfg, source = _controller_from_args(args, rig)
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
                      duration_s=args.duration, progress=terminal_progress("Monte Carlo"))
-    from .stability import default_model
+    from .model.closed_loop import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
                "controller": {"source": source, "sample_time_s": cfg.sample_time_s},
                "model": default_model(rig),
@@ -496,9 +497,9 @@ def _print_validate(rep: dict) -> None:
 
 # ---------------------------------------------------------------- survive
 def survive_report(args) -> dict:
-    """The content of ``tuner survive --json``: the survival envelope of one design (tuner.survival)."""
-    from .rig import load_rig
-    from .survival import check_kinds, check_tolerance, require_sections, survival_envelope
+    """The content of ``tuner survive --json``: the survival envelope of one design (tuner.sim.survival)."""
+    from .model.rig import load_rig
+    from .sim.survival import check_kinds, check_tolerance, require_sections, survival_envelope
 
     rig = load_rig(args.params)
     kinds = check_kinds(args.kinds)
@@ -536,7 +537,7 @@ def survive_report(args) -> dict:
                   "angle_noise": "rad"},
     }
     if args.plot:
-        from .plots import plot_survival_envelope
+        from .report.plots import plot_survival_envelope
         out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot,
                                                  title=f"{rig.name}: survival envelope", force=args.force,
                                                  inputs=(args.params, args.controller)))
@@ -609,7 +610,7 @@ def _add_survive_parser(sub) -> None:
 # ---------------------------------------------------------------- export / verify
 def export_report(args) -> tuple[dict, int]:
     from .export import ExportRefused, build_export, write_export
-    from .rig import load_rig
+    from .model.rig import load_rig
 
     rig = load_rig(args.params)
     ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file)
@@ -617,10 +618,10 @@ def export_report(args) -> tuple[dict, int]:
     inputs = (args.params, args.gains_file)
     _check_outputs(args, ("out",), inputs)
     if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
-        from .simulate import check_trials
+        from .sim.simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
-        from .simulate import terminal_progress
+        from .sim.simulate import terminal_progress
         content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
                                min_levitated_fraction=args.min_levitated_fraction,
                                allow_failed_validation=args.allow_failed_validation,
@@ -642,7 +643,7 @@ def _check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -
     given = [(o, getattr(args, o)) for o in options if getattr(args, o, None)]
     for o, path in given:
         if o == "plot":
-            from .plots import check_plot_target
+            from .report.plots import check_plot_target
             check_plot_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
         check_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
     for i, (o, path) in enumerate(given):
@@ -653,7 +654,7 @@ def _check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -
 
 def verify_report(args) -> dict:
     from .export import verify_file
-    from .rig import load_rig
+    from .model.rig import load_rig
 
     rig = load_rig(args.params) if args.params else None
     rep = verify_file(args.file, rig=rig)
@@ -831,7 +832,7 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     # the CLI only writes files: the non-interactive backend, chosen without importing matplotlib
-    # (importing tuner.plots leaves a notebook's backend alone)
+    # (importing tuner.report.plots leaves a notebook's backend alone)
     if "matplotlib" in sys.modules:
         sys.modules["matplotlib"].use("Agg")
     else:
@@ -889,8 +890,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + "\n".join(f"  - {r}" for r in rep["reasons"]))
             return EXIT_OK if rep["ok"] else EXIT_REFUSED
         elif args.command == "region":
-            from .region import region_cli
-            rep = region_cli(args)
+            from .report.region import region_report
+            rep = region_report(args)
             print(_json(rep)) if args.json else print(rep["summary"])
         return EXIT_OK
     except BrokenPipeError:                 # the reader went away (e.g. `| head`): stop quietly, as a pipe does

@@ -9,7 +9,7 @@ reason. The checksum only detects accidents (anyone can recompute it), so given
 the parameter file (:func:`check_against_rig`) every value the parameter file
 determines is recomputed and compared, and the stability polynomial is rebuilt
 from the rig and the file's gains. The nonlinear simulation runs the
-:class:`~tuner.controller.RigController` that :func:`load_rig_controller` builds,
+:class:`~tuner.rigside.controller.RigController` that :func:`load_rig_controller` builds,
 so what is validated is what ships.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
+from .rigside.controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from .errors import TunerError, TunerInputError
 
 __all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export", "write_export",
@@ -84,9 +84,9 @@ def canonical_checksum(content: dict) -> str:
 
 def _determined(rig, gains) -> dict:
     """Every key of the file that the parameter file determines (with the file's gains), as written."""
-    from .plant import linearise, operating_point
-    from .simulate import controller_config
-    from .stability import closed_loop_basis
+    from .model.plant import linearise, operating_point
+    from .sim.simulate import controller_config
+    from .model.closed_loop import closed_loop_basis
 
     cfg = controller_config(rig, gains)
     basis = closed_loop_basis(linearise(operating_point(rig)), "full")
@@ -132,9 +132,9 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     unless ``allow_failed_validation``; the file then records ``validation.forced: true``.
     """
     from . import __version__
-    from .plant import linearise, operating_point
-    from .simulate import controller_config, monte_carlo, validate_design
-    from .stability import analyse
+    from .model.plant import linearise, operating_point
+    from .sim.simulate import controller_config, monte_carlo, validate_design
+    from .analysis.stability import analyse
 
     if rig.controller is None or rig.servo is None or rig.sensor is None:
         raise TunerInputError(rig.source, "controller/servo/sensor", "are all required to export a controller",
@@ -217,7 +217,7 @@ def _failed_text(check: dict) -> str:
 
 
 def _margins_summary(lin, gains, model: str) -> dict:
-    from .robustness import margins
+    from .analysis.robustness import margins
 
     m = margins(lin, gains, model)
     return {k: m.get(k) for k in ("gain_margin", "phase_margin_deg", "crossover_rad_s", "delay_margin_s",
@@ -320,7 +320,7 @@ def read_controller(path: str | Path, params_sha256: str | None = None, rig=None
     ``tuner verify --params`` does (:func:`check_against_rig`); that check needs the rest of
     the package, the plain reader only numpy and PyYAML.
     """
-    from .rig import safe_load
+    from .model.rig import safe_load
 
     p = Path(path)
     if p.exists() and not p.is_file():      # a FIFO or a device would block or never end
@@ -434,7 +434,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
     with the file's, and rebuilds the full model's closed-loop polynomial from the rig (not
     from the file) to check that the file's gains are stable on it.
     """
-    from .stability import Gains
+    from .model.closed_loop import Gains
 
     if not isinstance(content.get("rig"), dict) or not isinstance(content.get("balls"), list):
         return ["rig must be a mapping and balls a list"]
@@ -464,8 +464,8 @@ def check_against_rig(content: dict, rig) -> list[str]:
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
     for key, w in want.items():
         _compare(content.get(key), w, key, reasons)
-    from .stability import closed_loop_basis
-    from .plant import linearise, operating_point
+    from .model.closed_loop import closed_loop_basis
+    from .model.plant import linearise, operating_point
 
     lin = linearise(operating_point(rig))
     c = closed_loop_basis(lin, "full").coefficients(gains.vector[None, :])[0]
@@ -480,7 +480,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
 def _check_validation_figures(v, lin, gains) -> list[str]:
     """The validation's eigenvalue figures (model, decay, damping, poles), recomputed from the rig and the
     file's gains. The simulation and Monte Carlo records are not re-run here (that is `tuner validate`)."""
-    from .stability import analyse
+    from .analysis.stability import analyse
 
     if not isinstance(v, dict):
         return ["validation is not a mapping"]

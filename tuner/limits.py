@@ -1,7 +1,7 @@
 """Resource limits: inputs beyond these are refused up front (exit status 2), never run.
 
 Each limit keeps one command within seconds to minutes and well under a gigabyte of memory;
-``docs/parameter-file.md`` lists them (generated from :data:`TABLE` by ``python -m tuner.schema``).
+``docs/parameter-file.md`` lists them (generated from :data:`TABLE` by ``python -m tuner.model.schema``).
 """
 from __future__ import annotations
 

@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import TunerInputError
-from ..plant import LinearModel, linearise, operating_point
-from ..rig import Rig
-from ..stability import Gains, closed_loop_matrix, default_model, min_damping, spectral_abscissa
+from ..model.plant import LinearModel, linearise, operating_point
+from ..model.rig import Rig
+from ..model.closed_loop import Gains, closed_loop_matrix, default_model
+from ..analysis.stability import min_damping, spectral_abscissa
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
            "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
@@ -81,8 +82,8 @@ class TuningProblem:
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
-        """(h0, H, q²) of :func:`tuner.robustness.derivative_filter_response` and the quantisation step²."""
-        from ..robustness import derivative_filter_response
+        """(h0, H, q²) of :func:`tuner.analysis.robustness.derivative_filter_response` and the quantisation step²."""
+        from ..analysis.robustness import derivative_filter_response
 
         c = self.rig.controller
         return (*derivative_filter_response(c.sample_time_s, c.derivative_filter_s),
@@ -206,7 +207,7 @@ def limits(lin: LinearModel, model: str, max_natural_frequency: float | None = N
         total = sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2 + float(np.sum(lin.gamma))
         deg = n + 2
         if model == "full":
-            from ..stability import closed_loop_basis
+            from ..model.closed_loop import closed_loop_basis
             b = closed_loop_basis(lin, "full")
             total, deg = float(b.p0[1]), b.degree
         bounds.append((total / deg, f"the poles' sum is fixed at −{total:.6g} 1/s by the servo (gains do not "
@@ -243,7 +244,7 @@ def uncertainty_vertices(rig: Rig, at: str = "equilibrium") -> list[Rig]:
         if all(x == 1.0 for x in combo):
             continue
         v = rig.perturbed(force_constant=list(r), gap_compensation=list(d), theta0=th)
-        from ..plant import equilibrium_gaps
+        from ..model.plant import equilibrium_gaps
         if np.any(equilibrium_gaps(v) <= 0):
             raise TunerInputError(rig.source, "uncertainty", "must keep a positive equilibrium gap at every vertex "
                                   "of the box (a vertex puts a ball against its yoke)", show_value=False)
@@ -275,12 +276,12 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
             failures.append(f"static sensitivity {m['static_sensitivity']:.6g} > {p.max_static_sensitivity}")
     dm = None
     if p.min_disk_margin or p.objective == "margin":
-        from ..robustness import margins
+        from ..analysis.robustness import margins
         dm = margins(plants[0], result.gains, p.model)["disk_margin"]
         if p.min_disk_margin and (dm is None or dm < p.min_disk_margin * (1 - 1e-3)):
             failures.append(f"disk margin {dm} < {p.min_disk_margin} (dense frequency check)")
     if p.max_noise_rad:
-        from ..robustness import noise_angle_rms
+        from ..analysis.robustness import noise_angle_rms
         nz = noise_angle_rms(p.rig, result.gains)["value_rad"]
         if nz > p.max_noise_rad * (1 + tol):
             failures.append(f"angle noise {nz:.6g} rad > {p.max_noise_rad}")

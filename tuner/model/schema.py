@@ -4,7 +4,7 @@ Each :class:`Field` declares a key, its unit, what it must be and what it means.
 :func:`validate_section` applies the declarations to a parsed YAML mapping and
 raises :class:`~tuner.errors.ParameterError` naming the file, the key, the rule
 and the value on the first violation. The same declarations generate the
-reference table in ``docs/parameter-file.md`` (``python -m tuner.schema``), so
+reference table in ``docs/parameter-file.md`` (``python -m tuner.model.schema``), so
 the documentation cannot drift from the code.
 """
 from __future__ import annotations
@@ -13,8 +13,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
-from . import limits
-from .errors import ParameterError
+from .. import limits
+from ..errors import ParameterError
 
 __all__ = ["Field", "Section", "validate_section", "SECTIONS", "render_markdown"]
 
@@ -321,7 +321,7 @@ def render_markdown() -> str:
 
 DOC_HEADER = """# Parameter file reference
 
-Generated from `tuner/schema.py` by `python -m tuner.schema > docs/parameter-file.md`; a test checks
+Generated from `tuner/model/schema.py` by `python -m tuner.model.schema > docs/parameter-file.md`; a test checks
 that this file is current.
 
 A parameter file is YAML, read with a safe loader only (no object construction). Unknown keys are

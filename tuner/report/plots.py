@@ -10,8 +10,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .region import slice_grid
-from .stability import Gains
+from ..analysis.region import slice_grid
+from ..model.closed_loop import Gains
 
 __all__ = ["plot_region_slices", "plot_time_response", "plot_margins", "plot_survival_envelope", "save_figure",
            "check_plot_target"]
@@ -24,8 +24,8 @@ def check_plot_target(path: str | Path, *, force: bool, inputs=(), option: str =
 
     Returns the image format.
     """
-    from .errors import TunerInputError
-    from .fileio import check_target
+    from ..errors import TunerInputError
+    from ..fileio import check_target
 
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower()
@@ -42,7 +42,7 @@ def save_figure(fig, path: str | Path, *, force: bool = True, inputs=(), option:
     """Render to bytes, then write atomically (:mod:`tuner.fileio`): no half-written image is left behind."""
     import io
 
-    from .fileio import atomic_write_bytes
+    from ..fileio import atomic_write_bytes
 
     try:
         fmt = check_plot_target(path, force=force, inputs=inputs, option=option)

@@ -17,9 +17,9 @@ from typing import Any
 
 import yaml
 
-from .errors import GainsError, TunerInputError
+from ..errors import GainsError, TunerInputError
 from .rig import Rig, read_yaml
-from .stability import Gains
+from .closed_loop import Gains
 
 __all__ = ["GAINS_FORMAT", "load_gains", "gains_from_mapping", "dump_gains"]
 

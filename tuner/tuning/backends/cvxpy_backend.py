@@ -38,9 +38,9 @@ import warnings
 
 import numpy as np
 
-from ..errors import TunerInputError
-from ..stability import Gains
-from .problem import TuningProblem, TuningResult, limits, verify
+from ...errors import TunerInputError
+from ...model.closed_loop import Gains
+from ..problem import TuningProblem, TuningResult, limits, verify
 
 __all__ = ["solve_lmi", "lmi_feasible", "CLARABEL_STATUS"]
 

@@ -42,9 +42,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..stability import Gains, closed_loop_basis
-from .polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
-from .problem import TuningProblem, TuningResult, best_point, limits, metrics, verify
+from ...model.closed_loop import Gains, closed_loop_basis
+from ..polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
+from ..problem import TuningProblem, TuningResult, best_point, limits, metrics, verify
 
 __all__ = ["solve_casadi", "IPOPT_STATUS", "ipopt_outcome", "ipopt_options", "start_outcome",
            "failed_status", "best_of",
@@ -167,7 +167,7 @@ def gain_only_entries(problem: TuningProblem, idx: int, lin, basis, K, c, omega:
             entries.append((cr * cr + ci * ci - beta * beta * (dr * dr + di * di)) / size)
             names.append(f"disk_margin{tag}")
     if val.get("noise") is not None and idx == 0 and problem.rig.sensor is not None:
-        # RMS² of the angle command from quantisation (open-loop PD law, see tuner.robustness):
+        # RMS² of the angle command from quantisation (open-loop PD law, see tuner.analysis.robustness):
         # q²/12 Σ_j (kp_j² + 2 kp_j kd_j h0 + kd_j² H), h0, H from the filter's impulse response
         h0, H, q2 = problem.noise_terms
         rms2 = 0
@@ -395,7 +395,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                     ok = ok and v <= target_v
                 par[idx] = target_v
         if ok and Z is not None:
-            from ..robustness import noise_angle_rms as _noise
+            from ...analysis.robustness import noise_angle_rms as _noise
             nz = _noise(p.rig, Gains.from_vector(ks * kscale))["value_rad"] * 1.01
             if nz > Z:
                 ks, v_, ok, it = _solve_phase(forms["noise"], ks, nz, par, np.concatenate([-kb, [Z * 0.9999]]),
@@ -404,7 +404,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                 ok = ok and v_ <= Z
             par[5] = Z
         if ok and B is not None:
-            from ..robustness import margins as _margins
+            from ...analysis.robustness import margins as _margins
             dm = min((_margins(lin, Gains.from_vector(ks * kscale), p.model)["disk_margin"] or 0.0) for lin in plants)
             if dm / 2 < B:
                 f0 = max(0.45 * dm, 1e-4)
@@ -424,7 +424,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
         # objective
         form = forms["objective"]
         if p.objective == "margin":
-            from ..robustness import margins as _margins
+            from ...analysis.robustness import margins as _margins
             par[0], par[1] = max(alpha_min, 1e-9), phi_min
             dm = min((_margins(lin, Gains.from_vector(ks * kscale), p.model)["disk_margin"] or 0.0)
                      for lin in plants)

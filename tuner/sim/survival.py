@@ -2,20 +2,20 @@
 
 For every disturbance kind (sensor offset, reference step, force step, impulse), every ball and
 both signs, :func:`survival_envelope` finds the largest magnitude after which the nonlinear closed
-loop of :func:`tuner.simulate.simulate` (servo speed, torque and angle limits, sampling, delay,
+loop of :func:`tuner.sim.simulate.simulate` (servo speed, torque and angle limits, sampling, delay,
 derivative filter, quantisation, sensor range, the trip rule) keeps every ball levitated and comes
 back to rest.
 
 **Survived** means: no ball struck the yoke, no measured gap left the sensor range, the controller
 did not trip, the state stayed finite, and the run ends **at rest**: over the rest window (the last
-10 % of the run, the window of :class:`tuner.simulate.SimResult`'s ``final_*`` fields) every ball's
+10 % of the run, the window of :class:`tuner.sim.simulate.SimResult`'s ``final_*`` fields) every ball's
 peak-to-peak displacement is within its **rest band** ``max(settle_band(rig), 3 · j0_j)``, where
 ``j0_j`` is the same design's **rest jitter**: the largest peak-to-peak of ball j over the same window
 among 8 rest runs of the same length (sensor offsets of 0, 1/8, …, 7/8 of a resolution from t = 0,
 i.e. 8 phases of the quantisation; simulated in the first vectorised round; on sun2018 the
 peak-to-peak of a 0.1 s window varies from about 12 to 125 µm from phase to phase, and a run
 after a survived disturbance can reach 2× the largest of the 8: hence the factor 3), and ``settle_band`` is
-the rest band of :func:`tuner.simulate.validate_design` (5 % of the smallest equilibrium gap, at
+the rest band of :func:`tuner.sim.simulate.validate_design` (5 % of the smallest equilibrium gap, at
 least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle, so "at rest" is
 "no more restless than the design is anyway".
 
@@ -31,8 +31,8 @@ design survives 4.93 and 5.38 µm of sensor offset on the right ball but trips a
 ``max_magnitude`` is the largest survived magnitude below the smallest failing one found, with
 every magnitude of that grid survived. Islands of failure below ``check_below``·max are not
 searched for. Every case of every design advances in the same round: one vectorised
-:func:`tuner.simulate.simulate` per round, with per-trial disturbances and per-trial gains and
-filter τ (:class:`tuner.controller.RigController`). The disturbance is applied at ``step_time_s``
+:func:`tuner.sim.simulate.simulate` per round, with per-trial disturbances and per-trial gains and
+filter τ (:class:`tuner.rigside.controller.RigController`). The disturbance is applied at ``step_time_s``
 (0.1 s, as ``tuner simulate``'s default): the quantisation limit cycle makes the envelope depend
 on the phase it meets, so the time is part of the definition.
 
@@ -55,10 +55,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import TunerInputError
-from .plant import equilibrium_gaps, linearise, operating_point
-from .rig import Rig
-from .stability import Gains
+from ..errors import TunerInputError
+from ..model.plant import equilibrium_gaps, linearise, operating_point
+from ..model.rig import Rig
+from ..model.closed_loop import Gains
 
 __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
            "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "require_sections"]
@@ -278,7 +278,7 @@ def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
 
 
 def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
-    from .controller import RigController
+    from ..rigside.controller import RigController
     from .simulate import nominal_sample, simulate
     M = len(design_of)
     ctl = RigController(base_cfg, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
@@ -292,7 +292,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
-    ``designs_or_gains``: a :class:`~tuner.stability.Gains`, a list of them, or an array
+    ``designs_or_gains``: a :class:`~tuner.model.closed_loop.Gains`, a list of them, or an array
     (designs, 2N) of gain vectors kp1, kd1, kp2, kd2, …; ``derivative_filter_s``: None (the file's
     τ) or one τ per design [s]. ``config``: the shared discrete controller (default: built from the
     parameter file; an exported controller file's config runs that file). Raises
@@ -424,7 +424,7 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     """
     from scipy.signal import cont2discrete
 
-    from .plant import servo_realisation
+    from ..model.plant import servo_realisation
     lin = linearise(operating_point(rig))
     N = rig.n_balls
     A, B = lin.A, lin.B
@@ -508,7 +508,7 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
     """Per unit disturbance (kind, ball, sign): peaks of the sampled linear closed loop and the predicted limit.
 
     The loop is the exact zero-order-hold discretisation of balls and servo (scipy's
-    ``cont2discrete``) with the discrete PD law of :mod:`tuner.controller` (filter, delay) closed
+    ``cont2discrete``) with the discrete PD law of :mod:`tuner.rigside.controller` (filter, delay) closed
     around it; no quantisation, no limits. Peaks are taken at the samples (the servo speed just after
     each command update, including the jump kd3/J·Δθ_ref of a derivative on the error). For sign s and
     magnitude M each response scales by s·M; the predicted survivable magnitude is the smallest ratio

@@ -22,14 +22,50 @@ Two points where this module departs from the print, both reported in
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Sequence
 
-from .rig import MagneticCircuit
+import numpy as np
 
 __all__ = ["MU0", "arc_gap_permeance", "leakage_permeances", "ball_gap_permeance", "leakage_coefficients",
-           "circuit_constants", "effective_flux", "lift_from_flux"]
+           "circuit_constants", "effective_flux", "lift_from_flux", "MagneticCircuit", "lift",
+           "lift_derivatives", "equilibrium_gap"]
 
 MU0 = 4e-7 * math.pi  # H/m
+
+
+@dataclass(frozen=True)
+class MagneticCircuit:
+    """Geometry of the flux path (SI; arc angle in radians)."""
+
+    magnet_radius_m: float
+    magnet_axial_thickness_m: float
+    arc_angle_rad: float
+    yoke_gap_m: float
+    yoke_thickness_m: float
+    leg_width_m: float
+    peak_mmf_A: float
+    leakage_length_m: float
+    arc_permeance: str = "logarithmic"
+
+
+def lift(k, dd, theta, gap):
+    """Lift force [N] of eq. (12): ``k sin²θ / (Δd + gap)²`` (array-friendly)."""
+    return k * np.sin(theta) ** 2 / (dd + gap) ** 2
+
+
+def lift_derivatives(k, dd, theta, gap):
+    """(∂F/∂z, ∂F/∂θ) with z = −gap (up positive), analytically.
+
+    ∂F/∂z = 2 k sin²θ / (Δd + gap)³ and ∂F/∂θ = k sin 2θ / (Δd + gap)².
+    """
+    s = dd + gap
+    return 2 * k * np.sin(theta) ** 2 / s ** 3, k * np.sin(2 * theta) / s ** 2
+
+
+def equilibrium_gap(k: float, dd: float, mass_kg: float, g: float, theta0: float) -> float:
+    """Air gap d [m] at which the lift ``k sin²θ0/(Δd + d)²`` equals the weight ``m g``: sin θ0 sqrt(k/(m g)) − Δd."""
+    return math.sin(theta0) * math.sqrt(k / (mass_kg * g)) - dd
 
 
 def arc_gap_permeance(mc: MagneticCircuit) -> float:

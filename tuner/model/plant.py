@@ -39,8 +39,9 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import TunerInputError
+from .magnetics import equilibrium_gap, lift, lift_derivatives
 from .rig import Rig
-from .errors import TunerInputError
 
 __all__ = [
     "lift", "lift_derivatives", "equilibrium_gaps", "OperatingPoint", "LinearModel", "operating_point",
@@ -50,25 +51,10 @@ __all__ = [
 AT_CHOICES = ("equilibrium", "stated")
 
 
-def lift(k, dd, theta, gap):
-    """Lift force [N] of eq. (12): ``k sin²θ / (Δd + gap)²`` (array-friendly)."""
-    return k * np.sin(theta) ** 2 / (dd + gap) ** 2
-
-
-def lift_derivatives(k, dd, theta, gap):
-    """(∂F/∂z, ∂F/∂θ) with z = −gap (up positive), analytically.
-
-    ∂F/∂z = 2 k sin²θ / (Δd + gap)³ and ∂F/∂θ = k sin 2θ / (Δd + gap)².
-    """
-    s = dd + gap
-    return 2 * k * np.sin(theta) ** 2 / s ** 3, k * np.sin(2 * theta) / s ** 2
-
-
 def equilibrium_gaps(rig: Rig, theta0: float | None = None) -> np.ndarray:
     """Air gaps d_j [m] at which every ball's lift equals its weight, for θ0 [rad]."""
     th = rig.magnet.theta0_rad if theta0 is None else theta0
-    g = rig.gravity_m_s2
-    return np.array([math.sin(th) * math.sqrt(b.force_constant_N_m2 / (b.mass_kg * g)) - b.gap_compensation_m
+    return np.array([equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2, th)
                      for b in rig.balls])
 
 

@@ -1,7 +1,7 @@
 """Robustness: loop margins at the actuator input, quantisation noise, parametric radius.
 
 **Loop.** Broken at the angle command, the loop transfer is L(s) = N(s)/P0(s) with
-P0 = p(s; K = 0) and N = K·Q from :func:`tuner.stability.closed_loop_basis`, so that
+P0 = p(s; K = 0) and N = K·Q from :func:`tuner.model.closed_loop.closed_loop_basis`, so that
 the closed-loop polynomial is P0 + N (negative feedback, 1 + L = 0). The open loop
 is unstable (the balls fall), so the *lower* gain margin matters: the loop stays
 stable for a gain k·L exactly for k in (gm_low, gm_high), found on the Hurwitz test
@@ -11,7 +11,7 @@ the crossings |L(jω)| = 1; the (balanced, σ = 0) disk margin is
 tests against ``control.disk_margins``; Ms = max_ω |S(jω)|.
 
 **Noise.** Sensor quantisation q as white noise of variance q²/12 per ball and per
-sample, through the discrete filtered PD law of :mod:`tuner.controller`: the RMS of
+sample, through the discrete filtered PD law of :mod:`tuner.rigside.controller`: the RMS of
 the angle command is q/√12 · sqrt(Σ_j ‖C_j‖₂²), ‖C_j‖₂² = Σ_k h_j[k]² of its impulse
 response (open loop: the law alone, not the loop's reaction).
 
@@ -34,8 +34,9 @@ import math
 
 import numpy as np
 
-from .plant import LinearModel
-from .stability import Gains, _routh_stable_rows, closed_loop_basis
+from ..model.plant import LinearModel
+from ..model.closed_loop import Gains, closed_loop_basis
+from .routh import routh_stable_rows as _routh_stable_rows
 
 __all__ = ["loop_transfer", "gain_margins", "frequency_margins", "margins", "noise_angle_rms",
            "derivative_filter_response",
@@ -147,7 +148,7 @@ def margins(lin: LinearModel, gains: Gains, model: str) -> dict:
 
 def derivative_filter_response(sample_time_s: float, tau_s: float) -> tuple[float, float]:
     """(h0, H): first sample and energy Σ h[k]² of the impulse response of the discrete derivative
-    v[k] = (τ v[k−1] + n[k] − n[k−1])/(τ + T) of :mod:`tuner.controller`.
+    v[k] = (τ v[k−1] + n[k] − n[k−1])/(τ + T) of :mod:`tuner.rigside.controller`.
 
     With b = 1/(τ + T), a = τ/(τ + T): h[0] = b, h[1] = b(a − 1), h[k] = a h[k−1] (k ≥ 2), so
     H = b² + b²(1 − a)²/(1 − a²) = 2b²/(1 + a).

@@ -16,8 +16,8 @@ trial's offset of the magnetic angle from the servo's (θ0 uncertainty).
 The sensor reads each gap, adds the sensor offset of the scenario, and
 quantises to its resolution; a reading outside its range means the ball is
 **lost**, a gap that reaches zero means it **struck** the yoke, and a controller
-that trips (its safety rule, :mod:`tuner.controller`) has **tripped**: each ends
-the trial as a failure. The controller is :class:`tuner.controller.RigController`,
+that trips (its safety rule, :mod:`tuner.rigside.controller`) has **tripped**: each ends
+the trial as a failure. The controller is :class:`tuner.rigside.controller.RigController`,
 the same object the exported YAML builds.
 
 A file without a ``sensor`` section is simulated with an ideal sensor (no
@@ -34,11 +34,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import limits
-from .controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
-from .errors import TunerInputError
-from .plant import equilibrium_gaps
-from .rig import Rig
+from .. import limits
+from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
+from ..errors import TunerInputError
+from ..model.plant import equilibrium_gaps
+from ..model.rig import Rig
 
 __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
            "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "validate_design", "check_samples",
@@ -455,7 +455,7 @@ def terminal_progress(label: str):
     state = {"last": -1}
 
     def show(x: float):
-        from .interrupt import check
+        from ..interrupt import check
         check()
         pct = int(100 * x)
         if pct != state["last"]:
@@ -483,7 +483,7 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
     quantisation, then steps ball j's reference by ``step_resolutions`` sensor steps
     at 0.2 s. Passes when every trial stays levitated and is at rest at the end (:func:`settle_band`).
     A file with ``tuning.disturbances`` is checked against them instead
-    (:func:`tuner.survival.check_disturbance_spec`: each disturbance with each sign must be
+    (:func:`tuner.sim.survival.check_disturbance_spec`: each disturbance with each sign must be
     survived, and the rest jitter must meet ``tuning.max_rest_jitter_m``).
     """
     missing = [k for k in ("servo", "controller", "sensor") if getattr(rig, k) is None]

@@ -16,8 +16,10 @@ from typing import Any, Mapping
 
 import yaml
 
-from . import limits, schema
-from .errors import ParameterError
+from .. import limits
+from ..errors import ParameterError
+from . import schema
+from .magnetics import MagneticCircuit, circuit_constants, equilibrium_gap
 
 __all__ = [
     "Ball", "Magnet", "Servo", "Sensor", "ControllerSpec", "Uncertainty", "MagneticCircuit",
@@ -89,21 +91,6 @@ class Uncertainty:
     force_constant_rel: float = 0.0
     gap_compensation_rel: float = 0.0
     theta0_rel: float = 0.0
-
-
-@dataclass(frozen=True)
-class MagneticCircuit:
-    """Geometry of the flux path (SI; arc angle in radians)."""
-
-    magnet_radius_m: float
-    magnet_axial_thickness_m: float
-    arc_angle_rad: float
-    yoke_gap_m: float
-    yoke_thickness_m: float
-    leg_width_m: float
-    peak_mmf_A: float
-    leakage_length_m: float
-    arc_permeance: str = "logarithmic"
 
 
 @dataclass(frozen=True)
@@ -440,8 +427,6 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         raw_balls.append(b)
 
     if mc is not None:
-        from .magnetics import circuit_constants  # local: magnetics imports Rig types
-
         for j, b in enumerate(raw_balls):
             if b["gap_m"] is None:
                 raise ParameterError(source, f"balls[{j}].gap_m",
@@ -496,9 +481,8 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
               rig_units=rig_units, source=source)
 
     # Every ball must hang below its yoke with a positive gap at the equilibrium of θ0.
-    from .plant import equilibrium_gaps  # local import: plant depends on this module
-
-    gaps = equilibrium_gaps(rig)
+    gaps = [equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2,
+                            magnet.theta0_rad) for b in balls]
     for j, (b, d) in enumerate(zip(balls, gaps)):
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "

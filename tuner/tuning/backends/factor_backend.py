@@ -54,11 +54,11 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from ..stability import Gains, closed_loop_basis
+from ...model.closed_loop import Gains, closed_loop_basis
 from .casadi_backend import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options,
                              reference_scaling, start_outcome)
-from .polynomial import poly_mul, scale_frequency
-from .problem import TuningProblem, TuningResult, best_point, limits, verify
+from ..polynomial import poly_mul, scale_frequency
+from ..problem import TuningProblem, TuningResult, best_point, limits, verify
 
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
@@ -281,7 +281,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if pre is not None:
             # the disk-margin grid makes a poor start crawl: first the decay design of the same spec, then
             # the margin from there, starting at half the disk margin it has
-            from ..robustness import margins
+            from ...analysis.robustness import margins
             xp, st_pre, iters = pre.solve(np.concatenate([x0, [max(alpha0, pre_lbx[-1])]]), spec(_MARGINS[0]),
                                           pre_lbx, pre_ubx)
             if IPOPT_STATUS.get(st_pre) != "optimal":

@@ -16,17 +16,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from . import limits
-from .errors import TunerInputError
-from .plant import LinearModel
-from .stability import Gains, closed_loop_basis, default_model, routh_first_column
+from .. import limits
+from ..errors import TunerInputError
+from ..model.plant import LinearModel
+from ..model.closed_loop import Gains, closed_loop_basis, default_model
+from .routh import routh_first_column
 
 __all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron", "chebyshev_centre",
-           "volume_fraction", "slice_grid", "polyhedron_report", "region_cli"]
+           "volume_fraction", "slice_grid", "polyhedron_report"]
 
 
 @dataclass(frozen=True)
@@ -226,32 +226,6 @@ def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int
     return X, Y, vals
 
 
-def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
-    v = base.vector.copy()
-    if not text:
-        return base
-    names = [f"{k}{j + 1}" for j in range(lin.n_balls) for k in ("kp", "kd")]
-    for item in text.split(","):
-        if not item.strip():
-            continue
-        if "=" not in item:
-            raise TunerInputError("--fix", "fix", "must be NAME=VALUE pairs like kd1=-40,kd2=45", item)
-        k, val = (s.strip() for s in item.split("=", 1))
-        if k not in names:
-            raise TunerInputError("--fix", k, f"must be one of {', '.join(names)}", k)
-        try:
-            x = float(val)
-        except ValueError:
-            raise TunerInputError("--fix", k, "must be a number", val) from None
-        if not math.isfinite(x):
-            raise TunerInputError("--fix", k, "must be finite", val)
-        v[names.index(k)] = x
-    return Gains.from_vector(v)
-
-
-_MARK_STYLES = ("r*", "bs", "m^", "cD", "yv", "ko")
-
-
 def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
     """JSON-ready description of the kp polyhedron at ``kd`` and its Chebyshev centre."""
     poly = kp_polyhedron(lin, kd, box)
@@ -261,57 +235,3 @@ def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
             "empty_reason": poly.empty_reason,
             "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
             "chebyshev_radius_rad_per_m": rad, "solver": info}
-
-
-def region_cli(args) -> dict:
-    """``tuner region``: JSON-ready report (and the optional plot)."""
-    from .plant import linearise, operating_point
-    from .rig import load_rig
-
-    rig = load_rig(args.params)
-    at = args.at or rig.tuning.at
-    if args.samples > limits.MAX_REGION_SAMPLES:     # before any work (volume_fraction checks it too)
-        raise TunerInputError("--samples", "samples", f"must be at most {limits.MAX_REGION_SAMPLES}", args.samples)
-    inputs = (args.params, *(args.mark or []))
-    if args.plot:                           # refuse before the work
-        from .plots import check_plot_target
-        check_plot_target(args.plot, force=args.force, inputs=inputs)
-    if rig.n_balls < 2:
-        raise TunerInputError(args.params, "balls", "must have at least 2 balls for region slices", rig.n_balls)
-    if not 10 <= args.resolution <= limits.MAX_REGION_RESOLUTION:
-        raise TunerInputError("--resolution", "resolution", f"must be between 10 and {limits.MAX_REGION_RESOLUTION}",
-                              args.resolution)
-    lin = linearise(operating_point(rig, at=at))
-    model = args.model or default_model(rig)
-    box = gain_box(lin)
-    centre = _parse_fix(args.fix, lin, reference_gains(lin))
-    out = {"rig": rig.name, "model": model, "at": at, "gain_names": list(rig.gain_names),
-           "slice_point": [float(x) for x in centre.vector],
-           "box": {"kp_bound_rad_per_m": box.kp_bound, "kd_bound_rad_s_per_m": box.kd_bound}}
-    lines = [f"rig {rig.name}, model {model}, at {at}; slices through "
-             + ", ".join(f"{n}={v:.6g}" for n, v in zip(rig.gain_names, centre.vector))]
-    if rig.n_balls == 2 and np.all(lin.gamma == 0):
-        out["kp_polyhedron"] = polyhedron_report(lin, centre.kd, box)
-        poly = kp_polyhedron(lin, centre.kd, box)
-        cc = out["kp_polyhedron"]["chebyshev_centre"]
-        rad = out["kp_polyhedron"]["chebyshev_radius_rad_per_m"]
-        if poly.empty_reason:
-            lines.append(f"kp slice (ideal model) at kd={poly.kd}: empty — {poly.empty_reason}")
-        else:
-            lines.append(f"kp slice (ideal model) at kd = ({poly.kd[0]:.6g}, {poly.kd[1]:.6g}) rad·s/m: polygon with "
-                         f"{len(poly.vertices)} vertices inside the box, Chebyshev centre kp = ({cc[0]:.6g}, "
-                         f"{cc[1]:.6g}) rad/m, radius {rad:.6g} rad/m")
-    vf = volume_fraction(lin, model, box, args.samples, args.seed)
-    out["volume_fraction"] = vf
-    lines.append(f"stabilising fraction of the box |kp| ≤ {box.kp_bound:g} rad/m, |kd| ≤ {box.kd_bound:g} rad·s/m: "
-                 f"{vf['fraction']:.3e} (95 % CI {vf['ci95'][0]:.3e} … {vf['ci95'][1]:.3e}, {vf['samples']} samples)")
-    if args.plot:
-        from .gainsfile import load_gains
-        from .plots import plot_region_slices
-        marks = [(Path(f).stem, load_gains(f, rig), st) for f, st in zip(args.mark or [], _MARK_STYLES)]
-        path = plot_region_slices(lin, model, centre, box, args.plot, resolution=args.resolution,
-                                  polyhedron=out.get("kp_polyhedron"), marks=marks, force=args.force, inputs=inputs)
-        out["plot"] = str(path)
-        lines.append(f"plot written to {path}")
-    out["summary"] = "\n".join(lines)
-    return out

@@ -1,0 +1,227 @@
+"""Orchestration of the tuning stage: objective dispatch, start points, the LMI seed, verification.
+
+:func:`tune` is the entry point (re-exported by :mod:`tuner.tuning`); the formulations themselves
+are in :mod:`tuner.tuning.backends`.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import TunerInputError
+from ..model.closed_loop import Gains, closed_loop_basis
+from ..analysis.stability import classify
+from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, best_point,
+                      limits, metrics, problem_from_rig, static_sensitivity, uncertainty_vertices, verify)
+
+__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult",
+           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices",
+           "verify"]
+
+METHODS = ("auto", "casadi", "cvxpy")
+
+
+def _place(basis, poles) -> np.ndarray:
+    target = np.real(np.poly(poles))
+    return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
+
+
+def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) -> list[np.ndarray]:
+    """Diverse starting gains: ideal-model pole placements at random speeds and damping, seeded.
+
+    The first start is the reference design (poles at −ω0·(1, 1.25, 1.5, …), ω0 = sqrt(max a)).
+    Starts outside the gain box are dropped; for the servo model, stable starts come first.
+    """
+    lin = problem.nominal()
+    basis = closed_loop_basis(lin, "ideal")
+    w0 = math.sqrt(float(np.max(lin.a)))
+    n = 2 * lin.n_balls
+    rng = np.random.default_rng(problem.seed)
+    cands = [_place(basis, -w0 * (1 + 0.25 * np.arange(n)))] + list(extra or [])
+    if problem.max_natural_frequency and problem.model == "ideal":
+        # the decay optimum inside a disk crowds every pole near −ω_max: start some runs there
+        wm = problem.max_natural_frequency
+        for r in (0.9, 0.8, 0.6):
+            cands.append(_place(basis, -wm * r * (1 - 0.02 * np.arange(n))))
+    tries = 0
+    while len(cands) < 6 * problem.starts and tries < 50 * problem.starts:
+        tries += 1
+        k = n // 2
+        re = -w0 * rng.uniform(0.3, 2.5, k)
+        im = -re * np.tan(rng.uniform(0, math.acos(max(problem.min_damping, 0.05)), k))
+        poles = np.concatenate([re + 1j * im, re - 1j * im])
+        cands.append(_place(basis, poles))
+    box = np.tile([problem.kp_bound, problem.kd_bound], lin.n_balls)
+    cands = [c for c in cands if np.all(np.abs(c) <= box)]
+    if not cands:
+        raise TunerInputError("tuning", "gain box", "contains no stabilising pole-placement start; enlarge "
+                              "kp_bound_rad_per_m / kd_bound_rad_s_per_m", show_value=False)
+    if problem.model != "ideal":
+        ok = classify(closed_loop_basis(lin, problem.model), np.array(cands))
+        cands = [c for c, s in zip(cands, ok) if s] + [c for c, s in zip(cands, ok) if not s]
+    return [cands[0]] + cands[1:problem.starts]
+
+
+def _center(problem: TuningProblem, method: str) -> TuningResult:
+    """kp at the Chebyshev centre of the ideal-model kp slice, at the kd of the decay-optimal ideal design."""
+    from ..analysis.region import GainBox, chebyshev_centre, kp_polyhedron
+    from dataclasses import replace
+
+    lin = problem.nominal()
+    if problem.model != "ideal":
+        raise TunerInputError("--objective", "objective", "center needs --model ideal: the kp slice is a polyhedron "
+                              "only for the ideal actuator (with the servo it is not, and its Chebyshev centre "
+                              "in the gain box is not a stabilising design)", problem.model)
+    if lin.n_balls != 2 or np.any(lin.gamma != 0):
+        raise TunerInputError("--objective", "objective", "center needs N = 2 balls without damping (the kp slice "
+                              "is a polyhedron only then)", f"N={lin.n_balls}")
+    decay = _tune(replace(problem, objective="decay"), method=method)
+    if not decay.ok:
+        return replace(decay, problem=problem, reason="center: the decay design that fixes kd failed: " + decay.reason)
+    kd = decay.gains.kd
+    poly = kp_polyhedron(lin, kd, GainBox(problem.kp_bound, problem.kd_bound))
+    c, r, info = chebyshev_centre(poly)
+    if poly.empty_reason or not np.all(np.isfinite(c)):
+        # the verified decay design's kp lies in this polyhedron: empty or no centre is numerical trouble
+        return TuningResult(status="solver_failure", problem=problem, method="cvxpy",
+                            reason="solver failure: " + (poly.empty_reason or "Chebyshev LP failed")
+                                   + " although the decay design's kp lies in the kp polyhedron",
+                            solver_stats=info, best_point=best_point(problem, [decay.gains.vector]))
+    g = Gains(kp=tuple(c), kd=kd)
+    res = TuningResult(status="optimal", problem=problem, gains=g, objective_value=r, method="cvxpy (LP)",
+                       solver_stats=info, certificate={"kind": "Chebyshev disc inside the exact kp polyhedron",
+                                                       "radius_rad_per_m": r, "vertices": poly.vertices.tolist(),
+                                                       "kd_from_decay_design": list(kd)},
+                       limits=decay.limits)
+    return verify(res)
+
+
+def _radius(problem: TuningProblem, method: str, progress=None, iterations: int = 8) -> TuningResult:
+    """Maximise ρ: the largest box m, k, θ0 ∈ nominal·[1 − ρ, 1 + ρ] whose vertices all meet the spec.
+
+    Bisection on ρ; each step is the robust (vertex) design of the box. The vertices are
+    necessary for the whole box (see :mod:`tuner.analysis.robustness`); the returned metrics carry the
+    sampled radius of the final gains as the check.
+    """
+    from dataclasses import replace
+
+    from ..model.rig import Uncertainty
+    from ..analysis.robustness import robustness_radius
+
+    lo, hi, best = 0.0, 0.5, None
+    for i in range(iterations):
+        rho = 0.5 * (lo + hi) if best is not None or i else 0.05
+        rig = problem.rig.replace(uncertainty=Uncertainty(mass_rel=rho, force_constant_rel=rho, theta0_rel=rho))
+        res = _tune(replace(problem, rig=rig, objective="robust"), method)
+        if progress is not None:
+            progress(i + 1, iterations)
+        if res.ok:
+            best, lo = (rho, res), rho
+        else:
+            hi = rho
+    if best is None:
+        return TuningResult(status="no_solution_found", problem=problem,
+                            method="casadi (bisection on the vertex design)",
+                            reason=f"no solution found (not a proof of infeasibility): no robust design verified "
+                                   f"for any box radius tried (the smallest {hi:.3g})")
+    rho, res = best
+    sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
+    res = replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)")
+    res.metrics["robustness_radius"] = sampled["value"]
+    res.metrics["vertex_radius_designed"] = rho
+    res.certificate["radius"] = {"designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}
+    return res
+
+
+def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
+    """Solve a tuning problem and return a verified :class:`TuningResult`.
+
+    Every result is verified by the eigenvalues of the closed loop on every plant; with
+    ``simulate`` (default) an optimal result must also survive the nonlinear simulation of
+    :func:`tuner.sim.simulate.validate_design` (rest with quantisation, a small reference step on
+    each ball), else it is returned as ``verification_failed`` without gains.
+    ``progress(i, n)`` is called after each start.
+    """
+    res = _tune(problem, method, progress)
+    if res.ok and not simulate:
+        res.certificate["simulation"] = {"ran": False, "passed": None,
+                                         "reason": "not verified by simulation: skipped on request (--no-simulate)"}
+    elif res.ok:
+        from dataclasses import replace as _replace
+        from ..sim.simulate import validate_design
+        v = validate_design(problem.rig, res.gains)      # ran: False with the reason when a section is missing
+        res.certificate["simulation"] = v
+        if v["ran"] and not v["passed"]:
+            point = best_point(problem, [res.gains.vector])
+            point["fails"] = point.get("fails", []) + ["nonlinear simulation: " + "; ".join(v["failures"])]
+            point["meets_spec"] = False
+            return _replace(res, status="verification_failed", gains=None, best_point=point,
+                            reason="nonlinear simulation failed: " + "; ".join(v["failures"]))
+    return res
+
+
+def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> TuningResult:
+    """The optimisation itself (no simulation)."""
+    if method not in METHODS:
+        raise TunerInputError("--method", "method", f"must be one of {', '.join(METHODS)}", method)
+    deadline = time.perf_counter() + problem.time_limit_s
+    nominal = problem.nominal()
+    if not nominal.controllable:
+        return TuningResult(status="infeasible", problem=problem, method=method,
+                            reason="infeasible (proof: the linear model is uncontrollable): two balls share their "
+                                   "dynamics (e.g. equal a_j), so no gains can stabilise the rig",
+                            certificate={"kind": "proof of infeasibility", "proof": "uncontrollable linear model"})
+    lim = limits(nominal, problem.model, problem.max_natural_frequency)
+    if lim.max_decay is not None and problem.min_decay > lim.max_decay:
+        return TuningResult(status="infeasible", problem=problem, method=method,
+                            reason=f"infeasible (proof: structural limit): min decay {problem.min_decay:g} 1/s "
+                                   f"cannot be reached: {lim.reason} = {lim.max_decay:.6g} 1/s",
+                            limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason},
+                            certificate={"kind": "proof of infeasibility", "proof": "structural limit",
+                                         "max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
+    if problem.objective == "center":
+        return _center(problem, method)
+    if problem.objective == "radius":
+        return _radius(problem, method, progress)
+    if method == "cvxpy":
+        res = solve_lmi_checked(problem, deadline)
+        if not res.ok:
+            res.reason += "; --method auto or casadi lets the NLP try"
+        return res
+    from .backends.casadi_backend import solve_casadi
+
+    extra = []
+    lmi = None
+    if problem.model == "ideal" and problem.objective in ("decay", "robust"):
+        # only a seed: whatever the LMI says (its infeasibility is never a proof, see cvxpy_backend), the NLP tries
+        lmi = solve_lmi_checked(problem, deadline)
+        if lmi.ok:
+            extra.append(lmi.gains.vector)
+    starts = start_points(problem, extra)
+    if problem.formulation == "routh":
+        res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
+    else:
+        from .backends.factor_backend import solve_factor
+        res = solve_factor(problem, starts, progress=progress, deadline=deadline)
+        if not res.ok and problem.formulation == "auto" and time.perf_counter() <= deadline:
+            first = res
+            res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
+            res.solver_stats["factor_attempt"] = {"status": first.status, "reason": first.reason,
+                                                  "wall_time_s": first.solver_stats.get("wall_time_s"),
+                                                  "runs": first.solver_stats.get("runs")}
+            if not res.ok and not res.best_point:
+                res.best_point = first.best_point
+    if lmi is not None:
+        res.certificate["lmi"] = {"status": lmi.status, "alpha_certified_1_s": lmi.objective_value,
+                                  "reason": lmi.reason}
+        res.solver_stats["lmi_seed"] = {"status": lmi.status, "reason": lmi.reason,
+                                        "solver_statuses": lmi.solver_stats.get("solver_statuses")}
+    return res
+
+
+def solve_lmi_checked(problem: TuningProblem, deadline: float | None = None) -> TuningResult:
+    from .backends.cvxpy_backend import solve_lmi
+    return solve_lmi(problem, deadline=deadline)
