@@ -391,7 +391,7 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
 def cli_status(res, simulation: dict | None) -> str:
     """The status ``tuner tune`` (with its nonlinear check) reports for a result of ``tune(simulate=False)``.
 
-    ``tune`` runs :func:`tuner.sim.simulate.validate_design` on an ``optimal`` result only, and turns a
+    ``tune`` runs :func:`tuner.sim.validation.validate_design` on an ``optimal`` result only, and turns a
     failed check into ``verification_failed``; every other status is reported as the solver gave it.
     (``tests/test_results.py`` checks this against ``tune(simulate=True)``.)
     """
@@ -412,7 +412,7 @@ def _keep(res) -> dict:
 
 def tuning_results(problems: Path, starts: int = 24) -> dict:
     """The tuned designs, each verified by eigenvalues and by the nonlinear check ``tuner tune`` runs."""
-    from tuner.sim.simulate import validate_design
+    from tuner.sim.validation import validate_design
     from tuner.tuning import problem_from_rig, tune
     from tuner.tuning.problem import metrics, uncertainty_vertices
 
@@ -486,7 +486,7 @@ def sensitivity_floor(rig: Rig, model: str, min_damping: float, upper: float, st
 
 def sensitivity_floors(problems: Path) -> list[dict]:
     """Floors of S on the file's model: at the file's ζ and τ, at bare stability, and at other τ."""
-    from tuner.sim.simulate import validate_design
+    from tuner.sim.validation import validate_design
 
     rig = load_rig(problems / "sun2018.yaml")
     t = rig.tuning
@@ -894,7 +894,7 @@ def render_tuning(t: dict) -> str:
              "displacement per metre of sensor offset on any ball.", "",
              "*Status* is what `tuner tune` reports with its nonlinear check (rest with "
              f"{res_um:g} µm quantisation, a {res_um:g} µm reference step on each ball, "
-             "`tuner.sim.simulate.validate_design`): a design that is optimal on its linear model but fails the check is "
+             "`tuner.sim.validation.validate_design`): a design that is optimal on its linear model but fails the check is "
              "`verification_failed`, and the CLI refuses it. Its gains and metrics are listed so that the other "
              "files can study it.", "",
              "| design | spec | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | best reached / starts | "
@@ -1397,7 +1397,8 @@ def main(argv=None) -> int:
     write_markdown(root, readme)
     if not args.no_plots:
         from tuner.report.plots import plot_region_slices
-        from tuner.analysis.region import gain_box, polyhedron_report, reference_gains
+        from tuner.analysis.region import gain_box, reference_gains
+        from tuner.report.region import polyhedron_report
 
         pub = Gains.from_vector(PUBLISHED)
         lin = linearise(operating_point(rig, "equilibrium"))

@@ -248,7 +248,7 @@ def test_committed_tuned_designs_still_verify(paper_rig):
 
 
 def _check_nonlinear(paper_rig, names):
-    from tuner.sim.simulate import validate_design
+    from tuner.sim.validation import validate_design
     from tuner.model.closed_loop import Gains
 
     designs = _load("tuning")["designs"]
@@ -282,7 +282,7 @@ def test_cli_status_is_what_tune_with_simulation_reports(paper_rig):
     prob = problem_from_rig(paper_rig, starts=2, **mr.TUNED_DESIGNS["decay-zeta0.5"])
     with_sim = tune(prob, simulate=True)
     without = tune(prob, simulate=False)
-    from tuner.sim.simulate import validate_design
+    from tuner.sim.validation import validate_design
     assert mr.cli_status(without, validate_design(paper_rig, without.gains)) == with_sim.status
     assert with_sim.status == _load("tuning")["designs"]["decay-zeta0.5"]["cli_status"]
 

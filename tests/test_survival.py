@@ -14,8 +14,8 @@ from tuner.cli import main
 from tuner.rigside.controller import RigController
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import read_yaml, rig_from_mapping
-from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, nominal_sample, simulate,
-                                validate_design)
+from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, nominal_sample, simulate)
+from tuner.sim.validation import validate_design
 from tuner.model.closed_loop import Gains
 from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelope
 

@@ -133,7 +133,8 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     """
     from . import __version__
     from .model.plant import linearise, operating_point
-    from .sim.simulate import controller_config, monte_carlo, validate_design
+    from .sim.simulate import controller_config, monte_carlo
+    from .sim.validation import validate_design
     from .analysis.stability import analyse
 
     if rig.controller is None or rig.servo is None or rig.sensor is None:

@@ -25,8 +25,8 @@ from ..model.plant import LinearModel
 from ..model.closed_loop import Gains, closed_loop_basis, default_model
 from .routh import routh_first_column
 
-__all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron", "chebyshev_centre",
-           "volume_fraction", "slice_grid", "polyhedron_report"]
+__all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron",
+           "volume_fraction", "slice_grid"]
 
 
 @dataclass(frozen=True)
@@ -149,30 +149,6 @@ def _polygon_vertices(G: np.ndarray, h: np.ndarray) -> np.ndarray:
     return pts[order]
 
 
-def chebyshev_centre(poly: KpPolyhedron) -> tuple[np.ndarray, float, dict]:
-    """Centre and radius [rad/m] of the largest disc inside the kp polyhedron (LP, CVXPY + Clarabel).
-
-    The radius is measured in kp units; rows are normalised so that each
-    constraint's slack is a Euclidean distance.
-    """
-    import cvxpy as cp
-
-    if poly.empty_reason is not None:
-        return np.full(2, np.nan), 0.0, {"status": "infeasible", "reason": poly.empty_reason}
-    # Scale for the solver: unit-norm rows (slack = distance) and kp in units of the vertex spread.
-    norms = np.linalg.norm(poly.G, axis=1)
-    Gn, hn = poly.G / norms[:, None], poly.h / norms
-    scale = float(np.max(np.abs(poly.vertices)))
-    x = cp.Variable(2)
-    r = cp.Variable()
-    prob = cp.Problem(cp.Maximize(r), [Gn @ x + r <= hn / scale, r >= 0])
-    prob.solve(solver=cp.CLARABEL)
-    info = {"status": prob.status, "solver": "CLARABEL", "solve_time_s": prob.solver_stats.solve_time}
-    if prob.status != "optimal":
-        return np.full(2, np.nan), 0.0, info
-    return scale * np.asarray(x.value, float), scale * float(r.value), info
-
-
 def volume_fraction(lin: LinearModel, model: str, box: GainBox, samples: int, seed: int = 0,
                     chunk: int = 1 << 18) -> dict:
     """Fraction of the gain box that stabilises, by uniform sampling, with a 95 % Wilson interval."""
@@ -224,14 +200,3 @@ def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int
         vals[f"Delta{k}"] = delta[:, k - 1].reshape(X.shape)
     vals["stable"] = np.all(r > 0, axis=1).reshape(X.shape)
     return X, Y, vals
-
-
-def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
-    """JSON-ready description of the kp polyhedron at ``kd`` and its Chebyshev centre."""
-    poly = kp_polyhedron(lin, kd, box)
-    cc, rad, info = chebyshev_centre(poly)
-    return {"model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
-            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
-            "empty_reason": poly.empty_reason,
-            "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
-            "chebyshev_radius_rad_per_m": rad, "solver": info}

@@ -11,14 +11,15 @@ from pathlib import Path
 import numpy as np
 
 from .. import limits
-from ..analysis.region import gain_box, kp_polyhedron, polyhedron_report, reference_gains, volume_fraction
+from ..analysis.region import GainBox, gain_box, kp_polyhedron, reference_gains, volume_fraction
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains, default_model
 from ..model.gainsfile import load_gains
 from ..model.plant import LinearModel, linearise, operating_point
 from ..model.rig import load_rig
+from ..tuning.backends.cvxpy_backend import chebyshev_centre
 
-__all__ = ["region_report"]
+__all__ = ["region_report", "polyhedron_report"]
 
 
 def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
@@ -46,6 +47,17 @@ def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
 
 _MARK_STYLES = ("r*", "bs", "m^", "cD", "yv", "ko")
 
+
+
+def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
+    """JSON-ready description of the kp polyhedron at ``kd`` and its Chebyshev centre."""
+    poly = kp_polyhedron(lin, kd, box)
+    cc, rad, info = chebyshev_centre(poly)
+    return {"model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
+            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
+            "empty_reason": poly.empty_reason,
+            "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
+            "chebyshev_radius_rad_per_m": rad, "solver": info}
 
 
 def region_report(args) -> dict:

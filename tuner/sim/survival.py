@@ -15,7 +15,7 @@ among 8 rest runs of the same length (sensor offsets of 0, 1/8, …, 7/8 of a re
 i.e. 8 phases of the quantisation; simulated in the first vectorised round; on sun2018 the
 peak-to-peak of a 0.1 s window varies from about 12 to 125 µm from phase to phase, and a run
 after a survived disturbance can reach 2× the largest of the 8: hence the factor 3), and ``settle_band`` is
-the rest band of :func:`tuner.sim.simulate.validate_design` (5 % of the smallest equilibrium gap, at
+the rest band of :func:`tuner.sim.validation.validate_design` (5 % of the smallest equilibrium gap, at
 least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle, so "at rest" is
 "no more restless than the design is anyway".
 

@@ -67,7 +67,8 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
 
 def _center(problem: TuningProblem, method: str) -> TuningResult:
     """kp at the Chebyshev centre of the ideal-model kp slice, at the kd of the decay-optimal ideal design."""
-    from ..analysis.region import GainBox, chebyshev_centre, kp_polyhedron
+    from ..analysis.region import GainBox, kp_polyhedron
+    from .backends.cvxpy_backend import chebyshev_centre
     from dataclasses import replace
 
     lin = problem.nominal()
@@ -141,7 +142,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
 
     Every result is verified by the eigenvalues of the closed loop on every plant; with
     ``simulate`` (default) an optimal result must also survive the nonlinear simulation of
-    :func:`tuner.sim.simulate.validate_design` (rest with quantisation, a small reference step on
+    :func:`tuner.sim.validation.validate_design` (rest with quantisation, a small reference step on
     each ball), else it is returned as ``verification_failed`` without gains.
     ``progress(i, n)`` is called after each start.
     """
@@ -151,7 +152,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
                                          "reason": "not verified by simulation: skipped on request (--no-simulate)"}
     elif res.ok:
         from dataclasses import replace as _replace
-        from ..sim.simulate import validate_design
+        from ..sim.validation import validate_design
         v = validate_design(problem.rig, res.gains)      # ran: False with the reason when a section is missing
         res.certificate["simulation"] = v
         if v["ran"] and not v["passed"]:

@@ -42,7 +42,7 @@ from ...errors import TunerInputError
 from ...model.closed_loop import Gains
 from ..problem import TuningProblem, TuningResult, limits, verify
 
-__all__ = ["solve_lmi", "lmi_feasible", "CLARABEL_STATUS"]
+__all__ = ["solve_lmi", "lmi_feasible", "chebyshev_centre", "CLARABEL_STATUS"]
 
 # CVXPY status of a Clarabel solve -> the shared status (never "infeasible": see the module docstring). An
 # inaccurate infeasibility is a solver failure; an inaccurate solution is kept, since every design is verified
@@ -232,3 +232,27 @@ def solve_lmi(problem: TuningProblem, *, rel_tol: float = 1e-3, deadline: float 
                                     "X_eigenvalues": info.get("lyapunov_X_eigs")},
                        limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
     return verify(res)
+
+
+def chebyshev_centre(poly: KpPolyhedron) -> tuple[np.ndarray, float, dict]:
+    """Centre and radius [rad/m] of the largest disc inside the kp polyhedron (LP, CVXPY + Clarabel).
+
+    The radius is measured in kp units; rows are normalised so that each
+    constraint's slack is a Euclidean distance.
+    """
+    import cvxpy as cp
+
+    if poly.empty_reason is not None:
+        return np.full(2, np.nan), 0.0, {"status": "infeasible", "reason": poly.empty_reason}
+    # Scale for the solver: unit-norm rows (slack = distance) and kp in units of the vertex spread.
+    norms = np.linalg.norm(poly.G, axis=1)
+    Gn, hn = poly.G / norms[:, None], poly.h / norms
+    scale = float(np.max(np.abs(poly.vertices)))
+    x = cp.Variable(2)
+    r = cp.Variable()
+    prob = cp.Problem(cp.Maximize(r), [Gn @ x + r <= hn / scale, r >= 0])
+    prob.solve(solver=cp.CLARABEL)
+    info = {"status": prob.status, "solver": "CLARABEL", "solve_time_s": prob.solver_stats.solve_time}
+    if prob.status != "optimal":
+        return np.full(2, np.nan), 0.0, info
+    return scale * np.asarray(x.value, float), scale * float(r.value), info

@@ -1,0 +1,55 @@
+"""The package layout: stages import downwards only (import-linter contracts in pyproject.toml), the
+core imports no solver, no plot and no CLI, and ``import tuner`` stays light."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
+
+
+def _lint(cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    if not LINT_IMPORTS.exists():
+        pytest.fail(f"lint-imports is not installed beside {sys.executable}: pip install -e '.[test]'")
+    return subprocess.run([str(LINT_IMPORTS), "--no-cache"], cwd=cwd, capture_output=True, text=True, timeout=120,
+                          env=env)
+
+
+def test_import_contracts_hold():
+    r = _lint(ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 broken" in r.stdout
+
+
+@pytest.mark.parametrize("module, line, broken", [
+    # an upward import: the model reaching for the report layer
+    ("model/plant.py", "from ..report import plots  # noqa", "stages import downwards only"),
+    # a solver in the core
+    ("analysis/robustness.py", "import casadi  # noqa", "never imports a solver"),
+    # a cycle inside one stage
+    ("sim/simulate.py", "from . import survival  # noqa", "no two sibling modules import each other"),
+])
+def test_a_forbidden_import_breaks_a_contract(tmp_path, module, line, broken):
+    """The contracts bite: a copy of the package with one forbidden import added fails lint-imports."""
+    shutil.copytree(ROOT / "tuner", tmp_path / "tuner", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    target = tmp_path / "tuner" / module
+    target.write_text(target.read_text() + "\n" + line + "\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}       # the copy, not the installed package
+    r = _lint(tmp_path, env)
+    assert r.returncode != 0, r.stdout
+    assert broken in r.stdout.split("Broken contracts", 1)[-1], r.stdout
+
+
+def test_import_tuner_loads_no_heavy_library():
+    code = ("import sys, tuner; print(' '.join(sorted(m for m in ('casadi', 'cvxpy', 'matplotlib', 'control', "
+            "'scipy', 'sympy') if m in sys.modules)))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == ""
