@@ -10,7 +10,7 @@ import yaml
 
 from tuner.cli import main
 from tuner.rigside.controller import RigController
-from tuner.export import (UNITS, ControllerRefused, ExportRefused, build_export, canonical_checksum,
+from tuner.export import (UNITS, ExportRefused, build_export, canonical_checksum,
                           load_rig_controller, read_controller, verify_file, write_export)
 from tuner.sim.simulate import Step, controller_config, simulate
 from tuner.model.closed_loop import Gains

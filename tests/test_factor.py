@@ -12,7 +12,8 @@ from tuner.errors import TunerInputError
 from tuner.tuning import problem_from_rig
 from tuner.tuning import tune as _tune
 from tuner.tuning.backends.factor_backend import factor_conditions, factorise
-from tuner.tuning.polynomial import disk_map, poly_mul, routh_column, sector_product, shift
+from tuner.analysis.routh import routh_column
+from tuner.tuning.polynomial import disk_map, poly_mul, sector_product, shift
 
 from conftest import rigs
 

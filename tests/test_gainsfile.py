@@ -1,7 +1,6 @@
 """Gains files: any ball name round-trips through the writer and the reader; another rig's file is refused."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import pytest
 import yaml

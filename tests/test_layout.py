@@ -53,3 +53,32 @@ def test_import_tuner_loads_no_heavy_library():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == ""
+
+
+def test_results_and_bases_are_immutable(paper_rig):
+    """A TuningResult and a ClosedLoopBasis are frozen, and the arrays they hold are read-only."""
+    import dataclasses
+
+    import numpy as np
+
+    from tuner.model.closed_loop import Gains, closed_loop_basis
+    from tuner.model.plant import linearise, operating_point
+    from tuner.tuning import TuningResult, problem_from_rig, verify
+
+    lin = linearise(operating_point(paper_rig))
+    basis = closed_loop_basis(lin, "ideal")
+    for arr in (basis.p0, basis.Q):
+        with pytest.raises(ValueError):
+            arr[0] = 1.0
+    # the reference design of the start points: poles placed at −ω0·(1, 1.25, 1.5, 1.75)
+    w0 = float(np.sqrt(np.max(lin.a)))
+    target = np.real(np.poly(-w0 * (1 + 0.25 * np.arange(4))))
+    k = np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
+    res = verify(TuningResult(status="optimal", problem=problem_from_rig(paper_rig, model="ideal"),
+                              gains=Gains.from_vector(k), objective_value=1.0))
+    assert res.ok
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.status = "infeasible"
+    with pytest.raises(ValueError):
+        res.poles[0] = 0.0
+    np.testing.assert_allclose(np.sort(res.poles.real), np.sort(-w0 * (1 + 0.25 * np.arange(4))), rtol=1e-6)

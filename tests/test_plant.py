@@ -7,7 +7,7 @@ import casadi as ca
 import control
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
 
 import tuner
 from tuner.model.plant import equilibrium_gaps, lift, linearise, operating_point

@@ -11,7 +11,7 @@ from tuner.cli import main
 from tuner.model.plant import linearise, operating_point
 from tuner.analysis.region import GainBox, gain_box, kp_polyhedron, reference_gains, slice_grid, volume_fraction
 from tuner.tuning.backends.cvxpy_backend import chebyshev_centre
-from tuner.model.closed_loop import Gains, closed_loop_basis
+from tuner.model.closed_loop import closed_loop_basis
 from tuner.analysis.stability import classify
 
 from conftest import PROBLEMS, placed_gains, rigs

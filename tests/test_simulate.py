@@ -11,7 +11,7 @@ from tuner.cli import main
 from tuner.rigside.controller import ControllerConfig, RigController
 from tuner.model.plant import linearise, operating_point
 from tuner.sim.simulate import (PlantSample, Step, controller_config, linear_final_displacement, monte_carlo,
-                                nominal_sample, parse_step, sample_uncertainty, simulate)
+                                parse_step, sample_uncertainty, simulate)
 from tuner.sim.validation import validate_design
 from tuner.model.closed_loop import Gains
 

@@ -1,7 +1,6 @@
 """Closed-loop polynomial and Hurwitz verdicts, checked symbolically and against eigenvalues."""
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -208,8 +207,6 @@ def test_unknown_model(paper_rig):
 def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
     """From a stabilising design, walk towards the published-like unstable corner: just inside the first
     boundary crossed the verdict is stable, just outside unstable, by Hurwitz and by eigenvalues."""
-    import tuner
-    from tuner.analysis.region import reference_gains
 
     lin = tuner.model(PROBLEMS / f"{name}.yaml")
     basis = closed_loop_basis(lin, model)

@@ -3,8 +3,6 @@ disturbance spec, the linear predictors, the CLI's bad input."""
 from __future__ import annotations
 
 import json
-import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +11,8 @@ import tuner
 from tuner.cli import main
 from tuner.rigside.controller import RigController
 from tuner.model.plant import linearise, operating_point
-from tuner.model.rig import read_yaml, rig_from_mapping
-from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, nominal_sample, simulate)
+from tuner.model.rig import read_yaml
+from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, simulate)
 from tuner.sim.validation import validate_design
 from tuner.model.closed_loop import Gains
 from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelope

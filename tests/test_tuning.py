@@ -16,7 +16,8 @@ from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitiv
 from tuner.tuning import tune as _tune
 
 INF = math.inf
-from tuner.tuning.polynomial import disk_map, routh_column, sector_product, shift
+from tuner.analysis.routh import routh_column
+from tuner.tuning.polynomial import disk_map, sector_product, shift
 
 from conftest import PROBLEMS, degenerate_rig, random_gains, rigs
 
@@ -112,7 +113,6 @@ def test_ideal_decay_with_a_frequency_bound(paper_rig):
 
 def control_place_quadruple(lin, w):
     """Gains giving the closed-loop polynomial (s + w)⁴ (Ackermann on the affine map of the gains)."""
-    from tuner.model.closed_loop import closed_loop_basis
     b = closed_loop_basis(lin, "ideal")
     target = np.poly([-w] * 4)
     return np.linalg.solve(b.Q[:, 1:].T, (target - b.p0)[1:])

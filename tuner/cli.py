@@ -206,11 +206,31 @@ def _print_check(rep: dict) -> None:
 
 
 # ---------------------------------------------------------------- tune
-def _progress(i: int, n: int) -> None:
+def terminal_progress(label: str):
+    """The one progress reporter: a callable for the library's ``progress=`` keywords.
+
+    ``show(x)`` draws a bar for a fraction x in [0, 1] (simulate, Monte Carlo); ``show(i, n)`` prints
+    "label i/n" (the tuning starts). On stderr when it is a terminal; silent otherwise. Every call
+    first checks for a Ctrl-C that a solver swallowed (:func:`tuner.interrupt.check`).
+    """
     from .interrupt import check
-    check()                                 # a Ctrl-C the solver swallowed stops here
-    if sys.stderr.isatty():
-        print(f"\rtuner: start {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
+
+    tty = sys.stderr.isatty()
+    state = {"last": -1}
+
+    def show(x: float, n: int | None = None) -> None:
+        check()
+        if not tty:
+            return
+        if n is not None:
+            print(f"\r{label} {x}/{n}", end="" if x < n else "\n", file=sys.stderr, flush=True)
+            return
+        pct = int(100 * x)
+        if pct != state["last"]:
+            state["last"] = pct
+            bar = "#" * (pct // 4)
+            print(f"\r{label} [{bar:<25}] {pct:3d}%", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
+    return show
 
 
 def tune_report(args) -> tuple[dict, int]:
@@ -226,7 +246,7 @@ def tune_report(args) -> tuple[dict, int]:
                             formulation=args.formulation)
     from .fileio import atomic_write_text
     _check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
-    res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
+    res = tune(prob, method=args.method, progress=terminal_progress("tuner: start"), simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
     rep.setdefault("model", prob.model)
@@ -379,7 +399,7 @@ def _controller_from_args(args, rig):
 def simulate_report(args) -> dict:
     from .model.plant import linearise, operating_point
     from .model.rig import load_rig
-    from .sim.simulate import linear_final_displacement, parse_step, settling_metrics, simulate, terminal_progress
+    from .sim.simulate import linear_final_displacement, parse_step, settling_metrics, simulate
 
     rig = load_rig(args.params)
     gains, cfg, source = _controller_from_args(args, rig)
@@ -469,7 +489,7 @@ def _rest_line(rest: dict, label: str, note: str) -> str:
 
 def validate_report(args) -> dict:
     from .model.rig import load_rig
-    from .sim.simulate import monte_carlo, parse_step, terminal_progress
+    from .sim.simulate import monte_carlo, parse_step
 
     rig = load_rig(args.params)
     gains, cfg, source = _controller_from_args(args, rig)
@@ -621,7 +641,6 @@ def export_report(args) -> tuple[dict, int]:
         from .sim.simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
-        from .sim.simulate import terminal_progress
         content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
                                min_levitated_fraction=args.min_levitated_fraction,
                                allow_failed_validation=args.allow_failed_validation,

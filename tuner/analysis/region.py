@@ -22,30 +22,11 @@ import numpy as np
 from .. import limits
 from ..errors import TunerInputError
 from ..model.plant import LinearModel
-from ..model.closed_loop import Gains, closed_loop_basis, default_model
+from ..model.closed_loop import GainBox, Gains, closed_loop_basis, gain_box
 from .routh import routh_first_column
 
 __all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron",
            "volume_fraction", "slice_grid"]
-
-
-@dataclass(frozen=True)
-class GainBox:
-    """|kp_j| ≤ kp_bound [rad/m], |kd_j| ≤ kd_bound [rad·s/m]."""
-
-    kp_bound: float
-    kd_bound: float
-
-    def bounds(self, n_balls: int) -> tuple[np.ndarray, np.ndarray]:
-        hi = np.tile([self.kp_bound, self.kd_bound], n_balls)
-        return -hi, hi
-
-
-def gain_box(lin: LinearModel) -> GainBox:
-    """The file's ``tuning`` bounds, or 50× the rig's natural scales a/b and sqrt(a)/b."""
-    t = lin.rig.tuning
-    a, b = float(np.max(lin.a)), float(np.min(np.abs(lin.b)))
-    return GainBox(t.kp_bound_rad_per_m or 50 * a / b, t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b)
 
 
 def reference_gains(lin: LinearModel) -> Gains:

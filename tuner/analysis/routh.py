@@ -1,38 +1,45 @@
-"""The Routh core: the first column of the Routh array, numeric (vectorised over a batch).
+"""The one Routh core: the first column of the Routh array, for numbers, batches and symbols.
 
-Exports: :func:`routh_first_column` (one entry per row, NaN/inf after a zero pivot) and
-:func:`routh_stable_rows` (the fast stable/not test on row-major coefficient arrays).
+:func:`routh_entries` is the recursion itself. Its coefficients may be floats, numpy arrays (one
+array per coefficient: a batch, row-major, so each step is a few contiguous vector operations) or
+CasADi symbols (the NLP constraints of :mod:`tuner.tuning.backends.casadi_backend`). The faces:
+
+* :func:`routh_stable_rows`: stable or not, for a batch (the classifier's hot loop);
+* :func:`routh_first_column`: the entries r_1 … r_n for a batch, from which the Hurwitz
+  determinants are Δ_k = r_1 ⋯ r_k (:func:`tuner.analysis.stability.hurwitz_conditions`);
+* :func:`routh_column`: the entries of one polynomial, normalised by its leading coefficient,
+  numeric or symbolic.
+
+A polynomial is Hurwitz iff every entry is > 0. A zero pivot yields ±inf or NaN in the entries
+after it; callers treat anything not > 0 as a failed condition.
+
+Exports: :func:`routh_entries`, :func:`routh_stable_rows`, :func:`routh_first_column`,
+:func:`routh_column`.
 """
 from __future__ import annotations
 
+from typing import Any, Iterator, Sequence
+
 import numpy as np
 
-__all__ = ["routh_first_column", "routh_stable_rows"]
+__all__ = ["routh_entries", "routh_first_column", "routh_stable_rows", "routh_column"]
 
 
-def routh_first_column(c: np.ndarray) -> np.ndarray:
-    """First column r_1 … r_n of the Routh array for monic coefficient rows c (M, n+1).
+def routh_entries(c: Sequence[Any]) -> Iterator[Any]:
+    """Yield r_1 … r_n, the Routh array's first column below its first row, for c_0 … c_n.
 
-    r_1 = c_1 and r_k = Δ_k/Δ_{k−1}. A zero pivot yields ±inf or NaN in the
-    entries after it; callers treat anything not > 0 as a failed condition.
+    ``c`` in descending powers; each entry a number, an array (elementwise, a batch) or a symbol.
     """
-    c = np.atleast_2d(np.asarray(c, dtype=float))
-    M, n1 = c.shape
-    n = n1 - 1
-    prev = c[:, 0::2].copy()   # row s^n: c0, c2, c4, …
-    cur = c[:, 1::2].copy()    # row s^{n−1}: c1, c3, …
-    width = prev.shape[1]
-    cur = np.concatenate([cur, np.zeros((M, width - cur.shape[1]))], axis=1)
-    out = np.empty((M, n))
-    out[:, 0] = cur[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for k in range(1, n):
-            piv = cur[:, :1]
-            nxt = np.zeros_like(prev)
-            nxt[:, :-1] = prev[:, 1:] - (prev[:, :1] / piv) * cur[:, 1:]
-            prev, cur = cur, nxt
-            out[:, k] = cur[:, 0]
-    return out
+    prev = list(c[0::2])        # row s^n:     c0, c2, c4, …
+    cur = list(c[1::2])         # row s^{n−1}: c1, c3, …
+    yield cur[0]
+    for _ in range(1, len(c) - 1):
+        f = prev[0] / cur[0]
+        nxt = [prev[i] - f * cur[i] if i < len(cur) else prev[i] for i in range(1, len(prev))]
+        if not nxt:
+            break
+        prev, cur = cur, nxt
+        yield cur[0]
 
 
 def routh_stable_rows(C: np.ndarray) -> np.ndarray:
@@ -42,14 +49,26 @@ def routh_stable_rows(C: np.ndarray) -> np.ndarray:
     handful of cache-resident vector operations (about 20× faster than column slices).
     """
     n, m = C.shape
-    prev = [np.ones(m)] + [C[k] for k in range(1, n, 2)]   # row s^n:     1, c2, c4, …
-    cur = [C[k] for k in range(0, n, 2)]                   # row s^{n−1}: c1, c3, …
-    ok = cur[0] > 0
-    for _ in range(1, n):
-        f = prev[0] / cur[0]
-        nxt = [prev[i] - f * cur[i] if i < len(cur) else prev[i] for i in range(1, len(prev))]
-        if not nxt:
-            break
-        prev, cur = cur, nxt
-        ok &= cur[0] > 0
+    entries = routh_entries([np.ones(m)] + [C[k] for k in range(n)])
+    ok = next(entries) > 0
+    for r in entries:
+        ok &= r > 0
     return ok
+
+
+def routh_first_column(c: np.ndarray) -> np.ndarray:
+    """First column r_1 … r_n of the Routh array for monic coefficient rows c (M, n+1) → (M, n).
+
+    r_1 = c_1 and r_k = Δ_k/Δ_{k−1}.
+    """
+    c = np.atleast_2d(np.asarray(c, dtype=float))
+    rows = np.ascontiguousarray(c.T)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return np.stack(list(routh_entries(list(rows))), axis=1)
+
+
+def routh_column(c: Sequence[Any]) -> list:
+    """Routh first column r_1 … r_n of one polynomial normalised by its leading coefficient
+    (r_k > 0 ∀k ⟺ Hurwitz); the coefficients may be floats or CasADi symbols."""
+    lead = c[0]
+    return list(routh_entries([x / lead for x in c]))

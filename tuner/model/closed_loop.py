@@ -17,7 +17,8 @@ which is affine in the gains: p = p0 + Σ_k K_k q_k. Every batch computation
 below uses that structure (one matrix product per batch).
 
 Exports: :data:`MODELS`, :class:`Gains`, :func:`parse_gains`, :func:`check_gain_magnitude`,
-:func:`default_model`, :class:`ClosedLoopBasis`, :func:`closed_loop_basis`, :func:`closed_loop_matrix`.
+:func:`default_model`, :class:`ClosedLoopBasis`, :func:`closed_loop_basis`, :func:`closed_loop_matrix`,
+:class:`GainBox` and :func:`gain_box` (the default search box of the gains).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ from .plant import LinearModel, servo_realisation
 
 __all__ = [
     "MODELS", "Gains", "parse_gains", "check_gain_magnitude", "default_model", "ClosedLoopBasis",
-    "closed_loop_basis", "closed_loop_matrix",
+    "closed_loop_basis", "closed_loop_matrix", "GainBox", "gain_box",
 ]
 
 MODELS = ("ideal", "servo", "full")
@@ -134,6 +135,12 @@ class ClosedLoopBasis:
     model: str
     p0: np.ndarray
     Q: np.ndarray
+
+    def __post_init__(self):
+        for name in ("p0", "Q"):             # frozen: the arrays it hands out are read-only copies
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
 
     @property
     def degree(self) -> int:
@@ -241,3 +248,23 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
             Acl[i_f, 2 * j] += kd[j] / tau
         Acl[i_f, i_f] -= 1.0 / tau
     return Acl
+
+
+@dataclass(frozen=True)
+class GainBox:
+    """|kp_j| ≤ kp_bound [rad/m], |kd_j| ≤ kd_bound [rad·s/m]."""
+
+    kp_bound: float
+    kd_bound: float
+
+    def bounds(self, n_balls: int) -> tuple[np.ndarray, np.ndarray]:
+        hi = np.tile([self.kp_bound, self.kd_bound], n_balls)
+        return -hi, hi
+
+
+def gain_box(lin: LinearModel) -> GainBox:
+    """The one default gain box: the file's ``tuning`` bounds, else 50× the rig's natural scales a/b
+    [rad/m] and sqrt(a)/b [rad·s/m] (a the largest a_j, b the smallest |b_j|)."""
+    t = lin.rig.tuning
+    a, b = float(np.max(lin.a)), float(np.min(np.abs(lin.b)))
+    return GainBox(t.kp_bound_rad_per_m or 50 * a / b, t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b)

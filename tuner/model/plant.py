@@ -33,7 +33,6 @@ matrix entry is −c_j/m_j.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 

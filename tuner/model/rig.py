@@ -486,5 +486,5 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
     for j, (b, d) in enumerate(zip(balls, gaps)):
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
-                                 f"theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))
+                                 "theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))
     return rig

@@ -28,7 +28,6 @@ needs the sensor's resolution for its step and does not run without one.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -43,7 +42,7 @@ from ..model.rig import Rig
 __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
            "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "check_samples", "settle_band",
            "check_trials",
-           "settling_metrics", "terminal_progress"]
+           "settling_metrics"]
 
 KINDS = ("reference", "sensor", "force", "impulse")
 DIVERGED = "diverged: the state became NaN or infinite"
@@ -446,23 +445,6 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
             reasons[key] = reasons.get(key, 0) + 1
     return {"trials": trials, "seed": seed, "levitated_fraction": float(lev.mean()), "levitated": int(lev.sum()),
             "failures": reasons, "worst_trial": worst}
-
-
-def terminal_progress(label: str):
-    """A progress bar on stderr when it is a terminal (else silent)."""
-    if not sys.stderr.isatty():
-        return None
-    state = {"last": -1}
-
-    def show(x: float):
-        from ..interrupt import check
-        check()
-        pct = int(100 * x)
-        if pct != state["last"]:
-            state["last"] = pct
-            bar = "#" * (pct // 4)
-            print(f"\r{label} [{bar:<25}] {pct:3d}%", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
-    return show
 
 
 def settle_band(rig: Rig) -> float:

@@ -8,13 +8,14 @@ check and the NLP constraints.
 * sector ζ(λ) ≥ ζ_min       ⟺  p(e^{jφ}s)·p(e^{−jφ}s) is Hurwitz,   (:func:`sector_product`)
                                φ = asin ζ_min (both rotations of every root stay in the open LHP)
 * disk |λ| < R              ⟺  (1 − w)^n p(R(1 + w)/(1 − w)) is Hurwitz in w  (:func:`disk_map`)
+Their Hurwitz conditions are the entries of :func:`tuner.analysis.routh.routh_column`.
 """
 from __future__ import annotations
 
 import math
 from typing import Any, Sequence
 
-__all__ = ["poly_mul", "poly_add", "shift", "sector_product", "disk_map", "routh_column", "scale_frequency"]
+__all__ = ["poly_mul", "poly_add", "shift", "sector_product", "disk_map", "scale_frequency"]
 
 
 def poly_mul(p: Sequence[Any], q: Sequence[Any]) -> list:
@@ -75,19 +76,3 @@ def disk_map(c: Sequence[Any], radius: float) -> list:
 def scale_frequency(c: Sequence[Any], omega: float) -> list:
     """p(ω σ)/ω^n as a polynomial in σ (roots divided by ω), for numerical conditioning."""
     return [ck / omega ** k for k, ck in enumerate(c)]
-
-
-def routh_column(c: Sequence[Any]) -> list:
-    """Routh first column r_1 … r_n normalised by the leading coefficient (r_k > 0 ∀k ⟺ Hurwitz)."""
-    n = len(c) - 1
-    lead = c[0]
-    prev = [x / lead for x in c[0::2]]
-    cur = [x / lead for x in c[1::2]]
-    cur = cur + [0.0] * (len(prev) - len(cur))
-    out = [cur[0]]
-    for _ in range(1, n):
-        f = prev[0] / cur[0]
-        nxt = [prev[i] - f * cur[i] for i in range(1, len(prev))] + [0.0]
-        prev, cur = cur, nxt
-        out.append(cur[0])
-    return out

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import TunerInputError
 from ..model.plant import LinearModel, linearise, operating_point
 from ..model.rig import Rig
-from ..model.closed_loop import Gains, closed_loop_matrix, default_model
+from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
 from ..analysis.stability import min_damping, spectral_abscissa
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
@@ -111,7 +111,7 @@ class TuningProblem:
                 "kd_bound_rad_s_per_m": self.kd_bound}
 
 
-@dataclass
+@dataclass(frozen=True)
 class TuningResult:
     """Outcome of a tuning run. ``gains`` is None unless ``status == "optimal"``.
 
@@ -132,6 +132,12 @@ class TuningResult:
     limits: dict = field(default_factory=dict)
     multistart: dict = field(default_factory=dict)
     best_point: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.poles is not None:           # a frozen result hands out a read-only copy of its poles
+            poles = np.array(self.poles)
+            poles.setflags(write=False)
+            object.__setattr__(self, "poles", poles)
 
     @property
     def ok(self) -> bool:
@@ -289,17 +295,18 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
     if np.any(np.abs(g[0::2]) > p.kp_bound * (1 + tol)) or np.any(np.abs(g[1::2]) > p.kd_bound * (1 + tol)):
         failures.append("gains outside the gain box")
     nominal = dict(all_metrics[0])
-    result.poles = nominal.pop("poles")
-    result.metrics = nominal
+    poles = nominal.pop("poles")
+    objective_value = result.objective_value
     if p.objective == "margin":
-        result.metrics["disk_margin"] = dm
-        if dm is not None and result.objective_value is not None:
+        nominal["disk_margin"] = dm
+        if dm is not None and objective_value is not None:
             # the NLP imposes the disk condition on a frequency grid: report the dense value if lower
-            result.objective_value = min(result.objective_value, dm)
+            objective_value = min(objective_value, dm)
     worst = min(enumerate(all_metrics), key=lambda im: im[1]["decay_rate_1_s"])
     if p.robust:
-        result.metrics["worst_vertex"] = {"index": worst[0], "decay_rate_1_s": worst[1]["decay_rate_1_s"],
-                                          "min_damping": worst[1]["min_damping"]}
+        nominal["worst_vertex"] = {"index": worst[0], "decay_rate_1_s": worst[1]["decay_rate_1_s"],
+                                   "min_damping": worst[1]["min_damping"]}
+    result = replace(result, poles=poles, metrics=nominal, objective_value=objective_value)
     if failures:
         return replace(result, status="verification_failed", gains=None,
                        reason="eigenvalue verification failed: " + "; ".join(failures),
@@ -343,13 +350,12 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     """
     t = rig.tuning
     nominal = linearise(operating_point(rig, overrides.get("at") or t.at))
-    a, b = float(np.max(nominal.a)), float(np.min(np.abs(nominal.b)))
+    box = gain_box(nominal)
     base = dict(model=t.model or default_model(nominal), at=t.at, objective=t.objective,
                 min_damping=t.min_damping, min_decay=t.min_decay_1_s,
                 max_natural_frequency=t.max_natural_frequency_rad_s,
                 max_static_sensitivity=t.max_static_sensitivity,
-                kp_bound=t.kp_bound_rad_per_m or 50 * a / b,
-                kd_bound=t.kd_bound_rad_s_per_m or 50 * math.sqrt(a) / b,
+                kp_bound=box.kp_bound, kd_bound=box.kd_bound,
                 starts=t.starts, time_limit_s=t.time_limit_s, min_disk_margin=None, max_noise_rad=None)
     for k, v in overrides.items():
         if v is not None:

@@ -67,9 +67,9 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
 
 def _center(problem: TuningProblem, method: str) -> TuningResult:
     """kp at the Chebyshev centre of the ideal-model kp slice, at the kd of the decay-optimal ideal design."""
-    from ..analysis.region import GainBox, kp_polyhedron
+    from ..analysis.region import kp_polyhedron
+    from ..model.closed_loop import GainBox
     from .backends.cvxpy_backend import chebyshev_centre
-    from dataclasses import replace
 
     lin = problem.nominal()
     if problem.model != "ideal":
@@ -107,7 +107,6 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
     necessary for the whole box (see :mod:`tuner.analysis.robustness`); the returned metrics carry the
     sampled radius of the final gains as the check.
     """
-    from dataclasses import replace
 
     from ..model.rig import Uncertainty
     from ..analysis.robustness import robustness_radius
@@ -130,11 +129,10 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
                                    f"for any box radius tried (the smallest {hi:.3g})")
     rho, res = best
     sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
-    res = replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)")
-    res.metrics["robustness_radius"] = sampled["value"]
-    res.metrics["vertex_radius_designed"] = rho
-    res.certificate["radius"] = {"designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}
-    return res
+    return replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)",
+                   metrics={**res.metrics, "robustness_radius": sampled["value"], "vertex_radius_designed": rho},
+                   certificate={**res.certificate, "radius": {"designed_on_vertices": rho, "bisection_bracket": [lo, hi],
+                                                              "sampled": sampled}})
 
 
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
@@ -148,18 +146,17 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
     """
     res = _tune(problem, method, progress)
     if res.ok and not simulate:
-        res.certificate["simulation"] = {"ran": False, "passed": None,
-                                         "reason": "not verified by simulation: skipped on request (--no-simulate)"}
+        res = replace(res, certificate={**res.certificate, "simulation": {
+            "ran": False, "passed": None, "reason": "not verified by simulation: skipped on request (--no-simulate)"}})
     elif res.ok:
-        from dataclasses import replace as _replace
         from ..sim.validation import validate_design
         v = validate_design(problem.rig, res.gains)      # ran: False with the reason when a section is missing
-        res.certificate["simulation"] = v
+        res = replace(res, certificate={**res.certificate, "simulation": v})
         if v["ran"] and not v["passed"]:
             point = best_point(problem, [res.gains.vector])
             point["fails"] = point.get("fails", []) + ["nonlinear simulation: " + "; ".join(v["failures"])]
             point["meets_spec"] = False
-            return _replace(res, status="verification_failed", gains=None, best_point=point,
+            return replace(res, status="verification_failed", gains=None, best_point=point,
                             reason="nonlinear simulation failed: " + "; ".join(v["failures"]))
     return res
 
@@ -210,16 +207,17 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         if not res.ok and problem.formulation == "auto" and time.perf_counter() <= deadline:
             first = res
             res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
-            res.solver_stats["factor_attempt"] = {"status": first.status, "reason": first.reason,
-                                                  "wall_time_s": first.solver_stats.get("wall_time_s"),
-                                                  "runs": first.solver_stats.get("runs")}
+            res = replace(res, solver_stats={**res.solver_stats, "factor_attempt": {
+                "status": first.status, "reason": first.reason, "wall_time_s": first.solver_stats.get("wall_time_s"),
+                "runs": first.solver_stats.get("runs")}})
             if not res.ok and not res.best_point:
-                res.best_point = first.best_point
+                res = replace(res, best_point=first.best_point)
     if lmi is not None:
-        res.certificate["lmi"] = {"status": lmi.status, "alpha_certified_1_s": lmi.objective_value,
-                                  "reason": lmi.reason}
-        res.solver_stats["lmi_seed"] = {"status": lmi.status, "reason": lmi.reason,
-                                        "solver_statuses": lmi.solver_stats.get("solver_statuses")}
+        res = replace(res, certificate={**res.certificate, "lmi": {
+                          "status": lmi.status, "alpha_certified_1_s": lmi.objective_value, "reason": lmi.reason}},
+                      solver_stats={**res.solver_stats, "lmi_seed": {
+                          "status": lmi.status, "reason": lmi.reason,
+                          "solver_statuses": lmi.solver_stats.get("solver_statuses")}})
     return res
 
 

@@ -38,12 +38,14 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 
 from ...model.closed_loop import Gains, closed_loop_basis
-from ..polynomial import disk_map, routh_column, scale_frequency, sector_product, shift
+from ...analysis.routh import routh_column
+from ..polynomial import disk_map, scale_frequency, sector_product, shift
 from ..problem import TuningProblem, TuningResult, best_point, limits, metrics, verify
 
 __all__ = ["solve_casadi", "IPOPT_STATUS", "ipopt_outcome", "ipopt_options", "start_outcome",
@@ -510,9 +512,9 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     cert = {}
     for name, v in zip(form.names, g):
         cert[name] = min(cert.get(name, np.inf), float(v))
-    best.certificate = {"kind": "Routh first columns of the D-region polynomials at the optimum "
-                                "(minimum per region; > 0 holds, ≈ 0 is an active region)",
-                        "routh_min": cert}
+    best = replace(best, certificate={"kind": "Routh first columns of the D-region polynomials at the optimum "
+                                              "(minimum per region; > 0 holds, ≈ 0 is an active region)",
+                                      "routh_min": cert})
     return best
 
 
@@ -521,16 +523,14 @@ def best_of(candidates: list[TuningResult], n_runs: int, stats: dict, lim, stopp
     best = max(candidates, key=lambda r: r.objective_value)
     top = best.objective_value
     vals = np.array([c.objective_value for c in candidates])
-    best.solver_stats = stats
-    best.limits = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
+    limits_ = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if lim.max_decay:
-        best.limits["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
-    best.multistart = {"starts": n_runs, "verified": len(candidates), "best": top,
+        limits_["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
+    return replace(best, solver_stats=stats, limits=limits_, multistart={"starts": n_runs, "verified": len(candidates), "best": top,
                        "stopped_at_structural_limit": stopped_at_limit,
                        "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
                        "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),
-                       "values": sorted((float(v) for v in vals), reverse=True)}
-    return best
+                       "values": sorted((float(v) for v in vals), reverse=True)})
 
 
 def _which(p: TuningProblem, reached: dict, lim) -> str:

@@ -38,6 +38,7 @@ import warnings
 
 import numpy as np
 
+from ...analysis.region import KpPolyhedron
 from ...errors import TunerInputError
 from ...model.closed_loop import Gains
 from ..problem import TuningProblem, TuningResult, limits, verify

@@ -272,8 +272,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                 objective_value=objective(float(x[-1])), method="casadi"))
         if not r.ok:
             return None
-        r.objective_value = value(r)
-        return r
+        return replace(r, objective_value=value(r))
 
     def attempt(x0, alpha0, zeta0):
         """One start: (result or None, last IPOPT status, iterations, x, (bound margin, cap on t) used)."""
@@ -380,7 +379,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
             run["polished"] = run.get("polished", 0) + 1
             res, x, used = res2, x2, used2
         bound_margin, cap = used
-        res.certificate = {"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap}
+        res = replace(res, certificate={"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap})
         candidates.append(res)
         if (lim.max_decay and p.objective in ("decay", "robust")
                 and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT)):
@@ -407,10 +406,10 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                                    f"{', '.join(stats['statuses']) or 'none'})", solver_stats=stats,
                             limits=lim_json, best_point=best_point(p, reached))
     best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
-    best.certificate = {"kind": "real factors of the closed-loop polynomial of every plant, with the "
+    best = replace(best, certificate={"kind": "real factors of the closed-loop polynomial of every plant, with the "
                                 "Hurwitz conditions of each shifted/rotated/disk-mapped factor (minimum per "
                                 "region; ≥ 0 holds, ≈ 0 is an active region) and the factorisation residual",
                         "factor_conditions": nlp.certificate(best.certificate["x"], best.certificate["spec"]),
                         "relative_margin_on_bounds": best.certificate["bound_margin"],
-                        "relative_cap_below_the_nlp_optimum": best.certificate["cap"]}
+                        "relative_cap_below_the_nlp_optimum": best.certificate["cap"]})
     return best
