@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tuner.cli import build_parser, check_report, model_report, simulate_report
+from tuner.cli import build_parser
+from tuner.report.commands import check_report, model_report, simulate_report
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import Ball, Magnet, Rig, load_rig
 from tuner.model.closed_loop import Gains, closed_loop_basis

@@ -78,7 +78,7 @@ def test_time_limit_through_the_cli_in_a_subprocess():
 
 def test_time_limit_stops_a_running_ipopt_solve(paper_rig):
     """IPOPT's own limit and the deadline callback end a solve that is running, not only between starts."""
-    from tuner.tuning.backends.casadi_backend import ipopt_outcome
+    from tuner.tuning.backends.casadi_common import ipopt_outcome
     from tuner.tuning.backends.factor_backend import _FactorNLP
 
     prob = problem_from_rig(paper_rig, starts=1)

@@ -187,7 +187,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
     if method == "cvxpy":
         res = solve_lmi_checked(problem, deadline)
         if not res.ok:
-            res.reason += "; --method auto or casadi lets the NLP try"
+            res = replace(res, reason=res.reason + "; --method auto or casadi lets the NLP try")
         return res
     from .backends.casadi_backend import solve_casadi
 

@@ -55,10 +55,10 @@ import casadi as ca
 import numpy as np
 
 from ...model.closed_loop import Gains, closed_loop_basis
-from .casadi_backend import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options,
-                             reference_scaling, start_outcome)
 from ..polynomial import poly_mul, scale_frequency
 from ..problem import TuningProblem, TuningResult, best_point, limits, verify
+from .casadi_common import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options, multistart,
+                            reference_scaling, start_outcome)
 
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
@@ -332,14 +332,12 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         res, x, used = max(found, key=lambda f: f[0].objective_value)
         return res, "Solve_Succeeded", iters, x, used
 
-    candidates, runs, reached = [], [], []
-    stopped_at_limit = cut_short = False
-    for i, s in enumerate(starts):
-        if progress is not None:
-            progress(i, len(starts))
-        if time.perf_counter() > deadline:
-            cut_short = True
-            break
+    candidates, reached = [], []
+    hit_limit = [False]
+
+    def run_start(s):
+        """IPOPT from one start (stabilised first if it got lost, then polished): the run's record."""
+        nonlocal stab
         log.clear()
         x0, alpha0, zeta0 = nlp.start(s)
         res, status, iters, x, used = attempt(x0, alpha0, zeta0)
@@ -361,11 +359,10 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
                 run["iterations"] += iters
         run["ipopt_return_status"] = list(log) + (["verification_failed"] if status == "verification_failed" else [])
         run["outcome"] = "optimal" if res is not None else start_outcome(run["ipopt_return_status"])
-        runs.append(run)
         if res is None:
             if x is not None:
                 reached.append(x[:kb.size] * kscale)
-            continue
+            return run
         # an interior-point run can stop at a degenerate KKT point of the factored NLP (e.g. a double real
         # pole on the decay line) that is not a local optimum in the gains: restart from its gains with
         # a fresh factorisation and barrier until the restart no longer improves (at most _POLISH times)
@@ -381,12 +378,13 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         bound_margin, cap = used
         res = replace(res, certificate={"x": x, "spec": spec(bound_margin), "bound_margin": bound_margin, "cap": cap})
         candidates.append(res)
-        if (lim.max_decay and p.objective in ("decay", "robust")
-                and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT)):
-            stopped_at_limit = True          # the structural bound is reached: a proof of global optimality
-            break
-    if progress is not None:
-        progress(len(starts), len(starts))
+        # the structural bound is reached: a proof of global optimality
+        hit_limit[0] = bool(lim.max_decay and p.objective in ("decay", "robust")
+                            and res.objective_value >= lim.max_decay * (1 - _AT_LIMIT))
+        return run
+
+    runs, cut_short, stopped_at_limit = multistart(starts, run_start, deadline=deadline, progress=progress,
+                                                   stop=lambda runs: hit_limit[0])
     wall = time.perf_counter() - t_begin
     stats = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
              "starts": len(runs), "starts_planned": len(starts), "wall_time_s": wall, "time_limit_s": p.time_limit_s,

@@ -1,0 +1,367 @@
+"""The reports of the CLI commands, as plain dicts (the content of ``tuner COMMAND --json``).
+
+Each takes what the command line gives (a path, or the parsed ``argparse.Namespace`` of the
+command) and calls the library; ``tuner.cli`` prints the result and ``scripts/make_results.py``
+renders the committed results from the same functions. A ``progress`` argument is a callable of
+the library's ``progress=`` keywords (the CLI passes its terminal reporter).
+
+Exports: :func:`model_report`, :func:`check_report`, :func:`tune_report`, :func:`simulate_report`,
+:func:`validate_report`, :func:`survive_report`, :func:`export_report`, :func:`verify_report`,
+:func:`check_outputs`.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import TunerInputError
+
+__all__ = ["model_report", "check_report", "tune_report", "simulate_report", "validate_report", "survive_report",
+           "export_report", "verify_report", "check_outputs"]
+
+
+def _finite(x):
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+def model_report(path: str, at: str) -> dict:
+    """The content of ``tuner model --json``."""
+    from ..model.plant import linearise, operating_point
+    from ..model.rig import load_rig
+
+    rig = load_rig(path)
+    op = operating_point(rig, at=at)
+    lin = linearise(op)
+    g = rig.gravity_m_s2
+    s = np.array([b.gap_compensation_m for b in rig.balls]) + op.gaps_m
+    out = {
+        "rig": rig.name, "file": str(path), "at": at,
+        "theta0_deg": math.degrees(op.theta0_rad),
+        "gravity_m_s2": g,
+        "balls": [{
+            "name": b.name, "a": float(lin.a[j]), "b": float(lin.b[j]), "gamma": float(lin.gamma[j]),
+            "gap_m": float(op.gaps_m[j]), "effective_gap_m": float(s[j]),
+            "equilibrium_gap_m": float(op.equilibrium_gaps_m[j]),
+            "stated_gap_m": b.gap_m, "mass_kg": b.mass_kg,
+            "lift_N": float(op.lift_N[j]), "weight_N": float(op.weight_N[j]),
+        } for j, b in enumerate(rig.balls)],
+        "units": {"a": "1/s^2", "b": "m/(s^2*rad)", "gamma": "1/s", "gap_m": "m", "A": "SI, states [z1, dz1, ...]",
+                  "B": "m/(s^2*rad) rows, input dtheta [rad]"},
+        "equilibrium_mismatch": [_finite(x) for x in op.equilibrium_mismatch],
+        "controllable": bool(lin.controllable),
+        "controllability_rank": lin.controllability_rank(),
+        "n_states": 2 * lin.n_balls,
+        "A": lin.A, "B": lin.B,
+        "invariants": {
+            "two_g_cot_theta0": 2 * g / math.tan(op.theta0_rad),
+            "a_times_effective_gap_over_2g": [float(x) for x in lin.a * s / (2 * g)],
+            "holds": bool(at == "equilibrium" or np.allclose(op.equilibrium_mismatch, 0, atol=1e-12)),
+        },
+    }
+    if lin.n_balls == 2:
+        out["det_controllability"] = float(np.linalg.det(lin.controllability_matrix()))
+    if rig.servo is not None:
+        ss = lin.statespace("servo")
+        out["servo"] = {"A": ss.A, "B": ss.B, "states": "[z1, dz1, ..., theta, xi]",
+                        "derivative_on": rig.servo.derivative_on}
+    return out
+
+
+def _load_gains_arg(args, rig):
+    from ..model.gainsfile import load_gains
+    from ..model.closed_loop import parse_gains
+
+    if args.gains is not None and args.gains_file is not None:
+        raise TunerInputError("command line", "gains", "give either --gains or a GAINS_FILE, not both",
+                              show_value=False)
+    if args.gains is not None:
+        return parse_gains(args.gains, rig.n_balls)
+    if args.gains_file is None:
+        raise TunerInputError("command line", "gains", "are required: --gains \"kp1,kd1,...\" or a GAINS_FILE",
+                              show_value=False)
+    return load_gains(args.gains_file, rig)
+
+
+def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
+    from ..model.plant import linearise, operating_point
+    from ..model.rig import load_rig
+    from ..analysis.stability import analyse
+    from ..model.closed_loop import default_model
+
+    rig = load_rig(path)
+    ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
+    gains = _load_gains_arg(ns, rig)
+    lin = linearise(operating_point(rig, at=at or rig.tuning.at))
+    rep = analyse(lin, gains, model or default_model(rig))
+    from ..analysis.robustness import margins, noise_angle_rms, robustness_radius
+    m = margins(lin, gains, rep.model)
+    noise = noise_angle_rms(rig, gains)
+    radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
+        {"value": None, "reason": "the closed loop is unstable"}
+    rep = dataclasses.replace(rep, robustness={
+        "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
+        "robustness_radius": radius["value"], "robustness": radius})
+    out = rep.to_json(rig.ball_names)
+    out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
+    return out
+
+
+def tune_report(args, progress=None) -> tuple[dict, bool]:
+    from ..model.rig import load_rig
+    from ..tuning import problem_from_rig, tune
+
+    rig = load_rig(args.params)
+    prob = problem_from_rig(rig, objective=args.objective, min_damping=args.min_damping, min_decay=args.min_decay,
+                            max_natural_frequency=args.max_natural_frequency,
+                            max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
+                            starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
+                            min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
+                            formulation=args.formulation)
+    from ..fileio import atomic_write_text
+    check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
+    res = tune(prob, method=args.method, progress=progress, simulate=not args.no_simulate)
+    rep = res.to_json()
+    rep["file"] = str(args.params)
+    rep.setdefault("model", prob.model)
+    content = refused = None
+    if res.ok and args.export:              # built (and validated) before anything is written
+        from ..export import ExportRefused, build_export, write_export
+        try:
+            content = build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec())
+        except ExportRefused as exc:
+            refused = str(exc)
+    out_existed = bool(args.out) and os.path.lexists(args.out)
+    if res.ok and args.out:
+        from ..model.gainsfile import dump_gains
+        atomic_write_text(args.out, dump_gains(res.gains, rig), force=args.force, option="--out",
+                          inputs=(args.params,))
+        rep["out"] = str(args.out)
+    if content is not None:
+        try:
+            write_export(content, args.export, force=args.force, inputs=(args.params,), option="--export")
+        except BaseException:
+            # the pair is one result: a failed --export write takes back the --out file written just before
+            if rep.get("out") and not out_existed:
+                Path(args.out).unlink(missing_ok=True)
+            raise
+        rep["export"] = str(args.export)
+    if refused is not None:
+        rep["export_refused"] = refused
+        return rep, False
+    return rep, res.ok
+
+
+def _controller_from_args(args, rig):
+    """(gains, controller config, what it came from) from --gains or --controller.
+
+    --controller takes a gains file (the controller is built from the parameter file) or an
+    exported controller file, which then runs itself: its sample time, filter, delay, setpoints,
+    limits and trip rule, read by :func:`tuner.export.read_controller` after the checks of
+    ``tuner verify --params`` (a file that does not match the parameter file is refused).
+    """
+    from ..model.gainsfile import load_gains
+    from ..sim.simulate import controller_config
+    from ..model.closed_loop import Gains, parse_gains
+
+    if (args.gains is None) == (args.controller is None):
+        raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "
+                              "FILE", show_value=False)
+    if args.gains is not None:
+        gains = parse_gains(args.gains, rig.n_balls)
+        return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
+    from ..model.rig import read_yaml
+    data = read_yaml(args.controller)
+    if isinstance(data, dict) and data.get("format") == "tuner-controller":
+        from ..export import read_controller
+        cfg = read_controller(args.controller, rig=rig).config
+        return Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m), cfg, f"exported controller file {args.controller}"
+    gains = load_gains(args.controller, rig)
+    return gains, controller_config(rig, gains), f"gains file {args.controller}, controller built from the " \
+        "parameter file"
+
+
+def simulate_report(args, progress=None) -> dict:
+    from ..model.plant import linearise, operating_point
+    from ..model.rig import load_rig
+    from ..sim.simulate import linear_final_displacement, parse_step, settling_metrics, simulate
+
+    rig = load_rig(args.params)
+    gains, cfg, source = _controller_from_args(args, rig)
+    steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
+    if not (math.isfinite(args.step_time) and 0 <= args.step_time < args.duration):
+        raise TunerInputError("--step-time", "step_time", "must be in [0, duration)", args.step_time)
+    check_outputs(args, ("plot",), (args.params, args.controller))
+    r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
+                 progress=progress)
+    from ..model.closed_loop import default_model
+    lin = linearise(operating_point(rig))
+    pred = linear_final_displacement(lin, gains, steps)
+    res_q = rig.sensor.resolution_m if rig.sensor else 0.0
+    sm = settling_metrics(r.t, r.z, r.final_displacement_m[0], args.step_time if steps else 0.0, res_q)
+    tail = r.theta_ref[int(0.8 * len(r.theta_ref)):]
+    out = {
+        "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
+        "gains": [float(x) for x in gains.vector], "model": default_model(rig),
+        "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
+                  for s in steps],
+        "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
+        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "computation_delay_samples": cfg.computation_delay_samples,
+                       "setpoint_gaps_m": list(cfg.setpoint_gaps_m), "theta0_rad": cfg.theta0_rad,
+                       "angle_limits_rad": list(cfg.angle_limits_rad),
+                       "trip_saturated_samples": cfg.trip_saturated_samples},
+        "sensor": r.extras.get("sensor"),
+        "levitated": bool(r.levitated[0]), "failure": r.failure[0],
+        "failure_time_s": None if np.isnan(r.failure_time_s[0]) else float(r.failure_time_s[0]),
+        "final_displacement_m": {n: float(x) for n, x in zip(rig.ball_names, r.final_displacement_m[0])},
+        "linear_final_displacement_m": {n: float(x) for n, x in zip(rig.ball_names, pred)},
+        "settling_time_s": sm["settling_time_s"] if r.levitated[0] else None,
+        "overshoot_percent": dict(zip(rig.ball_names, sm["overshoot_percent"])) if r.levitated[0] else None,
+        "max_angle_excursion_rad": float(r.max_angle_excursion_rad[0]),
+        "max_speed_rad_s": float(r.max_speed_rad_s[0]),
+        "servo_saturation_time_s": float(r.saturation_time_s[0]),
+        "angle_noise_rms_rad": float(np.std(tail)) if r.levitated[0] else None,
+        # rest means rest: the motion left over the last 10 % of the run (tuner.sim.survival.rest_metrics)
+        "rest": ({**_rest(rig, r), "window": "last 10 % of the run"} if r.levitated[0] else None),
+        "units": {"displacement": "m, up-positive from the setpoint gap", "angle": "rad", "time": "s"},
+    }
+    if args.plot:
+        from .plots import plot_time_response
+        out["plot"] = str(plot_time_response(rig, r, cfg, args.plot, title=", ".join(args.step or ["at rest"]),
+                                             force=args.force, inputs=(args.params, args.controller)))
+    return out
+
+
+def _rest(rig, r) -> dict:
+    from ..sim.survival import rest_metrics
+    m = rest_metrics(rig, r, [0])[0]
+    for k in ("levitated", "rest_trials", "rest_jitter_median_m"):
+        m.pop(k)
+    return m
+
+
+def validate_report(args, progress=None) -> dict:
+    from ..model.rig import load_rig
+    from ..sim.simulate import monte_carlo, parse_step
+
+    rig = load_rig(args.params)
+    gains, cfg, source = _controller_from_args(args, rig)
+    steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
+    mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
+                     duration_s=args.duration, progress=progress)
+    from ..model.closed_loop import default_model
+    mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
+               "controller": {"source": source, "sample_time_s": cfg.sample_time_s},
+               "model": default_model(rig),
+               "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
+    return mc
+
+
+def survive_report(args) -> dict:
+    """The content of ``tuner survive --json``: the survival envelope of one design (tuner.sim.survival)."""
+    from ..model.rig import load_rig
+    from ..sim.survival import check_kinds, check_tolerance, require_sections, survival_envelope
+
+    rig = load_rig(args.params)
+    kinds = check_kinds(args.kinds)
+    tol = check_tolerance(args.tolerance)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
+    if not (math.isfinite(args.step_time) and 0 <= args.step_time < 0.9 * args.duration):
+        raise TunerInputError("--step-time", "step_time", "must be in [0, 0.9·duration) (before the rest window)",
+                              args.step_time)
+    require_sections(rig)
+    check_outputs(args, ("plot",), (args.params, args.controller))
+    gains, cfg, source = _controller_from_args(args, rig)
+    env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
+                            derivative_filter_s=cfg.derivative_filter_s, config=cfg)
+    out = {
+        "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
+        "gains": [float(x) for x in gains.vector],
+        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "computation_delay_samples": cfg.computation_delay_samples},
+        "envelope": env.entries(0), "worst": env.worst(0), "rest": env.rest[0],
+        "model": {"simulated": "nonlinear closed loop of tuner simulate (servo speed/torque/angle limits, "
+                               "sampling, delay, derivative filter, quantisation, sensor range, trip rule), "
+                               "nominal rig",
+                  "predicted": "sampled linear closed loop (exact ZOH of balls and servo, the discrete PD law); "
+                               "first room used up (gap, sensor range, speed limit, angle range)",
+                  "survived": "levitated, not tripped, and at rest: every ball's peak-to-peak over the last 10 % "
+                              "of the run within max(5 % of the smallest gap or 10 resolutions, 3 × the "
+                              "design's rest jitter: the largest peak-to-peak of 8 rest runs at 8 phases of the "
+                              "quantisation)"},
+        "tolerance": tol, "duration_s": env.duration_s, "step_time_s": env.step_time_s,
+        "rounds": env.rounds, "trials_simulated": env.trials_simulated,
+        "simulated_trial_seconds": env.trial_seconds, "wall_time_s": env.wall_time_s,
+        "units": {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s", "rest_jitter": "m",
+                  "angle_noise": "rad"},
+    }
+    if args.plot:
+        from .plots import plot_survival_envelope
+        out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot,
+                                                 title=f"{rig.name}: survival envelope", force=args.force,
+                                                 inputs=(args.params, args.controller)))
+    return out
+
+
+def export_report(args, progress=None) -> tuple[dict, bool]:
+    from ..export import ExportRefused, build_export, write_export
+    from ..model.rig import load_rig
+
+    rig = load_rig(args.params)
+    ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file)
+    gains = _load_gains_arg(ns, rig)
+    inputs = (args.params, args.gains_file)
+    check_outputs(args, ("out",), inputs)
+    if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
+        from ..sim.simulate import check_trials
+        check_trials(args.trials, 1.0, rig.controller.sample_time_s)
+    try:
+        content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
+                               min_levitated_fraction=args.min_levitated_fraction,
+                               allow_failed_validation=args.allow_failed_validation,
+                               progress=progress if args.trials else None)
+    except ExportRefused as exc:
+        return {"ok": False, "reason": str(exc), "out": None, "model": "full"}, False
+    write_export(content, args.out, force=args.force, inputs=inputs)
+    v = content["validation"]
+    return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
+            "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
+            "simulation_passed": v["simulation"]["passed"], "validation_passed": v["passed"],
+            "forced": v["forced"], "checks": v["checks"]}, True
+
+
+def check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -> None:
+    """The one overwrite rule (:mod:`tuner.fileio`) for every output option of a command, before any work."""
+    from ..fileio import check_target
+
+    given = [(o, getattr(args, o)) for o in options if getattr(args, o, None)]
+    for o, path in given:
+        if o == "plot":
+            from .plots import check_plot_target
+            check_plot_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
+        check_target(path, force=getattr(args, "force", False), option=f"--{o}", inputs=inputs)
+    for i, (o, path) in enumerate(given):
+        for o2, path2 in given[i + 1:]:
+            if Path(path).resolve() == Path(path2).resolve():
+                raise TunerInputError(f"--{o2}", o2, f"must differ from --{o}", path2)
+
+
+def verify_report(args) -> dict:
+    from ..export import verify_file
+    from ..model.rig import load_rig
+
+    rig = load_rig(args.params) if args.params else None
+    rep = verify_file(args.file, rig=rig)
+    rep["file"] = str(args.file)
+    return rep
