@@ -20,11 +20,11 @@ builders) and :mod:`tuner.cli`. docs/api.md lists the public API.
 """
 from __future__ import annotations
 
-from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
-from .model.rig import Rig, load_rig, rig_from_mapping
-from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
-from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
 from .analysis.stability import analyse, classify
+from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
+from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
+from .model.rig import Rig, load_rig, rig_from_mapping
 
 __version__ = "0.1.0"
 

@@ -12,7 +12,7 @@ import math
 import os
 import signal
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -106,7 +106,8 @@ def _print_check(rep: dict) -> None:
         gl, gh = m["gain_margin"]
         print(f"margins at the angle command: gain ({'none' if gl is None else f'{gl:.4g}'}, "
               f"{'none' if gh is None else f'{gh:.4g}'}), phase "
-              f"{m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, delay {m['delay_margin_s'] * 1e3:.3g} ms, "
+              f"{m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, "
+              f"delay {m['delay_margin_s'] * 1e3:.3g} ms, "
               f"disk {m['disk_margin']:.3g}, Ms {m['sensitivity_peak']:.3g}")
     elif m:
         print(f"margins: {m.get('reason')}")
@@ -190,7 +191,8 @@ def _print_tune(rep: dict) -> None:
         print("poles [1/s]: " + ", ".join(f"{r:.5g}{'+' if i >= 0 else '-'}{abs(i):.5g}j" for r, i in rep["poles"]))
         if rep.get("worst_vertex"):
             w = rep["worst_vertex"]
-            print(f"worst uncertainty vertex #{w['index']}: α = {w['decay_rate_1_s']:.6g} 1/s, ζ = {w['min_damping']:.4f}")
+            print(f"worst uncertainty vertex #{w['index']}: α = {w['decay_rate_1_s']:.6g} 1/s, "
+                  f"ζ = {w['min_damping']:.4f}")
     lim = rep.get("limits") or {}
     if lim.get("max_decay_rate_1_s"):
         frac = lim.get("fraction_of_limit")
@@ -404,7 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "
-                   "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform relative "
+                   "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform "
+                   "relative "
                    "uncertainty ρ of m, k, θ0 whose box vertices all meet the spec (bisection)")
     t.add_argument("--min-damping", type=float, metavar="Z", help="ζ_min (default from the file, else 0.5)")
     t.add_argument("--min-decay", type=float, metavar="A", help="α_min in 1/s (default 0)")
@@ -452,7 +455,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp_.add_argument("--json", action="store_true", help="print one JSON object")
         if name == "simulate":
             sp_.add_argument("--plot", metavar="FILE.png", help="ball positions, angle command and angle vs time")
-            sp_.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
+            sp_.add_argument("--force", action="store_true",
+                             help="replace an existing regular file (never one of the inputs)")
             sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
         else:
             sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .rigside.controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from .errors import TunerError, TunerInputError
+from .rigside.controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 
 __all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export", "write_export",
            "read_controller", "verify_file", "load_rig_controller", "canonical_checksum", "ControllerRefused",
@@ -84,9 +84,9 @@ def canonical_checksum(content: dict) -> str:
 
 def _determined(rig, gains) -> dict:
     """Every key of the file that the parameter file determines (with the file's gains), as written."""
+    from .model.closed_loop import closed_loop_basis
     from .model.plant import linearise, operating_point
     from .sim.simulate import controller_config
-    from .model.closed_loop import closed_loop_basis
 
     cfg = controller_config(rig, gains)
     basis = closed_loop_basis(linearise(operating_point(rig)), "full")
@@ -132,10 +132,10 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     unless ``allow_failed_validation``; the file then records ``validation.forced: true``.
     """
     from . import __version__
+    from .analysis.stability import analyse
     from .model.plant import linearise, operating_point
     from .sim.simulate import controller_config, monte_carlo
     from .sim.validation import validate_design
-    from .analysis.stability import analyse
 
     if rig.controller is None or rig.servo is None or rig.sensor is None:
         raise TunerInputError(rig.source, "controller/servo/sensor", "are all required to export a controller",

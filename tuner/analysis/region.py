@@ -21,8 +21,8 @@ import numpy as np
 
 from .. import limits
 from ..errors import TunerInputError
-from ..model.plant import LinearModel
 from ..model.closed_loop import GainBox, Gains, closed_loop_basis, gain_box
+from ..model.plant import LinearModel
 from .routh import routh_first_column
 
 __all__ = ["GainBox", "gain_box", "reference_gains", "KpPolyhedron", "kp_polyhedron",
@@ -124,10 +124,10 @@ def _polygon_vertices(G: np.ndarray, h: np.ndarray) -> np.ndarray:
                 pts.append(x)
     if not pts:
         return np.zeros((0, 2))
-    pts = np.unique(np.round(np.array(pts), 9), axis=0)
-    c = pts.mean(axis=0)
-    order = np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
-    return pts[order]
+    V = np.unique(np.round(np.array(pts), 9), axis=0)
+    c = V.mean(axis=0)
+    order = np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))
+    return V[order]
 
 
 def volume_fraction(lin: LinearModel, model: str, box: GainBox, samples: int, seed: int = 0,

@@ -34,8 +34,8 @@ import math
 
 import numpy as np
 
-from ..model.plant import LinearModel
 from ..model.closed_loop import Gains, closed_loop_basis
+from ..model.plant import LinearModel
 from .routh import routh_stable_rows as _routh_stable_rows
 
 __all__ = ["loop_transfer", "gain_margins", "frequency_margins", "margins", "noise_angle_rms",

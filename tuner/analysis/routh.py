@@ -18,7 +18,8 @@ Exports: :func:`routh_entries`, :func:`routh_stable_rows`, :func:`routh_first_co
 """
 from __future__ import annotations
 
-from typing import Any, Iterator, Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -12,14 +12,20 @@ classifier.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from ..errors import GainsError, TunerInputError
-from ..model.closed_loop import (ClosedLoopBasis, Gains, check_gain_magnitude, closed_loop_basis,
-                                 closed_loop_matrix, default_model)
+from ..model.closed_loop import (
+    ClosedLoopBasis,
+    Gains,
+    check_gain_magnitude,
+    closed_loop_basis,
+    closed_loop_matrix,
+    default_model,
+)
 from ..model.plant import LinearModel
 from .routh import routh_first_column, routh_stable_rows
 
@@ -215,7 +221,8 @@ def n2_ideal_conditions(lin: LinearModel, gains: Gains) -> list[Condition]:
         Condition(f"kd{L}>0", float(kdl), bool(kdl > 0), f"ball {L} has the larger a: its kd is positive"),
         Condition("kd_ratio>a_s/a_l", float(ratio - a[s] / a[l]), bool(ratio > a[s] / a[l]),
                   f"-b{S}kd{S}/(b{L}kd{L}) > a{S}/a{L} (c3 > 0, coefficient of s)"),
-        Condition("kd_ratio<1", float(1 - ratio), bool(ratio < 1), f"-b{S}kd{S}/(b{L}kd{L}) < 1 (c1 > 0, coefficient of s³)"),
+        Condition("kd_ratio<1", float(1 - ratio), bool(ratio < 1),
+                  f"-b{S}kd{S}/(b{L}kd{L}) < 1 (c1 > 0, coefficient of s³)"),
         Condition(f"kp{S}<kp{S}_max", float(kps_max - gains.kp[s]), bool(gains.kp[s] < kps_max),
                   f"kp{S} < -a{S}²/(b{S}(a{L}-a{S})) = {kps_max:.6g} rad/m"),
         Condition(f"kp{L}>kp{L}_min", float(gains.kp[l] - kpl_min), bool(gains.kp[l] > kpl_min),

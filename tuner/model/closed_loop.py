@@ -23,14 +23,15 @@ Exports: :data:`MODELS`, :class:`Gains`, :func:`parse_gains`, :func:`check_gain_
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from .. import limits
 from ..errors import GainsError, TunerInputError
 from .plant import LinearModel, servo_realisation
+from .rig import ControllerSpec
 
 __all__ = [
     "MODELS", "Gains", "parse_gains", "check_gain_magnitude", "default_model", "ClosedLoopBasis",
@@ -53,9 +54,9 @@ class Gains:
         return np.ravel(np.column_stack([self.kp, self.kd]))
 
     @classmethod
-    def from_vector(cls, v: Sequence[float]) -> "Gains":
-        v = np.asarray(v, dtype=float)
-        return cls(kp=tuple(float(x) for x in v[0::2]), kd=tuple(float(x) for x in v[1::2]))
+    def from_vector(cls, v: Sequence[float] | np.ndarray) -> Gains:
+        a = np.asarray(v, dtype=float)
+        return cls(kp=tuple(float(x) for x in a[0::2]), kd=tuple(float(x) for x in a[1::2]))
 
     def as_dict(self, names: Sequence[str]) -> dict:
         return {n: {"kp_rad_per_m": p, "kd_rad_s_per_m": d} for n, p, d in zip(names, self.kp, self.kd)}
@@ -120,8 +121,15 @@ def _check_model(lin: LinearModel, model: str) -> None:
                               "derivative filter)", show_value=False)
 
 
-def _delay_s(lin: LinearModel) -> float:
+def _controller(lin: LinearModel) -> ControllerSpec:
+    """The controller section, which :func:`_check_model` requires for the ``full`` model."""
     c = lin.rig.controller
+    assert c is not None, "the full model needs a controller section (checked by _check_model)"
+    return c
+
+
+def _delay_s(lin: LinearModel) -> float:
+    c = _controller(lin)
     return c.sample_time_s * (0.5 + c.computation_delay_samples)  # ZOH ≈ T/2, plus the computation delay
 
 
@@ -177,7 +185,7 @@ def closed_loop_basis(lin: LinearModel, model: str = "ideal") -> ClosedLoopBasis
         d_a = np.array([1.0, kd3 / J, kp3 / J])
         n_a = np.array([kd3 / J, kp3 / J]) if sv.derivative_on == "error" else np.array([kp3 / J])
     if model == "full":
-        tau = lin.rig.controller.derivative_filter_s
+        tau = _controller(lin).derivative_filter_s
         if tau > 0:
             filt = np.array([tau, 1.0])
         td = _delay_s(lin)
@@ -206,7 +214,7 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
     A, B = lin.A, lin.B
     has_servo = model in ("servo", "full") and lin.rig.servo is not None
     has_delay = model == "full"
-    tau = lin.rig.controller.derivative_filter_s if model == "full" else 0.0
+    tau = _controller(lin).derivative_filter_s if model == "full" else 0.0
     has_filter = tau > 0
     n = 2 * N + 2 * has_servo + has_delay + has_filter
     i_s = 2 * N

@@ -18,8 +18,8 @@ from typing import Any
 import yaml
 
 from ..errors import GainsError, TunerInputError
-from .rig import Rig, read_yaml
 from .closed_loop import Gains
+from .rig import Rig, read_yaml
 
 __all__ = ["GAINS_FORMAT", "load_gains", "gains_from_mapping", "dump_gains"]
 

@@ -22,8 +22,8 @@ Two points where this module departs from the print, both reported in
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -34,7 +34,6 @@ matrix entry is −c_j/m_j.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
@@ -89,8 +88,9 @@ class OperatingPoint:
         return self.lift_N - self.weight_N
 
 
-def operating_point(rig: Rig, at: Literal["equilibrium", "stated"] = "equilibrium") -> OperatingPoint:
-    """The operating point at the true equilibrium of θ0 or at the file's stated gaps."""
+def operating_point(rig: Rig, at: str = "equilibrium") -> OperatingPoint:
+    """The operating point at the true equilibrium of θ0 (``at="equilibrium"``) or at the file's stated gaps
+    (``"stated"``); anything else is refused (:class:`~tuner.errors.TunerInputError`)."""
     if at not in AT_CHOICES:
         raise TunerInputError("--at", "at", f"must be one of {', '.join(AT_CHOICES)}", at)
     th = rig.magnet.theta0_rad

@@ -10,9 +10,10 @@ import dataclasses
 import hashlib
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -183,11 +184,11 @@ class Rig:
         """``("kp1", "kd1", "kp2", "kd2", …)`` in file order."""
         return tuple(f"{k}{j + 1}" for j in range(self.n_balls) for k in ("kp", "kd"))
 
-    def replace(self, **changes: Any) -> "Rig":
+    def replace(self, **changes: Any) -> Rig:
         """A copy with fields replaced (the copy is not re-validated against a file)."""
         return dataclasses.replace(self, **changes)
 
-    def perturbed(self, mass=1.0, force_constant=1.0, gap_compensation=1.0, theta0=1.0) -> "Rig":
+    def perturbed(self, mass=1.0, force_constant=1.0, gap_compensation=1.0, theta0=1.0) -> Rig:
         """A copy with every ball's mass, k_j, Δd_j and θ0 multiplied by the given factors.
 
         Each factor may be a scalar or a sequence with one entry per ball (θ0: scalar only).
@@ -430,7 +431,8 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         for j, b in enumerate(raw_balls):
             if b["gap_m"] is None:
                 raise ParameterError(source, f"balls[{j}].gap_m",
-                                     "is required with magnetic_circuit (the leakage σ2 is evaluated at the stated gaps)",
+                                     "is required with magnetic_circuit (the leakage σ2 is evaluated at the stated "
+                                     "gaps)",
                                      show_value=False)
         k, dd = circuit_constants(mc, [b["gap_m"] for b in raw_balls])
         for b in raw_balls:
@@ -483,7 +485,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
     # Every ball must hang below its yoke with a positive gap at the equilibrium of θ0.
     gaps = [equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2,
                             magnet.theta0_rad) for b in balls]
-    for j, (b, d) in enumerate(zip(balls, gaps)):
+    for j, d in enumerate(gaps):
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
                                  "theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))

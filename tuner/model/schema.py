@@ -10,8 +10,9 @@ the documentation cannot drift from the code.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 from .. import limits
 from ..errors import ParameterError

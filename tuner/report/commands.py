@@ -15,8 +15,8 @@ import argparse
 import dataclasses
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -74,8 +74,8 @@ def model_report(path: str, at: str) -> dict:
 
 
 def _load_gains_arg(args, rig):
-    from ..model.gainsfile import load_gains
     from ..model.closed_loop import parse_gains
+    from ..model.gainsfile import load_gains
 
     if args.gains is not None and args.gains_file is not None:
         raise TunerInputError("command line", "gains", "give either --gains or a GAINS_FILE, not both",
@@ -89,10 +89,10 @@ def _load_gains_arg(args, rig):
 
 
 def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
-    from ..model.plant import linearise, operating_point
-    from ..model.rig import load_rig
     from ..analysis.stability import analyse
     from ..model.closed_loop import default_model
+    from ..model.plant import linearise, operating_point
+    from ..model.rig import load_rig
 
     rig = load_rig(path)
     ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
@@ -165,9 +165,9 @@ def _controller_from_args(args, rig):
     limits and trip rule, read by :func:`tuner.export.read_controller` after the checks of
     ``tuner verify --params`` (a file that does not match the parameter file is refused).
     """
+    from ..model.closed_loop import Gains, parse_gains
     from ..model.gainsfile import load_gains
     from ..sim.simulate import controller_config
-    from ..model.closed_loop import Gains, parse_gains
 
     if (args.gains is None) == (args.controller is None):
         raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "

@@ -103,7 +103,7 @@ def plot_region_slices(lin, model: str, centre: Gains, box, path, resolution: in
     names = list(lin.rig.gain_names)
     marks = [("slice point", centre, "k+")] + list(marks or [])
     fig, axs = plt.subplots(1, 3, figsize=(16, 5.2))
-    kpB, kdB = box.kp_bound, box.kd_bound
+    kpB = box.kp_bound
     kp_fixed = ", ".join(f"{names[i]}={centre.vector[i]:.4g}" for i in range(len(names)) if i not in (0, 2))
     kd_fixed = ", ".join(f"{names[i]}={centre.vector[i]:.4g}" for i in range(len(names)) if i not in (1, 3))
     _panel(axs[0], lin, model, centre, (0, 2), [(-kpB, kpB), (-kpB, kpB)], resolution, names, marks,
@@ -193,7 +193,8 @@ def plot_margins(num, den, m: dict, path, title: str = "", **write) -> Path:
         a2.axvline(c["omega_rad_s"], color="r", lw=0.6, ls=":")
     if m.get("phase_margin_deg") is not None:
         gl, gh = m["gain_margin"]
-        a1.set_title(f"PM {m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, GM ({'none' if gl is None else f'{gl:.3g}'}, "
+        gl_text = "none" if gl is None else f"{gl:.3g}"
+        a1.set_title(f"PM {m['phase_margin_deg']:.3g}° at {m['crossover_rad_s']:.4g} rad/s, GM ({gl_text}, "
                      f"{'none' if gh is None else f'{gh:.3g}'}), delay margin {m['delay_margin_s'] * 1e3:.3g} ms, "
                      f"Ms {m['sensitivity_peak']:.3g}", fontsize=8)
     for a in (a1, a2):
@@ -204,7 +205,8 @@ def plot_margins(num, den, m: dict, path, title: str = "", **write) -> Path:
 
 
 def plot_survival_envelope(rig, entries, path, title: str = "", **write) -> Path:
-    """One panel per disturbance kind: the survived magnitude per ball and sign (bars), the linear prediction (marks)."""
+    """One panel per disturbance kind: the survived magnitude per ball and sign (bars), the linear prediction
+    (marks)."""
     kinds = list(dict.fromkeys(e["kind"] for e in entries))
     scale = {"m": (1e6, "µm"), "N": (1.0, "N"), "N·s": (1.0, "N·s")}
     fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds) + 1, 3.8), squeeze=False)

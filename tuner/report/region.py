@@ -54,7 +54,8 @@ def polyhedron_report(lin: LinearModel, kd, box: GainBox) -> dict:
     poly = kp_polyhedron(lin, kd, box)
     cc, rad, info = chebyshev_centre(poly)
     return {"model": "ideal", "kd": list(poly.kd), "vertices": poly.vertices.tolist(), "area_rad2_per_m2": poly.area,
-            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)} for n, g, hh in zip(poly.names, poly.G, poly.h)],
+            "halfspaces": [{"name": n, "G": g.tolist(), "h": float(hh)}
+                           for n, g, hh in zip(poly.names, poly.G, poly.h)],
             "empty_reason": poly.empty_reason,
             "chebyshev_centre": None if not np.all(np.isfinite(cc)) else cc.tolist(),
             "chebyshev_radius_rad_per_m": rad, "solver": info}

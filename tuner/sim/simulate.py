@@ -28,16 +28,16 @@ needs the sensor's resolution for its step and does not run without one.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
 from .. import limits
-from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from ..errors import TunerInputError
 from ..model.plant import equilibrium_gaps
 from ..model.rig import Rig
+from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 
 __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
            "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "check_samples", "settle_band",

@@ -50,15 +50,15 @@ speed limit, angle range) would be used up.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from ..errors import TunerInputError
+from ..model.closed_loop import Gains
 from ..model.plant import equilibrium_gaps, linearise, operating_point
 from ..model.rig import Rig
-from ..model.closed_loop import Gains
 
 __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
            "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "require_sections"]
@@ -398,7 +398,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         verified |= checking & (hi == hi_before)
     maxm = np.where(np.isinf(hi), np.inf, lo)
     env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
-                   bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance, duration_s=duration_s, step_time_s=step_time_s,
+                   bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance,
+                   duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s)
     if predict:
         pred = np.zeros((D, C))
@@ -553,7 +554,6 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
         if L["delay"]:
             applied = W[ip]
         else:
-            v_new = L["Vx"] @ x + L["Vv"] @ W[iv] + L["Vz"] @ W[iz] + L["Vn"] @ nv
             applied = L["Ux"] @ x + L["Uv"] @ W[iv] + L["Uz"] @ W[iz] + L["Un"] @ nv + L["Ur"] @ (Dv[N:2 * N])
         w = L["Cw"] @ x + L["Dw"] * applied
         for arr, val in ((pk["z"], z), (pk["meas"], zm)):
@@ -601,7 +601,8 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
                            step_time_s: float = 0.1) -> dict:
     """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
 
-    The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with each sign at
+    The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with
+    each sign at
     ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
     ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
     """

@@ -23,10 +23,23 @@ Exports: :func:`tune`, :func:`problem_from_rig`, :class:`TuningProblem`, :class:
 """
 from __future__ import annotations
 
-from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, limits, metrics,
-                      problem_from_rig, static_sensitivity, uncertainty_vertices, verify)
+from .problem import (
+                      FORMULATIONS,
+                      OBJECTIVES,
+                      STATUS_TABLE,
+                      STATUSES,
+                      TuningProblem,
+                      TuningResult,
+                      limits,
+                      metrics,
+                      problem_from_rig,
+                      static_sensitivity,
+                      uncertainty_vertices,
+                      verify,
+)
 from .solve import METHODS, solve_lmi_checked, start_points, tune
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult",
-           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices",
+           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity",
+           "uncertainty_vertices",
            "verify", "solve_lmi_checked"]

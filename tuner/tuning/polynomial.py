@@ -13,7 +13,8 @@ Their Hurwitz conditions are the entries of :func:`tuner.analysis.routh.routh_co
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["poly_mul", "poly_add", "shift", "sector_product", "disk_map", "scale_frequency"]
 

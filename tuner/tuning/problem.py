@@ -20,14 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.stability import min_damping, spectral_abscissa
 from ..errors import TunerInputError
+from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
 from ..model.plant import LinearModel, linearise, operating_point
 from ..model.rig import Rig
-from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
-from ..analysis.stability import min_damping, spectral_abscissa
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
-           "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
+           "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point",
+           "problem_from_rig"]
 
 OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
 # NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or

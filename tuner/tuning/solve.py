@@ -11,14 +11,28 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..analysis.stability import classify
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains, closed_loop_basis
-from ..analysis.stability import classify
-from .problem import (FORMULATIONS, OBJECTIVES, STATUS_TABLE, STATUSES, TuningProblem, TuningResult, best_point,
-                      limits, metrics, problem_from_rig, static_sensitivity, uncertainty_vertices, verify)
+from .problem import (
+    FORMULATIONS,
+    OBJECTIVES,
+    STATUS_TABLE,
+    STATUSES,
+    TuningProblem,
+    TuningResult,
+    best_point,
+    limits,
+    metrics,
+    problem_from_rig,
+    static_sensitivity,
+    uncertainty_vertices,
+    verify,
+)
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult",
-           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity", "uncertainty_vertices",
+           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity",
+           "uncertainty_vertices",
            "verify"]
 
 METHODS = ("auto", "casadi", "cvxpy")
@@ -108,8 +122,8 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
     sampled radius of the final gains as the check.
     """
 
-    from ..model.rig import Uncertainty
     from ..analysis.robustness import robustness_radius
+    from ..model.rig import Uncertainty
 
     lo, hi, best = 0.0, 0.5, None
     for i in range(iterations):
@@ -131,8 +145,8 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
     sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
     return replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)",
                    metrics={**res.metrics, "robustness_radius": sampled["value"], "vertex_radius_designed": rho},
-                   certificate={**res.certificate, "radius": {"designed_on_vertices": rho, "bisection_bracket": [lo, hi],
-                                                              "sampled": sampled}})
+                   certificate={**res.certificate, "radius": {
+                       "designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}})
 
 
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:

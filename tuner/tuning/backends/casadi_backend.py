@@ -43,12 +43,20 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from ...model.closed_loop import Gains, closed_loop_basis
 from ...analysis.routh import routh_column
+from ...model.closed_loop import Gains, closed_loop_basis
 from ..polynomial import disk_map, scale_frequency, sector_product, shift
 from ..problem import TuningProblem, TuningResult, best_point, limits, metrics, verify
-from .casadi_common import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options,
-                            multistart, reference_scaling, start_outcome)
+from .casadi_common import (
+    IPOPT_STATUS,
+    best_of,
+    failed_status,
+    gain_only_entries,
+    ipopt_options,
+    multistart,
+    reference_scaling,
+    start_outcome,
+)
 
 __all__ = ["solve_casadi"]
 

@@ -11,8 +11,8 @@ Exports: :data:`IPOPT_STATUS`, :func:`ipopt_outcome`, :func:`ipopt_options`, :fu
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import replace
-from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -68,7 +68,7 @@ class _Deadline(ca.Callback):
         return [1 if time.perf_counter() > self.deadline else 0]
 
 
-def ipopt_options(base: dict, deadline: float, nx: int, ng: int, np_: int) -> tuple[dict, "_Deadline"]:
+def ipopt_options(base: dict, deadline: float, nx: int, ng: int, np_: int) -> tuple[dict, _Deadline]:
     """``base`` with IPOPT's own wall-time and CPU-time limits set to the time left before ``deadline``
     (perf_counter seconds) and an iteration callback that stops at the deadline, so that one solve
     overruns it by at most an iteration. Keep the returned callback alive as long as the solver."""
@@ -185,7 +185,8 @@ def best_of(candidates: list[TuningResult], n_runs: int, stats: dict, lim, stopp
     limits_ = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if lim.max_decay:
         limits_["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay
-    return replace(best, solver_stats=stats, limits=limits_, multistart={"starts": n_runs, "verified": len(candidates), "best": top,
+    return replace(best, solver_stats=stats, limits=limits_, multistart={
+                       "starts": n_runs, "verified": len(candidates), "best": top,
                        "stopped_at_structural_limit": stopped_at_limit,
                        "reached_best_within_1e-6": int(np.sum(vals >= top - 1e-6 * abs(top))),
                        "reached_best_within_1e-3": int(np.sum(vals >= top - 1e-3 * abs(top))),

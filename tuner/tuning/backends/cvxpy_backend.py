@@ -12,7 +12,8 @@ closed-loop pole in
 and K = Y X⁻¹, normalised by X ⪰ I. The gain box is not an LMI: a design outside
 it counts as infeasible for the bisection (so without ω_max the box limits α).
 (A norm bound ‖Y‖ ≤ κ would be an LMI, but the Lyapunov matrices of this nearly
-uncontrollable plant are so ill-conditioned that it excludes every design.) One common (X, Y) over all the plants of the problem (the
+uncontrollable plant are so ill-conditioned that it excludes every design.) One common (X, Y) over all the
+plants of the problem (the
 uncertainty vertices for the robust objective) gives a quadratic-stability
 certificate. α enters bilinearly (α X), so it is maximised by bisection on
 feasibility problems. The result certifies, and seeds the NLP.

@@ -57,8 +57,16 @@ import numpy as np
 from ...model.closed_loop import Gains, closed_loop_basis
 from ..polynomial import poly_mul, scale_frequency
 from ..problem import TuningProblem, TuningResult, best_point, limits, verify
-from .casadi_common import (IPOPT_STATUS, best_of, failed_status, gain_only_entries, ipopt_options, multistart,
-                            reference_scaling, start_outcome)
+from .casadi_common import (
+    IPOPT_STATUS,
+    best_of,
+    failed_status,
+    gain_only_entries,
+    ipopt_options,
+    multistart,
+    reference_scaling,
+    start_outcome,
+)
 
 __all__ = ["solve_factor", "factor_conditions", "factorise"]
 
