@@ -14,26 +14,9 @@ import numpy as np
 from ..analysis.stability import classify
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains, closed_loop_basis
-from .problem import (
-    FORMULATIONS,
-    OBJECTIVES,
-    STATUS_TABLE,
-    STATUSES,
-    TuningProblem,
-    TuningResult,
-    best_point,
-    limits,
-    metrics,
-    problem_from_rig,
-    static_sensitivity,
-    uncertainty_vertices,
-    verify,
-)
+from .problem import TuningProblem, TuningResult, best_point, limits, verify
 
-__all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "METHODS", "TuningProblem", "TuningResult",
-           "problem_from_rig", "tune", "start_points", "limits", "metrics", "static_sensitivity",
-           "uncertainty_vertices",
-           "verify"]
+__all__ = ["METHODS", "tune", "start_points", "solve_lmi_checked"]
 
 METHODS = ("auto", "casadi", "cvxpy")
 

@@ -50,6 +50,7 @@ from ..problem import TuningProblem, TuningResult, best_point, limits, metrics, 
 from .casadi_common import (
     IPOPT_STATUS,
     best_of,
+    clock,
     failed_status,
     gain_only_entries,
     ipopt_options,
@@ -174,8 +175,7 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
     ``deadline`` (time.perf_counter() seconds; default: now + the problem's time limit) ends the
     multi-start and, through IPOPT's wall-time limit and an iteration callback, every solve.
     """
-    t_begin = time.perf_counter()
-    deadline = t_begin + problem.time_limit_s if deadline is None else deadline
+    t_begin, deadline = clock(problem, deadline)
     p = problem
     nominal = p.nominal()
     omega, kscale = reference_scaling(p, np.asarray(starts[0], dtype=float))

@@ -22,7 +22,7 @@ from ..polynomial import scale_frequency
 from ..problem import TuningProblem, TuningResult
 
 __all__ = ["IPOPT_STATUS", "ipopt_outcome", "ipopt_options", "start_outcome", "failed_status", "reference_scaling",
-           "gain_only_entries", "multistart", "best_of"]
+           "gain_only_entries", "clock", "multistart", "best_of"]
 
 # IPOPT return_status -> the shared status of one solve; anything else (Maximum_Iterations_Exceeded,
 # Restoration_Failed, Error_In_Step_Computation, Invalid_Number_Detected, …) is a solver failure.
@@ -149,6 +149,12 @@ def gain_only_entries(problem: TuningProblem, idx: int, lin, basis, K, c, omega:
                 entries += [val["sens"] * den - ratio[j] * kp[i], val["sens"] * den + ratio[j] * kp[i]]
                 names += [f"static_sensitivity{tag}"] * 2
     return entries, names
+
+
+def clock(problem: TuningProblem, deadline: float | None) -> tuple[float, float]:
+    """(now, the deadline): ``deadline`` (time.perf_counter() seconds), by default now + the problem's time limit."""
+    t_begin = time.perf_counter()
+    return t_begin, t_begin + problem.time_limit_s if deadline is None else deadline
 
 
 def multistart(starts: Sequence[np.ndarray], run_start: Callable[[np.ndarray], dict], *, deadline: float,

@@ -60,6 +60,7 @@ from ..problem import TuningProblem, TuningResult, best_point, limits, verify
 from .casadi_common import (
     IPOPT_STATUS,
     best_of,
+    clock,
     failed_status,
     gain_only_entries,
     ipopt_options,
@@ -218,8 +219,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     ``deadline`` (time.perf_counter() seconds; default: now + the problem's time limit) ends the
     multi-start and, through IPOPT's wall-time limit and an iteration callback, every solve.
     """
-    t_begin = time.perf_counter()
-    deadline = t_begin + problem.time_limit_s if deadline is None else deadline
+    t_begin, deadline = clock(problem, deadline)
     log = []                     # IPOPT return status of every solve of the current start
     p = problem
     nominal = p.nominal()
