@@ -121,10 +121,39 @@ def _determined(rig, gains) -> dict:
 def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials: int = 0, seed: int = 0,
                  min_levitated_fraction: float = MIN_LEVITATED_FRACTION,
                  allow_failed_validation: bool = False, progress=None) -> dict:
-    """The export content for ``gains`` on ``rig``, validated; raises :class:`ExportRefused`.
+    """The export content for ``gains`` on ``rig``, validated (write it with :func:`write_export`).
 
-    ``progress(fraction)`` is called as the Monte Carlo (``trials``) advances.
+    Parameters
+    ----------
+    rig : Rig
+        The parameter file the controller is built from (sample time [s], filter τ [s], delay, limits).
+    gains : Gains
+        kp [rad/m], kd [rad·s/m] in file order.
+    timestamp : str
+        Provenance timestamp, supplied by the caller so that the output is reproducible.
+    spec : dict, optional
+        The tuning specification to record (``TuningProblem.spec()``).
+    trials, seed : int
+        With ``trials`` > 0, a Monte Carlo of that many rigs over the uncertainty box, seeded.
+    min_levitated_fraction : float
+        Monte Carlo criterion, in [0, 1].
+    allow_failed_validation : bool
+        Write even when a check fails (recorded as ``validation.forced: true``); never for unstable gains.
+    progress : callable, optional
+        ``progress(fraction)`` as the Monte Carlo advances.
 
+    Returns
+    -------
+    dict
+        The file's content (docs/export-format.md), with its checksum.
+
+    Raises
+    ------
+    ExportRefused
+        Unstable gains on the full model, or a failed check without ``allow_failed_validation``.
+
+    Notes
+    -----
     The validation runs the checks it records in ``validation.checks`` (name, criterion, value,
     passed): the full model's Hurwitz test (never waived: unstable gains are not written), the
     nonlinear simulation check and, with ``trials``, a Monte Carlo over the uncertainty box

@@ -54,8 +54,25 @@ def _one_blas_thread():
 
 
 def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, threads: int | None = None) -> np.ndarray:
-    """Stable (True) or not, for a batch of gain vectors K (M, 2N).
+    """Stable (True) or not, for a batch of gain vectors K (M, 2N) [rad/m, rad·s/m].
 
+    Parameters
+    ----------
+    basis : ClosedLoopBasis
+        The affine closed-loop polynomial of one model (:func:`~tuner.model.closed_loop.closed_loop_basis`).
+    K : ndarray (M, 2N)
+        Gain vectors kp1, kd1, kp2, kd2, …
+    chunk : int
+        Points per batch (bounds the memory).
+    threads : int, optional
+        Worker threads (default 1).
+
+    Returns
+    -------
+    ndarray of bool (M,)
+
+    Notes
+    -----
     Chunked (memory bounded by ``chunk``, independent of M), optionally spread over
     ``threads`` worker threads (numpy releases the GIL in its vector kernels). Points
     with a non-positive coefficient are rejected before the Routh recursion (a
@@ -254,7 +271,23 @@ def _advice(lin: LinearModel, model: str, conds: Sequence[Condition], gains: Gai
 
 
 def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> StabilityReport:
-    """Hurwitz verdict, named conditions, poles (eigenvalues of the assembled closed loop) and advice."""
+    """Hurwitz verdict, named conditions, poles (eigenvalues of the assembled closed loop) and advice.
+
+    Parameters
+    ----------
+    lin : LinearModel
+        The linear model (a_j [1/s²], b_j [m/(s²·rad)], γ_j [1/s]).
+    gains : Gains
+        kp [rad/m], kd [rad·s/m] in file order.
+    model : {"ideal", "servo", "full"}, optional
+        Default: :func:`~tuner.model.closed_loop.default_model` of the rig.
+
+    Returns
+    -------
+    StabilityReport
+        ``stable`` (Hurwitz), each condition's value, the characteristic polynomial, the poles
+        [1/s], spectral abscissa [1/s], minimum damping ratio and advice.
+    """
     model = model or default_model(lin)
     check_gain_magnitude(gains)
     if len(gains.kp) != lin.n_balls or len(gains.kd) != lin.n_balls:

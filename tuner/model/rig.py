@@ -369,6 +369,16 @@ def read_yaml(path: str | Path) -> Any:
 def load_rig(path: str | Path) -> Rig:
     """Load and validate a parameter file.
 
+    Parameters
+    ----------
+    path : str or Path
+        A YAML parameter file (docs/parameter-file.md: SI keys, the unit in each key's name).
+
+    Returns
+    -------
+    Rig
+        Frozen; angles in rad, lengths in m.
+
     Raises
     ------
     ParameterError

@@ -176,7 +176,37 @@ class SimResult:
 def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
              plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
              progress: Callable[[float], None] | None = None, controller: RigController | None = None) -> SimResult:
-    """Run the closed loop for ``duration_s`` with the disturbances ``steps``; see the module docstring."""
+    """Run the nonlinear closed loop with the rig-side controller (see the module docstring).
+
+    Parameters
+    ----------
+    rig : Rig
+        The parameter file (plant, servo limits, sensor range and resolution [m]).
+    config : ControllerConfig
+        The discrete controller, e.g. :func:`controller_config` or an exported file's.
+    steps : sequence of Step
+        Disturbances: reference or sensor offset [m, up-positive], force [N, up], impulse [N·s, up].
+    duration_s : float
+        Simulated time [s].
+    plant : PlantSample, optional
+        One rig per trial (default: the nominal rig, one trial).
+    record : bool
+        Keep the time histories (``t``, ``z``, ``theta_ref``, …).
+    substeps : int
+        Integration steps per controller sample.
+    quantise : bool
+        Quantise the measurement to the sensor's resolution.
+    progress : callable, optional
+        ``progress(fraction)`` as the run advances.
+    controller : RigController, optional
+        A controller instance to run (default: built from ``config``).
+
+    Returns
+    -------
+    SimResult
+        Per trial: levitated, failure and its time [s], final displacement [m], peak angle
+        excursion [rad], peak speed [rad/s], servo saturation time [s]; the histories when recorded.
+    """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", duration_s)
     if rig.servo is None:
@@ -415,7 +445,30 @@ def check_trials(trials: int, duration_s: float, sample_time_s: float) -> None:
 
 def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
                 duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
-    """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks)."""
+    """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks).
+
+    Parameters
+    ----------
+    rig : Rig
+        The parameter file; its ``uncertainty`` section gives the box.
+    config : ControllerConfig
+        The discrete controller.
+    trials, seed : int
+        Number of rigs drawn, and the seed of the draws.
+    steps : sequence of Step
+        Disturbances of every trial (see :func:`simulate`).
+    duration_s : float
+        Simulated time of each trial [s].
+    chunk : int
+        Trials per vectorised run (memory bound).
+    progress : callable, optional
+        ``progress(fraction)``.
+
+    Returns
+    -------
+    dict
+        ``levitated_fraction``, ``levitated``, ``failures`` (count per reason), ``worst_trial``.
+    """
     check_trials(trials, duration_s, config.sample_time_s)
     P = sample_uncertainty(rig, trials, seed)
     lev = np.zeros(trials, bool)

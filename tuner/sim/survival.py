@@ -292,12 +292,36 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
-    ``designs_or_gains``: a :class:`~tuner.model.closed_loop.Gains`, a list of them, or an array
-    (designs, 2N) of gain vectors kp1, kd1, kp2, kd2, …; ``derivative_filter_s``: None (the file's
-    τ) or one τ per design [s]. ``config``: the shared discrete controller (default: built from the
-    parameter file; an exported controller file's config runs that file). Raises
-    :class:`SurvivalInputError` for an unknown kind, a tolerance outside (0, 1), or a file without
-    servo, controller or sensor section.
+    Parameters
+    ----------
+    rig : Rig
+        The parameter file; it needs servo, controller and sensor sections.
+    designs_or_gains : Gains, list of Gains or ndarray (designs, 2N)
+        Gain vectors kp1, kd1, kp2, kd2, … [rad/m, rad·s/m].
+    kinds : sequence of str
+        Disturbance kinds: "sensor", "reference" (offset steps [m]), "force" [N], "impulse" [N·s].
+    tolerance : float
+        Relative tolerance of each limit, in (0, 1).
+    balls, signs : sequence of int, optional
+        The balls (file order; default all) and the signs (+1 up, −1 down) disturbed.
+    duration_s, step_time_s : float
+        Simulated time of each run and time of the disturbance [s]; the last 10 % is the rest window.
+    derivative_filter_s : float or sequence of float, optional
+        None (the file's τ) or one τ per design [s].
+    config : ControllerConfig, optional
+        The shared discrete controller (default: built from the parameter file; an exported
+        controller file's config runs that file).
+
+    Returns
+    -------
+    Envelope
+        Per kind, ball and sign the largest magnitude survived (SI units of the kind), its failure
+        mode, what bounds it and the linear prediction; ``worst`` per kind; the rest jitter [m].
+
+    Raises
+    ------
+    SurvivalInputError
+        An unknown kind, a tolerance outside (0, 1), or a file without servo, controller or sensor.
     """
     import time
 

@@ -347,7 +347,19 @@ def best_point(problem: TuningProblem, points) -> dict:
 def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     """A problem from the parameter file's ``tuning`` section, with keyword overrides.
 
-    None keeps the file's value; ``math.inf`` for a bound removes it.
+    Parameters
+    ----------
+    rig : Rig
+        The parameter file.
+    **overrides
+        Any :class:`TuningProblem` field: objective, model, at, min_damping, min_decay [1/s],
+        max_natural_frequency [rad/s], max_static_sensitivity [m/m], kp_bound [rad/m], kd_bound
+        [rad·s/m], starts, seed, time_limit_s [s], min_disk_margin, max_noise_rad [rad],
+        formulation. None keeps the file's value; ``math.inf`` for a bound removes it.
+
+    Returns
+    -------
+    TuningProblem
     """
     t = rig.tuning
     nominal = linearise(operating_point(rig, overrides.get("at") or t.at))

@@ -135,11 +135,28 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
     """Solve a tuning problem and return a verified :class:`TuningResult`.
 
-    Every result is verified by the eigenvalues of the closed loop on every plant; with
-    ``simulate`` (default) an optimal result must also survive the nonlinear simulation of
-    :func:`tuner.sim.validation.validate_design` (rest with quantisation, a small reference step on
-    each ball), else it is returned as ``verification_failed`` without gains.
-    ``progress(i, n)`` is called after each start.
+    Parameters
+    ----------
+    problem : TuningProblem
+        From :func:`~tuner.tuning.problem_from_rig`: objective, model, bounds (ζ, α [1/s], ω [rad/s],
+        static sensitivity [m/m]), gain box [rad/m, rad·s/m], starts, time limit [s].
+    method : {"auto", "casadi", "cvxpy"}
+        casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi,
+        seeded with the LMI design on the ideal model.
+    simulate : bool
+        Also require an optimal result to pass the nonlinear simulation of
+        :func:`tuner.sim.validation.validate_design` (rest with quantisation, a small reference step
+        on each ball); else it is returned as ``verification_failed`` without gains.
+    progress : callable, optional
+        ``progress(i, n)`` before start i of n and at the end.
+
+    Returns
+    -------
+    TuningResult
+        Frozen. ``status`` from :data:`~tuner.tuning.STATUS_TABLE`; ``gains`` (only when optimal),
+        ``metrics`` (decay rate [1/s], damping, …), ``poles`` [1/s], ``certificate``,
+        ``solver_stats``, ``best_point`` (a failed run). Every optimal result is verified by the
+        eigenvalues of the closed loop on every plant.
     """
     res = _tune(problem, method, progress)
     if res.ok and not simulate:
