@@ -82,3 +82,14 @@ def test_results_and_bases_are_immutable(paper_rig):
     with pytest.raises(ValueError):
         res.poles[0] = 0.0
     np.testing.assert_allclose(np.sort(res.poles.real), np.sort(-w0 * (1 + 0.25 * np.arange(4))), rtol=1e-6)
+
+
+def test_tuner_model_needs_no_python_control():
+    """`tuner model` builds its report with numpy: importing python-control (about 1 s) is for the
+    commands that compute margins and frequency responses."""
+    params = str(ROOT / "problems/sun2018.yaml")
+    code = ("import contextlib, io, sys; from tuner.cli import main\n"
+            f"with contextlib.redirect_stdout(io.StringIO()): rc = main(['model', {params!r}, '--json'])\n"
+            "print(rc, 'control' in sys.modules, 'scipy.signal' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.stdout.split() == ["0", "False", "False"], r.stdout + r.stderr

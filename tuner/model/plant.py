@@ -165,20 +165,12 @@ class LinearModel:
             C[j, 2 * j] = 1.0
         return C
 
-    def statespace(self, model: str = "ideal"):
-        """python-control ``StateSpace`` of the open loop from Δθ_ref to z.
-
-        ``ideal``: states [z1, ż1, …, zN, żN], input Δθ. ``servo``: the PD3 loop
-        appended. With derivative on the measurement its states are (Δθ, Δθ̇);
-        with derivative on the error the transfer (kd3 s + kp3)/(J s² + kd3 s + kp3)
-        has a zero, and the second servo state is ξ = Δθ̇ − (kd3/J) Δθ_ref so
-        that the realisation stays proper.
-        """
-        import control
-
+    def open_loop(self, model: str = "ideal") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C, D) of the open loop from Δθ_ref to z, in numpy (the realisation of :meth:`statespace`)."""
         A, B, C = self.A, self.B, self.C
+        D = np.zeros((self.n_balls, 1))
         if model == "ideal":
-            return control.ss(A, B, C, np.zeros((self.n_balls, 1)))
+            return A, B, C, D
         if model != "servo":
             raise TunerInputError("--model", "model", "must be 'ideal' or 'servo' for the open-loop state space",
                                   model)
@@ -190,7 +182,20 @@ class LinearModel:
         Aa[n:, n:] = As
         Ba = np.vstack([np.zeros((n, 1)), Bs])
         Ca = np.hstack([C, np.zeros((self.n_balls, 2))])
-        return control.ss(Aa, Ba, Ca, np.zeros((self.n_balls, 1)))
+        return Aa, Ba, Ca, D
+
+    def statespace(self, model: str = "ideal"):
+        """python-control ``StateSpace`` of the open loop from Δθ_ref to z.
+
+        ``ideal``: states [z1, ż1, …, zN, żN], input Δθ. ``servo``: the PD3 loop
+        appended. With derivative on the measurement its states are (Δθ, Δθ̇);
+        with derivative on the error the transfer (kd3 s + kp3)/(J s² + kd3 s + kp3)
+        has a zero, and the second servo state is ξ = Δθ̇ − (kd3/J) Δθ_ref so
+        that the realisation stays proper.
+        """
+        import control
+
+        return control.ss(*self.open_loop(model))
 
     def controllability_matrix(self) -> np.ndarray:
         """P_c = [B, AB, …, A^{2N−1}B] (eq. 19) of the ideal-actuator model."""

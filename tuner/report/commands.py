@@ -67,8 +67,8 @@ def model_report(path: str, at: str) -> dict:
     if lin.n_balls == 2:
         out["det_controllability"] = float(np.linalg.det(lin.controllability_matrix()))
     if rig.servo is not None:
-        ss = lin.statespace("servo")
-        out["servo"] = {"A": ss.A, "B": ss.B, "states": "[z1, dz1, ..., theta, xi]",
+        A_servo, B_servo, _, _ = lin.open_loop("servo")     # numpy: no python-control import for a report
+        out["servo"] = {"A": A_servo, "B": B_servo, "states": "[z1, dz1, ..., theta, xi]",
                         "derivative_on": rig.servo.derivative_on}
     return out
 
