@@ -1,0 +1,227 @@
+"""The sampled-data model against an independent assembly of the loop the rig runs.
+
+The reference here is built from the physics, not from :mod:`tuner.discrete`: the servo in its
+natural states (θ, θ̇) with the impulse kd3·Δθ_ref at each command jump (as :mod:`tuner.simulate`
+steps it), scipy's ``cont2discrete`` for the hold, and the controller's difference equations per
+ball (one filter state and one previous-measurement state per ball, as ``RigController`` keeps them).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.signal import cont2discrete
+
+import tuner
+from tuner import discrete
+from tuner.plant import linearise, operating_point
+from tuner.rig import ControllerSpec
+from tuner.stability import Gains
+
+from conftest import PROBLEMS, random_gains, rigs
+
+DESIGN = (-3372.39, -36.9985, 4125.44, 40.191)    # the issue's gains (the default tune of sun2018)
+
+
+def reference_loop(rig, gains, T=None, tau=None, D=None):
+    """Φ of the sampled loop, state [z, ż …, θ, θ̇, held command, v_j …, z_j[k−1] …, pending (D)]."""
+    lin = linearise(operating_point(rig))
+    c = rig.controller
+    T = c.sample_time_s if T is None else T
+    tau = c.derivative_filter_s if tau is None else tau
+    D = c.computation_delay_samples if D is None else D
+    sv = rig.servo
+    J, kp3, kd3 = sv.inertia_kg_m2, sv.kp3_N_m_per_rad, sv.kd3_N_m_s_per_rad
+    N = rig.n_balls
+    nb = 2 * N
+    nc = nb + 2
+    Ac = np.zeros((nc, nc))
+    Bc = np.zeros((nc, 1))
+    for j in range(N):
+        Ac[2 * j, 2 * j + 1] = 1.0
+        Ac[2 * j + 1, 2 * j] = lin.a[j]
+        Ac[2 * j + 1, 2 * j + 1] = -lin.gamma[j]
+        Ac[2 * j + 1, nb] = lin.b[j]
+    Ac[nb, nb + 1] = 1.0
+    Ac[nb + 1, nb] = -kp3 / J          # between samples θ̇_ref = 0: J θ̈ = kp3(θ_ref − θ) − kd3 θ̇
+    Ac[nb + 1, nb + 1] = -kd3 / J
+    Bc[nb + 1, 0] = kp3 / J
+    Ad, Bd, *_ = cont2discrete((Ac, Bc, np.eye(nc), np.zeros((nc, 1))), T, method="zoh")
+    i_h = nc
+    i_v = nc + 1
+    i_p = i_v + N
+    i_d = i_p + N
+    n = i_d + D
+    kp, kd = np.asarray(gains.kp), np.asarray(gains.kd)
+    a, b = tau / (tau + T), 1.0 / (tau + T)
+    # linear maps of the state at sample k
+    Z = np.zeros((N, n))
+    for j in range(N):
+        Z[j, 2 * j] = 1.0
+    V = a * np.eye(N, n, i_v) + b * (Z - np.eye(N, n, i_p))        # v[k]
+    U = -(kp @ Z + kd @ V)                                          # u[k]
+    applied = np.eye(1, n, i_d)[0] if D else U
+    X = np.eye(nc, n)                                               # x[k]
+    jump = np.zeros((nc, n))
+    if sv.derivative_on == "error":
+        jump[nb + 1] = (kd3 / J) * (applied - np.eye(1, n, i_h)[0])   # θ̇ += (kd3/J)(θ_ref[k] − θ_ref[k−1])
+    Phi = np.zeros((n, n))
+    Phi[:nc] = Ad @ (X + jump) + Bd @ applied[None, :]
+    Phi[i_h] = applied
+    Phi[i_v:i_v + N] = V
+    Phi[i_p:i_p + N] = Z
+    if D:
+        Phi[i_d] = U
+    return Phi
+
+
+def _match(roots, eig, tol):
+    """Every root has an eigenvalue within tol·max(|z|, 1), each eigenvalue used once."""
+    eig = list(eig)
+    for r in roots:
+        d = [abs(r - e) for e in eig]
+        k = int(np.argmin(d))
+        assert d[k] <= tol * max(abs(r), 1.0), (r, eig[k], d[k])
+        eig.pop(k)
+    return np.array(eig)
+
+
+def _paper():
+    return tuner.load_rig(PROBLEMS / "sun2018.yaml")
+
+
+@settings(max_examples=40)
+@given(rigs(servo=True, controller=True, damping=True), st.integers(0, 2 ** 32 - 1))
+def test_poles_equal_the_independent_sampled_loop(rig, seed):
+    lin = linearise(operating_point(rig))
+    g = random_gains(np.random.default_rng(seed), lin, scale=0.3)
+    ref = np.linalg.eigvals(reference_loop(rig, g))
+    z_mat = discrete.poles_z(lin, g)
+    z_poly = discrete.discrete_basis(lin).z_roots(g.vector)
+    T = rig.controller.sample_time_s
+    # the reference has 2N more states: N − 1 copies each of the filter pole a and of 0, and the held
+    # command (0); the eigenvalues of the minimal loop are the rest
+    rest = _match(z_mat, ref, 1e-6)
+    a = rig.controller.derivative_filter_s / (rig.controller.derivative_filter_s + T)
+    assert np.all(np.minimum(np.abs(rest), np.abs(rest - a)) < 1e-5)
+    # the polynomial's roots are those eigenvalues (its coefficients are the conditioning limit)
+    _match(z_poly, z_mat, 1e-6)
+    assert discrete.decay_rate(z_mat, T) == pytest.approx(-math.log(np.max(np.abs(ref))) / T, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize("D", [0, 1])
+@pytest.mark.parametrize("T", [2e-5, 1e-4, 5e-4])
+@pytest.mark.parametrize("tau", [0.0, 3e-4])
+def test_paper_rig_sweep(D, T, tau):
+    rig = _paper()
+    rig = dataclasses.replace(rig, controller=ControllerSpec(T, tau, D))
+    lin = linearise(operating_point(rig))
+    g = Gains.from_vector(DESIGN)
+    ref = np.linalg.eigvals(reference_loop(rig, g))
+    z = discrete.poles_z(lin, g)
+    _match(z, ref, 1e-7)
+    _match(discrete.discrete_basis(lin).z_roots(g.vector), z, 1e-7)
+    stable = bool(np.max(np.abs(ref)) < 1)
+    assert bool(discrete.classify(discrete.discrete_basis(lin), g.vector[None])[0]) == stable
+    assert discrete.analyse(lin, g).stable == stable
+
+
+def test_classify_agrees_with_batched_eigenvalues():
+    rig = _paper()
+    lin = linearise(operating_point(rig))
+    rng = np.random.default_rng(3)
+    K = np.asarray(DESIGN) * (1 + 0.01 * rng.standard_normal((400, 4)))
+    Phis = np.array([reference_loop(rig, Gains.from_vector(k)) for k in K])
+    rho = np.max(np.abs(np.linalg.eigvals(Phis)), axis=1)
+    T = rig.controller.sample_time_s
+    for alpha in (-10.0, 0.0, 10.0, 20.0):
+        got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K)
+        want = rho < math.exp(-alpha * T)
+        near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
+        assert np.all((got == want) | near)
+        assert 0 < want.sum() < len(want)
+    # the batch matrices are the one-at-a-time ones
+    M = discrete.closed_loop_matrices(lin, K[:5])
+    for k, m in zip(K[:5], M):
+        assert np.allclose(m, discrete.closed_loop_matrix(lin, Gains.from_vector(k)), rtol=1e-13, atol=1e-13)
+
+
+def test_done_when_figure_and_check_cli():
+    """The issue's figure: the sampled loop of the default design decays at ≈ 27.8 1/s, not the Padé 29.3."""
+    rig = _paper()
+    g = Gains.from_vector(DESIGN)
+    T = rig.controller.sample_time_s
+    want = math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T
+    assert want == pytest.approx(-27.8, abs=0.05)
+    out = subprocess.run([sys.executable, "-m", "tuner", "check", str(PROBLEMS / "sun2018.yaml"),
+                          "--gains=" + ",".join(map(str, DESIGN)), "--model", "discrete", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["model"] == "discrete" and rep["stable"] and rep["eigenvalues_agree"]
+    assert rep["spectral_abscissa"] == pytest.approx(want, rel=5e-3)
+    assert rep["spectral_abscissa"] == pytest.approx(want, rel=1e-8)
+    assert max(math.hypot(*p) for p in rep["z_poles"]) < 1
+
+
+def test_full_converges_to_discrete_as_the_sample_time_shrinks():
+    from tuner.stability import closed_loop_matrix, spectral_abscissa
+
+    base = _paper()
+    g = Gains.from_vector(DESIGN)
+    gaps = []
+    for T in (1e-4, 2.5e-5, 6.25e-6, 1.5625e-6):
+        rig = dataclasses.replace(base, controller=ControllerSpec(T, base.controller.derivative_filter_s, 1))
+        lin = linearise(operating_point(rig))
+        full = spectral_abscissa(np.linalg.eigvals(closed_loop_matrix(lin, g, "full")))
+        disc = math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T
+        assert discrete.analyse(lin, g).spectral_abscissa == pytest.approx(disc, rel=1e-7)
+        gaps.append(abs(full - disc))
+    assert all(b < a / 3 for a, b in zip(gaps, gaps[1:])), gaps     # at least O(T): 3x or more per quartering
+    assert gaps[-1] < 0.005
+
+
+def test_small_signal_simulation_decays_at_the_discrete_rate():
+    """The nonlinear simulation (no quantisation) of a tiny impulse follows the sampled linear loop."""
+    from tuner.simulate import Step, controller_config, simulate
+
+    rig = _paper()
+    lin = linearise(operating_point(rig))
+    g = Gains.from_vector(DESIGN)
+    T = rig.controller.sample_time_s
+    imp = 1e-7 * rig.balls[0].mass_kg        # Δż = 0.1 µm/s: z stays below 0.05 µm (small signal)
+    n = 6000
+    res = simulate(rig, controller_config(rig, g), steps=[Step("impulse", 0, imp, time_s=0.0)], duration_s=n * T,
+                   quantise=False, record=True)
+    z_sim = res.z[:, 0]
+    Phi = reference_loop(rig, g)
+    w = np.zeros(Phi.shape[0])
+    w[1] = imp / rig.balls[0].mass_kg
+    z_lin = np.empty(n)
+    for k in range(n):
+        w = Phi @ w
+        z_lin[k] = w[0]           # simulate records z after the sample's flow: z[(k+1)T]
+    assert np.max(np.abs(z_sim - z_lin)) < 1e-3 * np.max(np.abs(z_lin))
+    # the modes fitted to the late simulated response (linear prediction, 1 ms steps over 0.1–0.6 s:
+    # one real pole and two complex pairs remain) decay at the discrete model's rate, not the Padé one
+    x = z_sim[int(0.1 / T) - 1:int(0.6 / T):10]
+    order = 5
+    A = np.column_stack([x[order - i - 1:len(x) - i - 1] for i in range(order)])
+    c = np.linalg.lstsq(A, x[order:], rcond=None)[0]
+    s = np.log(np.roots(np.concatenate([[1.0], -c])).astype(complex)) / (10 * T)
+    fitted = -np.max(s.real)
+    rate = -discrete.analyse(lin, g).spectral_abscissa
+    assert fitted == pytest.approx(rate, rel=2e-3)
+    assert abs(fitted - rate) < abs(fitted - 29.31) / 10
+
+
+def test_discrete_needs_the_controller_section(paper_rig):
+    rig = dataclasses.replace(paper_rig, controller=None)
+    with pytest.raises(tuner.TunerInputError, match="controller"):
+        discrete.discrete_basis(linearise(operating_point(rig)))
