@@ -225,3 +225,107 @@ def test_discrete_needs_the_controller_section(paper_rig):
     rig = dataclasses.replace(paper_rig, controller=None)
     with pytest.raises(tuner.TunerInputError, match="controller"):
         discrete.discrete_basis(linearise(operating_point(rig)))
+
+
+# ---------------------------------------------------------------- export and verify
+BAD = (-3346.6788, -36.2736, 4150.599, 38.8959)   # stable on the Padé model, unstable sampled (found by sampling)
+
+
+def test_bad_gains_are_stable_on_pade_but_not_sampled():
+    rig = _paper()
+    from tuner.stability import closed_loop_matrix, spectral_abscissa
+    lin = linearise(operating_point(rig))
+    g = Gains.from_vector(BAD)
+    assert spectral_abscissa(np.linalg.eigvals(closed_loop_matrix(lin, g, "full"))) < 0
+    assert np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g)))) > 1
+
+
+@pytest.fixture(scope="module")
+def export_content():
+    from tuner.export import build_export
+    return build_export(_paper(), Gains.from_vector(DESIGN), timestamp="t")
+
+
+def test_export_checks_and_records_the_sampled_loop(export_content, tmp_path):
+    from tuner.export import verify_file, write_export
+    rig = _paper()
+    v = export_content["validation"]
+    want = -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(DESIGN)))))) / 1e-4
+    assert v["model"] == "discrete" and v["decay_rate_1_s"] == pytest.approx(want, rel=1e-8)
+    assert export_content["stability_recheck"]["model"] == "discrete"
+    path = tmp_path / "ctl.yaml"
+    write_export(export_content, path)
+    assert verify_file(path, rig=rig)["ok"]
+
+
+def _with_gains(content, gains, recheck_model):
+    from tuner.export import _determined, canonical_checksum
+    import copy
+    c = copy.deepcopy(content)
+    for b, kp, kd in zip(c["balls"], gains[0::2], gains[1::2]):
+        b["kp_rad_per_m"], b["kd_rad_s_per_m"] = kp, kd
+    c["stability_recheck"] = _determined(_paper(), Gains.from_vector(gains), recheck_model)["stability_recheck"]
+    del c["checksum"]
+    c["checksum"] = {"algorithm": "sha256", "over": content["checksum"]["over"], "value": canonical_checksum(c)}
+    return c
+
+
+def test_verify_refuses_a_file_stable_on_pade_but_not_sampled(export_content, tmp_path):
+    from tuner.export import ExportRefused, build_export, verify_file
+    rig = _paper()
+    with pytest.raises(ExportRefused, match="discrete"):
+        build_export(rig, Gains.from_vector(BAD), timestamp="t")
+    # a file in today's form: its own re-check (the w-polynomial, |z| < 1 − margin) refuses it
+    new = tmp_path / "new.yaml"
+    new.write_text(json.dumps(_with_gains(export_content, BAD, "discrete")))
+    out = verify_file(new)
+    assert not out["ok"] and any("stability re-check fails" in r and "|z|" in r for r in out["reasons"])
+    # a file whose re-check is the Padé model (as written before): its own rule passes, the parameter file refuses
+    old = tmp_path / "old.yaml"
+    old.write_text(json.dumps(_with_gains(export_content, BAD, "full")))
+    assert verify_file(old)["ok"]
+    out = verify_file(old, rig=rig)
+    assert not out["ok"] and any("sampled loop" in r for r in out["reasons"])
+    # the good design in the old form still verifies against the parameter file
+    good = tmp_path / "good.yaml"
+    c = _with_gains(export_content, DESIGN, "full")
+    good.write_text(json.dumps(c))
+    assert verify_file(good, rig=rig)["ok"], verify_file(good, rig=rig)["reasons"]
+
+
+# ---------------------------------------------------------------- bad input
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "tuner", *map(str, args)], capture_output=True, text=True,
+                          timeout=120)
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ("sample_time_s: 1.0e-4", "sample_time_s: 0", "sample_time_s"),
+    ("sample_time_s: 1.0e-4", "sample_time_s: -1.0e-4", "sample_time_s"),
+    ("computation_delay_samples: 1", "computation_delay_samples: 2", "computation_delay_samples"),
+    ("computation_delay_samples: 1", "computation_delay_samples: 0.5", "computation_delay_samples"),
+    ("computation_delay_samples: 1", "computation_delay_samples: -1", "computation_delay_samples"),
+    ("derivative_filter_s: ", "derivative_filter_s: -1.0e-4 #", "derivative_filter_s"),
+])
+def test_bad_controller_section_is_one_line_exit_2(tmp_path, old, new, key):
+    text = (PROBLEMS / "sun2018.yaml").read_text()
+    assert old in text
+    p = tmp_path / "bad.yaml"
+    p.write_text(text.replace(old, new, 1))
+    out = _cli("check", p, "--gains=" + ",".join(map(str, DESIGN)), "--model", "discrete")
+    assert out.returncode == 2 and out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in out.stderr
+
+
+def test_model_discrete_without_a_controller_section_exits_2(tmp_path):
+    import yaml
+    data = yaml.safe_load((PROBLEMS / "sun2018.yaml").read_text())
+    del data["controller"]
+    data.get("tuning", {}).pop("model", None)
+    p = tmp_path / "noctl.yaml"
+    p.write_text(yaml.safe_dump(data))
+    out = _cli("check", p, "--gains=" + ",".join(map(str, DESIGN)), "--model", "discrete")
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "controller" in lines[0] and "discrete" in lines[0]

@@ -168,7 +168,7 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
     radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
         {"value": None, "reason": "the closed loop is unstable"}
     rep = dataclasses.replace(rep, robustness={
-        "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
+        **(rep.robustness or {}), "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
         "robustness_radius": radius["value"], "robustness": radius})
     out = rep.to_json(rig.ball_names)
     out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
@@ -626,7 +626,7 @@ def export_report(args) -> tuple[dict, int]:
                                allow_failed_validation=args.allow_failed_validation,
                                progress=terminal_progress("Monte Carlo") if args.trials else None)
     except ExportRefused as exc:
-        return {"ok": False, "reason": str(exc), "out": None, "model": "full"}, EXIT_REFUSED
+        return {"ok": False, "reason": str(exc), "out": None, "model": "discrete"}, EXIT_REFUSED
     write_export(content, args.out, force=args.force, inputs=inputs)
     v = content["validation"]
     return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
@@ -692,9 +692,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md)")
     c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    c.add_argument("--model", choices=("ideal", "servo", "full"), default=None,
+    c.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None,
                    help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
-                   "(Padé). Default, as for every command: the file's tuning.model, else the richest model the "
+                   "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference equations, "
+                   "poles z, reported as s = ln(z)/T). Default, as for every command: the file's tuning.model, else the richest model the "
                    "file supports (full with a controller section, servo with a servo, else ideal)")
     c.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
@@ -705,7 +706,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "(ideal model, N = 2) and the volume fraction of the stabilising set in the gain box.")
     r.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     r.add_argument("--fix", help='the fixed gains of the slices, e.g. "kd1=-40,kd2=45" or "kp1=...,kp2=..."')
-    r.add_argument("--model", choices=("ideal", "servo", "full"), default=None, help="as for check")
+    r.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None, help="as for check")
     r.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
     r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")

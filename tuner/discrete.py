@@ -40,6 +40,7 @@ Reported figures: decay = −ln(max|z|)/T [1/s], spectral abscissa = −decay, d
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -362,7 +363,9 @@ def margins(lin: LinearModel, gains) -> dict:
     Lw = np.ravel(resp)
     S = 1 / (1 + Lw)
     Tc = Lw * S
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(L)
+    with warnings.catch_warnings():     # its tf conversion of a fast-sampled loop warns; frd is used
+        warnings.simplefilter("ignore")
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(L, method="frd")
     # gain margins as the factors (low, high) on L for which the loop stays stable (Jury/Routh on the basis)
     from .robustness import gain_margins
 

@@ -82,14 +82,34 @@ def canonical_checksum(content: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _determined(rig, gains) -> dict:
-    """Every key of the file that the parameter file determines (with the file's gains), as written."""
+#: the export's model: the sampled loop the rig runs (tuner.discrete); files before it recorded "full"
+EXPORT_MODEL = "discrete"
+#: the stated margin of the discrete re-check: every root must have |z| < 1 - DISCRETE_MARGIN
+DISCRETE_MARGIN = 1e-9
+
+
+def _recheck(basis, model: str) -> dict:
+    if model == "full":
+        return {"model": "full", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(),
+                "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
+                        "every root of c must have a negative real part"}
+    return {"model": "discrete", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(), "margin": DISCRETE_MARGIN,
+            "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled "
+                    "loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with "
+                    "T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin"}
+
+
+def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
+    """Every key of the file that the parameter file determines (with the file's gains), as written.
+
+    ``model`` is the model of ``stability_recheck`` ("full" for files written before the discrete model).
+    """
     from .plant import linearise, operating_point
     from .simulate import controller_config
     from .stability import closed_loop_basis
 
     cfg = controller_config(rig, gains)
-    basis = closed_loop_basis(linearise(operating_point(rig)), "full")
+    basis = closed_loop_basis(linearise(operating_point(rig)), model)
     sv = rig.servo
     return _clean({
         "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "ball_order": list(rig.ball_names)},
@@ -112,9 +132,7 @@ def _determined(rig, gains) -> dict:
                                 "or beyond an end of angle_range_rad for more than trip_saturated_samples "
                                 "consecutive samples"},
         "rig_units": _rig_units(rig, gains),
-        "stability_recheck": {"model": "full", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(),
-                              "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
-                                      "every root of c must have a negative real part"},
+        "stability_recheck": _recheck(basis, model),
     })
 
 
@@ -143,7 +161,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         raise TunerInputError("--min-levitated-fraction", "min_levitated_fraction", "must be in [0, 1]",
                               min_levitated_fraction)
     lin = linearise(operating_point(rig))
-    model = "full"
+    model = EXPORT_MODEL
     rep = analyse(lin, gains, model)
     if not rep.stable:
         raise ExportRefused(f"gains are unstable on the {model} model (spectral abscissa "
@@ -305,9 +323,14 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
         K = np.ravel([[b["kp_rad_per_m"], b["kd_rad_s_per_m"]] for b in balls])
         rc = content["stability_recheck"]
         c = np.asarray(rc["p0"], float) + K @ np.asarray(rc["Q"], float)
-        roots = np.roots(c)
-        if not np.all(roots.real < 0):
-            reasons.append(f"stability re-check fails: closed-loop root with real part {roots.real.max():.6g} 1/s")
+        if rc.get("model", "full") == "discrete":
+            bad = _discrete_recheck(c, float(content["sample_time_s"]), float(rc["margin"]))
+            if bad:
+                reasons.append("stability re-check fails: " + bad)
+        else:
+            roots = np.roots(c)
+            if not np.all(roots.real < 0):
+                reasons.append(f"stability re-check fails: closed-loop root with real part {roots.real.max():.6g} 1/s")
     except (KeyError, TypeError, ValueError) as exc:
         reasons.append(f"stability re-check impossible ({exc.__class__.__name__}: {exc})")
     return reasons
@@ -425,6 +448,21 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
         reasons.append(f"{path} is {got!r}, the parameter file gives {want!r}")
 
 
+def _discrete_recheck(c: np.ndarray, sample_time_s: float, margin: float) -> str | None:
+    """Why the w-polynomial c of the sampled loop is not stable with the margin (None: it is)."""
+    if not (sample_time_s > 0 and 0 <= margin < 1):
+        return f"sample_time_s {sample_time_s!r} or margin {margin!r} out of range"
+    if not c[0] > 0:
+        return f"leading coefficient {c[0]:.6g} <= 0 (a root at or beyond z = -1)"
+    w = np.roots(c)
+    h = sample_time_s / 2
+    zmax = float(np.max(np.abs((1 + h * w) / (1 - h * w))))
+    if not zmax < 1 - margin:
+        return (f"sampled closed loop has a root with |z| = {zmax:.12g} (must be < 1 - {margin:g}; decay rate "
+                f"{-math.log(zmax) / sample_time_s:.6g} 1/s)")
+    return None
+
+
 def check_against_rig(content: dict, rig) -> list[str]:
     """Every reason the file does not match the parameter file (empty: it matches).
 
@@ -460,7 +498,9 @@ def check_against_rig(content: dict, rig) -> list[str]:
                       kd=tuple(float(b["kd_rad_s_per_m"]) for b in content["balls"]))
     except (KeyError, TypeError, ValueError) as exc:
         return reasons + [f"balls: gains unreadable ({exc.__class__.__name__})"]
-    want = _determined(rig, gains)
+    rc = content.get("stability_recheck")
+    rc_model = rc.get("model") if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
+    want = _determined(rig, gains, rc_model)
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
     for key, w in want.items():
         _compare(content.get(key), w, key, reasons)
@@ -470,9 +510,15 @@ def check_against_rig(content: dict, rig) -> list[str]:
     lin = linearise(operating_point(rig))
     c = closed_loop_basis(lin, "full").coefficients(gains.vector[None, :])[0]
     roots = np.roots(c)
-    if not np.all(roots.real < 0):
+    if rc_model == "full" and not np.all(roots.real < 0):     # a file from before the discrete model
         reasons.append(f"stability: the closed-loop polynomial rebuilt from the parameter file and the file's gains "
                        f"has a root with real part {roots.real.max():.6g} 1/s (unstable)")
+    # the loop that runs: the sampled loop rebuilt from the parameter file, whatever model the file states
+    bad = _discrete_recheck(closed_loop_basis(lin, "discrete").coefficients(gains.vector[None, :])[0],
+                            rig.controller.sample_time_s, DISCRETE_MARGIN)
+    if bad:
+        reasons.append("stability: the sampled loop rebuilt from the parameter file and the file's gains is not "
+                       "stable: " + bad)
     reasons += _check_validation_figures(content.get("validation"), lin, gains)
     return list(dict.fromkeys(reasons))
 
@@ -484,9 +530,9 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
 
     if not isinstance(v, dict):
         return ["validation is not a mapping"]
-    if v.get("model") != "full":
-        return [f"validation.model is {v.get('model')!r}; the export checks the full model"]
-    rep = analyse(lin, gains, "full")
+    if v.get("model") not in ("full", "discrete"):
+        return [f"validation.model is {v.get('model')!r}; the export checks the discrete (before it: the full) model"]
+    rep = analyse(lin, gains, v["model"])
     want = {"decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping}
     out = []
     for key, w in want.items():

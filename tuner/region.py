@@ -215,6 +215,8 @@ def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int
     K[:, axes[0]] = X.ravel()
     K[:, axes[1]] = Y.ravel()
     c = basis.coefficients(K)
+    lead = c[:, 0].copy()
+    c = c / lead[:, None]       # 1 for the continuous models; the discrete basis is not monic in the gains
     r = routh_first_column(c)
     n = basis.degree
     vals = {f"c{k}": c[:, k].reshape(X.shape) for k in range(1, n + 1)}
@@ -222,7 +224,7 @@ def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int
         delta = np.cumprod(r, axis=1)
     for k in range(2, n):
         vals[f"Delta{k}"] = delta[:, k - 1].reshape(X.shape)
-    vals["stable"] = np.all(r > 0, axis=1).reshape(X.shape)
+    vals["stable"] = (np.all(r > 0, axis=1) & (lead > 0)).reshape(X.shape)
     return X, Y, vals
 
 

@@ -134,6 +134,9 @@ def frequency_margins(num: np.ndarray, den: np.ndarray) -> dict:
 
 def margins(lin: LinearModel, gains: Gains, model: str) -> dict:
     """All loop margins, or nulls with a reason when the closed loop is unstable."""
+    if model == "discrete":
+        from .discrete import margins as discrete_margins
+        return discrete_margins(lin, gains)
     num, den = loop_transfer(lin, gains, model)
     if not _stable(den + num):
         return {"disk_margin": None, "gain_margin": None, "phase_margin_deg": None, "delay_margin_s": None,

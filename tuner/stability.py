@@ -40,7 +40,7 @@ __all__ = [
     "routh_first_column", "n2_ideal_conditions", "spectral_abscissa", "min_damping",
 ]
 
-MODELS = ("ideal", "servo", "full")
+MODELS = ("ideal", "servo", "full", "discrete")
 
 
 @dataclass(frozen=True)
@@ -113,6 +113,9 @@ def default_model(lin_or_rig) -> str:
 def _check_model(lin: LinearModel, model: str) -> None:
     if model not in MODELS:
         raise TunerInputError("--model", "model", f"must be one of {', '.join(MODELS)}", model)
+    if model == "discrete":     # the sampled loop (tuner.discrete)
+        from .discrete import check_discrete
+        check_discrete(lin)
     if model == "servo" and lin.rig.servo is None:
         raise TunerInputError(lin.rig.source, "servo", "is required for --model servo (the file has no servo "
                               "section)", show_value=False)
@@ -155,8 +158,15 @@ def _pad(p: np.ndarray, n: int) -> np.ndarray:
 
 
 def closed_loop_basis(lin: LinearModel, model: str = "ideal") -> ClosedLoopBasis:
-    """The affine-in-gains closed-loop polynomial for ``model`` (see module docstring)."""
+    """The affine-in-gains closed-loop polynomial for ``model`` (see module docstring).
+
+    ``discrete``: a :class:`tuner.discrete.DiscreteBasis` in the bilinear variable w (not monic in the
+    gains; :func:`classify` and :func:`analyse` dispatch on it).
+    """
     _check_model(lin, model)
+    if model == "discrete":
+        from .discrete import discrete_basis
+        return discrete_basis(lin)
     Ds = [np.array([1.0, g, -a]) for a, g in zip(lin.a, lin.gamma)]
     D = np.array([1.0])
     for d in Ds:
@@ -200,6 +210,10 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
     for ``full``: the Padé delay state, then the derivative-filter state.
     """
     _check_model(lin, model)
+    if model == "discrete":
+        raise TunerInputError("api", "model", "closed_loop_matrix is the continuous loop; the sampled loop's "
+                              "transition matrix is tuner.discrete.closed_loop_matrix (its poles are z, not s)",
+                              model)
     N = lin.n_balls
     kp, kd = np.asarray(gains.kp, float), np.asarray(gains.kd, float)
     A, B = lin.A, lin.B
@@ -321,6 +335,9 @@ def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, thread
     necessary condition). NaN in a Routh entry (a zero pivot) counts as not stable.
     BLAS runs single-threaded inside (see :func:`_one_blas_thread`).
     """
+    if getattr(basis, "model", None) == "discrete":
+        from .discrete import classify as classify_discrete
+        return classify_discrete(basis, K, chunk)
     with _one_blas_thread():
         return _classify(basis, K, chunk, threads)
 
@@ -517,6 +534,10 @@ def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> Stabili
     check_gain_magnitude(gains)
     if len(gains.kp) != lin.n_balls or len(gains.kd) != lin.n_balls:
         raise GainsError("api", "gains", f"must have {lin.n_balls} kp and kd values", len(gains.kp))
+    if model == "discrete":
+        _check_model(lin, model)
+        from .discrete import analyse as analyse_discrete
+        return analyse_discrete(lin, gains)
     basis = closed_loop_basis(lin, model)
     c = basis.coefficients(gains.vector[None, :])[0]
     conds = hurwitz_conditions(c)
