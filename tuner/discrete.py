@@ -251,12 +251,13 @@ def classify(basis: DiscreteBasis, K: np.ndarray, chunk: int = 1 << 15) -> np.nd
         for s in range(0, K.shape[0], chunk):
             C = Qt @ K[s:s + chunk].T
             C += p
-            lead = C[0]
-            Cn = C[1:] / lead
-            idx = np.flatnonzero((lead > 0) & np.all(Cn > 0, axis=0))
+            # with a positive leading coefficient the normalised rows have the signs of C
+            idx = np.flatnonzero(np.all(C > 0, axis=0))
             res = np.zeros(C.shape[1], dtype=bool)
             if idx.size:
-                res[idx] = _routh_stable_rows(np.ascontiguousarray(Cn[:, idx]))
+                Cs = C[:, idx]
+                Cs[1:] /= Cs[0]
+                res[idx] = _routh_stable_rows(Cs[1:])
             out[s:s + chunk] = res
     return out
 
