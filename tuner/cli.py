@@ -737,7 +737,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--min-disk-margin", type=float, metavar="D", help="disk margin at the angle command ≥ D")
     t.add_argument("--max-noise", type=float, metavar="RAD",
                    help="RMS angle command from sensor quantisation ≤ RAD (through the discrete PD law)")
-    t.add_argument("--model", choices=("ideal", "servo", "full"), help="as for check")
+    t.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), help="as for check")
     t.add_argument("--at", choices=("equilibrium", "stated"), help="operating point (default: equilibrium)")
     t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",
                    help="casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi, "

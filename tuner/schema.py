@@ -263,8 +263,9 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
           "on every vertex of the uncertainty box; center: Chebyshev centre of the kp slice; margin: max disk margin "
           "s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the box ρ on m, k, θ0 whose vertices meet the spec.",
           default="decay", choices=("decay", "damping", "robust", "center", "margin", "radius")),
-    Field("model", "choice", "", "Model tuned on (default: servo when the file has one, else ideal).",
-          default=None, choices=("ideal", "servo", "full")),
+    Field("model", "choice", "", "Model tuned on and checked (default: discrete, the sampled loop, with a "
+          "controller section; else servo when the file has one, else ideal).",
+          default=None, choices=("ideal", "servo", "full", "discrete")),
     Field("at", "choice", "", "Operating point.", default="equilibrium", choices=("equilibrium", "stated")),
     N("min_damping", "1", "ζ_min: every closed-loop pole has damping ratio ≥ ζ_min.", default=0.5, low=0, high=1,
       high_open=True),

@@ -98,7 +98,8 @@ def default_model(lin_or_rig) -> str:
     """The model every command uses when none is asked for (one rule, one verdict).
 
     The parameter file's ``tuning.model`` when it names one, else the richest model the file
-    supports: ``full`` with a controller section, ``servo`` with a servo section, else ``ideal``.
+    supports: ``discrete`` (the sampled loop) with a controller and a servo section, ``servo`` with a
+    servo section, else ``ideal``.
     Accepts a :class:`~tuner.plant.LinearModel` or a :class:`~tuner.rig.Rig`.
     """
     rig = getattr(lin_or_rig, "rig", lin_or_rig)
@@ -106,7 +107,7 @@ def default_model(lin_or_rig) -> str:
     if tuning is not None and tuning.model:
         return tuning.model
     if rig.controller is not None:
-        return "full"
+        return "discrete"
     return "servo" if rig.servo is not None else "ideal"
 
 

@@ -215,7 +215,9 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
     else:
         from .factor_backend import solve_factor
         res = solve_factor(problem, starts, progress=progress, deadline=deadline)
-        if not res.ok and problem.formulation == "auto" and time.perf_counter() <= deadline:
+        # (the Routh formulation's regions are continuous: no fallback for the sampled loop)
+        if not res.ok and problem.formulation == "auto" and problem.model != "discrete" \
+                and time.perf_counter() <= deadline:
             first = res
             res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
             res.solver_stats["factor_attempt"] = {"status": first.status, "reason": first.reason,

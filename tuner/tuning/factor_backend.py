@@ -144,6 +144,13 @@ class _FactorNLP:
                "noise": spec["noise"]}
         xs, eqs, ineqs, names = [Ks], [], [], []
         self.bases = []
+        # the sampled loop: factors of its w-polynomial (normalised by its gain-dependent leading
+        # coefficient) with the exact z-plane regions of tuner.discrete.factor_conditions
+        self.discrete = problem.model == "discrete"
+        if self.discrete:
+            from .. import discrete as dsc
+            self.sample_time_s = problem.rig.controller.sample_time_s
+            h = omega * self.sample_time_s / 2
         for idx, lin in enumerate(self.plants):
             basis = closed_loop_basis(lin, problem.model)
             n = basis.degree
@@ -157,14 +164,20 @@ class _FactorNLP:
                 prod = poly_mul(prod, f)
             c = [float(basis.p0[k]) + ca.dot(K, ca.DM(basis.Q[:, k])) for k in range(n + 1)]
             c = scale_frequency(c, omega)
-            eqs += [prod[k] - c[k] for k in range(1, n + 1)]
+            c_raw = c
             tag = "" if idx == 0 else f"@vertex{idx}"
+            if self.discrete:
+                c = [ck / c_raw[0] for ck in c_raw]
+                ineqs.append(c_raw[0])
+                names.append(f"w_lead{tag}")
+            eqs += [prod[k] - c[k] for k in range(1, n + 1)]
             for f in factors:
-                conds = factor_conditions(f, alpha=alpha, zeta=zeta, radius=spec.get("radius"))
+                conds = dsc.factor_conditions(f, h=h, alpha=alpha, zeta=zeta, radius=spec.get("radius"), ops=ca) \
+                    if self.discrete else factor_conditions(f, alpha=alpha, zeta=zeta, radius=spec.get("radius"))
                 for region, entries in conds.items():
                     ineqs += entries
                     names += [f"{region}{tag}"] * len(entries)
-            e, nm = gain_only_entries(problem, idx, lin, basis, K, c, omega, val)
+            e, nm = gain_only_entries(problem, idx, lin, basis, K, c_raw, omega, val)
             ineqs += e
             names += nm
         self.names = names
@@ -185,6 +198,11 @@ class _FactorNLP:
         for basis in self.bases:
             roots = np.roots(scale_frequency(list(basis.coefficients(K[None, :])[0]), self.omega))
             parts.append([v for f in _factors_of_roots(roots) for v in f[1:]])
+            if self.discrete:
+                from ..discrete import scaled_root_measures
+                a_, z_ = scaled_root_measures(roots, self.omega, self.sample_time_s)
+                alpha, zeta = min(alpha, a_), min(zeta, z_)
+                continue
             alpha = min(alpha, float(-np.max(roots.real)))
             zeta = min(zeta, float(np.min(-roots.real / np.abs(roots))))
         return np.concatenate(parts), alpha, zeta

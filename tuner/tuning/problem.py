@@ -177,8 +177,14 @@ def static_sensitivity(lin: LinearModel, gains: Gains) -> np.ndarray:
 
 
 def metrics(lin: LinearModel, gains: Gains, model: str) -> dict:
-    """Decay rate, damping, natural frequency and static sensitivity of one closed loop (by eigenvalues)."""
-    poles = np.linalg.eigvals(closed_loop_matrix(lin, gains, model))
+    """Decay rate, damping, natural frequency and static sensitivity of one closed loop (by eigenvalues).
+
+    ``discrete``: the poles are s = ln(z)/T of the eigenvalues of the sampled loop's Φ."""
+    if model == "discrete":
+        from ..discrete import poles_z, z_to_s
+        poles = z_to_s(poles_z(lin, gains), lin.rig.controller.sample_time_s)
+    else:
+        poles = np.linalg.eigvals(closed_loop_matrix(lin, gains, model))
     S = static_sensitivity(lin, gains)
     return {"decay_rate_1_s": -spectral_abscissa(poles), "min_damping": min_damping(poles),
             "max_natural_frequency_rad_s": float(np.max(np.abs(poles))),
@@ -201,6 +207,9 @@ def limits(lin: LinearModel, model: str, max_natural_frequency: float | None = N
     limits α (α ≤ ω_max)."""
     n = 2 * lin.n_balls
     bounds = []
+    if model == "discrete" and max_natural_frequency is None:
+        return Limits(None, "sampled loop: no structural bound on the decay rate is derived (the fixed pole sum "
+                            "of the continuous servo models does not carry over to the z-plane)")
     if model in ("servo", "full") and lin.rig.servo is not None:
         sv = lin.rig.servo
         total = sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2 + float(np.sum(lin.gamma))
@@ -388,7 +397,17 @@ def _validate(p: TuningProblem) -> None:
     if not (math.isfinite(p.time_limit_s) and 0 < p.time_limit_s <= limits.MAX_TIME_LIMIT_S):
         raise TunerInputError("--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
                               p.time_limit_s)
-    if p.model not in ("ideal", "servo", "full"):
-        raise TunerInputError("--model", "model", "must be one of ideal, servo, full", p.model)
+    if p.model not in ("ideal", "servo", "full", "discrete"):
+        raise TunerInputError("--model", "model", "must be one of ideal, servo, full, discrete", p.model)
+    if p.model == "discrete":
+        from ..discrete import check_discrete
+        check_discrete(p.nominal())
+        if p.formulation == "routh":
+            raise TunerInputError("--formulation", "formulation", "routh is continuous-time only; --model discrete "
+                                  "uses the factored formulation (auto or factor)", p.formulation)
+        if p.max_natural_frequency:
+            raise TunerInputError("tuning", "max_natural_frequency_rad_s", "is not supported with --model discrete "
+                                  "yet (the z-plane image of |s| <= w_max is not a polynomial region)",
+                                  p.max_natural_frequency)
     if p.model != "ideal" and p.rig.servo is None and p.model == "servo":
         raise TunerInputError(p.rig.source, "servo", "is required for --model servo", show_value=False)
