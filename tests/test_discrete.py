@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 from scipy.signal import cont2discrete
 
 import tuner
@@ -329,3 +329,58 @@ def test_model_discrete_without_a_controller_section_exits_2(tmp_path):
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "controller" in lines[0] and "discrete" in lines[0]
+
+
+# ---------------------------------------------------------------- tuning: the z-plane regions per factor
+def _z_of(factor, h):
+    """z-plane roots of a frequency-scaled w-factor (σ-roots · h = u, z = (1 + u)/(1 − u))."""
+    u = np.roots(factor).astype(complex) * h
+    return (1 + u) / (1 - u)
+
+
+@settings(max_examples=300)
+@given(re=st.floats(-3, 3), im=st.floats(0, 3), re2=st.floats(-3, 3), real=st.booleans(),
+       alpha=st.floats(-1, 2), zeta=st.floats(0.05, 0.95), h=st.sampled_from([1e-3, 0.05, 0.3, 0.6]))
+def test_factor_conditions_are_the_z_plane_regions(re, im, re2, real, alpha, zeta, h):
+    """Decay: exact for every factor; damping: exact for complex pairs, sufficient for real ones."""
+    roots = np.array([re, re2]) if real else np.array([re + 1j * im, re - 1j * im])
+    assume(np.all(np.abs(roots) > 1e-6) and np.all(np.abs(np.abs(roots * h) - 1) > 1e-6))
+    f = list(np.real(np.poly(roots)))
+    z = _z_of(f, h)
+    T = 2 * h          # ω = 1
+    cond = discrete.factor_conditions(f, h=h, alpha=alpha, zeta=zeta)
+    decay_ok = bool(np.all(np.abs(z) < math.exp(-alpha * T)))
+    margin = abs(np.max(np.abs(z)) - math.exp(-alpha * T))
+    if margin > 1e-9:
+        assert all(x > 0 for x in cond["decay"]) == decay_ok, (z, cond["decay"])
+    s = np.log(z) / T
+    zeta_true = float(np.min(-s.real / np.abs(s)))
+    damp_ok = all(x >= 0 for x in cond["damping"])
+    stable = bool(np.all(np.abs(z) < 1))
+    if not real and im > 1e-6 and stable and abs(zeta_true - zeta) > 1e-6:
+        assert damp_ok == (zeta_true >= zeta), (z, zeta_true, cond["damping"])
+    if damp_ok and stable:
+        assert zeta_true >= zeta - 1e-9            # never a false "meets the damping"
+    lin_cond = discrete.factor_conditions([1.0, -re], h=h, alpha=alpha, zeta=zeta)
+    zl = _z_of([1.0, -re], h)
+    if abs(abs(zl[0]) - math.exp(-alpha * T)) > 1e-9:
+        assert all(x > 0 for x in lin_cond["decay"]) == bool(abs(zl[0]) < math.exp(-alpha * T))
+
+
+def test_tune_on_the_sampled_loop_beats_the_pade_design():
+    """tune --model discrete: verified on an independent sampled loop, better there than the Padé design."""
+    out = _cli("tune", PROBLEMS / "sun2018.yaml", "--model", "discrete", "--no-simulate", "--starts", "4", "--json")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "optimal" and rep["model"] == "discrete"
+    rig = _paper()
+    g = Gains.from_vector(rep["gains"])
+    z = np.linalg.eigvals(reference_loop(rig, g))
+    z = z[np.abs(z) > 1e-12]
+    T = rig.controller.sample_time_s
+    rate = -math.log(np.max(np.abs(z))) / T
+    s = np.log(z) / T
+    assert rate == pytest.approx(rep["decay_rate"], rel=1e-6)
+    assert np.min(-s.real / np.abs(s)) >= 0.3 * (1 - 1e-6)
+    pade = -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(DESIGN)))))) / T
+    assert rate > pade + 0.5          # 28.94 against 27.83 1/s (the Padé design on the loop that runs)
