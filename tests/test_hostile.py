@@ -493,8 +493,11 @@ def test_readme_gains_get_one_verdict_from_check_and_export(tmp_path):
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert "kp=(-5688.0, 6884.6), kd=(-83.72, 93.13)" in readme
     _paper(tmp_path)
+    # export checks the loop that runs (the sampled loop, whatever tuning.model names); check by default the
+    # file's tuning.model (full): both verdicts agree for the README's gains
     c = json.loads(cli(["check", "p.yaml", "--gains", README_GAINS, "--json"], tmp_path).stdout)
+    d = json.loads(cli(["check", "p.yaml", "--gains", README_GAINS, "--model", "discrete", "--json"], tmp_path).stdout)
     e = cli(["export", "p.yaml", "--gains", README_GAINS, "--out", "c.yaml", "--json"], tmp_path)
     exported = e.returncode == 0
-    assert c["stable"] == exported, (c["stable"], e.stdout, e.stderr)
-    assert json.loads(e.stdout)["model"] == c["model"] == "full"
+    assert c["stable"] == d["stable"] == exported, (c["stable"], e.stdout, e.stderr)
+    assert c["model"] == "full" and json.loads(e.stdout)["model"] == d["model"] == "discrete"
