@@ -90,19 +90,27 @@ def _params(lin: LinearModel, sample_time_s: float | None, derivative_filter_s: 
     return T, tau, D
 
 
-def sampled_plant(lin: LinearModel, sample_time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A_d, B_d, C_z): balls + servo from θ_ref to z, exact zero-order hold at T (state [z, ż, …, θ, ξ])."""
+def sampled_plant(lin: LinearModel, sample_time_s: float, forces: bool = False
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A_d, B_d, C_z): balls + servo from θ_ref to z, exact zero-order hold at T (state [z, ż, …, θ, ξ]).
+
+    ``forces``: B_d has N more columns, a held external force f_j [N] on each ball (m_j z̈_j = … + f_j).
+    """
     from scipy.linalg import expm
 
     As, Bs, Cs = servo_realisation(lin.rig)
     N = lin.n_balls
     n = 2 * N
     m = n + 2
-    M = np.zeros((m + 1, m + 1))
+    k = 1 + (N if forces else 0)
+    M = np.zeros((m + k, m + k))
     M[:n, :n] = lin.A
     M[:n, n:m] = lin.B @ Cs
     M[n:m, n:m] = As
     M[n:m, m] = Bs[:, 0]
+    if forces:
+        for j, ball in enumerate(lin.rig.balls):
+            M[2 * j + 1, m + 1 + j] = 1.0 / ball.mass_kg
     E = expm(M * sample_time_s)
     Cz = np.zeros((N, m))
     Cz[np.arange(N), 2 * np.arange(N)] = 1.0

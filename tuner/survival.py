@@ -422,28 +422,16 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     Returns (Phi, G_dist, out) with the loop state w = [x (plant+servo), v (filter), zm_prev, pending]:
     ``w[k+1] = Phi w[k] + G · d`` for a constant disturbance d = [n (N), r (N), f (N)] held from k = 0.
     """
-    from scipy.signal import cont2discrete
+    from .discrete import sampled_plant
 
-    from .plant import servo_realisation
     lin = linearise(operating_point(rig))
     N = rig.n_balls
-    A, B = lin.A, lin.B
-    As, Bs, Cs = servo_realisation(rig)
     n = 2 * N
     nx = n + 2
-    Ac = np.zeros((nx, nx))
-    Ac[:n, :n] = A
-    Ac[:n, n:] = B @ Cs
-    Ac[n:, n:] = As
     m = np.array([b.mass_kg for b in rig.balls])
-    Bc = np.zeros((nx, 1 + N))            # inputs: θ_ref, forces f_j
-    Bc[n:, 0] = Bs[:, 0]
-    for j in range(N):
-        Bc[2 * j + 1, 1 + j] = 1.0 / m[j]
     T = config.sample_time_s
-    Ad, Bd, *_ = cont2discrete((Ac, Bc, np.eye(nx), np.zeros((nx, 1 + N))), T, method="zoh")
-    Cz = np.zeros((N, nx))
-    Cz[np.arange(N), 2 * np.arange(N)] = 1.0
+    # the sampled plant of the discrete model, inputs: θ_ref, forces f_j
+    Ad, Bd, Cz = sampled_plant(lin, T, forces=True)
     kp, kd = np.asarray(gains.kp, float), np.asarray(gains.kd, float)
     delay = config.computation_delay_samples
     a_f, b_f = tau / (tau + T), 1.0 / (tau + T)
