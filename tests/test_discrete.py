@@ -384,3 +384,18 @@ def test_tune_on_the_sampled_loop_beats_the_pade_design():
     assert np.min(-s.real / np.abs(s)) >= 0.3 * (1 - 1e-6)
     pade = -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(DESIGN)))))) / T
     assert rate > pade + 0.5          # 28.94 against 27.83 1/s (the Padé design on the loop that runs)
+
+
+def test_design_table_and_the_largest_sample_time():
+    rig = _paper()
+    g = Gains.from_vector(DESIGN)
+    (row,) = discrete.design_table(rig, {"default": g})
+    T = rig.controller.sample_time_s
+    assert row["discrete"]["decay_rate_1_s"] == pytest.approx(
+        -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T, rel=1e-8)
+    assert row["full"]["decay_rate_1_s"] == pytest.approx(29.31, abs=0.01)
+    t_max = row["max_sample_time_s"]
+    assert T < t_max < 1e-2
+    for f, stable in ((0.999, True), (1.001, False)):
+        z = np.linalg.eigvals(reference_loop(rig, g, T=f * t_max))
+        assert bool(np.max(np.abs(z)) < 1) == stable

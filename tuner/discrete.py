@@ -477,3 +477,33 @@ def scaled_root_measures(sigma_roots: np.ndarray, omega: float, sample_time_s: f
     u = np.asarray(sigma_roots, complex) * h
     z = (1 + u) / (1 - u)
     return decay_rate(z, sample_time_s) / omega, min_damping(z, sample_time_s)
+
+
+# ---------------------------------------------------------------- results: Padé vs sampled, per design
+def design_table(rig, designs, *, at: str = "equilibrium") -> list[dict]:
+    """For each named design (``{name: Gains}``): decay and damping on ``full`` (Padé) and on the sampled
+    loop, their difference, and the largest sample time it tolerates (:func:`max_sample_time`).
+
+    Each row: ``design``, ``full`` and ``discrete`` as ``{"stable", "decay_rate_1_s", "min_damping"}``
+    (eigenvalues; discrete: s = ln(z)/T), ``decay_difference_1_s`` (discrete − full), ``sample_time_s``
+    (the file's) and ``max_sample_time_s`` (None: unstable already at 0.1 µs; 0.1 s: no limit found).
+    For ``scripts/make_results.py`` (which writes the table; nothing is written here).
+    """
+    from .plant import linearise, operating_point
+    from .stability import closed_loop_matrix, min_damping as md, spectral_abscissa
+
+    lin = linearise(operating_point(rig, at))
+    check_discrete(lin)
+    T = rig.controller.sample_time_s
+    rows = []
+    for name, g in designs.items():
+        p = np.linalg.eigvals(closed_loop_matrix(lin, g, "full"))
+        z = poles_z(lin, g)
+        full = {"stable": bool(spectral_abscissa(p) < 0), "decay_rate_1_s": -spectral_abscissa(p),
+                "min_damping": md(p)}
+        disc = {"stable": bool(np.max(np.abs(z)) < 1), "decay_rate_1_s": decay_rate(z, T),
+                "min_damping": min_damping(z, T)}
+        rows.append({"design": name, "full": full, "discrete": disc,
+                     "decay_difference_1_s": disc["decay_rate_1_s"] - full["decay_rate_1_s"],
+                     "sample_time_s": T, "max_sample_time_s": max_sample_time(lin, g)})
+    return rows
