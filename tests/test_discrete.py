@@ -393,7 +393,10 @@ def test_design_table_and_the_largest_sample_time():
     T = rig.controller.sample_time_s
     assert row["discrete"]["decay_rate_1_s"] == pytest.approx(
         -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T, rel=1e-8)
-    assert row["full"]["decay_rate_1_s"] == pytest.approx(29.31, abs=0.01)
+    from tuner.stability import closed_loop_matrix
+    lam = np.linalg.eigvals(closed_loop_matrix(linearise(operating_point(rig)), g, "full"))
+    assert row["full"]["decay_rate_1_s"] == pytest.approx(-np.max(lam.real), rel=1e-12)
+    assert row["decay_difference_1_s"] < -1       # the Padé model overstates the decay of the loop that runs
     t_max = row["max_sample_time_s"]
     assert T < t_max < 1e-2
     for f, stable in ((0.999, True), (1.001, False)):
