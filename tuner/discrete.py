@@ -459,7 +459,7 @@ def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, o
             # (the guards only keep an infeasible trial point finite: there n_p ≥ 0 or n_m > 0 fails)
             theta = 0.5 * (ops.log(ops.fmax(n_m, 1e-300)) - ops.log(ops.fmax(n_p, 1e-300))) \
                 * ops.sqrt(1 - zeta * zeta) / zeta
-            out["damping"] = [n_p, n_m, 1 - c * h * h - ops.sqrt(ops.fmax(n_p * n_m, 0.0))
+            out["damping"] = [n_p, n_m, 1 - c * h * h - ops.sqrt(ops.fmax(n_p * n_m, 1e-300))
                               * ops.cos(ops.fmin(theta, math.pi))]
     else:
         a = factor[1]
