@@ -325,10 +325,11 @@ def test_model_discrete_without_a_controller_section_exits_2(tmp_path):
     data.get("tuning", {}).pop("model", None)
     p = tmp_path / "noctl.yaml"
     p.write_text(yaml.safe_dump(data))
-    out = _cli("check", p, "--gains=" + ",".join(map(str, DESIGN)), "--model", "discrete")
-    assert out.returncode == 2
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "controller" in lines[0] and "discrete" in lines[0]
+    for args in (("check", p, "--gains=" + ",".join(map(str, DESIGN))), ("tune", p), ("region", p)):
+        out = _cli(*args, "--model", "discrete")
+        assert out.returncode == 2, args
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and "controller" in lines[0] and "discrete" in lines[0], (args, out.stderr)
 
 
 # ---------------------------------------------------------------- tuning: the z-plane regions per factor
