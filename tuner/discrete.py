@@ -242,12 +242,12 @@ def closed_loop_matrix(lin: LinearModel, gains, **kw) -> np.ndarray:
     return closed_loop_matrices(lin, np.asarray(gains.vector, float)[None, :], **kw)[0]
 
 
-def classify(basis: DiscreteBasis, K: np.ndarray, chunk: int = 1 << 15) -> np.ndarray:
+def classify(basis: DiscreteBasis, K: np.ndarray, chunk: int = 1 << 13) -> np.ndarray:
     """Stable (every |z| < e^{−αT}) or not, for a batch of gain vectors K (M, 2N); vectorised.
 
-    The leading coefficient must be positive (else a root is at or beyond z = −1), then the Routh
-    recursion of the normalised rows (:func:`tuner.stability._routh_stable_rows`), on the points whose
-    normalised coefficients are all positive (necessary).
+    The leading coefficient must be positive (else a root is at or beyond z = −1), and the Routh
+    recursion of the normalised rows (:func:`tuner.stability._routh_stable_rows`) must pass; a zero
+    pivot gives inf/NaN, which counts as not stable.
     """
     from .stability import _one_blas_thread, _routh_stable_rows
 
@@ -259,14 +259,9 @@ def classify(basis: DiscreteBasis, K: np.ndarray, chunk: int = 1 << 15) -> np.nd
         for s in range(0, K.shape[0], chunk):
             C = Qt @ K[s:s + chunk].T
             C += p
-            # with a positive leading coefficient the normalised rows have the signs of C
-            idx = np.flatnonzero(np.all(C > 0, axis=0))
-            res = np.zeros(C.shape[1], dtype=bool)
-            if idx.size:
-                Cs = C[:, idx]
-                Cs[1:] /= Cs[0]
-                res[idx] = _routh_stable_rows(Cs[1:])
-            out[s:s + chunk] = res
+            # no positivity pre-filter: compacting the passing columns costs more than the recursion saves
+            C[1:] /= C[0]
+            out[s:s + chunk] = (C[0] > 0) & _routh_stable_rows(C[1:])
     return out
 
 

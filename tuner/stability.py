@@ -338,7 +338,7 @@ def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, thread
     """
     if getattr(basis, "model", None) == "discrete":
         from .discrete import classify as classify_discrete
-        return classify_discrete(basis, K, chunk)
+        return classify_discrete(basis, K, min(chunk, 1 << 13))   # its rows fit the cache best at 8192
     with _one_blas_thread():
         return _classify(basis, K, chunk, threads)
 
