@@ -403,3 +403,26 @@ def test_design_table_and_the_largest_sample_time():
     for f, stable in ((0.999, True), (1.001, False)):
         z = np.linalg.eigvals(reference_loop(rig, g, T=f * t_max))
         assert bool(np.max(np.abs(z)) < 1) == stable
+
+
+def test_gain_margins_of_the_sampled_loop():
+    """L is linear in the gains, so k·L is the loop of the gains k·K: the margins bracket the independent loop's
+    stability boundary."""
+    rig = _paper()
+    lin = linearise(operating_point(rig))
+    g = Gains.from_vector(DESIGN)
+    m = discrete.margins(lin, g)
+    lo, hi = m["gain_margin"]
+    for k, stable in ((lo * (1 - 1e-6), False), (lo * (1 + 1e-6), True), (hi * (1 - 1e-6), True),
+                      (hi * (1 + 1e-6), False)):
+        z = np.linalg.eigvals(reference_loop(rig, Gains.from_vector(k * np.asarray(DESIGN))))
+        assert bool(np.max(np.abs(z)) < 1) == stable, k
+    # Ms from the independent loop: the command enters through one row, so 1 + L(z) = det(zI − Φ(K))/det(zI − Φ(0))
+    T = rig.controller.sample_time_s
+    P1, P0 = reference_loop(rig, g), reference_loop(rig, Gains.from_vector(np.zeros(4)))
+    w = np.linspace(1e-3, math.pi / T, 40000)[::50]
+    w = np.union1d(w, np.linspace(80, 130, 4001))       # and densely around the crossover (≈ 105 rad/s)
+    I = np.eye(P1.shape[0])
+    S = [np.linalg.det(np.exp(1j * x * T) * I - P0) / np.linalg.det(np.exp(1j * x * T) * I - P1) for x in w]
+    assert m["sensitivity_peak"] == pytest.approx(np.max(np.abs(S)), rel=2e-3)
+    assert 0 < m["disk_margin"] < 1 and m["phase_margin_deg"] > 0
