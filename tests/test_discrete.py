@@ -426,3 +426,14 @@ def test_gain_margins_of_the_sampled_loop():
     S = [np.linalg.det(np.exp(1j * x * T) * I - P0) / np.linalg.det(np.exp(1j * x * T) * I - P1) for x in w]
     assert m["sensitivity_peak"] == pytest.approx(np.max(np.abs(S)), rel=2e-3)
     assert 0 < m["disk_margin"] < 1 and m["phase_margin_deg"] > 0
+
+
+def test_zplane_plot_is_written(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    from tuner.zplane import plot_zplane
+    rig = _paper()
+    lin = linearise(operating_point(rig))
+    out = plot_zplane(lin, {"default": Gains.from_vector(DESIGN)}, tmp_path / "z.png", min_decay=20.0,
+                      min_damping=0.3)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,59 @@
+"""Plot of the sampled loop's z-plane poles, the unit circle and the mapped D-region (issue 13 results)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_zplane"]
+
+
+def plot_zplane(lin, designs: dict, path: str | Path, *, min_decay: float | None = None,
+                min_damping: float | None = None, title: str = "", **write) -> Path:
+    """z-plane poles of each named design (``{name: Gains}``) on the sampled loop of ``lin``.
+
+    Left: the whole unit disc. Right: the neighbourhood of z = 1, where the slow poles are.
+    Both panels show the decay circle |z| = e^{−αT} and the damping spiral z = e^{sT} with
+    ζ(s) = ζ_min, as dashed lines, when those are given. ``write`` goes to
+    :func:`tuner.plots.save_figure`.
+    """
+    import matplotlib.pyplot as plt
+
+    from .discrete import poles_z
+    from .plots import save_figure
+
+    T = lin.rig.controller.sample_time_s
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5))
+    t = np.linspace(0, 2 * math.pi, 721)
+    zs = {name: poles_z(lin, g) for name, g in designs.items()}
+    slow = np.concatenate([z[np.abs(z - 1) < 0.2] for z in zs.values()] or [np.ones(1)])
+    span = max(1.2 * float(np.max(np.abs(slow - 1))), 1e-3)
+    for k, ax in enumerate(axes):
+        ax.plot(np.cos(t), np.sin(t), "k-", lw=1, label="|z| = 1")
+        if min_decay:
+            r = math.exp(-min_decay * T)
+            ax.plot(r * np.cos(t), r * np.sin(t), "g--", lw=1, label=f"|z| = exp(-{min_decay:g}·T)")
+        if min_damping:
+            zeta = min_damping
+            wn = np.linspace(0, math.pi / (T * math.sqrt(1 - zeta * zeta)), 2000)
+            s = wn * (-zeta + 1j * math.sqrt(1 - zeta * zeta))
+            z = np.exp(s * T)
+            ax.plot(z.real, z.imag, "m--", lw=1, label=f"ζ = {zeta:g}")
+            ax.plot(z.real, -z.imag, "m--", lw=1)
+        for name, z in zs.items():
+            ax.plot(z.real, z.imag, "x", ms=7, label=name)
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("Re z")
+        ax.set_ylabel("Im z")
+        if k == 1:
+            ax.set_xlim(1 - span, 1 + span / 4)
+            ax.set_ylim(-span * 0.6, span * 0.6)
+            ax.set_title(f"near z = 1 (T = {T * 1e3:g} ms)")
+        else:
+            ax.set_xlim(-1.1, 1.1)
+            ax.set_ylim(-1.1, 1.1)
+            ax.set_title(title or "sampled loop: z-plane poles")
+    axes[0].legend(loc="lower left", fontsize=7)
+    return save_figure(fig, path, **write)
