@@ -694,9 +694,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
     c.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None,
                    help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
-                   "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference equations, "
-                   "poles z, reported as s = ln(z)/T). Default, as for every command: the file's tuning.model, else the richest model the "
-                   "file supports (full with a controller section, servo with a servo, else ideal)")
+                   "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference "
+                   "equations, poles z, reported as s = ln(z)/T). Default, as for every command: the file's "
+                   "tuning.model, else the richest model the file supports (discrete with a controller section, "
+                   "servo with a servo, else ideal)")
     c.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
     c.add_argument("--json", action="store_true", help="print one JSON object")

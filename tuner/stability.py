@@ -98,8 +98,8 @@ def default_model(lin_or_rig) -> str:
     """The model every command uses when none is asked for (one rule, one verdict).
 
     The parameter file's ``tuning.model`` when it names one, else the richest model the file
-    supports: ``discrete`` (the sampled loop) with a controller and a servo section, ``servo`` with a
-    servo section, else ``ideal``.
+    supports: ``discrete`` (the sampled loop; it needs the servo section too) with a controller
+    section, ``servo`` with a servo section, else ``ideal``.
     Accepts a :class:`~tuner.plant.LinearModel` or a :class:`~tuner.rig.Rig`.
     """
     rig = getattr(lin_or_rig, "rig", lin_or_rig)
