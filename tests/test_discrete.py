@@ -253,6 +253,9 @@ def test_export_checks_and_records_the_sampled_loop(export_content, tmp_path):
     want = -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(DESIGN)))))) / 1e-4
     assert v["model"] == "discrete" and v["decay_rate_1_s"] == pytest.approx(want, rel=1e-8)
     assert export_content["stability_recheck"]["model"] == "discrete"
+    import jsonschema
+    jsonschema.validate(json.loads(json.dumps(export_content)),
+                        json.loads((PROBLEMS.parent / "docs" / "export-schema.json").read_text()))
     path = tmp_path / "ctl.yaml"
     write_export(export_content, path)
     assert verify_file(path, rig=rig)["ok"]
