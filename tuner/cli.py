@@ -372,10 +372,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md)")
     c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    c.add_argument("--model", choices=("ideal", "servo", "full"), default=None,
+    c.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None,
                    help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
-                   "(Padé). Default, as for every command: the file's tuning.model, else the richest model the "
-                   "file supports (full with a controller section, servo with a servo, else ideal)")
+                   "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference "
+                   "equations, poles z, reported as s = ln(z)/T). Default, as for every command: the file's "
+                   "tuning.model, else the richest model the file supports (discrete with a controller section, "
+                   "servo with a servo, else ideal)")
     c.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
@@ -385,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "(ideal model, N = 2) and the volume fraction of the stabilising set in the gain box.")
     r.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     r.add_argument("--fix", help='the fixed gains of the slices, e.g. "kd1=-40,kd2=45" or "kp1=...,kp2=..."')
-    r.add_argument("--model", choices=("ideal", "servo", "full"), default=None, help="as for check")
+    r.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None, help="as for check")
     r.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
     r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")
@@ -417,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--min-disk-margin", type=float, metavar="D", help="disk margin at the angle command ≥ D")
     t.add_argument("--max-noise", type=float, metavar="RAD",
                    help="RMS angle command from sensor quantisation ≤ RAD (through the discrete PD law)")
-    t.add_argument("--model", choices=("ideal", "servo", "full"), help="as for check")
+    t.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), help="as for check")
     t.add_argument("--at", choices=("equilibrium", "stated"), help="operating point (default: equilibrium)")
     t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",
                    help="casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi, "

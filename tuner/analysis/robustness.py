@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import warnings
 
 import numpy as np
 
@@ -135,6 +136,8 @@ def frequency_margins(num: np.ndarray, den: np.ndarray) -> dict:
 
 def margins(lin: LinearModel, gains: Gains, model: str) -> dict:
     """All loop margins, or nulls with a reason when the closed loop is unstable."""
+    if model == "discrete":
+        return discrete_margins(lin, gains)
     num, den = loop_transfer(lin, gains, model)
     if not _stable(den + num):
         return {"disk_margin": None, "gain_margin": None, "phase_margin_deg": None, "delay_margin_s": None,
@@ -261,3 +264,37 @@ def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int =
                           f"{samples} samples with probability (1 - eps)^{samples} (eps = 1e-3: "
                           f"{(1 - 1e-3) ** samples:.1e})",
             "vertices_suffice_here": bool(abs(rho_v - rho_s) <= tol)}
+
+
+def discrete_margins(lin: LinearModel, gains) -> dict:
+    """Loop margins of the sampled loop from python-control (``stability_margins``, ``disk_margins``)."""
+    import control
+
+    from ..model import discrete as sampled
+    from .stability import analyse_discrete
+
+    rep = analyse_discrete(lin, gains)
+    if not rep.stable:
+        return {"disk_margin": None, "gain_margin": None, "phase_margin_deg": None, "delay_margin_s": None,
+                "sensitivity_peak": None, "reason": "the closed loop is unstable: margins are undefined"}
+    L = sampled.loop_statespace(lin, gains)
+    T = L.dt
+    w = np.linspace(1e-3, math.pi / T, 40000)
+    resp = L(np.exp(1j * w * T))
+    Lw = np.ravel(resp)
+    S = 1 / (1 + Lw)
+    Tc = Lw * S
+    with warnings.catch_warnings():     # its tf conversion of a fast-sampled loop warns; frd is used
+        warnings.simplefilter("ignore")
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(L, method="frd")
+    # gain margins as the factors (low, high) on L for which the loop stays stable (Jury/Routh on the basis)
+    basis = sampled.discrete_basis(lin)
+    num = np.asarray(gains.vector, float) @ basis.Q
+    lo, hi = gain_margins(num, basis.p0.copy())
+    pm = None if not np.isfinite(pm) else float(pm)
+    return {"disk_margin": float(2 / np.max(np.abs(S - Tc))), "sensitivity_peak": float(np.max(np.abs(S))),
+            "phase_margin_deg": pm, "crossover_rad_s": None if not np.isfinite(wgc) else float(wgc),
+            "delay_margin_s": None if pm is None or not wgc else float(math.radians(pm % 360.0) / wgc),
+            "gain_margin": [lo, hi],
+            "loop": "sampled loop broken at the command (python-control, dt = sample time); gain margins are factors "
+                    "on L"}

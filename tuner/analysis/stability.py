@@ -18,9 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GainsError, TunerInputError
+from ..model import discrete as _sampled
 from ..model.closed_loop import (
     ClosedLoopBasis,
     Gains,
+    _check_model,
     check_gain_magnitude,
     closed_loop_basis,
     closed_loop_matrix,
@@ -79,6 +81,8 @@ def classify(basis: ClosedLoopBasis, K: np.ndarray, chunk: int = 1 << 15, thread
     necessary condition). NaN in a Routh entry (a zero pivot) counts as not stable.
     BLAS runs single-threaded inside (see :func:`_one_blas_thread`).
     """
+    if getattr(basis, "model", None) == "discrete":
+        return classify_discrete(basis, K, chunk=min(chunk, 1 << 13))  # type: ignore[arg-type]
     with _one_blas_thread():
         return _classify(basis, K, chunk, threads)
 
@@ -292,6 +296,9 @@ def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> Stabili
     check_gain_magnitude(gains)
     if len(gains.kp) != lin.n_balls or len(gains.kd) != lin.n_balls:
         raise GainsError("api", "gains", f"must have {lin.n_balls} kp and kd values", len(gains.kp))
+    if model == "discrete":
+        _check_model(lin, model)
+        return analyse_discrete(lin, gains)
     basis = closed_loop_basis(lin, model)
     c = basis.coefficients(gains.vector[None, :])[0]
     conds = hurwitz_conditions(c)
@@ -302,3 +309,62 @@ def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> Stabili
                            eig_stable=bool(spectral_abscissa(poles) < 0), conditions=tuple(conds), coefficients=c,
                            poles=poles, spectral_abscissa=spectral_abscissa(poles), min_damping=min_damping(poles),
                            advice=tuple(_advice(lin, model, conds, gains)))
+
+
+# ---------------------------------------------------------------- the sampled loop (tuner.model.discrete)
+def classify_discrete(basis: _sampled.DiscreteBasis, K: np.ndarray, chunk: int = 1 << 13) -> np.ndarray:
+    """Stable (every |z| < e^{−αT}) or not, for a batch of gain vectors K (M, 2N); vectorised.
+
+    The leading coefficient must be positive (else a root is at or beyond z = −1), and the Routh
+    recursion of the normalised rows (:func:`tuner.analysis.routh.routh_stable_rows`) must pass; a zero
+    pivot gives inf/NaN, which counts as not stable.
+    """
+    K = np.atleast_2d(np.asarray(K, dtype=float))
+    Qt = np.ascontiguousarray(basis.Q.T)
+    p = basis.p0[:, None]
+    out = np.empty(K.shape[0], dtype=bool)
+    with _one_blas_thread(), np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for s in range(0, K.shape[0], chunk):
+            C = Qt @ K[s:s + chunk].T
+            C += p
+            # no positivity pre-filter: compacting the passing columns costs more than the recursion saves
+            C[1:] /= C[0]
+            out[s:s + chunk] = (C[0] > 0) & routh_stable_rows(C[1:])
+    return out
+
+
+def analyse_discrete(lin: LinearModel, gains: Gains) -> StabilityReport:
+    """The :class:`~tuner.stability.StabilityReport` of the sampled loop.
+
+    ``conditions`` are the Routh/Hurwitz conditions of the w-polynomial (its leading coefficient,
+    then those of the normalised polynomial); ``poles`` are s = ln(z)/T [1/s] of the eigenvalues of
+    Φ; the z-plane poles and the verdict from them are in ``robustness``-style extra JSON keys.
+    """
+    check_gain_magnitude(gains)
+    basis = _sampled.discrete_basis(lin)
+    T = basis.sample_time_s
+    c = basis.coefficients(np.asarray(gains.vector, float)[None, :])[0]
+    lead = float(c[0])
+    conds = [Condition("w_lead", lead, bool(lead > 0), "leading coefficient of the bilinear image P(w) (zero: a "
+                       "pole at z = -1)")]
+    if lead != 0:
+        conds += [Condition(x.name, x.value, x.ok, x.meaning.replace("s^", "w^") + " of P(w)/P_lead")
+                  for x in hurwitz_conditions(c / lead)]
+    stable = all(x.ok for x in conds)
+    z = _sampled.poles_z(lin, gains)
+    s = _sampled.z_to_s(z, T)
+    rate = _sampled.decay_rate(z, T)
+    zmax = float(np.max(np.abs(z)))
+    if stable:
+        advice = ["every root of the sampled loop lies inside the unit circle: the discrete closed loop is stable"]
+    else:
+        advice = [f"{x.name} = {x.value:.6g} must be > 0 ({x.meaning})" for x in conds if not x.ok]
+        advice.append(f"largest |z| = {zmax:.9g} >= 1: the sampled loop is unstable")
+    extra = {"z_poles": [[float(p.real), float(p.imag)] for p in z], "max_abs_z": zmax,
+             "sample_time_s": T, "decay_rate_1_s": rate,
+             "pole_map": "poles are s = ln(z)/T of the z-plane eigenvalues; spectral_abscissa = ln(max|z|)/T",
+             "bilinear_polynomial": {"variable": "w [1/s], z = (1 + w T/2)/(1 - w T/2)",
+                                     "coefficients": [float(x) for x in c]}}
+    return StabilityReport(model=_sampled.MODEL, at=lin.op.at, gains=gains, stable=stable, eig_stable=bool(zmax < 1),
+                           conditions=tuple(conds), coefficients=c, poles=s, spectral_abscissa=-rate,
+                           min_damping=_sampled.min_damping(z, T), advice=tuple(advice), robustness=extra)

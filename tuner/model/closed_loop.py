@@ -38,7 +38,7 @@ __all__ = [
     "closed_loop_basis", "closed_loop_matrix", "GainBox", "gain_box",
 ]
 
-MODELS = ("ideal", "servo", "full")
+MODELS = ("ideal", "servo", "full", "discrete")
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,8 @@ def default_model(lin_or_rig) -> str:
     """The model every command uses when none is asked for (one rule, one verdict).
 
     The parameter file's ``tuning.model`` when it names one, else the richest model the file
-    supports: ``full`` with a controller section, ``servo`` with a servo section, else ``ideal``.
+    supports: ``discrete`` (the sampled loop) with a controller and a servo section, ``servo`` with a
+    servo section, else ``ideal``.
     Accepts a :class:`~tuner.model.plant.LinearModel` or a :class:`~tuner.model.rig.Rig`.
     """
     rig = getattr(lin_or_rig, "rig", lin_or_rig)
@@ -102,13 +103,16 @@ def default_model(lin_or_rig) -> str:
     if tuning is not None and tuning.model:
         return tuning.model
     if rig.controller is not None:
-        return "full"
+        return "discrete"
     return "servo" if rig.servo is not None else "ideal"
 
 
 def _check_model(lin: LinearModel, model: str) -> None:
     if model not in MODELS:
         raise TunerInputError("--model", "model", f"must be one of {', '.join(MODELS)}", model)
+    if model == "discrete":     # the sampled loop (tuner.model.discrete)
+        from .discrete import check_discrete
+        check_discrete(lin)
     if model == "servo" and lin.rig.servo is None:
         raise TunerInputError(lin.rig.source, "servo", "is required for --model servo (the file has no servo "
                               "section)", show_value=False)
@@ -164,8 +168,15 @@ def _pad(p: np.ndarray, n: int) -> np.ndarray:
 
 
 def closed_loop_basis(lin: LinearModel, model: str = "ideal") -> ClosedLoopBasis:
-    """The affine-in-gains closed-loop polynomial for ``model`` (see module docstring)."""
+    """The affine-in-gains closed-loop polynomial for ``model`` (see module docstring).
+
+    ``discrete``: a :class:`tuner.model.discrete.DiscreteBasis` in the bilinear variable w (not monic in
+    the gains; :func:`tuner.analysis.stability.classify` and ``analyse`` dispatch on it).
+    """
     _check_model(lin, model)
+    if model == "discrete":
+        from .discrete import discrete_basis
+        return discrete_basis(lin)  # type: ignore[return-value]  # duck-typed: p0, Q, degree, coefficients
     Ds = [np.array([1.0, g, -a]) for a, g in zip(lin.a, lin.gamma)]
     D = np.array([1.0])
     for d in Ds:
@@ -209,6 +220,10 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
     for ``full``: the Padé delay state, then the derivative-filter state.
     """
     _check_model(lin, model)
+    if model == "discrete":
+        raise TunerInputError("api", "model", "closed_loop_matrix is the continuous loop; the sampled loop's "
+                              "transition matrix is tuner.model.discrete.closed_loop_matrix (its poles are z, not s)",
+                              model)
     N = lin.n_balls
     kp, kd = np.asarray(gains.kp, float), np.asarray(gains.kd, float)
     A, B = lin.A, lin.B

@@ -105,7 +105,7 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
     radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
         {"value": None, "reason": "the closed loop is unstable"}
     rep = dataclasses.replace(rep, robustness={
-        "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
+        **(rep.robustness or {}), "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
         "robustness_radius": radius["value"], "robustness": radius})
     out = rep.to_json(rig.ball_names)
     out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
@@ -332,7 +332,7 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
                                allow_failed_validation=args.allow_failed_validation,
                                progress=progress if args.trials else None)
     except ExportRefused as exc:
-        return {"ok": False, "reason": str(exc), "out": None, "model": "full"}, False
+        return {"ok": False, "reason": str(exc), "out": None, "model": "discrete"}, False
     write_export(content, args.out, force=args.force, inputs=inputs)
     v = content["validation"]
     return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
