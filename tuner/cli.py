@@ -212,6 +212,13 @@ def _progress(i: int, n: int) -> None:
         print(f"\rtuner: start {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
 
+def _survive_progress(i: int, n: int) -> None:
+    from .interrupt import check
+    check()
+    if sys.stderr.isatty():
+        print(f"\rtuner: CMA-ES generation {i}" + (f"/{n}" if n else ""), end="", file=sys.stderr, flush=True)
+
+
 def tune_report(args) -> tuple[dict, int]:
     from .rig import load_rig
     from .tuning import problem_from_rig, tune
@@ -222,18 +229,25 @@ def tune_report(args) -> tuple[dict, int]:
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
                             min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
-                            formulation=args.formulation)
+                            formulation=args.formulation, survive=args.survive, fixed_filter=args.fixed_filter)
     from .fileio import atomic_write_text
     _check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
-    res = tune(prob, method=args.method, progress=_progress, simulate=not args.no_simulate)
+    res = tune(prob, method=args.method, progress=_survive_progress if prob.objective == "survive" else _progress,
+               simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
     rep.setdefault("model", prob.model)
+    if rig.controller is not None:
+        rep["file_derivative_filter_s"] = rig.controller.derivative_filter_s
     content = refused = None
     if res.ok and args.export:              # built (and validated) before anything is written
         from .export import ExportRefused, build_export, write_export
         try:
-            content = build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec())
+            from .tuning.survive import with_filter
+            tau = res.metrics.get("derivative_filter_s")     # the τ the design was tuned with, written to the file
+            content = build_export(rig if tau is None else with_filter(rig, tau), res.gains,
+                                   timestamp=args.timestamp,
+                                   spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
         except ExportRefused as exc:
             refused = str(exc)
     out_existed = bool(args.out) and os.path.lexists(args.out)
@@ -313,10 +327,24 @@ def _print_tune(rep: dict) -> None:
               f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3"
               + ("; stopped early: the structural limit is reached, so the optimum is global"
                  if ms.get("stopped_at_structural_limit") else ""))
+    if rep.get("derivative_filter_s") is not None:
+        print(f"derivative filter τ = {rep['derivative_filter_s'] * 1e3:.4g} ms (tuned; the file has "
+              f"{rep.get('file_derivative_filter_s', 0) * 1e3:.4g} ms)")
+    surv = rep.get("survival")
+    if surv:
+        print("survives (worst case, each ball, both signs): " + ", ".join(
+            f"{k} {e['max_magnitude']:.3g} {e['unit']} ({e['ball']} {e['sign']}: {e['failure_mode']}, {e['bound_by']})"
+            for k, e in surv["worst"].items() if e["max_magnitude"] is not None))
+    st = rep.get("solver_stats") or {}
+    if sp["objective"] == "survive" and "generations" in st:
+        print(f"search: {st.get('evaluations')} candidates ({st.get('candidates_simulated')} simulated) in "
+              f"{st.get('generations')} CMA-ES generations from {len(st.get('starts', []))} NLP starts, "
+              f"{st.get('wall_time_s', 0):.3g} s")
     sim = (rep.get("certificate") or {}).get("simulation")
     if sim and sim.get("ran"):
-        print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (rest with quantisation and a "
-              f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s)")
+        print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (" + (
+            sim["test"] if sim.get("step_m") is None and sim.get("test") else f"rest with quantisation and a "
+            f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s") + ")")
     elif sim:
         print(f"nonlinear simulation: NOT RUN — {sim['reason']}")
     if rep.get("out"):
@@ -723,7 +751,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "infeasible is a proof that no gains exist.",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_status_epilog())
     t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
-    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius"),
+    t.add_argument("--survive", action="append", metavar="KIND:MAGNITUDE",
+                   help="survival constraint of any objective (repeatable): survive KIND (sensor, reference: m; "
+                        "force: N; impulse: N·s) of MAGNITUDE on each ball, both signs, in the nonlinear simulation")
+    t.add_argument("--fixed-filter", action="store_true",
+                   help="--objective survive keeps the file's derivative filter τ (default: τ is tuned too)")
+    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "
                    "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform relative "

@@ -460,6 +460,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
                       kd=tuple(float(b["kd_rad_s_per_m"]) for b in content["balls"]))
     except (KeyError, TypeError, ValueError) as exc:
         return reasons + [f"balls: gains unreadable ({exc.__class__.__name__})"]
+    rig = _with_file_filter(rig, content)      # τ is a design variable (tune --objective survive), like the gains
     want = _determined(rig, gains)
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
     for key, w in want.items():
@@ -475,6 +476,24 @@ def check_against_rig(content: dict, rig) -> list[str]:
                        f"has a root with real part {roots.real.max():.6g} 1/s (unstable)")
     reasons += _check_validation_figures(content.get("validation"), lin, gains)
     return list(dict.fromkeys(reasons))
+
+
+def _with_file_filter(rig, content):
+    """The rig with the file's derivative filter τ when the file declares it tuned (else the rig's own).
+
+    ``tune --objective survive`` tunes τ with the gains; its export records the τ in
+    ``provenance.objective_and_constraints.derivative_filter_s``. Any other τ than the parameter file's is
+    compared against the parameter file (and refused).
+    """
+    import dataclasses
+    try:
+        tau = float(content["derivative_filter"]["time_constant_s"])
+        declared = float(content["provenance"]["objective_and_constraints"]["derivative_filter_s"])
+    except (KeyError, TypeError, ValueError):
+        return rig
+    if not (math.isfinite(tau) and tau > 0 and tau == declared) or tau == rig.controller.derivative_filter_s:
+        return rig
+    return rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=tau))
 
 
 def _check_validation_figures(v, lin, gains) -> list[str]:

@@ -155,13 +155,19 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
     ``progress(i, n)`` is called after each start.
     """
     res = _tune(problem, method, progress)
+    tau = res.metrics.get("derivative_filter_s") if res.ok else None
+    if res.ok and problem.survive and problem.objective != "survive":
+        from .survive import reject_unsurvived
+        res = reject_unsurvived(problem, res)
     if res.ok and not simulate:
         res.certificate["simulation"] = {"ran": False, "passed": None,
                                          "reason": "not verified by simulation: skipped on request (--no-simulate)"}
     elif res.ok:
         from dataclasses import replace as _replace
         from ..simulate import validate_design
-        v = validate_design(problem.rig, res.gains)      # ran: False with the reason when a section is missing
+        from .survive import with_filter
+        rig_v = problem.rig if tau is None else with_filter(problem.rig, tau)     # the design's own τ
+        v = validate_design(rig_v, res.gains)      # ran: False with the reason when a section is missing
         res.certificate["simulation"] = v
         if v["ran"] and not v["passed"]:
             point = best_point(problem, [res.gains.vector])
@@ -195,6 +201,10 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         return _center(problem, method)
     if problem.objective == "radius":
         return _radius(problem, method, progress)
+    if problem.objective == "survive":
+        from .survive import solve_survive
+        return solve_survive(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
+                             progress=progress)
     if method == "cvxpy":
         res = solve_lmi_checked(problem, deadline)
         if not res.ok:

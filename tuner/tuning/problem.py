@@ -28,7 +28,7 @@ from ..stability import Gains, closed_loop_matrix, default_model, min_damping, s
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
            "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point", "problem_from_rig"]
 
-OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
+OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius", "survive")
 # NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or
 # (auto) the factored one with the Routh one as fallback when no factored start verifies
 FORMULATIONS = ("auto", "factor", "routh")
@@ -59,7 +59,11 @@ class TuningProblem:
         "robust" (max α s.t. ζ ≥ ζ_min on every vertex of the uncertainty box),
         "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design),
         "margin" (max the disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min),
-        "radius" (max the uniform relative box ρ on m, k, θ0 whose vertices all meet the spec).
+        "radius" (max the uniform relative box ρ on m, k, θ0 whose vertices all meet the spec),
+        "survive" (max the worst survivable disturbance, gains and derivative filter τ, s.t. ζ ≥ ζ_min and the
+        other bounds; :mod:`.survive`).
+    survive : ``--survive KIND:MAGNITUDE`` constraints (:class:`.survive.SurviveConstraint`) of any objective.
+    fixed_filter : the survive objective keeps the file's τ.
     """
 
     rig: Rig
@@ -78,6 +82,8 @@ class TuningProblem:
     min_disk_margin: float | None = None
     max_noise_rad: float | None = None
     formulation: str = "auto"
+    survive: tuple = ()
+    fixed_filter: bool = False
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
@@ -107,7 +113,8 @@ class TuningProblem:
                 "min_decay_1_s": self.min_decay, "max_natural_frequency_rad_s": self.max_natural_frequency,
                 "max_static_sensitivity": self.max_static_sensitivity, "min_disk_margin": self.min_disk_margin,
                 "max_noise_angle_rms_rad": self.max_noise_rad, "kp_bound_rad_per_m": self.kp_bound,
-                "kd_bound_rad_s_per_m": self.kd_bound}
+                "kd_bound_rad_s_per_m": self.kd_bound,
+                "survive": [{"kind": c.kind, "magnitude": c.magnitude} for c in self.survive]}
 
 
 @dataclass
@@ -157,6 +164,8 @@ class TuningResult:
             "pole_units": "1/s",
             "worst_vertex": m.get("worst_vertex"),
             "robustness_radius": m.get("robustness_radius"),
+            "derivative_filter_s": m.get("derivative_filter_s"), "derivative_filter_units": "s",
+            "survival": m.get("survival"),
             "limits": self.limits, "multistart": self.multistart,
             "solver_stats": self.solver_stats, "certificate": self.certificate,
             "proof": self.status == "infeasible", "best_point": self.best_point or None,
@@ -263,7 +272,7 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
         where = "nominal plant" if idx == 0 else f"uncertainty vertex {idx}"
         if m["decay_rate_1_s"] <= 0:
             failures.append(f"unstable at the {where} (spectral abscissa {-m['decay_rate_1_s']:.6g} 1/s)")
-        if p.objective in ("decay", "robust", "margin") and m["min_damping"] < p.min_damping - tol:
+        if p.objective in ("decay", "robust", "margin", "survive") and m["min_damping"] < p.min_damping - tol:
             failures.append(f"damping {m['min_damping']:.6g} < {p.min_damping} at the {where}")
         if p.objective == "center":
             continue      # the centre design promises stability (checked above) and the box, nothing more
@@ -353,6 +362,8 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     for k, v in overrides.items():
         if v is not None:
             base[k] = v
+    from .survive import parse_survive
+    base["survive"] = parse_survive(base.get("survive"))
     for k in ("max_natural_frequency", "max_static_sensitivity"):   # inf clears a bound of the file
         if base[k] is not None and math.isinf(base[k]):
             base[k] = None

@@ -1,0 +1,114 @@
+"""Research for #14 part 4/5: how large a sensor offset / reference step can a PD design on sun2018 survive?
+
+Stage `grid`: NLP designs (decay objective of the file's spec, damping objective at lower decay targets) at
+several derivative filters τ, all scored in one vectorised survival envelope (sensor + reference, both balls,
+both signs). Stage `cma`: CMA-ES over (kp1, kd1, kp2, kd2, log τ) from the best of them, one generation = one
+vectorised envelope (tuner.tuning.survive). Stage `verify`: the full envelope (1 s, 2 %) of given designs.
+
+    .venv/bin/python scripts/survival_search.py grid --taus 2e-3,5e-3,10e-3,20e-3 --decays 5,10,20
+    .venv/bin/python scripts/survival_search.py cma --generations 20 --popsize 12
+    .venv/bin/python scripts/survival_search.py verify --design "kp1,kd1,kp2,kd2,tau"
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from tuner.rig import load_rig
+from tuner.tuning import problem_from_rig
+from tuner.tuning.survive import (_nlp_starts, default_variants, eigen_check, population_envelope, score_envelope, solve_survive,
+                                  with_filter)
+from tuner.survival import survival_envelope
+
+KINDS = ("sensor", "reference")
+
+
+def describe(rig, K, T, env, i, res):
+    m = res.metrics
+    w = env.worst(i)
+    return {"gains": [float(x) for x in K], "tau_s": float(T), "decay_1_s": m["decay_rate_1_s"],
+            "min_damping": m["min_damping"], "S": m["static_sensitivity"],
+            "worst_um": {k: (e["max_magnitude"] or 0) * 1e6 for k, e in w.items()},
+            "worst_case": {k: f"{e['ball']}{e['sign']} {e['failure_mode']} / {e['bound_by']}" for k, e in w.items()},
+            "rest_jitter_um": {n: v * 1e6 for n, v in env.rest[i]["rest_jitter_m"].items()}}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("stage", choices=("grid", "cma", "verify"))
+    ap.add_argument("--params", default="problems/sun2018.yaml")
+    ap.add_argument("--taus", default="5e-3,4e-3,3e-3")
+    ap.add_argument("--decays", default="5,10,20")
+    ap.add_argument("--min-damping", type=float, default=None)
+    ap.add_argument("--max-static-sensitivity", type=float, default=None)
+    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--tolerance", type=float, default=0.05)
+    ap.add_argument("--generations", type=int, default=20)
+    ap.add_argument("--popsize", type=int, default=12)
+    ap.add_argument("--time-limit", type=float, default=600)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fixed-filter", action="store_true")
+    ap.add_argument("--design", action="append", default=[])
+    ap.add_argument("--out")
+    a = ap.parse_args()
+    rig = load_rig(a.params)
+    prob = problem_from_rig(rig, min_damping=a.min_damping, max_static_sensitivity=a.max_static_sensitivity,
+                            time_limit_s=a.time_limit, seed=a.seed)
+    t0 = time.perf_counter()
+    out = {}
+    if a.stage == "grid":
+        taus = [float(x) for x in a.taus.split(",")]
+        decays = [float(x) for x in a.decays.split(",") if x]
+        starts = _nlp_starts(prob, taus, default_variants(prob), time.perf_counter() + a.time_limit)
+        print(f"{len(starts)} NLP designs in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        K = np.array([s[0] for s in starts])
+        T = np.array([s[1] for s in starts])
+        ok, res, _ = eigen_check(prob, K, T)
+        env = population_envelope(rig, K, T, KINDS, tolerance=a.tolerance, duration_s=a.duration)
+        rows = []
+        for i, s in enumerate(starts):
+            d = describe(rig, K[i], T[i], env, i, res[i])
+            d["label"] = s[2]
+            rows.append(d)
+            print(f"{s[2]:28s} α={d['decay_1_s']:6.2f} ζ={d['min_damping']:.3f} S={d['S']:6.1f} "
+                  f"sensor {d['worst_um']['sensor']:6.2f} µm ({d['worst_case']['sensor']}), reference "
+                  f"{d['worst_um']['reference']:6.2f} µm ({d['worst_case']['reference']}), jitter "
+                  + ", ".join(f"{v:.0f}" for v in d["rest_jitter_um"].values()) + " µm")
+        out = {"stage": "grid", "rows": rows, "envelope_wall_s": env.wall_time_s, "trials": env.trials_simulated}
+    elif a.stage == "cma":
+        prob2 = prob if a.min_damping is not None else prob
+        r = solve_survive(prob2, fixed_filter=a.fixed_filter, popsize=a.popsize, generations=a.generations, kinds=KINDS,
+                          start_taus_s=[float(x) for x in a.taus.split(",")],
+                          search_duration_s=a.duration,
+                          progress=lambda i, n: print(f"gen {i}/{n} {time.perf_counter() - t0:.0f} s",
+                                                      file=sys.stderr))
+        out = {"stage": "cma", "status": r.status, "reason": r.reason, "objective_um": (r.objective_value or 0) * 1e6,
+               "gains": None if r.gains is None else r.gains.vector.tolist(), "metrics": {k: v for k, v in r.metrics.items()
+                                                                                          if k != "static_sensitivity_matrix"},
+               "solver_stats": r.solver_stats}
+        print(json.dumps(out, default=str, indent=1)[:6000])
+    else:
+        D = np.array([[float(x) for x in d.split(",")] for d in a.design])
+        K, T = D[:, :4], D[:, 4]
+        ok, res, _ = eigen_check(prob, K, T)
+        env = survival_envelope(rig, K, kinds=KINDS, tolerance=0.02, derivative_filter_s=T, predict=True)
+        rows = [describe(rig, K[i], T[i], env, i, res[i]) | {"entries": env.entries(i)} for i in range(len(K))]
+        for d in rows:
+            print(json.dumps({k: v for k, v in d.items() if k != "entries"}))
+            for e in d["entries"]:
+                print("   ", e["kind"], e["ball"], e["sign"], e["max_magnitude"], e["failure_mode"], e["bound_by"],
+                      e.get("predicted_max_magnitude"), e.get("predicted_bound_by"))
+        out = {"stage": "verify", "rows": rows}
+    out["wall_s"] = time.perf_counter() - t0
+    print(f"wall {out['wall_s']:.1f} s", file=sys.stderr)
+    if a.out:
+        with open(a.out, "w") as f:
+            json.dump(out, f, default=str, indent=1)
+
+
+if __name__ == "__main__":
+    main()

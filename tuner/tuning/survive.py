@@ -1,0 +1,481 @@
+"""Tune for survival: maximise the worst disturbance the nonlinear rig survives (``--objective survive``).
+
+The objective of a design (gains and derivative filter τ) is the **worst survivable magnitude** of
+the target disturbance kinds: for each kind, the smallest :func:`tuner.survival.survival_envelope`
+``max_magnitude`` over every target ball and both signs; over several kinds, the smallest of those
+relative to each kind's reference magnitude (the file's ``tuning.disturbances`` magnitude of that
+kind, else the ``--survive`` magnitude, else the envelope's first guess), reported in SI when every
+kind has the same unit. Target kinds: ``tuning.disturbances``'s kinds of the parameter file, else
+``--survive``'s, else sensor offsets (every ball, both signs).
+
+**Constraints**: the problem's other bounds (damping ζ_min, decay α_min, ω_max, static
+sensitivity, gain box, disk margin, noise) checked by eigenvalues (:func:`tuner.tuning.problem.verify`)
+on the model of the problem with the candidate's τ, and every ``--survive KIND:MAGNITUDE`` constraint
+(each ball, both signs, simulated). A candidate that fails the eigenvalue check is not simulated.
+
+**Search** (decision variables: the gains, and τ unless ``fixed_filter``):
+
+1. NLP starts (CasADi, the existing backends): the ``decay`` design of the problem's spec, the
+   ``damping`` designs at lower decay targets, each at the file's τ and at longer ones; with the
+   shipped design's own constraints. They are scored in one vectorised envelope.
+2. CMA-ES (the ``cma`` package) from the best starts: gains scaled by the start's magnitudes, log τ;
+   each generation is **one** vectorised envelope of every candidate that passes the eigenvalue check
+   (unstable or out of spec: penalty below any feasible value). The search envelope is coarse
+   (``search_tolerance``, ``search_duration_s``); the winner is re-verified by the full envelope at
+   ``tolerance`` (bisection, 1 s runs as ``tuner survive``), and a winner whose verified value falls
+   below a verified runner-up yields to it.
+
+Reproducible with ``problem.seed`` (start points and CMA-ES); honours ``problem.time_limit_s``
+(status ``time_limit`` when no verified design meets the constraints before it).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import TunerInputError
+from ..stability import Gains
+
+__all__ = ["SurviveConstraint", "parse_survive", "with_filter", "eigen_check", "target_kinds", "score_envelope",
+           "population_envelope", "survive_check", "solve_survive", "TAU_BOUNDS_S"]
+
+#: the range of the derivative filter τ the search explores [s]
+TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
+
+
+@dataclass(frozen=True)
+class SurviveConstraint:
+    """``--survive KIND:MAGNITUDE``: survive ``magnitude`` [m, N or N·s] of ``kind`` on every ball, both signs."""
+
+    kind: str
+    magnitude: float
+
+    def label(self) -> str:
+        from ..survival import UNITS
+        return f"{self.kind}:{self.magnitude:g} {UNITS[self.kind]}"
+
+
+def parse_survive(items, source: str = "--survive") -> tuple[SurviveConstraint, ...]:
+    """Parse ``KIND:MAGNITUDE`` strings (or pass through constraints); bad input raises TunerInputError."""
+    from ..survival import SURVIVAL_KINDS, UNITS
+    out = []
+    for it in items or ():
+        if isinstance(it, SurviveConstraint):
+            kind, mag = it.kind, it.magnitude
+        else:
+            text = str(it)
+            if text.count(":") != 1:
+                raise TunerInputError(source, "survive", "must be KIND:MAGNITUDE (e.g. sensor:10e-6)", text)
+            kind, mag = (s.strip() for s in text.split(":"))
+        if kind not in SURVIVAL_KINDS:
+            raise TunerInputError(source, "kind", f"must be one of {', '.join(SURVIVAL_KINDS)}", kind)
+        try:
+            m = float(mag)
+        except (TypeError, ValueError):
+            raise TunerInputError(source, f"{kind} magnitude", f"must be a number in {UNITS[kind]}", mag) from None
+        if not (math.isfinite(m) and m > 0):
+            raise TunerInputError(source, f"{kind} magnitude", f"must be finite and > 0 ({UNITS[kind]})", mag)
+        out.append(SurviveConstraint(kind, m))
+    return tuple(out)
+
+
+def with_filter(rig, tau: float):
+    """The rig with the derivative filter τ [s] (the file's other controller settings kept)."""
+    return rig.replace(controller=replace(rig.controller, derivative_filter_s=float(tau)))
+
+
+def eigen_check(problem, K: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, list, np.ndarray]:
+    """Per candidate (gains K (P, 2N), τ (P,)): passes the problem's eigenvalue checks, the verified result,
+    and a violation measure (0 when it passes; the search's penalty grows with it).
+
+    The check is :func:`tuner.tuning.problem.verify` of the problem with the candidate's τ, with the
+    damping bound of the ``decay`` objective (``survive`` keeps ζ ≥ ζ_min as a constraint). The
+    violation sums the relative shortfalls of stability, decay, damping, static sensitivity and box.
+    """
+    from .problem import TuningResult, metrics, verify
+    ok = np.zeros(len(K), bool)
+    viol = np.zeros(len(K))
+    res = []
+    base = replace(problem, objective="decay")
+    box = np.tile([problem.kp_bound, problem.kd_bound], problem.rig.n_balls)
+    for i, (k, t) in enumerate(zip(K, tau)):
+        p = replace(base, rig=with_filter(problem.rig, t))
+        with np.errstate(all="ignore"):
+            r = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(k)))
+            ok[i] = r.ok and np.all(np.isfinite(k))
+            if not ok[i]:
+                m = metrics(p.nominal(), Gains.from_vector(k), p.model)
+                a, z, S = m["decay_rate_1_s"], m["min_damping"], m["static_sensitivity"]
+                v = 1e-3 + max(0.0, -a) / 10 + (1.0 if a <= 0 else 0.0)
+                v += max(0.0, p.min_decay - a) / max(p.min_decay, 1.0) + max(0.0, p.min_damping - z)
+                if p.max_static_sensitivity:
+                    v += max(0.0, (S if math.isfinite(S) else 1e9) / p.max_static_sensitivity - 1)
+                v += float(np.sum(np.maximum(0.0, np.abs(k) / box - 1)))
+                viol[i] = min(v, 1e3) if math.isfinite(v) else 1e3
+        res.append(r)
+    return ok, res, viol
+
+
+def target_kinds(rig, constraints=()) -> tuple[str, ...]:
+    """The kinds the objective maximises: the file's ``tuning.disturbances``, else ``--survive``'s, else sensor."""
+    kinds = [d.kind for d in rig.tuning.disturbances] or [c.kind for c in constraints] or ["sensor"]
+    return tuple(dict.fromkeys(kinds))
+
+
+def reference_magnitudes(rig, kinds, constraints=()) -> np.ndarray:
+    """Per kind, the magnitude the objective is measured against (see the module docstring)."""
+    from ..survival import _first_guess
+    out = []
+    for k in kinds:
+        m = [d.magnitude for d in rig.tuning.disturbances if d.kind == k] + [c.magnitude for c in constraints
+                                                                             if c.kind == k]
+        out.append(max(m) if m else min(_first_guess(rig, k, j) for j in range(rig.n_balls)))
+    return np.array(out)
+
+
+def score_envelope(env, kinds, ref: np.ndarray) -> np.ndarray:
+    """Objective per design: the smallest worst-magnitude/reference over ``kinds``, times the first reference
+    when every kind has the same unit (then it is a magnitude in that unit)."""
+    from ..survival import UNITS
+    W = env.worst_magnitudes(list(kinds))                 # (designs, kinds)
+    rel = np.min(W / ref[None, :], axis=1)
+    same_unit = len({UNITS[k] for k in kinds}) == 1
+    return rel * (ref[0] if same_unit else 1.0)
+
+
+def population_envelope(rig, K: np.ndarray, tau: np.ndarray, kinds, *, tolerance: float = 0.05,
+                        duration_s: float = 1.0, check_below: float = 0.8, points: int = 6, max_rounds: int = 12):
+    """One vectorised :func:`tuner.survival.survival_envelope` of every design (rows of K, τ per design)."""
+    from ..survival import survival_envelope
+    return survival_envelope(rig, np.asarray(K, float), kinds=kinds, tolerance=tolerance, duration_s=duration_s,
+                             derivative_filter_s=np.asarray(tau, float), check_below=check_below, points=points,
+                             max_rounds=max_rounds, predict=False)
+
+
+def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_s: float = 1.0,
+                  step_time_s: float = 0.1) -> tuple[np.ndarray, list]:
+    """Per design: survives every ``--survive`` constraint (each ball, both signs; one vectorised run)?
+
+    Same rule as :func:`tuner.survival.check_disturbance_spec` (rest jitter from 8 rest trials,
+    survived = levitated and at rest). Returns (passes (D,), failures per design).
+    """
+    from ..simulate import Step, controller_config
+    from ..survival import REST_TRIALS, _mode, _rest_steps, _run, rest_metrics, survivable
+    K = np.atleast_2d(np.asarray(K, float))
+    D, N = K.shape[0], rig.n_balls
+    tau = np.broadcast_to(np.asarray(tau, float), (D,))
+    kp, kd = K[:, 0::2], K[:, 1::2]
+    config = controller_config(rig, Gains.from_vector(K[0]))
+    steps, design_of, labels = [], [], []
+    for d in range(D):
+        steps += _rest_steps(rig, len(design_of))
+        design_of += [d] * REST_TRIALS
+    for d in range(D):
+        for c in constraints:
+            for j in range(N):
+                for s in (1, -1):
+                    steps.append(Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)))
+                    labels.append((d, f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}"))
+                    design_of.append(d)
+    design_of = np.array(design_of)
+    r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
+    groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
+    rest = rest_metrics(rig, r, groups)
+    jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
+    ok = survivable(rig, r, jit[design_of])
+    passes = np.array([rest[d]["levitated"] for d in range(D)])
+    fails = [[] if rest[d]["levitated"] else ["at rest: lost"] for d in range(D)]
+    for i, (d, lab) in enumerate(labels):
+        t = D * REST_TRIALS + i
+        if not ok[t]:
+            passes[d] = False
+            fails[d].append(f"{lab}: {_mode(r.failure[t]) if r.failure[t] else 'still moving at the end'}")
+    return passes, fails
+
+
+def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *, ladder=None,
+                  duration_s: float = 0.6, step_time_s: float = 0.1) -> tuple[np.ndarray, dict]:
+    """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one vectorised run.
+
+    For every design, kind, ball and sign the magnitudes ``ref_k · ladder`` are simulated together
+    with the design's 8 rest trials (the same rule as :func:`tuner.survival.survival_envelope`:
+    levitated and at rest within the rest band of the design's own rest jitter). A case's value is
+    the largest ladder magnitude with every ladder magnitude up to it survived; the design's value,
+    relative to ``ref``, is the smallest over its cases and kinds, plus a tie-break
+    ``0.01 · (fraction of all its ladder trials survived)`` so that the search sees progress between
+    rungs. Returns (values (D,), details).
+    """
+    from ..simulate import Step, controller_config
+    from ..survival import REST_TRIALS, _rest_steps, _run, rest_metrics, survivable
+    ladder = np.asarray(LADDER if ladder is None else ladder, float)
+    K = np.atleast_2d(np.asarray(K, float))
+    D, N = K.shape[0], rig.n_balls
+    kp, kd = K[:, 0::2], K[:, 1::2]
+    config = controller_config(rig, Gains.from_vector(K[0]))
+    steps, design_of = [], []
+    for d in range(D):
+        steps += _rest_steps(rig, len(design_of))
+        design_of += [d] * REST_TRIALS
+    cases = [(ki, k, j, s) for ki, k in enumerate(kinds) for j in range(N) for s in (1, -1)]
+    first = len(design_of)
+    for d in range(D):
+        for ki, k, j, s in cases:
+            for m in ladder:
+                steps.append(Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)))
+                design_of.append(d)
+    design_of = np.array(design_of)
+    r = _run(rig, config, kp, kd, np.broadcast_to(np.asarray(tau, float), (D,)), design_of, steps, duration_s)
+    rest = rest_metrics(rig, r, [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)])
+    jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
+    ok = survivable(rig, r, jit[design_of])[first:].reshape(D, len(cases), len(ladder))
+    run = np.cumprod(ok, axis=2)                          # survived every rung up to this one
+    top = np.where(run.any(axis=2), ladder[np.maximum(run.sum(axis=2) - 1, 0)], 0.0)      # (D, cases)
+    vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2))
+    rest_ok = np.array([x["levitated"] for x in rest])
+    vals = np.where(rest_ok, vals, 0.0)
+    return vals, {"trials": len(design_of), "trial_seconds": len(design_of) * duration_s, "rest": rest,
+                  "case_top": top}
+
+
+#: rungs of the search's ladder, relative to the reference magnitude of each kind
+LADDER = 2.0 ** (np.arange(-6, 5) / 3.0)
+
+
+# ---------------------------------------------------------------- the search
+def _nlp_starts(problem, taus, variants, deadline) -> list[tuple[np.ndarray, float, str]]:
+    """Verified NLP designs (gains, τ, label): per τ, the problem's decay design and ``variants`` of it.
+
+    A variant is a dict of TuningProblem overrides (e.g. a higher ζ_min), each at least as strict as
+    the problem, so every start meets the problem's constraints.
+    """
+    from . import _tune
+    out = []
+    for tau in taus:
+        rig = with_filter(problem.rig, tau)
+        for kw in [{}] + list(variants):
+            left = deadline - time.perf_counter()
+            if left <= 1:
+                return out
+            p = replace(problem, rig=rig, objective="decay", starts=min(problem.starts, 8),
+                        time_limit_s=min(left, 60.0), **kw)
+            try:
+                r = _tune(p, "auto")
+            except TunerInputError:
+                continue
+            if r.ok:
+                out.append((r.gains.vector, float(tau), "decay" + "".join(f" {k}={v:g}" for k, v in kw.items())
+                            + f" τ={tau * 1e3:g} ms"))
+    return out
+
+
+def default_variants(problem) -> list[dict]:
+    """Start variants: stricter damping (ζ_min + 0.1, + 0.2), a tighter static sensitivity (0.6×)."""
+    v = [{"min_damping": min(problem.min_damping + 0.1, 0.95)}, {"min_damping": min(problem.min_damping + 0.2, 0.95)}]
+    if problem.max_static_sensitivity:
+        v.append({"max_static_sensitivity": 0.6 * problem.max_static_sensitivity})
+    return v
+
+
+def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsize: int = 12,
+                  generations: int | None = None, search_duration_s: float = 0.6,
+                  tolerance: float = 0.02, variants=None, start_taus_s=None, extra_starts=(),
+                  progress=None, seed: int | None = None, kinds=None):
+    """Maximise the worst survivable magnitude (module docstring); returns a verified TuningResult."""
+    import cma
+
+    from .problem import TuningResult, best_point
+    from ..survival import UNITS, require_sections, survival_envelope
+
+    t0 = time.perf_counter()
+    deadline = t0 + problem.time_limit_s
+    rig = problem.rig
+    require_sections(rig)
+    constraints = parse_survive(constraints)
+    kinds = target_kinds(rig, constraints) if kinds is None else tuple(kinds)
+    ref = reference_magnitudes(rig, kinds, constraints)
+    unit = ref[0] if len({UNITS[k] for k in kinds}) == 1 else 1.0
+    tau0 = rig.controller.derivative_filter_s
+    seed = problem.seed if seed is None else seed
+    N = rig.n_balls
+    n_eval = 0
+    stats = {"kinds": list(kinds), "reference_magnitudes": ref.tolist(), "starts": [], "generations": 0,
+             "candidates_evaluated": 0, "candidates_simulated": 0, "simulate_calls": 0, "trial_seconds": 0.0,
+             "fixed_filter": fixed_filter, "popsize": popsize, "seed": seed}
+    # -- 1. NLP starts
+    taus = [tau0] if (fixed_filter or start_taus_s == ()) else list(start_taus_s or (tau0, 2 * tau0))
+    starts = [(np.asarray(k, float), tau0 if fixed_filter else float(t), lab) for k, t, lab in extra_starts]
+    starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants, deadline)
+    if not starts:
+        return TuningResult(status="time_limit" if time.perf_counter() > deadline else "no_solution_found",
+                            problem=problem, method="survive (NLP starts + CMA-ES)",
+                            reason="no NLP start design verified for the problem's constraints", solver_stats=stats)
+    K0 = np.array([s[0] for s in starts])
+    T0 = np.array([s[1] for s in starts])
+    ok0, _, _ = eigen_check(problem, K0, T0)
+    keep = np.flatnonzero(ok0)
+    best = {"value": -math.inf, "K": None, "tau": None, "label": None}
+    history = []           # (value, K, tau) of every feasible simulated candidate
+
+    def evaluate(K, T, label=None):
+        nonlocal n_eval
+        ok, _, viol = eigen_check(problem, K, T)
+        vals = -1.0 - viol             # out of spec: below every feasible value, graded by the violation
+        stats["candidates_evaluated"] += len(K)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s)
+            v = v * unit
+            stats["simulate_calls"] += 1
+            stats["candidates_simulated"] += idx.size
+            stats["trial_seconds"] += det["trial_seconds"]
+            if constraints:
+                passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s)
+                v = np.where(passes, v, np.minimum(v, 0.0) - 0.5)     # infeasible: below any feasible value
+            vals[idx] = v
+            for i, vi in zip(idx, v):
+                history.append((float(vi), K[i].copy(), float(T[i])))
+                if vi > best["value"]:
+                    best.update(value=float(vi), K=K[i].copy(), tau=float(T[i]), label=label)
+        n_eval += len(K)
+        return vals, ok
+
+    if keep.size:
+        v0, _ = evaluate(K0[keep], T0[keep], "start")
+        for i, v in zip(keep, v0):
+            stats["starts"].append({"label": starts[i][2], "gains": K0[i].tolist(), "derivative_filter_s": T0[i],
+                                    "start_value": float(v), "best_value": float(v)})
+    if progress is not None:
+        progress(0, generations or 0)
+    # -- 2. CMA-ES from the best starts (restarts while time is left)
+    order = sorted(range(len(stats["starts"])), key=lambda i: -stats["starts"][i]["start_value"])
+    gen_total = 0
+    rng_seed = int(seed) % (2 ** 31 - 2) + 1
+    box = np.tile([problem.kp_bound, problem.kd_bound], N)
+    budget = generations
+    for rank, si in enumerate(order[:3]):
+        if time.perf_counter() > deadline or (budget is not None and gen_total >= budget):
+            break
+        st = stats["starts"][si]
+        k0, t_start = np.asarray(st["gains"]), float(st["derivative_filter_s"])
+        scale = np.maximum(np.abs(k0), 1e-9)
+        x0 = list(k0 / scale) + ([] if fixed_filter else [math.log10(t_start)])
+        lo = list(-box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[0])])
+        hi = list(box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[1])])
+        sig = 0.05
+        opts = {"seed": rng_seed + rank, "popsize": popsize, "bounds": [lo, hi], "verbose": -9, "tolflatfitness": 5,
+                "CMA_stds": [1.0] * (2 * N) + ([] if fixed_filter else [1.5])}
+        es = cma.CMAEvolutionStrategy(x0, sig, opts)
+        best_here = st["start_value"]
+        while not es.stop():
+            if time.perf_counter() > deadline or (budget is not None and gen_total >= budget):
+                break
+            X = np.array(es.ask())
+            K = X[:, :2 * N] * scale
+            T = np.full(len(X), t_start) if fixed_filter else 10.0 ** X[:, 2 * N]
+            vals, _ = evaluate(K, T, st["label"])
+            es.tell(list(X), list(-vals))
+            best_here = max(best_here, float(np.max(vals)))
+            gen_total += 1
+            stats["generations"] = gen_total
+            if progress is not None:
+                progress(gen_total, budget or 0)
+            if budget is None and gen_total >= 40 * (rank + 1):
+                break
+        st["best_value"] = best_here
+    stats["evaluations"] = n_eval
+    stats["time_limit_reached"] = time.perf_counter() > deadline
+    # -- 3. verify the best few by the full envelope at the stated tolerance
+    hist = sorted(history, key=lambda h: -h[0])
+    cands, seen = [], set()
+    for v, K, T in hist:
+        key = (tuple(np.round(K, 6)), round(T, 9))
+        if v > 0 and key not in seen:
+            seen.add(key)
+            cands.append((v, K, T))
+        if len(cands) >= 3:
+            break
+    method = "survive (NLP starts + CMA-ES" + (", fixed filter" if fixed_filter else "") + ")"
+    if not cands:
+        bp = best_point(problem, [best["K"]] if best["K"] is not None else [])
+        if bp:
+            bp["meets_spec"] = False
+            bp["survivable"] = best["value"] if best["value"] > -1 else None
+        st = "time_limit" if stats["time_limit_reached"] else "no_solution_found"
+        why = ("no design meets the --survive constraints (" + ", ".join(c.label() for c in constraints)
+               + f"); best worst-case magnitude reached {_best_reached(history)}") if constraints else \
+            "no candidate survived any disturbance"
+        stats["wall_time_s"] = time.perf_counter() - t0
+        return TuningResult(status=st, problem=problem, method=method, reason=f"no solution found: {why}",
+                            solver_stats=stats, best_point=bp)
+    Kc = np.array([c[1] for c in cands])
+    Tc = np.array([c[2] for c in cands])
+    env = survival_envelope(rig, Kc, kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc, predict=False)
+    stats["trial_seconds"] += env.trial_seconds
+    vv = score_envelope(env, kinds, ref)
+    if constraints:
+        passes, fails = survive_check(rig, Kc, Tc, constraints)
+        vv = np.where(passes, vv, -1.0)
+    i = int(np.argmax(vv))
+    stats["verified"] = [{"search_value": c[0], "verified_value": float(v), "gains": c[1].tolist(),
+                          "derivative_filter_s": c[2]} for c, v in zip(cands, vv)]
+    stats["wall_time_s"] = time.perf_counter() - t0
+    if vv[i] <= 0:
+        bp = best_point(problem, [Kc[0]])
+        return TuningResult(status="no_solution_found", problem=problem, method=method,
+                            reason="no solution found: the best candidates fail the --survive constraints in the "
+                                   f"verifying runs; best worst-case magnitude reached {_best_reached(history)}",
+                            solver_stats=stats, best_point=bp)
+    K, T = Kc[i], float(Tc[i])
+    _, res, _ = eigen_check(problem, K[None, :], np.array([T]))
+    r = res[0]
+    r = replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats)
+    r.metrics["derivative_filter_s"] = T
+    r.metrics["survival"] = {"kinds": list(kinds), "objective": float(vv[i]),
+                             "worst": {k: e for k, e in env.worst(i).items()},
+                             "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance}
+    r.certificate["survival"] = {"envelope_tolerance": tolerance, "duration_s": env.duration_s,
+                                 "constraints": [c.label() for c in constraints]}
+    return r
+
+
+def _best_reached(history) -> str:
+    if not history:
+        return "none (no candidate was simulated)"
+    v = max(h[0] for h in history)
+    return f"{v:.4g}"
+
+
+def reject_unsurvived(problem, res):
+    """``--survive`` as a constraint of another objective: the verified design must survive every constraint.
+
+    A design that fails is rejected: ``no_solution_found`` (not a proof) with the design as the best
+    point and, per constraint kind, the worst magnitude it survives (its envelope at 5 %).
+    """
+    from .problem import best_point
+    from ..survival import UNITS, require_sections, survival_envelope
+    require_sections(problem.rig)
+    rig = problem.rig
+    tau = res.metrics.get("derivative_filter_s") or rig.controller.derivative_filter_s
+    K = res.gains.vector[None, :]
+    passes, fails = survive_check(rig, K, np.array([tau]), problem.survive)
+    rec = {"constraints": [c.label() for c in problem.survive], "passed": bool(passes[0]), "failures": fails[0]}
+    if passes[0]:
+        res.certificate["survive"] = rec
+        return res
+    kinds = tuple(dict.fromkeys(c.kind for c in problem.survive))
+    env = survival_envelope(rig, K, kinds=kinds, tolerance=0.05, derivative_filter_s=np.array([tau]), predict=False)
+    worst = {k: float(v) for k, v in zip(kinds, env.worst_magnitudes(list(kinds))[0])}
+    rec["best_magnitude_reached"] = worst
+    bp = best_point(problem, [res.gains.vector])
+    bp["meets_spec"] = False
+    bp["fails"] = bp.get("fails", []) + [f"--survive: {f}" for f in fails[0]]
+    bp["survivable"] = worst
+    text = ", ".join(f"{k} {v:.3g} {UNITS[k]}" for k, v in worst.items())
+    res.certificate["survive"] = rec
+    return replace(res, status="no_solution_found", gains=None, best_point=bp,
+                   reason=f"no solution found: the {problem.objective} design fails the --survive constraints ("
+                          + "; ".join(fails[0][:4]) + (" …" if len(fails[0]) > 4 else "")
+                          + f"); best magnitude reached (its worst case): {text}")
