@@ -54,8 +54,12 @@ def main():
     ap.add_argument("--fixed-filter", action="store_true")
     ap.add_argument("--design", action="append", default=[])
     ap.add_argument("--out")
+    ap.add_argument("--max-rest-jitter", type=float, default=None)
     a = ap.parse_args()
     rig = load_rig(a.params)
+    if a.max_rest_jitter is not None:
+        import dataclasses
+        rig = rig.replace(tuning=dataclasses.replace(rig.tuning, max_rest_jitter_m=a.max_rest_jitter))
     prob = problem_from_rig(rig, min_damping=a.min_damping, max_static_sensitivity=a.max_static_sensitivity,
                             time_limit_s=a.time_limit, seed=a.seed)
     t0 = time.perf_counter()
@@ -82,7 +86,9 @@ def main():
     elif a.stage == "cma":
         prob2 = prob if a.min_damping is not None else prob
         r = solve_survive(prob2, fixed_filter=a.fixed_filter, popsize=a.popsize, generations=a.generations, kinds=KINDS,
-                          start_taus_s=[float(x) for x in a.taus.split(",")],
+                          start_taus_s=[float(x) for x in a.taus.split(",") if x] if a.taus else (),
+                          extra_starts=[(np.array([float(x) for x in d.split(",")][:4]), float(d.split(",")[4]),
+                                         "given") for d in a.design],
                           search_duration_s=a.duration,
                           progress=lambda i, n: print(f"gen {i}/{n} {time.perf_counter() - t0:.0f} s",
                                                       file=sys.stderr))

@@ -291,12 +291,15 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
 
     t0 = time.perf_counter()
     deadline = t0 + problem.time_limit_s
+    # the winner's verification (full envelope of a few candidates) needs time after the search
+    search_deadline = deadline - min(0.25 * problem.time_limit_s, 60.0)
     rig = problem.rig
     require_sections(rig)
     constraints = parse_survive(constraints)
     kinds = target_kinds(rig, constraints) if kinds is None else tuple(kinds)
     ref = reference_magnitudes(rig, kinds, constraints)
     unit = ref[0] if len({UNITS[k] for k in kinds}) == 1 else 1.0
+    jitter_bound = rig.tuning.max_rest_jitter_m
     tau0 = rig.controller.derivative_filter_s
     seed = problem.seed if seed is None else seed
     N = rig.n_balls
@@ -307,7 +310,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     # -- 1. NLP starts
     taus = [tau0] if (fixed_filter or start_taus_s == ()) else list(start_taus_s or (tau0, 2 * tau0))
     starts = [(np.asarray(k, float), tau0 if fixed_filter else float(t), lab) for k, t, lab in extra_starts]
-    starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants, deadline)
+    starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants,
+                          search_deadline)
     if not starts:
         return TuningResult(status="time_limit" if time.perf_counter() > deadline else "no_solution_found",
                             problem=problem, method="survive (NLP starts + CMA-ES)",
@@ -328,6 +332,9 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         if idx.size:
             v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s)
             v = v * unit
+            if jitter_bound:            # tuning.max_rest_jitter_m: a design more restless is out of spec
+                jit = np.array([max(x["rest_jitter_m"].values()) for x in det["rest"]])
+                v = np.where(jit <= jitter_bound, v, -0.5 - np.minimum(jit / jitter_bound - 1, 0.4))
             stats["simulate_calls"] += 1
             stats["candidates_simulated"] += idx.size
             stats["trial_seconds"] += det["trial_seconds"]
@@ -356,7 +363,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     box = np.tile([problem.kp_bound, problem.kd_bound], N)
     budget = generations
     for rank, si in enumerate(order[:3]):
-        if time.perf_counter() > deadline or (budget is not None and gen_total >= budget):
+        if time.perf_counter() > search_deadline or (budget is not None and gen_total >= budget):
             break
         st = stats["starts"][si]
         k0, t_start = np.asarray(st["gains"]), float(st["derivative_filter_s"])
@@ -364,13 +371,13 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         x0 = list(k0 / scale) + ([] if fixed_filter else [math.log10(t_start)])
         lo = list(-box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[0])])
         hi = list(box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[1])])
-        sig = 0.05
+        sig = 0.02
         opts = {"seed": rng_seed + rank, "popsize": popsize, "bounds": [lo, hi], "verbose": -9, "tolflatfitness": 5,
                 "CMA_stds": [1.0] * (2 * N) + ([] if fixed_filter else [1.5])}
         es = cma.CMAEvolutionStrategy(x0, sig, opts)
         best_here = st["start_value"]
         while not es.stop():
-            if time.perf_counter() > deadline or (budget is not None and gen_total >= budget):
+            if time.perf_counter() > search_deadline or (budget is not None and gen_total >= budget):
                 break
             X = np.array(es.ask())
             K = X[:, :2 * N] * scale
@@ -386,7 +393,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                 break
         st["best_value"] = best_here
     stats["evaluations"] = n_eval
-    stats["time_limit_reached"] = time.perf_counter() > deadline
+    stats["time_limit_reached"] = time.perf_counter() > search_deadline
     # -- 3. verify the best few by the full envelope at the stated tolerance
     hist = sorted(history, key=lambda h: -h[0])
     cands, seen = [], set()
@@ -432,7 +439,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     _, res, _ = eigen_check(problem, K[None, :], np.array([T]))
     r = res[0]
     r = replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats)
-    r.metrics["derivative_filter_s"] = T
+    r.metrics["derivative_filter_s"] = None if fixed_filter else T
     r.metrics["survival"] = {"kinds": list(kinds), "objective": float(vv[i]),
                              "worst": {k: e for k, e in env.worst(i).items()},
                              "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance}

@@ -1,0 +1,128 @@
+"""`tune --objective survive` and `--survive KIND:MAGNITUDE` (issue #14 part 4).
+
+Expected outcomes come from direct nonlinear simulations (tuner.simulate.simulate with the disturbance on
+each ball and sign, judged by "every ball levitated"), not from the survival code under test.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tuner.cli import main
+from tuner.errors import TunerInputError
+from tuner.rig import load_rig
+from tuner.stability import Gains
+from tuner.tuning import problem_from_rig, tune
+from tuner.tuning.survive import parse_survive, with_filter
+
+ROOT = Path(__file__).resolve().parents[1]
+SUN = ROOT / "problems" / "sun2018.yaml"
+
+
+def levitated_under(rig, K, tau, kind, magnitude, duration_s=1.0):
+    """Direct simulation: per (ball, sign) trial of ``kind`` at ``magnitude`` at 0.1 s, is every ball levitated?"""
+    from tuner.controller import RigController
+    from tuner.simulate import Step, controller_config, nominal_sample, simulate
+    K = np.asarray(K, float)
+    r2 = with_filter(rig, tau)
+    cfg = controller_config(r2, Gains.from_vector(K))
+    steps = []
+    for j in range(rig.n_balls):
+        for s in (1, -1):
+            steps.append(Step(kind, j, s * magnitude, 0.1, trial=len(steps)))
+    M = len(steps)
+    ctl = RigController(cfg, trials=M, kp=np.tile(K[0::2], (M, 1)), kd=np.tile(K[1::2], (M, 1)),
+                        derivative_filter_s=np.full(M, tau))
+    r = simulate(r2, cfg, steps=steps, duration_s=duration_s, plant=nominal_sample(rig, M), record=False,
+                 controller=ctl)
+    return r.levitated
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("text", ["sensor", "sensor:", "bogus:1e-6", "sensor:0", "sensor:-1e-6", "sensor:nan",
+                                  "reference:inf", "force:abc", "sensor:1e-6:2"])
+def test_parse_survive_refuses(text):
+    with pytest.raises(TunerInputError):
+        parse_survive([text])
+
+
+def test_parse_survive_accepts():
+    c = parse_survive(["sensor:1e-5", "impulse:0.002"])
+    assert [(x.kind, x.magnitude) for x in c] == [("sensor", 1e-5), ("impulse", 0.002)]
+
+
+@pytest.mark.parametrize("args", [["--survive", "bogus:1e-6"], ["--survive", "sensor:0"], ["--survive", "sensor:nan"],
+                                  ["--survive", "sensor:-5e-6"], ["--survive", "sensor"],
+                                  ["--objective", "survive", "--survive", "force:-1"]])
+def test_cli_bad_survive_one_line_exit_2(args, capsys, tmp_path):
+    out = tmp_path / "g.yaml"
+    code = main(["tune", str(SUN), *args, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "survive" in err[0] or "magnitude" in err[0] or "kind" in err[0]
+    assert "Traceback" not in err[0]
+    assert not out.exists()
+
+
+def test_objective_survive_is_registered():
+    from tuner.tuning import OBJECTIVES
+    assert "survive" in OBJECTIVES
+    p = problem_from_rig(load_rig(SUN), objective="survive", survive=("sensor:1e-5",))
+    assert p.spec()["survive"] == [{"kind": "sensor", "magnitude": 1e-5}]
+
+
+# ---------------------------------------------------------------- --survive as a constraint
+def test_survive_constraint_rejects_and_accepts():
+    """The decay design of the file: 30 µm of sensor offset loses a ball in a direct simulation (so the
+    constraint must reject it: no_solution_found, not infeasible), 1 µm keeps both levitated (accepted)."""
+    rig = load_rig(SUN)
+    base = tune(problem_from_rig(rig), simulate=False)
+    assert base.ok
+    K = base.gains.vector
+    tau = rig.controller.derivative_filter_s
+    assert not np.all(levitated_under(rig, K, tau, "sensor", 30e-6))
+    assert np.all(levitated_under(rig, K, tau, "sensor", 1e-6))
+    bad = tune(problem_from_rig(rig, survive=("sensor:30e-6",)), simulate=False)
+    assert bad.status == "no_solution_found" and bad.gains is None
+    worst = bad.best_point["survivable"]["sensor"]
+    assert 0 < worst < 30e-6
+    assert "best magnitude reached" in bad.reason
+    good = tune(problem_from_rig(rig, survive=("sensor:1e-6",)), simulate=False)
+    assert good.ok and np.allclose(good.gains.vector, K)
+    assert good.certificate["survive"]["passed"]
+
+
+@pytest.mark.slow
+def test_cli_survive_constraint_exit_3(capsys):
+    code = main(["tune", str(SUN), "--survive", "reference:30e-6", "--no-simulate", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 3
+    assert rep["status"] == "no_solution_found" and rep["gains"] is None
+    assert 0 < rep["best_point"]["survivable"]["reference"] < 30e-6
+    assert rep["derivative_filter_s"] is None
+
+
+# ---------------------------------------------------------------- the objective
+@pytest.mark.slow
+def test_objective_survive_improves_on_its_start():
+    """A short CMA-ES run from the file's decay design (ζ ≥ 0.15, no static-sensitivity bound): the winner
+    survives, in a direct simulation, a sensor offset on each ball and sign that the start does not."""
+    from tuner.tuning.survive import solve_survive
+    rig = load_rig(SUN)
+    start = tune(problem_from_rig(rig), simulate=False)
+    prob = problem_from_rig(rig, objective="survive", min_damping=0.15, max_static_sensitivity=float("inf"),
+                            time_limit_s=600, seed=3)
+    res = solve_survive(prob, popsize=8, generations=6, variants=[], start_taus_s=(),
+                        extra_starts=[(start.gains.vector, rig.controller.derivative_filter_s, "file decay")])
+    assert res.ok, res.reason
+    st = res.solver_stats
+    start_value = st["starts"][0]["start_value"]
+    assert res.objective_value > start_value
+    tau = res.metrics["derivative_filter_s"]
+    m = 0.98 * res.objective_value
+    assert np.all(levitated_under(rig, res.gains.vector, tau, "sensor", m))
+    assert not np.all(levitated_under(rig, start.gains.vector, rig.controller.derivative_filter_s, "sensor", m))
