@@ -55,8 +55,14 @@ def main():
     ap.add_argument("--design", action="append", default=[])
     ap.add_argument("--out")
     ap.add_argument("--max-rest-jitter", type=float, default=None)
+    ap.add_argument("--spec-um", type=float, default=None, help="tuning.disturbances: sensor and reference, each")
     a = ap.parse_args()
     rig = load_rig(a.params)
+    if a.spec_um:                       # the recommended tuning.disturbances: sensor and reference on each ball
+        import dataclasses
+        from tuner.rig import Disturbance
+        rig = rig.replace(tuning=dataclasses.replace(rig.tuning, disturbances=(
+            Disturbance("sensor", "each", a.spec_um * 1e-6), Disturbance("reference", "each", a.spec_um * 1e-6))))
     if a.max_rest_jitter is not None:
         import dataclasses
         rig = rig.replace(tuning=dataclasses.replace(rig.tuning, max_rest_jitter_m=a.max_rest_jitter))

@@ -63,7 +63,7 @@ def test_cli_bad_survive_one_line_exit_2(args, capsys, tmp_path):
     code = main(["tune", str(SUN), *args, "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and "survive" in err[0] or "magnitude" in err[0] or "kind" in err[0]
+    assert len(err) == 1 and err[0].startswith("tuner: error: --survive")
     assert "Traceback" not in err[0]
     assert not out.exists()
 

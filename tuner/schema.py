@@ -261,8 +261,10 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
       default=None, low=0, low_open=True),
     Field("objective", "choice", "", "decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay "
           "on every vertex of the uncertainty box; center: Chebyshev centre of the kp slice; margin: max disk margin "
-          "s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the box ρ on m, k, θ0 whose vertices meet the spec.",
-          default="decay", choices=("decay", "damping", "robust", "center", "margin", "radius")),
+          "s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the box ρ on m, k, θ0 whose vertices meet the spec; survive: "
+          "max the worst survivable magnitude of the `disturbances` kinds (gains and derivative filter, "
+          "docs/survival.md).",
+          default="decay", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive")),
     Field("model", "choice", "", "Model tuned on (default: servo when the file has one, else ideal).",
           default=None, choices=("ideal", "servo", "full")),
     Field("at", "choice", "", "Operating point.", default="equilibrium", choices=("equilibrium", "stated")),

@@ -308,7 +308,12 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
              "candidates_evaluated": 0, "candidates_simulated": 0, "simulate_calls": 0, "trial_seconds": 0.0,
              "fixed_filter": fixed_filter, "popsize": popsize, "seed": seed}
     # -- 1. NLP starts
-    taus = [tau0] if (fixed_filter or start_taus_s == ()) else list(start_taus_s or (tau0, 2 * tau0))
+    if start_taus_s is not None and len(start_taus_s) == 0:
+        taus = []                                         # only the given starts
+    elif fixed_filter:
+        taus = [tau0]
+    else:
+        taus = list(start_taus_s or (tau0, 0.8 * tau0, 0.6 * tau0))
     starts = [(np.asarray(k, float), tau0 if fixed_filter else float(t), lab) for k, t, lab in extra_starts]
     starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants,
                           search_deadline)
