@@ -120,9 +120,48 @@ def test_objective_survive_improves_on_its_start():
                         extra_starts=[(start.gains.vector, rig.controller.derivative_filter_s, "file decay")])
     assert res.ok, res.reason
     st = res.solver_stats
-    start_value = st["starts"][0]["start_value"]
+    start_value = st["start_designs"][0]["start_value"]
     assert res.objective_value > start_value
     tau = res.metrics["derivative_filter_s"]
     m = 0.98 * res.objective_value
     assert np.all(levitated_under(rig, res.gains.vector, tau, "sensor", m))
     assert not np.all(levitated_under(rig, start.gains.vector, rig.controller.derivative_filter_s, "sensor", m))
+
+
+def test_cli_survive_objective_time_limit(capsys):
+    code = main(["tune", str(SUN), "--objective", "survive", "--time-limit", "0.5", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 3 and rep["status"] == "time_limit" and rep["gains"] is None
+
+
+# a design found by `scripts/survival_search.py cma` (τ tuned to 3.95 ms; ζ = 0.32 on the full model)
+TUNED = [-3111.885708432631, -29.585196366734994, 3854.058801220121, 32.74556224873126]
+TUNED_TAU = 0.003949768330795124
+
+
+def test_export_writes_the_tuned_filter_and_verify_accepts_it(tmp_path):
+    from tuner.export import build_export, verify_file, write_export
+    rig = load_rig(SUN)
+    g = Gains.from_vector(TUNED)
+    content = build_export(with_filter(rig, TUNED_TAU), g, timestamp="t", spec={"derivative_filter_s": TUNED_TAU},
+                           allow_failed_validation=True)
+    assert content["derivative_filter"]["time_constant_s"] == TUNED_TAU
+    path = tmp_path / "c.yaml"
+    write_export(content, path)
+    rep = verify_file(path, rig=rig)
+    assert rep["ok"], rep["reasons"]
+    # the same τ without the declaration is a τ the parameter file does not determine: refused
+    undeclared = build_export(with_filter(rig, TUNED_TAU), g, timestamp="t", spec={}, allow_failed_validation=True)
+    p2 = tmp_path / "d.yaml"
+    write_export(undeclared, p2)
+    rep2 = verify_file(p2, rig=rig)
+    assert not rep2["ok"] and any("derivative_filter" in r for r in rep2["reasons"])
+
+
+def test_tuned_design_beats_the_decay_design_in_a_direct_simulation():
+    """What the research found, checked without the survival code: at 9 µm of sensor offset (each ball, both
+    signs) the decay design of the file loses a ball, the survival-tuned design keeps both."""
+    rig = load_rig(SUN)
+    decay = [-3372.3914980600393, -36.998505913171236, 4125.442808245, 40.19103897943412]
+    assert not np.all(levitated_under(rig, decay, rig.controller.derivative_filter_s, "sensor", 9e-6))
+    assert np.all(levitated_under(rig, TUNED, TUNED_TAU, "sensor", 9e-6))

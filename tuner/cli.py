@@ -234,6 +234,8 @@ def tune_report(args) -> tuple[dict, int]:
     _check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=_survive_progress if prob.objective == "survive" else _progress,
                simulate=not args.no_simulate)
+    if prob.objective == "survive" and sys.stderr.isatty():
+        print(file=sys.stderr)              # end the progress line
     rep = res.to_json()
     rep["file"] = str(args.params)
     rep.setdefault("model", prob.model)
@@ -297,7 +299,8 @@ def _print_tune(rep: dict) -> None:
               + (f"{m['static_sensitivity']:.4g} m/m" if m.get("static_sensitivity") is not None else "unbounded")
               + ("; fails: " + "; ".join(bp["fails"]) if bp.get("fails") else ""))
     runs = (rep.get("solver_stats") or {}).get("runs")
-    if rep["status"] == "optimal" and (rep.get("solver_stats") or {}).get("time_limit_reached"):
+    if rep["status"] == "optimal" and (rep.get("solver_stats") or {}).get("time_limit_reached") \
+            and sp["objective"] != "survive":
         st = rep["solver_stats"]
         print(f"time limit: reached after {st.get('starts')} of {st.get('starts_planned', '?')} starts; the best "
               f"verified design so far is reported")
@@ -338,8 +341,9 @@ def _print_tune(rep: dict) -> None:
     st = rep.get("solver_stats") or {}
     if sp["objective"] == "survive" and "generations" in st:
         print(f"search: {st.get('evaluations')} candidates ({st.get('candidates_simulated')} simulated) in "
-              f"{st.get('generations')} CMA-ES generations from {len(st.get('starts', []))} NLP starts, "
-              f"{st.get('wall_time_s', 0):.3g} s")
+              f"{st.get('generations')} CMA-ES generations from {len(st.get('start_designs', []))} start designs, "
+              f"{st.get('wall_time_s', 0):.3g} s" + ("; the time limit ended the search" if st.get("time_limit_reached")
+                                                      else ""))
     sim = (rep.get("certificate") or {}).get("simulation")
     if sim and sim.get("ran"):
         print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (" + (

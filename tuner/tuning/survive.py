@@ -304,7 +304,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     seed = problem.seed if seed is None else seed
     N = rig.n_balls
     n_eval = 0
-    stats = {"kinds": list(kinds), "reference_magnitudes": ref.tolist(), "starts": [], "generations": 0,
+    stats = {"kinds": list(kinds), "reference_magnitudes": ref.tolist(), "start_designs": [], "generations": 0,
              "candidates_evaluated": 0, "candidates_simulated": 0, "simulate_calls": 0, "trial_seconds": 0.0,
              "fixed_filter": fixed_filter, "popsize": popsize, "seed": seed}
     # -- 1. NLP starts
@@ -318,9 +318,12 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants,
                           search_deadline)
     if not starts:
-        return TuningResult(status="time_limit" if time.perf_counter() > deadline else "no_solution_found",
+        out_of_time = time.perf_counter() + 1 >= search_deadline        # _nlp_starts stops 1 s before it
+        return TuningResult(status="time_limit" if out_of_time else "no_solution_found",
                             problem=problem, method="survive (NLP starts + CMA-ES)",
-                            reason="no NLP start design verified for the problem's constraints", solver_stats=stats)
+                            reason=("time limit: --time-limit ran out before an NLP start design was found"
+                                    if out_of_time else "no solution found: no NLP start design verified for the "
+                                    "problem's constraints"), solver_stats=stats)
     K0 = np.array([s[0] for s in starts])
     T0 = np.array([s[1] for s in starts])
     ok0, _, _ = eigen_check(problem, K0, T0)
@@ -337,6 +340,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         if idx.size:
             v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s)
             v = v * unit
+            raw = v.copy()
             if jitter_bound:            # tuning.max_rest_jitter_m: a design more restless is out of spec
                 jit = np.array([max(x["rest_jitter_m"].values()) for x in det["rest"]])
                 v = np.where(jit <= jitter_bound, v, -0.5 - np.minimum(jit / jitter_bound - 1, 0.4))
@@ -347,8 +351,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                 passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s)
                 v = np.where(passes, v, np.minimum(v, 0.0) - 0.5)     # infeasible: below any feasible value
             vals[idx] = v
-            for i, vi in zip(idx, v):
-                history.append((float(vi), K[i].copy(), float(T[i])))
+            for i, vi, ri in zip(idx, v, raw):
+                history.append((float(vi), K[i].copy(), float(T[i]), float(ri)))
                 if vi > best["value"]:
                     best.update(value=float(vi), K=K[i].copy(), tau=float(T[i]), label=label)
         n_eval += len(K)
@@ -357,12 +361,12 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     if keep.size:
         v0, _ = evaluate(K0[keep], T0[keep], "start")
         for i, v in zip(keep, v0):
-            stats["starts"].append({"label": starts[i][2], "gains": K0[i].tolist(), "derivative_filter_s": T0[i],
+            stats["start_designs"].append({"label": starts[i][2], "gains": K0[i].tolist(), "derivative_filter_s": T0[i],
                                     "start_value": float(v), "best_value": float(v)})
     if progress is not None:
         progress(0, generations or 0)
     # -- 2. CMA-ES from the best starts (restarts while time is left)
-    order = sorted(range(len(stats["starts"])), key=lambda i: -stats["starts"][i]["start_value"])
+    order = sorted(range(len(stats["start_designs"])), key=lambda i: -stats["start_designs"][i]["start_value"])
     gen_total = 0
     rng_seed = int(seed) % (2 ** 31 - 2) + 1
     box = np.tile([problem.kp_bound, problem.kd_bound], N)
@@ -370,7 +374,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     for rank, si in enumerate(order[:3]):
         if time.perf_counter() > search_deadline or (budget is not None and gen_total >= budget):
             break
-        st = stats["starts"][si]
+        st = stats["start_designs"][si]
         k0, t_start = np.asarray(st["gains"]), float(st["derivative_filter_s"])
         scale = np.maximum(np.abs(k0), 1e-9)
         x0 = list(k0 / scale) + ([] if fixed_filter else [math.log10(t_start)])
@@ -402,7 +406,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     # -- 3. verify the best few by the full envelope at the stated tolerance
     hist = sorted(history, key=lambda h: -h[0])
     cands, seen = [], set()
-    for v, K, T in hist:
+    for v, K, T, _ in hist:
         key = (tuple(np.round(K, 6)), round(T, 9))
         if v > 0 and key not in seen:
             seen.add(key)
@@ -414,7 +418,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         bp = best_point(problem, [best["K"]] if best["K"] is not None else [])
         if bp:
             bp["meets_spec"] = False
-            bp["survivable"] = best["value"] if best["value"] > -1 else None
+            bp["survivable"] = {"search_objective": max((h[3] for h in history), default=None)}
         st = "time_limit" if stats["time_limit_reached"] else "no_solution_found"
         why = ("no design meets the --survive constraints (" + ", ".join(c.label() for c in constraints)
                + f"); best worst-case magnitude reached {_best_reached(history)}") if constraints else \
@@ -430,9 +434,16 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     if constraints:
         passes, fails = survive_check(rig, Kc, Tc, constraints)
         vv = np.where(passes, vv, -1.0)
+    spec_ok = np.ones(len(Kc), bool)
+    if rig.tuning.disturbances:         # the file's acceptance check (tune runs it again): prefer who passes it
+        from ..survival import check_disturbance_spec
+        spec_ok = np.array([check_disturbance_spec(with_filter(rig, t), Gains.from_vector(k))["passed"]
+                            for k, t in zip(Kc, Tc)])
+        vv = np.where(spec_ok | ~np.any(spec_ok), vv, np.minimum(vv, 0.0))
     i = int(np.argmax(vv))
     stats["verified"] = [{"search_value": c[0], "verified_value": float(v), "gains": c[1].tolist(),
-                          "derivative_filter_s": c[2]} for c, v in zip(cands, vv)]
+                          "derivative_filter_s": c[2], "passes_file_spec": bool(ok)}
+                         for c, v, ok in zip(cands, vv, spec_ok)]
     stats["wall_time_s"] = time.perf_counter() - t0
     if vv[i] <= 0:
         bp = best_point(problem, [Kc[0]])
@@ -456,8 +467,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
 def _best_reached(history) -> str:
     if not history:
         return "none (no candidate was simulated)"
-    v = max(h[0] for h in history)
-    return f"{v:.4g}"
+    v = max(h[3] for h in history)
+    return f"{v:.4g} (search ladder, 0.6 s runs)"
 
 
 def reject_unsurvived(problem, res):
