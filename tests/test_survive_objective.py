@@ -24,16 +24,17 @@ SUN = ROOT / "problems" / "sun2018.yaml"
 
 
 def levitated_under(rig, K, tau, kind, magnitude, duration_s=1.0):
-    """Direct simulation: per (ball, sign) trial of ``kind`` at ``magnitude`` at 0.1 s, is every ball levitated?"""
+    """Direct simulation: per (magnitude, ball, sign) trial of ``kind`` at 0.1 s, is every ball levitated?"""
     from tuner.controller import RigController
     from tuner.simulate import Step, controller_config, nominal_sample, simulate
     K = np.asarray(K, float)
     r2 = with_filter(rig, tau)
     cfg = controller_config(r2, Gains.from_vector(K))
     steps = []
-    for j in range(rig.n_balls):
-        for s in (1, -1):
-            steps.append(Step(kind, j, s * magnitude, 0.1, trial=len(steps)))
+    for m in np.atleast_1d(magnitude):
+        for j in range(rig.n_balls):
+            for s in (1, -1):
+                steps.append(Step(kind, j, s * float(m), 0.1, trial=len(steps)))
     M = len(steps)
     ctl = RigController(cfg, trials=M, kp=np.tile(K[0::2], (M, 1)), kd=np.tile(K[1::2], (M, 1)),
                         derivative_filter_s=np.full(M, tau))
@@ -76,6 +77,24 @@ def test_objective_survive_is_registered():
 
 
 # ---------------------------------------------------------------- --survive as a constraint
+DECAY = [-3372.3914980600393, -36.998505913171236, 4125.442808245, 40.19103897943412]   # the file's decay design
+
+
+def test_survive_check_agrees_with_direct_simulation():
+    from tuner.tuning.survive import survive_check
+    rig = load_rig(SUN)
+    tau = rig.controller.derivative_filter_s
+    lev = levitated_under(rig, DECAY, tau, "sensor", [30e-6, 1e-6], duration_s=0.6)
+    assert not np.all(lev[:4]) and np.all(lev[4:])
+    passes, fails = survive_check(rig, np.array([DECAY]), np.array([tau]), parse_survive(["sensor:30e-6"]),
+                                  duration_s=0.6)
+    assert not passes.any() and fails[0]
+    passes, fails = survive_check(rig, np.array([DECAY]), np.array([tau]), parse_survive(["sensor:1e-6"]),
+                                  duration_s=0.6)
+    assert passes.all() and fails == [[]]
+
+
+@pytest.mark.slow
 def test_survive_constraint_rejects_and_accepts():
     """The decay design of the file: 30 µm of sensor offset loses a ball in a direct simulation (so the
     constraint must reject it: no_solution_found, not infeasible), 1 µm keeps both levitated (accepted)."""

@@ -475,7 +475,7 @@ def reject_unsurvived(problem, res):
     """``--survive`` as a constraint of another objective: the verified design must survive every constraint.
 
     A design that fails is rejected: ``no_solution_found`` (not a proof) with the design as the best
-    point and, per constraint kind, the worst magnitude it survives (its envelope at 5 %).
+    point and, per constraint kind, the worst magnitude it survives (its envelope at 10 %).
     """
     from .problem import best_point
     from ..survival import UNITS, require_sections, survival_envelope
@@ -489,7 +489,8 @@ def reject_unsurvived(problem, res):
         res.certificate["survive"] = rec
         return res
     kinds = tuple(dict.fromkeys(c.kind for c in problem.survive))
-    env = survival_envelope(rig, K, kinds=kinds, tolerance=0.05, derivative_filter_s=np.array([tau]), predict=False)
+    env = survival_envelope(rig, K, kinds=kinds, tolerance=0.1, derivative_filter_s=np.array([tau]), predict=False,
+                            check_below=0.8, points=6)
     worst = {k: float(v) for k, v in zip(kinds, env.worst_magnitudes(list(kinds))[0])}
     rec["best_magnitude_reached"] = worst
     bp = best_point(problem, [res.gains.vector])
