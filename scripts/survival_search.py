@@ -8,6 +8,22 @@ vectorised envelope (tuner.tuning.survive). Stage `verify`: the full envelope (1
     .venv/bin/python scripts/survival_search.py grid --taus 2e-3,5e-3,10e-3,20e-3 --decays 5,10,20
     .venv/bin/python scripts/survival_search.py cma --generations 20 --popsize 12
     .venv/bin/python scripts/survival_search.py verify --design "kp1,kd1,kp2,kd2,tau"
+
+Findings on problems/sun2018.yaml (2026-12-13, loaded 2-core machine; worst case over both balls and signs,
+verified by the full envelope: 2 %, 1 s runs):
+
+    design                                  α 1/s   ζ      S     τ ms   sensor µm  reference µm  rest jitter µm
+    decay, file spec (ζ≥0.3, S≤50)          29.31  0.311  50.0  5.00     4.63       6.05         65 / 61
+    CMA, ζ≥0.2, α≥25, no S bound            25.14  0.207  57.8  5.09     8.59       8.30         95 / 88
+    CMA, ζ≥0.15, no S bound                 28.58  0.288  82.4  4.46     9.60       9.27         64 / 59
+    CMA, ζ≥0.15, no S bound (restart)       21.58  0.324  75.0  3.95    10.22       9.93         59 / 54
+    tune --objective survive (ζ≥0.2 file)   16.91  0.282  68.2  4.11    10.54      10.37         41 / 37
+
+τ sweep at the gains of the 3.95 ms design (sensor / reference µm): 2 ms 6.5/6.4, 3 ms 9.8/9.8,
+3.5 ms 9.7/9.8, 3.95 ms 10.4/9.8, 4.5 ms 10.3/9.6, 5 ms 9.0/9.2, 6 ms 7.7/7.7. Every limit is reached after
+the servo hits its speed limit (180 rpm): the worst case is always the right ball. The file's S ≤ 50 excludes
+every design found above 9 µm (S = 68 … 82); ζ ≥ 0.3 does not (0.32 at 9.9 µm) but leaves CMA-ES few feasible
+candidates (6 % simulated against 83 % at ζ ≥ 0.2).
 """
 from __future__ import annotations
 
@@ -44,6 +60,7 @@ def main():
     ap.add_argument("--taus", default="5e-3,4e-3,3e-3")
     ap.add_argument("--decays", default="5,10,20")
     ap.add_argument("--min-damping", type=float, default=None)
+    ap.add_argument("--min-decay", type=float, default=None)
     ap.add_argument("--max-static-sensitivity", type=float, default=None)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--tolerance", type=float, default=0.05)
@@ -66,7 +83,7 @@ def main():
     if a.max_rest_jitter is not None:
         import dataclasses
         rig = rig.replace(tuning=dataclasses.replace(rig.tuning, max_rest_jitter_m=a.max_rest_jitter))
-    prob = problem_from_rig(rig, min_damping=a.min_damping, max_static_sensitivity=a.max_static_sensitivity,
+    prob = problem_from_rig(rig, min_damping=a.min_damping, min_decay=a.min_decay, max_static_sensitivity=a.max_static_sensitivity,
                             time_limit_s=a.time_limit, seed=a.seed)
     t0 = time.perf_counter()
     out = {}
