@@ -136,8 +136,9 @@ def terminal_progress(label: str):
         check()
         if not tty:
             return
-        if n is not None:
-            print(f"\r{label} {x}/{n}", end="" if x < n else "\n", file=sys.stderr, flush=True)
+        if n is not None:           # a count; n = 0: open-ended (e.g. CMA-ES generations)
+            print(f"\r{label} {x}" + (f"/{n}" if n else ""), end="" if (not n or x < n) else "\n", file=sys.stderr,
+                  flush=True)
             return
         pct = int(100 * x)
         if pct != state["last"]:
@@ -173,7 +174,8 @@ def _print_tune(rep: dict) -> None:
               + (f"{m['static_sensitivity']:.4g} m/m" if m.get("static_sensitivity") is not None else "unbounded")
               + ("; fails: " + "; ".join(bp["fails"]) if bp.get("fails") else ""))
     runs = (rep.get("solver_stats") or {}).get("runs")
-    if rep["status"] == "optimal" and (rep.get("solver_stats") or {}).get("time_limit_reached"):
+    if rep["status"] == "optimal" and (rep.get("solver_stats") or {}).get("time_limit_reached") \
+            and sp["objective"] != "survive":
         st = rep["solver_stats"]
         print(f"time limit: reached after {st.get('starts')} of {st.get('starts_planned', '?')} starts; the best "
               f"verified design so far is reported")
@@ -204,10 +206,25 @@ def _print_tune(rep: dict) -> None:
               f"reached the best value within 1e-6 (relative), {ms['reached_best_within_1e-3']} within 1e-3"
               + ("; stopped early: the structural limit is reached, so the optimum is global"
                  if ms.get("stopped_at_structural_limit") else ""))
+    if rep.get("derivative_filter_s") is not None:
+        print(f"derivative filter τ = {rep['derivative_filter_s'] * 1e3:.4g} ms (tuned; the file has "
+              f"{rep.get('file_derivative_filter_s', 0) * 1e3:.4g} ms)")
+    surv = rep.get("survival")
+    if surv:
+        print("survives (worst case, each ball, both signs): " + ", ".join(
+            f"{k} {e['max_magnitude']:.3g} {e['unit']} ({e['ball']} {e['sign']}: {e['failure_mode']}, {e['bound_by']})"
+            for k, e in surv["worst"].items() if e["max_magnitude"] is not None))
+    st = rep.get("solver_stats") or {}
+    if sp["objective"] == "survive" and "generations" in st:
+        print(f"search: {st.get('evaluations')} candidates ({st.get('candidates_simulated')} simulated) in "
+              f"{st.get('generations')} CMA-ES generations from {len(st.get('start_designs', []))} start designs, "
+              f"{st.get('wall_time_s', 0):.3g} s" + ("; the time limit ended the search" if st.get("time_limit_reached")
+                                                      else ""))
     sim = (rep.get("certificate") or {}).get("simulation")
     if sim and sim.get("ran"):
-        print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (rest with quantisation and a "
-              f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s)")
+        print(f"nonlinear simulation: {'passed' if sim['passed'] else 'FAILED'} (" + (
+            sim["test"] if sim.get("step_m") is None and sim.get("test") else f"rest with quantisation and a "
+            f"{sim['step_m'] * 1e6:.3g} µm reference step on each ball, {sim['duration_s']} s") + ")")
     elif sim:
         print(f"nonlinear simulation: NOT RUN — {sim['reason']}")
     if rep.get("out"):
@@ -405,7 +422,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "infeasible is a proof that no gains exist.",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_status_epilog())
     t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
-    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius"),
+    t.add_argument("--survive", action="append", metavar="KIND:MAGNITUDE",
+                   help="survival constraint of any objective (repeatable): survive KIND (sensor, reference: m; "
+                        "force: N; impulse: N·s) of MAGNITUDE on each ball, both signs, in the nonlinear simulation")
+    t.add_argument("--fixed-filter", action="store_true",
+                   help="--objective survive keeps the file's derivative filter τ (default: τ is tuned too)")
+    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "
                    "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform "
@@ -540,7 +562,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = reports.check_report(args.params, args.gains, args.gains_file, args.model, args.at)
             print(_json(rep)) if args.json else _print_check(rep)
         elif args.command == "tune":
-            rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"))
+            rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),
+                                          survive_progress=terminal_progress("tuner: CMA-ES generation"))
+            if (rep.get("spec") or {}).get("objective") == "survive" and sys.stderr.isatty():
+                print(file=sys.stderr)              # end the open-ended progress line
             print(_json(rep)) if args.json else _print_tune(rep)
             code = EXIT_OK if ok else EXIT_REFUSED
             if code != EXIT_OK:

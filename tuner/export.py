@@ -528,6 +528,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
                       kd=tuple(float(b["kd_rad_s_per_m"]) for b in content["balls"]))
     except (KeyError, TypeError, ValueError) as exc:
         return reasons + [f"balls: gains unreadable ({exc.__class__.__name__})"]
+    rig = _with_file_filter(rig, content)      # τ is a design variable (tune --objective survive), like the gains
     rc = content.get("stability_recheck")
     rc_model = rc.get("model") if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
     want = _determined(rig, gains, rc_model)
@@ -551,6 +552,24 @@ def check_against_rig(content: dict, rig) -> list[str]:
                        "stable: " + bad)
     reasons += _check_validation_figures(content.get("validation"), lin, gains)
     return list(dict.fromkeys(reasons))
+
+
+def _with_file_filter(rig, content):
+    """The rig with the file's derivative filter τ when the file declares it tuned (else the rig's own).
+
+    ``tune --objective survive`` tunes τ with the gains; its export records the τ in
+    ``provenance.objective_and_constraints.derivative_filter_s``. Any other τ than the parameter file's is
+    compared against the parameter file (and refused).
+    """
+    import dataclasses
+    try:
+        tau = float(content["derivative_filter"]["time_constant_s"])
+        declared = float(content["provenance"]["objective_and_constraints"]["derivative_filter_s"])
+    except (KeyError, TypeError, ValueError):
+        return rig
+    if not (math.isfinite(tau) and tau > 0 and tau == declared) or tau == rig.controller.derivative_filter_s:
+        return rig
+    return rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=tau))
 
 
 def _check_validation_figures(v, lin, gains) -> list[str]:

@@ -112,7 +112,12 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
     return out
 
 
-def tune_report(args, progress=None) -> tuple[dict, bool]:
+def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]:
+    """``tuner tune``: the result's JSON (plus file, export keys) and whether it succeeded.
+
+    ``progress`` goes to the multi-start NLPs, ``survive_progress`` to the CMA-ES generations of
+    ``--objective survive``.
+    """
     from ..model.rig import load_rig
     from ..tuning import problem_from_rig, tune
 
@@ -122,18 +127,25 @@ def tune_report(args, progress=None) -> tuple[dict, bool]:
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
                             min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
-                            formulation=args.formulation)
+                            formulation=args.formulation, survive=args.survive, fixed_filter=args.fixed_filter)
     from ..fileio import atomic_write_text
     check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
-    res = tune(prob, method=args.method, progress=progress, simulate=not args.no_simulate)
+    res = tune(prob, method=args.method, progress=survive_progress if prob.objective == "survive" else progress,
+               simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
     rep.setdefault("model", prob.model)
+    if rig.controller is not None:
+        rep["file_derivative_filter_s"] = rig.controller.derivative_filter_s
     content = refused = None
     if res.ok and args.export:              # built (and validated) before anything is written
         from ..export import ExportRefused, build_export, write_export
         try:
-            content = build_export(rig, res.gains, timestamp=args.timestamp, spec=prob.spec())
+            from ..tuning.survive import with_filter
+            tau = res.metrics.get("derivative_filter_s")     # the τ the design was tuned with, written to the file
+            content = build_export(rig if tau is None else with_filter(rig, tau), res.gains,
+                                   timestamp=args.timestamp,
+                                   spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
         except ExportRefused as exc:
             refused = str(exc)
     out_existed = bool(args.out) and os.path.lexists(args.out)

@@ -30,7 +30,7 @@ __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProb
            "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point",
            "problem_from_rig"]
 
-OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius")
+OBJECTIVES = ("decay", "damping", "robust", "center", "margin", "radius", "survive")
 # NLP of the CasADi backend: the factored closed-loop polynomial, the Routh barrier continuation, or
 # (auto) the factored one with the Routh one as fallback when no factored start verifies
 FORMULATIONS = ("auto", "factor", "routh")
@@ -54,6 +54,42 @@ STATUS_TABLE = {
 
 
 @dataclass(frozen=True)
+class SurviveConstraint:
+    """``--survive KIND:MAGNITUDE``: survive ``magnitude`` [m, N or N·s] of ``kind`` on every ball, both signs."""
+
+    kind: str
+    magnitude: float
+
+    def label(self) -> str:
+        from ..sim.survival import UNITS
+        return f"{self.kind}:{self.magnitude:g} {UNITS[self.kind]}"
+
+
+def parse_survive(items, source: str = "--survive") -> tuple[SurviveConstraint, ...]:
+    """Parse ``KIND:MAGNITUDE`` strings (or pass through constraints); bad input raises TunerInputError."""
+    from ..sim.survival import SURVIVAL_KINDS, UNITS
+    out = []
+    for it in items or ():
+        if isinstance(it, SurviveConstraint):
+            kind, mag = it.kind, it.magnitude
+        else:
+            text = str(it)
+            if text.count(":") != 1:
+                raise TunerInputError(source, "survive", "must be KIND:MAGNITUDE (e.g. sensor:10e-6)", text)
+            kind, mag = (s.strip() for s in text.split(":"))
+        if kind not in SURVIVAL_KINDS:
+            raise TunerInputError(source, "kind", f"must be one of {', '.join(SURVIVAL_KINDS)}", kind)
+        try:
+            m = float(mag)
+        except (TypeError, ValueError):
+            raise TunerInputError(source, f"{kind} magnitude", f"must be a number in {UNITS[kind]}", mag) from None
+        if not (math.isfinite(m) and m > 0):
+            raise TunerInputError(source, f"{kind} magnitude", f"must be finite and > 0 ({UNITS[kind]})", mag)
+        out.append(SurviveConstraint(kind, m))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class TuningProblem:
     """What to tune. Rates in 1/s, frequencies in rad/s, gains in rad/m and rad·s/m.
 
@@ -61,7 +97,11 @@ class TuningProblem:
         "robust" (max α s.t. ζ ≥ ζ_min on every vertex of the uncertainty box),
         "center" (kp at the Chebyshev centre of the ideal-model kp slice at the kd of the decay design),
         "margin" (max the disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min),
-        "radius" (max the uniform relative box ρ on m, k, θ0 whose vertices all meet the spec).
+        "radius" (max the uniform relative box ρ on m, k, θ0 whose vertices all meet the spec),
+        "survive" (max the worst survivable disturbance, gains and derivative filter τ, s.t. ζ ≥ ζ_min and the
+        other bounds; :mod:`.survive`).
+    survive : ``--survive KIND:MAGNITUDE`` constraints (:class:`.survive.SurviveConstraint`) of any objective.
+    fixed_filter : the survive objective keeps the file's τ.
     """
 
     rig: Rig
@@ -80,6 +120,8 @@ class TuningProblem:
     min_disk_margin: float | None = None
     max_noise_rad: float | None = None
     formulation: str = "auto"
+    survive: tuple = ()
+    fixed_filter: bool = False
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
@@ -109,7 +151,8 @@ class TuningProblem:
                 "min_decay_1_s": self.min_decay, "max_natural_frequency_rad_s": self.max_natural_frequency,
                 "max_static_sensitivity": self.max_static_sensitivity, "min_disk_margin": self.min_disk_margin,
                 "max_noise_angle_rms_rad": self.max_noise_rad, "kp_bound_rad_per_m": self.kp_bound,
-                "kd_bound_rad_s_per_m": self.kd_bound}
+                "kd_bound_rad_s_per_m": self.kd_bound,
+                "survive": [{"kind": c.kind, "magnitude": c.magnitude} for c in self.survive]}
 
 
 @dataclass(frozen=True)
@@ -165,6 +208,8 @@ class TuningResult:
             "pole_units": "1/s",
             "worst_vertex": m.get("worst_vertex"),
             "robustness_radius": m.get("robustness_radius"),
+            "derivative_filter_s": m.get("derivative_filter_s"), "derivative_filter_units": "s",
+            "survival": m.get("survival"),
             "limits": self.limits, "multistart": self.multistart,
             "solver_stats": self.solver_stats, "certificate": self.certificate,
             "proof": self.status == "infeasible", "best_point": self.best_point or None,
@@ -280,7 +325,7 @@ def verify(result: TuningResult, tol: float = 1e-6) -> TuningResult:
         where = "nominal plant" if idx == 0 else f"uncertainty vertex {idx}"
         if m["decay_rate_1_s"] <= 0:
             failures.append(f"unstable at the {where} (spectral abscissa {-m['decay_rate_1_s']:.6g} 1/s)")
-        if p.objective in ("decay", "robust", "margin") and m["min_damping"] < p.min_damping - tol:
+        if p.objective in ("decay", "robust", "margin", "survive") and m["min_damping"] < p.min_damping - tol:
             failures.append(f"damping {m['min_damping']:.6g} < {p.min_damping} at the {where}")
         if p.objective == "center":
             continue      # the centre design promises stability (checked above) and the box, nothing more
@@ -382,6 +427,7 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     for k, v in overrides.items():
         if v is not None:
             base[k] = v
+    base["survive"] = parse_survive(base.get("survive"))
     for k in ("max_natural_frequency", "max_static_sensitivity"):   # inf clears a bound of the file
         if base[k] is not None and math.isinf(base[k]):
             base[k] = None
