@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .controllaw import TRIP_NONE, pd_law, trip_reason
+
 __all__ = ["ControllerConfig", "RigController", "DISCRETISATION", "TRIP_SATURATED_SAMPLES"]
 
 #: the trip rule's default: more than this many consecutive saturated samples trips the controller
@@ -71,63 +73,43 @@ class RigController:
         self.config = config
         self.trials = int(trials)
         n = config.n_balls
-        self._per_trial = kp is not None or kd is not None
-        self._kp = np.asarray(config.kp_rad_per_m, float)
-        self._kd = np.asarray(config.kd_rad_s_per_m, float)
-        if self._per_trial:
-            self._kp = np.broadcast_to(np.asarray(self._kp if kp is None else kp, float), (self.trials, n)).copy()
-            self._kd = np.broadcast_to(np.asarray(self._kd if kd is None else kd, float), (self.trials, n)).copy()
-        self._tau = config.derivative_filter_s if derivative_filter_s is None else \
-            np.broadcast_to(np.asarray(derivative_filter_s, float), (self.trials,))[:, None].copy()
+        # ball-major (N, trials), as tuner.controllaw.pd_law takes them
+        self._kp = np.broadcast_to(np.asarray(config.kp_rad_per_m if kp is None else kp, float), (self.trials, n)).T.copy()
+        self._kd = np.broadcast_to(np.asarray(config.kd_rad_s_per_m if kd is None else kd, float), (self.trials, n)).T.copy()
+        self._tau = np.broadcast_to(np.asarray(config.derivative_filter_s if derivative_filter_s is None
+                                               else derivative_filter_s, float), (self.trials,)).copy()
         self._d0 = np.asarray(config.setpoint_gaps_m, float)
         self.reset()
 
     def reset(self) -> None:
         n = self.config.n_balls
-        self._z_prev = np.zeros((self.trials, n))
-        self._v = np.zeros((self.trials, n))
+        self._z_prev = np.zeros((n, self.trials))
+        self._v = np.zeros((n, self.trials))
         self._first = True
         self._pending = np.full(self.trials, self.config.theta0_rad)
-        self._saturated = np.zeros(self.trials, int)
+        self._saturated = np.zeros(self.trials, np.int64)
+        self._trip_code = np.zeros(self.trials, np.int64)
         self.tripped = np.zeros(self.trials, bool)
         self.trip_reason: list[str | None] = [None] * self.trials
-
-    def _trip(self, rows: np.ndarray, reason: str) -> None:
-        for i in np.flatnonzero(rows & ~self.tripped):
-            self.trip_reason[i] = reason
-        self.tripped |= rows
 
     def step(self, measured_gaps_m: np.ndarray, reference_m: np.ndarray | None = None) -> np.ndarray:
         """One sample: measured gaps (trials, N) [m] → angle command θ_ref (trials,) [rad]."""
         c = self.config
         y = np.asarray(measured_gaps_m, float).reshape(self.trials, c.n_balls)
-        z = self._d0 - y
-        if self._first:
-            self._z_prev = z.copy()
-            self._first = False
-        self._v = (self._tau * self._v + (z - self._z_prev)) / (self._tau + c.sample_time_s)
-        self._z_prev = z
-        e = z if reference_m is None else z - np.asarray(reference_m, float)
-        if self._per_trial:
-            u = -(np.einsum("ij,ij->i", e, self._kp) + np.einsum("ij,ij->i", self._v, self._kd))
-        else:
-            u = -(e @ self._kp + self._v @ self._kd)
-        raw = c.theta0_rad + u
-        cmd = np.clip(raw, *c.angle_limits_rad)
-        if c.trip_gap_window_m is not None:
-            lo, hi = c.trip_gap_window_m
-            self._trip(np.any((y < lo) | (y > hi), axis=1), "a measured gap left the trip window")
-        if c.trip_saturated_samples is not None:
-            lo, hi = c.angle_limits_rad
-            sat = (raw <= lo) | (raw >= hi)
-            self._saturated = np.where(sat, self._saturated + 1, 0)
-            self._trip(self._saturated > c.trip_saturated_samples,
-                       f"angle command saturated for more than {c.trip_saturated_samples} samples")
-        if c.computation_delay_samples:
-            out, self._pending = self._pending, cmd
-        else:
-            out = cmd
-        if self.tripped.any():
-            out = np.where(self.tripped, 0.0, out)
-            self._pending = np.where(self.tripped, 0.0, self._pending)
+        ref = np.zeros_like(y) if reference_m is None else np.broadcast_to(np.asarray(reference_m, float), y.shape)
+        window = c.trip_gap_window_m if c.trip_gap_window_m is not None else (-np.inf, np.inf)
+        trip_n = -1 if c.trip_saturated_samples is None else int(c.trip_saturated_samples)
+        out = pd_law(y.T, ref.T, self._d0, self._kp, self._kd, self._tau, float(c.sample_time_s), float(c.theta0_rad),
+                     float(c.angle_limits_rad[0]), float(c.angle_limits_rad[1]), float(window[0]), float(window[1]),
+                     trip_n, int(c.computation_delay_samples), self._first, self._z_prev, self._v, self._pending,
+                     self._saturated, self._trip_code)
+        self._first = False
+        self.sync_trips()
         return out
+
+    def sync_trips(self) -> None:
+        """Update ``tripped`` and ``trip_reason`` from the law's trip codes (also after a compiled run)."""
+        now = self._trip_code != TRIP_NONE
+        for i in np.flatnonzero(now & ~self.tripped):
+            self.trip_reason[i] = trip_reason(int(self._trip_code[i]), self.config.trip_saturated_samples)
+        self.tripped = now

@@ -176,8 +176,14 @@ class SimResult:
 
 def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
              plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
-             progress: Callable[[float], None] | None = None, controller: RigController | None = None) -> SimResult:
-    """Run the closed loop for ``duration_s`` with the disturbances ``steps``; see the module docstring."""
+             progress: Callable[[float], None] | None = None, controller: RigController | None = None,
+             engine: str = "auto") -> SimResult:
+    """Run the closed loop for ``duration_s`` with the disturbances ``steps``; see the module docstring.
+
+    ``engine``: ``"numpy"`` runs the loop below (the reference), ``"numba"`` the same loop compiled
+    (:mod:`tuner.simkernel`, the trials spread over the cores), ``"auto"`` numba when it imports and
+    the controller is a plain :class:`RigController`. The result is the same either way.
+    """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", duration_s)
     if rig.servo is None:
@@ -240,6 +246,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     rec_tr = np.empty(n_samples) if record else None
     rec_th = np.empty(n_samples) if record else None
     pending = sorted(steps, key=lambda s: s.time_s)
+    compiled = _use_compiled(engine, ctl, pending, M, N)
 
     def deriv(z_, v_, th_, om_):
         gap = dd + d0 - z_
@@ -259,9 +266,21 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             fail_t[idx] = t
         alive[bad] = False
 
+    if compiled:      # the loop below, compiled: advances every array of the loop in place
+        from .simkernel import run_compiled
+        tail_n = run_compiled(
+            ctl, pending, n_samples=n_samples, T=T, h=h, substeps=substeps, g=g, J=J, kp3=kp3, kd3=kd3,
+            on_error=on_error, wmax=wmax, tmax=tmax, th_lo=th_lo, th_hi=th_hi, res_q=res_q, s_lo=s_lo, s_hi=s_hi,
+            d0=d0, m=m, k=k, dd=dd, c=c, off=off, tail_from=tail_from, record=record, progress=progress,
+            every=every, ball_names=rig.ball_names, failure=failure, fail_t=fail_t, state=dict(
+                z=z, v=v, th=th, om=om, th_ref=th_ref, alive=alive, ref=ref, n_off=n_off, f_ext=f_ext,
+                max_exc=max_exc, max_w=max_w, sat=sat, max_z=max_z, tail_sum=tail_sum, tail_v=tail_v,
+                tail_lo=tail_lo, tail_hi=tail_hi, first_speed=first_speed, first_angle=first_angle,
+                first_cmd=first_cmd, tail_tr=tail_tr, tail_tr2=tail_tr2, tail_tr_lo=tail_tr_lo,
+                tail_tr_hi=tail_tr_hi, rec_z=rec_z, rec_tr=rec_tr, rec_th=rec_th))
     # overflow and NaN are expected when a run blows up: they become the verdict "diverged", not warnings
     with np.errstate(all="ignore"):
-        for i in range(n_samples):
+        for i in range(0 if compiled else n_samples):
             t = i * T
             while pending and pending[0].time_s <= t + 1e-12:
                 s = pending.pop(0)
@@ -351,6 +370,30 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                                         if sensor is None else
                                         f"quantised to {sensor.resolution_m:g} m" if res_q else
                                         "not quantised (quantise=False)")})
+
+
+ENGINES = ("auto", "numba", "numpy")
+
+
+def _use_compiled(engine: str, ctl, steps, trials: int, n_balls: int) -> bool:
+    """Whether simulate() runs the compiled loop: numba imports, a plain RigController, steps in range."""
+    if engine not in ENGINES:
+        raise TunerInputError("api", "engine", f"must be one of {', '.join(ENGINES)}", engine)
+    if engine == "numpy":
+        return False
+    why = None
+    if type(ctl) is not RigController:
+        why = f"the controller is a {type(ctl).__name__}, not a RigController (only its law is compiled)"
+    elif not all(0 <= s.ball < n_balls and (s.trial is None or 0 <= s.trial < trials) for s in steps):
+        why = "a step names a ball or trial outside the run"
+    else:
+        try:
+            import tuner.simkernel  # noqa: F401
+        except ImportError as e:
+            why = f"numba is not available ({e})"
+    if why and engine == "numba":
+        raise TunerInputError("api", "engine", f"numba cannot run this simulation: {why}", engine)
+    return why is None
 
 
 def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:

@@ -1,0 +1,82 @@
+"""The discrete PD law of :class:`tuner.controller.RigController`, as one function of arrays.
+
+This is the only implementation of the control law. :meth:`RigController.step` runs it with numpy
+(the exported controller, the hardware side and the reference simulation), and the compiled
+simulation (:mod:`tuner.simkernel`) compiles this same function with numba and runs it on each
+block of trials. It therefore uses only what both accept: numpy array expressions, basic slicing,
+``np.where``/``np.clip``, loops over balls; no ``einsum``, no matrix products (those are BLAS
+calls whose fused multiply-adds would round differently from the compiled code), no Python objects.
+It needs only numpy.
+
+Per sample, every argument of shape (M, N) is per trial and ball, (M,) per trial (module
+docstring of :mod:`tuner.controller` for the law and the trip rule). The state arrays are updated
+in place: ``z_prev``, ``v`` (the filtered derivative), ``pending`` (the delayed command),
+``saturated`` (consecutive saturated samples) and ``trip_code`` (0 running, else a ``TRIP_*`` code,
+latched: the first reason is kept).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["pd_law", "TRIP_NONE", "TRIP_GAP_WINDOW", "TRIP_SATURATED", "trip_reason"]
+
+TRIP_NONE, TRIP_GAP_WINDOW, TRIP_SATURATED = 0, 1, 2
+
+
+def trip_reason(code: int, trip_saturated_samples) -> str | None:
+    """The text of a trip code (None when running)."""
+    if code == TRIP_GAP_WINDOW:
+        return "a measured gap left the trip window"
+    if code == TRIP_SATURATED:
+        return f"angle command saturated for more than {trip_saturated_samples} samples"
+    return None
+
+
+def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, trip_n, delay, first,
+           z_prev, v, pending, saturated, trip_code):
+    """One sample of the law: measured gaps ``y`` (N, M) [m] → angle command θ_ref (M,) [rad].
+
+    Ball-major: ``y``, ``ref`` (reference [m, up-positive]), ``kp``, ``kd`` (gains [rad/m,
+    rad·s/m]), ``z_prev`` and ``v`` are (N, M), one row per ball, so that each operation runs over
+    the trials of one ball. ``d0`` (N,) setpoint gaps [m]; ``tau`` (M,) derivative filter [s];
+    ``T`` sample time [s]; ``theta0`` [rad]; ``cmd_lo``, ``cmd_hi`` the angle limits [rad];
+    ``gap_lo``, ``gap_hi`` the trip window [m] (±inf: no gap trip); ``trip_n`` the
+    saturated-sample limit (< 0: never); ``delay`` 0 or 1 sample; ``first``: the first sample
+    (z[−1] = z[0]).
+    """
+    N = y.shape[0]
+    pe = np.zeros(0)
+    pv = np.zeros(0)
+    out_of_window = np.zeros(0, np.bool_)
+    for j in range(N):
+        z = d0[j] - y[j]
+        if first:
+            z_prev[j] = z
+        vj = (tau * v[j] + (z - z_prev[j])) / (tau + T)
+        v[j] = vj
+        z_prev[j] = z
+        if j == 0:
+            pe = (z - ref[j]) * kp[j]
+            pv = vj * kd[j]
+            out_of_window = (y[j] < gap_lo) | (y[j] > gap_hi)
+        else:
+            pe = pe + (z - ref[j]) * kp[j]
+            pv = pv + vj * kd[j]
+            out_of_window = out_of_window | (y[j] < gap_lo) | (y[j] > gap_hi)
+    raw = theta0 + (-(pe + pv))
+    cmd = np.clip(raw, cmd_lo, cmd_hi)
+    # the trip codes latch (the first reason stays); written as arithmetic on the masks, one pass each
+    trip_code[:] = trip_code + TRIP_GAP_WINDOW * (out_of_window & (trip_code == TRIP_NONE))
+    if trip_n >= 0:
+        saturated[:] = (saturated + 1) * ((raw <= cmd_lo) | (raw >= cmd_hi))
+        trip_code[:] = trip_code + TRIP_SATURATED * ((saturated > trip_n) & (trip_code == TRIP_NONE))
+    if delay:
+        out = pending.copy()
+        pending[:] = cmd
+    else:
+        out = cmd
+    tripped = trip_code != TRIP_NONE
+    if np.any(tripped):
+        out = np.where(tripped, 0.0, out)
+        pending[:] = np.where(tripped, 0.0, pending)
+    return out
