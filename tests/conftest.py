@@ -17,6 +17,23 @@ PROBLEMS = ROOT / "problems"
 
 
 
+def pytest_sessionstart(session):
+    """Compile the simulation kernel once, or load it from numba's disk cache, before any test.
+
+    Every later simulate() (in this process, and in the CLI subprocesses, which then find it in the
+    cache) runs compiled without paying the compile inside a test's time limit.
+    """
+    try:
+        from tuner import simkernel  # noqa: F401
+    except ImportError:
+        return
+    from tuner.simulate import controller_config, simulate
+    from tuner.stability import Gains
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), duration_s=2e-4,
+             record=False, engine="numba")
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _run_outside_the_checkout(tmp_path_factory):
     """Every test runs with the working directory outside the checkout: a path relative to the

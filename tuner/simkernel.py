@@ -34,7 +34,7 @@ from numba import njit, prange
 
 from .controllaw import pd_law, trip_reason
 
-__all__ = ["run_compiled", "compile_seconds", "available_threads"]
+__all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready"]
 
 # failure codes of the kernel (turned into SimResult.failure's strings by run_compiled)
 OK, STRUCK, LOST, TRIPPED, DIVERGED = 0, 1, 2, 3, 4
@@ -77,7 +77,7 @@ def _key_cache_on(dispatcher, *files: Path) -> None:
 _law = _jit()(pd_law)
 
 
-@_jit(inline="always")
+@_jit()
 def _nmax(a, b):
     """np.maximum: NaN if either is NaN."""
     if a != a or b != b:
@@ -85,7 +85,7 @@ def _nmax(a, b):
     return a if a >= b else b
 
 
-@_jit(inline="always")
+@_jit()
 def _nmin(a, b):
     """np.minimum: NaN if either is NaN."""
     if a != a or b != b:
@@ -93,7 +93,7 @@ def _nmin(a, b):
     return a if a <= b else b
 
 
-@_jit(inline="always")
+@_jit()
 def _stage(b0, nb, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k, m, c, f_ext, g, kp3, kd3, tmax,
            J):
     """One RK4 stage of a block (the numpy loop's deriv, the same operations in the same order).
@@ -123,7 +123,7 @@ def _stage(b0, nb, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k,
         kom[q] = tq / J
 
 
-@_jit(inline="always")
+@_jit()
 def _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms):
     """The first stage's input: the block's state."""
     for j in range(zs.shape[0]):
@@ -135,7 +135,7 @@ def _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms):
         oms[q] = om[b0 + q]
 
 
-@_jit(inline="always")
+@_jit()
 def _stage_input(b0, nb, coef, z, v, th, om, kz, kv, kth, kom, zs, vs, ths, oms):
     """The next stage's input: state + coef · this stage's slope."""
     for j in range(zs.shape[0]):
@@ -340,6 +340,19 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, k, ddd0, c, off, kp, kd, ta
 
 
 _key_cache_on(_advance, Path(__file__), Path(__file__).with_name("controllaw.py"))
+
+
+def kernel_ready() -> bool:
+    """Whether the kernel runs without compiling: compiled in this process, or found in the disk cache."""
+    if _advance.signatures:
+        return True
+    cache_file = getattr(getattr(_advance, "_cache", None), "_cache_file", None)
+    if cache_file is None:
+        return False                   # no cache: every process compiles
+    try:
+        return bool(cache_file._load_index())
+    except Exception:                  # another numba's internals: assume it is there
+        return True
 
 
 def available_threads() -> int:

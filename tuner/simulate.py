@@ -181,8 +181,10 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     """Run the closed loop for ``duration_s`` with the disturbances ``steps``; see the module docstring.
 
     ``engine``: ``"numpy"`` runs the loop below (the reference), ``"numba"`` the same loop compiled
-    (:mod:`tuner.simkernel`, the trials spread over the cores), ``"auto"`` numba when it imports and
-    the controller is a plain :class:`RigController`. The result is the same either way.
+    (:mod:`tuner.simkernel`, the trials spread over the cores), ``"auto"`` numba when it imports, the
+    controller is a plain :class:`RigController`, and the kernel is compiled already (in this process
+    or numba's disk cache) or the run is large enough to pay for compiling it
+    (``AUTO_COMPILE_TRIAL_SAMPLES``). The result is the same either way.
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", duration_s)
@@ -246,7 +248,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     rec_tr = np.empty(n_samples) if record else None
     rec_th = np.empty(n_samples) if record else None
     pending = sorted(steps, key=lambda s: s.time_s)
-    compiled = _use_compiled(engine, ctl, pending, M, N)
+    compiled = _use_compiled(engine, ctl, pending, M, N, n_samples)
 
     def deriv(z_, v_, th_, om_):
         gap = dd + d0 - z_
@@ -373,10 +375,13 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
 
 
 ENGINES = ("auto", "numba", "numpy")
+#: "auto" compiles the kernel (once per install: about 20 s of CPU) only for a run at least this large
+#: [trial-samples]; a smaller run uses the compiled kernel only when it is already compiled or cached
+AUTO_COMPILE_TRIAL_SAMPLES = 1_000_000
 
 
-def _use_compiled(engine: str, ctl, steps, trials: int, n_balls: int) -> bool:
-    """Whether simulate() runs the compiled loop: numba imports, a plain RigController, steps in range."""
+def _use_compiled(engine: str, ctl, steps, trials: int, n_balls: int, n_samples: int) -> bool:
+    """Whether simulate() runs the compiled loop (its docstring)."""
     if engine not in ENGINES:
         raise TunerInputError("api", "engine", f"must be one of {', '.join(ENGINES)}", engine)
     if engine == "numpy":
@@ -388,12 +393,14 @@ def _use_compiled(engine: str, ctl, steps, trials: int, n_balls: int) -> bool:
         why = "a step names a ball or trial outside the run"
     else:
         try:
-            import tuner.simkernel  # noqa: F401
+            from . import simkernel
         except ImportError as e:
             why = f"numba is not available ({e})"
     if why and engine == "numba":
         raise TunerInputError("api", "engine", f"numba cannot run this simulation: {why}", engine)
-    return why is None
+    if why:
+        return False
+    return engine == "numba" or trials * n_samples >= AUTO_COMPILE_TRIAL_SAMPLES or simkernel.kernel_ready()
 
 
 def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:
