@@ -1,6 +1,15 @@
-"""Monte Carlo throughput: the vectorised simulation vs a per-trial scipy solve_ivp loop.
+"""Monte Carlo throughput: the compiled simulation vs the numpy loop vs a per-trial scipy solve_ivp loop.
 
-Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3] [--repeat 3]
+Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3] [--repeat 3] [--no-ivp]
+     [--no-fresh-compile]
+
+Compiled vs numpy (issue 14): the same 1000 trials through ``simulate(engine="numba")`` (tuner.simkernel,
+the trials spread over every core numba may use) and ``simulate(engine="numpy")`` (the reference loop),
+medians of --repeat each, the ratio, the compiled run on one thread too, and the largest difference
+between the two runs: trial 0's whole trajectory (recorded) and every trial's peak, mean-at-end and last
+displacement. Compilation is not in those times: the first call of the process (which compiles, or
+loads numba's disk cache) is timed apart, and a compile from nothing is timed in a subprocess with an
+empty NUMBA_CACHE_DIR. Target (issue 14): ≤ 1 s on both cores, trajectories equal to 1e-9 m.
 
 1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the file's default design, a
 small uncertainty box, no quantisation so that both integrators see the same smooth problem). The
@@ -14,13 +23,16 @@ baseline uses the loosest rtol of 1e-3, 1e-4, … whose own error against the re
 (atol = rtol × the largest magnitude of each state component), so it is neither more accurate (and
 slower) nor less accurate than the run it is compared with. Prints the machine and the BLAS, the
 wall time (median of --repeat), the calibration, the ratio, and the largest difference between the
-two trajectories. Targets (issue 5): ≤ 10 s, ≥ 100× the per-trial loop.
+two trajectories. Targets (issue 5): ≤ 10 s, ≥ 100× the per-trial loop (the numpy loop's figures).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -99,27 +111,90 @@ def calibrate(rig, cfg, P, duration):
     return rtol, rtol * scale, report
 
 
+def timed(fn, repeat):
+    """(median wall, median CPU, last result) of ``repeat`` calls."""
+    times, cpu, r = [], [], None
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        r = fn()
+        times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(times), statistics.median(cpu), r
+
+
+FRESH_COMPILE = """
+import time, tuner
+from tuner.simulate import controller_config, simulate
+from tuner.stability import Gains
+rig = tuner.load_rig({path!r})
+t = time.perf_counter()
+simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), duration_s=2e-4,
+         engine="numba")
+print(time.perf_counter() - t)
+"""
+
+
+def compiled_vs_numpy(rig, cfg, P, args):
+    """The issue-14 comparison: engine="numba" vs engine="numpy" on the same trials, in this run."""
+    import numba
+    from tuner import simkernel
+    ROOT = Path(__file__).resolve().parents[1]
+    ready = simkernel.kernel_ready()
+    t = time.perf_counter()
+    simulate(rig, cfg, plant=single(P, 0), duration_s=2e-4, engine="numba")
+    first = time.perf_counter() - t
+    print(f"numba {numba.__version__}, threading layer {numba.threading_layer()}, {numba.get_num_threads()} threads; "
+          f"first call of this process {first:.2f} s ({'loaded from the disk cache' if ready else 'compiled'})")
+    if args.fresh_compile:
+        with tempfile.TemporaryDirectory() as d:
+            env = {**os.environ, "NUMBA_CACHE_DIR": d}
+            out = subprocess.run([sys.executable, "-c", FRESH_COMPILE.format(path=str(ROOT / "problems" / "sun2018.yaml"))],
+                                 env=env, capture_output=True, text=True, cwd=ROOT, check=True).stdout
+        print(f"compile from an empty cache (subprocess, NUMBA_CACHE_DIR empty): {float(out):.1f} s wall")
+
+    def run(engine):
+        return lambda: simulate(rig, cfg, plant=P, duration_s=args.duration, record=True, quantise=False,
+                                engine=engine, controller=RigController(cfg, P.trials))
+    t_nb, c_nb, r_nb = timed(run("numba"), args.repeat)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    t_1, c_1, _ = timed(run("numba"), args.repeat)
+    numba.set_num_threads(threads)
+    t_np, c_np, r_np = timed(run("numpy"), args.repeat)
+    diff = max(float(np.max(np.abs(r_nb.z - r_np.z))),
+               float(np.max(np.abs(r_nb.max_displacement_m - r_np.max_displacement_m))),
+               float(np.max(np.abs(r_nb.final_displacement_m - r_np.final_displacement_m))))
+    same = (r_nb.failure == r_np.failure and np.array_equal(r_nb.failure_time_s, r_np.failure_time_s, equal_nan=True))
+    n = f"{P.trials} trials × {args.duration:g} s at {cfg.sample_time_s * 1e3:g} ms"
+    print(f"compiled (numba, {threads} threads): {n} in {t_nb:.3f} s wall (median of {args.repeat}; {c_nb:.2f} s of "
+          f"CPU); on 1 thread {t_1:.3f} s ({c_1:.2f} s of CPU)")
+    print(f"numpy loop: {t_np:.2f} s wall (median of {args.repeat}; {c_np:.2f} s of CPU); {r_np.levitated.mean():.1%} "
+          f"levitated")
+    print(f"ratio numpy/compiled {t_np / t_nb:.1f}x ({t_np / t_1:.1f}x on 1 thread); largest difference "
+          f"{diff:.2e} m (trial 0's trajectory, every trial's peak and final displacement; target 1e-9 m); "
+          f"failures and failure times {'identical' if same else 'DIFFERENT'}; target ≤ 1 s: "
+          f"{'met' if t_nb <= 1 else 'not met'}")
+    return t_np
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=1000)
     ap.add_argument("--baseline", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--no-ivp", dest="ivp", action="store_false", help="skip the solve_ivp baseline (issue 5)")
+    ap.add_argument("--no-fresh-compile", dest="fresh_compile", action="store_false",
+                    help="skip timing a compile from an empty cache")
     args = ap.parse_args()
     print(describe())
     rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     rig = rig.replace(uncertainty=rig.uncertainty.__class__(0.001, 0.002, 0.005, 0.0005))  # a box that levitates
     cfg = controller_config(rig, DESIGN)
     P = sample_uncertainty(rig, args.trials, seed=1)
-    times, cpu = [], []
-    for _ in range(args.repeat):
-        t, c = time.perf_counter(), time.process_time()
-        r = simulate(rig, cfg, plant=P, duration_s=args.duration, record=False, quantise=False)
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    fast = statistics.median(times)
-    print(f"vectorised: {args.trials} trials × {args.duration} s at {cfg.sample_time_s * 1e3:g} ms in {fast:.2f} s "
-          f"(median of {args.repeat}; {statistics.median(cpu):.2f} s of CPU); {r.levitated.mean():.1%} levitated")
+    fast = compiled_vs_numpy(rig, cfg, P, args)
+    if not args.ivp:
+        return
     rtol, atol, report = calibrate(rig, cfg, P, args.duration)
     print(report)
     worst, t_ivp, t_old = 0.0, 0.0, 0.0
@@ -138,8 +213,9 @@ def main():
           f"(mean of {args.baseline}), "
           f"{slow:.0f} s scaled to {args.trials} trials; old baseline (rtol 1e-9, atol 1e-12): {t_old:.2f} s per trial "
           f"(trial 0)")
-    print(f"ratio {slow / fast:.0f}x (fair), {t_old * args.trials / fast:.0f}x (old, rtol 1e-9); largest trajectory "
-          f"difference {worst * 1e6:.3g} µm (tolerance 1 µm = half the sensor resolution)")
+    print(f"ratio numpy loop vs solve_ivp {slow / fast:.0f}x (fair), {t_old * args.trials / fast:.0f}x (old, rtol "
+          f"1e-9); largest trajectory difference {worst * 1e6:.3g} µm (tolerance 1 µm = half the sensor resolution)")
+
 
 if __name__ == "__main__":
     main()

@@ -1,11 +1,14 @@
-"""Wall time of one design's full survival envelope (issue 14).
+"""Wall time of one design's full survival envelope (issue 14), compiled simulation vs numpy loop.
 
-Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--repeat 1]
+Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--repeat 3] [--numpy-repeat 1]
 
 The design of issue 14 (results/sun2018/gains/full-default.yaml) on problems/sun2018.yaml: 4 kinds ×
-2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.survival). Prints
-the machine and the BLAS, the wall time (median of --repeat), the rounds, the trials and the simulated
-trial-seconds, and the linear predictor's share. Target (issue 14): ≤ 3 s for the envelope.
+2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.survival). The
+same envelope runs with every simulation on ``engine="numba"`` and on ``engine="numpy"`` in this run;
+the two envelopes must be identical. Prints the machine and the BLAS, the wall times (medians), the
+ratio, the rounds, the trials and the simulated trial-seconds, and the linear predictor's share. The
+first compiled call of the process (compile or disk-cache load) is timed apart and not counted.
+Target (issue 14): ≤ 3 s for the envelope.
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ import argparse
 import statistics
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import tuner  # noqa: E402
+import tuner.simulate  # noqa: E402
 from tuner.stability import Gains  # noqa: E402
 from tuner.survival import linear_peaks, survival_envelope  # noqa: E402
 
@@ -28,25 +33,62 @@ from _env import describe  # noqa: E402
 DESIGN = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
 
 
+@contextmanager
+def engine(name: str):
+    """Every simulate() of the block runs on ``name`` (survival calls tuner.simulate.simulate at run time)."""
+    original = tuner.simulate.simulate
+    calls = []
+
+    def forced(*args, **kw):
+        calls.append(1)
+        return original(*args, **{**kw, "engine": name})
+    tuner.simulate.simulate = forced
+    try:
+        yield calls
+    finally:
+        tuner.simulate.simulate = original
+    if not calls:
+        raise RuntimeError("survival_envelope did not call tuner.simulate.simulate: the engine was not forced")
+
+
+def timed_envelope(rig, name, tolerance, repeat):
+    times, env = [], None
+    with engine(name):
+        for _ in range(repeat):
+            t = time.perf_counter()
+            env = survival_envelope(rig, DESIGN, tolerance=tolerance)
+            times.append(time.perf_counter() - t)
+    return statistics.median(times), env
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tolerance", type=float, default=0.02)
-    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3, help="compiled runs (median)")
+    ap.add_argument("--numpy-repeat", type=int, default=1, help="numpy runs (median; about 20 s each)")
     a = ap.parse_args()
     print(describe())
     rig = tuner.load_rig(ROOT / "problems" / "sun2018.yaml")
-    times, env = [], None
-    for _ in range(a.repeat):
-        t = time.perf_counter()
-        env = survival_envelope(rig, DESIGN, tolerance=a.tolerance)
-        times.append(time.perf_counter() - t)
+    import numba
+    from tuner import simkernel
+    from tuner.simulate import controller_config, simulate
+    ready = simkernel.kernel_ready()
+    t = time.perf_counter()
+    simulate(rig, controller_config(rig, DESIGN), duration_s=2e-4, engine="numba")
+    print(f"numba {numba.__version__}, threading layer {numba.threading_layer()}, {numba.get_num_threads()} threads; "
+          f"first call {time.perf_counter() - t:.2f} s ({'disk-cache load' if ready else 'compile'}), not counted")
+    t_nb, env = timed_envelope(rig, "numba", a.tolerance, a.repeat)
+    t_np, env_np = timed_envelope(rig, "numpy", a.tolerance, a.numpy_repeat)
     t = time.perf_counter()
     linear_peaks(rig, DESIGN)
     t_lin = time.perf_counter() - t
-    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}): {statistics.median(times):.2f} s wall "
-          f"(median of {a.repeat}); {env.rounds} rounds, {env.trials_simulated} trials, "
+    same = env.entries() == env_np.entries()
+    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}): compiled {t_nb:.2f} s wall (median of "
+          f"{a.repeat}), numpy {t_np:.2f} s (median of {a.numpy_repeat}), ratio {t_np / t_nb:.1f}x; envelopes "
+          f"{'identical' if same else 'DIFFERENT'}; {env.rounds} rounds, {env.trials_simulated} trials, "
           f"{env.trial_seconds:g} simulated trial-seconds ({env.duration_s:g} s each at "
-          f"{rig.controller.sample_time_s:g} s); linear predictors {t_lin:.2f} s of it; target ≤ 3 s")
+          f"{rig.controller.sample_time_s:g} s); linear predictors {t_lin:.2f} s of it; target ≤ 3 s: "
+          f"{'met' if t_nb <= 3 else 'not met'}")
     for e in env.entries():
         print(f"  {e['kind']:<10}{e['ball']:<7}{e['sign']} {e['max_magnitude']:.4g} {e['unit']:<4} "
               f"pred {e['predicted_max_magnitude']:.4g}  {e['failure_mode']} ({e['bound_by']})")

@@ -94,25 +94,17 @@ def _nmin(a, b):
 
 
 @_jit()
-def _stage(b0, nb, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k, m, c, f_ext, g, kp3, kd3, tmax,
-           J):
+def _stage(b0, nb, coef, z, v, th, om, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k, m, mg, c,
+           f_ext, kp3, kd3, tmax, J):
     """One RK4 stage of a block (the numpy loop's deriv, the same operations in the same order).
 
-    Inputs zs, vs (N, nb) and ths, oms (nb,); outputs kz, kv (N, nb), kth, kom (nb,). Trial q of
-    the block is trial b0 + q of the run. Every trial is computed (a failed one's result is not
-    used), as in the numpy loop, so the loops over trials have no branch.
+    Input zs, vs (N, nb) and ths, oms (nb,); slopes out in kz, kv (N, nb), kth, kom (nb,); then
+    (coef ≠ 0) the next stage's input, state + coef · slope, over the input. Trial q of the block
+    is trial b0 + q of the run. Every trial is computed (a failed one's result is not used), as in
+    the numpy loop, so the loops over trials have no branch.
     """
-    N = zs.shape[0]
     for q in range(nb):
         sn[q] = math.sin(ths[q] + off[b0 + q])
-    for j in range(N):
-        for q in range(nb):
-            r = b0 + q
-            s2 = sn[q] * sn[q]
-            gap = ddd0[j, r] - zs[j, q]
-            lift = k[j, r] * s2 / (gap * gap)
-            kv[j, q] = (lift - m[j, r] * g - c[j, r] * vs[j, q] + f_ext[j, r]) / m[j, r]
-            kz[j, q] = vs[j, q]
     for q in range(nb):
         tq = kp3 * (th_ref[b0 + q] - ths[q]) - kd3 * oms[q]
         if tq < -tmax:
@@ -121,6 +113,21 @@ def _stage(b0, nb, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k,
             tq = tmax
         kth[q] = oms[q]
         kom[q] = tq / J
+        if coef != 0:
+            ths[q] = th[b0 + q] + coef * kth[q]
+            oms[q] = om[b0 + q] + coef * kom[q]
+    for j in range(zs.shape[0]):
+        for q in range(nb):
+            r = b0 + q
+            s2 = sn[q] * sn[q]
+            gap = ddd0[j, r] - zs[j, q]
+            lift = k[j, r] * s2 / (gap * gap)
+            a = (lift - mg[j, r] - c[j, r] * vs[j, q] + f_ext[j, r]) / m[j, r]
+            kv[j, q] = a
+            kz[j, q] = vs[j, q]
+            if coef != 0:
+                zs[j, q] = z[j, r] + coef * kz[j, q]
+                vs[j, q] = v[j, r] + coef * a
 
 
 @_jit()
@@ -135,26 +142,13 @@ def _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms):
         oms[q] = om[b0 + q]
 
 
-@_jit()
-def _stage_input(b0, nb, coef, z, v, th, om, kz, kv, kth, kom, zs, vs, ths, oms):
-    """The next stage's input: state + coef · this stage's slope."""
-    for j in range(zs.shape[0]):
-        for q in range(nb):
-            zs[j, q] = z[j, b0 + q] + coef * kz[j, q]
-            vs[j, q] = v[j, b0 + q] + coef * kv[j, q]
-    for q in range(nb):
-        ths[q] = th[b0 + q] + coef * kth[q]
-        oms[q] = om[b0 + q] + coef * kom[q]
-
-
 @_jit(parallel=True)
-def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, k, ddd0, c, off, kp, kd, tau,
+def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd, tau,
              st_ptr, st_kind, st_ball, st_value, st_trial, bs, ts, alive, fcode, fball, csat, ctrip,
              rec_z, rec_tr, rec_th):
     """Samples i0 … i1−1 of every trial; every array is ball-major (N, M) or per trial (M,)."""
     T = fp[0]
     h = fp[1]
-    g = fp[2]
     J = fp[3]
     kp3 = fp[4]
     kd3 = fp[5]
@@ -261,17 +255,10 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, k, ddd0, c, off, kp, kd, ta
             for _ in range(substeps):
                 if any_alive:                                  # RK4, as the numpy loop's
                     _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms)
-                    _stage(b0, nb, zs, vs, ths, oms, kz[0], kv[0], kth[0], kom[0], sn, th_ref, off, ddd0, k, m, c,
-                           f_ext, g, kp3, kd3, tmax, J)
-                    _stage_input(b0, nb, hh, z, v, th, om, kz[0], kv[0], kth[0], kom[0], zs, vs, ths, oms)
-                    _stage(b0, nb, zs, vs, ths, oms, kz[1], kv[1], kth[1], kom[1], sn, th_ref, off, ddd0, k, m, c,
-                           f_ext, g, kp3, kd3, tmax, J)
-                    _stage_input(b0, nb, hh, z, v, th, om, kz[1], kv[1], kth[1], kom[1], zs, vs, ths, oms)
-                    _stage(b0, nb, zs, vs, ths, oms, kz[2], kv[2], kth[2], kom[2], sn, th_ref, off, ddd0, k, m, c,
-                           f_ext, g, kp3, kd3, tmax, J)
-                    _stage_input(b0, nb, h, z, v, th, om, kz[2], kv[2], kth[2], kom[2], zs, vs, ths, oms)
-                    _stage(b0, nb, zs, vs, ths, oms, kz[3], kv[3], kth[3], kom[3], sn, th_ref, off, ddd0, k, m, c,
-                           f_ext, g, kp3, kd3, tmax, J)
+                    for st in range(4):
+                        _stage(b0, nb, hh if st < 2 else (h if st == 2 else 0.0), z, v, th, om, zs, vs, ths, oms,
+                               kz[st], kv[st], kth[st], kom[st], sn, th_ref, off, ddd0, k, m, mg, c, f_ext, kp3,
+                               kd3, tmax, J)
                     for j in range(N):
                         for q in range(nb):
                             if alive[b0 + q]:
@@ -279,23 +266,24 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, k, ddd0, c, off, kp, kd, ta
                                                                     + kz[3, j, q])
                                 v[j, b0 + q] = v[j, b0 + q] + h6 * (kv[0, j, q] + 2 * kv[1, j, q] + 2 * kv[2, j, q]
                                                                     + kv[3, j, q])
-                    for q in range(nb):
-                        if alive[b0 + q]:
-                            th[b0 + q] = th[b0 + q] + h6 * (kth[0, q] + 2 * kth[1, q] + 2 * kth[2, q] + kth[3, q])
-                            om[b0 + q] = om[b0 + q] + h6 * (kom[0, q] + 2 * kom[1, q] + 2 * kom[2, q] + kom[3, q])
                 for r in range(b0, b1):                        # the limits apply to every trial, as there
+                    q = r - b0
+                    a = th[r]
                     w = om[r]
+                    if any_alive and alive[r]:
+                        a = a + h6 * (kth[0, q] + 2 * kth[1, q] + 2 * kth[2, q] + kth[3, q])
+                        w = w + h6 * (kom[0, q] + 2 * kom[1, q] + 2 * kom[2, q] + kom[3, q])
                     if w < -wmax:
                         w = -wmax
                     elif w > wmax:
                         w = wmax
-                    a = th[r]
                     if a < th_lo:
-                        th[r] = th_lo
+                        a = th_lo
                         w = 0.0
                     elif a > th_hi:
-                        th[r] = th_hi
+                        a = th_hi
                         w = 0.0
+                    th[r] = a
                     om[r] = w
             for r in range(b0, b1):
                 # statistics (numpy loop: masks multiplied by alive, np.maximum's NaN rule)
@@ -437,7 +425,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     rec_tr = s["rec_tr"] if record else np.empty(0)
     rec_th = s["rec_th"] if record else np.empty(0)
     nblocks = max(1, min(M, 4 * numba.get_num_threads(), (M + 15) // 16))
-    args = (nblocks, fp, ip, np.ascontiguousarray(d0.ravel(), f64), ball_major(m), ball_major(k),
+    args = (nblocks, fp, ip, np.ascontiguousarray(d0.ravel(), f64), ball_major(m), ball_major(m * g), ball_major(k),
             ball_major(dd + d0), ball_major(c),
             np.ascontiguousarray(np.broadcast_to(np.asarray(off, f64), (M,))), np.ascontiguousarray(ctl._kp, f64),
             np.ascontiguousarray(ctl._kd, f64), np.ascontiguousarray(ctl._tau, f64), *sched, bs, ts, alive, fcode,
