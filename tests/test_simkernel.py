@@ -295,3 +295,19 @@ def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
     law = tmp_path / "tuner" / "controllaw.py"
     law.write_text(law.read_text() + "\n# edited\n")
     assert run(ready) == "False"
+
+
+def test_a_trial_does_not_depend_on_the_trials_beside_it(paper_rig):
+    """The law has no BLAS call: a trial's run is the same alone or among others, on either engine.
+
+    Before, ``e @ kp`` went to BLAS, which rounds a (1, N) product differently from an (M, N) one;
+    the quantised limit cycle amplified that into a different final displacement (8.25e-5 m alone,
+    8.38e-5 m among two trials, for this step on the committed design).
+    """
+    cfg = controller_config(paper_rig, Gains.from_vector([-3372.39, -36.9985, 4125.44, 40.191]))
+    steps = [Step("reference", 0, 2e-6, 0.1)]
+    runs = [simulate(paper_rig, cfg, steps=steps, duration_s=1.0, plant=nominal_sample(paper_rig, M), record=False,
+                     engine=engine) for M, engine in ((1, "numpy"), (3, "numpy"), (1, "numba"), (5, "numba"))]
+    for r in runs:
+        np.testing.assert_array_equal(r.final_displacement_m, np.repeat(runs[0].final_displacement_m[:1],
+                                                                         r.final_displacement_m.shape[0], axis=0))
