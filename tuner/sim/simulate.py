@@ -175,7 +175,8 @@ class SimResult:
 
 def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
              plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
-             progress: Callable[[float], None] | None = None, controller: RigController | None = None) -> SimResult:
+             progress: Callable[[float], None] | None = None, controller: RigController | None = None,
+             engine: str = "auto") -> SimResult:
     """Run the nonlinear closed loop with the rig-side controller (see the module docstring).
 
     Parameters
@@ -200,6 +201,12 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
         ``progress(fraction)`` as the run advances.
     controller : RigController, optional
         A controller instance to run (default: built from ``config``).
+    engine : {"auto", "numba", "numpy"}
+        ``"numpy"`` runs the loop below (the reference), ``"numba"`` the same loop compiled
+        (:mod:`tuner.sim.simkernel`, the trials spread over the cores), ``"auto"`` numba when it
+        imports, the controller is a plain :class:`RigController`, and the kernel is compiled already
+        (in this process or numba's disk cache) or the run is large enough to pay for compiling it
+        (``AUTO_COMPILE_TRIAL_SAMPLES``). The result is the same either way.
 
     Returns
     -------
@@ -269,6 +276,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     rec_tr = np.empty(n_samples) if record else None
     rec_th = np.empty(n_samples) if record else None
     pending = sorted(steps, key=lambda s: s.time_s)
+    compiled = _use_compiled(engine, ctl, pending, M, N, n_samples)
 
     def deriv(z_, v_, th_, om_):
         gap = dd + d0 - z_
@@ -288,9 +296,21 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             fail_t[idx] = t
         alive[bad] = False
 
+    if compiled:      # the loop below, compiled: advances every array of the loop in place
+        from .simkernel import run_compiled
+        tail_n = run_compiled(
+            ctl, pending, n_samples=n_samples, T=T, h=h, substeps=substeps, g=g, J=J, kp3=kp3, kd3=kd3,
+            on_error=on_error, wmax=wmax, tmax=tmax, th_lo=th_lo, th_hi=th_hi, res_q=res_q, s_lo=s_lo, s_hi=s_hi,
+            d0=d0, m=m, k=k, dd=dd, c=c, off=off, tail_from=tail_from, record=record, progress=progress,
+            every=every, ball_names=rig.ball_names, failure=failure, fail_t=fail_t, diverged_text=DIVERGED, state=dict(
+                z=z, v=v, th=th, om=om, th_ref=th_ref, alive=alive, ref=ref, n_off=n_off, f_ext=f_ext,
+                max_exc=max_exc, max_w=max_w, sat=sat, max_z=max_z, tail_sum=tail_sum, tail_v=tail_v,
+                tail_lo=tail_lo, tail_hi=tail_hi, first_speed=first_speed, first_angle=first_angle,
+                first_cmd=first_cmd, tail_tr=tail_tr, tail_tr2=tail_tr2, tail_tr_lo=tail_tr_lo,
+                tail_tr_hi=tail_tr_hi, rec_z=rec_z, rec_tr=rec_tr, rec_th=rec_th))
     # overflow and NaN are expected when a run blows up: they become the verdict "diverged", not warnings
     with np.errstate(all="ignore"):
-        for i in range(n_samples):
+        for i in range(0 if compiled else n_samples):
             t = i * T
             while pending and pending[0].time_s <= t + 1e-12:
                 s = pending.pop(0)
@@ -380,6 +400,35 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                                         if sensor is None else
                                         f"quantised to {sensor.resolution_m:g} m" if res_q else
                                         "not quantised (quantise=False)")})
+
+
+ENGINES = ("auto", "numba", "numpy")
+#: "auto" compiles the kernel (once per install: about 20 s of CPU) only for a run at least this large
+#: [trial-samples]; a smaller run uses the compiled kernel only when it is already compiled or cached
+AUTO_COMPILE_TRIAL_SAMPLES = 1_000_000
+
+
+def _use_compiled(engine: str, ctl, steps, trials: int, n_balls: int, n_samples: int) -> bool:
+    """Whether simulate() runs the compiled loop (its docstring)."""
+    if engine not in ENGINES:
+        raise TunerInputError("api", "engine", f"must be one of {', '.join(ENGINES)}", engine)
+    if engine == "numpy":
+        return False
+    why = None
+    if type(ctl) is not RigController:
+        why = f"the controller is a {type(ctl).__name__}, not a RigController (only its law is compiled)"
+    elif not all(0 <= s.ball < n_balls and (s.trial is None or 0 <= s.trial < trials) for s in steps):
+        why = "a step names a ball or trial outside the run"
+    else:
+        try:
+            from . import simkernel
+        except ImportError as e:
+            why = f"numba is not available ({e})"
+    if why and engine == "numba":
+        raise TunerInputError("api", "engine", f"numba cannot run this simulation: {why}", engine)
+    if why:
+        return False
+    return engine == "numba" or trials * n_samples >= AUTO_COMPILE_TRIAL_SAMPLES or simkernel.kernel_ready()
 
 
 def linear_final_displacement(lin, gains, steps: Sequence[Step]) -> np.ndarray:
