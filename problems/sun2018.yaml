@@ -47,14 +47,20 @@ uncertainty:                    # plausible tolerances, not from the paper
   gap_compensation_rel: 0.05
   theta0_rel: 0.01
 tuning:
-  model: full                   # tune with the filter and the sampling delay (see derivative_filter_s)
-  min_damping: 0.3
-  # With one input a sensor offset on one ball moves both balls by S times the offset at rest.
-  # On the full model S cannot go much below ~44 (results/sun2018/tuning.md); S ≤ 50 keeps a
-  # 2 µm disturbance to 0.1 mm and is what lets the design survive the nonlinear simulation.
-  max_static_sensitivity: 50
+  # The main job: the design that survives the disturbances below on the rig that runs (the sampled
+  # loop, docs/discrete.md), with gains and the derivative filter τ tuned together (docs/survival.md).
+  model: discrete
+  objective: survive
+  # ζ ≥ 0.3 starves the survival search (few candidates pass) and S ≤ 50, the old bound of the decay
+  # design, excludes every design found that survives 9 µm or more (results/sun2018/survival.md).
+  min_damping: 0.2
   kp_bound_rad_per_m: 2.0e5     # the box the region maps and the tuner search; it contains
   kd_bound_rad_s_per_m: 4.0e3   # the published gains (|kp| ≤ 1.2e5, |kd| ≤ 1.6e3)
+  time_limit_s: 900
+  disturbances:                 # what the shipped design must survive, each ball, both signs
+    - {kind: sensor, ball: each, magnitude_m: 10.0e-6}
+    - {kind: reference, ball: each, magnitude_m: 10.0e-6}
+  max_rest_jitter_m: 1.5e-4
 rig_units:                      # the dSPACE I/O: sensor amplifier and servo-drive command (assumed)
   sensor_V_per_m: 2857.0        # 10 V over the 3.5 mm range
   angle_command: deg

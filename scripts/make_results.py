@@ -20,9 +20,13 @@ import time
 from dataclasses import replace as _replace
 from pathlib import Path
 
+import sys
+
 import numpy as np
 
-from tuner.cli import build_parser
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import results_extra  # noqa: E402  (scripts/results_extra.py: the survival and discrete sections)
+from tuner.cli import build_parser  # noqa: E402
 from tuner.report.commands import check_report, model_report, simulate_report
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import Ball, Magnet, Rig, load_rig
@@ -380,9 +384,11 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
     "sensitivity-14.72-zeta0.5": dict(model="servo", objective="decay", min_damping=0.5,
                                       max_static_sensitivity=14.72),
     "damping-decay20": dict(model="servo", objective="damping", min_decay=20.0, max_static_sensitivity=math.inf),
-    "full-default": dict(),        # the file's tuning section
-    "margin-full": dict(objective="margin"),   # max disk margin, same model and constraints
-    "radius-full": dict(objective="radius", min_damping=0.05, max_static_sensitivity=math.inf),
+    "full-default": dict(),        # the file's tuning section: what `tuner tune problems/sun2018.yaml` returns
+    # the main job's spec before the survival objective (issue 14): decay on the Padé model, ζ ≥ 0.3, S ≤ 50
+    "decay-full-S50": dict(model="full", objective="decay", min_damping=0.3, max_static_sensitivity=50.0),
+    "margin-full": dict(model="full", objective="margin", min_damping=0.3, max_static_sensitivity=50.0),
+    "radius-full": dict(model="full", objective="radius", min_damping=0.05, max_static_sensitivity=math.inf),
     # a model study: full state feedback inside |λ| ≤ ω_max, whose optimum is a quadruple pole at −ω_max
     "ideal-zeta0.7-wmax200": dict(model="ideal", objective="decay", min_damping=0.7, max_natural_frequency=200.0,
                                   max_static_sensitivity=math.inf),
@@ -408,7 +414,19 @@ def _keep(res) -> dict:
                                   "limits", "multistart")}
     keep["multistart"] = {k: v for k, v in (j.get("multistart") or {}).items() if k != "values"}
     keep["formulation"] = res.solver_stats.get("formulation")
+    keep["derivative_filter_s"] = j.get("derivative_filter_s")      # None: the file's τ
+    if j.get("survival"):
+        keep["survival"] = {k: j["survival"][k] for k in ("kinds", "objective", "worst", "tolerance")}
+        keep["survive_search"] = {k: res.solver_stats.get(k) for k in ("generations", "evaluations",
+                                                                         "candidates_simulated", "wall_time_s",
+                                                                         "start_designs", "time_limit_reached")}
     return keep
+
+
+def rig_of(rig: Rig, design: dict) -> Rig:
+    """The rig a design runs on: the parameter file with the design's tuned derivative filter τ, if any."""
+    tau = design.get("derivative_filter_s")
+    return rig if tau is None else rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
 
 
 def tuning_results(problems: Path, starts: int = 24) -> dict:
@@ -437,7 +455,7 @@ def tuning_results(problems: Path, starts: int = 24) -> dict:
             keep["lmi_alpha_certified_1_s"] = res.certificate["lmi"].get("alpha_certified_1_s")
         sim = None
         if res.ok:
-            sim = validate_design(rig, res.gains)
+            sim = validate_design(rig_of(rig, keep), res.gains)
             keep["simulation"] = {k: sim.get(k) for k in ("ran", "passed", "failures", "step_m", "duration_s")}
         keep["cli_status"] = cli_status(res, sim)
         keep["wall_time_s"] = round(time.perf_counter() - t0, 2)
@@ -509,10 +527,12 @@ def sensitivity_floors(problems: Path) -> list[dict]:
 
 
 # ---------------------------------------------------------------- simulation (tuner simulate / validate)
-def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None) -> dict:
-    """``tuner simulate PARAMS --gains … [--step …] --duration … --step-time … [--plot …] --json``."""
+def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None, tau: float | None = None) -> dict:
+    """``tuner simulate PARAMS --gains … [--derivative-filter τ] [--step …] --duration … --step-time … --json``."""
     argv = ["simulate", str(path), _gains_arg(gains), "--duration", repr(SIM_DURATION_S),
             "--step-time", repr(STEP_TIME_S), "--json"]
+    if tau is not None:
+        argv += ["--derivative-filter", repr(tau)]
     if step:
         argv += ["--step", step]
     if plot is not None:
@@ -520,7 +540,7 @@ def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None)
     return simulate_report(build_parser().parse_args(argv))
 
 
-def simulation_results(problems: Path, out: Path, plots: bool = True, starts: int = 12) -> dict:
+def simulation_results(problems: Path, out: Path, plots: bool = True, starts: int = 12, tr: dict | None = None) -> dict:
     """Section 5.2 reproduced in simulation, the derivative-filter study and Monte Carlo validation."""
     from tuner.sim.simulate import controller_config, monte_carlo, simulate
     from tuner.analysis.stability import analyse
@@ -531,27 +551,36 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
     for name in ("sun2018", "sun2018-swapped"):
         path = problems / f"{name}.yaml"
         rig = load_rig(path)
-        design = tune(problem_from_rig(rig, starts=starts))          # what `tuner tune PARAMS` returns
-        spec = design.problem.spec()
-        if not design.ok:
-            res["experiments"][name] = {"status": design.status, "reason": design.reason, "spec": spec}
-            continue
-        g = design.gains
+        if name == "sun2018" and tr is not None:      # what `tuner tune PARAMS` returns: tuned once, in tuning.json
+            d = tr["designs"]["full-default"]
+            if d["cli_status"] != "optimal":
+                res["experiments"][name] = {"status": d["cli_status"], "reason": d["reason"], "spec": d["spec"]}
+                continue
+            g, spec, tau = Gains.from_vector(d["gains"]), d["spec"], d.get("derivative_filter_s")
+            sens = d["static_sensitivity"]
+        else:
+            design = tune(problem_from_rig(rig, starts=starts))          # what `tuner tune PARAMS` returns
+            spec = design.problem.spec()
+            if not design.ok:
+                res["experiments"][name] = {"status": design.status, "reason": design.reason, "spec": spec}
+                continue
+            g, tau, sens = design.gains, design.metrics.get("derivative_filter_s"), \
+                design.metrics["static_sensitivity"]
         rows = []
         for kind in ("reference", "sensor"):
             for value in (rig.sensor.resolution_m, PAPER_STEP_M):
                 for ball in rig.ball_names:
                     plot = (out / f"step-{name}-{ball}-{value * 1e6:.0f}um.png") if plots and kind == "reference" \
                         else None
-                    r = _simulate_cli(path, g.vector, f"{kind}:{ball}:{value!r}", plot)
+                    r = _simulate_cli(path, g.vector, f"{kind}:{ball}:{value!r}", plot, tau)
                     pred = r["linear_final_displacement_m"]
                     rows.append({"kind": kind, "ball": ball, "value_m": value, "levitated": r["levitated"],
                                  "failure": r["failure"], "final_displacement_m": r["final_displacement_m"],
                                  "linear_final_displacement_m": pred,
                                  "directions": {b: ("up" if x > 0 else "down") for b, x in pred.items()}})
         res["experiments"][name] = {"status": design.status, "spec": spec,
-                                    "gains": [float(x) for x in g.vector],
-                                    "static_sensitivity": design.metrics["static_sensitivity"],
+                                    "gains": [float(x) for x in g.vector], "derivative_filter_s": tau,
+                                    "static_sensitivity": sens,
                                     "stated_gaps_m": [b.gap_m for b in rig.balls], "rows": rows}
     rig = load_rig(problems / "sun2018.yaml")
     res["rig"] = {"derivative_filter_s": rig.controller.derivative_filter_s,
@@ -577,8 +606,9 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                                         "servo_saturation_time_s": float(r.saturation_time_s[0]),
                                         "max_speed_rad_s": float(r.max_speed_rad_s[0])})
     boxes = (("file", rig.uncertainty), ("tight", _replace(rig.uncertainty, **TIGHT_BOX)))
+    rig_full = rig_of(rig, res["experiments"]["sun2018"])
     for label, unc in boxes if full is not None else ():
-        mc = monte_carlo(rig.replace(uncertainty=unc), controller_config(rig, full), MC_TRIALS,
+        mc = monte_carlo(rig_full.replace(uncertainty=unc), controller_config(rig_full, full), MC_TRIALS,
                          seed=MC_SEED, duration_s=SIM_DURATION_S)
         mc["box_rel"] = {"mass": unc.mass_rel, "force_constant": unc.force_constant_rel,
                          "gap_compensation": unc.gap_compensation_rel, "theta0": unc.theta0_rel}
@@ -600,13 +630,18 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
     lin = linearise(operating_point(rig))
     designs = {"published": list(PUBLISHED)}
     designs.update({n: d["gains"] for n, d in tr["designs"].items() if d["gains"]})
+    taus = {n: d.get("derivative_filter_s") for n, d in tr["designs"].items()}
+    from tuner.report.commands import check_rig
     rows = []
     for name, gv in designs.items():
-        for model in ("servo", "full"):
-            rep = _check(path, gv, model)
+        rig_d = rig_of(rig, {"derivative_filter_s": taus.get(name)})
+        lin_d = linearise(operating_point(rig_d))
+        for model in ("servo", "full", "discrete"):
+            rep = check_rig(rig_d, Gains.from_vector(gv), model, "equilibrium", path)
             rob = rep["margins"]
-            m = metrics(lin, Gains.from_vector(gv), model)
-            rows.append({"design": name, "model": model, "decay_rate_1_s": -rep["spectral_abscissa"],
+            m = metrics(lin_d, Gains.from_vector(gv), model)
+            rows.append({"design": name, "model": model, "derivative_filter_s": rig_d.controller.derivative_filter_s,
+                         "decay_rate_1_s": -rep["spectral_abscissa"],
                          "min_damping": rep["min_damping"], "static_sensitivity": m["static_sensitivity"],
                          "margins": {k: v for k, v in rob.items() if k not in ("crossovers", "loop")},
                          "robustness_radius": rep["robustness_radius"],
@@ -615,9 +650,11 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
     check = None
     if designs.get("full-default") is not None:
         full = Gains.from_vector(designs["full-default"])
-        sim = simulate(rig, controller_config(rig, full), duration_s=SIM_DURATION_S)
+        rig_fd = rig_of(rig, {"derivative_filter_s": taus.get("full-default")})
+        sim = simulate(rig_fd, controller_config(rig_fd, full), duration_s=SIM_DURATION_S)
         tail = sim.theta_ref[int(0.5 * len(sim.theta_ref)):]
-        check = {"predicted_rms_rad": noise_angle_rms(rig, full)["value_rad"], "simulated_rms_rad": float(np.std(tail)),
+        check = {"predicted_rms_rad": noise_angle_rms(rig_fd, full)["value_rad"],
+                 "simulated_rms_rad": float(np.std(tail)), "derivative_filter_s": rig_fd.controller.derivative_filter_s,
                  "duration_s": SIM_DURATION_S, "sensor_resolution_m": rig.sensor.resolution_m,
                  "note": "simulated: std of the angle command over the last half of the run at rest (nonlinear loop)"}
     if plots:
@@ -625,8 +662,9 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
         for name in (n for n in ("full-default", "decay-zeta0.5") if n in designs):
             g = Gains.from_vector(designs[name])
             model = "full" if name == "full-default" else "servo"
-            num, den = loop_transfer(lin, g, model)
-            plot_margins(num, den, margins(lin, g, model), out / f"margins-{name}.png",
+            lin_p = linearise(operating_point(rig_of(rig, {"derivative_filter_s": taus.get(name)})))
+            num, den = loop_transfer(lin_p, g, model)
+            plot_margins(num, den, margins(lin_p, g, model), out / f"margins-{name}.png",
                          title=f"sun2018, design {name}, {model} model")
     return {"rows": rows, "noise_check": check}
 
@@ -1287,6 +1325,10 @@ RESULTS_FILES = [
                                              "study, Monte Carlo, the static-sensitivity floors"),
     ("robustness.md`, `.json`, `margins-*.png", "every design and the published gains through `tuner check`: "
                                                 "margins, ρ, noise"),
+    ("survival.md`, `.json`, `survival-*.png", "the survival envelope of every design (`tuner survive`), the linear "
+                                               "predictor beside it, trade-off curves, the paper's 60 µm step"),
+    ("discrete.md`, `.json`, `zplane.png", "every design on the Padé (full) and the sampled (discrete) loop, the "
+                                           "largest sample time each tolerates, z-plane poles"),
     ("controller.yaml", "the exported controller for the default design (`tuner-controller`, timestamp fixed)"),
 ]
 
@@ -1311,7 +1353,8 @@ def render_results_readme(J: dict) -> str:
     return "\n".join(L)
 
 
-NAMES = ("coefficients", "published-gains", "paper-audit", "tuning", "simulation", "robustness")
+NAMES = ("coefficients", "published-gains", "paper-audit", "tuning", "simulation", "robustness", "survival",
+         "discrete")
 
 
 def render_all(J: dict) -> dict[str, str]:
@@ -1321,7 +1364,21 @@ def render_all(J: dict) -> dict[str, str]:
             "paper-audit.md": render_audit(J["paper-audit"], J["coefficients"]),
             "tuning.md": render_tuning(J["tuning"]),
             "simulation.md": render_simulation(J["simulation"], J["tuning"]),
-            "robustness.md": render_robustness(J["robustness"], J["tuning"])}
+            "robustness.md": render_robustness(J["robustness"], J["tuning"]),
+            "survival.md": results_extra.render_survival(J["survival"]),
+            "discrete.md": results_extra.render_discrete(J["discrete"])}
+
+
+def extra_designs(tr: dict, sim: dict) -> dict[str, dict]:
+    """The designs of survival.json and discrete.json: every tuned design of sun2018 and the default design of
+    sun2018-swapped, with the τ each runs with."""
+    out = {n: {"gains": d["gains"], "derivative_filter_s": d.get("derivative_filter_s"), "rig": "sun2018",
+               "decay_rate_1_s": d.get("decay_rate")} for n, d in tr["designs"].items() if d.get("gains")}
+    sw = sim["experiments"].get("sun2018-swapped") or {}
+    if sw.get("gains"):
+        out["swapped-default"] = {"gains": sw["gains"], "derivative_filter_s": sw.get("derivative_filter_s"),
+                                  "rig": "sun2018-swapped", "decay_rate_1_s": None}
+    return out
 
 
 def load_json(out: Path) -> dict:
@@ -1379,13 +1436,18 @@ def main(argv=None) -> int:
     for name, d in tr["designs"].items():
         if d["gains"]:
             (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
-    objs["simulation"] = simulation_results(problems, out, plots=not args.no_plots)
+    objs["simulation"] = simulation_results(problems, out, plots=not args.no_plots, tr=tr)
     objs["robustness"] = robustness_results(problems, tr, out, plots=not args.no_plots)
+    xd = extra_designs(tr, objs["simulation"])
+    objs["survival"] = results_extra.survival_results(problems, xd, out, plots=not args.no_plots)
+    objs["discrete"] = results_extra.discrete_results(problems, xd, out, plots=not args.no_plots)
     from tuner.export import build_export, write_export
     fd = tr["designs"]["full-default"]
     if fd["gains"] is not None and fd.get("cli_status") == "optimal":
-        write_export(build_export(rig, Gains.from_vector(fd["gains"]), timestamp="2026-12-12T00:00:00Z",
-                                  spec=fd["spec"], trials=200, seed=2018, allow_failed_validation=True),
+        tau = fd.get("derivative_filter_s")        # the tuned τ goes into the file, as `tune --export` writes it
+        write_export(build_export(rig_of(rig, fd), Gains.from_vector(fd["gains"]), timestamp="2026-12-12T00:00:00Z",
+                                  spec=fd["spec"] | ({} if tau is None else {"derivative_filter_s": tau}), trials=200,
+                                  seed=2018, allow_failed_validation=True),
                      out / "controller.yaml", force=True)
         # the default design levitates in few of the uncertainty box's Monte Carlo trials: the file records
         # that (validation.passed false, forced true) rather than being withheld from the results

@@ -29,7 +29,7 @@ def pytest_sessionstart(session):
         return
     from tuner.sim.simulate import controller_config, simulate
     from tuner.model.closed_loop import Gains
-    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rig = tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
     simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), duration_s=2e-4,
              record=False, engine="numba")
 
@@ -53,6 +53,13 @@ PUBLISHED = (-91745.97, -1326.62, 117989.58, 1601.62)
 
 @pytest.fixture(scope="session")
 def paper_rig() -> Rig:
+    """The paper's rig with the decay spec of problems/sun2018-decay.yaml (most tests test that tuning)."""
+    return tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
+
+
+@pytest.fixture(scope="session")
+def shipped_rig() -> Rig:
+    """problems/sun2018.yaml itself: the rig of the committed results (its survival spec, its SHA-256)."""
     return tuner.load_rig(PROBLEMS / "sun2018.yaml")
 
 

@@ -12,7 +12,7 @@ from tuner.cli import main
 
 from conftest import PROBLEMS, PUBLISHED
 
-PAPER = str(PROBLEMS / "sun2018.yaml")
+PAPER = str(PROBLEMS / "sun2018-decay.yaml")
 GAINS = ",".join(str(x) for x in PUBLISHED)
 
 

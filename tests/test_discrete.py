@@ -93,7 +93,7 @@ def _match(roots, eig, tol):
 
 
 def _paper():
-    return tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    return tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
 
 
 @settings(max_examples=40)
@@ -159,7 +159,7 @@ def test_done_when_figure_and_check_cli():
     T = rig.controller.sample_time_s
     want = math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T
     assert want == pytest.approx(-27.8, abs=0.05)
-    out = subprocess.run([sys.executable, "-m", "tuner", "check", str(PROBLEMS / "sun2018.yaml"),
+    out = subprocess.run([sys.executable, "-m", "tuner", "check", str(PROBLEMS / "sun2018-decay.yaml"),
                           "--gains=" + ",".join(map(str, DESIGN)), "--model", "discrete", "--json"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -313,7 +313,7 @@ def _cli(*args):
     ("derivative_filter_s: ", "derivative_filter_s: -1.0e-4 #", "derivative_filter_s"),
 ])
 def test_bad_controller_section_is_one_line_exit_2(tmp_path, old, new, key):
-    text = (PROBLEMS / "sun2018.yaml").read_text()
+    text = (PROBLEMS / "sun2018-decay.yaml").read_text()
     assert old in text
     p = tmp_path / "bad.yaml"
     p.write_text(text.replace(old, new, 1))
@@ -325,7 +325,7 @@ def test_bad_controller_section_is_one_line_exit_2(tmp_path, old, new, key):
 
 def test_model_discrete_without_a_controller_section_exits_2(tmp_path):
     import yaml
-    data = yaml.safe_load((PROBLEMS / "sun2018.yaml").read_text())
+    data = yaml.safe_load((PROBLEMS / "sun2018-decay.yaml").read_text())
     del data["controller"]
     data.get("tuning", {}).pop("model", None)
     p = tmp_path / "noctl.yaml"
@@ -375,7 +375,7 @@ def test_factor_conditions_are_the_z_plane_regions(re, im, re2, real, alpha, zet
 
 def test_tune_on_the_sampled_loop_beats_the_pade_design():
     """tune --model discrete: verified on an independent sampled loop, better there than the Padé design."""
-    out = _cli("tune", PROBLEMS / "sun2018.yaml", "--model", "discrete", "--no-simulate", "--starts", "4", "--json")
+    out = _cli("tune", PROBLEMS / "sun2018-decay.yaml", "--model", "discrete", "--no-simulate", "--starts", "4", "--json")
     assert out.returncode == 0, out.stderr
     rep = json.loads(out.stdout)
     assert rep["status"] == "optimal" and rep["model"] == "discrete"

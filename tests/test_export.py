@@ -107,7 +107,7 @@ def test_export_cli(tmp_path, capsys):
     gains.write_text("format: tuner-gains/1\ngains:\n  left: {kp_rad_per_m: -3372.39, kd_rad_s_per_m: -36.9984}\n"
                      "  right: {kp_rad_per_m: 4125.44, kd_rad_s_per_m: 40.1909}\n")
     out = tmp_path / "c.yaml"
-    params = str(PROBLEMS / "sun2018.yaml")
+    params = str(PROBLEMS / "sun2018-decay.yaml")
     assert main(["export", params, str(gains), "--out", str(out), "--timestamp", "x", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
     assert main(["export", params, str(gains), "--out", str(out)]) == 2            # exists, no --force
@@ -124,8 +124,8 @@ def test_export_cli(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["levitated"] is True
 
 
-def test_committed_controller_file_verifies(paper_rig):
-    rep = verify_file(COMMITTED, rig=paper_rig)
+def test_committed_controller_file_verifies(shipped_rig):
+    rep = verify_file(COMMITTED, rig=shipped_rig)
     assert rep == {"ok": True, "reasons": [], "checked": "integrity and the parameter file"}
 
 
@@ -138,7 +138,7 @@ def test_committed_controller_matches_the_json_schema():
 
 # ---------------------------------------------------------------- the shipped controller is the simulated one
 def _edited_params(tmp_path, old, new):
-    text = (PROBLEMS / "sun2018.yaml").read_text()
+    text = (PROBLEMS / "sun2018-decay.yaml").read_text()
     assert old in text
     path = tmp_path / "sun2018-edited.yaml"
     path.write_text(text.replace(old, new))
@@ -160,7 +160,7 @@ def test_simulate_controller_refuses_an_edited_parameter_file(exported, tmp_path
 
 
 def test_simulate_controller_runs_the_file_itself(exported, paper_rig, capsys):
-    params = str(PROBLEMS / "sun2018.yaml")
+    params = str(PROBLEMS / "sun2018-decay.yaml")
     assert main(["simulate", params, "--controller", str(exported), "--duration", "0.3", "--step",
                  "reference:left:2e-6", "--step-time", "0.05", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
@@ -205,7 +205,7 @@ def test_export_cli_refuses_a_failed_validation(tmp_path, capsys, monkeypatch):
     # the real Monte Carlo is exercised by mc_export; here a stand-in finds 1 of 4 trials levitated
     monkeypatch.setattr(tuner.sim.simulate, "monte_carlo", lambda rig, cfg, trials, seed, **kw: {
         "trials": trials, "seed": seed, "levitated_fraction": 0.25, "levitated": 1, "failures": {"lost": 3}})
-    params = str(PROBLEMS / "sun2018.yaml")
+    params = str(PROBLEMS / "sun2018-decay.yaml")
     g = ",".join(map(str, DESIGN.vector))
     out = tmp_path / "c.yaml"
     assert main(["export", params, "--gains", g, "--out", str(out), "--trials", "4", "--seed", "2018"]) == 3
@@ -303,7 +303,7 @@ TAMPER = [
 def test_verify_params_refuses_every_tampered_field(exported, tmp_path, capsys, name, edit, fragment):
     forged = _forge(exported, tmp_path, edit)
     assert verify_file(forged)["ok"] is True, "integrity alone passes: the checksum was recomputed"
-    params = str(PROBLEMS / "sun2018.yaml")
+    params = str(PROBLEMS / "sun2018-decay.yaml")
     assert main(["verify", str(forged), "--params", params, "--json"]) == 3
     rep = json.loads(capsys.readouterr().out)
     assert rep["ok"] is False and rep["checked"] == "integrity and the parameter file"
@@ -311,7 +311,7 @@ def test_verify_params_refuses_every_tampered_field(exported, tmp_path, capsys, 
 
 
 def test_untampered_file_verifies_against_its_parameter_file(exported, capsys):
-    assert main(["verify", str(exported), "--params", str(PROBLEMS / "sun2018.yaml"), "--json"]) == 0
+    assert main(["verify", str(exported), "--params", str(PROBLEMS / "sun2018-decay.yaml"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
 
 

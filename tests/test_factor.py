@@ -119,17 +119,17 @@ def test_auto_falls_back_to_routh_for_the_infeasibility_reason(paper_rig):
 def test_cli_formulation_option(capsys):
     from conftest import PROBLEMS
 
-    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--model", "servo", "--min-damping", "0.7",
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--min-damping", "0.7",
                  "--max-static-sensitivity", "1e9", "--starts", "2", "--formulation", "factor", "--no-simulate",
                  "--json"])
     import json
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["solver_stats"]["formulation"] == "factor"
-    # golden: the ζ ≥ 0.7 optimum, regenerate with `tuner tune problems/sun2018.yaml --model servo --min-damping 0.7
+    # golden: the ζ ≥ 0.7 optimum, regenerate with `tuner tune problems/sun2018-decay.yaml --model servo --min-damping 0.7
     # --max-static-sensitivity 1e9 --no-simulate --json` (scipy's differential evolution reaches 26.188, see
     # benchmarks/bench_tune.py)
     assert out["decay_rate"] == pytest.approx(26.195, rel=1e-4)
-    assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--formulation", "eigen"]) == 2
+    assert main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--formulation", "eigen"]) == 2
     assert "--formulation" in capsys.readouterr().err
 
 

@@ -19,7 +19,7 @@ HOSTILE = ['it\'s "quoted"', "a: b", "# not a comment", "two\nlines", "Ã¼mlautâ€
 
 
 def _rig(names, rig_name="sun2018"):
-    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data = read_yaml(PROBLEMS / "sun2018-decay.yaml")
     data["name"] = rig_name
     data["balls"] = [dict(data["balls"][j % 2], name=n) for j, n in enumerate(names)]
     # keep the two ball types distinct so that every rig is valid
@@ -42,9 +42,9 @@ def test_gains_file_for_another_rig_is_refused(tmp_path, capsys):
     path.write_text("format: tuner-gains/1\nrig: sun2018-swapped\ngains:\n"
                     "  left: {kp_rad_per_m: -3372.39, kd_rad_s_per_m: -36.9984}\n"
                     "  right: {kp_rad_per_m: 4125.44, kd_rad_s_per_m: 40.1909}\n")
-    for argv in (["check", str(PROBLEMS / "sun2018.yaml"), str(path)],
-                 ["simulate", str(PROBLEMS / "sun2018.yaml"), "--controller", str(path)],
-                 ["export", str(PROBLEMS / "sun2018.yaml"), str(path), "--out", str(tmp_path / "c.yaml")]):
+    for argv in (["check", str(PROBLEMS / "sun2018-decay.yaml"), str(path)],
+                 ["simulate", str(PROBLEMS / "sun2018-decay.yaml"), "--controller", str(path)],
+                 ["export", str(PROBLEMS / "sun2018-decay.yaml"), str(path), "--out", str(tmp_path / "c.yaml")]):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and "another rig" in err and "rig" in err

@@ -26,7 +26,7 @@ import pytest
 from conftest import PROBLEMS, PUBLISHED
 from test_cli import BAD_PARAMS
 
-PAPER_TEXT = (PROBLEMS / "sun2018.yaml").read_text()
+PAPER_TEXT = (PROBLEMS / "sun2018-decay.yaml").read_text()
 # the file's own tuned design (results/sun2018/gains/full-default.yaml): stable on the full model
 DESIGN = (-3372.3914980600393, -36.998505913171236, 4125.442808245, 40.19103897943412)
 DESIGN_S = ",".join(repr(x) for x in DESIGN)
@@ -48,7 +48,7 @@ def controller_text() -> str:
     import tuner
     from tuner.export import build_export
 
-    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rig = tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
     content = build_export(rig, tuner.Gains.from_vector(DESIGN), timestamp="2026-01-01T00:00:00Z")
     return yaml.safe_dump(content, sort_keys=False, width=1000)
 

@@ -87,7 +87,7 @@ def test_results_and_bases_are_immutable(paper_rig):
 def test_tuner_model_needs_no_python_control():
     """`tuner model` builds its report with numpy: importing python-control (about 1 s) is for the
     commands that compute margins and frequency responses."""
-    params = str(ROOT / "problems/sun2018.yaml")
+    params = str(ROOT / "problems/sun2018-decay.yaml")
     code = ("import contextlib, io, sys; from tuner.cli import main\n"
             f"with contextlib.redirect_stdout(io.StringIO()): rc = main(['model', {params!r}, '--json'])\n"
             "print(rc, 'control' in sys.modules, 'scipy.signal' in sys.modules)")

@@ -120,7 +120,7 @@ def test_slice_grid_verdict_matches_classify(paper_rig):
 def test_region_cli(tmp_path, capsys):
     png = tmp_path / "r.png"
     # --model servo: the file's default (tuning.model: full) has a far smaller stabilising fraction
-    code = main(["region", str(PROBLEMS / "sun2018.yaml"), "--model", "servo", "--samples", "20000", "--resolution", "60",
+    code = main(["region", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--samples", "20000", "--resolution", "60",
                  "--plot", str(png), "--mark", str(PROBLEMS / "gains" / "sun2018-published.yaml"), "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and png.stat().st_size > 10000
@@ -135,7 +135,7 @@ def test_region_cli(tmp_path, capsys):
     (["--samples", "0"], "samples must be >= 1"),
 ])
 def test_region_bad_input(capsys, argv, fragment):
-    code = main(["region", str(PROBLEMS / "sun2018.yaml"), *argv])
+    code = main(["region", str(PROBLEMS / "sun2018-decay.yaml"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and err.count("\n") == 1
 

@@ -102,7 +102,7 @@ def test_radius_is_tight(paper_rig, lin):
 
 
 def test_check_json_has_robustness_keys(capsys):
-    code = main(["check", str(PROBLEMS / "sun2018.yaml"), "--gains", ",".join(map(str, FULL.vector)), "--model",
+    code = main(["check", str(PROBLEMS / "sun2018-decay.yaml"), "--gains", ",".join(map(str, FULL.vector)), "--model",
                  "full", "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and rep["stable"]

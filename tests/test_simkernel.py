@@ -72,7 +72,7 @@ def assert_same(a, b, ca=None, cb=None):
 RANGES = {"reference": (1e-7, 3e-4), "sensor": (1e-7, 3e-4), "force": (1e-4, 3.0), "impulse": (1e-6, 3e-3)}
 
 
-def scenario(seed: int, rig_file: str = "sun2018.yaml"):
+def scenario(seed: int, rig_file: str = "sun2018-decay.yaml"):
     """A random closed loop, its trials and its disturbances (deterministic in ``seed``)."""
     rng = np.random.default_rng(seed)
     rig = tuner.load_rig(PROBLEMS / rig_file)
@@ -239,7 +239,7 @@ def test_rig_controller_runs_the_shared_law(monkeypatch):
         calls.append(args)
         return controllaw.pd_law(*args)
     monkeypatch.setattr(controller, "pd_law", spy)
-    c = RigController(controller_config(tuner.load_rig(PROBLEMS / "sun2018.yaml"), DESIGN), trials=3)
+    c = RigController(controller_config(tuner.load_rig(PROBLEMS / "sun2018-decay.yaml"), DESIGN), trials=3)
     c.step(np.full((3, 2), 5e-3))
     assert len(calls) == 1
 
@@ -280,7 +280,7 @@ def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     env.pop("NUMBA_CACHE_DIR", None)
     warm = ("import tuner; from tuner.sim.simulate import simulate, controller_config; from tuner.model.closed_loop import Gains; "
-            f"rig = tuner.load_rig({str(PROBLEMS / 'sun2018.yaml')!r}); "
+            f"rig = tuner.load_rig({str(PROBLEMS / 'sun2018-decay.yaml')!r}); "
             "simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), "
             "duration_s=2e-4, engine='numba')")
     ready = "from tuner.sim import simkernel; print(simkernel.kernel_ready())"

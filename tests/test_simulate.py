@@ -112,7 +112,7 @@ def test_monte_carlo_fraction_follows_the_eigenvalues_without_uncertainty(paper_
 
 def test_simulate_cli(tmp_path, capsys):
     png = tmp_path / "r.png"
-    code = main(["simulate", str(PROBLEMS / "sun2018.yaml"), "--gains", ",".join(map(str, DESIGN.vector)),
+    code = main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), "--gains", ",".join(map(str, DESIGN.vector)),
                  "--step", "reference:left:2e-6", "--duration", "0.4", "--plot", str(png), "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and png.stat().st_size > 10000
@@ -122,7 +122,7 @@ def test_simulate_cli(tmp_path, capsys):
 
 
 def test_validate_cli(capsys):
-    code = main(["validate", str(PROBLEMS / "sun2018.yaml"), "--gains", ",".join(map(str, DESIGN.vector)),
+    code = main(["validate", str(PROBLEMS / "sun2018-decay.yaml"), "--gains", ",".join(map(str, DESIGN.vector)),
                  "--trials", "8", "--duration", "0.2", "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and rep["trials"] == 8 and "levitated_fraction" in rep
@@ -137,15 +137,15 @@ def test_validate_cli(capsys):
     (["--duration", "-1"], "duration must be > 0 s"),
 ])
 def test_simulate_bad_input(capsys, argv, fragment):
-    code = main(["simulate", str(PROBLEMS / "sun2018.yaml"), "--gains", ",".join(map(str, DESIGN.vector)), *argv])
+    code = main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), "--gains", ",".join(map(str, DESIGN.vector)), *argv])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and err.count("\n") == 1, err
 
 
 def test_simulate_needs_exactly_one_gain_source(capsys):
-    assert main(["simulate", str(PROBLEMS / "sun2018.yaml")]) == 2
+    assert main(["simulate", str(PROBLEMS / "sun2018-decay.yaml")]) == 2
     assert "exactly one of --gains" in capsys.readouterr().err
-    assert main(["validate", str(PROBLEMS / "sun2018.yaml"), "--gains", "1,2,3,4", "--trials", "0"]) == 2
+    assert main(["validate", str(PROBLEMS / "sun2018-decay.yaml"), "--gains", "1,2,3,4", "--trials", "0"]) == 2
     assert "trials must be >= 1" in capsys.readouterr().err
 
 

@@ -23,7 +23,7 @@ from tuner.tuning import STATUSES, TuningResult, problem_from_rig, tune, verify
 
 from conftest import PROBLEMS, PUBLISHED
 
-SUN = str(PROBLEMS / "sun2018.yaml")
+SUN = str(PROBLEMS / "sun2018-decay.yaml")
 INF = math.inf
 # ζ ≥ 0.5, ω_max = 150 rad/s, α ≥ 149 1/s on the ideal model: attainable (see test_lmi_case_is_attainable)
 THIN = dict(model="ideal", min_damping=0.5, max_natural_frequency=150.0, min_decay=149.0)

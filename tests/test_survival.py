@@ -19,7 +19,7 @@ from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelo
 
 from conftest import PROBLEMS, ROOT
 
-# the design of issue 14 (tuner tune problems/sun2018.yaml): a 6 µm sensor offset on the right ball strikes
+# the design of issue 14 (tuner tune problems/sun2018-decay.yaml): a 6 µm sensor offset on the right ball strikes
 REFERENCE = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
 GAINS_ARG = "--gains=-3372.39,-36.9985,4125.44,40.191"
 
@@ -123,12 +123,12 @@ def test_rest_metrics_are_the_trace_statistics(paper_rig):
 
 
 def test_simulate_cli_reports_rest(capsys):
-    assert main(["simulate", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--duration", "0.3", "--json"]) == 0
+    assert main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), GAINS_ARG, "--duration", "0.3", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert set(rep["rest"]["rest_jitter_m"]) == {"left", "right"}
     assert rep["rest"]["angle_noise_rms_rad"] > 0 and rep["rest"]["angle_noise_peak_to_peak_rad"] > 0
     assert "angle_noise_rms_rad" in rep                           # the existing key stays
-    assert main(["simulate", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--duration", "0.3"]) == 0
+    assert main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), GAINS_ARG, "--duration", "0.3"]) == 0
     assert "at rest (last 10 %): jitter left" in capsys.readouterr().out
 
 
@@ -182,7 +182,7 @@ def test_predictor_against_the_simulated_envelope_on_committed_designs(paper_rig
 
 # ---------------------------------------------------------------- the file's disturbance spec
 def _spec_rig(tmp_path, disturbances, jitter=None):
-    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data = read_yaml(PROBLEMS / "sun2018-decay.yaml")
     data["tuning"]["disturbances"] = disturbances
     if jitter is not None:
         data["tuning"]["max_rest_jitter_m"] = jitter
@@ -226,7 +226,7 @@ def test_bad_disturbance_spec_exits_2(tmp_path, capsys, entry, key):
 # ---------------------------------------------------------------- CLI
 def _without(tmp_path, section):
     import yaml
-    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data = read_yaml(PROBLEMS / "sun2018-decay.yaml")
     data.pop(section)
     if section == "controller":
         data["tuning"].pop("model")
@@ -244,7 +244,7 @@ def _without(tmp_path, section):
     (["--duration", "-1"], "duration must be > 0"),
 ])
 def test_survive_bad_options_exit_2(capsys, args, needle):
-    assert main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, *args]) == 2
+    assert main(["survive", str(PROBLEMS / "sun2018-decay.yaml"), GAINS_ARG, *args]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
 
@@ -297,3 +297,39 @@ def test_export_records_the_spec_it_met(tmp_path):
     assert "tuning.disturbances" in sim["test"] and set(sim["rest"]["rest_jitter_m"]) == {"left", "right"}
     check = next(c for c in content["validation"]["checks"] if c["name"] == "nonlinear_simulation")
     assert check["passed"] and check["value"] == 1.0
+
+
+def test_envelope_runs_the_filter_of_the_given_controller(paper_rig):
+    """An exported controller with its own τ (tune --objective survive writes one) is enveloped with that τ,
+    not the parameter file's: config alone gives the same envelope as the τ given explicitly."""
+    import dataclasses
+    g = REFERENCE
+    short = paper_rig.replace(controller=dataclasses.replace(paper_rig.controller, derivative_filter_s=2e-3))
+    kw = dict(kinds=("sensor",), tolerance=0.1, predict=False, balls=[1], signs=(1,), duration_s=0.6, max_rounds=3,
+              check_below=0.9)
+    by_config = survival_envelope(paper_rig, g, config=controller_config(short, g), **kw)
+    explicit = survival_envelope(paper_rig, g, derivative_filter_s=2e-3, **kw)
+    files = survival_envelope(paper_rig, g, **kw)
+    assert by_config.max_magnitude.tolist() == explicit.max_magnitude.tolist()
+    assert files.max_magnitude.tolist() != explicit.max_magnitude.tolist()     # τ matters for this case
+
+
+def test_simulate_derivative_filter_option(capsys):
+    args = ["simulate", str(PROBLEMS / "sun2018-decay.yaml"), GAINS_ARG, "--duration", "0.3",
+            "--step", "sensor:right:4e-6", "--json"]
+    assert main(args) == 0
+    own = json.loads(capsys.readouterr().out)
+    assert main(args + ["--derivative-filter", "0.002"]) == 0
+    short = json.loads(capsys.readouterr().out)
+    assert "--derivative-filter 0.002 s" in short["controller"]["source"]
+    assert short["final_displacement_m"] != own["final_displacement_m"]
+    # a simulation at that τ built by hand gives the same final displacement
+    import dataclasses
+    rig = tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
+    rig2 = rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=0.002))
+    r = simulate(rig2, controller_config(rig2, REFERENCE), steps=[Step("sensor", 1, 4e-6, 0.1)],
+                 duration_s=0.3)
+    assert short["final_displacement_m"]["right"] == pytest.approx(float(r.final_displacement_m[0, 1]), rel=1e-9)
+    for bad, needle in ((["--derivative-filter", "-1"], "must be a finite time constant"),):
+        assert main(args + bad) == 2
+        assert needle in capsys.readouterr().err

@@ -212,19 +212,19 @@ def test_center_objective_is_inside_the_polyhedron(paper_rig):
 
 def test_tune_cli_json_and_out(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
-    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--starts", "2", "--out", str(out), "--json"])
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--starts", "2", "--out", str(out), "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and rep["status"] == "optimal"
     for key in ("status", "gains", "decay_rate", "min_damping", "poles", "static_sensitivity"):
         assert key in rep
     assert len(rep["gains"]) == 4 and out.exists() and "tuner-gains/1" in out.read_text()
-    code = main(["check", str(PROBLEMS / "sun2018.yaml"), str(out), "--json"])
+    code = main(["check", str(PROBLEMS / "sun2018-decay.yaml"), str(out), "--json"])
     assert json.loads(capsys.readouterr().out)["stable"] is True
 
 
 def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
-    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--model", "servo", "--min-decay", "90", "--out", str(out),
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--min-decay", "90", "--out", str(out),
                  "--json"])
     cap = capsys.readouterr()
     assert code == 3 and json.loads(cap.out)["status"] == "infeasible" and not out.exists()
@@ -240,7 +240,7 @@ def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
     (["--method", "cvxpy"], "cvxpy synthesises full state feedback and needs --model ideal"),
 ])
 def test_tune_bad_input(capsys, argv, fragment):
-    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), *argv])
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and err.count("\n") == 1, err
 

@@ -324,6 +324,10 @@ def _add_design_source(parser, params_help: str) -> None:
     parser.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that file "
                         "then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after the "
                         "checks of tuner verify --params (a mismatch is refused, exit 2)")
+    parser.add_argument("--derivative-filter", type=float, metavar="S",
+                        help="with --gains: the derivative filter time constant τ in s (default: the parameter "
+                             "file's controller.derivative_filter_s), e.g. the τ that tune --objective survive "
+                             "reported with the gains")
 
 
 def _add_survive_parser(sub) -> None:

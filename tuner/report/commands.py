@@ -89,14 +89,21 @@ def _load_gains_arg(args, rig):
 
 
 def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
-    from ..analysis.stability import analyse
-    from ..model.closed_loop import default_model
-    from ..model.plant import linearise, operating_point
+    """``tuner check``: the verdict, conditions, poles, margins, noise and robustness radius of the gains."""
     from ..model.rig import load_rig
 
     rig = load_rig(path)
     ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
     gains = _load_gains_arg(ns, rig)
+    return check_rig(rig, gains, model, at, path)
+
+
+def check_rig(rig, gains, model: str | None, at: str | None, path: str | Path | None = None) -> dict:
+    """:func:`check_report` of a rig object (e.g. a rig with a tuned derivative filter τ)."""
+    from ..analysis.stability import analyse
+    from ..model.closed_loop import default_model
+    from ..model.plant import linearise, operating_point
+
     lin = linearise(operating_point(rig, at=at or rig.tuning.at))
     rep = analyse(lin, gains, model or default_model(rig))
     from ..analysis.robustness import margins, noise_angle_rms, robustness_radius
@@ -108,7 +115,8 @@ def check_report(path: str, gains_text: str | None, gains_file: str | None, mode
         **(rep.robustness or {}), "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
         "robustness_radius": radius["value"], "robustness": radius})
     out = rep.to_json(rig.ball_names)
-    out.update({"rig": rig.name, "file": str(path), "gain_names": list(rig.gain_names)})
+    out.update({"rig": rig.name, "file": str(path if path is not None else rig.source),
+                "gain_names": list(rig.gain_names)})
     return out
 
 
@@ -184,9 +192,22 @@ def _controller_from_args(args, rig):
     if (args.gains is None) == (args.controller is None):
         raise TunerInputError("command line", "gains", "give exactly one of --gains \"kp1,kd1,...\" or --controller "
                               "FILE", show_value=False)
+    tau = getattr(args, "derivative_filter", None)
+    if tau is not None and args.gains is None:
+        raise TunerInputError("--derivative-filter", "derivative_filter", "goes with --gains only (a --controller "
+                              "file runs its own filter)", tau)
     if args.gains is not None:
         gains = parse_gains(args.gains, rig.n_balls)
-        return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
+        if tau is None:
+            return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
+        if not (math.isfinite(tau) and tau >= 0):
+            raise TunerInputError("--derivative-filter", "derivative_filter", "must be a finite time constant >= 0 s",
+                                  tau)
+        if rig.controller is None:
+            raise TunerInputError(rig.source, "controller", "is required for --derivative-filter", show_value=False)
+        rig_tau = rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=float(tau)))
+        return gains, controller_config(rig_tau, gains), (f"--gains, controller built from the parameter file with "
+                                                          f"--derivative-filter {tau:g} s")
     from ..model.rig import read_yaml
     data = read_yaml(args.controller)
     if isinstance(data, dict) and data.get("format") == "tuner-controller":

@@ -335,6 +335,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         raise SurvivalInputError("api", "step_time_s", "must be in [0, 0.9·duration) (before the rest window)",
                                  step_time_s)
     t_start = time.perf_counter()
+    if derivative_filter_s is None and config is not None:
+        derivative_filter_s = config.derivative_filter_s        # an exported controller runs its own τ
     kp, kd, tau = _designs(rig, designs_or_gains, derivative_filter_s)
     if config is None:
         config = controller_config(rig, Gains(kp=tuple(kp[0]), kd=tuple(kd[0])))
@@ -656,8 +658,8 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
             "runs": n_dist + 1, "runs_passed": int(np.sum(ok[R:])) + int(rest_ok),
             "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
             "max_rest_jitter_m": bound, "rest": rest,
-            "test": f"the parameter file's tuning.disturbances ({len(steps)} disturbed runs, each sign, at "
+            "test": f"the parameter file's tuning.disturbances ({n_dist} disturbed runs, each sign, at "
                     f"{step_time_s:g} s of {duration_s:g} s) and rest"
-                    + (f" with rest jitter <= {bound:g} m" if bound is not None else ""),
+                    + f" ({R} runs)" + (f" with rest jitter <= {bound:g} m" if bound is not None else ""),
             "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),
             "max_displacement_m": float(np.max(r.max_displacement_m))}
