@@ -51,6 +51,8 @@ TRIAL_ROWS = ((TH, "th"), (OM, "om"), (THREF, "th_ref"), (MAXEXC, "max_exc"), (M
 KIND_CODE = {"reference": 0, "sensor": 1, "force": 2, "impulse": 3}
 
 _COMPILE_SECONDS: list[float] = []
+#: samples per kernel call when no progress is reported (0.2 s of rig time at 0.1 ms)
+CHUNK = 2000
 
 
 def _jit(**options):
@@ -424,14 +426,21 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     rec_z = s["rec_z"] if record else np.empty((0, N))
     rec_tr = s["rec_tr"] if record else np.empty(0)
     rec_th = s["rec_th"] if record else np.empty(0)
-    nblocks = max(1, min(M, 4 * numba.get_num_threads(), (M + 15) // 16))
+    # one block per thread: each block pays the law's array set-up every sample, and every trial of a
+    # block costs the same (a failed trial is computed, not used), so more blocks would only add cost
+    nblocks = max(1, min(M, numba.get_num_threads()))
     args = (nblocks, fp, ip, np.ascontiguousarray(d0.ravel(), f64), ball_major(m), ball_major(m * g), ball_major(k),
             ball_major(dd + d0), ball_major(c),
             np.ascontiguousarray(np.broadcast_to(np.asarray(off, f64), (M,))), np.ascontiguousarray(ctl._kp, f64),
             np.ascontiguousarray(ctl._kd, f64), np.ascontiguousarray(ctl._tau, f64), *sched, bs, ts, alive, fcode,
             fball, csat, ctrip, rec_z, rec_tr, rec_th)
-    # chunk ends: after every sample at which the numpy loop reports progress (and at most 1000 samples apart)
-    ends = sorted({i + 1 for i in range(0, n_samples, every)} | {n_samples} | set(range(1000, n_samples, 1000)))
+    # chunk ends: after every sample at which the numpy loop reports progress; without progress every
+    # CHUNK samples (Ctrl-C is seen between chunks; each chunk ends in a barrier of the threads, which a
+    # busy machine makes expensive)
+    ends = set(range(CHUNK, n_samples, CHUNK)) | {n_samples}
+    if progress is not None:
+        ends |= {i + 1 for i in range(0, n_samples, every)}
+    ends = sorted(ends)
     first = bool(ctl._first)
     start = 0
     with numba.parallel_chunksize(1):
