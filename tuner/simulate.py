@@ -375,7 +375,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
 
 
 ENGINES = ("auto", "numba", "numpy")
-#: "auto" compiles the kernel (once per install: about 20 s of CPU) only for a run at least this large
+#: "auto" compiles the kernel (once per install: about 17 s) only for a run at least this large
 #: [trial-samples]; a smaller run uses the compiled kernel only when it is already compiled or cached
 AUTO_COMPILE_TRIAL_SAMPLES = 1_000_000
 
