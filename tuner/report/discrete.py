@@ -11,13 +11,15 @@ __all__ = ["design_table", "plot_zplane"]
 
 
 def plot_zplane(lin, designs: dict, path: str | Path, *, min_decay: float | None = None,
-                min_damping: float | None = None, title: str = "", **write) -> Path:
+                min_damping: float | None = None, title: str = "", derivative_filter_s: dict | None = None,
+                **write) -> Path:
     """z-plane poles of each named design (``{name: Gains}``) on the sampled loop of ``lin``.
 
     Left: the whole unit disc. Right: the neighbourhood of z = 1, where the slow poles are.
     Both panels show the decay circle |z| = e^{−αT} and the damping spiral z = e^{sT} with
     ζ(s) = ζ_min, as dashed lines, when those are given. ``write`` goes to
-    :func:`tuner.plots.save_figure`.
+    :func:`tuner.plots.save_figure`. ``derivative_filter_s``: ``{name: τ [s]}`` for designs that do not use
+    the file's τ.
     """
     import matplotlib.pyplot as plt
 
@@ -27,7 +29,8 @@ def plot_zplane(lin, designs: dict, path: str | Path, *, min_decay: float | None
     T = lin.rig.controller.sample_time_s
     fig, axes = plt.subplots(1, 2, figsize=(11, 5))
     t = np.linspace(0, 2 * math.pi, 721)
-    zs = {name: poles_z(lin, g) for name, g in designs.items()}
+    taus = derivative_filter_s or {}
+    zs = {name: poles_z(lin, g, derivative_filter_s=taus.get(name)) for name, g in designs.items()}
     slow = np.concatenate([z[np.abs(z - 1) < 0.2] for z in zs.values()] or [np.ones(1)])
     span = max(1.2 * float(np.max(np.abs(slow - 1))), 1e-3)
     for k, ax in enumerate(axes):

@@ -1,0 +1,484 @@
+"""Results sections for #14 part 5 (survival) and #13 part 4 (the sampled loop), called by make_results.py.
+
+    survival_results(problems, designs, out, plots=True) -> dict     render_survival(s) -> str
+    discrete_results(problems, designs, out, plots=True) -> dict     render_discrete(d) -> str
+
+``designs`` maps a design name to ``{"gains": [kp1, kd1, kp2, kd2] or None, "derivative_filter_s": None or τ [s],
+"rig": "sun2018" | "sun2018-swapped", "decay_rate_1_s": ..., "objective": ...}``. A design with
+``objective: "survive"`` (or "surviv" in its name) is a survival-optimised design: the trade-off curves are
+drawn for those (if none is marked: for the design with the largest worst sensor offset of each rig).
+The dicts hold SI numbers only; the renderers format every number from them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from tuner.model.closed_loop import Gains
+
+COMMAND = ".venv/bin/python scripts/make_results.py"
+SURVIVAL_KINDS = ("sensor", "reference")
+TAUS_S = tuple(round(t, 6) for t in np.linspace(1e-3, 8e-3, 8))
+RESOLUTION_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
+STEP_60_M = 60e-6
+
+
+# ================================================================ helpers
+def _rigs(problems: Path, names) -> dict:
+    from tuner.model.rig import load_rig
+    return {n: load_rig(Path(problems) / f"{n}.yaml") for n in dict.fromkeys(names)}
+
+
+def _usable(designs: dict) -> tuple[dict, dict]:
+    """(usable designs with rig/τ filled in, skipped {name: reason})."""
+    use, skipped = {}, {}
+    for name, d in designs.items():
+        if d.get("gains") is None:
+            skipped[name] = "no gains (the design was not found)"
+            continue
+        use[name] = {"gains": [float(x) for x in d["gains"]], "rig": d.get("rig") or "sun2018",
+                     "derivative_filter_s": d.get("derivative_filter_s"),
+                     "objective": d.get("objective"), "given_decay_rate_1_s": d.get("decay_rate_1_s")}
+    return use, skipped
+
+
+def _tau(rig, d) -> float:
+    t = d.get("derivative_filter_s")
+    return float(rig.controller.derivative_filter_s if t is None else t)
+
+
+def _with_tau(rig, tau: float):
+    if tau == rig.controller.derivative_filter_s:
+        return rig
+    return rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=float(tau)))
+
+
+def _decay_on_file_model(rig, gains: Gains, tau: float) -> tuple[float, str]:
+    """Decay rate [1/s] of the design on the file's model (``default_model``) at its τ."""
+    from tuner.analysis.stability import spectral_abscissa
+    from tuner.model.closed_loop import closed_loop_matrix, default_model
+    from tuner.model.discrete import decay_rate, poles_z
+    from tuner.model.plant import linearise, operating_point
+
+    model = default_model(rig)
+    lin = linearise(operating_point(_with_tau(rig, tau)))
+    if model == "discrete":
+        return float(decay_rate(poles_z(lin, gains), rig.controller.sample_time_s)), model
+    return float(-spectral_abscissa(np.linalg.eigvals(closed_loop_matrix(lin, gains, model)))), model
+
+
+def _worst_of(env, kind: str) -> np.ndarray:
+    return env.worst_magnitudes([kind])[:, 0]
+
+
+def _run_steps(rig, gains_list, taus, steps_per_design):
+    """One vectorised simulate(): per design the given Steps (trial index filled in); returns (result, owner)."""
+    from tuner.rigside.controller import RigController
+    from tuner.sim.simulate import Step, controller_config, nominal_sample, simulate
+
+    cfg = controller_config(rig, gains_list[0])
+    steps, design_of = [], []
+    for d, sts in enumerate(steps_per_design):
+        for s in sts:
+            steps.append(Step(s.kind, s.ball, s.value, s.time_s, trial=len(design_of)))
+            design_of.append(d)
+    design_of = np.array(design_of)
+    kp = np.array([g.kp for g in gains_list], float)[design_of]
+    kd = np.array([g.kd for g in gains_list], float)[design_of]
+    ctl = RigController(cfg, trials=len(design_of), kp=kp, kd=kd, derivative_filter_s=np.asarray(taus)[design_of])
+    r = simulate(rig, cfg, steps=steps, duration_s=1.0, plant=nominal_sample(rig, len(design_of)), record=False,
+                 controller=ctl)
+    return r, design_of, steps
+
+
+# ================================================================ survival (#14 part 5)
+def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True, *,
+                     kinds=SURVIVAL_KINDS, tolerance: float = 0.02, duration_s: float = 1.0,
+                     taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None) -> dict:
+    """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
+
+    One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
+    call for the τ curve (the optimised designs' gains at every τ of ``taus_s``); one call per sensor
+    resolution factor; one vectorised :func:`tuner.sim.simulate.simulate` for the ±60 µm reference steps
+    and sensor offsets of every design on every ball. Writes PNG plots into ``out`` when ``plots``.
+    """
+    from tuner.sim.simulate import Step
+    from tuner.sim.survival import survivable, survival_envelope
+
+    t_all = time.perf_counter()
+    out = Path(out)
+    use, skipped = _usable(designs)
+    rigs = _rigs(problems, [d["rig"] for d in use.values()])
+    res: dict = {"command": COMMAND, "settings": {"kinds": list(kinds), "tolerance": tolerance, "duration_s": duration_s,
+                                                "step_time_s": 0.1, "taus_s": list(taus_s),
+                                                "resolution_factors": list(resolution_factors),
+                                                "step_60_m": STEP_60_M},
+                 "skipped": skipped, "rigs": {}, "designs": {}, "wall_time_s": {}}
+    envs = {}
+    # (a) the envelope of every design, one call per rig
+    for rname, rig in rigs.items():
+        names = [n for n, d in use.items() if d["rig"] == rname]
+        gl = [Gains.from_vector(use[n]["gains"]) for n in names]
+        taus = [_tau(rig, use[n]) for n in names]
+        env = survival_envelope(rig, gl, kinds=kinds, tolerance=tolerance, duration_s=duration_s,
+                                derivative_filter_s=taus)
+        envs[rname] = (env, names, gl, taus)
+        res["rigs"][rname] = {"designs": names, "wall_time_s": env.wall_time_s, "rounds": env.rounds,
+                              "trials_simulated": env.trials_simulated, "file_derivative_filter_s":
+                              rig.controller.derivative_filter_s, "sensor_resolution_m": rig.sensor.resolution_m}
+        for i, n in enumerate(names):
+            entries = env.entries(i)
+            for e in entries:
+                p, m = e.get("predicted_max_magnitude"), e["max_magnitude"]
+                e["predicted_over_simulated"] = p / m if (p is not None and m) else None
+            decay, model = _decay_on_file_model(rig, gl[i], taus[i])
+            res["designs"][n] = {"rig": rname, "gains": use[n]["gains"], "derivative_filter_s": taus[i],
+                                 "tau_is_files": use[n]["derivative_filter_s"] is None,
+                                 "objective": use[n]["objective"], "decay_rate_1_s": decay, "decay_model": model,
+                                 "entries": entries, "worst": env.worst(i), "rest": env.rest[i]}
+    res["wall_time_s"]["envelopes"] = sum(r["wall_time_s"] for r in res["rigs"].values())
+    # the linear predictor, over every entry
+    pred: dict = {}
+    for k in kinds:
+        ratios = [e["predicted_over_simulated"] for d in res["designs"].values() for e in d["entries"]
+                  if e["kind"] == k and e["predicted_over_simulated"] is not None]
+        pred[k] = ({"n": len(ratios), "min": min(ratios), "median": float(np.median(ratios)), "max": max(ratios),
+                    "within_factor_2": sum(0.5 <= x <= 2 for x in ratios)} if ratios else {"n": 0})
+    res["predictor"] = pred
+    # (c) what limits it
+    res["bound_by_counts"] = {k: dict(Counter(e["bound_by"] for d in res["designs"].values() for e in d["entries"]
+                                              if e["kind"] == k)) for k in kinds}
+    res["failure_mode_counts"] = {k: dict(Counter(e["failure_mode"] for d in res["designs"].values()
+                                                  for e in d["entries"] if e["kind"] == k)) for k in kinds}
+    # which designs are the survival-optimised ones
+    if optimised is None:
+        optimised = [n for n, d in use.items() if d["objective"] == "survive" or "surviv" in n]
+    if not optimised and "sensor" in kinds:
+        for rname in rigs:
+            names = [n for n in res["designs"] if res["designs"][n]["rig"] == rname]
+            optimised.append(max(names, key=lambda n: res["designs"][n]["worst"]["sensor"]["max_magnitude"] or 0))
+    optimised = [n for n in optimised if n in res["designs"]]
+    res["optimised"] = optimised
+    # (b) trade-off curves, sensor offsets only
+    t0 = time.perf_counter()
+    res["tau_curve"], res["resolution_curve"] = {}, {}
+    for rname, rig in rigs.items():
+        opt = [n for n in optimised if res["designs"][n]["rig"] == rname]
+        if not opt:
+            continue
+        gl = [Gains.from_vector(use[n]["gains"]) for n in opt for _ in taus_s]
+        env = survival_envelope(rig, gl, kinds=("sensor",), tolerance=tolerance, duration_s=duration_s,
+                                derivative_filter_s=[t for _ in opt for t in taus_s], predict=False)
+        w = _worst_of(env, "sensor")
+        for a, n in enumerate(opt):
+            res["tau_curve"][n] = []
+            for b, t in enumerate(taus_s):
+                i = a * len(taus_s) + b
+                we = env.worst(i)["sensor"]
+                res["tau_curve"][n].append({"derivative_filter_s": t, "worst_sensor_m": float(w[i]),
+                                            "worst_case": f"{we['ball']}{we['sign']}",
+                                            "failure_mode": we["failure_mode"], "bound_by": we["bound_by"]})
+        res["tau_curve_wall_time_s"] = env.wall_time_s
+        for n in opt:
+            res["resolution_curve"][n] = []
+        for f in resolution_factors:
+            r2 = rig.replace(sensor=dataclasses.replace(rig.sensor, resolution_m=rig.sensor.resolution_m * f))
+            env = survival_envelope(r2, [Gains.from_vector(use[n]["gains"]) for n in opt], kinds=("sensor",),
+                                    tolerance=tolerance, duration_s=duration_s,
+                                    derivative_filter_s=[res["designs"][n]["derivative_filter_s"] for n in opt],
+                                    predict=False)
+            w = _worst_of(env, "sensor")
+            for a, n in enumerate(opt):
+                res["resolution_curve"][n].append({"resolution_factor": f, "resolution_m": r2.sensor.resolution_m,
+                                                   "worst_sensor_m": float(w[a]),
+                                                   "rest_jitter_m": env.rest[a]["rest_jitter_m"]})
+    res["wall_time_s"]["curves"] = time.perf_counter() - t0
+    res["decay_scatter"] = [{"design": n, "rig": d["rig"], "decay_rate_1_s": d["decay_rate_1_s"],
+                             "worst_sensor_m": d["worst"]["sensor"]["max_magnitude"] if "sensor" in d["worst"]
+                             else None} for n, d in res["designs"].items()]
+    # (c) the paper's 60 µm experiment, simulated directly
+    t0 = time.perf_counter()
+    runs = []
+    for rname, (env, names, gl, taus) in envs.items():
+        rig = rigs[rname]
+        spd = [[Step(k, j, s * STEP_60_M, 0.1) for k in ("reference", "sensor") for j in range(rig.n_balls)
+                for s in (1, -1)] for _ in names]
+        r, design_of, steps = _run_steps(rig, gl, taus, spd)
+        jit = np.array([[env.rest[d]["rest_jitter_m"][b] for b in rig.ball_names] for d in design_of])
+        ok = survivable(rig, r, jit)
+        for i, st in enumerate(steps):
+            runs.append({"design": names[design_of[i]], "rig": rname, "kind": st.kind,
+                         "ball": rig.ball_names[st.ball], "sign": "+" if st.value > 0 else "-",
+                         "magnitude_m": abs(st.value), "survived": bool(ok[i]),
+                         "failure": None if ok[i] else (r.failure[i] or "still moving at the end"),
+                         "failure_time_s": None if ok[i] or not math.isfinite(r.failure_time_s[i])
+                         else float(r.failure_time_s[i])})
+    largest: dict = {}
+    for k in ("reference", "sensor"):
+        if k not in kinds:
+            continue
+        for n, d in res["designs"].items():
+            for b in {e["ball"] for e in d["entries"] if e["kind"] == k}:
+                es = [e for e in d["entries"] if e["kind"] == k and e["ball"] == b]
+                both = min((e["max_magnitude"] if e["max_magnitude"] is not None else math.inf) for e in es)
+                key = f"{d['rig']}/{k}/{b}"
+                if key not in largest or both > largest[key]["max_magnitude_both_signs"]:
+                    lim = min(es, key=lambda e: e["max_magnitude"] if e["max_magnitude"] is not None else math.inf)
+                    largest[key] = {"rig": d["rig"], "kind": k, "ball": b, "design": n,
+                                    "max_magnitude_both_signs": both, "sign": lim["sign"],
+                                    "failure_mode": lim["failure_mode"], "bound_by": lim["bound_by"]}
+    any_ok = {}
+    for run in runs:
+        key = f"{run['rig']}/{run['kind']}/{run['ball']}"
+        any_ok.setdefault(key, {"rig": run["rig"], "kind": run["kind"], "ball": run["ball"], "designs_surviving_both_signs": []})
+    for key, v in any_ok.items():
+        for n in res["designs"]:
+            rs = [x for x in runs if x["design"] == n and f"{x['rig']}/{x['kind']}/{x['ball']}" == key]
+            if rs and all(x["survived"] for x in rs):
+                v["designs_surviving_both_signs"].append(n)
+    res["step60"] = {"magnitude_m": STEP_60_M, "runs": runs, "any_survives": any_ok,
+                     "failures": dict(Counter(x["failure"].split(":")[0] for x in runs if x["failure"])),
+                     "largest_survived": largest, "wall_time_s": time.perf_counter() - t0}
+    res["wall_time_s"]["step60"] = res["step60"]["wall_time_s"]
+    res["plots"] = _survival_plots(res, out) if plots else []
+    res["wall_time_s"]["total"] = time.perf_counter() - t_all
+    return res
+
+
+def _survival_plots(s: dict, out: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tuner.report.plots import save_figure
+
+    written = []
+    if s["tau_curve"]:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for n, pts in s["tau_curve"].items():
+            ax.plot([p["derivative_filter_s"] * 1e3 for p in pts], [p["worst_sensor_m"] * 1e6 for p in pts], "o-",
+                    label=n)
+        ax.set_xlabel("derivative filter τ [ms]")
+        ax.set_ylabel("worst survivable sensor offset [µm]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        save_figure(fig, out / "survival-vs-tau.png")
+        written.append("survival-vs-tau.png")
+    if s["resolution_curve"]:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for n, pts in s["resolution_curve"].items():
+            ax.plot([p["resolution_m"] * 1e6 for p in pts], [p["worst_sensor_m"] * 1e6 for p in pts], "o-", label=n)
+        ax.set_xscale("log")
+        ax.set_xlabel("sensor resolution [µm]")
+        ax.set_ylabel("worst survivable sensor offset [µm]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        save_figure(fig, out / "survival-vs-resolution.png")
+        written.append("survival-vs-resolution.png")
+    pts = [p for p in s["decay_scatter"] if p["worst_sensor_m"] is not None]
+    if pts:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for p in pts:
+            ax.plot(p["decay_rate_1_s"], p["worst_sensor_m"] * 1e6, "o" if p["rig"] == "sun2018" else "s")
+            ax.annotate(p["design"], (p["decay_rate_1_s"], p["worst_sensor_m"] * 1e6), fontsize=6)
+        ax.set_xlabel("decay rate on the file's model [1/s] (negative: unstable)")
+        ax.set_ylabel("worst survivable sensor offset [µm]")
+        ax.grid(True, alpha=0.3)
+        save_figure(fig, out / "survival-vs-decay.png")
+        written.append("survival-vs-decay.png")
+    return written
+
+
+# ---------------------------------------------------------------- rendering
+def _um(x) -> str:
+    return "—" if x is None else f"{x * 1e6:.3g} µm"
+
+
+def _mag(x, unit) -> str:
+    if x is None:
+        return "—"
+    return _um(x) if unit == "m" else f"{x:.3g} {unit}"
+
+
+def _g(x, fmt=".3g") -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def render_survival(s: dict) -> str:
+    st = s["settings"]
+    L = ["# Survival envelopes (#14 part 5)", "",
+         f"Computed by `{s['command']}` with `tuner.sim.survival.survival_envelope`: for every committed design, "
+         f"kinds {', '.join(st['kinds'])}, every ball, both signs, bisection to a relative tolerance of "
+         f"{_g(st['tolerance'])}, runs of {_g(st['duration_s'])} s with the disturbance at {_g(st['step_time_s'])} s "
+         "(the nonlinear loop with the file's servo limits, sampling, delay, filter, quantisation and sensor range). "
+         "All designs of one rig ran in one vectorised call with their own τ.", ""]
+    for rname, r in s["rigs"].items():
+        L.append(f"- `{rname}`: {len(r['designs'])} designs, {r['rounds']} rounds, {r['trials_simulated']} trial runs, "
+                 f"{_g(r['wall_time_s'], '.1f')} s.")
+    if s["skipped"]:
+        L.append("- not simulated: " + "; ".join(f"`{n}` ({why})" for n, why in s["skipped"].items()) + ".")
+    L += ["", "## Worst survivable disturbance per design", "",
+          "| design | rig | τ [ms] | decay [1/s] (model) | " + " | ".join(
+              f"worst {k} (case, mode, bound by)" for k in st["kinds"]) + " | rest jitter |",
+          "|---|---|---|---|" + "---|" * len(st["kinds"]) + "---|"]
+    for n, d in s["designs"].items():
+        cells = []
+        for k in st["kinds"]:
+            e = d["worst"].get(k)
+            cells.append("—" if e is None else f"{_mag(e['max_magnitude'], e['unit'])} ({e['ball']}{e['sign']}, "
+                         f"{e['failure_mode']}, {e['bound_by']})")
+        jit = " / ".join(_um(v) for v in d["rest"]["rest_jitter_m"].values())
+        L.append(f"| `{n}` | {d['rig']} | {_g(d['derivative_filter_s'] * 1e3)}{'' if d['tau_is_files'] else ' (own)'} | "
+                 f"{_g(d['decay_rate_1_s'], '.4g')} ({d['decay_model']}) | " + " | ".join(cells) + f" | {jit} |")
+    L += ["", "## Every case, with the linear predictor", "",
+          "The linear predictor (`Envelope.predicted`, the sampled linear loop's peaks against the room to the yoke, "
+          "the sensor range, the speed limit and the angle range) beside the simulated limit.", "",
+          "| design | kind | ball | sign | simulated max | failing at | failure mode | bound by | predicted | "
+          "predicted / simulated |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for n, d in s["designs"].items():
+        for e in d["entries"]:
+            L.append(f"| `{n}` | {e['kind']} | {e['ball']} | {e['sign']} | {_mag(e['max_magnitude'], e['unit'])} | "
+                     f"{_mag(e['failing_magnitude'], e['unit'])} | {e['failure_mode']} | {e['bound_by']} | "
+                     f"{_mag(e.get('predicted_max_magnitude'), e['unit'])} ({e.get('predicted_bound_by')}) | "
+                     f"{_g(e['predicted_over_simulated'])} |")
+    L += ["", "Predicted / simulated over all cases:", ""]
+    for k, p in s["predictor"].items():
+        if p["n"]:
+            L.append(f"- {k}: {p['n']} cases, from {_g(p['min'])} to {_g(p['max'])} (median {_g(p['median'])}); "
+                     f"{p['within_factor_2']} of {p['n']} within a factor 2.")
+    L += ["", "## What limits it", "", "Constraint reached first after the disturbance at the first failing magnitude "
+          "(`bound_by`), counted over every case of every design:", ""]
+    for k, c in s["bound_by_counts"].items():
+        L.append(f"- {k}: " + ", ".join(f"{b} {v}" for b, v in sorted(c.items(), key=lambda x: -x[1])) +
+                 "; failure modes " + ", ".join(f"{b} {v}" for b, v in
+                                                 sorted(s["failure_mode_counts"][k].items(), key=lambda x: -x[1])) + ".")
+    L += ["", "## Trade-offs of the survival-optimised design" + ("s" if len(s["optimised"]) != 1 else ""), ""]
+    if not s["optimised"]:
+        L.append("No survival-optimised design was given.")
+    for n in s["optimised"]:
+        L += [f"### `{n}`", "", "Worst survivable sensor offset against the derivative filter τ (its gains, one "
+              "envelope call over the grid):", "", "| τ [ms] | worst sensor offset | case | failure mode | bound by |",
+              "|---|---|---|---|---|"]
+        for p in s["tau_curve"].get(n, []):
+            L.append(f"| {_g(p['derivative_filter_s'] * 1e3)} | {_um(p['worst_sensor_m'])} | {p['worst_case']} | "
+                     f"{p['failure_mode']} | {p['bound_by']} |")
+        L += ["", "Against the sensor resolution (copies of the rig with the resolution scaled):", "",
+              "| resolution ×| resolution | worst sensor offset | rest jitter |", "|---|---|---|---|"]
+        for p in s["resolution_curve"].get(n, []):
+            L.append(f"| {_g(p['resolution_factor'])} | {_um(p['resolution_m'])} | {_um(p['worst_sensor_m'])} | "
+                     + " / ".join(_um(v) for v in p["rest_jitter_m"].values()) + " |")
+        L.append("")
+    L += ["Against the decay rate (every design, its decay on the file's model):", "",
+          "| design | decay [1/s] | worst sensor offset |", "|---|---|---|"]
+    for p in sorted(s["decay_scatter"], key=lambda p: p["decay_rate_1_s"]):
+        L.append(f"| `{p['design']}` | {_g(p['decay_rate_1_s'], '.4g')} | {_um(p['worst_sensor_m'])} |")
+    if s["plots"]:
+        L += ["", "Plots: " + ", ".join(f"[{p}]({p})" for p in s["plots"]) + "."]
+    st60 = s["step60"]
+    L += ["", f"## The paper's {_um(st60['magnitude_m'])} experiment", "",
+          f"Every design simulated directly (`tuner.sim.simulate.simulate`, `Step(kind, ball, ±{_um(st60['magnitude_m'])}, "
+          "0.1 s)`, the same survival criterion as the envelope):", ""]
+    for v in st60["any_survives"].values():
+        ok = v["designs_surviving_both_signs"]
+        L.append(f"- {v['rig']}, {v['kind']} on {v['ball']}: " +
+                 (("survived (both signs) by " + ", ".join(f"`{n}`" for n in ok)) if ok else "no design survives"))
+    L.append("- failures of the " + str(len(st60["runs"])) + " runs: " +
+             ", ".join(f"{k} {v}" for k, v in sorted(st60["failures"].items(), key=lambda x: -x[1])) + ".")
+    L += ["", "Largest magnitude survived with both signs (from the envelopes), per rig, kind and ball:", "",
+          "| rig | kind | ball | design | largest survived | limiting sign | failure mode | bound by |",
+          "|---|---|---|---|---|---|---|---|"]
+    for v in st60["largest_survived"].values():
+        L.append(f"| {v['rig']} | {v['kind']} | {v['ball']} | `{v['design']}` | {_um(v['max_magnitude_both_signs'])} | "
+                 f"{v['sign']} | {v['failure_mode']} | {v['bound_by']} |")
+    L += ["", "## How far to trust this", "",
+          "- The envelope is not monotone near the limit: the quantisation limit cycle is chaotic, and an "
+          "independent checker found narrow failure pockets below a reported maximum (a failure at 4.31 µm "
+          "below a reported 4.63 µm on the shipped controller). The search checks a grid below each limit down to "
+          "half of it, but pockets between the grid points are not excluded: read each limit as an upper "
+          "estimate, good to the tolerance only where survival is monotone.",
+          "- The quantisation phase at which the disturbance arrives moves the edges by about ±30 % in the "
+          "independent check; the envelope fixes the disturbance time (0.1 s), so it samples one phase.",
+          "- The rest jitter is the peak-to-peak of a chaotic limit cycle; it depends on the integration step "
+          "(38–104 µm across step settings and phases in the independent check), and it sets the rest band "
+          "(3× the jitter), so it moves which runs count as \"at rest\".",
+          "- The linear predictor ignores the limits' nonlinearity and the quantisation: the ratio column says "
+          "how far it is off; it is a screen, not a bound.", "",
+          f"Wall time of this section: {_g(s['wall_time_s']['total'], '.1f')} s (envelopes "
+          f"{_g(s['wall_time_s']['envelopes'], '.1f')} s, curves {_g(s['wall_time_s']['curves'], '.1f')} s, "
+          f"{_um(st60['magnitude_m'])} runs {_g(s['wall_time_s']['step60'], '.1f')} s).", ""]
+    return "\n".join(L)
+
+
+# ================================================================ the sampled loop (#13 part 4)
+def discrete_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True) -> dict:
+    """Padé (full) vs discrete decay and damping and the largest tolerated sample time, per design
+    (:func:`tuner.report.discrete.design_table`, at the design's τ); z-plane plots per rig
+    (:func:`tuner.report.discrete.plot_zplane`)."""
+    from tuner.model.plant import linearise, operating_point
+    from tuner.report.discrete import design_table, plot_zplane
+
+    t0 = time.perf_counter()
+    use, skipped = _usable(designs)
+    rigs = _rigs(problems, [d["rig"] for d in use.values()])
+    rows = []
+    for n, d in use.items():
+        rig = rigs[d["rig"]]
+        tau = _tau(rig, d)
+        row = design_table(_with_tau(rig, tau), {n: Gains.from_vector(d["gains"])})[0]
+        row.update({"rig": d["rig"], "derivative_filter_s": tau, "tau_is_files": d["derivative_filter_s"] is None})
+        rows.append(row)
+    written = []
+    if plots:
+        import matplotlib
+        matplotlib.use("Agg")
+        for rname, rig in rigs.items():
+            names = [n for n, d in use.items() if d["rig"] == rname]
+            lin = linearise(operating_point(rig))
+            plot_zplane(lin, {n: Gains.from_vector(use[n]["gains"]) for n in names}, Path(out) / f"zplane-{rname}.png",
+                        min_decay=rig.tuning.min_decay_1_s or None, min_damping=rig.tuning.min_damping or None,
+                        title=f"{rname}: sampled loop poles",
+                        derivative_filter_s={n: _tau(rig, use[n]) for n in names})
+            written.append(f"zplane-{rname}.png")
+    return {"command": COMMAND, "rows": rows, "skipped": skipped, "plots": written,
+            "min_decay_1_s": {r: rigs[r].tuning.min_decay_1_s for r in rigs},
+            "min_damping": {r: rigs[r].tuning.min_damping for r in rigs},
+            "wall_time_s": time.perf_counter() - t0}
+
+
+def _st(m: dict) -> str:
+    return f"{_g(m['decay_rate_1_s'], '.4g')} / {_g(m['min_damping'], '.3f')}" + ("" if m["stable"] else " (unstable)")
+
+
+def render_discrete(d: dict) -> str:
+    L = ["# The sampled loop against the Padé model (#13 part 4)", "",
+         f"Computed by `{d['command']}` with `tuner.report.discrete.design_table`: per committed design the "
+         "decay rate [1/s] and the smallest damping ratio on the continuous `full` model (first-order Padé of the "
+         "delay) and on the `discrete` model (exact ZOH sampled loop, the controller's difference equations; "
+         "s = ln(z)/T), at the design's derivative filter τ, and the largest sample time at which the sampled "
+         "loop stays stable (bisection on T, the file's filter and delay).", "",
+         "| design | rig | τ [ms] | full: decay / ζ | discrete: decay / ζ | discrete − full [1/s] | T [ms] | "
+         "largest stable T [ms] |", "|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        mt = r["max_sample_time_s"]
+        L.append(f"| `{r['design']}` | {r['rig']} | {_g(r['derivative_filter_s'] * 1e3)} | {_st(r['full'])} | "
+                 f"{_st(r['discrete'])} | {_g(r['decay_difference_1_s'], '.3g')} | {_g(r['sample_time_s'] * 1e3)} | "
+                 f"{'unstable at any T' if mt is None else _g(mt * 1e3, '.4g')} |")
+    if d["skipped"]:
+        L += ["", "Not computed: " + "; ".join(f"`{n}` ({why})" for n, why in d["skipped"].items()) + "."]
+    if d["plots"]:
+        L += ["", "z-plane poles with the unit circle, the decay circle |z| = exp(−αT) and the damping spiral of "
+              "each file's spec (" + "; ".join(f"{r}: α = {_g(d['min_decay_1_s'][r])} 1/s, ζ = {_g(d['min_damping'][r])}"
+                                               for r in d["min_decay_1_s"]) + "): "
+              + ", ".join(f"[{p}]({p})" for p in d["plots"]) + "."]
+    L += ["", "## How far to trust this", "",
+          "The discrete figures are eigenvalues of the linear sampled loop at the equilibrium: no quantisation, "
+          "no servo speed or angle limits, nominal parameters. The largest stable sample time keeps the file's "
+          "filter τ and delay in samples, so the delay grows with T; it is found by bisection to a relative 1e-4 "
+          "and reports 100 ms when no limit was found below it.", "",
+          f"Wall time of this section: {_g(d['wall_time_s'], '.1f')} s.", ""]
+    return "\n".join(L)
