@@ -22,10 +22,13 @@ import numpy as np
 from tuner.model.closed_loop import Gains
 
 COMMAND = ".venv/bin/python scripts/make_results.py"
-SURVIVAL_KINDS = ("sensor", "reference")
+SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")   # force+impulse: +37 s on 6 designs (numpy sim)
 TAUS_S = tuple(round(t, 6) for t in np.linspace(1e-3, 8e-3, 8))
 RESOLUTION_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 STEP_60_M = 60e-6
+#: rounds of the trade-off curves' envelopes: a design that fails at every magnitude (or at rest) would otherwise
+#: shrink its bracket for all 16 rounds of survival_envelope; a converged limit needs about 7
+CURVE_MAX_ROUNDS = 10
 
 
 # ================================================================ helpers
@@ -99,7 +102,8 @@ def _run_steps(rig, gains_list, taus, steps_per_design):
 # ================================================================ survival (#14 part 5)
 def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True, *,
                      kinds=SURVIVAL_KINDS, tolerance: float = 0.02, duration_s: float = 1.0,
-                     taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None) -> dict:
+                     taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
+                     curve_max_rounds: int = CURVE_MAX_ROUNDS) -> dict:
     """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
 
     One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
@@ -114,15 +118,25 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     out = Path(out)
     use, skipped = _usable(designs)
     rigs = _rigs(problems, [d["rig"] for d in use.values()])
-    res: dict = {"command": COMMAND, "settings": {"kinds": list(kinds), "tolerance": tolerance, "duration_s": duration_s,
+    res: dict = {"command": COMMAND, "settings": {"kinds": list(kinds), "tolerance": tolerance,
+                                                "duration_s": duration_s,
                                                 "step_time_s": 0.1, "taus_s": list(taus_s),
                                                 "resolution_factors": list(resolution_factors),
-                                                "step_60_m": STEP_60_M},
+                                                "step_60_m": STEP_60_M, "curve_max_rounds": curve_max_rounds},
                  "skipped": skipped, "rigs": {}, "designs": {}, "wall_time_s": {}}
     envs = {}
+    # designs unstable on the file's model do not levitate at rest: not simulated (their bisection would only
+    # shrink towards 0 for max_rounds rounds)
+    decays = {n: _decay_on_file_model(rigs[d["rig"]], Gains.from_vector(d["gains"]), _tau(rigs[d["rig"]], d))
+              for n, d in use.items()}
+    res["unstable"] = {n: {"rig": use[n]["rig"], "decay_rate_1_s": v[0], "decay_model": v[1]}
+                       for n, v in decays.items() if not v[0] > 0}
+    use = {n: d for n, d in use.items() if n not in res["unstable"]}
     # (a) the envelope of every design, one call per rig
     for rname, rig in rigs.items():
         names = [n for n, d in use.items() if d["rig"] == rname]
+        if not names:
+            continue
         gl = [Gains.from_vector(use[n]["gains"]) for n in names]
         taus = [_tau(rig, use[n]) for n in names]
         env = survival_envelope(rig, gl, kinds=kinds, tolerance=tolerance, duration_s=duration_s,
@@ -136,7 +150,7 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
             for e in entries:
                 p, m = e.get("predicted_max_magnitude"), e["max_magnitude"]
                 e["predicted_over_simulated"] = p / m if (p is not None and m) else None
-            decay, model = _decay_on_file_model(rig, gl[i], taus[i])
+            decay, model = decays[n]
             res["designs"][n] = {"rig": rname, "gains": use[n]["gains"], "derivative_filter_s": taus[i],
                                  "tau_is_files": use[n]["derivative_filter_s"] is None,
                                  "objective": use[n]["objective"], "decay_rate_1_s": decay, "decay_model": model,
@@ -161,7 +175,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     if not optimised and "sensor" in kinds:
         for rname in rigs:
             names = [n for n in res["designs"] if res["designs"][n]["rig"] == rname]
-            optimised.append(max(names, key=lambda n: res["designs"][n]["worst"]["sensor"]["max_magnitude"] or 0))
+            if names:
+                optimised.append(max(names, key=lambda n: res["designs"][n]["worst"]["sensor"]["max_magnitude"] or 0))
     optimised = [n for n in optimised if n in res["designs"]]
     res["optimised"] = optimised
     # (b) trade-off curves, sensor offsets only
@@ -173,7 +188,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
             continue
         gl = [Gains.from_vector(use[n]["gains"]) for n in opt for _ in taus_s]
         env = survival_envelope(rig, gl, kinds=("sensor",), tolerance=tolerance, duration_s=duration_s,
-                                derivative_filter_s=[t for _ in opt for t in taus_s], predict=False)
+                                derivative_filter_s=[t for _ in opt for t in taus_s], predict=False,
+                                max_rounds=curve_max_rounds)
         w = _worst_of(env, "sensor")
         for a, n in enumerate(opt):
             res["tau_curve"][n] = []
@@ -181,6 +197,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                 i = a * len(taus_s) + b
                 we = env.worst(i)["sensor"]
                 res["tau_curve"][n].append({"derivative_filter_s": t, "worst_sensor_m": float(w[i]),
+                                            "converged": bool(env.converged[i].all()),
+                                            "levitates_at_rest": env.rest[i]["levitated"],
                                             "worst_case": f"{we['ball']}{we['sign']}",
                                             "failure_mode": we["failure_mode"], "bound_by": we["bound_by"]})
         res["tau_curve_wall_time_s"] = env.wall_time_s
@@ -191,11 +209,13 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
             env = survival_envelope(r2, [Gains.from_vector(use[n]["gains"]) for n in opt], kinds=("sensor",),
                                     tolerance=tolerance, duration_s=duration_s,
                                     derivative_filter_s=[res["designs"][n]["derivative_filter_s"] for n in opt],
-                                    predict=False)
+                                    predict=False, max_rounds=curve_max_rounds)
             w = _worst_of(env, "sensor")
             for a, n in enumerate(opt):
                 res["resolution_curve"][n].append({"resolution_factor": f, "resolution_m": r2.sensor.resolution_m,
                                                    "worst_sensor_m": float(w[a]),
+                                                   "levitates_at_rest": env.rest[a]["levitated"],
+                                                   "converged": bool(env.converged[a].all()),
                                                    "rest_jitter_m": env.rest[a]["rest_jitter_m"]})
     res["wall_time_s"]["curves"] = time.perf_counter() - t0
     res["decay_scatter"] = [{"design": n, "rig": d["rig"], "decay_rate_1_s": d["decay_rate_1_s"],
@@ -235,7 +255,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     any_ok = {}
     for run in runs:
         key = f"{run['rig']}/{run['kind']}/{run['ball']}"
-        any_ok.setdefault(key, {"rig": run["rig"], "kind": run["kind"], "ball": run["ball"], "designs_surviving_both_signs": []})
+        any_ok.setdefault(key, {"rig": run["rig"], "kind": run["kind"], "ball": run["ball"],
+                                "designs_surviving_both_signs": []})
     for key, v in any_ok.items():
         for n in res["designs"]:
             rs = [x for x in runs if x["design"] == n and f"{x['rig']}/{x['kind']}/{x['ball']}" == key]
@@ -305,6 +326,10 @@ def _mag(x, unit) -> str:
     return _um(x) if unit == "m" else f"{x:.3g} {unit}"
 
 
+def _yn(b) -> str:
+    return "yes" if b else "no"
+
+
 def _g(x, fmt=".3g") -> str:
     return "—" if x is None else format(x, fmt)
 
@@ -320,6 +345,10 @@ def render_survival(s: dict) -> str:
     for rname, r in s["rigs"].items():
         L.append(f"- `{rname}`: {len(r['designs'])} designs, {r['rounds']} rounds, {r['trials_simulated']} trial runs, "
                  f"{_g(r['wall_time_s'], '.1f')} s.")
+    if s["unstable"]:
+        L.append("- not simulated, unstable on the file's model (decay rate ≤ 0): " + "; ".join(
+            f"`{n}` ({u['rig']}, {_g(u['decay_rate_1_s'], '.4g')} 1/s on {u['decay_model']})"
+            for n, u in s["unstable"].items()) + ".")
     if s["skipped"]:
         L.append("- not simulated: " + "; ".join(f"`{n}` ({why})" for n, why in s["skipped"].items()) + ".")
     L += ["", "## Worst survivable disturbance per design", "",
@@ -332,8 +361,10 @@ def render_survival(s: dict) -> str:
             e = d["worst"].get(k)
             cells.append("—" if e is None else f"{_mag(e['max_magnitude'], e['unit'])} ({e['ball']}{e['sign']}, "
                          f"{e['failure_mode']}, {e['bound_by']})")
-        jit = " / ".join(_um(v) for v in d["rest"]["rest_jitter_m"].values())
-        L.append(f"| `{n}` | {d['rig']} | {_g(d['derivative_filter_s'] * 1e3)}{'' if d['tau_is_files'] else ' (own)'} | "
+        jit = (" / ".join(_um(v) for v in d["rest"]["rest_jitter_m"].values()) if d["rest"]["levitated"]
+               else "does not rest")
+        own = "" if d["tau_is_files"] else " (own)"
+        L.append(f"| `{n}` | {d['rig']} | {_g(d['derivative_filter_s'] * 1e3)}{own} | "
                  f"{_g(d['decay_rate_1_s'], '.4g')} ({d['decay_model']}) | " + " | ".join(cells) + f" | {jit} |")
     L += ["", "## Every case, with the linear predictor", "",
           "The linear predictor (`Envelope.predicted`, the sampled linear loop's peaks against the room to the yoke, "
@@ -355,23 +386,27 @@ def render_survival(s: dict) -> str:
           "(`bound_by`), counted over every case of every design:", ""]
     for k, c in s["bound_by_counts"].items():
         L.append(f"- {k}: " + ", ".join(f"{b} {v}" for b, v in sorted(c.items(), key=lambda x: -x[1])) +
-                 "; failure modes " + ", ".join(f"{b} {v}" for b, v in
-                                                 sorted(s["failure_mode_counts"][k].items(), key=lambda x: -x[1])) + ".")
+                 "; failure modes " + ", ".join(
+                     f"{b} {v}" for b, v in sorted(s["failure_mode_counts"][k].items(), key=lambda x: -x[1])) + ".")
     L += ["", "## Trade-offs of the survival-optimised design" + ("s" if len(s["optimised"]) != 1 else ""), ""]
     if not s["optimised"]:
         L.append("No survival-optimised design was given.")
     for n in s["optimised"]:
         L += [f"### `{n}`", "", "Worst survivable sensor offset against the derivative filter τ (its gains, one "
-              "envelope call over the grid):", "", "| τ [ms] | worst sensor offset | case | failure mode | bound by |",
-              "|---|---|---|---|---|"]
+              "envelope call over the grid):", "",
+              "| τ [ms] | worst sensor offset | case | failure mode | bound by | levitates at rest | converged |",
+              "|---|---|---|---|---|---|---|"]
         for p in s["tau_curve"].get(n, []):
             L.append(f"| {_g(p['derivative_filter_s'] * 1e3)} | {_um(p['worst_sensor_m'])} | {p['worst_case']} | "
-                     f"{p['failure_mode']} | {p['bound_by']} |")
+                     f"{p['failure_mode']} | {p['bound_by']} | {_yn(p['levitates_at_rest'])} | {_yn(p['converged'])} |")
         L += ["", "Against the sensor resolution (copies of the rig with the resolution scaled):", "",
-              "| resolution ×| resolution | worst sensor offset | rest jitter |", "|---|---|---|---|"]
+              "| resolution × | resolution | worst sensor offset | levitates at rest | converged | rest jitter |",
+              "|---|---|---|---|---|---|"]
         for p in s["resolution_curve"].get(n, []):
             L.append(f"| {_g(p['resolution_factor'])} | {_um(p['resolution_m'])} | {_um(p['worst_sensor_m'])} | "
-                     + " / ".join(_um(v) for v in p["rest_jitter_m"].values()) + " |")
+                     f"{_yn(p['levitates_at_rest'])} | {_yn(p['converged'])} | "
+                     + (" / ".join(_um(v) for v in p["rest_jitter_m"].values()) if p["levitates_at_rest"] else "—")
+                     + " |")
         L.append("")
     L += ["Against the decay rate (every design, its decay on the file's model):", "",
           "| design | decay [1/s] | worst sensor offset |", "|---|---|---|"]
@@ -381,8 +416,8 @@ def render_survival(s: dict) -> str:
         L += ["", "Plots: " + ", ".join(f"[{p}]({p})" for p in s["plots"]) + "."]
     st60 = s["step60"]
     L += ["", f"## The paper's {_um(st60['magnitude_m'])} experiment", "",
-          f"Every design simulated directly (`tuner.sim.simulate.simulate`, `Step(kind, ball, ±{_um(st60['magnitude_m'])}, "
-          "0.1 s)`, the same survival criterion as the envelope):", ""]
+          "Every design simulated directly (`tuner.sim.simulate.simulate`, "
+          f"`Step(kind, ball, ±{_um(st60['magnitude_m'])}, 0.1 s)`, the same survival criterion as the envelope):", ""]
     for v in st60["any_survives"].values():
         ok = v["designs_surviving_both_signs"]
         L.append(f"- {v['rig']}, {v['kind']} on {v['ball']}: " +
@@ -406,6 +441,9 @@ def render_survival(s: dict) -> str:
           "- The rest jitter is the peak-to-peak of a chaotic limit cycle; it depends on the integration step "
           "(38–104 µm across step settings and phases in the independent check), and it sets the rest band "
           "(3× the jitter), so it moves which runs count as \"at rest\".",
+          "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "
+          f"stopped after {s['settings']['curve_max_rounds']} rounds (a design that does not rest, or fails at "
+          "every magnitude, is not bisected further).",
           "- The linear predictor ignores the limits' nonlinearity and the quantisation: the ratio column says "
           "how far it is off; it is a screen, not a bound.", "",
           f"Wall time of this section: {_g(s['wall_time_s']['total'], '.1f')} s (envelopes "
@@ -472,8 +510,9 @@ def render_discrete(d: dict) -> str:
         L += ["", "Not computed: " + "; ".join(f"`{n}` ({why})" for n, why in d["skipped"].items()) + "."]
     if d["plots"]:
         L += ["", "z-plane poles with the unit circle, the decay circle |z| = exp(−αT) and the damping spiral of "
-              "each file's spec (" + "; ".join(f"{r}: α = {_g(d['min_decay_1_s'][r])} 1/s, ζ = {_g(d['min_damping'][r])}"
-                                               for r in d["min_decay_1_s"]) + "): "
+              "each file's spec (" + "; ".join(
+                  f"{r}: α = {_g(d['min_decay_1_s'][r])} 1/s, ζ = {_g(d['min_damping'][r])}"
+                  for r in d["min_decay_1_s"]) + "): "
               + ", ".join(f"[{p}]({p})" for p in d["plots"]) + "."]
     L += ["", "## How far to trust this", "",
           "The discrete figures are eigenvalues of the linear sampled loop at the equilibrium: no quantisation, "

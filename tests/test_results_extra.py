@@ -1,0 +1,116 @@
+"""scripts/results_extra.py: the survival and discrete results sections return their keys, reproduce a direct
+API call, and their Markdown carries the numbers of the dict."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("results_extra", ROOT / "scripts" / "results_extra.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _designs():
+    from tuner.model.gainsfile import load_gains
+    from tuner.model.rig import load_rig
+
+    rig = load_rig(PROBLEMS / "sun2018.yaml")
+    g = list(load_gains(ROOT / "results" / "sun2018" / "gains" / "full-default.yaml", rig).vector)
+    bad = list(load_gains(ROOT / "results" / "sun2018" / "gains" / "decay-zeta0.5.yaml", rig).vector)
+    return rig, {"full-default": {"gains": g},
+                 "own-tau": {"gains": g, "derivative_filter_s": 4e-3, "objective": "survive"},
+                 "decay-zeta0.5": {"gains": bad},
+                 "missing": {"gains": None}}
+
+
+SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,))
+
+
+@pytest.fixture(scope="module")
+def survival():
+    rx = _module()
+    rig, designs = _designs()
+    return rx, rig, designs, rx.survival_results(PROBLEMS, designs, Path("."), plots=False, **SMALL)
+
+
+@pytest.mark.slow
+def test_survival_keys_and_envelope_equal_direct_call(survival):
+    from tuner.model.closed_loop import Gains
+    from tuner.sim.survival import survival_envelope
+
+    rx, rig, designs, s = survival
+    for key in ("command", "settings", "rigs", "designs", "unstable", "skipped", "predictor", "bound_by_counts",
+                "optimised", "tau_curve", "resolution_curve", "decay_scatter", "step60", "plots", "wall_time_s"):
+        assert key in s
+    assert set(s["designs"]) == {"full-default", "own-tau"}
+    assert "decay-zeta0.5" in s["unstable"] and s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"] < 0
+    assert "missing" in s["skipped"]
+    assert s["optimised"] == ["own-tau"]
+    g = Gains.from_vector(designs["full-default"]["gains"])
+    env = survival_envelope(rig, [g, g], kinds=("sensor",), tolerance=0.1, duration_s=0.3,
+                            derivative_filter_s=[rig.controller.derivative_filter_s, 4e-3])
+    for i, name in enumerate(("full-default", "own-tau")):
+        got = [e["max_magnitude"] for e in s["designs"][name]["entries"]]
+        assert got == [e["max_magnitude"] for e in env.entries(i)]
+        assert s["designs"][name]["worst"]["sensor"]["max_magnitude"] == env.worst(i)["sensor"]["max_magnitude"]
+        for e in s["designs"][name]["entries"]:
+            assert e["predicted_over_simulated"] == pytest.approx(e["predicted_max_magnitude"] / e["max_magnitude"])
+    # the resolution curve at ×1 is the design itself (same τ, same rig)
+    assert s["resolution_curve"]["own-tau"][0]["worst_sensor_m"] == s["designs"]["own-tau"]["worst"]["sensor"][
+        "max_magnitude"]
+    # 60 µm: one run per design, kind, ball, sign
+    assert len(s["step60"]["runs"]) == 2 * 2 * 2 * 2
+
+
+@pytest.mark.slow
+def test_render_survival_carries_the_numbers(survival):
+    rx, _, _, s = survival
+    md = rx.render_survival(s)
+    assert rx.COMMAND in md and "How far to trust this" in md
+    for d in s["designs"].values():
+        for e in d["entries"]:
+            assert rx._um(e["max_magnitude"]) in md
+            assert rx._g(e["predicted_over_simulated"]) in md
+        for v in d["rest"]["rest_jitter_m"].values():
+            assert rx._um(v) in md
+    for p in s["tau_curve"]["own-tau"]:
+        assert rx._um(p["worst_sensor_m"]) in md
+    assert rx._g(s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"], ".4g") in md
+
+
+def test_discrete_rows_use_each_designs_tau(tmp_path):
+    from tuner.model.discrete import closed_loop_matrices
+    from tuner.model.plant import linearise, operating_point
+
+    rx = _module()
+    rig, designs = _designs()
+    d = rx.discrete_results(PROBLEMS, designs, tmp_path, plots=True)
+    for key in ("command", "rows", "skipped", "plots", "wall_time_s"):
+        assert key in d
+    assert (tmp_path / "zplane-sun2018.png").stat().st_size > 0
+    rows = {r["design"]: r for r in d["rows"]}
+    assert set(rows) == {"full-default", "own-tau", "decay-zeta0.5"} and "missing" in d["skipped"]
+    lin = linearise(operating_point(rig))
+    T = rig.controller.sample_time_s
+    K = np.asarray(designs["full-default"]["gains"])[None, :]
+    for name, tau in (("full-default", None), ("own-tau", 4e-3)):
+        z = np.linalg.eigvals(closed_loop_matrices(lin, K, derivative_filter_s=tau)[0])
+        assert rows[name]["discrete"]["decay_rate_1_s"] == pytest.approx(-np.log(np.max(np.abs(z))) / T, rel=1e-9)
+    assert rows["own-tau"]["discrete"]["decay_rate_1_s"] != pytest.approx(rows["full-default"]["discrete"]
+                                                                          ["decay_rate_1_s"], rel=1e-6)
+    assert not rows["decay-zeta0.5"]["discrete"]["stable"]
+    md = rx.render_discrete(d)
+    assert rx.COMMAND in md and "How far to trust this" in md
+    for r in d["rows"]:
+        assert rx._g(r["discrete"]["decay_rate_1_s"], ".4g") in md
+        assert rx._g(r["full"]["decay_rate_1_s"], ".4g") in md
+        assert rx._g(r["decay_difference_1_s"], ".3g") in md
