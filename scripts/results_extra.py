@@ -29,6 +29,10 @@ STEP_60_M = 60e-6
 #: rounds of the trade-off curves' envelopes: a design that fails at every magnitude (or at rest) would otherwise
 #: shrink its bracket for all 16 rounds of survival_envelope; a converged limit needs about 7
 CURVE_MAX_ROUNDS = 10
+#: the independent checker's figures (a simulator that does not import tuner; coordinator's notes, stop 11) on the
+#: shipped controller, quoted in "how far to trust this"
+INDEPENDENT_CHECK = {"pocket_failure_m": 4.31e-6, "reported_max_m": 4.63e-6, "phase_edge_change": 0.30,
+                     "rest_jitter_range_m": [38e-6, 104e-6]}
 
 
 # ================================================================ helpers
@@ -266,6 +270,7 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      "failures": dict(Counter(x["failure"].split(":")[0] for x in runs if x["failure"])),
                      "largest_survived": largest, "wall_time_s": time.perf_counter() - t0}
     res["wall_time_s"]["step60"] = res["step60"]["wall_time_s"]
+    res["independent_check"] = dict(INDEPENDENT_CHECK)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
@@ -430,17 +435,21 @@ def render_survival(s: dict) -> str:
     for v in st60["largest_survived"].values():
         L.append(f"| {v['rig']} | {v['kind']} | {v['ball']} | `{v['design']}` | {_um(v['max_magnitude_both_signs'])} | "
                  f"{v['sign']} | {v['failure_mode']} | {v['bound_by']} |")
+    ic = s["independent_check"]
     L += ["", "## How far to trust this", "",
           "- The envelope is not monotone near the limit: the quantisation limit cycle is chaotic, and an "
-          "independent checker found narrow failure pockets below a reported maximum (a failure at 4.31 µm "
-          "below a reported 4.63 µm on the shipped controller). The search checks a grid below each limit down to "
-          "half of it, but pockets between the grid points are not excluded: read each limit as an upper "
-          "estimate, good to the tolerance only where survival is monotone.",
-          "- The quantisation phase at which the disturbance arrives moves the edges by about ±30 % in the "
-          "independent check; the envelope fixes the disturbance time (0.1 s), so it samples one phase.",
+          "independent checker found narrow failure pockets below a reported maximum (a failure at "
+          f"{_um(ic['pocket_failure_m'])} below a reported {_um(ic['reported_max_m'])} on the shipped controller). "
+          "The search checks a grid below each limit down to half of it, but pockets between the grid points are "
+          "not excluded: read each limit as an upper estimate, good to the tolerance only where survival is "
+          "monotone.",
+          f"- The quantisation phase at which the disturbance arrives moves the edges by about "
+          f"±{_g(ic['phase_edge_change'] * 100)} % in the independent check; the envelope fixes the disturbance "
+          f"time ({_g(st['step_time_s'])} s), so it samples one phase.",
           "- The rest jitter is the peak-to-peak of a chaotic limit cycle; it depends on the integration step "
-          "(38–104 µm across step settings and phases in the independent check), and it sets the rest band "
-          "(3× the jitter), so it moves which runs count as \"at rest\".",
+          f"({_um(ic['rest_jitter_range_m'][0])} to {_um(ic['rest_jitter_range_m'][1])} across step settings and "
+          "phases in the independent check), and it sets the rest band (a multiple of the jitter), so it moves "
+          "which runs count as \"at rest\".",
           "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "
           f"stopped after {s['settings']['curve_max_rounds']} rounds (a design that does not rest, or fails at "
           "every magnitude, is not bisected further).",

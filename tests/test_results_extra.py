@@ -49,7 +49,8 @@ def test_survival_keys_and_envelope_equal_direct_call(survival):
 
     rx, rig, designs, s = survival
     for key in ("command", "settings", "rigs", "designs", "unstable", "skipped", "predictor", "bound_by_counts",
-                "optimised", "tau_curve", "resolution_curve", "decay_scatter", "step60", "plots", "wall_time_s"):
+                "optimised", "tau_curve", "resolution_curve", "decay_scatter", "step60", "plots", "wall_time_s",
+                "independent_check"):
         assert key in s
     assert set(s["designs"]) == {"full-default", "own-tau"}
     assert "decay-zeta0.5" in s["unstable"] and s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"] < 0
@@ -85,6 +86,9 @@ def test_render_survival_carries_the_numbers(survival):
     for p in s["tau_curve"]["own-tau"]:
         assert rx._um(p["worst_sensor_m"]) in md
     assert rx._g(s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"], ".4g") in md
+    assert rx._um(s["independent_check"]["pocket_failure_m"]) in md
+    for key, v in s["step60"]["largest_survived"].items():
+        assert rx._um(v["max_magnitude_both_signs"]) in md
 
 
 def test_discrete_rows_use_each_designs_tau(tmp_path):
