@@ -54,3 +54,17 @@ def busy_core(on: bool = True):
     finally:
         proc.kill()
         proc.wait()
+
+
+def median_time(f, repeat: int):
+    """(median wall time [s], median CPU time [s], last result) of ``repeat`` calls of ``f``."""
+    import statistics
+    import time
+
+    times, cpu = [], []
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        out = f()
+        times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(times), statistics.median(cpu), out

@@ -21,7 +21,6 @@ streams 1e9 points through ``volume_fraction`` and reports its peak traced memor
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 import tracemalloc
@@ -33,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
-from _env import busy_core, describe  # noqa: E402
+from _env import busy_core, describe, median_time  # noqa: E402
 from tuner.analysis.region import GainBox, reference_gains, volume_fraction  # noqa: E402
 from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
 from tuner.analysis.stability import classify  # noqa: E402
@@ -54,18 +53,6 @@ def closed_loop_stack(lin, model, K):
     A = A0 + np.tensordot(K, E, axes=1)
     np.testing.assert_allclose(A[0], closed_loop_matrix(lin, Gains.from_vector(K[0]), model), rtol=1e-12, atol=1e-9)
     return A
-
-
-def median_time(f, repeat):
-    """Median wall time of ``repeat`` calls, the median CPU time of this process over the same calls,
-    and the last result."""
-    times, cpu = [], []
-    for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
-        out = f()
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return statistics.median(times), statistics.median(cpu), out
 
 
 def main():

@@ -16,9 +16,7 @@ Median of ``--repeat`` runs, idle and/or with one other core busy. Targets (issu
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,20 +24,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
-from _env import busy_core, describe  # noqa: E402
+from _env import busy_core, describe, median_time  # noqa: E402
 from tuner.analysis import discrete  # noqa: E402
 
 DESIGN = np.array([-3372.39, -36.9985, 4125.44, 40.191])
-
-
-def median_time(f, repeat):
-    times, cpu = [], []
-    for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
-        out = f()
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return statistics.median(times), statistics.median(cpu), out
 
 
 def main():

@@ -206,10 +206,7 @@ def _printed_32(a, b, K):
     return (kp1 > 0) & (kp2 < 0) & (kd1 > 0) & (kd2 < 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21)) & (kp1 / kd1 > kp2 / kd2)
 
 
-def place_by_basis(basis, poles) -> np.ndarray:
-    """Gains giving the closed-loop poles ``poles`` (ideal model): solve the affine map p0 + K Q = Π(s − λ)."""
-    target = np.real(np.poly(poles))
-    return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
+from tuner.tuning.solve import place_poles as place_by_basis  # noqa: E402  (the package's one pole placement)
 
 
 def _random_rig(rng) -> Rig:
@@ -557,7 +554,7 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                 res["experiments"][name] = {"status": d["cli_status"], "reason": d["reason"], "spec": d["spec"]}
                 continue
             g, spec, tau = Gains.from_vector(d["gains"]), d["spec"], d.get("derivative_filter_s")
-            sens = d["static_sensitivity"]
+            sens, status = d["static_sensitivity"], d["cli_status"]
         else:
             design = tune(problem_from_rig(rig, starts=starts))          # what `tuner tune PARAMS` returns
             spec = design.problem.spec()
@@ -566,6 +563,7 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                 continue
             g, tau, sens = design.gains, design.metrics.get("derivative_filter_s"), \
                 design.metrics["static_sensitivity"]
+            status = design.status
         rows = []
         for kind in ("reference", "sensor"):
             for value in (rig.sensor.resolution_m, PAPER_STEP_M):
@@ -578,7 +576,7 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                                  "failure": r["failure"], "final_displacement_m": r["final_displacement_m"],
                                  "linear_final_displacement_m": pred,
                                  "directions": {b: ("up" if x > 0 else "down") for b, x in pred.items()}})
-        res["experiments"][name] = {"status": design.status, "spec": spec,
+        res["experiments"][name] = {"status": status, "spec": spec,
                                     "gains": [float(x) for x in g.vector], "derivative_filter_s": tau,
                                     "static_sensitivity": sens,
                                     "stated_gaps_m": [b.gap_m for b in rig.balls], "rows": rows}
@@ -1284,8 +1282,9 @@ def render_findings(J: dict) -> str:
            f" of the {len(servo)} servo-model designs lose a ball with the {rig['sensor_resolution_m'] * 1e6:g} µm "
            f"quantisation (`tuner tune` reports them `verification_failed`)")
     if fd:
-        txt += (f"; the file's design ({_spec_text(fd['spec'])}, τ = {rig['derivative_filter_s'] * 1e3:g} ms) is "
-                f"`{fd.get('cli_status', fd['status'])}`")
+        tau_fd = fd.get("derivative_filter_s") or rig["derivative_filter_s"]
+        txt += (f"; the file's design ({_spec_text(fd['spec'])}, {fd['spec']['objective']}, τ = {tau_fd * 1e3:.3g} ms) "
+                f"is `{fd.get('cli_status', fd['status'])}`")
     txt += "."
     if f0 and f0.get("floor"):
         txt += (f" One input holding two nearly alike balls has a large static sensitivity: at ζ ≥ "
@@ -1294,6 +1293,24 @@ def render_findings(J: dict) -> str:
                 + (f" (with bare stability, ζ ≥ 0: {fb['floor']:.3g}" if fb and fb.get("floor") else " (")
                 + "".join(f"; at τ = {f['derivative_filter_s'] * 1e3:g} ms: {f['floor']:.3g}" for f in taus) + ").")
     B.append(txt)
+    sv = J.get("survival") or {}
+    sd = sv.get("designs") or {}
+
+    def _worst(name):
+        w = (sd.get(name) or {}).get("worst") or {}
+        return ", ".join(f"{k} {e['max_magnitude'] * 1e6:.3g} µm ({e['ball']} {e['sign']}, {e['failure_mode']}, "
+                         f"{e['bound_by']})" for k, e in w.items() if k in ("sensor", "reference")
+                         and e.get("max_magnitude") is not None)
+    if sd.get("full-default") and sd.get("decay-full-S50"):
+        B.append(f"- Survival (`tuner survive`, `results/sun2018/survival.md`): the main job's design survives, worst "
+                 f"case over both balls and signs, {_worst('full-default')}; the decay design of the previous "
+                 f"spec survives {_worst('decay-full-S50')}.")
+    s60 = sv.get("step60")
+    if s60:
+        n_ok = sum(r["survived"] for r in s60["runs"])
+        B.append(f"- The paper's {s60['magnitude_m'] * 1e6:g} µm step: {n_ok} of {len(s60['runs'])} simulated runs "
+                 "(every design, ball, sign, reference step and sensor offset) survive it; failures: "
+                 + ", ".join(f"{k} {v}" for k, v in s60["failures"].items()) + ".")
     mcs = s["monte_carlo"]
     if "file" in mcs:
         B.append(f"- Monte Carlo over the file's uncertainty box ({_box_text(mcs['file']['box_rel'])}): "
@@ -1373,11 +1390,13 @@ def extra_designs(tr: dict, sim: dict) -> dict[str, dict]:
     """The designs of survival.json and discrete.json: every tuned design of sun2018 and the default design of
     sun2018-swapped, with the τ each runs with."""
     out = {n: {"gains": d["gains"], "derivative_filter_s": d.get("derivative_filter_s"), "rig": "sun2018",
-               "decay_rate_1_s": d.get("decay_rate")} for n, d in tr["designs"].items() if d.get("gains")}
+               "decay_rate_1_s": d.get("decay_rate"), "objective": d["spec"]["objective"]}
+           for n, d in tr["designs"].items() if d.get("gains")}
     sw = sim["experiments"].get("sun2018-swapped") or {}
     if sw.get("gains"):
         out["swapped-default"] = {"gains": sw["gains"], "derivative_filter_s": sw.get("derivative_filter_s"),
-                                  "rig": "sun2018-swapped", "decay_rate_1_s": None}
+                                  "rig": "sun2018-swapped", "decay_rate_1_s": None,
+                                  "objective": sw["spec"]["objective"]}
     return out
 
 

@@ -32,7 +32,15 @@ CURVE_MAX_ROUNDS = 10
 #: the independent checker's figures (a simulator that does not import tuner; coordinator's notes, stop 11) on the
 #: shipped controller, quoted in "how far to trust this"
 INDEPENDENT_CHECK = {"pocket_failure_m": 4.31e-6, "reported_max_m": 4.63e-6, "phase_edge_change": 0.30,
-                     "rest_jitter_range_m": [38e-6, 104e-6]}
+                     "rest_jitter_range_m": [38e-6, 104e-6],
+                     # the shipped (survival-tuned) design in the independent simulator, 2 %, phase 0:
+                     # python /work/indep/sim.py problems/sun2018.yaml --gains <these> --tau <this> --kinds
+                     # sensor,reference --json (its own rest jitter 33.0 / 30.7 µm sets its rest band)
+                     "shipped": {"gains": [-3311.124773667374, -30.96826565459279, 4091.71333148161,
+                                           34.377495650821395], "derivative_filter_s": 0.003295233234439327,
+                                 "sensor": {"max_m": 9.495e-6, "case": "right-", "mode": "still moving"},
+                                 "reference": {"max_m": 8.962e-6, "case": "right-", "mode": "tripped",
+                                               "survived_above_m": [9.68e-6, 9.93e-6]}}}
 
 
 # ================================================================ helpers
@@ -339,6 +347,24 @@ def _g(x, fmt=".3g") -> str:
     return "—" if x is None else format(x, fmt)
 
 
+def _shipped_check(s: dict, ic: dict) -> list[str]:
+    """The independent simulator's envelope of the shipped design, when the design is still the one it ran."""
+    sh = ic.get("shipped")
+    d = (s.get("designs") or {}).get("full-default")
+    if not sh or not d:
+        return []
+    if [round(x, 6) for x in d["gains"]] != [round(x, 6) for x in sh["gains"]]:
+        return ["- The independent simulator has not been run on the current shipped design."]
+    ws, wr = d["worst"].get("sensor", {}), d["worst"].get("reference", {})
+    return [f"- The shipped design (`full-default`) in the independent simulator: worst sensor offset "
+            f"{_um(sh['sensor']['max_m'])} ({sh['sensor']['case']}, {sh['sensor']['mode']}) against "
+            f"{_um(ws.get('max_magnitude'))} here, worst reference step {_um(sh['reference']['max_m'])} "
+            f"({sh['reference']['case']}, {sh['reference']['mode']}; it survives again at "
+            + ", ".join(_um(x) for x in sh["reference"]["survived_above_m"]) + f") against "
+            f"{_um(wr.get('max_magnitude'))} here. So the ±10 µm of the file's specification is not confirmed "
+            "independently: a margin below the envelope is needed before a specification is trusted."]
+
+
 def render_survival(s: dict) -> str:
     st = s["settings"]
     L = ["# Survival envelopes (#14 part 5)", "",
@@ -450,6 +476,7 @@ def render_survival(s: dict) -> str:
           f"({_um(ic['rest_jitter_range_m'][0])} to {_um(ic['rest_jitter_range_m'][1])} across step settings and "
           "phases in the independent check), and it sets the rest band (a multiple of the jitter), so it moves "
           "which runs count as \"at rest\".",
+          *_shipped_check(s, ic),
           "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "
           f"stopped after {s['settings']['curve_max_rounds']} rounds (a design that does not rest, or fails at "
           "every magnitude, is not bisected further).",

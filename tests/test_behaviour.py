@@ -1,6 +1,8 @@
-"""The layout change (#12) changed no behaviour: the JSON of the commands on the shipped files is the
-one the flat package printed before the move (recorded in tests/golden/ from that code). New keys may
-appear beside the recorded ones (the JSON is an interface: keys are added, never changed)."""
+"""The JSON of the commands on the shipped files stays what it was recorded as (tests/golden/): first
+from the flat package before the layout move (#12), which changed nothing; re-recorded once when the
+default model became the sampled loop (#13) and the shipped design the survival-tuned one (#14).
+New keys may appear beside the recorded ones (the JSON is an interface: keys are added, never
+changed). After a deliberate change of these outputs, re-record the files and say why in the commit."""
 from __future__ import annotations
 
 import json

@@ -31,6 +31,13 @@ def _script():
 mr = _script()
 
 
+
+@pytest.fixture(scope="module")
+def paper_rig():
+    """The results are computed on problems/sun2018.yaml itself (conftest's paper_rig is sun2018-decay.yaml)."""
+    import tuner
+    return tuner.load_rig(PROBLEMS / "sun2018.yaml")
+
 def _load(name):
     return json.loads((RESULTS / "sun2018" / f"{name}.json").read_text())
 
@@ -196,6 +203,10 @@ def test_committed_tuned_designs_still_verify(paper_rig):
     from tuner.tuning import problem_from_rig
 
     def poles(lin, g, model):
+        if model == "discrete":        # the sampled loop: its z-plane eigenvalues, mapped by s = ln(z)/T
+            from tuner.model.discrete import closed_loop_matrix as phi
+            T = lin.rig.controller.sample_time_s
+            return np.log(np.linalg.eigvals(phi(lin, g)).astype(complex)) / T
         return np.linalg.eigvals(closed_loop_matrix(lin, g, model))
 
     committed = _load("tuning")
@@ -206,10 +217,11 @@ def test_committed_tuned_designs_still_verify(paper_rig):
             assert d["status"] != "optimal" and d["reason"], name
             continue
         model, g = spec["model"], Gains.from_vector(d["gains"])
-        lin = linearise(operating_point(paper_rig, spec["at"]))
+        lin = linearise(operating_point(mr.rig_of(paper_rig, d), spec["at"]))
         lam = poles(lin, g, model)
         alpha, zeta, wn = -np.max(lam.real), np.min(-lam.real / np.abs(lam)), np.max(np.abs(lam))
-        S = np.max(np.abs(_dc_offset_sensitivity(lin, g, model)))
+        # (the sampled loop's DC gain is the continuous loop's: the hold and the filter keep DC)
+        S = np.max(np.abs(_dc_offset_sensitivity(lin, g, "full" if model == "discrete" else model)))
         tol = 1e-6
         assert np.all(np.abs(g.kp) <= spec["kp_bound_rad_per_m"])
         assert np.all(np.abs(g.kd) <= spec["kd_bound_rad_s_per_m"])
@@ -257,7 +269,7 @@ def _check_nonlinear(paper_rig, names):
         if not d.get("simulation"):
             assert d["cli_status"] == d["status"], name
             continue
-        v = validate_design(paper_rig, Gains.from_vector(d["gains"]))
+        v = validate_design(mr.rig_of(paper_rig, d), Gains.from_vector(d["gains"]))
         assert v["passed"] == d["simulation"]["passed"], name
         assert d["cli_status"] == ("optimal" if v["passed"] else "verification_failed"), name
 
@@ -309,7 +321,8 @@ def test_one_committed_simulation_is_reproduced(paper_rig):
     s = _load("simulation")
     e = s["experiments"]["sun2018"]
     row = e["rows"][0]
-    rep = mr._simulate_cli(PROBLEMS / "sun2018.yaml", e["gains"], f"{row['kind']}:{row['ball']}:{row['value_m']!r}")
+    rep = mr._simulate_cli(PROBLEMS / "sun2018.yaml", e["gains"], f"{row['kind']}:{row['ball']}:{row['value_m']!r}",
+                           tau=e.get("derivative_filter_s"))
     assert rep["levitated"] == row["levitated"] and rep["failure"] == row["failure"]
     for b, v in row["final_displacement_m"].items():     # deterministic run: tolerance for BLAS round-off only
         assert rep["final_displacement_m"][b] == pytest.approx(v, rel=1e-6, abs=1e-10)
@@ -343,7 +356,11 @@ def test_sensitivity_floor_designs_meet_their_specs(paper_rig):
         rr = paper_rig.replace(controller=replace(paper_rig.controller, derivative_filter_s=f["derivative_filter_s"]))
         lin = linearise(operating_point(rr))
         g = Gains.from_vector(f["gains"])
-        lam = np.linalg.eigvals(closed_loop_matrix(lin, g, f["model"]))
+        if f["model"] == "discrete":      # the sampled loop's z-plane eigenvalues, mapped by s = ln(z)/T
+            from tuner.model.discrete import closed_loop_matrix as phi
+            lam = np.log(np.linalg.eigvals(phi(lin, g)).astype(complex)) / rr.controller.sample_time_s
+        else:
+            lam = np.linalg.eigvals(closed_loop_matrix(lin, g, f["model"]))
         assert lam.real.max() < 0
         assert np.min(-lam.real / np.abs(lam)) >= f["min_damping"] - 1e-6
         assert np.max(np.abs(static_sensitivity(lin, g))) == pytest.approx(f["floor"], rel=1e-9)
@@ -366,9 +383,10 @@ def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
 
     s = _load("simulation")
     g = Gains.from_vector(s["experiments"]["sun2018"]["gains"])
+    rig = mr.rig_of(paper_rig, s["experiments"]["sun2018"])
     for label, mc in s["monte_carlo"].items():
-        box = replace(paper_rig.uncertainty, **{f"{k}_rel": v for k, v in mc["box_rel"].items()})
-        fresh = monte_carlo(paper_rig.replace(uncertainty=box), controller_config(paper_rig, g), mc["trials"],
+        box = replace(rig.uncertainty, **{f"{k}_rel": v for k, v in mc["box_rel"].items()})
+        fresh = monte_carlo(rig.replace(uncertainty=box), controller_config(rig, g), mc["trials"],
                             seed=mc["seed"], duration_s=s["duration_s"])
         assert fresh["levitated_fraction"] == pytest.approx(mc["levitated_fraction"], abs=0.005), label
 
@@ -382,14 +400,15 @@ def test_committed_robustness_numbers_still_hold(paper_rig):
 
     committed = _load("robustness")
     tuned = _load("tuning")["designs"]
-    lin = linearise(operating_point(paper_rig))
     for row in committed["rows"]:
         gv = mr.PUBLISHED if row["design"] == "published" else tuned[row["design"]]["gains"]
         g = Gains.from_vector(gv)
+        rig = mr.rig_of(paper_rig, row)
+        lin = linearise(operating_point(rig))
         m = metrics(lin, g, row["model"])
         assert m["decay_rate_1_s"] == pytest.approx(row["decay_rate_1_s"], rel=1e-6)
         assert m["static_sensitivity"] == pytest.approx(row["static_sensitivity"], rel=1e-9)
-        assert noise_angle_rms(paper_rig, g)["value_rad"] == pytest.approx(row["noise_angle_rms_rad"], rel=1e-6)
+        assert noise_angle_rms(rig, g)["value_rad"] == pytest.approx(row["noise_angle_rms_rad"], rel=1e-6)
         if row["margins"]["disk_margin"] is None:
             continue
         mg = margins(lin, g, row["model"])

@@ -3,7 +3,7 @@ format: tuner-controller
 format_version: 1.1
 rig:
   name: sun2018
-  parameter_file_sha256: d820915d11eb40dc2e213e41d6fa57325ba0945170b15121da51b54af77ac17d
+  parameter_file_sha256: eadb4ac5af6dc21b346dae376b341ba9408f3a992221cb7ab5f25605d15afe8b
   ball_order:
   - left
   - right
@@ -21,15 +21,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3372.3914980600393
-  kd_rad_s_per_m: -36.998505913171236
+  kp_rad_per_m: -3311.124773667374
+  kd_rad_s_per_m: -30.96826565459279
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4125.442808245
-  kd_rad_s_per_m: 40.19103897943412
+  kp_rad_per_m: 4091.71333148161
+  kd_rad_s_per_m: 34.377495650821395
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
-  time_constant_s: 0.005
+  time_constant_s: 0.003295233234439327
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 operating_point:
   theta0_rad: 0.6981317007977318
@@ -67,11 +67,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -67.6317114821986
-    kd: -0.7419874823642043
+    kp: -66.40303639214227
+    kd: -0.6210538749905876
   - name: right
-    kp: 82.7337982271742
-    kd: 0.8060122183294904
+    kp: 82.05736957343711
+    kd: 0.689424365075747
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -81,129 +81,151 @@ provenance:
   tool_version: 0.1.0
   timestamp: '2026-12-12T00:00:00Z'
   objective_and_constraints:
-    objective: decay
-    model: full
+    objective: survive
+    model: discrete
     at: equilibrium
-    min_damping: 0.3
+    min_damping: 0.2
     min_decay_1_s: 0.0
     max_natural_frequency_rad_s: null
-    max_static_sensitivity: 50.0
+    max_static_sensitivity: null
     min_disk_margin: null
     max_noise_angle_rms_rad: null
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
+    survive: []
+    derivative_filter_s: 0.003295233234439327
 validation:
   passed: false
   forced: true
   checks:
   - name: stability
-    criterion: spectral abscissa of the full model < 0 1/s
-    value: -29.309926536245342
+    criterion: spectral abscissa of the discrete model < 0 1/s
+    value: -17.38249493699252
     passed: true
   - name: nonlinear_simulation
-    criterion: 'all 2 trials levitated and at rest at the end (trial j: rest with quantisation, a 2e-06 m reference step on ball j at 0.2 s, 0.6 s)'
+    criterion: the parameter file's tuning.disturbances (8 disturbed runs, each sign, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
     value: 1.0
     passed: true
     failures: []
   - name: monte_carlo
     criterion: levitated fraction >= 0.95 over 200 trials drawn from the parameter file's uncertainty box (seed 2018, 1 s at rest)
-    value: 0.055
+    value: 0.065
     passed: false
   not_checked: []
-  model: full
+  model: discrete
   poles_1_s:
-  - - -13333.159810361876
+  - - -126275.07550782745
     - 0.0
-  - - -365.881592764539
+  - - -443.5356000052244
     - 0.0
-  - - -136.84782530134177
-    - 0.0
-  - - -40.52185606514563
-    - 0.0
-  - - -29.309928042701316
-    - -89.41932527917602
-  - - -29.309928042701316
-    - 89.41932527917602
-  - - -29.309926536245342
-    - -89.41937732512748
-  - - -29.309926536245342
-    - 89.41937732512748
-  decay_rate_1_s: 29.309926536245342
-  min_damping: 0.3114748440305388
+  - - -97.25646911993022
+    - -66.98415792186769
+  - - -97.25646911993022
+    - 66.98415792186769
+  - - -43.345588132089134
+    - -127.69785666398509
+  - - -43.345588132089134
+    - 127.69785666398509
+  - - -17.382494936993112
+    - -31.187472795539414
+  - - -17.382494936993112
+    - 31.187472795539414
+  decay_rate_1_s: 17.38249493699252
+  min_damping: 0.3214262122632896
   margins:
     gain_margin:
-    - 0.9363402498931009
-    - 1.3844778385624166
-    phase_margin_deg: 3.726451226450763
-    crossover_rad_s: 103.50025651869531
-    delay_margin_s: 0.000628393063980461
-    disk_margin: 0.05641972205424261
-    sensitivity_peak: 17.389002377856173
+    - 0.8388284682989721
+    - 1.3368818114484062
+    phase_margin_deg: 9.307279143377883
+    crossover_rad_s: 120.1463919484001
+    delay_margin_s: 0.0013520394813346253
+    disk_margin: 0.14612357652068036
+    sensitivity_peak: 6.6390979776454015
   simulation:
     passed: true
-    test: rest with quantisation and a 2e-06 m reference step on each ball, 0.6 s
+    test: the parameter file's tuning.disturbances (8 disturbed runs, each sign, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
+    spec:
+    - kind: sensor
+      ball: each
+      magnitude: 1.0e-05
+      unit: m
+    - kind: reference
+      ball: each
+      magnitude: 1.0e-05
+      unit: m
+    rest:
+      rest_jitter_m:
+        left: 5.97314381386451e-05
+        right: 5.4294161100880214e-05
+      rest_jitter_median_m:
+        left: 2.446853778858022e-05
+        right: 2.2808459687118936e-05
+      angle_noise_rms_rad: 0.011599586564273314
+      angle_noise_peak_to_peak_rad: 0.07836591549228256
+      rest_trials: 8
+      levitated: true
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.055
+    levitated_fraction: 0.065
     failures:
-      lost: 86
-      struck yoke: 48
-      tripped: 54
-      still moving at the end: 1
+      lost: 91
+      struck yoke: 53
+      tripped: 43
     min_levitated_fraction: 0.95
     passed: false
 stability_recheck:
-  model: full
+  model: discrete
   p0:
   - 1.0
-  - 13993.650793650791
-  - 8961710.156080062
-  - 2108141623.4513104
-  - 110917872732.48663
-  - -22314780654741.01
-  - -1802649141596670.8
-  - 5.671094543718223e+16
-  - 5.075912815422085e+18
+  - 20759.255870898294
+  - 15388133.198580047
+  - 4075229651.5104647
+  - 296158412701.26996
+  - -42655715177485.4
+  - -4160192153645826.5
+  - 1.0802674494234456e+17
+  - 1.1379408151553399e+19
   Q:
-  - - 0.0
+  - - -4.48438848366095e-10
+    - 1.7862843097600393e-05
+    - 0.3617973514822451
+    - -21308.133870781792
+    - 205332075.2088175
+    - 98712439103.37038
+    - 9431314505745.598
+    - -538476269297117.8
+    - -5.763309661128239e+16
+  - - -1.3405308895935766e-07
+    - 0.0053798629050079054
+    - 106.54488449651372
+    - -6401550.28199924
+    - 63294129482.814384
+    - 10587695128675.342
+    - -345680119109403.6
+    - -5.7633096611282504e+16
     - 0.0
+  - - -4.4843845614650485e-10
+    - 1.786282739000369e-05
+    - 0.3617963725506705
+    - -21308.088829301385
+    - 205332091.73418307
+    - 98694300038.3654
+    - 9604758320582.367
+    - -455185929848383.9
+    - -4.8718534440541496e+16
+  - - -1.3405297171205006e-07
+    - 0.005379858174442679
+    - 106.54459327586002
+    - -6401536.730567131
+    - 63294130371.82069
+    - 10582272501091.55
+    - -292211069304707.8
+    - -4.871853444054159e+16
     - 0.0
-    - -10763.237446257994
-    - 139592014.18633536
-    - 51943328169.46112
-    - 3944742489734.8203
-    - -283366785715297.9
-    - -2.570789005770252e+16
-  - - 0.0
-    - 0.0
-    - 0.0
-    - -2152647.4892515987
-    - 28348932335.11739
-    - 4718879166868.747
-    - -154827335426785.25
-    - -2.570789005770252e+16
-    - 0.0
-  - - 0.0
-    - 0.0
-    - 0.0
-    - -10763.237446257988
-    - 139592014.1863353
-    - 51934235698.61942
-    - 4062665774904.22
-    - -239536226940603.4
-    - -2.1731449476273144e+16
-  - - 0.0
-    - 0.0
-    - 0.0
-    - -2152647.489251598
-    - 28348932335.117382
-    - 4717060672700.408
-    - -130878979559237.7
-    - -2.1731449476273144e+16
-    - 0.0
-  rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); every root of c must have a negative real part
+  margin: 1.0e-09
+  rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 1d022d05f43f9a8d4a57b7f0045807c6bdf0d271ca943d2ced525de1972fd342
+  value: 97733229dc5d215d50717998920162a9a80ed864f949aa356a780c2cb24fbdab

@@ -16,12 +16,18 @@ from ..errors import TunerInputError
 from ..model.closed_loop import Gains, closed_loop_basis
 from .problem import TuningProblem, TuningResult, best_point, limits, verify
 
-__all__ = ["METHODS", "tune", "start_points", "solve_lmi_checked"]
+__all__ = ["METHODS", "tune", "start_points", "solve_lmi_checked", "place_poles", "optimise"]
 
 METHODS = ("auto", "casadi", "cvxpy")
 
 
-def _place(basis, poles) -> np.ndarray:
+def place_poles(basis, poles) -> np.ndarray:
+    """The gains K [rad/m, rad·s/m] that give the closed loop of ``basis`` the poles ``poles`` [1/s].
+
+    The one pole placement of the package: solve the affine map p0 + K·Q = Π(s − λ) (the ideal model
+    has exactly 2N free coefficients). Equal to ``control.acker`` on the ideal model to 1e-15 relative;
+    used instead so that tuning does not import python-control (about 1 s).
+    """
     target = np.real(np.poly(poles))
     return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
 
@@ -37,12 +43,12 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
     w0 = math.sqrt(float(np.max(lin.a)))
     n = 2 * lin.n_balls
     rng = np.random.default_rng(problem.seed)
-    cands = [_place(basis, -w0 * (1 + 0.25 * np.arange(n)))] + list(extra or [])
+    cands = [place_poles(basis, -w0 * (1 + 0.25 * np.arange(n)))] + list(extra or [])
     if problem.max_natural_frequency and problem.model == "ideal":
         # the decay optimum inside a disk crowds every pole near −ω_max: start some runs there
         wm = problem.max_natural_frequency
         for r in (0.9, 0.8, 0.6):
-            cands.append(_place(basis, -wm * r * (1 - 0.02 * np.arange(n))))
+            cands.append(place_poles(basis, -wm * r * (1 - 0.02 * np.arange(n))))
     tries = 0
     while len(cands) < 6 * problem.starts and tries < 50 * problem.starts:
         tries += 1
@@ -50,7 +56,7 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
         re = -w0 * rng.uniform(0.3, 2.5, k)
         im = -re * np.tan(rng.uniform(0, math.acos(max(problem.min_damping, 0.05)), k))
         poles = np.concatenate([re + 1j * im, re - 1j * im])
-        cands.append(_place(basis, poles))
+        cands.append(place_poles(basis, poles))
     box = np.tile([problem.kp_bound, problem.kd_bound], lin.n_balls)
     cands = [c for c in cands if np.all(np.abs(c) <= box)]
     if not cands:
