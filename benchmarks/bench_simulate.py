@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,7 +41,7 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
-from _env import describe  # noqa: E402
+from _env import describe, median_time  # noqa: E402
 from tuner.rigside.controller import RigController  # noqa: E402
 from tuner.sim.simulate import PlantSample, controller_config, sample_uncertainty, simulate  # noqa: E402
 from tuner.model.closed_loop import Gains  # noqa: E402
@@ -112,14 +111,8 @@ def calibrate(rig, cfg, P, duration):
 
 
 def timed(fn, repeat):
-    """(median wall, median CPU, last result) of ``repeat`` calls."""
-    times, cpu, r = [], [], None
-    for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
-        r = fn()
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return statistics.median(times), statistics.median(cpu), r
+    """(median wall, median CPU, last result) of ``repeat`` calls (:func:`_env.median_time`)."""
+    return median_time(fn, repeat)
 
 
 FRESH_COMPILE = """
