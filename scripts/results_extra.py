@@ -34,7 +34,7 @@ CURVE_MAX_ROUNDS = 10
 INDEPENDENT_CHECK = {"pocket_failure_m": 4.31e-6, "reported_max_m": 4.63e-6, "phase_edge_change": 0.30,
                      "rest_jitter_range_m": [38e-6, 104e-6],
                      # the shipped (survival-tuned) design in the independent simulator, 2 %, phase 0:
-                     # python /work/indep/sim.py problems/sun2018.yaml --gains <these> --tau <this> --kinds
+                     # python scripts/independent/sim.py problems/sun2018.yaml --gains <these> --tau <this> --kinds
                      # sensor,reference --json (its own rest jitter 33.0 / 30.7 µm sets its rest band)
                      "shipped": {"gains": [-3311.124773667374, -30.96826565459279, 4091.71333148161,
                                            34.377495650821395], "derivative_filter_s": 0.003295233234439327,
