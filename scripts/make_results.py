@@ -423,7 +423,7 @@ def _keep(res) -> dict:
 def rig_of(rig: Rig, design: dict) -> Rig:
     """The rig a design runs on: the parameter file with the design's tuned derivative filter τ, if any."""
     tau = design.get("derivative_filter_s")
-    return rig if tau is None else rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
+    return rig.with_derivative_filter(tau)
 
 
 def tuning_results(problems: Path, starts: int = 24) -> dict:
@@ -510,7 +510,7 @@ def sensitivity_floors(problems: Path) -> list[dict]:
     cases += [(t.min_damping, tau) for tau in FILTER_TAUS_S if tau != rig.controller.derivative_filter_s]
     out = []
     for zeta, tau in cases:
-        rr = rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
+        rr = rig.with_derivative_filter(tau)
         f = sensitivity_floor(rr, t.model, zeta, upper=4 * (t.max_static_sensitivity or 50.0), starts=FLOOR_STARTS,
                               rel_tol=FLOOR_REL_TOL)
         row = {"rig": rig.name, "model": t.model, "min_damping": zeta, "derivative_filter_s": tau,
@@ -594,7 +594,7 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
     studied = [(lb, g) for lb, g in (("servo decay ζ≥0.5", servo.gains), ("full default", full)) if g is not None]
     for label, g in studied:
         for tau in FILTER_TAUS_S:
-            rr = rig.replace(controller=_replace(rig.controller, derivative_filter_s=tau))
+            rr = rig.with_derivative_filter(tau)
             r = simulate(rr, controller_config(rr, g), duration_s=SIM_DURATION_S)
             stable = analyse(linearise(operating_point(rr)), g, "full").stable
             res["filter_study"].append({"design": label, "gains": [float(x) for x in g.vector], "tau_s": tau,

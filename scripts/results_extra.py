@@ -68,9 +68,7 @@ def _tau(rig, d) -> float:
 
 
 def _with_tau(rig, tau: float):
-    if tau == rig.controller.derivative_filter_s:
-        return rig
-    return rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=float(tau)))
+    return rig.with_derivative_filter(tau)
 
 
 def _decay_on_file_model(rig, gains: Gains, tau: float) -> tuple[float, str]:

@@ -561,7 +561,6 @@ def _with_file_filter(rig, content):
     ``provenance.objective_and_constraints.derivative_filter_s``. Any other τ than the parameter file's is
     compared against the parameter file (and refused).
     """
-    import dataclasses
     try:
         tau = float(content["derivative_filter"]["time_constant_s"])
         declared = float(content["provenance"]["objective_and_constraints"]["derivative_filter_s"])
@@ -569,7 +568,7 @@ def _with_file_filter(rig, content):
         return rig
     if not (math.isfinite(tau) and tau > 0 and tau == declared) or tau == rig.controller.derivative_filter_s:
         return rig
-    return rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=tau))
+    return rig.with_derivative_filter(tau)
 
 
 def _check_validation_figures(v, lin, gains) -> list[str]:

@@ -29,6 +29,7 @@ from ..model.closed_loop import (
     default_model,
 )
 from ..model.plant import LinearModel
+from ..model.poles import min_damping, spectral_abscissa
 from .routh import routh_first_column, routh_stable_rows
 
 __all__ = [
@@ -151,19 +152,6 @@ def _hurwitz_det(c: np.ndarray, k: int) -> float:
             if 0 <= idx <= n:
                 H[i, j] = c[idx]
     return float(np.linalg.det(H))
-
-
-def spectral_abscissa(poles: np.ndarray) -> float:
-    """max Re(λ) [1/s]."""
-    return float(np.max(np.real(poles)))
-
-
-def min_damping(poles: np.ndarray) -> float:
-    """min over poles of ζ = −Re λ / |λ| (1 for a pole at the origin is not defined: treated as 0)."""
-    p = np.asarray(poles)
-    mag = np.abs(p)
-    z = np.where(mag > 0, -np.real(p) / np.where(mag > 0, mag, 1.0), 0.0)
-    return float(np.min(z))
 
 
 @dataclass(frozen=True)

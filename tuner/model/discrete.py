@@ -51,6 +51,7 @@ import numpy as np
 
 from ..errors import TunerInputError
 from .plant import LinearModel, servo_realisation
+from .poles import min_damping as _min_damping_s
 
 __all__ = ["MODEL", "DiscreteBasis", "check_discrete", "sampled_plant", "discrete_basis", "closed_loop_matrix",
            "closed_loop_matrices", "poles_z", "z_to_s", "decay_rate", "min_damping", "loop_statespace"]
@@ -268,11 +269,7 @@ def min_damping(z: np.ndarray, sample_time_s: float) -> float:
     """min ζ over the poles mapped by s = ln(z)/T (a pole at z = 0 counts as ζ = 1)."""
     z = np.asarray(z, complex)
     z = z[np.abs(z) > 0]
-    if not z.size:
-        return 1.0
-    s = z_to_s(z, sample_time_s)
-    mag = np.abs(s)
-    return float(np.min(np.where(mag > 0, -np.real(s) / np.where(mag > 0, mag, 1.0), 0.0)))
+    return _min_damping_s(z_to_s(z, sample_time_s)) if z.size else 1.0
 
 
 def loop_statespace(lin: LinearModel, gains):

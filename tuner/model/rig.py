@@ -188,6 +188,17 @@ class Rig:
         """A copy with fields replaced (the copy is not re-validated against a file)."""
         return dataclasses.replace(self, **changes)
 
+    def with_derivative_filter(self, tau_s: float | None) -> Rig:
+        """A copy whose controller runs the derivative filter τ = ``tau_s`` [s] (None: this rig).
+
+        τ is a design variable of ``tune --objective survive``; every stage that runs a design with its
+        own τ (simulation, export, verify, the results) builds its rig here.
+        """
+        if tau_s is None or self.controller is None or float(tau_s) == self.controller.derivative_filter_s:
+            return self
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller,
+                                                                        derivative_filter_s=float(tau_s)))
+
     def perturbed(self, mass=1.0, force_constant=1.0, gap_compensation=1.0, theta0=1.0) -> Rig:
         """A copy with every ball's mass, k_j, Δd_j and θ0 multiplied by the given factors.
 

@@ -205,9 +205,8 @@ def _controller_from_args(args, rig):
                                   tau)
         if rig.controller is None:
             raise TunerInputError(rig.source, "controller", "is required for --derivative-filter", show_value=False)
-        rig_tau = rig.replace(controller=dataclasses.replace(rig.controller, derivative_filter_s=float(tau)))
-        return gains, controller_config(rig_tau, gains), (f"--gains, controller built from the parameter file with "
-                                                          f"--derivative-filter {tau:g} s")
+        source = f"--gains, controller built from the parameter file with --derivative-filter {tau:g} s"
+        return gains, controller_config(rig.with_derivative_filter(tau), gains), source
     from ..model.rig import read_yaml
     data = read_yaml(args.controller)
     if isinstance(data, dict) and data.get("format") == "tuner-controller":

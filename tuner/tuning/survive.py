@@ -49,7 +49,7 @@ TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
 
 def with_filter(rig, tau: float):
     """The rig with the derivative filter τ [s] (the file's other controller settings kept)."""
-    return rig.replace(controller=replace(rig.controller, derivative_filter_s=float(tau)))
+    return rig.with_derivative_filter(tau)
 
 
 def eigen_check(problem, K: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, list, np.ndarray]:
