@@ -1,6 +1,6 @@
 """Wall time of one design's full survival envelope (issue 14), compiled simulation vs numpy loop.
 
-Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--repeat 3] [--numpy-repeat 1]
+Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--phases 4] [--repeat 3] [--numpy-repeat 1]
 
 The design of issue 14 (results/sun2018/gains/full-default.yaml) on problems/sun2018.yaml: 4 kinds ×
 2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.sim.survival). The
@@ -8,7 +8,8 @@ same envelope runs with every simulation on ``engine="numba"`` and on ``engine="
 the two envelopes must be identical. Prints the machine and the BLAS, the wall times (medians), the
 ratio, the rounds, the trials and the simulated trial-seconds, and the linear predictor's share. The
 first compiled call of the process (compile or disk-cache load) is timed apart and not counted.
-Target (issue 14): ≤ 3 s for the envelope.
+Target (issue 14): ≤ 3 s for the envelope. ``--phases`` (default: the envelope's, 4) runs every magnitude at that
+many quantisation phases (docs/survival.md); the issue's target was set for one phase.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tuner  # noqa: E402
 import tuner.sim.simulate  # noqa: E402
 from tuner.model.closed_loop import Gains  # noqa: E402
-from tuner.sim.survival import linear_peaks, survival_envelope  # noqa: E402
+from tuner.sim.survival import PHASES, linear_peaks, survival_envelope  # noqa: E402
 
 from _env import describe  # noqa: E402
 
@@ -51,12 +52,12 @@ def engine(name: str):
         raise RuntimeError("survival_envelope did not call tuner.sim.simulate.simulate: the engine was not forced")
 
 
-def timed_envelope(rig, name, tolerance, repeat):
+def timed_envelope(rig, name, tolerance, repeat, phases):
     times, env = [], None
     with engine(name):
         for _ in range(repeat):
             t = time.perf_counter()
-            env = survival_envelope(rig, DESIGN, tolerance=tolerance)
+            env = survival_envelope(rig, DESIGN, tolerance=tolerance, phases=phases)
             times.append(time.perf_counter() - t)
     return statistics.median(times), env
 
@@ -64,6 +65,7 @@ def timed_envelope(rig, name, tolerance, repeat):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tolerance", type=float, default=0.02)
+    ap.add_argument("--phases", type=int, default=PHASES, help=f"quantisation phases (default {PHASES})")
     ap.add_argument("--repeat", type=int, default=3, help="compiled runs (median)")
     ap.add_argument("--numpy-repeat", type=int, default=1, help="numpy runs (median; about 20 s each)")
     a = ap.parse_args()
@@ -77,13 +79,13 @@ def main() -> None:
     simulate(rig, controller_config(rig, DESIGN), duration_s=2e-4, engine="numba")
     print(f"numba {numba.__version__}, threading layer {numba.threading_layer()}, {numba.get_num_threads()} threads; "
           f"first call {time.perf_counter() - t:.2f} s ({'disk-cache load' if ready else 'compile'}), not counted")
-    t_nb, env = timed_envelope(rig, "numba", a.tolerance, a.repeat)
-    t_np, env_np = timed_envelope(rig, "numpy", a.tolerance, a.numpy_repeat)
+    t_nb, env = timed_envelope(rig, "numba", a.tolerance, a.repeat, a.phases)
+    t_np, env_np = timed_envelope(rig, "numpy", a.tolerance, a.numpy_repeat, a.phases)
     t = time.perf_counter()
     linear_peaks(rig, DESIGN)
     t_lin = time.perf_counter() - t
     same = env.entries() == env_np.entries()
-    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}): compiled {t_nb:.2f} s wall (median of "
+    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}, {a.phases} phases): compiled {t_nb:.2f} s wall (median of "
           f"{a.repeat}), numpy {t_np:.2f} s (median of {a.numpy_repeat}), ratio {t_np / t_nb:.1f}x; envelopes "
           f"{'identical' if same else 'DIFFERENT'}; {env.rounds} rounds, {env.trials_simulated} trials, "
           f"{env.trial_seconds:g} simulated trial-seconds ({env.duration_s:g} s each at "

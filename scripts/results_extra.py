@@ -29,18 +29,11 @@ STEP_60_M = 60e-6
 #: rounds of the trade-off curves' envelopes: a design that fails at every magnitude (or at rest) would otherwise
 #: shrink its bracket for all 16 rounds of survival_envelope; a converged limit needs about 7
 CURVE_MAX_ROUNDS = 10
-#: the independent checker's figures (a simulator that does not import tuner; coordinator's notes, stop 11) on the
-#: shipped controller, quoted in "how far to trust this"
-INDEPENDENT_CHECK = {"pocket_failure_m": 4.31e-6, "reported_max_m": 4.63e-6, "phase_edge_change": 0.30,
-                     "rest_jitter_range_m": [38e-6, 104e-6],
-                     # the shipped (survival-tuned) design in the independent simulator, 2 %, phase 0:
-                     # python scripts/independent/sim.py problems/sun2018.yaml --gains <these> --tau <this> --kinds
-                     # sensor,reference --json (its own rest jitter 33.0 / 30.7 µm sets its rest band)
-                     "shipped": {"gains": [-3311.124773667374, -30.96826565459279, 4091.71333148161,
-                                           34.377495650821395], "derivative_filter_s": 0.003295233234439327,
-                                 "sensor": {"max_m": 9.495e-6, "case": "right-", "mode": "still moving"},
-                                 "reference": {"max_m": 8.962e-6, "case": "right-", "mode": "tripped",
-                                               "survived_above_m": [9.68e-6, 9.93e-6]}}}
+#: the independent check (scripts/independent/sim.py: a simulator that does not import tuner) of the shipped
+#: design: both simulators' envelopes at PHASES_CHECK quantisation phases, and at phase 0 alone for the spread
+PHASES_CHECK = 8
+INDEPENDENT_SIM = Path(__file__).resolve().parent / "independent" / "sim.py"
+SHIPPED = "full-default"
 
 
 # ================================================================ helpers
@@ -113,7 +106,8 @@ def _run_steps(rig, gains_list, taus, steps_per_design):
 def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True, *,
                      kinds=SURVIVAL_KINDS, tolerance: float = 0.02, duration_s: float = 1.0,
                      taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
-                     curve_max_rounds: int = CURVE_MAX_ROUNDS) -> dict:
+                     curve_max_rounds: int = CURVE_MAX_ROUNDS, independent_phases: int = PHASES_CHECK,
+                     independent_kinds=("sensor", "reference")) -> dict:
     """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
 
     One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
@@ -276,10 +270,79 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      "failures": dict(Counter(x["failure"].split(":")[0] for x in runs if x["failure"])),
                      "largest_survived": largest, "wall_time_s": time.perf_counter() - t0}
     res["wall_time_s"]["step60"] = res["step60"]["wall_time_s"]
-    res["independent_check"] = dict(INDEPENDENT_CHECK)
+    res["independent_check"] = independent_check(problems, use.get(SHIPPED), rigs.get("sun2018"), tolerance,
+                                                 kinds=independent_kinds, phases=independent_phases)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
+
+
+def _independent_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("independent_sim", INDEPENDENT_SIM)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def independent_check(problems: Path, design: dict | None, rig, tolerance: float,
+                      kinds=("sensor", "reference"), phases: int = PHASES_CHECK) -> dict | None:
+    """The shipped design's envelope in the independent simulator and in tuner, case by case, at ``phases``
+    quantisation phases and at phase 0 alone; and the independent simulator's runs at exactly the file's
+    ``tuning.disturbances`` (every ball, both signs, every phase)."""
+    from tuner.sim.survival import survival_envelope
+    if design is None or rig is None:
+        return None
+    t0 = time.perf_counter()
+    ind = _independent_module()
+    irig = ind.Rig(str(Path(problems) / "sun2018.yaml"))
+    tau = _tau(rig, design)
+    gains = design["gains"]
+    out: dict = {"simulator": str(INDEPENDENT_SIM.relative_to(INDEPENDENT_SIM.parents[2])), "gains": gains,
+                 "derivative_filter_s": tau, "tolerance": tolerance, "kinds": list(kinds), "phases": phases,
+                 "by_phases": {}}
+    for P in (phases, 1):
+        ev = ind.Evaluator(irig, gains, tau)
+        ev.phases = P
+        rest = ev.rest()
+        ienv, _ = ind.envelope(ev, list(kinds), tol=tolerance)
+        tenv = survival_envelope(_with_tau(rig, tau), Gains.from_vector(gains), kinds=kinds, tolerance=tolerance,
+                                 derivative_filter_s=tau, phases=P, predict=False)
+        te = {(e["kind"], e["ball"], e["sign"]): e for e in tenv.entries()}
+        rows = []
+        for e in ienv:
+            t = te[(e["kind"], e["ball"], e["sign"])]
+            im, tm = e["max_magnitude"], t["max_magnitude"]
+            rows.append({"kind": e["kind"], "ball": e["ball"], "sign": e["sign"], "independent_max_m": im,
+                         "tuner_max_m": tm, "relative_difference": (tm - im) / im if im and tm else None,
+                         "independent_failure_mode": e["failure_mode"], "tuner_failure_mode": t["failure_mode"],
+                         "independent_failing_below_max_m": e["failing_below_max"],
+                         "independent_survived_above_failing_m": e["survived_above_failing"]})
+        diffs = [abs(r["relative_difference"]) for r in rows if r["relative_difference"] is not None]
+        out["by_phases"][str(P)] = {
+            "rows": rows, "independent_substeps": ev.substeps, "independent_trials": ev.nsim,
+            "independent_rest_jitter_m": rest["rest_jitter_m"], "independent_rest_band_m": rest["rest_band_m"],
+            "tuner_rest_jitter_m": tenv.rest[0]["rest_jitter_m"],
+            "within_tolerance": sum(d <= tolerance for d in diffs), "cases": len(rows),
+            "largest_difference": max(diffs) if diffs else None,
+            "median_difference": float(np.median(diffs)) if diffs else None}
+    # the file's specification, run exactly, in the independent simulator
+    ev = ind.Evaluator(irig, gains, tau)
+    ev.phases = phases
+    ev.rest()
+    spec_runs = []
+    for dist in rig.tuning.disturbances:
+        balls = range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]
+        for j in balls:
+            for sg in (1, -1):
+                fail, _, _ = ev.survive([dist.kind], np.array([j]), np.array([sg * dist.magnitude]))
+                spec_runs.append({"kind": dist.kind, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
+                                  "magnitude": dist.magnitude, "survived": not fail[0],
+                                  "failure_mode": ind.FAIL_NAMES[int(fail[0])]})
+    out["spec_runs"] = spec_runs
+    out["spec_met"] = all(r["survived"] for r in spec_runs)
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
 
 
 def _survival_plots(s: dict, out: Path) -> list[str]:
@@ -345,22 +408,57 @@ def _g(x, fmt=".3g") -> str:
     return "—" if x is None else format(x, fmt)
 
 
-def _shipped_check(s: dict, ic: dict) -> list[str]:
-    """The independent simulator's envelope of the shipped design, when the design is still the one it ran."""
-    sh = ic.get("shipped")
-    d = (s.get("designs") or {}).get("full-default")
-    if not sh or not d:
-        return []
-    if [round(x, 6) for x in d["gains"]] != [round(x, 6) for x in sh["gains"]]:
-        return ["- The independent simulator has not been run on the current shipped design."]
-    ws, wr = d["worst"].get("sensor", {}), d["worst"].get("reference", {})
-    return [f"- The shipped design (`full-default`) in the independent simulator: worst sensor offset "
-            f"{_um(sh['sensor']['max_m'])} ({sh['sensor']['case']}, {sh['sensor']['mode']}) against "
-            f"{_um(ws.get('max_magnitude'))} here, worst reference step {_um(sh['reference']['max_m'])} "
-            f"({sh['reference']['case']}, {sh['reference']['mode']}; it survives again at "
-            + ", ".join(_um(x) for x in sh["reference"]["survived_above_m"]) + f") against "
-            f"{_um(wr.get('max_magnitude'))} here. So the ±10 µm of the file's specification is not confirmed "
-            "independently: a margin below the envelope is needed before a specification is trusted."]
+def _pct(x) -> str:
+    return "—" if x is None else f"{x * 100:+.1f} %"
+
+
+def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
+    """The independent check of the shipped design (:func:`independent_check`), rendered from its dict."""
+    if not ic:
+        return ["", "## Independent check", "", "- No shipped design: the independent simulator was not run."]
+    P = str(ic["phases"])
+    L = ["", "## Independent check of the shipped design", "",
+         f"`{ic['simulator']}` (a simulator written from the paper and `docs/`, importing nothing from `tuner`) and "
+         f"`tuner.sim.survival.survival_envelope`, on `{shipped}` (τ = {_g(ic['derivative_filter_s'] * 1e3, '.4g')} "
+         f"ms), kinds {', '.join(ic['kinds'])}, tolerance {_g(ic['tolerance'] * 100)} %. Each magnitude counts as "
+         "survived when every quantisation phase survives; the independent simulator integrates with "
+         f"{ic['by_phases'][P]['independent_substeps']} RK4 steps per sample, `tuner` with 2.", ""]
+    for key, title in ((P, f"{P} phases"), ("1", "phase 0 only (one run per magnitude)")):
+        d = ic["by_phases"].get(key)
+        if not d:
+            continue
+        L += [f"**{title}**: {d['within_tolerance']} of {d['cases']} limits agree within the tolerance; the largest "
+              f"difference is {_g(d['largest_difference'] * 100)} %, the median {_g(d['median_difference'] * 100)} %.",
+              "", "| kind | ball | sign | independent | tuner | difference | independent failure | tuner failure |",
+              "|---|---|---|---|---|---|---|---|"]
+        for r in d["rows"]:
+            L.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent_max_m'])} | "
+                     f"{_um(r['tuner_max_m'])} | {_pct(r['relative_difference'])} | {r['independent_failure_mode']} | "
+                     f"{r['tuner_failure_mode']} |")
+        L.append("")
+    d = ic["by_phases"][P]
+    pockets = [(r, x) for r in d["rows"] for x in r["independent_failing_below_max_m"]]
+    above = [(r, x) for r in d["rows"] for x in r["independent_survived_above_failing_m"]]
+    L += [f"Rest jitter (largest of 8 rest runs): independent "
+          + ", ".join(f"{n} {_um(v)}" for n, v in d["independent_rest_jitter_m"].items()) + "; tuner "
+          + ", ".join(f"{n} {_um(v)}" for n, v in d["tuner_rest_jitter_m"].items()) + "; the rest band of both is "
+          + ", ".join(f"{n} {_um(v)}" for n, v in d["independent_rest_band_m"].items())
+          + " (the file's `tuning.max_rest_jitter_m`).", "",
+          f"Non-monotone edges in the independent run at {P} phases: "
+          + (f"{len(above)} magnitudes survived above a failing one (e.g. "
+             + ", ".join(f"{_um(x)} {r['kind']} {r['ball']}{r['sign']}" for r, x in above[:3]) + ")"
+             if above else "no magnitude survived above a failing one")
+          + "; " + (f"{len(pockets)} failures below a reported limit" if pockets else "no failure below a reported "
+                    "limit") + ".", ""]
+    runs = ic["spec_runs"]
+    failed = [r for r in runs if not r["survived"]]
+    L.append(f"The file's specification run exactly in the independent simulator ({len(runs)} disturbances, each at "
+             f"{P} phases): " + ("every run survived." if not failed else
+                                 f"{len(failed)} of {len(runs)} failed: " + "; ".join(
+                                     f"{r['kind']} {r['sign']}{_um(r['magnitude'])} on {r['ball']} "
+                                     f"({r['failure_mode']})" for r in failed) + "."))
+    L.append(f"Wall time of the check: {_g(ic['wall_time_s'], '.1f')} s.")
+    return L
 
 
 def render_survival(s: dict) -> str:
@@ -459,22 +557,16 @@ def render_survival(s: dict) -> str:
     for v in st60["largest_survived"].values():
         L.append(f"| {v['rig']} | {v['kind']} | {v['ball']} | `{v['design']}` | {_um(v['max_magnitude_both_signs'])} | "
                  f"{v['sign']} | {v['failure_mode']} | {v['bound_by']} |")
-    ic = s["independent_check"]
+    L += render_independent(s["independent_check"])
     L += ["", "## How far to trust this", "",
-          "- The envelope is not monotone near the limit: the quantisation limit cycle is chaotic, and an "
-          "independent checker found narrow failure pockets below a reported maximum (a failure at "
-          f"{_um(ic['pocket_failure_m'])} below a reported {_um(ic['reported_max_m'])} on the shipped controller). "
-          "The search checks a grid below each limit down to half of it, but pockets between the grid points are "
-          "not excluded: read each limit as an upper estimate, good to the tolerance only where survival is "
-          "monotone.",
-          f"- The quantisation phase at which the disturbance arrives moves the edges by about "
-          f"±{_g(ic['phase_edge_change'] * 100)} % in the independent check; the envelope fixes the disturbance "
-          f"time ({_g(st['step_time_s'])} s), so it samples one phase.",
-          "- The rest jitter is the peak-to-peak of a chaotic limit cycle; it depends on the integration step "
-          f"({_um(ic['rest_jitter_range_m'][0])} to {_um(ic['rest_jitter_range_m'][1])} across step settings and "
-          "phases in the independent check), and it sets the rest band (a multiple of the jitter), so it moves "
-          "which runs count as \"at rest\".",
-          *_shipped_check(s, ic),
+          "- Near its limit the survived set is not an interval: the disturbance meets the quantisation limit "
+          "cycle, which is chaotic, and the outcome at one magnitude flips with the integration step, the "
+          "quantisation phase and the exact magnitude. With one phase the two simulators' limits differ by up to "
+          "the figure in the phase-0 table above; with every phase required to survive they agree far better "
+          "(the first table). Read each limit as the edge of the region where every tried phase and magnitude "
+          "survived, and give a specification margin below it.",
+          f"- The disturbance arrives at {_g(st['step_time_s'])} s; the phases (a constant sensor offset of p/P of a "
+          "resolution from t = 0) stand for where in its limit cycle the rig is when the disturbance comes.",
           "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "
           f"stopped after {s['settings']['curve_max_rounds']} rounds (a design that does not rest, or fails at "
           "every magnitude, is not bisected further).",

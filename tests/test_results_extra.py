@@ -32,7 +32,8 @@ def _designs():
                  "missing": {"gains": None}}
 
 
-SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,))
+SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,),
+             independent_phases=2, independent_kinds=("sensor",))
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +87,13 @@ def test_render_survival_carries_the_numbers(survival):
     for p in s["tau_curve"]["own-tau"]:
         assert rx._um(p["worst_sensor_m"]) in md
     assert rx._g(s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"], ".4g") in md
-    assert rx._um(s["independent_check"]["pocket_failure_m"]) in md
+    ic = s["independent_check"]
+    assert ic["phases"] == 2 and set(ic["by_phases"]) == {"2", "1"}
+    for d in ic["by_phases"].values():
+        assert d["cases"] == 4 and len(d["rows"]) == 4        # sensor: 2 balls × 2 signs
+        for r in d["rows"]:
+            assert rx._um(r["independent_max_m"]) in md and rx._um(r["tuner_max_m"]) in md
+    assert len(ic["spec_runs"]) == 8 and ("every run survived" in md) == ic["spec_met"]
     for key, v in s["step60"]["largest_survived"].items():
         assert rx._um(v["max_magnitude_both_signs"]) in md
 

@@ -34,7 +34,7 @@ def test_envelope_fast_check(paper_rig):
     """The default run's envelope test: one case at 10 %, single-trial simulate() at (1 − tol) and (1 + 2 tol)."""
     tol = 0.1
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
-                            predict=False)
+                            predict=False, phases=1)       # phase 0 only: the scalar runs below are phase 0
     e = env.entries()[0]
     m = e["max_magnitude"]
     assert 4.0e-6 < m < 6.3e-6          # coarse: the edge is fuzzy (chaotic limit cycle)
@@ -51,7 +51,7 @@ def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
     """Bisection (5 %) on one case, checked by single-trial simulate() calls at (1 − tol) and (1 + 2 tol)."""
     tol = 0.05
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
-                            predict=False)
+                            predict=False, phases=1)
     e = env.entries()[0]
     assert e["converged"] and e["unit"] == "m"
     m = e["max_magnitude"]
@@ -70,7 +70,7 @@ def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
 def test_reference_design_at_two_percent(paper_rig):
     """The issue's figures: 5.7 µm of sensor offset on the right ball (here 5.69 µm), struck yoke beyond."""
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor", "reference"), balls=[1], signs=(1,),
-                            predict=False)
+                            predict=False, phases=1)
     sensor, reference = env.entries()
     assert sensor["max_magnitude"] == pytest.approx(5.7e-6, rel=0.03)
     assert sensor["failure_mode"] == "struck yoke"
@@ -195,7 +195,9 @@ def _spec_rig(tmp_path, disturbances, jitter=None):
 def test_disturbance_spec_drives_validate_design(tmp_path):
     ok = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "sensor", "ball": "each", "magnitude_m": 3e-6}]))
     v = validate_design(ok, REFERENCE)
-    assert v["passed"] and v["runs"] == 5 and v["spec"][0]["ball"] == "each"
+    from tuner.sim.survival import PHASES
+    # 2 balls × 2 signs, each at every quantisation phase, and the rest runs counted as one
+    assert v["passed"] and v["phases"] == PHASES and v["runs"] == 4 * PHASES + 1 and v["spec"][0]["ball"] == "each"
     bad = tuner.load_rig(_spec_rig(tmp_path, [{"kind": "sensor", "ball": "right", "magnitude_m": 9e-6}]))
     v = validate_design(bad, REFERENCE)
     assert not v["passed"] and any("on right" in f for f in v["failures"])
@@ -333,3 +335,51 @@ def test_simulate_derivative_filter_option(capsys):
     for bad, needle in ((["--derivative-filter", "-1"], "must be a finite time constant"),):
         assert main(args + bad) == 2
         assert needle in capsys.readouterr().err
+
+
+def _phase_run(rig, value, phases):
+    """One plain simulate() run per quantisation phase: the step plus p/P of a resolution on every ball from t = 0."""
+    from tuner.sim.simulate import nominal_sample
+    res = rig.sensor.resolution_m
+    steps = [Step("sensor", 1, value, 0.1, trial=p) for p in range(phases)]
+    steps += [Step("sensor", j, p / phases * res, 0.0, trial=p) for p in range(1, phases) for j in range(rig.n_balls)]
+    return simulate(rig, controller_config(rig, REFERENCE), steps=steps, duration_s=1.0, record=False,
+                    plant=nominal_sample(rig, phases))
+
+
+def test_phases_every_phase_survives_below_the_limit_and_one_fails_at_it(paper_rig):
+    """With phases = 3 the limit is survived at all 3 phases (checked by plain runs with the offsets written out
+    here), and at the failing magnitude at least one phase fails (not levitated, or outside the rest band)."""
+    from tuner.model.plant import equilibrium_gaps
+    tol, P = 0.1, 3
+    env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=tol, balls=[1], signs=(1,),
+                            predict=False, phases=P)
+    e = env.entries()[0]
+    assert env.phases == P and e["converged"]
+    jit = np.array([env.rest[0]["rest_jitter_m"][n] for n in paper_rig.ball_names])
+    band = np.maximum(3 * jit, max(0.05 * float(np.min(equilibrium_gaps(paper_rig))), 10 * paper_rig.sensor.resolution_m))
+    for value, survives in ((e["max_magnitude"], True), (e["failing_magnitude"], False)):
+        r = _phase_run(paper_rig, value, P)
+        ok = r.levitated & np.all(r.extras["final_span_per_ball_m"] <= band, axis=1)
+        assert ok.all() if survives else not ok.all(), (value, r.failure)
+
+
+def test_rest_band_is_the_files_bound_when_it_states_one(paper_rig, shipped_rig):
+    from tuner.sim.simulate import settle_band
+    from tuner.sim.survival import rest_band
+    assert shipped_rig.tuning.max_rest_jitter_m == 1.5e-4
+    jit = np.array([[1e-5, 9e-5], [2e-4, 3e-5]])
+    assert np.array_equal(rest_band(shipped_rig, jit), np.full((2, 2), 1.5e-4))
+    assert paper_rig.tuning.max_rest_jitter_m is None
+    assert np.allclose(rest_band(paper_rig, jit), np.maximum(settle_band(paper_rig), 3 * jit))
+
+
+@pytest.mark.parametrize("bad", ["0", "65", "2.5", "x"])
+def test_survive_bad_phases_exit_2(capsys, bad):
+    try:
+        code = main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--phases", bad, "--kinds", "sensor"])
+    except SystemExit as ex:
+        code = ex.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "phases" in err and "Traceback" not in err

@@ -341,10 +341,14 @@ def _add_survive_parser(sub) -> None:
         "mode just beyond it (struck yoke, left the sensor range, tripped, still moving), the constraint reached "
         "first in that run (gap room, speed limit, angle range, sensor range, rest band) and the prediction of the "
         "sampled linear loop. Also reports the rest jitter (peak-to-peak ball motion at rest under quantisation) "
-        "and the angle command's noise at rest.",
+        "and the angle command's noise at rest. Each magnitude runs at --phases quantisation phases (a constant "
+        "sensor offset of p/P of a resolution on every ball from t = 0) and counts as survived only when every "
+        "phase survives: near its edge survival is chaotic, and one phase alone gives an edge that moves by several "
+        "per cent with any detail of the run.",
         epilog="kinds and units: sensor = sensor offset [m], reference = reference step [m] (both shown in µm), "
         "force = force step [N], impulse = momentum [N·s]; up-positive.\n"
-        "at rest: over the last 10 % of the run every ball's peak-to-peak stays within max(5 % of the smallest "
+        "at rest: over the last 10 % of the run every ball's peak-to-peak stays within the file's "
+        "tuning.max_rest_jitter_m, or, when the file states none, within max(5 % of the smallest "
         "gap or 10 sensor resolutions, 3 × the design's own rest jitter).\n"
         "example:\n  tuner survive problems/sun2018.yaml --gains=-3372.39,-36.9985,4125.44,40.191 --kinds sensor")
     _add_design_source(sv, "parameter file (YAML) with servo, sensor and controller sections")
@@ -356,6 +360,8 @@ def _add_survive_parser(sub) -> None:
                     help="simulated time of each run in s (default 1; the last 10 %% is the rest window)")
     sv.add_argument("--step-time", type=float, default=0.1, metavar="S",
                     help="time of the disturbance in s (default 0.1, as tuner simulate)")
+    sv.add_argument("--phases", type=int, default=4, metavar="P",
+                    help="quantisation phases per magnitude, every one must survive (default 4; 1: phase 0 only)")
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     sv.add_argument("--json", action="store_true", help="print one JSON object")

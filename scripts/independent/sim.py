@@ -319,6 +319,7 @@ class Evaluator:
         self.nsim = 0
         self.sim_seconds = 0.0
         self.phase = phase      # quantisation phase of the disturbance runs (m)
+        self.phases = 1         # phases per magnitude (--phases)
 
     def run(self, kind, ball, mag, phase=None):
         N = len(mag)
@@ -341,6 +342,9 @@ class Evaluator:
             self.j0 = np.full(rig.nb, float(override))
         base = max(0.05 * float(np.min(rig.d_eq)), 10 * rig.res)
         self.band = np.maximum(base, 3 * self.j0)
+        stated = (rig.raw.get("tuning") or {}).get("max_rest_jitter_m")
+        if stated is not None:       # docs/survival.md: the file's bound on rest jitter is the rest band
+            self.band = np.full(rig.nb, float(stated))
         return {"phases_m": ph.tolist(),
                 "peak_to_peak_m": {rig.names[j]: pp[j].tolist() for j in range(rig.nb)},
                 "rest_jitter_m": {rig.names[j]: float(self.j0[j]) for j in range(rig.nb)},
@@ -348,10 +352,20 @@ class Evaluator:
                 "undisturbed_failures": [FAIL_NAMES[int(f)] for f in out["fail"] if f]}
 
     def survive(self, kind, ball, mag):
-        out = self.run(kind, ball, mag, phase=np.full(len(mag), self.phase))
-        fail = out["fail"].copy()
-        moving = (fail == 0) & np.any(out["pp"] > self.band[:, None], axis=0)
-        fail[moving] = FAIL_MOVING
+        """Each magnitude at self.phases quantisation phases (phase + p/P resolutions); all must survive."""
+        P = self.phases
+        n = len(mag)
+        ph = (self.phase + np.repeat(np.arange(P) / P * self.rig.res, n)) if P > 1 else np.full(n, self.phase)
+        out = self.run(list(kind) * P, np.tile(np.asarray(ball), P), np.tile(np.asarray(mag), P), phase=ph)
+        fail_all = out["fail"].copy()
+        moving = (fail_all == 0) & np.any(out["pp"] > self.band[:, None], axis=0)
+        fail_all[moving] = FAIL_MOVING
+        fail_all = fail_all.reshape(P, n)
+        first = np.argmax(fail_all != 0, axis=0)          # the first failing phase (0 if none)
+        cols = np.arange(n)
+        fail = fail_all[first, cols]
+        out = {"fail": fail, "first_limit": out["first_limit"].reshape(P, n)[first, cols],
+               "pp": out["pp"].reshape(self.rig.nb, P, n)[:, first, cols]}
         bound = []
         for i in range(len(mag)):
             fl = out["first_limit"][i]
@@ -480,6 +494,9 @@ def main(argv=None):
     ap.add_argument("--substeps", type=int, default=4, help="RK4 steps per sample (default 4)")
     ap.add_argument("--phase", type=float, default=0.0,
                     help="quantisation phase of the disturbance runs, in resolutions (default 0)")
+    ap.add_argument("--phases", type=int, default=1,
+                    help="run each magnitude at P quantisation phases (phase + p/P resolutions, p < P); it counts "
+                         "as survived only when all survive (default 1)")
     ap.add_argument("--rest-jitter", type=float, default=None,
                     help="override the computed rest jitter j0 (m) when forming the rest band (diagnostic)")
     ap.add_argument("--json", action="store_true")
@@ -506,6 +523,7 @@ def main(argv=None):
     t0 = time.time()
     ev = Evaluator(rig, gains, tau, duration=a.duration, t_dist=a.t_dist, substeps=a.substeps,
                    phase=a.phase * rig.res)
+    ev.phases = a.phases
     rest = ev.rest(override=a.rest_jitter)
     env, rounds = envelope(ev, kinds, tol=a.tolerance)
     wall = time.time() - t0
@@ -518,7 +536,7 @@ def main(argv=None):
         "rest": rest, "envelope": env,
         "timing": {"wall_s": wall, "rounds": rounds, "trials": ev.nsim},
         "settings": {"duration_s": a.duration, "t_dist_s": a.t_dist, "substeps": a.substeps,
-                     "tolerance": a.tolerance, "disturbance_phase_res": a.phase,
+                     "tolerance": a.tolerance, "disturbance_phase_res": a.phase, "phases": a.phases,
                      "rest_jitter_override_m": a.rest_jitter},
     }
     if a.json:

@@ -284,7 +284,9 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
           "Absent: the check is rest plus a one-resolution reference step on each ball (5 % rest band).",
           default=None, min_items=1),
     N("max_rest_jitter_m", "m", "Bound on every ball's rest jitter (peak-to-peak at rest under quantisation, last "
-      "10 % of a 1 s run); checked with `disturbances` (optional; absent: no bound).", default=None,
+      "10 % of a 1 s run); checked with `disturbances`, and the rest band of the survival envelope: a disturbed "
+      "run has come back to rest when every ball's peak-to-peak is within it (docs/survival.md; optional; absent: "
+      "no bound, and the band is 3 × the design's own rest jitter).", default=None,
       low=0, low_open=True),
 ))
 

@@ -9,15 +9,24 @@ back to rest.
 **Survived** means: no ball struck the yoke, no measured gap left the sensor range, the controller
 did not trip, the state stayed finite, and the run ends **at rest**: over the rest window (the last
 10 % of the run, the window of :class:`tuner.sim.simulate.SimResult`'s ``final_*`` fields) every ball's
-peak-to-peak displacement is within its **rest band** ``max(settle_band(rig), 3 · j0_j)``, where
-``j0_j`` is the same design's **rest jitter**: the largest peak-to-peak of ball j over the same window
-among 8 rest runs of the same length (sensor offsets of 0, 1/8, …, 7/8 of a resolution from t = 0,
-i.e. 8 phases of the quantisation; simulated in the first vectorised round; on sun2018 the
-peak-to-peak of a 0.1 s window varies from about 12 to 125 µm from phase to phase, and a run
-after a survived disturbance can reach 2× the largest of the 8: hence the factor 3), and ``settle_band`` is
-the rest band of :func:`tuner.sim.validation.validate_design` (5 % of the smallest equilibrium gap, at
-least 10 sensor resolutions). The quantisation keeps a PD loop in a limit cycle, so "at rest" is
-"no more restless than the design is anyway".
+peak-to-peak displacement is within its **rest band**. The rest band is the file's
+``tuning.max_rest_jitter_m`` when it states one (the file's own definition of "at rest"); else
+``max(settle_band(rig), 3 · j0_j)``, where ``j0_j`` is the same design's **rest jitter**: the largest
+peak-to-peak of ball j over the same window among 8 rest runs of the same length (sensor offsets of 0,
+1/8, …, 7/8 of a resolution from t = 0, i.e. 8 phases of the quantisation; simulated in the first
+vectorised round), and ``settle_band`` is the rest band of :func:`tuner.sim.validation.validate_design`
+(5 % of the smallest equilibrium gap, at least 10 sensor resolutions). The quantisation keeps a PD
+loop in a limit cycle, so "at rest" is "no more restless than the rig may be at rest". (The rest jitter
+is itself the peak-to-peak of a chaotic limit cycle: on sun2018 the largest of 8 rest runs moves from
+about 33 to 60 µm with the integration step, which is why a stated bound is preferred.)
+
+**Phases.** Near its edge survival is chaotic: the disturbance meets the quantisation limit cycle,
+and the outcome at one magnitude flips with any detail of the run (the integration step, the
+quantisation phase, the exact magnitude). So each magnitude is tried at ``phases`` quantisation phases
+(a constant sensor offset of p/P of a resolution on every ball from t = 0, p = 0 … P − 1; phase 0 is
+the plain run) and counts as survived only when every phase survives. One phase alone gives an edge
+that moved by up to 10 % between integration steps on sun2018; with 8 phases the edges of the package
+and of an independent simulator agree (``results/sun2018/survival.md``).
 
 **Search.** Each case starts from a physically scaled guess (sensor and reference: 0.5 % of the
 ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap
@@ -67,6 +76,8 @@ SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")
 UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
 REST_JITTER_FACTOR = 3.0
 REST_TRIALS = 8
+#: quantisation phases each disturbance magnitude is tried at (module docstring, "Phases")
+PHASES = 4
 
 
 class SurvivalInputError(TunerInputError):
@@ -186,6 +197,7 @@ class Envelope:
     tolerance: float
     duration_s: float
     step_time_s: float
+    phases: int = 1
     rounds: int = 0
     trials_simulated: int = 0
     trial_seconds: float = 0.0
@@ -265,10 +277,35 @@ def _rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
     return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
 
 
+def phase_steps(rig: Rig, trial: int, phase: int, phases: int) -> list:
+    """The quantisation phase ``phase`` of ``phases`` of a disturbance trial: a sensor offset of
+    ``phase/phases`` of a resolution on every ball from t = 0 (none for phase 0)."""
+    from .simulate import Step
+    if phase == 0:
+        return []
+    off = phase / phases * rig.sensor.resolution_m
+    return [Step("sensor", j, off, 0.0, trial=trial) for j in range(rig.n_balls)]
+
+
+def check_phases(phases, source: str = "--phases") -> int:
+    try:
+        p = int(phases)
+    except (TypeError, ValueError):
+        raise SurvivalInputError(source, "phases", "must be an integer >= 1", phases) from None
+    if p != phases or not 1 <= p <= 64:
+        raise SurvivalInputError(source, "phases", "must be an integer in [1, 64]", phases)
+    return p
+
+
 def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
-    """The rest band [m] per ball for a design whose rest jitter is ``jitter_m`` (module docstring)."""
+    """The rest band [m] per ball for a design whose rest jitter is ``jitter_m`` (module docstring):
+    the file's ``tuning.max_rest_jitter_m`` when it states one, else ``max(settle_band, 3 · jitter)``."""
     from .simulate import settle_band
-    return np.maximum(settle_band(rig), REST_JITTER_FACTOR * np.asarray(jitter_m, float))
+    jitter_m = np.asarray(jitter_m, float)
+    bound = rig.tuning.max_rest_jitter_m if rig.tuning is not None else None
+    if bound is not None:
+        return np.full(jitter_m.shape, float(bound))
+    return np.maximum(settle_band(rig), REST_JITTER_FACTOR * jitter_m)
 
 
 def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
@@ -289,7 +326,8 @@ def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
-                      check_below: float = 0.5, max_rounds: int = 16, predict: bool = True) -> Envelope:
+                      check_below: float = 0.5, max_rounds: int = 16, predict: bool = True,
+                      phases: int = PHASES) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     Parameters
@@ -311,6 +349,9 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     config : ControllerConfig, optional
         The shared discrete controller (default: built from the parameter file; an exported
         controller file's config runs that file).
+    phases : int
+        Quantisation phases each magnitude is tried at; it counts as survived only when every phase
+        survives (module docstring, "Phases"). 1: phase 0 only.
 
     Returns
     -------
@@ -328,6 +369,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     from .simulate import Step, controller_config
     kinds = check_kinds(kinds, "api")
     tolerance = check_tolerance(tolerance, "api")
+    phases = check_phases(phases, "api")
     require_sections(rig)
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise SurvivalInputError("--duration", "duration", "must be > 0 s", duration_s)
@@ -392,10 +434,13 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         for d, c, mags in todo:
             kind, j, s = cases[c]
             for mval in mags:
-                i = len(design_of)
-                design_of.append(d)
-                steps.append(Step(kind, j, s * float(mval), step_time_s, trial=i))
-                owner.append((d, c, float(mval), i))
+                first = len(design_of)
+                for p in range(phases):
+                    i = len(design_of)
+                    design_of.append(d)
+                    steps.append(Step(kind, j, s * float(mval), step_time_s, trial=i))
+                    steps += phase_steps(rig, i, p, phases)
+                owner.append((d, c, float(mval), first))
         design_of = np.array(design_of)
         r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
         rounds += 1
@@ -404,9 +449,11 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
             rest = rest_metrics(rig, r, groups)
             jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
-        ok = survivable(rig, r, jit[design_of])
-        for d, c, mval, i in owner:
-            if ok[i]:
+        ok_trial = survivable(rig, r, jit[design_of])
+        for d, c, mval, first in owner:
+            run = ok_trial[first:first + phases]
+            i = first + int(np.argmin(run))          # the first failing phase (or phase 0)
+            if run.all():
                 survived[d][c].append(mval)
             elif mval < hi[d, c]:
                 hi[d, c] = mval
@@ -426,7 +473,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
                    bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
-                   rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s)
+                   rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases)
     if predict:
         pred = np.zeros((D, C))
         pb = [[None] * C for _ in range(D)]
@@ -612,16 +659,18 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
 
 # ---------------------------------------------------------------- the file's acceptance check
 def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
-                           step_time_s: float = 0.1) -> dict:
+                           step_time_s: float = 0.1, phases: int = PHASES) -> dict:
     """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
 
     The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with
     each sign at
     ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
     ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
+    Each disturbance runs at ``phases`` quantisation phases (:func:`phase_steps`); every one must survive.
     """
     from .simulate import Step, controller_config
     require_sections(rig)
+    phases = check_phases(phases, "api")
     spec = rig.tuning.disturbances
     if config is None:
         config = controller_config(rig, gains)
@@ -629,12 +678,14 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     for dist in spec:
         for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
             for s in (1, -1):
-                steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s,
-                                  trial=len(steps) + REST_TRIALS))
-                labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
-                              f"{rig.ball_names[j]}")
-    M = len(steps) + REST_TRIALS
-    n_dist = len(steps)
+                for p in range(phases):
+                    i = len(labels) + REST_TRIALS
+                    steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=i))
+                    steps += phase_steps(rig, i, p, phases)
+                    labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
+                                  f"{rig.ball_names[j]}" + (f" (phase {p}/{phases})" if phases > 1 else ""))
+    M = len(labels) + REST_TRIALS
+    n_dist = len(labels)
     steps = _rest_steps(rig, 0) + steps
     kp = np.asarray(gains.kp, float)[None, :]
     kd = np.asarray(gains.kd, float)[None, :]
@@ -658,7 +709,9 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
             "runs": n_dist + 1, "runs_passed": int(np.sum(ok[R:])) + int(rest_ok),
             "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
             "max_rest_jitter_m": bound, "rest": rest,
-            "test": f"the parameter file's tuning.disturbances ({n_dist} disturbed runs, each sign, at "
+            "phases": phases,
+            "test": f"the parameter file's tuning.disturbances ({n_dist} disturbed runs, each sign, "
+                    f"{phases} quantisation phase{'s' if phases > 1 else ''}, at "
                     f"{step_time_s:g} s of {duration_s:g} s) and rest"
                     + f" ({R} runs)" + (f" with rest jitter <= {bound:g} m" if bound is not None else ""),
             "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),

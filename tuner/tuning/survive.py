@@ -43,6 +43,8 @@ from .problem import SurviveConstraint, parse_survive
 __all__ = ["SurviveConstraint", "parse_survive", "with_filter", "eigen_check", "target_kinds", "score_envelope",
            "population_envelope", "survive_check", "solve_survive", "TAU_BOUNDS_S"]
 
+#: candidates (the best of the search) verified by the full envelope
+VERIFY_CANDIDATES = 6
 #: the range of the derivative filter τ the search explores [s]
 TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
 
@@ -121,14 +123,15 @@ def population_envelope(rig, K: np.ndarray, tau: np.ndarray, kinds, *, tolerance
 
 
 def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_s: float = 1.0,
-                  step_time_s: float = 0.1) -> tuple[np.ndarray, list]:
+                  step_time_s: float = 0.1, phases: int | None = None) -> tuple[np.ndarray, list]:
     """Per design: survives every ``--survive`` constraint (each ball, both signs; one vectorised run)?
 
     Same rule as :func:`tuner.survival.check_disturbance_spec` (rest jitter from 8 rest trials,
     survived = levitated and at rest). Returns (passes (D,), failures per design).
     """
     from ..sim.simulate import Step, controller_config
-    from ..sim.survival import REST_TRIALS, _mode, _rest_steps, _run, rest_metrics, survivable
+    from ..sim.survival import PHASES, REST_TRIALS, _mode, _rest_steps, _run, phase_steps, rest_metrics, survivable
+    phases = PHASES if phases is None else phases
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
     tau = np.broadcast_to(np.asarray(tau, float), (D,))
@@ -142,9 +145,12 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
         for c in constraints:
             for j in range(N):
                 for s in (1, -1):
-                    steps.append(Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)))
-                    labels.append((d, f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}"))
-                    design_of.append(d)
+                    for p in range(phases):
+                        steps.append(Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)))
+                        steps += phase_steps(rig, len(design_of), p, phases)
+                        labels.append((d, f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}"
+                                       + (f" (phase {p}/{phases})" if phases > 1 else "")))
+                        design_of.append(d)
     design_of = np.array(design_of)
     r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
     groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
@@ -162,7 +168,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
 
 
 def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *, ladder=None,
-                  duration_s: float = 0.6, step_time_s: float = 0.1) -> tuple[np.ndarray, dict]:
+                  duration_s: float = 0.6, step_time_s: float = 0.1, phases: int = 1) -> tuple[np.ndarray, dict]:
     """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one vectorised run.
 
     For every design, kind, ball and sign the magnitudes ``ref_k · ladder`` are simulated together
@@ -171,10 +177,11 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     the largest ladder magnitude with every ladder magnitude up to it survived; the design's value,
     relative to ``ref``, is the smallest over its cases and kinds, plus a tie-break
     ``0.01 · (fraction of all its ladder trials survived)`` so that the search sees progress between
-    rungs. Returns (values (D,), details).
+    rungs. Each rung runs at ``phases`` quantisation phases and counts only when all of them survive.
+    Returns (values (D,), details).
     """
     from ..sim.simulate import Step, controller_config
-    from ..sim.survival import REST_TRIALS, _rest_steps, _run, rest_metrics, survivable
+    from ..sim.survival import REST_TRIALS, _rest_steps, _run, phase_steps, rest_metrics, survivable
     ladder = np.asarray(LADDER if ladder is None else ladder, float)
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
@@ -189,13 +196,15 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     for d in range(D):
         for ki, k, j, s in cases:
             for m in ladder:
-                steps.append(Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)))
-                design_of.append(d)
+                for p in range(phases):
+                    steps.append(Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)))
+                    steps += phase_steps(rig, len(design_of), p, phases)
+                    design_of.append(d)
     design_of = np.array(design_of)
     r = _run(rig, config, kp, kd, np.broadcast_to(np.asarray(tau, float), (D,)), design_of, steps, duration_s)
     rest = rest_metrics(rig, r, [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)])
     jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
-    ok = survivable(rig, r, jit[design_of])[first:].reshape(D, len(cases), len(ladder))
+    ok = survivable(rig, r, jit[design_of])[first:].reshape(D, len(cases), len(ladder), phases).all(axis=3)
     run = np.cumprod(ok, axis=2)                          # survived every rung up to this one
     top = np.where(run.any(axis=2), ladder[np.maximum(run.sum(axis=2) - 1, 0)], 0.0)      # (D, cases)
     vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2))
@@ -205,8 +214,10 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
                   "case_top": top}
 
 
-#: rungs of the search's ladder, relative to the reference magnitude of each kind
-LADDER = 2.0 ** (np.arange(-6, 5) / 3.0)
+#: rungs of the search's ladder, relative to the reference magnitude of each kind: coarse below it (a
+#: candidate far below is only graded), fine above it (the margin over the specification is what the
+#: search maximises)
+LADDER = np.array([0.3, 0.5, 0.7, 0.85, 0.93, 1.0, 1.04, 1.08, 1.16, 1.25, 1.35, 1.5, 1.7, 2.0])
 
 
 # ---------------------------------------------------------------- the search
@@ -247,7 +258,8 @@ def default_variants(problem) -> list[dict]:
 
 
 def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsize: int = 12,
-                  generations: int | None = None, search_duration_s: float = 0.6,
+                  generations: int | None = None, search_duration_s: float = 0.6, search_phases: int = 2,
+                  sigma0: float = 0.02,
                   tolerance: float = 0.02, variants=None, start_taus_s=None, extra_starts=(),
                   progress=None, seed: int | None = None, kinds=None, nlp=None):
     """Maximise the worst survivable magnitude (module docstring); returns a verified TuningResult.
@@ -310,7 +322,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         stats["candidates_evaluated"] += len(K)
         idx = np.flatnonzero(ok)
         if idx.size:
-            v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s)
+            v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s,
+                                   phases=search_phases)
             v = v * unit
             raw = v.copy()
             if jitter_bound:            # tuning.max_rest_jitter_m: a design more restless is out of spec
@@ -320,7 +333,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
             stats["candidates_simulated"] += idx.size
             stats["trial_seconds"] += det["trial_seconds"]
             if constraints:
-                passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s)
+                passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s,
+                                          phases=search_phases)
                 v = np.where(passes, v, np.minimum(v, 0.0) - 0.5)     # infeasible: below any feasible value
             vals[idx] = v
             for i, vi, ri in zip(idx, v, raw):
@@ -352,7 +366,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         x0 = list(k0 / scale) + ([] if fixed_filter else [math.log10(t_start)])
         lo = list(-box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[0])])
         hi = list(box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[1])])
-        sig = 0.02
+        sig = sigma0
         opts = {"seed": rng_seed + rank, "popsize": popsize, "bounds": [lo, hi], "verbose": -9, "tolflatfitness": 5,
                 "CMA_stds": [1.0] * (2 * N) + ([] if fixed_filter else [1.5])}
         es = cma.CMAEvolutionStrategy(x0, sig, opts)
@@ -383,7 +397,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         if v > 0 and key not in seen:
             seen.add(key)
             cands.append((v, K, T))
-        if len(cands) >= 3:
+        if len(cands) >= VERIFY_CANDIDATES:
             break
     method = "survive (NLP starts + CMA-ES" + (", fixed filter" if fixed_filter else "") + ")"
     if not cands:
