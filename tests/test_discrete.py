@@ -444,3 +444,122 @@ def test_zplane_plot_is_written(tmp_path):
     out = plot_zplane(lin, {"default": Gains.from_vector(DESIGN)}, tmp_path / "z.png", min_decay=20.0,
                       min_damping=0.3)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# ---------------------------------------------------------------- ω_max: |s| ≤ ω_max mapped by s = ln(z)/T
+@settings(max_examples=400)
+@given(re=st.floats(-4, 4), im=st.floats(0, 4), re2=st.floats(-4, 4), real=st.booleans(),
+       radius=st.floats(0.1, 6), h=st.sampled_from([1e-3, 0.05, 0.3, 0.6, 1.5]))
+def test_natural_frequency_conditions_are_the_mapped_disc(re, im, re2, real, radius, h):
+    """|ln z| ≤ ω_max T per factor: exact for complex pairs and positive real roots (either side of the change
+    from one to the other), and a negative real z (|ln z| ≥ π) is refused."""
+    roots = np.array([re, re2]) if real else np.array([re + 1j * im, re - 1j * im])
+    u = roots * h
+    assume(np.all(np.abs(np.abs(u) - 1) > 1e-6))
+    f = list(np.real(np.poly(roots)))
+    z = _z_of(f, h)
+    R = 2 * h * radius            # ω_max T, ω = 1
+    worst = float(np.max(np.abs(np.log(z.astype(complex)))))
+    ok = all(x >= 0 for x in discrete.factor_conditions(f, h=h, radius=radius)["natural_frequency"])
+    negative = bool(np.any((np.abs(z.imag) < 1e-6 * np.abs(z)) & (z.real < 0)))
+    if negative:
+        assume(abs(z[0] - z[1]) > 1e-6 * abs(z[0]))     # (a double negative root is the boundary 1 + cos φ = 0)
+        assert not ok
+    elif abs(worst - R) > 1e-7 * max(R, 1.0):
+        assert ok == (worst <= R), (z, worst, R)
+    zl = _z_of([1.0, -re], h)[0]
+    lin_ok = all(x >= 0 for x in discrete.factor_conditions([1.0, -re], h=h, radius=radius)["natural_frequency"])
+    if zl.real < 0:
+        assert not lin_ok
+    elif abs(abs(math.log(zl.real)) - R) > 1e-9:
+        assert lin_ok == (abs(math.log(zl.real)) <= R)
+
+
+def _one_ball_rig(tmp_path):
+    """The paper's left ball alone, with no computation delay (so no pole near z = 0): 2 gains, 5 states."""
+    import yaml
+    data = yaml.safe_load((PROBLEMS / "sun2018-decay.yaml").read_text())
+    data["balls"] = data["balls"][:1]
+    data["controller"]["computation_delay_samples"] = 0
+    p = tmp_path / "one.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _reference_poles(rig, K):
+    """z-poles of the independent loop for many gain vectors (Φ is affine in the gains), without the zeros of
+    its non-minimal states (the held command and the previous measurements: 1 + N eigenvalues at z = 0)."""
+    K = np.atleast_2d(K)
+    n_k = K.shape[1]
+    base = reference_loop(rig, Gains.from_vector(np.zeros(n_k)))
+    steps = np.array([reference_loop(rig, Gains.from_vector(np.eye(n_k)[k])) - base for k in range(n_k)])
+    z = np.linalg.eigvals(base[None] + np.einsum("mk,kij->mij", K, steps))
+    z = np.take_along_axis(z, np.argsort(np.abs(z), axis=1), axis=1)
+    assert np.all(np.abs(z[:, :1 + rig.n_balls]) < 1e-9)
+    return z[:, 1 + rig.n_balls:]
+
+
+@pytest.mark.slow
+def test_tune_with_max_natural_frequency_on_the_sampled_loop(tmp_path):
+    """ω_max = 250 rad/s below the free optimum's 320: met by every z-pole (|ln z|/T of an independent loop), active,
+    and no point of a grid over the whole gain box (log-spaced, then refined) is feasible and better."""
+    path = _one_ball_rig(tmp_path)
+    free = json.loads(_cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "4", "--json").stdout)
+    out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "4", "--json",
+               "--max-natural-frequency", "250")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "optimal" and rep["spec"]["max_natural_frequency_rad_s"] == 250
+    rig = tuner.load_rig(path)
+    T = rig.controller.sample_time_s
+    s_free = np.log(_reference_poles(rig, np.array(free["gains"])).astype(complex)) / T
+    assert np.max(np.abs(s_free)) > 300                     # the bound is needed
+    s = np.log(_reference_poles(rig, np.array(rep["gains"]))[0].astype(complex)) / T
+    assert np.max(np.abs(s)) <= 250 * (1 + 1e-6)
+    assert np.max(np.abs(s)) >= 250 * (1 - 1e-4)           # and active
+    assert rep["max_natural_frequency_rad_s"] == pytest.approx(np.max(np.abs(s)), rel=1e-8)
+    assert rep["decay_rate"] == pytest.approx(-np.max(s.real), rel=1e-8)
+    assert rep["decay_rate"] < free["decay_rate"] - 1
+
+    lin = linearise(operating_point(rig))
+    ratio = float(lin.b[0] / lin.a[0])
+
+    def value(K):
+        s = np.log(_reference_poles(rig, K).astype(complex)) / T
+        decay = -np.max(s.real, axis=1)
+        feasible = ((decay > 0) & (np.min(-s.real / np.abs(s), axis=1) >= 0.3) & (np.max(np.abs(s), axis=1) <= 250)
+                    & (np.abs(ratio * K[:, 0] / (1 - ratio * K[:, 0])) <= 50)
+                    & (np.abs(K[:, 0]) <= 2e5) & (np.abs(K[:, 1]) <= 4e3))
+        return np.where(feasible, decay, -np.inf)
+
+    def axis(hi, n):
+        side = np.logspace(-2, math.log10(hi), n)
+        return np.concatenate([-side[::-1], [0.0], side])
+
+    kp, kd = np.meshgrid(axis(2e5, 300), axis(4e3, 300), indexing="ij")
+    K = np.stack([kp.ravel(), kd.ravel()], axis=1)
+    v = value(K)
+    best = K[int(np.argmax(v))]
+    assert np.isfinite(v.max())
+    for it in range(5):
+        g = np.linspace(-1, 1, 161)
+        span = np.abs(best) * 0.2 / 3 ** it
+        kp, kd = np.meshgrid(best[0] + span[0] * g, best[1] + span[1] * g, indexing="ij")
+        K = np.stack([kp.ravel(), kd.ravel()], axis=1)
+        v = value(K)
+        best = K[int(np.argmax(v))]
+    assert v.max() <= rep["decay_rate"] * (1 + 1e-4)
+    assert v.max() >= rep["decay_rate"] * (1 - 1e-2)       # the grid reached the optimum's neighbourhood
+
+
+def test_max_natural_frequency_on_the_sampled_loop_is_no_longer_refused(tmp_path):
+    path = _one_ball_rig(tmp_path)
+    out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "2", "--json",
+               "--max-natural-frequency", "300")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "optimal" and rep["max_natural_frequency_rad_s"] <= 300 * (1 + 1e-6)
+    for bad in ("0", "-250", "nan"):
+        out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--max-natural-frequency=" + bad)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, (bad, out.stderr)
+        assert "max_natural_frequency" in out.stderr

@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 
-from ..errors import TunerInputError
 from ..model.discrete import (
     MODEL,
     DiscreteBasis,
@@ -84,12 +83,23 @@ def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, o
       C¹ at Θ = π), together with N+ ≥ 0 and N− ≥ 0. For a pair of real roots the same entries hold when both
       z are positive (ζ = 1) and refuse a negative real z: sufficient, not necessary there. Linear:
       1 − ah ≥ 0 (z ≥ 0), and a ≥ 0.
-    * **natural frequency**: not a condition here (see :func:`tuner.tuning` refusals).
+    * **natural frequency** |ln z| ≤ R = ω_max T (R = 2h·radius, ω_max = radius·ω), the disc |s| ≤ ω_max mapped
+      by s = ln(z)/T with the principal log (for R < π a closed curve inside the unit circle). The roots x_i = ln z_i/(ωT) of a quadratic factor are those
+      of x² + β x + γ with β = −ln(z1 z2)/(2h) = −ln(N+/N−)/(2h) and γ = ln z1 · ln z2/(2h)²: symmetric
+      in the roots, hence real and smooth in (b, c) across the change from a complex pair
+      (γ = ((ln r)² + φ²)/(2h)², z = r e^{±jφ}) to two real roots (γ = ln z1 ln z2/(2h)²). With
+      ln z1 ln z2 = ¼ ln²(N+/N−) + g, g = arccos²(cos φ), cos φ = (1 − ch²)/√(N+N−), continued past
+      cos φ = 1 as −arccosh² (a power series in 1 − cos φ = h²(4c − b²)/(√(N+N−)(√(N+N−) + 1 − ch²))).
+      The conditions are those of the continuous disc on the real quadratic x² + βx + γ, exact for it::
+
+          radius² − β radius + γ,   radius² − γ,   radius² + β radius + γ,   N+,   N−,   1 − ch² + √(N+N−)
+
+      The last three refuse a negative real z (N± < 0: one root negative; 1 + cos φ < 0: both): exact for
+      R < π, where |ln z| ≥ π > R there; above the Nyquist frequency (ω_max ≥ π/T) sufficient, not necessary,
+      for a negative real z. Linear: z = (1 − ah)/(1 + ah) is in the region iff 0 < z and |ln z| ≤ R, i.e.
+      |ah| ≤ tanh(R/2): tanh(R/2)/h − a and tanh(R/2)/h + a (the same caveat for a negative z).
     """
     out = {}
-    if radius is not None:
-        raise TunerInputError("tuning", "max_natural_frequency_rad_s", "is not supported with --model discrete yet "
-                              "(the z-plane image of |s| <= w_max is not a polynomial region)", radius)
     if len(factor) == 3:
         b, c = factor[1], factor[2]
         if alpha is not None:
@@ -105,6 +115,17 @@ def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, o
                 * ops.sqrt(1 - zeta * zeta) / zeta
             out["damping"] = [n_p, n_m, 1 - c * h * h - ops.sqrt(ops.fmax(n_p * n_m, 1e-300))
                               * ops.cos(ops.fmin(theta, math.pi))]
+        if radius is not None:
+            n_p = 1 - b * h + c * h * h
+            n_m = 1 + b * h + c * h * h
+            root = ops.sqrt(ops.fmax(n_p * n_m, 1e-300))
+            log_g = ops.log(ops.fmax(n_p, 1e-300)) - ops.log(ops.fmax(n_m, 1e-300))     # ln(z1 z2)
+            cos_phi = (1 - c * h * h) / root
+            one_minus = h * h * (4 * c - b * b) / ops.fmax(root * (root + 1 - c * h * h), 1e-300)
+            beta = -log_g / (2 * h)
+            gamma = (log_g * log_g / 4 + _acos_squared(cos_phi, one_minus, ops)) / (4 * h * h)
+            out["natural_frequency"] = [radius * radius - beta * radius + gamma, radius * radius - gamma,
+                                        radius * radius + beta * radius + gamma, n_p, n_m, 1 - c * h * h + root]
     else:
         a = factor[1]
         if alpha is not None:
@@ -112,7 +133,36 @@ def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, o
             out["decay"] = [1 - a * h * tau, a - tau / h]
         if zeta is not None:
             out["damping"] = [a, 1 - a * h]
+        if radius is not None:
+            edge = ops.tanh(radius * h) / h          # tanh(R/2)/h, R = 2h·radius
+            out["natural_frequency"] = [edge - a, edge + a]
     return out
+
+
+# arccos²(1 − e) = 2 Σ_{n≥1} (2e)^n / (n² C(2n, n)), convergent for |e| ≤ 2; used for |e| ≤ 0.5 (ratio ≤ 1/4)
+_ACOS2_SERIES = tuple(2.0 * 2.0 ** n / (n * n * math.comb(2 * n, n)) for n in range(1, 28))
+_ACOS2_SERIES_RANGE = 0.5
+
+
+def _acos_squared(c, e, ops):
+    """arccos(c)² for c ≤ 1 and its analytic continuation −arccosh(c)² for c > 1; e = 1 − c, accurate where
+    |1 − c| ≤ 0.5 (the only place it is used).
+
+    Near c = 1 (a double real root, where the pair turns complex) the power series in e, elsewhere the closed
+    forms; c < −1 (a negative real pair) is held at π². Entries may be CasADi expressions (``ops=casadi``).
+    """
+    series = 0.0
+    e_in = ops.fmin(ops.fmax(e, -_ACOS2_SERIES_RANGE), _ACOS2_SERIES_RANGE)     # (used only in range)
+    for k in reversed(_ACOS2_SERIES):
+        series = (series + k) * e_in
+    if ops is np:
+        c, e = np.asarray(c, float), np.asarray(e, float)
+        with np.errstate(invalid="ignore"):
+            far = np.where(c < 1, np.arccos(np.clip(c, -1.0, 1.0)) ** 2, -np.arccosh(np.maximum(c, 1.0)) ** 2)
+        out = np.where(np.abs(1 - c) <= _ACOS2_SERIES_RANGE, series, far)
+        return float(out) if out.ndim == 0 else out
+    far = ops.if_else(c < 1, ops.acos(ops.fmin(ops.fmax(c, -1.0), 1.0)) ** 2, -ops.acosh(ops.fmax(c, 1.0)) ** 2)
+    return ops.if_else(ops.fabs(1 - c) <= _ACOS2_SERIES_RANGE, series, far)
 
 
 def scaled_root_measures(sigma_roots: np.ndarray, omega: float, sample_time_s: float) -> tuple[float, float]:

@@ -471,9 +471,5 @@ def _validate(p: TuningProblem) -> None:
         if p.formulation == "routh":
             raise TunerInputError("--formulation", "formulation", "routh is continuous-time only; --model discrete "
                                   "uses the factored formulation (auto or factor)", p.formulation)
-        if p.max_natural_frequency:
-            raise TunerInputError("tuning", "max_natural_frequency_rad_s", "is not supported with --model discrete "
-                                  "yet (the z-plane image of |s| <= w_max is not a polynomial region)",
-                                  p.max_natural_frequency)
     if p.model != "ideal" and p.rig.servo is None and p.model == "servo":
         raise TunerInputError(p.rig.source, "servo", "is required for --model servo", show_value=False)
