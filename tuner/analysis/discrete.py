@@ -84,12 +84,12 @@ def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, o
       z are positive (ζ = 1) and refuse a negative real z: sufficient, not necessary there. Linear:
       1 − ah ≥ 0 (z ≥ 0), and a ≥ 0.
     * **natural frequency** |ln z| ≤ R = ω_max T (R = 2h·radius, ω_max = radius·ω), the disc |s| ≤ ω_max mapped
-      by s = ln(z)/T with the principal log (for R < π a closed curve inside the unit circle). The roots x_i = ln z_i/(ωT) of a quadratic factor are those
-      of x² + β x + γ with β = −ln(z1 z2)/(2h) = −ln(N+/N−)/(2h) and γ = ln z1 · ln z2/(2h)²: symmetric
-      in the roots, hence real and smooth in (b, c) across the change from a complex pair
-      (γ = ((ln r)² + φ²)/(2h)², z = r e^{±jφ}) to two real roots (γ = ln z1 ln z2/(2h)²). With
-      ln z1 ln z2 = ¼ ln²(N+/N−) + g, g = arccos²(cos φ), cos φ = (1 − ch²)/√(N+N−), continued past
-      cos φ = 1 as −arccosh² (a power series in 1 − cos φ = h²(4c − b²)/(√(N+N−)(√(N+N−) + 1 − ch²))).
+      by s = ln(z)/T with the principal log (for R < π a closed curve inside the unit circle). The roots x_i =
+      ln z_i/(ωT) of a quadratic factor are those of x² + β x + γ with β = −ln(z1 z2)/(2h) = −ln(N+/N−)/(2h) and
+      γ = ln z1 · ln z2/(2h)²: symmetric in the roots, hence real and smooth in (b, c) across the change from a
+      complex pair (γ = ((ln r)² + φ²)/(2h)², z = r e^{±jφ}) to two real roots (γ = ln z1 ln z2/(2h)²). With ln
+      z1 ln z2 = ¼ ln²(N+/N−) + g, g = arccos²(cos φ), cos φ = (1 − ch²)/√(N+N−), continued past cos φ = 1 as
+      −arccosh² (a power series in 1 − cos φ = h²(4c − b²)/(√(N+N−)(√(N+N−) + 1 − ch²))).
       The conditions are those of the continuous disc on the real quadratic x² + βx + γ, exact for it::
 
           radius² − β radius + γ,   radius² − γ,   radius² + β radius + γ,   N+,   N−,   1 − ch² + √(N+N−)
