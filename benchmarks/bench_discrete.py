@@ -6,7 +6,10 @@ Run: .venv/bin/python benchmarks/bench_discrete.py [--points 10000000] [--eig 20
 Both methods classify the *same* gain sets in the same run (the issue's design of sun2018 with 1 %
 Gaussian perturbations, so that both verdicts occur):
 
-* ``tuner.discrete.classify`` — the Routh test on the bilinear image of the z-polynomial;
+* ``tuner.discrete.classify`` — the Routh test on the bilinear image of the z-polynomial (for a batch this
+  large the compiled kernel, :mod:`tuner.analysis.routhkernel`);
+* the same test on the numpy path (``engine="numpy"``, chunks of 8192 points: what ``classify`` ran before
+  the kernel), with its verdicts compared point by point;
 * the fair baseline — ``numpy.linalg.eigvals`` of the stacked discrete closed-loop matrices Φ(K) of the
   first ``--eig`` points in one call (built beforehand, not timed; verdict max |z| < 1).
 
@@ -46,7 +49,9 @@ def main():
     loads = ("idle", "busy") if args.load == "both" else (args.load,)
     for load in loads:
         with busy_core(load == "busy"):
+            discrete.classify(basis, K[:1 << 13])          # compiled (or loaded from the cache) outside the timing
             t_fast, c_fast, verdict = median_time(lambda: discrete.classify(basis, K), args.repeat)
+            t_np, c_np, verdict_np = median_time(lambda: discrete.classify(basis, K, engine="numpy"), args.repeat)
             t_eig, c_eig, lam = median_time(lambda: np.linalg.eigvals(Phi), max(1, args.repeat // 2 + 1))
         fast, eig = args.points / t_fast, args.eig / t_eig
         rho = np.max(np.abs(lam), axis=1)
@@ -54,7 +59,10 @@ def main():
         worst = float(np.max(np.abs(np.log(rho[dis])) / T)) if dis.size else 0.0
         label = "busy (one other core busy)" if load == "busy" else load
         print(f"[discrete, {label}] classify: {fast:.3e} points/s (median of {args.repeat}, {args.points} points, "
-              f"{verdict.mean():.1%} stable; {args.points / c_fast:.3e} per CPU second) | batched numpy eigvals: "
+              f"{verdict.mean():.1%} stable; {args.points / c_fast:.3e} per CPU second) | numpy path: "
+              f"{args.points / t_np:.3e} points/s ({args.points / c_np:.3e} per CPU second), kernel/numpy "
+              f"{t_np / t_fast:.2f}x, verdicts identical on {int(np.sum(verdict == verdict_np))}/{args.points} "
+              f"| batched numpy eigvals: "
               f"{eig:.3e} points/s ({args.eig} matrices {Phi.shape[1]}x{Phi.shape[2]} in one call; "
               f"{args.eig / c_eig:.3e} per CPU second), ratio {fast / eig:.0f}x, per CPU second "
               f"{(args.points / c_fast) / (args.eig / c_eig):.0f}x | agreement {args.eig - dis.size}/{args.eig}, "

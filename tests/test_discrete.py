@@ -24,7 +24,7 @@ from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import ControllerSpec
 from tuner.model.closed_loop import Gains
 
-from conftest import PROBLEMS, random_gains, rigs
+from conftest import PROBLEMS, placed_gains, random_gains, rigs
 
 DESIGN = (-3372.39, -36.9985, 4125.44, 40.191)    # the issue's gains (the default tune of sun2018)
 
@@ -141,15 +141,57 @@ def test_classify_agrees_with_batched_eigenvalues():
     rho = np.max(np.abs(np.linalg.eigvals(Phis)), axis=1)
     T = rig.controller.sample_time_s
     for alpha in (-10.0, 0.0, 10.0, 20.0):
-        got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K)
-        want = rho < math.exp(-alpha * T)
-        near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
-        assert np.all((got == want) | near)
-        assert 0 < want.sum() < len(want)
+        for engine in ("numpy", "numba"):      # (400 points: "auto" runs numpy; the compiled kernel too)
+            got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K, engine=engine)
+            want = rho < math.exp(-alpha * T)
+            near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
+            assert np.all((got == want) | near)
+            assert 0 < want.sum() < len(want)
     # the batch matrices are the one-at-a-time ones
     M = discrete.closed_loop_matrices(lin, K[:5])
     for k, m in zip(K[:5], M):
         assert np.allclose(m, discrete.closed_loop_matrix(lin, Gains.from_vector(k)), rtol=1e-13, atol=1e-13)
+
+
+@settings(max_examples=30)
+@given(rigs(servo=True, controller=True, damping=True), st.integers(0, 2 ** 32 - 1), st.sampled_from([0.0, 15.0]))
+def test_compiled_classifier_gives_the_numpy_verdicts(rig, seed, alpha):
+    """The kernel (every degree 5 … 10: N = 1 … 4, D = 0, 1) against the numpy path, point by point, on gains
+    spread across the stability boundary, a block boundary (64) and chunk boundary (8192) included; and
+    the degenerate points: NaN gains, a leading coefficient ≤ 0."""
+    lin = linearise(operating_point(rig))
+    basis = discrete.discrete_basis(lin, decay_rate=alpha)
+    rng = np.random.default_rng(seed)
+    w0 = math.sqrt(float(np.max(lin.a)))
+    g = placed_gains(lin, -w0 * (1 + 0.1 * np.arange(2 * lin.n_balls))).vector     # often stable, not always
+    K = g * (1 + 0.3 * rng.standard_normal((8192 + 77, g.size)))
+    K[:50] = rng.standard_normal((50, g.size)) * np.abs(g) * 30           # far out: many with c_0 ≤ 0
+    K[50, 0] = np.nan
+    K[51] = 0.0
+    want = discrete.classify(basis, K, engine="numpy")
+    got = discrete.classify(basis, K, engine="numba")
+    assert np.array_equal(got, want)
+    assert np.array_equal(discrete.classify(basis, K), want)                # auto: the kernel at this size
+    assert np.array_equal(discrete.classify(basis, K[:100], engine="numba"), want[:100])
+    assert not got[50]
+
+
+@pytest.mark.parametrize("D,tau", [(1, 5e-3), (0, 5e-3), (1, 0.0)])
+@pytest.mark.parametrize("alpha", [0.0, 25.0])
+def test_compiled_classifier_on_the_paper_rig(D, tau, alpha):
+    """The benchmark's points (the issue's design perturbed by 1 %: about half stable) on three controllers."""
+    rig = dataclasses.replace(_paper(), controller=ControllerSpec(1e-4, tau, D))
+    basis = discrete.discrete_basis(linearise(operating_point(rig)), decay_rate=alpha)
+    K = np.asarray(DESIGN) * (1 + 0.01 * np.random.default_rng(1).standard_normal((100_000, 4)))
+    want = discrete.classify(basis, K, engine="numpy")
+    assert 0.005 < want.mean() < 0.995          # (hundreds of points of each verdict)
+    assert np.array_equal(discrete.classify(basis, K, engine="numba"), want)
+
+
+def test_classify_engine_is_checked():
+    lin = linearise(operating_point(_paper()))
+    with pytest.raises(tuner.TunerInputError, match="engine"):
+        discrete.classify(discrete.discrete_basis(lin), np.asarray(DESIGN)[None], engine="fortran")
 
 
 def test_done_when_figure_and_check_cli():

@@ -300,14 +300,27 @@ def analyse(lin: LinearModel, gains: Gains, model: str | None = None) -> Stabili
 
 
 # ---------------------------------------------------------------- the sampled loop (tuner.model.discrete)
-def classify_discrete(basis: _sampled.DiscreteBasis, K: np.ndarray, chunk: int = 1 << 13) -> np.ndarray:
-    """Stable (every |z| < e^{−αT}) or not, for a batch of gain vectors K (M, 2N); vectorised.
+_COMPILED_FROM = 1 << 13      # batches this large go to the compiled kernel (smaller ones: no numba import)
+
+
+def classify_discrete(basis: _sampled.DiscreteBasis, K: np.ndarray, chunk: int = 1 << 13,
+                      engine: str = "auto") -> np.ndarray:
+    """Stable (every |z| < e^{−αT}) or not, for a batch of gain vectors K (M, 2N).
 
     The leading coefficient must be positive (else a root is at or beyond z = −1), and the Routh
     recursion of the normalised rows (:func:`tuner.analysis.routh.routh_stable_rows`) must pass; a zero
     pivot gives inf/NaN, which counts as not stable.
+
+    ``engine``: "numpy" (vectorised over chunks of ``chunk`` points), "numba" (the compiled block-by-block
+    loop of :mod:`tuner.analysis.routhkernel`: the same arithmetic, fused, about 2× faster) or
+    "auto" (numba for batches of 8192 points or more).
     """
     K = np.atleast_2d(np.asarray(K, dtype=float))
+    if engine not in ("auto", "numpy", "numba"):
+        raise TunerInputError("api", "engine", "must be one of auto, numpy, numba", engine)
+    if engine == "numba" or (engine == "auto" and K.shape[0] >= _COMPILED_FROM):
+        from .routhkernel import stable_rows
+        return stable_rows(basis.Q.T, basis.p0, K)
     Qt = np.ascontiguousarray(basis.Q.T)
     p = basis.p0[:, None]
     out = np.empty(K.shape[0], dtype=bool)
