@@ -605,3 +605,65 @@ def test_max_natural_frequency_on_the_sampled_loop_is_no_longer_refused(tmp_path
         out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--max-natural-frequency=" + bad)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, (bad, out.stderr)
         assert "max_natural_frequency" in out.stderr
+
+
+# ---------------------------------------------------------------- check: the hints of the sampled loop
+def _check_json(gains):
+    out = _cli("check", PROBLEMS / "sun2018.yaml", "--gains=" + ",".join(map(str, gains)), "--json")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["model"] == "discrete"          # the default with a controller section
+    return rep
+
+
+def _stable_ref(rig, gains, T=None):
+    return bool(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(gains), T=T)))) < 1)
+
+
+def test_check_hints_when_sampling_destabilises():
+    """BAD: stable on the Padé model, not sampled. The hints say so and give the largest sample time it
+    tolerates, bracketed by the independent loop."""
+    from tuner.model.closed_loop import closed_loop_matrix
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(BAD)
+    assert not rep["stable"] and not _stable_ref(rig, BAD)
+    lin = linearise(operating_point(rig))
+    pade = float(np.max(np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(BAD), "full")).real))
+    assert pade < 0 and rep["full_model"]["stable"] is True
+    assert rep["full_model"]["spectral_abscissa_1_s"] == pytest.approx(pade, rel=1e-6)
+    assert any("full model" in a and "calls these gains stable" in a for a in rep["advice"])
+    t_max = rep["max_sample_time_s"]
+    T = rig.controller.sample_time_s
+    assert 0.9 * T < t_max < T
+    assert _stable_ref(rig, BAD, T=0.999 * t_max) and not _stable_ref(rig, BAD, T=1.001 * t_max)
+    assert any(f"{t_max:.4g} s only" in a and "sample faster" in a for a in rep["advice"])
+    # the failed w-plane condition is named, as the continuous models name theirs
+    failed = [c["name"] for c in rep["conditions"] if not c["ok"]]
+    assert failed and all(any(a.startswith(f"{n} = ") for a in rep["advice"]) for n in failed)
+
+
+def test_check_hints_when_the_gains_are_wrong_whatever_the_sample_time():
+    """kp1 of the wrong sign: the ideal-actuator conditions that fail (as `check --model full` prints them),
+    unstable on full too, and at every sample time."""
+    gains = (-DESIGN[0],) + DESIGN[1:]
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(gains)
+    assert not rep["stable"] and not _stable_ref(rig, gains)
+    full = json.loads(_cli("check", PROBLEMS / "sun2018.yaml", "--gains=" + ",".join(map(str, gains)),
+                           "--model", "full", "--json").stdout)
+    ideal_lines = [a for a in full["advice"] if "ideal-model value" in a]
+    assert ideal_lines and all(a in rep["advice"] for a in ideal_lines)
+    assert rep["full_model"]["stable"] is False and full["stable"] is False
+    assert rep["max_sample_time_s"] is None
+    for T in (1e-7, 1e-6, 1e-5):
+        assert not _stable_ref(rig, gains, T=T)
+    assert any("every sample time" in a and "change the gains" in a for a in rep["advice"])
+
+
+def test_check_hints_for_stable_gains():
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(DESIGN)
+    assert rep["stable"] and rep["full_model"]["stable"] is True
+    t_max = rep["max_sample_time_s"]
+    assert _stable_ref(rig, DESIGN, T=0.999 * t_max) and not _stable_ref(rig, DESIGN, T=1.001 * t_max)
+    assert any(f"largest sample time these gains tolerate is {t_max:.4g} s" in a for a in rep["advice"])

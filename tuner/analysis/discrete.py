@@ -31,7 +31,8 @@ from .stability import classify_discrete as classify
 
 __all__ = ["MODEL", "DiscreteBasis", "check_discrete", "sampled_plant", "discrete_basis", "closed_loop_matrix",
            "closed_loop_matrices", "classify", "poles_z", "z_to_s", "decay_rate", "min_damping", "analyse",
-           "loop_statespace", "margins", "max_sample_time", "factor_conditions", "scaled_root_measures"]
+           "loop_statespace", "margins", "max_sample_time", "check_hints", "factor_conditions",
+           "scaled_root_measures"]
 
 
 def max_sample_time(lin: LinearModel, gains, *, lo: float = 1e-7, hi: float = 1e-1, rel: float = 1e-4) -> float | None:
@@ -62,6 +63,47 @@ def max_sample_time(lin: LinearModel, gains, *, lo: float = 1e-7, hi: float = 1e
         else:
             t_out = mid
     return t_in
+
+
+def check_hints(lin: LinearModel, gains, stable: bool) -> tuple[list[str], dict]:
+    """What ``tuner check`` adds for the sampled loop: the continuous ``full`` model's verdict on the same gains
+    and the largest sample time they tolerate (:func:`max_sample_time`; filter and delay of the file).
+
+    Returns (advice lines, JSON entries ``max_sample_time_s`` [s] and ``full_model``).
+    """
+    from .stability import analyse as analyse_any
+
+    check_discrete(lin)
+    assert lin.rig.controller is not None          # check_discrete refused a file without it
+    T = lin.rig.controller.sample_time_s
+    full = analyse_any(lin, gains, "full")
+    t_max = max_sample_time(lin, gains)
+    sa = full.spectral_abscissa
+    lines = []
+    if not stable:
+        if full.stable:
+            lines.append(f"the continuous full model (filter, Padé delay; no sampling, no hold) calls these gains "
+                         f"stable (spectral abscissa {sa:.4g} 1/s), the sampled loop does not: the sampling and "
+                         f"the hold destabilise them")
+        else:
+            failed = ", ".join(c.name for c in full.conditions if not c.ok)
+            lines.append(f"the continuous full model calls them unstable too (spectral abscissa {sa:.4g} 1/s; "
+                         f"failed: {failed}; `tuner check --model full` for its conditions)")
+    if t_max is None:
+        lines.append("unstable at every sample time tried down to 1e-07 s (filter and delay of the file): change "
+                     "the gains, not the sample time")
+    elif t_max >= 0.1:
+        lines.append("stable at every sample time tried from 1e-07 s up to 0.1 s (filter and delay of the file)")
+    elif stable or t_max >= T:
+        lines.append(f"the largest sample time these gains tolerate is {t_max:.4g} s ({t_max / T:.3g}× the file's "
+                     f"T = {T:g} s; filter and delay of the file)" + ("" if stable else
+                     ": yet unstable at T, so the stable sample times are not one interval here"))
+    else:
+        lines.append(f"these gains tolerate sample times up to {t_max:.4g} s only ({t_max / T:.3g}× the file's "
+                     f"T = {T:g} s; filter and delay of the file): sample faster than that, or retune on the "
+                     f"sampled loop (`tuner tune --model discrete`)")
+    return lines, {"max_sample_time_s": t_max,
+                   "full_model": {"stable": full.stable, "spectral_abscissa_1_s": sa}}
 
 
 def factor_conditions(factor, *, h: float, alpha=None, zeta=None, radius=None, ops=np) -> dict:

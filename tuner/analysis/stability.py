@@ -359,7 +359,8 @@ def analyse_discrete(lin: LinearModel, gains: Gains) -> StabilityReport:
     if stable:
         advice = ["every root of the sampled loop lies inside the unit circle: the discrete closed loop is stable"]
     else:
-        advice = [f"{x.name} = {x.value:.6g} must be > 0 ({x.meaning})" for x in conds if not x.ok]
+        # the failed w-plane conditions and, for N = 2 without damping, the ideal-actuator conditions that fail
+        advice = _advice(lin, _sampled.MODEL, conds, gains)
         advice.append(f"largest |z| = {zmax:.9g} >= 1: the sampled loop is unstable")
     extra = {"z_poles": [[float(p.real), float(p.imag)] for p in z], "max_abs_z": zmax,
              "sample_time_s": T, "decay_rate_1_s": rate,

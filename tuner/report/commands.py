@@ -111,8 +111,14 @@ def check_rig(rig, gains, model: str | None, at: str | None, path: str | Path | 
     noise = noise_angle_rms(rig, gains)
     radius = robustness_radius(lin, gains, rep.model, samples=5000) if rep.stable else \
         {"value": None, "reason": "the closed loop is unstable"}
-    rep = dataclasses.replace(rep, robustness={
-        **(rep.robustness or {}), "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
+    hints: tuple = ()
+    extra: dict = {}
+    if rep.model == "discrete":
+        from ..analysis.discrete import check_hints
+        lines, extra = check_hints(lin, gains, rep.stable)
+        hints = tuple(lines)
+    rep = dataclasses.replace(rep, advice=rep.advice + hints, robustness={
+        **(rep.robustness or {}), **extra, "margins": m, "noise_angle_rms_rad": noise["value_rad"], "noise": noise,
         "robustness_radius": radius["value"], "robustness": radius})
     out = rep.to_json(rig.ball_names)
     out.update({"rig": rig.name, "file": str(path if path is not None else rig.source),
