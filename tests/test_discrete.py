@@ -8,6 +8,7 @@ ball (one filter state and one previous-measurement state per ball, as ``RigCont
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import subprocess
@@ -528,17 +529,24 @@ def _one_ball_rig(tmp_path):
     return p
 
 
-def _reference_poles(rig, K):
-    """z-poles of the independent loop for many gain vectors (Φ is affine in the gains), without the zeros of
-    its non-minimal states (the held command and the previous measurements: 1 + N eigenvalues at z = 0)."""
+def _reference_poles(rig, K, strict=True):
+    """z-poles of the independent loop for many gain vectors (Φ is affine in the gains), without the eigenvalues
+    of its 2N non-minimal states: N + 1 at z = 0 (the held command, the previous measurements) and N − 1 copies
+    of the filter pole a (see test_poles_equal_the_independent_sampled_loop). ``strict=False``: a genuine pole
+    may be as near 0 as those (then one of them stands in for it)."""
     K = np.atleast_2d(K)
-    n_k = K.shape[1]
+    n_k, N = K.shape[1], rig.n_balls
     base = reference_loop(rig, Gains.from_vector(np.zeros(n_k)))
     steps = np.array([reference_loop(rig, Gains.from_vector(np.eye(n_k)[k])) - base for k in range(n_k)])
     z = np.linalg.eigvals(base[None] + np.einsum("mk,kij->mij", K, steps))
     z = np.take_along_axis(z, np.argsort(np.abs(z), axis=1), axis=1)
-    assert np.all(np.abs(z[:, :1 + rig.n_balls]) < 1e-9)
-    return z[:, 1 + rig.n_balls:]
+    assert not strict or np.all(np.abs(z[:, :N + 1]) < 1e-9)
+    z = z[:, N + 1:]
+    c = rig.controller
+    a = c.derivative_filter_s / (c.derivative_filter_s + c.sample_time_s)
+    z = np.take_along_axis(z, np.argsort(np.abs(z - a), axis=1), axis=1)
+    assert np.all(np.abs(z[:, :N - 1] - a) < 1e-6)
+    return z[:, N - 1:]
 
 
 @pytest.mark.slow
@@ -667,3 +675,27 @@ def test_check_hints_for_stable_gains():
     t_max = rep["max_sample_time_s"]
     assert _stable_ref(rig, DESIGN, T=0.999 * t_max) and not _stable_ref(rig, DESIGN, T=1.001 * t_max)
     assert any(f"largest sample time these gains tolerate is {t_max:.4g} s" in a for a in rep["advice"])
+
+
+def test_max_natural_frequency_out_of_reach_is_proved_infeasible():
+    """With the one-sample delay a pole stays near z = 0: the product of the poles (det Φ, affine in the gains)
+    is small over the whole gain box, so a low ω_max is infeasible, with the proof; checked on the corners of
+    the box with the independent loop's poles."""
+    rig = _paper()
+    T = rig.controller.sample_time_s
+    kb = np.tile([2e5, 4e3], 2)                   # the file's gain box
+    corners = np.array([[sk * b for sk, b in zip(signs, kb)] for signs in itertools.product((-1, 1), repeat=4)])
+    prod = np.abs(np.prod(_reference_poles(rig, corners, strict=False), axis=1))
+    most, n = discrete.pole_product_bound(linearise(operating_point(rig)), 2e5, 4e3)
+    assert n == 8 and most == pytest.approx(np.max(prod), rel=1e-6)
+    inside = np.random.default_rng(5).uniform(-1, 1, (200, 4)) * kb
+    assert np.all(np.abs(np.prod(_reference_poles(rig, inside, strict=False), axis=1)) <= most * (1 + 1e-9))
+    w_max = 500.0
+    assert most < math.exp(-n * w_max * T)
+    out = _cli("tune", PROBLEMS / "sun2018-decay.yaml", "--model", "discrete", "--no-simulate", "--starts", "2",
+               "--max-natural-frequency", str(w_max), "--json")
+    assert out.returncode == 3, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "infeasible" and rep["proof"] is True
+    assert rep["certificate"]["max_abs_pole_product"] == pytest.approx(most, rel=1e-9)
+    assert "det Phi(K)" in rep["reason"]

@@ -31,7 +31,7 @@ from .stability import classify_discrete as classify
 
 __all__ = ["MODEL", "DiscreteBasis", "check_discrete", "sampled_plant", "discrete_basis", "closed_loop_matrix",
            "closed_loop_matrices", "classify", "poles_z", "z_to_s", "decay_rate", "min_damping", "analyse",
-           "loop_statespace", "margins", "max_sample_time", "check_hints", "factor_conditions",
+           "loop_statespace", "margins", "max_sample_time", "check_hints", "pole_product_bound", "factor_conditions",
            "scaled_root_measures"]
 
 
@@ -63,6 +63,19 @@ def max_sample_time(lin: LinearModel, gains, *, lo: float = 1e-7, hi: float = 1e
         else:
             t_out = mid
     return t_in
+
+
+def pole_product_bound(lin: LinearModel, kp_bound: float, kd_bound: float) -> tuple[float, int]:
+    """(max over the gain box |kp_j| ≤ kp_bound, |kd_j| ≤ kd_bound of |Π z_i| = |det Φ(K)|, the number n of poles).
+
+    det Φ(K) = (−1)^n p(0) is the constant term of the characteristic polynomial, affine in the gains, so its
+    largest magnitude over the box is |det Φ(0)| + Σ_k |∂det/∂K_k|·bound_k (the slopes from one determinant
+    at each gain's bound). With a one-sample delay det Φ(0) = 0 and the slopes are small: a pole stays near 0.
+    """
+    bounds = np.tile([float(kp_bound), float(kd_bound)], lin.n_balls)
+    Phi = closed_loop_matrices(lin, np.vstack([np.zeros(bounds.size), np.diag(bounds)]))
+    dets = np.linalg.det(Phi)
+    return float(abs(dets[0]) + np.sum(np.abs(dets[1:] - dets[0]))), int(Phi.shape[1])
 
 
 def check_hints(lin: LinearModel, gains, stable: bool) -> tuple[list[str], dict]:

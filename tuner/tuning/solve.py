@@ -206,6 +206,20 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
                             limits={"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason},
                             certificate={"kind": "proof of infeasibility", "proof": "structural limit",
                                          "max_decay_rate_1_s": lim.max_decay, "reason": lim.reason})
+    if problem.model == "discrete" and problem.max_natural_frequency and problem.objective != "survive":
+        # every pole with |ln z| ≤ ω_max T has |z| ≥ e^{−ω_max T}, so |Π z| ≥ e^{−n ω_max T} (survive moves τ: no proof)
+        from ..analysis.discrete import pole_product_bound
+        most, n = pole_product_bound(nominal, problem.kp_bound, problem.kd_bound)
+        need = math.exp(-n * problem.max_natural_frequency * nominal.rig.controller.sample_time_s)
+        if most < need:
+            why = (f"every pole inside |ln z|/T <= w_max = {problem.max_natural_frequency:g} rad/s has |z| >= "
+                   f"exp(-w_max T), so the product of the {n} poles, det Phi(K), must be >= {need:.4g} in magnitude; "
+                   f"det Phi(K) = (-1)^n p(0) is affine in the gains and at most {most:.4g} over the gain box")
+            return TuningResult(status="infeasible", problem=problem, method=method,
+                                reason=f"infeasible (proof: structural limit): {why}",
+                                certificate={"kind": "proof of infeasibility", "proof": "pole product",
+                                             "max_abs_pole_product": most, "required_pole_product": need,
+                                             "poles": n, "reason": why})
     if problem.objective == "center":
         return _center(problem, method)
     if problem.objective == "radius":
