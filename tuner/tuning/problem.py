@@ -41,8 +41,9 @@ STATUS_TABLE = {
                 "simulation unless --no-simulate); the best of the starts, a local optimum unless it reaches the "
                 "structural limit", 0, "of feasibility (the verified design); of global optimality only at the limit"),
     "infeasible": ("no gains can meet the specification", 3,
-                   "always: a structural limit (α ≤ the servo's fixed pole sum / degree, α ≤ ω_max) or an "
-                   "uncontrollable rig, named in the reason; an infeasible LMI or NLP is never taken as one"),
+                   "always: a structural limit (α ≤ the servo's fixed pole sum / degree, α ≤ ω_max; on the "
+                   "sampled loop the pole product under ω_max) or an uncontrollable rig, named in the reason; an "
+                   "infeasible LMI or NLP is never taken as one"),
     "no_solution_found": ("the budget of starts (or the LMI) ended without a verified design; the specification "
                           "may still be attainable (more --starts, another --method or --formulation)", 3, "never"),
     "solver_failure": ("the solver failed (IPOPT error or iteration limit on every start, an inaccurate conic "
