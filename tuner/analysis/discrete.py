@@ -207,7 +207,8 @@ def _acos_squared(c, e, ops):
     forms; c < −1 (a negative real pair) is held at π². Entries may be CasADi expressions (``ops=casadi``).
     """
     series = 0.0
-    e_in = ops.fmin(ops.fmax(e, -_ACOS2_SERIES_RANGE), _ACOS2_SERIES_RANGE)     # (used only in range)
+    # kept finite outside its range (where it is not used); the clamp is wider, so no kink where it is used
+    e_in = ops.fmin(ops.fmax(e, -1.5 * _ACOS2_SERIES_RANGE), 1.5 * _ACOS2_SERIES_RANGE)
     for k in reversed(_ACOS2_SERIES):
         series = (series + k) * e_in
     if ops is np:
@@ -216,7 +217,9 @@ def _acos_squared(c, e, ops):
             far = np.where(c < 1, np.arccos(np.clip(c, -1.0, 1.0)) ** 2, -np.arccosh(np.maximum(c, 1.0)) ** 2)
         out = np.where(np.abs(1 - c) <= _ACOS2_SERIES_RANGE, series, far)
         return float(out) if out.ndim == 0 else out
-    far = ops.if_else(c < 1, ops.acos(ops.fmin(ops.fmax(c, -1.0), 1.0)) ** 2, -ops.acosh(ops.fmax(c, 1.0)) ** 2)
+    # nested so that no selected branch differentiates acos at ±1 or acosh at 1 (inf · 0 would give NaN)
+    inner = ops.if_else(c > -1, ops.acos(ops.fmin(ops.fmax(c, -1.0), 1.0)) ** 2, math.pi ** 2)
+    far = ops.if_else(c < 1, inner, -ops.acosh(ops.fmax(c, 1.0)) ** 2)
     return ops.if_else(ops.fabs(1 - c) <= _ACOS2_SERIES_RANGE, series, far)
 
 
