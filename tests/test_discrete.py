@@ -699,3 +699,23 @@ def test_max_natural_frequency_out_of_reach_is_proved_infeasible():
     assert rep["status"] == "infeasible" and rep["proof"] is True
     assert rep["certificate"]["max_abs_pole_product"] == pytest.approx(most, rel=1e-9)
     assert "det Phi(K)" in rep["reason"]
+
+
+def test_natural_frequency_conditions_are_smooth_where_roots_turn_complex():
+    """The NLP's entries (CasADi) equal the numpy ones and have finite derivatives that match finite differences
+    through b² = 4c (a double real root turning into a complex pair) and at a negative real pair."""
+    import casadi as ca
+    b, c = ca.SX.sym("b"), ca.SX.sym("c")
+    h, radius = 0.05, 3.0
+    e = ca.vertcat(*discrete.factor_conditions([1.0, b, c], h=h, radius=radius, ops=ca)["natural_frequency"])
+    F = ca.Function("F", [b, c], [e, ca.jacobian(e, ca.vertcat(b, c))])
+    for bb, cc in [(2.0, 1.0), (2.0, 1.0 + 1e-12), (2.0, 1.0 - 1e-12), (3.0, 2.25), (1.0, 5.0), (4.0, 1.0),
+                   (-90.0, 2000.0)]:
+        val, jac = (np.array(x) for x in F(bb, cc))
+        assert np.all(np.isfinite(val)) and np.all(np.isfinite(jac)), (bb, cc)
+        np.testing.assert_allclose(val.ravel(), discrete.factor_conditions([1.0, bb, cc], h=h, radius=radius)
+                                   ["natural_frequency"], rtol=1e-12, atol=1e-12)
+        d = 1e-6
+        fd = np.column_stack([(np.array(F(bb + d, cc)[0]) - np.array(F(bb - d, cc)[0])).ravel() / (2 * d),
+                              (np.array(F(bb, cc + d)[0]) - np.array(F(bb, cc - d)[0])).ravel() / (2 * d)])
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6)
