@@ -665,7 +665,7 @@ def test_check_hints_when_the_gains_are_wrong_whatever_the_sample_time():
     assert rep["max_sample_time_s"] is None
     for T in (1e-7, 1e-6, 1e-5):
         assert not _stable_ref(rig, gains, T=T)
-    assert any("every sample time" in a and "change the gains" in a for a in rep["advice"])
+    assert any("also at a sample time of 1e-07 s" in a and "change the gains" in a for a in rep["advice"])
 
 
 def test_check_hints_for_stable_gains():

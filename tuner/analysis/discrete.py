@@ -102,19 +102,27 @@ def check_hints(lin: LinearModel, gains, stable: bool) -> tuple[list[str], dict]
             failed = ", ".join(c.name for c in full.conditions if not c.ok)
             lines.append(f"the continuous full model calls them unstable too (spectral abscissa {sa:.4g} 1/s; "
                          f"failed: {failed}; `tuner check --model full` for its conditions)")
+    where = "filter and delay of the file; the search doubles T from 1e-07 s, then bisects"
     if t_max is None:
-        lines.append("unstable at every sample time tried down to 1e-07 s (filter and delay of the file): change "
-                     "the gains, not the sample time")
+        lines.append(f"stable at the file's T = {T:g} s but not at 1e-07 s: the stable sample times do not reach "
+                     f"down to 0 here" if stable else
+                     "unstable also at a sample time of 1e-07 s, near the continuous limit (filter and delay of the "
+                     "file): change the gains, not the sample time")
     elif t_max >= 0.1:
-        lines.append("stable at every sample time tried from 1e-07 s up to 0.1 s (filter and delay of the file)")
-    elif stable or t_max >= T:
+        lines.append(f"stable at every sample time the search tried up to 0.1 s ({where})")
+    elif stable and t_max >= T:
         lines.append(f"the largest sample time these gains tolerate is {t_max:.4g} s ({t_max / T:.3g}× the file's "
-                     f"T = {T:g} s; filter and delay of the file)" + ("" if stable else
-                     ": yet unstable at T, so the stable sample times are not one interval here"))
-    else:
+                     f"T = {T:g} s; {where})")
+    elif stable:
+        lines.append(f"stable at the file's T = {T:g} s, but the search lost stability above {t_max:.4g} s: the "
+                     f"stable sample times are not one interval here ({where})")
+    elif t_max < T:
         lines.append(f"these gains tolerate sample times up to {t_max:.4g} s only ({t_max / T:.3g}× the file's "
-                     f"T = {T:g} s; filter and delay of the file): sample faster than that, or retune on the "
-                     f"sampled loop (`tuner tune --model discrete`)")
+                     f"T = {T:g} s; {where}): sample faster than that, or retune on the sampled loop "
+                     f"(`tuner tune --model discrete`)")
+    else:
+        lines.append(f"stable up to {t_max:.4g} s as far as the search went, yet unstable at the file's T = {T:g} s: "
+                     f"the stable sample times are not one interval here ({where})")
     return lines, {"max_sample_time_s": t_max,
                    "full_model": {"stable": full.stable, "spectral_abscissa_1_s": sa}}
 

@@ -211,7 +211,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         from ..analysis.discrete import pole_product_bound
         most, n = pole_product_bound(nominal, problem.kp_bound, problem.kd_bound)
         need = math.exp(-n * problem.max_natural_frequency * nominal.rig.controller.sample_time_s)
-        if most < need:
+        if most * (1 + 1e-6) < need:          # (a margin for the rounding of the determinants)
             why = (f"every pole inside |ln z|/T <= w_max = {problem.max_natural_frequency:g} rad/s has |z| >= "
                    f"exp(-w_max T), so the product of the {n} poles, det Phi(K), must be >= {need:.4g} in magnitude; "
                    f"det Phi(K) = (-1)^n p(0) is affine in the gains and at most {most:.4g} over the gain box")
