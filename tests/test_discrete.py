@@ -8,6 +8,7 @@ ball (one filter state and one previous-measurement state per ball, as ``RigCont
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import subprocess
@@ -24,7 +25,7 @@ from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import ControllerSpec
 from tuner.model.closed_loop import Gains
 
-from conftest import PROBLEMS, random_gains, rigs
+from conftest import PROBLEMS, placed_gains, random_gains, rigs
 
 DESIGN = (-3372.39, -36.9985, 4125.44, 40.191)    # the issue's gains (the default tune of sun2018)
 
@@ -141,15 +142,57 @@ def test_classify_agrees_with_batched_eigenvalues():
     rho = np.max(np.abs(np.linalg.eigvals(Phis)), axis=1)
     T = rig.controller.sample_time_s
     for alpha in (-10.0, 0.0, 10.0, 20.0):
-        got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K)
-        want = rho < math.exp(-alpha * T)
-        near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
-        assert np.all((got == want) | near)
-        assert 0 < want.sum() < len(want)
+        for engine in ("numpy", "numba"):      # (400 points: "auto" runs numpy; the compiled kernel too)
+            got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K, engine=engine)
+            want = rho < math.exp(-alpha * T)
+            near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
+            assert np.all((got == want) | near)
+            assert 0 < want.sum() < len(want)
     # the batch matrices are the one-at-a-time ones
     M = discrete.closed_loop_matrices(lin, K[:5])
     for k, m in zip(K[:5], M):
         assert np.allclose(m, discrete.closed_loop_matrix(lin, Gains.from_vector(k)), rtol=1e-13, atol=1e-13)
+
+
+@settings(max_examples=30)
+@given(rigs(servo=True, controller=True, damping=True), st.integers(0, 2 ** 32 - 1), st.sampled_from([0.0, 15.0]))
+def test_compiled_classifier_gives_the_numpy_verdicts(rig, seed, alpha):
+    """The kernel (every degree 5 … 10: N = 1 … 4, D = 0, 1) against the numpy path, point by point, on gains
+    spread across the stability boundary, a block boundary (64) and chunk boundary (8192) included; and
+    the degenerate points: NaN gains, a leading coefficient ≤ 0."""
+    lin = linearise(operating_point(rig))
+    basis = discrete.discrete_basis(lin, decay_rate=alpha)
+    rng = np.random.default_rng(seed)
+    w0 = math.sqrt(float(np.max(lin.a)))
+    g = placed_gains(lin, -w0 * (1 + 0.1 * np.arange(2 * lin.n_balls))).vector     # often stable, not always
+    K = g * (1 + 0.3 * rng.standard_normal((8192 + 77, g.size)))
+    K[:50] = rng.standard_normal((50, g.size)) * np.abs(g) * 30           # far out: many with c_0 ≤ 0
+    K[50, 0] = np.nan
+    K[51] = 0.0
+    want = discrete.classify(basis, K, engine="numpy")
+    got = discrete.classify(basis, K, engine="numba")
+    assert np.array_equal(got, want)
+    assert np.array_equal(discrete.classify(basis, K), want)                # auto: the kernel at this size
+    assert np.array_equal(discrete.classify(basis, K[:100], engine="numba"), want[:100])
+    assert not got[50]
+
+
+@pytest.mark.parametrize("D,tau", [(1, 5e-3), (0, 5e-3), (1, 0.0)])
+@pytest.mark.parametrize("alpha", [0.0, 25.0])
+def test_compiled_classifier_on_the_paper_rig(D, tau, alpha):
+    """The benchmark's points (the issue's design perturbed by 1 %: about half stable) on three controllers."""
+    rig = dataclasses.replace(_paper(), controller=ControllerSpec(1e-4, tau, D))
+    basis = discrete.discrete_basis(linearise(operating_point(rig)), decay_rate=alpha)
+    K = np.asarray(DESIGN) * (1 + 0.01 * np.random.default_rng(1).standard_normal((100_000, 4)))
+    want = discrete.classify(basis, K, engine="numpy")
+    assert 0.005 < want.mean() < 0.995          # (hundreds of points of each verdict)
+    assert np.array_equal(discrete.classify(basis, K, engine="numba"), want)
+
+
+def test_classify_engine_is_checked():
+    lin = linearise(operating_point(_paper()))
+    with pytest.raises(tuner.TunerInputError, match="engine"):
+        discrete.classify(discrete.discrete_basis(lin), np.asarray(DESIGN)[None], engine="fortran")
 
 
 def test_done_when_figure_and_check_cli():
@@ -444,3 +487,235 @@ def test_zplane_plot_is_written(tmp_path):
     out = plot_zplane(lin, {"default": Gains.from_vector(DESIGN)}, tmp_path / "z.png", min_decay=20.0,
                       min_damping=0.3)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# ---------------------------------------------------------------- ω_max: |s| ≤ ω_max mapped by s = ln(z)/T
+@settings(max_examples=400)
+@given(re=st.floats(-4, 4), im=st.floats(0, 4), re2=st.floats(-4, 4), real=st.booleans(),
+       radius=st.floats(0.1, 6), h=st.sampled_from([1e-3, 0.05, 0.3, 0.6, 1.5]))
+def test_natural_frequency_conditions_are_the_mapped_disc(re, im, re2, real, radius, h):
+    """|ln z| ≤ ω_max T per factor: exact for complex pairs and positive real roots (either side of the change
+    from one to the other), and a negative real z (|ln z| ≥ π) is refused."""
+    roots = np.array([re, re2]) if real else np.array([re + 1j * im, re - 1j * im])
+    u = roots * h
+    assume(np.all(np.abs(np.abs(u) - 1) > 1e-6))
+    f = list(np.real(np.poly(roots)))
+    z = _z_of(f, h)
+    R = 2 * h * radius            # ω_max T, ω = 1
+    worst = float(np.max(np.abs(np.log(z.astype(complex)))))
+    ok = all(x >= 0 for x in discrete.factor_conditions(f, h=h, radius=radius)["natural_frequency"])
+    negative = bool(np.any((np.abs(z.imag) < 1e-6 * np.abs(z)) & (z.real < 0)))
+    if negative:
+        assume(abs(z[0] - z[1]) > 1e-6 * abs(z[0]))     # (a double negative root is the boundary 1 + cos φ = 0)
+        assert not ok
+    elif abs(worst - R) > 1e-7 * max(R, 1.0):
+        assert ok == (worst <= R), (z, worst, R)
+    zl = _z_of([1.0, -re], h)[0]
+    lin_ok = all(x >= 0 for x in discrete.factor_conditions([1.0, -re], h=h, radius=radius)["natural_frequency"])
+    if zl.real < 0:
+        assert not lin_ok
+    elif abs(abs(math.log(zl.real)) - R) > 1e-9:
+        assert lin_ok == (abs(math.log(zl.real)) <= R)
+
+
+def _one_ball_rig(tmp_path):
+    """The paper's left ball alone, with no computation delay (so no pole near z = 0): 2 gains, 5 states."""
+    import yaml
+    data = yaml.safe_load((PROBLEMS / "sun2018-decay.yaml").read_text())
+    data["balls"] = data["balls"][:1]
+    data["controller"]["computation_delay_samples"] = 0
+    p = tmp_path / "one.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _reference_poles(rig, K, strict=True):
+    """z-poles of the independent loop for many gain vectors (Φ is affine in the gains), without the eigenvalues
+    of its 2N non-minimal states: N + 1 at z = 0 (the held command, the previous measurements) and N − 1 copies
+    of the filter pole a (see test_poles_equal_the_independent_sampled_loop). ``strict=False``: a genuine pole
+    may be as near 0 as those (then one of them stands in for it)."""
+    K = np.atleast_2d(K)
+    n_k, N = K.shape[1], rig.n_balls
+    base = reference_loop(rig, Gains.from_vector(np.zeros(n_k)))
+    steps = np.array([reference_loop(rig, Gains.from_vector(np.eye(n_k)[k])) - base for k in range(n_k)])
+    z = np.linalg.eigvals(base[None] + np.einsum("mk,kij->mij", K, steps))
+    z = np.take_along_axis(z, np.argsort(np.abs(z), axis=1), axis=1)
+    assert not strict or np.all(np.abs(z[:, :N + 1]) < 1e-9)
+    z = z[:, N + 1:]
+    c = rig.controller
+    a = c.derivative_filter_s / (c.derivative_filter_s + c.sample_time_s)
+    z = np.take_along_axis(z, np.argsort(np.abs(z - a), axis=1), axis=1)
+    assert np.all(np.abs(z[:, :N - 1] - a) < 1e-6)
+    return z[:, N - 1:]
+
+
+@pytest.mark.slow
+def test_tune_with_max_natural_frequency_on_the_sampled_loop(tmp_path):
+    """ω_max = 250 rad/s below the free optimum's 320: met by every z-pole (|ln z|/T of an independent loop), active,
+    and no point of a grid over the whole gain box (log-spaced, then refined) is feasible and better."""
+    path = _one_ball_rig(tmp_path)
+    free = json.loads(_cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "4", "--json").stdout)
+    out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "4", "--json",
+               "--max-natural-frequency", "250")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "optimal" and rep["spec"]["max_natural_frequency_rad_s"] == 250
+    rig = tuner.load_rig(path)
+    T = rig.controller.sample_time_s
+    s_free = np.log(_reference_poles(rig, np.array(free["gains"])).astype(complex)) / T
+    assert np.max(np.abs(s_free)) > 300                     # the bound is needed
+    s = np.log(_reference_poles(rig, np.array(rep["gains"]))[0].astype(complex)) / T
+    assert np.max(np.abs(s)) <= 250 * (1 + 1e-6)
+    assert np.max(np.abs(s)) >= 250 * (1 - 1e-4)           # and active
+    assert rep["max_natural_frequency_rad_s"] == pytest.approx(np.max(np.abs(s)), rel=1e-8)
+    assert rep["decay_rate"] == pytest.approx(-np.max(s.real), rel=1e-8)
+    assert rep["decay_rate"] < free["decay_rate"] - 1
+
+    lin = linearise(operating_point(rig))
+    ratio = float(lin.b[0] / lin.a[0])
+
+    def value(K):
+        s = np.log(_reference_poles(rig, K).astype(complex)) / T
+        decay = -np.max(s.real, axis=1)
+        feasible = ((decay > 0) & (np.min(-s.real / np.abs(s), axis=1) >= 0.3) & (np.max(np.abs(s), axis=1) <= 250)
+                    & (np.abs(ratio * K[:, 0] / (1 - ratio * K[:, 0])) <= 50)
+                    & (np.abs(K[:, 0]) <= 2e5) & (np.abs(K[:, 1]) <= 4e3))
+        return np.where(feasible, decay, -np.inf)
+
+    def axis(hi, n):
+        side = np.logspace(-2, math.log10(hi), n)
+        return np.concatenate([-side[::-1], [0.0], side])
+
+    kp, kd = np.meshgrid(axis(2e5, 300), axis(4e3, 300), indexing="ij")
+    K = np.stack([kp.ravel(), kd.ravel()], axis=1)
+    v = value(K)
+    best = K[int(np.argmax(v))]
+    assert np.isfinite(v.max())
+    for it in range(5):
+        g = np.linspace(-1, 1, 161)
+        span = np.abs(best) * 0.2 / 3 ** it
+        kp, kd = np.meshgrid(best[0] + span[0] * g, best[1] + span[1] * g, indexing="ij")
+        K = np.stack([kp.ravel(), kd.ravel()], axis=1)
+        v = value(K)
+        best = K[int(np.argmax(v))]
+    assert v.max() <= rep["decay_rate"] * (1 + 1e-4)
+    assert v.max() >= rep["decay_rate"] * (1 - 1e-2)       # the grid reached the optimum's neighbourhood
+
+
+def test_max_natural_frequency_on_the_sampled_loop_is_no_longer_refused(tmp_path):
+    path = _one_ball_rig(tmp_path)
+    out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--starts", "2", "--json",
+               "--max-natural-frequency", "300")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "optimal" and rep["max_natural_frequency_rad_s"] <= 300 * (1 + 1e-6)
+    for bad in ("0", "-250", "nan"):
+        out = _cli("tune", path, "--model", "discrete", "--no-simulate", "--max-natural-frequency=" + bad)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, (bad, out.stderr)
+        assert "max_natural_frequency" in out.stderr
+
+
+# ---------------------------------------------------------------- check: the hints of the sampled loop
+def _check_json(gains):
+    out = _cli("check", PROBLEMS / "sun2018.yaml", "--gains=" + ",".join(map(str, gains)), "--json")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["model"] == "discrete"          # the default with a controller section
+    return rep
+
+
+def _stable_ref(rig, gains, T=None):
+    return bool(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(gains), T=T)))) < 1)
+
+
+def test_check_hints_when_sampling_destabilises():
+    """BAD: stable on the Padé model, not sampled. The hints say so and give the largest sample time it
+    tolerates, bracketed by the independent loop."""
+    from tuner.model.closed_loop import closed_loop_matrix
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(BAD)
+    assert not rep["stable"] and not _stable_ref(rig, BAD)
+    lin = linearise(operating_point(rig))
+    pade = float(np.max(np.linalg.eigvals(closed_loop_matrix(lin, Gains.from_vector(BAD), "full")).real))
+    assert pade < 0 and rep["full_model"]["stable"] is True
+    assert rep["full_model"]["spectral_abscissa_1_s"] == pytest.approx(pade, rel=1e-6)
+    assert any("full model" in a and "calls these gains stable" in a for a in rep["advice"])
+    t_max = rep["max_sample_time_s"]
+    T = rig.controller.sample_time_s
+    assert 0.9 * T < t_max < T
+    assert _stable_ref(rig, BAD, T=0.999 * t_max) and not _stable_ref(rig, BAD, T=1.001 * t_max)
+    assert any(f"{t_max:.4g} s only" in a and "sample faster" in a for a in rep["advice"])
+    # the failed w-plane condition is named, as the continuous models name theirs
+    failed = [c["name"] for c in rep["conditions"] if not c["ok"]]
+    assert failed and all(any(a.startswith(f"{n} = ") for a in rep["advice"]) for n in failed)
+
+
+def test_check_hints_when_the_gains_are_wrong_whatever_the_sample_time():
+    """kp1 of the wrong sign: the ideal-actuator conditions that fail (as `check --model full` prints them),
+    unstable on full too, and at every sample time."""
+    gains = (-DESIGN[0],) + DESIGN[1:]
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(gains)
+    assert not rep["stable"] and not _stable_ref(rig, gains)
+    full = json.loads(_cli("check", PROBLEMS / "sun2018.yaml", "--gains=" + ",".join(map(str, gains)),
+                           "--model", "full", "--json").stdout)
+    ideal_lines = [a for a in full["advice"] if "ideal-model value" in a]
+    assert ideal_lines and all(a in rep["advice"] for a in ideal_lines)
+    assert rep["full_model"]["stable"] is False and full["stable"] is False
+    assert rep["max_sample_time_s"] is None
+    for T in (1e-7, 1e-6, 1e-5):
+        assert not _stable_ref(rig, gains, T=T)
+    assert any("also at a sample time of 1e-07 s" in a and "change the gains" in a for a in rep["advice"])
+
+
+def test_check_hints_for_stable_gains():
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    rep = _check_json(DESIGN)
+    assert rep["stable"] and rep["full_model"]["stable"] is True
+    t_max = rep["max_sample_time_s"]
+    assert _stable_ref(rig, DESIGN, T=0.999 * t_max) and not _stable_ref(rig, DESIGN, T=1.001 * t_max)
+    assert any(f"largest sample time these gains tolerate is {t_max:.4g} s" in a for a in rep["advice"])
+
+
+def test_max_natural_frequency_out_of_reach_is_proved_infeasible():
+    """With the one-sample delay a pole stays near z = 0: the product of the poles (det Φ, affine in the gains)
+    is small over the whole gain box, so a low ω_max is infeasible, with the proof; checked on the corners of
+    the box with the independent loop's poles."""
+    rig = _paper()
+    T = rig.controller.sample_time_s
+    kb = np.tile([2e5, 4e3], 2)                   # the file's gain box
+    corners = np.array([[sk * b for sk, b in zip(signs, kb)] for signs in itertools.product((-1, 1), repeat=4)])
+    prod = np.abs(np.prod(_reference_poles(rig, corners, strict=False), axis=1))
+    most, n = discrete.pole_product_bound(linearise(operating_point(rig)), 2e5, 4e3)
+    assert n == 8 and most == pytest.approx(np.max(prod), rel=1e-6)
+    inside = np.random.default_rng(5).uniform(-1, 1, (200, 4)) * kb
+    assert np.all(np.abs(np.prod(_reference_poles(rig, inside, strict=False), axis=1)) <= most * (1 + 1e-9))
+    w_max = 500.0
+    assert most < math.exp(-n * w_max * T)
+    out = _cli("tune", PROBLEMS / "sun2018-decay.yaml", "--model", "discrete", "--no-simulate", "--starts", "2",
+               "--max-natural-frequency", str(w_max), "--json")
+    assert out.returncode == 3, out.stderr
+    rep = json.loads(out.stdout)
+    assert rep["status"] == "infeasible" and rep["proof"] is True
+    assert rep["certificate"]["max_abs_pole_product"] == pytest.approx(most, rel=1e-9)
+    assert "det Phi(K)" in rep["reason"]
+
+
+def test_natural_frequency_conditions_are_smooth_where_roots_turn_complex():
+    """The NLP's entries (CasADi) equal the numpy ones and have finite derivatives that match finite differences
+    through b² = 4c (a double real root turning into a complex pair) and at a negative real pair."""
+    import casadi as ca
+    b, c = ca.SX.sym("b"), ca.SX.sym("c")
+    h, radius = 0.05, 3.0
+    e = ca.vertcat(*discrete.factor_conditions([1.0, b, c], h=h, radius=radius, ops=ca)["natural_frequency"])
+    F = ca.Function("F", [b, c], [e, ca.jacobian(e, ca.vertcat(b, c))])
+    for bb, cc in [(2.0, 1.0), (2.0, 1.0 + 1e-12), (2.0, 1.0 - 1e-12), (3.0, 2.25), (1.0, 5.0), (4.0, 1.0),
+                   (-90.0, 2000.0)]:
+        val, jac = (np.array(x) for x in F(bb, cc))
+        assert np.all(np.isfinite(val)) and np.all(np.isfinite(jac)), (bb, cc)
+        np.testing.assert_allclose(val.ravel(), discrete.factor_conditions([1.0, bb, cc], h=h, radius=radius)
+                                   ["natural_frequency"], rtol=1e-12, atol=1e-12)
+        d = 1e-6
+        fd = np.column_stack([(np.array(F(bb + d, cc)[0]) - np.array(F(bb - d, cc)[0])).ravel() / (2 * d),
+                              (np.array(F(bb, cc + d)[0]) - np.array(F(bb, cc - d)[0])).ravel() / (2 * d)])
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6)

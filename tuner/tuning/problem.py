@@ -41,8 +41,9 @@ STATUS_TABLE = {
                 "simulation unless --no-simulate); the best of the starts, a local optimum unless it reaches the "
                 "structural limit", 0, "of feasibility (the verified design); of global optimality only at the limit"),
     "infeasible": ("no gains can meet the specification", 3,
-                   "always: a structural limit (α ≤ the servo's fixed pole sum / degree, α ≤ ω_max) or an "
-                   "uncontrollable rig, named in the reason; an infeasible LMI or NLP is never taken as one"),
+                   "always: a structural limit (α ≤ the servo's fixed pole sum / degree, α ≤ ω_max; on the "
+                   "sampled loop the pole product under ω_max) or an uncontrollable rig, named in the reason; an "
+                   "infeasible LMI or NLP is never taken as one"),
     "no_solution_found": ("the budget of starts (or the LMI) ended without a verified design; the specification "
                           "may still be attainable (more --starts, another --method or --formulation)", 3, "never"),
     "solver_failure": ("the solver failed (IPOPT error or iteration limit on every start, an inaccurate conic "
@@ -471,9 +472,5 @@ def _validate(p: TuningProblem) -> None:
         if p.formulation == "routh":
             raise TunerInputError("--formulation", "formulation", "routh is continuous-time only; --model discrete "
                                   "uses the factored formulation (auto or factor)", p.formulation)
-        if p.max_natural_frequency:
-            raise TunerInputError("tuning", "max_natural_frequency_rad_s", "is not supported with --model discrete "
-                                  "yet (the z-plane image of |s| <= w_max is not a polynomial region)",
-                                  p.max_natural_frequency)
     if p.model != "ideal" and p.rig.servo is None and p.model == "servo":
         raise TunerInputError(p.rig.source, "servo", "is required for --model servo", show_value=False)
