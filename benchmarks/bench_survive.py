@@ -85,7 +85,8 @@ def main() -> None:
     linear_peaks(rig, DESIGN)
     t_lin = time.perf_counter() - t
     same = env.entries() == env_np.entries()
-    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}, {a.phases} phases): compiled {t_nb:.2f} s wall (median of "
+    print(f"full envelope ({len(env.cases)} cases, tolerance {a.tolerance:g}, {a.phases} phases): compiled "
+          f"{t_nb:.2f} s wall (median of "
           f"{a.repeat}), numpy {t_np:.2f} s (median of {a.numpy_repeat}), ratio {t_np / t_nb:.1f}x; envelopes "
           f"{'identical' if same else 'DIFFERENT'}; {env.rounds} rounds, {env.trials_simulated} trials, "
           f"{env.trial_seconds:g} simulated trial-seconds ({env.duration_s:g} s each at "

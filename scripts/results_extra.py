@@ -439,7 +439,7 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
     d = ic["by_phases"][P]
     pockets = [(r, x) for r in d["rows"] for x in r["independent_failing_below_max_m"]]
     above = [(r, x) for r in d["rows"] for x in r["independent_survived_above_failing_m"]]
-    L += [f"Rest jitter (largest of 8 rest runs): independent "
+    L += ["Rest jitter (largest of 8 rest runs): independent "
           + ", ".join(f"{n} {_um(v)}" for n, v in d["independent_rest_jitter_m"].items()) + "; tuner "
           + ", ".join(f"{n} {_um(v)}" for n, v in d["tuner_rest_jitter_m"].items()) + "; the rest band of both is "
           + ", ".join(f"{n} {_um(v)}" for n, v in d["independent_rest_band_m"].items())

@@ -357,7 +357,8 @@ def test_phases_every_phase_survives_below_the_limit_and_one_fails_at_it(paper_r
     e = env.entries()[0]
     assert env.phases == P and e["converged"]
     jit = np.array([env.rest[0]["rest_jitter_m"][n] for n in paper_rig.ball_names])
-    band = np.maximum(3 * jit, max(0.05 * float(np.min(equilibrium_gaps(paper_rig))), 10 * paper_rig.sensor.resolution_m))
+    floor = max(0.05 * float(np.min(equilibrium_gaps(paper_rig))), 10 * paper_rig.sensor.resolution_m)
+    band = np.maximum(3 * jit, floor)
     for value, survives in ((e["max_magnitude"], True), (e["failing_magnitude"], False)):
         r = _phase_run(paper_rig, value, P)
         ok = r.levitated & np.all(r.extras["final_span_per_ball_m"] <= band, axis=1)

@@ -214,6 +214,10 @@ def _print_tune(rep: dict) -> None:
         print("survives (worst case, each ball, both signs): " + ", ".join(
             f"{k} {e['max_magnitude']:.3g} {e['unit']} ({e['ball']} {e['sign']}: {e['failure_mode']}, {e['bound_by']})"
             for k, e in surv["worst"].items() if e["max_magnitude"] is not None))
+        for e in surv.get("below_spec") or []:
+            print(f"  below the file's specification: {e['kind']} on {e['ball']} {e['sign']} survives only up to "
+                  f"{e['max_magnitude']:.3g} {e['unit']} (a failure at {e['failing_magnitude']:.3g} {e['unit']}), "
+                  f"under the {e['spec_magnitude']:.3g} {e['unit']} of tuning.disturbances")
     st = rep.get("solver_stats") or {}
     if sp["objective"] == "survive" and "generations" in st:
         print(f"search: {st.get('evaluations')} candidates ({st.get('candidates_simulated')} simulated) in "

@@ -442,12 +442,26 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     r = res[0]
     survival = {"kinds": list(kinds), "objective": float(vv[i]),
                 "worst": {k: e for k, e in env.worst(i).items()},
-                "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance}
+                "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance, "phases": env.phases,
+                "below_spec": below_spec(rig, env.entries(i))}
     return replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats,
                    metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival},
                    certificate={**r.certificate, "survival": {
                        "envelope_tolerance": tolerance, "duration_s": env.duration_s,
                        "constraints": [c.label() for c in constraints]}})
+
+
+def below_spec(rig, entries) -> list[dict]:
+    """The envelope entries whose limit is below the magnitude ``tuning.disturbances`` asks of their kind and ball:
+    a failure was found at a smaller magnitude than the specification's, even when the runs at exactly the
+    specification's magnitude survive (survival is not monotone near the edge)."""
+    out = []
+    for d in rig.tuning.disturbances:
+        for e in entries:
+            if e["kind"] == d.kind and (d.ball == "each" or e["ball"] == d.ball) and e["max_magnitude"] is not None \
+                    and e["max_magnitude"] < d.magnitude:
+                out.append({**e, "spec_magnitude": d.magnitude})
+    return out
 
 
 def _best_reached(history) -> str:
