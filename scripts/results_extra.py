@@ -270,11 +270,32 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      "failures": dict(Counter(x["failure"].split(":")[0] for x in runs if x["failure"])),
                      "largest_survived": largest, "wall_time_s": time.perf_counter() - t0}
     res["wall_time_s"]["step60"] = res["step60"]["wall_time_s"]
+    res["kick_bound"] = kick_bounds(rigs, res["designs"])
     res["independent_check"] = independent_check(problems, use.get(SHIPPED), rigs.get("sun2018"), tolerance,
                                                  kinds=independent_kinds, phases=independent_phases)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
+
+
+def kick_bounds(rigs: dict, designs: dict) -> list[dict]:
+    """Per design and ball: the reference step at which the first command's derivative kick alone reaches the
+    servo's speed limit, ω_max·J / (kd3·|kp_j|) (a step Δr moves the command by kp_j·Δr at once, and the servo's
+    derivative on the error turns that into Δθ̇ = (kd3/J)·kp_j·Δr), beside the simulated reference limit."""
+    out = []
+    for n, d in designs.items():
+        rig = rigs[d["rig"]]
+        sv = rig.servo
+        if sv is None or sv.derivative_on != "error" or not math.isfinite(sv.max_speed_rad_s):
+            continue
+        for j, b in enumerate(rig.ball_names):
+            kp = abs(d["gains"][2 * j])
+            lims = [e["max_magnitude"] for e in d["entries"] if e["kind"] == "reference" and e["ball"] == b
+                    and e["max_magnitude"] is not None]
+            out.append({"design": n, "rig": d["rig"], "ball": b, "kp_rad_per_m": kp,
+                        "kick_bound_m": sv.max_speed_rad_s * sv.inertia_kg_m2 / (sv.kd3_N_m_s_per_rad * kp),
+                        "reference_limit_m": min(lims) if lims else None})
+    return out
 
 
 def _independent_module():
@@ -557,6 +578,18 @@ def render_survival(s: dict) -> str:
     for v in st60["largest_survived"].values():
         L.append(f"| {v['rig']} | {v['kind']} | {v['ball']} | `{v['design']}` | {_um(v['max_magnitude_both_signs'])} | "
                  f"{v['sign']} | {v['failure_mode']} | {v['bound_by']} |")
+    kb = s.get("kick_bound") or []
+    if kb:
+        L += ["", "## The reference step against the servo's speed limit", "",
+              "A reference step Δr on ball j moves the command by kp_j·Δr at once; the servo's derivative on the "
+              "error turns that into a speed kick (kd3/J)·kp_j·Δr, so the kick alone reaches the speed limit at "
+              "Δr = ω_max·J/(kd3·|kp_j|). Beside it the simulated reference limit (worse sign):", "",
+              "| design | rig | ball | kp [rad/m] | kick bound | simulated reference limit | limit / bound |",
+              "|---|---|---|---|---|---|---|"]
+        for r in kb:
+            ratio = r["reference_limit_m"] / r["kick_bound_m"] if r["reference_limit_m"] is not None else None
+            L.append(f"| `{r['design']}` | {r['rig']} | {r['ball']} | {_g(r['kp_rad_per_m'], '.4g')} | "
+                     f"{_um(r['kick_bound_m'])} | {_um(r['reference_limit_m'])} | {_g(ratio)} |")
     L += render_independent(s["independent_check"])
     L += ["", "## How far to trust this", "",
           "- Near its limit the survived set is not an interval: the disturbance meets the quantisation limit "
