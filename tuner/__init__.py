@@ -16,7 +16,7 @@ The stages, in pipeline order (each folder's ``__init__`` says what it holds): :
 robustness, region), :mod:`tuner.rigside` (the discrete control law that runs on the rig),
 :mod:`tuner.sim` (nonlinear simulation, Monte Carlo, survival), :mod:`tuner.tuning` (problem,
 solve, backends), :mod:`tuner.export` (the controller file), :mod:`tuner.report` (plots and report
-builders) and :mod:`tuner.cli`. docs/api.md lists the public API.
+builders), :mod:`tuner.study` (design studies on Dask) and :mod:`tuner.cli`. docs/api.md lists the public API.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ __version__ = "0.1.0"
 
 _LAZY_NAMES = ("tune", "problem_from_rig", "TuningProblem", "TuningResult", "simulate", "controller_config",
                 "monte_carlo", "Step", "validate_design", "survival_envelope", "build_export", "write_export",
-                "verify_file", "read_controller", "export")
+                "verify_file", "read_controller", "export", "run_study", "load_study")
 
 __all__ = [
     "GainsError", "ParameterError", "TunerError", "TunerInputError", "UncontrollableError",
@@ -51,6 +51,7 @@ _LAZY = {
     "survival_envelope": ("sim.survival", "survival_envelope"),
     "build_export": ("export", "build_export"), "write_export": ("export", "write_export"),
     "verify_file": ("export", "verify_file"), "read_controller": ("export", "read_controller"),
+    "run_study": ("study", "run_study"), "load_study": ("study", "load_study"),
     "export": ("export", None),          # the module: tuner.export.build_export, … (a submodule keeps its name)
 }
 

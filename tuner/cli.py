@@ -148,6 +148,33 @@ def terminal_progress(label: str):
     return show
 
 
+def study_progress(label: str = "tuner study"):
+    """The progress reporter of ``tuner study`` (the pattern of :func:`terminal_progress`): points done of
+    the total, failed and the rate, on one line of stderr when it is a terminal."""
+    from .interrupt import check
+
+    tty = sys.stderr.isatty()
+
+    def show(done: int, failed: int, total: int, rate: float) -> None:
+        check()
+        if tty:
+            print(f"\r{label}: {done}/{total} points, {failed} failed, {rate:.3g} points/s", end="" if done < total
+                  else "\n", file=sys.stderr, flush=True)
+    return show
+
+
+def _print_study(rep: dict) -> None:
+    print(f"study {rep['study']}: {rep['points']} points ({rep['computed']} computed, {rep['reused']} kept from "
+          f"the output directory), {rep['failed']} failed; swept {', '.join(rep['swept'])}")
+    print("statuses: " + ", ".join(f"{k} {v}" for k, v in rep["statuses"].items()))
+    for line in rep.get("best", []):
+        print(f"  {line}")
+    if rep.get("files"):
+        print("wrote " + ", ".join(rep["files"]))
+    for p_ in rep.get("plots", []):
+        print(f"plot written to {p_}")
+
+
 def _print_tune(rep: dict) -> None:
     sp = rep["spec"]
     print(f"rig {rep['rig']}: objective {sp['objective']}, model {sp['model']}, at {sp['at']}, method {rep['method']}")
@@ -330,6 +357,36 @@ def _add_design_source(parser, params_help: str) -> None:
                              "reported with the gains")
 
 
+def _add_study_parser(sub) -> None:
+    st = sub.add_parser(
+        "study", help="a design study: many rigs, each tuned and measured, as tasks on Dask",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run every point of a study file (docs/studies.md: a base parameter file, swept keys, the "
+        "tuning spec, the metrics) as a task on Dask distributed: a LocalCluster of --workers processes (one thread "
+        "each) by default, the scheduler at --scheduler ADDRESS if given (the same code path), or serially in this "
+        "process with --workers 0. The table (one row a point, units in the column names) goes to --out DIR as "
+        "results.parquet and results.csv, rewritten atomically after every finished point; --resume keeps the "
+        "points DIR already has (keyed by a content hash of the rig and the spec) and computes the rest. A point "
+        "that fails is a row with its status and reason; the study goes on.",
+        epilog="exit status: 0 the study ran (failed points are data), 2 bad input (study file, unreachable "
+        "scheduler, an output directory holding another study's results), 130 interrupted (the points finished so "
+        "far stay in --out: --resume continues).\n"
+        "example:\n  tuner study results/studies/paper-rig/study.yaml --workers 2 --out /tmp/paper-rig")
+    st.add_argument("study", metavar="STUDY", help="study file (YAML)")
+    st.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:port)")
+    st.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local cluster (default: the CPU count); 0: serially, here")
+    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                    help="seconds to wait for --scheduler before giving up (default 10; exit 2)")
+    st.add_argument("--out", metavar="DIR", help="output directory (created; its parent must exist)")
+    st.add_argument("--resume", action="store_true", help="keep the points --out already holds for this study")
+    st.add_argument("--force", action="store_true",
+                    help="replace another study's results in --out (or this study's, without --resume), and plots")
+    st.add_argument("--plot", metavar="DIR", help="write the study's plots (curves, heat maps, Pareto front, "
+                    "sensitivity ranking) and summary.md to DIR")
+    st.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 def _add_survive_parser(sub) -> None:
     sv = sub.add_parser(
         "survive", help="survival envelope: the largest disturbance of each kind a design survives",
@@ -510,6 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "unstable gains are never written")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     _add_survive_parser(sub)
+    _add_study_parser(sub)
     vf = sub.add_parser("verify", help="check an exported controller file",
                         description="Refuse a file whose version, units, keys, numbers, checksum or stability "
                         "re-check is off (integrity only: the checksum detects accidents, anyone can recompute it). "
@@ -594,6 +652,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             if code != EXIT_OK:
                 print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
             return code
+        elif args.command == "study":
+            from .study.summary import study_report
+            try:
+                rep = study_report(args, progress=study_progress())
+            except KeyboardInterrupt:
+                if sys.stderr.isatty():
+                    print(file=sys.stderr)
+                kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
+                print(f"tuner: interrupted (Ctrl-C){kept}", file=sys.stderr)
+                return EXIT_INTERRUPTED
+            print(_json(rep)) if args.json else _print_study(rep)
         elif args.command == "verify":
             rep = reports.verify_report(args)
             print(_json(rep)) if args.json else print(

@@ -12,6 +12,7 @@ __all__ = [
     "TunerInputError",
     "ParameterError",
     "GainsError",
+    "StudyError",
     "UncontrollableError",
 ]
 
@@ -57,6 +58,10 @@ class ParameterError(TunerInputError):
 
 class GainsError(TunerInputError):
     """A gain set (string, file or array) is invalid."""
+
+
+class StudyError(TunerInputError):
+    """A study file (tuner.study) is invalid, or a study cannot run as asked (scheduler, output directory)."""
 
 
 class UncontrollableError(TunerError):

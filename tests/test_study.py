@@ -1,0 +1,363 @@
+"""Design studies (tuner.study, `tuner study`): the study file's validation, the point keys, the table,
+serial against Dask (a scheduler and two workers started as separate processes), resume, the output
+directory's rules, an unreachable scheduler, the plots and the summary."""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tuner
+from tuner.cli import main
+from tuner.errors import ParameterError, StudyError, TunerInputError
+from tuner.study import load_study, point_key, run_study, study_from_mapping
+
+ROOT = Path(__file__).resolve().parents[1]
+DECAY = ROOT / "problems" / "sun2018-decay.yaml"
+BIN = Path(sys.executable).parent
+CHEAP = {"objective": "decay", "model": "ideal", "starts": 2, "simulate": False, "min_damping": 0.5}
+
+
+def _write(path: Path, data: dict) -> Path:
+    import yaml
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _tiny(tmp_path: Path, name: str = "tiny", **extra) -> Path:
+    """Six cheap points (ideal-model decay tuning): θ0 × resolution, one resolution refused by the schema."""
+    shutil.copy(DECAY, tmp_path / "base.yaml")
+    data = {"name": name, "base": "base.yaml", "seed": 1,
+            "sweep": [{"key": "magnet.theta0_deg", "values": [36.0, 40.0, 44.0]},
+                      {"key": "sensor.resolution_m", "values": [2.0e-6, -1.0e-6]}],
+            "tuning": CHEAP, "metrics": ["decay", "damping", "static_sensitivity"], **extra}
+    return _write(tmp_path / f"{name}.yaml", data)
+
+
+def _cli(*argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _values(df):
+    """The table without its timing column (the only column that differs between two runs)."""
+    return df.drop(columns=["compute_time_s"]).reset_index(drop=True)
+
+
+# ---------------------------------------------------------------- the study file
+@pytest.mark.parametrize("change, key, rule", [
+    ({"sweep": [{"key": "magnet.theta_deg", "values": [40]}]}, "sweep[0].key", "must be a key of magnet"),
+    ({"sweep": [{"key": "balls[2].mass_kg", "values": [0.1]}]}, "sweep[0].key", "must name a ball"),
+    ({"sweep": [{"key": "yoke.gap_m", "values": [1e-3]}]}, "sweep[0].key", "must name a section"),
+    ({"sweep": [{"key": "magnetic_circuit.yoke_gap_m", "values": [1e-3]}]}, "sweep[0].key",
+     "needs a magnetic_circuit section"),
+    ({"sweep": [{"key": "magnet.theta0_deg", "linspace": [30, 40]}]}, "sweep[0].linspace", "at least 3"),
+    ({"sweep": [{"key": "magnet.theta0_deg", "linspace": [30, 40, 0]}]}, "sweep[0].linspace[2]", "count"),
+    ({"sweep": [{"key": "magnet.theta0_deg", "values": [40], "linspace": [30, 40, 3]}]}, "sweep[0]",
+     "exactly one of"),
+    ({"sweep": [{"key": "servo.derivative_on", "linspace": [0, 1, 3]}]}, "sweep[0].linspace", "numeric key"),
+    ({"combine": "zip", "sweep": [{"key": "magnet.theta0_deg", "values": [38, 40]},
+                                  {"key": "sensor.resolution_m", "values": [1e-6]}]}, "sweep", "same number"),
+    ({"tuning": {"objective": "fastest"}}, "tuning.objective", "must be one of"),
+    ({"tuning": {"min_damping": 1.5}}, "tuning.min_damping", "must be < 1"),
+    ({"metrics": ["decay", "beauty"]}, "metrics[1]", "must be one of"),
+    ({"target": {"column": "survive_sensor_m", "at_least": 6e-5}}, "target.column", "numeric result column"),
+    ({"colour": "red"}, "colour", "is not a known key"),
+    ({"base": "missing.yaml"}, "base", "must be a valid parameter file"),
+])
+def test_bad_study_file_is_one_line_naming_file_key_and_rule(tmp_path, change, key, rule):
+    path = _tiny(tmp_path)
+    import yaml
+    data = yaml.safe_load(path.read_text())
+    data.update(change)
+    _write(path, data)
+    with pytest.raises(TunerInputError) as exc:
+        load_study(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: {key} ") and rule in msg, msg
+    rc, out, err = _cli("study", path, "--workers", "0")
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and key in err and str(path) in err and "Traceback" not in err, err
+
+
+def test_unknown_swept_key_fails_before_any_point_runs(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr("tuner.study.run.evaluate_point", lambda *a, **k: calls.append(a))
+    path = _tiny(tmp_path)
+    import yaml
+    data = yaml.safe_load(path.read_text())
+    data["sweep"].append({"key": "sensor.resolution", "values": [1e-6]})
+    _write(path, data)
+    with pytest.raises(StudyError, match=r"sweep\[2\]\.key must be a key of sensor"):
+        run_study(path, workers=0, out=tmp_path / "out")
+    assert calls == [] and not (tmp_path / "out").exists()
+
+
+def test_ranges_and_seeded_random_draws(tmp_path):
+    shutil.copy(DECAY, tmp_path / "base.yaml")
+    data = {"name": "r", "base": "base.yaml", "seed": 7, "combine": "product", "tuning": CHEAP,
+            "sweep": [{"key": "magnet.theta0_deg", "linspace": [36, 44, 5]},
+                      {"key": "controller.sample_time_s", "logspace": [1e-5, 1e-3, 3]},
+                      {"key": "balls[1].gap_compensation_m", "random": {"low": 1.6e-3, "high": 2.0e-3, "count": 4}}]}
+    s1 = study_from_mapping(data, "s.yaml", tmp_path)
+    ax = {a.key: a.values for a in s1.axes}
+    np.testing.assert_allclose(ax["magnet.theta0_deg"], [36, 38, 40, 42, 44])
+    np.testing.assert_allclose(ax["controller.sample_time_s"], [1e-5, 1e-4, 1e-3], rtol=1e-12)
+    draws = ax["balls[1].gap_compensation_m"]
+    assert len(draws) == 4 and all(1.6e-3 <= d <= 2.0e-3 for d in draws) and len(set(draws)) == 4
+    assert study_from_mapping(data, "s.yaml", tmp_path).axes == s1.axes           # same seed: same draws
+    assert study_from_mapping({**data, "seed": 8}, "s.yaml", tmp_path).axes[2].values != draws
+    pts = s1.points()
+    assert len(pts) == 5 * 3 * 4
+    assert pts[-1].mapping["balls"][1]["gap_compensation_m"] == draws[-1]
+    assert pts[-1].mapping["magnet"]["theta0_deg"] == 44.0
+    # one at a time: the base rig, then each key alone
+    oat = study_from_mapping({**data, "combine": "one_at_a_time"}, "s.yaml", tmp_path).points()
+    assert len(oat) == 1 + 5 + 3 + 4 and oat[0].changed == "" and oat[1].changed == "magnet.theta0_deg"
+    assert oat[6].mapping["magnet"]["theta0_deg"] == 40 and oat[6].mapping["controller"]["sample_time_s"] == 1e-5
+
+
+def test_point_key_is_a_content_hash_of_the_rig_and_the_spec():
+    import copy
+    import yaml
+    rig = yaml.safe_load(DECAY.read_text())
+    spec = {"tuning": {"objective": "decay"}, "metrics": ["decay"]}
+    k = point_key(rig, spec)
+    shuffled = {key: rig[key] for key in reversed(list(rig))}                   # key order does not matter
+    assert point_key(shuffled, spec) == k
+    other = copy.deepcopy(rig)
+    other["magnet"]["theta0_deg"] = math.nextafter(40.0, 41.0)                  # one ulp is another rig
+    assert point_key(other, spec) != k
+    assert point_key(rig, {**spec, "metrics": ["decay", "damping"]}) != k        # another spec: another point
+    # the key is the SHA-256 of the canonical JSON of both (recomputed here by hand)
+    import hashlib
+    text = json.dumps({"rig": rig, "spec": spec}, sort_keys=True, separators=(",", ":"))
+    assert k == hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------- the table
+def _ideal_decay(mapping: dict, kp, kd) -> float:
+    """−max Re λ of the ideal closed loop built here from the paper's model (numpy only):
+    z̈_j = a_j z_j + b_j Δθ, Δθ = −Σ(kp z + kd ż), a_j = 2g/(Δd_j + d_j), b_j = 2g cot θ0 at equilibrium."""
+    g = mapping["gravity_m_s2"]
+    th = math.radians(mapping["magnet"]["theta0_deg"])
+    A = np.zeros((4, 4))
+    for j, b in enumerate(mapping["balls"]):
+        s = math.sin(th) * math.sqrt(b["force_constant_N_m2"] / (b["mass_kg"] * g))     # Δd_j + d_j
+        A[2 * j, 2 * j + 1] = 1.0
+        A[2 * j + 1, 2 * j] = 2 * g / s
+    bvec = np.array([0, 2 * g / math.tan(th), 0, 2 * g / math.tan(th)])
+    k = np.array([kp[0], kd[0], kp[1], kd[1]])
+    return float(-np.max(np.linalg.eigvals(A - np.outer(bvec, k)).real))
+
+
+def test_serial_table_one_row_a_point_units_in_names_refused_values_recorded(tmp_path):
+    study = load_study(_tiny(tmp_path))
+    df = run_study(study, workers=0, out=tmp_path / "out")
+    assert list(df["point"]) == list(range(6)) and df.attrs["computed"] == 6 and df.attrs["failed"] == 3
+    bad = df[df["sensor.resolution_m"] < 0]
+    assert set(bad["status"]) == {"invalid_parameters"}
+    assert all("sensor.resolution_m must be > 0" in r for r in bad["reason"])
+    good = df[df["sensor.resolution_m"] > 0]
+    assert set(good["status"]) == {"optimal"}
+    for _, r in good.iterrows():           # the swept θ0 reached the rig: the decay rate of its gains, by numpy
+        p = study.points()[r["point"]]
+        want = _ideal_decay(p.mapping, (r["kp1_rad_per_m"], r["kp2_rad_per_m"]),
+                            (r["kd1_rad_s_per_m"], r["kd2_rad_s_per_m"]))
+        # the decay optimum makes the poles coalesce, where an eigenvalue moves by ~eps^(1/4) (1e-4)
+        assert r["decay_rate_1_s"] == pytest.approx(want, rel=2e-3)
+    assert good["decay_rate_1_s"].nunique() == 3
+    assert good["decay_rate_1_s"].max() / good["decay_rate_1_s"].min() > 1.05     # θ0 matters more than that
+    import pandas as pd
+    on_disk = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    pd.testing.assert_frame_equal(on_disk, df, check_like=False)
+    csv = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert list(csv.columns) == list(df.columns)
+    np.testing.assert_allclose(csv["decay_rate_1_s"], df["decay_rate_1_s"], rtol=1e-12)
+    man = json.loads((tmp_path / "out" / "study.json").read_text())
+    assert man["name"] == "tiny" and man["points"] == 6
+
+
+def test_a_failing_point_records_its_error_and_the_study_goes_on(tmp_path, monkeypatch):
+    import tuner.tuning as tuning
+    real = tuning.tune
+
+    def flaky(prob, **kw):
+        if abs(prob.rig.magnet.theta0_rad - math.radians(40)) < 1e-9:
+            raise RuntimeError("solver exploded")
+        return real(prob, **kw)
+    monkeypatch.setattr(tuning, "tune", flaky)
+    df = run_study(_tiny(tmp_path), workers=0)
+    row = df[(df["magnet.theta0_deg"] == 40) & (df["sensor.resolution_m"] > 0)].iloc[0]
+    assert row["status"] == "error" and row["reason"] == "RuntimeError: solver exploded"
+    assert (df["status"] == "optimal").sum() == 2
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_separately_started_scheduler_and_two_workers_give_the_serial_table(tmp_path):
+    """`dask scheduler` and two `dask worker` processes on free ports; the study against the address equals
+    the serial run (rows by point index, every value but the timing)."""
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    dask = str(BIN / "dask")
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--no-dashboard",
+                                           "--local-directory", str(tmp_path)],
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+        with Client(addr, timeout=30) as c:
+            c.wait_for_workers(2, timeout=60)
+        path = _tiny(tmp_path)
+        dask_df = run_study(path, scheduler=addr, out=tmp_path / "dask")
+        serial = run_study(path, workers=0)
+        assert dask_df.attrs["computed"] == 6
+        import pandas as pd
+        pd.testing.assert_frame_equal(_values(dask_df), _values(serial))
+        # the CLI, the same address: exit 0 and the same table
+        rc, out, err = _cli("study", path, "--scheduler", addr, "--json")
+        assert rc == 0, err
+        rows = json.loads(out)["rows"]
+        assert [r["decay_rate_1_s"] for r in rows] == [None if math.isnan(x) else x for x in serial["decay_rate_1_s"]]
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_the_local_cluster_gives_the_serial_table(tmp_path):
+    path = _tiny(tmp_path)
+    import pandas as pd
+    pd.testing.assert_frame_equal(_values(run_study(path, workers=2)), _values(run_study(path, workers=0)))
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_the_connect_timeout(tmp_path):
+    path = _tiny(tmp_path)
+    port = _free_port()                     # nothing listens there
+    t0 = time.perf_counter()
+    rc, out, err = _cli("study", path, "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "2",
+                        "--out", tmp_path / "out")
+    took = time.perf_counter() - t0
+    assert rc == 2 and out == "" and err.count("\n") == 1 and "--scheduler" in err and "2 s" in err, err
+    assert took < 2 + 8, took
+    with pytest.raises(StudyError, match="reachable Dask scheduler"):
+        run_study(path, scheduler="not an address", connect_timeout_s=1)
+
+
+# ---------------------------------------------------------------- resume and the output directory
+def test_a_killed_study_resumes_without_recomputing_what_it_has(tmp_path, monkeypatch):
+    path = _tiny(tmp_path)
+    out = tmp_path / "out"
+    import tuner.study.run as run
+    real = run.evaluate_point
+    calls = []
+
+    def counted(*a, **k):
+        calls.append(a[0]["magnet"]["theta0_deg"])
+        return real(*a, **k)
+    monkeypatch.setattr(run, "evaluate_point", counted)
+
+    def kill_after(k):
+        def progress(done, failed, total, rate):
+            if done >= k:
+                raise KeyboardInterrupt
+        return progress
+    with pytest.raises(KeyboardInterrupt):
+        run_study(path, workers=0, out=out, progress=kill_after(4))
+    import pandas as pd
+    kept = pd.read_parquet(out / "results.parquet")
+    assert len(kept) == 4 and len(calls) == 4              # written as the points finished
+    calls.clear()
+    with pytest.raises(StudyError, match="already holds results of this study"):
+        run_study(path, workers=0, out=out)                 # neither --resume nor --force
+    df = run_study(path, workers=0, out=out, resume=True)
+    assert len(calls) == 2 and df.attrs == {"computed": 2, "reused": 4, "failed": 3, "points": 6}
+    calls.clear()
+    again = run_study(path, workers=0, out=out, resume=True)
+    assert calls == [] and again.attrs["computed"] == 0
+    fresh = run_study(path, workers=0)
+    pd.testing.assert_frame_equal(_values(df), _values(fresh))
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), df)
+
+
+def test_an_output_directory_with_another_studys_results_is_refused_without_force(tmp_path):
+    out = tmp_path / "out"
+    run_study(_tiny(tmp_path, "first"), workers=0, out=out)
+    second = _tiny(tmp_path, "second")
+    rc, stdout, err = _cli("study", second, "--workers", "0", "--out", out)
+    assert rc == 2 and err.count("\n") == 1 and "another study ('first')" in err and "--force" in err, err
+    assert json.loads((out / "study.json").read_text())["name"] == "first"          # untouched
+    with pytest.raises(StudyError):
+        run_study(second, workers=0, out=out, resume=True)
+    rc, stdout, err = _cli("study", second, "--workers", "0", "--out", out, "--force", "--json")
+    assert rc == 0, err
+    assert json.loads(stdout)["computed"] == 6 and json.loads((out / "study.json").read_text())["name"] == "second"
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    with pytest.raises(StudyError, match="must be empty"):
+        run_study(second, workers=0, out=tmp_path / "busy")
+
+
+# ---------------------------------------------------------------- plots and the summary
+def test_one_at_a_time_plots_ranking_and_summary_from_the_table(tmp_path):
+    shutil.copy(DECAY, tmp_path / "base.yaml")
+    path = _write(tmp_path / "oat.yaml", {
+        "name": "oat", "base": "base.yaml", "combine": "one_at_a_time", "tuning": CHEAP,
+        "sweep": [{"key": "magnet.theta0_deg", "values": [36.0, 44.0]},
+                  {"key": "balls[0].mass_kg", "values": [0.055, 0.065]}],
+        "metrics": ["decay", "damping", "static_sensitivity"],
+        "target": {"column": "decay_rate_1_s", "at_least": 1.0}})
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    rc, out, err = _cli("study", path, "--workers", "0", "--out", tmp_path / "out", "--plot", plots, "--json")
+    assert rc == 0, err
+    rep = json.loads(out)
+    names = sorted(Path(p).name for p in rep["plots"])
+    assert names == ["curve_balls0_mass_kg.png", "curve_magnet_theta0_deg.png", "sensitivity.png"]
+    for p in rep["plots"]:
+        assert Path(p).stat().st_size > 1000
+    import pandas as pd
+    df = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    from tuner.study.summary import sensitivity_ranking
+    ranking = sensitivity_ranking(load_study(path), df, "decay_rate_1_s")
+    base = df[df["changed"] == ""].iloc[0]
+    th = df[df["changed"] == "magnet.theta0_deg"]
+    # the per-unit gain of θ0, recomputed from the table: max over its values of Δα / |Δθ0/θ0|
+    want = max((r["decay_rate_1_s"] - base["decay_rate_1_s"]) / abs((r["magnet.theta0_deg"] - 40.0) / 40.0)
+               for _, r in th.iterrows())
+    got = next(r for r in ranking if r["key"] == "magnet.theta0_deg")["gain_per_unit_change"]
+    assert got == pytest.approx(want, rel=1e-12)
+    text = (plots / "summary.md").read_text()
+    assert f"{df['decay_rate_1_s'].max():.4g}" in text and "Sensitivity ranking" in text
+
+
+def test_import_tuner_loads_no_dask_and_run_study_is_public():
+    code = "import sys, tuner; print(any(m in sys.modules for m in ('dask', 'distributed', 'pandas')))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "False", r.stderr
+    assert tuner.run_study is run_study and issubclass(StudyError, TunerInputError)
+    assert not issubclass(StudyError, ParameterError)

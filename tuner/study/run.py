@@ -1,0 +1,335 @@
+"""Running a study: every point a task on Dask distributed (or serially), the results a tidy table.
+
+:func:`run_study` evaluates each point (:func:`evaluate_point`: rig → tune → metrics) on a
+``distributed.LocalCluster`` of worker processes (one thread each), on any running scheduler
+(``scheduler=ADDRESS``, the same code path through a ``distributed.Client``), or in this process
+(``workers=0``). Each point runs its simulations on one thread (numba), so the points, not the
+trials, are what is spread over the cores.
+
+The table has one row per point (sorted by point index) and the unit in every column name. With an
+output directory it is written as ``results.parquet`` and ``results.csv`` after every finished point,
+each atomically (:mod:`tuner.fileio`), beside ``study.json`` (the study's name and spec). Points are
+keyed by :func:`tuner.study.spec.point_key`; ``resume=True`` keeps every row already there whose key
+the study still has and computes only the others. A point that fails (a swept value the parameter
+schema refuses, an exception, a lost worker) is a row with its status and error; the study goes on.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import StudyError, TunerInputError
+from ..fileio import atomic_write_bytes, atomic_write_text
+from .spec import UNIT_SUFFIX as _UNIT
+from .spec import Study, load_study, result_columns
+
+__all__ = ["run_study", "evaluate_point", "RESULT_FILES", "CONNECT_TIMEOUT_S", "FAILED"]
+
+CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
+RESULT_FILES = ("results.parquet", "results.csv", "study.json")
+FAILED = ("invalid_parameters", "error")      # statuses counted as failed points (no tuning ran to an end)
+
+
+def _blank(spec: dict, n_balls: int, status: str, reason: str) -> dict:
+    row: dict[str, Any] = {c: (None if k == "float" else "") for c, k in result_columns(spec, n_balls)}
+    row.update(status=status, reason=reason)
+    return row
+
+
+@contextlib.contextmanager
+def _one_thread(threads: int | None):
+    """The simulation kernel on ``threads`` threads inside the block (None: as configured)."""
+    if threads is None:
+        yield
+        return
+    import numba
+    old = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, old)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+def evaluate_point(mapping: dict, spec: dict, n_balls: int, threads: int | None = 1,
+                   label: str = "study point") -> dict:
+    """One point: the rig of ``mapping`` → tune under ``spec`` → the metrics; never raises for the point's own
+    failure (a refused parameter value, a refused spec, an exception): its status and reason say it."""
+    t0 = time.perf_counter()
+    with _one_thread(threads), np.errstate(all="ignore"):
+        try:
+            row = _evaluate(mapping, spec, n_balls, label)
+        except TunerInputError as exc:
+            row = _blank(spec, n_balls, "invalid_parameters", str(exc))
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a point's failure is its result, never the study's end
+            row = _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
+    row["compute_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
+    from ..model.rig import rig_from_mapping
+    from ..tuning import problem_from_rig, tune
+
+    rig = rig_from_mapping(mapping, source=label)
+    prob = problem_from_rig(rig, **spec["tuning"])
+    res = tune(prob, simulate=spec["simulate"])
+    row = _blank(spec, n_balls, res.status, res.reason or "")
+    m = spec["metrics"]
+    if res.gains is None:
+        return row
+    met = res.metrics
+    if "decay" in m:
+        row["decay_rate_1_s"] = met.get("decay_rate_1_s")
+    if "damping" in m:
+        row["min_damping"] = met.get("min_damping")
+    if "static_sensitivity" in m:
+        row["static_sensitivity_m_per_m"] = met.get("static_sensitivity")
+    for j in range(n_balls):
+        row[f"kp{j + 1}_rad_per_m"] = float(res.gains.kp[j])
+        row[f"kd{j + 1}_rad_s_per_m"] = float(res.gains.kd[j])
+    tau = met.get("derivative_filter_s")
+    design_rig = rig.with_derivative_filter(tau)
+    if design_rig.controller is not None:
+        row["derivative_filter_s"] = design_rig.controller.derivative_filter_s
+    if "disk_margin" in m:
+        from ..analysis.robustness import margins
+        from ..model.plant import linearise, operating_point
+        dm = margins(linearise(operating_point(design_rig, prob.at)), res.gains, prob.model).get("disk_margin")
+        row["disk_margin"] = dm
+    if "survival" in m:
+        from ..sim.survival import survival_envelope
+        s = spec["survival"]
+        env = survival_envelope(design_rig, res.gains, s["kinds"], s["tolerance"], duration_s=s["duration_s"],
+                                step_time_s=s["step_time_s"], predict=False)
+        for k, e in env.worst(0).items():
+            row[f"survive_{k}_{_UNIT[k]}"] = e["max_magnitude"]
+            row[f"survive_{k}_failure"] = e["failure_mode"] or ""
+    if "monte_carlo" in m:
+        from ..sim.simulate import controller_config, monte_carlo
+        c = spec["monte_carlo"]
+        mc = monte_carlo(design_rig, controller_config(design_rig, res.gains), c["trials"], c["seed"],
+                         duration_s=c["duration_s"])
+        row["mc_levitated_fraction"] = mc["levitated_fraction"]
+    return row
+
+
+# ---------------------------------------------------------------- the output directory and the table
+def _prepare_out(out, study: Study, resume: bool, force: bool) -> Path | None:
+    """Check (and create) the output directory before any point runs; refuse another study's results."""
+    if out is None:
+        return None
+    d = Path(out)
+    if os.path.lexists(d) and not d.is_dir():
+        raise StudyError("--out", "out", "must be a directory (or a new path in an existing one)", str(out))
+    if not d.exists():
+        if not d.parent.is_dir():
+            raise StudyError("--out", "out", "must be in an existing directory", str(d.parent))
+        d.mkdir()
+        return d
+    manifest = d / "study.json"
+    ours = [f for f in RESULT_FILES if (d / f).exists()]
+    if manifest.exists():
+        try:
+            name = json.loads(manifest.read_text(encoding="utf-8")).get("name")
+        except (OSError, ValueError, AttributeError):
+            name = None
+        if name != study.name and not force:
+            raise StudyError("--out", "out", f"holds the results of another study ({name!r}); use --force to "
+                             "replace them", str(out))
+        if name == study.name and not resume and not force:
+            raise StudyError("--out", "out", "already holds results of this study (--resume continues them, "
+                             "--force starts again)", str(out))
+    elif any(d.iterdir()) and not force:
+        raise StudyError("--out", "out", "must be empty or hold this study's results (use --force to write "
+                         "beside what is there)", str(out))
+    if force and not resume:
+        for f in ours:
+            (d / f).unlink()
+    return d
+
+
+def _done_rows(d: Path | None, study: Study) -> dict:
+    """key → result row of a previous run of this study (resume)."""
+    if d is None or not (d / "results.parquet").exists():
+        return {}
+    import pandas as pd
+    try:
+        df = pd.read_parquet(d / "results.parquet")
+    except Exception as exc:  # noqa: BLE001 - a damaged table is refused, never half-used
+        raise StudyError("--out", "out", f"must hold a readable results.parquet to resume ({exc.__class__.__name__})",
+                         str(d)) from None
+    cols = [c for c, _ in result_columns(study.spec(), study.base_rig.n_balls)]
+    if "point_key" not in df.columns or any(c not in df.columns for c in cols):
+        raise StudyError("--out", "out", "holds a table of another spec (its columns differ); use --force", str(d))
+    out = {}
+    for rec in df[["point_key", *cols]].to_dict("records"):
+        key = rec.pop("point_key")
+        out[key] = {c: (None if isinstance(v, float) and math.isnan(v) else v) for c, v in rec.items()}
+    return out
+
+
+def _frame(study: Study, done: dict):
+    import pandas as pd
+    spec = study.spec()
+    cols = result_columns(spec, study.base_rig.n_balls)
+    rows = []
+    for p in study.points():
+        if p.key not in done:
+            continue
+        rows.append({"point": p.index, "point_key": p.key, "changed": p.changed, **p.values, **done[p.key]})
+    names = ["point", "point_key", "changed", *study.keys, *(c for c, _ in cols)]
+    df = pd.DataFrame(rows, columns=names)
+    df["point"] = df["point"].astype("int64")
+    for c, kind in cols:
+        df[c] = pd.to_numeric(df[c], errors="coerce").astype("float64") if kind == "float" else \
+            df[c].fillna("").astype(str)
+    for k in study.keys:
+        num = pd.to_numeric(df[k], errors="coerce")
+        if len(df) and num.notna().all():
+            df[k] = num.astype("float64")
+        else:
+            df[k] = df[k].astype(str)
+    for c in ("point_key", "changed"):
+        df[c] = df[c].astype(str)
+    return df.reset_index(drop=True)
+
+
+def _write(d: Path, df) -> None:
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False)
+    atomic_write_bytes(d / "results.parquet", buf.getvalue(), force=True, option="--out")
+    atomic_write_text(d / "results.csv", df.to_csv(index=False), force=True, option="--out")
+
+
+def _manifest(d: Path, study: Study) -> None:
+    text = json.dumps({"format": "tuner-study-results", "name": study.name, "study_file": study.source,
+                       "study_sha256": study.sha256, "base": str(study.base_path), "points": len(study.points()),
+                       "swept": list(study.keys), "combine": study.combine, "spec": study.spec()}, indent=1)
+    atomic_write_text(d / "study.json", text + "\n", force=True, option="--out")
+
+
+# ---------------------------------------------------------------- the run
+def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
+    """(client, cluster): a Client of the scheduler at ``scheduler`` or of a new LocalCluster of processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout=connect_timeout_s), None
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError or a malformed address: all one line
+            raise StudyError("--scheduler", "scheduler", f"must be a reachable Dask scheduler (no connection "
+                             f"within the {connect_timeout_s:g} s connect timeout: {exc.__class__.__name__})",
+                             scheduler) from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
+              out: str | os.PathLike | None = None, resume: bool = False, progress: Callable | None = None, *,
+              force: bool = False, connect_timeout_s: float = CONNECT_TIMEOUT_S):
+    """Run every point of a study and return its table (pandas DataFrame, one row per point, by index).
+
+    Parameters
+    ----------
+    study : Study or path
+        A study (:func:`tuner.study.load_study`) or the path of a study file.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:port``); default: a new LocalCluster.
+    workers : int, optional
+        Worker processes of the LocalCluster (default: the CPU count); 0 runs the points here, serially.
+    out : path, optional
+        Output directory (created if new; its parent must exist): results.parquet, results.csv, study.json.
+    resume : bool
+        Keep the rows ``out`` already holds for this study and compute only the missing points.
+    progress : callable, optional
+        ``progress(done, failed, total, rate_points_per_s)`` after every finished point.
+    force : bool
+        Replace the results of another study (or of this one, without ``resume``) in ``out``.
+    connect_timeout_s : float
+        A scheduler that does not answer within it raises StudyError.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``attrs``: ``computed`` (points evaluated in this call), ``reused`` (kept from ``out``), ``failed``.
+
+    Raises
+    ------
+    StudyError, ParameterError
+        Bad study file, unreachable scheduler, an output directory holding another study's results.
+    """
+    if not isinstance(study, Study):
+        study = load_study(study)
+    if scheduler is not None and workers is not None:
+        raise StudyError("--workers", "workers", "goes with the local cluster only (the scheduler has its own "
+                         "workers)", workers)
+    if workers is not None and not (isinstance(workers, int) and 0 <= workers <= 1024):
+        raise StudyError("--workers", "workers", "must be an integer from 0 (serial) to 1024", workers)
+    if not (math.isfinite(connect_timeout_s) and connect_timeout_s > 0):
+        raise StudyError("--connect-timeout", "connect_timeout", "must be > 0 s", connect_timeout_s)
+    d = _prepare_out(out, study, resume, force)
+    done = _done_rows(d, study) if resume else {}
+    points = study.points()
+    keys = {p.key for p in points}
+    done = {k: v for k, v in done.items() if k in keys}
+    reused = len(done)
+    todo: dict[str, Any] = {}
+    for p in points:
+        if p.key not in done and p.key not in todo:
+            todo[p.key] = p
+    spec, n_balls = study.spec(), study.base_rig.n_balls
+    if d is not None:
+        _manifest(d, study)
+        _write(d, _frame(study, done))
+    state = {"computed": 0, "failed": 0, "t0": time.perf_counter()}
+
+    def finished(key: str, row: dict) -> None:
+        done[key] = row
+        state["computed"] += 1
+        state["failed"] += row["status"] in FAILED
+        if d is not None:
+            _write(d, _frame(study, done))
+        if progress is not None:
+            rate = state["computed"] / max(time.perf_counter() - state["t0"], 1e-9)
+            progress(state["computed"] + reused, state["failed"], len(keys), rate)
+
+    if todo and scheduler is None and workers == 0:
+        for key, p in todo.items():
+            finished(key, evaluate_point(p.mapping, spec, n_balls, label=f"{study.source} point {p.index}"))
+    elif todo:
+        from distributed import as_completed
+        client, cluster = _client(scheduler, (os.cpu_count() or 1) if workers is None else workers,
+                                  connect_timeout_s)
+        try:
+            futures = {client.submit(evaluate_point, p.mapping, spec, n_balls, label=f"{study.source} point {p.index}",
+                                     key=f"tuner-point-{key}", pure=False): key for key, p in todo.items()}
+            for fut in as_completed(futures):
+                key = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker or a task error: that point's result
+                    row = _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
+                finished(key, row)
+                fut.release()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    df = _frame(study, done)
+    df.attrs.update(computed=state["computed"], reused=reused,
+                    failed=int(df["status"].isin(FAILED).sum()) if len(df) else 0, points=len(points))
+    return df

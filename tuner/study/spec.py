@@ -1,0 +1,446 @@
+"""The study file: a base parameter file, the swept keys, the tuning spec and the metrics (docs/studies.md).
+
+A study file is YAML, read with the parameter file's bounded reader (:func:`tuner.model.rig.read_yaml`)
+and validated with its declarations (:mod:`tuner.model.schema`): unknown keys, a missing base file,
+a swept key that is not a key of the parameter file (or of a section the base file lacks), a range
+that is not a range and a tuning spec the tuner refuses all fail up front, before any point runs.
+A swept *value* is checked per point, by the parameter schema itself, when the point's parameter
+mapping is built into a rig (:func:`point_rig`): a value that breaks a rule is that point's result
+(status ``invalid_parameters``), and the study goes on.
+
+A point is the base file's mapping with the swept keys set (:func:`Study.points`); its key is a
+content hash of that resolved mapping and of the spec (:func:`point_key`), so the same rig under the
+same spec is the same point whatever its index or the study it is in.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import limits
+from ..errors import ParameterError, StudyError, TunerInputError
+from ..model import schema
+from ..model.rig import Rig, load_rig, read_yaml, rig_from_mapping
+from ..model.schema import Field, Section
+
+__all__ = ["Study", "Point", "load_study", "study_from_mapping", "point_key", "point_rig", "result_columns", "METRICS",
+           "STUDY_SECTIONS", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1            # part of every point key: a change of what a point computes changes it
+METRICS = ("decay", "damping", "static_sensitivity", "disk_margin", "survival", "monte_carlo")
+DEFAULT_METRICS = ["decay", "damping", "static_sensitivity", "survival"]
+_BOOL = (True, False)
+
+
+def N(key, unit, doc, **kw) -> Field:  # noqa: N802 - as in tuner.model.schema
+    return Field(key, "number", unit, doc, **kw)
+
+
+STUDY = Section("a study file", "The whole study file.", (
+    Field("name", "str", "", "Study name: an output directory holds the results of one study name.", required=True),
+    Field("base", "str", "", "The base parameter file, relative to the study file.", required=True),
+    Field("seed", "int", "", "Seed of the random draws (`random`) and default seed of the tuner and the Monte "
+          "Carlo.", default=0, low=0, high=2**32 - 1),
+    Field("combine", "choice", "", "product: every combination of the swept values; zip: the i-th value of every "
+          "key together (equal lengths); one_at_a_time: the base rig, then each key's values alone, the others at "
+          "the base file's value (a sensitivity sweep).", default="product",
+          choices=("product", "zip", "one_at_a_time")),
+    Field("sweep", "list", "", "The swept keys (entries: `sweep[]`).", required=True, min_items=1, max_items=16),
+    Field("tuning", "section", "", "The tuning spec of every point (entries: `tuning`); absent keys take the base "
+          "file's `tuning` section, as `tuner tune` does."),
+    Field("metrics", "list", "", "What to record besides the tuning result: " + ", ".join(METRICS) + ".",
+          default=None, min_items=1),
+    Field("survival", "section", "", "Options of the survival metric (entries: `survival`)."),
+    Field("monte_carlo", "section", "", "Options of the Monte Carlo metric (entries: `monte_carlo`)."),
+    Field("target", "section", "", "The question's threshold (entries: `target`), drawn in the plots and "
+          "answered in the summary: which points reach it, and the smallest single change that does."),
+))
+
+TARGET = Section("target", "A threshold on one column of the table.", (
+    Field("column", "str", "", "A result column, e.g. survive_sensor_m.", required=True),
+    N("at_least", "", "The column's value must be ≥ this (the column's unit).", required=True),
+))
+
+SWEEP = Section("sweep[]", "One swept key; give exactly one of values, linspace, logspace, random.", (
+    Field("key", "str", "", "A parameter-file path: `magnet.theta0_deg`, `balls[1].gap_compensation_m`, "
+          "`sensor.resolution_m`, `controller.derivative_filter_s`, `servo.derivative_on`, … (the file's units).",
+          required=True),
+    Field("values", "list", "", "The values, as written in a parameter file.", min_items=1),
+    Field("linspace", "list", "", "[first, last, count]: count evenly spaced values.", min_items=3, max_items=3),
+    Field("logspace", "list", "", "[first, last, count]: count log-spaced values (first, last > 0).",
+          min_items=3, max_items=3),
+    Field("random", "section", "", "Seeded random draws (entries: `sweep[].random`)."),
+))
+
+RANDOM = Section("sweep[].random", "Draws from the study's seed and the key's position in `sweep`.", (
+    N("low", "", "Lower end of the draws (the key's unit).", required=True),
+    N("high", "", "Upper end (> low).", required=True),
+    Field("count", "int", "", "Number of draws.", required=True, low=1, high=limits.MAX_STUDY_POINTS),
+    Field("log", "choice", "", "Log-uniform draws (low > 0).", default=False, choices=_BOOL),
+))
+
+TUNING = Section("tuning", "The tuning spec of a study (each key overrides the base file's `tuning` section).", (
+    Field("objective", "choice", "", "As `tuner tune --objective` (survive takes minutes per point; decay "
+          "about a second).", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive")),
+    Field("model", "choice", "", "Model tuned on and checked.", choices=("ideal", "servo", "full", "discrete")),
+    Field("at", "choice", "", "Operating point.", choices=("equilibrium", "stated")),
+    N("min_damping", "1", "ζ_min.", low=0, high=1, high_open=True),
+    N("min_decay_1_s", "1/s", "α_min.", low=0),
+    N("max_natural_frequency_rad_s", "rad/s", "ω_max.", low=0, low_open=True),
+    N("max_static_sensitivity", "m/m", "Bound on the static sensitivity.", low=0, low_open=True),
+    N("min_disk_margin", "1", "Disk margin bound.", low=0, low_open=True, high=2, high_open=True),
+    Field("starts", "int", "", "Multi-start count.", low=1, high=limits.MAX_STARTS),
+    Field("seed", "int", "", "Seed of the start points (default: the study's seed).", low=0, high=2**32 - 1),
+    N("time_limit_s", "s", "Wall-time limit of one point's tuning.", low=0, low_open=True,
+      high=limits.MAX_TIME_LIMIT_S),
+    Field("formulation", "choice", "", "As `tuner tune --formulation`.", choices=("auto", "factor", "routh")),
+    Field("survive", "list", "", "`KIND:MAGNITUDE` constraints, as `tuner tune --survive`.", min_items=1),
+    Field("fixed_filter", "choice", "", "The survive objective keeps the file's τ.", choices=_BOOL),
+    Field("simulate", "choice", "", "Run tune's nonlinear acceptance check (false: eigenvalue verification only; "
+          "the survival metric is the nonlinear verdict).", default=True, choices=_BOOL),
+))
+
+SURVIVAL = Section("survival", "The survival envelope of each point's design (`tuner survive`).", (
+    Field("kinds", "list", "", "Disturbance kinds: sensor, reference, force, impulse.", default=None, min_items=1),
+    N("tolerance", "1", "Relative tolerance of each limit.", default=0.05, low=0, low_open=True, high=1,
+      high_open=True),
+    N("duration_s", "s", "Simulated time of each run.", default=1.0, low=0, low_open=True),
+    N("step_time_s", "s", "Time of the disturbance.", default=0.1, low=0),
+))
+
+MONTE_CARLO = Section("monte_carlo", "Monte Carlo over the base file's uncertainty box (`tuner validate`).", (
+    Field("trials", "int", "", "Trials per point.", default=200, low=1, high=limits.MAX_TRIALS),
+    Field("seed", "int", "", "Seed of the draws (default: the study's seed).", low=0, high=2**32 - 1),
+    N("duration_s", "s", "Simulated time of each trial.", default=1.0, low=0, low_open=True),
+))
+
+STUDY_SECTIONS: dict[str, Section] = {"": STUDY, "sweep[]": SWEEP, "sweep[].random": RANDOM, "tuning": TUNING,
+                                      "survival": SURVIVAL, "monte_carlo": MONTE_CARLO, "target": TARGET}
+
+# the study's tuning keys → problem_from_rig's keywords
+_PROBLEM_KEYS = {"objective": "objective", "model": "model", "at": "at", "min_damping": "min_damping",
+                 "min_decay_1_s": "min_decay", "max_natural_frequency_rad_s": "max_natural_frequency",
+                 "max_static_sensitivity": "max_static_sensitivity", "min_disk_margin": "min_disk_margin",
+                 "starts": "starts", "seed": "seed", "time_limit_s": "time_limit_s", "formulation": "formulation",
+                 "survive": "survive", "fixed_filter": "fixed_filter"}
+
+UNIT_SUFFIX = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N_s"}     # survive_<kind>_<unit>
+
+
+def result_columns(spec: dict, n_balls: int) -> list[tuple[str, str]]:
+    """(column, kind) of a point's results under ``spec``; kind is "float" or "str"."""
+    cols = [("status", "str"), ("reason", "str")]
+    m = spec["metrics"]
+    if "decay" in m:
+        cols.append(("decay_rate_1_s", "float"))
+    if "damping" in m:
+        cols.append(("min_damping", "float"))
+    if "static_sensitivity" in m:
+        cols.append(("static_sensitivity_m_per_m", "float"))
+    if "disk_margin" in m:
+        cols.append(("disk_margin", "float"))
+    for j in range(n_balls):
+        cols += [(f"kp{j + 1}_rad_per_m", "float"), (f"kd{j + 1}_rad_s_per_m", "float")]
+    cols.append(("derivative_filter_s", "float"))
+    if "survival" in m:
+        for k in spec["survival"]["kinds"]:
+            cols += [(f"survive_{k}_{UNIT_SUFFIX[k]}", "float"), (f"survive_{k}_failure", "str")]
+    if "monte_carlo" in m:
+        cols.append(("mc_levitated_fraction", "float"))
+    cols.append(("compute_time_s", "float"))
+    return cols
+
+
+
+_KEY = re.compile(r"^(?:balls\[(\d+)\]\.|([a-z_]+)\.)?([A-Za-z0-9_]+)$")
+_SWEEPABLE = ("number", "int", "choice", "pair", "str")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept key and its values (in the parameter file's units)."""
+
+    key: str
+    values: tuple
+    path: tuple          # (section or None, ball index or None, field key)
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point: its index, the swept values, the resolved parameter mapping and its content key."""
+
+    index: int
+    values: dict
+    mapping: dict
+    key: str
+    changed: str = ""        # one_at_a_time: the key this point changes ("" for the base rig)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file. Build it with :func:`load_study` or :func:`study_from_mapping`."""
+
+    name: str
+    source: str
+    base_path: Path
+    base_mapping: dict
+    base_rig: Rig
+    seed: int
+    combine: str
+    axes: tuple[Axis, ...]
+    tuning: dict                    # the study's tuning keys (those given)
+    simulate: bool
+    metrics: tuple[str, ...]
+    survival: dict
+    monte_carlo: dict
+    target: tuple | None = None     # (column, at_least)
+    sha256: str | None = None
+    _points: list = field(default_factory=list, repr=False, compare=False)
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(a.key for a in self.axes)
+
+    def problem_overrides(self) -> dict:
+        """Keywords of :func:`tuner.tuning.problem_from_rig` for every point."""
+        out = {_PROBLEM_KEYS[k]: v for k, v in self.tuning.items() if k in _PROBLEM_KEYS}
+        out.setdefault("seed", self.seed)
+        return out
+
+    def spec(self) -> dict:
+        """What every point computes besides its rig: part of each point's content key."""
+        return {"format": FORMAT_VERSION, "tuning": self.problem_overrides(), "simulate": self.simulate,
+                "metrics": list(self.metrics), "survival": self.survival, "monte_carlo": self.monte_carlo}
+
+    def points(self) -> list[Point]:
+        """Every point, in index order (built once)."""
+        if self._points:
+            return self._points
+        spec = self.spec()
+        if self.combine == "product":
+            combos = [(dict(zip(self.keys, vs)), "") for vs in itertools.product(*(a.values for a in self.axes))]
+        elif self.combine == "zip":
+            combos = [(dict(zip(self.keys, vs)), "") for vs in zip(*(a.values for a in self.axes))]
+        else:
+            combos = [({}, "")] + [({a.key: v}, a.key) for a in self.axes for v in a.values]
+        out = []
+        for i, (vals, changed) in enumerate(combos):
+            mapping = copy.deepcopy(self.base_mapping)
+            for a in self.axes:
+                if a.key in vals:
+                    _set(mapping, a.path, vals[a.key])
+            shown = {a.key: vals[a.key] if a.key in vals else _get(self.base_mapping, a.path) for a in self.axes}
+            out.append(Point(i, shown, mapping, point_key(mapping, spec), changed))
+        self._points.extend(out)
+        return out
+
+
+def _get(mapping: dict, path: tuple):
+    section, ball, key = path
+    node: Any = mapping
+    if ball is not None:
+        node = mapping["balls"][ball]
+    elif section is not None:
+        node = mapping.get(section) or {}
+    return node.get(key) if isinstance(node, Mapping) else None
+
+
+def _set(mapping: dict, path: tuple, value) -> None:
+    section, ball, key = path
+    if ball is not None:
+        mapping["balls"][ball][key] = value
+    elif section is not None:
+        mapping[section][key] = value
+    else:
+        mapping[key] = value
+
+
+def _plain(v):
+    """JSON-stable values: numpy scalars to Python, tuples to lists."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def point_key(mapping: Mapping, spec: Mapping) -> str:
+    """The content hash of one point: SHA-256 (first 16 hex digits) of the resolved parameter mapping and the spec.
+
+    Canonical JSON (sorted keys, floats by ``repr``, so exact): equal rigs under equal specs have equal
+    keys, whatever their index, order of keys or study.
+    """
+    text = json.dumps({"rig": _plain(mapping), "spec": _plain(spec)}, sort_keys=True, separators=(",", ":"),
+                      allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def point_rig(point: Point, source: str = "study") -> Rig:
+    """The point's rig, validated by the parameter schema (a bad swept value raises ParameterError)."""
+    return rig_from_mapping(point.mapping, source=f"{source} point {point.index}")
+
+
+def _axis(source: str, i: int, item: Any, base: dict, base_rig: Rig, seed: int) -> Axis:
+    where = f"sweep[{i}]"
+    d = schema.validate_section(source, where, SWEEP, item)
+    key = d["key"]
+    m = _KEY.match(key)
+    if m is None:
+        raise StudyError(source, f"{where}.key", "must be a parameter-file path such as magnet.theta0_deg or "
+                         "balls[1].gap_compensation_m", key)
+    ball_s, section, fkey = m.groups()
+    ball = None if ball_s is None else int(ball_s)
+    sec_name = "balls[]" if ball is not None else (section or "")
+    if sec_name not in schema.SECTIONS or sec_name == "tuning.disturbances[]":
+        raise StudyError(source, f"{where}.key", "must name a section of the parameter file ("
+                         + ", ".join(k for k in schema.SECTIONS if k and "[]" not in k) + ", balls[i])", key)
+    sec = schema.SECTIONS[sec_name]
+    try:
+        f = sec.field(fkey)
+    except KeyError:
+        raise StudyError(source, f"{where}.key", f"must be a key of {sec.name} (known: "
+                         + ", ".join(x.key for x in sec.fields if x.kind in _SWEEPABLE) + ")", key) from None
+    if f.kind not in _SWEEPABLE or (sec_name == "" and fkey == "name"):
+        raise StudyError(source, f"{where}.key", "must be a value, not a section or list", key)
+    if ball is not None and ball >= base_rig.n_balls:
+        raise StudyError(source, f"{where}.key", f"must name a ball of the base file (balls[0] to "
+                         f"balls[{base_rig.n_balls - 1}])", key)
+    if section is not None and not isinstance(base.get(section), Mapping):
+        raise StudyError(source, f"{where}.key", f"needs a {section} section in the base file", key)
+    given = [k for k in ("values", "linspace", "logspace", "random") if d[k] is not None]
+    if len(given) != 1:
+        raise StudyError(source, where, "must give exactly one of values, linspace, logspace, random",
+                         given or None)
+    how = given[0]
+    numeric = f.kind in ("number", "int")
+    if how != "values" and not numeric:
+        raise StudyError(source, f"{where}.{how}", f"needs a numeric key ({key} is {f.kind}): give values", key)
+    if how == "values":
+        values = list(d["values"])
+    elif how in ("linspace", "logspace"):
+        a, b, n = d[how]
+        for j, x in enumerate((a, b)):
+            if not (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)):
+                raise StudyError(source, f"{where}.{how}[{j}]", "must be a finite number", x)
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= limits.MAX_STUDY_POINTS):
+            raise StudyError(source, f"{where}.{how}[2]", f"must be a count from 1 to {limits.MAX_STUDY_POINTS}", n)
+        if how == "logspace" and not (a > 0 and b > 0):
+            raise StudyError(source, f"{where}.{how}", "must have first and last > 0", [a, b])
+        values = (np.linspace(a, b, n) if how == "linspace" else np.geomspace(a, b, n)).tolist()
+    else:
+        r = schema.validate_section(source, f"{where}.random", RANDOM, d["random"])
+        if not r["low"] < r["high"]:
+            raise StudyError(source, f"{where}.random", "must have low < high", [r["low"], r["high"]])
+        if r["log"] and not r["low"] > 0:
+            raise StudyError(source, f"{where}.random.low", "must be > 0 for log draws", r["low"])
+        rng = np.random.default_rng([seed, i])
+        if r["log"]:
+            values = np.exp(rng.uniform(math.log(r["low"]), math.log(r["high"]), r["count"])).tolist()
+        else:
+            values = rng.uniform(r["low"], r["high"], r["count"]).tolist()
+    if f.kind == "int" and how != "values":
+        values = [int(round(v)) for v in values]
+    return Axis(key, tuple(_plain(values)), (section, ball, fkey))
+
+
+def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".") -> Study:
+    """Validate a parsed study mapping; ``base`` is resolved against ``base_dir``.
+
+    Raises
+    ------
+    StudyError, ParameterError
+        One line naming the file, the key, the rule and the value (both are TunerInputError).
+    """
+    if not isinstance(data, Mapping):
+        raise StudyError(source, "top level", "must be a mapping of keys to values",
+                         "empty" if data is None else type(data).__name__)
+    top = schema.validate_section(source, "", STUDY, data)
+    base_path = Path(base_dir) / top["base"]
+    try:
+        base_rig = load_rig(base_path)
+    except ParameterError as exc:
+        raise StudyError(source, "base", f"must be a valid parameter file ({exc})", str(base_path),
+                         show_value=False) from None
+    base = read_yaml(base_path)
+    seed = top["seed"]
+    axes = tuple(_axis(source, i, item, base, base_rig, seed) for i, item in enumerate(top["sweep"]))
+    keys = [a.key for a in axes]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise StudyError(source, "sweep", "must name each key once", k)
+    combine = top["combine"]
+    if combine == "zip" and len({len(a.values) for a in axes}) > 1:
+        raise StudyError(source, "sweep", "must give every key the same number of values with combine: zip",
+                         [len(a.values) for a in axes])
+    n = (math.prod(len(a.values) for a in axes) if combine == "product" else len(axes[0].values)
+         if combine == "zip" else 1 + sum(len(a.values) for a in axes))
+    if n > limits.MAX_STUDY_POINTS:
+        raise StudyError(source, "sweep", f"must make at most {limits.MAX_STUDY_POINTS} points", n)
+    tuning = schema.validate_section(source, "tuning", TUNING, top["tuning"] or {})
+    simulate = bool(tuning.pop("simulate"))
+    tuning = {k: v for k, v in tuning.items() if v is not None}
+    metrics = top["metrics"] or list(DEFAULT_METRICS)
+    for j, m_ in enumerate(metrics):
+        if m_ not in METRICS:
+            raise StudyError(source, f"metrics[{j}]", "must be one of " + ", ".join(METRICS), m_)
+    surv = schema.validate_section(source, "survival", SURVIVAL, top["survival"] or {})
+    from ..sim.survival import SURVIVAL_KINDS
+    surv["kinds"] = list(surv["kinds"] or ["sensor", "reference"])
+    for j, k in enumerate(surv["kinds"]):
+        if k not in SURVIVAL_KINDS:
+            raise StudyError(source, f"survival.kinds[{j}]", "must be one of " + ", ".join(SURVIVAL_KINDS), k)
+    if not surv["step_time_s"] < 0.9 * surv["duration_s"]:
+        raise StudyError(source, "survival.step_time_s", "must be before the rest window (< 0.9 · duration_s)",
+                         surv["step_time_s"])
+    mc = schema.validate_section(source, "monte_carlo", MONTE_CARLO, top["monte_carlo"] or {})
+    if mc["seed"] is None:
+        mc["seed"] = seed
+    needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",)}
+    for m_, secs in needs.items():
+        for s in secs:
+            if m_ in metrics and getattr(base_rig, s) is None:
+                raise StudyError(source, "metrics", f"{m_} needs a {s} section in the base file", m_)
+    target = None
+    if top["target"] is not None:
+        t = schema.validate_section(source, "target", TARGET, top["target"])
+        cols = [c for c, k in result_columns({"metrics": metrics, "survival": surv}, base_rig.n_balls)
+                if k == "float"]
+        if t["column"] not in cols:
+            raise StudyError(source, "target.column", "must be a numeric result column of this study ("
+                             + ", ".join(cols) + ")", t["column"])
+        target = (t["column"], t["at_least"])
+    study = Study(name=top["name"], source=source, base_path=base_path, base_mapping=base, base_rig=base_rig,
+                  seed=seed, combine=combine, axes=axes, tuning=tuning, simulate=simulate,
+                  metrics=tuple(dict.fromkeys(metrics)), survival=surv, monte_carlo=mc, target=target)
+    # the tuning spec as the tuner reads it, once, on the base rig: a spec it refuses fails here, up front
+    from ..tuning import problem_from_rig
+    try:
+        problem_from_rig(base_rig, **study.problem_overrides())
+    except TunerInputError as exc:
+        raise StudyError(source, f"tuning.{exc.key}", exc.rule, exc.value) from None
+    return study
+
+
+def load_study(path: str | Path) -> Study:
+    """Load and validate a study file (docs/studies.md); the base file's path is relative to it."""
+    p = Path(path)
+    data = read_yaml(p)
+    study = study_from_mapping(data, source=str(path), base_dir=p.parent)
+    return _with_sha(study, p)
+
+
+def _with_sha(study: Study, p: Path) -> Study:
+    import dataclasses
+    return dataclasses.replace(study, sha256=hashlib.sha256(p.read_bytes()).hexdigest(), _points=[])
