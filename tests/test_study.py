@@ -131,6 +131,7 @@ def test_ranges_and_seeded_random_draws(tmp_path):
 
 def test_point_key_is_a_content_hash_of_the_rig_and_the_spec():
     import copy
+
     import yaml
     rig = yaml.safe_load(DECAY.read_text())
     spec = {"tuning": {"objective": "decay"}, "metrics": ["decay"]}
