@@ -179,6 +179,10 @@ def test_serial_table_one_row_a_point_units_in_names_refused_values_recorded(tmp
                             (r["kd1_rad_s_per_m"], r["kd2_rad_s_per_m"]))
         # the decay optimum makes the poles coalesce, where an eigenvalue moves by ~eps^(1/4) (1e-4)
         assert r["decay_rate_1_s"] == pytest.approx(want, rel=2e-3)
+        g, th = p.mapping["gravity_m_s2"], math.radians(p.mapping["magnet"]["theta0_deg"])
+        for j, b in enumerate(p.mapping["balls"]):       # Δd_j + d_j = sin θ0 · sqrt(k_j/(m_j g)) at equilibrium
+            assert r[f"effective_gap{j + 1}_m"] == pytest.approx(
+                math.sin(th) * math.sqrt(b["force_constant_N_m2"] / (b["mass_kg"] * g)), rel=1e-12)
     assert good["decay_rate_1_s"].nunique() == 3
     assert good["decay_rate_1_s"].max() / good["decay_rate_1_s"].min() > 1.05     # θ0 matters more than that
     import pandas as pd

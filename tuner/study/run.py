@@ -80,13 +80,16 @@ def evaluate_point(mapping: dict, spec: dict, n_balls: int, threads: int | None 
 
 
 def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
+    from ..model.plant import equilibrium_gaps
     from ..model.rig import rig_from_mapping
     from ..tuning import problem_from_rig, tune
 
     rig = rig_from_mapping(mapping, source=label)
+    gaps = [float(d) + b.gap_compensation_m for d, b in zip(equilibrium_gaps(rig), rig.balls)]
     prob = problem_from_rig(rig, **spec["tuning"])
     res = tune(prob, simulate=spec["simulate"])
     row = _blank(spec, n_balls, res.status, res.reason or "")
+    row.update({f"effective_gap{j + 1}_m": g for j, g in enumerate(gaps)})
     m = spec["metrics"]
     if res.gains is None:
         return row

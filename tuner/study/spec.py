@@ -140,6 +140,7 @@ UNIT_SUFFIX = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N_s"} 
 def result_columns(spec: dict, n_balls: int) -> list[tuple[str, str]]:
     """(column, kind) of a point's results under ``spec``; kind is "float" or "str"."""
     cols = [("status", "str"), ("reason", "str")]
+    cols += [(f"effective_gap{j + 1}_m", "float") for j in range(n_balls)]     # Δd_j + d_j at the equilibrium
     m = spec["metrics"]
     if "decay" in m:
         cols.append(("decay_rate_1_s", "float"))

@@ -168,6 +168,21 @@ def render_summary(study: Study, df, command: str = "") -> str:
                          + f" | {_fmt(metric, r[metric])} | {_fmt('x', r.get('decay_rate_1_s'))} | "
                          f"{_fmt('x', r.get('static_sensitivity_m_per_m'))} |")
         lines.append("")
+    if len(df) <= 40:
+        gaps = [c for c in df.columns if c.startswith("effective_gap")]
+        cols = [c for c in (metric, "survive_reference_m", "decay_rate_1_s", "static_sensitivity_m_per_m",
+                            "derivative_filter_s") if c is not None and c in df.columns]
+        cols = list(dict.fromkeys(cols))
+        ratio = len(gaps) == 2
+        lines += ["## Every point", "", "| point | " + " | ".join(f"`{k}`" for k in study.keys) + " | status | "
+                  + " | ".join(f"`{c}`" for c in gaps + cols) + (" | gap ratio (Δd2+d2)/(Δd1+d1) |" if ratio
+                                                                 else " |"),
+                  "|---" * (len(study.keys) + 2 + len(gaps) + len(cols) + ratio) + "|"]
+        for _, r in df.iterrows():
+            rr = "" if not ratio else (f" {r[gaps[1]] / r[gaps[0]]:.4f} |" if r[gaps[0]] == r[gaps[0]] else " — |")
+            lines.append(f"| {r['point']} | " + " | ".join(_fmt(k, r[k]) for k in study.keys) + f" | {r['status']} | "
+                         + " | ".join(_fmt(c, r[c]) for c in gaps + cols) + " |" + rr)
+        lines.append("")
     if study.target is not None:
         col, lim = study.target
         hit = df[(df[col] >= lim) & (df["status"] == "optimal")] if col in df.columns else df.iloc[:0]
