@@ -202,12 +202,16 @@ def test_a_failing_point_records_its_error_and_the_study_goes_on(tmp_path, monke
     def flaky(prob, **kw):
         if abs(prob.rig.magnet.theta0_rad - math.radians(40)) < 1e-9:
             raise RuntimeError("solver exploded")
+        if abs(prob.rig.magnet.theta0_rad - math.radians(44)) < 1e-9:
+            raise TunerInputError("tuning", "gain box", "contains no stabilising start")
         return real(prob, **kw)
     monkeypatch.setattr(tuning, "tune", flaky)
     df = run_study(_tiny(tmp_path), workers=0)
     row = df[(df["magnet.theta0_deg"] == 40) & (df["sensor.resolution_m"] > 0)].iloc[0]
     assert row["status"] == "error" and row["reason"] == "RuntimeError: solver exploded"
-    assert (df["status"] == "optimal").sum() == 2
+    row = df[(df["magnet.theta0_deg"] == 44) & (df["sensor.resolution_m"] > 0)].iloc[0]
+    assert row["status"] == "refused" and "no stabilising start" in row["reason"]       # a verdict on the rig
+    assert (df["status"] == "optimal").sum() == 1 and df.attrs["failed"] == 3 + 1
 
 
 def _free_port() -> int:

@@ -124,7 +124,7 @@ def plot_sensitivity(ranking: list[dict], metric: str, path, *, title: str = "",
     fig, ax = plt.subplots(figsize=(6.4, 0.45 * max(len(rows), 1) + 1.4))
     ax.barh([r["key"] for r in rows][::-1], [r["gain_per_unit_change"] * s for r in rows][::-1], color="C0")
     ax.axvline(0, color="k", lw=0.8)
-    ax.set_xlabel(f"gain in {ml} per unit relative change of the key")
+    ax.set_xlabel(f"gain in {ml}\nper unit relative change of the key (from the base value)")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()

@@ -11,7 +11,9 @@ output directory it is written as ``results.parquet`` and ``results.csv`` after 
 each atomically (:mod:`tuner.fileio`), beside ``study.json`` (the study's name and spec). Points are
 keyed by :func:`tuner.study.spec.point_key`; ``resume=True`` keeps every row already there whose key
 the study still has and computes only the others. A point that fails (a swept value the parameter
-schema refuses, an exception, a lost worker) is a row with its status and error; the study goes on.
+schema refuses, an exception, a lost worker) is a row with its status and error; the study goes on. A rig the
+tuner refuses (a TunerInputError after the rig was built, e.g. no stabilising start in the gain box) has
+status ``refused``: a result about that rig, not a failure of the point.
 """
 from __future__ import annotations
 
@@ -69,8 +71,8 @@ def evaluate_point(mapping: dict, spec: dict, n_balls: int, threads: int | None 
     with _one_thread(threads), np.errstate(all="ignore"):
         try:
             row = _evaluate(mapping, spec, n_balls, label)
-        except TunerInputError as exc:
-            row = _blank(spec, n_balls, "invalid_parameters", str(exc))
+        except TunerInputError as exc:         # the tuner refuses this rig (e.g. no stabilising start in the box)
+            row = _blank(spec, n_balls, "refused", str(exc))
         except KeyboardInterrupt:
             raise
         except Exception as exc:  # noqa: BLE001 - a point's failure is its result, never the study's end
@@ -84,7 +86,10 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
     from ..model.rig import rig_from_mapping
     from ..tuning import problem_from_rig, tune
 
-    rig = rig_from_mapping(mapping, source=label)
+    try:
+        rig = rig_from_mapping(mapping, source=label)
+    except TunerInputError as exc:             # the parameter schema refuses a swept value
+        return _blank(spec, n_balls, "invalid_parameters", str(exc))
     gaps = [float(d) + b.gap_compensation_m for d, b in zip(equilibrium_gaps(rig), rig.balls)]
     prob = problem_from_rig(rig, **spec["tuning"])
     res = tune(prob, simulate=spec["simulate"])

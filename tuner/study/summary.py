@@ -117,6 +117,13 @@ def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -
         if df[x].dtype.kind == "f" and df[y].dtype.kind == "f":
             out.append(str(sp.plot_heatmap(df, x, y, metric, d / "heatmap.png", title=f"{study.name}: {metric}",
                                            target=study.target, **w)))
+    gaps = [c for c in df.columns if c.startswith("effective_gap")]
+    if len(gaps) == 2 and any(k.startswith("balls[") for k in study.keys) and study.combine != "one_at_a_time":
+        d2 = df.assign(effective_gap_ratio=df[gaps[1]] / df[gaps[0]])      # what k_j/m_j set: (Δd2+d2)/(Δd1+d1)
+        out.append(str(sp.plot_curves(d2[d2["effective_gap_ratio"].notna()], "effective_gap_ratio", ys,
+                                      d / "curve_effective_gap_ratio.png", title=f"{study.name}: against the "
+                                      "ratio of the equilibrium gaps (Δd2 + d2)/(Δd1 + d1)", target=study.target,
+                                      **w)))
     for y in ("survive_sensor_m", "survive_reference_m"):
         if y in df.columns and "decay_rate_1_s" in df.columns and df[y].notna().any():
             out.append(str(sp.plot_pareto(df, "decay_rate_1_s", y, d / f"pareto_{y}.png",
