@@ -370,3 +370,13 @@ def test_import_tuner_loads_no_dask_and_run_study_is_public():
     assert r.stdout.strip() == "False", r.stderr
     assert tuner.run_study is run_study and issubclass(StudyError, TunerInputError)
     assert not issubclass(StudyError, ParameterError)
+
+
+@pytest.mark.slow
+def test_the_committed_paper_rig_study_is_reproduced_on_a_local_cluster(tmp_path):
+    """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers (about a minute)."""
+    import pandas as pd
+    study_dir = ROOT / "results" / "studies" / "paper-rig"
+    committed = pd.read_parquet(study_dir / "table" / "results.parquet")
+    df = run_study(study_dir / "study.yaml", workers=2, out=tmp_path / "out")
+    pd.testing.assert_frame_equal(_values(df), _values(committed))

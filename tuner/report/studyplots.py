@@ -18,10 +18,15 @@ __all__ = ["plot_curves", "plot_heatmap", "plot_pareto", "plot_sensitivity", "ax
 _SCALE = {"_m": (1e6, "µm"), "_s": (1e3, "ms")}
 
 
-def axis_label(column: str) -> tuple[float, str]:
-    """(scale, label) of a column: metres shown in µm and seconds in ms, the unit named."""
+def axis_label(column: str, values=None) -> tuple[float, str]:
+    """(scale, label) of a column: metres shown in µm (in mm from 1 mm up) and seconds in ms, the unit named."""
     for suffix, (scale, unit) in _SCALE.items():
-        if column.endswith(suffix) and not column.endswith("_1_s") and not column.endswith("_m_per_m"):
+        if column.endswith(suffix) and not column.endswith("_1_s") and not column.endswith("_m_per_m") \
+                and not column.endswith("_N_s"):
+            if suffix == "_m" and values is not None:
+                v = np.abs(np.asarray(values, dtype=float))
+                if np.isfinite(v).any() and np.nanmax(v) >= 1e-3:
+                    scale, unit = 1e3, "mm"
             return scale, f"{column} [{unit}]"
     return 1.0, column
 
@@ -35,10 +40,10 @@ def plot_curves(df, x: str, ys, path, *, title: str = "", target=None, **write) 
     ys = [y for y in ys if y in df.columns]
     fig, axes = plt.subplots(len(ys), 1, figsize=(6.4, 2.4 * len(ys) + 0.6), sharex=True, squeeze=False)
     d = df.sort_values(x)
-    xs, xl = axis_label(x)
+    xs, xl = axis_label(x, d[x])
     ok = _feasible(d)
     for ax, y in zip(axes[:, 0], ys):
-        s, yl = axis_label(y)
+        s, yl = axis_label(y, d[y])
         v = d[y].to_numpy(dtype=float) * s
         ax.plot(d[x].to_numpy(dtype=float)[ok] * xs, v[ok], "o-", ms=3)
         bad = ~ok
@@ -59,9 +64,9 @@ def plot_curves(df, x: str, ys, path, *, title: str = "", target=None, **write) 
 def plot_heatmap(df, x: str, y: str, z: str, path, *, title: str = "", target=None, **write) -> Path:
     """``z`` over the grid of the swept keys ``x`` and ``y``; the feasible boundary (a design exists) drawn in
     white, the target's boundary (``z ≥ value``) dashed."""
-    xs_, xl = axis_label(x)
-    ys_, yl = axis_label(y)
-    zs, zl = axis_label(z)
+    xs_, xl = axis_label(x, df[x])
+    ys_, yl = axis_label(y, df[y])
+    zs, zl = axis_label(z, df[z])
     xv = np.unique(df[x].to_numpy(dtype=float))
     yv = np.unique(df[y].to_numpy(dtype=float))
     Z = np.full((len(yv), len(xv)), np.nan)
@@ -71,18 +76,20 @@ def plot_heatmap(df, x: str, y: str, z: str, path, *, title: str = "", target=No
         Z[i, j] = float(r[z]) * zs if r[z] == r[z] else np.nan
         F[i, j] = float(r["status"] == "optimal")
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.set_facecolor("0.8")                    # grey: no value (no design, or a refused point)
     m = ax.pcolormesh(xv * xs_, yv * ys_, np.ma.masked_invalid(Z), shading="nearest", cmap="viridis")
     fig.colorbar(m, ax=ax, label=zl)
     if len(xv) > 1 and len(yv) > 1:
         if 0 < F.sum() < F.size:
-            ax.contour(xv * xs_, yv * ys_, F, levels=[0.5], colors="white", linewidths=1.5)
+            ax.contour(xv * xs_, yv * ys_, F, levels=[0.5], colors="black", linewidths=1.5)
         if target is not None and target[0] == z:
             T = np.where(np.isnan(Z), 0.0, (Z >= target[1] * zs).astype(float))
             if 0 < T.sum() < T.size:
                 ax.contour(xv * xs_, yv * ys_, T, levels=[0.5], colors="red", linestyles="--", linewidths=1.2)
     ax.set_xlabel(xl)
     ax.set_ylabel(yl)
-    ax.set_title(title + ("\nwhite: feasible boundary (a verified design exists)" if F.any() else ""), fontsize=9)
+    ax.set_title(title + ("\nblack: feasible boundary (a verified design exists); grey: no value" if F.any() else
+                          "\nno point has a verified design (status optimal)"), fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path, **write)
 
@@ -100,8 +107,8 @@ def pareto_mask(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def plot_pareto(df, x: str, y: str, path, *, title: str = "", **write) -> Path:
     """Every design's ``y`` (e.g. the survivable sensor offset) against ``x`` (e.g. the decay rate); the
     non-dominated front joined."""
-    xs, xl = axis_label(x)
-    ys, yl = axis_label(y)
+    xs, xl = axis_label(x, df[x])
+    ys, yl = axis_label(y, df[y])
     a, b = df[x].to_numpy(dtype=float), df[y].to_numpy(dtype=float)
     front = pareto_mask(a, b)
     fig, ax = plt.subplots(figsize=(6.4, 4.4))

@@ -23,6 +23,7 @@ import json
 import logging
 import math
 import os
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -39,6 +40,7 @@ __all__ = ["run_study", "evaluate_point", "RESULT_FILES", "CONNECT_TIMEOUT_S", "
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 RESULT_FILES = ("results.parquet", "results.csv", "study.json")
+_WALL = re.compile(r" in [0-9.eE+-]+ s of the ([0-9.eE+-]+ s limit)")
 FAILED = ("invalid_parameters", "error")      # statuses counted as failed points (no tuning ran to an end)
 
 
@@ -93,21 +95,22 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
     gaps = [float(d) + b.gap_compensation_m for d, b in zip(equilibrium_gaps(rig), rig.balls)]
     prob = problem_from_rig(rig, **spec["tuning"])
     res = tune(prob, simulate=spec["simulate"])
-    row = _blank(spec, n_balls, res.status, res.reason or "")
+    # the tuner's reason quotes the wall time of its starts: dropped, so that the table is reproducible
+    reason = _WALL.sub(r" within the \1", res.reason or "")
+    row = _blank(spec, n_balls, res.status, reason)
     row.update({f"effective_gap{j + 1}_m": g for j, g in enumerate(gaps)})
     m = spec["metrics"]
-    if res.gains is None:
-        return row
     met = res.metrics
-    if "decay" in m:
-        row["decay_rate_1_s"] = met.get("decay_rate_1_s")
-    if "damping" in m:
-        row["min_damping"] = met.get("min_damping")
-    if "static_sensitivity" in m:
-        row["static_sensitivity_m_per_m"] = met.get("static_sensitivity")
-    for j in range(n_balls):
-        row[f"kp{j + 1}_rad_per_m"] = float(res.gains.kp[j])
-        row[f"kd{j + 1}_rad_s_per_m"] = float(res.gains.kd[j])
+    if res.gains is None:
+        bp = res.best_point or {}
+        if res.status != "verification_failed" or not bp.get("gains"):
+            return row
+        # a design that meets the linear spec but fails the nonlinear check: its linear figures and gains
+        # (they say why, e.g. a static sensitivity of 1e4), no survival (it fails at rest)
+        met = bp.get("metrics") or {}
+        _linear(row, m, met, bp["gains"], n_balls)
+        return row
+    _linear(row, m, met, res.gains.vector, n_balls)
     tau = met.get("derivative_filter_s")
     design_rig = rig.with_derivative_filter(tau)
     if design_rig.controller is not None:
@@ -132,6 +135,19 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
                          duration_s=c["duration_s"])
         row["mc_levitated_fraction"] = mc["levitated_fraction"]
     return row
+
+
+def _linear(row: dict, m, met: dict, vector, n_balls: int) -> None:
+    """The linear figures and the gains (kp1, kd1, kp2, …) of one design into its row."""
+    if "decay" in m:
+        row["decay_rate_1_s"] = met.get("decay_rate_1_s")
+    if "damping" in m:
+        row["min_damping"] = met.get("min_damping")
+    if "static_sensitivity" in m:
+        row["static_sensitivity_m_per_m"] = met.get("static_sensitivity")
+    for j in range(n_balls):
+        row[f"kp{j + 1}_rad_per_m"] = float(vector[2 * j])
+        row[f"kd{j + 1}_rad_s_per_m"] = float(vector[2 * j + 1])
 
 
 # ---------------------------------------------------------------- the output directory and the table

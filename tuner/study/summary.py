@@ -93,6 +93,10 @@ def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -
     if not d.is_dir():
         raise StudyError("--plot", "plot", "must be an existing directory", str(plot_dir))
     metric = main_metric(study)
+    if metric is not None and (metric not in df.columns or not df[metric].notna().any()):
+        # nothing to map (e.g. no point has a surviving design): map what the designs do have
+        metric = next((c for c in ("static_sensitivity_m_per_m", "decay_rate_1_s")
+                       if c in df.columns and df[c].notna().any()), metric)
     ys = [c for c in ("survive_sensor_m", "survive_reference_m", "survive_force_N", "survive_impulse_N_s",
                       "decay_rate_1_s", "static_sensitivity_m_per_m", "disk_margin", "mc_levitated_fraction")
           if c in df.columns]
@@ -142,7 +146,7 @@ def _fmt(column: str, v) -> str:
     if x is None:
         return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
     if column.endswith("_m") and not column.endswith("_per_m"):
-        return f"{x * 1e6:.4g} µm"
+        return f"{x * 1e3:.4g} mm" if abs(x) >= 1e-3 else f"{x * 1e6:.4g} µm"
     if column.endswith("_s") and not column.endswith("_1_s") and not column.endswith("_N_s"):
         return f"{x * 1e3:.4g} ms"
     return f"{x:.4g}"
