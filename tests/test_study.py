@@ -380,3 +380,14 @@ def test_the_committed_paper_rig_study_is_reproduced_on_a_local_cluster(tmp_path
     committed = pd.read_parquet(study_dir / "table" / "results.parquet")
     df = run_study(study_dir / "study.yaml", workers=2, out=tmp_path / "out")
     pd.testing.assert_frame_equal(_values(df), _values(committed))
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--workers", "-1"], "--workers"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers"),
+    (["--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"], "--connect-timeout"),
+])
+def test_bad_run_options_are_one_line_and_exit_2(tmp_path, argv, key):
+    rc, out, err = _cli("study", _tiny(tmp_path), *argv, "--out", tmp_path / "out")
+    assert rc == 2 and out == "" and err.count("\n") == 1 and err.startswith(f"tuner: error: {key}"), err
+    assert not (tmp_path / "out").exists()          # refused before the output directory is made
