@@ -124,7 +124,7 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
         from ..sim.survival import survival_envelope
         s = spec["survival"]
         env = survival_envelope(design_rig, res.gains, s["kinds"], s["tolerance"], duration_s=s["duration_s"],
-                                step_time_s=s["step_time_s"], predict=False)
+                                step_time_s=s["step_time_s"], predict=False, phases=s["phases"])
         for k, e in env.worst(0).items():
             row[f"survive_{k}_{_UNIT[k]}"] = e["max_magnitude"]
             row[f"survive_{k}_failure"] = e["failure_mode"] or ""

@@ -32,6 +32,7 @@ from ..errors import ParameterError, StudyError, TunerInputError
 from ..model import schema
 from ..model.rig import Rig, load_rig, read_yaml, rig_from_mapping
 from ..model.schema import Field, Section
+from ..sim.survival import PHASES
 
 __all__ = ["Study", "Point", "load_study", "study_from_mapping", "point_key", "point_rig", "result_columns", "METRICS",
            "STUDY_SECTIONS", "FORMAT_VERSION"]
@@ -116,6 +117,8 @@ SURVIVAL = Section("survival", "The survival envelope of each point's design (`t
       high_open=True),
     N("duration_s", "s", "Simulated time of each run.", default=1.0, low=0, low_open=True),
     N("step_time_s", "s", "Time of the disturbance.", default=0.1, low=0),
+    Field("phases", "int", "", "Quantisation phases per magnitude, every one must survive (docs/survival.md).",
+          default=PHASES, low=1, high=64),
 ))
 
 MONTE_CARLO = Section("monte_carlo", "Monte Carlo over the base file's uncertainty box (`tuner validate`).", (
