@@ -1427,6 +1427,13 @@ def write_markdown(out: Path, readme: Path | None) -> None:
         print(f"updated the findings block of {readme}")
 
 
+def _json_scalar(o):
+    """numpy scalars (a count summed from booleans, a bool of a comparison) as the Python number they hold."""
+    if isinstance(o, (np.integer, np.floating, np.bool_)):
+        return o.item()
+    raise TypeError(f"Object of type {type(o).__name__} is not JSON serializable")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog=COMMAND, description=__doc__.splitlines()[0])
     ap.add_argument("--problems", default=str(CHECKOUT / "problems"),
@@ -1473,8 +1480,10 @@ def main(argv=None) -> int:
         print(f"wrote {out / 'controller.yaml'}")
     else:
         print(f"no controller.yaml: full-default is {fd.get('cli_status', fd['status'])}")
-    for name, obj in objs.items():
-        (out / f"{name}.json").write_text(json.dumps(obj, indent=1) + "\n")
+    # every JSON is serialised before any is written: a value json cannot take leaves no file half-replaced
+    texts = {name: json.dumps(obj, indent=1, default=_json_scalar) + "\n" for name, obj in objs.items()}
+    for name, text in texts.items():
+        (out / f"{name}.json").write_text(text)
         print(f"wrote {out / name}.json")
     write_markdown(root, readme)
     if not args.no_plots:

@@ -339,12 +339,12 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                          "independent_failure_mode": e["failure_mode"], "tuner_failure_mode": t["failure_mode"],
                          "independent_failing_below_max_m": e["failing_below_max"],
                          "independent_survived_above_failing_m": e["survived_above_failing"]})
-        diffs = [abs(r["relative_difference"]) for r in rows if r["relative_difference"] is not None]
+        diffs = [abs(float(r["relative_difference"])) for r in rows if r["relative_difference"] is not None]
         out["by_phases"][str(P)] = {
             "rows": rows, "independent_substeps": ev.substeps, "independent_trials": ev.nsim,
             "independent_rest_jitter_m": rest["rest_jitter_m"], "independent_rest_band_m": rest["rest_band_m"],
             "tuner_rest_jitter_m": tenv.rest[0]["rest_jitter_m"],
-            "within_tolerance": sum(d <= tolerance for d in diffs), "cases": len(rows),
+            "within_tolerance": int(sum(d <= tolerance for d in diffs)), "cases": len(rows),
             "largest_difference": max(diffs) if diffs else None,
             "median_difference": float(np.median(diffs)) if diffs else None}
     # the file's specification, run exactly, in the independent simulator

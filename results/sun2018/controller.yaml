@@ -3,7 +3,7 @@ format: tuner-controller
 format_version: 1.1
 rig:
   name: sun2018
-  parameter_file_sha256: eadb4ac5af6dc21b346dae376b341ba9408f3a992221cb7ab5f25605d15afe8b
+  parameter_file_sha256: ffc8602981cea2fa1b23c6ddf8a21a6d886eab5fe3ec630167fe745c32b28b4f
   ball_order:
   - left
   - right
@@ -21,15 +21,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3311.124773667374
-  kd_rad_s_per_m: -30.96826565459279
+  kp_rad_per_m: -3323.936858543346
+  kd_rad_s_per_m: -32.36438506235068
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4091.71333148161
-  kd_rad_s_per_m: 34.377495650821395
+  kp_rad_per_m: 4096.409748453186
+  kd_rad_s_per_m: 35.945041371114634
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
-  time_constant_s: 0.003295233234439327
+  time_constant_s: 0.0041238565597562
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 operating_point:
   theta0_rad: 0.6981317007977318
@@ -67,11 +67,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -66.40303639214227
-    kd: -0.6210538749905876
+    kp: -66.65997667571125
+    kd: -0.6490523873324955
   - name: right
-    kp: 82.05736957343711
-    kd: 0.689424365075747
+    kp: 82.15155398761455
+    kd: 0.7208607507833413
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -93,139 +93,139 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.003295233234439327
+    derivative_filter_s: 0.0041238565597562
 validation:
   passed: false
   forced: true
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -17.38249493699252
+    value: -16.317701749494265
     passed: true
   - name: nonlinear_simulation
-    criterion: the parameter file's tuning.disturbances (8 disturbed runs, each sign, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
+    criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
     value: 1.0
     passed: true
     failures: []
   - name: monte_carlo
     criterion: levitated fraction >= 0.95 over 200 trials drawn from the parameter file's uncertainty box (seed 2018, 1 s at rest)
-    value: 0.065
+    value: 0.075
     passed: false
   not_checked: []
   model: discrete
   poles_1_s:
-  - - -126275.07550782745
+  - - -127285.41817333939
     - 0.0
-  - - -443.5356000052244
+  - - -402.99496489092706
     - 0.0
-  - - -97.25646911993022
-    - -66.98415792186769
-  - - -97.25646911993022
-    - 66.98415792186769
-  - - -43.345588132089134
-    - -127.69785666398509
-  - - -43.345588132089134
-    - 127.69785666398509
-  - - -17.382494936993112
-    - -31.187472795539414
-  - - -17.382494936993112
-    - 31.187472795539414
-  decay_rate_1_s: 17.38249493699252
-  min_damping: 0.3214262122632896
+  - - -97.44463196583175
+    - -24.036052693235288
+  - - -97.44463196583175
+    - 24.036052693235288
+  - - -34.80279205307797
+    - -134.85915002473018
+  - - -34.80279205307797
+    - 134.85915002473018
+  - - -16.31770174949316
+    - -38.11232649444294
+  - - -16.31770174949316
+    - 38.11232649444294
+  decay_rate_1_s: 16.317701749494265
+  min_damping: 0.2498809187017741
   margins:
     gain_margin:
-    - 0.8388284682989721
-    - 1.3368818114484062
-    phase_margin_deg: 9.307279143377883
-    crossover_rad_s: 120.1463919484001
-    delay_margin_s: 0.0013520394813346253
-    disk_margin: 0.14612357652068036
-    sensitivity_peak: 6.6390979776454015
+    - 0.8565449592556721
+    - 1.4220162446361826
+    phase_margin_deg: -4.283648993416705
+    crossover_rad_s: 41.55162604323021
+    delay_margin_s: 0.14941464677665076
+    disk_margin: 0.12999374276484973
+    sensitivity_peak: 7.387433883977264
   simulation:
     passed: true
-    test: the parameter file's tuning.disturbances (8 disturbed runs, each sign, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
+    test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
     spec:
     - kind: sensor
       ball: each
-      magnitude: 1.0e-05
+      magnitude: 9.0e-06
       unit: m
     - kind: reference
       ball: each
-      magnitude: 1.0e-05
+      magnitude: 9.0e-06
       unit: m
     rest:
       rest_jitter_m:
-        left: 5.97314381386451e-05
-        right: 5.4294161100880214e-05
+        left: 3.9568896600641596e-05
+        right: 3.665226077767805e-05
       rest_jitter_median_m:
-        left: 2.446853778858022e-05
-        right: 2.2808459687118936e-05
-      angle_noise_rms_rad: 0.011599586564273314
-      angle_noise_peak_to_peak_rad: 0.07836591549228256
+        left: 2.4301110728948312e-05
+        right: 2.2226056137150735e-05
+      angle_noise_rms_rad: 0.010549339111630265
+      angle_noise_peak_to_peak_rad: 0.059791621445987264
       rest_trials: 8
       levitated: true
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.065
+    levitated_fraction: 0.075
     failures:
-      lost: 91
+      lost: 88
       struck yoke: 53
-      tripped: 43
+      tripped: 44
     min_levitated_fraction: 0.95
     passed: false
 stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20759.255870898294
-  - 15388133.198580047
-  - 4075229651.5104647
-  - 296158412701.26996
-  - -42655715177485.4
-  - -4160192153645826.5
-  - 1.0802674494234456e+17
-  - 1.1379408151553399e+19
+  - 20699.909627744935
+  - 14173889.891728422
+  - 3524978931.3433685
+  - 218796841671.52774
+  - -37105691862120.43
+  - -3287819822388623.0
+  - 9.413780011344016e+16
+  - 9.120288105696151e+18
   Q:
   - - -4.48438848366095e-10
-    - 1.7862843097600393e-05
-    - 0.3617973514822451
-    - -21308.133870781792
-    - 205332075.2088175
-    - 98712439103.37038
-    - 9431314505745.598
-    - -538476269297117.8
-    - -5.763309661128239e+16
-  - - -1.3405308895935766e-07
-    - 0.0053798629050079054
-    - 106.54488449651372
-    - -6401550.28199924
-    - 63294129482.814384
-    - 10587695128675.342
-    - -345680119109403.6
-    - -5.7633096611282504e+16
+    - 1.788945625853494e-05
+    - 0.3607293033051518
+    - -21329.285909723007
+    - 206602955.9412793
+    - 86146843881.25063
+    - 7329370890923.205
+    - -469849423670900.56
+    - -4.619136940321121e+16
+  - - -1.0743992802481186e-07
+    - 0.0043118147279146
+    - 85.39284555530004
+    - -5130669.5495374575
+    - 50728534260.69447
+    - 8485751513852.923
+    - -277053273483185.5
+    - -4.619136940321118e+16
     - 0.0
-  - - -4.4843845614650485e-10
-    - 1.786282739000369e-05
-    - 0.3617963725506705
-    - -21308.088829301385
-    - 205332091.73418307
-    - 98694300038.3654
-    - 9604758320582.367
-    - -455185929848383.9
-    - -4.8718534440541496e+16
-  - - -1.3405297171205006e-07
-    - 0.005379858174442679
-    - 106.54459327586002
-    - -6401536.730567131
-    - 63294130371.82069
-    - 10582272501091.55
-    - -292211069304707.8
-    - -4.871853444054159e+16
+  - - -4.4843845614650495e-10
+    - 1.7889440527661476e-05
+    - 0.36072832531272225
+    - -21329.24081042743
+    - 206602969.77631935
+    - 86128704639.75388
+    - 7503891243881.519
+    - -397174135606033.1
+    - -3.904658873883207e+16
+  - - -1.074398340542634e-07
+    - 0.004311810936494415
+    - 85.39261214981632
+    - -5130658.68843085
+    - 50728534973.209
+    - 8481405424390.677
+    - -234199275062356.22
+    - -3.904658873883205e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 97733229dc5d215d50717998920162a9a80ed864f949aa356a780c2cb24fbdab
+  value: d93ce6686d4ccc1053e0bcac9e2ef7607597973f0863ebb2f5e0847e77dc16ff

@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3311.124773667374, kd_rad_s_per_m: -30.96826565459279}
-  right: {kp_rad_per_m: 4091.71333148161, kd_rad_s_per_m: 34.377495650821395}
+  left: {kp_rad_per_m: -3323.936858543346, kd_rad_s_per_m: -32.36438506235068}
+  right: {kp_rad_per_m: 4096.409748453186, kd_rad_s_per_m: 35.945041371114634}
