@@ -168,7 +168,8 @@ def test_predictor_against_the_simulated_envelope_on_committed_designs(paper_rig
     stable = [i for i, g in enumerate(designs) if tuner.analyse(linearise(operating_point(paper_rig)), g,
                                                                 "full").stable]
     env = survival_envelope(paper_rig, [designs[i] for i in stable], kinds=("sensor", "reference", "force", "impulse"))
-    ratio = env.predicted / env.max_magnitude
+    with np.errstate(divide="ignore", invalid="ignore"):      # a limit of 0: failed at the smallest magnitude tried
+        ratio = env.predicted / env.max_magnitude
     ok = np.isfinite(ratio) & (env.max_magnitude > 0)
     with capsys.disabled():
         print(f"\npredicted/simulated over {ok.sum()} entries of {len(stable)} designs: "

@@ -97,27 +97,28 @@ def test_survive_check_agrees_with_direct_simulation():
 @pytest.mark.slow
 def test_survive_constraint_rejects_and_accepts():
     """The decay design of the file: 30 µm of sensor offset loses a ball in a direct simulation (so the
-    constraint must reject it: no_solution_found, not infeasible), 1 µm keeps both levitated (accepted)."""
+    constraint must reject it: no_solution_found, not infeasible), 0.5 µm keeps both levitated at every quantisation
+    phase (accepted; at 1 µm one of the 4 phases fails)."""
     rig = load_rig(SUN)
-    base = tune(problem_from_rig(rig), simulate=False)
+    base = tune(problem_from_rig(rig, objective="decay"), simulate=False)
     assert base.ok
     K = base.gains.vector
     tau = rig.controller.derivative_filter_s
     assert not np.all(levitated_under(rig, K, tau, "sensor", 30e-6))
     assert np.all(levitated_under(rig, K, tau, "sensor", 1e-6))
-    bad = tune(problem_from_rig(rig, survive=("sensor:30e-6",)), simulate=False)
+    bad = tune(problem_from_rig(rig, objective="decay", survive=("sensor:30e-6",)), simulate=False)
     assert bad.status == "no_solution_found" and bad.gains is None
     worst = bad.best_point["survivable"]["sensor"]
     assert 0 < worst < 30e-6
     assert "best magnitude reached" in bad.reason
-    good = tune(problem_from_rig(rig, survive=("sensor:1e-6",)), simulate=False)
+    good = tune(problem_from_rig(rig, objective="decay", survive=("sensor:0.5e-6",)), simulate=False)
     assert good.ok and np.allclose(good.gains.vector, K)
     assert good.certificate["survive"]["passed"]
 
 
 @pytest.mark.slow
 def test_cli_survive_constraint_exit_3(capsys):
-    code = main(["tune", str(SUN), "--survive", "reference:30e-6", "--no-simulate", "--json"])
+    code = main(["tune", str(SUN), "--objective", "decay", "--survive", "reference:30e-6", "--no-simulate", "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 3
     assert rep["status"] == "no_solution_found" and rep["gains"] is None
@@ -132,7 +133,7 @@ def test_objective_survive_improves_on_its_start():
     survives, in a direct simulation, a sensor offset on each ball and sign that the start does not."""
     from tuner.tuning.survive import solve_survive
     rig = load_rig(SUN)
-    start = tune(problem_from_rig(rig), simulate=False)
+    start = tune(problem_from_rig(rig, objective="decay"), simulate=False)
     prob = problem_from_rig(rig, objective="survive", min_damping=0.15, max_static_sensitivity=float("inf"),
                             time_limit_s=600, seed=3)
     res = solve_survive(prob, popsize=8, generations=6, variants=[], start_taus_s=(),
