@@ -286,7 +286,7 @@ def kick_bounds(rigs: dict, designs: dict) -> list[dict]:
     for n, d in designs.items():
         rig = rigs[d["rig"]]
         sv = rig.servo
-        if sv is None or sv.derivative_on != "error" or not math.isfinite(sv.max_speed_rad_s):
+        if sv is None or sv.derivative_on != "error" or sv.max_speed_rad_s is None:
             continue
         for j, b in enumerate(rig.ball_names):
             kp = abs(d["gains"][2 * j])

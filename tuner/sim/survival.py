@@ -277,14 +277,14 @@ def _rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
     return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
 
 
-def phase_steps(rig: Rig, trial: int, phase: int, phases: int) -> list:
-    """The quantisation phase ``phase`` of ``phases`` of a disturbance trial: a sensor offset of
-    ``phase/phases`` of a resolution on every ball from t = 0 (none for phase 0)."""
+def phased(rig: Rig, step, phase: int, phases: int) -> list:
+    """``step`` at the quantisation phase ``phase`` of ``phases``: the step and, for phase > 0, a sensor
+    offset of ``phase/phases`` of a resolution on every ball of the same trial from t = 0."""
     from .simulate import Step
     if phase == 0:
-        return []
+        return [step]
     off = phase / phases * rig.sensor.resolution_m
-    return [Step("sensor", j, off, 0.0, trial=trial) for j in range(rig.n_balls)]
+    return [step] + [Step("sensor", j, off, 0.0, trial=step.trial) for j in range(rig.n_balls)]
 
 
 def check_phases(phases, source: str = "--phases") -> int:
@@ -302,7 +302,7 @@ def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
     the file's ``tuning.max_rest_jitter_m`` when it states one, else ``max(settle_band, 3 · jitter)``."""
     from .simulate import settle_band
     jitter_m = np.asarray(jitter_m, float)
-    bound = rig.tuning.max_rest_jitter_m if rig.tuning is not None else None
+    bound = rig.tuning.max_rest_jitter_m
     if bound is not None:
         return np.full(jitter_m.shape, float(bound))
     return np.maximum(settle_band(rig), REST_JITTER_FACTOR * jitter_m)
@@ -438,8 +438,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                 for p in range(phases):
                     i = len(design_of)
                     design_of.append(d)
-                    steps.append(Step(kind, j, s * float(mval), step_time_s, trial=i))
-                    steps += phase_steps(rig, i, p, phases)
+                    steps += phased(rig, Step(kind, j, s * float(mval), step_time_s, trial=i), p, phases)
                 owner.append((d, c, float(mval), first))
         design_of = np.array(design_of)
         r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
@@ -666,7 +665,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     each sign at
     ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
     ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
-    Each disturbance runs at ``phases`` quantisation phases (:func:`phase_steps`); every one must survive.
+    Each disturbance runs at ``phases`` quantisation phases (:func:`phased`); every one must survive.
     """
     from .simulate import Step, controller_config
     require_sections(rig)
@@ -680,8 +679,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
             for s in (1, -1):
                 for p in range(phases):
                     i = len(labels) + REST_TRIALS
-                    steps.append(Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=i))
-                    steps += phase_steps(rig, i, p, phases)
+                    steps += phased(rig, Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=i), p, phases)
                     labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
                                   f"{rig.ball_names[j]}" + (f" (phase {p}/{phases})" if phases > 1 else ""))
     M = len(labels) + REST_TRIALS

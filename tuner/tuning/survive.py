@@ -130,7 +130,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
     survived = levitated and at rest). Returns (passes (D,), failures per design).
     """
     from ..sim.simulate import Step, controller_config
-    from ..sim.survival import PHASES, REST_TRIALS, _mode, _rest_steps, _run, phase_steps, rest_metrics, survivable
+    from ..sim.survival import PHASES, REST_TRIALS, _mode, _rest_steps, _run, phased, rest_metrics, survivable
     phases = PHASES if phases is None else phases
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
@@ -146,8 +146,8 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
             for j in range(N):
                 for s in (1, -1):
                     for p in range(phases):
-                        steps.append(Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)))
-                        steps += phase_steps(rig, len(design_of), p, phases)
+                        steps += phased(rig, Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)), p,
+                                        phases)
                         labels.append((d, f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}"
                                        + (f" (phase {p}/{phases})" if phases > 1 else "")))
                         design_of.append(d)
@@ -181,7 +181,7 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     Returns (values (D,), details).
     """
     from ..sim.simulate import Step, controller_config
-    from ..sim.survival import REST_TRIALS, _rest_steps, _run, phase_steps, rest_metrics, survivable
+    from ..sim.survival import REST_TRIALS, _rest_steps, _run, phased, rest_metrics, survivable
     ladder = np.asarray(LADDER if ladder is None else ladder, float)
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
@@ -197,8 +197,8 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
         for ki, k, j, s in cases:
             for m in ladder:
                 for p in range(phases):
-                    steps.append(Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)))
-                    steps += phase_steps(rig, len(design_of), p, phases)
+                    steps += phased(rig, Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)), p,
+                                    phases)
                     design_of.append(d)
     design_of = np.array(design_of)
     r = _run(rig, config, kp, kd, np.broadcast_to(np.asarray(tau, float), (D,)), design_of, steps, duration_s)
