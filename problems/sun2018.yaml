@@ -41,6 +41,12 @@ controller:
   # that the `full` model accounts for (tuning.model below).
   derivative_filter_s: 5.0e-3
   computation_delay_samples: 1  # output written one sample after the reading, as on dSPACE
+  # Reference prefilter 1/(τ_r s + 1), outside the loop. Without it a reference step Δr on ball j
+  # jumps the command by kp_j·Δr, and the servo's derivative on the error turns that into the speed
+  # kick (kd3/J)·kp_j·Δr: at kp ≈ 4000 rad/m it reaches the 180 r/min limit at Δr ≈ 10 µm
+  # (results/sun2018/survival.md). 20 ms spreads the step below a third of the loop's own slowest
+  # time constant (1/decay ≈ 60 ms), so tracking barely slows and the kick is T/(τ_r + T) ≈ 0.5 % of it.
+  reference_filter_s: 2.0e-2
 uncertainty:                    # plausible tolerances, not from the paper
   mass_rel: 0.01                # balls weighed to ±1 %
   force_constant_rel: 0.05      # k_j fitted from force measurements: ±5 %
@@ -58,13 +64,10 @@ tuning:
   kd_bound_rad_s_per_m: 4.0e3   # the published gains (|kp| ≤ 1.2e5, |kd| ≤ 1.6e3)
   time_limit_s: 900
   # What the shipped design must survive, each ball, both signs, at every quantisation phase
-  # (docs/survival.md). Issue 14 asked for ±10 µm; no design found survives 10 µm reference steps at
-  # every phase: a step Δr on the right ball kicks the servo by (kd3/J)·kp2·Δr, which reaches the
-  # 180 r/min speed limit at about 10 µm for the kp2 ≈ 4000 rad/m every survival design has
-  # (results/sun2018/survival.md). 9 µm is the specification the shipped design meets.
+  # (docs/survival.md): issue 14's ±10 µm of sensor offset and of reference step.
   disturbances:
-    - {kind: sensor, ball: each, magnitude_m: 9.0e-6}
-    - {kind: reference, ball: each, magnitude_m: 9.0e-6}
+    - {kind: sensor, ball: each, magnitude_m: 1.0e-5}
+    - {kind: reference, ball: each, magnitude_m: 1.0e-5}
   max_rest_jitter_m: 1.5e-4
 rig_units:                      # the dSPACE I/O: sensor amplifier and servo-drive command (assumed)
   sensor_V_per_m: 2857.0        # 10 V over the 3.5 mm range

@@ -25,6 +25,8 @@ COMMAND = ".venv/bin/python scripts/make_results.py"
 SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")   # force+impulse: +37 s on 6 designs (numpy sim)
 TAUS_S = tuple(round(t, 6) for t in np.linspace(1e-3, 8e-3, 8))
 RESOLUTION_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
+#: the reference prefilter time constants of the prefilter curve [s] (controller.reference_filter_s)
+PREFILTERS_S = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05)
 STEP_60_M = 60e-6
 #: rounds of the trade-off curves' envelopes: a design that fails at every magnitude (or at rest) would otherwise
 #: shrink its bracket for all 16 rounds of survival_envelope; a converged limit needs about 7
@@ -221,6 +223,25 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                                                    "levitates_at_rest": env.rest[a]["levitated"],
                                                    "converged": bool(env.converged[a].all()),
                                                    "rest_jitter_m": env.rest[a]["rest_jitter_m"]})
+    # the reference prefilter: the optimised designs' reference envelopes at every τ_r of PREFILTERS_S
+    res["prefilter_curve"] = {}
+    for rname, rig in rigs.items():
+        opt = [n for n in optimised if res["designs"][n]["rig"] == rname]
+        for n in opt:
+            res["prefilter_curve"][n] = []
+        for tr in (PREFILTERS_S if opt else ()):
+            r2 = rig.replace(controller=dataclasses.replace(rig.controller, reference_filter_s=tr))
+            env = survival_envelope(r2, [Gains.from_vector(use[n]["gains"]) for n in opt], kinds=("reference",),
+                                    tolerance=tolerance, duration_s=duration_s,
+                                    derivative_filter_s=[res["designs"][n]["derivative_filter_s"] for n in opt],
+                                    predict=False)
+            for a, n in enumerate(opt):
+                we = env.worst(a)["reference"]
+                res["prefilter_curve"][n].append({"reference_filter_s": tr, "worst_reference_m": we["max_magnitude"],
+                                                  "worst_case": f"{we['ball']}{we['sign']}",
+                                                  "failure_mode": we["failure_mode"], "bound_by": we["bound_by"],
+                                                  "converged": bool(env.converged[a].all()),
+                                                  "is_files": tr == rig.controller.reference_filter_s})
     res["wall_time_s"]["curves"] = time.perf_counter() - t0
     res["decay_scatter"] = [{"design": n, "rig": d["rig"], "decay_rate_1_s": d["decay_rate_1_s"],
                              "worst_sensor_m": d["worst"]["sensor"]["max_magnitude"] if "sensor" in d["worst"]
@@ -281,19 +302,23 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
 def kick_bounds(rigs: dict, designs: dict) -> list[dict]:
     """Per design and ball: the reference step at which the first command's derivative kick alone reaches the
     servo's speed limit, ω_max·J / (kd3·|kp_j|) (a step Δr moves the command by kp_j·Δr at once, and the servo's
-    derivative on the error turns that into Δθ̇ = (kd3/J)·kp_j·Δr), beside the simulated reference limit."""
+    derivative on the error turns that into Δθ̇ = (kd3/J)·kp_j·Δr), beside the simulated reference limit. With the
+    file's reference prefilter τ_r the first command moves by kp_j·Δr·T/(τ_r + T): the bound grows by (τ_r + T)/T."""
     out = []
     for n, d in designs.items():
         rig = rigs[d["rig"]]
         sv = rig.servo
         if sv is None or sv.derivative_on != "error" or sv.max_speed_rad_s is None:
             continue
+        T, tr = rig.controller.sample_time_s, rig.controller.reference_filter_s
         for j, b in enumerate(rig.ball_names):
             kp = abs(d["gains"][2 * j])
             lims = [e["max_magnitude"] for e in d["entries"] if e["kind"] == "reference" and e["ball"] == b
                     and e["max_magnitude"] is not None]
             out.append({"design": n, "rig": d["rig"], "ball": b, "kp_rad_per_m": kp,
-                        "kick_bound_m": sv.max_speed_rad_s * sv.inertia_kg_m2 / (sv.kd3_N_m_s_per_rad * kp),
+                        "reference_filter_s": tr,
+                        "kick_bound_m": sv.max_speed_rad_s * sv.inertia_kg_m2 / (sv.kd3_N_m_s_per_rad * kp)
+                        * (tr + T) / T,
                         "reference_limit_m": min(lims) if lims else None})
     return out
 
@@ -583,13 +608,30 @@ def render_survival(s: dict) -> str:
         L += ["", "## The reference step against the servo's speed limit", "",
               "A reference step Δr on ball j moves the command by kp_j·Δr at once; the servo's derivative on the "
               "error turns that into a speed kick (kd3/J)·kp_j·Δr, so the kick alone reaches the speed limit at "
-              "Δr = ω_max·J/(kd3·|kp_j|). Beside it the simulated reference limit (worse sign):", "",
-              "| design | rig | ball | kp [rad/m] | kick bound | simulated reference limit | limit / bound |",
-              "|---|---|---|---|---|---|---|"]
+              "Δr = ω_max·J/(kd3·|kp_j|). The reference prefilter τ_r (`controller.reference_filter_s`) cuts the "
+              "first command's jump to kp_j·Δr·T/(τ_r + T), which multiplies that bound by (τ_r + T)/T; the limit "
+              "is then set by something else (the failure mode and bound of the envelope). Beside it the simulated "
+              "reference limit (worse sign):", "",
+              "| design | rig | ball | kp [rad/m] | τ_r [ms] | kick bound | simulated reference limit | "
+              "limit / bound |",
+              "|---|---|---|---|---|---|---|---|"]
         for r in kb:
             ratio = r["reference_limit_m"] / r["kick_bound_m"] if r["reference_limit_m"] is not None else None
             L.append(f"| `{r['design']}` | {r['rig']} | {r['ball']} | {_g(r['kp_rad_per_m'], '.4g')} | "
+                     f"{_g(1e3 * r.get('reference_filter_s', 0.0))} | "
                      f"{_um(r['kick_bound_m'])} | {_um(r['reference_limit_m'])} | {_g(ratio)} |")
+    pc = s.get("prefilter_curve") or {}
+    if pc:
+        L += ["", "## The reference prefilter", "",
+              "The survival-optimised designs' worst reference step (both balls, both signs, every phase, "
+              f"tolerance {s['settings']['tolerance']:g}) against the prefilter's time constant τ_r, the rest of the "
+              "rig as in its file (the file's τ_r is marked):", "",
+              "| design | τ_r [ms] | worst reference | case | failure mode | bound by |", "|---|---|---|---|---|---|"]
+        for n, pts in pc.items():
+            for p in pts:
+                mark = " (file)" if p["is_files"] else ""
+                L.append(f"| `{n}` | {_g(1e3 * p['reference_filter_s'])}{mark} | {_um(p['worst_reference_m'])} | "
+                         f"{p['worst_case']} | {p['failure_mode']} | {p['bound_by']} |")
     L += render_independent(s["independent_check"])
     L += ["", "## How far to trust this", "",
           "- Near its limit the survived set is not an interval: the disturbance meets the quantisation limit "

@@ -100,6 +100,12 @@ BAD_PARAMS = [
     ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
      "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: -1e-4, derivative_filter_s: 0}\n",
      "controller.sample_time_s must be > 0"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: 1e-4, derivative_filter_s: 0, reference_filter_s: -0.02}\n",
+     "controller.reference_filter_s must be >= 0"),
+    ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
+     "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: 1e-4, derivative_filter_s: 0, reference_filter_s: .nan}\n",
+     "controller.reference_filter_s must be"),
     ("name: x\nballs: [\n", "must be valid YAML"),
     ("!!python/object:os.system {}\n", "must be valid YAML"),
 ]

@@ -10,7 +10,7 @@ import yaml
 
 from tuner.cli import main
 from tuner.rigside.controller import RigController
-from tuner.export import (UNITS, ExportRefused, build_export, canonical_checksum,
+from tuner.export import (UNITS, ExportRefused, build_export, canonical_checksum, check_against_rig,
                           load_rig_controller, read_controller, verify_file, write_export)
 from tuner.sim.simulate import Step, controller_config, simulate
 from tuner.model.closed_loop import Gains
@@ -38,6 +38,24 @@ def test_round_trip_and_units(exported, paper_rig):
         assert g["kp"] * ru["sensor_V_per_m"] / ru["angle_command_per_rad"] == pytest.approx(kp, rel=1e-12)
         assert g["kd"] * ru["sensor_V_per_m"] / ru["angle_command_per_rad"] == pytest.approx(kd, rel=1e-12)
     assert ru["gain_units"] == {"kp": "deg/V", "kd": "deg*s/V"}
+
+
+def test_the_reference_prefilter_ships_and_a_pre_1_2_file_reads_as_none(tmp_path, paper_rig):
+    from dataclasses import replace as dc_replace
+    rig = paper_rig.replace(controller=dc_replace(paper_rig.controller, reference_filter_s=0.02))
+    path = tmp_path / "ctl.yaml"
+    write_export(build_export(rig, DESIGN, timestamp="t"), path)
+    ec = read_controller(path)
+    assert ec.config.reference_filter_s == 0.02 and ec.config == controller_config(rig, DESIGN)
+    assert ec.content["format_version"] == 1.2 and ec.content["reference_filter"]["time_constant_s"] == 0.02
+    old = build_export(paper_rig, DESIGN, timestamp="t")
+    del old["reference_filter"]
+    old["format_version"] = 1.1
+    old["checksum"]["value"] = canonical_checksum({k: v for k, v in old.items() if k != "checksum"})
+    write_export(old, tmp_path / "old.yaml")
+    assert read_controller(tmp_path / "old.yaml").config.reference_filter_s == 0.0
+    assert check_against_rig(old, paper_rig) == []            # right for a rig without a prefilter
+    assert any("reference_filter" in r for r in check_against_rig(old, rig))     # not for one with
 
 
 def test_export_is_reproducible(paper_rig):
@@ -267,6 +285,7 @@ TAMPER = [
     ("sample time ×100", _set("sample_time_s", scale=100), "sample_time_s"),
     ("filter τ = 0", _set("derivative_filter", "time_constant_s", value=0.0), "derivative_filter.time_constant_s"),
     ("delay", _set("servo", "computation_delay_samples", value=0), "servo.computation_delay_samples"),
+    ("reference filter", _set("reference_filter", "time_constant_s", value=0.05), "reference_filter.time_constant_s"),
     ("servo kp3", _set("servo", "kp3_N_m_per_rad", scale=2), "servo.kp3_N_m_per_rad"),
     ("servo derivative", _set("servo", "derivative_on", value="measurement"), "servo.derivative_on"),
     ("θ0 rad", _set("operating_point", "theta0_rad", scale=1.1), "operating_point.theta0_rad"),

@@ -64,6 +64,7 @@ def assert_same(a, b, ca=None, cb=None):
         assert list(cb.tripped) == list(ca.tripped) and cb.trip_reason == ca.trip_reason
         np.testing.assert_allclose(cb._z_prev, ca._z_prev, rtol=0, atol=1e-9)
         np.testing.assert_allclose(cb._v, ca._v, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(cb._r_f, ca._r_f, rtol=1e-9, atol=1e-15)
         np.testing.assert_array_equal(cb._pending, ca._pending)
         np.testing.assert_array_equal(cb._saturated, ca._saturated)
         assert cb._first == ca._first
@@ -107,9 +108,11 @@ def scenario(seed: int, rig_file: str = "sun2018-decay.yaml"):
         value = float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) * (1 if rng.random() < 0.5 else -1)
         trial = None if rng.random() < 0.4 else int(rng.integers(0, M))
         steps.append(Step(kind, int(rng.integers(0, N)), value, float(rng.uniform(0, 0.7 * duration)), trial))
+    quantise, substeps = bool(rng.random() < 0.8), int(rng.integers(1, 4))
+    # drawn last, so that the draws above (and the verdicts the fixed seeds reach) stay as they were
+    cfg = replace(cfg, reference_filter_s=0.0 if rng.random() < 0.5 else float(rng.uniform(1e-3, 3e-2)))
     return dict(rig=rig, cfg=cfg, kp=kp, kd=kd, tau=tau, trials=M, steps=steps, duration_s=duration,
-                plant=sample_uncertainty(rig, M, seed=seed), quantise=bool(rng.random() < 0.8),
-                substeps=int(rng.integers(1, 4)))
+                plant=sample_uncertainty(rig, M, seed=seed), quantise=quantise, substeps=substeps)
 
 
 def run_scenario(sc):

@@ -81,6 +81,42 @@ def test_controller_difference_equation():
     assert delayed.step(y)[0] == pytest.approx(0.7)                        # one sample late
 
 
+def test_reference_prefilter_difference_equation():
+    """ρ[k] = (τ_r ρ[k−1] + T r[k]) / (τ_r + T), ρ[−1] = r[0]; u uses ρ; τ_r = 0 is the unfiltered law."""
+    T, tr, kp = 1e-3, 9e-3, (2.0, 3.0)
+    cfg = ControllerConfig(T, kp, (0.0, 0.0), 4e-3, 0, (1e-3, 2e-3), 0.7, (0.0, 1.5), reference_filter_s=tr)
+    c = RigController(cfg)
+    at = np.array([[1e-3, 2e-3]])
+    r = np.array([[0.0, 5e-5]])
+    assert c.step(at, r)[0] == pytest.approx(0.7 + 3.0 * 5e-5)           # a reference held from k = 0: no ramp
+    rho = 5e-5
+    r2 = np.array([[1e-4, 5e-5]])
+    rho1 = 0.0
+    for _ in range(5):                                                      # ball 1's reference steps to 0.1 mm
+        rho1 = (tr * rho1 + T * 1e-4) / (tr + T)
+        assert c.step(at, r2)[0] == pytest.approx(0.7 + 2.0 * rho1 + 3.0 * rho, rel=1e-12)
+    assert rho1 == pytest.approx(1e-4 * (1 - (tr / (tr + T)) ** 5))
+    plain = RigController(replace(cfg, reference_filter_s=0.0))
+    plain.step(at, r)
+    assert plain.step(at, r2)[0] == 0.7 + (2.0 * 1e-4 + 3.0 * 5e-5)
+
+
+def test_a_reference_prefilter_removes_the_servo_speed_kick(paper_rig):
+    """The kick (kd3/J)·kp_j·Δr of a reference step becomes (kd3/J)·kp_j·Δr·T/(τ_r + T) with the prefilter."""
+    sv = paper_rig.servo
+    cfg = replace(controller_config(paper_rig, DESIGN), computation_delay_samples=0)
+    T, dr = cfg.sample_time_s, 1e-6
+    kick = sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2 * DESIGN.kp[1] * dr
+    peak = {}
+    for tr in (0.0, 0.02):
+        c = replace(cfg, reference_filter_s=tr)
+        r = simulate(paper_rig, c, steps=[Step("reference", 1, dr, T)], duration_s=2 * T, quantise=False,
+                     engine="numpy")
+        peak[tr] = r.max_speed_rad_s[0]       # the first sample's kick, decayed by ~5 % over T
+    assert peak[0.0] == pytest.approx(kick, rel=0.06) and peak[0.0] < kick
+    assert peak[0.02] / peak[0.0] == pytest.approx(T / (0.02 + T), rel=1e-3)
+
+
 def test_validate_design_passes_and_fails(paper_rig):
     assert validate_design(paper_rig, DESIGN)["passed"]
     bad = validate_design(paper_rig, Gains.from_vector(PUBLISHED))

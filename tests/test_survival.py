@@ -155,6 +155,22 @@ def test_linear_peak_matches_an_unquantised_small_impulse(paper_rig):
     assert r.max_speed_rad_s[0] == pytest.approx(lp[("impulse", 0, 1)]["peak_speed_rad_s_per_unit"] * P, rel=0.1)
 
 
+@pytest.mark.parametrize("tau_r", [0.0, 0.02])
+def test_linear_reference_response_matches_an_unquantised_small_step(paper_rig, tau_r):
+    """The predictor's reference path (through the prefilter when there is one): peaks of a small step."""
+    from dataclasses import replace as dc_replace
+    rig = paper_rig.replace(controller=dc_replace(paper_rig.controller, reference_filter_s=tau_r))
+    P = 1e-7
+    lp = linear_peaks(rig, REFERENCE, kinds=("reference",), duration_s=0.5)[("reference", 1, 1)]
+    r = simulate(rig, controller_config(rig, REFERENCE), steps=[Step("reference", 1, P, 0.05)],
+                 duration_s=0.55, quantise=False, record=False, engine="numpy")
+    assert r.max_displacement_m[0] == pytest.approx(max(lp["peak_displacement_m_per_unit"].values()) * P, rel=0.02)
+    assert r.max_speed_rad_s[0] == pytest.approx(lp["peak_speed_rad_s_per_unit"] * P, rel=0.1)
+    if tau_r:       # the prefilter takes the kick out: the peak speed is a fraction of the unfiltered one
+        plain = linear_peaks(paper_rig, REFERENCE, kinds=("reference",), duration_s=0.5)[("reference", 1, 1)]
+        assert lp["peak_speed_rad_s_per_unit"] < 0.5 * plain["peak_speed_rad_s_per_unit"]
+
+
 @pytest.mark.slow
 def test_predictor_against_the_simulated_envelope_on_committed_designs(paper_rig, capsys):
     """How well the linear prediction predicts the simulated envelope (all committed designs, one run).

@@ -32,10 +32,13 @@ __all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export
            "check_content", "check_against_rig", "MIN_LEVITATED_FRACTION"]
 
 FORMAT = "tuner-controller"
-#: 1.1 adds safety.trip_saturated_samples (the trip rule is run by the controller) and validation.checks
-VERSION = 1.1
+#: 1.1 adds safety.trip_saturated_samples (the trip rule is run by the controller) and validation.checks;
+#: 1.2 adds reference_filter (the reference prefilter; older files have none: τ_r = 0)
+VERSION = 1.2
 #: the versions this reader reads (a 1.0 file's trip rule is read as 50 saturated samples, as its text says)
-READS = (1, 1.1)
+READS = (1, 1.1, 1.2)
+REFERENCE_DISCRETISATION = ("backward-euler first-order lag: rho[k] = (tau_r*rho[k-1] + T*r[k]) / (tau_r + T), "
+                            "rho[-1] = r[0]; tau_r = 0: rho = r")
 #: the Monte Carlo check's default criterion: at least this fraction of the uncertainty box's trials levitate
 MIN_LEVITATED_FRACTION = 0.95
 #: the unit of every quantity in the file; a reader refuses a file whose units differ
@@ -117,6 +120,7 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
         "balls": [{"name": n, "kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d), "setpoint_gap_m": float(g)}
                   for n, p, d, g in zip(rig.ball_names, gains.kp, gains.kd, cfg.setpoint_gaps_m)],
         "derivative_filter": {"time_constant_s": cfg.derivative_filter_s, "discretisation": DISCRETISATION},
+        "reference_filter": {"time_constant_s": cfg.reference_filter_s, "discretisation": REFERENCE_DISCRETISATION},
         "operating_point": {"theta0_rad": cfg.theta0_rad, "theta0_deg": math.degrees(cfg.theta0_rad),
                             "equilibrium_gaps_m": list(cfg.setpoint_gaps_m),
                             "setpoint": "the equilibrium gaps: z_j = setpoint_gap_m - measured gap"},
@@ -231,7 +235,9 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         "difference_equations": [
             "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
             "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
-            "u[k] = -sum_j (kp_j*(z_j[k] - r_j[k]) + kd_j*v_j[k])       (r: reference, m)",
+            "rho_j[k] = (tau_r*rho_j[k-1] + T*r_j[k]) / (tau_r + T)   (r: reference, m; rho_j[-1] = r_j[0]; "
+            "tau_r = reference_filter.time_constant_s, 0: rho = r)",
+            "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k])",
             "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
         ],
         "provenance": {"tool": "tuner", "tool_version": __version__, "timestamp": timestamp,
@@ -250,7 +256,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     }
     content.update(_determined(rig, gains))
     order = ["format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
-             "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
+             "reference_filter", "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
              "stability_recheck"]
     content = _clean({k: content[k] for k in order})
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
@@ -324,8 +330,9 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     fv = content.get("format_version")
     if isinstance(fv, bool) or fv not in READS:
         reasons.append(f"format_version is {fv!r}, this reader reads {', '.join(map(str, READS))}")
-    missing = sorted(_TOP_KEYS - set(content))
-    unknown = sorted(set(content) - _TOP_KEYS)
+    keys = _TOP_KEYS | ({"reference_filter"} if fv == 1.2 else set())
+    missing = sorted(keys - set(content))
+    unknown = sorted(set(content) - keys)
     if missing:
         reasons.append("missing keys: " + ", ".join(missing))
     if unknown:
@@ -410,6 +417,7 @@ def _config(content: dict) -> ControllerConfig:
         kp_rad_per_m=tuple(float(x["kp_rad_per_m"]) for x in b),
         kd_rad_s_per_m=tuple(float(x["kd_rad_s_per_m"]) for x in b),
         derivative_filter_s=float(content["derivative_filter"]["time_constant_s"]),
+        reference_filter_s=float((content.get("reference_filter") or {}).get("time_constant_s", 0.0)),
         computation_delay_samples=int(content["servo"]["computation_delay_samples"]),
         setpoint_gaps_m=tuple(float(x["setpoint_gap_m"]) for x in b),
         theta0_rad=float(content["operating_point"]["theta0_rad"]),
@@ -533,6 +541,8 @@ def check_against_rig(content: dict, rig) -> list[str]:
     rc_model = rc.get("model") if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
     want = _determined(rig, gains, rc_model)
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
+    if "reference_filter" not in content and want["reference_filter"]["time_constant_s"] == 0:
+        del want["reference_filter"]          # a file from before 1.2 runs no prefilter: right for a rig without one
     for key, w in want.items():
         _compare(content.get(key), w, key, reasons)
     from .model.closed_loop import closed_loop_basis

@@ -18,7 +18,8 @@ Model (SI, angles in rad):
             the servo angle limits.  No servo section: theta = theta_ref.
   sensor:   y_j = res * round((gap_j - offset_j) / res), offset up-positive (reads higher)
   control:  every T:  z_j = setpoint_j - y_j ;  v_j = (tau v_j + z_j - zprev_j)/(tau + T)
-            u = -sum (kp_j (z_j - r_j) + kd_j v_j) ; theta_ref[k+D] = clip(theta0 + u, range)
+            u = -sum (kp_j (z_j - rho_j) + kd_j v_j) ; theta_ref[k+D] = clip(theta0 + u, range)
+            rho_j = (tau_r rho_j + T r_j)/(tau_r + T)  (reference prefilter; tau_r = 0: rho_j = r_j)
   trip:     measured gap outside the sensor range (and trip window) or raw command at/beyond
             an end of the angle range for > 50 consecutive samples -> latched, command 0 rad.
 """
@@ -85,6 +86,8 @@ class Rig:
             raise SystemExit("this checker needs a controller section (sample time)")
         self.T = float(co["sample_time_s"])
         self.tau = float(co["derivative_filter_s"])
+        # reference prefilter rho = r / (tau_r s + 1), backward Euler (added by the coordinator at stop 13)
+        self.tau_r = float(co.get("reference_filter_s", 0.0))
         self.D = int(co.get("computation_delay_samples", 1))
         # operating point: k sin^2(theta0) / G^2 = m g  ->  G = sin(theta0) sqrt(k/(m g))
         self.G = math.sin(self.theta0) * np.sqrt(self.k / (self.m * self.g))
@@ -160,6 +163,8 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
     # controller state
     zprev = None
     v = np.zeros((nb, N))
+    rho = np.zeros((nb, N))           # filtered reference (the reference is 0 before the disturbance)
+    tau_r = rig.tau_r
     pending = np.full(N, th0)         # command computed last sample (D = 1)
     thref = np.full(N, th0)           # reference currently applied
     satcount = np.zeros(N, int)
@@ -218,7 +223,8 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
             v = (tau * v + zc - zprev) / (tau + T)
             zprev = zc
             r = ref if dist_on else 0.0
-            u = -np.sum(kp * (zc - r) + kd * v, axis=0)
+            rho = (tau_r * rho + T * r) / (tau_r + T) if tau_r > 0 else r + 0.0 * rho
+            u = -np.sum(kp * (zc - rho) + kd * v, axis=0)
             raw = th0 + u
             cmd = np.clip(raw, amin, amax)
             sat = (raw <= amin) | (raw >= amax)
@@ -511,6 +517,7 @@ def main(argv=None):
         for n in rig.names:
             gains += [float(byname[n]["kp_rad_per_m"]), float(byname[n]["kd_rad_s_per_m"])]
         tau = float(cf["derivative_filter"]["time_constant_s"])
+        rig.tau_r = float((cf.get("reference_filter") or {}).get("time_constant_s", 0.0))
     elif a.gains:
         gains = [float(x) for x in a.gains.split(",")]
     else:

@@ -77,11 +77,13 @@ class Sensor:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """Digital controller: sample time [s], derivative filter time constant [s], delay [samples]."""
+    """Digital controller: sample time [s], derivative filter time constant [s], delay [samples],
+    reference prefilter time constant [s] (0: none)."""
 
     sample_time_s: float
     derivative_filter_s: float
     computation_delay_samples: int = 1
+    reference_filter_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -485,7 +487,8 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
     if "controller" in sec:
         c = sec["controller"]
         controller = ControllerSpec(sample_time_s=c["sample_time_s"], derivative_filter_s=c["derivative_filter_s"],
-                                    computation_delay_samples=c["computation_delay_samples"])
+                                    computation_delay_samples=c["computation_delay_samples"],
+                                    reference_filter_s=c["reference_filter_s"])
     unc = Uncertainty(**sec["uncertainty"]) if "uncertainty" in sec else Uncertainty()
     if "tuning" in sec:
         sec["tuning"]["disturbances"] = _disturbances(source, sec["tuning"]["disturbances"],

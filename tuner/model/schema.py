@@ -228,6 +228,9 @@ CONTROLLER = Section("controller", "The digital PD controller Δθ = −Σ (kp_j
       required=True, low=0),
     Field("computation_delay_samples", "int", "samples", "Computation delay: 0 or 1 sample.", default=1,
           low=0, high=1),
+    N("reference_filter_s", "s", "Time constant τ_r of the reference prefilter 1/(τ_r s + 1) (backward Euler), "
+      "outside the loop: it smooths a reference step so that the P term does not kick the servo; 0: none.",
+      default=0.0, low=0, high=10),
 ))
 
 UNCERTAINTY = Section("uncertainty", "Relative half-widths: each value lies in nominal·[1 − r, 1 + r].", (

@@ -11,8 +11,8 @@ It needs only numpy.
 Per sample, every argument of shape (M, N) is per trial and ball, (M,) per trial (module
 docstring of :mod:`tuner.rigside.controller` for the law and the trip rule). The state arrays are updated
 in place: ``z_prev``, ``v`` (the filtered derivative), ``pending`` (the delayed command),
-``saturated`` (consecutive saturated samples) and ``trip_code`` (0 running, else a ``TRIP_*`` code,
-latched: the first reason is kept).
+``saturated`` (consecutive saturated samples), ``trip_code`` (0 running, else a ``TRIP_*`` code,
+latched: the first reason is kept) and ``r_f`` (the filtered reference).
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def trip_reason(code: int, trip_saturated_samples) -> str | None:
 
 
 def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, trip_n, delay, first,
-           z_prev, v, pending, saturated, trip_code):
+           z_prev, v, pending, saturated, trip_code, tau_r, r_f):
     """One sample of the law: measured gaps ``y`` (N, M) [m] → angle command θ_ref (M,) [rad].
 
     Ball-major: ``y``, ``ref`` (reference [m, up-positive]), ``kp``, ``kd`` (gains [rad/m,
@@ -42,7 +42,8 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
     ``T`` sample time [s]; ``theta0`` [rad]; ``cmd_lo``, ``cmd_hi`` the angle limits [rad];
     ``gap_lo``, ``gap_hi`` the trip window [m] (±inf: no gap trip); ``trip_n`` the
     saturated-sample limit (< 0: never); ``delay`` 0 or 1 sample; ``first``: the first sample
-    (z[−1] = z[0]).
+    (z[−1] = z[0]). ``tau_r`` [s]: the reference prefilter's time constant (0: none, the reference acts
+    directly); ``r_f`` (N, M) its state, r_f[k] = (τ_r r_f[k−1] + T r[k]) / (τ_r + T), r_f[−1] = r[0].
     """
     N = y.shape[0]
     pe = np.zeros(0)
@@ -55,12 +56,18 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
         vj = (tau * v[j] + (z - z_prev[j])) / (tau + T)
         v[j] = vj
         z_prev[j] = z
+        if tau_r > 0:
+            if first:
+                r_f[j] = ref[j]
+            r_f[j] = (tau_r * r_f[j] + T * ref[j]) / (tau_r + T)
+        else:
+            r_f[j] = ref[j]
         if j == 0:
-            pe = (z - ref[j]) * kp[j]
+            pe = (z - r_f[j]) * kp[j]
             pv = vj * kd[j]
             out_of_window = (y[j] < gap_lo) | (y[j] > gap_hi)
         else:
-            pe = pe + (z - ref[j]) * kp[j]
+            pe = pe + (z - r_f[j]) * kp[j]
             pv = pv + vj * kd[j]
             out_of_window = out_of_window | (y[j] < gap_lo) | (y[j] > gap_hi)
     raw = theta0 + (-(pe + pv))

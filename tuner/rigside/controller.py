@@ -8,7 +8,9 @@ Per sample k (period T), for each ball j, with the measured gap y_j[k]::
 
     z_j[k]  = d_j0 − y_j[k]                                (measured up-positive displacement from the setpoint)
     v_j[k]  = (τ v_j[k−1] + z_j[k] − z_j[k−1]) / (τ + T)    (filtered derivative, backward Euler of s/(τs+1))
-    u[k]    = −Σ_j (kp_j (z_j[k] − r_j[k]) + kd_j v_j[k])
+    ρ_j[k]  = (τ_r ρ_j[k−1] + T r_j[k]) / (τ_r + T)        (reference prefilter 1/(τ_r s + 1), ρ_j[−1] = r_j[0];
+                                                           τ_r = 0: ρ_j = r_j)
+    u[k]    = −Σ_j (kp_j (z_j[k] − ρ_j[k]) + kd_j v_j[k])
     θ_ref   = clip(θ0 + u[k − D], θ_min, θ_max)            (D = computation delay, 0 or 1 sample)
 
 **Trip rule** (the file's ``safety``): the controller trips when a measured gap leaves
@@ -21,7 +23,10 @@ r_j is the ball's reference (up-positive, m). The derivative acts on the
 measurement only, so a reference step does not kick the magnet (a derivative of
 the error would turn a 2 µm step into a 0.5 rad command spike at these gains);
 the closed-loop poles are the same either way. The first sample initialises
-z[−1] = z[0] (no derivative kick at start-up).
+z[−1] = z[0] (no derivative kick at start-up). The reference prefilter (``reference_filter_s``,
+τ_r) is outside the loop: it leaves the poles alone and spreads a reference step over τ_r, so that
+the proportional term's jump kp_j·Δr, which the servo's derivative on the error turns into a speed
+kick (kd3/J)·kp_j·Δr, becomes kp_j·Δr·T/(τ_r + T) (docs/survival.md).
 """
 from __future__ import annotations
 
@@ -55,6 +60,8 @@ class ControllerConfig:
     trip_gap_window_m: tuple[float, float] | None = None
     #: trip when the command stays saturated for more than this many consecutive samples (None: never)
     trip_saturated_samples: int | None = None
+    #: time constant τ_r of the reference prefilter 1/(τ_r s + 1) [s] (0: none)
+    reference_filter_s: float = 0.0
 
     @property
     def n_balls(self) -> int:
@@ -86,6 +93,7 @@ class RigController:
     def reset(self) -> None:
         n = self.config.n_balls
         self._z_prev = np.zeros((n, self.trials))
+        self._r_f = np.zeros((n, self.trials))
         self._v = np.zeros((n, self.trials))
         self._first = True
         self._pending = np.full(self.trials, self.config.theta0_rad)
@@ -104,7 +112,7 @@ class RigController:
         out = pd_law(y.T, ref.T, self._d0, self._kp, self._kd, self._tau, float(c.sample_time_s), float(c.theta0_rad),
                      float(c.angle_limits_rad[0]), float(c.angle_limits_rad[1]), float(window[0]), float(window[1]),
                      trip_n, int(c.computation_delay_samples), self._first, self._z_prev, self._v, self._pending,
-                     self._saturated, self._trip_code)
+                     self._saturated, self._trip_code, float(c.reference_filter_s), self._r_f)
         self._first = False
         self.sync_trips()
         return out

@@ -39,7 +39,7 @@ __all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready
 OK, STRUCK, LOST, TRIPPED, DIVERGED = 0, 1, 2, 3, 4
 
 # rows of the packed state, ball-major: per ball and trial (bs, (rows, N, M)), per trial (ts, (rows, M))
-Z, V, REF, NOFF, FEXT, TSUM, TLO, THI, ZPREV, VF = range(10)
+Z, V, REF, NOFF, FEXT, TSUM, TLO, THI, ZPREV, VF, RF = range(11)
 TH, OM, THREF, FAILT, MAXEXC, MAXW, SAT, MAXZ, TAILV, FSPD, FANG, FCMD, TTR, TTR2, TTRLO, TTRHI, PEND = range(17)
 BALL_ROWS = ((Z, "z"), (V, "v"), (REF, "ref"), (NOFF, "n_off"), (FEXT, "f_ext"), (TSUM, "tail_sum"),
              (TLO, "tail_lo"), (THI, "tail_hi"))
@@ -165,6 +165,7 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
     cmd_hi = fp[15]
     gap_lo = fp[16]
     gap_hi = fp[17]
+    tau_r = fp[18]
     substeps = ip[0]
     on_error = ip[1]
     tail_from = ip[2]
@@ -241,7 +242,7 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                     alive[r] = False
             new_ref = _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo,
                            cmd_hi, gap_lo, gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1],
-                           bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1])
+                           bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1])
             for r in range(b0, b1):
                 if alive[r] and ctrip[r] != 0:
                     fcode[r] = TRIPPED
@@ -400,11 +401,12 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     def ball_major(a):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, f64), (M, N)).T)
 
-    bs = np.empty((10, N, M))
+    bs = np.empty((11, N, M))
     for row, name in BALL_ROWS:
         bs[row] = s[name].T
     bs[ZPREV] = ctl._z_prev
     bs[VF] = ctl._v
+    bs[RF] = ctl._r_f
     ts = np.empty((17, M))
     for row, name in TRIAL_ROWS:
         ts[row] = s[name]
@@ -417,7 +419,8 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     ctrip = np.ascontiguousarray(ctl._trip_code, np.int64)
     window = cfg.trip_gap_window_m if cfg.trip_gap_window_m is not None else (-np.inf, np.inf)
     fp = np.array([T, h, g, J, kp3, kd3, wmax, tmax, th_lo, th_hi, res_q, s_lo, s_hi, cfg.theta0_rad,
-                   cfg.angle_limits_rad[0], cfg.angle_limits_rad[1], window[0], window[1]], f64)
+                   cfg.angle_limits_rad[0], cfg.angle_limits_rad[1], window[0], window[1], cfg.reference_filter_s],
+                  f64)
     ip = np.array([substeps, bool(on_error), tail_from,
                    -1 if cfg.trip_saturated_samples is None else cfg.trip_saturated_samples,
                    cfg.computation_delay_samples, bool(record)], np.int64)
@@ -468,6 +471,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
                         else DIVERGED_TEXT)
     ctl._z_prev[...] = bs[ZPREV]
     ctl._v[...] = bs[VF]
+    ctl._r_f[...] = bs[RF]
     ctl._pending = ts[PEND].copy()
     ctl._saturated[...] = csat
     ctl._trip_code[...] = ctrip

@@ -148,7 +148,8 @@ def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) ->
                             computation_delay_samples=ctl.computation_delay_samples if ctl else 0,
                             setpoint_gaps_m=tuple(float(x) for x in equilibrium_gaps(rig)),
                             theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits),
-                            trip_gap_window_m=window, trip_saturated_samples=TRIP_SATURATED_SAMPLES)
+                            trip_gap_window_m=window, trip_saturated_samples=TRIP_SATURATED_SAMPLES,
+                            reference_filter_s=ctl.reference_filter_s if ctl else 0.0)
 
 
 @dataclass

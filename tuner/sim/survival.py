@@ -492,7 +492,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
 def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     """Exact ZOH discretisation of balls + servo; the discrete PD law with its filter and delay closed around it.
 
-    Returns (Phi, G_dist, out) with the loop state w = [x (plant+servo), v (filter), zm_prev, pending]:
+    Returns (Phi, G_dist, out) with the loop state w = [x (plant+servo), v (filter), zm_prev, pending, ρ]
+    (ρ: the reference prefilter's output of the previous sample, ``reference_filter_s``):
     ``w[k+1] = Phi w[k] + G · d`` for a constant disturbance d = [n (N), r (N), f (N)] held from k = 0.
     """
     from ..model.discrete import sampled_plant
@@ -508,17 +509,20 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     kp, kd = np.asarray(gains.kp, float), np.asarray(gains.kd, float)
     delay = config.computation_delay_samples
     a_f, b_f = tau / (tau + T), 1.0 / (tau + T)
-    # w = [x (nx), v (N), zp (N), p (1)]; zm[k] = Cz x[k] + n
-    nw = nx + 2 * N + 1
+    tau_r = config.reference_filter_s
+    a_r, b_r = tau_r / (tau_r + T), T / (tau_r + T)      # ρ[k] = a_r ρ[k−1] + b_r r (τ_r = 0: ρ = r)
+    # w = [x (nx), v (N), zp (N), p (1), ρ (N)]; zm[k] = Cz x[k] + n
+    nw = nx + 3 * N + 1
     Phi = np.zeros((nw, nw))
     G = np.zeros((nw, 3 * N))
     ix, iv, iz, ip = slice(0, nx), slice(nx, nx + N), slice(nx + N, nx + 2 * N), nx + 2 * N
+    ir = slice(nx + 2 * N + 1, nx + 3 * N + 1)
     # v[k] = a_f v[k-1] + b_f (zm[k] − zp)   (zp = zm[k−1])
     Vx = b_f * Cz                     # coefficient of x[k]
     Vv = a_f * np.eye(N)
     Vz = -b_f * np.eye(N)
     Vn = b_f * np.eye(N)
-    # u[k] = −kp·(zm − r) − kd·v[k]
+    # u[k] = −kp·(zm − ρ[k]) − kd·v[k], ρ[k] = a_r ρ[k−1] + b_r r
     Ux = -(kp @ Cz) - kd @ Vx
     Uv = -kd @ Vv
     Uz = -kd @ Vz
@@ -534,14 +538,16 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
         Phi[ip, ix] = Ux
         Phi[ip, iv] = Uv
         Phi[ip, iz] = Uz
+        Phi[ip, ir] = a_r * Ur
         G[ip, :N] = Un
-        G[ip, N:2 * N] = Ur
+        G[ip, N:2 * N] = b_r * Ur
     else:
         Phi[ix, ix] += Bth @ Ux[None, :]
         Phi[ix, iv] = Bth @ Uv[None, :]
         Phi[ix, iz] = Bth @ Uz[None, :]
+        Phi[ix, ir] = Bth @ (a_r * Ur)[None, :]
         G[ix, :N] = Bth @ Un[None, :]
-        G[ix, N:2 * N] = Bth @ Ur[None, :]
+        G[ix, N:2 * N] = Bth @ (b_r * Ur)[None, :]
     G[ix, 2 * N:] = Bf
     Phi[iv, ix] = Vx
     Phi[iv, iv] = Vv
@@ -549,6 +555,8 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     G[iv, :N] = Vn
     Phi[iz, ix] = Cz
     G[iz, :N] = np.eye(N)
+    Phi[ir, ir] = a_r * np.eye(N)
+    G[ir, N:2 * N] = b_r * np.eye(N)
     # outputs at sample k: z, Δθ, Δθ̇ (= Cs' x + D·applied), applied command
     Cth = np.zeros(nx)
     Cth[n] = 1.0
@@ -561,7 +569,7 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
         Cw[n + 1] = 1.0
         Dw = 0.0
     return dict(Phi=Phi, G=G, nx=nx, N=N, Cz=Cz, Cth=Cth, Cw=Cw, Dw=Dw, Ux=Ux, Uv=Uv, Uz=Uz, Un=Un, Ur=Ur,
-                Vx=Vx, Vv=Vv, Vz=Vz, Vn=Vn, ip=ip, iv=iv, iz=iz, delay=delay, m=m)
+                Vx=Vx, Vv=Vv, Vz=Vz, Vn=Vn, ip=ip, iv=iv, iz=iz, ir=ir, a_r=a_r, b_r=b_r, delay=delay, m=m)
 
 
 def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = None,
@@ -605,7 +613,7 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
     pk = {name: (np.zeros((N, len(cols))), np.zeros((N, len(cols)))) for name in ("z", "meas")}
     pk_th = [np.zeros(len(cols)), np.zeros(len(cols))]
     pk_w = np.zeros(len(cols))
-    iv, iz, ip = L["iv"], L["iz"], L["ip"]
+    iv, iz, ip, ir = L["iv"], L["iz"], L["ip"], L["ir"]
     for _ in range(n_steps):
         x = W[:nx]
         z = L["Cz"] @ x
@@ -614,7 +622,8 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
         if L["delay"]:
             applied = W[ip]
         else:
-            applied = L["Ux"] @ x + L["Uv"] @ W[iv] + L["Uz"] @ W[iz] + L["Un"] @ nv + L["Ur"] @ (Dv[N:2 * N])
+            applied = (L["Ux"] @ x + L["Uv"] @ W[iv] + L["Uz"] @ W[iz] + L["Un"] @ nv
+                       + L["Ur"] @ (L["a_r"] * W[ir] + L["b_r"] * Dv[N:2 * N]))
         w = L["Cw"] @ x + L["Dw"] * applied
         for arr, val in ((pk["z"], z), (pk["meas"], zm)):
             np.maximum(arr[0], val, out=arr[0])
