@@ -72,6 +72,11 @@ def _values(df):
                                   {"key": "sensor.resolution_m", "values": [1e-6]}]}, "sweep", "same number"),
     ({"tuning": {"objective": "fastest"}}, "tuning.objective", "must be one of"),
     ({"tuning": {"min_damping": 1.5}}, "tuning.min_damping", "must be < 1"),
+    ({"tuning": {"objective": "survive", "survive_generations": 0}}, "tuning.survive_generations", "must be >= 1"),
+    ({"tuning": {"objective": "survive", "survive_generations": 2.5}}, "tuning.survive_generations",
+     "must be an integer"),
+    ({"tuning": {"objective": "survive", "survive_popsize": 1}}, "tuning.survive_popsize", "must be >= 2"),
+    ({"tuning": {**CHEAP, "survive_generations": 3}}, "tuning.survive_generations", "goes with objective: survive"),
     ({"metrics": ["decay", "beauty"]}, "metrics[1]", "must be one of"),
     ({"target": {"column": "survive_sensor_m", "at_least": 6e-5}}, "target.column", "numeric result column"),
     ({"colour": "red"}, "colour", "is not a known key"),
@@ -220,23 +225,39 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.slow
-def test_a_separately_started_scheduler_and_two_workers_give_the_serial_table(tmp_path):
-    """`dask scheduler` and two `dask worker` processes on free ports; the study against the address equals
-    the serial run (rows by point index, every value but the timing)."""
+@contextlib.contextmanager
+def _separate_scheduler(tmp_path: Path, workers: int = 2):
+    """`dask scheduler` and ``workers`` `dask worker` processes (one thread each) on a free port; yields the
+    address once every worker is connected; ends the processes it started, by their handles."""
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
     dask = str(BIN / "dask")
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
-        for _ in range(2):
+        for _ in range(workers):
             procs.append(subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--no-dashboard",
                                            "--local-directory", str(tmp_path)],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         from distributed import Client
         with Client(addr, timeout=30) as c:
-            c.wait_for_workers(2, timeout=60)
+            c.wait_for_workers(workers, timeout=60)
+        yield addr
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.mark.slow
+def test_a_separately_started_scheduler_and_two_workers_give_the_serial_table(tmp_path):
+    """`dask scheduler` and two `dask worker` processes on free ports; the study against the address equals
+    the serial run (rows by point index, every value but the timing)."""
+    with _separate_scheduler(tmp_path) as addr:
         path = _tiny(tmp_path)
         dask_df = run_study(path, scheduler=addr, out=tmp_path / "dask")
         serial = run_study(path, workers=0)
@@ -248,14 +269,6 @@ def test_a_separately_started_scheduler_and_two_workers_give_the_serial_table(tm
         assert rc == 0, err
         rows = json.loads(out)["rows"]
         assert [r["decay_rate_1_s"] for r in rows] == [None if math.isnan(x) else x for x in serial["decay_rate_1_s"]]
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
 
 
 def test_the_local_cluster_gives_the_serial_table(tmp_path):
@@ -373,13 +386,75 @@ def test_import_tuner_loads_no_dask_and_run_study_is_public():
 
 
 @pytest.mark.slow
-def test_the_committed_paper_rig_study_is_reproduced_on_a_local_cluster(tmp_path):
-    """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers (about a minute)."""
+@pytest.mark.parametrize("where", ["local_cluster", "separate_scheduler"])
+def test_the_committed_paper_rig_study_is_reproduced(tmp_path, where):
+    """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers and against a
+    separately started scheduler with 2 workers (about a minute each): every value but the timing."""
     import pandas as pd
     study_dir = ROOT / "results" / "studies" / "paper-rig"
     committed = pd.read_parquet(study_dir / "table" / "results.parquet")
-    df = run_study(study_dir / "study.yaml", workers=2, out=tmp_path / "out")
+    with contextlib.ExitStack() as stack:
+        kw: dict = {"workers": 2}
+        if where == "separate_scheduler":
+            kw = {"scheduler": stack.enter_context(_separate_scheduler(tmp_path))}
+        df = run_study(study_dir / "study.yaml", out=tmp_path / "out", **kw)
+    assert df.attrs["computed"] == len(committed) > 0
     pd.testing.assert_frame_equal(_values(df), _values(committed))
+
+
+# ---------------------------------------------------------------- the survive objective's budget
+def test_the_survive_budget_of_a_study_reaches_the_search(tmp_path, monkeypatch):
+    """tuning.survive_generations and survive_popsize go, through the point's TuningProblem, to solve_survive."""
+    import tuner.tuning.survive as survive
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake(problem, **kw):
+        seen.update(kw)
+        raise Stop
+    monkeypatch.setattr(survive, "solve_survive", fake)
+    shutil.copy(ROOT / "problems" / "sun2018.yaml", tmp_path / "base.yaml")
+    path = _write(tmp_path / "s.yaml", {"name": "s", "base": "base.yaml",
+                                        "sweep": [{"key": "magnet.theta0_deg", "values": [40.0]}],
+                                        "tuning": {"survive_generations": 3, "survive_popsize": 5, "simulate": False},
+                                        "metrics": ["decay"]})
+    study = load_study(path)
+    assert study.spec()["tuning"]["survive_generations"] == 3
+    from tuner.tuning import problem_from_rig, tune
+    prob = problem_from_rig(study.base_rig, **study.problem_overrides())
+    with pytest.raises(Stop):
+        tune(prob, simulate=False)
+    assert seen["generations"] == 3 and seen["popsize"] == 5
+    seen.clear()
+    with pytest.raises(Stop):                       # no budget given: the search's own defaults
+        tune(problem_from_rig(study.base_rig), simulate=False)
+    assert seen["generations"] is None and "popsize" not in seen
+    # another budget is another point (the spec is part of the point's key)
+    other = study_from_mapping({**__import__("yaml").safe_load(path.read_text()),
+                                "tuning": {"survive_generations": 4, "simulate": False}}, "s.yaml", tmp_path)
+    assert other.points()[0].key != study.points()[0].key
+
+
+@pytest.mark.slow
+def test_a_survive_objective_study_with_a_generation_budget_is_the_same_serially_and_on_dask(tmp_path):
+    """Two rigs tuned by the survive objective (2 CMA-ES generations of 4): serial and a LocalCluster of 2 workers
+    give the same table, every value but the timing (the search ends by its budget, not by the clock)."""
+    shutil.copy(ROOT / "problems" / "sun2018.yaml", tmp_path / "base.yaml")
+    path = _write(tmp_path / "surv.yaml", {
+        "name": "surv", "base": "base.yaml", "combine": "one_at_a_time",
+        "sweep": [{"key": "magnet.theta0_deg", "values": [41.0]}],
+        "tuning": {"survive_generations": 2, "survive_popsize": 4, "starts": 2, "fixed_filter": True,
+                   "time_limit_s": 600, "simulate": False},
+        "metrics": ["decay", "survival"],
+        "survival": {"kinds": ["sensor"], "tolerance": 0.2, "duration_s": 0.5, "phases": 1}})
+    import pandas as pd
+    serial = run_study(path, workers=0)
+    dask_df = run_study(path, workers=2)
+    assert list(serial["status"]) == ["optimal", "optimal"]
+    assert serial["survive_sensor_m"].notna().all() and serial["kp1_rad_per_m"].nunique() == 2
+    pd.testing.assert_frame_equal(_values(dask_df), _values(serial))
 
 
 @pytest.mark.parametrize("argv, key", [

@@ -107,6 +107,11 @@ TUNING = Section("tuning", "The tuning spec of a study (each key overrides the b
     Field("formulation", "choice", "", "As `tuner tune --formulation`.", choices=("auto", "factor", "routh")),
     Field("survive", "list", "", "`KIND:MAGNITUDE` constraints, as `tuner tune --survive`.", min_items=1),
     Field("fixed_filter", "choice", "", "The survive objective keeps the file's τ.", choices=_BOOL),
+    Field("survive_generations", "int", "", "The survive objective's CMA-ES budget in generations (all starts "
+          "together): a budget that ends before time_limit_s makes every point independent of the machine's speed "
+          "(default: up to 40 a start, three starts, cut by time_limit_s).", low=1, high=limits.MAX_STARTS),
+    Field("survive_popsize", "int", "", "The survive objective's candidates a CMA-ES generation (default 12).",
+          low=2, high=limits.MAX_STARTS),
     Field("simulate", "choice", "", "Run tune's nonlinear acceptance check (false: eigenvalue verification only; "
           "the survival metric is the nonlinear verdict).", default=True, choices=_BOOL),
 ))
@@ -135,7 +140,8 @@ _PROBLEM_KEYS = {"objective": "objective", "model": "model", "at": "at", "min_da
                  "min_decay_1_s": "min_decay", "max_natural_frequency_rad_s": "max_natural_frequency",
                  "max_static_sensitivity": "max_static_sensitivity", "min_disk_margin": "min_disk_margin",
                  "starts": "starts", "seed": "seed", "time_limit_s": "time_limit_s", "formulation": "formulation",
-                 "survive": "survive", "fixed_filter": "fixed_filter"}
+                 "survive": "survive", "fixed_filter": "fixed_filter", "survive_generations": "survive_generations",
+                 "survive_popsize": "survive_popsize"}
 
 UNIT_SUFFIX = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N_s"}     # survive_<kind>_<unit>
 
@@ -431,9 +437,13 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
     # the tuning spec as the tuner reads it, once, on the base rig: a spec it refuses fails here, up front
     from ..tuning import problem_from_rig
     try:
-        problem_from_rig(base_rig, **study.problem_overrides())
+        prob = problem_from_rig(base_rig, **study.problem_overrides())
     except TunerInputError as exc:
         raise StudyError(source, f"tuning.{exc.key}", exc.rule, exc.value) from None
+    for k in ("survive_generations", "survive_popsize"):
+        if k in tuning and prob.objective != "survive":
+            raise StudyError(source, f"tuning.{k}", "goes with objective: survive (the study's or the base file's "
+                             f"tuning objective; here {prob.objective})", tuning[k])
     return study
 
 

@@ -103,6 +103,9 @@ class TuningProblem:
         other bounds; :mod:`.survive`).
     survive : ``--survive KIND:MAGNITUDE`` constraints (:class:`.survive.SurviveConstraint`) of any objective.
     fixed_filter : the survive objective keeps the file's τ.
+    survive_generations, survive_popsize : the survive objective's CMA-ES budget: generations in all (None: up to
+        40 a start, three starts, cut by the time limit) and candidates a generation (None: 12). A budget that
+        ends before the time limit makes the result independent of the machine's speed.
     """
 
     rig: Rig
@@ -123,6 +126,8 @@ class TuningProblem:
     formulation: str = "auto"
     survive: tuple = ()
     fixed_filter: bool = False
+    survive_generations: int | None = None
+    survive_popsize: int | None = None
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
@@ -464,6 +469,9 @@ def _validate(p: TuningProblem) -> None:
     if not (math.isfinite(p.time_limit_s) and 0 < p.time_limit_s <= limits.MAX_TIME_LIMIT_S):
         raise TunerInputError("--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
                               p.time_limit_s)
+    for key, v, low in (("survive_generations", p.survive_generations, 1), ("survive_popsize", p.survive_popsize, 2)):
+        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_STARTS):
+            raise TunerInputError("api", key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
     if p.model not in ("ideal", "servo", "full", "discrete"):
         raise TunerInputError("--model", "model", "must be one of ideal, servo, full, discrete", p.model)
     if p.model == "discrete":

@@ -226,8 +226,11 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         return _radius(problem, method, progress)
     if problem.objective == "survive":
         from .survive import solve_survive
+        budget = {"generations": problem.survive_generations}
+        if problem.survive_popsize is not None:
+            budget["popsize"] = problem.survive_popsize
         return solve_survive(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
-                             progress=progress, nlp=optimise)
+                             progress=progress, nlp=optimise, **budget)
     if method == "cvxpy":
         res = solve_lmi_checked(problem, deadline)
         if not res.ok:
