@@ -185,3 +185,46 @@ def test_tuned_design_beats_the_decay_design_in_a_direct_simulation():
     decay = [-3372.3914980600393, -36.998505913171236, 4125.442808245, 40.19103897943412]
     assert not np.all(levitated_under(rig, decay, rig.controller.derivative_filter_s, "sensor", 9e-6))
     assert np.all(levitated_under(rig, TUNED, TUNED_TAU, "sensor", 9e-6))
+
+
+@pytest.mark.parametrize("generations, want", [(None, [40, 40, 40]), (120, [40, 40, 40]), (6, [6]),
+                                               (150, [50, 50, 50]), (90, [40, 40, 10])])
+def test_the_generation_budget_spreads_over_the_three_starts(monkeypatch, generations, want):
+    """CMA-ES generations run from each start (counted on a stand-in for cma, the simulations stubbed): without a
+    budget up to 40 a start; a budget G ends the search after G in all, at most max(40, ⌈G/3⌉) a start, so
+    G = 120 is the unbudgeted search ended by its count instead of the clock."""
+    import cma
+
+    import tuner.tuning.survive as survive
+    asked: list[int] = []
+
+    class FakeES:
+        def __init__(self, x0, sigma, opts):
+            self.n, self.pop = len(x0), opts["popsize"]
+            asked.append(0)
+
+        def stop(self):
+            return False                      # never converges: only the budget and the per-start cap end a start
+
+        def ask(self):
+            asked[-1] += 1
+            return [np.zeros(self.n) + 1.0 for _ in range(self.pop)]
+
+        def tell(self, X, f):
+            pass
+
+    def fake_eigen(problem, K, tau):
+        return np.ones(len(K), bool), [], np.zeros(len(K))
+
+    def fake_ladder(rig, K, tau, kinds, ref, **kw):
+        return np.zeros(len(K)), {"rest": [{"rest_jitter_m": {n: 0.0 for n in rig.ball_names}} for _ in K],
+                                  "trial_seconds": 0.0}
+    monkeypatch.setattr(cma, "CMAEvolutionStrategy", FakeES)
+    monkeypatch.setattr(survive, "eigen_check", fake_eigen)
+    monkeypatch.setattr(survive, "ladder_scores", fake_ladder)
+    rig = load_rig(SUN)
+    prob = problem_from_rig(rig, objective="survive", time_limit_s=600)
+    tau = rig.controller.derivative_filter_s
+    starts = [(np.array(TUNED) * f, tau, f"start {f}") for f in (1.0, 0.9, 0.8)]
+    res = survive.solve_survive(prob, popsize=4, generations=generations, extra_starts=starts, nlp=None)
+    assert asked == want and res.solver_stats["generations"] == sum(want)

@@ -25,8 +25,11 @@ on the model of the problem with the candidate's τ, and every ``--survive KIND:
    ``tolerance`` (bisection, 1 s runs as ``tuner survive``), and a winner whose verified value falls
    below a verified runner-up yields to it.
 
-Reproducible with ``problem.seed`` (start points and CMA-ES); honours ``problem.time_limit_s``
-(status ``time_limit`` when no verified design meets the constraints before it).
+Reproducible with ``problem.seed`` (start points and CMA-ES) as long as the search ends by its budget:
+``generations`` (``problem.survive_generations``; default: up to 40 a start, three starts, cut by the
+clock) in all, at most max(40, ⌈generations/3⌉) a start; honours ``problem.time_limit_s`` (status
+``time_limit`` when no verified design meets the constraints before it), which ends a search that has
+no budget, or too large a one, at a machine-dependent generation.
 """
 from __future__ import annotations
 
@@ -357,6 +360,9 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     rng_seed = int(seed) % (2 ** 31 - 2) + 1
     box = np.tile([problem.kp_bound, problem.kd_bound], N)
     budget = generations
+    # up to 40 generations a start (three starts); a larger budget spreads over them: generations=120 is the
+    # search without a budget, ended by its count instead of the clock
+    per_start = 40 if budget is None else max(40, -(-budget // 3))
     for rank, si in enumerate(order[:3]):
         if time.perf_counter() > search_deadline or (budget is not None and gen_total >= budget):
             break
@@ -384,7 +390,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
             stats["generations"] = gen_total
             if progress is not None:
                 progress(gen_total, budget or 0)
-            if budget is None and gen_total >= 40 * (rank + 1):
+            if gen_total >= per_start * (rank + 1):
                 break
         st["best_value"] = best_here
     stats["evaluations"] = n_eval
