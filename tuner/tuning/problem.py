@@ -415,7 +415,8 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
         Any :class:`TuningProblem` field: objective, model, at, min_damping, min_decay [1/s],
         max_natural_frequency [rad/s], max_static_sensitivity [m/m], kp_bound [rad/m], kd_bound
         [rad·s/m], starts, seed, time_limit_s [s], min_disk_margin, max_noise_rad [rad],
-        formulation. None keeps the file's value; ``math.inf`` for a bound removes it.
+        formulation, survive, fixed_filter, survive_generations, survive_popsize. None keeps the file's
+        value; ``math.inf`` for a bound removes it.
 
     Returns
     -------
