@@ -256,8 +256,8 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     }
     content.update(_determined(rig, gains))
     order = ["format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
-             "reference_filter", "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
-             "stability_recheck"]
+             "reference_filter", "operating_point", "difference_equations", "servo", "safety", "rig_units",
+             "provenance", "validation", "stability_recheck"]
     content = _clean({k: content[k] for k in order})
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}
