@@ -69,6 +69,28 @@ def test_cli_bad_survive_one_line_exit_2(args, capsys, tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("value", ["0", "-3", "100001"])
+def test_cli_bad_generations_one_line_exit_2(value, capsys, tmp_path):
+    out = tmp_path / "g.yaml"
+    code = main(["tune", str(SUN), "--generations", value, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("tuner: error: --generations: survive_generations")
+    assert value in err[0] and not out.exists()
+
+
+def test_generations_reaches_the_search(monkeypatch, capsys):
+    """tune --generations G hands G to solve_survive (the budget that makes a survive tune reproducible)."""
+    import tuner.tuning.survive as sv
+    seen = {}
+
+    def fake(problem, **kw):
+        seen.update(kw)
+        raise TunerInputError("api", "stop", "stopped by the test", show_value=False)
+    monkeypatch.setattr(sv, "solve_survive", fake)
+    assert main(["tune", str(SUN), "--generations", "7"]) == 2
+    assert seen["generations"] == 7
+
+
 def test_objective_survive_is_registered():
     from tuner.tuning import OBJECTIVES
     assert "survive" in OBJECTIVES

@@ -498,6 +498,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "force: N; impulse: N·s) of MAGNITUDE on each ball, both signs, in the nonlinear simulation")
     t.add_argument("--fixed-filter", action="store_true",
                    help="--objective survive keeps the file's derivative filter τ (default: τ is tuned too)")
+    t.add_argument("--generations", type=int, metavar="G",
+                   help="--objective survive: end the CMA-ES search after G generations in all (at most "
+                        "max(40, G/3) from each of its three best starts), so that the result does not depend on "
+                        "the machine's speed (default: up to 40 a start, cut by --time-limit)")
     t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "

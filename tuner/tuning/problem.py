@@ -470,9 +470,10 @@ def _validate(p: TuningProblem) -> None:
     if not (math.isfinite(p.time_limit_s) and 0 < p.time_limit_s <= limits.MAX_TIME_LIMIT_S):
         raise TunerInputError("--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
                               p.time_limit_s)
-    for key, v, low in (("survive_generations", p.survive_generations, 1), ("survive_popsize", p.survive_popsize, 2)):
+    for src, key, v, low in (("--generations", "survive_generations", p.survive_generations, 1),
+                             ("api", "survive_popsize", p.survive_popsize, 2)):
         if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_STARTS):
-            raise TunerInputError("api", key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
+            raise TunerInputError(src, key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
     if p.model not in ("ideal", "servo", "full", "discrete"):
         raise TunerInputError("--model", "model", "must be one of ideal, servo, full, discrete", p.model)
     if p.model == "discrete":
