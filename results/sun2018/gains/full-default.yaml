@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3323.936858543346, kd_rad_s_per_m: -32.36438506235068}
-  right: {kp_rad_per_m: 4096.409748453186, kd_rad_s_per_m: 35.945041371114634}
+  left: {kp_rad_per_m: -3686.4952213501024, kd_rad_s_per_m: -36.34850150166179}
+  right: {kp_rad_per_m: 4508.172972683449, kd_rad_s_per_m: 40.30008750238297}
