@@ -636,10 +636,12 @@ def render_survival(s: dict) -> str:
     L += ["", "## How far to trust this", "",
           "- Near its limit the survived set is not an interval: the disturbance meets the quantisation limit "
           "cycle, which is chaotic, and the outcome at one magnitude flips with the integration step, the "
-          "quantisation phase and the exact magnitude. With one phase the two simulators' limits differ by up to "
-          "the figure in the phase-0 table above; with every phase required to survive they agree far better "
-          "(the first table). Read each limit as the edge of the region where every tried phase and magnitude "
-          "survived, and give a specification margin below it.",
+          "quantisation phase and the exact magnitude. Requiring every phase to survive makes a limit the edge "
+          "of the first failing pocket found, and where the pockets fall differs between two implementations "
+          "at the level of rounding: the tables above give how far the two simulators' limits differ with one "
+          "phase and with several, and neither is within the tolerance in every case for every design. Read "
+          "each limit as the edge of the region where every tried phase and magnitude survived, and give a "
+          "specification margin below it.",
           f"- The disturbance arrives at {_g(st['step_time_s'])} s; the phases (a constant sensor offset of p/P of a "
           "resolution from t = 0) stand for where in its limit cycle the rig is when the disturbance comes.",
           "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "
