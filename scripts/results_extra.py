@@ -227,9 +227,11 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     res["prefilter_curve"] = {}
     for rname, rig in rigs.items():
         opt = [n for n in optimised if res["designs"][n]["rig"] == rname]
+        if not opt:
+            continue
         for n in opt:
             res["prefilter_curve"][n] = []
-        for tr in (PREFILTERS_S if opt else ()):
+        for tr in PREFILTERS_S:
             r2 = rig.replace(controller=dataclasses.replace(rig.controller, reference_filter_s=tr))
             env = survival_envelope(r2, [Gains.from_vector(use[n]["gains"]) for n in opt], kinds=("reference",),
                                     tolerance=tolerance, duration_s=duration_s,

@@ -223,7 +223,7 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
             v = (tau * v + zc - zprev) / (tau + T)
             zprev = zc
             r = ref if dist_on else 0.0
-            rho = (tau_r * rho + T * r) / (tau_r + T) if tau_r > 0 else r + 0.0 * rho
+            rho = (tau_r * rho + T * r) / (tau_r + T) if tau_r > 0 else r
             u = -np.sum(kp * (zc - rho) + kd * v, axis=0)
             raw = th0 + u
             cmd = np.clip(raw, amin, amax)

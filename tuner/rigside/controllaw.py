@@ -56,9 +56,7 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
         vj = (tau * v[j] + (z - z_prev[j])) / (tau + T)
         v[j] = vj
         z_prev[j] = z
-        if tau_r > 0:
-            if first:
-                r_f[j] = ref[j]
+        if tau_r > 0 and not first:
             r_f[j] = (tau_r * r_f[j] + T * ref[j]) / (tau_r + T)
         else:
             r_f[j] = ref[j]
