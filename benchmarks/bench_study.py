@@ -77,12 +77,13 @@ def _memory(samples: list[tuple[int, dict]], n: int) -> list[dict]:
 
 def on_cluster(st, workers: int):
     """(table, wall [s], cluster start-up [s], per-worker memory) of one run on a new LocalCluster."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     from tuner.study import evaluate_point, run_study
+    from tuner.study.run import local_cluster
 
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = local_cluster(workers)           # the LocalCluster run_study starts (its worker settings)
     client = Client(cluster)
     warm = study(1)
     p = warm.points()[0]

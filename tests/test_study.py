@@ -277,6 +277,29 @@ def test_the_local_cluster_gives_the_serial_table(tmp_path):
     pd.testing.assert_frame_equal(_values(run_study(path, workers=2)), _values(run_study(path, workers=0)))
 
 
+def test_the_local_clusters_workers_keep_no_profile_history():
+    """The worker's profiler keeps a profile tree per second for 1000 s (memory that grows over a study,
+    benchmarks/bench_study.py): the study's workers run without it, and a worker busy for 2.5 s records none."""
+    import time
+
+    from distributed import Client
+
+    from tuner.study.run import local_cluster
+
+    def busy(seconds):
+        t = time.perf_counter()
+        while time.perf_counter() - t < seconds:
+            pass
+        return True
+
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert client.submit(busy, 2.5, pure=False).result()
+        cfg = client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
+        history = client.run(lambda dask_worker: len(dask_worker.profile_history))
+    assert list(cfg.values()) == [False]
+    assert list(history.values()) == [0]
+
+
 def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_the_connect_timeout(tmp_path):
     path = _tiny(tmp_path)
     port = _free_port()                     # nothing listens there

@@ -36,9 +36,15 @@ from ..fileio import atomic_write_bytes, atomic_write_text
 from .spec import UNIT_SUFFIX as _UNIT
 from .spec import Study, load_study, result_columns
 
-__all__ = ["run_study", "evaluate_point", "RESULT_FILES", "CONNECT_TIMEOUT_S", "FAILED"]
+__all__ = ["run_study", "evaluate_point", "local_cluster", "RESULT_FILES", "CONNECT_TIMEOUT_S", "FAILED",
+           "WORKER_CONFIG"]
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
+#: Dask settings of the LocalCluster's workers. The worker's statistical profiler (on by default, a sample
+#: every 10 ms) keeps one profile tree per second of the last 1000 s, so a worker running long tasks grows
+#: by about 0.3 MB per point of the paper rig's study for the first 1000 s (benchmarks/bench_study.py,
+#: README "Worker memory"); the study does not read profiles, so its workers run without the profiler.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 RESULT_FILES = ("results.parquet", "results.csv", "study.json")
 _WALL = re.compile(r" in [0-9.eE+-]+ s of the ([0-9.eE+-]+ s limit)")
 FAILED = ("invalid_parameters", "error")      # statuses counted as failed points (no tuning ran to an end)
@@ -248,7 +254,7 @@ def _manifest(d: Path, study: Study) -> None:
 # ---------------------------------------------------------------- the run
 def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
     """(client, cluster): a Client of the scheduler at ``scheduler`` or of a new LocalCluster of processes."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
         try:
@@ -257,9 +263,20 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
             raise StudyError("--scheduler", "scheduler", f"must be a reachable Dask scheduler (no connection "
                              f"within the {connect_timeout_s:g} s connect timeout: {exc.__class__.__name__})",
                              scheduler) from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    cluster = local_cluster(workers)
     return Client(cluster), cluster
+
+
+def local_cluster(workers: int, **kwargs):
+    """A ``distributed.LocalCluster`` of ``workers`` processes with one thread each, no dashboard, the
+    scheduler's HTTP routes on a free port (not 8787, which another cluster may hold), and the workers'
+    settings :data:`WORKER_CONFIG` (a Nanny hands the configuration of its creation to its worker)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(WORKER_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                            scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR, **kwargs)
 
 
 def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
