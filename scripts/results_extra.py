@@ -35,6 +35,10 @@ CURVE_MAX_ROUNDS = 10
 #: design: both simulators' envelopes at PHASES_CHECK quantisation phases, and at phase 0 alone for the spread
 PHASES_CHECK = 8
 INDEPENDENT_SIM = Path(__file__).resolve().parent / "independent" / "sim.py"
+#: the failing-fraction comparison of the two simulators: every case at FRACTION_POINTS magnitudes (evenly from
+#: 0.6 × the smallest to 1.3 × the largest limit of the check) × FRACTION_PHASES quantisation phases
+FRACTION_PHASES = 16
+FRACTION_POINTS = 61
 SHIPPED = "full-default"
 
 
@@ -109,7 +113,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      kinds=SURVIVAL_KINDS, tolerance: float = 0.02, duration_s: float = 1.0,
                      taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
                      curve_max_rounds: int = CURVE_MAX_ROUNDS, independent_phases: int = PHASES_CHECK,
-                     independent_kinds=("sensor", "reference")) -> dict:
+                     independent_kinds=("sensor", "reference"), fraction_phases: int = FRACTION_PHASES,
+                     fraction_points: int = FRACTION_POINTS) -> dict:
     """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
 
     One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
@@ -295,7 +300,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     res["wall_time_s"]["step60"] = res["step60"]["wall_time_s"]
     res["kick_bound"] = kick_bounds(rigs, res["designs"])
     res["independent_check"] = independent_check(problems, use.get(SHIPPED), rigs.get("sun2018"), tolerance,
-                                                 kinds=independent_kinds, phases=independent_phases)
+                                                 kinds=independent_kinds, phases=independent_phases,
+                                                 fraction_phases=fraction_phases, fraction_points=fraction_points)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
@@ -334,7 +340,8 @@ def _independent_module():
 
 
 def independent_check(problems: Path, design: dict | None, rig, tolerance: float,
-                      kinds=("sensor", "reference"), phases: int = PHASES_CHECK) -> dict | None:
+                      kinds=("sensor", "reference"), phases: int = PHASES_CHECK,
+                      fraction_phases: int = FRACTION_PHASES, fraction_points: int = FRACTION_POINTS) -> dict | None:
     """The shipped design's envelope in the independent simulator and in tuner, case by case, at ``phases``
     quantisation phases and at phase 0 alone; and the independent simulator's runs at exactly the file's
     ``tuning.disturbances`` (every ball, both signs, every phase)."""
@@ -389,8 +396,72 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                                   "failure_mode": ind.FAIL_NAMES[int(fail[0])]})
     out["spec_runs"] = spec_runs
     out["spec_met"] = all(r["survived"] for r in spec_runs)
+    lims = [x for d in out["by_phases"].values() for r in d["rows"] for x in (r["tuner_max_m"], r["independent_max_m"])
+            if x]
+    if lims and fraction_phases:
+        out["failing_fraction"] = failing_fraction(
+            rig, irig, ind, gains, tau, kinds, np.linspace(0.6 * min(lims), 1.3 * max(lims), fraction_points),
+            fraction_phases, out["by_phases"][str(phases)]["tuner_rest_jitter_m"])
     out["wall_time_s"] = time.perf_counter() - t0
     return out
+
+
+def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int, tuner_jitter_m: dict) -> dict:
+    """Per case (kind, ball, sign): the fraction of ``phases`` quantisation phases that fail at each magnitude of
+    ``mags``, in tuner and in the independent simulator, with the same survival test as the envelopes (each
+    simulator's own rest band). Summaries per case and simulator: ``onset_m``, the smallest magnitude at which any
+    phase fails; ``phase_mean_limit_m``, the mean over the phases of each phase's first failing magnitude (a phase
+    that never fails on the grid counts at the grid's end: then ``censored``), the limit expected for a
+    disturbance that arrives at a random point of the limit cycle; ``mean_abs_difference``, the mean over the
+    grid of |fraction_tuner − fraction_independent|."""
+    from tuner.rigside.controller import RigController
+    from tuner.sim.simulate import Step, controller_config, nominal_sample, simulate
+    from tuner.sim.survival import phased, survivable
+
+    t0 = time.perf_counter()
+    trig = _with_tau(rig, tau)
+    g = Gains.from_vector(gains)
+    cfg = controller_config(trig, g)
+    cases = [(k, j, sg) for k in kinds for j in range(rig.n_balls) for sg in (1, -1)]
+    n, P, M = len(mags), phases, len(cases) * len(mags) * phases
+    steps, i = [], 0
+    for k, j, sg in cases:
+        for m in mags:
+            for p in range(P):
+                steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, P)
+                i += 1
+    ctl = RigController(cfg, trials=M, kp=np.tile(g.kp, (M, 1)), kd=np.tile(g.kd, (M, 1)),
+                        derivative_filter_s=np.full(M, tau))
+    r = simulate(trig, cfg, steps=steps, duration_s=1.0, plant=nominal_sample(trig, M), record=False, controller=ctl)
+    jit = np.tile([tuner_jitter_m[b] for b in rig.ball_names], (M, 1))
+    t_fail = (~survivable(trig, r, jit)).reshape(len(cases), n, P)
+    t1 = time.perf_counter()
+    ev = ind.Evaluator(irig, gains, tau)
+    ev.rest()
+    i_fail = np.zeros_like(t_fail)
+    for c, (k, j, sg) in enumerate(cases):
+        o = ev.run([k] * (n * P), np.full(n * P, j), np.repeat(sg * np.asarray(mags), P),
+                   phase=np.tile(np.arange(P) / P * irig.res, n))
+        moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
+        i_fail[c] = ((o["fail"] != 0) | moving).reshape(n, P)
+
+    def summary(F):                      # F: (magnitudes, phases) of failures
+        anyf = F.any(axis=1)
+        first = [mags[np.argmax(F[:, p])] if F[:, p].any() else mags[-1] for p in range(P)]
+        return {"onset_m": float(mags[np.argmax(anyf)]) if anyf.any() else None,
+                "phase_mean_limit_m": float(np.mean(first)), "censored": int(sum(not F[:, p].any() for p in range(P)))}
+
+    rows = []
+    for c, (k, j, sg) in enumerate(cases):
+        ft, fi = t_fail[c].mean(axis=1), i_fail[c].mean(axis=1)
+        st, si = summary(t_fail[c]), summary(i_fail[c])
+        rows.append({"kind": k, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
+                     "tuner_fraction": ft.tolist(), "independent_fraction": fi.tolist(),
+                     "tuner": st, "independent": si,
+                     "phase_mean_difference": st["phase_mean_limit_m"] / si["phase_mean_limit_m"] - 1,
+                     "mean_abs_difference": float(np.mean(np.abs(ft - fi)))})
+    return {"phases": P, "magnitudes_m": [float(x) for x in mags], "rows": rows, "trials_per_simulator": M,
+            "wall_time_s": {"tuner": t1 - t0, "independent": time.perf_counter() - t1}}
 
 
 def _survival_plots(s: dict, out: Path) -> list[str]:
@@ -423,6 +494,25 @@ def _survival_plots(s: dict, out: Path) -> list[str]:
         ax.legend(fontsize=7)
         save_figure(fig, out / "survival-vs-resolution.png")
         written.append("survival-vs-resolution.png")
+    ff = (s.get("independent_check") or {}).get("failing_fraction")
+    if ff:
+        rows = ff["rows"]
+        ncol = 4
+        nrow = math.ceil(len(rows) / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(12, 2.6 * nrow), sharex=True, sharey=True, squeeze=False)
+        x = np.array(ff["magnitudes_m"]) * 1e6
+        for ax, r in zip(axes.flat, rows):
+            ax.step(x, r["independent_fraction"], where="mid", color="k", lw=1.2, label="independent")
+            ax.step(x, r["tuner_fraction"], where="mid", color="C1", lw=1.0, ls="--", label="tuner")
+            ax.set_title(f"{r['kind']} {r['ball']} {r['sign']}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("magnitude [µm]")
+        for ax in axes[:, 0]:
+            ax.set_ylabel(f"failing fraction\nof {ff['phases']} phases")
+        axes[0, 0].legend(fontsize=7)
+        save_figure(fig, out / "failing-fraction.png")
+        written.append("failing-fraction.png")
     pts = [p for p in s["decay_scatter"] if p["worst_sensor_m"] is not None]
     if pts:
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -505,6 +595,29 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
                                  f"{len(failed)} of {len(runs)} failed: " + "; ".join(
                                      f"{r['kind']} {r['sign']}{_um(r['magnitude'])} on {r['ball']} "
                                      f"({r['failure_mode']})" for r in failed) + "."))
+    ff = ic.get("failing_fraction")
+    if ff:
+        x = ff["magnitudes_m"]
+        L += ["", "### Failing fraction", "",
+              f"Every case at {len(x)} magnitudes from {_um(x[0])} to {_um(x[-1])} (steps of {_um(x[1] - x[0])}) × "
+              f"{ff['phases']} quantisation phases, in both simulators ({ff['trials_per_simulator']} runs each; tuner "
+              f"{_g(ff['wall_time_s']['tuner'], '.1f')} s, independent {_g(ff['wall_time_s']['independent'], '.1f')} "
+              "s): the fraction of the phases that fail at each magnitude (`failing-fraction.png`). *Onset*: the "
+              "smallest magnitude at which any phase fails. *Phase-mean limit*: the mean over the phases of each "
+              "phase's first failing magnitude, the limit expected for a disturbance that arrives at a random point "
+              "of the limit cycle. *Mean |Δ fraction|*: the mean over the grid of the difference of the two curves.",
+              "", "| kind | ball | sign | onset, independent | onset, tuner | phase-mean limit, independent | "
+              "phase-mean limit, tuner | difference | mean \\|Δ fraction\\| |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in ff["rows"]:
+            cen = [f"{r[k]['censored']} phases of {k} never fail" for k in ("independent", "tuner") if r[k]["censored"]]
+            L.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent']['onset_m'])} | "
+                     f"{_um(r['tuner']['onset_m'])} | {_um(r['independent']['phase_mean_limit_m'])} | "
+                     f"{_um(r['tuner']['phase_mean_limit_m'])} | {_pct(r['phase_mean_difference'])} | "
+                     f"{_g(r['mean_abs_difference'], '.3f')}" + (f" ({'; '.join(cen)})" if cen else "") + " |")
+        d = [abs(r["phase_mean_difference"]) for r in ff["rows"]]
+        L += ["", f"Phase-mean limits within the {_g(ic['tolerance'] * 100)} % tolerance: "
+              f"{sum(v <= ic['tolerance'] for v in d)} of {len(d)} (largest {_g(max(d) * 100)} %, median "
+              f"{_g(float(np.median(d)) * 100)} %)."]
     L.append(f"Wall time of the check: {_g(ic['wall_time_s'], '.1f')} s.")
     return L
 
@@ -643,7 +756,10 @@ def render_survival(s: dict) -> str:
           "at the level of rounding: the tables above give how far the two simulators' limits differ with one "
           "phase and with several, and neither is within the tolerance in every case for every design. Read "
           "each limit as the edge of the region where every tried phase and magnitude survived, and give a "
-          "specification margin below it.",
+          "specification margin below it. What the two simulators do share is the failing fraction as a function "
+          "of the magnitude (\"Failing fraction\" above): that curve, not one edge of it, is the reproducible "
+          "description of a design's survival, and it can have a plateau (a fraction of the phases failing over a "
+          "wide range of magnitudes) that no single-edge statistic summarises.",
           f"- The disturbance arrives at {_g(st['step_time_s'])} s; the phases (a constant sensor offset of p/P of a "
           "resolution from t = 0) stand for where in its limit cycle the rig is when the disturbance comes.",
           "- A limit of 0 means the smallest magnitude tried already failed; a curve point marked not converged "

@@ -429,7 +429,10 @@ def test_tune_on_the_sampled_loop_beats_the_pade_design():
     T = rig.controller.sample_time_s
     rate = -math.log(np.max(np.abs(z))) / T
     s = np.log(z) / T
-    assert rate == pytest.approx(rep["decay_rate"], rel=1e-6)
+    # the decay optimum crowds two pole pairs together (|z| within 5e-8 of each other): their moduli move by
+    # ~1e-8 with the rounding of the two ZOH constructions, and the rate −ln|z|/T multiplies that by 1/T = 1e4,
+    # so the two agree to ~3e-6 (scipy 1.17), not to 1e-6
+    assert rate == pytest.approx(rep["decay_rate"], rel=1e-5)
     assert np.min(-s.real / np.abs(s)) >= 0.3 * (1 - 1e-6)
     pade = -math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, Gains.from_vector(DESIGN)))))) / T
     assert rate > pade + 0.5          # 28.94 against 27.83 1/s (the Padé design on the loop that runs)

@@ -117,6 +117,25 @@ def test_a_reference_prefilter_removes_the_servo_speed_kick(paper_rig):
     assert peak[0.02] / peak[0.0] == pytest.approx(T / (0.02 + T), rel=1e-3)
 
 
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_the_derivative_kick_stays_inside_the_drives_speed_limit(paper_rig, engine):
+    """A 20 µm reference step without prefilter kicks the servo by (kd3/J)·kp2·Δr ≈ 2 × its speed limit: the
+    drive holds the kicked speed at the limit at once, so over the sample after the kick the angle moves by at most
+    ω_max·T (clipping only after the first RK4 step let it move by (kick − ω_max)·h more)."""
+    sv = paper_rig.servo
+    cfg = replace(controller_config(paper_rig, DESIGN), computation_delay_samples=0, reference_filter_s=0.0)
+    T, dr = cfg.sample_time_s, 20e-6
+    wmax = sv.max_speed_rad_s
+    kick = sv.kd3_N_m_s_per_rad / sv.inertia_kg_m2 * DESIGN.kp[1] * dr
+    assert kick > 1.8 * wmax
+    r = simulate(paper_rig, cfg, steps=[Step("reference", 1, dr, 5 * T)], duration_s=10 * T, quantise=False,
+                 engine=engine)
+    moved = np.abs(np.diff(r.theta))
+    assert moved.max() <= wmax * T * (1 + 1e-9)
+    assert moved.max() >= 0.99 * wmax * T                   # and it does run at the limit
+    assert r.max_speed_rad_s[0] <= wmax
+
+
 def test_validate_design_passes_and_fails(paper_rig):
     assert validate_design(paper_rig, DESIGN)["passed"]
     bad = validate_design(paper_rig, Gains.from_vector(PUBLISHED))

@@ -249,8 +249,9 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                     ts[FAILT, r] = t
                     alive[r] = False
                 af = 1.0 if alive[r] else 0.0
-                if on_error:                                   # the derivative kick of a new sample
-                    om[r] = om[r] + kick * (new_ref[r - b0] - th_ref[r]) * af
+                if on_error:                                   # the derivative kick of a new sample,
+                    w = om[r] + kick * (new_ref[r - b0] - th_ref[r]) * af    # inside the speed limit at once
+                    om[r] = -wmax if w < -wmax else (wmax if w > wmax else w)
                 if alive[r]:
                     th_ref[r] = new_ref[r - b0]
                     any_alive = True

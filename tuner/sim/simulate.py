@@ -8,9 +8,12 @@ Plant (per trial, per ball j; z_j up-positive displacement from the setpoint gap
 θ_ref is held between samples (zero-order hold), so with the derivative on the
 error each new sample's jump Δθ_ref gives the impulse kd3·Δθ_ref, i.e. an
 instantaneous Δθ̇ = (kd3/J)·Δθ_ref — the exact continuous response to a staircase
-reference. Between samples the state advances by fixed-step RK4 (``substeps``
-per sample). Limits: the servo speed is clipped to ±max_speed, the torque
-(continuous part) to ±max_torque, the angle stays inside its limits. δθ is the
+reference. The drive's speed limit holds the kicked speed too: ω + (kd3/J)·Δθ_ref is
+clipped to ±max_speed at once, before the interval is integrated (clipping it only after the
+first RK4 step let the servo run above its limit for one step, a bias that grew with the step).
+Between samples the state advances by fixed-step RK4 (``substeps`` per sample). Limits: the
+servo speed is clipped to ±max_speed after every step, the torque (continuous part) to
+±max_torque, the angle stays inside its limits. δθ is the
 trial's offset of the magnetic angle from the servo's (θ0 uncertainty).
 
 The sensor reads each gap, adds the sensor offset of the scenario, and
@@ -343,8 +346,8 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                 failure[idx] = f"tripped: {ctl.trip_reason[idx]}"
                 fail_t[idx] = t
             alive &= ~tripped
-            if on_error:
-                om = om + (kd3 / J) * (new_ref - th_ref) * alive
+            if on_error:                           # the kick, at once inside the drive's speed limit
+                om = np.clip(om + (kd3 / J) * (new_ref - th_ref) * alive, -wmax, wmax)
             th_ref = np.where(alive, new_ref, th_ref)
             for _ in range(substeps):
                 k1 = deriv(z, v, th, om)

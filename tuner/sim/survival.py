@@ -24,9 +24,11 @@ about 33 to 60 µm with the integration step, which is why a stated bound is pre
 and the outcome at one magnitude flips with any detail of the run (the integration step, the
 quantisation phase, the exact magnitude). So each magnitude is tried at ``phases`` quantisation phases
 (a constant sensor offset of p/P of a resolution on every ball from t = 0, p = 0 … P − 1; phase 0 is
-the plain run) and counts as survived only when every phase survives. One phase alone gives an edge
-that moved by up to 10 % between integration steps on sun2018; with 8 phases the edges of the package
-and of an independent simulator agree (``results/sun2018/survival.md``).
+the plain run) and counts as survived only when every phase survives: a conservative limit, the edge of
+the first failing (phase, magnitude) pocket the search meets. Where that pocket falls differs between two
+implementations at the level of rounding, so the limit is reproducible across simulators only to a few
+per cent; what two simulators do reproduce is the failing fraction over the phases as a function of the
+magnitude (``results/sun2018/survival.md``, "Independent check" and "Failing fraction").
 
 **Search.** Each case starts from a physically scaled guess (sensor and reference: 0.5 % of the
 ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap

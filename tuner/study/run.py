@@ -41,9 +41,9 @@ __all__ = ["run_study", "evaluate_point", "local_cluster", "RESULT_FILES", "CONN
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 #: Dask settings of the LocalCluster's workers. The worker's statistical profiler (on by default, a sample
-#: every 10 ms) keeps one profile tree per second of the last 1000 s, so a worker running long tasks grows
-#: by about 0.3 MB per point of the paper rig's study for the first 1000 s (benchmarks/bench_study.py,
-#: README "Worker memory"); the study does not read profiles, so its workers run without the profiler.
+#: every 10 ms) keeps one profile tree per second of the last 1000 s: with it a worker grew by about 0.3 MB a
+#: point over its first 50 points of the paper rig's study, without it not (benchmarks/README.md, "Worker
+#: memory"). The study reads no profiles, so its workers run without the profiler.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 RESULT_FILES = ("results.parquet", "results.csv", "study.json")
 _WALL = re.compile(r" in [0-9.eE+-]+ s of the ([0-9.eE+-]+ s limit)")
