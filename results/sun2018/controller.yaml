@@ -21,15 +21,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3686.4952213501024
-  kd_rad_s_per_m: -36.34850150166179
+  kp_rad_per_m: -3594.083417907306
+  kd_rad_s_per_m: -35.984877231214476
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4508.172972683449
-  kd_rad_s_per_m: 40.30008750238297
+  kp_rad_per_m: 4410.7014630620915
+  kd_rad_s_per_m: 39.85652853238322
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
-  time_constant_s: 0.0038641797816614458
+  time_constant_s: 0.0036062625288323723
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -71,11 +71,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -73.93091262810889
-    kd: -0.7289519522821686
+    kp: -72.07763775430251
+    kd: -0.7216596400577532
   - name: right
-    kp: 90.40927009090228
-    kd: 0.8081991347197968
+    kp: 88.45452521023283
+    kd: 0.7993037700204073
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -97,14 +97,14 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.0038641797816614458
+    derivative_filter_s: 0.0036062625288323723
 validation:
   passed: false
   forced: true
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -15.16850357385001
+    value: -18.274107709067582
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -113,38 +113,38 @@ validation:
     failures: []
   - name: monte_carlo
     criterion: levitated fraction >= 0.95 over 200 trials drawn from the parameter file's uncertainty box (seed 2018, 1 s at rest)
-    value: 0.075
+    value: 0.065
     passed: false
   not_checked: []
   model: discrete
   poles_1_s:
-  - - -126115.9506939442
+  - - -125870.05337475144
     - 0.0
-  - - -423.45663742919294
+  - - -435.05177811103107
     - 0.0
-  - - -98.4796291369682
-    - -23.129366385224515
-  - - -98.4796291369682
-    - 23.129366385224515
-  - - -32.64780446897857
-    - -149.46407274738036
-  - - -32.64780446897857
-    - 149.46407274738036
-  - - -15.168503573849865
-    - -39.30354398549913
-  - - -15.168503573849865
-    - 39.30354398549913
-  decay_rate_1_s: 15.16850357385001
-  min_damping: 0.2134008065868036
+  - - -94.59394364793218
+    - -35.64787993871089
+  - - -94.59394364793218
+    - 35.64787993871089
+  - - -36.645835953876464
+    - -147.02250394617212
+  - - -36.645835953876464
+    - 147.02250394617212
+  - - -18.274107709068417
+    - -35.99099853030317
+  - - -18.274107709068417
+    - 35.99099853030317
+  decay_rate_1_s: 18.274107709067582
+  min_damping: 0.24185360040602286
   margins:
     gain_margin:
-    - 0.8338540223606312
-    - 1.4440895017680508
-    phase_margin_deg: -7.332032981755589
-    crossover_rad_s: 39.26542991124183
-    delay_margin_s: 0.15675919516727038
-    disk_margin: 0.14714957375697732
-    sensitivity_peak: 6.539260614251665
+    - 0.8254507850910346
+    - 1.469305253262695
+    phase_margin_deg: 9.536017264235966
+    crossover_rad_s: 132.56990509230283
+    delay_margin_s: 0.0012554500862926477
+    disk_margin: 0.16296035048621477
+    sensitivity_peak: 6.170770444444089
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -159,77 +159,77 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 5.6664142707997876e-05
-        right: 5.165553980872202e-05
+        left: 4.017695449972122e-05
+        right: 3.735959735295485e-05
       rest_jitter_median_m:
-        left: 2.0060659108570532e-05
-        right: 1.86982624378114e-05
-      angle_noise_rms_rad: 0.013709393778233155
-      angle_noise_peak_to_peak_rad: 0.0725430060905804
+        left: 2.9155344253228647e-05
+        right: 2.7009105923182624e-05
+      angle_noise_rms_rad: 0.01292152003245052
+      angle_noise_peak_to_peak_rad: 0.06942324662746269
       rest_trials: 8
       levitated: true
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.075
+    levitated_fraction: 0.065
     failures:
-      lost: 83
-      struck yoke: 51
-      tripped: 51
+      lost: 85
+      struck yoke: 50
+      tripped: 52
     min_levitated_fraction: 0.95
     passed: false
 stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20715.80441885948
-  - 14499102.452779055
-  - 3672353386.6240706
-  - 239516704403.74808
-  - -38592162725163.97
-  - -3521468579962161.5
-  - 9.785769652350197e+16
-  - 9.725351532184394e+18
+  - 20733.82638848562
+  - 14867837.773366738
+  - 3839450766.9921975
+  - 263009478491.00082
+  - -40277565984059.984
+  - -3786386236434207.0
+  - 1.0207542166574733e+17
+  - 1.0411389783048026e+19
   Q:
-  - - -4.48438848366095e-10
-    - 1.7882328416712512e-05
-    - 0.36101536021074726
-    - -21323.620728192498
-    - 206262574.0956791
-    - 89512305630.35173
-    - 7892337523972.101
-    - -488229852121271.8
-    - -4.925582393813271e+16
-  - - -1.1456776984723652e-07
-    - 0.004597871633510058
-    - 91.05802708580474
-    - -5471051.395137616
-    - 54093996009.79558
-    - 9048718146901.818
-    - -295433701933556.94
-    - -4.925582393813269e+16
+  - - -4.4843885405043695e-10
+    - 1.7874246893409853e-05
+    - 0.36133969742999356
+    - -21317.19738285428
+    - 205876639.40625152
+    - 93328162597.9161
+    - 8530645224166.025
+    - -509070108584740.0
+    - -5.273039030089022e+16
+  - - -1.2264952270635937e-07
+    - 0.004922211212733547
+    - 97.4813715937083
+    - -5856986.08499176
+    - 57909852977.34089
+    - 9687025847098.096
+    - -316273958396889.56
+    - -5.273039030089042e+16
     - 0.0
-  - - -4.484384561465049e-10
-    - 1.78823126920733e-05
-    - 0.36101438196678515
-    - -21323.575644381646
-    - 206262588.65127298
-    - 89494166436.12503
-    - 8066569546150.579
-    - -412711519316728.44
-    - -4.163704010409535e+16
-  - - -1.145676696424396e-07
-    - 0.004597867590557281
-    - 91.05777819559945
-    - -5471039.813477196
-    - 54093996769.58016
-    - 9044083726659.736
-    - -249736658773051.62
-    - -4.1637040104095336e+16
+  - - -4.4843846183084674e-10
+    - 1.7874231167835656e-05
+    - 0.36133871921823085
+    - -21317.152319692086
+    - 205876654.77773625
+    - 93310023457.23126
+    - 8704550328647.507
+    - -430328250187359.75
+    - -4.457416809066361e+16
+  - - -1.226494154329929e-07
+    - 0.004922206882396914
+    - 97.48110523388911
+    - -5856973.687216259
+    - 57909853790.660286
+    - 9682064509157.723
+    - -267353389643591.12
+    - -4.457416809066377e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: a0a7c5493a5d5768b85ff2dd8d5072191b07425fd34465937a20ec8829f7b144
+  value: 7a90490f2b441285782714f3101c25ab35b373ea2f36d8a57a675226f390ac68

@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3372.3914980600393, kd_rad_s_per_m: -36.998505913171236}
-  right: {kp_rad_per_m: 4125.442808245, kd_rad_s_per_m: 40.19103897943412}
+  left: {kp_rad_per_m: -3372.3914980600252, kd_rad_s_per_m: -36.99850591317099}
+  right: {kp_rad_per_m: 4125.442808244984, kd_rad_s_per_m: 40.19103897943386}

@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3686.4952213501024, kd_rad_s_per_m: -36.34850150166179}
-  right: {kp_rad_per_m: 4508.172972683449, kd_rad_s_per_m: 40.30008750238297}
+  left: {kp_rad_per_m: -3594.083417907306, kd_rad_s_per_m: -35.984877231214476}
+  right: {kp_rad_per_m: 4410.7014630620915, kd_rad_s_per_m: 39.85652853238322}

@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -138173.66776125183, kd_rad_s_per_m: -1806.9948597163843}
-  right: {kp_rad_per_m: 148868.76503513433, kd_rad_s_per_m: 1841.208620399784}
+  left: {kp_rad_per_m: -138173.66776125162, kd_rad_s_per_m: -1806.9948597163832}
+  right: {kp_rad_per_m: 148868.76503513413, kd_rad_s_per_m: 1841.2086203997828}

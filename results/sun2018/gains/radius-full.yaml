@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -4741.353889785305, kd_rad_s_per_m: -48.9882889382681}
-  right: {kp_rad_per_m: 5658.296390688183, kd_rad_s_per_m: 53.28225386427145}
+  left: {kp_rad_per_m: -4741.35388978529, kd_rad_s_per_m: -48.98828893826803}
+  right: {kp_rad_per_m: 5658.296390688169, kd_rad_s_per_m: 53.28225386427138}

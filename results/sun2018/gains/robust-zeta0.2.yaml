@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -24859.654560908337, kd_rad_s_per_m: -345.9587061892993}
-  right: {kp_rad_per_m: 27405.08703233091, kd_rad_s_per_m: 358.554698413461}
+  left: {kp_rad_per_m: -24859.654560908413, kd_rad_s_per_m: -345.9587061892993}
+  right: {kp_rad_per_m: 27405.087032330986, kd_rad_s_per_m: 358.55469841346104}
