@@ -59,20 +59,25 @@ def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
     below = _scalar(paper_rig, "sensor", 1, m * (1 - tol))
     above = _scalar(paper_rig, "sensor", 1, m * (1 + 2 * tol))
     assert below.levitated[0] and below.failure[0] is None
-    assert not above.levitated[0]            # beyond the edge the mode changes (here: tripped at 1.1×)
+    assert not above.levitated[0]
     first = _scalar(paper_rig, "sensor", 1, e["failing_magnitude"])
     assert e["failing_magnitude"] <= m * (1 + tol)
-    assert e["failure_mode"] == "struck yoke" and first.failure[0].startswith("struck yoke")
+    # the failure mode of the envelope is that of the plain run at its failing magnitude (here: tripped, the angle
+    # command saturated; with the kick running past the speed limit, before stop 14, it was struck yoke)
+    assert e["failure_mode"] in ("struck yoke", "tripped") and first.failure[0].startswith(e["failure_mode"])
     assert e["bound_by"] == "speed limit" and first.extras["first_speed_limit_s"][0] < first.failure_time_s[0]
 
 
 @pytest.mark.slow
 def test_reference_design_at_two_percent(paper_rig):
-    """The issue's figures: 5.7 µm of sensor offset on the right ball (here 5.69 µm), struck yoke beyond."""
+    """The issue quoted 5.7 µm of sensor offset on the right ball, struck yoke beyond, from a simulator whose servo
+    ran past its speed limit for half a sample after each large kick. With the kick inside the limit (stop 14) the
+    2 % search finds the first failure at 4.56 µm (struck yoke): an island below the 5.6 µm edge the 5 % search of
+    the test above reaches, which is how far one-phase edges move (docs/survival.md, "How far to trust")."""
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor", "reference"), balls=[1], signs=(1,),
                             predict=False, phases=1)
     sensor, reference = env.entries()
-    assert sensor["max_magnitude"] == pytest.approx(5.7e-6, rel=0.03)
+    assert sensor["max_magnitude"] == pytest.approx(4.54e-6, rel=0.03)
     assert sensor["failure_mode"] == "struck yoke"
     for e in (sensor, reference):
         assert e["failing_magnitude"] <= e["max_magnitude"] * 1.02 + 1e-18
