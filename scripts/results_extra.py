@@ -414,8 +414,8 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
     that never fails on the grid counts at the grid's end: then ``censored``), the limit expected for a
     disturbance that arrives at a random point of the limit cycle; ``mean_abs_difference``, the mean over the
     grid of |fraction_tuner − fraction_independent|."""
-    from tuner.rigside.controller import RigController
-    from tuner.sim.simulate import Step, controller_config, nominal_sample, simulate
+    from tuner.sim.simulate import Step, controller_config
+    from tuner.sim.survival import _run as run_designs
     from tuner.sim.survival import phased, survivable
 
     t0 = time.perf_counter()
@@ -430,9 +430,8 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
             for p in range(P):
                 steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, P)
                 i += 1
-    ctl = RigController(cfg, trials=M, kp=np.tile(g.kp, (M, 1)), kd=np.tile(g.kd, (M, 1)),
-                        derivative_filter_s=np.full(M, tau))
-    r = simulate(trig, cfg, steps=steps, duration_s=1.0, plant=nominal_sample(trig, M), record=False, controller=ctl)
+    # the envelope's own runner: one design (index 0) for all M trials
+    r = run_designs(trig, cfg, np.array([g.kp]), np.array([g.kd]), np.array([tau]), np.zeros(M, int), steps, 1.0)
     jit = np.tile([tuner_jitter_m[b] for b in rig.ball_names], (M, 1))
     t_fail = (~survivable(trig, r, jit)).reshape(len(cases), n, P)
     t1 = time.perf_counter()
@@ -446,10 +445,10 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
         i_fail[c] = ((o["fail"] != 0) | moving).reshape(n, P)
 
     def summary(F):                      # F: (magnitudes, phases) of failures
-        anyf = F.any(axis=1)
-        first = [mags[np.argmax(F[:, p])] if F[:, p].any() else mags[-1] for p in range(P)]
+        anyf, ever = F.any(axis=1), F.any(axis=0)
+        first = np.where(ever, np.asarray(mags)[np.argmax(F, axis=0)], mags[-1])
         return {"onset_m": float(mags[np.argmax(anyf)]) if anyf.any() else None,
-                "phase_mean_limit_m": float(np.mean(first)), "censored": int(sum(not F[:, p].any() for p in range(P)))}
+                "phase_mean_limit_m": float(np.mean(first)), "censored": int(np.sum(~ever))}
 
     rows = []
     for c, (k, j, sg) in enumerate(cases):
