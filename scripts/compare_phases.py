@@ -30,6 +30,8 @@ def main() -> None:
     ap.add_argument("--controller", default=str(ROOT / "results" / "sun2018" / "controller.yaml"))
     ap.add_argument("--params", default=str(ROOT / "problems" / "sun2018.yaml"))
     ap.add_argument("--tolerance", type=float, default=0.02)
+    ap.add_argument("--substeps", type=int, default=4,
+                    help="the independent simulator's RK4 steps per sample (tuner: 2; default 4, its own default)")
     a = ap.parse_args()
     spec = importlib.util.spec_from_file_location("independent_sim", ROOT / "scripts" / "independent" / "sim.py")
     ind = importlib.util.module_from_spec(spec)
@@ -43,7 +45,7 @@ def main() -> None:
         env = survival_envelope(rig, tuner.Gains.from_vector(gains), kinds=("sensor", "reference"),
                                 tolerance=a.tolerance, phases=P, predict=False)
         t1 = time.perf_counter()
-        ev = ind.Evaluator(ind.Rig(a.params), gains, tau)
+        ev = ind.Evaluator(ind.Rig(a.params), gains, tau, substeps=a.substeps)
         ev.phases = P
         ev.rest()
         ienv, _ = ind.envelope(ev, ["sensor", "reference"], tol=a.tolerance)
@@ -52,7 +54,7 @@ def main() -> None:
         rows = [(e["kind"], e["ball"], e["sign"], e["max_magnitude"], te[(e["kind"], e["ball"], e["sign"])])
                 for e in ienv]
         d = [abs(r[4] / r[3] - 1) for r in rows]
-        print(f"{P} phases (tuner {t1 - t0:.0f} s, independent {t2 - t1:.0f} s): "
+        print(f"{P} phases, independent at {a.substeps} RK4 steps a sample (tuner {t1 - t0:.0f} s, independent {t2 - t1:.0f} s): "
               f"{sum(x <= a.tolerance for x in d)} of {len(d)} within {100 * a.tolerance:g} %, "
               f"median {100 * np.median(d):.2f} %, largest {100 * max(d):.1f} %")
         for k, b, s, im, tm in rows:

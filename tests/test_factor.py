@@ -8,7 +8,6 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from tuner.cli import main
-from tuner.errors import TunerInputError
 from tuner.tuning import problem_from_rig
 from tuner.tuning import tune as _tune
 from tuner.tuning.backends.factor_backend import factor_conditions, factorise
@@ -140,11 +139,8 @@ def test_factored_optimum_on_random_rigs_beats_its_neighbourhood(rig, seed):
 
     prob = problem_from_rig(rig, model="servo", objective="decay", min_damping=0.6, starts=3,
                             max_static_sensitivity=INF, formulation="factor")
-    try:
-        res = tune(prob)
-    except TunerInputError:           # nearly alike balls: no pole-placement start inside the default gain box
-        assume(False)
-    assume(res.ok)
+    res = tune(prob)
+    assume(res.ok)                    # (nearly alike balls: no pole-placement start inside the default gain box)
     lin = prob.nominal()
     alpha = res.metrics["decay_rate_1_s"]
     assert alpha <= res.limits["max_decay_rate_1_s"] * (1 + 1e-9)

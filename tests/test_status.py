@@ -112,6 +112,20 @@ def test_no_solution_found_for_an_attainable_spec_is_not_infeasible(capsys):
     assert len(runs) == 1 and runs[0]["ipopt_return_status"] and runs[0]["outcome"] == "no_solution_found"
 
 
+def test_a_gain_box_without_a_start_is_no_solution_found_exit_3(tmp_path, capsys):
+    """A gain box too small for every pole-placement start: the search had nowhere to begin, which is no proof
+    (a stabilising design may still lie inside the box) and no bad input (the file is valid): exit 3, not 2."""
+    with open(SUN) as f:
+        doc = yaml.safe_load(f)
+    doc["tuning"]["kp_bound_rad_per_m"] = 10.0          # the reference start needs |kp| of order 1e4 rad/m
+    path = tmp_path / "tiny-box.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    code, rep, err = _cli(["tune", str(path), "--model", "ideal", "--no-simulate", "--json"], capsys)
+    assert code == 3 and rep["status"] == "no_solution_found" and not rep["proof"], (code, rep.get("reason"))
+    assert "gain box" in rep["reason"] and "not a proof" in rep["reason"] and rep["gains"] is None
+    assert "Traceback" not in err
+
+
 def test_infeasible_only_with_a_proof_that_the_reason_names(paper_rig, capsys):
     """Servo model: the s^5 coefficient is kd3/J + Σγ_j whatever the gains, so α ≤ kd3/(J·6)."""
     with open(SUN) as f:

@@ -12,7 +12,7 @@ each atomically (:mod:`tuner.fileio`), beside ``study.json`` (the study's name a
 keyed by :func:`tuner.study.spec.point_key`; ``resume=True`` keeps every row already there whose key
 the study still has and computes only the others. A point that fails (a swept value the parameter
 schema refuses, an exception, a lost worker) is a row with its status and error; the study goes on. A rig the
-tuner refuses (a TunerInputError after the rig was built, e.g. no stabilising start in the gain box) has
+tuner refuses (a TunerInputError after the rig was built, e.g. an objective the rig's model does not admit) has
 status ``refused``: a result about that rig, not a failure of the point.
 """
 from __future__ import annotations
@@ -79,7 +79,7 @@ def evaluate_point(mapping: dict, spec: dict, n_balls: int, threads: int | None 
     with _one_thread(threads), np.errstate(all="ignore"):
         try:
             row = _evaluate(mapping, spec, n_balls, label)
-        except TunerInputError as exc:         # the tuner refuses this rig (e.g. no stabilising start in the box)
+        except TunerInputError as exc:         # the tuner refuses this rig (e.g. an objective its model does not admit)
             row = _blank(spec, n_balls, "refused", str(exc))
         except KeyboardInterrupt:
             raise

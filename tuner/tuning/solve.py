@@ -12,13 +12,18 @@ from dataclasses import replace
 import numpy as np
 
 from ..analysis.stability import classify
-from ..errors import TunerInputError
+from ..errors import TunerError, TunerInputError
 from ..model.closed_loop import Gains, closed_loop_basis
 from .problem import TuningProblem, TuningResult, best_point, limits, verify
 
-__all__ = ["METHODS", "tune", "start_points", "solve_lmi_checked", "place_poles", "optimise"]
+__all__ = ["METHODS", "NoStartError", "tune", "start_points", "solve_lmi_checked", "place_poles", "optimise"]
 
 METHODS = ("auto", "casadi", "cvxpy")
+
+
+class NoStartError(TunerError):
+    """:func:`start_points` found no start inside the gain box (not bad input, and not a proof of infeasibility:
+    :func:`tune` reports it as ``no_solution_found``)."""
 
 
 def place_poles(basis, poles) -> np.ndarray:
@@ -36,7 +41,8 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
     """Diverse starting gains: ideal-model pole placements at random speeds and damping, seeded.
 
     The first start is the reference design (poles at −ω0·(1, 1.25, 1.5, …), ω0 = sqrt(max a)).
-    Starts outside the gain box are dropped; for the servo model, stable starts come first.
+    Starts outside the gain box are dropped; for the servo model, stable starts come first. Raises
+    :class:`NoStartError` when none is left.
     """
     lin = problem.nominal()
     basis = closed_loop_basis(lin, "ideal")
@@ -60,8 +66,9 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
     box = np.tile([problem.kp_bound, problem.kd_bound], lin.n_balls)
     cands = [c for c in cands if np.all(np.abs(c) <= box)]
     if not cands:
-        raise TunerInputError("tuning", "gain box", "contains no stabilising pole-placement start; enlarge "
-                              "kp_bound_rad_per_m / kd_bound_rad_s_per_m", show_value=False)
+        raise NoStartError("no pole-placement start lies inside the gain box (|kp| <= "
+                           f"{problem.kp_bound:g} rad/m, |kd| <= {problem.kd_bound:g} rad·s/m); enlarge "
+                           "tuning.kp_bound_rad_per_m / kd_bound_rad_s_per_m")
     if problem.model != "ideal":
         ok = classify(closed_loop_basis(lin, problem.model), np.array(cands))
         cands = [c for c, s in zip(cands, ok) if s] + [c for c, s in zip(cands, ok) if not s]
@@ -245,7 +252,11 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         lmi = solve_lmi_checked(problem, deadline)
         if lmi.ok:
             extra.append(lmi.gains.vector)
-    starts = start_points(problem, extra)
+    try:
+        starts = start_points(problem, extra)
+    except NoStartError as exc:              # the search had nowhere to begin: no design, and no proof either
+        return TuningResult(status="no_solution_found", problem=problem, method=method,
+                            reason=f"no solution found (not a proof of infeasibility): {exc}")
     if problem.formulation == "routh":
         res = solve_casadi(problem, starts, progress=progress, deadline=deadline)
     else:
