@@ -39,6 +39,12 @@ INDEPENDENT_SIM = Path(__file__).resolve().parent / "independent" / "sim.py"
 #: 0.6 × the smallest to 1.3 × the largest limit of the check) × FRACTION_PHASES quantisation phases
 FRACTION_PHASES = 16
 FRACTION_POINTS = 61
+#: RK4 steps a sample of the independent check: the first is tuner's own (every envelope of the results runs
+#: at it, and both simulators run it for the like-for-like comparison); the others show how far a limit moves
+#: with the integration step
+STEP_SET = (2, 4, 8)
+#: quantisation phases at which the file's tuning.disturbances run exactly in both simulators
+SPEC_PHASES = 64
 SHIPPED = "full-default"
 
 
@@ -114,7 +120,7 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
                      curve_max_rounds: int = CURVE_MAX_ROUNDS, independent_phases: int = PHASES_CHECK,
                      independent_kinds=("sensor", "reference"), fraction_phases: int = FRACTION_PHASES,
-                     fraction_points: int = FRACTION_POINTS) -> dict:
+                     fraction_points: int = FRACTION_POINTS, step_set=STEP_SET, spec_phases: int = SPEC_PHASES) -> dict:
     """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
 
     One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
@@ -301,7 +307,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     res["kick_bound"] = kick_bounds(rigs, res["designs"])
     res["independent_check"] = independent_check(problems, use.get(SHIPPED), rigs.get("sun2018"), tolerance,
                                                  kinds=independent_kinds, phases=independent_phases,
-                                                 fraction_phases=fraction_phases, fraction_points=fraction_points)
+                                                 fraction_phases=fraction_phases, fraction_points=fraction_points,
+                                                 step_set=step_set, spec_phases=spec_phases)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
@@ -341,11 +348,17 @@ def _independent_module():
 
 def independent_check(problems: Path, design: dict | None, rig, tolerance: float,
                       kinds=("sensor", "reference"), phases: int = PHASES_CHECK,
-                      fraction_phases: int = FRACTION_PHASES, fraction_points: int = FRACTION_POINTS) -> dict | None:
-    """The shipped design's envelope in the independent simulator and in tuner, case by case, at ``phases``
-    quantisation phases and at phase 0 alone; and the independent simulator's runs at exactly the file's
-    ``tuning.disturbances`` (every ball, both signs, every phase)."""
-    from tuner.sim.survival import survival_envelope
+                      fraction_phases: int = FRACTION_PHASES, fraction_points: int = FRACTION_POINTS,
+                      step_set=STEP_SET, spec_phases: int = SPEC_PHASES) -> dict | None:
+    """The shipped design in the independent simulator and in tuner.
+
+    On the same discretisation (both at ``step_set[0]`` RK4 steps a sample, tuner's default): each simulator's
+    own bisected envelope, case by case, at ``phases`` quantisation phases and at phase 0 alone, and the failing
+    fraction over ``fraction_phases`` phases trial by trial. At every other step of ``step_set``: tuner's envelope
+    (how far a limit moves with the integration step, the part no implementation removes) and, at the second,
+    the independent envelope too. The file's ``tuning.disturbances`` run exactly at ``spec_phases`` phases and
+    every step of ``step_set`` in both simulators."""
+    from tuner.sim.survival import check_disturbance_spec, survival_envelope
     if design is None or rig is None:
         return None
     t0 = time.perf_counter()
@@ -353,16 +366,19 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
     irig = ind.Rig(str(Path(problems) / "sun2018.yaml"))
     tau = _tau(rig, design)
     gains = design["gains"]
+    trig = _with_tau(rig, tau)
+    base = step_set[0]
     out: dict = {"simulator": str(INDEPENDENT_SIM.relative_to(INDEPENDENT_SIM.parents[2])), "gains": gains,
                  "derivative_filter_s": tau, "tolerance": tolerance, "kinds": list(kinds), "phases": phases,
-                 "by_phases": {}}
-    for P in (phases, 1):
-        ev = ind.Evaluator(irig, gains, tau)
+                 "substeps": base, "step_set": list(step_set), "by_phases": {}, "by_substeps": {}}
+
+    def compare(P, n_sub):
+        ev = ind.Evaluator(irig, gains, tau, substeps=n_sub)
         ev.phases = P
         rest = ev.rest()
         ienv, _ = ind.envelope(ev, list(kinds), tol=tolerance)
-        tenv = survival_envelope(_with_tau(rig, tau), Gains.from_vector(gains), kinds=kinds, tolerance=tolerance,
-                                 derivative_filter_s=tau, phases=P, predict=False)
+        tenv = survival_envelope(trig, Gains.from_vector(gains), kinds=kinds, tolerance=tolerance,
+                                 derivative_filter_s=tau, phases=P, predict=False, substeps=n_sub)
         te = {(e["kind"], e["ball"], e["sign"]): e for e in tenv.entries()}
         rows = []
         for e in ienv:
@@ -374,46 +390,85 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                          "independent_failing_below_max_m": e["failing_below_max"],
                          "independent_survived_above_failing_m": e["survived_above_failing"]})
         diffs = [abs(float(r["relative_difference"])) for r in rows if r["relative_difference"] is not None]
-        out["by_phases"][str(P)] = {
-            "rows": rows, "independent_substeps": ev.substeps, "independent_trials": ev.nsim,
-            "independent_rest_jitter_m": rest["rest_jitter_m"], "independent_rest_band_m": rest["rest_band_m"],
-            "tuner_rest_jitter_m": tenv.rest[0]["rest_jitter_m"],
-            "within_tolerance": int(sum(d <= tolerance for d in diffs)), "cases": len(rows),
-            "largest_difference": max(diffs) if diffs else None,
-            "median_difference": float(np.median(diffs)) if diffs else None}
-    # the file's specification, run exactly, in the independent simulator
-    ev = ind.Evaluator(irig, gains, tau)
-    ev.phases = phases
-    ev.rest()
-    spec_runs = []
-    for dist in rig.tuning.disturbances:
-        balls = range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]
-        for j in balls:
-            for sg in (1, -1):
-                fail, _, _ = ev.survive([dist.kind], np.array([j]), np.array([sg * dist.magnitude]))
-                spec_runs.append({"kind": dist.kind, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
-                                  "magnitude": dist.magnitude, "survived": not fail[0],
-                                  "failure_mode": ind.FAIL_NAMES[int(fail[0])]})
-    out["spec_runs"] = spec_runs
-    out["spec_met"] = all(r["survived"] for r in spec_runs)
+        return {"rows": rows, "independent_substeps": ev.substeps, "tuner_substeps": n_sub,
+                "independent_trials": ev.nsim, "independent_rest_jitter_m": rest["rest_jitter_m"],
+                "independent_rest_band_m": rest["rest_band_m"], "tuner_rest_jitter_m": tenv.rest[0]["rest_jitter_m"],
+                "within_tolerance": int(sum(d <= tolerance for d in diffs)), "cases": len(rows),
+                "largest_difference": max(diffs) if diffs else None,
+                "median_difference": float(np.median(diffs)) if diffs else None}
+
+    for P in (phases, 1):
+        out["by_phases"][str(P)] = compare(P, base)
+    if len(step_set) > 1:                          # the same comparison at the second step
+        out["second_step"] = compare(phases, step_set[1])
+    # tuner alone at every step: how far each limit moves with the integration
+    base_rows = out["by_phases"][str(phases)]["rows"]
+    for n_sub in step_set:
+        if n_sub == base:
+            lim = [r["tuner_max_m"] for r in base_rows]
+        elif len(step_set) > 1 and n_sub == step_set[1]:
+            lim = [r["tuner_max_m"] for r in out["second_step"]["rows"]]
+        else:
+            env = survival_envelope(trig, Gains.from_vector(gains), kinds=kinds, tolerance=tolerance,
+                                    derivative_filter_s=tau, phases=phases, predict=False, substeps=n_sub)
+            te = {(e["kind"], e["ball"], e["sign"]): e["max_magnitude"] for e in env.entries()}
+            lim = [te[(r["kind"], r["ball"], r["sign"])] for r in base_rows]
+        out["by_substeps"][str(n_sub)] = lim
+    spread = []
+    for i, r in enumerate(base_rows):
+        v = [out["by_substeps"][str(n)][i] for n in step_set]
+        spread.append(max(v) / min(v) - 1 if min(v) else None)
+    out["step_spread"] = spread
+    # the file's specification, run exactly, in both simulators, at every step
+    spec = []
+    for n_sub in step_set:
+        ev = ind.Evaluator(irig, gains, tau, substeps=n_sub)
+        ev.phases = spec_phases
+        ev.rest()
+        runs = []
+        for dist in rig.tuning.disturbances:
+            balls = range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]
+            for j in balls:
+                for sg in (1, -1):
+                    o = ev.run([dist.kind] * spec_phases, np.full(spec_phases, j),
+                               np.full(spec_phases, sg * dist.magnitude),
+                               phase=np.arange(spec_phases) / spec_phases * irig.res)
+                    moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
+                    failed = (o["fail"] != 0) | moving
+                    runs.append({"kind": dist.kind, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
+                                 "magnitude": dist.magnitude, "phases_failed": int(failed.sum()),
+                                 "failure_modes": sorted({ind.FAIL_NAMES[int(f)] if f else "still moving"
+                                                          for f in o["fail"][failed]})})
+        tc = check_disturbance_spec(trig, Gains.from_vector(gains), phases=spec_phases, substeps=n_sub)
+        spec.append({"substeps": n_sub, "phases": spec_phases, "runs": runs,
+                     "independent_runs": len(runs) * spec_phases,
+                     "independent_failed": int(sum(r["phases_failed"] for r in runs)),
+                     "tuner_runs": tc["runs"] - 1, "tuner_failed": tc["disturbed_runs_failed"],
+                     "tuner_failures": tc["failures"][:10]})
+    out["spec_check"] = spec
+    out["spec_met"] = all(d["independent_failed"] == 0 and d["tuner_failed"] == 0 for d in spec)
     lims = [x for d in out["by_phases"].values() for r in d["rows"] for x in (r["tuner_max_m"], r["independent_max_m"])
             if x]
     if lims and fraction_phases:
         out["failing_fraction"] = failing_fraction(
             rig, irig, ind, gains, tau, kinds, np.linspace(0.6 * min(lims), 1.3 * max(lims), fraction_points),
-            fraction_phases, out["by_phases"][str(phases)]["tuner_rest_jitter_m"])
+            fraction_phases, out["by_phases"][str(phases)]["tuner_rest_jitter_m"], substeps=base,
+            other_substeps=step_set[1] if len(step_set) > 1 else None)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
 
-def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int, tuner_jitter_m: dict) -> dict:
+def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int, tuner_jitter_m: dict, *,
+                     substeps: int = 2, other_substeps: int | None = None) -> dict:
     """Per case (kind, ball, sign): the fraction of ``phases`` quantisation phases that fail at each magnitude of
-    ``mags``, in tuner and in the independent simulator, with the same survival test as the envelopes (each
-    simulator's own rest band). Summaries per case and simulator: ``onset_m``, the smallest magnitude at which any
-    phase fails; ``phase_mean_limit_m``, the mean over the phases of each phase's first failing magnitude (a phase
-    that never fails on the grid counts at the grid's end: then ``censored``), the limit expected for a
-    disturbance that arrives at a random point of the limit cycle; ``mean_abs_difference``, the mean over the
-    grid of |fraction_tuner − fraction_independent|."""
+    ``mags``, in tuner and in the independent simulator (both at ``substeps`` RK4 steps a sample), with the same
+    survival test as the envelopes (each simulator's own rest band). Summaries per case and simulator:
+    ``onset_m``, the smallest magnitude at which any phase fails; ``phase_mean_limit_m``, the mean over the phases
+    of each phase's first failing magnitude (a phase that never fails on the grid counts at the grid's end: then
+    ``censored``), the limit expected for a disturbance that arrives at a random point of the limit cycle;
+    ``mean_abs_difference``, the mean over the grid of |fraction_tuner − fraction_independent|. Trial by trial:
+    ``trials_differing``, the runs whose outcome differs between the simulators, and, with ``other_substeps``,
+    ``trials_differing_other_step``, those whose outcome in tuner changes from ``substeps`` to ``other_substeps``."""
     from tuner.sim.simulate import Step, controller_config
     from tuner.sim.survival import _run as run_designs
     from tuner.sim.survival import phased, survivable
@@ -430,12 +485,19 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
             for p in range(P):
                 steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, P)
                 i += 1
-    # the envelope's own runner: one design (index 0) for all M trials
-    r = run_designs(trig, cfg, np.array([g.kp]), np.array([g.kd]), np.array([tau]), np.zeros(M, int), steps, 1.0)
     jit = np.tile([tuner_jitter_m[b] for b in rig.ball_names], (M, 1))
-    t_fail = (~survivable(trig, r, jit)).reshape(len(cases), n, P)
+
+    def tuner_fails(n_sub):
+        # the envelope's own runner: one design (index 0) for all M trials
+        r = run_designs(trig, cfg, np.array([g.kp]), np.array([g.kd]), np.array([tau]), np.zeros(M, int), steps,
+                        1.0, n_sub)
+        return (~survivable(trig, r, jit)).reshape(len(cases), n, P)
+
+    t_fail = tuner_fails(substeps)
     t1 = time.perf_counter()
-    ev = ind.Evaluator(irig, gains, tau)
+    o_fail = tuner_fails(other_substeps) if other_substeps else None
+    t2 = time.perf_counter()
+    ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
     ev.rest()
     i_fail = np.zeros_like(t_fail)
     for c, (k, j, sg) in enumerate(cases):
@@ -454,13 +516,23 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
     for c, (k, j, sg) in enumerate(cases):
         ft, fi = t_fail[c].mean(axis=1), i_fail[c].mean(axis=1)
         st, si = summary(t_fail[c]), summary(i_fail[c])
-        rows.append({"kind": k, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
-                     "tuner_fraction": ft.tolist(), "independent_fraction": fi.tolist(),
-                     "tuner": st, "independent": si,
-                     "phase_mean_difference": st["phase_mean_limit_m"] / si["phase_mean_limit_m"] - 1,
-                     "mean_abs_difference": float(np.mean(np.abs(ft - fi)))})
-    return {"phases": P, "magnitudes_m": [float(x) for x in mags], "rows": rows, "trials_per_simulator": M,
-            "wall_time_s": {"tuner": t1 - t0, "independent": time.perf_counter() - t1}}
+        row = {"kind": k, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
+               "tuner_fraction": ft.tolist(), "independent_fraction": fi.tolist(),
+               "tuner": st, "independent": si,
+               "phase_mean_difference": st["phase_mean_limit_m"] / si["phase_mean_limit_m"] - 1,
+               "mean_abs_difference": float(np.mean(np.abs(ft - fi))),
+               "trials_differing": int(np.sum(t_fail[c] != i_fail[c])), "trials_failing_tuner": int(t_fail[c].sum())}
+        if o_fail is not None:
+            row["trials_differing_other_step"] = int(np.sum(t_fail[c] != o_fail[c]))
+        rows.append(row)
+    out = {"phases": P, "magnitudes_m": [float(x) for x in mags], "rows": rows, "trials_per_simulator": M,
+           "substeps": substeps, "trials_differing": int(np.sum(t_fail != i_fail)),
+           "wall_time_s": {"tuner": t1 - t0, "independent": time.perf_counter() - t2}}
+    if o_fail is not None:
+        out["other_substeps"] = other_substeps
+        out["trials_differing_other_step"] = int(np.sum(t_fail != o_fail))
+        out["wall_time_s"]["tuner_other_step"] = t2 - t1
+    return out
 
 
 def _survival_plots(s: dict, out: Path) -> list[str]:
@@ -554,25 +626,34 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
     if not ic:
         return ["", "## Independent check", "", "- No shipped design: the independent simulator was not run."]
     P = str(ic["phases"])
+    steps = ic["step_set"]
+    base = ic["substeps"]
     L = ["", "## Independent check of the shipped design", "",
          f"`{ic['simulator']}` (a simulator written from the paper and `docs/`, importing nothing from `tuner`) and "
          f"`tuner.sim.survival.survival_envelope`, on `{shipped}` (τ = {_g(ic['derivative_filter_s'] * 1e3, '.4g')} "
-         f"ms), kinds {', '.join(ic['kinds'])}, tolerance {_g(ic['tolerance'] * 100)} %. Each magnitude counts as "
-         "survived when every quantisation phase survives; the independent simulator integrates with "
-         f"{ic['by_phases'][P]['independent_substeps']} RK4 steps per sample, `tuner` with 2.", ""]
-    for key, title in ((P, f"{P} phases"), ("1", "phase 0 only (one run per magnitude)")):
-        d = ic["by_phases"].get(key)
-        if not d:
-            continue
-        L += [f"**{title}**: {d['within_tolerance']} of {d['cases']} limits agree within the tolerance; the largest "
-              f"difference is {_g(d['largest_difference'] * 100)} %, the median {_g(d['median_difference'] * 100)} %.",
-              "", "| kind | ball | sign | independent | tuner | difference | independent failure | tuner failure |",
-              "|---|---|---|---|---|---|---|---|"]
+         f"ms), kinds {', '.join(ic['kinds'])}, tolerance {_g(ic['tolerance'] * 100)} %. Each simulator bisects with "
+         "its own search; a magnitude counts as survived when every quantisation phase survives. Both integrate "
+         f"with {base} RK4 steps per sample (tuner's default) unless a table says otherwise: near a limit the "
+         "outcome of a run changes with the integration step (\"Integration step\" below), so two simulators "
+         "are compared on the same discretisation.", ""]
+
+    def table(d, title):
+        out = [f"**{title}**: {d['within_tolerance']} of {d['cases']} limits agree within the tolerance; the "
+               f"largest difference is {_g(d['largest_difference'] * 100)} %, the median "
+               f"{_g(d['median_difference'] * 100)} %.", "",
+               "| kind | ball | sign | independent | tuner | difference | independent failure | tuner failure |",
+               "|---|---|---|---|---|---|---|---|"]
         for r in d["rows"]:
-            L.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent_max_m'])} | "
-                     f"{_um(r['tuner_max_m'])} | {_pct(r['relative_difference'])} | {r['independent_failure_mode']} | "
-                     f"{r['tuner_failure_mode']} |")
-        L.append("")
+            out.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent_max_m'])} | "
+                       f"{_um(r['tuner_max_m'])} | {_pct(r['relative_difference'])} | "
+                       f"{r['independent_failure_mode']} | {r['tuner_failure_mode']} |")
+        return out + [""]
+
+    L += table(ic["by_phases"][P], f"{P} phases, {base} RK4 steps a sample")
+    if "1" in ic["by_phases"] and P != "1":
+        L += table(ic["by_phases"]["1"], f"phase 0 only (one run per magnitude), {base} RK4 steps a sample")
+    if ic.get("second_step"):
+        L += table(ic["second_step"], f"{P} phases, both at {ic['second_step']['tuner_substeps']} RK4 steps a sample")
     d = ic["by_phases"][P]
     pockets = [(r, x) for r in d["rows"] for x in r["independent_failing_below_max_m"]]
     above = [(r, x) for r in d["rows"] for x in r["independent_survived_above_failing_m"]]
@@ -587,36 +668,76 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
              if above else "no magnitude survived above a failing one")
           + "; " + (f"{len(pockets)} failures below a reported limit" if pockets else "no failure below a reported "
                     "limit") + ".", ""]
-    runs = ic["spec_runs"]
-    failed = [r for r in runs if not r["survived"]]
-    L.append(f"The file's specification run exactly in the independent simulator ({len(runs)} disturbances, each at "
-             f"{P} phases): " + ("every run survived." if not failed else
-                                 f"{len(failed)} of {len(runs)} failed: " + "; ".join(
-                                     f"{r['kind']} {r['sign']}{_um(r['magnitude'])} on {r['ball']} "
-                                     f"({r['failure_mode']})" for r in failed) + "."))
+    # the integration step
+    rows = d["rows"]
+    L += ["### Integration step", "",
+          f"tuner's envelope at {P} phases with {', '.join(str(n) for n in steps)} RK4 steps a sample (the sample is "
+          "0.1 ms). The limit is the edge of the first failing (phase, magnitude) pocket, and which runs fail near it "
+          "changes with the step and does not settle as the step shrinks (\"Failing fraction\" below counts the runs "
+          "that change): the spread is how far a limit is a property of the integration rather than of the rig.", "",
+          "| kind | ball | sign | " + " | ".join(f"{n} steps" for n in steps) + " | spread |",
+          "|---|---|---|" + "---|" * (len(steps) + 1)]
+    for i, r in enumerate(rows):
+        L.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | "
+                 + " | ".join(_um(ic["by_substeps"][str(n)][i]) for n in steps) + f" | {_pct(ic['step_spread'][i])} |")
+    sp = [x for x in ic["step_spread"] if x is not None]
+    if sp:
+        L += ["", f"Largest spread {_g(max(sp) * 100)} %, median {_g(float(np.median(sp)) * 100)} %; the worst case "
+              "of every step: sensor " + ", ".join(
+                  _um(min(v for v, r in zip(ic["by_substeps"][str(n)], rows) if r["kind"] == "sensor" and v))
+                  for n in steps) + (", reference " + ", ".join(
+                  _um(min(v for v, r in zip(ic["by_substeps"][str(n)], rows) if r["kind"] == "reference" and v))
+                  for n in steps) if any(r["kind"] == "reference" for r in rows) else "") + "."]
+    # the specification
+    sc = ic["spec_check"]
+    L += ["", "### The file's specification, run exactly", "",
+          f"Every disturbance of `tuning.disturbances` (each ball, both signs) at {sc[0]['phases']} quantisation "
+          "phases, in both simulators, at every integration step:", "",
+          "| RK4 steps a sample | independent: runs failed | tuner: runs failed |", "|---|---|---|"]
+    for x in sc:
+        L.append(f"| {x['substeps']} | {x['independent_failed']} of {x['independent_runs']} | {x['tuner_failed']} of "
+                 f"{x['tuner_runs']} |")
+    failed = [(x["substeps"], r) for x in sc for r in x["runs"] if r["phases_failed"]]
+    n_all = sum(x["independent_runs"] + x["tuner_runs"] for x in sc)
+    L += ["", ("Every run survived" if ic["spec_met"] else "Not every run survived") + f" ({n_all} runs in all)"
+          + ("" if not failed else ": independent failures " + "; ".join(
+              f"{r['kind']} {r['sign']}{_um(r['magnitude'])} on {r['ball']} at {n} steps: {r['phases_failed']} phases "
+              f"({', '.join(r['failure_modes'])})" for n, r in failed)) + "."]
     ff = ic.get("failing_fraction")
     if ff:
         x = ff["magnitudes_m"]
+        nt = ff["trials_per_simulator"]
         L += ["", "### Failing fraction", "",
               f"Every case at {len(x)} magnitudes from {_um(x[0])} to {_um(x[-1])} (steps of {_um(x[1] - x[0])}) × "
-              f"{ff['phases']} quantisation phases, in both simulators ({ff['trials_per_simulator']} runs each; tuner "
-              f"{_g(ff['wall_time_s']['tuner'], '.1f')} s, independent {_g(ff['wall_time_s']['independent'], '.1f')} "
-              "s): the fraction of the phases that fail at each magnitude (`failing-fraction.png`). *Onset*: the "
-              "smallest magnitude at which any phase fails. *Phase-mean limit*: the mean over the phases of each "
-              "phase's first failing magnitude, the limit expected for a disturbance that arrives at a random point "
-              "of the limit cycle. *Mean |Δ fraction|*: the mean over the grid of the difference of the two curves.",
-              "", "| kind | ball | sign | onset, independent | onset, tuner | phase-mean limit, independent | "
-              "phase-mean limit, tuner | difference | mean \\|Δ fraction\\| |", "|---|---|---|---|---|---|---|---|---|"]
+              f"{ff['phases']} quantisation phases, in both simulators at {ff['substeps']} RK4 steps a sample ({nt} "
+              f"runs each; tuner {_g(ff['wall_time_s']['tuner'], '.1f')} s, independent "
+              f"{_g(ff['wall_time_s']['independent'], '.1f')} s): the fraction of the phases that fail at each "
+              "magnitude (`failing-fraction.png`). *Onset*: the smallest magnitude at which any phase fails. "
+              "*Phase-mean limit*: the mean over the phases of each phase's first failing magnitude, the limit "
+              "expected for a disturbance that arrives at a random point of the limit cycle. *Mean |Δ fraction|*: "
+              "the mean over the grid of the difference of the two curves. *Runs differing*: the runs whose outcome "
+              "differs between the two simulators"
+              + (f", and in tuner between {ff['substeps']} and {ff['other_substeps']} RK4 steps a sample"
+                 if "other_substeps" in ff else "") + ".", "",
+              "| kind | ball | sign | onset, independent | onset, tuner | phase-mean limit, independent | "
+              "phase-mean limit, tuner | difference | mean \\|Δ fraction\\| | runs failing (tuner) | runs differing"
+              + (f" | runs changing at {ff['other_substeps']} steps |" if "other_substeps" in ff else " |"),
+              "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if "other_substeps" in ff else "")]
         for r in ff["rows"]:
             cen = [f"{r[k]['censored']} phases of {k} never fail" for k in ("independent", "tuner") if r[k]["censored"]]
             L.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent']['onset_m'])} | "
                      f"{_um(r['tuner']['onset_m'])} | {_um(r['independent']['phase_mean_limit_m'])} | "
                      f"{_um(r['tuner']['phase_mean_limit_m'])} | {_pct(r['phase_mean_difference'])} | "
-                     f"{_g(r['mean_abs_difference'], '.3f')}" + (f" ({'; '.join(cen)})" if cen else "") + " |")
+                     f"{_g(r['mean_abs_difference'], '.3f')}" + (f" ({'; '.join(cen)})" if cen else "")
+                     + f" | {r['trials_failing_tuner']} | {r['trials_differing']}"
+                     + (f" | {r['trials_differing_other_step']} |" if "other_substeps" in ff else " |"))
         d = [abs(r["phase_mean_difference"]) for r in ff["rows"]]
         L += ["", f"Phase-mean limits within the {_g(ic['tolerance'] * 100)} % tolerance: "
               f"{sum(v <= ic['tolerance'] for v in d)} of {len(d)} (largest {_g(max(d) * 100)} %, median "
-              f"{_g(float(np.median(d)) * 100)} %)."]
+              f"{_g(float(np.median(d)) * 100)} %). Runs whose outcome differs between the two simulators: "
+              f"{ff['trials_differing']} of {nt}"
+              + (f"; runs whose outcome in tuner changes from {ff['substeps']} to {ff['other_substeps']} RK4 steps a "
+                 f"sample: {ff['trials_differing_other_step']} of {nt}" if "other_substeps" in ff else "") + "."]
     L.append(f"Wall time of the check: {_g(ic['wall_time_s'], '.1f')} s.")
     return L
 

@@ -33,7 +33,7 @@ def _designs():
 
 
 SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,),
-             independent_phases=2, independent_kinds=("sensor",))
+             independent_phases=2, independent_kinds=("sensor",), step_set=(2, 4), spec_phases=2)
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +93,15 @@ def test_render_survival_carries_the_numbers(survival):
         assert d["cases"] == 4 and len(d["rows"]) == 4        # sensor: 2 balls × 2 signs
         for r in d["rows"]:
             assert rx._um(r["independent_max_m"]) in md and rx._um(r["tuner_max_m"]) in md
-    assert len(ic["spec_runs"]) == 8 and ("every run survived" in md) == ic["spec_met"]
+    assert [x["substeps"] for x in ic["spec_check"]] == [2, 4] and set(ic["by_substeps"]) == {"2", "4"}
+    for x in ic["spec_check"]:
+        assert len(x["runs"]) == 8 and x["independent_runs"] == x["tuner_runs"] == 16   # 8 disturbances × 2 phases
+        assert f"| {x['substeps']} | {x['independent_failed']} of 16 | {x['tuner_failed']} of 16 |" in md
+    assert ("Every run survived" in md) == ic["spec_met"]
+    # the like-for-like comparison runs both simulators at tuner's step, and the second step too
+    assert ic["by_phases"]["2"]["independent_substeps"] == ic["by_phases"]["2"]["tuner_substeps"] == 2
+    assert ic["second_step"]["independent_substeps"] == ic["second_step"]["tuner_substeps"] == 4
+    assert [r["tuner_max_m"] for r in ic["by_phases"]["2"]["rows"]] == ic["by_substeps"]["2"]
     for key, v in s["step60"]["largest_survived"].items():
         assert rx._um(v["max_magnitude_both_signs"]) in md
 

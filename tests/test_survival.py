@@ -406,3 +406,35 @@ def test_survive_bad_phases_exit_2(capsys, bad):
     assert code == 2
     err = capsys.readouterr().err
     assert "phases" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", ["0", "65", "2.5", "x"])
+def test_survive_bad_substeps_exit_2(capsys, bad):
+    try:
+        code = main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--substeps", bad, "--kinds", "sensor"])
+    except SystemExit as ex:
+        code = ex.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "substeps" in err and "Traceback" not in err and len(err.strip().splitlines()) <= 2
+
+
+def test_the_envelope_runs_at_the_integration_step_it_is_given(paper_rig, monkeypatch):
+    """substeps reaches every simulation of the envelope and of the acceptance check, and is recorded."""
+    import tuner.sim.simulate as simmod
+    seen = []
+    real = simmod.simulate
+
+    def spy(*a, **k):
+        seen.append(k.get("substeps"))
+        return real(*a, **k)
+    monkeypatch.setattr(simmod, "simulate", spy)
+    env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), tolerance=0.1, balls=[1], signs=(1,),
+                            predict=False, phases=1, substeps=4)
+    assert env.substeps == 4 and seen and set(seen) == {4}
+    seen.clear()
+    from tuner.sim.survival import check_disturbance_spec
+    check_disturbance_spec(paper_rig, REFERENCE, phases=1, substeps=3)
+    assert seen == [3]
+    with pytest.raises(SurvivalInputError):
+        survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), substeps=0)

@@ -423,6 +423,9 @@ def _add_survive_parser(sub) -> None:
                     help="time of the disturbance in s (default 0.1, as tuner simulate)")
     sv.add_argument("--phases", type=int, default=4, metavar="P",
                     help="quantisation phases per magnitude, every one must survive (default 4; 1: phase 0 only)")
+    sv.add_argument("--substeps", type=int, default=2, metavar="N",
+                    help="RK4 steps per controller sample (default 2, as tuner simulate); near a limit the outcome "
+                         "of a run changes with it, so a second value shows how much of a limit is integration")
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     sv.add_argument("--json", action="store_true", help="print one JSON object")

@@ -308,12 +308,20 @@ def validate_report(args, progress=None) -> dict:
 def survive_report(args) -> dict:
     """The content of ``tuner survive --json``: the survival envelope of one design (tuner.sim.survival)."""
     from ..model.rig import load_rig
-    from ..sim.survival import check_kinds, check_phases, check_tolerance, require_sections, survival_envelope
+    from ..sim.survival import (
+        check_kinds,
+        check_phases,
+        check_substeps,
+        check_tolerance,
+        require_sections,
+        survival_envelope,
+    )
 
     rig = load_rig(args.params)
     kinds = check_kinds(args.kinds)
     tol = check_tolerance(args.tolerance)
     phases = check_phases(args.phases)
+    substeps = check_substeps(args.substeps)
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
     if not (math.isfinite(args.step_time) and 0 <= args.step_time < 0.9 * args.duration):
@@ -323,7 +331,8 @@ def survive_report(args) -> dict:
     check_outputs(args, ("plot",), (args.params, args.controller))
     gains, cfg, source = _controller_from_args(args, rig)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
-                            derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases)
+                            derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
+                            substeps=substeps)
     band = rig.tuning.max_rest_jitter_m
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
@@ -342,7 +351,8 @@ def survive_report(args) -> dict:
                               + (f"within the file's tuning.max_rest_jitter_m ({band:g} m)" if band is not None else
                                  "within max(5 % of the smallest gap or 10 resolutions, 3 × the design's rest "
                                  "jitter: the largest peak-to-peak of 8 rest runs at 8 phases of the quantisation)")},
-        "tolerance": tol, "phases": phases, "duration_s": env.duration_s, "step_time_s": env.step_time_s,
+        "tolerance": tol, "phases": phases, "substeps": substeps, "duration_s": env.duration_s,
+        "step_time_s": env.step_time_s,
         "rounds": env.rounds, "trials_simulated": env.trials_simulated,
         "simulated_trial_seconds": env.trial_seconds, "wall_time_s": env.wall_time_s,
         "units": {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s", "rest_jitter": "m",

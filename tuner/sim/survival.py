@@ -25,10 +25,12 @@ and the outcome at one magnitude flips with any detail of the run (the integrati
 quantisation phase, the exact magnitude). So each magnitude is tried at ``phases`` quantisation phases
 (a constant sensor offset of p/P of a resolution on every ball from t = 0, p = 0 … P − 1; phase 0 is
 the plain run) and counts as survived only when every phase survives: a conservative limit, the edge of
-the first failing (phase, magnitude) pocket the search meets. Where that pocket falls differs between two
-implementations at the level of rounding, so the limit is reproducible across simulators only to a few
-per cent; what two simulators do reproduce is the failing fraction over the phases as a function of the
-magnitude (``results/sun2018/survival.md``, "Independent check" and "Failing fraction").
+the first failing (phase, magnitude) pocket the search meets. Where that pocket falls moves with the
+integration step (``substeps``) by a few per cent and does not settle as the step shrinks; it does not move
+with rounding (a rounding difference needs longer to reach a sensor resolution than a run near a limit takes
+to fail), so two implementations on the same discretisation find the same limit. What no step changes is
+the failing fraction over the phases as a function of the magnitude (``results/sun2018/survival.md``,
+"Independent check", "Integration step" and "Failing fraction"; ``docs/survival.md``).
 
 **Search.** Each case starts from a physically scaled guess (sensor and reference: 0.5 % of the
 ball's equilibrium gap; force: 2 % of m_j g; impulse: the momentum m_j·v with v = 0.5 % of the gap
@@ -72,7 +74,8 @@ from ..model.plant import equilibrium_gaps, linearise, operating_point
 from ..model.rig import Rig
 
 __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
-           "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "require_sections"]
+           "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "check_phases", "check_substeps",
+           "require_sections"]
 
 SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")
 UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
@@ -80,6 +83,8 @@ REST_JITTER_FACTOR = 3.0
 REST_TRIALS = 8
 #: quantisation phases each disturbance magnitude is tried at (module docstring, "Phases")
 PHASES = 4
+#: RK4 steps per controller sample of every envelope run (``tuner simulate``'s default; module docstring, "Phases")
+SUBSTEPS = 2
 
 
 class SurvivalInputError(TunerInputError):
@@ -200,6 +205,7 @@ class Envelope:
     duration_s: float
     step_time_s: float
     phases: int = 1
+    substeps: int = SUBSTEPS
     rounds: int = 0
     trials_simulated: int = 0
     trial_seconds: float = 0.0
@@ -316,20 +322,30 @@ def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
     return result.levitated & np.all(np.isfinite(span) & (span <= rest_band(rig, jitter_m)), axis=1)
 
 
-def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s):
+def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s, substeps: int = SUBSTEPS):
     from ..rigside.controller import RigController
     from .simulate import nominal_sample, simulate
     M = len(design_of)
     ctl = RigController(base_cfg, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
     return simulate(rig, base_cfg, steps=steps, duration_s=duration_s, plant=nominal_sample(rig, M),
-                    record=False, controller=ctl)
+                    record=False, controller=ctl, substeps=substeps)
+
+
+def check_substeps(substeps, source: str = "--substeps") -> int:
+    try:
+        n = int(substeps)
+    except (TypeError, ValueError, OverflowError):
+        raise SurvivalInputError(source, "substeps", "must be an integer in [1, 64]", substeps) from None
+    if n != substeps or not 1 <= n <= 64:
+        raise SurvivalInputError(source, "substeps", "must be an integer in [1, 64]", substeps)
+    return n
 
 
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True,
-                      phases: int = PHASES) -> Envelope:
+                      phases: int = PHASES, substeps: int = SUBSTEPS) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     Parameters
@@ -354,6 +370,10 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     phases : int
         Quantisation phases each magnitude is tried at; it counts as survived only when every phase
         survives (module docstring, "Phases"). 1: phase 0 only.
+    substeps : int
+        RK4 integration steps per controller sample (default 2, as ``tuner simulate``). Near the edge
+        the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
+        how far a limit is a property of the rig rather than of the integration.
 
     Returns
     -------
@@ -372,6 +392,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     kinds = check_kinds(kinds, "api")
     tolerance = check_tolerance(tolerance, "api")
     phases = check_phases(phases, "api")
+    substeps = check_substeps(substeps, "api")
     require_sections(rig)
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise SurvivalInputError("--duration", "duration", "must be > 0 s", duration_s)
@@ -443,7 +464,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                     steps += phased(rig, Step(kind, j, s * float(mval), step_time_s, trial=i), p, phases)
                 owner.append((d, c, float(mval), first))
         design_of = np.array(design_of)
-        r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
+        r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s, substeps)
         rounds += 1
         trials += len(design_of)
         if rest is None:
@@ -474,7 +495,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
                    bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
-                   rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases)
+                   rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases,
+                   substeps=substeps)
     if predict:
         pred = np.zeros((D, C))
         pb = [[None] * C for _ in range(D)]
@@ -669,7 +691,7 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
 
 # ---------------------------------------------------------------- the file's acceptance check
 def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
-                           step_time_s: float = 0.1, phases: int = PHASES) -> dict:
+                           step_time_s: float = 0.1, phases: int = PHASES, substeps: int = SUBSTEPS) -> dict:
     """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
 
     The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with
@@ -677,10 +699,12 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
     ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
     Each disturbance runs at ``phases`` quantisation phases (:func:`phased`); every one must survive.
+    ``substeps``: RK4 steps per controller sample.
     """
     from .simulate import Step, controller_config
     require_sections(rig)
     phases = check_phases(phases, "api")
+    substeps = check_substeps(substeps, "api")
     spec = rig.tuning.disturbances
     if config is None:
         config = controller_config(rig, gains)
@@ -699,7 +723,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     kp = np.asarray(gains.kp, float)[None, :]
     kd = np.asarray(gains.kd, float)[None, :]
     tau = np.array([config.derivative_filter_s])
-    r = _run(rig, config, kp, kd, tau, np.zeros(M, int), steps, duration_s)
+    r = _run(rig, config, kp, kd, tau, np.zeros(M, int), steps, duration_s, substeps)
     rest = rest_metrics(rig, r, [list(range(REST_TRIALS))])[0]
     jit = np.array([rest["rest_jitter_m"][n] for n in rig.ball_names])
     ok = survivable(rig, r, np.tile(jit, (M, 1)))
@@ -716,6 +740,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     rest_ok = rest["levitated"] and (bound is None or max(rest["rest_jitter_m"].values()) <= bound)
     return {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
             "runs": n_dist + 1, "runs_passed": int(np.sum(ok[R:])) + int(rest_ok),
+            "disturbed_runs_failed": int(n_dist - np.sum(ok[R:])),
             "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
             "max_rest_jitter_m": bound, "rest": rest,
             "phases": phases,
