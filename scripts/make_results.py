@@ -1305,6 +1305,23 @@ def render_findings(J: dict) -> str:
         B.append(f"- Survival (`tuner survive`, `results/sun2018/survival.md`): the main job's design survives, worst "
                  f"case over both balls and signs, {_worst('full-default')}; the decay design of the previous "
                  f"spec survives {_worst('decay-full-S50')}.")
+    ic = sv.get("independent_check") or {}
+    if ic.get("spec_check"):
+        d = ic["by_phases"][str(ic["phases"])]
+        sc = ic["spec_check"]
+        runs = sum(x["independent_runs"] + x["tuner_runs"] for x in sc)
+        failed = sum(x["independent_failed"] + x["tuner_failed"] for x in sc)
+        sp = [x for x in ic.get("step_spread", []) if x is not None]
+        B.append(f"- Independent check (`scripts/independent/sim.py`, no code shared): on the same integration step "
+                 f"({ic['substeps']} RK4 steps a sample) its bisection and `tuner survive` agree within "
+                 f"{ic['tolerance'] * 100:g} % in {d['within_tolerance']} of {d['cases']} cases at {ic['phases']} "
+                 f"phases (largest {d['largest_difference'] * 100:.2g} %)"
+                 + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge, "
+                    f"{', '.join(str(n) for n in ic['step_set'])} steps)" if sp else "")
+                 + ". The file's ±" + "/".join(f"{m * 1e6:g}" for m in sorted({r["magnitude"] for r in sc[0]["runs"]}))
+                 + f" µm specification at {sc[0]['phases']} "
+                 f"phases and {', '.join(str(x['substeps']) for x in sc)} steps in both simulators: {failed} of "
+                 f"{runs} runs failed.")
     s60 = sv.get("step60")
     if s60:
         n_ok = sum(r["survived"] for r in s60["runs"])
