@@ -45,6 +45,8 @@ FRACTION_POINTS = 61
 STEP_SET = (2, 4, 8)
 #: quantisation phases at which the file's tuning.disturbances run exactly in both simulators
 SPEC_PHASES = 64
+#: the sweep below the specification: these fractions of each tuning.disturbances magnitude × SPEC_PHASES phases
+BELOW_SPEC_FRACTIONS = tuple(round(x, 2) for x in np.linspace(0.5, 1.0, 26))
 SHIPPED = "full-default"
 
 
@@ -120,7 +122,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
                      taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
                      curve_max_rounds: int = CURVE_MAX_ROUNDS, independent_phases: int = PHASES_CHECK,
                      independent_kinds=("sensor", "reference"), fraction_phases: int = FRACTION_PHASES,
-                     fraction_points: int = FRACTION_POINTS, step_set=STEP_SET, spec_phases: int = SPEC_PHASES) -> dict:
+                     fraction_points: int = FRACTION_POINTS, step_set=STEP_SET, spec_phases: int = SPEC_PHASES,
+                     below_fractions=BELOW_SPEC_FRACTIONS) -> dict:
     """Envelopes of every design, trade-off curves of the survival-optimised ones, the 60 µm experiment.
 
     One :func:`tuner.sim.survival.survival_envelope` call per rig for all its designs (per-design τ); one
@@ -308,7 +311,8 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     res["independent_check"] = independent_check(problems, use.get(SHIPPED), rigs.get("sun2018"), tolerance,
                                                  kinds=independent_kinds, phases=independent_phases,
                                                  fraction_phases=fraction_phases, fraction_points=fraction_points,
-                                                 step_set=step_set, spec_phases=spec_phases)
+                                                 step_set=step_set, spec_phases=spec_phases,
+                                                 below_fractions=below_fractions)
     res["plots"] = _survival_plots(res, out) if plots else []
     res["wall_time_s"]["total"] = time.perf_counter() - t_all
     return res
@@ -349,7 +353,8 @@ def _independent_module():
 def independent_check(problems: Path, design: dict | None, rig, tolerance: float,
                       kinds=("sensor", "reference"), phases: int = PHASES_CHECK,
                       fraction_phases: int = FRACTION_PHASES, fraction_points: int = FRACTION_POINTS,
-                      step_set=STEP_SET, spec_phases: int = SPEC_PHASES) -> dict | None:
+                      step_set=STEP_SET, spec_phases: int = SPEC_PHASES,
+                      below_fractions=BELOW_SPEC_FRACTIONS) -> dict | None:
     """The shipped design in the independent simulator and in tuner.
 
     On the same discretisation (both at ``step_set[0]`` RK4 steps a sample, tuner's default): each simulator's
@@ -357,7 +362,7 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
     fraction over ``fraction_phases`` phases trial by trial. At every other step of ``step_set``: tuner's envelope
     (how far a limit moves with the integration step, the part no implementation removes) and, at the second,
     the independent envelope too. The file's ``tuning.disturbances`` run exactly at ``spec_phases`` phases and
-    every step of ``step_set`` in both simulators."""
+    every step of ``step_set`` in both simulators, and :func:`below_spec` at ``below_fractions`` of them."""
     from tuner.sim.survival import check_disturbance_spec, survival_envelope
     if design is None or rig is None:
         return None
@@ -447,6 +452,10 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                      "tuner_failures": tc["failures"][:10]})
     out["spec_check"] = spec
     out["spec_met"] = all(d["independent_failed"] == 0 and d["tuner_failed"] == 0 for d in spec)
+    if below_fractions:
+        out["below_spec"] = below_spec(rig, irig, ind, gains, tau, out["by_phases"][str(phases)]["tuner_rest_jitter_m"],
+                                       fractions=below_fractions, phases=spec_phases, tuner_steps=step_set,
+                                       independent_steps=step_set[:2])
     lims = [x for d in out["by_phases"].values() for r in d["rows"] for x in (r["tuner_max_m"], r["independent_max_m"])
             if x]
     if lims and fraction_phases:
@@ -456,6 +465,43 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
             other_substeps=step_set[1] if len(step_set) > 1 else None)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
+
+
+def _cases(rig, kinds) -> list[tuple[str, int, int]]:
+    return [(k, j, sg) for k in kinds for j in range(rig.n_balls) for sg in (1, -1)]
+
+
+def _tuner_failures(trig, gains, tau: float, cases, mags, phases: int, jitter_m: dict, substeps: int) -> np.ndarray:
+    """tuner: failed per (case, magnitude, phase), ``mags`` (cases, n) per case, through the envelope's own runner
+    and survival test (one design, index 0, for every trial)."""
+    from tuner.sim.simulate import Step, controller_config
+    from tuner.sim.survival import _run as run_designs
+    from tuner.sim.survival import phased, survivable
+
+    g = Gains.from_vector(gains)
+    steps, i = [], 0
+    for (k, j, sg), row in zip(cases, mags):
+        for m in row:
+            for p in range(phases):
+                steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, phases)
+                i += 1
+    r = run_designs(trig, controller_config(trig, g), np.array([g.kp]), np.array([g.kd]), np.array([tau]),
+                    np.zeros(i, int), steps, 1.0, substeps)
+    jit = np.tile([jitter_m[b] for b in trig.ball_names], (i, 1))
+    return (~survivable(trig, r, jit)).reshape(len(cases), mags.shape[1], phases)
+
+
+def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int, substeps: int) -> np.ndarray:
+    """The independent simulator: failed per (case, magnitude, phase), with its own rest rule (one batch)."""
+    ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
+    ev.rest()
+    C, n = mags.shape
+    kinds = [k for k, _, _ in cases for _ in range(n * phases)]
+    balls = np.repeat([j for _, j, _ in cases], n * phases)
+    values = np.repeat(np.array([sg for _, _, sg in cases])[:, None] * mags, phases, axis=1).ravel()
+    o = ev.run(kinds, balls, values, phase=np.tile(np.arange(phases) / phases * irig.res, C * n))
+    moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
+    return ((o["fail"] != 0) | moving).reshape(C, n, phases)
 
 
 def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int, tuner_jitter_m: dict, *,
@@ -469,42 +515,18 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
     ``mean_abs_difference``, the mean over the grid of |fraction_tuner − fraction_independent|. Trial by trial:
     ``trials_differing``, the runs whose outcome differs between the simulators, and, with ``other_substeps``,
     ``trials_differing_other_step``, those whose outcome in tuner changes from ``substeps`` to ``other_substeps``."""
-    from tuner.sim.simulate import Step, controller_config
-    from tuner.sim.survival import _run as run_designs
-    from tuner.sim.survival import phased, survivable
-
     t0 = time.perf_counter()
     trig = _with_tau(rig, tau)
-    g = Gains.from_vector(gains)
-    cfg = controller_config(trig, g)
-    cases = [(k, j, sg) for k in kinds for j in range(rig.n_balls) for sg in (1, -1)]
-    n, P, M = len(mags), phases, len(cases) * len(mags) * phases
-    steps, i = [], 0
-    for k, j, sg in cases:
-        for m in mags:
-            for p in range(P):
-                steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, P)
-                i += 1
-    jit = np.tile([tuner_jitter_m[b] for b in rig.ball_names], (M, 1))
-
-    def tuner_fails(n_sub):
-        # the envelope's own runner: one design (index 0) for all M trials
-        r = run_designs(trig, cfg, np.array([g.kp]), np.array([g.kd]), np.array([tau]), np.zeros(M, int), steps,
-                        1.0, n_sub)
-        return (~survivable(trig, r, jit)).reshape(len(cases), n, P)
-
-    t_fail = tuner_fails(substeps)
+    cases = _cases(rig, kinds)
+    n, P = len(mags), phases
+    M = len(cases) * n * P
+    grid = np.tile(np.asarray(mags, float), (len(cases), 1))
+    t_fail = _tuner_failures(trig, gains, tau, cases, grid, P, tuner_jitter_m, substeps)
     t1 = time.perf_counter()
-    o_fail = tuner_fails(other_substeps) if other_substeps else None
+    o_fail = _tuner_failures(trig, gains, tau, cases, grid, P, tuner_jitter_m, other_substeps) \
+        if other_substeps else None
     t2 = time.perf_counter()
-    ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
-    ev.rest()
-    i_fail = np.zeros_like(t_fail)
-    for c, (k, j, sg) in enumerate(cases):
-        o = ev.run([k] * (n * P), np.full(n * P, j), np.repeat(sg * np.asarray(mags), P),
-                   phase=np.tile(np.arange(P) / P * irig.res, n))
-        moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
-        i_fail[c] = ((o["fail"] != 0) | moving).reshape(n, P)
+    i_fail = _independent_failures(ind, irig, gains, tau, cases, grid, P, substeps)
 
     def summary(F):                      # F: (magnitudes, phases) of failures
         anyf, ever = F.any(axis=1), F.any(axis=0)
@@ -533,6 +555,43 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
         out["trials_differing_other_step"] = int(np.sum(t_fail != o_fail))
         out["wall_time_s"]["tuner_other_step"] = t2 - t1
     return out
+
+
+def below_spec(rig, irig, ind, gains, tau: float, tuner_jitter_m: dict, *, fractions=BELOW_SPEC_FRACTIONS,
+               phases: int = SPEC_PHASES, tuner_steps=STEP_SET, independent_steps=STEP_SET[:2]) -> dict:
+    """Every disturbance of the file's ``tuning.disturbances`` (each ball, both signs) at ``fractions`` of its
+    magnitude × ``phases`` phases, in tuner at each of ``tuner_steps`` and in the independent simulator at each of
+    ``independent_steps`` RK4 steps a sample: how many runs fail at or below the specified magnitude, the smallest
+    magnitude that fails, and, with no failure in n runs, the one-sided 95 % upper bound 3/n on the probability
+    that a run fails (the rule of three), a disturbance arriving at a random point of the limit cycle."""
+    t0 = time.perf_counter()
+    trig = _with_tau(rig, tau)
+    cases, mags = [], []
+    for dist in rig.tuning.disturbances:
+        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
+            for sg in (1, -1):
+                cases.append((dist.kind, j, sg))
+                mags.append(dist.magnitude * np.asarray(fractions, float))
+    mags = np.array(mags)
+    sims = [("tuner", n, lambda n=n: _tuner_failures(trig, gains, tau, cases, mags, phases, tuner_jitter_m, n))
+            for n in tuner_steps]
+    sims += [("independent", n, lambda n=n: _independent_failures(ind, irig, gains, tau, cases, mags, phases, n))
+             for n in independent_steps]
+    rows = []
+    for name, n_sub, run in sims:
+        t1 = time.perf_counter()
+        F = run()
+        runs = int(F.size)
+        failed = int(F.sum())
+        bad = [float(mags[c, m]) for c, m, _ in zip(*np.nonzero(F))]
+        rows.append({"simulator": name, "substeps": n_sub, "runs": runs, "failed": failed,
+                     "smallest_failing_m": min(bad) if bad else None,
+                     "failing_cases": sorted({f"{cases[c][0]} {rig.ball_names[cases[c][1]]} "
+                                              f"{'+' if cases[c][2] > 0 else '-'}" for c, _, _ in zip(*np.nonzero(F))}),
+                     "upper_95_failure_probability": 3.0 / runs if not failed else None,
+                     "wall_time_s": time.perf_counter() - t1})
+    return {"fractions": [float(x) for x in fractions], "phases": phases, "cases": len(cases), "rows": rows,
+            "wall_time_s": time.perf_counter() - t0}
 
 
 def _survival_plots(s: dict, out: Path) -> list[str]:
@@ -703,6 +762,24 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
           + ("" if not failed else ": independent failures " + "; ".join(
               f"{r['kind']} {r['sign']}{_um(r['magnitude'])} on {r['ball']} at {n} steps: {r['phases_failed']} phases "
               f"({', '.join(r['failure_modes'])})" for n, r in failed)) + "."]
+    bs = ic.get("below_spec")
+    if bs:
+        fr = bs["fractions"]
+        L += ["", f"**Below the specification.** Every disturbance of `tuning.disturbances` at {len(fr)} magnitudes "
+              f"from {_g(fr[0] * 100)} % to {_g(fr[-1] * 100)} % of its own (steps of {_g((fr[1] - fr[0]) * 100)} %) × "
+              f"{bs['phases']} phases: a run that fails here is a disturbance no larger than the specification that "
+              "the rig drops. *Bound*: with no failure in n runs, the one-sided 95 % upper bound 3/n on the "
+              "probability that such a run fails.", "",
+              "| simulator | RK4 steps a sample | runs | failed | smallest failing | failing cases | bound |",
+              "|---|---|---|---|---|---|---|"]
+        for r in bs["rows"]:
+            L.append(f"| {r['simulator']} | {r['substeps']} | {r['runs']} | {r['failed']} | "
+                     f"{_um(r['smallest_failing_m']) if r['smallest_failing_m'] else '–'} | "
+                     f"{', '.join(r['failing_cases']) or '–'} | "
+                     f"{_g(r['upper_95_failure_probability'] * 100, '.2g') + ' %' if r['failed'] == 0 else '–'} |")
+        n_f = sum(r["failed"] for r in bs["rows"])
+        n_r = sum(r["runs"] for r in bs["rows"])
+        L += ["", f"In all: {n_f} of {n_r} runs failed."]
     ff = ic.get("failing_fraction")
     if ff:
         x = ff["magnitudes_m"]

@@ -33,7 +33,8 @@ def _designs():
 
 
 SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,),
-             independent_phases=2, independent_kinds=("sensor",), step_set=(2, 4), spec_phases=2)
+             independent_phases=2, independent_kinds=("sensor",), step_set=(2, 4), spec_phases=2,
+             below_fractions=(0.9, 1.0))
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +99,12 @@ def test_render_survival_carries_the_numbers(survival):
         assert len(x["runs"]) == 8 and x["independent_runs"] == x["tuner_runs"] == 16   # 8 disturbances × 2 phases
         assert f"| {x['substeps']} | {x['independent_failed']} of 16 | {x['tuner_failed']} of 16 |" in md
     assert ("Every run survived" in md) == ic["spec_met"]
+    bs = ic["below_spec"]
+    assert [(r["simulator"], r["substeps"]) for r in bs["rows"]] == [("tuner", 2), ("tuner", 4), ("independent", 2),
+                                                                       ("independent", 4)]
+    for r in bs["rows"]:
+        assert r["runs"] == 8 * 2 * 2 and f"| {r['simulator']} | {r['substeps']} | {r['runs']} | {r['failed']} |" in md
+        assert (r["upper_95_failure_probability"] is None) == (r["failed"] > 0)
     # the like-for-like comparison runs both simulators at tuner's step, and the second step too
     assert ic["by_phases"]["2"]["independent_substeps"] == ic["by_phases"]["2"]["tuner_substeps"] == 2
     assert ic["second_step"]["independent_substeps"] == ic["second_step"]["tuner_substeps"] == 4
