@@ -1360,7 +1360,9 @@ RESULTS_FILES = [
     ("robustness.md`, `.json`, `margins-*.png", "every design and the published gains through `tuner check`: "
                                                 "margins, ρ, noise"),
     ("survival.md`, `.json`, `survival-*.png", "the survival envelope of every design (`tuner survive`), the linear "
-                                               "predictor beside it, trade-off curves, the paper's 60 µm step"),
+                                               "predictor beside it, trade-off curves, the paper's 60 µm step, the "
+                                               "independent simulator's check (like for like, the integration step, "
+                                               "the specification at 64 phases and below it)"),
     ("discrete.md`, `.json`, `zplane.png", "every design on the Padé (full) and the sampled (discrete) loop, the "
                                            "largest sample time each tolerates, z-plane poles"),
     ("controller.yaml", "the exported controller for the default design (`tuner-controller`, timestamp fixed)"),

@@ -170,8 +170,8 @@ class SimResult:
     max_displacement_m: np.ndarray        # (trials,) largest |z| of any ball
     final_speed_m_s: np.ndarray           # (trials,) largest |ż| over the last 10 %
     final_span_m: np.ndarray              # (trials,) largest (max − min) of any ball's z over the last 10 %
-    t: np.ndarray | None = None
-    z: np.ndarray | None = None           # (samples, N) displacement of trial 0 [m]
+    t: np.ndarray | None = None           # (samples,) the sample instants k·T [s]
+    z: np.ndarray | None = None           # (samples, N) displacement of trial 0 [m] at the end of sample k (t + T)
     theta_ref: np.ndarray | None = None   # (samples,) [rad]
     theta: np.ndarray | None = None
     extras: dict = field(default_factory=dict)
