@@ -1316,12 +1316,17 @@ def render_findings(J: dict) -> str:
                  f"({ic['substeps']} RK4 steps a sample) its bisection and `tuner survive` agree within "
                  f"{ic['tolerance'] * 100:g} % in {d['within_tolerance']} of {d['cases']} cases at {ic['phases']} "
                  f"phases (largest {d['largest_difference'] * 100:.2g} %)"
-                 + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge, "
-                    f"{', '.join(str(n) for n in ic['step_set'])} steps)" if sp else "")
+                 + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge; worst "
+                    "sensor offset " + ", ".join(
+                        f"{min(v for v, r in zip(ic['by_substeps'][str(n)], d['rows']) if r['kind'] == 'sensor') * 1e6:.3g}"
+                        for n in ic["step_set"])
+                    + f" µm at {', '.join(str(n) for n in ic['step_set'])} steps)" if sp else "")
                  + ". The file's ±" + "/".join(f"{m * 1e6:g}" for m in sorted({r["magnitude"] for r in sc[0]["runs"]}))
                  + f" µm specification at {sc[0]['phases']} "
                  f"phases and {', '.join(str(x['substeps']) for x in sc)} steps in both simulators: {failed} of "
-                 f"{runs} runs failed.")
+                 f"{runs} runs failed"
+                 + (f"; from 50 to 100 % of it: {sum(r['failed'] for r in ic['below_spec']['rows'])} of "
+                    f"{sum(r['runs'] for r in ic['below_spec']['rows'])}" if ic.get("below_spec") else "") + ".")
     s60 = sv.get("step60")
     if s60:
         n_ok = sum(r["survived"] for r in s60["runs"])
