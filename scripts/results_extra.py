@@ -426,24 +426,13 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
     out["step_spread"] = spread
     # the file's specification, run exactly, in both simulators, at every step
     spec = []
+    cases, spec_m = _spec_cases(rig)
     for n_sub in step_set:
-        ev = ind.Evaluator(irig, gains, tau, substeps=n_sub)
-        ev.phases = spec_phases
-        ev.rest()
-        runs = []
-        for dist in rig.tuning.disturbances:
-            balls = range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]
-            for j in balls:
-                for sg in (1, -1):
-                    o = ev.run([dist.kind] * spec_phases, np.full(spec_phases, j),
-                               np.full(spec_phases, sg * dist.magnitude),
-                               phase=np.arange(spec_phases) / spec_phases * irig.res)
-                    moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
-                    failed = (o["fail"] != 0) | moving
-                    runs.append({"kind": dist.kind, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-",
-                                 "magnitude": dist.magnitude, "phases_failed": int(failed.sum()),
-                                 "failure_modes": sorted({ind.FAIL_NAMES[int(f)] if f else "still moving"
-                                                          for f in o["fail"][failed]})})
+        code = _independent_failures(ind, irig, gains, tau, cases, spec_m[:, None], spec_phases, n_sub)[:, 0, :]
+        runs = [{"kind": k, "ball": rig.ball_names[j], "sign": "+" if sg > 0 else "-", "magnitude": float(m),
+                 "phases_failed": int(np.sum(c != 0)),
+                 "failure_modes": sorted({ind.FAIL_NAMES[int(f)] for f in c if f})}
+                for (k, j, sg), m, c in zip(cases, spec_m, code)]
         tc = check_disturbance_spec(trig, Gains.from_vector(gains), phases=spec_phases, substeps=n_sub)
         spec.append({"substeps": n_sub, "phases": spec_phases, "runs": runs,
                      "independent_runs": len(runs) * spec_phases,
@@ -492,7 +481,8 @@ def _tuner_failures(trig, gains, tau: float, cases, mags, phases: int, jitter_m:
 
 
 def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int, substeps: int) -> np.ndarray:
-    """The independent simulator: failed per (case, magnitude, phase), with its own rest rule (one batch)."""
+    """The independent simulator: its failure code per (case, magnitude, phase), 0 when the run survived (its own
+    rest rule: a run that levitates but does not rest is ``FAIL_MOVING``); one batch."""
     ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
     ev.rest()
     C, n = mags.shape
@@ -500,8 +490,20 @@ def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int
     balls = np.repeat([j for _, j, _ in cases], n * phases)
     values = np.repeat(np.array([sg for _, _, sg in cases])[:, None] * mags, phases, axis=1).ravel()
     o = ev.run(kinds, balls, values, phase=np.tile(np.arange(phases) / phases * irig.res, C * n))
-    moving = (o["fail"] == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)
-    return ((o["fail"] != 0) | moving).reshape(C, n, phases)
+    code = o["fail"].copy()
+    code[(code == 0) & np.any(o["pp"] > ev.band[:, None], axis=0)] = ind.FAIL_MOVING
+    return code.reshape(C, n, phases)
+
+
+def _spec_cases(rig) -> tuple[list[tuple[str, int, int]], np.ndarray]:
+    """The file's tuning.disturbances as cases (kind, ball, sign), each ball for ``each``, and their magnitudes."""
+    cases, mags = [], []
+    for dist in rig.tuning.disturbances:
+        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
+            for sg in (1, -1):
+                cases.append((dist.kind, j, sg))
+                mags.append(dist.magnitude)
+    return cases, np.array(mags, float)
 
 
 def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int, tuner_jitter_m: dict, *,
@@ -526,7 +528,7 @@ def failing_fraction(rig, irig, ind, gains, tau: float, kinds, mags, phases: int
     o_fail = _tuner_failures(trig, gains, tau, cases, grid, P, tuner_jitter_m, other_substeps) \
         if other_substeps else None
     t2 = time.perf_counter()
-    i_fail = _independent_failures(ind, irig, gains, tau, cases, grid, P, substeps)
+    i_fail = _independent_failures(ind, irig, gains, tau, cases, grid, P, substeps) != 0
 
     def summary(F):                      # F: (magnitudes, phases) of failures
         anyf, ever = F.any(axis=1), F.any(axis=0)
@@ -566,16 +568,11 @@ def below_spec(rig, irig, ind, gains, tau: float, tuner_jitter_m: dict, *, fract
     that a run fails (the rule of three), a disturbance arriving at a random point of the limit cycle."""
     t0 = time.perf_counter()
     trig = _with_tau(rig, tau)
-    cases, mags = [], []
-    for dist in rig.tuning.disturbances:
-        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
-            for sg in (1, -1):
-                cases.append((dist.kind, j, sg))
-                mags.append(dist.magnitude * np.asarray(fractions, float))
-    mags = np.array(mags)
+    cases, spec_m = _spec_cases(rig)
+    mags = spec_m[:, None] * np.asarray(fractions, float)[None, :]
     sims = [("tuner", n, lambda n=n: _tuner_failures(trig, gains, tau, cases, mags, phases, tuner_jitter_m, n))
             for n in tuner_steps]
-    sims += [("independent", n, lambda n=n: _independent_failures(ind, irig, gains, tau, cases, mags, phases, n))
+    sims += [("independent", n, lambda n=n: _independent_failures(ind, irig, gains, tau, cases, mags, phases, n) != 0)
              for n in independent_steps]
     rows = []
     for name, n_sub, run in sims:

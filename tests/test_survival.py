@@ -398,25 +398,15 @@ def test_rest_band_is_the_files_bound_when_it_states_one(paper_rig, shipped_rig)
 
 
 @pytest.mark.parametrize("bad", ["0", "65", "2.5", "x"])
-def test_survive_bad_phases_exit_2(capsys, bad):
+@pytest.mark.parametrize("option", ["--phases", "--substeps"])
+def test_survive_bad_phases_or_substeps_exit_2(capsys, option, bad):
     try:
-        code = main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--phases", bad, "--kinds", "sensor"])
+        code = main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, option, bad, "--kinds", "sensor"])
     except SystemExit as ex:
         code = ex.code
     assert code == 2
     err = capsys.readouterr().err
-    assert "phases" in err and "Traceback" not in err
-
-
-@pytest.mark.parametrize("bad", ["0", "65", "2.5", "x"])
-def test_survive_bad_substeps_exit_2(capsys, bad):
-    try:
-        code = main(["survive", str(PROBLEMS / "sun2018.yaml"), GAINS_ARG, "--substeps", bad, "--kinds", "sensor"])
-    except SystemExit as ex:
-        code = ex.code
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "substeps" in err and "Traceback" not in err and len(err.strip().splitlines()) <= 2
+    assert option[2:] in err and "Traceback" not in err and len(err.strip().splitlines()) <= 2
 
 
 def test_the_envelope_runs_at_the_integration_step_it_is_given(paper_rig, monkeypatch):

@@ -295,14 +295,23 @@ def phased(rig: Rig, step, phase: int, phases: int) -> list:
     return [step] + [Step("sensor", j, off, 0.0, trial=step.trial) for j in range(rig.n_balls)]
 
 
-def check_phases(phases, source: str = "--phases") -> int:
+def _check_count(value, source: str, key: str, most: int = 64) -> int:
+    """An integer in [1, most] (2.5 is not), else one line naming ``source`` and ``key``."""
     try:
-        p = int(phases)
-    except (TypeError, ValueError):
-        raise SurvivalInputError(source, "phases", "must be an integer >= 1", phases) from None
-    if p != phases or not 1 <= p <= 64:
-        raise SurvivalInputError(source, "phases", "must be an integer in [1, 64]", phases)
-    return p
+        n = int(value)
+    except (TypeError, ValueError, OverflowError):
+        n = None
+    if n is None or n != value or not 1 <= n <= most:
+        raise SurvivalInputError(source, key, f"must be an integer in [1, {most}]", value)
+    return n
+
+
+def check_phases(phases, source: str = "--phases") -> int:
+    return _check_count(phases, source, "phases")
+
+
+def check_substeps(substeps, source: str = "--substeps") -> int:
+    return _check_count(substeps, source, "substeps")
 
 
 def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
@@ -329,16 +338,6 @@ def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s, substeps
     ctl = RigController(base_cfg, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
     return simulate(rig, base_cfg, steps=steps, duration_s=duration_s, plant=nominal_sample(rig, M),
                     record=False, controller=ctl, substeps=substeps)
-
-
-def check_substeps(substeps, source: str = "--substeps") -> int:
-    try:
-        n = int(substeps)
-    except (TypeError, ValueError, OverflowError):
-        raise SurvivalInputError(source, "substeps", "must be an integer in [1, 64]", substeps) from None
-    if n != substeps or not 1 <= n <= 64:
-        raise SurvivalInputError(source, "substeps", "must be an integer in [1, 64]", substeps)
-    return n
 
 
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
