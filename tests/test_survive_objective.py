@@ -250,3 +250,67 @@ def test_the_generation_budget_spreads_over_the_three_starts(monkeypatch, genera
     starts = [(np.array(TUNED) * f, tau, f"start {f}") for f in (1.0, 0.9, 0.8)]
     res = survive.solve_survive(prob, popsize=4, generations=generations, extra_starts=starts, nlp=None)
     assert asked == want and res.solver_stats["generations"] == sum(want)
+
+
+def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monkeypatch):
+    """The verified value of a candidate is the smallest over VERIFY_SUBSTEPS of its envelope's score (the search
+    and the envelopes stubbed): the candidate best at 2 RK4 steps a sample but worst at 4 does not win; a
+    candidate whose 2-step value is already below a fully verified one is not run at 4 steps and is reported as
+    such; the result reports the worst case at each step."""
+    import tuner.sim.survival as survival
+    import tuner.tuning.survive as survive
+    monkeypatch.setattr(survive, "VERIFY_SUBSTEPS", (2, 4))
+    assert survival.SUBSTEPS == 2
+    rig = load_rig(SUN)
+    prob = problem_from_rig(rig, objective="survive", time_limit_s=600)
+    tau = TUNED_TAU
+    starts = [(np.array(TUNED) * f, tau, f"start {f}") for f in (1.0, 0.99, 1.01, 0.98)]
+    ok, _, _ = survive.eigen_check(prob, np.array([s[0] for s in starts]), np.full(len(starts), tau))
+    assert ok.all()
+    # the worst magnitude [µm] of each start at each step: start 0 is best at 2 steps, start 1 at the minimum;
+    # start 2 (10 µm at 2 steps) cannot beat start 1's 10.5 µm; start 3 is best at 4 steps but worst at 2
+    worst = {2: [12.0, 11.0, 10.0, 9.0], 4: [9.0, 10.5, 9.5, 13.0]}
+    runs = []
+
+    def which(K):
+        return [int(np.argmin([np.abs(k - s[0]).max() for s in starts])) for k in np.atleast_2d(K)]
+
+    class FakeEnvelope:
+        def __init__(self, n, kinds, rows):
+            self.substeps, self.kinds, self.rows = n, kinds, rows
+            self.phases, self.duration_s, self.trial_seconds = 4, 1.0, 0.0
+            self.rest = [{"levitated": True}] * len(rows)
+
+        def worst_magnitudes(self, kinds):
+            return np.array([worst[self.substeps][q] for q in self.rows])[:, None] * 1e-6 * np.ones(len(kinds))
+
+        def entries(self, i):
+            return [{"kind": k, "ball": rig.ball_names[0], "sign": "+", "unit": "m",
+                     "max_magnitude": worst[self.substeps][self.rows[i]] * 1e-6} for k in self.kinds]
+
+        def worst(self, i):
+            return {e["kind"]: e for e in self.entries(i)}
+
+    def fake_envelope(rig, K, kinds, substeps, **kw):
+        runs.append((substeps, which(K)))
+        return FakeEnvelope(substeps, list(kinds), which(K))
+
+    def fake_ladder(rig, K, tau, kinds, ref, **kw):
+        return np.array([4.0, 3.0, 2.0, 1.0])[:len(K)], {
+            "rest": [{"rest_jitter_m": {n: 0.0 for n in rig.ball_names}} for _ in K], "trial_seconds": 0.0}
+    monkeypatch.setattr(survive, "ladder_scores", fake_ladder)
+    monkeypatch.setattr(survival, "survival_envelope", fake_envelope)
+    monkeypatch.setattr(survival, "check_disturbance_spec", lambda *a, **k: {"passed": True})
+    res = survive.solve_survive(prob, popsize=4, generations=0, extra_starts=starts, nlp=None)
+    assert runs == [(2, [0, 1, 2, 3]), (4, [0, 1])]
+    assert res.ok and np.allclose(res.gains.vector, starts[1][0])
+    assert res.objective_value == pytest.approx(10.5e-6)
+    ver = res.solver_stats["verified"]
+    assert [v["verified_value"] for v in ver] == pytest.approx([9e-6, 10.5e-6, 10e-6, 9e-6])
+    assert [v["every_step_run"] for v in ver] == [True, True, False, False]
+    assert ver[0]["value_by_substeps"] == pytest.approx({"2": 12e-6, "4": 9e-6})
+    assert ver[2]["value_by_substeps"] == pytest.approx({"2": 10e-6})
+    surv = res.metrics["survival"]
+    assert surv["substeps"] == 2 and set(surv["worst_by_substeps"]) == {"2", "4"}
+    assert surv["worst_by_substeps"]["4"]["sensor"]["max_magnitude"] == pytest.approx(10.5e-6)
+    assert surv["worst"]["sensor"]["max_magnitude"] == pytest.approx(11e-6)

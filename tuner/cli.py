@@ -240,7 +240,14 @@ def _print_tune(rep: dict) -> None:
     if surv:
         print("survives (worst case, each ball, both signs): " + ", ".join(
             f"{k} {e['max_magnitude']:.3g} {e['unit']} ({e['ball']} {e['sign']}: {e['failure_mode']}, {e['bound_by']})"
-            for k, e in surv["worst"].items() if e["max_magnitude"] is not None))
+            for k, e in surv["worst"].items() if e["max_magnitude"] is not None)
+            + (f" at {surv['substeps']} RK4 steps a sample" if surv.get("substeps") else ""))
+        by_step = surv.get("worst_by_substeps") or {}
+        if len(by_step) > 1:
+            print("  worst case by integration step (RK4 steps a sample; the design is scored by the smallest): "
+                  + "; ".join(f"{n}: " + ", ".join(f"{k} {e['max_magnitude']:.3g} {e['unit']}" for k, e in w.items()
+                                                  if e["max_magnitude"] is not None)
+                              for n, w in by_step.items()))
         for e in surv.get("below_spec") or []:
             print(f"  below the file's specification: {e['kind']} on {e['ball']} {e['sign']} survives only up to "
                   f"{e['max_magnitude']:.3g} {e['unit']} (a failure at {e['failing_magnitude']:.3g} {e['unit']}), "

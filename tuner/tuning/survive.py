@@ -22,8 +22,11 @@ on the model of the problem with the candidate's τ, and every ``--survive KIND:
    each generation is **one** vectorised envelope of every candidate that passes the eigenvalue check
    (unstable or out of spec: penalty below any feasible value). The search envelope is coarse
    (``search_tolerance``, ``search_duration_s``); the winner is re-verified by the full envelope at
-   ``tolerance`` (bisection, 1 s runs as ``tuner survive``), and a winner whose verified value falls
-   below a verified runner-up yields to it.
+   ``tolerance`` (bisection, 1 s runs as ``tuner survive``) at every integration step of
+   ``VERIFY_SUBSTEPS`` (RK4 steps per controller sample), and scored by the smallest of them: near
+   a limit the step moves the failing pockets by up to ~10 % (``docs/survival.md``, "How far to
+   trust an envelope"), so a design is only as good as its worst step. A winner whose verified value
+   falls below a verified runner-up yields to it.
 
 Reproducible with ``problem.seed`` (start points and CMA-ES) as long as the search ends by its budget:
 ``generations`` (``problem.survive_generations``; default: up to 40 a start, three starts, cut by the
@@ -48,6 +51,9 @@ __all__ = ["SurviveConstraint", "parse_survive", "with_filter", "eigen_check", "
 
 #: candidates (the best of the search) verified by the full envelope
 VERIFY_CANDIDATES = 6
+#: RK4 steps per controller sample at which every candidate's envelope is verified; its verified value is
+#: the smallest over them (the first is ``tuner survive``'s default, whose envelope the result reports)
+VERIFY_SUBSTEPS = (2, 4)
 #: the range of the derivative filter τ the search explores [s]
 TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
 
@@ -420,22 +426,59 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                             solver_stats=stats, best_point=bp)
     Kc = np.array([c[1] for c in cands])
     Tc = np.array([c[2] for c in cands])
-    env = survival_envelope(rig, Kc, kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc, predict=False)
+    n0 = VERIFY_SUBSTEPS[0]
+    env = survival_envelope(rig, Kc, kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc, predict=False,
+                            substeps=n0)
     stats["trial_seconds"] += env.trial_seconds
-    vv = score_envelope(env, kinds, ref)
+    passes = np.ones(len(Kc), bool)
     if constraints:
         passes, fails = survive_check(rig, Kc, Tc, constraints)
-        vv = np.where(passes, vv, -1.0)
     spec_ok = np.ones(len(Kc), bool)
     if rig.tuning.disturbances:         # the file's acceptance check (tune runs it again): prefer who passes it
         from ..sim.survival import check_disturbance_spec
         spec_ok = np.array([check_disturbance_spec(with_filter(rig, t), Gains.from_vector(k))["passed"]
                             for k, t in zip(Kc, Tc)])
-        vv = np.where(spec_ok | ~np.any(spec_ok), vv, np.minimum(vv, 0.0))
-    i = int(np.argmax(vv))
-    stats["verified"] = [{"search_value": c[0], "verified_value": float(v), "gains": c[1].tolist(),
-                          "derivative_filter_s": c[2], "passes_file_spec": bool(ok)}
-                         for c, v, ok in zip(cands, vv, spec_ok)]
+    prefer = spec_ok | ~np.any(spec_ok)
+
+    def ranked(v, q):
+        """A candidate's value as the choice ranks it: −1 when it fails a --survive constraint, at most 0 when it
+        fails the file's spec and another candidate passes it."""
+        v = np.where(passes[q], v, -1.0)
+        return np.where(prefer[q], v, np.minimum(v, 0.0))
+
+    by_step = [{n0: float(x)} for x in score_envelope(env, kinds, ref)]
+    step_env: list[dict] = [{n0: (env, q)} for q in range(len(Kc))]
+    upper = ranked(np.array([b[n0] for b in by_step]), np.arange(len(Kc)))   # the other steps can only lower it
+    vv = upper.copy()
+    done = np.zeros(len(Kc), bool)
+    # the other steps, best first, two candidates a batch; a candidate whose value at the first step is no
+    # better than a fully verified one's cannot win, and is not run at the others (its value is left an upper
+    # bound, reported as such)
+    while len(VERIFY_SUBSTEPS) > 1:
+        best = max(0.0, float(np.max(vv[done]))) if done.any() else 0.0
+        todo = [int(q) for q in np.argsort(-upper, kind="stable") if not done[q] and upper[q] > best]
+        if not todo:
+            break
+        batch = todo[:2]
+        for n in VERIFY_SUBSTEPS[1:]:
+            e = survival_envelope(rig, Kc[batch], kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc[batch],
+                                  predict=False, substeps=n)
+            stats["trial_seconds"] += e.trial_seconds
+            for b, (q, x) in enumerate(zip(batch, score_envelope(e, kinds, ref))):
+                by_step[q][n] = float(x)
+                step_env[q][n] = (e, b)
+        for q in batch:
+            vv[q] = ranked(min(by_step[q].values()), q)
+            done[q] = True
+    if len(VERIFY_SUBSTEPS) == 1:
+        done[:] = True
+    i = int(np.argmax(np.where(done, vv, -np.inf))) if done.any() else int(np.argmax(vv))
+    stats["verify_substeps"] = list(VERIFY_SUBSTEPS)
+    stats["verified"] = [{"search_value": c[0], "verified_value": float(vv[q]), "gains": c[1].tolist(),
+                          "derivative_filter_s": c[2], "passes_file_spec": bool(spec_ok[q]),
+                          "value_by_substeps": {str(n): x for n, x in by_step[q].items()},
+                          "every_step_run": bool(done[q])}
+                         for q, c in enumerate(cands)]
     stats["wall_time_s"] = time.perf_counter() - t0
     if vv[i] <= 0:
         bp = best_point(problem, [Kc[0]])
@@ -449,6 +492,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     survival = {"kinds": list(kinds), "objective": float(vv[i]),
                 "worst": {k: e for k, e in env.worst(i).items()},
                 "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance, "phases": env.phases,
+                "substeps": env.substeps,
+                "worst_by_substeps": {str(n): dict(e.worst(b).items()) for n, (e, b) in step_env[i].items()},
                 "below_spec": below_spec(rig, env.entries(i))}
     return replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats,
                    metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival},
