@@ -252,7 +252,7 @@ def test_the_generation_budget_spreads_over_the_three_starts(monkeypatch, genera
     assert asked == want and res.solver_stats["generations"] == sum(want)
 
 
-def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monkeypatch):
+def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monkeypatch, capsys):
     """The verified value of a candidate is the smallest over VERIFY_SUBSTEPS of its envelope's score (the search
     and the envelopes stubbed): the candidate best at 2 RK4 steps a sample but worst at 4 does not win; a
     candidate whose 2-step value is already below a fully verified one is not run at 4 steps and is reported as
@@ -285,8 +285,9 @@ def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monke
             return np.array([worst[self.substeps][q] for q in self.rows])[:, None] * 1e-6 * np.ones(len(kinds))
 
         def entries(self, i):
-            return [{"kind": k, "ball": rig.ball_names[0], "sign": "+", "unit": "m",
-                     "max_magnitude": worst[self.substeps][self.rows[i]] * 1e-6} for k in self.kinds]
+            return [{"kind": k, "ball": rig.ball_names[0], "sign": "+", "unit": "m", "failure_mode": "tripped",
+                     "bound_by": "speed limit", "max_magnitude": worst[self.substeps][self.rows[i]] * 1e-6}
+                    for k in self.kinds]
 
         def worst(self, i):
             return {e["kind"]: e for e in self.entries(i)}
@@ -314,3 +315,8 @@ def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monke
     assert surv["substeps"] == 2 and set(surv["worst_by_substeps"]) == {"2", "4"}
     assert surv["worst_by_substeps"]["4"]["sensor"]["max_magnitude"] == pytest.approx(10.5e-6)
     assert surv["worst"]["sensor"]["max_magnitude"] == pytest.approx(11e-6)
+    from tuner.cli import _print_tune
+    _print_tune({**res.to_json(), "file": str(SUN)})
+    text = capsys.readouterr().out
+    assert "sensor 11 µm" in text and "at 2 RK4 steps a sample" in text
+    assert "worst case by integration step" in text and "2: sensor 11 µm" in text and "4: sensor 10.5 µm" in text

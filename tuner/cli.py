@@ -239,19 +239,22 @@ def _print_tune(rep: dict) -> None:
     surv = rep.get("survival")
     if surv:
         print("survives (worst case, each ball, both signs): " + ", ".join(
-            f"{k} {e['max_magnitude']:.3g} {e['unit']} ({e['ball']} {e['sign']}: {e['failure_mode']}, {e['bound_by']})"
+            f"{k} {_survive_value(e['max_magnitude'], e['unit'])} ({e['ball']} {e['sign']}: {e['failure_mode']}, "
+            f"{e['bound_by']})"
             for k, e in surv["worst"].items() if e["max_magnitude"] is not None)
             + (f" at {surv['substeps']} RK4 steps a sample" if surv.get("substeps") else ""))
         by_step = surv.get("worst_by_substeps") or {}
         if len(by_step) > 1:
             print("  worst case by integration step (RK4 steps a sample; the design is scored by the smallest): "
-                  + "; ".join(f"{n}: " + ", ".join(f"{k} {e['max_magnitude']:.3g} {e['unit']}" for k, e in w.items()
+                  + "; ".join(f"{n}: " + ", ".join(f"{k} {_survive_value(e['max_magnitude'], e['unit'])}"
+                                                  for k, e in w.items()
                                                   if e["max_magnitude"] is not None)
                               for n, w in by_step.items()))
         for e in surv.get("below_spec") or []:
             print(f"  below the file's specification: {e['kind']} on {e['ball']} {e['sign']} survives only up to "
-                  f"{e['max_magnitude']:.3g} {e['unit']} (a failure at {e['failing_magnitude']:.3g} {e['unit']}), "
-                  f"under the {e['spec_magnitude']:.3g} {e['unit']} of tuning.disturbances")
+                  f"{_survive_value(e['max_magnitude'], e['unit'])} (a failure at "
+                  f"{_survive_value(e['failing_magnitude'], e['unit'])}), under the "
+                  f"{_survive_value(e['spec_magnitude'], e['unit'])} of tuning.disturbances")
     st = rep.get("solver_stats") or {}
     if sp["objective"] == "survive" and "generations" in st:
         print(f"search: {st.get('evaluations')} candidates ({st.get('candidates_simulated')} simulated) in "
