@@ -394,6 +394,14 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                          "independent_failure_mode": e["failure_mode"], "tuner_failure_mode": t["failure_mode"],
                          "independent_failing_below_max_m": e["failing_below_max"],
                          "independent_survived_above_failing_m": e["survived_above_failing"]})
+        for e, r in zip(ienv, rows):              # a disagreement beyond the tolerance: why (diagnose_disagreement)
+            if r["relative_difference"] is not None and abs(r["relative_difference"]) > tolerance:
+                t = te[(e["kind"], e["ball"], e["sign"])]
+                low_t = r["tuner_max_m"] < r["independent_max_m"]
+                r["diagnosis"] = diagnose_disagreement(
+                    trig, ind, irig, gains, tau, (e["kind"], rig.ball_names.index(e["ball"]), 1 if e["sign"] == "+"
+                                                  else -1), (t if low_t else e)["failing_magnitude"], P, n_sub,
+                    tenv.rest[0]["rest_jitter_m"], "tuner" if low_t else "independent")
         diffs = [abs(float(r["relative_difference"])) for r in rows if r["relative_difference"] is not None]
         return {"rows": rows, "independent_substeps": ev.substeps, "tuner_substeps": n_sub,
                 "independent_trials": ev.nsim, "independent_rest_jitter_m": rest["rest_jitter_m"],
@@ -454,6 +462,71 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
             other_substeps=step_set[1] if len(step_set) > 1 else None)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
+
+
+def diagnose_disagreement(trig, ind, irig, gains, tau: float, case, magnitude: float, phases: int,
+                          substeps: int, tuner_jitter_m: dict, lower: str) -> dict:
+    """Why two bisected limits differ by more than the tolerance: the first failing magnitude of the lower one,
+    run at every phase in both simulators (each with its own survival rule), and for every phase whose outcome
+    differs, the two trajectories side by side: when they separate (the largest |Δz| of any ball up to 0.2 s and
+    0.3 s, and the first time it exceeds a tenth of a sensor resolution) and each run's failure mode with its
+    final peak-to-peak span relative to the rest band. Runs that agree to rounding until after the disturbance
+    has been answered and part only at the open-loop rate are decided by rounding, not by the implementation."""
+    from tuner.sim.simulate import Step, controller_config, simulate
+    from tuner.sim.survival import phased, rest_band
+    k, j, sg = case
+    mags = np.array([[magnitude]])
+    a = _tuner_failures(trig, gains, tau, [case], mags, phases, tuner_jitter_m, substeps)[0, 0]
+    b = _independent_failures(ind, irig, gains, tau, [case], mags, phases, substeps)[0, 0]
+    g = Gains.from_vector(gains)
+    band = rest_band(trig, np.array([[tuner_jitter_m[n] for n in trig.ball_names]]))[0]
+    T = trig.controller.sample_time_s
+    ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
+    ev.rest()
+    differing = []
+    for p in np.flatnonzero(a != (b != 0)):
+        r = simulate(trig, controller_config(trig, g), steps=phased(trig, Step(k, j, sg * magnitude, 0.1), int(p),
+                                                                    phases), duration_s=1.0, substeps=substeps)
+        o = ind.simulate(irig, np.asarray(gains)[0::2][:, None], np.asarray(gains)[1::2][:, None], tau, kind=[k],
+                         ball=np.array([j]), mag=np.array([sg * magnitude]), phase=np.array([p / phases * irig.res]),
+                         substeps=substeps, record=True)
+        zi = o["trace"]["z"]
+        n = min(len(r.t), len(zi) - 1)
+        d = np.max(np.abs(r.z[:n] - zi[1:n + 1]), axis=1)      # tuner's z[k] is at t[k] + T, the other's at t[k]
+        t = r.t[:n] + T
+        apart = np.flatnonzero(d > 0.1 * trig.sensor.resolution_m)
+        span = r.extras["final_span_per_ball_m"][0]
+        differing.append({
+            "phase": int(p), "tuner_failure_mode": r.failure[0] or ("still moving" if np.any(span > band) else None),
+            "independent_failure_mode": ind.FAIL_NAMES[int(b[p])],
+            "tuner_span_over_band": float(np.max(span / band)),
+            "independent_span_over_band": float(np.max(o["pp"][:, 0] / ev.band)),
+            "difference_to_0_2_s_m": float(np.max(d[t <= 0.2])), "difference_to_0_3_s_m": float(np.max(d[t <= 0.3])),
+            "apart_by_a_tenth_resolution_s": float(t[apart[0]]) if apart.size else None})
+    return {"magnitude_m": float(magnitude), "lower": lower, "phases": phases, "tuner_failed_phases": int(a.sum()),
+            "independent_failed_phases": int(np.sum(b != 0)), "differing_phases": differing}
+
+
+def diagnosis_text(dg: dict) -> str:
+    """One sentence from :func:`diagnose_disagreement`'s record."""
+    other = "independent" if dg["lower"] == "tuner" else "tuner"
+    parts = [f"at {dg['lower']}'s first failing magnitude, {_um(dg['magnitude_m'])}, {dg['tuner_failed_phases']} of "
+             f"{dg['phases']} phases fail in tuner and {dg['independent_failed_phases']} in the independent simulator"]
+    for x in dg["differing_phases"]:
+        mode = x[f"{dg['lower']}_failure_mode"]
+        parts.append(
+            f"phase {x['phase']}: {dg['lower']} {mode}"
+            + (f" (final span {_g(x[dg['lower'] + '_span_over_band'], '.4g')}× the rest band)" if mode == "still moving"
+               else "")
+            + f", {other} {x[other + '_failure_mode'] or 'survived'} (span {_g(x[other + '_span_over_band'], '.2g')}× "
+            f"the band); the two runs differ by {_g(x['difference_to_0_2_s_m'], '.1e')} m up to 0.2 s and "
+            f"{_g(x['difference_to_0_3_s_m'], '.1e')} m up to 0.3 s"
+            + (f", by a tenth of a resolution at {_g(x['apart_by_a_tenth_resolution_s'], '.3g')} s"
+               if x["apart_by_a_tenth_resolution_s"] is not None else ", never by a tenth of a resolution"))
+    if not dg["differing_phases"]:
+        parts.append("every phase gives the same outcome in both: the two bisections tested different magnitudes "
+                     "of a non-monotone edge")
+    return "; ".join(parts) + "."
 
 
 def _cases(rig, kinds) -> list[tuple[str, int, int]]:
@@ -703,7 +776,11 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
             out.append(f"| {r['kind']} | {r['ball']} | {r['sign']} | {_um(r['independent_max_m'])} | "
                        f"{_um(r['tuner_max_m'])} | {_pct(r['relative_difference'])} | "
                        f"{r['independent_failure_mode']} | {r['tuner_failure_mode']} |")
-        return out + [""]
+        out.append("")
+        for r in d["rows"]:
+            if r.get("diagnosis"):
+                out += [f"- {r['kind']} {r['ball']} {r['sign']}: " + diagnosis_text(r["diagnosis"]), ""]
+        return out
 
     L += table(ic["by_phases"][P], f"{P} phases, {base} RK4 steps a sample")
     if "1" in ic["by_phases"] and P != "1":

@@ -140,3 +140,45 @@ def test_discrete_rows_use_each_designs_tau(tmp_path):
         assert rx._g(r["discrete"]["decay_rate_1_s"], ".4g") in md
         assert rx._g(r["full"]["decay_rate_1_s"], ".4g") in md
         assert rx._g(r["decay_difference_1_s"], ".3g") in md
+
+
+def test_committed_independent_check_still_holds():
+    """results/sun2018/survival.json, "independent check": tuner's limit of the worst sensor case at the committed
+    phases and step is reproduced exactly, and so is every committed diagnosis of a disagreement (the runs at the
+    lower simulator's first failing magnitude, in both simulators)."""
+    import json
+
+    from tuner.model.closed_loop import Gains
+    from tuner.model.rig import load_rig
+    from tuner.sim.survival import survival_envelope
+    rx = _module()
+    ic = json.loads((ROOT / "results" / "sun2018" / "survival.json").read_text())["independent_check"]
+    rig = load_rig(PROBLEMS / "sun2018.yaml")
+    trig = rx._with_tau(rig, ic["derivative_filter_s"])
+    d = ic["by_phases"][str(ic["phases"])]
+    row = min((r for r in d["rows"] if r["kind"] == "sensor"), key=lambda r: r["tuner_max_m"])
+    env = survival_envelope(trig, Gains.from_vector(ic["gains"]), kinds=["sensor"], balls=[rig.ball_names.index(
+        row["ball"])], signs=[1 if row["sign"] == "+" else -1], tolerance=ic["tolerance"], phases=ic["phases"],
+        substeps=ic["substeps"], predict=False)
+    assert env.entries(0)[0]["max_magnitude"] == pytest.approx(row["tuner_max_m"], rel=1e-12)
+    ind = rx._independent_module()
+    irig = ind.Rig(str(PROBLEMS / "sun2018.yaml"))
+    for r in d["rows"]:
+        dg = r.get("diagnosis")
+        if dg:
+            got = rx.diagnose_disagreement(trig, ind, irig, ic["gains"], ic["derivative_filter_s"],
+                                           (r["kind"], rig.ball_names.index(r["ball"]), 1 if r["sign"] == "+" else -1),
+                                           dg["magnitude_m"], dg["phases"], ic["substeps"], d["tuner_rest_jitter_m"],
+                                           dg["lower"])
+            assert _close(got, dg), (got, dg)
+
+
+def _close(a, b) -> bool:
+    """Equal JSON-like values, floats to 1e-9 (relative)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        return a is not None and b is not None and abs(a - b) <= 1e-9 * max(abs(a), abs(b)) + 1e-300
+    return a == b

@@ -2,5 +2,5 @@
 format: tuner-gains/1
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3594.083417907306, kd_rad_s_per_m: -35.984877231214476}
-  right: {kp_rad_per_m: 4410.7014630620915, kd_rad_s_per_m: 39.85652853238322}
+  left: {kp_rad_per_m: -3432.922387529574, kd_rad_s_per_m: -33.40926258809005}
+  right: {kp_rad_per_m: 4226.062675782211, kd_rad_s_per_m: 37.00454556515996}
