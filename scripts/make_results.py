@@ -1316,17 +1316,7 @@ def render_findings(J: dict) -> str:
                  f"({ic['substeps']} RK4 steps a sample) its bisection and `tuner survive` agree within "
                  f"{ic['tolerance'] * 100:g} % in {d['within_tolerance']} of {d['cases']} cases at {ic['phases']} "
                  f"phases (largest {d['largest_difference'] * 100:.2g} %)"
-                 + "".join(f"; beyond it {r['kind']} {r['ball']} {r['sign']} ({r['relative_difference'] * 100:+.2g} %): "
-                           + "; ".join(f"one run at {r['diagnosis']['lower']}'s first failing magnitude, phase "
-                                       f"{x['phase']}, fails there ({x[r['diagnosis']['lower'] + '_failure_mode']}"
-                                       + (f", {x[r['diagnosis']['lower'] + '_span_over_band']:.4g}× the rest band"
-                                          if x[r['diagnosis']['lower'] + '_failure_mode'] == "still moving" else "")
-                                       + f") and not in the other, the two trajectories {x['difference_to_0_2_s_m']:.0e}"
-                                       f" m apart up to 0.2 s (rounding, amplified by the open loop)"
-                                       for x in r["diagnosis"]["differing_phases"])
-                           + ("" if r["diagnosis"]["differing_phases"] else "the same outcome in both at its first "
-                              "failing magnitude (the bisections tested different magnitudes of a non-monotone edge)")
-                           for r in d["rows"] if r.get("diagnosis"))
+                 + "".join(f"; beyond it {results_extra.diagnosis_brief(r)}" for r in d["rows"] if r.get("diagnosis"))
                  + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge; worst "
                     "sensor offset " + ", ".join(
                         f"{min(v for v, r in zip(ic['by_substeps'][str(n)], d['rows']) if r['kind'] == 'sensor') * 1e6:.3g}"

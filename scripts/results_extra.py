@@ -473,16 +473,17 @@ def diagnose_disagreement(trig, ind, irig, gains, tau: float, case, magnitude: f
     final peak-to-peak span relative to the rest band. Runs that agree to rounding until after the disturbance
     has been answered and part only at the open-loop rate are decided by rounding, not by the implementation."""
     from tuner.sim.simulate import Step, controller_config, simulate
-    from tuner.sim.survival import phased, rest_band
+    from tuner.sim.survival import phased, rest_band, survivable
     k, j, sg = case
     mags = np.array([[magnitude]])
-    a = _tuner_failures(trig, gains, tau, [case], mags, phases, tuner_jitter_m, substeps)[0, 0]
-    b = _independent_failures(ind, irig, gains, tau, [case], mags, phases, substeps)[0, 0]
-    g = Gains.from_vector(gains)
-    band = rest_band(trig, np.array([[tuner_jitter_m[n] for n in trig.ball_names]]))[0]
-    T = trig.controller.sample_time_s
     ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
     ev.rest()
+    a = _tuner_failures(trig, gains, tau, [case], mags, phases, tuner_jitter_m, substeps)[0, 0]
+    b = _independent_failures(ind, irig, gains, tau, [case], mags, phases, substeps, ev=ev)[0, 0]
+    g = Gains.from_vector(gains)
+    jit = np.array([[tuner_jitter_m[n] for n in trig.ball_names]])
+    band = rest_band(trig, jit)[0]
+    T = trig.controller.sample_time_s
     differing = []
     for p in np.flatnonzero(a != (b != 0)):
         r = simulate(trig, controller_config(trig, g), steps=phased(trig, Step(k, j, sg * magnitude, 0.1), int(p),
@@ -497,7 +498,8 @@ def diagnose_disagreement(trig, ind, irig, gains, tau: float, case, magnitude: f
         apart = np.flatnonzero(d > 0.1 * trig.sensor.resolution_m)
         span = r.extras["final_span_per_ball_m"][0]
         differing.append({
-            "phase": int(p), "tuner_failure_mode": r.failure[0] or ("still moving" if np.any(span > band) else None),
+            "phase": int(p),
+            "tuner_failure_mode": r.failure[0] or (None if survivable(trig, r, jit)[0] else "still moving"),
             "independent_failure_mode": ind.FAIL_NAMES[int(b[p])],
             "tuner_span_over_band": float(np.max(span / band)),
             "independent_span_over_band": float(np.max(o["pp"][:, 0] / ev.band)),
@@ -529,6 +531,20 @@ def diagnosis_text(dg: dict) -> str:
     return "; ".join(parts) + "."
 
 
+def diagnosis_brief(row: dict) -> str:
+    """The README's short form of a compared row's diagnosis (:func:`diagnose_disagreement`)."""
+    dg = row["diagnosis"]
+    low = dg["lower"]
+    runs = [f"one run at {low}'s first failing magnitude, phase {x['phase']}, fails there ({x[low + '_failure_mode']}"
+            + (f", {x[low + '_span_over_band']:.4g}× the rest band" if x[low + "_failure_mode"] == "still moving"
+               else "")
+            + f") and not in the other, the two trajectories {x['difference_to_0_2_s_m']:.0e} m apart up to 0.2 s "
+            "(rounding, amplified by the open loop)" for x in dg["differing_phases"]]
+    return (f"{row['kind']} {row['ball']} {row['sign']} ({row['relative_difference'] * 100:+.2g} %): "
+            + ("; ".join(runs) if runs else "the same outcome in both at its first failing magnitude (the bisections "
+               "tested different magnitudes of a non-monotone edge)"))
+
+
 def _cases(rig, kinds) -> list[tuple[str, int, int]]:
     return [(k, j, sg) for k in kinds for j in range(rig.n_balls) for sg in (1, -1)]
 
@@ -553,11 +569,14 @@ def _tuner_failures(trig, gains, tau: float, cases, mags, phases: int, jitter_m:
     return (~survivable(trig, r, jit)).reshape(len(cases), mags.shape[1], phases)
 
 
-def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int, substeps: int) -> np.ndarray:
+def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int, substeps: int,
+                          ev=None) -> np.ndarray:
     """The independent simulator: its failure code per (case, magnitude, phase), 0 when the run survived (its own
-    rest rule: a run that levitates but does not rest is ``FAIL_MOVING``); one batch."""
-    ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
-    ev.rest()
+    rest rule: a run that levitates but does not rest is ``FAIL_MOVING``); one batch. ``ev``: an Evaluator of the
+    same design and step whose rest() has run (default: a new one)."""
+    if ev is None:
+        ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
+        ev.rest()
     C, n = mags.shape
     kinds = [k for k, _, _ in cases for _ in range(n * phases)]
     balls = np.repeat([j for _, j, _ in cases], n * phases)

@@ -450,11 +450,11 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     step_env: list[dict] = [{n0: (env, q)} for q in range(len(Kc))]
     upper = ranked(np.array([b[n0] for b in by_step]), np.arange(len(Kc)))   # the other steps can only lower it
     vv = upper.copy()
-    done = np.zeros(len(Kc), bool)
+    done = np.full(len(Kc), len(VERIFY_SUBSTEPS) == 1)
     # the other steps, best first, two candidates a batch; a candidate whose value at the first step is no
     # better than a fully verified one's cannot win, and is not run at the others (its value is left an upper
     # bound, reported as such)
-    while len(VERIFY_SUBSTEPS) > 1:
+    while not done.all():
         best = max(0.0, float(np.max(vv[done]))) if done.any() else 0.0
         todo = [int(q) for q in np.argsort(-upper, kind="stable") if not done[q] and upper[q] > best]
         if not todo:
@@ -470,8 +470,6 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         for q in batch:
             vv[q] = ranked(min(by_step[q].values()), q)
             done[q] = True
-    if len(VERIFY_SUBSTEPS) == 1:
-        done[:] = True
     i = int(np.argmax(np.where(done, vv, -np.inf))) if done.any() else int(np.argmax(vv))
     stats["verify_substeps"] = list(VERIFY_SUBSTEPS)
     stats["verified"] = [{"search_value": c[0], "verified_value": float(vv[q]), "gains": c[1].tolist(),
@@ -493,7 +491,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                 "worst": {k: e for k, e in env.worst(i).items()},
                 "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance, "phases": env.phases,
                 "substeps": env.substeps,
-                "worst_by_substeps": {str(n): dict(e.worst(b).items()) for n, (e, b) in step_env[i].items()},
+                "worst_by_substeps": {str(n): e.worst(b) for n, (e, b) in step_env[i].items()},
                 "below_spec": below_spec(rig, env.entries(i))}
     return replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats,
                    metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival},
