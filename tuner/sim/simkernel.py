@@ -12,7 +12,12 @@ result is assembled by the same code afterwards. The kernel is that loop written
   each block of trials: the one implementation :class:`tuner.rigside.controller.RigController` runs;
 * trials are split into blocks and the blocks into a ``prange`` (dynamic scheduling), so every
   core numba is allowed (``NUMBA_NUM_THREADS`` / ``numba.set_num_threads``; default all) works;
-* a trial that failed is frozen, as in the numpy loop, and costs only its bookkeeping.
+* within a block every step is a loop over the block's trials through contiguous 0-based views,
+  with selects instead of branches, so that LLVM makes SIMD loops of them (AVX-512 where the CPU
+  has it). A SIMD lane does the same IEEE operation as a scalar register, so this does not change
+  a result; only ``math.sin`` stays one call per trial, about two thirds of the time at 2 RK4
+  steps a sample;
+* a trial that failed is frozen, as in the numpy loop: its next state is computed and discarded.
 
 The loop runs in chunks of samples, so ``progress`` is called at the same samples as the numpy
 loop's and Ctrl-C is seen between chunks. Compiled code is cached on disk (``cache=True``, in
@@ -78,69 +83,187 @@ def _key_cache_on(dispatcher, *files: Path) -> None:
 _law = _jit()(pd_law)
 
 
+# The loops below run over the trials of one block through 0-based, contiguous 1-D views (one row of a
+# state array, ``x[j, b0:b1]``), with no branch on a trial's data in their bodies (selects instead), so
+# that LLVM turns them into SIMD loops; each trial's arithmetic is the numpy loop's, operation for
+# operation (IEEE operations give the same result in a SIMD lane as in a scalar register; no fused
+# multiply-add without fastmath). Only math.sin stays a scalar call per trial.
+@_jit()
+def _sines(ths, off, sn):
+    """sin(θ + offset) of the stage input."""
+    for q in range(ths.size):
+        sn[q] = math.sin(ths[q] + off[q])
+
+
+@_jit()
+def _servo_slope(ths, oms, thr, kth, kom, kp3, kd3, tmax, J):
+    """The servo's slopes at the stage input: dθ = ω, dω = clip(kp3 (θ_ref − θ) − kd3 ω, ±tmax) / J."""
+    for q in range(ths.size):
+        tq = kp3 * (thr[q] - ths[q]) - kd3 * oms[q]
+        tq = -tmax if tq < -tmax else (tmax if tq > tmax else tq)
+        kth[q] = oms[q]
+        kom[q] = tq / J
+
+
+@_jit()
+def _ball_slope(zs, vs, sn, dd, k, m, mg, c, f, kz, kv):
+    """One ball's slopes at the stage input: dz = v, dv = (k sin² / gap² − m g − c v + f) / m."""
+    for q in range(zs.size):
+        s2 = sn[q] * sn[q]
+        gap = dd[q] - zs[q]
+        lift = k[q] * s2 / (gap * gap)
+        kv[q] = (lift - mg[q] - c[q] * vs[q] + f[q]) / m[q]
+        kz[q] = vs[q]
+
+
+@_jit()
+def _next_input(x, coef, kx, xs):
+    """The next stage's input: state + coef · slope."""
+    for q in range(x.size):
+        xs[q] = x[q] + coef * kx[q]
+
+
+@_jit()
+def _rk4(x, k0, k1, k2, k3, h6, alive):
+    """x ← x + h/6 (k0 + 2 k1 + 2 k2 + k3) where alive (a failed trial is frozen)."""
+    for q in range(x.size):
+        nx = x[q] + h6 * (k0[q] + 2 * k1[q] + 2 * k2[q] + k3[q])
+        x[q] = nx if alive[q] else x[q]
+
+
+@_jit()
+def _servo_step(th, om, k0, k1, k2, k3, w0, w1, w2, w3, h6, alive, moved, wmax, th_lo, th_hi):
+    """The servo's RK4 step (where ``moved`` and alive), then the speed and angle limits (every trial)."""
+    for q in range(th.size):
+        a = th[q]
+        w = om[q]
+        na = a + h6 * (k0[q] + 2 * k1[q] + 2 * k2[q] + k3[q])
+        nw = w + h6 * (w0[q] + 2 * w1[q] + 2 * w2[q] + w3[q])
+        up = moved and alive[q]
+        a = na if up else a
+        w = nw if up else w
+        w = -wmax if w < -wmax else (wmax if w > wmax else w)
+        lo = a < th_lo
+        hi = (not lo) and a > th_hi
+        w = 0.0 if (lo or hi) else w
+        a = th_lo if lo else (th_hi if hi else a)
+        th[q] = a
+        om[q] = w
+
+
+@_jit()
+def _finite_servo(th, om, fin):
+    for q in range(th.size):
+        fin[q] = math.isfinite(th[q]) and math.isfinite(om[q])
+
+
+@_jit()
+def _finite_ball(z, v, fin):
+    for q in range(z.size):
+        fin[q] = fin[q] and math.isfinite(z[q]) and math.isfinite(v[q])
+
+
+@_jit()
+def _measure(j, z, noff, d0j, res_q, s_lo, s_hi, y, sj, lj):
+    """Ball j's measured gap (quantised when res_q ≠ 0) and the first struck / out-of-range ball so far."""
+    if res_q != 0:
+        for q in range(z.size):
+            gap = d0j - z[q]
+            yy = np.rint((gap - noff[q]) / res_q) * res_q
+            y[q] = yy
+            sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
+            lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
+    else:
+        for q in range(z.size):
+            gap = d0j - z[q]
+            yy = gap - noff[q]
+            y[q] = yy
+            sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
+            lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
+
+
+@_jit()
+def _command(om, thr, new_ref, alive, kick, wmax, on_error):
+    """The derivative kick of a new sample (inside the speed limit at once), then θ_ref ← the command."""
+    if on_error:
+        for q in range(om.size):
+            af = 1.0 if alive[q] else 0.0
+            w = om[q] + kick * (new_ref[q] - thr[q]) * af
+            om[q] = -wmax if w < -wmax else (wmax if w > wmax else w)
+    for q in range(om.size):
+        thr[q] = new_ref[q] if alive[q] else thr[q]
+
+
 @_jit()
 def _nmax(a, b):
     """np.maximum: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a >= b else b
+    return a + b if (a != a or b != b) else (a if a >= b else b)
 
 
 @_jit()
 def _nmin(a, b):
     """np.minimum: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a <= b else b
+    return a + b if (a != a or b != b) else (a if a <= b else b)
 
 
 @_jit()
-def _stage(b0, nb, coef, z, v, th, om, zs, vs, ths, oms, kz, kv, kth, kom, sn, th_ref, off, ddd0, k, m, mg, c,
-           f_ext, kp3, kd3, tmax, J):
-    """One RK4 stage of a block (the numpy loop's deriv, the same operations in the same order).
-
-    Input zs, vs (N, nb) and ths, oms (nb,); slopes out in kz, kv (N, nb), kth, kom (nb,); then
-    (coef ≠ 0) the next stage's input, state + coef · slope, over the input. Trial q of the block
-    is trial b0 + q of the run. Every trial is computed (a failed one's result is not used), as in
-    the numpy loop, so the loops over trials have no branch.
-    """
-    for q in range(nb):
-        sn[q] = math.sin(ths[q] + off[b0 + q])
-    for q in range(nb):
-        tq = kp3 * (th_ref[b0 + q] - ths[q]) - kd3 * oms[q]
-        if tq < -tmax:
-            tq = -tmax
-        elif tq > tmax:
-            tq = tmax
-        kth[q] = oms[q]
-        kom[q] = tq / J
-        if coef != 0:
-            ths[q] = th[b0 + q] + coef * kth[q]
-            oms[q] = om[b0 + q] + coef * kom[q]
-    for j in range(zs.shape[0]):
-        for q in range(nb):
-            r = b0 + q
-            s2 = sn[q] * sn[q]
-            gap = ddd0[j, r] - zs[j, q]
-            lift = k[j, r] * s2 / (gap * gap)
-            a = (lift - mg[j, r] - c[j, r] * vs[j, q] + f_ext[j, r]) / m[j, r]
-            kv[j, q] = a
-            kz[j, q] = vs[j, q]
-            if coef != 0:
-                zs[j, q] = z[j, r] + coef * kz[j, q]
-                vs[j, q] = v[j, r] + coef * a
+def _servo_stats(t, T, th, om, thr, alive, sat, fspd, fang, fcmd, maxexc, maxw, wthr, th_lo, th_hi, cmd_lo, cmd_hi,
+                 theta0):
+    """Time at a limit, the first time at each limit, the largest angle excursion and speed (numpy loop: masks
+    multiplied by alive, np.maximum's NaN rule)."""
+    for q in range(th.size):
+        a = alive[q]
+        af = 1.0 if a else 0.0
+        w = om[q]
+        at_angle = th[q] <= th_lo or th[q] >= th_hi
+        fast = abs(w) >= wthr
+        sat[q] = sat[q] + (T if ((fast or at_angle) and a) else 0.0)
+        fspd[q] = t if (a and fast and fspd[q] != fspd[q]) else fspd[q]
+        fang[q] = t if (a and at_angle and fang[q] != fang[q]) else fang[q]
+        fcmd[q] = t if (a and (thr[q] <= cmd_lo or thr[q] >= cmd_hi) and fcmd[q] != fcmd[q]) else fcmd[q]
+        maxexc[q] = _nmax(maxexc[q], abs(th[q] - theta0) * af)
+        maxw[q] = _nmax(maxw[q], abs(w) * af)
 
 
 @_jit()
-def _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms):
-    """The first stage's input: the block's state."""
-    for j in range(zs.shape[0]):
-        for q in range(nb):
-            zs[j, q] = z[j, b0 + q]
-            vs[j, q] = v[j, b0 + q]
-    for q in range(nb):
-        ths[q] = th[b0 + q]
-        oms[q] = om[b0 + q]
+def _abs_into(x, out):
+    for q in range(x.size):
+        out[q] = abs(x[q])
+
+
+@_jit()
+def _absmax_into(x, out):
+    for q in range(x.size):
+        out[q] = _nmax(out[q], abs(x[q]))
+
+
+@_jit()
+def _max_alive(acc, x, alive):
+    for q in range(x.size):
+        acc[q] = _nmax(acc[q], x[q] * (1.0 if alive[q] else 0.0))
+
+
+@_jit()
+def _max_into(acc, x):
+    for q in range(x.size):
+        acc[q] = _nmax(acc[q], x[q])
+
+
+@_jit()
+def _tail_ball(z, tsum, tlo, thi):
+    for q in range(z.size):
+        tsum[q] += z[q]
+        tlo[q] = _nmin(tlo[q], z[q])
+        thi[q] = _nmax(thi[q], z[q])
+
+
+@_jit()
+def _tail_command(thr, tr, tr2, trlo, trhi):
+    for q in range(thr.size):
+        tr[q] += thr[q]
+        tr2[q] += thr[q] * thr[q]
+        trlo[q] = _nmin(trlo[q], thr[q])
+        trhi[q] = _nmax(trhi[q], thr[q])
 
 
 @_jit(parallel=True)
@@ -198,6 +321,15 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
         kv = np.empty((4, N, nb))
         kth = np.empty((4, nb))
         kom = np.empty((4, nb))
+        fin = np.empty(nb, np.bool_)
+        sj = np.empty(nb, np.int64)
+        lj = np.empty(nb, np.int64)
+        tmp = np.empty(nb)
+        al = alive[b0:b1]
+        thb = th[b0:b1]
+        omb = om[b0:b1]
+        thrb = th_ref[b0:b1]
+        offb = off[b0:b1]
         for i in range(i0, i1):
             t = i * T
             for s in range(st_ptr[i], st_ptr[i + 1]):         # the disturbances that start at this sample
@@ -213,121 +345,81 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                         f_ext[j, r] += st_value[s]
                     else:
                         v[j, r] += st_value[s] / m[j, r]
-            any_alive = False
-            for r in range(b0, b1):
-                if alive[r]:                                   # diverged: the state is no longer finite
-                    fin = math.isfinite(th[r]) and math.isfinite(om[r])
-                    for j in range(N):
-                        fin = fin and math.isfinite(z[j, r]) and math.isfinite(v[j, r])
-                    if not fin:
-                        fcode[r] = DIVERGED
-                        ts[FAILT, r] = t
-                        alive[r] = False
-                struck_j = -1
-                lost_j = -1
-                for j in range(N):
-                    gap = d0[j] - z[j, r]
-                    yy = gap - bs[NOFF, j, r]
-                    if res_q != 0:
-                        yy = np.rint(yy / res_q) * res_q
-                    y[j, r - b0] = yy
-                    if struck_j < 0 and gap <= 0:
-                        struck_j = j
-                    if lost_j < 0 and (yy < s_lo or yy > s_hi):
-                        lost_j = j
-                if alive[r] and (struck_j >= 0 or lost_j >= 0):
-                    fcode[r] = STRUCK if struck_j >= 0 else LOST
-                    fball[r] = struck_j if struck_j >= 0 else lost_j
-                    ts[FAILT, r] = t
-                    alive[r] = False
+            # diverged (the state is no longer finite), struck a yoke, left the sensor range
+            _finite_servo(thb, omb, fin)
+            sj[:] = -1
+            lj[:] = -1
+            for j in range(N):
+                _finite_ball(z[j, b0:b1], v[j, b0:b1], fin)
+                _measure(j, z[j, b0:b1], bs[NOFF, j, b0:b1], d0[j], res_q, s_lo, s_hi, y[j], sj, lj)
+            for q in range(nb):
+                if al[q] and not fin[q]:
+                    fcode[b0 + q] = DIVERGED
+                    ts[FAILT, b0 + q] = t
+                    al[q] = False
+                if al[q] and (sj[q] >= 0 or lj[q] >= 0):
+                    fcode[b0 + q] = STRUCK if sj[q] >= 0 else LOST
+                    fball[b0 + q] = sj[q] if sj[q] >= 0 else lj[q]
+                    ts[FAILT, b0 + q] = t
+                    al[q] = False
             new_ref = _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo,
                            cmd_hi, gap_lo, gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1],
                            bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1])
-            for r in range(b0, b1):
-                if alive[r] and ctrip[r] != 0:
-                    fcode[r] = TRIPPED
-                    ts[FAILT, r] = t
-                    alive[r] = False
-                af = 1.0 if alive[r] else 0.0
-                if on_error:                                   # the derivative kick of a new sample,
-                    w = om[r] + kick * (new_ref[r - b0] - th_ref[r]) * af    # inside the speed limit at once
-                    om[r] = -wmax if w < -wmax else (wmax if w > wmax else w)
-                if alive[r]:
-                    th_ref[r] = new_ref[r - b0]
-                    any_alive = True
+            any_alive = False
+            for q in range(nb):
+                if al[q] and ctrip[b0 + q] != 0:
+                    fcode[b0 + q] = TRIPPED
+                    ts[FAILT, b0 + q] = t
+                    al[q] = False
+                any_alive = any_alive or al[q]
+            _command(omb, thrb, new_ref, al, kick, wmax, on_error)
             for _ in range(substeps):
                 if any_alive:                                  # RK4, as the numpy loop's
-                    _state_input(b0, nb, z, v, th, om, zs, vs, ths, oms)
+                    for j in range(N):
+                        zs[j, :] = z[j, b0:b1]
+                        vs[j, :] = v[j, b0:b1]
+                    ths[:] = thb
+                    oms[:] = omb
                     for st in range(4):
-                        _stage(b0, nb, hh if st < 2 else (h if st == 2 else 0.0), z, v, th, om, zs, vs, ths, oms,
-                               kz[st], kv[st], kth[st], kom[st], sn, th_ref, off, ddd0, k, m, mg, c, f_ext, kp3,
-                               kd3, tmax, J)
+                        coef = hh if st < 2 else (h if st == 2 else 0.0)
+                        _sines(ths, offb, sn)
+                        _servo_slope(ths, oms, thrb, kth[st], kom[st], kp3, kd3, tmax, J)
+                        if coef != 0:
+                            _next_input(thb, coef, kth[st], ths)
+                            _next_input(omb, coef, kom[st], oms)
+                        for j in range(N):
+                            _ball_slope(zs[j], vs[j], sn, ddd0[j, b0:b1], k[j, b0:b1], m[j, b0:b1], mg[j, b0:b1],
+                                        c[j, b0:b1], f_ext[j, b0:b1], kz[st, j], kv[st, j])
+                            if coef != 0:
+                                _next_input(z[j, b0:b1], coef, kz[st, j], zs[j])
+                                _next_input(v[j, b0:b1], coef, kv[st, j], vs[j])
                     for j in range(N):
-                        for q in range(nb):
-                            if alive[b0 + q]:
-                                z[j, b0 + q] = z[j, b0 + q] + h6 * (kz[0, j, q] + 2 * kz[1, j, q] + 2 * kz[2, j, q]
-                                                                    + kz[3, j, q])
-                                v[j, b0 + q] = v[j, b0 + q] + h6 * (kv[0, j, q] + 2 * kv[1, j, q] + 2 * kv[2, j, q]
-                                                                    + kv[3, j, q])
-                for r in range(b0, b1):                        # the limits apply to every trial, as there
-                    q = r - b0
-                    a = th[r]
-                    w = om[r]
-                    if any_alive and alive[r]:
-                        a = a + h6 * (kth[0, q] + 2 * kth[1, q] + 2 * kth[2, q] + kth[3, q])
-                        w = w + h6 * (kom[0, q] + 2 * kom[1, q] + 2 * kom[2, q] + kom[3, q])
-                    if w < -wmax:
-                        w = -wmax
-                    elif w > wmax:
-                        w = wmax
-                    if a < th_lo:
-                        a = th_lo
-                        w = 0.0
-                    elif a > th_hi:
-                        a = th_hi
-                        w = 0.0
-                    th[r] = a
-                    om[r] = w
-            for r in range(b0, b1):
-                # statistics (numpy loop: masks multiplied by alive, np.maximum's NaN rule)
-                a = alive[r]
-                af = 1.0 if a else 0.0
-                w = om[r]
-                at_angle = th[r] <= th_lo or th[r] >= th_hi
-                if (abs(w) >= wthr or at_angle) and a:
-                    ts[SAT, r] = ts[SAT, r] + T
-                else:
-                    ts[SAT, r] = ts[SAT, r] + 0.0
-                if a and abs(w) >= wthr and math.isnan(ts[FSPD, r]):
-                    ts[FSPD, r] = t
-                if a and at_angle and math.isnan(ts[FANG, r]):
-                    ts[FANG, r] = t
-                if a and (th_ref[r] <= cmd_lo or th_ref[r] >= cmd_hi) and math.isnan(ts[FCMD, r]):
-                    ts[FCMD, r] = t
-                ts[MAXEXC, r] = _nmax(ts[MAXEXC, r], abs(th[r] - theta0) * af)
-                ts[MAXW, r] = _nmax(ts[MAXW, r], abs(w) * af)
-                mz = abs(z[0, r])
+                        _rk4(z[j, b0:b1], kz[0, j], kz[1, j], kz[2, j], kz[3, j], h6, al)
+                        _rk4(v[j, b0:b1], kv[0, j], kv[1, j], kv[2, j], kv[3, j], h6, al)
+                # the limits apply to every trial, as there
+                _servo_step(thb, omb, kth[0], kth[1], kth[2], kth[3], kom[0], kom[1], kom[2], kom[3], h6, al,
+                            any_alive, wmax, th_lo, th_hi)
+            # statistics (numpy loop: masks multiplied by alive, np.maximum's NaN rule)
+            _servo_stats(t, T, thb, omb, thrb, al, ts[SAT, b0:b1], ts[FSPD, b0:b1], ts[FANG, b0:b1],
+                         ts[FCMD, b0:b1], ts[MAXEXC, b0:b1], ts[MAXW, b0:b1], wthr, th_lo, th_hi, cmd_lo, cmd_hi,
+                         theta0)
+            _abs_into(z[0, b0:b1], tmp)
+            for j in range(1, N):
+                _absmax_into(z[j, b0:b1], tmp)
+            _max_alive(ts[MAXZ, b0:b1], tmp, al)
+            if i >= tail_from:
+                _abs_into(v[0, b0:b1], tmp)
                 for j in range(1, N):
-                    mz = _nmax(mz, abs(z[j, r]))
-                ts[MAXZ, r] = _nmax(ts[MAXZ, r], mz * af)
-                if i >= tail_from:
-                    mv = abs(v[0, r])
-                    for j in range(1, N):
-                        mv = _nmax(mv, abs(v[j, r]))
-                    ts[TAILV, r] = _nmax(ts[TAILV, r], mv)
-                    for j in range(N):
-                        bs[TSUM, j, r] += z[j, r]
-                        bs[TLO, j, r] = _nmin(bs[TLO, j, r], z[j, r])
-                        bs[THI, j, r] = _nmax(bs[THI, j, r], z[j, r])
-                    ts[TTR, r] += th_ref[r]
-                    ts[TTR2, r] += th_ref[r] * th_ref[r]
-                    ts[TTRLO, r] = _nmin(ts[TTRLO, r], th_ref[r])
-                    ts[TTRHI, r] = _nmax(ts[TTRHI, r], th_ref[r])
-                if record and r == 0:
-                    for j in range(N):
-                        rec_z[i, j] = z[j, 0]
-                    rec_tr[i] = th_ref[0]
-                    rec_th[i] = th[0]
+                    _absmax_into(v[j, b0:b1], tmp)
+                _max_into(ts[TAILV, b0:b1], tmp)
+                for j in range(N):
+                    _tail_ball(z[j, b0:b1], bs[TSUM, j, b0:b1], bs[TLO, j, b0:b1], bs[THI, j, b0:b1])
+                _tail_command(thrb, ts[TTR, b0:b1], ts[TTR2, b0:b1], ts[TTRLO, b0:b1], ts[TTRHI, b0:b1])
+            if record and b0 == 0 and nb > 0:       # trial 0, read through this block's views: numba's parfor
+                for j in range(N):                 # hoisting would take th[0] for loop-invariant and read it
+                    rec_z[i, j] = z[j, b0]         # once per call
+                rec_tr[i] = thrb[0]
+                rec_th[i] = thb[0]
 
 
 _key_cache_on(_advance, Path(__file__), Path(__file__).parents[1] / "rigside" / "controllaw.py")
