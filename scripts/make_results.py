@@ -1312,9 +1312,14 @@ def render_findings(J: dict) -> str:
         runs = sum(x["independent_runs"] + x["tuner_runs"] for x in sc)
         failed = sum(x["independent_failed"] + x["tuner_failed"] for x in sc)
         sp = [x for x in ic.get("step_spread", []) if x is not None]
+        dd = ic["by_phases"].get(str(results_extra.PHASES))
         B.append(f"- Independent check (`scripts/independent/sim.py`, no code shared): on the same integration step "
                  f"({ic['substeps']} RK4 steps a sample) its bisection and `tuner survive` agree within "
-                 f"{ic['tolerance'] * 100:g} % in {d['within_tolerance']} of {d['cases']} cases at {ic['phases']} "
+                 f"{ic['tolerance'] * 100:g} % in "
+                 + (f"{dd['within_tolerance']} of {dd['cases']} cases at `tuner survive`'s default of "
+                    f"{results_extra.PHASES} phases (largest {dd['largest_difference'] * 100:.2g} %) and in "
+                    if dd and results_extra.PHASES != ic["phases"] else "")
+                 + f"{d['within_tolerance']} of {d['cases']} cases at {ic['phases']} "
                  f"phases (largest {d['largest_difference'] * 100:.2g} %)"
                  + "".join(f"; beyond it {results_extra.diagnosis_brief(r)}" for r in d["rows"] if r.get("diagnosis"))
                  + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge; worst "

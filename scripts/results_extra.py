@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from tuner.model.closed_loop import Gains
+from tuner.sim.survival import PHASES
 
 COMMAND = ".venv/bin/python scripts/make_results.py"
 SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")   # force+impulse: +37 s on 6 designs (numpy sim)
@@ -32,7 +33,8 @@ STEP_60_M = 60e-6
 #: shrink its bracket for all 16 rounds of survival_envelope; a converged limit needs about 7
 CURVE_MAX_ROUNDS = 10
 #: the independent check (scripts/independent/sim.py: a simulator that does not import tuner) of the shipped
-#: design: both simulators' envelopes at PHASES_CHECK quantisation phases, and at phase 0 alone for the spread
+#: design: both simulators' envelopes at PHASES_CHECK quantisation phases, at `tuner survive`'s default
+#: (tuner.sim.survival.PHASES) and at phase 0 alone for the spread
 PHASES_CHECK = 8
 INDEPENDENT_SIM = Path(__file__).resolve().parent / "independent" / "sim.py"
 #: the failing-fraction comparison of the two simulators: every case at FRACTION_POINTS magnitudes (evenly from
@@ -358,7 +360,8 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
     """The shipped design in the independent simulator and in tuner.
 
     On the same discretisation (both at ``step_set[0]`` RK4 steps a sample, tuner's default): each simulator's
-    own bisected envelope, case by case, at ``phases`` quantisation phases and at phase 0 alone, and the failing
+    own bisected envelope, case by case, at ``phases`` quantisation phases, at ``tuner survive``'s default
+    (:data:`tuner.sim.survival.PHASES`) and at phase 0 alone, and the failing
     fraction over ``fraction_phases`` phases trial by trial. At every other step of ``step_set``: tuner's envelope
     (how far a limit moves with the integration step, the part no implementation removes) and, at the second,
     the independent envelope too. The file's ``tuning.disturbances`` run exactly at ``spec_phases`` phases and
@@ -410,7 +413,8 @@ def independent_check(problems: Path, design: dict | None, rig, tolerance: float
                 "largest_difference": max(diffs) if diffs else None,
                 "median_difference": float(np.median(diffs)) if diffs else None}
 
-    for P in (phases, 1):
+    # the check's phases, `tuner survive`'s default (what a user's envelope runs at) and phase 0 alone
+    for P in dict.fromkeys((phases, PHASES, 1)):
         out["by_phases"][str(P)] = compare(P, base)
     if len(step_set) > 1:                          # the same comparison at the second step
         out["second_step"] = compare(phases, step_set[1])
@@ -802,6 +806,9 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
         return out
 
     L += table(ic["by_phases"][P], f"{P} phases, {base} RK4 steps a sample")
+    if str(PHASES) in ic["by_phases"] and P != str(PHASES):
+        L += table(ic["by_phases"][str(PHASES)], f"{PHASES} phases (`tuner survive`'s default), {base} RK4 steps a "
+                   "sample")
     if "1" in ic["by_phases"] and P != "1":
         L += table(ic["by_phases"]["1"], f"phase 0 only (one run per magnitude), {base} RK4 steps a sample")
     if ic.get("second_step"):

@@ -76,6 +76,7 @@ def test_survival_keys_and_envelope_equal_direct_call(survival):
 
 @pytest.mark.slow
 def test_render_survival_carries_the_numbers(survival):
+    from tuner.sim.survival import PHASES
     rx, _, _, s = survival
     md = rx.render_survival(s)
     assert rx.COMMAND in md and "How far to trust this" in md
@@ -89,7 +90,7 @@ def test_render_survival_carries_the_numbers(survival):
         assert rx._um(p["worst_sensor_m"]) in md
     assert rx._g(s["unstable"]["decay-zeta0.5"]["decay_rate_1_s"], ".4g") in md
     ic = s["independent_check"]
-    assert ic["phases"] == 2 and set(ic["by_phases"]) == {"2", "1"}
+    assert ic["phases"] == 2 and set(ic["by_phases"]) == {"2", str(PHASES), "1"}
     for d in ic["by_phases"].values():
         assert d["cases"] == 4 and len(d["rows"]) == 4        # sensor: 2 balls × 2 signs
         for r in d["rows"]:
@@ -150,17 +151,19 @@ def test_committed_independent_check_still_holds():
 
     from tuner.model.closed_loop import Gains
     from tuner.model.rig import load_rig
-    from tuner.sim.survival import survival_envelope
+    from tuner.sim.survival import PHASES, survival_envelope
     rx = _module()
     ic = json.loads((ROOT / "results" / "sun2018" / "survival.json").read_text())["independent_check"]
     rig = load_rig(PROBLEMS / "sun2018.yaml")
     trig = rx._with_tau(rig, ic["derivative_filter_s"])
+    assert set(ic["by_phases"]) == {str(ic["phases"]), str(PHASES), "1"}       # the check's, the CLI's, phase 0
+    for P, dp in ic["by_phases"].items():
+        row = min((r for r in dp["rows"] if r["kind"] == "sensor"), key=lambda r: r["tuner_max_m"])
+        env = survival_envelope(trig, Gains.from_vector(ic["gains"]), kinds=["sensor"], balls=[rig.ball_names.index(
+            row["ball"])], signs=[1 if row["sign"] == "+" else -1], tolerance=ic["tolerance"], phases=int(P),
+            substeps=ic["substeps"], predict=False)
+        assert env.entries(0)[0]["max_magnitude"] == pytest.approx(row["tuner_max_m"], rel=1e-12), P
     d = ic["by_phases"][str(ic["phases"])]
-    row = min((r for r in d["rows"] if r["kind"] == "sensor"), key=lambda r: r["tuner_max_m"])
-    env = survival_envelope(trig, Gains.from_vector(ic["gains"]), kinds=["sensor"], balls=[rig.ball_names.index(
-        row["ball"])], signs=[1 if row["sign"] == "+" else -1], tolerance=ic["tolerance"], phases=ic["phases"],
-        substeps=ic["substeps"], predict=False)
-    assert env.entries(0)[0]["max_magnitude"] == pytest.approx(row["tuner_max_m"], rel=1e-12)
     ind = rx._independent_module()
     irig = ind.Rig(str(PROBLEMS / "sun2018.yaml"))
     for r in d["rows"]:
@@ -182,3 +185,28 @@ def _close(a, b) -> bool:
     if isinstance(a, float) or isinstance(b, float):
         return a is not None and b is not None and abs(a - b) <= 1e-9 * max(abs(a), abs(b)) + 1e-300
     return a == b
+
+
+@pytest.mark.slow
+def test_committed_agreement_at_the_cli_default_still_holds():
+    """The issue's done-when as a user meets it: at `tuner survive`'s default phases and step, the independent
+    simulator's own bisection of the shipped design's sensor offsets gives the committed limits, within the
+    tolerance of tuner's."""
+    import json
+
+    from tuner.sim.survival import PHASES
+    rx = _module()
+    ic = json.loads((ROOT / "results" / "sun2018" / "survival.json").read_text())["independent_check"]
+    d = ic["by_phases"][str(PHASES)]
+    ind = rx._independent_module()
+    ev = ind.Evaluator(ind.Rig(str(PROBLEMS / "sun2018.yaml")), ic["gains"], ic["derivative_filter_s"],
+                       substeps=ic["substeps"])
+    ev.phases = PHASES
+    ev.rest()
+    got = {(e["kind"], e["ball"], e["sign"]): e["max_magnitude"] for e in ind.envelope(ev, ["sensor"],
+                                                                                       tol=ic["tolerance"])[0]}
+    rows = [r for r in d["rows"] if r["kind"] == "sensor"]
+    assert len(rows) == len(got) == 4
+    for r in rows:
+        assert got[(r["kind"], r["ball"], r["sign"])] == pytest.approx(r["independent_max_m"], rel=1e-12)
+        assert r["tuner_max_m"] == pytest.approx(r["independent_max_m"], rel=ic["tolerance"])
