@@ -16,7 +16,8 @@ result is assembled by the same code afterwards. The kernel is that loop written
   with selects instead of branches, so that LLVM makes SIMD loops of them (AVX-512 where the CPU
   has it). A SIMD lane does the same IEEE operation as a scalar register, so this does not change
   a result; only ``math.sin`` stays one call per trial, about two thirds of the time at 2 RK4
-  steps a sample;
+  steps a sample (with numba's Intel SVML, which the PyPI llvmlite does not have, the sine loop could
+  vectorise and differ from numpy's by an ulp; ``numba -s`` shows whether SVML is on);
 * a trial that failed is frozen, as in the numpy loop: its next state is computed and discarded.
 
 The loop runs in chunks of samples, so ``progress`` is called at the same samples as the numpy
