@@ -167,20 +167,13 @@ def _finite_ball(z, v, fin):
 @_jit()
 def _measure(j, z, noff, d0j, res_q, s_lo, s_hi, y, sj, lj):
     """Ball j's measured gap (quantised when res_q ≠ 0) and the first struck / out-of-range ball so far."""
-    if res_q != 0:
-        for q in range(z.size):
-            gap = d0j - z[q]
-            yy = np.rint((gap - noff[q]) / res_q) * res_q
-            y[q] = yy
-            sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
-            lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
-    else:
-        for q in range(z.size):
-            gap = d0j - z[q]
-            yy = gap - noff[q]
-            y[q] = yy
-            sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
-            lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
+    for q in range(z.size):
+        gap = d0j - z[q]
+        yy = gap - noff[q]
+        yy = np.rint(yy / res_q) * res_q if res_q != 0 else yy
+        y[q] = yy
+        sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
+        lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
 
 
 @_jit()
