@@ -2,6 +2,11 @@
 
     .venv/bin/python scripts/make_results.py [--problems DIR] [--out DIR] [--readme FILE]
 
+The committed results are made with the pinned releases (every JSON records them under ``provenance``)::
+
+    python3 -m venv .venv-pinned && .venv-pinned/bin/pip install -q -c constraints/pinned.txt -e '.[test]'
+    .venv-pinned/bin/python scripts/make_results.py
+
 Defaults are the checkout's ``problems/``, ``results/`` and ``README.md``, found relative to this
 script (the script is a development tool, not part of the installed package; it needs the test
 extra for sympy). Every number in the Markdown it writes, and in the README block between
@@ -1488,10 +1493,12 @@ def main(argv=None) -> int:
     tr = objs["tuning"] = tuning_results(problems, starts=args.starts)
     gdir = out / "gains"
     gdir.mkdir(exist_ok=True)
-    from tuner.model.gainsfile import dump_gains
+    from tuner.model.design import Design
+    from tuner.model.gainsfile import dump_design
     for name, d in tr["designs"].items():
-        if d["gains"]:
-            (gdir / f"{name}.yaml").write_text(dump_gains(Gains.from_vector(d["gains"]), rig))
+        if d["gains"]:       # the whole design (tuner-gains/2): with the τ it was tuned with, else its rig's own
+            drig = rig_of(rig, d)
+            (gdir / f"{name}.yaml").write_text(dump_design(Design.of_rig(Gains.from_vector(d["gains"]), drig), drig))
     objs["simulation"] = simulation_results(problems, out, plots=not args.no_plots, tr=tr)
     objs["robustness"] = robustness_results(problems, tr, out, plots=not args.no_plots)
     xd = extra_designs(tr, objs["simulation"])
@@ -1511,7 +1518,10 @@ def main(argv=None) -> int:
     else:
         print(f"no controller.yaml: full-default is {fd.get('cli_status', fd['status'])}")
     # every JSON is serialised before any is written: a value json cannot take leaves no file half-replaced
-    texts = {name: json.dumps(obj, indent=1, default=_json_scalar) + "\n" for name, obj in objs.items()}
+    from tuner.provenance import provenance
+    prov = provenance()     # the code and the library releases that made these numbers (constraints/pinned.txt)
+    texts = {name: json.dumps({**obj, "provenance": prov}, indent=1, default=_json_scalar) + "\n"
+             for name, obj in objs.items()}
     for name, text in texts.items():
         (out / f"{name}.json").write_text(text)
         print(f"wrote {out / name}.json")

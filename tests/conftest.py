@@ -34,6 +34,38 @@ def pytest_sessionstart(session):
              record=False, engine="numba")
 
 
+def pinned_mismatch() -> list[str]:
+    """The numerical libraries whose installed release is not the one of constraints/pinned.txt (empty: the pinned
+    set, the releases the committed results were made with)."""
+    from importlib import metadata
+
+    from tuner.provenance import LIBRARIES
+    pins = dict(line.strip().split("==", 1) for line in (ROOT / "constraints" / "pinned.txt").read_text().splitlines()
+                if "==" in line and not line.startswith("#"))
+    out = []
+    for name in LIBRARIES:
+        try:
+            have = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            have = None
+        if pins.get(name) != have:
+            out.append(f"{name} {have} (pinned {pins.get(name)})")
+    return out
+
+
+def pytest_collection_modifyitems(config, items):
+    """``@pytest.mark.pinned``: a test that recomputes committed numbers exactly (an optimiser's output, to the last
+    digit) holds with the pinned releases only; with others it is skipped, saying which release differs."""
+    miss = pinned_mismatch()
+    if not miss:
+        return
+    skip = pytest.mark.skip(reason="recomputes committed numbers exactly, which only the releases of "
+                                   "constraints/pinned.txt made: installed " + ", ".join(miss))
+    for item in items:
+        if "pinned" in item.keywords:
+            item.add_marker(skip)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _run_outside_the_checkout(tmp_path_factory):
     """Every test runs with the working directory outside the checkout: a path relative to the

@@ -213,3 +213,15 @@ def test_simulate_without_sensor_says_so(tmp_path, capsys):
     code, out, _ = run(capsys, "simulate", params, "--gains", "-3372.39,-36.9984,4125.44,40.1909", "--duration",
                        "0.2", "--json")
     assert code == 0 and "no sensor section" in json.loads(out)["sensor"]
+
+
+@pytest.mark.parametrize("extra, source", [([], "tuning.time_limit_s"), (["--time-limit", "1e9"], "--time-limit")])
+def test_an_out_of_range_tuning_value_names_where_the_user_wrote_it(tmp_path, capsys, extra, source):
+    """A value from the parameter file is the file's key; the same rule broken on the command line is the option."""
+    params = tmp_path / "p.yaml"
+    text = (Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml").read_text()
+    assert "time_limit_s: 900" in text
+    params.write_text(text.replace("time_limit_s: 900", "time_limit_s: 100000"))
+    assert main(["tune", str(params), "--objective", "decay", "--no-simulate", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and source in err[0] and ("--time-limit" in err[0]) == (source == "--time-limit"), err

@@ -147,6 +147,45 @@ def test_committed_controller_file_verifies(shipped_rig):
     assert rep == {"ok": True, "reasons": [], "checked": "integrity and the parameter file"}
 
 
+def _perturbed_expm(monkeypatch, rel):
+    """Every matrix exponential the recomputation takes, perturbed entry by entry at ``rel`` (seeded): the
+    rounding of another BLAS kernel or CPU, magnified ~10^5 times."""
+    import scipy.linalg
+
+    exact = scipy.linalg.expm
+    rng = np.random.default_rng(7)
+    monkeypatch.setattr(scipy.linalg, "expm", lambda M: (E := exact(M)) * (1 + rel * rng.uniform(-1, 1, E.shape)))
+
+
+def test_committed_controller_file_verifies_when_the_recomputation_rounds_otherwise(monkeypatch, shipped_rig):
+    """Another machine's expm differs in the last digits; the shipped file must still verify, compared with
+    tolerances that follow the conditioning (the backward error of the re-check polynomial, the measured
+    sensitivity of each pole), while a bitwise comparison of the re-check matrix would refuse it."""
+    from tuner.export import _determined
+    from tuner.model.closed_loop import Gains as G
+
+    content = yaml.safe_load(COMMITTED.read_text())
+    gains = G(kp=tuple(b["kp_rad_per_m"] for b in content["balls"]),
+              kd=tuple(b["kd_rad_s_per_m"] for b in content["balls"]))
+    _perturbed_expm(monkeypatch, 1e-10)
+    from tuner.export import _with_file_filter
+    Q = np.asarray(_determined(_with_file_filter(shipped_rig, content), gains)["stability_recheck"]["Q"])
+    assert not np.allclose(Q, content["stability_recheck"]["Q"], rtol=1e-12, atol=0), "the perturbation shows"
+    assert verify_file(COMMITTED, rig=shipped_rig)["ok"] is True
+
+
+@pytest.mark.parametrize("edit,fragment", [
+    (lambda v: v.__setitem__("decay_rate_1_s", v["decay_rate_1_s"] * (1 + 1e-3)), "validation.decay_rate_1_s"),
+    (lambda v: v.__setitem__("min_damping", v["min_damping"] + 1e-3), "validation.min_damping"),
+    (lambda v: v["poles_1_s"][-1].__setitem__(0, v["poles_1_s"][-1][0] * (1 + 1e-3)), "validation.poles_1_s"),
+], ids=["decay +0.1 %", "damping +0.001", "slowest pole +0.1 %"])
+def test_a_small_forged_figure_is_still_refused(tmp_path, shipped_rig, edit, fragment):
+    """The tolerances are not loose: a figure forged by a part in a thousand is outside them."""
+    forged = _forge(COMMITTED, tmp_path, lambda d: edit(d["validation"]))
+    rep = verify_file(forged, rig=shipped_rig)
+    assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
+
+
 def test_committed_controller_matches_the_json_schema():
     import jsonschema
 

@@ -101,6 +101,7 @@ def test_the_two_simulators_agree_trial_by_trial_at_the_edge(rig, ind):
     assert np.mean(ok_t == ok_i) >= 0.97, (np.mean(ok_t == ok_i), np.mean(~ok_t), np.mean(~ok_i))
 
 
+@pytest.mark.slow      # ~18 s (over the 10 s of a default test)
 def test_tuner_survive_agrees_with_the_independent_bisection(rig, ind):
     """The issue's done-when on the same discretisation: the sensor-offset envelope (4 phases, the CLI's default;
     2 %) of tuner and the independent checker's own bisection agree within the tolerance in every case."""

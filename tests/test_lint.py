@@ -24,6 +24,7 @@ def test_ruff_passes_on_the_package():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow      # ~12 s
 def test_mypy_passes_on_the_package():
     r = _run("mypy")                           # files = ["tuner"] in pyproject.toml
     assert r.returncode == 0, r.stdout + r.stderr

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tuner.analysis.conditioning import model_tolerances
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 PROBLEMS = ROOT / "problems"
@@ -223,13 +225,16 @@ def test_committed_tuned_designs_still_verify(paper_rig):
         # (the sampled loop's DC gain is the continuous loop's: the hold and the filter keep DC)
         S = np.max(np.abs(_dc_offset_sensitivity(lin, g, "full" if model == "discrete" else model)))
         tol = 1e-6
+        # how far these figures may move between machines: measured from the conditioning of the closed loop (a
+        # design at a structural limit has a near-multiple pole, which another BLAS kernel moves by ~1e-5)
+        ft = model_tolerances(lin, g, model)
         assert np.all(np.abs(g.kp) <= spec["kp_bound_rad_per_m"])
         assert np.all(np.abs(g.kd) <= spec["kd_bound_rad_s_per_m"])
-        assert alpha > 0 and alpha >= spec["min_decay_1_s"] * (1 - tol), (name, alpha)
-        assert zeta >= spec["min_damping"] - tol, (name, zeta)
+        assert alpha > 0 and alpha >= spec["min_decay_1_s"] * (1 - tol) - ft.decay_rate, (name, alpha)
+        assert zeta >= spec["min_damping"] - tol - ft.min_damping, (name, zeta)
         checked |= {"box", "alpha", "zeta"}
         if spec["max_natural_frequency_rad_s"] is not None:
-            assert wn <= spec["max_natural_frequency_rad_s"] * (1 + tol), (name, wn)
+            assert wn <= spec["max_natural_frequency_rad_s"] * (1 + tol) + float(np.max(ft.poles)), (name, wn)
             checked.add("omega_max")
         if spec["max_static_sensitivity"] is not None:
             assert S <= spec["max_static_sensitivity"] * (1 + tol), (name, S)
@@ -242,9 +247,9 @@ def test_committed_tuned_designs_still_verify(paper_rig):
             assert _noise_rms_by_simulation(paper_rig, g) <= spec["max_noise_angle_rms_rad"] * 1.02
             checked.add("noise")
         # the committed metrics are these eigenvalues' (and this S)
-        assert d["decay_rate"] == pytest.approx(alpha, rel=1e-6), name
-        assert d["min_damping"] == pytest.approx(zeta, rel=1e-6), name
-        assert d["max_natural_frequency_rad_s"] == pytest.approx(wn, rel=1e-6), name
+        assert d["decay_rate"] == pytest.approx(alpha, rel=1e-9, abs=ft.decay_rate), name
+        assert d["min_damping"] == pytest.approx(zeta, rel=1e-9, abs=ft.min_damping), name
+        assert d["max_natural_frequency_rad_s"] == pytest.approx(wn, rel=1e-9, abs=float(np.max(ft.poles))), name
         assert d["static_sensitivity"] == pytest.approx(S, rel=1e-6), name
         if spec["objective"] == "robust":
             prob = problem_from_rig(paper_rig, model=model, objective="robust", min_damping=spec["min_damping"],
@@ -362,7 +367,9 @@ def test_sensitivity_floor_designs_meet_their_specs(paper_rig):
         else:
             lam = np.linalg.eigvals(closed_loop_matrix(lin, g, f["model"]))
         assert lam.real.max() < 0
-        assert np.min(-lam.real / np.abs(lam)) >= f["min_damping"] - 1e-6
+        # ζ sits on its bound, at a near-multiple pole pair: the tolerance follows the closed loop's conditioning
+        ft = model_tolerances(lin, g, f["model"])
+        assert np.min(-lam.real / np.abs(lam)) >= f["min_damping"] - 1e-6 - ft.min_damping
         assert np.max(np.abs(static_sensitivity(lin, g))) == pytest.approx(f["floor"], rel=1e-9)
         lo, hi = f["bracket"]
         assert lo < hi <= lo * (1 + f["rel_tol"]) and f["floor"] <= hi * (1 + 1e-6)
@@ -406,7 +413,8 @@ def test_committed_robustness_numbers_still_hold(paper_rig):
         rig = mr.rig_of(paper_rig, row)
         lin = linearise(operating_point(rig))
         m = metrics(lin, g, row["model"])
-        assert m["decay_rate_1_s"] == pytest.approx(row["decay_rate_1_s"], rel=1e-6)
+        ft = model_tolerances(lin, g, row["model"])        # a near-multiple pole: see the tuned designs' test
+        assert m["decay_rate_1_s"] == pytest.approx(row["decay_rate_1_s"], rel=1e-9, abs=ft.decay_rate)
         assert m["static_sensitivity"] == pytest.approx(row["static_sensitivity"], rel=1e-9)
         assert noise_angle_rms(rig, g)["value_rad"] == pytest.approx(row["noise_angle_rms_rad"], rel=1e-6)
         if row["margins"]["disk_margin"] is None:

@@ -143,6 +143,7 @@ def test_discrete_rows_use_each_designs_tau(tmp_path):
         assert rx._g(r["decay_difference_1_s"], ".3g") in md
 
 
+@pytest.mark.slow      # ~12 s
 def test_committed_independent_check_still_holds():
     """results/sun2018/survival.json, "independent check": tuner's limit of the worst sensor case at the committed
     phases and step is reproduced exactly, and so is every committed diagnosis of a disagreement (the runs at the

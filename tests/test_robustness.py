@@ -144,3 +144,37 @@ def test_gain_margins_are_none_where_no_bound_exists():
     # L = 2/(s − 1): stable iff 2k > 1, so k > 1/2 (lower margin 0.5) and no upper bound
     lo, hi = gain_margins(np.array([0.0, 2.0]), np.array([1.0, -1.0]))
     assert lo == pytest.approx(0.5, rel=1e-9) and hi is None
+
+
+def test_discrete_phase_margin_is_every_crossovers_smallest_by_an_independent_dense_grid(paper_rig):
+    """The sampled loop's phase margin against an independent computation: the loop's own matrices evaluated with
+    numpy on a dense grid (600k points), every crossing of |L| = 1, the margin of smallest magnitude. The designs
+    have two crossovers, one where |L| barely exceeds 1 (python-control's interpolating `frd` margins missed or
+    invented such crossovers, and moved them with the BLAS kernel)."""
+    import math
+
+    from tuner.analysis.robustness import discrete_margins
+    from tuner.model import discrete as sampled
+    from tuner.model.closed_loop import Gains
+    from tuner.model.plant import linearise, operating_point
+
+    lin = linearise(operating_point(paper_rig))
+    for gv in ([-3432.92238753, -33.4092625881, 4226.06267578, 37.0045455652],
+               [-3372.39149806, -36.9985059132, 4125.44280825, 40.1910389794]):
+        g = Gains.from_vector(gv)
+        L = sampled.loop_statespace(lin, g)
+        A, B, C, D = (np.asarray(x, float) for x in (L.A, L.B, L.C, L.D))
+        T = L.dt
+        w = np.concatenate([np.logspace(-4, 3, 400000), np.linspace(1000, math.pi / T, 200000)])
+        z = np.exp(1j * w * T)
+        n = A.shape[0]
+        Lw = np.concatenate([(C @ np.linalg.solve(zc[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(zc), n, 1))))
+                             [:, 0, 0] + D[0, 0] for zc in np.array_split(z, 24)])
+        gap = np.abs(Lw) - 1
+        idx = np.flatnonzero(np.sign(gap[:-1]) * np.sign(gap[1:]) < 0)
+        pms = [(math.degrees(math.atan2(Lw[i].imag, Lw[i].real)) + 180) % 360 for i in idx]
+        pms = [p - 360 if p > 180 else p for p in pms]
+        want = min(pms, key=abs)
+        got = discrete_margins(lin, g)
+        assert got["phase_margin_deg"] == pytest.approx(want, abs=0.05)
+        assert got["crossover_rad_s"] == pytest.approx(w[idx[pms.index(want)]], rel=1e-3)

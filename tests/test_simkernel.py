@@ -301,6 +301,7 @@ def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
     assert run(ready) == "False"
 
 
+@pytest.mark.slow      # ~14 s
 def test_a_trial_does_not_depend_on_the_trials_beside_it(paper_rig):
     """The law has no BLAS call: a trial's run is the same alone or among others, on either engine.
 

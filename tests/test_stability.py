@@ -38,7 +38,7 @@ def _symbolic_ideal_poly(n):
     return s, a, g, b, kp, kd, sp.Poly(sp.expand(p), s)
 
 
-@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("n", [1, 2, pytest.param(3, marks=pytest.mark.slow)])   # n = 3: ~14 s of sympy
 def test_product_formula_matches_symbolic_determinant(n):
     s, a, g, b, kp, kd, P = _symbolic_ideal_poly(n)
     D = [s ** 2 + g[j] * s - a[j] for j in range(n)]

@@ -271,6 +271,7 @@ def test_a_separately_started_scheduler_and_two_workers_give_the_serial_table(tm
         assert [r["decay_rate_1_s"] for r in rows] == [None if math.isnan(x) else x for x in serial["decay_rate_1_s"]]
 
 
+@pytest.mark.slow      # ~12 s
 def test_the_local_cluster_gives_the_serial_table(tmp_path):
     path = _tiny(tmp_path)
     import pandas as pd
@@ -409,10 +410,13 @@ def test_import_tuner_loads_no_dask_and_run_study_is_public():
 
 
 @pytest.mark.slow
+@pytest.mark.pinned
 @pytest.mark.parametrize("where", ["local_cluster", "separate_scheduler"])
 def test_the_committed_paper_rig_study_is_reproduced(tmp_path, where):
     """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers and against a
-    separately started scheduler with 2 workers (about a minute each): every value but the timing."""
+    separately started scheduler with 2 workers (about a minute each): every value but the timing. Compared
+    exactly, so with the pinned releases only: its survival columns are chaotic in the design, which another
+    release's NLP moves in the last digits (docs/reproducibility.md)."""
     import pandas as pd
     study_dir = ROOT / "results" / "studies" / "paper-rig"
     committed = pd.read_parquet(study_dir / "table" / "results.parquet")

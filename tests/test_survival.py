@@ -428,3 +428,23 @@ def test_the_envelope_runs_at_the_integration_step_it_is_given(paper_rig, monkey
     assert seen == [3]
     with pytest.raises(SurvivalInputError):
         survival_envelope(paper_rig, REFERENCE, kinds=("sensor",), substeps=0)
+
+
+def test_a_design_that_fails_at_rest_is_not_bisected(capsys):
+    """No number means nothing: a design whose rest runs (no disturbance) already fail gets a status, every magnitude
+    0 and the mode 'fails at rest', in one round, instead of a limit bisected down to ~1e-36 m; the shipped design
+    is bracketed as before."""
+    from pathlib import Path
+
+    from tuner.cli import main
+
+    params = str(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    g = "-1626.407191770122,-18.96537387153522,2153.5605324321427,21.98518810791598"     # damping-decay20
+    assert main(["survive", params, "--gains", g, "--kinds", "sensor", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["status"] == "fails_at_rest" and rep["rounds"] == 1
+    assert all(e["max_magnitude"] == 0 and e["failing_magnitude"] == 0 and e["fails_at_rest"] for e in rep["envelope"])
+    shipped = str(Path(__file__).resolve().parents[1] / "results" / "sun2018" / "controller.yaml")
+    assert main(["survive", params, "--controller", shipped, "--kinds", "sensor", "--tolerance", "0.2", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["status"] == "bracketed" and all(e["max_magnitude"] > 1e-6 for e in rep["envelope"])

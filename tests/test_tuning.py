@@ -217,7 +217,7 @@ def test_tune_cli_json_and_out(tmp_path, capsys):
     assert code == 0 and rep["status"] == "optimal"
     for key in ("status", "gains", "decay_rate", "min_damping", "poles", "static_sensitivity"):
         assert key in rep
-    assert len(rep["gains"]) == 4 and out.exists() and "tuner-gains/1" in out.read_text()
+    assert len(rep["gains"]) == 4 and out.exists() and "tuner-gains/2" in out.read_text()   # the design
     code = main(["check", str(PROBLEMS / "sun2018-decay.yaml"), str(out), "--json"])
     assert json.loads(capsys.readouterr().out)["stable"] is True
 

@@ -10,6 +10,8 @@ Typical use from a notebook::
     res = tuner.tune(tuner.problem_from_rig(rig))              # imports the tuning stage on first use
     sim = tuner.simulate(rig, tuner.controller_config(rig, res.gains), duration_s=1.0)
     content = tuner.build_export(rig, res.gains)               # tuner.export is the module
+    design = res.design                                        # gains + the τ they were tuned with + prefilter
+    rig_d = design.apply(rig)                                  # the rig that runs the design
 
 The stages, in pipeline order (each folder's ``__init__`` says what it holds): :mod:`tuner.model`
 (rig, operating point, linear model, closed-loop polynomial), :mod:`tuner.analysis` (stability,
@@ -23,10 +25,11 @@ from __future__ import annotations
 from .analysis.stability import analyse, classify
 from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
 from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+from .model.design import Design
+from .model.gainsfile import dump_design, load_design
 from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
 from .model.rig import Rig, load_rig, rig_from_mapping
-
-__version__ = "0.1.0"
+from .provenance import __version__
 
 _LAZY_NAMES = ("tune", "problem_from_rig", "TuningProblem", "TuningResult", "simulate", "controller_config",
                 "monte_carlo", "Step", "validate_design", "survival_envelope", "build_export", "write_export",
@@ -35,7 +38,8 @@ _LAZY_NAMES = ("tune", "problem_from_rig", "TuningProblem", "TuningResult", "sim
 __all__ = [
     "GainsError", "ParameterError", "TunerError", "TunerInputError", "UncontrollableError",
     "Rig", "load_rig", "rig_from_mapping", "LinearModel", "OperatingPoint", "equilibrium_gaps", "linearise",
-    "operating_point", "Gains", "analyse", "classify", "closed_loop_basis", "closed_loop_matrix", "parse_gains",
+    "operating_point", "Gains", "Design", "load_design", "dump_design", "analyse", "classify", "closed_loop_basis",
+    "closed_loop_matrix", "parse_gains",
     "model", "__version__", *_LAZY_NAMES,
 ]
 

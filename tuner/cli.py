@@ -101,6 +101,9 @@ def _print_check(rep: dict) -> None:
     for re_, im in rep["poles"]:
         print(f"  {re_:>14.6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     print(f"spectral abscissa: {rep['spectral_abscissa']:.6g} 1/s;  minimum damping ratio: {rep['min_damping']:.4f}")
+    if rep.get("derivative_filter_s") is not None:
+        print(f"design: derivative filter τ = {rep['derivative_filter_s'] * 1e3:.4g} ms, reference prefilter "
+              f"τ_r = {rep['reference_filter_s'] * 1e3:.4g} ms; from {rep['design_source']}")
     m = rep.get("margins") or {}
     if m.get("disk_margin") is not None:
         gl, gh = m["gain_margin"]
@@ -269,7 +272,8 @@ def _print_tune(rep: dict) -> None:
     elif sim:
         print(f"nonlinear simulation: NOT RUN — {sim['reason']}")
     if rep.get("out"):
-        print(f"gains written to {rep['out']}")
+        print(f"design written to {rep['out']} ({rep.get('out_format', 'tuner-gains/2')}: the gains, the derivative "
+              f"filter τ and the reference prefilter)")
 
 
 def _count(items) -> list[tuple[str, int]]:
@@ -344,6 +348,8 @@ def _survive_value(x, unit):
 def _print_survive(rep: dict) -> None:
     print(f"rig {rep['rig']}: survival envelope of {rep['controller']['source']} (tolerance {rep['tolerance']:.0%}, "
           f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
+    if rep.get("status") == "fails_at_rest":
+        print("  the design loses a ball at rest, with no disturbance: no magnitude is survivable (not bisected)")
     print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'survives':>12}{'linear pred.':>14}  failure beyond (bound by)")
     for e in rep["envelope"]:
         print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{_survive_value(e['max_magnitude'], e['unit']):>12}"
@@ -362,13 +368,18 @@ def _add_design_source(parser, params_help: str) -> None:
     """PARAMS and the design to run (--gains or --controller) of simulate, validate and survive."""
     parser.add_argument("params", metavar="PARAMS", help=params_help)
     parser.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    parser.add_argument("--controller", metavar="FILE", help="gains file, or exported controller file: that file "
+    parser.add_argument("--controller", metavar="FILE", help="gains file (a tuner-gains/2 file runs with its own "
+                        "derivative filter τ and reference prefilter), or exported controller file: that file "
                         "then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after the "
                         "checks of tuner verify --params (a mismatch is refused, exit 2)")
+    _add_derivative_filter_option(parser)
+
+
+def _add_derivative_filter_option(parser) -> None:
     parser.add_argument("--derivative-filter", type=float, metavar="S",
                         help="with --gains: the derivative filter time constant τ in s (default: the parameter "
                              "file's controller.derivative_filter_s), e.g. the τ that tune --objective survive "
-                             "reported with the gains")
+                             "reported with the gains (a tuner-gains/2 file from tune --out carries it)")
 
 
 def _add_study_parser(sub) -> None:
@@ -471,8 +482,11 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Routh–Hurwitz verdict, each condition, the poles and what would have to change. "
                        "Exit 0 whether or not the gains are stable.")
     c.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md)")
+    c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): "
+                   "a tuner-gains/2 file is a whole design (gains, derivative filter τ, reference prefilter), checked "
+                   "with its own τ")
     c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    _add_derivative_filter_option(c)
     c.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None,
                    help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
                    "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference "
@@ -497,7 +511,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
     r.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     r.add_argument("--mark", metavar="GAINS_FILE", action="append",
-                   help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains")
+                   help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains; a design "
+                        "(tuner-gains/2) whose τ differs from the parameter file's is marked with its τ, and "
+                        "its own verdict on that τ is reported")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     t = sub.add_parser("tune", help="optimise the gains (CasADi/IPOPT, CVXPY/Clarabel)",
                        description="Search the stabilising region for the best damping and decay. Exit 0 when a "
@@ -544,7 +560,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s of the whole search (default "
                    "120): it ends the multi-start and, through IPOPT's own wall-time limit, each solve; status "
                    "time_limit when it ran out before a verified design")
-    t.add_argument("--out", metavar="FILE", help="write the tuned gains as a gains file (YAML), atomically")
+    t.add_argument("--out", metavar="FILE", help="write the tuned design as a gains file (YAML, tuner-gains/2: the "
+                   "gains, the derivative filter τ they were tuned with, the reference prefilter), atomically")
     t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
     t.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     t.add_argument("--no-simulate", action="store_true",
@@ -579,8 +596,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "atomically, with every check's criterion and value. Exit 3 and nothing written when the gains "
                        "are unstable or a check fails (unless --allow-failed-validation).")
     e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML)")
+    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): a "
+                   "tuner-gains/2 file's τ and prefilter are validated and written into the controller file")
     e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    _add_derivative_filter_option(e)
     e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
     e.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     e.add_argument("--timestamp", default="unspecified",
@@ -648,7 +667,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = reports.model_report(args.params, args.at)
             print(_json(rep)) if args.json else _print_model(rep)
         elif args.command == "check":
-            rep = reports.check_report(args.params, args.gains, args.gains_file, args.model, args.at)
+            rep = reports.check_report(args.params, args.gains, args.gains_file, args.model, args.at,
+                                       derivative_filter=args.derivative_filter)
             print(_json(rep)) if args.json else _print_check(rep)
         elif args.command == "tune":
             rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),

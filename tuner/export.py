@@ -182,9 +182,9 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     (levitated fraction ≥ ``min_levitated_fraction``). When a check fails the export is refused
     unless ``allow_failed_validation``; the file then records ``validation.forced: true``.
     """
-    from . import __version__
     from .analysis.stability import analyse
     from .model.plant import linearise, operating_point
+    from .provenance import provenance
     from .sim.simulate import controller_config, monte_carlo
     from .sim.validation import validate_design
 
@@ -240,7 +240,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
             "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k])",
             "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
         ],
-        "provenance": {"tool": "tuner", "tool_version": __version__, "timestamp": timestamp,
+        "provenance": {**provenance(), "timestamp": timestamp,
                        "objective_and_constraints": spec or {"note": "gains given by the user"}},
         "validation": {
             "passed": not failed, "forced": bool(failed),
@@ -486,6 +486,45 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
         reasons.append(f"{path} is {got!r}, the parameter file gives {want!r}")
 
 
+#: the largest componentwise backward error of the file's re-check polynomial at its gains (relative to the
+#: magnitude of the terms summed, |p0| + |K|·|Q|, coefficient by coefficient) that still counts as the one the
+#: parameter file determines. Another BLAS kernel gives about 5e-12 on the paper's rig (the entries of Q
+#: themselves differ by up to 2e-8 relative: they are differences of nearly equal terms of an expm).
+RECHECK_BACKWARD_ERROR = 1e-8
+
+
+def _compare_recheck(got, want: dict, K: np.ndarray, reasons: list[str]) -> None:
+    """``stability_recheck`` against the one rebuilt from the parameter file: the same model and margin, and
+    p0, Q equal up to :data:`RECHECK_BACKWARD_ERROR` in the backward-error sense at the file's gains."""
+    path = "stability_recheck"
+    if not isinstance(got, dict):
+        reasons.append(f"{path} is not a mapping; the parameter file determines it")
+        return
+    _compare({k: v for k, v in got.items() if k not in ("p0", "Q")},
+             {k: v for k, v in want.items() if k not in ("p0", "Q")}, path, reasons)
+    p0w, Qw = np.asarray(want["p0"], float), np.asarray(want["Q"], float)
+    try:
+        p0g, Qg = np.asarray(got.get("p0"), float), np.asarray(got.get("Q"), float)
+    except (TypeError, ValueError):
+        reasons.append(f"{path}.p0/Q are not arrays of numbers; the parameter file determines them")
+        return
+    for name, g, w in (("p0", p0g, p0w), ("Q", Qg, Qw)):
+        if g.shape != w.shape:
+            reasons.append(f"{path}.{name} has shape {g.shape}, the parameter file gives {w.shape}")
+            return
+    scale = np.abs(p0w) + np.abs(K) @ np.abs(Qw)          # the magnitude of the terms of each coefficient
+    for name, g, w, err in (("p0", p0g, p0w, np.abs(p0g - p0w) / scale),
+                            ("Q", Qg, Qw, np.abs(K)[:, None] * np.abs(Qg - Qw) / scale[None, :])):
+        bad = ~(err <= RECHECK_BACKWARD_ERROR)
+        if bad.any():
+            i = tuple(int(x) for x in np.argwhere(bad)[0])
+            idx = "".join(f"[{x}]" for x in i)
+            reasons.append(f"{path}.{name}{idx} is {float(g[i])!r}, the parameter file gives {float(w[i])!r} "
+                           f"(backward error {float(err[i]):.3g} at the file's gains, allowed "
+                           f"{RECHECK_BACKWARD_ERROR:g}" + (f"; {int(bad.sum())} entries differ)" if bad.sum() > 1
+                                                             else ")"))
+
+
 def _discrete_recheck(c: np.ndarray, sample_time_s: float, margin: float) -> str | None:
     """Why the w-polynomial c of the sampled loop is not stable with the margin (None: it is)."""
     if not (sample_time_s > 0 and 0 <= margin < 1):
@@ -543,8 +582,10 @@ def check_against_rig(content: dict, rig) -> list[str]:
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
     if "reference_filter" not in content and want["reference_filter"]["time_constant_s"] == 0:
         del want["reference_filter"]          # a file from before 1.2 runs no prefilter: right for a rig without one
+    recheck = want.pop("stability_recheck")
     for key, w in want.items():
         _compare(content.get(key), w, key, reasons)
+    _compare_recheck(content.get("stability_recheck"), recheck, gains.vector, reasons)
     from .model.closed_loop import closed_loop_basis
     from .model.plant import linearise, operating_point
 
@@ -565,25 +606,29 @@ def check_against_rig(content: dict, rig) -> list[str]:
 
 
 def _with_file_filter(rig, content):
-    """The rig with the file's derivative filter τ when the file declares it tuned (else the rig's own).
+    """The rig with the file's derivative filter τ and reference prefilter τ_r where the file declares them part
+    of the design (else the rig's own).
 
     ``tune --objective survive`` tunes τ with the gains; its export records the τ in
-    ``provenance.objective_and_constraints.derivative_filter_s``. Any other τ than the parameter file's is
-    compared against the parameter file (and refused).
+    ``provenance.objective_and_constraints.derivative_filter_s``, and the export of a design
+    (``tuner-gains/2``) records its τ and τ_r there the same way (``reference_filter_s``). Any other τ or τ_r
+    than the parameter file's is compared against the parameter file (and refused).
     """
-    try:
-        tau = float(content["derivative_filter"]["time_constant_s"])
-        declared = float(content["provenance"]["objective_and_constraints"]["derivative_filter_s"])
-    except (KeyError, TypeError, ValueError):
-        return rig
-    if not (math.isfinite(tau) and tau > 0 and tau == declared) or tau == rig.controller.derivative_filter_s:
-        return rig
-    return rig.with_derivative_filter(tau)
+    for section, key in (("derivative_filter", "derivative_filter_s"), ("reference_filter", "reference_filter_s")):
+        try:
+            tau = float(content[section]["time_constant_s"])
+            declared = float(content["provenance"]["objective_and_constraints"][key])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if math.isfinite(tau) and tau >= 0 and tau == declared:
+            rig = rig.with_derivative_filter(tau) if section == "derivative_filter" else rig.with_reference_filter(tau)
+    return rig
 
 
 def _check_validation_figures(v, lin, gains) -> list[str]:
     """The validation's eigenvalue figures (model, decay, damping, poles), recomputed from the rig and the
     file's gains. The simulation and Monte Carlo records are not re-run here (that is `tuner validate`)."""
+    from .analysis.conditioning import model_tolerances, within
     from .analysis.stability import analyse
 
     if not isinstance(v, dict):
@@ -591,23 +636,25 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
     if v.get("model") not in ("full", "discrete"):
         return [f"validation.model is {v.get('model')!r}; the export checks the discrete (before it: the full) model"]
     rep = analyse(lin, gains, v["model"])
-    want = {"decay_rate_1_s": -rep.spectral_abscissa, "min_damping": rep.min_damping}
+    tol = model_tolerances(lin, gains, v["model"])
+    want = {"decay_rate_1_s": (-rep.spectral_abscissa, tol.decay_rate), "min_damping": (rep.min_damping,
+                                                                                        tol.min_damping)}
     out = []
-    for key, w in want.items():
+    for key, (w, t) in want.items():
         try:
-            ok = math.isclose(float(v.get(key)), w, rel_tol=1e-9, abs_tol=1e-12)
+            ok = abs(float(v.get(key)) - w) <= t
         except (TypeError, ValueError):
             ok = False
         if not ok:
             out.append(f"validation.{key} is {v.get(key)!r}; recomputed from the parameter file and the file's "
-                       f"gains: {w:.12g}")
+                       f"gains: {w:.12g} (tolerance {t:.3g}, from the conditioning of the closed loop)")
     try:
-        got = np.sort_complex(np.array([complex(re, im) for re, im in v.get("poles_1_s")]))
-        same = got.shape == rep.poles.shape and np.allclose(got, np.sort_complex(rep.poles), rtol=1e-9, atol=1e-9)
+        same, _ = within(np.array([complex(re, im) for re, im in v.get("poles_1_s")]), tol)
     except (TypeError, ValueError):
         same = False
     if not same:
-        out.append("validation.poles_1_s differ from the poles recomputed from the parameter file and the file's gains")
+        out.append("validation.poles_1_s differ from the poles recomputed from the parameter file and the file's gains "
+                   "(beyond each pole's tolerance from the conditioning of the closed loop)")
     return out
 
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import warnings
 
 import numpy as np
 
@@ -267,8 +266,8 @@ def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int =
 
 
 def discrete_margins(lin: LinearModel, gains) -> dict:
-    """Loop margins of the sampled loop from python-control (``stability_margins``, ``disk_margins``)."""
-    import control
+    """Loop margins of the sampled loop: its state-space response on a fixed grid (python-control evaluates it), the
+    phase margin from every crossover (:func:`_phase_margin`), the gain margins from the w-polynomial."""
 
     from ..model import discrete as sampled
     from .stability import analyse_discrete
@@ -284,17 +283,46 @@ def discrete_margins(lin: LinearModel, gains) -> dict:
     Lw = np.ravel(resp)
     S = 1 / (1 + Lw)
     Tc = Lw * S
-    with warnings.catch_warnings():     # its tf conversion of a fast-sampled loop warns; frd is used
-        warnings.simplefilter("ignore")
-        gm, pm, _, wpc, wgc, _ = control.stability_margins(L, method="frd")
+    wx = np.logspace(-3, math.log10(w[-1]), 20000)      # the low frequencies, which the linear grid spaces coarsely
+    pm, wgc = _phase_margin(L, np.union1d(wx, w))
     # gain margins as the factors (low, high) on L for which the loop stays stable (Jury/Routh on the basis)
     basis = sampled.discrete_basis(lin)
     num = np.asarray(gains.vector, float) @ basis.Q
     lo, hi = gain_margins(num, basis.p0.copy())
-    pm = None if not np.isfinite(pm) else float(pm)
     return {"disk_margin": float(2 / np.max(np.abs(S - Tc))), "sensitivity_peak": float(np.max(np.abs(S))),
-            "phase_margin_deg": pm, "crossover_rad_s": None if not np.isfinite(wgc) else float(wgc),
+            "phase_margin_deg": pm, "crossover_rad_s": wgc,
             "delay_margin_s": None if pm is None or not wgc else float(math.radians(pm % 360.0) / wgc),
             "gain_margin": [lo, hi],
             "loop": "sampled loop broken at the command (python-control, dt = sample time); gain margins are factors "
-                    "on L"}
+                    "on L; the phase margin is the smallest in magnitude over every crossover |L| = 1 up to pi/T"}
+
+
+def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None]:
+    """(phase margin [deg], its crossover [rad/s]) of the discrete loop ``L``: every crossing of |L| = 1 on the grid
+    ``w``, refined by Brent's method on the state-space response; the margin of smallest magnitude, as
+    python-control defines it.
+
+    Not python-control's ``stability_margins(method="frd")``: it interpolates on a grid it derives from the poles,
+    so that another BLAS kernel moved a crossover from 103 to 58 rad/s and the margin from 4.9 to -2.2 deg for a
+    loop whose |L| only touches 1 near 44 rad/s. Here the grid is fixed and each crossover is a root of the
+    response itself.
+    """
+    from scipy.optimize import brentq
+
+    T = L.dt
+    f = lambda x: float(abs(complex(np.ravel(L(np.exp(1j * x * T)))[0]))) - 1.0
+    g = np.abs(np.ravel(L(np.exp(1j * w * T)))) - 1.0
+    best = None
+    for i in np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0):
+        wc = brentq(f, float(w[i]), float(w[i + 1]), xtol=1e-12, rtol=1e-14)
+        pm = _pm_at(L, wc)
+        if best is None or abs(pm) < abs(best[0]):
+            best = (pm, wc)
+    return (None, None) if best is None else (float(best[0]), float(best[1]))
+
+
+def _pm_at(L, wc: float) -> float:
+    """Phase margin [deg] at the crossover ``wc``: 180° + ∠L, wrapped to (−180°, 180°]."""
+    v = complex(np.ravel(L(np.exp(1j * wc * L.dt)))[0])
+    pm = (math.degrees(math.atan2(v.imag, v.real)) + 180.0) % 360.0
+    return pm - 360.0 if pm > 180.0 else pm

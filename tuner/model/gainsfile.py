@@ -1,12 +1,18 @@
-"""Gains files: a YAML mapping of ball names to PD gains, units in the key names.
+"""Gains files: a YAML mapping of ball names to PD gains, units in the key names; version 2 holds a design.
 
 Format (``docs/gains-file.md``)::
 
-    format: tuner-gains/1          # required
+    format: tuner-gains/2          # required: tuner-gains/1 (gains only) or tuner-gains/2 (a design)
     rig: sun2018                   # optional; when present it must be the rig's name
     gains:                         # one entry per ball of the rig, any order
       left:  {kp_rad_per_m: -91745.97, kd_rad_s_per_m: -1326.62}
       right: {kp_rad_per_m: 117989.58, kd_rad_s_per_m: 1601.62}
+    derivative_filter_s: 0.00345   # version 2, optional: τ of s/(τs + 1); absent: the parameter file's
+    reference_filter_s: 0.02       # version 2, optional: τ_r of the reference prefilter; absent: the file's
+
+:func:`load_design` reads either version into a :class:`~tuner.model.design.Design` (a version-1 file,
+or an absent key: the parameter file's own time constant); :func:`load_gains` returns its gains only.
+:func:`dump_design` writes version 2 (``tune --out``), :func:`dump_gains` version 1.
 """
 from __future__ import annotations
 
@@ -19,23 +25,44 @@ import yaml
 
 from ..errors import GainsError, TunerInputError
 from .closed_loop import Gains
+from .design import TIME_CONSTANT_KEYS, Design, check_time_constant
 from .rig import Rig, read_yaml
 
-__all__ = ["GAINS_FORMAT", "load_gains", "gains_from_mapping", "dump_gains"]
+__all__ = ["GAINS_FORMAT", "DESIGN_FORMAT", "FORMATS", "load_gains", "load_design", "gains_from_mapping",
+           "design_from_mapping", "dump_gains", "dump_design"]
 
 GAINS_FORMAT = "tuner-gains/1"
+DESIGN_FORMAT = "tuner-gains/2"
+#: the versions this reader reads
+FORMATS = (GAINS_FORMAT, DESIGN_FORMAT)
 _KEYS = ("kp_rad_per_m", "kd_rad_s_per_m")
+_TOP = {GAINS_FORMAT: ("format", "rig", "gains"), DESIGN_FORMAT: ("format", "rig", "gains", *TIME_CONSTANT_KEYS)}
 
 
 def gains_from_mapping(data: Any, rig: Rig, source: str = "api") -> Gains:
-    """Validate a parsed gains mapping against the rig's ball names."""
+    """Validate a parsed gains mapping (either version) against the rig's ball names; its gains only."""
+    return design_from_mapping(data, rig, source).gains
+
+
+def design_from_mapping(data: Any, rig: Rig, source: str = "api") -> Design:
+    """Validate a parsed gains mapping (``tuner-gains/1`` or ``/2``) against the rig; the design it holds.
+
+    A version-1 mapping, or a version-2 one without ``derivative_filter_s`` / ``reference_filter_s``,
+    leaves that time constant None: the parameter file's own.
+    """
     if not isinstance(data, dict):
         raise GainsError(source, "top level", "must be a mapping", type(data).__name__)
-    unknown = set(data) - {"format", "rig", "gains"}
+    fmt = data.get("format")
+    if not isinstance(fmt, str) or fmt not in FORMATS:
+        raise GainsError(source, "format", f"must be one of {', '.join(repr(f) for f in FORMATS)}", fmt)
+    allowed = _TOP[fmt]
+    unknown = set(data) - set(allowed)
     if unknown:
-        raise GainsError(source, sorted(unknown)[0], "is not a known key (format, rig, gains)", show_value=False)
-    if data.get("format") != GAINS_FORMAT:
-        raise GainsError(source, "format", f"must be {GAINS_FORMAT!r}", data.get("format"))
+        key = sorted(map(str, unknown))[0]
+        extra = " (derivative_filter_s and reference_filter_s need format tuner-gains/2)" \
+            if fmt == GAINS_FORMAT and key in TIME_CONSTANT_KEYS else ""
+        raise GainsError(source, key, f"is not a known key of {fmt} ({', '.join(allowed)}){extra}",
+                         show_value=False)
     if "rig" in data and data["rig"] != rig.name:
         raise GainsError(source, "rig", f"is {data['rig']!r}: the gains were made for another rig than "
                          f"{rig.name!r} (the parameter file's name)", show_value=False)
@@ -61,16 +88,24 @@ def gains_from_mapping(data: Any, rig: Rig, source: str = "api") -> Gains:
             vals.append(float(v))
         kp.append(vals[0])
         kd.append(vals[1])
-    return Gains(kp=tuple(kp), kd=tuple(kd))
+    taus = {k: check_time_constant(data[k], k, source) for k in TIME_CONSTANT_KEYS if k in data}
+    design = Design(Gains(kp=tuple(kp), kd=tuple(kd)), **taus)
+    design.check_rig(rig, source)
+    return design
 
 
-def load_gains(path: str | Path, rig: Rig) -> Gains:
-    """Read a gains file; raise :class:`GainsError` naming the file and key on any problem."""
+def load_design(path: str | Path, rig: Rig) -> Design:
+    """Read a gains file (either version) as a design; raise :class:`GainsError` naming the file and key."""
     try:
         data = read_yaml(path)
     except TunerInputError as exc:      # the YAML reader's error, re-typed for a gains file from its fields
         raise GainsError(str(path), exc.key, exc.rule, exc.value, show_value=False) from None
-    return gains_from_mapping(data, rig, source=str(path))
+    return design_from_mapping(data, rig, source=str(path))
+
+
+def load_gains(path: str | Path, rig: Rig) -> Gains:
+    """The gains of a gains file (either version), without its time constants: :func:`load_design` for those."""
+    return load_design(path, rig).gains
 
 
 class _Dumper(yaml.SafeDumper):
@@ -87,10 +122,29 @@ def _str(dumper: yaml.SafeDumper, text: str):
 _Dumper.add_representer(str, _str)
 
 
+def _gains_entries(gains: Gains, rig: Rig) -> dict:
+    return {n: {"kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d)}
+            for n, p, d in zip(rig.ball_names, gains.kp, gains.kd)}
+
+
+def _dump(data: dict, header: str) -> str:
+    return header + yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=None, allow_unicode=True,
+                              width=10 ** 6)
+
+
 def dump_gains(gains: Gains, rig: Rig) -> str:
-    """YAML text of a gains file for ``rig`` (a YAML emitter: valid for any ball or rig name)."""
-    data = {"format": GAINS_FORMAT, "rig": rig.name,
-            "gains": {n: {"kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d)}
-                      for n, p, d in zip(rig.ball_names, gains.kp, gains.kd)}}
-    return "# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m\n" + yaml.dump(
-        data, Dumper=_Dumper, sort_keys=False, default_flow_style=None, allow_unicode=True, width=10 ** 6)
+    """YAML text of a ``tuner-gains/1`` file (gains only) for ``rig`` (a YAML emitter: valid for any name)."""
+    data = {"format": GAINS_FORMAT, "rig": rig.name, "gains": _gains_entries(gains, rig)}
+    return _dump(data, "# tuner gains file (docs/gains-file.md); kp in rad/m, kd in rad*s/m\n")
+
+
+def dump_design(design: Design, rig: Rig) -> str:
+    """YAML text of a ``tuner-gains/2`` file: the design's gains and its time constants, written out (a None
+    one as ``rig``'s own value; a rig without a controller section has none to write). ``tune --out`` writes it."""
+    d = design.resolved(rig)
+    data: dict = {"format": DESIGN_FORMAT, "rig": rig.name, "gains": _gains_entries(d.gains, rig)}
+    for key in TIME_CONSTANT_KEYS:
+        if getattr(d, key) is not None:
+            data[key] = float(getattr(d, key))
+    return _dump(data, "# tuner design file (docs/gains-file.md); kp in rad/m, kd in rad*s/m, derivative filter "
+                       "and reference prefilter time constants in s\n")

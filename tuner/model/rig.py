@@ -201,6 +201,17 @@ class Rig:
         return dataclasses.replace(self, controller=dataclasses.replace(self.controller,
                                                                         derivative_filter_s=float(tau_s)))
 
+    def with_reference_filter(self, tau_r_s: float | None) -> Rig:
+        """A copy whose controller runs the reference prefilter τ_r = ``tau_r_s`` [s] (None: this rig).
+
+        The prefilter is part of a design (:class:`tuner.model.design.Design`, a ``tuner-gains/2`` file),
+        as the derivative filter is (:meth:`with_derivative_filter`).
+        """
+        if tau_r_s is None or self.controller is None or float(tau_r_s) == self.controller.reference_filter_s:
+            return self
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller,
+                                                                        reference_filter_s=float(tau_r_s)))
+
     def perturbed(self, mass=1.0, force_constant=1.0, gap_compensation=1.0, theta0=1.0) -> Rig:
         """A copy with every ball's mass, k_j, Δd_j and θ0 multiplied by the given factors.
 

@@ -7,7 +7,8 @@ the library's ``progress=`` keywords (the CLI passes its terminal reporter).
 
 Exports: :func:`model_report`, :func:`check_report`, :func:`tune_report`, :func:`simulate_report`,
 :func:`validate_report`, :func:`survive_report`, :func:`export_report`, :func:`verify_report`,
-:func:`check_outputs`.
+:func:`check_outputs`; :func:`design_arg` (the design a command takes), :func:`out_text` (what ``tune --out``
+writes) and :func:`build_design_export` (the export of a design, for ``tune --export`` and ``export``).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 from ..errors import TunerInputError
 
 __all__ = ["model_report", "check_report", "tune_report", "simulate_report", "validate_report", "survive_report",
-           "export_report", "verify_report", "check_outputs"]
+           "export_report", "verify_report", "check_outputs", "design_arg", "out_text", "build_design_export"]
 
 
 def _finite(x):
@@ -73,29 +74,81 @@ def model_report(path: str, at: str) -> dict:
     return out
 
 
-def _load_gains_arg(args, rig):
-    from ..model.closed_loop import parse_gains
-    from ..model.gainsfile import load_gains
+def _cli_derivative_filter(tau, rig) -> float:
+    """The value of ``--derivative-filter`` (with ``--gains``): a finite τ >= 0 s, for a rig with a controller."""
+    if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
+        raise TunerInputError("--derivative-filter", "derivative_filter", "must be a finite time constant >= 0 s",
+                              tau)
+    if rig.controller is None:
+        raise TunerInputError(rig.source, "controller", "is required for --derivative-filter", show_value=False)
+    return float(tau)
 
+
+def _design_from_gains_option(text: str, tau, rig):
+    """The design of ``--gains`` (the parameter file's time constants, or ``--derivative-filter``'s τ) and
+    where it came from."""
+    from ..model.closed_loop import parse_gains
+    from ..model.design import Design
+
+    gains = parse_gains(text, rig.n_balls)
+    if tau is None:
+        return Design(gains), "--gains"
+    tau = _cli_derivative_filter(tau, rig)
+    return Design(gains, derivative_filter_s=tau), f"--gains with --derivative-filter {tau:g} s"
+
+
+def _design_file_source(path, design) -> str:
+    """How a gains file's design is named in a report: the file, and the time constants it carries."""
+    names = (("derivative_filter_s", "derivative filter τ"), ("reference_filter_s", "reference prefilter τ_r"))
+    own = [what for key, what in names if getattr(design, key) is not None]
+    return f"gains file {path}" + (f" (its own {' and '.join(own)})" if own else "")
+
+
+def design_arg(args, rig):
+    """(design, what it came from) of a command taking ``--gains`` [``--derivative-filter``] or a GAINS_FILE.
+
+    A gains file (``tuner-gains/1`` or ``/2``, :func:`tuner.model.gainsfile.load_design`) is the whole design;
+    ``--gains`` keeps the parameter file's time constants unless ``--derivative-filter`` gives τ.
+    """
+    from ..model.gainsfile import load_design
+
+    tau = getattr(args, "derivative_filter", None)
     if args.gains is not None and args.gains_file is not None:
         raise TunerInputError("command line", "gains", "give either --gains or a GAINS_FILE, not both",
                               show_value=False)
     if args.gains is not None:
-        return parse_gains(args.gains, rig.n_balls)
+        return _design_from_gains_option(args.gains, tau, rig)
     if args.gains_file is None:
         raise TunerInputError("command line", "gains", "are required: --gains \"kp1,kd1,...\" or a GAINS_FILE",
                               show_value=False)
-    return load_gains(args.gains_file, rig)
+    if tau is not None:
+        raise TunerInputError("--derivative-filter", "derivative_filter", "goes with --gains only (a GAINS_FILE "
+                              "carries its own design: tuner-gains/2 has derivative_filter_s)", tau)
+    design = load_design(args.gains_file, rig)
+    return design, _design_file_source(args.gains_file, design)
 
 
-def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str) -> dict:
-    """``tuner check``: the verdict, conditions, poles, margins, noise and robustness radius of the gains."""
+def _design_keys(rig, source: str) -> dict:
+    """The report keys of the design a command ran (the time constants of ``rig``, the rig it ran on)."""
+    c = rig.controller
+    return {"derivative_filter_s": None if c is None else c.derivative_filter_s,
+            "reference_filter_s": None if c is None else c.reference_filter_s,
+            "time_constant_units": "s", "design_source": source}
+
+
+def check_report(path: str, gains_text: str | None, gains_file: str | None, model: str | None, at: str,
+                 derivative_filter: float | None = None) -> dict:
+    """``tuner check``: the verdict, conditions, poles, margins, noise and robustness radius of the design
+    (a gains file's τ and prefilter, or ``--gains`` with the parameter file's, or ``--derivative-filter``)."""
     from ..model.rig import load_rig
 
     rig = load_rig(path)
-    ns = argparse.Namespace(gains=gains_text, gains_file=gains_file)
-    gains = _load_gains_arg(ns, rig)
-    return check_rig(rig, gains, model, at, path)
+    ns = argparse.Namespace(gains=gains_text, gains_file=gains_file, derivative_filter=derivative_filter)
+    design, source = design_arg(ns, rig)
+    rig_d = design.apply(rig)
+    out = check_rig(rig_d, design.gains, model, at, path)
+    out.update(_design_keys(rig_d, source))
+    return out
 
 
 def check_rig(rig, gains, model: str | None, at: str | None, path: str | Path | None = None) -> dict:
@@ -153,22 +206,20 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
     if rig.controller is not None:
         rep["file_derivative_filter_s"] = rig.controller.derivative_filter_s
     content = refused = None
-    if res.ok and args.export:              # built (and validated) before anything is written
-        from ..export import ExportRefused, build_export, write_export
+    design = res.design if res.ok else None  # the gains with the τ they were tuned with, and the prefilter
+    if design is not None and args.export:  # built (and validated) before anything is written
+        from ..export import ExportRefused, write_export
         try:
-            from ..tuning.survive import with_filter
             tau = res.metrics.get("derivative_filter_s")     # the τ the design was tuned with, written to the file
-            content = build_export(rig if tau is None else with_filter(rig, tau), res.gains,
-                                   timestamp=args.timestamp,
-                                   spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
+            content = build_design_export(rig, design, timestamp=args.timestamp,
+                                          spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
         except ExportRefused as exc:
             refused = str(exc)
     out_existed = bool(args.out) and os.path.lexists(args.out)
-    if res.ok and args.out:
-        from ..model.gainsfile import dump_gains
-        atomic_write_text(args.out, dump_gains(res.gains, rig), force=args.force, option="--out",
-                          inputs=(args.params,))
+    if design is not None and args.out:
+        atomic_write_text(args.out, out_text(design, rig), force=args.force, option="--out", inputs=(args.params,))
         rep["out"] = str(args.out)
+        rep["out_format"] = "tuner-gains/2"
     if content is not None:
         try:
             write_export(content, args.export, force=args.force, inputs=(args.params,), option="--export")
@@ -184,16 +235,41 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
     return rep, res.ok
 
 
-def _controller_from_args(args, rig):
-    """(gains, controller config, what it came from) from --gains or --controller.
+def out_text(design, rig) -> str:
+    """The text ``tune --out`` writes: the design as a ``tuner-gains/2`` file (its time constants written out)."""
+    from ..model.gainsfile import dump_design
 
-    --controller takes a gains file (the controller is built from the parameter file) or an
-    exported controller file, which then runs itself: its sample time, filter, delay, setpoints,
-    limits and trip rule, read by :func:`tuner.export.read_controller` after the checks of
-    ``tuner verify --params`` (a file that does not match the parameter file is refused).
+    return dump_design(design, rig)
+
+
+def build_design_export(rig, design, *, timestamp: str, spec: dict | None = None, **kwargs) -> dict:
+    """:func:`tuner.export.build_export` of a design: built and validated on the rig that runs it (the design's
+    τ and prefilter), each of them that differs from the parameter file's recorded in
+    ``provenance.objective_and_constraints`` (``derivative_filter_s``, ``reference_filter_s``), where
+    ``tuner verify --params`` reads a design's own time constants. ``tune --export`` and ``export`` both call it.
     """
-    from ..model.closed_loop import Gains, parse_gains
-    from ..model.gainsfile import load_gains
+    from ..export import build_export
+
+    rig_d = design.apply(rig)
+    spec = dict(spec or {"note": "gains given by the user"})
+    if rig.controller is not None and rig_d.controller is not None:
+        for key in ("derivative_filter_s", "reference_filter_s"):
+            if getattr(rig_d.controller, key) != getattr(rig.controller, key):
+                spec[key] = getattr(rig_d.controller, key)
+    return build_export(rig_d, design.gains, timestamp=timestamp, spec=spec, **kwargs)
+
+
+def _controller_from_args(args, rig):
+    """(gains, controller config, what it came from, the rig it runs on) from --gains or --controller.
+
+    --gains runs with the parameter file's time constants (or --derivative-filter's τ). --controller
+    takes a gains file (``tuner-gains/1`` or ``/2``: the controller is built from the parameter file
+    with the design's τ and prefilter) or an exported controller file, which then runs itself: its
+    sample time, filter, delay, setpoints, limits and trip rule, read by :func:`tuner.export.read_controller`
+    after the checks of ``tuner verify --params`` (a file that does not match the parameter file is refused).
+    """
+    from ..model.closed_loop import Gains
+    from ..model.gainsfile import load_design
     from ..sim.simulate import controller_config
 
     if (args.gains is None) == (args.controller is None):
@@ -204,25 +280,22 @@ def _controller_from_args(args, rig):
         raise TunerInputError("--derivative-filter", "derivative_filter", "goes with --gains only (a --controller "
                               "file runs its own filter)", tau)
     if args.gains is not None:
-        gains = parse_gains(args.gains, rig.n_balls)
-        if tau is None:
-            return gains, controller_config(rig, gains), "--gains, controller built from the parameter file"
-        if not (math.isfinite(tau) and tau >= 0):
-            raise TunerInputError("--derivative-filter", "derivative_filter", "must be a finite time constant >= 0 s",
-                                  tau)
-        if rig.controller is None:
-            raise TunerInputError(rig.source, "controller", "is required for --derivative-filter", show_value=False)
-        source = f"--gains, controller built from the parameter file with --derivative-filter {tau:g} s"
-        return gains, controller_config(rig.with_derivative_filter(tau), gains), source
-    from ..model.rig import read_yaml
-    data = read_yaml(args.controller)
-    if isinstance(data, dict) and data.get("format") == "tuner-controller":
-        from ..export import read_controller
-        cfg = read_controller(args.controller, rig=rig).config
-        return Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m), cfg, f"exported controller file {args.controller}"
-    gains = load_gains(args.controller, rig)
-    return gains, controller_config(rig, gains), f"gains file {args.controller}, controller built from the " \
-        "parameter file"
+        design, _ = _design_from_gains_option(args.gains, tau, rig)
+        source = "--gains, controller built from the parameter file" + (
+            "" if tau is None else f" with --derivative-filter {design.derivative_filter_s:g} s")
+    else:
+        from ..model.rig import read_yaml
+        data = read_yaml(args.controller)
+        if isinstance(data, dict) and data.get("format") == "tuner-controller":
+            from ..export import read_controller
+            cfg = read_controller(args.controller, rig=rig).config
+            rig_c = rig.with_derivative_filter(cfg.derivative_filter_s).with_reference_filter(cfg.reference_filter_s)
+            return (Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m), cfg,
+                    f"exported controller file {args.controller}", rig_c)
+        design = load_design(args.controller, rig)
+        source = _design_file_source(args.controller, design) + ", controller built from the parameter file"
+    rig_d = design.apply(rig)
+    return design.gains, controller_config(rig_d, design.gains), source, rig_d
 
 
 def simulate_report(args, progress=None) -> dict:
@@ -231,7 +304,7 @@ def simulate_report(args, progress=None) -> dict:
     from ..sim.simulate import linear_final_displacement, parse_step, settling_metrics, simulate
 
     rig = load_rig(args.params)
-    gains, cfg, source = _controller_from_args(args, rig)
+    gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
@@ -253,7 +326,7 @@ def simulate_report(args, progress=None) -> dict:
                   for s in steps],
         "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
         "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
-                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "derivative_filter_s": cfg.derivative_filter_s, "reference_filter_s": cfg.reference_filter_s,
                        "computation_delay_samples": cfg.computation_delay_samples,
                        "setpoint_gaps_m": list(cfg.setpoint_gaps_m), "theta0_rad": cfg.theta0_rad,
                        "angle_limits_rad": list(cfg.angle_limits_rad),
@@ -293,13 +366,15 @@ def validate_report(args, progress=None) -> dict:
     from ..sim.simulate import monte_carlo, parse_step
 
     rig = load_rig(args.params)
-    gains, cfg, source = _controller_from_args(args, rig)
+    gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
                      duration_s=args.duration, progress=progress)
     from ..model.closed_loop import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
-               "controller": {"source": source, "sample_time_s": cfg.sample_time_s},
+               "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+                              "derivative_filter_s": cfg.derivative_filter_s,
+                              "reference_filter_s": cfg.reference_filter_s},
                "model": default_model(rig),
                "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
     return mc
@@ -329,7 +404,7 @@ def survive_report(args) -> dict:
                               args.step_time)
     require_sections(rig)
     check_outputs(args, ("plot",), (args.params, args.controller))
-    gains, cfg, source = _controller_from_args(args, rig)
+    gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
                             substeps=substeps)
@@ -338,8 +413,9 @@ def survive_report(args) -> dict:
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
         "gains": [float(x) for x in gains.vector],
         "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
-                       "derivative_filter_s": cfg.derivative_filter_s,
+                       "derivative_filter_s": cfg.derivative_filter_s, "reference_filter_s": cfg.reference_filter_s,
                        "computation_delay_samples": cfg.computation_delay_samples},
+        "status": "fails_at_rest" if env.fails_at_rest[0] else "bracketed",
         "envelope": env.entries(0), "worst": env.worst(0), "rest": env.rest[0],
         "model": {"simulated": "nonlinear closed loop of tuner simulate (servo speed/torque/angle limits, "
                                "sampling, delay, derivative filter, quantisation, sensor range, trip rule), "
@@ -367,22 +443,24 @@ def survive_report(args) -> dict:
 
 
 def export_report(args, progress=None) -> tuple[dict, bool]:
-    from ..export import ExportRefused, build_export, write_export
+    """``tuner export``: the controller file of the design (a gains file's τ and prefilter, or ``--gains``)."""
+    from ..export import ExportRefused, write_export
     from ..model.rig import load_rig
 
     rig = load_rig(args.params)
-    ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file)
-    gains = _load_gains_arg(ns, rig)
+    ns = argparse.Namespace(gains=args.gains, gains_file=args.gains_file,
+                            derivative_filter=getattr(args, "derivative_filter", None))
+    design, source = design_arg(ns, rig)
     inputs = (args.params, args.gains_file)
     check_outputs(args, ("out",), inputs)
     if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
         from ..sim.simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
-        content = build_export(rig, gains, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
-                               min_levitated_fraction=args.min_levitated_fraction,
-                               allow_failed_validation=args.allow_failed_validation,
-                               progress=progress if args.trials else None)
+        content = build_design_export(rig, design, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
+                                      min_levitated_fraction=args.min_levitated_fraction,
+                                      allow_failed_validation=args.allow_failed_validation,
+                                      progress=progress if args.trials else None)
     except ExportRefused as exc:
         return {"ok": False, "reason": str(exc), "out": None, "model": "discrete"}, False
     write_export(content, args.out, force=args.force, inputs=inputs)
@@ -390,7 +468,10 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
     return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
             "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
             "simulation_passed": v["simulation"]["passed"], "validation_passed": v["passed"],
-            "forced": v["forced"], "checks": v["checks"]}, True
+            "forced": v["forced"], "checks": v["checks"],
+            "derivative_filter_s": content["derivative_filter"]["time_constant_s"],
+            "reference_filter_s": content["reference_filter"]["time_constant_s"], "time_constant_units": "s",
+            "design_source": source}, True
 
 
 def check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -> None:

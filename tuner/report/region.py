@@ -14,12 +14,44 @@ from .. import limits
 from ..analysis.region import GainBox, gain_box, kp_polyhedron, reference_gains, volume_fraction
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains, default_model
-from ..model.gainsfile import load_gains
+from ..model.gainsfile import load_design
 from ..model.plant import LinearModel, linearise, operating_point
 from ..model.rig import load_rig
 from ..tuning.backends.cvxpy_backend import chebyshev_centre
 
 __all__ = ["region_report", "polyhedron_report"]
+
+
+def _marks(files, rig, at: str, model: str) -> list[tuple[dict, Gains]]:
+    """Each ``--mark`` file read as a design (``tuner-gains/1`` or ``/2``): its report entry and its gains.
+
+    The map is of the parameter file's time constants; a design with its own τ is labelled with it, and its
+    ``stable`` is its verdict on the rig that runs it (its own τ), which the map's colour at its gains is not.
+    """
+    from ..analysis.stability import analyse
+
+    out = []
+    for f in files:
+        d = load_design(f, rig)
+        rig_d = d.apply(rig)
+        c, cd = rig.controller, rig_d.controller
+        own = c is not None and cd is not None and cd.derivative_filter_s != c.derivative_filter_s
+        label = Path(f).stem + (f" (τ = {cd.derivative_filter_s * 1e3:.3g} ms)" if own and cd is not None else "")
+        rep = analyse(linearise(operating_point(rig_d, at=at)), d.gains, model)
+        out.append(({"file": str(f), "label": label, "gains": [float(x) for x in d.gains.vector],
+                     "derivative_filter_s": None if cd is None else cd.derivative_filter_s,
+                     "reference_filter_s": None if cd is None else cd.reference_filter_s,
+                     "own_derivative_filter": bool(own), "stable": bool(rep.stable),
+                     "min_damping": rep.min_damping}, d.gains))
+    return out
+
+
+def _mark_line(m: dict) -> str:
+    verdict = "stable" if m["stable"] else "UNSTABLE"
+    tau = "" if m["derivative_filter_s"] is None else (
+        f" with its own τ = {m['derivative_filter_s'] * 1e3:.4g} ms (the map is of the parameter file's τ)"
+        if m["own_derivative_filter"] else f" at the parameter file's τ = {m['derivative_filter_s'] * 1e3:.4g} ms")
+    return f"mark {m['label']}: {verdict}{tau}, minimum damping {m['min_damping']:.4f}"
 
 
 def _parse_fix(text: str | None, lin: LinearModel, base: Gains) -> Gains:
@@ -96,15 +128,20 @@ def region_report(args) -> dict:
             lines.append(f"kp slice (ideal model) at kd = ({poly.kd[0]:.6g}, {poly.kd[1]:.6g}) rad·s/m: polygon with "
                          f"{len(poly.vertices)} vertices inside the box, Chebyshev centre kp = ({cc[0]:.6g}, "
                          f"{cc[1]:.6g}) rad/m, radius {rad:.6g} rad/m")
+    marks = _marks(args.mark or [], rig, at, model)
+    if marks:
+        out["marks"] = [m for m, _ in marks]
+        lines += [_mark_line(m) for m, _ in marks]
     vf = volume_fraction(lin, model, box, args.samples, args.seed)
     out["volume_fraction"] = vf
     lines.append(f"stabilising fraction of the box |kp| ≤ {box.kp_bound:g} rad/m, |kd| ≤ {box.kd_bound:g} rad·s/m: "
                  f"{vf['fraction']:.3e} (95 % CI {vf['ci95'][0]:.3e} … {vf['ci95'][1]:.3e}, {vf['samples']} samples)")
     if args.plot:
         from .plots import plot_region_slices
-        marks = [(Path(f).stem, load_gains(f, rig), st) for f, st in zip(args.mark or [], _MARK_STYLES)]
         path = plot_region_slices(lin, model, centre, box, args.plot, resolution=args.resolution,
-                                  polyhedron=out.get("kp_polyhedron"), marks=marks, force=args.force, inputs=inputs)
+                                  polyhedron=out.get("kp_polyhedron"),
+                                  marks=[(m["label"], g, st) for (m, g), st in zip(marks, _MARK_STYLES)],
+                                  force=args.force, inputs=inputs)
         out["plot"] = str(path)
         lines.append(f"plot written to {path}")
     out["summary"] = "\n".join(lines)

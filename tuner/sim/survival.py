@@ -191,7 +191,8 @@ class Envelope:
 
     ``max_magnitude`` (designs, cases) [SI: m, N, N·s] is the largest magnitude survived (0 when the
     smallest tried failed; inf when the largest tried survived); ``failing_magnitude`` the smallest
-    failing one. ``cases[i] = (kind, ball, sign)``.
+    failing one. ``cases[i] = (kind, ball, sign)``. A design that loses a ball at rest, with no
+    disturbance, is not bisected: ``fails_at_rest``, both magnitudes 0 and the mode :data:`FAILS_AT_REST`.
     """
 
     rig: Rig
@@ -214,6 +215,7 @@ class Envelope:
     predicted: np.ndarray | None = None       # (designs, cases) linear prediction
     predicted_bound_by: list | None = None
     extras: dict = field(default_factory=dict)
+    fails_at_rest: np.ndarray | None = None   # (designs,): loses a ball with no disturbance; every magnitude 0
 
     def entries(self, design: int = 0) -> list[dict]:
         out = []
@@ -223,7 +225,8 @@ class Envelope:
                  "max_magnitude": mm if math.isfinite(mm) else None, "unit": UNITS[kind],
                  "failing_magnitude": _f(self.failing_magnitude[design, i]),
                  "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i],
-                 "converged": bool(self.converged[design, i])}
+                 "converged": bool(self.converged[design, i]),
+                 "fails_at_rest": bool(self.fails_at_rest is not None and self.fails_at_rest[design])}
             if self.predicted is not None:
                 e["predicted_max_magnitude"] = _f(self.predicted[design, i])
                 e["predicted_bound_by"] = self.predicted_bound_by[design][i]
@@ -244,6 +247,10 @@ class Envelope:
         kinds = kinds or list(dict.fromkeys(c[0] for c in self.cases))
         cols = [[i for i, c in enumerate(self.cases) if c[0] == k] for k in kinds]
         return np.stack([self.max_magnitude[:, c].min(axis=1) for c in cols], axis=1)
+
+
+#: the failure mode of every case of a design that loses a ball at rest (the envelope is not bisected)
+FAILS_AT_REST = "fails at rest (no disturbance)"
 
 
 def _f(x) -> float | None:
@@ -420,12 +427,13 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     survived = [[[] for _ in range(C)] for _ in range(D)]
     verified = np.zeros((D, C), bool)
     rest = None
+    dead = np.zeros(D, bool)        # designs that do not levitate at rest: no magnitude means anything for them
     rounds = trials = 0
     for rnd in range(max_rounds):
         todo = []   # (design, case, magnitudes)
         checking = np.zeros((D, C), bool)
         hi_before = hi.copy()
-        for d in range(D):
+        for d in np.flatnonzero(~dead):
             for c in range(C):
                 l, h = lo[d, c], hi[d, c]
                 if rnd == 0:
@@ -489,13 +497,19 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             for c in range(C):
                 below = [x for x in survived[d][c] if x < hi[d, c]]
                 lo[d, c] = max(below) if below else 0.0
+        if rnd == 0:        # the rest trials (no disturbance) judged by the rule every disturbed run is judged by
+            rest_ok = ok_trial[:D * REST_TRIALS].reshape(D, REST_TRIALS).all(axis=1)
+            dead = ~rest_ok | np.array([not x["levitated"] for x in rest])
+            for d in np.flatnonzero(dead):
+                lo[d], hi[d], verified[d] = 0.0, 0.0, True
+                mode[d], bound[d] = [FAILS_AT_REST] * C, [None] * C
         verified |= checking & (hi == hi_before)
     maxm = np.where(np.isinf(hi), np.inf, lo)
     env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
                    bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases,
-                   substeps=substeps)
+                   substeps=substeps, fails_at_rest=dead)
     if predict:
         pred = np.zeros((D, C))
         pb = [[None] * C for _ in range(D)]

@@ -23,6 +23,7 @@ import numpy as np
 from ..analysis.stability import min_damping, spectral_abscissa
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
+from ..model.design import Design
 from ..model.plant import LinearModel, linearise, operating_point
 from ..model.rig import Rig
 
@@ -192,6 +193,16 @@ class TuningResult:
     @property
     def ok(self) -> bool:
         return self.status == "optimal"
+
+    @property
+    def design(self) -> Design | None:
+        """The :class:`~tuner.model.design.Design` found (None unless optimal): the gains, the derivative filter
+        τ they were tuned with (``metrics["derivative_filter_s"]`` when the objective tuned it, else the parameter
+        file's) and the file's reference prefilter, written out. ``tune --out`` writes it (``tuner-gains/2``)."""
+        if self.gains is None:
+            return None
+        rig = self.problem.rig.with_derivative_filter(self.metrics.get("derivative_filter_s"))
+        return Design.of_rig(self.gains, rig)
 
     def to_json(self) -> dict:
         rig = self.problem.rig
@@ -439,17 +450,30 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
         if base[k] is not None and math.isinf(base[k]):
             base[k] = None
     prob = TuningProblem(rig=rig, **base)
-    _validate(prob)
+    given = {k for k, v in overrides.items() if v is not None}
+    _validate(prob, lambda field, option, key: (option, key) if field in given or field not in _FILE_KEYS
+              else (rig.source, _FILE_KEYS[field]))
     return prob
 
 
-def _validate(p: TuningProblem) -> None:
+#: the parameter file's key of each problem field it sets (an error in a value from the file names this key)
+_FILE_KEYS = {"objective": "tuning.objective", "min_damping": "tuning.min_damping",
+              "min_decay": "tuning.min_decay_1_s", "starts": "tuning.starts", "time_limit_s": "tuning.time_limit_s",
+              "model": "tuning.model"}
+
+
+def _validate(p: TuningProblem, source=lambda field, option, key: (option, key)) -> None:
+    """Refuse a problem out of range, naming where the value came from: ``source(field, option, key)`` gives
+    (source, key) of the error: the command-line option and its name, or the parameter file and its key."""
+    def refuse(field, option, key, rule, value):
+        raise TunerInputError(*source(field, option, key), rule, value)
+
     if p.objective not in OBJECTIVES:
-        raise TunerInputError("--objective", "objective", f"must be one of {', '.join(OBJECTIVES)}", p.objective)
+        refuse("objective", "--objective", "objective", f"must be one of {', '.join(OBJECTIVES)}", p.objective)
     if not 0 <= p.min_damping < 1:
-        raise TunerInputError("--min-damping", "min_damping", "must be in [0, 1)", p.min_damping)
+        refuse("min_damping", "--min-damping", "min_damping", "must be in [0, 1)", p.min_damping)
     if not (math.isfinite(p.min_decay) and p.min_decay >= 0):
-        raise TunerInputError("--min-decay", "min_decay", "must be a finite number >= 0 (1/s)", p.min_decay)
+        refuse("min_decay", "--min-decay", "min_decay", "must be a finite number >= 0 (1/s)", p.min_decay)
     for key, v in (("max_natural_frequency", p.max_natural_frequency),
                    ("max_static_sensitivity", p.max_static_sensitivity)):
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -466,16 +490,16 @@ def _validate(p: TuningProblem) -> None:
     from .. import limits
 
     if not 1 <= p.starts <= limits.MAX_STARTS:
-        raise TunerInputError("--starts", "starts", f"must be in 1 … {limits.MAX_STARTS}", p.starts)
+        refuse("starts", "--starts", "starts", f"must be in 1 … {limits.MAX_STARTS}", p.starts)
     if not (math.isfinite(p.time_limit_s) and 0 < p.time_limit_s <= limits.MAX_TIME_LIMIT_S):
-        raise TunerInputError("--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
-                              p.time_limit_s)
+        refuse("time_limit_s", "--time-limit", "time_limit", f"must be in (0, {limits.MAX_TIME_LIMIT_S:g}] s",
+               p.time_limit_s)
     for src, key, v, low in (("--generations", "survive_generations", p.survive_generations, 1),
                              ("api", "survive_popsize", p.survive_popsize, 2)):
         if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_STARTS):
             raise TunerInputError(src, key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
     if p.model not in ("ideal", "servo", "full", "discrete"):
-        raise TunerInputError("--model", "model", "must be one of ideal, servo, full, discrete", p.model)
+        refuse("model", "--model", "model", "must be one of ideal, servo, full, discrete", p.model)
     if p.model == "discrete":
         from ..model.discrete import check_discrete
         check_discrete(p.nominal())

@@ -28,6 +28,16 @@ on the model of the problem with the candidate's τ, and every ``--survive KIND:
    trust an envelope"), so a design is only as good as its worst step. A winner whose verified value
    falls below a verified runner-up yields to it.
 
+**The same design on every machine.** The survival score is chaotic in the design: two designs a part in
+10^14 apart can survive different magnitudes. What feeds it must therefore be the same number everywhere, and
+two inputs are not: the NLP start designs (an IPOPT solve on a matrix exponential rounds differently with
+another BLAS kernel or CPU) and the CMA-ES samples (its covariance's eigendecomposition is LAPACK's). Every
+design the search simulates is therefore rounded to :data:`DESIGN_DIGITS` significant decimal digits (gains and
+τ, by Python's correctly rounded decimal conversion, the same on every platform) before it is scored; a start
+design to :data:`START_DIGITS`. Two machines then score the same designs unless a number differs across a
+rounding boundary (a chance of ~10^-6 a number for rounding differences of 10^-14), and the search, its winner
+and the reported design are the same (``docs/reproducibility.md``).
+
 Reproducible with ``problem.seed`` (start points and CMA-ES) as long as the search ends by its budget:
 ``generations`` (``problem.survive_generations``; default: up to 40 a start, three starts, cut by the
 clock) in all, at most max(40, ⌈generations/3⌉) a start; honours ``problem.time_limit_s`` (status
@@ -56,6 +66,16 @@ VERIFY_CANDIDATES = 6
 VERIFY_SUBSTEPS = (2, 4)
 #: the range of the derivative filter τ the search explores [s]
 TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
+#: significant decimal digits of every design the search scores (gains, τ), and of a start design
+DESIGN_DIGITS = 10
+START_DIGITS = 7
+
+
+def round_significant(x, digits: int) -> np.ndarray:
+    """``x`` rounded to ``digits`` significant decimal digits, elementwise, by Python's correctly rounded decimal
+    conversion (no libm or SIMD function is involved: the same result on every machine)."""
+    a = np.asarray(x, float)
+    return np.array([float(f"{v:.{digits - 1}e}") if math.isfinite(v) else v for v in a.ravel()]).reshape(a.shape)
 
 
 def with_filter(rig, tau: float):
@@ -253,8 +273,8 @@ def _nlp_starts(problem, taus, variants, deadline, nlp) -> list[tuple[np.ndarray
             except TunerInputError:
                 continue
             if r.ok:
-                out.append((r.gains.vector, float(tau), "decay" + "".join(f" {k}={v:g}" for k, v in kw.items())
-                            + f" τ={tau * 1e3:g} ms"))
+                label = "decay" + "".join(f" {k}={v:g}" for k, v in kw.items()) + f" τ={tau * 1e3:g} ms"
+                out.append((round_significant(r.gains.vector, START_DIGITS), float(tau), label))
     return out
 
 
@@ -326,7 +346,9 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
 
     def evaluate(K, T, label=None):
         nonlocal n_eval
+        K, T = round_significant(K, DESIGN_DIGITS), round_significant(T, DESIGN_DIGITS)
         ok, _, viol = eigen_check(problem, K, T)
+        viol = round_significant(viol, 6)      # CMA-ES ranks the infeasible by it: no rounding noise in the order
         vals = -1.0 - viol             # out of spec: below every feasible value, graded by the violation
         stats["candidates_evaluated"] += len(K)
         idx = np.flatnonzero(ok)
