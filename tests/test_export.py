@@ -132,7 +132,9 @@ def test_export_cli(tmp_path, capsys):
     assert "already exists" in capsys.readouterr().err
     assert main(["verify", str(out), "--params", params, "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"ok": True, "reasons": [], "file": str(out),
-                                                   "checked": "integrity and the parameter file"}
+                                                   "checked": "integrity and the parameter file",
+                                                   "validation_passed": True, "forced": False, "failed_checks": [],
+                                                   "notes": []}
     bad = tmp_path / "bad.yaml"
     assert main(["export", params, "--gains", ",".join(map(str, PUBLISHED)), "--out", str(bad)]) == 3
     assert not bad.exists() and list(tmp_path.glob(".*.tmp")) == []
@@ -144,7 +146,8 @@ def test_export_cli(tmp_path, capsys):
 
 def test_committed_controller_file_verifies(shipped_rig):
     rep = verify_file(COMMITTED, rig=shipped_rig)
-    assert rep == {"ok": True, "reasons": [], "checked": "integrity and the parameter file"}
+    assert {k: rep[k] for k in ("ok", "reasons", "checked", "notes")} == {
+        "ok": True, "reasons": [], "checked": "integrity and the parameter file", "notes": []}
 
 
 def _perturbed_expm(monkeypatch, rel):
@@ -391,3 +394,108 @@ def test_export_monte_carlo_reports_progress(paper_rig):
                            progress=seen.append)
     assert seen and seen[-1] == pytest.approx(1.0) and seen == sorted(seen)
     assert content["validation"]["monte_carlo"]["trials"] == 3
+
+
+# ---------------------------------------------------------------- the file says what it is (hostile round 2)
+def _add(*path, value=True):
+    def edit(d):
+        for k in path[:-1]:
+            d = d[k]
+        d[path[-1]] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit,where", [
+    (_add("safety", "disable_trip"), "safety.disable_trip"),
+    (_add("balls", 0, "ki_rad_per_m", value=10.0), "balls[0].ki_rad_per_m"),
+    (_add("servo", "max_torque_N_m", value=1.0), "servo.max_torque_N_m"),
+    (_add("derivative_filter", "order", value=2), "derivative_filter.order"),
+    (_add("stability_recheck", "skip", value=True), "stability_recheck.skip"),
+    (_add("validation", "checks", 0, "waived", value=True), "validation.checks[0].waived"),
+], ids=["safety.disable_trip", "balls[0].ki", "servo.max_torque", "filter.order", "recheck.skip", "check.waived"])
+def test_an_unknown_key_at_any_depth_is_refused_by_the_reader_and_the_schema(exported, tmp_path, capsys, edit,
+                                                                             where):
+    """A key the reader does not know changes nothing it runs, so a file holding one is not the file the exporter
+    wrote: refused by the integrity check (the checksum recomputed), by simulate --controller and by the schema."""
+    import jsonschema
+
+    forged = _forge(exported, tmp_path, edit)
+    rep = verify_file(forged)
+    assert rep["ok"] is False and any(where in r and "unknown key" in r for r in rep["reasons"]), rep["reasons"]
+    assert main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), "--controller", str(forged), "--duration",
+                 "0.1"]) == 2
+    assert where in capsys.readouterr().err
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "export-schema.json").read_text())
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(yaml.safe_load(forged.read_text()), schema)
+
+
+def test_edited_difference_equations_are_refused(exported, tmp_path):
+    forged = _forge(exported, tmp_path, lambda d: d["difference_equations"].__setitem__(3, "z = 0"))
+    rep = verify_file(forged)
+    assert rep["ok"] is False and any("difference_equations[3]" in r for r in rep["reasons"]), rep["reasons"]
+
+
+def test_a_forced_file_says_so_in_the_first_line_and_in_json(capsys):
+    """The shipped file failed its own Monte Carlo and was written forced: verify says so first, also when it
+    accepts the file."""
+    params = str(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    assert main(["verify", str(COMMITTED), "--params", params, "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["ok"] is True and rep["forced"] is True and rep["validation_passed"] is False
+    assert any(c.startswith("monte_carlo") for c in rep["failed_checks"]), rep
+    assert main(["verify", str(COMMITTED), "--params", params]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "FORCED" in first and "failed its own validation" in first.lower() and "monte_carlo" in first
+
+
+@pytest.mark.parametrize("edit,fragment", [
+    (lambda v: (v.__setitem__("passed", True), v.__setitem__("forced", False)), "validation.passed"),
+    (lambda v: v["checks"][-1].__setitem__("passed", True), "validation.checks"),
+    (lambda v: v.__setitem__("checks", [c for c in v["checks"] if c["name"] != "monte_carlo"]), "monte_carlo"),
+    (lambda v: v["checks"][0].__setitem__("value", -1e-3), "validation.checks[0]"),
+], ids=["passed and forced flipped", "a failed check marked passed", "the failed check removed",
+        "stability figure forged"])
+def test_a_forced_file_cannot_be_whitewashed(tmp_path, shipped_rig, edit, fragment):
+    """Editing passed/forced/checks of a forced file (checksum recomputed) is refused: the verdicts must agree with
+    the checks' own values and criteria, and with --params the stability figure is recomputed."""
+    forged = _forge(COMMITTED, tmp_path, lambda d: edit(d["validation"]))
+    rep = verify_file(forged, rig=shipped_rig)
+    assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
+
+
+def test_a_parameter_file_differing_by_a_comment_verifies_and_says_so(tmp_path, capsys):
+    """The SHA-256 is of bytes; a comment or a trailing newline changes no value: accepted, with a note that the
+    bytes differ and every value the controller depends on matches. A changed value is refused, named."""
+    src = Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml"
+    p = tmp_path / "sun2018.yaml"
+    p.write_text(src.read_text() + "\n# a comment added after export\n")
+    assert main(["verify", str(COMMITTED), "--params", str(p), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["ok"] is True and any("bytes differ" in n for n in rep["notes"]), rep
+    text = src.read_text()
+    assert "kp3_N_m_per_rad: 47.56" in text
+    p.write_text(text.replace("kp3_N_m_per_rad: 47.56", "kp3_N_m_per_rad: 47.0"))
+    assert main(["verify", str(COMMITTED), "--params", str(p), "--json"]) == 3
+    rep = json.loads(capsys.readouterr().out)
+    assert any("servo.kp3_N_m_per_rad" in r for r in rep["reasons"]), rep["reasons"]
+
+
+def test_the_schema_knows_exactly_the_keys_the_reader_knows():
+    """docs/export-schema.json and the reader's key tree (tuner.export._TREE) name the same keys at every depth,
+    and the schema refuses any other (additionalProperties false) wherever the reader does."""
+    from tuner.export import _RECORD, _TREE
+
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "export-schema.json").read_text())
+
+    def walk(node, tree, path):
+        if tree is None or tree == _RECORD:
+            return
+        if isinstance(tree, list):
+            return walk(node["items"], tree[0], path + "[]")
+        obj = next((a for a in node.get("oneOf", []) if "properties" in a), node)
+        assert set(obj["properties"]) == set(tree), path
+        assert obj.get("additionalProperties") is False, path
+        for k, sub in tree.items():
+            walk(obj["properties"][k], sub, f"{path}.{k}")
+    walk(schema, _TREE, "")

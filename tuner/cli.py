@@ -345,6 +345,20 @@ def _survive_value(x, unit):
     return {"m": f"{x * 1e6:.3g} µm", "N": f"{x:.3g} N", "N·s": f"{x:.3g} N·s"}[unit]
 
 
+def _print_verify(rep: dict) -> None:
+    forced = (" — but the file FAILED its own validation and was written FORCED (--allow-failed-validation): "
+              + "; ".join(rep["failed_checks"])) if rep.get("forced") else ""
+    if rep["ok"]:
+        print(f"{rep['file']}: OK ({rep['checked']}"
+              + (": give --params PARAMS to check it against the parameter file)" if rep["checked"] == "integrity only"
+                 else ")") + forced)
+    else:
+        print(f"{rep['file']}: REFUSED ({rep['checked']}){forced}")
+        print("\n".join(f"  - {r}" for r in rep["reasons"]))
+    for n in rep.get("notes") or []:
+        print(f"  note: {n}")
+
+
 def _print_survive(rep: dict) -> None:
     print(f"rig {rep['rig']}: survival envelope of {rep['controller']['source']} (tolerance {rep['tolerance']:.0%}, "
           f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
@@ -712,12 +726,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(_json(rep)) if args.json else _print_study(rep)
         elif args.command == "verify":
             rep = reports.verify_report(args)
-            print(_json(rep)) if args.json else print(
-                f"{rep['file']}: OK ({rep['checked']}"
-                + (": give --params PARAMS to check it against the parameter file)" if rep["checked"] ==
-                   "integrity only" else ")")
-                if rep["ok"] else f"{rep['file']}: REFUSED ({rep['checked']})\n"
-                + "\n".join(f"  - {r}" for r in rep["reasons"]))
+            print(_json(rep)) if args.json else _print_verify(rep)
             return EXIT_OK if rep["ok"] else EXIT_REFUSED
         elif args.command == "region":
             from .report.region import region_report

@@ -49,6 +49,64 @@ UNITS = {
 _TOP_KEYS = {"format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
              "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
              "stability_recheck", "checksum"}
+#: a record the reader never runs (provenance, the validation's simulation and Monte Carlo records): any keys
+_RECORD = "record"
+#: every key the reader knows, at every depth (a mapping: its keys; a one-entry list: the shape of every item;
+#: None: a value). A key outside it is refused: it changes nothing the controller runs, so the file holding it is
+#: not the file the exporter wrote (``docs/export-schema.json`` says the same, tests/test_export.py checks both).
+_TREE: dict = {
+    "format": None, "format_version": None, "sample_time_s": None, "difference_equations": None,
+    "rig": {"name": None, "parameter_file_sha256": None, "ball_order": None},
+    "units": {k: None for k in UNITS},
+    "balls": [{"name": None, "kp_rad_per_m": None, "kd_rad_s_per_m": None, "setpoint_gap_m": None}],
+    "derivative_filter": {"time_constant_s": None, "discretisation": None},
+    "reference_filter": {"time_constant_s": None, "discretisation": None},
+    "operating_point": {"theta0_rad": None, "theta0_deg": None, "equilibrium_gaps_m": None, "setpoint": None},
+    "servo": {"kp3_N_m_per_rad": None, "kd3_N_m_s_per_rad": None, "derivative_on": None,
+              "computation_delay_samples": None},
+    "safety": {"angle_range_rad": None, "max_rate_rad_s": None, "gap_window_m": None, "sensor_range_m": None,
+               "trip_saturated_samples": None, "trip_rule": None},
+    "rig_units": {"sensor_V_per_m": None, "angle_command": None, "angle_command_per_rad": None,
+                  "gains": [{"name": None, "kp": None, "kd": None}], "gain_units": {"kp": None, "kd": None},
+                  "note": None},
+    "provenance": {"tool": None, "tool_version": None, "git_commit": None, "libraries": _RECORD, "timestamp": None,
+                   "objective_and_constraints": _RECORD},
+    "validation": {"passed": None, "forced": None, "not_checked": None, "model": None, "poles_1_s": None,
+                   "decay_rate_1_s": None, "min_damping": None,
+                   "checks": [{"name": None, "criterion": None, "value": None, "passed": None, "failures": None}],
+                   "margins": {"gain_margin": None, "phase_margin_deg": None, "crossover_rad_s": None,
+                               "delay_margin_s": None, "disk_margin": None, "sensitivity_peak": None},
+                   "simulation": _RECORD, "monte_carlo": _RECORD},
+    "stability_recheck": {"model": None, "p0": None, "Q": None, "margin": None, "rule": None},
+    "checksum": {"algorithm": None, "over": None, "value": None},
+}
+#: the difference equations of the law, as the exporter writes them (format 1.2); ``docs/export-format.md``
+DIFFERENCE_EQUATIONS = (
+    "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
+    "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
+    "rho_j[k] = (tau_r*rho_j[k-1] + T*r_j[k]) / (tau_r + T)   (r: reference, m; rho_j[-1] = r_j[0]; "
+    "tau_r = reference_filter.time_constant_s, 0: rho = r)",
+    "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k])",
+    "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
+)
+
+
+def _unknown_keys(x, tree, path: str, out: list[str]) -> None:
+    """Every key of ``x`` outside ``tree`` (see :data:`_TREE`), as paths."""
+    if tree is None or tree == _RECORD:
+        return
+    if isinstance(tree, list):
+        if isinstance(x, list):
+            for i, v in enumerate(x):
+                _unknown_keys(v, tree[0], f"{path}[{i}]", out)
+        return
+    if isinstance(x, dict):
+        for k, v in x.items():
+            sub = f"{path}.{k}" if path else str(k)
+            if k not in tree:
+                out.append(sub)
+            else:
+                _unknown_keys(v, tree[k], sub, out)
 
 
 class ExportRefused(TunerError):
@@ -58,8 +116,9 @@ class ExportRefused(TunerError):
 class ControllerRefused(TunerInputError):
     """An exported file is refused by the reader; ``reasons`` lists why."""
 
-    def __init__(self, source: str, reasons: list[str]):
+    def __init__(self, source: str, reasons: list[str], content: Any = None):
         self.reasons = list(reasons)
+        self.content = content          # the parsed file, when it parsed (what it says of itself)
         super().__init__(source, "controller", "is refused: " + "; ".join(reasons), show_value=False)
 
 
@@ -232,14 +291,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     content = {
         "format": FORMAT, "format_version": VERSION,
         "units": dict(UNITS),
-        "difference_equations": [
-            "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
-            "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
-            "rho_j[k] = (tau_r*rho_j[k-1] + T*r_j[k]) / (tau_r + T)   (r: reference, m; rho_j[-1] = r_j[0]; "
-            "tau_r = reference_filter.time_constant_s, 0: rho = r)",
-            "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k])",
-            "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
-        ],
+        "difference_equations": list(DIFFERENCE_EQUATIONS),
         "provenance": {**provenance(), "timestamp": timestamp,
                        "objective_and_constraints": spec or {"note": "gains given by the user"}},
         "validation": {
@@ -337,6 +389,19 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
         reasons.append("missing keys: " + ", ".join(missing))
     if unknown:
         reasons.append("unknown keys: " + ", ".join(unknown))
+    deep: list[str] = []
+    _unknown_keys({k: v for k, v in content.items() if k in keys}, _TREE, "", deep)
+    if deep:
+        reasons.append("unknown keys (the reader runs nothing of them, so the exporter did not write this file): "
+                       + ", ".join(deep))
+    de = content.get("difference_equations")
+    if fv == 1.2 and de != list(DIFFERENCE_EQUATIONS):
+        i = next((i for i, (a, b) in enumerate(zip(de, DIFFERENCE_EQUATIONS)) if a != b), None) \
+            if isinstance(de, list) else None
+        where = f"difference_equations[{i}]" if i is not None else "difference_equations"
+        reasons.append(f"{where} is not the text the exporter writes for format 1.2 (the law it documents is the one "
+                       f"the reader runs)")
+    reasons += _validation_consistency(content.get("validation"))
     if content.get("units") != UNITS:
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
@@ -398,7 +463,7 @@ def read_controller(path: str | Path, params_sha256: str | None = None, rig=None
     if not reasons and rig is not None:
         reasons = check_against_rig(content, rig)
     if reasons:
-        raise ControllerRefused(str(path), reasons)
+        raise ControllerRefused(str(path), reasons, content)
     try:
         cfg = _config(content)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -525,6 +590,49 @@ def _compare_recheck(got, want: dict, K: np.ndarray, reasons: list[str]) -> None
                                                              else ")"))
 
 
+def _validation_consistency(v) -> list[str]:
+    """Why the file's validation verdicts disagree with its own checks (empty: they agree).
+
+    ``passed`` is true exactly when every check passed, ``forced`` exactly when one failed; each check's verdict
+    follows from its value where the criterion is a number (the stability check: spectral abscissa < 0; the
+    Monte Carlo: levitated fraction ≥ its minimum); the Monte Carlo record and its check say the same.
+    """
+    if not isinstance(v, dict) or not isinstance(v.get("checks"), list) or \
+            not all(isinstance(c, dict) for c in v["checks"]):
+        return ["validation.checks must be a list of checks"]
+    out = []
+    checks = v["checks"]
+    ok = [c.get("passed") is True for c in checks]
+    if v.get("passed") is not all(ok) or v.get("forced") is not (not all(ok)):
+        out.append(f"validation.passed is {v.get('passed')!r} and validation.forced {v.get('forced')!r}, but "
+                   f"{sum(not x for x in ok)} of its {len(checks)} checks failed")
+    mc = v.get("monte_carlo") if isinstance(v.get("monte_carlo"), dict) else {}
+    for i, c in enumerate(checks):
+        val = c.get("value")
+        if not isinstance(val, (int, float)) or isinstance(val, bool):
+            continue
+        want = {"stability": val < 0,
+                "monte_carlo": val >= mc.get("min_levitated_fraction", MIN_LEVITATED_FRACTION)}.get(c.get("name"))
+        if want is not None and c.get("passed") is not want:
+            out.append(f"validation.checks[{i}] ({c.get('name')}) says passed {c.get('passed')!r} for the value "
+                       f"{val!r}: its criterion gives {want}")
+    names = [c.get("name") for c in checks]
+    if "passed" in mc and ("monte_carlo" not in names or mc["passed"] is not ok[names.index("monte_carlo")]):
+        out.append(f"validation.monte_carlo says passed {mc['passed']!r}, its check in validation.checks "
+                   + ("is missing" if "monte_carlo" not in names else f"says {ok[names.index('monte_carlo')]}"))
+    if "stability" not in names:
+        out.append("validation.checks has no stability check (the export never waives it)")
+    return out
+
+
+def validation_summary(content: dict) -> dict:
+    """What the file says of its own validation: ``validation_passed``, ``forced`` and the failed checks."""
+    v = content.get("validation") if isinstance(content, dict) else None
+    v = v if isinstance(v, dict) else {}
+    failed = [_failed_text(c) for c in v.get("checks") or [] if isinstance(c, dict) and c.get("passed") is not True]
+    return {"validation_passed": v.get("passed") is True, "forced": v.get("forced") is True, "failed_checks": failed}
+
+
 def _discrete_recheck(c: np.ndarray, sample_time_s: float, margin: float) -> str | None:
     """Why the w-polynomial c of the sampled loop is not stable with the margin (None: it is)."""
     if not (sample_time_s > 0 and 0 <= margin < 1):
@@ -565,8 +673,6 @@ def check_against_rig(content: dict, rig) -> list[str]:
                           if sha_differs else [])
     if names != list(rig.ball_names):
         reasons.append(f"balls names are {names}, rig {rig.name!r} has {list(rig.ball_names)} (in this order)")
-    if sha_differs:     # an edited or another parameter file: say so, not every value that moved with it
-        return reasons + ["parameter file changed since export (its SHA-256 differs from the one recorded)"]
     if rig.controller is None or rig.servo is None or rig.sensor is None:
         reasons.append(f"{rig.source}: the parameter file has no controller/servo/sensor section to check against")
         return reasons
@@ -602,6 +708,9 @@ def check_against_rig(content: dict, rig) -> list[str]:
         reasons.append("stability: the sampled loop rebuilt from the parameter file and the file's gains is not "
                        "stable: " + bad)
     reasons += _check_validation_figures(content.get("validation"), lin, gains)
+    if sha_differs and reasons:     # bytes and values differ: the parameter file was changed (or is another one)
+        reasons.append("parameter file changed since export (its SHA-256 differs from the one recorded, and so do "
+                       "the values above)")
     return list(dict.fromkeys(reasons))
 
 
@@ -637,9 +746,18 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
         return [f"validation.model is {v.get('model')!r}; the export checks the discrete (before it: the full) model"]
     rep = analyse(lin, gains, v["model"])
     tol = model_tolerances(lin, gains, v["model"])
+    out = []
+    stab = [(i, c) for i, c in enumerate(v.get("checks") or []) if isinstance(c, dict) and c.get("name") == "stability"]
+    for i, c in stab:            # the stability check's figure: the spectral abscissa of the validation's model
+        try:
+            ok = abs(float(c.get("value")) - rep.spectral_abscissa) <= tol.decay_rate
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            out.append(f"validation.checks[{i}] (stability) has the value {c.get('value')!r}; recomputed from the "
+                       f"parameter file and the file's gains: {rep.spectral_abscissa:.12g} 1/s")
     want = {"decay_rate_1_s": (-rep.spectral_abscissa, tol.decay_rate), "min_damping": (rep.min_damping,
                                                                                         tol.min_damping)}
-    out = []
     for key, (w, t) in want.items():
         try:
             ok = abs(float(v.get(key)) - w) <= t
@@ -665,11 +783,21 @@ def load_rig_controller(path: str | Path, trials: int = 1, params_sha256: str | 
 
 
 def verify_file(path: str | Path, params_sha256: str | None = None, rig=None) -> dict:
-    """``{"ok": bool, "reasons": [...], "checked": ...}`` for ``tuner verify``."""
+    """``{"ok", "reasons", "checked", "validation_passed", "forced", "failed_checks", "notes"}`` for ``tuner verify``.
+
+    ``validation_passed``/``forced``/``failed_checks`` say what the file records of its own validation (an
+    accepted file can be one written with ``--allow-failed-validation``); ``notes`` what was accepted and why
+    (a parameter file whose bytes differ from the exported one's but whose values all match).
+    """
     checked = "integrity only" if rig is None and params_sha256 is None else \
         "integrity and the parameter file's SHA-256" if rig is None else "integrity and the parameter file"
+    notes: list[str] = []
     try:
-        read_controller(path, params_sha256, rig)
-        return {"ok": True, "reasons": [], "checked": checked}
+        content = read_controller(path, params_sha256, rig).content
+        ok, reasons = True, []
+        if rig is not None and rig.sha256 is not None and content["rig"].get("parameter_file_sha256") != rig.sha256:
+            notes.append("the parameter file's bytes differ from the exported one's (its SHA-256: comments or "
+                         "layout); every value the controller depends on matches it")
     except ControllerRefused as exc:
-        return {"ok": False, "reasons": exc.reasons, "checked": checked}
+        ok, reasons, content = False, exc.reasons, exc.content
+    return {"ok": ok, "reasons": reasons, "checked": checked, **validation_summary(content), "notes": notes}

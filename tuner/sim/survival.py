@@ -418,8 +418,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     guess = np.array([_first_guess(rig, k, j) for k, j, _ in cases])
     lo = np.zeros((D, C))
     hi = np.full((D, C), np.inf)
-    mode = [[None] * C for _ in range(D)]
-    bound = [[None] * C for _ in range(D)]
+    mode: list[list[str | None]] = [[None] * C for _ in range(D)]
+    bound: list[list[str | None]] = [[None] * C for _ in range(D)]
     # round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then multi-section
     if not (0 < check_below < 1):
         raise SurvivalInputError("api", "check_below", "must be in (0, 1)", check_below)

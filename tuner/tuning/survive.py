@@ -34,9 +34,10 @@ two inputs are not: the NLP start designs (an IPOPT solve on a matrix exponentia
 another BLAS kernel or CPU) and the CMA-ES samples (its covariance's eigendecomposition is LAPACK's). Every
 design the search simulates is therefore rounded to :data:`DESIGN_DIGITS` significant decimal digits (gains and
 τ, by Python's correctly rounded decimal conversion, the same on every platform) before it is scored; a start
-design to :data:`START_DIGITS`. Two machines then score the same designs unless a number differs across a
-rounding boundary (a chance of ~10^-6 a number for rounding differences of 10^-14), and the search, its winner
-and the reported design are the same (``docs/reproducibility.md``).
+design to :data:`START_DIGITS` (NLP designs differ by up to ~3e-11 relative between two BLAS kernels; CMA-ES
+samples by ~1e-16). Two machines then score the same designs unless a number differs across a rounding
+boundary (about 1e-4 a number for a start, 1e-6 for a sample), and the search, its winner and the reported
+design are the same (``docs/reproducibility.md``).
 
 Reproducible with ``problem.seed`` (start points and CMA-ES) as long as the search ends by its budget:
 ``generations`` (``problem.survive_generations``; default: up to 40 a start, three starts, cut by the
