@@ -591,7 +591,8 @@ def simulation_results(problems: Path, out: Path, plots: bool = True, starts: in
                   "sensor_resolution_m": rig.sensor.resolution_m,
                   "servo_max_speed_rad_s": rig.servo.max_speed_rad_s,
                   "gaps_m": [b.gap_m for b in rig.balls],
-                  "equilibrium_gaps_m": [float(x) for x in operating_point(rig).gaps_m]}
+                  "equilibrium_gaps_m": [float(x) for x in operating_point(rig).gaps_m],
+                  "gap_compensation_m": [b.gap_compensation_m for b in rig.balls]}
     servo = tune(problem_from_rig(rig, model="servo", objective="decay", min_damping=0.5, starts=2,
                                   max_static_sensitivity=math.inf), simulate=False)
     gv = res["experiments"]["sun2018"].get("gains")
@@ -1168,11 +1169,14 @@ def render_simulation(s: dict, t: dict) -> str:
     if "file" in mcs and "rows" in e0:
         k = mcs["file"]["box_rel"]["force_constant"]
         shift = math.sqrt(1 + k) - 1
-        gap = max(rig["equilibrium_gaps_m"])
+        # the effective gap Δd_j + d_j = sin θ0 sqrt(k_j/(m_j g)) scales with sqrt(k); the measured gap d_j moves by
+        # all of that change (Δd_j is fixed)
+        eff = [d + c for d, c in zip(rig["equilibrium_gaps_m"], rig["gap_compensation_m"])]
+        moves = ", ".join(f"{shift * e * 1e3:.2g} mm" for e in eff)
         L += ["", f"With the file's box {_pct(mcs['file']['levitated_fraction'], 1)} of the trials levitate: a "
-              f"{_pct(k, 0)} error in k_j shifts ball j's equilibrium gap by {_pct(shift, 1)} (gap ∝ sqrt(k), ≈ "
-              f"{shift * gap * 1e3:.2g} mm), which the PD loop, holding both balls with one angle and no integral "
-              f"action, amplifies by S = {e0['static_sensitivity']:.3g}."
+              f"{_pct(k, 0)} error in k_j moves ball j's equilibrium gap by {_pct(shift, 1)} of its effective gap "
+              f"Δd_j + d_j (which ∝ sqrt(k)): {moves} for the two balls, which the PD loop, holding both balls with "
+              f"one angle and no integral action, amplifies by S = {e0['static_sensitivity']:.3g}."
               + (f" In the tight box {_pct(mcs['tight']['levitated_fraction'], 1)} levitate." if "tight" in mcs else "")
               + " A PD design on this rig needs its parameters known far better than the file's box, or an integral "
               "action / a reference that follows the true equilibrium."]

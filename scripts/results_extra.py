@@ -133,8 +133,9 @@ def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots:
     resolution factor; one vectorised :func:`tuner.sim.simulate.simulate` for the ±60 µm reference steps
     and sensor offsets of every design on every ball. Writes PNG plots into ``out`` when ``plots``.
     """
+    from tuner.sim.batch import survivable
     from tuner.sim.simulate import Step
-    from tuner.sim.survival import survivable, survival_envelope
+    from tuner.sim.survival import survival_envelope
 
     t_all = time.perf_counter()
     out = Path(out)
@@ -476,8 +477,8 @@ def diagnose_disagreement(trig, ind, irig, gains, tau: float, case, magnitude: f
     0.3 s, and the first time it exceeds a tenth of a sensor resolution) and each run's failure mode with its
     final peak-to-peak span relative to the rest band. Runs that agree to rounding until after the disturbance
     has been answered and part only at the open-loop rate are decided by rounding, not by the implementation."""
+    from tuner.sim.batch import phased, rest_band, survivable
     from tuner.sim.simulate import Step, controller_config, simulate
-    from tuner.sim.survival import phased, rest_band, survivable
     k, j, sg = case
     mags = np.array([[magnitude]])
     ev = ind.Evaluator(irig, gains, tau, substeps=substeps)
@@ -556,21 +557,15 @@ def _cases(rig, kinds) -> list[tuple[str, int, int]]:
 def _tuner_failures(trig, gains, tau: float, cases, mags, phases: int, jitter_m: dict, substeps: int) -> np.ndarray:
     """tuner: failed per (case, magnitude, phase), ``mags`` (cases, n) per case, through the envelope's own runner
     and survival test (one design, index 0, for every trial)."""
-    from tuner.sim.simulate import Step, controller_config
-    from tuner.sim.survival import _run as run_designs
-    from tuner.sim.survival import phased, survivable
+    from tuner.sim.batch import run_batch
+    from tuner.sim.simulate import controller_config
 
     g = Gains.from_vector(gains)
-    steps, i = [], 0
-    for (k, j, sg), row in zip(cases, mags):
-        for m in row:
-            for p in range(phases):
-                steps += phased(trig, Step(k, j, sg * float(m), 0.1, trial=i), p, phases)
-                i += 1
-    r = run_designs(trig, controller_config(trig, g), np.array([g.kp]), np.array([g.kd]), np.array([tau]),
-                    np.zeros(i, int), steps, 1.0, substeps)
-    jit = np.tile([jitter_m[b] for b in trig.ball_names], (i, 1))
-    return (~survivable(trig, r, jit)).reshape(len(cases), mags.shape[1], phases)
+    runs = [(0, k, j, sg * float(m)) for (k, j, sg), row in zip(cases, mags) for m in row]
+    jit = np.array([[[jitter_m[b] for b in trig.ball_names]]])          # (design, plant, ball): measured already
+    b = run_batch(trig, controller_config(trig, g), np.array([g.kp]), np.array([g.kd]), np.array([tau]), runs,
+                  phases=phases, duration_s=1.0, substeps=substeps, jitter=jit)
+    return (~b.survived[:, 0, :]).reshape(len(cases), mags.shape[1], phases)
 
 
 def _independent_failures(ind, irig, gains, tau: float, cases, mags, phases: int, substeps: int,

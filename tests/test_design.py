@@ -301,4 +301,4 @@ def test_simulate_validate_survive_region_run_the_design(tmp_path, capsys, shipp
     (m,) = r["marks"]
     assert code == 0 and m["derivative_filter_s"] == MAIN_TAU and m["own_derivative_filter"] is True
     assert m["stable"] is True and math.isclose(m["min_damping"], own.min_damping, rel_tol=1e-12)
-    assert "3.45 ms" in m["label"]
+    assert f"{MAIN_TAU * 1e3:.3g} ms" in m["label"]

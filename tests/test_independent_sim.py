@@ -15,7 +15,8 @@ import pytest
 
 import tuner
 from tuner.sim.simulate import Step, controller_config, simulate
-from tuner.sim.survival import REST_TRIALS, _rest_steps, _run, phased, rest_metrics, survivable, survival_envelope
+from tuner.sim.batch import run_batch
+from tuner.sim.survival import survival_envelope
 
 from conftest import PROBLEMS, ROOT
 
@@ -72,17 +73,12 @@ def test_the_two_simulators_run_the_same_trajectory_to_rounding(rig, ind):
 
 
 def _edge_grid(rig, kind, ball, sign, mags, P, substeps):
-    """tuner: survived per (magnitude, phase) through the envelope's own runner and survival test."""
-    steps = _rest_steps(rig, 0)
-    trials = [(m, p) for m in mags for p in range(P)]
-    for i, (m, p) in enumerate(trials):
-        steps += phased(rig, Step(kind, ball, sign * m, 0.1, trial=i + REST_TRIALS), p, P)
-    M = len(trials) + REST_TRIALS
+    """tuner: survived per (magnitude, phase) through the one disturbance batch every judgement uses."""
     g = tuner.Gains.from_vector(GAINS)
-    r = _run(rig, controller_config(rig, g), np.array([g.kp]), np.array([g.kd]), np.array([TAU_S]),
-             np.zeros(M, int), steps, 1.0, substeps)
-    jit = np.array([rest_metrics(rig, r, [list(range(REST_TRIALS))])[0]["rest_jitter_m"][b] for b in rig.ball_names])
-    return survivable(rig, r, np.tile(jit, (M, 1)))[REST_TRIALS:]
+    runs = [(0, kind, ball, sign * m) for m in mags]
+    b = run_batch(rig, controller_config(rig, g), np.array([g.kp]), np.array([g.kd]), np.array([TAU_S]), runs,
+                  phases=P, duration_s=1.0, substeps=substeps)
+    return b.survived[:, 0, :].ravel()             # (magnitude, phase) in order
 
 
 def test_the_two_simulators_agree_trial_by_trial_at_the_edge(rig, ind):

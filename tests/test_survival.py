@@ -389,7 +389,7 @@ def test_phases_every_phase_survives_below_the_limit_and_one_fails_at_it(paper_r
 
 def test_rest_band_is_the_files_bound_when_it_states_one(paper_rig, shipped_rig):
     from tuner.sim.simulate import settle_band
-    from tuner.sim.survival import rest_band
+    from tuner.sim.batch import rest_band
     assert shipped_rig.tuning.max_rest_jitter_m == 1.5e-4
     jit = np.array([[1e-5, 9e-5], [2e-4, 3e-5]])
     assert np.array_equal(rest_band(shipped_rig, jit), np.full((2, 2), 1.5e-4))
@@ -448,3 +448,49 @@ def test_a_design_that_fails_at_rest_is_not_bisected(capsys):
     assert main(["survive", params, "--controller", shipped, "--kinds", "sensor", "--tolerance", "0.2", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["status"] == "bracketed" and all(e["max_magnitude"] > 1e-6 for e in rep["envelope"])
+
+
+# ---------------------------------------------------------------- rigs as built: the envelope over a plant set
+MAIN = [-3407.312114, -32.18385829, 4196.810648, 35.663006]
+MAIN_TAU = 0.003711167176
+
+
+def test_the_envelope_over_plants_is_the_worst_plant_and_its_nominal_entry_is_the_plain_envelope(shipped_rig):
+    """Over the nominal rig and 3 box draws: the nominal plant's limits are bit for bit the plain envelope's; each
+    case's limit is the smallest over the plants, naming it; a plant on which every limit is 0 loses a ball at
+    rest, which a direct simulation of that plant with no disturbance confirms (independent of the batch)."""
+    from tuner.sim.batch import plant_set
+    from tuner.sim.simulate import controller_config, simulate
+
+    rig = shipped_rig.with_derivative_filter(MAIN_TAU)
+    g = Gains.from_vector(MAIN)
+    ps = plant_set(rig, draws=3, seed=1)
+    env = survival_envelope(rig, g, kinds=("sensor",), tolerance=0.1, predict=False, plants=ps)
+    plain = survival_envelope(rig, g, kinds=("sensor",), tolerance=0.1, predict=False)
+    per = env.per_plant_max_magnitude[0]                        # (plants, cases)
+    assert np.array_equal(per[0], plain.max_magnitude[0])
+    assert np.array_equal(env.max_magnitude[0], per.min(axis=0))
+    assert [e["worst_plant"] for e in env.entries(0)] == [ps.labels[i] for i in per.argmin(axis=0)]
+    dead = np.flatnonzero(np.all(per == 0, axis=1))
+    assert dead.size and env.fails_at_rest[0]
+    for p in dead:
+        one = ps.take([p] * 8)
+        from tuner.sim.simulate import Step
+        steps = [Step("sensor", 0, k / 8 * rig.sensor.resolution_m, 0.0, trial=k) for k in range(1, 8)]
+        r = simulate(rig, controller_config(rig, g), steps=steps, duration_s=1.0, plant=one.sample, record=False)
+        band = rig.tuning.max_rest_jitter_m
+        at_rest = r.levitated & np.all(r.extras["final_span_per_ball_m"] <= band, axis=1)
+        assert not at_rest.all(), p
+
+
+@pytest.mark.parametrize("args, fragment", [(["--rigs", "-1"], "--rigs"), (["--rigs", "10001"], "--rigs"),
+                                            (["--rigs", "2", "--seed", "-3"], "--seed")])
+def test_survive_bad_plant_set_exit_2(capsys, args, fragment):
+    from pathlib import Path
+
+    from tuner.cli import main
+
+    params = str(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    assert main(["survive", params, "--gains", ",".join(map(str, MAIN)), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err

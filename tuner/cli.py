@@ -328,11 +328,24 @@ def _rest_line(rest: dict, label: str, note: str) -> str:
 
 
 def _print_validate(rep: dict) -> None:
-    print(f"rig {rep['rig']} (model {rep['model']}): {rep['levitated']} of {rep['trials']} trials levitated "
+    what = "rigs passed the file's disturbance specification" if rep.get("spec") else "trials levitated"
+    print(f"rig {rep['rig']} (model {rep['model']}): {rep['levitated']} of {rep['trials']} {what} "
           f"({rep['levitated_fraction']:.1%}), seed {rep['seed']}, {rep['duration_s']} s each")
     print(f"  controller: {rep['controller']['source']} (T = {rep['controller']['sample_time_s']:g} s)")
+    if rep.get("spec"):
+        print(f"  judged by the file's tuning.disturbances ({rep['spec']['test']}); failures on "
+              f"{rep['certificate']['failed']} rigs" + (f", first: {rep['spec']['first_failures'][0]}"
+                                                       if rep['spec']['first_failures'] else ""))
+    c = rep.get("certificate")
+    if c:
+        lo, hi = c["interval"]
+        print(f"  passing fraction {c['fraction']:.1%}, {c['confidence']:.0%} interval [{lo:.1%}, {hi:.1%}] "
+              f"(Clopper-Pearson); " + (c["scenario"]["statement"] if c["scenario"] else
+                                        f"a certificate needs every one of >= {c['rigs_for_1_percent']} rigs to "
+                                        f"pass (P(fail) <= 1 % at 95 %)"))
     if rep["failures"]:
-        print("  failures: " + ", ".join(f"{k}: {v}" for k, v in rep["failures"].items()))
+        print(("  rigs by first failure: " if rep.get("spec") else "  failures: ")
+              + ", ".join(f"{k}: {v}" for k, v in rep["failures"].items()))
     w = rep["worst_trial"]
     print(f"  worst trial #{w['trial']}: {w['failure'] or 'levitated'}; masses {w['mass_kg']} kg, k "
           f"{w['force_constant_N_m2']} N·m², Δd {w['gap_compensation_m']} m, θ offset {w['theta_offset_rad']:.3g} rad")
@@ -363,12 +376,21 @@ def _print_survive(rep: dict) -> None:
     print(f"rig {rep['rig']}: survival envelope of {rep['controller']['source']} (tolerance {rep['tolerance']:.0%}, "
           f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
     if rep.get("status") == "fails_at_rest":
-        print("  the design loses a ball at rest, with no disturbance: no magnitude is survivable (not bisected)")
+        pl = rep.get("plants")
+        print("  the design loses a ball at rest, with no disturbance" + (
+            f", on {pl['fail_at_rest']} of the {pl['count']} rigs" if pl else "")
+            + ": no magnitude is survivable (not bisected)")
     print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'survives':>12}{'linear pred.':>14}  failure beyond (bound by)")
     for e in rep["envelope"]:
         print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{_survive_value(e['max_magnitude'], e['unit']):>12}"
               f"{_survive_value(e.get('predicted_max_magnitude'), e['unit']):>14}  "
-              f"{e['failure_mode'] or 'none found'} ({e['bound_by'] or '—'})")
+              f"{e['failure_mode'] or 'none found'} ({e['bound_by'] or '—'})"
+              + (f" on {e['worst_plant']}" if e.get("worst_plant") else ""))
+    if rep.get("plants"):
+        pl = rep["plants"]
+        print(f"  judged on {pl['count']} rigs: the nominal" + (f", {pl['draws']} draws from the uncertainty box "
+              f"(seed {pl['seed']})" if pl["draws"] else "") + (", every vertex of the box" if pl["vertices"] else "")
+              + f"; {pl['fail_at_rest']} of them lose a ball at rest")
     print("  worst: " + "; ".join(f"{k} {_survive_value(w['max_magnitude'], w['unit'])} ({w['ball']} {w['sign']})"
                                   for k, w in rep["worst"].items()))
     print(_rest_line(rep["rest"], "at rest", f" (largest of {rep['rest']['rest_trials']} quantisation phases)"))
@@ -461,6 +483,12 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--substeps", type=int, default=2, metavar="N",
                     help="RK4 steps per controller sample (default 2, as tuner simulate); near a limit the outcome "
                          "of a run changes with it, so a second value shows how much of a limit is integration")
+    sv.add_argument("--rigs", type=int, default=0, metavar="N",
+                    help="also judge the design on N rigs drawn from the file's uncertainty box (seeded by --seed): "
+                         "each limit is the worst over the nominal rig and the draws, with the rig that set it")
+    sv.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the --rigs draws (default 0)")
+    sv.add_argument("--vertices", action="store_true",
+                    help="also judge it on every vertex of the uncertainty box (2^(3N+1) rigs)")
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     sv.add_argument("--json", action="store_true", help="print one JSON object")
@@ -602,8 +630,15 @@ def build_parser() -> argparse.ArgumentParser:
                              help="replace an existing regular file (never one of the inputs)")
             sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
         else:
-            sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials")
+            sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials (rigs drawn "
+                             "from the box; 299 that all pass certify P(fail) <= 1 %% at 95 %%)")
             sp_.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
+            sp_.add_argument("--spec", action="store_true",
+                             help="judge each drawn rig by the file's tuning.disturbances as well (each disturbance, "
+                                  "ball and sign at --phases quantisation phases, and the rest bound), not only at "
+                                  "rest: the certificate of the rig as built")
+            sp_.add_argument("--phases", type=int, default=4, metavar="P",
+                             help="quantisation phases of each disturbance with --spec (default 4)")
     e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
                        description="Validate the gains (full-model Hurwitz test, the nonlinear simulation and, with "
                        "--trials, a Monte Carlo) and write the versioned controller YAML (docs/export-format.md) "

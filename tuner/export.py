@@ -538,7 +538,7 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
         if bad.any():
             i = tuple(int(x) for x in np.argwhere(bad)[0])
             idx = "".join(f"[{x}]" for x in i)
-            reasons.append(f"{path}{idx} is {g[i]!r}, the parameter file gives {w[i]!r}"
+            reasons.append(f"{path}{idx} is {float(g[i])!r}, the parameter file gives {float(w[i])!r}"
                            + (f" ({int(bad.sum())} entries differ)" if bad.sum() > 1 else ""))
     elif isinstance(want, list):
         if not isinstance(got, list) or len(got) != len(want):

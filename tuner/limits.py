@@ -7,7 +7,8 @@ from __future__ import annotations
 
 __all__ = ["MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
-           "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "TABLE", "render_markdown"]
+           "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS", "TABLE",
+           "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
 MAX_YAML_DEPTH = 64               # nesting of mappings and lists
@@ -24,6 +25,7 @@ MAX_REGION_RESOLUTION = 2000      # region --resolution (grid points per axis of
 MAX_STARTS = 10_000               # tune --starts (and tuning.starts): the start points are built up front
 MAX_TIME_LIMIT_S = 86_400.0       # tune --time-limit: one day
 MAX_STUDY_POINTS = 100_000        # points of one study (tuner study): the point list is built up front
+MAX_PLANTS = 10_000               # rigs a design is judged on at once (survive --rigs, --vertices)
 
 TABLE = (
     ("any YAML file (parameter, gains, controller file)", f"at most {MAX_FILE_BYTES} bytes"),
@@ -42,6 +44,7 @@ TABLE = (
     ("`tune --starts` (and `tuning.starts`)", f"1 to {MAX_STARTS}"),
     ("`tune --time-limit`", f"more than 0 s, at most {MAX_TIME_LIMIT_S:g} s"),
     ("points of one study (`tuner study`)", f"at most {MAX_STUDY_POINTS}"),
+    ("rigs a design is judged on at once (`survive --rigs`, `--vertices`)", f"at most {MAX_PLANTS}"),
 )
 
 

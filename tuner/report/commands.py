@@ -354,7 +354,7 @@ def simulate_report(args, progress=None) -> dict:
 
 
 def _rest(rig, r) -> dict:
-    from ..sim.survival import rest_metrics
+    from ..sim.batch import rest_metrics
     m = rest_metrics(rig, r, [0])[0]
     for k in ("levitated", "rest_trials", "rest_jitter_median_m"):
         m.pop(k)
@@ -368,8 +368,11 @@ def validate_report(args, progress=None) -> dict:
     rig = load_rig(args.params)
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
-    mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
-                     duration_s=args.duration, progress=progress)
+    if getattr(args, "spec", False):
+        mc = _spec_certificate(rig, gains, cfg, args)
+    else:
+        mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
+                         duration_s=args.duration, progress=progress)
     from ..model.closed_loop import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
                "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
@@ -378,6 +381,77 @@ def validate_report(args, progress=None) -> dict:
                "model": default_model(rig),
                "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
     return mc
+
+
+def _plant_set_arg(args, rig):
+    """The plant set of ``--rigs N --seed S --vertices`` (None: the nominal rig only)."""
+    from .. import limits
+    from ..sim.batch import plant_set
+
+    n = getattr(args, "rigs", 0) or 0
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= limits.MAX_PLANTS:
+        raise TunerInputError("--rigs", "rigs", f"must be a whole number in 0 … {limits.MAX_PLANTS}", n)
+    seed = getattr(args, "seed", 0)
+    if not (isinstance(seed, int) and 0 <= seed < 2 ** 63):
+        raise TunerInputError("--seed", "seed", "must be a whole number in [0, 2^63)", seed)
+    vertices = bool(getattr(args, "vertices", False))
+    if vertices and 2 ** (3 * rig.n_balls + 1) > limits.MAX_PLANTS:
+        raise TunerInputError("--vertices", "vertices", f"are 2^(3N+1) = {2 ** (3 * rig.n_balls + 1)} rigs, more "
+                              f"than {limits.MAX_PLANTS}", rig.n_balls)
+    if not n and not vertices:
+        return None
+    return plant_set(rig, draws=n, seed=seed, vertices=vertices)
+
+
+def _fail_at_rest_count(env) -> int:
+    """Plants on which the design loses a ball at rest (every limit 0 on that plant)."""
+    return int(np.sum(np.all(env.per_plant_max_magnitude[0] == 0, axis=1)))
+
+
+def _spec_certificate(rig, gains, cfg, args) -> dict:
+    """``validate --spec``: every drawn rig judged by the file's disturbance specification at rest and disturbed
+    (:func:`tuner.sim.survival.check_disturbance_spec` on the plant set of the draws, one batch)."""
+    from .. import limits
+    from ..sim.batch import plant_set
+    from ..sim.certificate import certificate
+    from ..sim.survival import check_disturbance_spec, check_phases, require_sections
+
+    require_sections(rig)
+    if not rig.tuning.disturbances:
+        raise TunerInputError(rig.source, "tuning.disturbances", "are required for validate --spec (the "
+                              "disturbances each rig must survive)", show_value=False)
+    if args.step:
+        raise TunerInputError("--step", "step", "goes without --spec (the file's tuning.disturbances are the steps)",
+                              args.step)
+    n = args.trials
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= limits.MAX_PLANTS:
+        raise TunerInputError("--trials", "trials", f"must be a whole number in 1 … {limits.MAX_PLANTS} with --spec",
+                              n)
+    phases = check_phases(args.phases)
+    ps = plant_set(rig, draws=n, seed=args.seed, nominal=False)
+    res = check_disturbance_spec(rig, gains, config=cfg, duration_s=args.duration, step_time_s=args.step_time,
+                                 phases=phases, plants=ps)
+    per = res.get("per_plant") or [{"plant": ps.labels[0], "passed": res["passed"], "failures": res["failures"]}]
+    ok = np.array([p["passed"] for p in per])
+    reasons: dict = {}              # rigs by their first failure: at rest, or the mode of the first failed run
+    for p in per:
+        if p["failures"]:
+            f = p["failures"][0]
+            key = "at rest" if f.startswith("at rest") else f.rsplit(": ", 1)[-1]
+            reasons[key] = reasons.get(key, 0) + 1
+    w = int(np.argmin(ok)) if not ok.all() else 0
+    s = ps.sample
+    return {"trials": n, "seed": args.seed, "levitated_fraction": float(ok.mean()), "levitated": int(ok.sum()),
+            "failures": reasons,
+            "worst_trial": {"trial": w, "levitated": bool(ok[w]), "failure": "; ".join(per[w]["failures"][:3]) or None,
+                            "mass_kg": s.mass_kg[w].tolist(), "force_constant_N_m2": s.force_constant_N_m2[w].tolist(),
+                            "gap_compensation_m": s.gap_compensation_m[w].tolist(),
+                            "theta_offset_rad": float(s.theta_offset_rad[w])},
+            "certificate": certificate(int(ok.sum()), n),
+            "spec": {"test": res["test"], "phases": phases, "spec": res["spec"],
+                     "max_rest_jitter_m": res["max_rest_jitter_m"],
+                     "first_failures": [f"rig {i}: {p['failures'][0]}" for i, p in enumerate(per)
+                                        if p["failures"]][:5]}}
 
 
 def survive_report(args) -> dict:
@@ -405,9 +479,10 @@ def survive_report(args) -> dict:
     require_sections(rig)
     check_outputs(args, ("plot",), (args.params, args.controller))
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
+    plants = _plant_set_arg(args, rig)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
-                            substeps=substeps)
+                            substeps=substeps, plants=plants)
     band = rig.tuning.max_rest_jitter_m
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
@@ -427,6 +502,11 @@ def survive_report(args) -> dict:
                               + (f"within the file's tuning.max_rest_jitter_m ({band:g} m)" if band is not None else
                                  "within max(5 % of the smallest gap or 10 resolutions, 3 × the design's rest "
                                  "jitter: the largest peak-to-peak of 8 rest runs at 8 phases of the quantisation)")},
+        "plants": None if plants is None else {
+            "count": plants.size, "draws": args.rigs, "seed": args.seed, "vertices": bool(args.vertices),
+            "labels": list(plants.labels),
+            "fail_at_rest": _fail_at_rest_count(env),
+            "per_plant_max_magnitude": env.per_plant_max_magnitude[0].tolist()},
         "tolerance": tol, "phases": phases, "substeps": substeps, "duration_s": env.duration_s,
         "step_time_s": env.step_time_s,
         "rounds": env.rounds, "trials_simulated": env.trials_simulated,

@@ -520,7 +520,9 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
     Returns
     -------
     dict
-        ``levitated_fraction``, ``levitated``, ``failures`` (count per reason), ``worst_trial``.
+        ``levitated_fraction``, ``levitated``, ``failures`` (count per reason), ``worst_trial``, and
+        ``certificate`` (:func:`tuner.sim.certificate.certificate`: the fraction's 95 % Clopper–Pearson
+        interval, and the scenario bound on P(fail) when every rig levitated).
     """
     check_trials(trials, duration_s, config.sample_time_s)
     P = sample_uncertainty(rig, trials, seed)
@@ -549,8 +551,9 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
         if f:
             key = f.split(":")[0]
             reasons[key] = reasons.get(key, 0) + 1
+    from .certificate import certificate
     return {"trials": trials, "seed": seed, "levitated_fraction": float(lev.mean()), "levitated": int(lev.sum()),
-            "failures": reasons, "worst_trial": worst}
+            "failures": reasons, "worst_trial": worst, "certificate": certificate(int(lev.sum()), trials)}
 
 
 def settle_band(rig: Rig) -> float:

@@ -72,6 +72,7 @@ from ..errors import TunerInputError
 from ..model.closed_loop import Gains
 from ..model.plant import equilibrium_gaps, linearise, operating_point
 from ..model.rig import Rig
+from .batch import REST_TRIALS, rest_metrics, survivable
 
 __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
            "linear_peaks", "rest_metrics", "check_kinds", "check_tolerance", "check_phases", "check_substeps",
@@ -79,8 +80,6 @@ __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "surviva
 
 SURVIVAL_KINDS = ("sensor", "reference", "force", "impulse")
 UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
-REST_JITTER_FACTOR = 3.0
-REST_TRIALS = 8
 #: quantisation phases each disturbance magnitude is tried at (module docstring, "Phases")
 PHASES = 4
 #: RK4 steps per controller sample of every envelope run (``tuner simulate``'s default; module docstring, "Phases")
@@ -216,6 +215,9 @@ class Envelope:
     predicted_bound_by: list | None = None
     extras: dict = field(default_factory=dict)
     fails_at_rest: np.ndarray | None = None   # (designs,): loses a ball with no disturbance; every magnitude 0
+    plants: tuple | None = None               # the labels of the plant set (None: the nominal rig only)
+    worst_plant: list | None = None           # [design][case]: the plant whose limit is the case's
+    per_plant_max_magnitude: np.ndarray | None = None     # (designs, plants, cases)
 
     def entries(self, design: int = 0) -> list[dict]:
         out = []
@@ -227,6 +229,8 @@ class Envelope:
                  "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i],
                  "converged": bool(self.converged[design, i]),
                  "fails_at_rest": bool(self.fails_at_rest is not None and self.fails_at_rest[design])}
+            if self.worst_plant is not None:
+                e["worst_plant"] = self.worst_plant[design][i]
             if self.predicted is not None:
                 e["predicted_max_magnitude"] = _f(self.predicted[design, i])
                 e["predicted_bound_by"] = self.predicted_bound_by[design][i]
@@ -253,53 +257,23 @@ class Envelope:
 FAILS_AT_REST = "fails at rest (no disturbance)"
 
 
-def _f(x) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
-    """Rest jitter and angle noise of each group of rest trials (a group: one design's rest trials).
-
-    ``rows``: a list of trial indices (one group each) or of lists of indices. Per group: the rest
-    jitter of each ball, the largest peak-to-peak over the rest window among the group's trials [m]
-    (and the median); the angle command's RMS (median over the trials) and peak-to-peak (largest) there
-    [rad].
-    """
-    span = result.extras["final_span_per_ball_m"]
-    rms = result.extras["command_rms_at_end_rad"]
-    p2p = result.extras["command_span_at_end_rad"]
-    rows = range(span.shape[0]) if rows is None else rows
-    out = []
-    for g in rows:
-        g = np.atleast_1d(np.asarray(g, int))
-        out.append({"rest_jitter_m": {n: float(np.max(span[g, j])) for j, n in enumerate(rig.ball_names)},
-                    "rest_jitter_median_m": {n: float(np.median(span[g, j])) for j, n in enumerate(rig.ball_names)},
-                    "angle_noise_rms_rad": float(np.median(rms[g])),
-                    "angle_noise_peak_to_peak_rad": float(np.max(p2p[g])),
-                    "rest_trials": int(g.size), "levitated": bool(np.all(result.levitated[g]))})
+def _worst_rest_of(rests: list) -> dict:
+    """One rest record over plants: the largest jitter and angle noise of each ball, levitated on every plant."""
+    if len(rests) == 1:
+        return rests[0]
+    out = dict(rests[0])
+    for key in ("rest_jitter_m", "rest_jitter_median_m"):
+        out[key] = {n: max(r[key][n] for r in rests) for n in rests[0][key]}
+    for key in ("angle_noise_rms_rad", "angle_noise_peak_to_peak_rad"):
+        out[key] = max(r[key] for r in rests)
+    out["levitated"] = all(r["levitated"] for r in rests)
+    out["plants"] = len(rests)
     return out
 
 
-def _rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
-    """n rest trials from ``first_trial`` on: sensor offsets k/n of a resolution on the first ball from t = 0.
-
-    Each sits at another phase of the quantisation, so the group samples the limit cycle (its
-    amplitude over a window varies several-fold from phase to phase).
-    """
-    from .simulate import Step
-    res = rig.sensor.resolution_m
-    return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
-
-
-def phased(rig: Rig, step, phase: int, phases: int) -> list:
-    """``step`` at the quantisation phase ``phase`` of ``phases``: the step and, for phase > 0, a sensor
-    offset of ``phase/phases`` of a resolution on every ball of the same trial from t = 0."""
-    from .simulate import Step
-    if phase == 0:
-        return [step]
-    off = phase / phases * rig.sensor.resolution_m
-    return [step] + [Step("sensor", j, off, 0.0, trial=step.trial) for j in range(rig.n_balls)]
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def _check_count(value, source: str, key: str, most: int = 64) -> int:
@@ -321,37 +295,11 @@ def check_substeps(substeps, source: str = "--substeps") -> int:
     return _check_count(substeps, source, "substeps")
 
 
-def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
-    """The rest band [m] per ball for a design whose rest jitter is ``jitter_m`` (module docstring):
-    the file's ``tuning.max_rest_jitter_m`` when it states one, else ``max(settle_band, 3 · jitter)``."""
-    from .simulate import settle_band
-    jitter_m = np.asarray(jitter_m, float)
-    bound = rig.tuning.max_rest_jitter_m
-    if bound is not None:
-        return np.full(jitter_m.shape, float(bound))
-    return np.maximum(settle_band(rig), REST_JITTER_FACTOR * jitter_m)
-
-
-def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
-    """Per trial: survived (levitated and at rest); ``jitter_m`` (trials, N): its design's rest jitter."""
-    span = result.extras["final_span_per_ball_m"]
-    return result.levitated & np.all(np.isfinite(span) & (span <= rest_band(rig, jitter_m)), axis=1)
-
-
-def _run(rig: Rig, base_cfg, kp, kd, tau, design_of, steps, duration_s, substeps: int = SUBSTEPS):
-    from ..rigside.controller import RigController
-    from .simulate import nominal_sample, simulate
-    M = len(design_of)
-    ctl = RigController(base_cfg, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
-    return simulate(rig, base_cfg, steps=steps, duration_s=duration_s, plant=nominal_sample(rig, M),
-                    record=False, controller=ctl, substeps=substeps)
-
-
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True,
-                      phases: int = PHASES, substeps: int = SUBSTEPS) -> Envelope:
+                      phases: int = PHASES, substeps: int = SUBSTEPS, plants=None) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     Parameters
@@ -376,6 +324,12 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     phases : int
         Quantisation phases each magnitude is tried at; it counts as survived only when every phase
         survives (module docstring, "Phases"). 1: phase 0 only.
+    plants : PlantSet, optional
+        The rigs each design is judged on (:func:`tuner.sim.batch.plant_set`: the nominal, the box's vertices,
+        seeded draws); default the nominal rig. Each case's limit is the worst over the plants
+        (``worst_plant`` names it; ``per_plant_max_magnitude`` (designs, plants, cases) holds every plant's), the
+        rest record the largest jitter over them, and a design that fails at rest on any plant is
+        ``fails_at_rest``.
     substeps : int
         RK4 integration steps per controller sample (default 2, as ``tuner simulate``). Near the edge
         the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
@@ -394,7 +348,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     """
     import time
 
-    from .simulate import Step, controller_config
+    from .simulate import controller_config
     kinds = check_kinds(kinds, "api")
     tolerance = check_tolerance(tolerance, "api")
     phases = check_phases(phases, "api")
@@ -411,27 +365,32 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     kp, kd, tau = _designs(rig, designs_or_gains, derivative_filter_s)
     if config is None:
         config = controller_config(rig, Gains(kp=tuple(kp[0]), kd=tuple(kd[0])))
+    from .batch import run_batch
     D = kp.shape[0]
+    P = 1 if plants is None else plants.size
+    U = D * P                  # the search runs on units: design d on plant p is unit d·P + p
+    unit_design, unit_plant = np.repeat(np.arange(D), P), np.tile(np.arange(P), D)
+    kpU, kdU, tauU = kp[unit_design], kd[unit_design], tau[unit_design]
     balls = list(range(rig.n_balls)) if balls is None else list(balls)
     cases = [(k, j, s) for k in kinds for j in balls for s in signs]
     C = len(cases)
     guess = np.array([_first_guess(rig, k, j) for k, j, _ in cases])
-    lo = np.zeros((D, C))
-    hi = np.full((D, C), np.inf)
-    mode: list[list[str | None]] = [[None] * C for _ in range(D)]
-    bound: list[list[str | None]] = [[None] * C for _ in range(D)]
+    lo = np.zeros((U, C))
+    hi = np.full((U, C), np.inf)
+    mode: list[list[str | None]] = [[None] * C for _ in range(U)]
+    bound: list[list[str | None]] = [[None] * C for _ in range(U)]
     # round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then multi-section
     if not (0 < check_below < 1):
         raise SurvivalInputError("api", "check_below", "must be in (0, 1)", check_below)
     n_check = max(1, math.ceil(math.log(check_below) / math.log(1 - tolerance)))
-    survived = [[[] for _ in range(C)] for _ in range(D)]
-    verified = np.zeros((D, C), bool)
-    rest = None
-    dead = np.zeros(D, bool)        # designs that do not levitate at rest: no magnitude means anything for them
+    survived = [[[] for _ in range(C)] for _ in range(U)]
+    verified = np.zeros((U, C), bool)
+    rest = jit = None
+    dead = np.zeros(U, bool)        # units that do not levitate at rest: no magnitude means anything for them
     rounds = trials = 0
     for rnd in range(max_rounds):
-        todo = []   # (design, case, magnitudes)
-        checking = np.zeros((D, C), bool)
+        todo = []   # (unit, case, magnitudes)
+        checking = np.zeros((U, C), bool)
         hi_before = hi.copy()
         for d in np.flatnonzero(~dead):
             for c in range(C):
@@ -454,34 +413,21 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                 todo.append((d, c, mags))
         if not todo:
             break
-        steps = []
-        owner = []
-        design_of = []
-        if rnd == 0:                     # the rest trials of every design come first
-            for d in range(D):
-                steps += _rest_steps(rig, len(design_of))
-                design_of += [d] * REST_TRIALS
+        runs, owner = [], []
         for d, c, mags in todo:
             kind, j, s = cases[c]
             for mval in mags:
-                first = len(design_of)
-                for p in range(phases):
-                    i = len(design_of)
-                    design_of.append(d)
-                    steps += phased(rig, Step(kind, j, s * float(mval), step_time_s, trial=i), p, phases)
-                owner.append((d, c, float(mval), first))
-        design_of = np.array(design_of)
-        r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s, substeps)
+                owner.append((d, c, float(mval)))
+                runs.append((d, kind, j, s * float(mval)))
+        bt = run_batch(rig, config, kpU, kdU, tauU, runs, plants, phases=phases, step_time_s=step_time_s,
+                       duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant)
+        r = bt.result
         rounds += 1
-        trials += len(design_of)
-        if rest is None:
-            groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
-            rest = rest_metrics(rig, r, groups)
-            jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
-        ok_trial = survivable(rig, r, jit[design_of])
-        for d, c, mval, first in owner:
-            run = ok_trial[first:first + phases]
-            i = first + int(np.argmin(run))          # the first failing phase (or phase 0)
+        trials += bt.trials
+        if rest is None:            # the rest trials of every unit ran in the first round
+            rest, jit = [x[0] for x in bt.rest], bt.jitter
+        for (d, c, mval), run, idx in zip(owner, bt.survived[:, 0, :], bt.trial[:, 0, :]):
+            i = int(idx[int(np.argmin(run))])         # the first failing phase (or phase 0)
             if run.all():
                 survived[d][c].append(mval)
             elif mval < hi[d, c]:
@@ -493,23 +439,35 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                                                       r.extras["first_command_limit_s"][i])))
         # lo: the largest survived magnitude below the smallest failing one (a survival above a
         # failure, where the response is not monotone in the magnitude, is not counted)
-        for d in range(D):
+        for d in range(U):
             for c in range(C):
                 below = [x for x in survived[d][c] if x < hi[d, c]]
                 lo[d, c] = max(below) if below else 0.0
         if rnd == 0:        # the rest trials (no disturbance) judged by the rule every disturbed run is judged by
-            rest_ok = ok_trial[:D * REST_TRIALS].reshape(D, REST_TRIALS).all(axis=1)
-            dead = ~rest_ok | np.array([not x["levitated"] for x in rest])
+            dead = ~bt.rest_ok[:, 0]
             for d in np.flatnonzero(dead):
                 lo[d], hi[d], verified[d] = 0.0, 0.0, True
                 mode[d], bound[d] = [FAILS_AT_REST] * C, [None] * C
         verified |= checking & (hi == hi_before)
-    maxm = np.where(np.isinf(hi), np.inf, lo)
-    env = Envelope(rig=rig, cases=cases, max_magnitude=maxm, failing_magnitude=hi, failure_mode=mode,
-                   bound_by=bound, rest=rest, converged=verified & (hi <= lo * (1 + tolerance)), tolerance=tolerance,
+    maxm_u = np.where(np.isinf(hi), np.inf, lo)
+    conv_u = verified & (hi <= lo * (1 + tolerance))
+    # per design and case: the worst plant (the smallest survived magnitude; the first such plant)
+    worst_p = maxm_u.reshape(D, P, C).argmin(axis=1)                      # (D, C)
+    pick = np.arange(D)[:, None] * P + worst_p                             # the unit of each (design, case)
+    maxm = np.take_along_axis(maxm_u.reshape(D, P, C), worst_p[:, None, :], axis=1)[:, 0, :]
+    env = Envelope(rig=rig, cases=cases, max_magnitude=maxm,
+                   failing_magnitude=np.take_along_axis(hi.reshape(D, P, C), worst_p[:, None, :], axis=1)[:, 0, :],
+                   failure_mode=[[mode[pick[d, c]][c] for c in range(C)] for d in range(D)],
+                   bound_by=[[bound[pick[d, c]][c] for c in range(C)] for d in range(D)],
+                   rest=[_worst_rest_of(rest[d * P:(d + 1) * P]) for d in range(D)],
+                   converged=conv_u.reshape(D, P, C).all(axis=1), tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases,
-                   substeps=substeps, fails_at_rest=dead)
+                   substeps=substeps, fails_at_rest=dead.reshape(D, P).any(axis=1))
+    if plants is not None:
+        env.plants = plants.labels
+        env.worst_plant = [[plants.labels[worst_p[d, c]] for c in range(C)] for d in range(D)]
+        env.per_plant_max_magnitude = maxm_u.reshape(D, P, C)
     if predict:
         pred = np.zeros((D, C))
         pb = [[None] * C for _ in range(D)]
@@ -703,63 +661,88 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
 
 
 # ---------------------------------------------------------------- the file's acceptance check
-def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
-                           step_time_s: float = 0.1, phases: int = PHASES, substeps: int = SUBSTEPS) -> dict:
-    """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised run).
+def spec_runs(rig: Rig, design: int = 0) -> tuple[list, list]:
+    """The disturbed runs of ``tuning.disturbances`` ((design, kind, ball, signed magnitude), each on each ball for
+    ``each``, both signs) and their labels."""
+    runs, labels = [], []
+    for dist in rig.tuning.disturbances:
+        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
+            for s in (1, -1):
+                runs.append((design, dist.kind, j, s * dist.magnitude))
+                labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
+                              f"{rig.ball_names[j]}")
+    return runs, labels
 
-    The first REST_TRIALS trials rest (:func:`_rest_steps`); then each disturbance (on each ball for ``each``) with
-    each sign at
-    ``step_time_s``. Passes when every disturbed trial survives (module docstring) and, with
-    ``max_rest_jitter_m``, every ball's rest jitter (the largest of the rest trials) is within the bound.
-    Each disturbance runs at ``phases`` quantisation phases (:func:`phased`); every one must survive.
-    ``substeps``: RK4 steps per controller sample.
+
+def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
+                           step_time_s: float = 0.1, phases: int = PHASES, substeps: int = SUBSTEPS,
+                           plants=None) -> dict:
+    """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised batch,
+    :func:`tuner.sim.batch.run_batch`).
+
+    On each plant of ``plants`` (a :class:`tuner.sim.batch.PlantSet`; default the nominal rig): the
+    REST_TRIALS rest trials, then each disturbance (on each ball for ``each``) with each sign at
+    ``step_time_s``, each at ``phases`` quantisation phases (:func:`phased`). Passes when every disturbed run
+    survives at every phase on every plant (module docstring), every plant levitates at rest and, with
+    ``max_rest_jitter_m``, every ball's rest jitter on every plant is within the bound. ``substeps``: RK4 steps
+    per controller sample. With more than one plant, ``per_plant`` says which plants fail and why.
     """
-    from .simulate import Step, controller_config
+    from .batch import run_batch
+    from .simulate import controller_config
     require_sections(rig)
     phases = check_phases(phases, "api")
     substeps = check_substeps(substeps, "api")
     spec = rig.tuning.disturbances
     if config is None:
         config = controller_config(rig, gains)
-    steps, labels = [], []
-    for dist in spec:
-        for j in (range(rig.n_balls) if dist.ball == "each" else [rig.ball_names.index(dist.ball)]):
-            for s in (1, -1):
-                for p in range(phases):
-                    i = len(labels) + REST_TRIALS
-                    steps += phased(rig, Step(dist.kind, j, s * dist.magnitude, step_time_s, trial=i), p, phases)
-                    labels.append(f"{dist.kind} {'+' if s > 0 else '-'}{dist.magnitude:g} {UNITS[dist.kind]} on "
-                                  f"{rig.ball_names[j]}" + (f" (phase {p}/{phases})" if phases > 1 else ""))
-    M = len(labels) + REST_TRIALS
-    n_dist = len(labels)
-    steps = _rest_steps(rig, 0) + steps
+    runs, labels = spec_runs(rig)
     kp = np.asarray(gains.kp, float)[None, :]
     kd = np.asarray(gains.kd, float)[None, :]
     tau = np.array([config.derivative_filter_s])
-    r = _run(rig, config, kp, kd, tau, np.zeros(M, int), steps, duration_s, substeps)
-    rest = rest_metrics(rig, r, [list(range(REST_TRIALS))])[0]
-    jit = np.array([rest["rest_jitter_m"][n] for n in rig.ball_names])
-    ok = survivable(rig, r, np.tile(jit, (M, 1)))
-    R = REST_TRIALS
-    failures = [f"{lab}: " + (_mode(r.failure[i + R]) if r.failure[i + R] else "still moving at the end")
-                for i, lab in enumerate(labels) if not ok[i + R]]
-    if not rest["levitated"]:
-        failures.insert(0, "at rest: " + next(f for f in r.failure[:R] if f))
+    b = run_batch(rig, config, kp, kd, tau, runs, plants, phases=phases, step_time_s=step_time_s,
+                  duration_s=duration_s, substeps=substeps)
+    r = b.result
+    P = b.jitter.shape[1]
+    names = plants.labels if plants is not None else ("nominal",)
     bound = rig.tuning.max_rest_jitter_m
-    if bound is not None:
-        for n, v in rest["rest_jitter_m"].items():
-            if v > bound:
-                failures.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
-    rest_ok = rest["levitated"] and (bound is None or max(rest["rest_jitter_m"].values()) <= bound)
-    return {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
-            "runs": n_dist + 1, "runs_passed": int(np.sum(ok[R:])) + int(rest_ok),
-            "disturbed_runs_failed": int(n_dist - np.sum(ok[R:])),
-            "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
-            "max_rest_jitter_m": bound, "rest": rest,
-            "phases": phases,
-            "test": f"the parameter file's tuning.disturbances ({n_dist} disturbed runs, each sign, "
-                    f"{phases} quantisation phase{'s' if phases > 1 else ''}, at "
-                    f"{step_time_s:g} s of {duration_s:g} s) and rest"
-                    + f" ({R} runs)" + (f" with rest jitter <= {bound:g} m" if bound is not None else ""),
-            "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),
-            "max_displacement_m": float(np.max(r.max_displacement_m))}
+    per_plant = []
+    for p in range(P):
+        rest = b.rest[0][p]
+        fails = []
+        if not rest["levitated"]:
+            fails.append("at rest: " + next((r.failure[i] for i in range(p * REST_TRIALS, (p + 1) * REST_TRIALS)
+                                             if r.failure[i]), "lost"))
+        for i, lab in enumerate(labels):
+            for q in range(phases):
+                if not b.survived[i, p, q]:
+                    t = b.trial[i, p, q]
+                    fails.append(f"{lab}" + (f" (phase {q}/{phases})" if phases > 1 else "") + ": "
+                                 + (_mode(r.failure[t]) if r.failure[t] else "still moving at the end"))
+        if bound is not None:
+            for n, v in rest["rest_jitter_m"].items():
+                if v > bound:
+                    fails.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
+        per_plant.append({"plant": names[p], "passed": not fails, "failures": fails})
+    failures = [f if P == 1 else f"{pp['plant']}: {f}" for pp in per_plant for f in pp["failures"]]
+    rest = b.rest[0][0]
+    n_dist = len(labels) * phases
+    rest_ok = [b.rest[0][p]["levitated"] and (bound is None or max(b.rest[0][p]["rest_jitter_m"].values()) <= bound)
+               for p in range(P)]
+    out = {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
+           "runs": (n_dist + 1) * P, "runs_passed": int(np.sum(b.survived)) + int(np.sum(rest_ok)),
+           "disturbed_runs_failed": int(n_dist * P - np.sum(b.survived)),
+           "spec": [{"kind": d.kind, "ball": d.ball, "magnitude": d.magnitude, "unit": UNITS[d.kind]} for d in spec],
+           "max_rest_jitter_m": bound, "rest": rest,
+           "phases": phases,
+           "test": f"the parameter file's tuning.disturbances ({n_dist} disturbed runs, each sign, "
+                   f"{phases} quantisation phase{'s' if phases > 1 else ''}, at "
+                   f"{step_time_s:g} s of {duration_s:g} s) and rest"
+                   + f" ({REST_TRIALS} runs)" + (f" with rest jitter <= {bound:g} m" if bound is not None else "")
+                   + (f", on each of {P} plants" if P > 1 else ""),
+           "max_angle_excursion_rad": float(np.max(r.max_angle_excursion_rad)),
+           "max_displacement_m": float(np.max(r.max_displacement_m))}
+    if P > 1:
+        out["plants"] = P
+        out["plants_passed"] = sum(pp["passed"] for pp in per_plant)
+        out["per_plant"] = per_plant
+    return out

@@ -153,95 +153,80 @@ def population_envelope(rig, K: np.ndarray, tau: np.ndarray, kinds, *, tolerance
 
 
 def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_s: float = 1.0,
-                  step_time_s: float = 0.1, phases: int | None = None) -> tuple[np.ndarray, list]:
-    """Per design: survives every ``--survive`` constraint (each ball, both signs; one vectorised run)?
+                  step_time_s: float = 0.1, phases: int | None = None, plants=None) -> tuple[np.ndarray, list]:
+    """Per design: survives every ``--survive`` constraint (each ball, both signs, every plant; one batch)?
 
     Same rule as :func:`tuner.survival.check_disturbance_spec` (rest jitter from 8 rest trials,
-    survived = levitated and at rest). Returns (passes (D,), failures per design).
+    survived = levitated and at rest), through :func:`tuner.sim.batch.run_batch`. Returns (passes (D,),
+    failures per design).
     """
-    from ..sim.simulate import Step, controller_config
-    from ..sim.survival import PHASES, REST_TRIALS, _mode, _rest_steps, _run, phased, rest_metrics, survivable
+    from ..sim.batch import run_batch
+    from ..sim.simulate import controller_config
+    from ..sim.survival import PHASES, _mode
     phases = PHASES if phases is None else phases
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
     tau = np.broadcast_to(np.asarray(tau, float), (D,))
-    kp, kd = K[:, 0::2], K[:, 1::2]
-    config = controller_config(rig, Gains.from_vector(K[0]))
-    steps, design_of, labels = [], [], []
-    for d in range(D):
-        steps += _rest_steps(rig, len(design_of))
-        design_of += [d] * REST_TRIALS
+    runs, labels = [], []
     for d in range(D):
         for c in constraints:
             for j in range(N):
                 for s in (1, -1):
-                    for p in range(phases):
-                        steps += phased(rig, Step(c.kind, j, s * c.magnitude, step_time_s, trial=len(design_of)), p,
-                                        phases)
-                        labels.append((d, f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}"
-                                       + (f" (phase {p}/{phases})" if phases > 1 else "")))
-                        design_of.append(d)
-    design_of = np.array(design_of)
-    r = _run(rig, config, kp, kd, tau, design_of, steps, duration_s)
-    groups = [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)]
-    rest = rest_metrics(rig, r, groups)
-    jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
-    ok = survivable(rig, r, jit[design_of])
-    passes = np.array([rest[d]["levitated"] for d in range(D)])
-    fails = [[] if rest[d]["levitated"] else ["at rest: lost"] for d in range(D)]
-    for i, (d, lab) in enumerate(labels):
-        t = D * REST_TRIALS + i
-        if not ok[t]:
-            passes[d] = False
-            fails[d].append(f"{lab}: {_mode(r.failure[t]) if r.failure[t] else 'still moving at the end'}")
+                    runs.append((d, c.kind, j, s * c.magnitude))
+                    labels.append(f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}")
+    b = run_batch(rig, controller_config(rig, Gains.from_vector(K[0])), K[:, 0::2], K[:, 1::2], tau, runs, plants,
+                  phases=phases, step_time_s=step_time_s, duration_s=duration_s)
+    names = plants.labels if plants is not None else ("nominal",)
+    many = len(names) > 1
+    passes = np.array([bool(all(x["levitated"] for x in b.rest[d])) for d in range(D)])
+    fails = [[] if passes[d] else ["at rest: lost"] for d in range(D)]
+    for i, (d, *_rest) in enumerate(runs):
+        for p in range(len(names)):
+            for q in range(phases):
+                if not b.survived[i, p, q]:
+                    f = b.result.failure[b.trial[i, p, q]]
+                    passes[d] = False
+                    fails[d].append((f"{names[p]}: " if many else "") + labels[i]
+                                    + (f" (phase {q}/{phases})" if phases > 1 else "") + ": "
+                                    + (_mode(f) if f else "still moving at the end"))
     return passes, fails
 
 
 def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *, ladder=None,
-                  duration_s: float = 0.6, step_time_s: float = 0.1, phases: int = 1) -> tuple[np.ndarray, dict]:
-    """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one vectorised run.
+                  duration_s: float = 0.6, step_time_s: float = 0.1, phases: int = 1,
+                  plants=None) -> tuple[np.ndarray, dict]:
+    """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one batch.
 
     For every design, kind, ball and sign the magnitudes ``ref_k · ladder`` are simulated together
     with the design's 8 rest trials (the same rule as :func:`tuner.survival.survival_envelope`:
-    levitated and at rest within the rest band of the design's own rest jitter). A case's value is
-    the largest ladder magnitude with every ladder magnitude up to it survived; the design's value,
-    relative to ``ref``, is the smallest over its cases and kinds, plus a tie-break
-    ``0.01 · (fraction of all its ladder trials survived)`` so that the search sees progress between
-    rungs. Each rung runs at ``phases`` quantisation phases and counts only when all of them survive.
-    Returns (values (D,), details).
+    levitated and at rest within the rest band of the design's own rest jitter), on every plant of
+    ``plants`` (default the nominal rig). A case's value is the largest ladder magnitude with every
+    ladder magnitude up to it survived on every plant; the design's value, relative to ``ref``, is
+    the smallest over its cases and kinds, plus a tie-break ``0.01 · (fraction of all its ladder
+    trials survived)`` so that the search sees progress between rungs. Each rung runs at ``phases``
+    quantisation phases and counts only when all of them survive. A design that does not levitate at
+    rest on every plant scores 0. Returns (values (D,), details).
     """
-    from ..sim.simulate import Step, controller_config
-    from ..sim.survival import REST_TRIALS, _rest_steps, _run, phased, rest_metrics, survivable
+    from ..sim.batch import run_batch
+    from ..sim.simulate import controller_config
+    from ..sim.survival import _worst_rest_of
     ladder = np.asarray(LADDER if ladder is None else ladder, float)
     K = np.atleast_2d(np.asarray(K, float))
     D, N = K.shape[0], rig.n_balls
-    kp, kd = K[:, 0::2], K[:, 1::2]
-    config = controller_config(rig, Gains.from_vector(K[0]))
-    steps, design_of = [], []
-    for d in range(D):
-        steps += _rest_steps(rig, len(design_of))
-        design_of += [d] * REST_TRIALS
     cases = [(ki, k, j, s) for ki, k in enumerate(kinds) for j in range(N) for s in (1, -1)]
-    first = len(design_of)
-    for d in range(D):
-        for ki, k, j, s in cases:
-            for m in ladder:
-                for p in range(phases):
-                    steps += phased(rig, Step(k, j, s * float(m * ref[ki]), step_time_s, trial=len(design_of)), p,
-                                    phases)
-                    design_of.append(d)
-    design_of = np.array(design_of)
-    r = _run(rig, config, kp, kd, np.broadcast_to(np.asarray(tau, float), (D,)), design_of, steps, duration_s)
-    rest = rest_metrics(rig, r, [list(range(d * REST_TRIALS, (d + 1) * REST_TRIALS)) for d in range(D)])
-    jit = np.array([[rest[d]["rest_jitter_m"][n] for n in rig.ball_names] for d in range(D)])
-    ok = survivable(rig, r, jit[design_of])[first:].reshape(D, len(cases), len(ladder), phases).all(axis=3)
-    run = np.cumprod(ok, axis=2)                          # survived every rung up to this one
-    top = np.where(run.any(axis=2), ladder[np.maximum(run.sum(axis=2) - 1, 0)], 0.0)      # (D, cases)
-    vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2))
-    rest_ok = np.array([x["levitated"] for x in rest])
+    runs = [(d, k, j, s * float(m * ref[ki])) for d in range(D) for ki, k, j, s in cases for m in ladder]
+    b = run_batch(rig, controller_config(rig, Gains.from_vector(K[0])), K[:, 0::2], K[:, 1::2],
+                  np.broadcast_to(np.asarray(tau, float), (D,)), runs, plants, phases=phases,
+                  step_time_s=step_time_s, duration_s=duration_s)
+    P = b.jitter.shape[1]
+    ok = b.survived.all(axis=2).reshape(D, len(cases), len(ladder), P).transpose(0, 3, 1, 2)   # (D, P, cases, L)
+    run = np.cumprod(ok, axis=3)                          # survived every rung up to this one
+    top = np.where(run.any(axis=3), ladder[np.maximum(run.sum(axis=3) - 1, 0)], 0.0).min(axis=1)   # (D, cases)
+    vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2, 3))
+    rest_ok = np.array([all(x["levitated"] for x in b.rest[d]) for d in range(D)])
     vals = np.where(rest_ok, vals, 0.0)
-    return vals, {"trials": len(design_of), "trial_seconds": len(design_of) * duration_s, "rest": rest,
-                  "case_top": top}
+    rest = [_worst_rest_of(b.rest[d]) for d in range(D)]
+    return vals, {"trials": b.trials, "trial_seconds": b.trials * duration_s, "rest": rest, "case_top": top}
 
 
 #: rungs of the search's ladder, relative to the reference magnitude of each kind: coarse below it (a

@@ -1,0 +1,248 @@
+"""One disturbance batch: designs × plants × (disturbed runs × phases) → one vectorised simulation → verdicts.
+
+Every judgement of a design in the nonlinear simulation is built from the same pieces: a design's
+**rest trials** (``REST_TRIALS`` runs with no disturbance, at as many phases of the quantisation:
+its rest jitter, the rest band of its disturbed runs, and whether it levitates at all), and its
+**disturbed runs** (a disturbance of one kind on one ball at ``step_time_s``, each at ``phases``
+quantisation phases, survived only when every phase survives; :func:`tuner.sim.survival.survivable`).
+:func:`run_batch` runs all of them for many designs and many plants (rigs as built: the nominal, the
+uncertainty box's vertices, seeded draws; :class:`PlantSet`) in one call of
+:func:`tuner.sim.simulate.simulate`; the survival envelope, the acceptance check of
+``tuning.disturbances``, the survive search's ladder and the results all use it.
+
+A run is given as ``(design, kind, ball, magnitude)`` with a signed magnitude (SI, up-positive), and
+is simulated on every plant of the set: the verdict arrays are indexed ``[run, plant, phase]``, the
+rest ones ``[design, plant]``.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.rig import Rig
+from .simulate import PlantSample, SimResult
+
+__all__ = ["PlantSet", "BatchResult", "run_batch", "plant_set", "box_vertices", "rest_metrics", "rest_steps",
+           "phased", "rest_band", "survivable", "REST_TRIALS", "REST_JITTER_FACTOR"]
+
+#: rest trials of a design (each at another phase of the quantisation)
+REST_TRIALS = 8
+#: the rest band is this many times the design's own rest jitter (unless the file states a bound)
+REST_JITTER_FACTOR = 3.0
+
+
+@dataclass(frozen=True)
+class PlantSet:
+    """The rigs a design is judged on: ``sample`` (a :class:`tuner.sim.simulate.PlantSample` of P rigs) and a
+    label per rig ("nominal", "vertex 3", "draw 17 (seed 5)")."""
+
+    sample: PlantSample
+    labels: tuple[str, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.labels)
+
+    def take(self, index) -> PlantSet:
+        """The plants ``index`` (an int array) of this set, in that order."""
+        s = self.sample
+        idx = np.asarray(index, int)
+        return PlantSet(PlantSample(s.mass_kg[idx], s.force_constant_N_m2[idx], s.gap_compensation_m[idx],
+                                    s.damping_N_s_per_m[idx], s.theta_offset_rad[idx]),
+                        tuple(self.labels[i] for i in idx))
+
+
+def plant_set(rig: Rig, draws: int = 0, seed: int = 0, vertices: bool = False, nominal: bool = True) -> PlantSet:
+    """The nominal rig, optionally the uncertainty box's vertices (mass, force constant and gap compensation of
+    every ball and θ0 at either end, 2^(3N+1) rigs), and ``draws`` seeded uniform draws from the box."""
+    from .simulate import nominal_sample, sample_uncertainty
+    parts, labels = [], []
+    if nominal:
+        parts.append(nominal_sample(rig, 1))
+        labels.append("nominal")
+    if vertices:
+        v = box_vertices(rig)
+        parts.append(v)
+        labels += [f"vertex {i}" for i in range(v.trials)]
+    if draws:
+        parts.append(sample_uncertainty(rig, draws, seed))
+        labels += [f"draw {i} (seed {seed})" for i in range(draws)]
+    if not parts:
+        raise ValueError("an empty plant set")
+    cat = [np.concatenate([getattr(p, f) for p in parts]) for f in
+           ("mass_kg", "force_constant_N_m2", "gap_compensation_m", "damping_N_s_per_m", "theta_offset_rad")]
+    return PlantSet(PlantSample(*cat), tuple(labels))
+
+
+def box_vertices(rig: Rig):
+    """Every vertex of the file's uncertainty box (a :class:`~tuner.sim.simulate.PlantSample`): each ball's m, k
+    and Δd and θ0 at −rel or +rel, in binary order (the last factor fastest)."""
+    import itertools
+
+    from .simulate import nominal_sample
+    u, n = rig.uncertainty, rig.n_balls
+    nom = nominal_sample(rig, 1)
+    rows = []
+    for signs in itertools.product((-1.0, 1.0), repeat=3 * n + 1):
+        s = np.array(signs)
+        rows.append((nom.mass_kg[0] * (1 + u.mass_rel * s[0:n]),
+                     nom.force_constant_N_m2[0] * (1 + u.force_constant_rel * s[n:2 * n]),
+                     nom.gap_compensation_m[0] * (1 + u.gap_compensation_rel * s[2 * n:3 * n]),
+                     rig.magnet.theta0_rad * u.theta0_rel * s[3 * n]))
+    V = len(rows)
+    return PlantSample(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                       np.tile(nom.damping_N_s_per_m[0], (V, 1)), np.array([r[3] for r in rows]))
+
+
+@dataclass
+class BatchResult:
+    """What one batch found.
+
+    ``survived`` (runs, plants, phases): the run survived at that phase on that plant; ``rest`` [design][plant]:
+    :func:`tuner.sim.survival.rest_metrics` of the rest trials (None when the caller gave the jitter);
+    ``rest_ok`` (designs, plants): every rest trial survived by the same rule as a disturbed run (levitated and
+    within the rest band of the design's own jitter); ``jitter`` (designs, plants, N) [m]; ``trial``
+    (runs, plants, phases): the index of each disturbed run's trial in ``result`` (its failure, failure time and
+    extras); ``result`` the :class:`~tuner.sim.simulate.SimResult`.
+    """
+
+    survived: np.ndarray
+    rest: list | None
+    rest_ok: np.ndarray | None
+    jitter: np.ndarray
+    trial: np.ndarray
+    result: SimResult
+    trials: int
+
+    def run_survived(self) -> np.ndarray:
+        """(runs, plants): survived at every phase."""
+        return self.survived.all(axis=2)
+
+
+def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
+              plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
+              substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
+              design_plant: np.ndarray | None = None) -> BatchResult:
+    """Simulate ``runs`` = [(design, kind, ball, signed magnitude), …] of the designs (kp, kd (D, N), τ (D,)) on
+    every plant of ``plants`` (default: the nominal rig) at ``phases`` quantisation phases, with each design's rest
+    trials on each plant first, unless ``jitter`` (D, P, N) gives the rest jitter already measured (a later round
+    of a search); one vectorised simulation. ``config``: the shared controller (sample time, delay, setpoints,
+    limits); the gains and τ are per trial.
+
+    ``design_plant`` (D,): instead, design d runs on the one plant ``design_plant[d]`` of the set (the plant axis
+    of the result then has length 1): a search that pairs each design with a plant (the envelope over plants)."""
+    from ..rigside.controller import RigController
+    from .simulate import Step, nominal_sample, simulate
+
+    R = REST_TRIALS if rest_trials is None else rest_trials
+    plants = plants or PlantSet(nominal_sample(rig, 1), ("nominal",))
+    D = kp.shape[0]
+    if design_plant is not None:      # each design on its own plant: a set of one plant per design
+        pick = np.asarray(design_plant, int)
+        P = 1
+        plant_index = lambda d, p: pick[d]          # noqa: E731
+    else:
+        P = plants.size
+        plant_index = lambda d, p: p                # noqa: E731
+    steps, design_of, plant_of = [], [], []
+    if jitter is None:
+        for d in range(D):
+            for p in range(P):
+                steps += rest_steps(rig, len(design_of), R)
+                design_of += [d] * R
+                plant_of += [plant_index(d, p)] * R
+    first = len(design_of)
+    trial = np.zeros((len(runs), P, phases), int)
+    for i, (d, kind, ball, mag) in enumerate(runs):
+        for p in range(P):
+            for q in range(phases):
+                t = len(design_of)
+                trial[i, p, q] = t
+                steps += phased(rig, Step(kind, ball, float(mag), step_time_s, trial=t), q, phases)
+                design_of.append(d)
+                plant_of.append(plant_index(d, p))
+    design_of = np.asarray(design_of, int)
+    plant_of = np.asarray(plant_of, int)
+    M = len(design_of)
+    s = plants.sample
+    sample = PlantSample(s.mass_kg[plant_of], s.force_constant_N_m2[plant_of], s.gap_compensation_m[plant_of],
+                         s.damping_N_s_per_m[plant_of], s.theta_offset_rad[plant_of])
+    ctl = RigController(config, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
+    r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=sample, record=False, controller=ctl,
+                 substeps=substeps)
+    rest = rest_ok = None
+    if jitter is None:
+        groups = [list(range((d * P + p) * R, (d * P + p + 1) * R)) for d in range(D) for p in range(P)]
+        flat = rest_metrics(rig, r, groups)
+        rest = [[flat[d * P + p] for p in range(P)] for d in range(D)]
+        jitter = np.array([[[rest[d][p]["rest_jitter_m"][n] for n in rig.ball_names] for p in range(P)]
+                           for d in range(D)])
+    ok = survivable(rig, r, jitter[design_of, 0 if design_plant is not None else plant_of])
+    if rest is not None:
+        rest_ok = ok[:first].reshape(D, P, R).all(axis=2) & np.array([[x["levitated"] for x in row] for row in rest])
+    return BatchResult(survived=ok[trial], rest=rest, rest_ok=rest_ok, jitter=jitter, trial=trial, result=r,
+                       trials=M)
+
+
+# ---------------------------------------------------------------- the rest trials and the verdict of a run
+def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
+    """Rest jitter and angle noise of each group of rest trials (a group: one design's rest trials).
+
+    ``rows``: a list of trial indices (one group each) or of lists of indices. Per group: the rest
+    jitter of each ball, the largest peak-to-peak over the rest window among the group's trials [m]
+    (and the median); the angle command's RMS (median over the trials) and peak-to-peak (largest) there
+    [rad].
+    """
+    span = result.extras["final_span_per_ball_m"]
+    rms = result.extras["command_rms_at_end_rad"]
+    p2p = result.extras["command_span_at_end_rad"]
+    rows = range(span.shape[0]) if rows is None else rows
+    out = []
+    for g in rows:
+        g = np.atleast_1d(np.asarray(g, int))
+        out.append({"rest_jitter_m": {n: float(np.max(span[g, j])) for j, n in enumerate(rig.ball_names)},
+                    "rest_jitter_median_m": {n: float(np.median(span[g, j])) for j, n in enumerate(rig.ball_names)},
+                    "angle_noise_rms_rad": float(np.median(rms[g])),
+                    "angle_noise_peak_to_peak_rad": float(np.max(p2p[g])),
+                    "rest_trials": int(g.size), "levitated": bool(np.all(result.levitated[g]))})
+    return out
+
+
+def rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
+    """n rest trials from ``first_trial`` on: sensor offsets k/n of a resolution on the first ball from t = 0.
+
+    Each sits at another phase of the quantisation, so the group samples the limit cycle (its
+    amplitude over a window varies several-fold from phase to phase).
+    """
+    from .simulate import Step
+    res = rig.sensor.resolution_m
+    return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
+
+
+def phased(rig: Rig, step, phase: int, phases: int) -> list:
+    """``step`` at the quantisation phase ``phase`` of ``phases``: the step and, for phase > 0, a sensor
+    offset of ``phase/phases`` of a resolution on every ball of the same trial from t = 0."""
+    from .simulate import Step
+    if phase == 0:
+        return [step]
+    off = phase / phases * rig.sensor.resolution_m
+    return [step] + [Step("sensor", j, off, 0.0, trial=step.trial) for j in range(rig.n_balls)]
+
+
+def rest_band(rig: Rig, jitter_m: np.ndarray) -> np.ndarray:
+    """The rest band [m] per ball for a design whose rest jitter is ``jitter_m`` (module docstring):
+    the file's ``tuning.max_rest_jitter_m`` when it states one, else ``max(settle_band, 3 · jitter)``."""
+    from .simulate import settle_band
+    jitter_m = np.asarray(jitter_m, float)
+    bound = rig.tuning.max_rest_jitter_m
+    if bound is not None:
+        return np.full(jitter_m.shape, float(bound))
+    return np.maximum(settle_band(rig), REST_JITTER_FACTOR * jitter_m)
+
+
+def survivable(rig: Rig, result, jitter_m: np.ndarray) -> np.ndarray:
+    """Per trial: survived (levitated and at rest); ``jitter_m`` (trials, N): its design's rest jitter."""
+    span = result.extras["final_span_per_ball_m"]
+    return result.levitated & np.all(np.isfinite(span) & (span <= rest_band(rig, jitter_m)), axis=1)
