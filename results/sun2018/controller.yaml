@@ -21,15 +21,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3432.922387529574
-  kd_rad_s_per_m: -33.40926258809005
+  kp_rad_per_m: -3407.312114
+  kd_rad_s_per_m: -32.18385829
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4226.062675782211
-  kd_rad_s_per_m: 37.00454556515996
+  kp_rad_per_m: 4196.810648
+  kd_rad_s_per_m: 35.663006
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
-  time_constant_s: 0.0034470689250917595
+  time_constant_s: 0.003711167176
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -71,11 +71,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -68.84562975198412
-    kd: -0.670006910375176
+    kp: -68.33202786699279
+    kd: -0.6454320085628725
   - name: right
-    kp: 84.75168193212609
-    kd: 0.7421086047193607
+    kp: 84.16504639340711
+    kd: 0.7152046652256675
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -83,6 +83,17 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
+  git_commit: 8c97ef53fe4fe914bea5bf86f5ebd4fe0d4beb4d+dirty
+  libraries:
+    numpy: 2.4.6
+    scipy: 1.17.1
+    casadi: 3.8.2
+    cvxpy: 1.9.4
+    clarabel: 0.11.1
+    numba: 0.68.1
+    llvmlite: 0.50.0
+    control: 0.10.2
+    cma: 4.6.0
   timestamp: '2026-12-12T00:00:00Z'
   objective_and_constraints:
     objective: survive
@@ -97,14 +108,14 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.0034470689250917595
+    derivative_filter_s: 0.003711167176
 validation:
   passed: false
   forced: true
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -18.809526508187197
+    value: -17.698942687477196
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -113,38 +124,38 @@ validation:
     failures: []
   - name: monte_carlo
     criterion: levitated fraction >= 0.95 over 200 trials drawn from the parameter file's uncertainty box (seed 2018, 1 s at rest)
-    value: 0.065
+    value: 0.07
     passed: false
   not_checked: []
   model: discrete
   poles_1_s:
-  - - -126160.29380964252
+  - - -126773.2118894489
     - 0.0
-  - - -438.1543524436072
+  - - -420.86319948326343
     - 0.0
-  - - -93.80237409209862
-    - -52.33550702764011
-  - - -93.80237409209862
-    - 52.33550702764011
-  - - -41.573683344097695
-    - -135.8133942202325
-  - - -41.573683344097695
-    - 135.8133942202325
-  - - -18.809526508187574
-    - -34.83761734970408
-  - - -18.809526508187574
-    - 34.83761734970408
-  decay_rate_1_s: 18.809526508187197
-  min_damping: 0.2927023920020457
+  - - -98.87185155834696
+    - -48.97677279485324
+  - - -98.87185155834696
+    - 48.97677279485324
+  - - -36.21202356480985
+    - -132.74230865714497
+  - - -36.21202356480985
+    - 132.74230865714497
+  - - -17.69894268747646
+    - -34.57848901713492
+  - - -17.69894268747646
+    - 34.57848901713492
+  decay_rate_1_s: 17.698942687477196
+  min_damping: 0.2631821818470132
   margins:
     gain_margin:
-    - 0.8387977074393965
-    - 1.4157661843022062
-    phase_margin_deg: -8.671180424465575
-    crossover_rad_s: 33.7189099967094
-    delay_margin_s: 0.1818518053915914
-    disk_margin: 0.15407782384582955
-    sensitivity_peak: 6.208765391584844
+    - 0.8403840045675024
+    - 1.4068598456087877
+    phase_margin_deg: 8.65712442613821
+    crossover_rad_s: 122.97078096334097
+    delay_margin_s: 0.0012287091600725842
+    disk_margin: 0.14831465899426924
+    sensitivity_peak: 6.697743883298752
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -159,77 +170,77 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 5.913186554681933e-05
-        right: 5.488442306696658e-05
+        left: 2.742231547559665e-05
+        right: 2.5819897859600787e-05
       rest_jitter_median_m:
-        left: 2.2803976868371552e-05
-        right: 2.1103003534418883e-05
-      angle_noise_rms_rad: 0.012426083515424739
-      angle_noise_peak_to_peak_rad: 0.08775423046986841
+        left: 2.129485061367675e-05
+        right: 1.976851824136654e-05
+      angle_noise_rms_rad: 0.011042130119362786
+      angle_noise_peak_to_peak_rad: 0.058805191837603354
       rest_trials: 8
       levitated: true
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.065
+    levitated_fraction: 0.07
     failures:
-      lost: 88
-      struck yoke: 50
-      tripped: 49
+      lost: 85
+      struck yoke: 54
+      tripped: 47
     min_levitated_fraction: 0.95
     passed: false
 stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20746.276809873434
-  - 15122577.417097325
-  - 3954889469.94977
-  - 279239388041.5448
-  - -41441921557670.96
-  - -3969403771396860.0
-  - 1.0498922389759378e+17
-  - 1.0885337164416324e+19
+  - 20726.197966336214
+  - 14711757.791811366
+  - 3768721019.6920495
+  - 253065349080.29416
+  - -39564160744923.74
+  - -3674250672990099.5
+  - 1.002901235788756e+17
+  - 1.0121000358540485e+19
   Q:
-  - - -4.484388540504369e-10
-    - 1.786866364071026e-05
-    - 0.361563766374047
-    - -21312.759834960885
-    - 205610017.63187394
-    - 95964335457.25157
-    - 8971618103786.238
-    - -523467534624946.0
-    - -5.5130783612677144e+16
-  - - -1.2823277540595524e-07
-    - 0.0051462801567870135
-    - 101.91891948709818
-    - -6123607.859369281
-    - 60546025836.67622
-    - 10127998726718.287
-    - -330671384437095.0
-    - -5.513078361267723e+16
+  - - -4.4843885405043695e-10
+    - 1.787766777429675e-05
+    - 0.3612024095067523
+    - -21319.91628590057
+    - 206039999.6159844
+    - 91712969119.4444
+    - 8260459406561.859
+    - -500248749027619.75
+    - -5.125965987847675e+16
+  - - -1.192286418194661e-07
+    - 0.004784923289492254
+    - 94.76246854741241
+    - -5693625.875258883
+    - 56294659498.86915
+    - 9416840029493.926
+    - -307452598839769.2
+    - -5.125965987847692e+16
     - 0.0
   - - -4.484384618308468e-10
-    - 1.786864792001936e-05
-    - 0.36156278796515867
-    - -21312.71478392393
-    - 205610033.5677303
-    - 95946196353.59062
-    - 9145297358196.408
-    - -442498713647274.6
-    - -4.660327378005367e+16
-  - - -1.282326632492896e-07
-    - 0.005146275629324758
-    - 101.91864100204486
-    - -6123594.89722213
-    - 60546026687.019554
-    - 10122811538706.607
-    - -279523853103505.53
-    - -4.6603273780053736e+16
+    - 1.787765204573053e-05
+    - 0.3612014314157692
+    - -21319.87121530921
+    - 206040014.6416764
+    - 91694829956.07481
+    - 8434502890270.256
+    - -422871359361396.0
+    - -4.333092705469494e+16
+  - - -1.1922853753811625e-07
+    - 0.004784919079935267
+    - 94.76220961677187
+    - -5693613.823276111
+    - 56294660289.50383
+    - 9412017070780.469
+    - -259896498817627.34
+    - -4.333092705469509e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: a63da9f2a9931fbf55cb211b9907a52b9b9db0148a0c68893da4a3968f6669d8
+  value: 45a7aa1675a6725ba1752d57a3e7e1c5853888c39f7b062aefde607d93adec7c
