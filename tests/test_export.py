@@ -412,7 +412,9 @@ def _add(*path, value=True):
     (_add("derivative_filter", "order", value=2), "derivative_filter.order"),
     (_add("stability_recheck", "skip", value=True), "stability_recheck.skip"),
     (_add("validation", "checks", 0, "waived", value=True), "validation.checks[0].waived"),
-], ids=["safety.disable_trip", "balls[0].ki", "servo.max_torque", "filter.order", "recheck.skip", "check.waived"])
+    (_add("provenance", "git_commit", value={"hidden": 1}), "provenance.git_commit"),
+], ids=["safety.disable_trip", "balls[0].ki", "servo.max_torque", "filter.order", "recheck.skip", "check.waived",
+        "a mapping in a value slot"])
 def test_an_unknown_key_at_any_depth_is_refused_by_the_reader_and_the_schema(exported, tmp_path, capsys, edit,
                                                                              where):
     """A key the reader does not know changes nothing it runs, so a file holding one is not the file the exporter
@@ -421,7 +423,7 @@ def test_an_unknown_key_at_any_depth_is_refused_by_the_reader_and_the_schema(exp
 
     forged = _forge(exported, tmp_path, edit)
     rep = verify_file(forged)
-    assert rep["ok"] is False and any(where in r and "unknown key" in r for r in rep["reasons"]), rep["reasons"]
+    assert rep["ok"] is False and any(where in r and "unknown keys" in r for r in rep["reasons"]), rep["reasons"]
     assert main(["simulate", str(PROBLEMS / "sun2018-decay.yaml"), "--controller", str(forged), "--duration",
                  "0.1"]) == 2
     assert where in capsys.readouterr().err
@@ -454,11 +456,16 @@ def test_a_forced_file_says_so_in_the_first_line_and_in_json(capsys):
     (lambda v: v["checks"][-1].__setitem__("passed", True), "validation.checks"),
     (lambda v: v.__setitem__("checks", [c for c in v["checks"] if c["name"] != "monte_carlo"]), "monte_carlo"),
     (lambda v: v["checks"][0].__setitem__("value", -1e-3), "validation.checks[0]"),
+    (lambda v: (v["monte_carlo"].update(min_levitated_fraction=0.05, passed=True),
+                v["checks"][-1].__setitem__("passed", True), v.update(passed=True, forced=False)), "monte_carlo"),
+    (lambda v: (v["checks"][1].update(passed=False), v.update(passed=False, forced=True)), "nonlinear_simulation"),
 ], ids=["passed and forced flipped", "a failed check marked passed", "the failed check removed",
-        "stability figure forged"])
-def test_a_forced_file_cannot_be_whitewashed(tmp_path, shipped_rig, edit, fragment):
+        "stability figure forged", "Monte Carlo threshold lowered in the record only", "simulation verdict flipped"])
+def test_a_forced_files_verdicts_must_agree_with_its_checks(tmp_path, shipped_rig, edit, fragment):
     """Editing passed/forced/checks of a forced file (checksum recomputed) is refused: the verdicts must agree with
-    the checks' own values and criteria, and with --params the stability figure is recomputed."""
+    the checks' own values, failures and criteria (the Monte Carlo criterion is rebuilt from its record), and with
+    --params the stability figure is recomputed. (Anyone can still write a self-consistent file: the simulation and
+    the Monte Carlo are not re-run by verify; `tuner validate --controller FILE` runs them.)"""
     forged = _forge(COMMITTED, tmp_path, lambda d: edit(d["validation"]))
     rep = verify_file(forged, rig=shipped_rig)
     assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
@@ -474,6 +481,11 @@ def test_a_parameter_file_differing_by_a_comment_verifies_and_says_so(tmp_path, 
     rep = json.loads(capsys.readouterr().out)
     assert rep["ok"] is True and any("bytes differ" in n for n in rep["notes"]), rep
     text = src.read_text()
+    assert "force_constant_rel: 0.05" in text               # a value the controller does not depend on
+    p.write_text(text.replace("force_constant_rel: 0.05", "force_constant_rel: 0.5"))
+    assert main(["verify", str(COMMITTED), "--params", str(p), "--json"]) == 3
+    rep = json.loads(capsys.readouterr().out)
+    assert any("its values changed" in r for r in rep["reasons"]), rep["reasons"]
     assert "kp3_N_m_per_rad: 47.56" in text
     p.write_text(text.replace("kp3_N_m_per_rad: 47.56", "kp3_N_m_per_rad: 47.0"))
     assert main(["verify", str(COMMITTED), "--params", str(p), "--json"]) == 3
@@ -499,3 +511,17 @@ def test_the_schema_knows_exactly_the_keys_the_reader_knows():
         for k, sub in tree.items():
             walk(obj["properties"][k], sub, f"{path}.{k}")
     walk(schema, _TREE, "")
+
+
+def test_a_format_1_0_file_still_reads(exported, tmp_path):
+    """1.0 files had no trip samples, no prefilter and a validation summary without checks (margins_reason)."""
+    def to_1_0(d):
+        d["format_version"] = 1
+        del d["reference_filter"], d["safety"]["trip_saturated_samples"]
+        for k in ("passed", "forced", "checks", "not_checked"):
+            del d["validation"][k]
+        d["validation"]["margins_reason"] = "margins not computed"
+        d["difference_equations"] = [e for e in d["difference_equations"] if not e.startswith("rho")]
+    old = _forge(exported, tmp_path, to_1_0)
+    rep = verify_file(old)
+    assert rep["ok"] is True, rep["reasons"]

@@ -56,7 +56,7 @@ _RECORD = "record"
 #: not the file the exporter wrote (``docs/export-schema.json`` says the same, tests/test_export.py checks both).
 _TREE: dict = {
     "format": None, "format_version": None, "sample_time_s": None, "difference_equations": None,
-    "rig": {"name": None, "parameter_file_sha256": None, "ball_order": None},
+    "rig": {"name": None, "parameter_file_sha256": None, "parameter_values_sha256": None, "ball_order": None},
     "units": {k: None for k in UNITS},
     "balls": [{"name": None, "kp_rad_per_m": None, "kd_rad_s_per_m": None, "setpoint_gap_m": None}],
     "derivative_filter": {"time_constant_s": None, "discretisation": None},
@@ -72,7 +72,7 @@ _TREE: dict = {
     "provenance": {"tool": None, "tool_version": None, "git_commit": None, "libraries": _RECORD, "timestamp": None,
                    "objective_and_constraints": _RECORD},
     "validation": {"passed": None, "forced": None, "not_checked": None, "model": None, "poles_1_s": None,
-                   "decay_rate_1_s": None, "min_damping": None,
+                   "decay_rate_1_s": None, "min_damping": None, "margins_reason": None,      # (1.0 files)
                    "checks": [{"name": None, "criterion": None, "value": None, "passed": None, "failures": None}],
                    "margins": {"gain_margin": None, "phase_margin_deg": None, "crossover_rad_s": None,
                                "delay_margin_s": None, "disk_margin": None, "sensitivity_peak": None},
@@ -92,8 +92,13 @@ DIFFERENCE_EQUATIONS = (
 
 
 def _unknown_keys(x, tree, path: str, out: list[str]) -> None:
-    """Every key of ``x`` outside ``tree`` (see :data:`_TREE`), as paths."""
-    if tree is None or tree == _RECORD:
+    """Every key of ``x`` outside ``tree`` (see :data:`_TREE`), as paths (a mapping where a value belongs counts:
+    its keys are unknown too)."""
+    if tree == _RECORD:
+        return
+    if tree is None:
+        if isinstance(x, dict) or (isinstance(x, list) and any(isinstance(v, dict) for v in x)):
+            out.append(f"{path} (a mapping where a value belongs)")
         return
     if isinstance(tree, list):
         if isinstance(x, list):
@@ -174,7 +179,8 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
     basis = closed_loop_basis(linearise(operating_point(rig)), model)
     sv = rig.servo
     return _clean({
-        "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "ball_order": list(rig.ball_names)},
+        "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "parameter_values_sha256": rig.values_sha256,
+                "ball_order": list(rig.ball_names)},
         "sample_time_s": cfg.sample_time_s,
         "balls": [{"name": n, "kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d), "setpoint_gap_m": float(g)}
                   for n, p, d, g in zip(rig.ball_names, gains.kp, gains.kd, cfg.setpoint_gaps_m)],
@@ -278,9 +284,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         ok = mc["levitated_fraction"] >= min_levitated_fraction
         mc = {"trials": mc["trials"], "seed": mc["seed"], "levitated_fraction": mc["levitated_fraction"],
               "failures": mc["failures"], "min_levitated_fraction": float(min_levitated_fraction), "passed": ok}
-        checks.append({"name": "monte_carlo",
-                       "criterion": f"levitated fraction >= {min_levitated_fraction:g} over {trials} trials drawn "
-                                    f"from the parameter file's uncertainty box (seed {seed}, 1 s at rest)",
+        checks.append({"name": "monte_carlo", "criterion": _mc_criterion(min_levitated_fraction, trials, seed),
                        "value": mc["levitated_fraction"], "passed": ok})
     else:
         not_checked.append("monte_carlo: not run (export --trials N runs it)")
@@ -314,6 +318,12 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}
     return content
+
+
+def _mc_criterion(min_fraction: float, trials: int, seed: int) -> str:
+    """The Monte Carlo check's criterion, as the exporter writes it (and a reader rebuilds it from the record)."""
+    return (f"levitated fraction >= {min_fraction:g} over {trials} trials drawn from the parameter file's uncertainty "
+            f"box (seed {seed}, 1 s at rest)")
 
 
 def _failed_text(check: dict) -> str:
@@ -401,7 +411,8 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
         where = f"difference_equations[{i}]" if i is not None else "difference_equations"
         reasons.append(f"{where} is not the text the exporter writes for format 1.2 (the law it documents is the one "
                        f"the reader runs)")
-    reasons += _validation_consistency(content.get("validation"))
+    if fv != 1:                      # a 1.0 file records no checks (its validation is the older summary)
+        reasons += _validation_consistency(content.get("validation"))
     if content.get("units") != UNITS:
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
@@ -617,6 +628,23 @@ def _validation_consistency(v) -> list[str]:
             out.append(f"validation.checks[{i}] ({c.get('name')}) says passed {c.get('passed')!r} for the value "
                        f"{val!r}: its criterion gives {want}")
     names = [c.get("name") for c in checks]
+    if "monte_carlo" in names and "passed" in mc:      # the check restates its record: criterion, value, verdict
+        c = checks[names.index("monte_carlo")]
+        try:
+            want = _mc_criterion(float(mc["min_levitated_fraction"]), int(mc["trials"]), int(mc["seed"]))
+            same = c.get("criterion") == want and c.get("value") == mc.get("levitated_fraction") and \
+                mc["passed"] is (float(mc["levitated_fraction"]) >= float(mc["min_levitated_fraction"]))
+        except (KeyError, TypeError, ValueError):
+            same = False
+        if not same:
+            out.append("validation.monte_carlo and its check in validation.checks disagree (criterion, fraction or "
+                       "verdict)")
+    if "nonlinear_simulation" in names:
+        c = checks[names.index("nonlinear_simulation")]
+        sim = v.get("simulation") if isinstance(v.get("simulation"), dict) else {}
+        if (c.get("passed") is True) is not (not c.get("failures")) or sim.get("passed") is not c.get("passed"):
+            out.append("validation.checks (nonlinear_simulation): its verdict, its failures and validation.simulation "
+                       "disagree")
     if "passed" in mc and ("monte_carlo" not in names or mc["passed"] is not ok[names.index("monte_carlo")]):
         out.append(f"validation.monte_carlo says passed {mc['passed']!r}, its check in validation.checks "
                    + ("is missing" if "monte_carlo" not in names else f"says {ok[names.index('monte_carlo')]}"))
@@ -686,6 +714,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
     rc_model = rc.get("model") if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
     want = _determined(rig, gains, rc_model)
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
+    del want["rig"]["parameter_values_sha256"]                        # reported below
     if "reference_filter" not in content and want["reference_filter"]["time_constant_s"] == 0:
         del want["reference_filter"]          # a file from before 1.2 runs no prefilter: right for a rig without one
     recheck = want.pop("stability_recheck")
@@ -708,7 +737,13 @@ def check_against_rig(content: dict, rig) -> list[str]:
         reasons.append("stability: the sampled loop rebuilt from the parameter file and the file's gains is not "
                        "stable: " + bad)
     reasons += _check_validation_figures(content.get("validation"), lin, gains)
-    if sha_differs and reasons:     # bytes and values differ: the parameter file was changed (or is another one)
+    recorded = content["rig"].get("parameter_values_sha256")
+    if sha_differs and recorded is not None and rig.values_sha256 is not None and recorded != rig.values_sha256:
+        reasons.append("parameter file changed since export: its values changed (the SHA-256 of its parsed values "
+                       "differs from the one recorded" + (", besides the values above)" if reasons else
+                                             "; the controller's own values all match, so what changed is elsewhere: "
+                                             "the uncertainty box, the tuning section, …)"))
+    elif sha_differs and reasons:   # bytes and values differ: the parameter file was changed (or is another one)
         reasons.append("parameter file changed since export (its SHA-256 differs from the one recorded, and so do "
                        "the values above)")
     return list(dict.fromkeys(reasons))
@@ -797,7 +832,11 @@ def verify_file(path: str | Path, params_sha256: str | None = None, rig=None) ->
         ok, reasons = True, []
         if rig is not None and rig.sha256 is not None and content["rig"].get("parameter_file_sha256") != rig.sha256:
             notes.append("the parameter file's bytes differ from the exported one's (its SHA-256: comments or "
-                         "layout); every value the controller depends on matches it")
+                         "layout), " + ("and its parsed values are the exported ones (their SHA-256 matches)"
+                                        if content["rig"].get("parameter_values_sha256") else
+                                        "and every value the controller depends on matches; the file records no "
+                                        "hash of the parameter values (written before it did), so the values it "
+                                        "does not depend on (uncertainty box, tuning section) are not compared"))
     except ControllerRefused as exc:
         ok, reasons, content = False, exc.reasons, exc.content
     return {"ok": ok, "reasons": reasons, "checked": checked, **validation_summary(content), "notes": notes}

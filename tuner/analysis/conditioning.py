@@ -20,7 +20,7 @@ The perturbations are seeded: the tolerance of one matrix is a deterministic fun
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,6 +35,10 @@ __all__ = ["ETA", "FigureTolerances", "figure_tolerances", "model_tolerances", "
 
 #: the componentwise relative perturbation of the matrix the tolerances cover
 ETA = 1e-9
+#: the absolute error in z a sampled loop's pole is allowed besides (a matrix exponential's rounding is absolute on
+#: its unit-scale blocks: a fast pole, |z| ~ 1e-6, moves in s = ln(z)/T by far more than its entries' relative
+#: error says; it sets no verdict, since the slowest poles set the decay and damping)
+Z_ABS = 1e-10
 #: ulps of a figure always allowed (a figure that no perturbation moves still rounds)
 _ULPS = 64.0
 
@@ -54,11 +58,13 @@ class FigureTolerances:
 
 
 def match_poles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The permutation ``p`` with ``b[p]`` nearest to ``a`` (minimum total distance; same sizes)."""
+    """The permutation ``p`` with ``b[p]`` nearest to ``a`` (minimum total distance; same sizes; a non-finite pole,
+    s = ln 0 / T, is matched as a very distant one)."""
     from scipy.optimize import linear_sum_assignment
 
     a, b = np.asarray(a, complex), np.asarray(b, complex)
-    _, col = linear_sum_assignment(np.abs(a[:, None] - b[None, :]))
+    cost = np.nan_to_num(np.abs(a[:, None] - b[None, :]), nan=1e300, posinf=1e300)
+    _, col = linear_sum_assignment(cost)
     return col
 
 
@@ -73,20 +79,28 @@ def figure_tolerances(A: np.ndarray, to_s: Callable[[np.ndarray], np.ndarray] | 
     A = np.asarray(A, float)
     to_s = to_s or (lambda lam: np.asarray(lam, complex))
     s0 = to_s(np.linalg.eigvals(A))
-    d0, z0 = -spectral_abscissa(s0), min_damping(s0)
+    d0, z0 = -spectral_abscissa(s0), _damping(s0)
     rng = np.random.default_rng(seed)
     dp = np.zeros(s0.shape)
     dd = dz = 0.0
     for _ in range(samples):
         Ap = A * (1.0 + eta * rng.uniform(-1.0, 1.0, A.shape))
         s = to_s(np.linalg.eigvals(Ap))
-        dp = np.maximum(dp, np.abs(s[match_poles(s0, s)] - s0))
+        with np.errstate(invalid="ignore"):
+            dp = np.maximum(dp, np.nan_to_num(np.abs(s[match_poles(s0, s)] - s0), nan=0.0))
         dd = max(dd, abs(-spectral_abscissa(s) - d0))
-        dz = max(dz, abs(min_damping(s) - z0))
+        dz = max(dz, abs(_damping(s) - z0))
     ulp = np.finfo(float).eps * _ULPS
     return FigureTolerances(reference=s0, poles=factor * dp + ulp * np.maximum(np.abs(s0), 1.0),
                             decay_rate=factor * dd + ulp * max(abs(d0), 1.0),
                             min_damping=factor * dz + ulp, eta=eta)
+
+
+def _damping(s: np.ndarray) -> float:
+    """min ζ over the finite poles (a pole at z = 0 maps to s = −inf: ζ = 1, as the sampled loop's figure has it)."""
+    s = np.asarray(s, complex)
+    f = s[np.isfinite(s)]
+    return min_damping(f) if f.size else 1.0
 
 
 def within(claimed: np.ndarray, tol: FigureTolerances) -> tuple[bool, float]:
@@ -107,7 +121,12 @@ def model_tolerances(lin: LinearModel, gains: Gains, model: str, **kw) -> Figure
         from ..model import discrete
 
         T = discrete._params(lin, None, None, None)[0]
-        return figure_tolerances(discrete.closed_loop_matrix(lin, gains), lambda z: discrete.z_to_s(z, T), **kw)
+        Phi = discrete.closed_loop_matrix(lin, gains)
+        tol = figure_tolerances(Phi, lambda z: discrete.z_to_s(z, T), **kw)
+        z = np.exp(tol.reference * T)              # the poles in z, in the order of the reference
+        with np.errstate(divide="ignore"):
+            fast = np.where(np.abs(z) > 0, Z_ABS / (np.abs(z) * T), np.inf)
+        return replace(tol, poles=np.maximum(tol.poles, fast))
     from ..model.closed_loop import closed_loop_matrix
 
     return figure_tolerances(closed_loop_matrix(lin, gains, model), **kw)

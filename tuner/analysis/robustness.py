@@ -284,23 +284,23 @@ def discrete_margins(lin: LinearModel, gains) -> dict:
     S = 1 / (1 + Lw)
     Tc = Lw * S
     wx = np.logspace(-3, math.log10(w[-1]), 20000)      # the low frequencies, which the linear grid spaces coarsely
-    pm, wgc = _phase_margin(L, np.union1d(wx, w))
+    pm, wgc, dm = _phase_margin(L, np.union1d(wx, w))
     # gain margins as the factors (low, high) on L for which the loop stays stable (Jury/Routh on the basis)
     basis = sampled.discrete_basis(lin)
     num = np.asarray(gains.vector, float) @ basis.Q
     lo, hi = gain_margins(num, basis.p0.copy())
     return {"disk_margin": float(2 / np.max(np.abs(S - Tc))), "sensitivity_peak": float(np.max(np.abs(S))),
             "phase_margin_deg": pm, "crossover_rad_s": wgc,
-            "delay_margin_s": None if pm is None or not wgc else float(math.radians(pm % 360.0) / wgc),
+            "delay_margin_s": dm,
             "gain_margin": [lo, hi],
             "loop": "sampled loop broken at the command (python-control, dt = sample time); gain margins are factors "
                     "on L; the phase margin is the smallest in magnitude over every crossover |L| = 1 up to pi/T"}
 
 
-def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None]:
-    """(phase margin [deg], its crossover [rad/s]) of the discrete loop ``L``: every crossing of |L| = 1 on the grid
-    ``w``, refined by Brent's method on the state-space response; the margin of smallest magnitude, as
-    python-control defines it.
+def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None, float | None]:
+    """(phase margin [deg], its crossover [rad/s], delay margin [s]) of the discrete loop ``L``: every crossing of
+    |L| = 1 on the grid ``w``, refined by Brent's method on the state-space response; the margin of smallest
+    magnitude, as python-control defines it, and the smallest delay margin over the crossovers, (PM mod 360°)/ω.
 
     Not python-control's ``stability_margins(method="frd")``: it interpolates on a grid it derives from the poles,
     so that another BLAS kernel moved a crossover from 103 to 58 rad/s and the margin from 4.9 to -2.2 deg for a
@@ -313,12 +313,16 @@ def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None]:
     f = lambda x: float(abs(complex(np.ravel(L(np.exp(1j * x * T)))[0]))) - 1.0
     g = np.abs(np.ravel(L(np.exp(1j * w * T)))) - 1.0
     best = None
+    delay = math.inf
     for i in np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0):
-        wc = brentq(f, float(w[i]), float(w[i + 1]), xtol=1e-12, rtol=1e-14)
+        a, b = float(w[i]), float(w[i + 1])
+        wc = brentq(f, a, b, xtol=1e-12, rtol=1e-14) if f(a) * f(b) < 0 else 0.5 * (a + b)
         pm = _pm_at(L, wc)
         if best is None or abs(pm) < abs(best[0]):
             best = (pm, wc)
-    return (None, None) if best is None else (float(best[0]), float(best[1]))
+        dm = math.radians(pm % 360.0) / wc
+        delay = min(delay, dm)
+    return (None, None, None) if best is None else (float(best[0]), float(best[1]), float(delay))
 
 
 def _pm_at(L, wc: float) -> float:

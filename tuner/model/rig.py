@@ -171,7 +171,8 @@ class Rig:
     tuning: TuningDefaults = TuningDefaults()
     rig_units: RigUnits | None = None
     source: str = "api"
-    sha256: str | None = None
+    sha256: str | None = None           # of the file's bytes
+    values_sha256: str | None = None    # of its parsed values (canonical JSON): the same for another layout or comment
 
     @property
     def n_balls(self) -> int:
@@ -411,7 +412,16 @@ def load_rig(path: str | Path) -> Rig:
     data = read_yaml(path)
     raw = Path(path).read_bytes()
     rig = rig_from_mapping(data, source=str(path))
-    return dataclasses.replace(rig, sha256=hashlib.sha256(raw).hexdigest())
+    return dataclasses.replace(rig, sha256=hashlib.sha256(raw).hexdigest(), values_sha256=values_sha256(data))
+
+
+def values_sha256(data) -> str:
+    """SHA-256 of the canonical JSON of a parsed YAML mapping (sorted keys, no spaces; a non-JSON scalar, e.g. a
+    date, as its text): two files with the same values in another layout, order or with other comments agree."""
+    import json
+
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str, allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def _deg_pair(p):

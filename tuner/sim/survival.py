@@ -460,7 +460,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                    failure_mode=[[mode[pick[d, c]][c] for c in range(C)] for d in range(D)],
                    bound_by=[[bound[pick[d, c]][c] for c in range(C)] for d in range(D)],
                    rest=[_worst_rest_of(rest[d * P:(d + 1) * P]) for d in range(D)],
-                   converged=conv_u.reshape(D, P, C).all(axis=1), tolerance=tolerance,
+                   converged=np.take_along_axis(conv_u.reshape(D, P, C), worst_p[:, None, :], axis=1)[:, 0, :],
+                   tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases,
                    substeps=substeps, fails_at_rest=dead.reshape(D, P).any(axis=1))
@@ -724,7 +725,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
                     fails.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
         per_plant.append({"plant": names[p], "passed": not fails, "failures": fails})
     failures = [f if P == 1 else f"{pp['plant']}: {f}" for pp in per_plant for f in pp["failures"]]
-    rest = b.rest[0][0]
+    rest = _worst_rest_of(b.rest[0])          # over the plants: the largest jitter, levitated on every one
     n_dist = len(labels) * phases
     rest_ok = [b.rest[0][p]["levitated"] and (bound is None or max(b.rest[0][p]["rest_jitter_m"].values()) <= bound)
                for p in range(P)]

@@ -116,10 +116,14 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
         met = bp.get("metrics") or {}
         _linear(row, m, met, bp["gains"], n_balls)
         return row
-    _linear(row, m, met, res.gains.vector, n_balls)
     tau = met.get("derivative_filter_s")
     design_rig = rig.with_derivative_filter(tau)
     sim_gains = _simulated_gains(res)
+    if sim_gains is not res.gains:    # the row is of the rounded design: its linear figures too
+        from ..model.plant import linearise, operating_point
+        from ..tuning.problem import metrics
+        met = {**met, **metrics(linearise(operating_point(design_rig, prob.at)), sim_gains, prob.model)}
+    _linear(row, m, met, sim_gains.vector, n_balls)
     if design_rig.controller is not None:
         row["derivative_filter_s"] = design_rig.controller.derivative_filter_s
     if "disk_margin" in m:
@@ -145,9 +149,9 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
 
 
 def _simulated_gains(res):
-    """The gains a point's nonlinear measurements (survival envelope, Monte Carlo) run: the tuned design rounded to
-    :data:`tuner.tuning.survive.START_DIGITS` significant digits, unless the survive search made it (its designs
-    are rounded already, and its figures are of exactly that design).
+    """The gains a point records and measures (its gains columns, linear figures, survival envelope, Monte Carlo):
+    the tuned design rounded to :data:`tuner.tuning.survive.START_DIGITS` significant digits, unless the survive
+    search made it (its designs are rounded already, and its figures are of exactly that design).
 
     The survival envelope is chaotic in the design, and an NLP design differs between machines (another BLAS
     kernel: up to ~3e-11 relative); rounded, it is the same design everywhere, 5e-8 relative from the tuned one
