@@ -4,6 +4,7 @@ format_version: 1.2
 rig:
   name: sun2018
   parameter_file_sha256: 7d95400328ff820c9af7439a04b8a32c5285cfde14f54d7d5e263243819a150c
+  parameter_values_sha256: 9a7830cd7f4739973f78a4b1736e77b45df1e272adfd1fdf8d5e91d876fff73c
   ball_order:
   - left
   - right
@@ -83,7 +84,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 8c97ef53fe4fe914bea5bf86f5ebd4fe0d4beb4d+dirty
+  git_commit: ba6ee325b34d2f8c7cc735cffe4dc6c383132044
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -243,4 +244,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 45a7aa1675a6725ba1752d57a3e7e1c5853888c39f7b062aefde607d93adec7c
+  value: c6bfe6b1e7a111708b43921eb133b02f5ca3cd92edcda57e92610d8c14a2620b
