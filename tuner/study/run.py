@@ -116,14 +116,9 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
         met = bp.get("metrics") or {}
         _linear(row, m, met, bp["gains"], n_balls)
         return row
+    _linear(row, m, met, res.gains.vector, n_balls)
     tau = met.get("derivative_filter_s")
     design_rig = rig.with_derivative_filter(tau)
-    sim_gains = _simulated_gains(res)
-    if sim_gains is not res.gains:    # the row is of the rounded design: its linear figures too
-        from ..model.plant import linearise, operating_point
-        from ..tuning.problem import metrics
-        met = {**met, **metrics(linearise(operating_point(design_rig, prob.at)), sim_gains, prob.model)}
-    _linear(row, m, met, sim_gains.vector, n_balls)
     if design_rig.controller is not None:
         row["derivative_filter_s"] = design_rig.controller.derivative_filter_s
     if "disk_margin" in m:
@@ -134,7 +129,7 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
     if "survival" in m:
         from ..sim.survival import survival_envelope
         s = spec["survival"]
-        env = survival_envelope(design_rig, sim_gains, s["kinds"], s["tolerance"], duration_s=s["duration_s"],
+        env = survival_envelope(design_rig, res.gains, s["kinds"], s["tolerance"], duration_s=s["duration_s"],
                                 step_time_s=s["step_time_s"], predict=False, phases=s["phases"])
         for k, e in env.worst(0).items():
             row[f"survive_{k}_{_UNIT[k]}"] = e["max_magnitude"]
@@ -142,27 +137,10 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
     if "monte_carlo" in m:
         from ..sim.simulate import controller_config, monte_carlo
         c = spec["monte_carlo"]
-        mc = monte_carlo(design_rig, controller_config(design_rig, sim_gains), c["trials"], c["seed"],
+        mc = monte_carlo(design_rig, controller_config(design_rig, res.gains), c["trials"], c["seed"],
                          duration_s=c["duration_s"])
         row["mc_levitated_fraction"] = mc["levitated_fraction"]
     return row
-
-
-def _simulated_gains(res):
-    """The gains a point records and measures (its gains columns, linear figures, survival envelope, Monte Carlo):
-    the tuned design rounded to :data:`tuner.tuning.survive.START_DIGITS` significant digits, unless the survive
-    search made it (its designs are rounded already, and its figures are of exactly that design).
-
-    The survival envelope is chaotic in the design, and an NLP design differs between machines (another BLAS
-    kernel: up to ~3e-11 relative); rounded, it is the same design everywhere, 5e-8 relative from the tuned one
-    at most, and the study's survival columns are the same on any cluster (docs/reproducibility.md).
-    """
-    from ..model.closed_loop import Gains
-    from ..tuning.survive import START_DIGITS, round_significant
-
-    if res.problem.objective == "survive":
-        return res.gains
-    return Gains.from_vector(round_significant(res.gains.vector, START_DIGITS))
 
 
 def _linear(row: dict, m, met: dict, vector, n_balls: int) -> None:
