@@ -1,4 +1,4 @@
-"""Results sections for #14 part 5 (survival) and #13 part 4 (the sampled loop), called by make_results.py.
+"""Results sections for survival and the sampled loop, called by make_results.py.
 
     survival_results(problems, designs, out, plots=True) -> dict     render_survival(s) -> str
     discrete_results(problems, designs, out, plots=True) -> dict     render_discrete(d) -> str
@@ -118,7 +118,7 @@ def _run_steps(rig, gains_list, taus, steps_per_design):
     return r, design_of, steps
 
 
-# ================================================================ survival (#14 part 5)
+# ================================================================ survival
 def survival_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True, *,
                      kinds=SURVIVAL_KINDS, tolerance: float = 0.02, duration_s: float = 1.0,
                      taus_s=TAUS_S, resolution_factors=RESOLUTION_FACTORS, optimised=None,
@@ -916,7 +916,7 @@ def render_independent(ic: dict | None, shipped: str = SHIPPED) -> list[str]:
 
 def render_survival(s: dict) -> str:
     st = s["settings"]
-    L = ["# Survival envelopes (#14 part 5)", "",
+    L = ["# Survival envelopes", "",
          f"Computed by `{s['command']}` with `tuner.sim.survival.survival_envelope`: for every committed design, "
          f"kinds {', '.join(st['kinds'])}, every ball, both signs, bisection to a relative tolerance of "
          f"{_g(st['tolerance'])}, runs of {_g(st['duration_s'])} s with the disturbance at {_g(st['step_time_s'])} s "
@@ -1069,7 +1069,7 @@ def render_survival(s: dict) -> str:
     return "\n".join(L)
 
 
-# ================================================================ the sampled loop (#13 part 4)
+# ================================================================ the sampled loop
 def discrete_results(problems: Path, designs: dict[str, dict], out: Path, plots: bool = True) -> dict:
     """Padé (full) vs discrete decay and damping and the largest tolerated sample time, per design
     (:func:`tuner.report.discrete.design_table`, at the design's τ); z-plane plots per rig
@@ -1110,7 +1110,7 @@ def _st(m: dict) -> str:
 
 
 def render_discrete(d: dict) -> str:
-    L = ["# The sampled loop against the Padé model (#13 part 4)", "",
+    L = ["# The sampled loop against the Padé model", "",
          f"Computed by `{d['command']}` with `tuner.report.discrete.design_table`: per committed design the "
          "decay rate [1/s] and the smallest damping ratio on the continuous `full` model (first-order Padé of the "
          "delay) and on the `discrete` model (exact ZOH sampled loop, the controller's difference equations; "
