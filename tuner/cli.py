@@ -377,7 +377,7 @@ def _print_survive(rep: dict) -> None:
           f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
     if rep.get("status") == "fails_at_rest":
         pl = rep.get("plants")
-        print("  the design loses a ball at rest, with no disturbance" + (
+        print("  the design fails at rest, with no disturbance (a ball lost, or more restless than the rest band)" + (
             f", on {pl['fail_at_rest']} of the {pl['count']} rigs" if pl else "")
             + ": no magnitude is survivable (not bisected)")
     print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'survives':>12}{'linear pred.':>14}  failure beyond (bound by)")
@@ -390,7 +390,7 @@ def _print_survive(rep: dict) -> None:
         pl = rep["plants"]
         print(f"  judged on {pl['count']} rigs: the nominal" + (f", {pl['draws']} draws from the uncertainty box "
               f"(seed {pl['seed']})" if pl["draws"] else "") + (", every vertex of the box" if pl["vertices"] else "")
-              + f"; {pl['fail_at_rest']} of them lose a ball at rest")
+              + f"; {pl['fail_at_rest']} of them fail at rest")
     print("  worst: " + "; ".join(f"{k} {_survive_value(w['max_magnitude'], w['unit'])} ({w['ball']} {w['sign']})"
                                   for k, w in rep["worst"].items()))
     print(_rest_line(rep["rest"], "at rest", f" (largest of {rep['rest']['rest_trials']} quantisation phases)"))
