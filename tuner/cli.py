@@ -672,6 +672,8 @@ def build_parser() -> argparse.ArgumentParser:
     vf.add_argument("file", metavar="FILE", help="exported controller file")
     vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match")
     vf.add_argument("--json", action="store_true", help="print one JSON object")
+    from .report import startup as startup_cmd
+    startup_cmd.add_parser(sub)
     return p
 
 
@@ -763,6 +765,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = reports.verify_report(args)
             print(_json(rep)) if args.json else _print_verify(rep)
             return EXIT_OK if rep["ok"] else EXIT_REFUSED
+        elif args.command == "startup":
+            from .report import startup as startup_cmd
+            rep = startup_cmd.run(args, argv, progress=terminal_progress("linear programmes"))
+            print(_json(rep)) if args.json else startup_cmd.print_report(rep)
         elif args.command == "region":
             from .report.region import region_report
             rep = region_report(args)

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 __all__ = ["MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
-           "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS", "TABLE",
+           "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS",
+           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "TABLE",
            "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
@@ -26,6 +27,8 @@ MAX_STARTS = 10_000               # tune --starts (and tuning.starts): the start
 MAX_TIME_LIMIT_S = 86_400.0       # tune --time-limit: one day
 MAX_STUDY_POINTS = 100_000        # points of one study (tuner study): the point list is built up front
 MAX_PLANTS = 10_000               # rigs a design is judged on at once (survive --rigs, --vertices)
+MAX_STARTUP_RIGS = 200_000        # startup --rigs (analytic: a few arrays per rig)
+MAX_STARTUP_BALLS = 5             # tuner startup: the box has 2^(3N+1) vertices, each scale bisected
 
 TABLE = (
     ("any YAML file (parameter, gains, controller file)", f"at most {MAX_FILE_BYTES} bytes"),
@@ -45,6 +48,8 @@ TABLE = (
     ("`tune --time-limit`", f"more than 0 s, at most {MAX_TIME_LIMIT_S:g} s"),
     ("points of one study (`tuner study`)", f"at most {MAX_STUDY_POINTS}"),
     ("rigs a design is judged on at once (`survive --rigs`, `--vertices`)", f"at most {MAX_PLANTS}"),
+    ("`startup --rigs`", f"at most {MAX_STARTUP_RIGS}"),
+    ("balls of a rig for `tuner startup` (its box has 2^(3N+1) vertices)", f"at most {MAX_STARTUP_BALLS}"),
 )
 
 

@@ -202,6 +202,17 @@ class Rig:
         return dataclasses.replace(self, controller=dataclasses.replace(self.controller,
                                                                         derivative_filter_s=float(tau_s)))
 
+    def with_uncertainty(self, scale: float = 1.0, **rel: float) -> Rig:
+        """A copy whose uncertainty box is this one's scaled by ``scale``, then with the relative half-widths
+        named in ``rel`` (``mass_rel``, ``force_constant_rel``, ``gap_compensation_rel``, ``theta0_rel``) set."""
+        u = self.uncertainty
+        new = {f.name: getattr(u, f.name) * float(scale) for f in dataclasses.fields(u)}
+        unknown = set(rel) - set(new)
+        if unknown:
+            raise TypeError(f"unknown uncertainty field(s): {', '.join(sorted(unknown))}")
+        new.update({key: float(v) for key, v in rel.items()})
+        return dataclasses.replace(self, uncertainty=Uncertainty(**new))
+
     def with_reference_filter(self, tau_r_s: float | None) -> Rig:
         """A copy whose controller runs the reference prefilter τ_r = ``tau_r_s`` [s] (None: this rig).
 

@@ -21,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.plants import PlantSample, PlantSet, box_vertices, plant_set
 from ..model.rig import Rig
-from .simulate import PlantSample, SimResult
+from .simulate import SimResult
 
 __all__ = ["PlantSet", "BatchResult", "run_batch", "plant_set", "box_vertices", "rest_metrics", "rest_steps",
            "phased", "rest_band", "survivable", "REST_TRIALS", "REST_JITTER_FACTOR"]
@@ -31,69 +32,6 @@ __all__ = ["PlantSet", "BatchResult", "run_batch", "plant_set", "box_vertices", 
 REST_TRIALS = 8
 #: the rest band is this many times the design's own rest jitter (unless the file states a bound)
 REST_JITTER_FACTOR = 3.0
-
-
-@dataclass(frozen=True)
-class PlantSet:
-    """The rigs a design is judged on: ``sample`` (a :class:`tuner.sim.simulate.PlantSample` of P rigs) and a
-    label per rig ("nominal", "vertex 3", "draw 17 (seed 5)")."""
-
-    sample: PlantSample
-    labels: tuple[str, ...]
-
-    @property
-    def size(self) -> int:
-        return len(self.labels)
-
-    def take(self, index) -> PlantSet:
-        """The plants ``index`` (an int array) of this set, in that order."""
-        s = self.sample
-        idx = np.asarray(index, int)
-        return PlantSet(PlantSample(s.mass_kg[idx], s.force_constant_N_m2[idx], s.gap_compensation_m[idx],
-                                    s.damping_N_s_per_m[idx], s.theta_offset_rad[idx]),
-                        tuple(self.labels[i] for i in idx))
-
-
-def plant_set(rig: Rig, draws: int = 0, seed: int = 0, vertices: bool = False, nominal: bool = True) -> PlantSet:
-    """The nominal rig, optionally the uncertainty box's vertices (mass, force constant and gap compensation of
-    every ball and θ0 at either end, 2^(3N+1) rigs), and ``draws`` seeded uniform draws from the box."""
-    from .simulate import nominal_sample, sample_uncertainty
-    parts, labels = [], []
-    if nominal:
-        parts.append(nominal_sample(rig, 1))
-        labels.append("nominal")
-    if vertices:
-        v = box_vertices(rig)
-        parts.append(v)
-        labels += [f"vertex {i}" for i in range(v.trials)]
-    if draws:
-        parts.append(sample_uncertainty(rig, draws, seed))
-        labels += [f"draw {i} (seed {seed})" for i in range(draws)]
-    if not parts:
-        raise ValueError("an empty plant set")
-    cat = [np.concatenate([getattr(p, f) for p in parts]) for f in
-           ("mass_kg", "force_constant_N_m2", "gap_compensation_m", "damping_N_s_per_m", "theta_offset_rad")]
-    return PlantSet(PlantSample(*cat), tuple(labels))
-
-
-def box_vertices(rig: Rig):
-    """Every vertex of the file's uncertainty box (a :class:`~tuner.sim.simulate.PlantSample`): each ball's m, k
-    and Δd and θ0 at −rel or +rel, in binary order (the last factor fastest)."""
-    import itertools
-
-    from .simulate import nominal_sample
-    u, n = rig.uncertainty, rig.n_balls
-    nom = nominal_sample(rig, 1)
-    rows = []
-    for signs in itertools.product((-1.0, 1.0), repeat=3 * n + 1):
-        s = np.array(signs)
-        rows.append((nom.mass_kg[0] * (1 + u.mass_rel * s[0:n]),
-                     nom.force_constant_N_m2[0] * (1 + u.force_constant_rel * s[n:2 * n]),
-                     nom.gap_compensation_m[0] * (1 + u.gap_compensation_rel * s[2 * n:3 * n]),
-                     rig.magnet.theta0_rad * u.theta0_rel * s[3 * n]))
-    V = len(rows)
-    return PlantSample(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                       np.tile(nom.damping_N_s_per_m[0], (V, 1)), np.array([r[3] for r in rows]))
 
 
 @dataclass
@@ -133,8 +71,9 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
 
     ``design_plant`` (D,): instead, design d runs on the one plant ``design_plant[d]`` of the set (the plant axis
     of the result then has length 1): a search that pairs each design with a plant (the envelope over plants)."""
+    from ..model.plants import nominal_sample
     from ..rigside.controller import RigController
-    from .simulate import Step, nominal_sample, simulate
+    from .simulate import Step, simulate
 
     R = REST_TRIALS if rest_trials is None else rest_trials
     plants = plants or PlantSet(nominal_sample(rig, 1), ("nominal",))

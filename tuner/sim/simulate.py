@@ -39,6 +39,7 @@ import numpy as np
 from .. import limits
 from ..errors import TunerInputError
 from ..model.plant import equilibrium_gaps
+from ..model.plants import PlantSample, nominal_sample, sample_uncertainty
 from ..model.rig import Rig
 from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 
@@ -96,44 +97,6 @@ def parse_step(text: str, rig: Rig, time_s: float = 0.05) -> Step:
     if not math.isfinite(v):
         raise TunerInputError("--step", "step value", "must be finite", value)
     return Step(kind, rig.ball_names.index(ball), v, time_s)
-
-
-@dataclass(frozen=True)
-class PlantSample:
-    """Physical parameters of ``trials`` rigs, arrays of shape (trials, N) or (trials,)."""
-
-    mass_kg: np.ndarray
-    force_constant_N_m2: np.ndarray
-    gap_compensation_m: np.ndarray
-    damping_N_s_per_m: np.ndarray
-    theta_offset_rad: np.ndarray
-
-    @property
-    def trials(self) -> int:
-        return self.mass_kg.shape[0]
-
-
-def nominal_sample(rig: Rig, trials: int = 1) -> PlantSample:
-    def col(attr):
-        return np.tile([getattr(b, attr) for b in rig.balls], (trials, 1)).astype(float)
-    return PlantSample(col("mass_kg"), col("force_constant_N_m2"), col("gap_compensation_m"),
-                       col("damping_N_s_per_m"), np.zeros(trials))
-
-
-def sample_uncertainty(rig: Rig, trials: int, seed: int = 0) -> PlantSample:
-    """Uniform draws from the file's uncertainty box (every ball and θ0 independently), seeded."""
-    rng = np.random.default_rng(seed)
-    u = rig.uncertainty
-    nom = nominal_sample(rig, trials)
-    n = rig.n_balls
-
-    def draw(rel, shape):
-        return 1 + rel * (2 * rng.random(shape) - 1)
-    return PlantSample(nom.mass_kg * draw(u.mass_rel, (trials, n)),
-                       nom.force_constant_N_m2 * draw(u.force_constant_rel, (trials, n)),
-                       nom.gap_compensation_m * draw(u.gap_compensation_rel, (trials, n)),
-                       nom.damping_N_s_per_m,
-                       rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1))
 
 
 def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) -> ControllerConfig:
