@@ -1405,7 +1405,13 @@ def render_results_readme(J: dict) -> str:
         L.append(f"| `{f}` | {what} |")
     L += ["", "Tuned designs: " + ", ".join(f"`{n}` ({_spec_text(d['spec'])}, {d['spec']['objective']})"
                                             for n, d in t["designs"].items()) + ".", "",
-          "## Headline findings", "", render_findings(J), ""]
+          "## rig-as-built/ — the rig as built, before any design", "",
+          "| file | what |", "|---|---|",
+          "| `startup.md`, `.json`, `.png` | the start-up bound of the file's uncertainty box: which rigs no controller "
+          "lifts from the setpoints, for any command and within the servo's speed limit, the largest box and each "
+          "tolerance alone, and the main job's controller against it; made by the `tuner startup` command written "
+          "at the top of `startup.md` |", "",
+          "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
 
@@ -1443,8 +1449,20 @@ def load_json(out: Path) -> dict:
     return {n: json.loads((out / "sun2018" / f"{n}.json").read_text()) for n in NAMES}
 
 
+STARTUP = CHECKOUT / "results" / "rig-as-built" / "startup.json"
+
+
+def startup_findings() -> str:
+    """The bullets of results/rig-as-built/startup.json (written by the `tuner startup` command in its Markdown)."""
+    from tuner.report.startup import findings
+
+    if not STARTUP.exists():
+        return ""
+    return "\n" + "\n".join(findings(json.loads(STARTUP.read_text())))
+
+
 def readme_block(J: dict) -> str:
-    return f"{MARKERS[0]}\n{render_findings(J)}\n{MARKERS[1]}"
+    return f"{MARKERS[0]}\n{render_findings(J)}{startup_findings()}\n{MARKERS[1]}"
 
 
 def replace_block(text: str, block: str) -> str:

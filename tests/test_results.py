@@ -47,6 +47,7 @@ def _load(name):
 # ---------------------------------------------------------------- rendered, not typed
 def test_every_committed_json_file_is_checked_here():
     assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
+    assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json"}   # checked below
 
 
 def test_markdown_is_rendered_from_the_committed_json():
@@ -432,3 +433,52 @@ def test_results_generation_is_not_part_of_the_installed_package():
     args = ["--problems", str(PROBLEMS), "--out", "/nonexistent-out", "--readme", "", "--render-only"]
     with pytest.raises(FileNotFoundError, match="nonexistent-out"):
         mr.main(args)
+
+
+# ---------------------------------------------------------------- results/rig-as-built (tuner startup)
+def _startup_json() -> dict:
+    return json.loads((RESULTS / "rig-as-built" / "startup.json").read_text())
+
+
+def test_startup_markdown_is_rendered_from_its_json():
+    from tuner.report.startup import render_markdown
+
+    J = _startup_json()
+    assert (RESULTS / "rig-as-built" / "startup.md").read_text() == render_markdown(J, J["command"])
+
+
+def test_startup_analytic_numbers_still_hold():
+    """The analytic bound is elementwise arithmetic (no BLAS, no solver): recomputed, every count equal and every
+    number to 1e-9 relative; the largest scales are bisections of a function with slope about 2.4 at the edge,
+    so they follow at 1e-8."""
+    from tuner.report.startup import startup_report
+
+    J = _startup_json()
+    rep = startup_report(ROOT / J["params"], rigs=J["draws"]["rigs"], seed=J["draws"]["seed"],
+                         box_scale=J["box_scale"], speed_limit=False)
+    for part in ("vertices", "draws"):
+        assert rep[part]["impossible"] == J[part]["impossible"]
+        assert rep[part]["worst"]["plant"] == J[part]["worst"]["plant"]
+        assert rep[part]["worst"]["window_fraction"] == pytest.approx(J[part]["worst"]["window_fraction"], rel=1e-9)
+        assert rep[part]["median_window_fraction"] == pytest.approx(J[part]["median_window_fraction"], rel=1e-9)
+    assert rep["largest_box_scale"] == pytest.approx(J["largest_box_scale"], rel=1e-8)
+    for k, v in J["largest_tolerance_alone"].items():
+        assert rep["largest_tolerance_alone"][k] == (None if v is None else pytest.approx(v, rel=1e-8))
+
+
+@pytest.mark.slow
+def test_startup_speed_limited_and_controller_numbers_still_hold():
+    """The linear programmes and the simulation, recomputed: an interior-point solve near fraction 1 and a
+    simulation near its edge can tip a rig either way, so counts agree within 1 % of the rigs."""
+    from tuner.report.startup import startup_report
+
+    J = _startup_json()
+    rep = startup_report(ROOT / J["params"], rigs=J["draws"]["rigs"], seed=J["draws"]["seed"],
+                         box_scale=J["box_scale"], alone=False, speed_rigs=J["speed_limited"]["draws"]["rigs"],
+                         controller=ROOT / J["controller"]["file"])
+    for part in ("vertices", "draws"):
+        a, b = rep["speed_limited"][part], J["speed_limited"][part]
+        assert abs(a["impossible"] - b["impossible"]) <= max(1, 0.01 * b["rigs"])
+    c, d = rep["controller"], J["controller"]
+    assert c["levitated_but_impossible"] == 0 and c["levitated_but_speed_impossible"] == 0
+    assert abs(c["levitated"] - d["levitated"]) <= max(1, 0.01 * d["rigs"])

@@ -215,7 +215,7 @@ def test_with_uncertainty(shipped_rig):
 def test_cli_json_and_markdown(tmp_path, capsys):
     md = tmp_path / "s.md"
     code = main(["startup", str(PROBLEMS / "sun2018.yaml"), "--rigs", "50", "--speed-rigs", "5", "--markdown",
-                 str(md), "--json"])
+                 str(md), "--controller", str(PROBLEMS.parent / "results/sun2018/controller.yaml"), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     for key in ("setpoints_m", "window_m", "vertices", "draws", "largest_box_scale", "largest_tolerance_alone",
@@ -223,6 +223,8 @@ def test_cli_json_and_markdown(tmp_path, capsys):
         assert key in out
     assert out["vertices"]["rigs"] == 128 and out["draws"]["rigs"] == 50
     assert out["speed_limited"]["draws"]["rigs"] == 5
+    c = out["controller"]
+    assert c["rigs"] == 50 and c["levitated_but_impossible"] == 0 and c["levitated_but_speed_impossible"] == 0
     assert md.read_text().startswith("# Start-up bound")
     # an existing target is refused before anything runs, and left alone
     md.write_text("keep")

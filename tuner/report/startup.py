@@ -129,11 +129,13 @@ def check_rigs(rigs, seed) -> None:
         raise TunerInputError("--seed", "seed", "must be a whole number in [0, 2^63)", seed)
 
 
-def _speed_summary(rig: Rig, P: PlantSample, index, progress=None) -> dict:
+def _speed_summary(rig: Rig, P: PlantSample, index, progress=None, keep: dict | None = None) -> dict:
     from ..sim.certificate import clopper_pearson
     from ..tuning.startup import speed_limited_bound
 
     b = speed_limited_bound(rig, P, index, progress=progress)
+    if keep is not None:
+        keep["bound"] = b
     n = len(b.fraction)
     bad = int(np.sum(b.impossible))
     lo, hi = clopper_pearson(bad, n)
@@ -143,13 +145,44 @@ def _speed_summary(rig: Rig, P: PlantSample, index, progress=None) -> dict:
             "median_window_fraction": med}
 
 
+def _controller_summary(rig: Rig, path, D: PlantSample, sb: StartBound, speed, file_rig: Rig) -> dict:
+    """The exported controller ``path`` on the draws ``D`` (nonlinear simulation, 1 s from the setpoints): how many
+    it levitates, that none of them is one a bound calls impossible, and its peak against the programme's least."""
+    from ..export import read_controller
+    from ..sim.certificate import clopper_pearson
+    from ..sim.simulate import simulate
+
+    cfg = read_controller(path, rig=file_rig).config        # checked against the parameter file as verify does
+    res = simulate(rig, cfg, plant=D, duration_s=1.0, record=False)
+    lev = np.asarray(res.levitated, bool)
+    n = int(lev.size)
+    k = int(lev.sum())
+    lo, hi = clopper_pearson(k, n)
+    out: dict = {"file": str(path), "rigs": n, "levitated": k, "levitated_fraction": k / n,
+                 "levitated_interval": [lo, hi], "levitated_but_impossible": int(np.sum(lev & sb.impossible)),
+                 "duration_s": 1.0}
+    if speed is not None:
+        m = speed.fraction.size
+        possible = ~speed.impossible & ~np.isnan(speed.fraction)
+        both = lev[:m] & possible
+        out["speed_rigs"] = m
+        out["possible_within_speed_limit"] = int(possible.sum())
+        out["levitated_of_possible"] = int(np.sum(lev[:m] & possible))
+        out["levitated_but_speed_impossible"] = int(np.sum(lev[:m] & speed.impossible))
+        ratio = res.max_displacement_m[:m][both] / np.max(speed.peak_m[both], axis=1) if both.any() else np.array([])
+        out["peak_over_least_median"] = float(np.median(ratio)) if ratio.size else None
+        out["peak_over_least_min"] = float(np.min(ratio)) if ratio.size else None
+    return out
+
+
 def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_scale: float = 1.0,
                    alone: bool = True, speed_limit: bool = True, speed_rigs: int = 200, speed_scales: bool = False,
-                   progress=None) -> dict:
+                   controller: str | Path | None = None, progress=None) -> dict:
     """The report of ``tuner startup`` (module docstring) for the parameter file ``params``: the nominal rig, the
     box's vertices, ``rigs`` seeded draws, the largest box scale and (``alone``) each quantity's largest tolerance;
     with ``speed_limit`` also the speed-limited bound (:mod:`tuner.tuning.startup`) on the vertices and the first
-    ``speed_rigs`` draws, and with ``speed_scales`` its largest box scale and tolerances alone (minutes)."""
+    ``speed_rigs`` draws, and with ``speed_scales`` its largest box scale and tolerances alone (minutes); with
+    ``controller`` (an exported controller file) that controller simulated on the same draws."""
     check_rigs(rigs, seed)
     if isinstance(speed_rigs, bool) or not isinstance(speed_rigs, int) or not 0 <= speed_rigs <= rigs:
         raise TunerInputError("--speed-rigs", "speed_rigs", f"must be a whole number in 0 … --rigs ({rigs})",
@@ -167,8 +200,9 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
     V = box_vertices(rig)
     rep: dict = {
         "params": str(params), "rig": rig.name, "balls": list(rig.ball_names),
-        "model": "the rig linearised about its own equilibrium at the servo's theta0, started at rest at the "
-                 "setpoints; any command theta(t) (no servo, delay, sampling or angle limit: each only restricts it)",
+        "model": "the rig linearised about its equilibrium nearest the setpoints, started at rest at the setpoints; "
+                 "any command theta(t) (no servo, delay, sampling or angle limit: each only restricts it); "
+                 "speed_limited: |dtheta/dt| <= the servo's maximum speed inside its angle range",
         "setpoints_m": sb_nom.setpoints_m.tolist(), "window_m": sb_nom.window_m.tolist(),
         "box_scale": float(box_scale), "uncertainty": dict(rig.uncertainty.__dict__),
         "nominal_window_fraction": float(sb_nom.window_fraction[0]),
@@ -192,7 +226,9 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         sl: dict = {"max_speed_rad_s": float(rig.servo.max_speed_rad_s), "horizon_s": lp.HORIZON_S,
                     "step_s": lp.STEP_S, "cap": lp.CAP,
                     "vertices": _speed_summary(rig, V, None, progress)}
-        sl["draws"] = _speed_summary(rig, D, np.arange(speed_rigs), progress) if D is not None and speed_rigs else None
+        keep: dict = {}
+        sl["draws"] = (_speed_summary(rig, D, np.arange(speed_rigs), progress, keep)
+                       if D is not None and speed_rigs else None)
         if speed_scales:
             widest = max(rig0.uncertainty.__dict__.values())
             sl["largest_box_scale"] = largest_scale(rig0, upper=min(4.0, 0.999 / widest) if widest else 4.0,
@@ -202,6 +238,13 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
                                     **{name: 1.0}) for name, _ in GROUPS}
             sl["bisections"] = SPEED_BISECTIONS
         rep["speed_limited"] = sl
+    rep["controller"] = None
+    if controller is not None:
+        if D is None:
+            raise TunerInputError("--controller", "controller", "needs draws to run on (--rigs > 0)", str(controller))
+        sl_ = rep["speed_limited"]
+        rep["controller"] = _controller_summary(rig, controller, D, start_bound(rig, D),
+                                                keep.get("bound") if sl_ and sl_.get("draws") else None, rig0)
     return rep
 
 
@@ -217,80 +260,126 @@ def _um(x: float) -> str:
 
 
 def _pct(x: float | None) -> str:
-    return "none up to the limit searched" if x is None else f"{100 * x:.3g} %"
+    return f"no limit up to {100 * MAX_ALONE:g} %" if x is None else f"{100 * x:.3g} %"
 
 
-def summary_lines(rep: dict) -> list[str]:
-    """The text report, one finding a line (the CLI prints it; the Markdown quotes it)."""
+def summary_items(rep: dict) -> list[tuple[str, str]]:
+    """The findings as (label, text) pairs: the CLI prints "label: text", the Markdown a table row each."""
     v = rep["vertices"]
     w = v["worst"]
-    lines = [f"{rep['rig']}: start at rest at the setpoints "
-             + ", ".join(f"{b} {d * 1e3:.4g} mm" for b, d in zip(rep["balls"], rep["setpoints_m"]))
-             + f"; box x{rep['box_scale']:g} of the file's",
-             f"vertices: {v['impossible']} of {v['rigs']} cannot be lifted by any controller (linearised); worst "
-             f"{w['plant']}: ball {w['ball']} must reach {_um(w['target_m'])} from its setpoint, "
-             f"{w['window_fraction']:.3g} x its room"]
+    items = [("start", "at rest at the setpoints " + ", ".join(
+                 f"{b} {d * 1e3:.4g} mm" for b, d in zip(rep["balls"], rep["setpoints_m"]))
+              + f"; uncertainty box x{rep['box_scale']:g} of the file's"),
+             ("any command, vertices", f"{v['impossible']} of {v['rigs']} cannot be lifted by any controller; worst "
+              f"{w['plant']}: ball {w['ball']} must reach {_um(w['target_m'])} from its setpoint, "
+              f"{w['window_fraction']:.3g} x its room")]
     d = rep.get("draws")
     if d:
         lo, hi = d["impossible_interval"]
-        lines.append(f"draws: {d['impossible']} of {d['rigs']} rigs (seed {d['seed']}) cannot be lifted by any "
-                     f"controller ({100 * d['impossible_fraction']:.3g} %, 95 % interval {100 * lo:.3g}-"
-                     f"{100 * hi:.3g} %); median {d['median_window_fraction']:.3g} x the room")
+        items.append(("any command, draws", f"{d['impossible']} of {d['rigs']} rigs (seed {d['seed']}) cannot be "
+                      f"lifted by any controller ({100 * d['impossible_fraction']:.3g} %, 95 % interval "
+                      f"{100 * lo:.3g}-{100 * hi:.3g} %); median {d['median_window_fraction']:.3g} x the room"))
     s = rep["largest_box_scale"]
-    lines.append("every vertex possible up to " + ("any box scale searched" if s is None else
-                 f"x{s:.3g} of the file's box ("
-                 + ", ".join(f"{k.replace('_rel', '')} {100 * val * s:.3g} %" for k, val in rep["uncertainty"].items()
-                             if val) + ")"))
+    items.append(("any command, largest box", "every vertex possible up to " + (
+        "any box scale searched" if s is None else f"x{s:.3g} of the file's box (" + ", ".join(
+            f"{k.replace('_rel', '')} {100 * val * s:.3g} %" for k, val in rep["uncertainty"].items() if val) + ")")))
+    names = dict(GROUPS)
     if rep.get("largest_tolerance_alone"):
-        names = dict(GROUPS)
-        lines.append("each alone, every vertex possible up to: " + "; ".join(
-            f"{names[k]} {_pct(val)}" for k, val in rep["largest_tolerance_alone"].items()))
+        items.append(("any command, each alone", "every vertex possible up to " + "; ".join(
+            f"{names[k]} {_pct(val)}" for k, val in rep["largest_tolerance_alone"].items())))
     sl = rep.get("speed_limited")
     if sl:
-        head = f"within the servo's speed limit ({sl['max_speed_rad_s'] * 60 / (2 * math.pi):.4g} r/min)"
+        head = f"speed limit {sl['max_speed_rad_s'] * 60 / (2 * math.pi):.4g} r/min"
         for name in ("vertices", "draws"):
             x = sl.get(name)
             if x:
                 lo, hi = x["impossible_interval"]
                 extra = (f"; {x['unanswered']} without an answer from the solver" if x["unanswered"] else "")
-                lines.append(f"{head}, {name}: {x['impossible']} of {x['rigs']} cannot be lifted by any controller "
-                             f"({100 * x['impossible_fraction']:.3g} %, 95 % interval {100 * lo:.3g}-{100 * hi:.3g} %)"
-                             + extra)
+                items.append((f"{head}, {name}", f"{x['impossible']} of {x['rigs']} cannot be lifted by any "
+                              f"controller ({100 * x['impossible_fraction']:.3g} %, 95 % interval {100 * lo:.3g}-"
+                              f"{100 * hi:.3g} %)" + extra))
         if "largest_box_scale" in sl:
             s = sl["largest_box_scale"]
-            lines.append(f"{head}: every vertex possible up to "
-                         + ("any box scale searched" if s is None else f"x{s:.3g} of the file's box"))
-            names = dict(GROUPS)
-            lines.append(f"{head}, each alone, every vertex possible up to: " + "; ".join(
-                f"{names[k]} {_pct(val)}" for k, val in sl["largest_tolerance_alone"].items()))
-    lines.append("a fraction >= 1 proves no controller lifts that rig from the setpoints (linearised lift law); "
-                 "below 1 it is necessary, not sufficient")
-    return lines
+            items.append((f"{head}, largest box", "every vertex possible up to " + (
+                "any box scale searched" if s is None else f"x{s:.3g} of the file's box (" + ", ".join(
+                    f"{k.replace('_rel', '')} {100 * val * s:.3g} %" for k, val in rep["uncertainty"].items()
+                    if val) + ")")))
+            items.append((f"{head}, each alone", "every vertex possible up to " + "; ".join(
+                f"{names[k]} {_pct(val)}" for k, val in sl["largest_tolerance_alone"].items())))
+    c = rep.get("controller")
+    if c:
+        lo, hi = c["levitated_interval"]
+        text = (f"levitates {c['levitated']} of {c['rigs']} draws ({100 * lo:.3g}-{100 * hi:.3g} %), "
+                f"{c['levitated_but_impossible']} of them impossible by the bound")
+        if "speed_rigs" in c:
+            text += (f"; of the first {c['speed_rigs']}, {c['possible_within_speed_limit']} are possible within the "
+                     f"speed limit and it holds {c['levitated_of_possible']}")
+            if c["peak_over_least_median"] is not None:
+                text += (f"; its peak excursion is {c['peak_over_least_median']:.3g} x the least possible (median, "
+                         f"at least {c['peak_over_least_min']:.3g} x)")
+        items.append((f"controller {c['file']}", text))
+    items.append(("reading", "a fraction >= 1 proves no controller lifts that rig from the setpoints (linearised "
+                  "lift law); below 1 it is necessary, not sufficient"))
+    return items
+
+
+def findings(rep: dict, where: str = "results/rig-as-built/startup.md") -> list[str]:
+    """The headline findings as Markdown bullets (the README's findings block), rendered from a report."""
+    v, d, sl, c = rep["vertices"], rep.get("draws"), rep.get("speed_limited"), rep.get("controller")
+    out = [f"- Start-up bound (`tuner startup`, `{where}`): from rest at the setpoints, {v['impossible']} of "
+           f"{v['rigs']} vertices" + (f" and {100 * d['impossible_fraction']:.3g} % of {d['rigs']} draws" if d else "")
+           + " of the file's uncertainty box cannot be lifted by any controller (a proof for the linearised lift law: "
+           "each ball must first pass a point set by the rig's equilibrium offset, amplified by a_j/(a_j − a_i))"]
+    if sl and sl.get("draws"):
+        x = sl["draws"]
+        text = (f"; within the servo's {sl['max_speed_rad_s'] * 60 / (2 * math.pi):.4g} r/min speed limit "
+                f"{sl['vertices']['impossible']} of {sl['vertices']['rigs']} vertices and "
+                f"{100 * x['impossible_fraction']:.3g} % of {x['rigs']} draws cannot (a linear programme over the "
+                "angle trajectories the servo allows, to its 1 ms step)")
+        out[0] += text
+    s = rep["largest_box_scale"]
+    if s is not None:
+        out[0] += f". Every vertex stays possible up to x{s:.3g} of the box for any command"
+        if sl and sl.get("largest_box_scale") is not None:
+            alone = sl["largest_tolerance_alone"]
+            out[0] += (f", x{sl['largest_box_scale']:.3g} within the speed limit (each quantity alone: " + ", ".join(
+                f"{k.replace('_rel', '').replace('_', ' ')} {_pct(val)}" for k, val in alone.items()) + ")")
+    out[0] += "."
+    if c and "speed_rigs" in c:
+        share = c["levitated_of_possible"] / c["possible_within_speed_limit"] if c["possible_within_speed_limit"] \
+            else float("nan")
+        out.append(f"- The main job's controller levitates {c['levitated']} of those {c['rigs']} draws, none that a "
+                   f"bound calls impossible; {c['possible_within_speed_limit']} of the first {c['speed_rigs']} are "
+                   f"possible within the speed limit, so it holds {100 * share:.3g} % of what physics allows from "
+                   "this start" + (f", with peak excursions {c['peak_over_least_median']:.3g} x the least possible "
+                                   "(median)" if c["peak_over_least_median"] is not None else "") + ".")
+    return out
 
 
 def print_report(rep: dict) -> None:
-    for line in summary_lines(rep):
-        print(line)
+    print(f"{rep['rig']}: start-up bound")
+    for label, text in summary_items(rep):
+        print(f"{label}: {text}")
 
 
 def render_markdown(rep: dict, command: str) -> str:
     """The report as Markdown, with the command that produced it."""
     v, d = rep["vertices"], rep.get("draws")
     out = ["# Start-up bound: can any controller lift the rig as built from its setpoints?", "",
-           f"Produced by `{command}` (`tuner startup`, tuner/analysis/startup.py for the derivation).", "",
+           f"Produced by `{command}` (the derivation: `tuner/analysis/startup.py`, `tuner/tuning/startup.py`).", "",
            "Every run starts with the balls at rest at the controller's setpoint gaps (the nominal rig's "
            "equilibrium for θ0) and the servo at θ0. On a rig as built that is not an equilibrium, and one angle "
            "cannot move two balls independently: on its way to levitation each ball must pass a point X, for "
            "every controller, because an exponentially weighted average of its displacement over the first "
            "few 1/p (p = the partner's unstable root) equals X on every trajectory that stays bounded "
-           "(exact for the lift law linearised about the rig's own equilibrium; the servo, the delay, the "
-           "sampling and the angle limits only restrict the command further). The *window fraction* is X over "
+           "(exact for the lift law linearised about the rig's equilibrium nearest the setpoints; *any command*: "
+           "the servo, the delay, the sampling and the angle limits only restrict the command further). The "
+           "*speed limit* rows solve a linear programme over the angle trajectories the servo's speed and angle "
+           "range allow (the first 0.3 s, the speed held over 1 ms steps). The *window fraction* is X over "
            "the room the ball has on that side before it strikes its yoke (gap 0) or leaves the sensor range "
            "(the controller trips).", "",
-           "| | value |", "|---|---|"]
-    for line in summary_lines(rep):
-        head, _, rest = line.partition(": ")
-        out.append(f"| {head} | {rest or head} |")
+           "| | finding |", "|---|---|"]
+    out += [f"| {label} | {text} |" for label, text in summary_items(rep)]
     out += ["", "## Worst rigs", "",
             "| set | rig | ball | must reach | room fraction | equilibrium offset (per ball) |",
             "|---|---|---|---|---|---|"]
@@ -300,6 +389,19 @@ def render_markdown(rep: dict, command: str) -> str:
             out.append(f"| {name} | {w['plant']} | {w['ball']} | {w['target_m'] * 1e3:.4g} mm | "
                        f"{w['window_fraction']:.4g} | "
                        + ", ".join(f"{x * 1e3:.4g} mm" for x in w["equilibrium_offset_m"]) + " |")
+    c = rep.get("controller")
+    if c and "speed_rigs" in c:
+        out += ["", "## The controller against the bound", "",
+                f"`{c['file']}` runs 1 s from the setpoints on the same draws (the nonlinear simulation: servo, "
+                f"sampling, delay, quantisation, trip rule). It levitates {c['levitated']} of {c['rigs']}; "
+                f"{c['levitated_but_impossible']} of those are rigs the bound calls impossible and "
+                f"{c['levitated_but_speed_impossible']} are impossible within the speed limit (a check of the bound: "
+                f"both must be 0). Of the first {c['speed_rigs']} draws {c['possible_within_speed_limit']} are "
+                f"possible within the speed limit; the controller holds {c['levitated_of_possible']} of them. Where it "
+                f"levitates, its largest excursion is " + (
+                    f"{c['peak_over_least_median']:.3g} times the least the speed limit allows (median; at least "
+                    f"{c['peak_over_least_min']:.3g} times)" if c["peak_over_least_median"] is not None else "n/a")
+                + ": the room between what this controller holds and what physics allows from this start."]
     ratio = rep["stiffness_ratio"]
     out += ["", "## Why", "",
             "Eliminating the common angle leaves one unstable mode per extra ball that only the difference of the "
@@ -309,7 +411,7 @@ def render_markdown(rep: dict, command: str) -> str:
             "A fraction ≥ 1 is a proof for the linearised rig; below 1 the bound is necessary only (a real loop "
             "with its servo and delay needs more room). What the file's box needs instead: a start that is not "
             "the nominal setpoints (a lift-off from the stops, a setpoint that follows the rig's equilibrium), "
-            "or a rig calibrated into the box that the last row allows.", ""]
+            "or a rig calibrated into the box that the *each alone* rows allow.", ""]
     return "\n".join(out)
 
 
@@ -342,6 +444,9 @@ def add_parser(sub) -> None:
     sp.add_argument("--speed-scales", action="store_true",
                     help="also the largest box scale and each tolerance alone within the speed limit (bisection, "
                          "minutes)")
+    sp.add_argument("--controller", metavar="FILE",
+                    help="also simulate this exported controller on the draws (1 s from the setpoints): how many it "
+                         "levitates, and its peak excursion against the least the speed limit allows")
     sp.add_argument("--markdown", metavar="FILE.md", help="also write the report as Markdown")
     sp.add_argument("--plot", metavar="FILE.png", help="window fraction of the worst vertex against the box scale")
     sp.add_argument("--force", action="store_true", help="replace existing output files")
@@ -353,19 +458,21 @@ def run(args, argv: list[str], progress=None) -> dict:
     from ..fileio import atomic_write_text, check_target
     from .plots import check_plot_target
 
-    inputs = (args.params,)
+    inputs = tuple(x for x in (args.params, args.controller) if x)
     if args.markdown:
         check_target(args.markdown, force=args.force, option="--markdown", inputs=inputs)
     if args.plot:
         check_plot_target(args.plot, force=args.force, option="--plot", inputs=inputs)
+    command = "tuner " + " ".join(a for a in argv if a != "--json")
     rep = startup_report(args.params, rigs=args.rigs, seed=args.seed, box_scale=args.box_scale,
                          speed_limit=not args.no_speed_limit, speed_rigs=args.speed_rigs,
-                         speed_scales=args.speed_scales, progress=progress)
+                         speed_scales=args.speed_scales, controller=args.controller, progress=progress)
+    rep["command"] = command
     if args.plot:
         plot_scale(load_rig(args.params), rep, args.plot, force=args.force, inputs=inputs)
         rep["plot"] = str(args.plot)
     if args.markdown:
-        text = render_markdown(rep, "tuner startup " + " ".join(a for a in argv if a != "--json"))
+        text = render_markdown(rep, command)
         atomic_write_text(args.markdown, text, force=args.force, option="--markdown", inputs=inputs)
         rep["markdown"] = str(args.markdown)
     return rep
