@@ -672,8 +672,10 @@ def build_parser() -> argparse.ArgumentParser:
     vf.add_argument("file", metavar="FILE", help="exported controller file")
     vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match")
     vf.add_argument("--json", action="store_true", help="print one JSON object")
+    from .report import calibrate as calibrate_cmd
     from .report import startup as startup_cmd
     startup_cmd.add_parser(sub)
+    calibrate_cmd.add_parser(sub)
     return p
 
 
@@ -769,6 +771,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .report import startup as startup_cmd
             rep = startup_cmd.run(args, argv, progress=terminal_progress("linear programmes"))
             print(_json(rep)) if args.json else startup_cmd.print_report(rep)
+        elif args.command == "calibrate":
+            from .report import calibrate as calibrate_cmd
+            rep = calibrate_cmd.run(args, argv)
+            print(_json(rep)) if args.json else calibrate_cmd.print_report(rep)
         elif args.command == "region":
             from .report.region import region_report
             rep = region_report(args)
