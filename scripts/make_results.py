@@ -1410,7 +1410,13 @@ def render_results_readme(J: dict) -> str:
           "| `startup.md`, `.json`, `.png` | the start-up bound of the file's uncertainty box: which rigs no controller "
           "lifts from the setpoints, for any command and within the servo's speed limit, the largest box and each "
           "tolerance alone, and the main job's controller against it; made by the `tuner startup` command written "
-          "at the top of `startup.md` |", "",
+          "at the top of `startup.md` |",
+          "| `calibration.json`, `sun2018-calibrated.yaml` | `tuner calibrate problems/sun2018.yaml "
+          "problems/sun2018-liftoff.yaml --speed --out results/rig-as-built/sun2018-calibrated.yaml --force --json`: "
+          "the fit of the synthetic lift-off data, the calibrated file, the precision the bound needs |",
+          "| `calibration-plan.json` | `tuner calibrate-plan problems/sun2018.yaml "
+          "results/sun2018/gains/full-default.yaml --stops 3e-3,2e-3,1.2e-3 --angle-sd 0.01 --gap-sd 2e-6 --rigs 299 "
+          "--seed 1 --json`: calibrate, then run the main job's gains, on 299 rigs of the box |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1456,9 +1462,16 @@ def startup_findings() -> str:
     """The bullets of results/rig-as-built/startup.json (written by the `tuner startup` command in its Markdown)."""
     from tuner.report.startup import findings
 
+    from tuner.report.calibrate import findings as calibration_findings
+
     if not STARTUP.exists():
         return ""
-    return "\n" + "\n".join(findings(json.loads(STARTUP.read_text())))
+    lines = findings(json.loads(STARTUP.read_text()))
+    cal, plan = STARTUP.parent / "calibration.json", STARTUP.parent / "calibration-plan.json"
+    if cal.exists():
+        lines += calibration_findings(json.loads(cal.read_text()),
+                                      json.loads(plan.read_text()) if plan.exists() else None)
+    return "\n" + "\n".join(lines)
 
 
 def readme_block(J: dict) -> str:

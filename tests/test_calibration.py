@@ -131,8 +131,8 @@ def test_cli_writes_a_calibrated_file_that_loads(shipped_rig, tmp_path, capsys):
     p = rep["precision_needed"]["any_command"]
     with open(path) as fh:
         data = parse_calibration_data(yaml.safe_load(fh), shipped_rig)
-    at = calibrate(shipped_rig, data.scaled(p["factor"])).rig(shipped_rig)
-    beyond = calibrate(shipped_rig, data.scaled(p["factor"] * 1.001)).rig(shipped_rig)
+    at = calibrate(shipped_rig, data.scaled(p["factor"]), by_scatter=False).rig(shipped_rig)
+    beyond = calibrate(shipped_rig, data.scaled(p["factor"] * 1.001), by_scatter=False).rig(shipped_rig)
     assert not analytic_impossible(at) and analytic_impossible(beyond)
     # an existing target is kept
     code = main(["calibrate", str(PROBLEMS / "sun2018.yaml"), path, "--out", str(out)])
@@ -187,3 +187,33 @@ def test_good_data_parses(shipped_rig):
     assert data.ball.tolist() == [0, 0, 1, 1]
     with pytest.raises(ParameterError):
         calibrate(shipped_rig, data, coverage=0)
+
+
+def test_calibrate_plan_small(capsys):
+    code = main(["calibrate-plan", str(PROBLEMS / "sun2018.yaml"),
+                 str(PROBLEMS.parent / "results/sun2018/gains/full-default.yaml"), "--stops", "3e-3,2e-3,1.2e-3",
+                 "--angle-sd", "0.01", "--gap-sd", "2e-6", "--rigs", "3", "--seed", "1", "--phases", "1", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert rep["rigs"] == 3 and set(rep["calibrated"]) >= {"passed", "certificate", "at_rest", "failures"}
+    assert rep["calibrated"]["at_rest"]["passed"] >= rep["calibrated"]["passed"]
+    assert 0 < rep["setpoint_shift_max_m"] < 1e-3
+
+
+@pytest.mark.parametrize("args", [["--stops", "3e-3"], ["--stops", "3e-3,3e-3"], ["--stops", "a,b"],
+                                  ["--stops", "3e-3,2e-3", "--angle-sd", "0"], ["--stops", "3e-3,2e-3", "--rigs", "0"],
+                                  ["--stops", "3e-3,-2e-3"]])
+def test_calibrate_plan_bad_input(args, capsys):
+    argv = ["calibrate-plan", str(PROBLEMS / "sun2018.yaml"),
+            str(PROBLEMS.parent / "results/sun2018/gains/full-default.yaml"), "--angle-sd", "0.01", "--gap-sd", "2e-6",
+            *args]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_example_data_file_is_what_its_header_says(shipped_rig):
+    """problems/sun2018-liftoff.yaml is rebuilt from the call its header gives."""
+    P = sample_uncertainty(shipped_rig, 1, 2026)
+    want = liftoff_points(shipped_rig, P, [3.0e-3, 2.0e-3, 1.2e-3], 0.01, 2e-6, seed=1, mass_rel=0.001)
+    assert yaml.safe_load((PROBLEMS / "sun2018-liftoff.yaml").read_text()) == want

@@ -47,7 +47,8 @@ def _load(name):
 # ---------------------------------------------------------------- rendered, not typed
 def test_every_committed_json_file_is_checked_here():
     assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
-    assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json"}   # checked below
+    assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
+                                                                         "calibration-plan.json"}   # checked below
 
 
 def test_markdown_is_rendered_from_the_committed_json():
@@ -200,9 +201,9 @@ def test_committed_tuned_designs_still_verify(paper_rig):
     (robust designs: ζ and α on every vertex), and its committed metrics are those eigenvalues'."""
     import control
 
-    from tuner.model.plant import linearise, operating_point
     from tuner.analysis.robustness import loop_transfer
     from tuner.model.closed_loop import Gains, closed_loop_matrix
+    from tuner.model.plant import linearise, operating_point
     from tuner.tuning import problem_from_rig
 
     def poles(lin, g, model):
@@ -266,8 +267,8 @@ def test_committed_tuned_designs_still_verify(paper_rig):
 
 
 def _check_nonlinear(paper_rig, names):
-    from tuner.sim.validation import validate_design
     from tuner.model.closed_loop import Gains
+    from tuner.sim.validation import validate_design
 
     designs = _load("tuning")["designs"]
     for name in names:
@@ -336,10 +337,10 @@ def test_one_committed_simulation_is_reproduced(paper_rig):
 
 
 def test_one_committed_filter_study_row_is_reproduced(paper_rig):
+    from tuner.analysis.stability import analyse
+    from tuner.model.closed_loop import Gains
     from tuner.model.plant import linearise, operating_point
     from tuner.sim.simulate import controller_config, simulate
-    from tuner.model.closed_loop import Gains
-    from tuner.analysis.stability import analyse
 
     f = _load("simulation")["filter_study"][-1]
     rr = paper_rig.replace(controller=replace(paper_rig.controller, derivative_filter_s=f["tau_s"]))
@@ -352,8 +353,8 @@ def test_one_committed_filter_study_row_is_reproduced(paper_rig):
 
 def test_sensitivity_floor_designs_meet_their_specs(paper_rig):
     """Each committed floor: its design meets ζ ≥ ζ_min, α > 0 by numpy eigenvalues, with S = the floor."""
-    from tuner.model.plant import linearise, operating_point
     from tuner.model.closed_loop import Gains, closed_loop_matrix
+    from tuner.model.plant import linearise, operating_point
     from tuner.tuning.problem import static_sensitivity
 
     floors = _load("simulation")["static_sensitivity_floors"]
@@ -386,8 +387,8 @@ def test_sensitivity_floor_of_the_file_spec_is_reproduced(paper_rig):
 
 @pytest.mark.slow
 def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
-    from tuner.sim.simulate import controller_config, monte_carlo
     from tuner.model.closed_loop import Gains
+    from tuner.sim.simulate import controller_config, monte_carlo
 
     s = _load("simulation")
     g = Gains.from_vector(s["experiments"]["sun2018"]["gains"])
@@ -401,9 +402,9 @@ def test_monte_carlo_is_reproduced_at_the_committed_gains(paper_rig):
 
 # ---------------------------------------------------------------- robustness.json
 def test_committed_robustness_numbers_still_hold(paper_rig):
-    from tuner.model.plant import linearise, operating_point
     from tuner.analysis.robustness import margins, noise_angle_rms
     from tuner.model.closed_loop import Gains
+    from tuner.model.plant import linearise, operating_point
     from tuner.tuning.problem import metrics
 
     committed = _load("robustness")
@@ -482,3 +483,38 @@ def test_startup_speed_limited_and_controller_numbers_still_hold():
     c, d = rep["controller"], J["controller"]
     assert c["levitated_but_impossible"] == 0 and c["levitated_but_speed_impossible"] == 0
     assert abs(c["levitated"] - d["levitated"]) <= max(1, 0.01 * d["rigs"])
+
+
+def test_calibration_result_still_holds():
+    """results/rig-as-built/calibration.json and the calibrated file: the fit is a few 2×2 least squares, recomputed
+    to 1e-9; the calibrated file is what the fit gives."""
+    import tuner
+    from tuner.report.calibrate import calibrate_report
+
+    J = json.loads((RESULTS / "rig-as-built" / "calibration.json").read_text())
+    rep = calibrate_report(ROOT / J["params"], ROOT / J["data"], coverage=J["coverage"])
+    for a, b in zip(rep["balls"], J["balls"]):
+        for key in ("force_constant_N_m2", "gap_compensation_m", "force_constant_rel_sd", "gap_compensation_rel_sd"):
+            assert a[key] == pytest.approx(b[key], rel=1e-9)
+    for key, v in J["uncertainty"].items():
+        assert rep["uncertainty"][key] == pytest.approx(v, rel=1e-9)
+    assert rep["precision_needed"]["any_command"]["factor"] == pytest.approx(
+        J["precision_needed"]["any_command"]["factor"], rel=1e-6)
+    rig = tuner.load_rig(RESULTS / "rig-as-built" / "sun2018-calibrated.yaml")
+    for b, r in zip(rig.balls, J["balls"]):
+        assert b.force_constant_N_m2 == pytest.approx(r["force_constant_N_m2"], rel=1e-12)
+
+
+@pytest.mark.slow
+def test_calibration_plan_still_holds():
+    """results/rig-as-built/calibration-plan.json recomputed (299 rigs × 2 spec checks, about 90 s): the runs near
+    their edge can tip, so the counts agree within 1 % of the rigs."""
+    from tuner.report.calibrate import plan_report
+
+    J = json.loads((RESULTS / "rig-as-built" / "calibration-plan.json").read_text())
+    rep = plan_report(ROOT / J["params"], ROOT / J["design"], stops_m=J["stops_m"], angle_sd_deg=J["angle_sd_deg"],
+                      gap_sd_m=J["gap_sd_m"], rigs=J["rigs"], seed=J["seed"], phases=J["phases"])
+    tol = max(1, 0.01 * J["rigs"])
+    assert abs(rep["calibrated"]["passed"] - J["calibrated"]["passed"]) <= tol
+    assert abs(rep["calibrated"]["at_rest"]["passed"] - J["calibrated"]["at_rest"]["passed"]) <= tol
+    assert abs(rep["uncalibrated"]["passed"] - J["uncalibrated"]["passed"]) <= tol

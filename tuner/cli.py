@@ -676,6 +676,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .report import startup as startup_cmd
     startup_cmd.add_parser(sub)
     calibrate_cmd.add_parser(sub)
+    calibrate_cmd.add_plan_parser(sub)
     return p
 
 
@@ -775,6 +776,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .report import calibrate as calibrate_cmd
             rep = calibrate_cmd.run(args, argv)
             print(_json(rep)) if args.json else calibrate_cmd.print_report(rep)
+        elif args.command == "calibrate-plan":
+            from .report import calibrate as calibrate_cmd
+            rep = calibrate_cmd.run_plan(args, progress=terminal_progress("rigs"))
+            print(_json(rep)) if args.json else calibrate_cmd.print_plan(rep)
         elif args.command == "region":
             from .report.region import region_report
             rep = region_report(args)

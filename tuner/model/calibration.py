@@ -186,7 +186,8 @@ def read_calibration_data(path: str | Path, rig: Rig) -> CalibrationData:
     return parse_calibration_data(read_yaml(path), rig, str(path))
 
 
-def _fit(x: np.ndarray, th: np.ndarray, s: np.ndarray, sd_th: float, sd_s: float, name: str) -> BallFit:
+def _fit(x: np.ndarray, th: np.ndarray, s: np.ndarray, sd_th: float, sd_s: float, name: str,
+         by_scatter: bool = True) -> BallFit:
     """Weighted least squares of s = C x − Δd (x = sin θ), the weights from the measurement model at the
     current C (two passes: the first at C from the unweighted fit)."""
     A = np.column_stack([x, -np.ones_like(x)])
@@ -200,7 +201,7 @@ def _fit(x: np.ndarray, th: np.ndarray, s: np.ndarray, sd_th: float, sd_s: float
     dof = x.size - 2
     chi2 = float(r @ r / dof) if dof > 0 else None
     cov = np.linalg.inv((A * w[:, None]).T @ (A * w[:, None]))
-    if chi2 is not None and chi2 > 1:
+    if by_scatter and chi2 is not None and chi2 > 1:
         cov = cov * chi2
     sdC, sdD = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
     return BallFit(name=name, points=int(x.size), C_m=C, gap_compensation_m=float(sol[1]), C_sd_m=sdC,
@@ -234,16 +235,17 @@ def liftoff_points(rig: Rig, plant, gaps_m, angle_sd_deg: float, gap_sd_m: float
     return out
 
 
-def calibrate(rig: Rig, data: CalibrationData, coverage: float = 3.0) -> Calibration:
+def calibrate(rig: Rig, data: CalibrationData, coverage: float = 3.0, by_scatter: bool = True) -> Calibration:
     """Fit every ball (module docstring) and build the calibrated box; a fit the lift law cannot give (C ≤ 0 or
-    Δd ≤ 0) is a :class:`ParameterError` naming the ball."""
+    Δd ≤ 0) is a :class:`ParameterError` naming the ball. ``by_scatter=False``: the covariance from the stated
+    uncertainties alone, never scaled by the points' scatter (a measurement plan at another precision)."""
     if not (math.isfinite(coverage) and 0 < coverage <= 10):
         raise ParameterError("api", "coverage", "must be in (0, 10] standard uncertainties", coverage)
     fits = []
     for j, name in enumerate(rig.ball_names):
         sel = data.ball == j
         th = data.angle_rad[sel]
-        f = _fit(np.sin(th), th, data.gap_m[sel], data.angle_sd_rad, data.gap_sd_m, name)
+        f = _fit(np.sin(th), th, data.gap_m[sel], data.angle_sd_rad, data.gap_sd_m, name, by_scatter)
         if not (f.C_m > 0 and f.gap_compensation_m > 0):
             raise ParameterError(data.source, "points", f"give ball {name} no rig the lift law allows "
                                  f"(C = {f.C_m:.4g} m, gap compensation {f.gap_compensation_m * 1e3:.4g} mm; both must "

@@ -11,12 +11,15 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import TunerInputError
 from ..model.calibration import Calibration, CalibrationData, calibrate, read_calibration_data
 from ..model.rig import Rig, load_rig, read_yaml, rig_from_mapping
 from .startup import analytic_impossible, speed_impossible
 
-__all__ = ["calibrate_report", "add_parser", "run", "print_report", "precision_needed", "calibrated_yaml"]
+__all__ = ["calibrate_report", "add_parser", "run", "print_report", "precision_needed", "calibrated_yaml",
+           "plan_report"]
 
 #: the measurement precision factor is searched in [1/FACTOR_RANGE, FACTOR_RANGE] × the data file's
 FACTOR_RANGE = 1e4
@@ -27,9 +30,10 @@ FACTOR_BISECTIONS = 30
 def precision_needed(rig: Rig, data: CalibrationData, coverage: float, impossible=analytic_impossible,
                      bisections: int = FACTOR_BISECTIONS) -> dict:
     """The largest factor f on both standard uncertainties of ``data`` (the same points) for which every vertex of the
-    calibrated box is possible by ``impossible``'s bound: the precision the measurements need."""
+    calibrated box is possible by ``impossible``'s bound: the precision the measurements need. The box at f is
+    the stated uncertainties' (f × σ carried through the fit), not the points' scatter, which f does not change."""
     def bad(f: float) -> bool:
-        return impossible(calibrate(rig, data.scaled(f), coverage).rig(rig))
+        return impossible(calibrate(rig, data.scaled(f), coverage, by_scatter=False).rig(rig))
 
     lo, hi = math.log(1 / FACTOR_RANGE), math.log(FACTOR_RANGE)
     if bad(math.exp(lo)):
@@ -184,3 +188,161 @@ def run(args, argv: list[str]) -> dict:
         atomic_write_text(args.out, text, force=args.force, option="--out", inputs=inputs)
         rep["out"] = str(args.out)
     return rep
+
+
+def plan_report(params: str | Path, design_path: str | Path, *, stops_m, angle_sd_deg: float, gap_sd_m: float,
+                rigs: int = 299, seed: int = 0, phases: int = 4, coverage: float = 3.0, progress=None) -> dict:
+    """``tuner calibrate-plan``: the procedure "measure each ball's lift-off angle at the stop gaps ``stops_m`` to
+    the stated precision, calibrate, run the design with the calibrated rig's setpoints" on ``rigs`` fresh rigs
+    drawn from the file's box (seeded), each judged by the file's disturbance specification at ``phases``
+    quantisation phases (at rest and disturbed, as ``validate --spec``); beside it the same design with the
+    file's nominal setpoints on the same rigs. The measurement errors are simulated (Gaussian, seeded per rig)."""
+    from .. import limits
+    from ..model.calibration import liftoff_points, parse_calibration_data
+    from ..model.gainsfile import load_design
+    from ..model.plants import PlantSet, sample_uncertainty
+    from ..sim.certificate import certificate
+    from ..sim.simulate import controller_config
+    from ..sim.survival import check_disturbance_spec, check_phases, require_sections
+
+    rig = load_rig(params)
+    require_sections(rig)
+    if not rig.tuning.disturbances:
+        raise TunerInputError(rig.source, "tuning.disturbances", "are required (the disturbances each rig must "
+                              "survive after calibration)", show_value=False)
+    if isinstance(rigs, bool) or not isinstance(rigs, int) or not 1 <= rigs <= limits.MAX_PLANTS:
+        raise TunerInputError("--rigs", "rigs", f"must be a whole number in 1 … {limits.MAX_PLANTS}", rigs)
+    if isinstance(seed, bool) or not (isinstance(seed, int) and 0 <= seed < 2 ** 32):
+        raise TunerInputError("--seed", "seed", "must be a whole number in [0, 2^32)", seed)
+    stops = [float(s) for s in stops_m]
+    if len(stops) < 2 or len(set(stops)) < 2 or not all(math.isfinite(s) and 0 < s <= 0.1 for s in stops):
+        raise TunerInputError("--stops", "stops", "must be at least two different gaps in (0, 0.1] m", stops_m)
+    phases = check_phases(phases)
+    design = load_design(design_path, rig)
+    P = sample_uncertainty(rig, rigs, seed)
+    nominal_cfg = controller_config(design.apply(rig), design.gains)
+    rows = []
+    for i in range(rigs):
+        one = PlantSet(_one_plant(P, i), (f"draw {i} (seed {seed})",))
+        raw = liftoff_points(rig, one.sample, stops, angle_sd_deg, gap_sd_m, seed=seed * 100_003 + i)
+        data = parse_calibration_data(raw, rig, source="--stops/--angle-sd/--gap-sd")
+        cal_rig = design.apply(calibrate(rig, data, coverage).rig(rig))
+        cfg = controller_config(cal_rig, design.gains)
+        cal = check_disturbance_spec(cal_rig, design.gains, config=cfg, phases=phases, plants=one)
+        base = check_disturbance_spec(design.apply(rig), design.gains, config=nominal_cfg, phases=phases, plants=one)
+        first = (cal["failures"] or [None])[0]
+        unstable = None
+        if first is not None and first.startswith("at rest"):
+            from ..analysis.stability import analyse
+            from ..model.plant import linearise, operating_point
+            unstable = not analyse(linearise(operating_point(cal_rig)), design.gains, "discrete").stable
+        rows.append((cal["passed"], base["passed"], first,
+                     float(np.max(np.abs(np.subtract(cfg.setpoint_gaps_m, nominal_cfg.setpoint_gaps_m)))), unstable))
+        if progress is not None:
+            progress((i + 1) / rigs)
+    ok = np.array([r[0] for r in rows])
+    ok0 = np.array([r[1] for r in rows])
+    rest = np.array([not (r[2] or "").startswith("at rest") for r in rows])
+    reasons: dict = {}
+    for r in rows:
+        if r[2]:
+            key = "at rest" if r[2].startswith("at rest") else r[2].rsplit(": ", 1)[-1]
+            reasons[key] = reasons.get(key, 0) + 1
+    return {"params": str(params), "design": str(design_path), "rigs": rigs, "seed": seed, "phases": phases,
+            "stops_m": stops, "angle_sd_deg": float(angle_sd_deg), "gap_sd_m": float(gap_sd_m),
+            "spec": [f"{d.kind}:{d.ball}:{d.magnitude:g}" for d in rig.tuning.disturbances],
+            "calibrated": {"passed": int(ok.sum()), "certificate": certificate(int(ok.sum()), rigs),
+                           "at_rest": certificate(int(rest.sum()), rigs), "failures": reasons,
+                           "lost_at_rest_unstable": int(sum(1 for r in rows if r[4]))},
+            "uncalibrated": {"passed": int(ok0.sum()), "certificate": certificate(int(ok0.sum()), rigs)},
+            "setpoint_shift_max_m": float(max(r[3] for r in rows))}
+
+
+def _one_plant(P, i: int):
+    from ..model.plants import PlantSample
+    return PlantSample(*(getattr(P, f)[i:i + 1] for f in ("mass_kg", "force_constant_N_m2", "gap_compensation_m",
+                                                          "damping_N_s_per_m", "theta_offset_rad")))
+
+
+def _floats(text: str, option: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise TunerInputError(option, option.lstrip("-"), "must be comma-separated numbers in m", text) from None
+
+
+def add_plan_parser(sub) -> None:
+    import argparse
+
+    sp = sub.add_parser(
+        "calibrate-plan", help="will a calibration make a design hold the rigs of the box? (simulated procedure)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="For --rigs fresh rigs drawn from the file's uncertainty box: simulate measuring each ball's "
+        "lift-off angle at the --stops gaps with Gaussian errors of --angle-sd and --gap-sd, calibrate (as tuner "
+        "calibrate), and run the design with the calibrated rig's setpoints, judged by the file's disturbance "
+        "specification at rest and disturbed at --phases quantisation phases (as validate --spec). Beside it, the "
+        "same design with the file's own setpoints on the same rigs. Reports the passing counts with their "
+        "Clopper-Pearson intervals and, when every rig passes, the scenario bound (299 rigs: P(fail) <= 1 % at "
+        "95 %).",
+        epilog="example:\n  tuner calibrate-plan problems/sun2018.yaml results/sun2018/gains/full-default.yaml "
+               "--stops 3e-3,2e-3,1.2e-3 --angle-sd 0.01 --gap-sd 2e-6 --rigs 299")
+    sp.add_argument("params", help="parameter file (YAML) with an uncertainty section and tuning.disturbances")
+    sp.add_argument("design", help="design file (tuner-gains/2, e.g. from tune --out)")
+    sp.add_argument("--stops", required=True, metavar="S1,S2,…", help="stop gaps of the lift-off measurement in m")
+    sp.add_argument("--angle-sd", type=float, required=True, metavar="DEG",
+                    help="standard uncertainty of each lift-off angle in degrees")
+    sp.add_argument("--gap-sd", type=float, required=True, metavar="M", help="standard uncertainty of each stop gap "
+                    "in m")
+    sp.add_argument("--rigs", type=int, default=299, metavar="N", help="rigs drawn from the box (default 299)")
+    sp.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the rigs and the errors (default 0)")
+    sp.add_argument("--phases", type=int, default=4, metavar="P", help="quantisation phases (default 4)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run_plan(args, progress=None) -> dict:
+    for name, v in (("--angle-sd", args.angle_sd), ("--gap-sd", args.gap_sd)):
+        if not (math.isfinite(v) and v > 0):
+            raise TunerInputError(name, name.lstrip("-"), "must be > 0", v)
+    return plan_report(args.params, args.design, stops_m=_floats(args.stops, "--stops"),
+                       angle_sd_deg=args.angle_sd, gap_sd_m=args.gap_sd, rigs=args.rigs, seed=args.seed,
+                       phases=args.phases, progress=progress)
+
+
+def print_plan(rep: dict) -> None:
+    c, u = rep["calibrated"], rep["uncalibrated"]
+    lo, hi = c["certificate"]["interval"]
+    print(f"{rep['rigs']} rigs from {rep['params']}'s box (seed {rep['seed']}), design {rep['design']}, spec "
+          f"{', '.join(rep['spec'])} at {rep['phases']} phases:")
+    print(f"  calibrated (lift-off at {', '.join(f'{s * 1e3:g}' for s in rep['stops_m'])} mm, angles to "
+          f"{rep['angle_sd_deg']:g} deg, gaps to {rep['gap_sd_m'] * 1e6:g} um): {c['passed']} of {rep['rigs']} pass "
+          f"({100 * lo:.3g}-{100 * hi:.3g} %); {c['at_rest']['passed']} levitate at rest")
+    if c["failures"]:
+        print("    first failures: " + ", ".join(f"{k} {v}" for k, v in c["failures"].items()))
+    if c["certificate"]["scenario"]:
+        print("    " + c["certificate"]["scenario"]["statement"])
+    print(f"  the file's setpoints: {u['passed']} of {rep['rigs']} pass")
+
+
+def findings(cal: dict, plan: dict | None) -> list[str]:
+    """README bullets from ``calibration.json`` and ``calibration-plan.json`` (rendered, never typed)."""
+    a = cal["precision_needed"]["any_command"]
+    sl = cal["precision_needed"].get("speed_limited")
+    b0 = cal["balls"][0]
+    out = [f"- Calibration (`tuner calibrate`, `results/rig-as-built/`): lift-off angles at {b0['points']} stop gaps "
+           f"a ball, angles to {cal['angle_sd_deg']:g}° and gaps to {cal['gap_sd_m'] * 1e6:g} µm (1σ), fix k to "
+           + ", ".join(f"{100 * b['force_constant_rel_sd']:.2g} %" for b in cal["balls"]) + " and Δd to "
+           + ", ".join(f"{100 * b['gap_compensation_rel_sd']:.2g} %" for b in cal["balls"]) + " (1σ, per ball)"
+           + (f"; for every vertex of the ±{cal['coverage']:g}σ box to stay possible the same points need angles "
+              f"to {a['angle_sd_deg']:.2g}° (any command)" if a.get("factor") else "")
+           + (f" and {sl['angle_sd_deg']:.2g}° with gaps to {sl['gap_sd_m'] * 1e6:.2g} µm within the speed limit"
+              if sl and sl.get("factor") else "") + "."]
+    if plan:
+        c, u = plan["calibrated"], plan["uncalibrated"]
+        lost = plan["rigs"] - c["at_rest"]["passed"]
+        out.append(f"- Calibrate, then run the main job's gains with the calibrated setpoints (`tuner "
+                   f"calibrate-plan`, {plan['rigs']} rigs from the box, the ±10 µm spec at {plan['phases']} phases): "
+                   f"{c['at_rest']['passed']} of {plan['rigs']} levitate at rest and {c['passed']} pass the spec, "
+                   f"against {u['passed']} with the file's setpoints; {c['lost_at_rest_unstable']} of the {lost} "
+                   "still lost at rest are rigs on which the shipped gains are unstable (the sampled loop's "
+                   "verdict on the calibrated rig): the gains need retuning for the rig as calibrated.")
+    return out

@@ -1,0 +1,66 @@
+# Calibrated by `tuner calibrate problems/sun2018.yaml problems/sun2018-liftoff.yaml --speed --out results/rig-as-built/sun2018-calibrated.yaml --force` (tuner 0.1.0) from problems/sun2018.yaml: force constants and gap
+# compensations fitted to the data file's equilibrium points; the uncertainty box is 3
+# standard uncertainties of the fit (the masses' and theta0's tolerances as stated). The comments of the
+# original file are not kept.
+name: sun2018
+gravity_m_s2: 9.81
+balls:
+- name: left
+  mass_kg: 0.0597
+  force_constant_N_m2: 2.5409372792839726e-05
+  gap_compensation_m: 0.0019193585158782428
+  gap_m: 0.0022
+  damping_N_s_per_m: 0.0
+- name: right
+  mass_kg: 0.1325
+  force_constant_N_m2: 3.94250921146181e-05
+  gap_compensation_m: 0.001805036437946944
+  gap_m: 0.0018
+  damping_N_s_per_m: 0.0
+magnet:
+  theta0_deg: 40
+  angle_range_deg:
+  - 0
+  - 90
+servo:
+  inertia_kg_m2: 0.00063
+  kp3_N_m_per_rad: 47.56
+  kd3_N_m_s_per_rad: 0.29
+  derivative_on: error
+  max_speed_rpm: 180
+  angle_limits_deg:
+  - 0
+  - 90
+sensor:
+  range_m:
+  - 0.0
+  - 0.0035
+  resolution_m: 2.0e-06
+controller:
+  sample_time_s: 0.0001
+  derivative_filter_s: 0.005
+  computation_delay_samples: 1
+  reference_filter_s: 0.02
+uncertainty:
+  mass_rel: 0.001
+  force_constant_rel: 0.010296807764031529
+  gap_compensation_rel: 0.01095006307104511
+  theta0_rel: 0.01
+tuning:
+  model: discrete
+  objective: survive
+  min_damping: 0.2
+  kp_bound_rad_per_m: 200000.0
+  kd_bound_rad_s_per_m: 4000.0
+  time_limit_s: 900
+  disturbances:
+  - kind: sensor
+    ball: each
+    magnitude_m: 1.0e-05
+  - kind: reference
+    ball: each
+    magnitude_m: 1.0e-05
+  max_rest_jitter_m: 0.00015
+rig_units:
+  sensor_V_per_m: 2857.0
+  angle_command: deg
