@@ -225,3 +225,16 @@ def test_an_out_of_range_tuning_value_names_where_the_user_wrote_it(tmp_path, ca
     assert main(["tune", str(params), "--objective", "decay", "--no-simulate", *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and source in err[0] and ("--time-limit" in err[0]) == (source == "--time-limit"), err
+
+
+def test_a_long_validate_says_how_long_before_it_runs(capsys):
+    import argparse
+
+    from tuner.cli import _validate_estimate
+    _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=1_000_000, duration=1.0,
+                                          spec=True, phases=4))
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "trial-seconds" in err and "minutes" in err
+    _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=10, duration=1.0,
+                                          spec=False, phases=4))
+    assert capsys.readouterr().err == ""

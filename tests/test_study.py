@@ -341,7 +341,7 @@ def test_a_killed_study_resumes_without_recomputing_what_it_has(tmp_path, monkey
     with pytest.raises(StudyError, match="already holds results of this study"):
         run_study(path, workers=0, out=out)                 # neither --resume nor --force
     df = run_study(path, workers=0, out=out, resume=True)
-    assert len(calls) == 2 and df.attrs == {"computed": 2, "reused": 4, "failed": 3, "points": 6}
+    assert len(calls) == 2 and {k: df.attrs[k] for k in ("computed", "reused", "failed", "points")} == {"computed": 2, "reused": 4, "failed": 3, "points": 6}
     calls.clear()
     again = run_study(path, workers=0, out=out, resume=True)
     assert calls == [] and again.attrs["computed"] == 0
@@ -488,8 +488,20 @@ def test_a_survive_objective_study_with_a_generation_budget_is_the_same_serially
     (["--workers", "-1"], "--workers"),
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers"),
     (["--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"], "--connect-timeout"),
+    (["--connect-timeout", "1e9", "--scheduler", "tcp://127.0.0.1:1"], "--connect-timeout"),   # would hang
 ])
 def test_bad_run_options_are_one_line_and_exit_2(tmp_path, argv, key):
     rc, out, err = _cli("study", _tiny(tmp_path), *argv, "--out", tmp_path / "out")
     assert rc == 2 and out == "" and err.count("\n") == 1 and err.startswith(f"tuner: error: {key}"), err
     assert not (tmp_path / "out").exists()          # refused before the output directory is made
+
+
+def test_local_workers_are_capped_at_the_points_and_the_cpus():
+    import os
+
+    from tuner.study.run import local_workers
+    cpus = os.cpu_count() or 1
+    assert local_workers(99, 4) == min(4, cpus)
+    assert local_workers(None, 1000) == cpus
+    assert local_workers(1, 1000) == 1
+    assert local_workers(8, 0) == 1

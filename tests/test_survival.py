@@ -262,9 +262,11 @@ def _without(tmp_path, section):
 @pytest.mark.parametrize("args,needle", [
     (["--kinds", "sensor,bump"], "kind must be one of"),
     (["--kinds", ""], "kinds must name"),
-    (["--tolerance", "0"], "tolerance must be in (0, 1)"),
-    (["--tolerance", "1"], "tolerance must be in (0, 1)"),
-    (["--tolerance", "nan"], "tolerance must be in (0, 1)"),
+    (["--tolerance", "0"], "tolerance must be in [0.001, 1)"),
+    (["--tolerance", "1"], "tolerance must be in [0.001, 1)"),
+    (["--tolerance", "nan"], "tolerance must be in [0.001, 1)"),
+    (["--tolerance", "1e-6"], "tolerance must be in [0.001, 1)"),   # unbounded rounds and memory below it
+    (["--tolerance", "1e-300"], "tolerance must be in [0.001, 1)"),
     (["--duration", "-1"], "duration must be > 0"),
 ])
 def test_survive_bad_options_exit_2(capsys, args, needle):

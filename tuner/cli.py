@@ -170,6 +170,9 @@ def _print_study(rep: dict) -> None:
     print(f"study {rep['study']}: {rep['points']} points ({rep['computed']} computed, {rep['reused']} kept from "
           f"the output directory), {rep['failed']} failed; swept {', '.join(rep['swept'])}")
     print("statuses: " + ", ".join(f"{k} {v}" for k, v in rep["statuses"].items()))
+    w, asked = rep.get("workers"), rep.get("workers_asked")
+    if w and asked and w < asked:
+        print(f"ran on {w} local workers, not the {asked} asked: at most one a point to compute and one a CPU")
     for line in rep.get("best", []):
         print(f"  {line}")
     if rep.get("files"):
@@ -325,6 +328,30 @@ def _rest_line(rest: dict, label: str, note: str) -> str:
     return (f"  {label}: jitter " + ", ".join(f"{n} {v * 1e6:.3g} µm" for n, v in rest["rest_jitter_m"].items())
             + f" peak-to-peak{note}; angle command {rest['angle_noise_rms_rad']:.3g} rad RMS, "
             f"{rest['angle_noise_peak_to_peak_rad']:.3g} rad peak-to-peak")
+
+
+#: seconds of one simulated trial-second on one core (bench_simulate.py: about 0.77 s per 1000 on two cores)
+TRIAL_SECOND_COST_S = 1.5e-3
+
+
+def _validate_estimate(args) -> None:
+    """Before a long ``validate``: how much simulation it is and roughly how long, on stderr."""
+    from .model.rig import load_rig
+
+    try:
+        rig = load_rig(args.params)
+        n = int(args.trials)
+        per = 1
+        if getattr(args, "spec", False):
+            each = sum(rig.n_balls if d.ball == "each" else 1 for d in rig.tuning.disturbances)
+            per = 8 + 2 * each * int(args.phases)
+        trial_s = n * per * float(args.duration)
+    except Exception:  # noqa: BLE001 - the command itself reports bad input in its own words
+        return
+    seconds = trial_s * TRIAL_SECOND_COST_S / max(1, os.cpu_count() or 1)
+    if seconds > 10:
+        print(f"tuner validate: {trial_s:.3g} simulated trial-seconds, roughly {seconds / 60:.2g} minutes here "
+              "(Ctrl-C stops it, nothing is written)", file=sys.stderr)
 
 
 def _print_validate(rep: dict) -> None:
@@ -741,6 +768,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep = reports.survive_report(args)
             print(_json(rep)) if args.json else _print_survive(rep)
         elif args.command == "validate":
+            _validate_estimate(args)
             rep = reports.validate_report(args, progress=terminal_progress("Monte Carlo"))
             print(_json(rep)) if args.json else _print_validate(rep)
         elif args.command == "export":

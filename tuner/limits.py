@@ -49,6 +49,10 @@ TABLE = (
     ("points of one study (`tuner study`)", f"at most {MAX_STUDY_POINTS}"),
     ("rigs a design is judged on at once (`survive --rigs`, `--vertices`)", f"at most {MAX_PLANTS}"),
     ("`startup --rigs`", f"at most {MAX_STARTUP_RIGS}"),
+    ("`survive --tolerance`", "at least 1e-3 (relative), below 1"),
+    ("`study --connect-timeout`", "more than 0 s, at most 3600 s"),
+    ("`study --workers` (local cluster)", "0 (serial) to 1024 asked; it runs at most one worker a point to compute "
+     "and one a CPU, and says so"),
     ("balls of a rig for `tuner startup` (its box has 2^(3N+1) vertices)", f"at most {MAX_STARTUP_BALLS}"),
 )
 

@@ -102,13 +102,19 @@ def check_kinds(kinds, source: str = "--kinds") -> tuple[str, ...]:
     return tuple(dict.fromkeys(kinds))
 
 
+#: the finest relative tolerance of an envelope's bisection
+MIN_TOLERANCE = 1e-3
+
+
 def check_tolerance(tol, source: str = "--tolerance") -> float:
     try:
         t = float(tol)
     except (TypeError, ValueError):
         raise SurvivalInputError(source, "tolerance", "must be a number in (0, 1)", tol) from None
-    if not (math.isfinite(t) and 0 < t < 1):
-        raise SurvivalInputError(source, "tolerance", "must be in (0, 1) (relative)", tol)
+    if not (math.isfinite(t) and MIN_TOLERANCE <= t < 1):
+        raise SurvivalInputError(source, "tolerance", f"must be in [{MIN_TOLERANCE:g}, 1) (relative; near a limit "
+                                 "survival is chaotic at the per-cent level, so a finer bisection only costs rounds)",
+                                 tol)
     return t
 
 

@@ -40,6 +40,8 @@ __all__ = ["run_study", "evaluate_point", "local_cluster", "RESULT_FILES", "CONN
            "WORKER_CONFIG"]
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
+#: the longest --connect-timeout [s] (a larger one only hides a scheduler that is not there)
+MAX_CONNECT_TIMEOUT_S = 3600.0
 #: Dask settings of the LocalCluster's workers. The worker's statistical profiler (on by default, a sample
 #: every 10 ms) keeps one profile tree per second of the last 1000 s: with it a worker grew by about 0.3 MB a
 #: point over its first 50 points of the paper rig's study, without it not (benchmarks/README.md, "Worker
@@ -270,6 +272,14 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
     return Client(cluster), cluster
 
 
+def local_workers(asked: int | None, points: int) -> int:
+    """The local cluster's size: what was asked (default: the CPUs), at most the points to compute and the CPUs
+    (more processes than cores only time-share them, and each worker costs a process and its semaphores)."""
+    cpus = os.cpu_count() or 1
+    want = cpus if asked is None else asked
+    return max(1, min(want, points, cpus))
+
+
 def local_cluster(workers: int, **kwargs):
     """A ``distributed.LocalCluster`` of ``workers`` processes with one thread each, no dashboard, the
     scheduler's HTTP routes on a free port (not 8787, which another cluster may hold), and the workers'
@@ -323,8 +333,9 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
                          "workers)", workers)
     if workers is not None and not (isinstance(workers, int) and 0 <= workers <= 1024):
         raise StudyError("--workers", "workers", "must be an integer from 0 (serial) to 1024", workers)
-    if not (math.isfinite(connect_timeout_s) and connect_timeout_s > 0):
-        raise StudyError("--connect-timeout", "connect_timeout", "must be > 0 s", connect_timeout_s)
+    if not (math.isfinite(connect_timeout_s) and 0 < connect_timeout_s <= MAX_CONNECT_TIMEOUT_S):
+        raise StudyError("--connect-timeout", "connect_timeout", f"must be in (0, {MAX_CONNECT_TIMEOUT_S:g}] s",
+                         connect_timeout_s)
     d = _prepare_out(out, study, resume, force)
     done = _done_rows(d, study) if resume else {}
     points = study.points()
@@ -356,8 +367,9 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
             finished(key, evaluate_point(p.mapping, spec, n_balls, label=f"{study.source} point {p.index}"))
     elif todo:
         from distributed import as_completed
-        client, cluster = _client(scheduler, (os.cpu_count() or 1) if workers is None else workers,
-                                  connect_timeout_s)
+        local = local_workers(workers, len(todo)) if scheduler is None else 0
+        state["workers"] = local
+        client, cluster = _client(scheduler, local, connect_timeout_s)
         try:
             futures = {client.submit(evaluate_point, p.mapping, spec, n_balls, label=f"{study.source} point {p.index}",
                                      key=f"tuner-point-{key}", pure=False): key for key, p in todo.items()}
@@ -374,6 +386,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
             if cluster is not None:
                 cluster.close()
     df = _frame(study, done)
-    df.attrs.update(computed=state["computed"], reused=reused,
+    df.attrs.update(computed=state["computed"], reused=reused, workers=state.get("workers"),
+                    workers_asked=workers,
                     failed=int(df["status"].isin(FAILED).sum()) if len(df) else 0, points=len(points))
     return df

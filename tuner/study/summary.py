@@ -251,6 +251,7 @@ def study_report(args, progress=None) -> dict:
     rep = {"study": study.name, "file": str(args.study), "base": str(study.base_path), "points": df.attrs["points"],
            "computed": df.attrs["computed"], "reused": df.attrs["reused"], "failed": df.attrs["failed"],
            "statuses": counts, "swept": list(study.keys), "combine": study.combine,
+           "workers": df.attrs.get("workers"), "workers_asked": df.attrs.get("workers_asked"),
            "out": None if args.out is None else str(args.out),
            "files": [] if args.out is None else [str(Path(args.out) / f) for f in ("results.parquet", "results.csv")],
            "columns": list(df.columns),
