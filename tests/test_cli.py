@@ -238,3 +238,20 @@ def test_a_long_validate_says_how_long_before_it_runs(capsys):
     _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=10, duration=1.0,
                                           spec=False, phases=4))
     assert capsys.readouterr().err == ""
+
+
+def test_a_refused_export_writes_neither_file_and_says_why(tmp_path, capsys, monkeypatch):
+    """tune --out X --export Y: the pair is one result; a refused export leaves no X and names its reason."""
+    import tuner.report.commands as commands
+    from tuner.export import ExportRefused
+
+    def refuse(*a, **kw):
+        raise ExportRefused(["monte_carlo: 6 % of 1000 rigs levitate, the file asks for 90 %"])
+
+    monkeypatch.setattr(commands, "build_design_export", refuse)
+    out, ctl = tmp_path / "g.yaml", tmp_path / "c.yaml"
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--objective", "decay", "--starts", "2",
+                 "--no-simulate", "--out", str(out), "--export", str(ctl)])
+    err = capsys.readouterr().err
+    assert code == 3 and not out.exists() and not ctl.exists()
+    assert "6 % of 1000 rigs" in err and "nothing written" in err and err.count("\n") == 1

@@ -310,6 +310,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_the_connect_time
     took = time.perf_counter() - t0
     assert rc == 2 and out == "" and err.count("\n") == 1 and "--scheduler" in err and "2 s" in err, err
     assert took < 2 + 8, took
+    assert not (tmp_path / "out").exists()      # nothing written: a rerun on a working cluster is not refused
     with pytest.raises(StudyError, match="reachable Dask scheduler"):
         run_study(path, scheduler="not an address", connect_timeout_s=1)
 

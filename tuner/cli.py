@@ -758,7 +758,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(file=sys.stderr)              # end the open-ended progress line
             print(_json(rep)) if args.json else _print_tune(rep)
             code = EXIT_OK if ok else EXIT_REFUSED
-            if code != EXIT_OK:
+            if code != EXIT_OK and rep.get("export_refused"):
+                print(f"tuner: refused: the export of the {rep['status']} design failed: {rep['export_refused']}; "
+                      "nothing written", file=sys.stderr)
+            elif code != EXIT_OK:
                 print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
             return code
         elif args.command == "simulate":

@@ -215,6 +215,9 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                                           spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
         except ExportRefused as exc:
             refused = str(exc)
+    if refused is not None:                 # the pair is one result: a refused export writes neither file
+        rep["export_refused"] = refused
+        return rep, False
     out_existed = bool(args.out) and os.path.lexists(args.out)
     if design is not None and args.out:
         atomic_write_text(args.out, out_text(design, rig), force=args.force, option="--out", inputs=(args.params,))
@@ -229,9 +232,6 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                 Path(args.out).unlink(missing_ok=True)
             raise
         rep["export"] = str(args.export)
-    if refused is not None:
-        rep["export_refused"] = refused
-        return rep, False
     return rep, res.ok
 
 

@@ -336,7 +336,14 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
     if not (math.isfinite(connect_timeout_s) and 0 < connect_timeout_s <= MAX_CONNECT_TIMEOUT_S):
         raise StudyError("--connect-timeout", "connect_timeout", f"must be in (0, {MAX_CONNECT_TIMEOUT_S:g}] s",
                          connect_timeout_s)
-    d = _prepare_out(out, study, resume, force)
+    # a scheduler is reached first: one that is not there is refused before the output directory is touched
+    pre = _client(scheduler, 0, connect_timeout_s) if scheduler is not None else None
+    try:
+        d = _prepare_out(out, study, resume, force)
+    except BaseException:
+        if pre is not None:
+            pre[0].close()
+        raise
     done = _done_rows(d, study) if resume else {}
     points = study.points()
     keys = {p.key for p in points}
@@ -362,6 +369,8 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
             rate = state["computed"] / max(time.perf_counter() - state["t0"], 1e-9)
             progress(state["computed"] + reused, state["failed"], len(keys), rate)
 
+    if pre is not None and not todo:
+        pre[0].close()
     if todo and scheduler is None and workers == 0:
         for key, p in todo.items():
             finished(key, evaluate_point(p.mapping, spec, n_balls, label=f"{study.source} point {p.index}"))
@@ -369,7 +378,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         from distributed import as_completed
         local = local_workers(workers, len(todo)) if scheduler is None else 0
         state["workers"] = local
-        client, cluster = _client(scheduler, local, connect_timeout_s)
+        client, cluster = pre if pre is not None else _client(None, local, connect_timeout_s)
         try:
             futures = {client.submit(evaluate_point, p.mapping, spec, n_balls, label=f"{study.source} point {p.index}",
                                      key=f"tuner-point-{key}", pure=False): key for key, p in todo.items()}
