@@ -231,13 +231,17 @@ def test_a_long_validate_says_how_long_before_it_runs(capsys):
     import argparse
 
     from tuner.cli import _validate_estimate
-    _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=1_000_000, duration=1.0,
+    _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=10_000, duration=1.0,
                                           spec=True, phases=4))
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "trial-seconds" in err and "minutes" in err
     _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=10, duration=1.0,
                                           spec=False, phases=4))
     assert capsys.readouterr().err == ""
+    for trials in (10 ** 9, 0):             # refused by the command itself: no estimate before its one line
+        _validate_estimate(argparse.Namespace(params=str(PROBLEMS / "sun2018.yaml"), trials=trials, duration=1.0,
+                                              spec=False, phases=4))
+        assert capsys.readouterr().err == ""
 
 
 def test_a_refused_export_writes_neither_file_and_says_why(tmp_path, capsys, monkeypatch):

@@ -336,11 +336,18 @@ TRIAL_SECOND_COST_S = 1.5e-3
 
 def _validate_estimate(args) -> None:
     """Before a long ``validate``: how much simulation it is and roughly how long, on stderr."""
+    from . import limits
     from .model.rig import load_rig
+    from .sim.simulate import check_trials
 
     try:
         rig = load_rig(args.params)
         n = int(args.trials)
+        if getattr(args, "spec", False):
+            if not 1 <= n <= limits.MAX_PLANTS:
+                return                      # refused by the command, in one line, before anything runs
+        else:
+            check_trials(n, float(args.duration), rig.controller.sample_time_s if rig.controller else 1e-4)
         per = 1
         if getattr(args, "spec", False):
             each = sum(rig.n_balls if d.ball == "each" else 1 for d in rig.tuning.disturbances)
