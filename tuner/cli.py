@@ -812,7 +812,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(_json(rep)) if args.json else startup_cmd.print_report(rep)
         elif args.command == "calibrate":
             from .report import calibrate as calibrate_cmd
-            rep = calibrate_cmd.run(args, argv)
+            rep = calibrate_cmd.run(args, argv, progress=terminal_progress("speed-limited precision"))
             print(_json(rep)) if args.json else calibrate_cmd.print_report(rep)
         elif args.command == "calibrate-plan":
             from .report import calibrate as calibrate_cmd

@@ -28,7 +28,7 @@ FACTOR_BISECTIONS = 30
 
 
 def precision_needed(rig: Rig, data: CalibrationData, coverage: float, impossible=analytic_impossible,
-                     bisections: int = FACTOR_BISECTIONS) -> dict:
+                     bisections: int = FACTOR_BISECTIONS, progress=None) -> dict:
     """The largest factor f on both standard uncertainties of ``data`` (the same points) for which every vertex of the
     calibrated box is possible by ``impossible``'s bound: the precision the measurements need. The box at f is
     the stated uncertainties' (f × σ carried through the fit), not the points' scatter, which f does not change."""
@@ -41,9 +41,11 @@ def precision_needed(rig: Rig, data: CalibrationData, coverage: float, impossibl
                 "masses' or θ0's tolerance (not calibrated here) is too wide on its own"}
     if not bad(math.exp(hi)):
         return {"factor": None, "reason": "every vertex stays possible up to 1e4 times the stated uncertainties"}
-    for _ in range(bisections):
+    for step in range(bisections):
         mid = (lo + hi) / 2
         lo, hi = (lo, mid) if bad(math.exp(mid)) else (mid, hi)
+        if progress is not None:
+            progress((step + 1) / bisections)
     f = math.exp(lo)
     return {"factor": f, "angle_sd_deg": math.degrees(data.angle_sd_rad) * f, "gap_sd_m": data.gap_sd_m * f}
 
@@ -72,8 +74,10 @@ def calibrated_yaml(params: str | Path, cal: Calibration, rig: Rig, command: str
     return head + body
 
 
-def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: float = 3.0, speed: bool = False) -> dict:
-    """The report of ``tuner calibrate`` (no file written)."""
+def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: float = 3.0, speed: bool = False,
+                     progress=None) -> dict:
+    """The report of ``tuner calibrate`` (no file written); ``progress(fraction)`` through the speed-limited
+    search (minutes)."""
     if isinstance(coverage, bool) or not (isinstance(coverage, (int, float)) and math.isfinite(coverage)
                                           and 0 < coverage <= 10):
         raise TunerInputError("--coverage", "coverage", "must be a number in (0, 10] (standard uncertainties)",
@@ -108,7 +112,7 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
     if speed and rig.servo is not None and rig.servo.max_speed_rad_s:
         rep["startup"]["speed_limited_possible"] = not speed_impossible(cal_rig)
         rep["precision_needed"]["speed_limited"] = precision_needed(rig, data, coverage, speed_impossible,
-                                                                    bisections=12)
+                                                                    bisections=12, progress=progress)
     return rep
 
 
@@ -173,14 +177,14 @@ def add_parser(sub) -> None:
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def run(args, argv: list[str]) -> dict:
+def run(args, argv: list[str], progress=None) -> dict:
     """The CLI's ``calibrate``: the target is checked first and written last, after the file validates."""
     from ..fileio import atomic_write_text, check_target
 
     inputs = (args.params, args.data)
     if args.out:
         check_target(args.out, force=args.force, option="--out", inputs=inputs)
-    rep = calibrate_report(args.params, args.data, coverage=args.coverage, speed=args.speed)
+    rep = calibrate_report(args.params, args.data, coverage=args.coverage, speed=args.speed, progress=progress)
     if args.out:
         rig = load_rig(args.params)
         cal = calibrate(rig, read_calibration_data(args.data, rig), args.coverage)
