@@ -20,7 +20,7 @@ import tuner
 from conftest import PROBLEMS, rigs
 from tuner.analysis.startup import start_bound, weighted_average
 from tuner.cli import main
-from tuner.model.plants import PlantSample, box_vertices, nominal_sample, sample_uncertainty
+from tuner.model.plants import box_vertices, nominal_sample, sample_uncertainty
 from tuner.model.rig import Uncertainty
 
 
@@ -151,8 +151,7 @@ def test_nonlinear_simulation_never_beats_the_bound(shipped_rig):
     sq = start_bound(small, Q)
     checked = 0
     for i in range(Q.trials):
-        one = PlantSample(*(getattr(Q, f)[i:i + 1] for f in ("mass_kg", "force_constant_N_m2", "gap_compensation_m",
-                                                            "damping_N_s_per_m", "theta_offset_rad")))
+        one = Q.take(i)
         r = simulate(small, cfg, plant=one, duration_s=1.0, record=True)
         if not r.levitated[0]:
             continue
@@ -196,12 +195,12 @@ def test_speed_limited_programme_is_converged_and_solver_independent(shipped_rig
 
 
 def test_largest_scale_is_the_edge(shipped_rig):
-    from tuner.report.startup import _worst_vertex_fraction, largest_scale
+    from tuner.report.startup import largest_scale, worst_vertex_fraction
 
     s = largest_scale(shipped_rig)
     assert s is not None and 0 < s < 1
-    assert _worst_vertex_fraction(shipped_rig.with_uncertainty(s)) < 1 <= \
-        _worst_vertex_fraction(shipped_rig.with_uncertainty(s * (1 + 1e-9)))
+    assert worst_vertex_fraction(shipped_rig.with_uncertainty(s)) < 1 <= \
+        worst_vertex_fraction(shipped_rig.with_uncertainty(s * (1 + 1e-9)))
 
 
 def test_with_uncertainty(shipped_rig):

@@ -32,6 +32,12 @@ class PlantSample:
     def trials(self) -> int:
         return self.mass_kg.shape[0]
 
+    def take(self, index) -> PlantSample:
+        """The rigs ``index`` (an int or an int array) of this sample, in that order (always 2-D per ball)."""
+        idx = np.atleast_1d(np.asarray(index, int))
+        return PlantSample(self.mass_kg[idx], self.force_constant_N_m2[idx], self.gap_compensation_m[idx],
+                           self.damping_N_s_per_m[idx], self.theta_offset_rad[idx])
+
 
 def nominal_sample(rig: Rig, trials: int = 1) -> PlantSample:
     def col(attr):
@@ -70,11 +76,8 @@ class PlantSet:
 
     def take(self, index) -> PlantSet:
         """The plants ``index`` (an int array) of this set, in that order."""
-        s = self.sample
         idx = np.asarray(index, int)
-        return PlantSet(PlantSample(s.mass_kg[idx], s.force_constant_N_m2[idx], s.gap_compensation_m[idx],
-                                    s.damping_N_s_per_m[idx], s.theta_offset_rad[idx]),
-                        tuple(self.labels[i] for i in idx))
+        return PlantSet(self.sample.take(idx), tuple(self.labels[i] for i in idx))
 
 
 def plant_set(rig: Rig, draws: int = 0, seed: int = 0, vertices: bool = False, nominal: bool = True) -> PlantSet:

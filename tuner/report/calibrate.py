@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import TunerInputError
 from ..model.calibration import Calibration, CalibrationData, calibrate, read_calibration_data
 from ..model.rig import Rig, load_rig, read_yaml, rig_from_mapping
-from .startup import analytic_impossible, speed_impossible
+from .startup import analytic_impossible, speed_impossible, worst_vertex_fraction
 
 __all__ = ["calibrate_report", "add_parser", "run", "print_report", "precision_needed", "calibrated_yaml",
            "plan_report"]
@@ -74,17 +74,21 @@ def calibrated_yaml(params: str | Path, cal: Calibration, rig: Rig, command: str
     return head + body
 
 
-def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: float = 3.0, speed: bool = False,
-                     progress=None) -> dict:
-    """The report of ``tuner calibrate`` (no file written); ``progress(fraction)`` through the speed-limited
-    search (minutes)."""
+def _fit_files(params, data_path, coverage) -> tuple[Rig, CalibrationData, Calibration]:
     if isinstance(coverage, bool) or not (isinstance(coverage, (int, float)) and math.isfinite(coverage)
                                           and 0 < coverage <= 10):
         raise TunerInputError("--coverage", "coverage", "must be a number in (0, 10] (standard uncertainties)",
                               coverage)
     rig = load_rig(params)
     data = read_calibration_data(data_path, rig)
-    cal = calibrate(rig, data, coverage)
+    return rig, data, calibrate(rig, data, coverage)
+
+
+def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: float = 3.0, speed: bool = False,
+                     progress=None, fitted: tuple[Rig, CalibrationData, Calibration] | None = None) -> dict:
+    """The report of ``tuner calibrate`` (no file written); ``progress(fraction)`` through the speed-limited
+    search (minutes); ``fitted``: the (rig, data, calibration) of these files, already computed."""
+    rig, data, cal = fitted or _fit_files(params, data_path, coverage)
     cal_rig = cal.rig(rig)
     balls = []
     for b, f, nb in zip(rig.balls, cal.balls, cal_rig.balls):
@@ -96,7 +100,6 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
                       "file_force_constant_N_m2": b.force_constant_N_m2,
                       "file_gap_compensation_m": b.gap_compensation_m})
     from ..model.plants import box_vertices
-    from .startup import _worst_vertex_fraction
     rep: dict = {
         "params": str(params), "data": str(data_path), "coverage": float(coverage),
         "angle_sd_deg": math.degrees(data.angle_sd_rad), "gap_sd_m": data.gap_sd_m,
@@ -105,7 +108,7 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
                         "gap_compensation_rel": cal.gap_compensation_rel, "theta0_rel": cal.theta0_rel},
         "file_uncertainty": dict(rig.uncertainty.__dict__),
         "startup": {"vertices": box_vertices(cal_rig).trials,
-                    "worst_window_fraction": _worst_vertex_fraction(cal_rig),
+                    "worst_window_fraction": worst_vertex_fraction(cal_rig),
                     "any_command_possible": not analytic_impossible(cal_rig)},
         "precision_needed": {"any_command": precision_needed(rig, data, coverage)},
     }
@@ -184,10 +187,11 @@ def run(args, argv: list[str], progress=None) -> dict:
     inputs = (args.params, args.data)
     if args.out:
         check_target(args.out, force=args.force, option="--out", inputs=inputs)
-    rep = calibrate_report(args.params, args.data, coverage=args.coverage, speed=args.speed, progress=progress)
+    fitted = _fit_files(args.params, args.data, args.coverage)
+    rep = calibrate_report(args.params, args.data, coverage=args.coverage, speed=args.speed, progress=progress,
+                           fitted=fitted)
     if args.out:
-        rig = load_rig(args.params)
-        cal = calibrate(rig, read_calibration_data(args.data, rig), args.coverage)
+        rig, _, cal = fitted
         text = calibrated_yaml(args.params, cal, rig, "tuner " + " ".join(a for a in argv if a != "--json"))
         atomic_write_text(args.out, text, force=args.force, option="--out", inputs=inputs)
         rep["out"] = str(args.out)
@@ -227,7 +231,7 @@ def plan_report(params: str | Path, design_path: str | Path, *, stops_m, angle_s
     nominal_cfg = controller_config(design.apply(rig), design.gains)
     rows = []
     for i in range(rigs):
-        one = PlantSet(_one_plant(P, i), (f"draw {i} (seed {seed})",))
+        one = PlantSet(P.take(i), (f"draw {i} (seed {seed})",))
         raw = liftoff_points(rig, one.sample, stops, angle_sd_deg, gap_sd_m, seed=seed * 100_003 + i)
         data = parse_calibration_data(raw, rig, source="--stops/--angle-sd/--gap-sd")
         cal_rig = design.apply(calibrate(rig, data, coverage).rig(rig))
@@ -261,11 +265,6 @@ def plan_report(params: str | Path, design_path: str | Path, *, stops_m, angle_s
             "uncalibrated": {"passed": int(ok0.sum()), "certificate": certificate(int(ok0.sum()), rigs)},
             "setpoint_shift_max_m": float(max(r[3] for r in rows))}
 
-
-def _one_plant(P, i: int):
-    from ..model.plants import PlantSample
-    return PlantSample(*(getattr(P, f)[i:i + 1] for f in ("mass_kg", "force_constant_N_m2", "gap_compensation_m",
-                                                          "damping_N_s_per_m", "theta_offset_rad")))
 
 
 def _floats(text: str, option: str) -> list[float]:

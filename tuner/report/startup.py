@@ -21,7 +21,8 @@ from ..errors import TunerInputError
 from ..model.plants import PlantSample, box_vertices, nominal_sample, sample_uncertainty
 from ..model.rig import Rig, load_rig
 
-__all__ = ["startup_report", "add_parser", "print_report", "render_markdown", "largest_scale", "GROUPS"]
+__all__ = ["startup_report", "add_parser", "print_report", "render_markdown", "largest_scale", "worst_vertex_fraction",
+           "analytic_impossible", "speed_impossible", "GROUPS"]
 
 #: the uncertainty fields, in the file's order, and how a user names them
 GROUPS = (("force_constant_rel", "force constants k_j"), ("gap_compensation_rel", "gap compensations Δd_j"),
@@ -34,7 +35,8 @@ BISECTIONS = 40
 SPEED_BISECTIONS = 12
 
 
-def _worst_vertex_fraction(rig: Rig) -> float:
+def worst_vertex_fraction(rig: Rig) -> float:
+    """The largest window fraction over the vertices of ``rig``'s uncertainty box (≥ 1: some vertex impossible)."""
     return float(np.max(start_bound(rig, box_vertices(rig)).window_fraction))
 
 
@@ -45,14 +47,12 @@ def _unique_vertices(rig: Rig) -> PlantSample:
     _, first = np.unique(rows, axis=0, return_index=True)
     idx = np.sort(first)
     frac = start_bound(rig, V).window_fraction[idx]
-    idx = idx[np.argsort(-frac, kind="stable")]
-    return PlantSample(V.mass_kg[idx], V.force_constant_N_m2[idx], V.gap_compensation_m[idx],
-                       V.damping_N_s_per_m[idx], V.theta_offset_rad[idx])
+    return V.take(idx[np.argsort(-frac, kind="stable")])
 
 
 def analytic_impossible(rig: Rig) -> bool:
     """Some vertex of the box cannot be lifted by any command (:mod:`tuner.analysis.startup`)."""
-    return _worst_vertex_fraction(rig) >= 1.0
+    return worst_vertex_fraction(rig) >= 1.0
 
 
 def speed_impossible(rig: Rig) -> bool:
@@ -209,10 +209,11 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         "stiffness_ratio": _stiffness_ratio(rig),
         "vertices": _set_summary(start_bound(rig, V), V, rig, "vertex {i}"),
     }
-    D = None
+    D = sb_D = None
     if rigs:
         D = sample_uncertainty(rig, rigs, seed)
-        rep["draws"] = {"seed": seed, **_set_summary(start_bound(rig, D), D, rig, f"draw {{i}} (seed {seed})")}
+        sb_D = start_bound(rig, D)
+        rep["draws"] = {"seed": seed, **_set_summary(sb_D, D, rig, f"draw {{i}} (seed {seed})")}
     else:
         rep["draws"] = None
     rep["largest_box_scale"] = largest_scale(rig0)
@@ -243,7 +244,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         if D is None:
             raise TunerInputError("--controller", "controller", "needs draws to run on (--rigs > 0)", str(controller))
         sl_ = rep["speed_limited"]
-        rep["controller"] = _controller_summary(rig, controller, D, start_bound(rig, D),
+        rep["controller"] = _controller_summary(rig, controller, D, sb_D,
                                                 keep.get("bound") if sl_ and sl_.get("draws") else None, rig0)
     return rep
 
@@ -485,7 +486,7 @@ def plot_scale(rig: Rig, rep: dict, path, *, force: bool, inputs=()) -> None:
     from .plots import save_figure
 
     scales = np.linspace(0.0, max(2.0, 1.5 * rep["box_scale"]), 81)
-    worst = [_worst_vertex_fraction(rig.with_uncertainty(s)) for s in scales]
+    worst = [worst_vertex_fraction(rig.with_uncertainty(s)) for s in scales]
     draws = rep.get("draws")
     share = []
     if draws:

@@ -63,7 +63,7 @@ class SpeedBound:
         return int(np.sum(np.isnan(self.fraction)))
 
 
-def _one(A: np.ndarray, B: np.ndarray, x0: np.ndarray, window: np.ndarray, zE: np.ndarray, th_eq: float,
+def _one(A: np.ndarray, B: np.ndarray, x0: np.ndarray, window: np.ndarray, zE: np.ndarray, servo_at_eq: float,
          th_range: tuple[float, float], wmax: float, K: int) -> tuple[str, float, np.ndarray]:
     import cvxpy as cp
 
@@ -79,7 +79,7 @@ def _one(A: np.ndarray, B: np.ndarray, x0: np.ndarray, window: np.ndarray, zE: n
     X = cp.Variable((n, K + 1))
     U = cp.Variable(K)
     t = cp.Variable()
-    theta = X[n - 1, :] * s[n - 1] + th_eq
+    theta = X[n - 1, :] * s[n - 1] + servo_at_eq      # the servo's angle: Δθ of the state from θ* − δθ
     cons = [X[:, 0] == x0 / s, X[:, 1:] == As @ X[:, :-1] + Bs[:, None] @ U[None, :],
             cp.abs(U) <= wmax, theta >= th_range[0], theta <= th_range[1], t <= CAP]
     for j in range(N):
