@@ -217,3 +217,42 @@ def test_example_data_file_is_what_its_header_says(shipped_rig):
     P = sample_uncertainty(shipped_rig, 1, 2026)
     want = liftoff_points(shipped_rig, P, [3.0e-3, 2.0e-3, 1.2e-3], 0.01, 2e-6, seed=1, mass_rel=0.001)
     assert yaml.safe_load((PROBLEMS / "sun2018-liftoff.yaml").read_text()) == want
+
+
+def test_the_equilibrium_gap_uncertainty_covers_the_truth(shipped_rig):
+    """The equilibrium gap at θ0 that the calibrated box varies: over 400 seeded calibrations (two points a ball)
+    the true rest gap lies within its stated standard uncertainty about 68 % of the time, and that uncertainty is
+    far below what Δd's alone would give (the fit's C and Δd are correlated, the gap between the stops is not)."""
+    P = _truth(shipped_rig, 11, offset=False)
+    th = shipped_rig.magnet.theta0_rad
+    g = shipped_rig.gravity_m_s2
+    true = math.sqrt(P.force_constant_N_m2[0, 1] / (P.mass_kg[0, 1] * g)) * math.sin(th) - P.gap_compensation_m[0, 1]
+    z, ratio = [], []
+    for seed in range(400):
+        data = parse_calibration_data(liftoff_points(shipped_rig, P, GAPS[::2], 0.01, 2e-6, seed), shipped_rig)
+        f = calibrate(shipped_rig, data).balls[1]
+        z.append((f.equilibrium_gap_m(th) - true) / f.equilibrium_gap_sd_m(th))
+        ratio.append(f.equilibrium_gap_sd_m(th) / f.gap_compensation_sd_m)
+    z = np.abs(np.array(z))
+    assert 0.62 < np.mean(z < 1) < 0.74
+    assert 0.92 < np.mean(z < 2) < 0.98
+    assert max(ratio) < 0.5
+
+
+def test_the_calibrated_box_varies_the_equilibrium_gaps(shipped_rig, tmp_path, capsys):
+    """The calibrated file's box: force constants and equilibrium gaps at coverage × their uncertainties, no Δd
+    or θ0 tolerance of its own (the offset is inside the fit), and a start-up bound far inside the window."""
+    P = _truth(shipped_rig, 2026)
+    path = _write(tmp_path, liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, seed=1, mass_rel=0.001))
+    out = tmp_path / "cal.yaml"
+    assert main(["calibrate", str(PROBLEMS / "sun2018.yaml"), path, "--out", str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    u = tuner.load_rig(out).uncertainty
+    assert u.gap_compensation_rel == 0 and u.theta0_rel == 0
+    th = shipped_rig.magnet.theta0_rad
+    want = max(3 * b["equilibrium_gap_rel_sd"] for b in rep["balls"])
+    assert u.equilibrium_gap_rel == pytest.approx(want, rel=1e-12) and 0 < want < 0.01
+    for b in rep["balls"]:
+        C = math.sqrt(b["force_constant_N_m2"] / (shipped_rig.balls[rep["balls"].index(b)].mass_kg * 9.81))
+        assert b["equilibrium_gap_m"] == pytest.approx(C * math.sin(th) - b["gap_compensation_m"], rel=1e-12)
+    assert rep["startup"]["worst_window_fraction"] < 0.2

@@ -607,6 +607,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--objective survive: end the CMA-ES search after G generations in all (at most "
                         "max(40, G/3) from each of its three best starts), so that the result does not depend on "
                         "the machine's speed (default: up to 40 a start, cut by --time-limit)")
+    t.add_argument("--robust-rigs", type=int, metavar="N",
+                   help="--objective survive, robust mode: score the worst over a training set of plants that an "
+                        "adversary grows from the nominal with the rigs failing the file's tuning.disturbances among "
+                        "the box's vertices and N seeded draws, then certify the winner on --certificate-rigs fresh "
+                        "draws (docs/robust.md; default: the file's tuning.robust_rigs, else 0 = nominal only)")
+    t.add_argument("--certificate-rigs", type=int, metavar="N",
+                   help="fresh draws of the robust mode's held-out certificate (default: the file's "
+                        "tuning.certificate_rigs, else 299: all passing gives P(fail) <= 1 %% at 95 %%)")
     t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive"),
                    help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
                    "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "

@@ -1,7 +1,8 @@
 # Calibrated by `tuner calibrate problems/sun2018.yaml problems/sun2018-liftoff.yaml --speed --out results/rig-as-built/sun2018-calibrated.yaml --force` (tuner 0.1.0) from problems/sun2018.yaml: force constants and gap
 # compensations fitted to the data file's equilibrium points; the uncertainty box is 3
-# standard uncertainties of the fit (the masses' and theta0's tolerances as stated). The comments of the
-# original file are not kept.
+# standard uncertainties of the fit in the force constants and the equilibrium gaps at theta0 (the
+# gap compensations follow from them), the masses' tolerance as stated, no theta0 tolerance (an offset
+# of the magnet against the servo is inside the fit). The comments of the original file are not kept.
 name: sun2018
 gravity_m_s2: 9.81
 balls:
@@ -44,8 +45,8 @@ controller:
 uncertainty:
   mass_rel: 0.001
   force_constant_rel: 0.010296807764031529
-  gap_compensation_rel: 0.01095006307104511
-  theta0_rel: 0.01
+  equilibrium_gap_rel: 0.0023424433860053627
+  theta0_rel: 0.0
 tuning:
   model: discrete
   objective: survive

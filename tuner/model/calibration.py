@@ -15,11 +15,14 @@ scatter more than that (reduced χ² > 1) the covariance is scaled by χ², the 
 
 What the lift law fixes is C² = k/m (the dynamics only ever see k/m); the calibrated file keeps the masses the
 parameter file states and sets k = C² m g. The calibrated uncertainty box has, for every ball, the force constant
-to ``coverage`` × its standard uncertainty (2 σ_C/C, relative) and the gap compensation to ``coverage`` × σ_Δd/Δd
-(the largest over the balls: the box has one relative half-width per quantity); the masses keep the parameter
-file's tolerance unless the data file states one, and so does the magnet's angle offset θ0, which the points
-do not separate from C (an offset δ turns C sin θ into C sin(θ + δ)). Treating k and Δd as independent ignores
-their (reported) correlation: the box is larger than the fit's ellipse, never smaller.
+to ``coverage`` × its standard uncertainty (2 σ_C/C, relative) and the **equilibrium gap** at the commanded θ0,
+s₀ = C sin θ0 − Δd, to ``coverage`` × its standard uncertainty (the largest over the balls: the box has one
+relative half-width per quantity; ``uncertainty.equilibrium_gap_rel``, the gap compensations following from
+k, m and s₀). Those two are what the points determine nearly independently: C and Δd come out correlated by
+about 0.98 (reported), and a box of C and Δd apart would put a rig's rest gap tens of µm from where the fit
+knows it to about a µm. The masses keep the parameter file's tolerance unless the data file states one; θ0 has
+none: an offset δ of the magnet against the servo turns C sin θ into C sin(θ + δ), which the fit on the servo's
+angles absorbs into C and Δd (the equilibrium at the servo's θ0 is what it measures).
 
 The data file (YAML)::
 
@@ -96,15 +99,26 @@ class BallFit:
     def gap_compensation_rel_sd(self) -> float:
         return self.gap_compensation_sd_m / self.gap_compensation_m
 
+    def equilibrium_gap_m(self, theta0_rad: float) -> float:
+        """The fitted equilibrium gap at the commanded angle θ0 [m]: C sin θ0 − Δd."""
+        return self.C_m * math.sin(theta0_rad) - self.gap_compensation_m
+
+    def equilibrium_gap_sd_m(self, theta0_rad: float) -> float:
+        """Its standard uncertainty [m], with the fit's correlation of C and Δd (far below either's: the points
+        bracket the rest gap, so the fit pins the line there)."""
+        a = math.sin(theta0_rad)
+        var = (a * self.C_sd_m) ** 2 + self.gap_compensation_sd_m ** 2 \
+            - 2 * a * self.correlation * self.C_sd_m * self.gap_compensation_sd_m
+        return math.sqrt(max(var, 0.0))
+
 
 @dataclass(frozen=True)
 class Calibration:
     balls: tuple[BallFit, ...]
     coverage: float
     force_constant_rel: float
-    gap_compensation_rel: float
+    equilibrium_gap_rel: float
     mass_rel: float
-    theta0_rel: float
 
     def rig(self, rig: Rig) -> Rig:
         """``rig`` with the calibrated force constants, gap compensations and uncertainty box."""
@@ -114,8 +128,8 @@ class Calibration:
         balls = tuple(replace(b, force_constant_N_m2=f.force_constant_N_m2(b.mass_kg, rig.gravity_m_s2),
                               gap_compensation_m=f.gap_compensation_m) for b, f in zip(rig.balls, self.balls))
         return rig.replace(balls=balls, magnetic_circuit=None,
-                           uncertainty=Uncertainty(self.mass_rel, self.force_constant_rel, self.gap_compensation_rel,
-                                                   self.theta0_rel))
+                           uncertainty=Uncertainty(mass_rel=self.mass_rel, force_constant_rel=self.force_constant_rel,
+                                                   equilibrium_gap_rel=self.equilibrium_gap_rel))
 
 
 def _number(source: str, key: str, v: Any, lo: float, hi: float, *, lo_open: bool = True, unit: str = "") -> float:
@@ -261,8 +275,9 @@ def calibrate(rig: Rig, data: CalibrationData, coverage: float = 3.0, by_scatter
                                  "is an equilibrium of that ball",
                                  show_value=False)
         fits.append(f)
-    u = rig.uncertainty
+    u, th = rig.uncertainty, rig.magnet.theta0_rad
     return Calibration(balls=tuple(fits), coverage=float(coverage),
                        force_constant_rel=max(coverage * f.force_constant_rel_sd for f in fits),
-                       gap_compensation_rel=max(coverage * f.gap_compensation_rel_sd for f in fits),
-                       mass_rel=u.mass_rel if data.mass_rel is None else data.mass_rel, theta0_rel=u.theta0_rel)
+                       equilibrium_gap_rel=max(coverage * f.equilibrium_gap_sd_m(th) / f.equilibrium_gap_m(th)
+                                               for f in fits),
+                       mass_rel=u.mass_rel if data.mass_rel is None else data.mass_rel)

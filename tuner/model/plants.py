@@ -15,7 +15,8 @@ import numpy as np
 
 from .rig import Rig
 
-__all__ = ["PlantSample", "nominal_sample", "sample_uncertainty", "PlantSet", "plant_set", "box_vertices"]
+__all__ = ["PlantSample", "nominal_sample", "sample_uncertainty", "PlantSet", "plant_set", "box_vertices",
+           "gap_compensations"]
 
 
 @dataclass(frozen=True)
@@ -55,11 +56,21 @@ def sample_uncertainty(rig: Rig, trials: int, seed: int = 0) -> PlantSample:
 
     def draw(rel, shape):
         return 1 + rel * (2 * rng.random(shape) - 1)
-    return PlantSample(nom.mass_kg * draw(u.mass_rel, (trials, n)),
-                       nom.force_constant_N_m2 * draw(u.force_constant_rel, (trials, n)),
-                       nom.gap_compensation_m * draw(u.gap_compensation_rel, (trials, n)),
-                       nom.damping_N_s_per_m,
-                       rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1))
+    m = nom.mass_kg * draw(u.mass_rel, (trials, n))
+    k = nom.force_constant_N_m2 * draw(u.force_constant_rel, (trials, n))
+    third = draw(u.equilibrium_gap_rel or u.gap_compensation_rel, (trials, n))
+    off = rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1)
+    dd = (gap_compensations(rig, m, k, third, off) if u.equilibrium_gap_rel else nom.gap_compensation_m * third)
+    return PlantSample(m, k, dd, nom.damping_N_s_per_m, off)
+
+
+def gap_compensations(rig: Rig, mass_kg, force_constant, gap_factor, theta_offset_rad) -> np.ndarray:
+    """Δd_j [m] of rigs whose equilibrium gap at the commanded θ0 is the nominal one times ``gap_factor`` (P, N):
+    Δd_j = sin(θ0 + δ)·sqrt(k_j/(m_j g)) − s_j (the box of ``uncertainty.equilibrium_gap_rel``)."""
+    from .plant import equilibrium_gaps
+    s = equilibrium_gaps(rig)[None, :] * np.asarray(gap_factor, float)
+    lift = np.sin(rig.magnet.theta0_rad + np.asarray(theta_offset_rad, float))[:, None]
+    return lift * np.sqrt(np.asarray(force_constant, float) / (np.asarray(mass_kg, float) * rig.gravity_m_s2)) - s
 
 
 @dataclass(frozen=True)
@@ -103,16 +114,14 @@ def plant_set(rig: Rig, draws: int = 0, seed: int = 0, vertices: bool = False, n
 
 def box_vertices(rig: Rig):
     """Every vertex of the file's uncertainty box (a :class:`PlantSample`): each ball's m, k
-    and Δd and θ0 at −rel or +rel, in binary order (the last factor fastest)."""
+    and Δd (or, with ``equilibrium_gap_rel``, its equilibrium gap) and θ0 at −rel or +rel, in binary
+    order (the last factor fastest)."""
     u, n = rig.uncertainty, rig.n_balls
     nom = nominal_sample(rig, 1)
-    rows = []
-    for signs in itertools.product((-1.0, 1.0), repeat=3 * n + 1):
-        s = np.array(signs)
-        rows.append((nom.mass_kg[0] * (1 + u.mass_rel * s[0:n]),
-                     nom.force_constant_N_m2[0] * (1 + u.force_constant_rel * s[n:2 * n]),
-                     nom.gap_compensation_m[0] * (1 + u.gap_compensation_rel * s[2 * n:3 * n]),
-                     rig.magnet.theta0_rad * u.theta0_rel * s[3 * n]))
-    V = len(rows)
-    return PlantSample(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                       np.tile(nom.damping_N_s_per_m[0], (V, 1)), np.array([r[3] for r in rows]))
+    S = np.array(list(itertools.product((-1.0, 1.0), repeat=3 * n + 1)))
+    m = nom.mass_kg[0] * (1 + u.mass_rel * S[:, 0:n])
+    k = nom.force_constant_N_m2[0] * (1 + u.force_constant_rel * S[:, n:2 * n])
+    off = rig.magnet.theta0_rad * u.theta0_rel * S[:, 3 * n]
+    dd = (gap_compensations(rig, m, k, 1 + u.equilibrium_gap_rel * S[:, 2 * n:3 * n], off) if u.equilibrium_gap_rel
+          else nom.gap_compensation_m[0] * (1 + u.gap_compensation_rel * S[:, 2 * n:3 * n]))
+    return PlantSample(m, k, dd, np.tile(nom.damping_N_s_per_m[0], (len(S), 1)), off)

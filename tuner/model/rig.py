@@ -94,6 +94,11 @@ class Uncertainty:
     force_constant_rel: float = 0.0
     gap_compensation_rel: float = 0.0
     theta0_rel: float = 0.0
+    #: relative half-width of each ball's equilibrium gap at the commanded θ0, varied **instead of** Δd_j
+    #: (then ``gap_compensation_rel`` is 0 and Δd_j = sin(θ0 + δ)·sqrt(k_j/(m_j g)) − s_j follows from the
+    #: drawn k_j, m_j, θ0 offset δ and gap s_j): the box of a calibrated rig, whose fit knows the rest gap far
+    #: better than k_j and Δd_j apart (``tuner calibrate``)
+    equilibrium_gap_rel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,9 @@ class TuningDefaults:
     #: the acceptance check's disturbances (empty: the one-step check); see :class:`Disturbance`
     disturbances: tuple = ()
     max_rest_jitter_m: float | None = None
+    #: the survive objective's robust mode (tuner.tuning.robust): pool draws; 0 = the nominal rig only
+    robust_rigs: int = 0
+    certificate_rigs: int = 299
 
 
 @dataclass(frozen=True)
@@ -204,7 +212,8 @@ class Rig:
 
     def with_uncertainty(self, scale: float = 1.0, **rel: float) -> Rig:
         """A copy whose uncertainty box is this one's scaled by ``scale``, then with the relative half-widths
-        named in ``rel`` (``mass_rel``, ``force_constant_rel``, ``gap_compensation_rel``, ``theta0_rel``) set."""
+        named in ``rel`` (``mass_rel``, ``force_constant_rel``, ``gap_compensation_rel``, ``theta0_rel``,
+        ``equilibrium_gap_rel``) set."""
         u = self.uncertainty
         new = {f.name: getattr(u, f.name) * float(scale) for f in dataclasses.fields(u)}
         unknown = set(rel) - set(new)
@@ -545,4 +554,25 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
                                  "theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))
+    _check_equilibrium_box(rig, gaps)
     return rig
+
+
+def _check_equilibrium_box(rig: Rig, gaps) -> None:
+    """An ``equilibrium_gap_rel`` box replaces the Δd box and must give every rig of it a positive Δd_j."""
+    u = rig.uncertainty
+    if not u.equilibrium_gap_rel:
+        return
+    if u.gap_compensation_rel:
+        raise ParameterError(rig.source, "uncertainty.equilibrium_gap_rel", "varies the equilibrium gaps instead "
+                             "of the gap compensations: give it or gap_compensation_rel, not both; "
+                             "gap_compensation_rel is", u.gap_compensation_rel)
+    th = rig.magnet.theta0_rad * (1 - u.theta0_rel)          # the smallest lift of the box (θ0 < 90°)
+    for j, (b, s) in enumerate(zip(rig.balls, gaps)):
+        C = math.sqrt(b.force_constant_N_m2 * (1 - u.force_constant_rel) / (b.mass_kg * (1 + u.mass_rel)
+                                                                              * rig.gravity_m_s2))
+        dd = math.sin(th) * C - s * (1 + u.equilibrium_gap_rel)
+        if not dd > 0:
+            raise ParameterError(rig.source, "uncertainty.equilibrium_gap_rel", f"must leave ball {b.name} a "
+                                 "positive gap compensation at every vertex of the box (weakest lift, widest gap); "
+                                 "its smallest gap compensation [m] would be", round(dd, 9))

@@ -238,6 +238,10 @@ UNCERTAINTY = Section("uncertainty", "Relative half-widths: each value lies in n
     N("force_constant_rel", "1", "Force constants k_j.", default=0.0, low=0, high=1, high_open=True),
     N("gap_compensation_rel", "1", "Gap compensations Δd_j.", default=0.0, low=0, high=1, high_open=True),
     N("theta0_rel", "1", "Operating angle θ0.", default=0.0, low=0, high=1, high_open=True),
+    N("equilibrium_gap_rel", "1", "Each ball's equilibrium gap at the commanded θ0, varied instead of Δd_j "
+      "(gap_compensation_rel must then be 0; Δd_j follows from k_j, m_j, θ0 and the gap): the box of a calibrated "
+      "rig (tuner calibrate), whose fit knows the rest gap far better than k_j and Δd_j apart.",
+      default=0.0, low=0, high=1, high_open=True),
 ))
 
 MAGNETIC_CIRCUIT = Section("magnetic_circuit", "Geometry of the flux path (paper eqs. 1–12).", (
@@ -291,6 +295,12 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
       "run has come back to rest when every ball's peak-to-peak is within it (docs/survival.md; optional; absent: "
       "no bound, and the band is 3 × the design's own rest jitter).", default=None,
       low=0, low_open=True),
+    Field("robust_rigs", "int", "", "The survive objective's robust mode when > 0 (docs/robust.md): the score is "
+          "the worst over a training set of plants, grown from the nominal by the plants that an adversary finds "
+          "failing `disturbances` among the uncertainty box's vertices and this many seeded draws; 0: the nominal "
+          "rig only.", default=0, low=0, high=limits.MAX_PLANTS),
+    Field("certificate_rigs", "int", "", "Fresh draws from the box on which the robust mode certifies its winner "
+          "(299 that all pass: P(fail) ≤ 1 % with confidence 95 %).", default=299, low=1, high=limits.MAX_PLANTS),
 ))
 
 DISTURBANCE = Section("tuning.disturbances[]", "One disturbance of the acceptance check: applied at 0.1 s of a 1 s "

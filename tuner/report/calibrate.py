@@ -64,13 +64,14 @@ def calibrated_yaml(params: str | Path, cal: Calibration, rig: Rig, command: str
         b["gap_compensation_m"] = float(fit.gap_compensation_m)
     data.pop("magnetic_circuit", None)
     data["uncertainty"] = {"mass_rel": cal.mass_rel, "force_constant_rel": cal.force_constant_rel,
-                           "gap_compensation_rel": cal.gap_compensation_rel, "theta0_rel": cal.theta0_rel}
+                           "equilibrium_gap_rel": cal.equilibrium_gap_rel, "theta0_rel": 0.0}
     body = yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
     rig_from_mapping(yaml.safe_load(body), source="the calibrated file")      # never write a file load_rig refuses
     head = (f"# Calibrated by `{command}` (tuner {__version__}) from {params}: force constants and gap\n"
             f"# compensations fitted to the data file's equilibrium points; the uncertainty box is {cal.coverage:g}\n"
-            "# standard uncertainties of the fit (the masses' and theta0's tolerances as stated). The comments of the\n"
-            "# original file are not kept.\n")
+            "# standard uncertainties of the fit in the force constants and the equilibrium gaps at theta0 (the\n"
+            "# gap compensations follow from them), the masses' tolerance as stated, no theta0 tolerance (an offset\n"
+            "# of the magnet against the servo is inside the fit). The comments of the original file are not kept.\n")
     return head + body
 
 
@@ -90,11 +91,14 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
     search (minutes); ``fitted``: the (rig, data, calibration) of these files, already computed."""
     rig, data, cal = fitted or _fit_files(params, data_path, coverage)
     cal_rig = cal.rig(rig)
+    th = rig.magnet.theta0_rad
     balls = []
     for b, f, nb in zip(rig.balls, cal.balls, cal_rig.balls):
         balls.append({"name": f.name, "points": f.points,
                       "force_constant_N_m2": nb.force_constant_N_m2, "force_constant_rel_sd": f.force_constant_rel_sd,
                       "gap_compensation_m": f.gap_compensation_m, "gap_compensation_rel_sd": f.gap_compensation_rel_sd,
+                      "equilibrium_gap_m": f.equilibrium_gap_m(th),
+                      "equilibrium_gap_rel_sd": f.equilibrium_gap_sd_m(th) / f.equilibrium_gap_m(th),
                       "correlation": f.correlation, "residual_rms_m": f.residual_rms_m,
                       "chi2_reduced": f.chi2_reduced,
                       "file_force_constant_N_m2": b.force_constant_N_m2,
@@ -104,8 +108,7 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
         "params": str(params), "data": str(data_path), "coverage": float(coverage),
         "angle_sd_deg": math.degrees(data.angle_sd_rad), "gap_sd_m": data.gap_sd_m,
         "balls": balls,
-        "uncertainty": {"mass_rel": cal.mass_rel, "force_constant_rel": cal.force_constant_rel,
-                        "gap_compensation_rel": cal.gap_compensation_rel, "theta0_rel": cal.theta0_rel},
+        "uncertainty": dict(cal_rig.uncertainty.__dict__),
         "file_uncertainty": dict(rig.uncertainty.__dict__),
         "startup": {"vertices": box_vertices(cal_rig).trials,
                     "worst_window_fraction": worst_vertex_fraction(cal_rig),
@@ -130,11 +133,12 @@ def print_report(rep: dict) -> None:
         chi = "" if b["chi2_reduced"] is None else f", reduced chi2 {b['chi2_reduced']:.3g}"
         print(f"  {b['name']}: k = {b['force_constant_N_m2']:.6g} N m2 (file {b['file_force_constant_N_m2']:.6g}) "
               f"+- {_pct(b['force_constant_rel_sd'])}, gap compensation {b['gap_compensation_m'] * 1e3:.6g} mm "
-              f"(file {b['file_gap_compensation_m'] * 1e3:.6g}) +- {_pct(b['gap_compensation_rel_sd'])}; "
+              f"(file {b['file_gap_compensation_m'] * 1e3:.6g}) +- {_pct(b['gap_compensation_rel_sd'])}, "
+              f"equilibrium gap {b['equilibrium_gap_m'] * 1e3:.6g} mm +- {_pct(b['equilibrium_gap_rel_sd'])}; "
               f"{b['points']} points, correlation {b['correlation']:.3f}, residual {b['residual_rms_m'] * 1e6:.3g} um"
               + chi)
     u = rep["uncertainty"]
-    print("  calibrated box: " + ", ".join(f"{k.replace('_rel', '')} {_pct(v)}" for k, v in u.items()))
+    print("  calibrated box: " + ", ".join(f"{k.replace('_rel', '')} {_pct(v)}" for k, v in u.items() if v))
     s = rep["startup"]
     print(f"  start-up bound on its {s['vertices']} vertices: worst window fraction {s['worst_window_fraction']:.3g}"
           f" ({'every vertex possible' if s['any_command_possible'] else 'some vertex impossible'} for any command"
@@ -335,6 +339,9 @@ def findings(cal: dict, plan: dict | None) -> list[str]:
            f"a ball, angles to {cal['angle_sd_deg']:g}° and gaps to {cal['gap_sd_m'] * 1e6:g} µm (1σ), fix k to "
            + ", ".join(f"{100 * b['force_constant_rel_sd']:.2g} %" for b in cal["balls"]) + " and Δd to "
            + ", ".join(f"{100 * b['gap_compensation_rel_sd']:.2g} %" for b in cal["balls"]) + " (1σ, per ball)"
+           + (", the rest gap at θ0 to " + ", ".join(
+               f"{b['equilibrium_gap_rel_sd'] * b['equilibrium_gap_m'] * 1e6:.2g} µm" for b in cal["balls"])
+              + " (k and Δd are correlated; the box varies k and the rest gap)" if "equilibrium_gap_m" in b0 else "")
            + (f"; for every vertex of the ±{cal['coverage']:g}σ box to stay possible the same points need angles "
               f"to {a['angle_sd_deg']:.2g}° (any command)" if a.get("factor") else "")
            + (f" and {sl['angle_sd_deg']:.2g}° with gaps to {sl['gap_sd_m'] * 1e6:.2g} µm within the speed limit"

@@ -195,7 +195,9 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                             starts=args.starts, seed=args.seed, time_limit_s=args.time_limit,
                             min_disk_margin=args.min_disk_margin, max_noise_rad=args.max_noise,
                             formulation=args.formulation, survive=args.survive, fixed_filter=args.fixed_filter,
-                            survive_generations=args.generations)
+                            survive_generations=args.generations,
+                            robust_rigs=getattr(args, "robust_rigs", None),
+                            certificate_rigs=getattr(args, "certificate_rigs", None))
     from ..fileio import atomic_write_text
     check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=survive_progress if prob.objective == "survive" else progress,

@@ -22,11 +22,21 @@ from ..model.plants import PlantSample, box_vertices, nominal_sample, sample_unc
 from ..model.rig import Rig, load_rig
 
 __all__ = ["startup_report", "add_parser", "print_report", "render_markdown", "largest_scale", "worst_vertex_fraction",
-           "analytic_impossible", "speed_impossible", "GROUPS"]
+           "analytic_impossible", "speed_impossible", "GROUPS", "groups"]
 
 #: the uncertainty fields, in the file's order, and how a user names them
 GROUPS = (("force_constant_rel", "force constants k_j"), ("gap_compensation_rel", "gap compensations Δd_j"),
           ("mass_rel", "masses m_j"), ("theta0_rel", "θ0 (the magnet's angle against the servo's)"))
+#: the group of a box that varies the equilibrium gaps instead of Δd_j (``uncertainty.equilibrium_gap_rel``)
+EQUILIBRIUM_GROUP = ("equilibrium_gap_rel", "equilibrium gaps s_j")
+
+
+def groups(rig: Rig) -> tuple:
+    """The uncertainty fields of ``rig``'s box: :data:`GROUPS`, with the equilibrium gaps in place of the gap
+    compensations when the box varies those."""
+    if not rig.uncertainty.equilibrium_gap_rel:
+        return GROUPS
+    return tuple(EQUILIBRIUM_GROUP if name == "gap_compensation_rel" else (name, text) for name, text in GROUPS)
 #: the largest relative tolerance searched for one quantity alone
 MAX_ALONE = 0.5
 #: bisection steps of a largest scale (relative resolution 2^-40)
@@ -218,7 +228,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         rep["draws"] = None
     rep["largest_box_scale"] = largest_scale(rig0)
     rep["largest_tolerance_alone"] = ({name: largest_scale(rig0, upper=MAX_ALONE, **{name: 1.0})
-                                       for name, _ in GROUPS} if alone else None)
+                                       for name, _ in groups(rig0)} if alone else None)
     rep["max_tolerance_searched"] = MAX_ALONE
     rep["speed_limited"] = None
     if speed_limit and rig.servo is not None and rig.servo.max_speed_rad_s:
@@ -236,7 +246,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
                                                     impossible=speed_impossible, bisections=SPEED_BISECTIONS)
             sl["largest_tolerance_alone"] = {
                 name: largest_scale(rig0, upper=MAX_ALONE, impossible=speed_impossible, bisections=SPEED_BISECTIONS,
-                                    **{name: 1.0}) for name, _ in GROUPS}
+                                    **{name: 1.0}) for name, _ in groups(rig0)}
             sl["bisections"] = SPEED_BISECTIONS
         rep["speed_limited"] = sl
     rep["controller"] = None
@@ -284,7 +294,7 @@ def summary_items(rep: dict) -> list[tuple[str, str]]:
     items.append(("any command, largest box", "every vertex possible up to " + (
         "any box scale searched" if s is None else f"x{s:.3g} of the file's box (" + ", ".join(
             f"{k.replace('_rel', '')} {100 * val * s:.3g} %" for k, val in rep["uncertainty"].items() if val) + ")")))
-    names = dict(GROUPS)
+    names = dict(GROUPS + (EQUILIBRIUM_GROUP,))
     if rep.get("largest_tolerance_alone"):
         items.append(("any command, each alone", "every vertex possible up to " + "; ".join(
             f"{names[k]} {_pct(val)}" for k, val in rep["largest_tolerance_alone"].items())))

@@ -53,6 +53,8 @@ class BatchResult:
     trial: np.ndarray
     result: SimResult
     trials: int
+    #: rest trials of each design on each plant (the first trials of ``result``, design by design, plant by plant)
+    rest_trials: int = REST_TRIALS
 
     def run_survived(self) -> np.ndarray:
         """(runs, plants): survived at every phase."""
@@ -122,7 +124,7 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     if rest is not None:
         rest_ok = ok[:first].reshape(D, P, R).all(axis=2) & np.array([[x["levitated"] for x in row] for row in rest])
     return BatchResult(survived=ok[trial], rest=rest, rest_ok=rest_ok, jitter=jitter, trial=trial, result=r,
-                       trials=M)
+                       trials=M, rest_trials=R if rest is not None else 0)
 
 
 # ---------------------------------------------------------------- the rest trials and the verdict of a run

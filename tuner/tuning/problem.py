@@ -107,6 +107,9 @@ class TuningProblem:
     survive_generations, survive_popsize : the survive objective's CMA-ES budget: generations in all (None: up to
         40 a start, three starts, cut by the time limit) and candidates a generation (None: 12). A budget that
         ends before the time limit makes the result independent of the machine's speed.
+    robust_rigs : the survive objective's robust mode (:mod:`.robust`) when > 0: the adversary's pool has the
+        uncertainty box's vertices and this many draws; 0: the nominal rig only.
+    certificate_rigs : fresh draws of the robust mode's held-out certificate (299: P(fail) ≤ 1 % at 95 %).
     """
 
     rig: Rig
@@ -129,6 +132,8 @@ class TuningProblem:
     fixed_filter: bool = False
     survive_generations: int | None = None
     survive_popsize: int | None = None
+    robust_rigs: int = 0
+    certificate_rigs: int = 299
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
@@ -314,6 +319,11 @@ def uncertainty_vertices(rig: Rig, at: str = "equilibrium") -> list[Rig]:
     ratios = [(lo, hi) if (u.force_constant_rel or u.mass_rel) else (1.0,)] * rig.n_balls
     gaps = [(1 - u.gap_compensation_rel, 1 + u.gap_compensation_rel)
             if (at == "stated" and u.gap_compensation_rel) else (1.0,)] * rig.n_balls
+    if at == "stated" and u.equilibrium_gap_rel:     # the equilibrium gap's extremes, as Δd_j factors
+        from ..model.plant import equilibrium_gaps
+        s = equilibrium_gaps(rig)
+        gaps = [(1 + s[j] * u.equilibrium_gap_rel / b.gap_compensation_m, 1 - s[j] * u.equilibrium_gap_rel
+                 / b.gap_compensation_m) for j, b in enumerate(rig.balls)]
     thetas = (1 - u.theta0_rel, 1 + u.theta0_rel) if u.theta0_rel else (1.0,)
     out = []
     n = rig.n_balls
@@ -441,7 +451,8 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
                 max_natural_frequency=t.max_natural_frequency_rad_s,
                 max_static_sensitivity=t.max_static_sensitivity,
                 kp_bound=box.kp_bound, kd_bound=box.kd_bound,
-                starts=t.starts, time_limit_s=t.time_limit_s, min_disk_margin=None, max_noise_rad=None)
+                starts=t.starts, time_limit_s=t.time_limit_s, min_disk_margin=None, max_noise_rad=None,
+                robust_rigs=t.robust_rigs, certificate_rigs=t.certificate_rigs)
     for k, v in overrides.items():
         if v is not None:
             base[k] = v
@@ -459,7 +470,8 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
 #: the parameter file's key of each problem field it sets (an error in a value from the file names this key)
 _FILE_KEYS = {"objective": "tuning.objective", "min_damping": "tuning.min_damping",
               "min_decay": "tuning.min_decay_1_s", "starts": "tuning.starts", "time_limit_s": "tuning.time_limit_s",
-              "model": "tuning.model"}
+              "model": "tuning.model", "robust_rigs": "tuning.robust_rigs",
+              "certificate_rigs": "tuning.certificate_rigs"}
 
 
 def _validate(p: TuningProblem, source=lambda field, option, key: (option, key)) -> None:
@@ -498,6 +510,14 @@ def _validate(p: TuningProblem, source=lambda field, option, key: (option, key))
                              ("api", "survive_popsize", p.survive_popsize, 2)):
         if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_STARTS):
             raise TunerInputError(src, key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
+    for name, option, v, low in (("robust_rigs", "--robust-rigs", p.robust_rigs, 0),
+                                 ("certificate_rigs", "--certificate-rigs", p.certificate_rigs, 1)):
+        if not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_PLANTS):
+            refuse(name, option, name, f"must be a whole number in {low} … {limits.MAX_PLANTS}", v)
+    if p.robust_rigs and p.objective != "survive":
+        refuse("robust_rigs", "--robust-rigs", "robust_rigs", "is the robust mode of the survive objective (the "
+               f"objective is {p.objective}; the robust objective judges the box's vertices by eigenvalues)",
+               p.robust_rigs)
     if p.model not in ("ideal", "servo", "full", "discrete"):
         refuse("model", "--model", "model", "must be one of ideal, servo, full, discrete", p.model)
     if p.model == "discrete":

@@ -236,6 +236,11 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
         budget = {"generations": problem.survive_generations}
         if problem.survive_popsize is not None:
             budget["popsize"] = problem.survive_popsize
+        if problem.robust_rigs:
+            from .robust import solve_robust
+            return solve_robust(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
+                                progress=progress, nlp=optimise, generations=problem.survive_generations,
+                                popsize=problem.survive_popsize)
         return solve_survive(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
                              progress=progress, nlp=optimise, **budget)
     if method == "cvxpy":

@@ -194,7 +194,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
 
 def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *, ladder=None,
                   duration_s: float = 0.6, step_time_s: float = 0.1, phases: int = 1,
-                  plants=None) -> tuple[np.ndarray, dict]:
+                  plants=None, graded: bool = False) -> tuple[np.ndarray, dict]:
     """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one batch.
 
     For every design, kind, ball and sign the magnitudes ``ref_k · ladder`` are simulated together
@@ -205,7 +205,10 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     the smallest over its cases and kinds, plus a tie-break ``0.01 · (fraction of all its ladder
     trials survived)`` so that the search sees progress between rungs. Each rung runs at ``phases``
     quantisation phases and counts only when all of them survive. A design that does not levitate at
-    rest on every plant scores 0. Returns (values (D,), details).
+    rest on every plant scores 0; with ``graded`` (the robust search, whose new plants every design of the
+    last round may drop) it scores −0.05 − 0.35 × the mean over the plants of its largest rest-trial
+    displacement relative to the smallest setpoint gap (capped at 1): still below every design that holds
+    every plant, but a slope the search can climb. Returns (values (D,), details).
     """
     from ..sim.batch import run_batch
     from ..sim.simulate import controller_config
@@ -224,7 +227,15 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     top = np.where(run.any(axis=3), ladder[np.maximum(run.sum(axis=3) - 1, 0)], 0.0).min(axis=1)   # (D, cases)
     vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2, 3))
     rest_ok = np.array([all(x["levitated"] for x in b.rest[d]) for d in range(D)])
-    vals = np.where(rest_ok, vals, 0.0)
+    if graded:
+        from ..model.plant import equilibrium_gaps
+        R = b.rest_trials
+        disp = b.result.max_displacement_m[:D * P * R].reshape(D, P, R).max(axis=2)
+        disp = np.where(np.isfinite(disp), disp, np.inf)
+        lost = -0.05 - 0.35 * np.minimum(disp / float(np.min(equilibrium_gaps(rig))), 1.0).mean(axis=1)
+        vals = np.where(rest_ok, vals, lost)
+    else:
+        vals = np.where(rest_ok, vals, 0.0)
     rest = [_worst_rest_of(b.rest[d]) for d in range(D)]
     return vals, {"trials": b.trials, "trial_seconds": b.trials * duration_s, "rest": rest, "case_top": top}
 
@@ -276,11 +287,15 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                   generations: int | None = None, search_duration_s: float = 0.6, search_phases: int = 2,
                   sigma0: float = 0.02,
                   tolerance: float = 0.02, variants=None, start_taus_s=None, extra_starts=(),
-                  progress=None, seed: int | None = None, kinds=None, nlp=None):
+                  progress=None, seed: int | None = None, kinds=None, nlp=None, plants=None,
+                  search_only: bool = False):
     """Maximise the worst survivable magnitude (module docstring); returns a verified TuningResult.
 
     ``nlp``: the NLP solver of the start designs (:func:`tuner.tuning.solve.optimise`); None: no NLP
-    starts (only ``extra_starts`` and the file's gains-free starts of the search).
+    starts (only ``extra_starts`` and the file's gains-free starts of the search). ``plants``: the training
+    set (a :class:`~tuner.model.plants.PlantSet`; default the nominal rig): every score, constraint and
+    verification is the worst over it (:mod:`.robust` grows it). ``search_only``: skip the verification and
+    return ``(candidates, stats)``, the distinct feasible designs of the search as (value, gains, τ), best first.
     """
     import cma
 
@@ -340,18 +355,18 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         idx = np.flatnonzero(ok)
         if idx.size:
             v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s,
-                                   phases=search_phases)
+                                   phases=search_phases, plants=plants, graded=plants is not None)
             v = v * unit
             raw = v.copy()
             if jitter_bound:            # tuning.max_rest_jitter_m: a design more restless is out of spec
                 jit = np.array([max(x["rest_jitter_m"].values()) for x in det["rest"]])
-                v = np.where(jit <= jitter_bound, v, -0.5 - np.minimum(jit / jitter_bound - 1, 0.4))
+                v = np.where((jit <= jitter_bound) | (v < 0), v, -0.5 - np.minimum(jit / jitter_bound - 1, 0.4))
             stats["simulate_calls"] += 1
             stats["candidates_simulated"] += idx.size
             stats["trial_seconds"] += det["trial_seconds"]
             if constraints:
                 passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s,
-                                          phases=search_phases)
+                                          phases=search_phases, plants=plants)
                 v = np.where(passes, v, np.minimum(v, 0.0) - 0.5)     # infeasible: below any feasible value
             vals[idx] = v
             for i, vi, ri in zip(idx, v, raw):
@@ -419,6 +434,10 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
             cands.append((v, K, T))
         if len(cands) >= VERIFY_CANDIDATES:
             break
+    if search_only:
+        stats["wall_time_s"] = time.perf_counter() - t0
+        stats["best_search_objective"] = max((h[3] for h in history), default=None)
+        return cands, stats
     method = "survive (NLP starts + CMA-ES" + (", fixed filter" if fixed_filter else "") + ")"
     if not cands:
         bp = best_point(problem, [best["K"]] if best["K"] is not None else [])
@@ -436,15 +455,15 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     Tc = np.array([c[2] for c in cands])
     n0 = VERIFY_SUBSTEPS[0]
     env = survival_envelope(rig, Kc, kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc, predict=False,
-                            substeps=n0)
+                            substeps=n0, plants=plants)
     stats["trial_seconds"] += env.trial_seconds
     passes = np.ones(len(Kc), bool)
     if constraints:
-        passes, fails = survive_check(rig, Kc, Tc, constraints)
+        passes, fails = survive_check(rig, Kc, Tc, constraints, plants=plants)
     spec_ok = np.ones(len(Kc), bool)
     if rig.tuning.disturbances:         # the file's acceptance check (tune runs it again): prefer who passes it
         from ..sim.survival import check_disturbance_spec
-        spec_ok = np.array([check_disturbance_spec(with_filter(rig, t), Gains.from_vector(k))["passed"]
+        spec_ok = np.array([check_disturbance_spec(with_filter(rig, t), Gains.from_vector(k), plants=plants)["passed"]
                             for k, t in zip(Kc, Tc)])
     prefer = spec_ok | ~np.any(spec_ok)
 
@@ -470,7 +489,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         batch = todo[:2]
         for n in VERIFY_SUBSTEPS[1:]:
             e = survival_envelope(rig, Kc[batch], kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc[batch],
-                                  predict=False, substeps=n)
+                                  predict=False, substeps=n, plants=plants)
             stats["trial_seconds"] += e.trial_seconds
             for b, (q, x) in enumerate(zip(batch, score_envelope(e, kinds, ref))):
                 by_step[q][n] = float(x)

@@ -1,0 +1,65 @@
+"""The robust survive search (tuner/tuning/robust.py): pool, adversary, certificate, and its refusals."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS, ROOT
+from tuner.cli import main
+from tuner.model.closed_loop import Gains
+from tuner.model.rig import load_rig
+from tuner.tuning import robust
+
+CALIBRATED = ROOT / "results" / "rig-as-built" / "sun2018-calibrated.yaml"
+
+
+def test_the_pool_holds_each_distinct_vertex_once_and_its_own_draws():
+    rig = load_rig(CALIBRATED)                   # no θ0 tolerance: each vertex of the 2^7 appears twice
+    assert rig.uncertainty.theta0_rel == 0
+    pool = robust.pool_set(rig, 10, seed=4)
+    rows = np.column_stack([pool.sample.force_constant_N_m2, pool.sample.gap_compensation_m, pool.sample.mass_kg])
+    assert len(np.unique(rows, axis=0)) == pool.size == 2 ** 6 + 10
+    draws = [lab for lab in pool.labels if lab.startswith("draw")]
+    assert draws[0].endswith(f"(seed {robust.POOL_SEED_OFFSET + 4})")
+    assert robust.POOL_SEED_OFFSET != robust.CERTIFICATE_SEED_OFFSET
+
+
+def test_judge_counts_a_ball_lost_at_rest_as_every_run_failed():
+    """A design of the search's first round (nominal calibrated rig) holds that rig at rest (it fails some of the
+    full spec's runs there: the search scores shorter runs), and loses the left ball at rest on vertex 10 of the
+    calibrated box (k 1 % apart across the balls, rest gaps 0.23 % apart: the PD's static sensitivity turns the
+    few µm into a millimetre)."""
+    from tuner.model.plants import plant_set
+    rig = load_rig(CALIBRATED)
+    pool = robust.pool_set(rig, 0, 0)
+    both = robust._concat(plant_set(rig), pool.take([pool.labels.index("vertex 10")]))
+    design = Gains.from_vector([-2820.487001, -29.93818172, 3559.754929, 33.31278063])
+    nominal, vertex = robust.judge(rig, design, 0.00309127901, both)
+    runs = 8 * 4                                     # 2 kinds x 2 balls x 2 signs, 4 phases
+    assert not any(f.startswith("at rest") for f in nominal["failures"])
+    assert nominal["failed_runs"] == len(nominal["failures"]) < runs
+    assert not vertex["passed"] and vertex["failed_runs"] == runs + 1
+    assert vertex["failures"][0].startswith("at rest")
+
+
+def test_the_files_own_box_ends_at_the_startup_bound_at_once(capsys):
+    """problems/sun2018.yaml's ±5 % box: rigs that no controller lifts are in the pool, so the robust mode
+    answers no_solution_found (exit 3) before any search, naming the start-up bound and calibration."""
+    code = main(["tune", str(PROBLEMS / "sun2018.yaml"), "--robust-rigs", "20", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert code == 3 and rep["status"] == "no_solution_found"
+    assert "start-up bound" in rep["reason"] and "calibrat" in rep["reason"]
+    assert rep["solver_stats"]["robust"]["startup_impossible"]
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--objective", "decay", "--robust-rigs", "5"], "robust_rigs"),
+    (["--robust-rigs", "-1"], "robust_rigs"),
+    (["--robust-rigs", "5", "--certificate-rigs", "0"], "certificate_rigs"),
+])
+def test_bad_robust_options_are_one_line(capsys, argv, key):
+    assert main(["tune", str(CALIBRATED), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0] and "Traceback" not in err[0]
