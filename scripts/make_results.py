@@ -1416,7 +1416,12 @@ def render_results_readme(J: dict) -> str:
           "the fit of the synthetic lift-off data, the calibrated file, the precision the bound needs |",
           "| `calibration-plan.json` | `tuner calibrate-plan problems/sun2018.yaml "
           "results/sun2018/gains/full-default.yaml --stops 3e-3,2e-3,1.2e-3 --angle-sd 0.01 --gap-sd 2e-6 --rigs 299 "
-          "--seed 1 --json`: calibrate, then run the main job's gains, on 299 rigs of the box |", "",
+          "--seed 1 --json`: calibrate, then run the main job's gains, on 299 rigs of the box |",
+          "| `robust.json`, `robust.md`, `robust-gains-x*.yaml`, `robust-controller-x*.yaml` | `python "
+          "scripts/robust_results.py --scales 1,0.25,0.15` (about 13 minutes a scale): per box scale of the "
+          "calibrated file, `tune --robust-rigs 200` with its held-out certificate on 299 fresh rigs, and the main "
+          "job's nominal design on the same rigs (`validate --spec`); a certified design and its exported "
+          "controller where one was found (docs/robust.md) |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1471,6 +1476,10 @@ def startup_findings() -> str:
     if cal.exists():
         lines += calibration_findings(json.loads(cal.read_text()),
                                       json.loads(plan.read_text()) if plan.exists() else None)
+    robust = STARTUP.parent / "robust.json"
+    if robust.exists():
+        import robust_results       # scripts/robust_results.py, which makes robust.json
+        lines += robust_results.findings(json.loads(robust.read_text()))
     return "\n" + "\n".join(lines)
 
 

@@ -48,7 +48,8 @@ def _load(name):
 def test_every_committed_json_file_is_checked_here():
     assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
     assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
-                                                                         "calibration-plan.json"}   # checked below
+                                                                         "calibration-plan.json",
+                                                                         "robust.json"}   # checked below
 
 
 def test_markdown_is_rendered_from_the_committed_json():
@@ -494,7 +495,8 @@ def test_calibration_result_still_holds():
     J = json.loads((RESULTS / "rig-as-built" / "calibration.json").read_text())
     rep = calibrate_report(ROOT / J["params"], ROOT / J["data"], coverage=J["coverage"])
     for a, b in zip(rep["balls"], J["balls"]):
-        for key in ("force_constant_N_m2", "gap_compensation_m", "force_constant_rel_sd", "gap_compensation_rel_sd"):
+        for key in ("force_constant_N_m2", "gap_compensation_m", "force_constant_rel_sd", "gap_compensation_rel_sd",
+                    "equilibrium_gap_m", "equilibrium_gap_rel_sd"):
             assert a[key] == pytest.approx(b[key], rel=1e-9)
     for key, v in J["uncertainty"].items():
         assert rep["uncertainty"][key] == pytest.approx(v, rel=1e-9)
@@ -518,3 +520,54 @@ def test_calibration_plan_still_holds():
     assert abs(rep["calibrated"]["passed"] - J["calibrated"]["passed"]) <= tol
     assert abs(rep["calibrated"]["at_rest"]["passed"] - J["calibrated"]["at_rest"]["passed"]) <= tol
     assert abs(rep["uncalibrated"]["passed"] - J["uncalibrated"]["passed"]) <= tol
+
+
+def _robust_results():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("robust_results", ROOT / "scripts" / "robust_results.py")
+    rr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rr)
+    return rr, json.loads((RESULTS / "rig-as-built" / "robust.json").read_text())
+
+
+def test_robust_markdown_is_rendered_from_its_json():
+    rr, J = _robust_results()
+    assert (RESULTS / "rig-as-built" / "robust.md").read_text() == rr.render(J)
+    for e in J["scales"]:                # what each row was run on is the calibrated file's box, scaled
+        rig = _load_calibrated().with_uncertainty(e["box_scale"])
+        for key, v in rig.uncertainty.__dict__.items():
+            assert e["uncertainty"][key] == pytest.approx(v, rel=1e-12)
+        written = RESULTS / "rig-as-built" / f"robust-controller-x{e['box_scale']:g}.yaml"
+        assert written.exists() == (e["robust"]["status"] == "optimal")
+
+
+def _load_calibrated():
+    import tuner
+    return tuner.load_rig(RESULTS / "rig-as-built" / "sun2018-calibrated.yaml")
+
+
+@pytest.mark.slow
+def test_robust_certificates_still_hold():
+    """Each row's two counts recomputed on the certificate's 299 rigs (about 15 s a count): the robust design's
+    held-out certificate and the nominal design's; runs near their edge can tip, so they agree within 1 % of the
+    rigs, and a committed 299 of 299 must hold exactly (it is the claim the export makes)."""
+    from tuner.model.closed_loop import Gains
+    from tuner.model.gainsfile import load_design
+    from tuner.tuning import robust
+
+    _, J = _robust_results()
+    nominal = load_design(ROOT / "results" / "sun2018" / "gains" / "full-default.yaml", _load_calibrated())
+    for e in J["scales"]:
+        rig = _load_calibrated().with_uncertainty(e["box_scale"])
+        r, n = e["robust"], e["nominal_design"]
+        rd = nominal.apply(rig)                          # the nominal design's own τ and prefilter
+        c = robust.certify(rd, nominal.gains, rd.controller.derivative_filter_s, n["rigs"], seed=0)
+        assert abs(c["passed"] - n["passed"]) <= max(1, 0.01 * n["rigs"])
+        if r["certificate"] is None:
+            continue
+        c = robust.certify(rig, Gains.from_vector(r["gains"]), r["derivative_filter_s"] or
+                           rig.controller.derivative_filter_s, r["certificate"]["rigs"], seed=0)
+        if r["certificate"]["failed"] == 0:
+            assert c["failed"] == 0
+        else:
+            assert abs(c["passed"] - r["certificate"]["passed"]) <= max(1, 0.01 * r["certificate"]["rigs"])

@@ -63,3 +63,22 @@ def test_bad_robust_options_are_one_line(capsys, argv, key):
     assert main(["tune", str(CALIBRATED), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and key in err[0] and "Traceback" not in err[0]
+
+
+@pytest.mark.parametrize("scale", ["nan", "-1", "200"])
+def test_a_bad_box_scale_is_one_line(capsys, scale):
+    code = main(["validate", str(CALIBRATED), "--gains=-3372.39,-36.9985,4125.44,40.191", "--trials", "3",
+                 f"--box-scale={scale}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--box-scale" in err[0]
+
+
+def test_validate_draws_from_the_scaled_box(capsys):
+    """--box-scale 0.5 halves every relative half-width, and the draws stay inside the halved box."""
+    rig = load_rig(CALIBRATED)
+    assert main(["validate", str(CALIBRATED), "--gains=-3372.39,-36.9985,4125.44,40.191", "--trials", "3",
+                 "--box-scale", "0.5", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["box_scale"] == 0.5
+    for key, v in rig.uncertainty.__dict__.items():
+        assert rep["uncertainty"][key] == pytest.approx(0.5 * v, rel=1e-12)

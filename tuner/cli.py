@@ -612,6 +612,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "adversary grows from the nominal with the rigs failing the file's tuning.disturbances among "
                         "the box's vertices and N seeded draws, then certify the winner on --certificate-rigs fresh "
                         "draws (docs/robust.md; default: the file's tuning.robust_rigs, else 0 = nominal only)")
+    t.add_argument("--box-scale", type=float, metavar="S",
+                   help="scale the file's uncertainty box by S before tuning (a design study: the largest tolerance "
+                        "a structure holds; default 1)")
     t.add_argument("--certificate-rigs", type=int, metavar="N",
                    help="fresh draws of the robust mode's held-out certificate (default: the file's "
                         "tuning.certificate_rigs, else 299: all passing gives P(fail) <= 1 %% at 95 %%)")
@@ -681,6 +684,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   "rest: the certificate of the rig as built")
             sp_.add_argument("--phases", type=int, default=4, metavar="P",
                              help="quantisation phases of each disturbance with --spec (default 4)")
+            sp_.add_argument("--box-scale", type=float, metavar="S",
+                             help="draw from the file's uncertainty box scaled by S (default 1)")
     e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
                        description="Validate the gains (full-model Hurwitz test, the nonlinear simulation and, with "
                        "--trials, a Monte Carlo) and write the versioned controller YAML (docs/export-format.md) "

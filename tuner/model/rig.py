@@ -558,6 +558,18 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
     return rig
 
 
+def check_box(rig: Rig) -> None:
+    """The checks of the ``uncertainty`` section that the loader makes (a box scaled after loading needs them too):
+    a :class:`ParameterError` naming the key."""
+    u = rig.uncertainty
+    for key, v in u.__dict__.items():
+        if not 0 <= v < 1:
+            raise ParameterError(rig.source, f"uncertainty.{key}", "must be in [0, 1)", v)
+    gaps = [equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2,
+                            rig.magnet.theta0_rad) for b in rig.balls]
+    _check_equilibrium_box(rig, gaps)
+
+
 def _check_equilibrium_box(rig: Rig, gaps) -> None:
     """An ``equilibrium_gap_rel`` box replaces the Δd box and must give every rig of it a positive Δd_j."""
     u = rig.uncertainty

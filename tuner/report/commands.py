@@ -188,7 +188,7 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
     from ..model.rig import load_rig
     from ..tuning import problem_from_rig, tune
 
-    rig = load_rig(args.params)
+    rig = scaled_box(load_rig(args.params), getattr(args, "box_scale", None))
     prob = problem_from_rig(rig, objective=args.objective, min_damping=args.min_damping, min_decay=args.min_decay,
                             max_natural_frequency=args.max_natural_frequency,
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
@@ -204,6 +204,8 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                simulate=not args.no_simulate)
     rep = res.to_json()
     rep["file"] = str(args.params)
+    rep["box_scale"] = getattr(args, "box_scale", None) or 1.0
+    rep["uncertainty"] = dict(rig.uncertainty.__dict__)
     rep.setdefault("model", prob.model)
     if rig.controller is not None:
         rep["file_derivative_filter_s"] = rig.controller.derivative_filter_s
@@ -212,9 +214,13 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
     if design is not None and args.export:  # built (and validated) before anything is written
         from ..export import ExportRefused, write_export
         try:
+            from ..tuning.robust import export_record
             tau = res.metrics.get("derivative_filter_s")     # the τ the design was tuned with, written to the file
+            robust = export_record(res)
             content = build_design_export(rig, design, timestamp=args.timestamp,
-                                          spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau}))
+                                          spec=prob.spec() | ({} if tau is None else {"derivative_filter_s": tau})
+                                          | ({} if robust is None else {"robust": robust})
+                                          | ({} if rep["box_scale"] == 1 else {"box_scale": rep["box_scale"]}))
         except ExportRefused as exc:
             refused = str(exc)
     if refused is not None:                 # the pair is one result: a refused export writes neither file
@@ -363,11 +369,32 @@ def _rest(rig, r) -> dict:
     return m
 
 
+def scaled_box(rig, scale):
+    """``rig`` with its uncertainty box scaled by ``--box-scale`` (None or 1: the file's box), refused with one line
+    when a relative half-width would reach 1 or the scaled box leaves a rig without a gap compensation."""
+    if scale is None or scale == 1:
+        return rig
+    widest = max(rig.uncertainty.__dict__.values())
+    if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and 0 <= scale
+                                       and scale * widest < 1):
+        raise TunerInputError("--box-scale", "box_scale", "must be a number >= 0 that keeps every relative "
+                              f"half-width below 1 (the widest is {widest:g})", scale)
+    from ..errors import ParameterError
+    from ..model.rig import check_box
+    out = rig.with_uncertainty(float(scale))
+    try:
+        check_box(out)
+    except ParameterError as exc:
+        raise TunerInputError("--box-scale", "box_scale", f"gives a box the file could not state ({exc.rule})",
+                              scale) from None
+    return out
+
+
 def validate_report(args, progress=None) -> dict:
     from ..model.rig import load_rig
     from ..sim.simulate import monte_carlo, parse_step
 
-    rig = load_rig(args.params)
+    rig = scaled_box(load_rig(args.params), getattr(args, "box_scale", None))
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     if getattr(args, "spec", False):
@@ -381,7 +408,8 @@ def validate_report(args, progress=None) -> dict:
                               "derivative_filter_s": cfg.derivative_filter_s,
                               "reference_filter_s": cfg.reference_filter_s},
                "model": default_model(rig),
-               "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__})
+               "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__,
+               "box_scale": getattr(args, "box_scale", None) or 1.0})
     return mc
 
 

@@ -39,8 +39,8 @@ from ..errors import TunerInputError
 from ..model.closed_loop import Gains
 from ..model.plants import PlantSet, box_vertices, plant_set, sample_uncertainty
 
-__all__ = ["solve_robust", "pool_set", "judge", "certify", "unique_vertices", "ROUND_GENERATIONS", "ADD_PER_ROUND",
-           "POOL_SEED_OFFSET", "CERTIFICATE_SEED_OFFSET", "DEFAULT_GENERATIONS"]
+__all__ = ["solve_robust", "pool_set", "judge", "certify", "unique_vertices", "export_record", "ROUND_GENERATIONS",
+           "ADD_PER_ROUND", "POOL_SEED_OFFSET", "CERTIFICATE_SEED_OFFSET", "DEFAULT_GENERATIONS"]
 
 #: CMA-ES generations of one round of the search
 ROUND_GENERATIONS = 24
@@ -224,3 +224,19 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
                               f"{cert['rigs']} held-out rigs of the box (first: {cert['first_failures'][0]})")
     return replace(res, method=method, solver_stats=stats, certificate=certificate)
 
+
+
+def export_record(result) -> dict | None:
+    """What an export of a robust result records (``provenance.objective_and_constraints.robust``): the training
+    set, the pool, the held-out certificate (N, failures, ε, β, seed) and the worst pool plant; None otherwise."""
+    rec = (result.solver_stats or {}).get("robust")
+    cert = (result.certificate or {}).get("held_out")
+    if rec is None or cert is None:
+        return None
+    scen = cert.get("scenario") or {}
+    worst = rec.get("worst_pool_plant") or {}
+    return {"training_set": [t["label"] for t in rec.get("training", [])], "pool": rec["pool"],
+            "held_out_certificate": {"rigs": cert["rigs"], "failed": cert["failed"], "seed": cert["seed"],
+                                     "phases": cert["phases"], "epsilon": scen.get("epsilon"),
+                                     "beta": scen.get("beta"), "interval": cert["interval"]},
+            "worst_pool_plant": {k: worst.get(k) for k in ("label", "passed", "failures")}}

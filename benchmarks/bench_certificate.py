@@ -1,0 +1,65 @@
+"""Wall time of a 299-rig certificate of one design (issue 27) against the same check on the nominal rig alone.
+
+Run: .venv/bin/python benchmarks/bench_certificate.py [--rigs 299] [--repeat 3]
+
+The certificate (tuner.tuning.robust.certify, as `validate --spec` and the robust tune's held-out check): on
+``--rigs`` fresh draws of results/rig-as-built/sun2018-calibrated.yaml's box, 8 rest trials and the file's
+±10 µm sensor and reference disturbances (each ball, both signs) at 4 quantisation phases, 1 s each, one
+vectorised batch. The baseline in the same run: the same acceptance check on the nominal rig only (one plant,
+what `tune` checks without the robust mode). Prints the machine, the medians, the per-rig cost against the
+baseline's (1.0 = the batch costs no more per rig than one rig alone), the simulated trial-seconds and the
+certificate's count. Target (issue 27): ≤ 60 s for 299 rigs on this 2-core machine.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _env import describe  # noqa: E402
+
+import tuner  # noqa: E402
+from tuner.model.closed_loop import Gains  # noqa: E402
+from tuner.model.plants import plant_set  # noqa: E402
+from tuner.tuning import robust  # noqa: E402
+
+DESIGN = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
+
+
+def median_of(f, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rigs", type=int, default=299)
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    print(describe())
+    rig = tuner.load_rig(ROOT / "results" / "rig-as-built" / "sun2018-calibrated.yaml")
+    tau = rig.controller.derivative_filter_s
+    robust.judge(rig, DESIGN, tau, plant_set(rig))            # compile / load the kernel off the clock
+    t_nom, _ = median_of(lambda: robust.judge(rig, DESIGN, tau, plant_set(rig)), a.repeat)
+    t_cert, cert = median_of(lambda: robust.certify(rig, DESIGN, tau, a.rigs, seed=0), a.repeat)
+    runs = 8 + 8 * 4                                          # rest trials + 2 kinds x 2 balls x 2 signs x 4 phases
+    print(f"nominal rig only: {t_nom:.3f} s ({runs} runs of 1 s); {a.rigs}-rig certificate: {t_cert:.2f} s "
+          f"({runs * a.rigs} runs, {runs * a.rigs} trial-seconds); median of {a.repeat}")
+    print(f"per rig: {t_cert / a.rigs:.4f} s vs {t_nom:.4f} s alone, ratio {t_cert / a.rigs / t_nom:.3f}; "
+          f"certificate {cert['passed']} of {cert['rigs']} passed (seed {cert['seed']})")
+    print(f"target <= 60 s for 299 rigs: {'met' if t_cert * 299 / a.rigs <= 60 else 'NOT met'} "
+          f"({t_cert * 299 / a.rigs:.1f} s scaled to 299)")
+
+
+if __name__ == "__main__":
+    main()
