@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import PROBLEMS, PUBLISHED
 from test_cli import BAD_PARAMS
@@ -501,3 +502,70 @@ def test_readme_gains_get_one_verdict_from_check_and_export(tmp_path):
     exported = e.returncode == 0
     assert c["stable"] == d["stable"] == exported, (c["stable"], e.stdout, e.stderr)
     assert c["model"] == "full" and json.loads(e.stdout)["model"] == d["model"] == "discrete"
+
+
+def test_an_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
+    """The catch-all (#29): an exception no command expects is a bug, reported in one line naming the command and
+    the error, exit 1; TUNER_TRACEBACK=1 shows it whole; an OSError is the user's file, one line, exit 2."""
+    from tuner.cli import main
+    from tuner.report import commands
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("float division by zero")
+    monkeypatch.setattr(commands, "model_report", boom)
+    assert main(["model", str(PROBLEMS / "sun2018.yaml")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error in `tuner model`" in err and "ZeroDivisionError" in err
+    monkeypatch.setenv("TUNER_TRACEBACK", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["model", str(PROBLEMS / "sun2018.yaml")])
+    monkeypatch.delenv("TUNER_TRACEBACK")
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied", "/root/x.yaml")
+    monkeypatch.setattr(commands, "model_report", denied)
+    assert main(["model", str(PROBLEMS / "sun2018.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/root/x.yaml" in err and "Permission denied" in err
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda d: d["servo"].update(angle_limits_deg=[45, 90]), "magnet.theta0_deg"),       # θ0 = 40° below it
+    (lambda d: d["sensor"].update(range_m=[0.0, 2.0e-3]), "balls[0]"),                  # left rests at 2.3 mm
+])
+def test_a_rig_that_cannot_run_is_refused_at_load(tmp_path, capsys, edit, key):
+    """No false statements (#29): θ0 outside the servo's limits, or a ball resting outside the sensor's range, was
+    tuned 'optimal' with --no-simulate; now one line naming the key, exit 2."""
+    from tuner.cli import main
+    from tuner.model.rig import read_yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    edit(data)
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(data))
+    assert main(["tune", str(p), "--objective", "decay", "--no-simulate"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and key in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--objective", "decay", "--generations", "5"], "--generations"),
+    (["--objective", "decay", "--fixed-filter"], "--fixed-filter"),
+    (["--objective", "decay", "--timestamp", "2026-01-01T00:00:00Z"], "--timestamp"),
+])
+def test_an_option_that_would_be_ignored_is_refused(capsys, argv, key):
+    """Silently ignored options (#29): one line naming the option, exit 2, before any work."""
+    from tuner.cli import main
+    assert main(["tune", str(PROBLEMS / "sun2018.yaml"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and key in err
+
+
+@pytest.mark.parametrize("target", ["", "newdir/"])
+def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, target):
+    """`--out ""` was silently ignored and `--out newdir/` wrote a file named newdir (#29)."""
+    from tuner.cli import main
+    monkeypatch.chdir(tmp_path)
+    assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--out", target]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and "must name a file" in err
+    assert list(tmp_path.iterdir()) == []

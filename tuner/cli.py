@@ -23,6 +23,8 @@ from .report import commands as reports
 __all__ = ["main"]
 
 EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 2, 3, 130
+#: an exception tuner did not expect: a bug, reported in one line
+EXIT_BUG = 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -850,6 +852,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TunerError as exc:
         print(f"tuner: refused: {exc}", file=sys.stderr)
         return EXIT_REFUSED
+    except OSError as exc:                  # a file the command could not read or write: the user's to fix
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"tuner: error: {args.command}: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:                # noqa: BLE001 - a bug: one line, exit 1, the traceback on request
+        if os.environ.get("TUNER_TRACEBACK"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        print(f"tuner: internal error in `tuner {args.command}` ({type(exc).__name__}: {text}); this is a bug in "
+              "tuner, please report it (TUNER_TRACEBACK=1 shows the traceback)", file=sys.stderr)
+        return EXIT_BUG
     finally:
         np.seterr(**old_err)
         interrupt.restore(old_sigint)

@@ -553,7 +553,21 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
     for j, d in enumerate(gaps):
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
-                                 "theta0 (k sin²θ0/(m g) must exceed Δd²); equilibrium gap [m] is", round(d, 9))
+                                 f"theta0 (k sin²θ0/(m g) must exceed Δd²); its equilibrium gap would be {d:.6g} m",
+                                 show_value=False)
+    if servo is not None and servo.angle_limits_rad is not None:
+        lo, hi = servo.angle_limits_rad
+        if not lo < magnet.theta0_rad < hi:
+            raise ParameterError(source, "magnet.theta0_deg", f"must lie inside servo.angle_limits_deg "
+                                 f"({math.degrees(lo):g}, {math.degrees(hi):g}): the servo cannot hold the operating "
+                                 "angle", round(math.degrees(magnet.theta0_rad), 9))
+    if sensor is not None:
+        lo, hi = sensor.range_m
+        for j, d in enumerate(gaps):
+            if not lo < d < hi:
+                raise ParameterError(source, f"balls[{j}]", f"must rest inside sensor.range_m ({lo:g}, {hi:g}) m: "
+                                     "the controller could not read the ball at its equilibrium; equilibrium gap "
+                                     f"is {d:.6g} m", show_value=False)
     _check_equilibrium_box(rig, gaps)
     return rig
 
@@ -587,4 +601,5 @@ def _check_equilibrium_box(rig: Rig, gaps) -> None:
         if not dd > 0:
             raise ParameterError(rig.source, "uncertainty.equilibrium_gap_rel", f"must leave ball {b.name} a "
                                  "positive gap compensation at every vertex of the box (weakest lift, widest gap); "
-                                 "its smallest gap compensation [m] would be", round(dd, 9))
+                                 f"its smallest gap compensation would be {dd:.6g} m",
+                                 show_value=False)

@@ -199,6 +199,9 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                             robust_rigs=getattr(args, "robust_rigs", None),
                             certificate_rigs=getattr(args, "certificate_rigs", None))
     from ..fileio import atomic_write_text
+    if getattr(args, "timestamp", "unspecified") != "unspecified" and not args.export:
+        raise TunerInputError("--timestamp", "timestamp", "is the provenance timestamp of --export: give --export "
+                              "FILE or leave it out", args.timestamp)
     check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=survive_progress if prob.objective == "survive" else progress,
                simulate=not args.no_simulate)
@@ -588,7 +591,7 @@ def check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) ->
     """The one overwrite rule (:mod:`tuner.fileio`) for every output option of a command, before any work."""
     from ..fileio import check_target
 
-    given = [(o, getattr(args, o)) for o in options if getattr(args, o, None)]
+    given = [(o, getattr(args, o)) for o in options if getattr(args, o, None) is not None]   # "" is refused below
     for o, path in given:
         if o == "plot":
             from .plots import check_plot_target
