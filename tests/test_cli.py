@@ -138,7 +138,7 @@ def test_stated_needs_gaps(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,fragment", [
     (["check", PAPER, "--gains", "1,2,3"], "must have 4 numbers"),
-    (["check", PAPER, "--gains", "1,2,3,abc"], "kd2 must be a number; got 'abc'"),
+    (["check", PAPER, "--gains", "1,2,3,abc"], "kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
     (["check", PAPER, "--gains", "1,2,3,nan"], "kd2 must be finite"),
     (["check", PAPER, "--gains", GAINS, "--model", "fancy"], "invalid choice: 'fancy'"),
     (["check", PAPER], "gains are required"),

@@ -280,7 +280,7 @@ NEWCOMER = [Case(f"newcomer-params-{i}", ["model", "{d}/bad.yaml"], with_files(b
             for i, (text, frag) in enumerate(BAD_PARAMS)]
 NEWCOMER += [
     Case("newcomer-gains-count", ["check", P, "--gains", "1,2,3"], fragment="must have 4 numbers"),
-    Case("newcomer-gains-word", ["check", P, "--gains", "1,2,3,abc"], fragment="kd2 must be a number; got 'abc'"),
+    Case("newcomer-gains-word", ["check", P, "--gains", "1,2,3,abc"], fragment="kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
     Case("newcomer-gains-nan", ["check", P, "--gains", "1,2,3,nan"], fragment="kd2 must be finite"),
     Case("newcomer-model-choice", ["check", P, "--gains", PUB_S, "--model", "fancy"], fragment="invalid choice"),
     Case("newcomer-no-gains", ["check", P], fragment="gains are required"),
@@ -569,3 +569,13 @@ def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out" in err and "must name a file" in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("gains", ["1_000,-36,4125,40", "-3372,,4125,40", "-3372;-36;4125;40", "-٣٣٧٢,-36,4125,40",
+                                   "0x10,-36,4125,40"])
+def test_gains_are_plain_comma_separated_numbers(capsys, gains):
+    """--gains accepted 1_000, Arabic digits, ';' and empty fields (#29): one line, exit 2."""
+    from tuner.cli import main
+    assert main(["check", str(PROBLEMS / "sun2018.yaml"), f"--gains={gains}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--gains" in err

@@ -23,6 +23,7 @@ Exports: :data:`MODELS`, :class:`Gains`, :func:`parse_gains`, :func:`check_gain_
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -62,19 +63,29 @@ class Gains:
         return {n: {"kp_rad_per_m": p, "kd_rad_s_per_m": d} for n, p, d in zip(names, self.kp, self.kd)}
 
 
+#: what ``--gains`` accepts as one gain: ASCII, optional sign, digits with an optional point, optional exponent
+_PLAIN_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+
+
 def parse_gains(text: str, n_balls: int, source: str = "--gains") -> Gains:
-    """Parse ``"kp1,kd1,kp2,kd2,…"`` (SI: rad/m, rad·s/m)."""
-    parts = [p.strip() for p in str(text).replace(";", ",").split(",") if p.strip() != ""]
+    """Parse ``"kp1,kd1,kp2,kd2,…"`` (SI: rad/m, rad·s/m): comma-separated plain decimal numbers (ASCII digits, an
+    optional sign, point and exponent; no empty field, no ``_``, no other separator)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) > 1 and parts[-1] == "":
+        parts = parts[:-1]                        # one trailing comma is harmless
+    if any(p == "" for p in parts) and len(parts) == 2 * n_balls:
+        raise GainsError(source, "gains", "must not have an empty field", text)
     if len(parts) != 2 * n_balls:
         raise GainsError(source, "gains", f"must have {2 * n_balls} numbers (kp1,kd1,…,kp{n_balls},kd{n_balls}) "
                          f"for {n_balls} ball(s)", f"{len(parts)} number(s): {text!r}", show_value=True)
     vals = []
     for i, p in enumerate(parts):
         name = f"{'kp' if i % 2 == 0 else 'kd'}{i // 2 + 1}"
-        try:
-            x = float(p.replace("_", ""))
-        except ValueError:
-            raise GainsError(source, name, "must be a number", p) from None
+        if p.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise GainsError(source, name, "must be finite", p)
+        if not _PLAIN_NUMBER.fullmatch(p):
+            raise GainsError(source, name, "must be a number (plain decimal, e.g. -3372.39 or 1.2e3)", p)
+        x = float(p)
         if not math.isfinite(x):
             raise GainsError(source, name, "must be finite", p)
         vals.append(x)
