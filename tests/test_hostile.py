@@ -579,3 +579,24 @@ def test_gains_are_plain_comma_separated_numbers(capsys, gains):
     assert main(["check", str(PROBLEMS / "sun2018.yaml"), f"--gains={gains}"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--gains" in err
+
+
+@pytest.mark.parametrize("where, name", [("ball", "l:e"), ("ball", "each"), ("ball", "a,b"), ("ball", "left\x1b[31m"),
+                                         ("rig", "sun\u202e2018"), ("rig", "two\nlines"), ("ball", "\x07")])
+def test_names_that_cannot_be_printed_or_addressed_are_refused(tmp_path, capsys, where, name):
+    """Text (#29): control characters were printed raw, 'l:e' could not be named by --step, 'each' collided with
+    `ball: each`: one line naming the key, exit 2, the name shown escaped."""
+    from tuner.cli import main
+    from tuner.model.rig import read_yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    if where == "ball":
+        data["balls"][0]["name"] = name
+        data.pop("tuning", None)                         # its disturbances name no ball; keep the case to the name
+    else:
+        data["name"] = name
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(data))
+    assert main(["model", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ("balls[0].name" if where == "ball" else ": name ") in err
+    assert not any(c in err for c in "\x1b\x07\u202e")

@@ -480,6 +480,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         b = schema.validate_section(source, f"balls[{j}]", schema.BALL, item)
         if b["name"] in names:
             raise ParameterError(source, f"balls[{j}].name", "must be unique", b["name"])
+        _check_name(source, f"balls[{j}].name", b["name"], ball=True)
         names.add(b["name"])
         for key in ("force_constant_N_m2", "gap_compensation_m"):
             if mc is None and b[key] is None:
@@ -543,6 +544,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                                  show_value=False)
         rig_units = RigUnits(**ru)
 
+    _check_name(source, "name", top["name"])
     rig = Rig(name=top["name"], balls=balls, magnet=magnet, gravity_m_s2=top["gravity_m_s2"], servo=servo,
               sensor=sensor, controller=controller, uncertainty=unc, magnetic_circuit=mc, tuning=tuning,
               rig_units=rig_units, source=source)
@@ -570,6 +572,19 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                                      f"is {d:.6g} m", show_value=False)
     _check_equilibrium_box(rig, gaps)
     return rig
+
+
+def _check_name(source: str, key: str, name: str, ball: bool = False) -> None:
+    """A rig or ball name is printed and (a ball's) addressed on the command line: printable, no control or
+    direction-override characters; a ball's without ``:`` or ``,`` (the separators of ``--step`` and ``--gains``)
+    and not ``each`` (the word for every ball in ``tuning.disturbances``)."""
+    import unicodedata
+    if not name.strip() or any(unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") for c in name):
+        raise ParameterError(source, key, "must be printable text (no control, format or line-break characters)",
+                             name.encode("unicode_escape").decode("ascii"))
+    if ball and (set(name) & {":", ","} or name == "each"):
+        raise ParameterError(source, key, "must not contain ':' or ',' nor be 'each' (they address balls on the "
+                             "command line and in tuning.disturbances)", name)
 
 
 def check_box(rig: Rig) -> None:
