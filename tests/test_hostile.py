@@ -600,3 +600,11 @@ def test_names_that_cannot_be_printed_or_addressed_are_refused(tmp_path, capsys,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and ("balls[0].name" if where == "ball" else ": name ") in err
     assert not any(c in err for c in "\x1b\x07\u202e")
+
+
+def test_verify_of_a_missing_file_is_bad_input(tmp_path, capsys):
+    """`verify missing.yaml` exited 3 with nothing on stderr (#29): exit 2, one line."""
+    from tuner.cli import main
+    assert main(["verify", str(tmp_path / "missing.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "missing.yaml" in err and "does not exist" in err

@@ -607,6 +607,8 @@ def verify_report(args) -> dict:
     from ..export import verify_file
     from ..model.rig import load_rig
 
+    if not os.path.lexists(args.file):              # nothing to verify: bad input (exit 2), not a refused file
+        raise TunerInputError(str(args.file), "file", "does not exist", show_value=False)
     rig = load_rig(args.params) if args.params else None
     rep = verify_file(args.file, rig=rig)
     rep["file"] = str(args.file)
