@@ -689,10 +689,11 @@ def build_parser() -> argparse.ArgumentParser:
             sp_.add_argument("--box-scale", type=float, metavar="S",
                              help="draw from the file's uncertainty box scaled by S (default 1)")
     e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
-                       description="Validate the gains (full-model Hurwitz test, the nonlinear simulation and, with "
-                       "--trials, a Monte Carlo) and write the versioned controller YAML (docs/export-format.md) "
-                       "atomically, with every check's criterion and value. Exit 3 and nothing written when the gains "
-                       "are unstable or a check fails (unless --allow-failed-validation).")
+                       description="Validate the gains (stability of the sampled loop the rig runs, the nonlinear "
+                       "simulation and, with --trials, a Monte Carlo) and write the versioned controller YAML "
+                       "(docs/export-format.md) atomically, with every check's criterion and value. Exit 3 and "
+                       "nothing written when the gains are unstable or a check fails (unless "
+                       "--allow-failed-validation).")
     e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
     e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): a "
                    "tuner-gains/2 file's τ and prefilter are validated and written into the controller file")
