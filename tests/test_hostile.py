@@ -357,13 +357,15 @@ def test_non_finite_trials_are_failures_in_validate(tmp_path):
     ["validate", "p.yaml", "--gains", DESIGN_S, "--trials", "2000", "--duration", "5"],
     ["export", "p.yaml", "g.yaml", "--out", "c.yaml", "--trials", "5000", "--timestamp", "t"],
 ], ids=["validate", "export-with-monte-carlo"])
-def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
+    """Ctrl-C, and a kill (SIGTERM, #29: it left a half-written .NAME.tmp), stop as one: exit 130, one line."""
     _paper(tmp_path)
     before = snapshot(tmp_path)
     proc = subprocess.Popen([sys.executable, "-m", "tuner", *args], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(2.5)                                   # imports done, the simulation running
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err, err

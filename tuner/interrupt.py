@@ -21,16 +21,18 @@ def _handler(signum, frame):
 
 
 def install():
-    """Install the recording handler (main thread only); return the previous one for :func:`restore`."""
+    """Install the recording handler for SIGINT and SIGTERM (main thread only: a ``kill`` stops a run as Ctrl-C
+    does, removing a half-written file); return the previous ones for :func:`restore`."""
     _state["requested"] = False
     if threading.current_thread() is not threading.main_thread():
         return None
-    return signal.signal(signal.SIGINT, _handler)
+    return {sig: signal.signal(sig, _handler) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def restore(previous) -> None:
     if previous is not None and threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def requested() -> bool:
