@@ -610,3 +610,25 @@ def test_verify_of_a_missing_file_is_bad_input(tmp_path, capsys):
     assert main(["verify", str(tmp_path / "missing.yaml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "missing.yaml" in err and "does not exist" in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--seed", "-1"],
+    ["validate", str(PROBLEMS / "sun2018.yaml"), "--gains=-3372.39,-36.9985,4125.44,40.191", "--trials", "3",
+     "--seed", str(2 ** 40)],
+    ["region", str(PROBLEMS / "sun2018.yaml"), "--seed", "-7"],
+    ["startup", str(PROBLEMS / "sun2018.yaml"), "--seed", "1.5"],
+])
+def test_out_of_range_seeds_are_one_line_exit_2(capsys, argv):
+    """Out-of-range seeds were tracebacks in tune, validate, region, export (#29)."""
+    from tuner.cli import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--seed" in err
+
+
+def test_the_api_refuses_a_negative_seed(shipped_rig):
+    from tuner.errors import TunerInputError
+    from tuner.tuning import problem_from_rig
+    with pytest.raises(TunerInputError, match="seed"):
+        problem_from_rig(shipped_rig, seed=-1)

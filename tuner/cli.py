@@ -18,6 +18,7 @@ import numpy as np
 
 from . import __version__
 from .errors import TunerError, TunerInputError
+from .limits import seed_arg
 from .report import commands as reports
 
 __all__ = ["main"]
@@ -522,7 +523,7 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--rigs", type=int, default=0, metavar="N",
                     help="also judge the design on N rigs drawn from the file's uncertainty box (seeded by --seed): "
                          "each limit is the worst over the nominal rig and the draws, with the rig that set it")
-    sv.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the --rigs draws (default 0)")
+    sv.add_argument("--seed", type=seed_arg, default=0, metavar="S", help="seed of the --rigs draws (default 0)")
     sv.add_argument("--vertices", action="store_true",
                     help="also judge it on every vertex of the uncertainty box (2^(3N+1) rigs)")
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
@@ -584,7 +585,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--at", choices=("equilibrium", "stated"), default=None,
                    help="operating point (default: the file's tuning.at, else equilibrium)")
     r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=seed_arg, default=0)
     r.add_argument("--resolution", type=int, default=400, help="grid points per axis of each slice")
     r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
     r.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
@@ -645,7 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "on the Routh entries of the whole polynomial; reports which constraint fails), auto: factor, "
                    "then routh if no factored start verifies")
     t.add_argument("--starts", type=int, help="multi-start count (default 24)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the start points")
+    t.add_argument("--seed", type=seed_arg, default=0, help="seed of the start points")
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s of the whole search (default "
                    "120): it ends the multi-start and, through IPOPT's own wall-time limit, each solve; status "
                    "time_limit when it ran out before a verified design")
@@ -679,7 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials (rigs drawn "
                              "from the box; 299 that all pass certify P(fail) <= 1 %% at 95 %%)")
-            sp_.add_argument("--seed", type=int, default=0, help="seed of the parameter draws")
+            sp_.add_argument("--seed", type=seed_arg, default=0, help="seed of the parameter draws")
             sp_.add_argument("--spec", action="store_true",
                              help="judge each drawn rig by the file's tuning.disturbances as well (each disturbance, "
                                   "ball and sign at --phases quantisation phases, and the rest bound), not only at "
@@ -704,7 +705,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--timestamp", default="unspecified",
                    help="provenance timestamp (caller-supplied, so that the output is reproducible)")
     e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed_arg, default=0)
     e.add_argument("--min-levitated-fraction", type=float, default=0.95, metavar="F",
                    help="Monte Carlo criterion: at least this fraction of --trials must levitate (default 0.95)")
     e.add_argument("--allow-failed-validation", action="store_true",

@@ -5,7 +5,7 @@ Each limit keeps one command within seconds to minutes and well under a gigabyte
 """
 from __future__ import annotations
 
-__all__ = ["MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
+__all__ = ["seed_arg", "MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
            "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS",
            "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "TABLE",
@@ -64,3 +64,15 @@ def render_markdown() -> str:
              "| what | limit |", "|---|---|"]
     lines += [f"| {what} | {limit} |" for what, limit in TABLE]
     return "\n".join(lines) + "\n"
+
+
+def seed_arg(text: str) -> int:
+    """argparse type of every ``--seed``: a whole number in [0, 2^32) (numpy's seed range), else a one-line error."""
+    import argparse
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number in [0, 2^32); got {text!r}") from None
+    if not 0 <= v < 2 ** 32:
+        raise argparse.ArgumentTypeError(f"must be a whole number in [0, 2^32); got {text!r}")
+    return v

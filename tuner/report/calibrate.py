@@ -156,6 +156,7 @@ def print_report(rep: dict) -> None:
         print(f"wrote {rep['out']}")
 
 
+
 def add_parser(sub) -> None:
     import argparse
 
@@ -301,7 +302,8 @@ def add_plan_parser(sub) -> None:
     sp.add_argument("--gap-sd", type=float, required=True, metavar="M", help="standard uncertainty of each stop gap "
                     "in m")
     sp.add_argument("--rigs", type=int, default=299, metavar="N", help="rigs drawn from the box (default 299)")
-    sp.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the rigs and the errors (default 0)")
+    from ..limits import seed_arg
+    sp.add_argument("--seed", type=seed_arg, default=0, metavar="S", help="seed of the rigs and the errors (default 0)")
     sp.add_argument("--phases", type=int, default=4, metavar="P", help="quantisation phases (default 4)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 

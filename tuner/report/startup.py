@@ -426,6 +426,7 @@ def render_markdown(rep: dict, command: str) -> str:
     return "\n".join(out)
 
 
+
 def add_parser(sub) -> None:
     import argparse
 
@@ -444,7 +445,7 @@ def add_parser(sub) -> None:
     sp.add_argument("params", help="parameter file (YAML) with an uncertainty section")
     sp.add_argument("--rigs", type=int, default=1000, metavar="N",
                     help=f"draws from the box (default 1000, at most {limits.MAX_STARTUP_RIGS}; 0: vertices only)")
-    sp.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the draws (default 0)")
+    sp.add_argument("--seed", type=limits.seed_arg, default=0, metavar="S", help="seed of the draws (default 0)")
     sp.add_argument("--box-scale", type=float, default=1.0, metavar="S",
                     help="scale the file's uncertainty box by S (default 1; 0.5 halves every tolerance)")
     sp.add_argument("--speed-rigs", type=int, default=200, metavar="N",

@@ -510,6 +510,8 @@ def _validate(p: TuningProblem, source=lambda field, option, key: (option, key))
                              ("api", "survive_popsize", p.survive_popsize, 2)):
         if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_STARTS):
             raise TunerInputError(src, key, f"must be an integer in {low} … {limits.MAX_STARTS}", v)
+    if isinstance(p.seed, bool) or not (isinstance(p.seed, int) and 0 <= p.seed < 2 ** 32):
+        raise TunerInputError("--seed", "seed", "must be a whole number in [0, 2^32)", p.seed)
     for name, option, v, low in (("robust_rigs", "--robust-rigs", p.robust_rigs, 0),
                                  ("certificate_rigs", "--certificate-rigs", p.certificate_rigs, 1)):
         if not (isinstance(v, int) and not isinstance(v, bool) and low <= v <= limits.MAX_PLANTS):
