@@ -70,9 +70,9 @@ BAD_PARAMS = [
     ("name: x\nballs: []\nmagnet: {theta0_deg: 40}\n", "balls must have at least 1 item"),
     ("name: x\nmagnet: {theta0_deg: 40}\n", "balls is required"),
     ("name: x\nballs:\n - {name: a, mass_kg: -0.1, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
-     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be > 0; got -0.1"),
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be >= 1e-06; got -0.1"),
     ("name: x\nballs:\n - {name: a, mass_kg: 0, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
-     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be > 0; got 0"),
+     "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be >= 1e-06; got 0"),
     ("name: x\nballs:\n - {name: a, mass_kg: .nan, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"
      "magnet: {theta0_deg: 40}\n", "balls[0].mass_kg must be finite"),
     ("name: x\nballs:\n - {name: a, mass_kg: heavy, force_constant_N_m2: 2e-5, gap_compensation_m: 1e-3}\n"

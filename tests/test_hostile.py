@@ -632,3 +632,22 @@ def test_the_api_refuses_a_negative_seed(shipped_rig):
     from tuner.tuning import problem_from_rig
     with pytest.raises(TunerInputError, match="seed"):
         problem_from_rig(shipped_rig, seed=-1)
+
+
+@pytest.mark.parametrize("section, key, value", [
+    ("controller", "sample_time_s", 1.5), ("servo", "inertia_kg_m2", 1e-300), ("servo", "kp3_N_m_per_rad", 1e300),
+    ("balls", "damping_N_s_per_m", 1e300), ("balls", "mass_kg", 5e-324), (None, "gravity_m_s2", 1e-300),
+])
+def test_physically_impossible_magnitudes_are_one_line(tmp_path, capsys, section, key, value):
+    """Tracebacks (singular matrix, overflow) or false proofs (#29) on magnitudes no rig has: the schema bounds them."""
+    from tuner.cli import main
+    from tuner.model.rig import read_yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    (data if section is None else data[section][0] if section == "balls" else data[section])[key] = value
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(data))
+    for argv in (["check", str(p), "--gains=-3372.39,-36.9985,4125.44,40.191"],
+                 ["tune", str(p), "--objective", "decay", "--no-simulate"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and key in err and "Traceback" not in err

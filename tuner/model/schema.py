@@ -166,7 +166,8 @@ def N(key, unit, doc, **kw) -> Field:  # noqa: N802 - short constructor for the 
 
 RIG = Section("the rig (top level)", "The whole parameter file.", (
     Field("name", "str", "", "Rig name, used in reports and exports.", required=True),
-    N("gravity_m_s2", "m/s²", "Gravitational acceleration.", default=9.81, low=0, low_open=True),
+    N("gravity_m_s2", "m/s²", "Gravitational acceleration (0.1 … 100: the Moon's to beyond Jupiter's).", default=9.81,
+      low=0.1, high=100),
     Field("balls", "list", "", "The balls, in order; this order is the gain order kp1, kd1, kp2, kd2, …",
           required=True, min_items=1, max_items=limits.MAX_BALLS),
     Field("magnet", "section", "", "The rotating permanent magnet.", required=True),
@@ -189,13 +190,13 @@ RIG_UNITS = Section("rig_units", "Units of the real-time hardware's signals (use
 
 BALL = Section("a ball", "One entry of `balls`.", (
     Field("name", "str", "", "Ball name; unique.", required=True),
-    N("mass_kg", "kg", "Ball mass m_j.", required=True, low=0, low_open=True),
+    N("mass_kg", "kg", "Ball mass m_j (1 mg … 1 t).", required=True, low=1e-6, high=1e3),
     N("force_constant_N_m2", "N·m²", "Force constant k_j of the lift law F_j = k_j sin²θ / (Δd_j + d_j)². "
       "Required unless `magnetic_circuit` is given.", low=0, low_open=True),
     N("gap_compensation_m", "m", "Gap compensation Δd_j. Required unless `magnetic_circuit` is given.", low=0),
     N("gap_m", "m", "Stated air gap d_j at the operating point (optional; needed for `--at stated`).",
       low=0, low_open=True),
-    N("damping_N_s_per_m", "N·s/m", "Air damping c_j.", default=0.0, low=0),
+    N("damping_N_s_per_m", "N·s/m", "Air damping c_j (at most 1e3).", default=0.0, low=0, high=1e3),
 ))
 
 MAGNET = Section("magnet", "The rotating magnet.", (
@@ -206,9 +207,12 @@ MAGNET = Section("magnet", "The rotating magnet.", (
 ))
 
 SERVO = Section("servo", "Servo loop J θ̈ = kp3 e + kd3 ė with e = θ_ref − θ (or ė → −θ̇).", (
-    N("inertia_kg_m2", "kg·m²", "Moment of inertia J at the magnet shaft.", required=True, low=0, low_open=True),
-    N("kp3_N_m_per_rad", "N·m/rad", "Proportional gain of the angle loop (PD3).", required=True, low=0, low_open=True),
-    N("kd3_N_m_s_per_rad", "N·m·s/rad", "Derivative gain of the angle loop (PD3).", required=True, low=0),
+    N("inertia_kg_m2", "kg·m²", "Moment of inertia J at the magnet shaft (1e-9 … 10).", required=True, low=1e-9,
+      high=10),
+    N("kp3_N_m_per_rad", "N·m/rad", "Proportional gain of the angle loop (PD3; at most 1e6).", required=True, low=0,
+      low_open=True, high=1e6),
+    N("kd3_N_m_s_per_rad", "N·m·s/rad", "Derivative gain of the angle loop (PD3; at most 1e4).", required=True, low=0,
+      high=1e4),
     Field("derivative_on", "choice", "", "`error`: kd3 acts on ė = θ̇_ref − θ̇; `measurement`: on −θ̇ only.",
           default="error", choices=("error", "measurement")),
     N("max_speed_rpm", "r/min", "Maximum magnet speed.", low=0, low_open=True),
@@ -223,7 +227,8 @@ SENSOR = Section("sensor", "Displacement sensor measuring each ball's air gap.",
 ))
 
 CONTROLLER = Section("controller", "The digital PD controller Δθ = −Σ (kp_j z_j + kd_j ż_j).", (
-    N("sample_time_s", "s", "Sample time T.", required=True, low=0, low_open=True),
+    N("sample_time_s", "s", "Sample time T (at most 0.1 s: a levitation loop samples in milliseconds).",
+      required=True, low=0, low_open=True, high=0.1),
     N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1).",
       required=True, low=0),
     Field("computation_delay_samples", "int", "samples", "Computation delay: 0 or 1 sample.", default=1,

@@ -519,8 +519,8 @@ def _validate(p: TuningProblem, source=lambda field, option, key: (option, key))
     for name, option, used in (("survive_generations", "--generations", p.survive_generations is not None),
                                ("fixed_filter", "--fixed-filter", p.fixed_filter)):
         if used and p.objective != "survive":
-            refuse(name, option, name, f"belongs to the survive objective's search (the objective is {p.objective}): "
-                   "give --objective survive or leave it out", getattr(p, name))
+            refuse(name, option, name, f"goes with objective: survive (it sets the survive search; the objective is "
+                   f"{p.objective}): give --objective survive or leave it out", getattr(p, name))
     if p.robust_rigs and p.objective != "survive":
         refuse("robust_rigs", "--robust-rigs", "robust_rigs", "is the robust mode of the survive objective (the "
                f"objective is {p.objective}; the robust objective judges the box's vertices by eigenvalues)",

@@ -77,7 +77,7 @@ _STABLE = 0.05       # decay rate (units of ω_ref) the stabilising retry of a l
 _AT_LIMIT = 1e-4     # a verified decay rate this close (relative) to the structural bound ends the multi-start
 _IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
           "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
-          "ipopt.acceptable_constr_viol_tol": 1e-9, "error_on_fail": False}
+          "ipopt.acceptable_constr_viol_tol": 1e-9, "error_on_fail": False, "show_eval_warnings": False}
 
 
 _POLISH = 3          # restarts of a converged start from its own gains (see solve_factor)
