@@ -651,3 +651,12 @@ def test_physically_impossible_magnitudes_are_one_line(tmp_path, capsys, section
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and key in err and "Traceback" not in err
+
+
+def test_survive_duration_is_bounded(capsys):
+    """survive --duration 200 ran for minutes with no progress (#29): bounded up front, one line."""
+    from tuner.cli import main
+    assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--gains=-3372.39,-36.9985,4125.44,40.191",
+                 "--duration", "200"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--duration" in err and "at most 20 s" in err

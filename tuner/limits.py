@@ -8,7 +8,7 @@ from __future__ import annotations
 __all__ = ["seed_arg", "MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
            "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS",
-           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "TABLE",
+           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "MAX_SURVIVE_DURATION_S", "TABLE",
            "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
@@ -29,6 +29,7 @@ MAX_STUDY_POINTS = 100_000        # points of one study (tuner study): the point
 MAX_PLANTS = 10_000               # rigs a design is judged on at once (survive --rigs, --vertices)
 MAX_STARTUP_RIGS = 200_000        # startup --rigs (analytic: a few arrays per rig)
 MAX_STARTUP_BALLS = 5             # tuner startup: the box has 2^(3N+1) vertices, each scale bisected
+MAX_SURVIVE_DURATION_S = 20.0     # survive --duration: every case of every round runs that long
 
 TABLE = (
     ("any YAML file (parameter, gains, controller file)", f"at most {MAX_FILE_BYTES} bytes"),
@@ -50,6 +51,7 @@ TABLE = (
     ("rigs a design is judged on at once (`survive --rigs`, `--vertices`)", f"at most {MAX_PLANTS}"),
     ("`startup --rigs`", f"at most {MAX_STARTUP_RIGS}"),
     ("`survive --tolerance`", "at least 1e-3 (relative), below 1"),
+    ("`survive --duration`", f"more than 0 s, at most {MAX_SURVIVE_DURATION_S:g} s"),
     ("`study --connect-timeout`", "more than 0 s, at most 3600 s"),
     ("`study --workers` (local cluster)", "0 (serial) to 1024 asked; it runs at most one worker a point to compute "
      "and one a CPU, and says so"),

@@ -504,8 +504,11 @@ def survive_report(args) -> dict:
     tol = check_tolerance(args.tolerance)
     phases = check_phases(args.phases)
     substeps = check_substeps(args.substeps)
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
+    from .. import limits
+    if not (math.isfinite(args.duration) and 0 < args.duration <= limits.MAX_SURVIVE_DURATION_S):
+        raise TunerInputError("--duration", "duration", "must be > 0 s and at most "
+                              f"{limits.MAX_SURVIVE_DURATION_S:g} s (every case of every round runs that long)",
+                              args.duration)
     if not (math.isfinite(args.step_time) and 0 <= args.step_time < 0.9 * args.duration):
         raise TunerInputError("--step-time", "step_time", "must be in [0, 0.9·duration) (before the rest window)",
                               args.step_time)
