@@ -77,6 +77,8 @@ def _values(df):
      "must be an integer"),
     ({"tuning": {"objective": "survive", "survive_popsize": 1}}, "tuning.survive_popsize", "must be >= 2"),
     ({"tuning": {**CHEAP, "survive_generations": 3}}, "tuning.survive_generations", "goes with objective: survive"),
+    ({"sweep": [{"key": "tuning.min_damping", "values": [0.1, 0.9]}]}, "sweep[0].key",       # CHEAP sets it (#29)
+     "which the study's tuning section sets too"),
     ({"metrics": ["decay", "beauty"]}, "metrics[1]", "must be one of"),
     ({"target": {"column": "survive_sensor_m", "at_least": 6e-5}}, "target.column", "numeric result column"),
     ({"colour": "red"}, "colour", "is not a known key"),

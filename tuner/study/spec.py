@@ -401,6 +401,10 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
     tuning = schema.validate_section(source, "tuning", TUNING, top["tuning"] or {})
     simulate = bool(tuning.pop("simulate"))
     tuning = {k: v for k, v in tuning.items() if v is not None}
+    for i, ax in enumerate(axes):       # a swept tuning.* key that the study's tuning section also sets: the section
+        if ax.key.startswith("tuning.") and ax.key.split(".", 1)[1] in tuning:   # would win silently on every point
+            raise StudyError(source, f"sweep[{i}].key", f"sweeps {ax.key}, which the study's tuning section sets too "
+                             "(it would override every swept value): sweep it or set it, not both", ax.key)
     metrics = top["metrics"] or list(DEFAULT_METRICS)
     for j, m_ in enumerate(metrics):
         if m_ not in METRICS:
