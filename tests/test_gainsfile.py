@@ -13,9 +13,10 @@ from tuner.model.closed_loop import Gains
 
 from conftest import PROBLEMS
 
-HOSTILE = ['it\'s "quoted"', "a: b", "# not a comment", "two\nlines", "ümlaut–ball ☃", "2e5", "yes", "null",
+# (names with ':' or ',', control characters or line breaks are refused by the loader: tests/test_hostile.py)
+HOSTILE = ['it\'s "quoted"', "# not a comment", "ümlaut–ball ☃", "2e5", "yes", "null",
            "- dash", "{flow}", "[list]", "&anchor", "*alias", "!tag", "%", "@", "`", " padded ", ".inf", "0x1F",
-           "tab\there", "back\\slash", "~", "|", ">", "?", "=", "a" * 300]
+           "back\\slash", "~", "|", ">", "?", "=", "a" * 300]
 
 
 def _rig(names, rig_name="sun2018"):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import TunerInputError
+from ..errors import ParameterError, TunerInputError
 from ..model.calibration import Calibration, CalibrationData, calibrate, read_calibration_data
 from ..model.rig import Rig, load_rig, read_yaml, rig_from_mapping
 from .startup import analytic_impossible, speed_impossible, worst_vertex_fraction
@@ -32,8 +32,15 @@ def precision_needed(rig: Rig, data: CalibrationData, coverage: float, impossibl
     """The largest factor f on both standard uncertainties of ``data`` (the same points) for which every vertex of the
     calibrated box is possible by ``impossible``'s bound: the precision the measurements need. The box at f is
     the stated uncertainties' (f × σ carried through the fit), not the points' scatter, which f does not change."""
+    from ..model.rig import check_box
+
     def bad(f: float) -> bool:
-        return impossible(calibrate(rig, data.scaled(f), coverage, by_scatter=False).rig(rig))
+        cal_rig = calibrate(rig, data.scaled(f), coverage, by_scatter=False).rig(rig)
+        try:
+            check_box(cal_rig)          # a box the file could not state (a half-width >= 1, a rig without Δd > 0)
+        except ParameterError:
+            return True                 # holds rigs that are no rig: too wide
+        return impossible(cal_rig)
 
     lo, hi = math.log(1 / FACTOR_RANGE), math.log(FACTOR_RANGE)
     if bad(math.exp(lo)):

@@ -1,0 +1,258 @@
+#!/usr/bin/env python3
+"""Independent re-run of the held-out certificate of an exported robust controller.
+
+Checks the claim of results/rig-as-built/robust-controller-x0.15.yaml: on random rigs drawn from
+sun2018-calibrated.yaml's uncertainty box scaled by BOX_SCALE, every rig levitates at rest (8 undisturbed
+runs at 8 quantisation phases k/8 of a resolution, each within the rest band) and survives the parameter
+file's tuning.disturbances (each kind, each ball, both signs, applied at 0.1 s of a 1 s run, each at 4
+quantisation phases p/4 of a resolution): no strike, no range exit, no trip, finite, and peak-to-peak of
+every ball over the last 10 % within tuning.max_rest_jitter_m.
+
+Imports nothing from `tuner`. The simulator is scripts/independent/sim.py's `simulate`, used unchanged:
+the per-trial rig (masses, force constants, gap compensations) is passed through a rig object whose
+parameter arrays are per trial, and the ball coordinate z is measured from the controller's setpoint
+(the nominal rig's equilibrium gap): true gap = setpoint - z, lift = k sin^2(theta)/(dd + setpoint - z)^2,
+so z = 0 at t = 0 puts every ball at the setpoint at rest, as docs/survival.md ("What a run starts from")
+says, while the rig's own equilibrium lies elsewhere.
+
+The box (docs/parameter-file.md, docs/calibration.md): per rig, per ball, independently and uniformly,
+m_j in m·[1 ± s·mass_rel], k_j in k·[1 ± s·force_constant_rel], s_j in s0·[1 ± s·equilibrium_gap_rel]
+with s0 = sin(theta0) sqrt(k/(m g)) - dd (nominal); then dd_j = sin(theta0) sqrt(k_j/(m_j g)) - s_j.
+"""
+import argparse
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np
+import yaml
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+import sim  # scripts/independent/sim.py (independent of tuner)
+
+REPO = os.path.abspath(os.path.join(HERE, "..", "..", ".."))
+
+
+class PerTrial:
+    """Stands in for a (nb,) parameter array in sim.simulate, which reads it as `arr[:, None]`:
+    returns the (nb, N) per-trial array instead."""
+
+    def __init__(self, arr):
+        self.arr = np.asarray(arr, float)
+
+    def __getitem__(self, idx):
+        if idx != (slice(None), None):
+            raise RuntimeError("unexpected use of a per-trial parameter: %r" % (idx,))
+        return self.arr
+
+
+def checksum_ok(cf):
+    body = {k: v for k, v in cf.items() if k != "checksum"}
+    s = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(s.encode()).hexdigest() == cf["checksum"]["value"]
+
+
+def load_gains_file(params_path, gains_path):
+    """A tuner-gains/2 design (docs/gains-file.md) run with the nominal setpoints (cross-check only)."""
+    with open(params_path) as fh:
+        p = yaml.safe_load(fh)
+    with open(gains_path) as fh:
+        gf = yaml.safe_load(fh)
+    rig = sim.Rig(params_path)
+    kp = np.array([float(gf["gains"][n]["kp_rad_per_m"]) for n in rig.names])
+    kd = np.array([float(gf["gains"][n]["kd_rad_s_per_m"]) for n in rig.names])
+    tau = float(gf.get("derivative_filter_s", rig.tau))
+    tau_r = float(gf.get("reference_filter_s", rig.tau_r))
+    return p, gf, rig, kp, kd, rig.d_eq.copy(), tau, tau_r, {"design": "gains file %s" % gains_path}
+
+
+def load(params_path, ctrl_path):
+    with open(params_path) as fh:
+        p = yaml.safe_load(fh)
+    with open(ctrl_path) as fh:
+        cf = yaml.safe_load(fh)
+    rig = sim.Rig(params_path)                     # nominal rig: servo, sensor, limits, T, D
+    names = rig.names
+    byname = {b["name"]: b for b in cf["balls"]}
+    kp = np.array([float(byname[n]["kp_rad_per_m"]) for n in names])
+    kd = np.array([float(byname[n]["kd_rad_s_per_m"]) for n in names])
+    setp = np.array([float(byname[n]["setpoint_gap_m"]) for n in names])
+    tau = float(cf["derivative_filter"]["time_constant_s"])
+    tau_r = float(cf["reference_filter"]["time_constant_s"])
+    notes = {"checksum_ok": checksum_ok(cf), "ball_order_matches": cf["rig"]["ball_order"] == names}
+    # consistency of what sim.py reads from the parameter file with what the controller file states
+    sf = cf["safety"]; sv = cf["servo"]; op = cf["operating_point"]
+    checks = {
+        "sample_time": math.isclose(rig.T, float(cf["sample_time_s"])),
+        "delay": rig.D == int(sv["computation_delay_samples"]),
+        "theta0": math.isclose(rig.theta0, float(op["theta0_rad"]), rel_tol=1e-12),
+        "kp3": math.isclose(rig.kp3, float(sv["kp3_N_m_per_rad"])),
+        "kd3": math.isclose(rig.kd3, float(sv["kd3_N_m_s_per_rad"])),
+        "derivative_on_error": rig.deriv_on_error == (sv["derivative_on"] == "error"),
+        "angle_range": np.allclose(rig.angle_range, sf["angle_range_rad"], rtol=1e-12, atol=0),
+        "max_rate": math.isclose(rig.max_speed, float(sf["max_rate_rad_s"]), rel_tol=1e-12),
+        "sensor_range": np.allclose(rig.sensor_range, sf["sensor_range_m"]),
+        "gap_window_within_sensor_range": sf["gap_window_m"][0] <= sf["sensor_range_m"][0]
+                                          and sf["gap_window_m"][1] >= sf["sensor_range_m"][1],
+        "trip_samples": int(sf["trip_saturated_samples"]) == sim.TRIP_SAT_SAMPLES,
+        "setpoints_are_nominal_equilibrium": bool(np.allclose(setp, rig.d_eq, rtol=1e-12, atol=0)),
+    }
+    notes["consistency"] = checks
+    notes["setpoint_minus_nominal_equilibrium_m"] = (setp - rig.d_eq).tolist()
+    if not all(checks.values()) or not notes["checksum_ok"]:
+        print("WARNING: consistency check failed: %s" % json.dumps(notes), file=sys.stderr)
+    return p, cf, rig, kp, kd, setp, tau, tau_r, notes
+
+
+def draw_rigs(p, rig, n, seed, scale):
+    u = p["uncertainty"]
+    assert float(u.get("gap_compensation_rel", 0.0)) == 0.0 and float(u.get("theta0_rel", 0.0)) == 0.0
+    rm = scale * float(u.get("mass_rel", 0.0))
+    rk = scale * float(u.get("force_constant_rel", 0.0))
+    rs = scale * float(u.get("equilibrium_gap_rel", 0.0))
+    nb = rig.nb
+    rng = np.random.default_rng(seed)
+    st = math.sin(rig.theta0)
+    s_nom = st * np.sqrt(rig.k / (rig.m * rig.g)) - rig.dd        # == rig.d_eq
+    out = []
+    for i in range(n):
+        m = rig.m * (1 + rm * rng.uniform(-1, 1, nb))
+        k = rig.k * (1 + rk * rng.uniform(-1, 1, nb))
+        s = s_nom * (1 + rs * rng.uniform(-1, 1, nb))
+        dd = st * np.sqrt(k / (m * rig.g)) - s
+        out.append({"draw": i, "m": m, "k": k, "s_eq": s, "dd": dd})
+    return out, {"mass_rel": rm, "force_constant_rel": rk, "equilibrium_gap_rel": rs}
+
+
+def trial_list(p, rig):
+    """(label, kind, ball, signed magnitude, phase in m) for the 8 rest runs and the disturbed runs."""
+    res = rig.res
+    trials = [("rest phase %d/8" % q, None, 0, 0.0, q / 8 * res) for q in range(8)]
+    for d in p["tuning"]["disturbances"]:
+        kind = d["kind"]
+        mag = float(d["magnitude_m"])
+        balls = range(rig.nb) if d["ball"] == "each" else [rig.names.index(d["ball"])]
+        for j in balls:
+            for sg in (+1, -1):
+                for ph in range(4):
+                    trials.append(("%s %+g m on %s (phase %d/4)" % (kind, sg * mag, rig.names[j], ph),
+                                   kind, j, sg * mag, ph / 4 * res))
+    return trials
+
+
+def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
+    nb = rig.nb
+    nt = len(trials)
+    N = nt * len(rigs)
+    M = np.repeat(np.stack([r["m"] for r in rigs], 1), nt, 1)          # (nb, N)
+    K = np.repeat(np.stack([r["k"] for r in rigs], 1), nt, 1)
+    DD = np.repeat(np.stack([r["dd"] for r in rigs], 1), nt, 1)
+    S = np.repeat(setp[:, None], N, 1)
+    R = sim.Rig.__new__(sim.Rig)
+    R.__dict__.update(rig.__dict__)
+    R.m, R.k, R.c = PerTrial(M), PerTrial(K), PerTrial(np.repeat(rig.c[:, None], N, 1))
+    R.G = PerTrial(DD + S)          # lift denominator dd + gap, gap = setpoint - z
+    R.d_eq = PerTrial(S)            # controller setpoint, true gap at z = 0, strike at z >= setpoint
+    R.tau_r = tau_r
+    kind = [t[1] for t in trials] * len(rigs)
+    ball = np.array([t[2] for t in trials] * len(rigs))
+    mag = np.array([t[3] for t in trials] * len(rigs))
+    phase = np.array([t[4] for t in trials] * len(rigs))
+    out = sim.simulate(R, np.repeat(kp[:, None], N, 1), np.repeat(kd[:, None], N, 1), tau,
+                       kind=kind, ball=ball, mag=mag, phase=phase, duration=1.0, t_dist=0.1,
+                       substeps=substeps)
+    fail = out["fail"].reshape(len(rigs), nt)
+    pp = out["pp"].reshape(nb, len(rigs), nt)
+    results = []
+    for i, r in enumerate(rigs):
+        bad = []
+        for t in range(nt):
+            f = int(fail[i, t])
+            if f:
+                bad.append({"run": trials[t][0], "how": sim.FAIL_NAMES[f]})
+            elif np.any(pp[:, i, t] > band):
+                bad.append({"run": trials[t][0],
+                            "how": ("more restless than the rest band at rest" if trials[t][1] is None
+                                    else "still moving at the end"),
+                            "pp_m": pp[:, i, t].tolist()})
+        ok_pp = pp[:, i, :][:, fail[i] == 0]
+        results.append({"draw": r["draw"], "passed": not bad, "failures": bad,
+                        "m_kg": r["m"].tolist(), "k_N_m2": r["k"].tolist(), "s_eq_m": r["s_eq"].tolist(),
+                        "dd_m": r["dd"].tolist(),
+                        "max_rest_window_pp_m": float(ok_pp.max()) if ok_pp.size else None,
+                        "max_rest_window_pp_at_rest_m": float(np.nanmax(np.where(fail[i, :8] == 0, pp[:, i, :8], np.nan)))
+                        if np.any(fail[i, :8] == 0) else None})
+    return results
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--params", default=os.path.join(REPO, "results/rig-as-built/sun2018-calibrated.yaml"))
+    ap.add_argument("--controller", default=os.path.join(REPO, "results/rig-as-built/robust-controller-x0.15.yaml"))
+    ap.add_argument("--gains-file", default=None,
+                    help="cross-check: run a tuner-gains/2 design (nominal setpoints) instead of --controller")
+    ap.add_argument("--scale", type=float, default=0.15)
+    ap.add_argument("--rigs", type=int, default=299)
+    ap.add_argument("--seed", type=int, default=20240917)
+    ap.add_argument("--substeps", type=int, default=2, help="RK4 steps a sample (2: the package's default)")
+    ap.add_argument("--batch", type=int, default=10, help="rigs per vectorised simulation")
+    ap.add_argument("--time-limit", type=float, default=None, help="stop starting batches after this many s")
+    ap.add_argument("--nominal", action="store_true", help="also run the nominal rig (scale 0) first")
+    ap.add_argument("--out", default=None, help="JSON report path")
+    a = ap.parse_args(argv)
+    t0 = time.time()
+    if a.gains_file:
+        a.controller = None
+        p, cf, rig, kp, kd, setp, tau, tau_r, notes = load_gains_file(a.params, a.gains_file)
+    else:
+        p, cf, rig, kp, kd, setp, tau, tau_r, notes = load(a.params, a.controller)
+    band = float(p["tuning"]["max_rest_jitter_m"])
+    trials = trial_list(p, rig)
+    rigs, box = draw_rigs(p, rig, a.rigs, a.seed, a.scale)
+    report = {"params": a.params, "controller": a.controller, "gains_file": a.gains_file, "scale": a.scale, "box": box, "seed": a.seed,
+              "rng": "numpy.random.default_rng(seed); per rig: m (nb), k (nb), s_eq (nb) uniform(-1, 1)",
+              "substeps": a.substeps, "rest_band_m": band, "gains": [kp.tolist(), kd.tolist()],
+              "tau_s": tau, "tau_r_s": tau_r, "setpoints_m": setp.tolist(), "notes": notes,
+              "runs_per_rig": len(trials), "numpy": np.__version__}
+    if a.nominal:
+        nom = {"draw": -1, "m": rig.m.copy(), "k": rig.k.copy(), "s_eq": rig.d_eq.copy(), "dd": rig.dd.copy()}
+        report["nominal"] = run_rigs(rig, kp, kd, setp, tau, tau_r, [nom], trials, band, a.substeps)[0]
+        print("nominal rig: passed=%s  %s" % (report["nominal"]["passed"], report["nominal"]["failures"]), flush=True)
+    results = []
+    for b0 in range(0, len(rigs), a.batch):
+        if a.time_limit is not None and time.time() - t0 > a.time_limit:
+            break
+        tb = time.time()
+        res = run_rigs(rig, kp, kd, setp, tau, tau_r, rigs[b0:b0 + a.batch], trials, band, a.substeps)
+        results += res
+        npass = sum(r["passed"] for r in results)
+        print("rigs %d-%d: %.1f s; so far %d of %d passed" % (b0, b0 + len(res) - 1, time.time() - tb,
+                                                           npass, len(results)), flush=True)
+        for r in res:
+            if not r["passed"]:
+                print("  FAIL draw %d: %s" % (r["draw"], r["failures"][:4]), flush=True)
+    wall = time.time() - t0
+    npass = sum(r["passed"] for r in results)
+    report.update({"rigs_run": len(results), "passed": npass, "failed": len(results) - npass,
+                   "wall_time_s": wall,
+                   "largest_rest_window_pp_m": max(r["max_rest_window_pp_m"] or 0 for r in results) if results else None,
+                   "failures": [r for r in results if not r["passed"]], "per_rig": results})
+    if len(results) and npass == len(results):
+        report["scenario_epsilon_beta_0.05"] = 1 - 0.05 ** (1 / len(results))
+    print("passed %d of %d rigs (seed %d, scale %g, %d RK4 steps a sample), wall %.0f s"
+          % (npass, len(results), a.seed, a.scale, a.substeps, wall))
+    if a.out:
+        with open(a.out, "w") as fh:
+            json.dump(report, fh, indent=1)
+    return report
+
+
+if __name__ == "__main__":
+    main()
