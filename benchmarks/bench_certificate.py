@@ -2,7 +2,8 @@
 
 Run: .venv/bin/python benchmarks/bench_certificate.py [--rigs 299] [--repeat 3]
 
-The certificate (tuner.tuning.robust.certify, as `validate --spec` and the robust tune's held-out check): on
+The certificate (tuner.tuning.robust.certify, as `validate --spec` and the robust tune's held-out check) of the
+main job's design (results/sun2018/gains/full-default.yaml, its τ and prefilter): on
 ``--rigs`` fresh draws of results/rig-as-built/sun2018-calibrated.yaml's box, 8 rest trials and the file's
 ±10 µm sensor and reference disturbances (each ball, both signs) at 4 quantisation phases, 1 s each, one
 vectorised batch. The baseline in the same run: the same acceptance check on the nominal rig only (one plant,
@@ -25,11 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _env import describe  # noqa: E402
 
 import tuner  # noqa: E402
-from tuner.model.closed_loop import Gains  # noqa: E402
+from tuner.model.gainsfile import load_design  # noqa: E402
 from tuner.model.plants import plant_set  # noqa: E402
 from tuner.tuning import robust  # noqa: E402
-
-DESIGN = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
 
 
 def median_of(f, repeat):
@@ -47,8 +46,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
     print(describe())
-    rig = tuner.load_rig(ROOT / "results" / "rig-as-built" / "sun2018-calibrated.yaml")
-    tau = rig.controller.derivative_filter_s
+    rig0 = tuner.load_rig(ROOT / "results" / "rig-as-built" / "sun2018-calibrated.yaml")
+    design = load_design(ROOT / "results" / "sun2018" / "gains" / "full-default.yaml", rig0)   # the main job's
+    rig = design.apply(rig0)
+    DESIGN, tau = design.gains, rig.controller.derivative_filter_s
     robust.judge(rig, DESIGN, tau, plant_set(rig))            # compile / load the kernel off the clock
     t_nom, _ = median_of(lambda: robust.judge(rig, DESIGN, tau, plant_set(rig)), a.repeat)
     t_cert, cert = median_of(lambda: robust.certify(rig, DESIGN, tau, a.rigs, seed=0), a.repeat)
