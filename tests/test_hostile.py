@@ -660,3 +660,12 @@ def test_survive_duration_is_bounded(capsys):
                  "--duration", "200"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--duration" in err and "at most 20 s" in err
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "two"])
+def test_a_bad_numba_thread_count_is_one_line(tmp_path, value):
+    """NUMBA_NUM_THREADS=0 or -1 was a traceback (#29): one line naming the variable, exit 2."""
+    env = {**os.environ, "NUMBA_NUM_THREADS": value}
+    proc = subprocess.run([sys.executable, "-m", "tuner", "model", str(PROBLEMS / "sun2018.yaml")], cwd=tmp_path,
+                          capture_output=True, text=True, env=env, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "NUMBA_NUM_THREADS" in proc.stderr

@@ -764,6 +764,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_INPUT
+    threads = os.environ.get("NUMBA_NUM_THREADS")
+    if threads is not None and not (threads.strip().isdigit() and int(threads) >= 1):
+        print(f"tuner: error: environment: NUMBA_NUM_THREADS must be a whole number >= 1 (the simulation's "
+              f"threads); got {threads!r}", file=sys.stderr)
+        return EXIT_INPUT
     from . import interrupt
     old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
     old_sigint = interrupt.install()
