@@ -508,3 +508,12 @@ def test_local_workers_are_capped_at_the_points_and_the_cpus():
     assert local_workers(None, 1000) == cpus
     assert local_workers(1, 1000) == 1
     assert local_workers(8, 0) == 1
+
+
+def test_a_corrupt_manifest_is_named_as_such(tmp_path):
+    """A study.json that is not a manifest was reported as "another study (None)" (#29)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "study.json").write_text("{not json")
+    rc, stdout, err = _cli("study", _tiny(tmp_path), "--workers", "0", "--out", out)
+    assert rc == 2 and err.count("\n") == 1 and "cannot be read as a study's manifest" in err and "None" not in err

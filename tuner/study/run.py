@@ -178,6 +178,9 @@ def _prepare_out(out, study: Study, resume: bool, force: bool) -> Path | None:
             name = json.loads(manifest.read_text(encoding="utf-8")).get("name")
         except (OSError, ValueError, AttributeError):
             name = None
+        if name is None and not force:
+            raise StudyError("--out", "out", "holds a study.json that cannot be read as a study's manifest (corrupt "
+                             "or not tuner's); use --force to replace the results there", str(out))
         if name != study.name and not force:
             raise StudyError("--out", "out", f"holds the results of another study ({name!r}); use --force to "
                              "replace them", str(out))
