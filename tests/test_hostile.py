@@ -669,3 +669,11 @@ def test_a_bad_numba_thread_count_is_one_line(tmp_path, value):
     proc = subprocess.run([sys.executable, "-m", "tuner", "model", str(PROBLEMS / "sun2018.yaml")], cwd=tmp_path,
                           capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "NUMBA_NUM_THREADS" in proc.stderr
+
+
+def test_a_bad_bound_names_its_option_not_the_api(capsys):
+    """"api:" was blamed for a command-line flag (#29)."""
+    from tuner.cli import main
+    assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--max-static-sensitivity=-5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--max-static-sensitivity" in err and "api" not in err

@@ -486,10 +486,10 @@ def _validate(p: TuningProblem, source=lambda field, option, key: (option, key))
         refuse("min_damping", "--min-damping", "min_damping", "must be in [0, 1)", p.min_damping)
     if not (math.isfinite(p.min_decay) and p.min_decay >= 0):
         refuse("min_decay", "--min-decay", "min_decay", "must be a finite number >= 0 (1/s)", p.min_decay)
-    for key, v in (("max_natural_frequency", p.max_natural_frequency),
-                   ("max_static_sensitivity", p.max_static_sensitivity)):
+    for key, option, v in (("max_natural_frequency", "--max-natural-frequency", p.max_natural_frequency),
+                           ("max_static_sensitivity", "--max-static-sensitivity", p.max_static_sensitivity)):
         if v is not None and not (math.isfinite(v) and v > 0):
-            raise TunerInputError("api", key, "must be > 0", v)
+            refuse(key, option, key, "must be > 0", v)
     if p.min_disk_margin is not None and not 0 < p.min_disk_margin < 2:
         raise TunerInputError("--min-disk-margin", "min_disk_margin", "must be in (0, 2)", p.min_disk_margin)
     if p.max_noise_rad is not None and not (math.isfinite(p.max_noise_rad) and p.max_noise_rad > 0):
