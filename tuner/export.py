@@ -559,7 +559,12 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
         for i, (g_, w_) in enumerate(zip(got, want)):
             _compare(g_, w_, f"{path}[{i}]", reasons)
     elif _differs(got, want):
-        reasons.append(f"{path} is {got!r}, the parameter file gives {want!r}")
+        reasons.append(f"{path} is {_shown(got)!r}, the parameter file gives {_shown(want)!r}")
+
+
+def _shown(x):
+    """A value as a reason shows it: numpy scalars as the Python number they hold (no ``np.float64(…)``)."""
+    return x.item() if isinstance(x, np.generic) else x
 
 
 #: the largest componentwise backward error of the file's re-check polynomial at its gains (relative to the
