@@ -131,6 +131,21 @@ def draw_rigs(p, rig, n, seed, scale):
     return out, {"mass_rel": rm, "force_constant_rel": rk, "equilibrium_gap_rel": rs}
 
 
+def vertex_rigs(p, rig, scale):
+    """Every vertex of the scaled box (2^(3 nb) rigs; theta0 has no tolerance here)."""
+    import itertools
+    u = p["uncertainty"]
+    rel = np.array([float(u.get("mass_rel", 0.0)), float(u.get("force_constant_rel", 0.0)),
+                    float(u.get("equilibrium_gap_rel", 0.0))]) * scale
+    st = math.sin(rig.theta0)
+    out = []
+    for i, sg in enumerate(itertools.product((-1.0, 1.0), repeat=3 * rig.nb)):
+        sg = np.array(sg).reshape(3, rig.nb)
+        m = rig.m * (1 + rel[0] * sg[0]); k = rig.k * (1 + rel[1] * sg[1]); s = rig.d_eq * (1 + rel[2] * sg[2])
+        out.append({"draw": i, "m": m, "k": k, "s_eq": s, "dd": st * np.sqrt(k / (m * rig.g)) - s})
+    return out
+
+
 def trial_list(p, rig):
     """(label, kind, ball, signed magnitude, phase in m) for the 8 rest runs and the disturbed runs."""
     res = rig.res
@@ -192,6 +207,18 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
     return results
 
 
+def slim(report):
+    """Drop per_rig; keep the failures (each with its first 5 failed runs and their count) and the 20 passing
+    rigs whose largest rest-window peak-to-peak came closest to the band."""
+    per = report.pop("per_rig")
+    ok = sorted((r for r in per if r["passed"]), key=lambda r: -(r["max_rest_window_pp_m"] or 0))
+    report["nearest_misses"] = ok[:20]
+    for r in report["failures"]:
+        r["failed_runs"] = len(r["failures"])
+        r["failures"] = r["failures"][:5]
+    return report
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default=os.path.join(REPO, "results/rig-as-built/sun2018-calibrated.yaml"))
@@ -205,6 +232,9 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=10, help="rigs per vectorised simulation")
     ap.add_argument("--time-limit", type=float, default=None, help="stop starting batches after this many s")
     ap.add_argument("--nominal", action="store_true", help="also run the nominal rig (scale 0) first")
+    ap.add_argument("--vertices", action="store_true", help="run every vertex of the scaled box instead of draws")
+    ap.add_argument("--no-per-rig", action="store_true",
+                    help="leave every rig's record out of the JSON (keep the failures and the 20 nearest misses)")
     ap.add_argument("--out", default=None, help="JSON report path")
     a = ap.parse_args(argv)
     t0 = time.time()
@@ -216,7 +246,9 @@ def main(argv=None):
     band = float(p["tuning"]["max_rest_jitter_m"])
     trials = trial_list(p, rig)
     rigs, box = draw_rigs(p, rig, a.rigs, a.seed, a.scale)
-    report = {"params": a.params, "controller": a.controller, "gains_file": a.gains_file, "scale": a.scale, "box": box, "seed": a.seed,
+    if a.vertices:
+        rigs = vertex_rigs(p, rig, a.scale)
+    report = {"vertices": a.vertices, "params": a.params, "controller": a.controller, "gains_file": a.gains_file, "scale": a.scale, "box": box, "seed": a.seed,
               "rng": "numpy.random.default_rng(seed); per rig: m (nb), k (nb), s_eq (nb) uniform(-1, 1)",
               "substeps": a.substeps, "rest_band_m": band, "gains": [kp.tolist(), kd.tolist()],
               "tau_s": tau, "tau_r_s": tau_r, "setpoints_m": setp.tolist(), "notes": notes,
@@ -248,6 +280,8 @@ def main(argv=None):
         report["scenario_epsilon_beta_0.05"] = 1 - 0.05 ** (1 / len(results))
     print("passed %d of %d rigs (seed %d, scale %g, %d RK4 steps a sample), wall %.0f s"
           % (npass, len(results), a.seed, a.scale, a.substeps, wall))
+    if a.no_per_rig:
+        slim(report)
     if a.out:
         with open(a.out, "w") as fh:
             json.dump(report, fh, indent=1)
