@@ -34,7 +34,7 @@ def test_judge_counts_a_ball_lost_at_rest_as_every_run_failed():
     from tuner.model.plants import plant_set
     rig = load_rig(CALIBRATED)
     pool = robust.pool_set(rig, 0, 0)
-    both = robust._concat(plant_set(rig), pool.take([pool.labels.index("vertex 10")]))
+    both = robust.concat_sets(plant_set(rig), pool.take([pool.labels.index("vertex 10")]))
     design = Gains.from_vector([-2820.487001, -29.93818172, 3559.754929, 33.31278063])
     nominal, vertex = robust.judge(rig, design, 0.00309127901, both)
     runs = 8 * 4                                     # 2 kinds x 2 balls x 2 signs, 4 phases

@@ -16,7 +16,7 @@ import numpy as np
 from .rig import Rig
 
 __all__ = ["PlantSample", "nominal_sample", "sample_uncertainty", "PlantSet", "plant_set", "box_vertices",
-           "gap_compensations"]
+           "gap_compensations", "concat_sets"]
 
 
 @dataclass(frozen=True)
@@ -94,22 +94,25 @@ class PlantSet:
 def plant_set(rig: Rig, draws: int = 0, seed: int = 0, vertices: bool = False, nominal: bool = True) -> PlantSet:
     """The nominal rig, optionally the uncertainty box's vertices (mass, force constant and gap compensation of
     every ball and θ0 at either end, 2^(3N+1) rigs), and ``draws`` seeded uniform draws from the box."""
-    parts, labels = [], []
+    parts = []
     if nominal:
-        parts.append(nominal_sample(rig, 1))
-        labels.append("nominal")
+        parts.append(PlantSet(nominal_sample(rig, 1), ("nominal",)))
     if vertices:
         v = box_vertices(rig)
-        parts.append(v)
-        labels += [f"vertex {i}" for i in range(v.trials)]
+        parts.append(PlantSet(v, tuple(f"vertex {i}" for i in range(v.trials))))
     if draws:
-        parts.append(sample_uncertainty(rig, draws, seed))
-        labels += [f"draw {i} (seed {seed})" for i in range(draws)]
+        parts.append(PlantSet(sample_uncertainty(rig, draws, seed),
+                              tuple(f"draw {i} (seed {seed})" for i in range(draws))))
     if not parts:
         raise ValueError("an empty plant set")
-    cat = [np.concatenate([getattr(p, f) for p in parts]) for f in
-           ("mass_kg", "force_constant_N_m2", "gap_compensation_m", "damping_N_s_per_m", "theta_offset_rad")]
-    return PlantSet(PlantSample(*cat), tuple(labels))
+    return concat_sets(*parts)
+
+
+def concat_sets(*sets: PlantSet) -> PlantSet:
+    """The plants of ``sets``, in order, as one set."""
+    fields = ("mass_kg", "force_constant_N_m2", "gap_compensation_m", "damping_N_s_per_m", "theta_offset_rad")
+    return PlantSet(PlantSample(*[np.concatenate([getattr(p.sample, f) for p in sets]) for f in fields]),
+                    tuple(lab for p in sets for lab in p.labels))
 
 
 def box_vertices(rig: Rig):

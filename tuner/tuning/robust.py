@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains
-from ..model.plants import PlantSet, box_vertices, plant_set, sample_uncertainty
+from ..model.plants import PlantSet, box_vertices, concat_sets, plant_set, sample_uncertainty
 
 __all__ = ["solve_robust", "pool_set", "judge", "certify", "unique_vertices", "export_record", "ROUND_GENERATIONS",
            "ADD_PER_ROUND", "POOL_SEED_OFFSET", "CERTIFICATE_SEED_OFFSET", "DEFAULT_GENERATIONS"]
@@ -64,19 +64,12 @@ def unique_vertices(rig) -> PlantSet:
     return PlantSet(V.take(idx), tuple(f"vertex {i}" for i in idx))
 
 
-def _concat(a: PlantSet, b: PlantSet) -> PlantSet:
-    from ..model.plants import PlantSample
-    fields = ("mass_kg", "force_constant_N_m2", "gap_compensation_m", "damping_N_s_per_m", "theta_offset_rad")
-    return PlantSet(PlantSample(*[np.concatenate([getattr(a.sample, f), getattr(b.sample, f)]) for f in fields]),
-                    a.labels + b.labels)
-
-
 def pool_set(rig, draws: int, seed: int) -> PlantSet:
     """The adversary's pool: the box's distinct vertices and ``draws`` draws (seed ``POOL_SEED_OFFSET + seed``)."""
     pool = unique_vertices(rig)
     if draws:
         s = POOL_SEED_OFFSET + seed
-        pool = _concat(pool, PlantSet(sample_uncertainty(rig, draws, s),
+        pool = concat_sets(pool, PlantSet(sample_uncertainty(rig, draws, s),
                                       tuple(f"draw {i} (seed {s})" for i in range(draws))))
     return pool
 
@@ -189,7 +182,7 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
         warm = [(c[1], c[2], f"round {len(record['rounds'])} design {q}") for q, c in enumerate(cands[:3])]
         if not fails or not new:
             break
-        training = _concat(training, pool.take(new))
+        training = concat_sets(training, pool.take(new))
     record["training"] = [_plant_record(training, i) for i in range(training.size)]
     record["generations"] = used
     if not warm:
