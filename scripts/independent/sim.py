@@ -20,6 +20,11 @@ Model (SI, angles in rad):
   control:  every T:  z_j = setpoint_j - y_j ;  v_j = (tau v_j + z_j - zprev_j)/(tau + T)
             u = -sum (kp_j (z_j - rho_j) + kd_j v_j) ; theta_ref[k+D] = clip(theta0 + u, range)
             rho_j = (tau_r rho_j + T r_j)/(tau_r + T)  (reference prefilter; tau_r = 0: rho_j = r_j)
+            optional integrator (simulate(..., ki=...); None: none, the PD law above bit for bit):
+              q = q_prev + T sum_j ki_j (z_j - rho_j),  q_prev = 0 at k = 0
+              u = -sum (kp_j (z_j - rho_j) + kd_j v_j) - q
+              anti-windup (conditional integration): when theta0 + u lies at/beyond an end of the angle
+              range and the sample's increment drives it further that way, the increment is undone (q = q_prev)
   trip:     measured gap outside the sensor range (and trip window) or raw command at/beyond
             an end of the angle range for > 50 consecutive samples -> latched, command 0 rad.
 """
@@ -105,18 +110,24 @@ class Rig:
 # ----------------------------------------------------------------------------- simulator
 def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
              duration=1.0, t_dist=0.1, substeps=4, quantise=True, record=False,
-             z_init=None, rest_fraction=0.1, quant_mode="round", kick_mode="impulse"):
+             z_init=None, rest_fraction=0.1, quant_mode="round", kick_mode="impulse", ki=None):
     """Vectorised closed-loop simulation of N trials.
 
     kp, kd: (nb, N) gains; tau: (N,); kind: list of N strings in {sensor, reference,
     force, impulse, None}; ball: (N,) int; mag: (N,) signed magnitude (m, m, N, N s);
     phase: (N,) sensor offset from t = 0 in m (the quantisation phase).
+    ki: None (no integrator: the PD law) or (nb, N) integral gains, rad/(m s), on the weighted error sum
+    q = sum_j ki_j integral (z_j - rho_j), subtracted from u like the P term (same sign convention as kp),
+    with conditional-integration anti-windup at the angle range (see the module docstring).
     Returns dict with fail code (N,), fail time, rest peak-to-peak (nb, N), bound_by.
     """
     nb = rig.nb
     kp = np.asarray(kp, float)
     kd = np.asarray(kd, float)
     N = kp.shape[1]
+    if ki is not None:
+        ki = np.broadcast_to(np.asarray(ki, float), kp.shape)
+        q = np.zeros(N)               # integrator state, q[-1] = 0
     tau = np.broadcast_to(np.asarray(tau, float), (N,)).copy()
     kind = list(kind) if kind is not None else [None] * N
     ball = np.zeros(N, int) if ball is None else np.asarray(ball, int)
@@ -225,6 +236,14 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
             r = ref if dist_on else 0.0
             rho = (tau_r * rho + T * r) / (tau_r + T) if tau_r > 0 else r
             u = -np.sum(kp * (zc - rho) + kd * v, axis=0)
+            if ki is not None:
+                dq = T * np.sum(ki * (zc - rho), axis=0)
+                u_pd = u
+                raw = th0 + u_pd - (q + dq)
+                # conditional integration: undo the increment where it drives the raw command further into saturation
+                wind = ((raw >= amax) & (dq < 0)) | ((raw <= amin) & (dq > 0))
+                q = np.where(wind, q, q + dq)
+                u = u_pd - q
             raw = th0 + u
             cmd = np.clip(raw, amin, amax)
             sat = (raw <= amin) | (raw >= amax)
@@ -316,8 +335,9 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
 class Evaluator:
     """Runs batches of disturbance trials and applies the rest rule."""
 
-    def __init__(self, rig, gains, tau, duration=1.0, t_dist=0.1, substeps=4, phase=0.0):
+    def __init__(self, rig, gains, tau, duration=1.0, t_dist=0.1, substeps=4, phase=0.0, ki=None):
         self.rig = rig
+        self.ki = None if ki is None else np.array(ki, float)     # (nb,) integral gains, rad/(m s); None: PD
         self.kp = np.array(gains[0::2], float)
         self.kd = np.array(gains[1::2], float)
         self.tau = tau
@@ -332,7 +352,8 @@ class Evaluator:
         t0 = time.time()
         out = simulate(self.rig, np.repeat(self.kp[:, None], N, 1), np.repeat(self.kd[:, None], N, 1),
                        self.tau, kind=kind, ball=ball, mag=mag, phase=phase,
-                       duration=self.duration, t_dist=self.t_dist, substeps=self.substeps)
+                       duration=self.duration, t_dist=self.t_dist, substeps=self.substeps,
+                       ki=None if self.ki is None else np.repeat(self.ki[:, None], N, 1))
         self.sim_seconds += time.time() - t0
         self.nsim += N
         return out
@@ -505,6 +526,8 @@ def main(argv=None):
                          "as survived only when all survive (default 1)")
     ap.add_argument("--rest-jitter", type=float, default=None,
                     help="override the computed rest jitter j0 (m) when forming the rest band (diagnostic)")
+    ap.add_argument("--ki", default=None,
+                    help="ki1,ki2,... integral gains on the weighted error sum, rad/(m s) (default: none, the PD law)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     rig = Rig(a.params)
@@ -528,15 +551,18 @@ def main(argv=None):
         tau = a.tau
     kinds = [x.strip() for x in a.kinds.split(",") if x.strip()]
     t0 = time.time()
+    ki = None if a.ki is None else [float(x) for x in a.ki.split(",")]
+    if ki is not None and len(ki) != rig.nb:
+        ap.error("need %d integral gains" % rig.nb)
     ev = Evaluator(rig, gains, tau, duration=a.duration, t_dist=a.t_dist, substeps=a.substeps,
-                   phase=a.phase * rig.res)
+                   phase=a.phase * rig.res, ki=ki)
     ev.phases = a.phases
     rest = ev.rest(override=a.rest_jitter)
     env, rounds = envelope(ev, kinds, tol=a.tolerance)
     wall = time.time() - t0
     report = {
         "params": a.params, "rig": rig.name, "ball_order": rig.names,
-        "gains": gains, "tau_s": tau, "sample_time_s": rig.T, "delay_samples": rig.D,
+        "gains": gains, "ki_rad_per_m_s": ki, "tau_s": tau, "sample_time_s": rig.T, "delay_samples": rig.D,
         "operating_point": {"theta0_rad": rig.theta0,
                             "equilibrium_gaps_m": rig.d_eq.tolist(),
                             "a_1_s2": rig.a.tolist(), "b_m_s2_rad": rig.b.tolist()},

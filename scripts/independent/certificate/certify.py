@@ -18,6 +18,11 @@ says, while the rig's own equilibrium lies elsewhere.
 The box (docs/parameter-file.md, docs/calibration.md): per rig, per ball, independently and uniformly,
 m_j in m·[1 ± s·mass_rel], k_j in k·[1 ± s·force_constant_rel], s_j in s0·[1 ± s·equilibrium_gap_rel]
 with s0 = sin(theta0) sqrt(k/(m g)) - dd (nominal); then dd_j = sin(theta0) sqrt(k_j/(m_j g)) - s_j.
+
+Optional integrator (a feasibility experiment, not part of the exported controller): --ki ki1,ki2 or --ti TI
+(ki_j = kp_j / TI; with --ti-equal ki_1 = ki_2 = mean(kp) / TI; --ti-sign -1 flips the sign) adds q[k] = q[k-1] + T sum_j ki_j (z_j - rho_j)
+to the law, u = -sum_j (kp_j (z_j - rho_j) + kd_j v_j) - q, with conditional-integration anti-windup at the
+angle range (sim.simulate's `ki`). Without these options the PD law runs exactly as before.
 """
 import argparse
 import hashlib
@@ -162,7 +167,7 @@ def trial_list(p, rig):
     return trials
 
 
-def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
+def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps, ki=None):
     nb = rig.nb
     nt = len(trials)
     N = nt * len(rigs)
@@ -182,8 +187,9 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
     phase = np.array([t[4] for t in trials] * len(rigs))
     out = sim.simulate(R, np.repeat(kp[:, None], N, 1), np.repeat(kd[:, None], N, 1), tau,
                        kind=kind, ball=ball, mag=mag, phase=phase, duration=1.0, t_dist=0.1,
-                       substeps=substeps)
+                       substeps=substeps, ki=None if ki is None else np.repeat(np.asarray(ki, float)[:, None], N, 1))
     fail = out["fail"].reshape(len(rigs), nt)
+    tfail = out["tfail"].reshape(len(rigs), nt)
     pp = out["pp"].reshape(nb, len(rigs), nt)
     results = []
     for i, r in enumerate(rigs):
@@ -191,7 +197,7 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
         for t in range(nt):
             f = int(fail[i, t])
             if f:
-                bad.append({"run": trials[t][0], "how": sim.FAIL_NAMES[f]})
+                bad.append({"run": trials[t][0], "how": sim.FAIL_NAMES[f], "t_s": float(tfail[i, t])})
             elif np.any(pp[:, i, t] > band):
                 bad.append({"run": trials[t][0],
                             "how": ("more restless than the rest band at rest" if trials[t][1] is None
@@ -205,6 +211,39 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps):
                         "max_rest_window_pp_at_rest_m": float(np.nanmax(np.where(fail[i, :8] == 0, pp[:, i, :8], np.nan)))
                         if np.any(fail[i, :8] == 0) else None})
     return results
+
+
+TALLY = {"struck yoke": "struck", "left the sensor range": "range", "tripped": "trip", "diverged": "diverged",
+         "more restless than the rest band at rest": "still moving", "still moving at the end": "still moving"}
+
+
+def tally(results, t_dist=0.1):
+    """Failure reasons: of each failing rig's first failed run (trial order: rest runs first), and of every
+    failed run; and where the failing rigs fail (a rest run, or only disturbed runs; and whether a failed
+    disturbed run ended before the disturbance at t_dist, i.e. at start-up)."""
+    first = {}; runs = {}
+    where = {"fails_at_rest": 0, "only_disturbed": 0, "disturbed_runs_failed_before_disturbance": 0,
+             "disturbed_runs_failed_after_disturbance": 0, "disturbed_runs_still_moving": 0}
+    for r in results:
+        if r["passed"]:
+            continue
+        k = TALLY[r["failures"][0]["how"]]
+        first[k] = first.get(k, 0) + 1
+        for b in r["failures"]:
+            k = TALLY[b["how"]]
+            runs[k] = runs.get(k, 0) + 1
+            if not b["run"].startswith("rest"):
+                if "t_s" not in b:
+                    where["disturbed_runs_still_moving"] += 1
+                elif b["t_s"] < t_dist:
+                    where["disturbed_runs_failed_before_disturbance"] += 1
+                else:
+                    where["disturbed_runs_failed_after_disturbance"] += 1
+        if any(b["run"].startswith("rest") for b in r["failures"]):
+            where["fails_at_rest"] += 1
+        else:
+            where["only_disturbed"] += 1
+    return {"first_failure_of_failing_rigs": first, "all_failed_runs": runs, "where": where}
 
 
 def slim(report):
@@ -235,8 +274,15 @@ def main(argv=None):
     ap.add_argument("--vertices", action="store_true", help="run every vertex of the scaled box instead of draws")
     ap.add_argument("--no-per-rig", action="store_true",
                     help="leave every rig's record out of the JSON (keep the failures and the 20 nearest misses)")
+    ap.add_argument("--ki", default=None, help="integral gains ki1,ki2 (ball order), rad/(m s); default: none (PD)")
+    ap.add_argument("--ti", type=float, default=None, help="integral time TI, s: ki_j = kp_j / TI")
+    ap.add_argument("--ti-equal", action="store_true", help="with --ti: ki_1 = ki_2 = mean(kp) / TI")
+    ap.add_argument("--ti-sign", type=int, default=1, choices=(1, -1),
+                    help="with --ti: multiply ki by this sign (-1: the opposite sign to kp; default +1)")
     ap.add_argument("--out", default=None, help="JSON report path")
     a = ap.parse_args(argv)
+    if a.ki is not None and a.ti is not None:
+        ap.error("--ki or --ti, not both")
     t0 = time.time()
     if a.gains_file:
         a.controller = None
@@ -244,6 +290,13 @@ def main(argv=None):
     else:
         p, cf, rig, kp, kd, setp, tau, tau_r, notes = load(a.params, a.controller)
     band = float(p["tuning"]["max_rest_jitter_m"])
+    ki = None
+    if a.ki is not None:
+        ki = np.array([float(x) for x in a.ki.split(",")])
+        if len(ki) != rig.nb:
+            ap.error("need %d integral gains" % rig.nb)
+    elif a.ti is not None:
+        ki = a.ti_sign * (np.full(rig.nb, float(np.mean(kp)) / a.ti) if a.ti_equal else kp / a.ti)
     trials = trial_list(p, rig)
     rigs, box = draw_rigs(p, rig, a.rigs, a.seed, a.scale)
     if a.vertices:
@@ -252,17 +305,23 @@ def main(argv=None):
               "rng": "numpy.random.default_rng(seed); per rig: m (nb), k (nb), s_eq (nb) uniform(-1, 1)",
               "substeps": a.substeps, "rest_band_m": band, "gains": [kp.tolist(), kd.tolist()],
               "tau_s": tau, "tau_r_s": tau_r, "setpoints_m": setp.tolist(), "notes": notes,
-              "runs_per_rig": len(trials), "numpy": np.__version__}
+              "runs_per_rig": len(trials), "numpy": np.__version__,
+              "integrator": None if ki is None else {
+                  "ki_rad_per_m_s": ki.tolist(), "ti_s": a.ti, "ti_equal": bool(a.ti_equal and a.ti is not None),
+                  "ti_sign": a.ti_sign if a.ti is not None else None,
+                  "law": "q[k] = q[k-1] + T sum_j ki_j (z_j - rho_j), q[-1] = 0; u = -sum_j (kp_j (z_j - rho_j) + "
+                         "kd_j v_j) - q; conditional integration: the increment is undone when theta0 + u is at/beyond "
+                         "an end of the angle range and the increment drives it further"}}
     if a.nominal:
         nom = {"draw": -1, "m": rig.m.copy(), "k": rig.k.copy(), "s_eq": rig.d_eq.copy(), "dd": rig.dd.copy()}
-        report["nominal"] = run_rigs(rig, kp, kd, setp, tau, tau_r, [nom], trials, band, a.substeps)[0]
+        report["nominal"] = run_rigs(rig, kp, kd, setp, tau, tau_r, [nom], trials, band, a.substeps, ki)[0]
         print("nominal rig: passed=%s  %s" % (report["nominal"]["passed"], report["nominal"]["failures"]), flush=True)
     results = []
     for b0 in range(0, len(rigs), a.batch):
         if a.time_limit is not None and time.time() - t0 > a.time_limit:
             break
         tb = time.time()
-        res = run_rigs(rig, kp, kd, setp, tau, tau_r, rigs[b0:b0 + a.batch], trials, band, a.substeps)
+        res = run_rigs(rig, kp, kd, setp, tau, tau_r, rigs[b0:b0 + a.batch], trials, band, a.substeps, ki)
         results += res
         npass = sum(r["passed"] for r in results)
         print("rigs %d-%d: %.1f s; so far %d of %d passed" % (b0, b0 + len(res) - 1, time.time() - tb,
@@ -275,11 +334,13 @@ def main(argv=None):
     report.update({"rigs_run": len(results), "passed": npass, "failed": len(results) - npass,
                    "wall_time_s": wall,
                    "largest_rest_window_pp_m": max(r["max_rest_window_pp_m"] or 0 for r in results) if results else None,
+                   "failure_tally": tally(results),
                    "failures": [r for r in results if not r["passed"]], "per_rig": results})
     if len(results) and npass == len(results):
         report["scenario_epsilon_beta_0.05"] = 1 - 0.05 ** (1 / len(results))
     print("passed %d of %d rigs (seed %d, scale %g, %d RK4 steps a sample), wall %.0f s"
           % (npass, len(results), a.seed, a.scale, a.substeps, wall))
+    print("failure tally: %s" % json.dumps(report["failure_tally"]))
     if a.no_per_rig:
         slim(report)
     if a.out:
