@@ -1417,11 +1417,11 @@ def render_results_readme(J: dict) -> str:
           "| `calibration-plan.json` | `tuner calibrate-plan problems/sun2018.yaml "
           "results/sun2018/gains/full-default.yaml --stops 3e-3,2e-3,1.2e-3 --angle-sd 0.01 --gap-sd 2e-6 --rigs 299 "
           "--seed 1 --json`: calibrate, then run the main job's gains, on 299 rigs of the box |",
-          "| `robust.json`, `robust.md`, `robust-gains-x*.yaml`, `robust-controller-x*.yaml` | `python "
-          "scripts/robust_results.py --scales 1,0.25,0.15` (about 13 minutes a scale): per box scale of the "
-          "calibrated file, `tune --robust-rigs 200` with its held-out certificate on 299 fresh rigs, and the main "
-          "job's nominal design on the same rigs (`validate --spec`); a certified design and its exported "
-          "controller where one was found (docs/robust.md) |", "",
+          "| `robust.json`, `robust.md`, `robust-gains-*.yaml`, `robust-controller-*.yaml` | "
+          + robust_commands() + " (about 13 minutes a scale, one command per controller structure): per box scale of "
+          "the calibrated file, `tune --structure S --robust-rigs 200` with its held-out certificate on 299 fresh "
+          "rigs, and the main job's nominal design on the same rigs (`validate --spec`); a certified design and its "
+          "exported controller where one was found (docs/robust.md, docs/structures.md) |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1461,6 +1461,15 @@ def load_json(out: Path) -> dict:
 
 
 STARTUP = CHECKOUT / "results" / "rig-as-built" / "startup.json"
+
+
+def robust_commands() -> str:
+    """The commands that made results/rig-as-built/robust.json, one per structure (from the JSON)."""
+    robust = STARTUP.parent / "robust.json"
+    if not robust.exists():
+        return "`python scripts/robust_results.py`"
+    import robust_results       # scripts/robust_results.py, which makes robust.json
+    return " and ".join(f"`{c}`" for c in robust_results._commands(json.loads(robust.read_text())).values())
 
 
 def startup_findings() -> str:

@@ -1,20 +1,25 @@
-"""Make results/rig-as-built/robust.json and robust.md: the robust PD against the nominal design, box by box.
+"""Make results/rig-as-built/robust.json and robust.md: the robust design of each controller structure against the
+nominal design, box by box.
 
 Run (about 13 minutes a scale on the 2-core machine):
 
-    .venv/bin/python scripts/robust_results.py [--scales 1,0.5,0.25] [--render-only]
+    .venv/bin/python scripts/robust_results.py [--structure pd|pid] [--scales 1,0.5,0.25] [--time-limit S]
+    .venv/bin/python scripts/robust_results.py --render-only
 
 For each scale S of the calibrated example rig's box (results/rig-as-built/sun2018-calibrated.yaml, made by
 `tuner calibrate`, see results/README.md), two commands, run as a user runs them:
 
-    tuner tune results/rig-as-built/sun2018-calibrated.yaml --robust-rigs 200 --box-scale S --json
+    tuner tune results/rig-as-built/sun2018-calibrated.yaml --structure STRUCTURE --robust-rigs 200 --box-scale S \
+        --json
     tuner validate results/rig-as-built/sun2018-calibrated.yaml --controller results/sun2018/gains/full-default.yaml \
         --trials 299 --seed 2000003 --spec --box-scale S --json
 
 the robust search (docs/robust.md) with its held-out certificate on 299 fresh rigs, and the main job's nominal
 design judged by the same acceptance check on the same 299 rigs (the certificate's seed). A scale whose robust
 result is optimal also writes its design and its exported controller (`--out`, `--export`, fixed timestamp).
-The JSON keeps each command and the fields the Markdown shows; `--render-only` re-renders the Markdown from it.
+The JSON keeps each command and the fields the Markdown shows; a run replaces the rows of its structure and scales
+and keeps the others (so each structure's rows come from their own recorded command); `--render-only` re-renders
+the Markdown from it.
 """
 from __future__ import annotations
 
@@ -38,10 +43,11 @@ def run(argv: list[str]) -> tuple[int, dict]:
     return p.returncode, json.loads(p.stdout)
 
 
-def one_scale(s: float) -> dict:
-    tag = f"x{s:g}"
+def one_scale(s: float, structure: str = "pd", time_limit: float | None = None) -> dict:
+    tag = f"x{s:g}" if structure == "pd" else f"{structure}-x{s:g}"
     # the design and the controller file are written only when the result is optimal (exit 0)
-    tune = ["tune", CAL, "--robust-rigs", "200", "--box-scale", f"{s:g}", "--out",
+    tune = ["tune", CAL, *(["--structure", structure] if structure != "pd" else []), "--robust-rigs", "200",
+            "--box-scale", f"{s:g}", *(["--time-limit", f"{time_limit:g}"] if time_limit else []), "--out",
             f"results/rig-as-built/robust-gains-{tag}.yaml", "--export",
             f"results/rig-as-built/robust-controller-{tag}.yaml",
             "--timestamp", TIMESTAMP, "--force", "--json"]
@@ -52,11 +58,13 @@ def one_scale(s: float) -> dict:
     _, v = run(val)
     r = t["solver_stats"]["robust"]
     held = (t.get("certificate") or {}).get("held_out")
-    return {"box_scale": s, "uncertainty": t["uncertainty"], "commands": {"tune": "tuner " + " ".join(tune),
+    return {"box_scale": s, "structure": structure, "uncertainty": t["uncertainty"],
+            "commands": {"tune": "tuner " + " ".join(tune),
                                                                           "validate": "tuner " + " ".join(val)},
             "robust": {"status": t["status"], "reason": t.get("reason"), "exit": code,
                        "gains": t.get("gains") or (t.get("best_point") or {}).get("gains"),
                        "derivative_filter_s": t.get("derivative_filter_s"),
+                       "integral_gains": t.get("integral_gains"), "static_sensitivity": t.get("static_sensitivity"),
                        "certificate": held, "training_plants": len(r.get("training", [])),
                        "rounds": len(r.get("rounds", [])), "generations": r.get("generations"),
                        "pool_failed": r.get("pool_failed"), "pool": r.get("pool"),
@@ -69,71 +77,120 @@ def pct(x: float) -> str:
     return f"{100 * x:.3g} %"
 
 
+def _commands(J: dict) -> dict:
+    """The command of each structure's rows (rows made before the pid structure have one ``command``: the PD's)."""
+    return {**({"pd": J["command"]} if "command" in J else {}), **J.get("commands", {})}
+
+
+def structure_of(e: dict) -> str:
+    return e.get("structure", "pd")          # rows made before the pid structure are the PD's
+
+
+def _passed(r: dict) -> str:
+    c = r["certificate"]
+    return f"{c['passed']} of {c['rigs']} ({pct(c['interval'][0])} – {pct(c['interval'][1])})" if c else \
+        "not certified"
+
+
 def render(J: dict) -> str:
-    lines = ["# The robust PD on the calibrated example rig", "",
-             f"Made by `{J['command']}` (about 13 minutes a scale); each row's two commands are in `robust.json`. "
-             "The box is `sun2018-calibrated.yaml`'s (the fit of the synthetic lift-off data at 3σ: force constants "
-             "and rest gaps at θ0, docs/calibration.md) scaled by the first column; every count is on the same 299 "
-             "fresh rigs of that box (seed 2 000 003, never seen by the search), judged by the file's ±10 µm sensor "
-             "and reference specification at 4 phases and rest (docs/robust.md).", "",
-             "| box scale | k_j | rest gap | robust PD: passed | 95 % interval | status | training plants, rounds "
-             "| nominal design: passed | 95 % interval |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for e in J["scales"]:
-        u, r, n = e["uncertainty"], e["robust"], e["nominal_design"]
-        c = r["certificate"]
-        rob = (f"{c['passed']} of {c['rigs']}", f"{pct(c['interval'][0])} – {pct(c['interval'][1])}") if c else \
-            ("not certified", "")
-        lines.append(f"| ×{e['box_scale']:g} | ±{pct(u['force_constant_rel'])} | ±{pct(u['equilibrium_gap_rel'])} "
-                     f"| {rob[0]} | {rob[1]} | {r['status']} | {r['training_plants']}, {r['rounds']} "
-                     f"| {n['passed']} of {n['rigs']} | {pct(n['interval'][0])} – {pct(n['interval'][1])} |")
-    lines += ["", "Rows whose robust status is `optimal` also wrote `robust-gains-x<scale>.yaml` and "
-              "`robust-controller-x<scale>.yaml` (the exported controller, validated unforced).", ""]
-    for e in J["scales"]:
+    rows = sorted(J["scales"], key=lambda e: (-e["box_scale"], structure_of(e)))
+    structures = sorted({structure_of(e) for e in rows}, key=lambda x: (x != "pd", x))
+    scales = sorted({e["box_scale"] for e in rows}, reverse=True)
+    lines = ["# Robust designs on the calibrated example rig, structure by structure", "",
+             "Made by " + " and ".join(f"`{c}`" for c in _commands(J).values()) + " (one run per structure, "
+             "about 13 minutes a scale; each row's two commands are in `robust.json`). The box is "
+             "`sun2018-calibrated.yaml`'s (the fit of the "
+             "synthetic lift-off data at 3σ: force constants and rest gaps at θ0, docs/calibration.md) scaled by the "
+             "first column; every count is on the same 299 fresh rigs of that box (seed 2 000 003, never seen by the "
+             "search), judged by the file's ±10 µm sensor and reference specification at 4 phases and rest "
+             "(docs/robust.md). Structures (docs/structures.md): `pd`, the paper's law; `pid`, the PD plus one "
+             "integrator on Σ ki_j (z_j − r_j).", "",
+             "| box scale | k_j | rest gap | " + " | ".join(f"robust `{x}`: passed (95 % interval)" for x in structures)
+             + " | nominal design: passed |",
+             "|---|---|---|" + "---|" * len(structures) + "---|"]
+    for sc in scales:
+        at = {structure_of(e): e for e in rows if e["box_scale"] == sc}
+        u = next(iter(at.values()))["uncertainty"]
+        n = next(iter(at.values()))["nominal_design"]
+        cells = [(_passed(at[x]["robust"]) + ("" if at[x]["robust"]["status"] == "optimal" else
+                                              f", {at[x]['robust']['status']}")) if x in at else "not run"
+                 for x in structures]
+        lines.append(f"| ×{sc:g} | ±{pct(u['force_constant_rel'])} | ±{pct(u['equilibrium_gap_rel'])} | "
+                     + " | ".join(cells) + f" | {n['passed']} of {n['rigs']} |")
+    lines += ["", "| structure | box scale | status | training plants, rounds | static sensitivity [m/m] | search "
+              "wall time |", "|---|---|---|---|---|---|"]
+    for e in rows:
         r = e["robust"]
+        S = r.get("static_sensitivity")
+        wall = r.get("wall_time_s")
+        lines.append(f"| {structure_of(e)} | ×{e['box_scale']:g} | {r['status']} | {r['training_plants']}, "
+                     f"{r['rounds']} | {'' if S is None else f'{S:.3g}'} | "
+                     f"{'' if wall is None else f'{wall / 60:.0f} min'} |")
+    lines += ["", "Rows whose robust status is `optimal` also wrote `robust-gains-<structure>-x<scale>.yaml` and "
+              "`robust-controller-<structure>-x<scale>.yaml` (no structure in the name: pd), the exported controller, "
+              "validated unforced.", ""]
+    for e in rows:
+        r = e["robust"]
+        head = f"- {structure_of(e)} ×{e['box_scale']:g}: "
         if r["certificate"] and r["certificate"].get("scenario"):
-            lines.append(f"- ×{e['box_scale']:g}: {r['certificate']['scenario']['statement']}.")
+            lines.append(head + f"{r['certificate']['scenario']['statement']}.")
         elif r["reason"]:
-            lines.append(f"- ×{e['box_scale']:g}: {r['reason']}.")
+            lines.append(head + f"{r['reason']}.")
     return "\n".join(lines) + "\n"
 
 
+def largest_certified(J: dict, structure: str) -> float | None:
+    ok = [e["box_scale"] for e in J["scales"] if structure_of(e) == structure and e["robust"]["status"] == "optimal"]
+    return max(ok) if ok else None
+
+
 def findings(J: dict) -> list[str]:
-    """The README bullet of robust.json (rendered, never typed)."""
-    parts = []
-    for e in J["scales"]:
-        r, n, u = e["robust"], e["nominal_design"], e["uncertainty"]
-        c = r["certificate"]
-        got = f"{c['passed']} of {c['rigs']}" if c else "none certified"
-        parts.append(f"×{e['box_scale']:g} (k ±{pct(u['force_constant_rel'])}, rest gap "
-                     f"±{pct(u['equilibrium_gap_rel'])}): robust PD {got}, the main job's nominal design "
-                     f"{n['passed']} of {n['rigs']}")
-    best = [e for e in J["scales"] if e["robust"]["status"] == "optimal"]
-    tail = (f"; the largest box certified here for the PD is ×{max(e['box_scale'] for e in best):g} "
-            "(299 of 299: P(fail) ≤ 1 % at 95 %)") if best else "; no box here reaches 299 of 299 for the PD"
-    return ["- Robust PD for the rig as built (`tune --robust-rigs 200`, `results/rig-as-built/robust.md`; training "
-            "set grown by an adversary over the box's vertices and 200 draws, certified on 299 fresh rigs by the "
-            "±10 µm spec at 4 phases), on the calibrated example box scaled: " + "; ".join(parts) + tail + "."]
+    """The README bullets of robust.json (rendered, never typed): one per structure."""
+    out = []
+    structures = sorted({structure_of(e) for e in J["scales"]}, key=lambda x: (x != "pd", x))
+    for x in structures:
+        parts = []
+        for e in sorted((e for e in J["scales"] if structure_of(e) == x), key=lambda e: -e["box_scale"]):
+            r, n, u = e["robust"], e["nominal_design"], e["uncertainty"]
+            c = r["certificate"]
+            got = f"{c['passed']} of {c['rigs']}" if c else "none certified"
+            parts.append(f"×{e['box_scale']:g} (k ±{pct(u['force_constant_rel'])}, rest gap "
+                         f"±{pct(u['equilibrium_gap_rel'])}): robust `{x}` {got}, the main job's nominal design "
+                         f"{n['passed']} of {n['rigs']}")
+        best = largest_certified(J, x)
+        tail = (f"; the largest box certified here for the `{x}` structure is ×{best:g} (299 of 299: P(fail) ≤ 1 % "
+                "at 95 %)") if best is not None else f"; no box here reaches 299 of 299 for the `{x}` structure"
+        out.append(f"- Robust `{x}` for the rig as built (`tune --structure {x} --robust-rigs 200`, "
+                   "`results/rig-as-built/robust.md`; training set grown by an adversary over the box's vertices and "
+                   "200 draws, certified on 299 fresh rigs by the ±10 µm spec at 4 phases), on the calibrated example "
+                   "box scaled: " + "; ".join(parts) + tail + ".")
+    return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scales", default="1,0.5,0.25", help="box scales, comma-separated (default 1,0.5,0.25)")
+    ap.add_argument("--structure", choices=("pd", "pid"), default="pd", help="the controller structure (default pd)")
+    ap.add_argument("--time-limit", type=float, help="tune --time-limit [s] (default: the file's tuning.time_limit_s)")
     ap.add_argument("--render-only", action="store_true", help="re-render robust.md from robust.json")
     a = ap.parse_args(argv)
     path = OUT / "robust.json"
-    if a.render_only:
-        J = json.loads(path.read_text())
-    else:
+    J = json.loads(path.read_text()) if path.exists() else {"scales": []}
+    if not a.render_only:
         scales = [float(x) for x in a.scales.split(",")]
-        J = {"command": "python scripts/robust_results.py"
-             + ("" if a.scales == "1,0.5,0.25" else f" --scales {a.scales}"), "scales": []}
+        cmd = ("python scripts/robust_results.py" + ("" if a.structure == "pd" else f" --structure {a.structure}")
+               + ("" if a.scales == "1,0.5,0.25" else f" --scales {a.scales}")
+               + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}"))
+        J.setdefault("commands", {})[a.structure] = cmd
+        if a.structure == "pd":
+            J.pop("command", None)
         for s in scales:
-            print(f"box x{s:g} …", file=sys.stderr, flush=True)
-            J["scales"].append(one_scale(s))
+            print(f"{a.structure} box x{s:g} …", file=sys.stderr, flush=True)
+            row = one_scale(s, a.structure, a.time_limit)
+            J["scales"] = [e for e in J["scales"] if (structure_of(e), e["box_scale"]) != (a.structure, s)] + [row]
             path.write_text(json.dumps(J, indent=1) + "\n")
     (OUT / "robust.md").write_text(render(J))
-    print(f"wrote {path} and {OUT / 'robust.md'}")
+    print(f"wrote {OUT / 'robust.md'}" if a.render_only else f"wrote {path} and {OUT / 'robust.md'}")
     return 0
 
 

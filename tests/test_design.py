@@ -145,7 +145,7 @@ _V2 = ("format: tuner-gains/2\nrig: sun2018\ngains:\n  left: {kp_rad_per_m: -343
     (_V2 + "derivative_filter: 3.0e-3\n", "derivative_filter", "not a known key"),
     (_V2 + "derivative_filter_s: 3.0e-3\nderivative_filter_s: 4.0e-3\n", "derivative_filter_s", "line"),
     (_V2.replace("/2", "/1") + "derivative_filter_s: 3.0e-3\n", "derivative_filter_s", "tuner-gains/2"),
-    (_V2.replace("/2", "/3"), "format", "tuner-gains/3"),
+    (_V2.replace("/2", "/4"), "format", "tuner-gains/3"),
     (_V2.replace("-33.4093", ".nan"), "gains.left.kd_rad_s_per_m", "nan"),
 ])
 def test_bad_version_2_is_refused_with_exit_2_and_one_line(tmp_path, capsys, text, key, fragment):

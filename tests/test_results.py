@@ -537,7 +537,8 @@ def test_robust_markdown_is_rendered_from_its_json():
         rig = _load_calibrated().with_uncertainty(e["box_scale"])
         for key, v in rig.uncertainty.__dict__.items():
             assert e["uncertainty"][key] == pytest.approx(v, rel=1e-12)
-        written = RESULTS / "rig-as-built" / f"robust-controller-x{e['box_scale']:g}.yaml"
+        tag = f"x{e['box_scale']:g}" if rr.structure_of(e) == "pd" else f"{rr.structure_of(e)}-x{e['box_scale']:g}"
+        written = RESULTS / "rig-as-built" / f"robust-controller-{tag}.yaml"
         assert written.exists() == (e["robust"]["status"] == "optimal")
 
 
@@ -566,7 +567,8 @@ def test_robust_certificates_still_hold():
         if r["certificate"] is None:
             continue
         c = robust.certify(rig, Gains.from_vector(r["gains"]), r["derivative_filter_s"] or
-                           rig.controller.derivative_filter_s, r["certificate"]["rigs"], seed=0)
+                           rig.controller.derivative_filter_s, r["certificate"]["rigs"], seed=0,
+                           ki=r.get("integral_gains") if e.get("structure", "pd") == "pid" else None)
         if r["certificate"]["failed"] == 0:
             assert c["failed"] == 0
         else:

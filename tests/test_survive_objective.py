@@ -235,7 +235,7 @@ def test_the_generation_budget_spreads_over_the_three_starts(monkeypatch, genera
         def tell(self, X, f):
             pass
 
-    def fake_eigen(problem, K, tau):
+    def fake_eigen(problem, K, tau, KI=None):
         return np.ones(len(K), bool), [], np.zeros(len(K))
 
     def fake_ladder(rig, K, tau, kinds, ref, **kw):

@@ -33,10 +33,13 @@ __all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export
 
 FORMAT = "tuner-controller"
 #: 1.1 adds safety.trip_saturated_samples (the trip rule is run by the controller) and validation.checks;
-#: 1.2 adds reference_filter (the reference prefilter; older files have none: τ_r = 0)
-VERSION = 1.2
+#: 1.2 adds reference_filter (the reference prefilter; older files have none: τ_r = 0);
+#: 1.3 adds the pid structure (balls[].ki_rad_per_m_s, the integral section, its difference equations). A pd
+#: controller is still written as 1.2 (every 1.2 reader runs it); only a pid one needs 1.3.
+VERSION = 1.3
+PD_VERSION = 1.2
 #: the versions this reader reads (a 1.0 file's trip rule is read as 50 saturated samples, as its text says)
-READS = (1, 1.1, 1.2)
+READS = (1, 1.1, 1.2, 1.3)
 REFERENCE_DISCRETISATION = ("backward-euler first-order lag: rho[k] = (tau_r*rho[k-1] + T*r[k]) / (tau_r + T), "
                             "rho[-1] = r[0]; tau_r = 0: rho = r")
 #: the Monte Carlo check's default criterion: at least this fraction of the uncertainty box's trials levitate
@@ -46,6 +49,8 @@ UNITS = {
     "kp": "rad/m", "kd": "rad*s/m", "gap": "m", "angle": "rad", "angular_rate": "rad/s", "time": "s",
     "servo_kp3": "N*m/rad", "servo_kd3": "N*m*s/rad", "pole": "1/s", "decay_rate": "1/s",
 }
+#: a format 1.3 (pid) file's units: the integral gain's too
+UNITS_PID = {**UNITS, "ki": "rad/(m*s)"}
 _TOP_KEYS = {"format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
              "operating_point", "difference_equations", "servo", "safety", "rig_units", "provenance", "validation",
              "stability_recheck", "checksum"}
@@ -57,8 +62,10 @@ _RECORD = "record"
 _TREE: dict = {
     "format": None, "format_version": None, "sample_time_s": None, "difference_equations": None,
     "rig": {"name": None, "parameter_file_sha256": None, "parameter_values_sha256": None, "ball_order": None},
-    "units": {k: None for k in UNITS},
-    "balls": [{"name": None, "kp_rad_per_m": None, "kd_rad_s_per_m": None, "setpoint_gap_m": None}],
+    "units": {k: None for k in UNITS_PID},
+    "balls": [{"name": None, "kp_rad_per_m": None, "kd_rad_s_per_m": None, "ki_rad_per_m_s": None,
+               "setpoint_gap_m": None}],
+    "integral": {"structure": None, "combination": None, "initial_state": None, "anti_windup": None},
     "derivative_filter": {"time_constant_s": None, "discretisation": None},
     "reference_filter": {"time_constant_s": None, "discretisation": None},
     "operating_point": {"theta0_rad": None, "theta0_deg": None, "equilibrium_gaps_m": None, "setpoint": None},
@@ -67,7 +74,8 @@ _TREE: dict = {
     "safety": {"angle_range_rad": None, "max_rate_rad_s": None, "gap_window_m": None, "sensor_range_m": None,
                "trip_saturated_samples": None, "trip_rule": None},
     "rig_units": {"sensor_V_per_m": None, "angle_command": None, "angle_command_per_rad": None,
-                  "gains": [{"name": None, "kp": None, "kd": None}], "gain_units": {"kp": None, "kd": None},
+                  "gains": [{"name": None, "kp": None, "kd": None, "ki": None}],
+                  "gain_units": {"kp": None, "kd": None, "ki": None},
                   "note": None},
     "provenance": {"tool": None, "tool_version": None, "git_commit": None, "libraries": _RECORD, "timestamp": None,
                    "objective_and_constraints": _RECORD},
@@ -89,6 +97,21 @@ DIFFERENCE_EQUATIONS = (
     "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k])",
     "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
 )
+#: the pid structure's (format 1.3): the integrator Q and its anti-windup
+DIFFERENCE_EQUATIONS_PID = (
+    *DIFFERENCE_EQUATIONS[:3],
+    "Q[k] = Q[k-1] + T*sum_j ki_j*(z_j[k] - rho_j[k])   (Q[-1] = 0; not updated when theta0 + u[k] computed with "
+    "the update would lie at or beyond an angle limit and the update drives it further: anti-windup)",
+    "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k]) - Q[k]",
+    DIFFERENCE_EQUATIONS[4],
+)
+ANTI_WINDUP = ("conditional integration: a sample whose raw command theta0 + u[k] (with the new Q) lies at or beyond "
+               "an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further that way")
+
+
+def difference_equations(version) -> tuple[str, ...]:
+    """The law's text the exporter writes for ``version`` (1.3: the pid structure's)."""
+    return DIFFERENCE_EQUATIONS_PID if version == 1.3 else DIFFERENCE_EQUATIONS
 
 
 def _unknown_keys(x, tree, path: str, out: list[str]) -> None:
@@ -178,12 +201,20 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
     cfg = controller_config(rig, gains)
     basis = closed_loop_basis(linearise(operating_point(rig)), model)
     sv = rig.servo
+    ki = cfg.integral_gains_rad_per_m_s
+    balls = [{"name": n, "kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d), "setpoint_gap_m": float(g)}
+             for n, p, d, g in zip(rig.ball_names, gains.kp, gains.kd, cfg.setpoint_gaps_m)]
+    integral = None
+    if ki is not None:
+        balls = [{**b, "ki_rad_per_m_s": float(k)} for b, k in zip(balls, ki)]
+        integral = {"structure": "pid", "combination": "Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that "
+                    "combination of the ball errors is zero", "initial_state": 0.0, "anti_windup": ANTI_WINDUP}
     return _clean({
         "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "parameter_values_sha256": rig.values_sha256,
                 "ball_order": list(rig.ball_names)},
         "sample_time_s": cfg.sample_time_s,
-        "balls": [{"name": n, "kp_rad_per_m": float(p), "kd_rad_s_per_m": float(d), "setpoint_gap_m": float(g)}
-                  for n, p, d, g in zip(rig.ball_names, gains.kp, gains.kd, cfg.setpoint_gaps_m)],
+        "balls": balls,
+        **({} if integral is None else {"integral": integral}),
         "derivative_filter": {"time_constant_s": cfg.derivative_filter_s, "discretisation": DISCRETISATION},
         "reference_filter": {"time_constant_s": cfg.reference_filter_s, "discretisation": REFERENCE_DISCRETISATION},
         "operating_point": {"theta0_rad": cfg.theta0_rad, "theta0_deg": math.degrees(cfg.theta0_rad),
@@ -292,10 +323,11 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     if failed and not allow_failed_validation:
         raise ExportRefused("the file's own validation fails: " + "; ".join(_failed_text(c) for c in failed)
                             + ": nothing written (--allow-failed-validation writes it, marked forced)")
+    version = PD_VERSION if cfg.integral_gains_rad_per_m_s is None else VERSION
     content = {
-        "format": FORMAT, "format_version": VERSION,
-        "units": dict(UNITS),
-        "difference_equations": list(DIFFERENCE_EQUATIONS),
+        "format": FORMAT, "format_version": version,
+        "units": dict(UNITS if version == PD_VERSION else UNITS_PID),
+        "difference_equations": list(difference_equations(version)),
         "provenance": {**provenance(), "timestamp": timestamp,
                        "objective_and_constraints": spec or {"note": "gains given by the user"}},
         "validation": {
@@ -311,10 +343,10 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         },
     }
     content.update(_determined(rig, gains))
-    order = ["format", "format_version", "rig", "units", "sample_time_s", "balls", "derivative_filter",
+    order = ["format", "format_version", "rig", "units", "sample_time_s", "balls", "integral", "derivative_filter",
              "reference_filter", "operating_point", "difference_equations", "servo", "safety", "rig_units",
              "provenance", "validation", "stability_recheck"]
-    content = _clean({k: content[k] for k in order})
+    content = _clean({k: content[k] for k in order if k in content})
     content["checksum"] = {"algorithm": "sha256", "over": "canonical JSON of every other key (sorted keys, no "
                            "spaces)", "value": canonical_checksum(content)}
     return content
@@ -341,17 +373,20 @@ def _margins_summary(lin, gains, model: str) -> dict:
 
 
 def _rig_units(rig, gains) -> dict | None:
+    from .model.closed_loop import integral_gains
     ru = rig.rig_units
     if ru is None:
         return None
+    ki = integral_gains(rig)
     per_rad = {"rad": 1.0, "deg": 180.0 / math.pi, "counts": ru.counts_per_rad}[ru.angle_command]
     unit = {"rad": "rad", "deg": "deg", "counts": "counts"}[ru.angle_command]
     return {"sensor_V_per_m": ru.sensor_V_per_m, "angle_command": ru.angle_command,
             "angle_command_per_rad": per_rad,
             "gains": [{"name": n, "kp": float(p) * per_rad / ru.sensor_V_per_m,
-                       "kd": float(d) * per_rad / ru.sensor_V_per_m} for n, p, d in
-                      zip(rig.ball_names, gains.kp, gains.kd)],
-            "gain_units": {"kp": f"{unit}/V", "kd": f"{unit}*s/V"},
+                       "kd": float(d) * per_rad / ru.sensor_V_per_m,
+                       **({} if ki is None else {"ki": float(ki[j]) * per_rad / ru.sensor_V_per_m})}
+                      for j, (n, p, d) in enumerate(zip(rig.ball_names, gains.kp, gains.kd))],
+            "gain_units": {"kp": f"{unit}/V", "kd": f"{unit}*s/V", **({} if ki is None else {"ki": f"{unit}/(V*s)"})},
             "note": "command = angle_command_per_rad * theta; sensor volts = sensor_V_per_m * gap"}
 
 
@@ -359,7 +394,8 @@ def write_export(content: dict, path: str | Path, force: bool = False, inputs=()
     """Write atomically under the one overwrite rule of :mod:`tuner.fileio` (``force``, never an input)."""
     from .fileio import atomic_write_text
 
-    text = f"# tuner-controller v{VERSION}: generated by tuner; do not edit (the checksum covers every value)\n" + \
+    text = f"# tuner-controller v{content.get('format_version', VERSION)}: generated by tuner; do not edit (the " \
+        "checksum covers every value)\n" + \
         yaml.safe_dump(content, sort_keys=False, default_flow_style=False, width=1000, allow_unicode=True)
     return atomic_write_text(path, text, force=force, inputs=inputs, option=option)
 
@@ -392,7 +428,7 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     fv = content.get("format_version")
     if isinstance(fv, bool) or fv not in READS:
         reasons.append(f"format_version is {fv!r}, this reader reads {', '.join(map(str, READS))}")
-    keys = _TOP_KEYS | ({"reference_filter"} if fv == 1.2 else set())
+    keys = _TOP_KEYS | ({"reference_filter"} if fv in (1.2, 1.3) else set()) | ({"integral"} if fv == 1.3 else set())
     missing = sorted(keys - set(content))
     unknown = sorted(set(content) - keys)
     if missing:
@@ -405,15 +441,23 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
         reasons.append("unknown keys (the reader runs nothing of them, so the exporter did not write this file): "
                        + ", ".join(deep))
     de = content.get("difference_equations")
-    if fv == 1.2 and de != list(DIFFERENCE_EQUATIONS):
-        i = next((i for i, (a, b) in enumerate(zip(de, DIFFERENCE_EQUATIONS)) if a != b), None) \
+    if fv in (1.2, 1.3) and de != list(difference_equations(fv)):
+        i = next((i for i, (a, b) in enumerate(zip(de, difference_equations(fv))) if a != b), None) \
             if isinstance(de, list) else None
         where = f"difference_equations[{i}]" if i is not None else "difference_equations"
-        reasons.append(f"{where} is not the text the exporter writes for format 1.2 (the law it documents is the one "
+        reasons.append(f"{where} is not the text the exporter writes for format {fv} (the law it documents is the one "
                        f"the reader runs)")
+    balls_ = content.get("balls")
+    if fv == 1.3 and isinstance(balls_, list) and not all(isinstance(b, dict) and "ki_rad_per_m_s" in b
+                                                         for b in balls_):
+        reasons.append("balls: every ball of a format 1.3 (pid) file needs ki_rad_per_m_s")
+    elif fv != 1.3 and isinstance(balls_, list) and any(isinstance(b, dict) and "ki_rad_per_m_s" in b
+                                                        for b in balls_):
+        reasons.append(f"balls: ki_rad_per_m_s needs format_version 1.3 (a {fv} reader would run the law without "
+                       "its integrator)")
     if fv != 1:                      # a 1.0 file records no checks (its validation is the older summary)
         reasons += _validation_consistency(content.get("validation"))
-    if content.get("units") != UNITS:
+    if content.get("units") != (UNITS_PID if fv == 1.3 else UNITS):
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
     sf = content.get("safety")
@@ -488,7 +532,9 @@ def _config(content: dict) -> ControllerConfig:
     sf = content["safety"]
     gw, sr = sf["gap_window_m"], sf["sensor_range_m"]
     n_sat = sf.get("trip_saturated_samples", TRIP_SATURATED_SAMPLES)   # 1.0 files: the 50 of their trip_rule
+    ki = tuple(float(x["ki_rad_per_m_s"]) for x in b) if content.get("format_version") == 1.3 else None
     return ControllerConfig(
+        integral_gains_rad_per_m_s=ki,
         sample_time_s=float(content["sample_time_s"]),
         kp_rad_per_m=tuple(float(x["kp_rad_per_m"]) for x in b),
         kd_rad_s_per_m=tuple(float(x["kd_rad_s_per_m"]) for x in b),
@@ -722,6 +768,11 @@ def check_against_rig(content: dict, rig) -> list[str]:
     del want["rig"]["parameter_values_sha256"]                        # reported below
     if "reference_filter" not in content and want["reference_filter"]["time_constant_s"] == 0:
         del want["reference_filter"]          # a file from before 1.2 runs no prefilter: right for a rig without one
+    if ("integral" in content) != ("integral" in want):
+        reasons.append("integral: the file runs the pid structure, but neither the parameter file nor the file's "
+                       "provenance (objective_and_constraints.integral_gains_rad_per_m_s) gives its integral gains"
+                       if "integral" in content else "integral is missing: the parameter file runs the pid structure "
+                       "(controller.structure), the file the pd law")
     recheck = want.pop("stability_recheck")
     for key, w in want.items():
         _compare(content.get(key), w, key, reasons)
@@ -771,6 +822,14 @@ def _with_file_filter(rig, content):
             continue
         if math.isfinite(tau) and tau >= 0 and tau == declared:
             rig = rig.with_derivative_filter(tau) if section == "derivative_filter" else rig.with_reference_filter(tau)
+    try:                 # the pid structure's integral gains, a design variable recorded the same way
+        ki = [float(b["ki_rad_per_m_s"]) for b in content["balls"]]
+        declared_ki = [float(x) for x in
+                       content["provenance"]["objective_and_constraints"]["integral_gains_rad_per_m_s"]]
+    except (KeyError, TypeError, ValueError):
+        return rig
+    if ki == declared_ki and all(math.isfinite(x) for x in ki) and any(ki) and len(ki) == rig.n_balls:
+        rig = rig.with_integral_gains(ki)
     return rig
 
 

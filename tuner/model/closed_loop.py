@@ -16,6 +16,14 @@ delay T_d, the loop 1 + Σ_j C_j(s) G_a(s) b_j / D_j(s) = 0 becomes::
 which is affine in the gains: p = p0 + Σ_k K_k q_k. Every batch computation
 below uses that structure (one matrix product per batch).
 
+The ``pid`` structure (the rig's ``controller.integral_gains_rad_per_m_s`` ki_j, fixed: a design variable like
+τ, not a row of the basis) adds ki_j/s to every ball's controller; multiplied through by s::
+
+    p(s) = s d_a (τs + 1)(1 + sT_d/2) D(s)
+           + n_a (1 − sT_d/2) Σ_j b_j [s kp_j (τs + 1) + kd_j s² + ki_j (τs + 1)] M_j(s)
+
+still affine in kp, kd, with the ki terms in p0 (one degree more).
+
 Exports: :data:`MODELS`, :class:`Gains`, :func:`parse_gains`, :func:`check_gain_magnitude`,
 :func:`default_model`, :class:`ClosedLoopBasis`, :func:`closed_loop_basis`, :func:`closed_loop_matrix`,
 :class:`GainBox` and :func:`gain_box` (the default search box of the gains).
@@ -31,12 +39,12 @@ import numpy as np
 
 from .. import limits
 from ..errors import GainsError, TunerInputError
-from .plant import LinearModel, servo_realisation
+from .plant import LinearModel, integral_gains, servo_realisation
 from .rig import ControllerSpec
 
 __all__ = [
     "MODELS", "Gains", "parse_gains", "check_gain_magnitude", "default_model", "ClosedLoopBasis",
-    "closed_loop_basis", "closed_loop_matrix", "GainBox", "gain_box",
+    "closed_loop_basis", "closed_loop_matrix", "GainBox", "gain_box", "integral_gains",
 ]
 
 MODELS = ("ideal", "servo", "full", "discrete")
@@ -214,6 +222,12 @@ def closed_loop_basis(lin: LinearModel, model: str = "ideal") -> ClosedLoopBasis
         lead, lag = np.array([-td / 2, 1.0]), np.array([td / 2, 1.0])
     p0 = np.polymul(np.polymul(np.polymul(d_a, filt), lag), D)
     common = np.polymul(n_a, lead)
+    ki = integral_gains(lin)
+    if ki is not None:                   # the pid structure: everything times s, the ki terms join p0
+        p0 = np.polymul(p0, [1.0, 0.0])
+        for j in range(lin.n_balls):
+            p0 = np.polyadd(p0, ki[j] * lin.b[j] * np.polymul(np.polymul(common, filt), Ms[j]))
+        common = np.polymul(common, [1.0, 0.0])
     rows = []
     for j in range(lin.n_balls):
         rows.append(lin.b[j] * np.polymul(np.polymul(common, filt), Ms[j]))
@@ -228,7 +242,8 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
     """State matrix of the closed loop, assembled block by block (independent of the polynomial).
 
     States: balls [z_j, ż_j]; servo (θ, ξ) (see :meth:`LinearModel.statespace`);
-    for ``full``: the Padé delay state, then the derivative-filter state.
+    for ``full``: the Padé delay state, then the derivative-filter state; for the ``pid`` structure, last,
+    the integrator q̇ = Σ ki_j z_j (the command has −q).
     """
     _check_model(lin, model)
     if model == "discrete":
@@ -242,10 +257,13 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
     has_delay = model == "full"
     tau = _controller(lin).derivative_filter_s if model == "full" else 0.0
     has_filter = tau > 0
-    n = 2 * N + 2 * has_servo + has_delay + has_filter
+    ki = integral_gains(lin)
+    has_int = ki is not None
+    n = 2 * N + 2 * has_servo + has_delay + has_filter + has_int
     i_s = 2 * N
     i_d = i_s + 2 * has_servo
     i_f = i_d + has_delay
+    i_i = i_f + has_filter
     # w = −Σ kp z − Σ kd ż_est as a row over the state
     W = np.zeros(n)
     # The filter s/(τs + 1) is the same for every ball and linear, so one state f filtering
@@ -258,6 +276,8 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
             W[2 * j + 1] -= kd[j]
     if has_filter:
         W[i_f] += 1.0 / tau
+    if has_int:
+        W[i_i] -= 1.0
     # v = delayed w
     if has_delay:
         td = _delay_s(lin)
@@ -281,6 +301,9 @@ def closed_loop_matrix(lin: LinearModel, gains: Gains, model: str = "ideal") -> 
         for j in range(N):
             Acl[i_f, 2 * j] += kd[j] / tau
         Acl[i_f, i_f] -= 1.0 / tau
+    if has_int:
+        for j in range(N):
+            Acl[i_i, 2 * j] += ki[j]  # type: ignore[index]  # has_int: ki is not None
     return Acl
 
 

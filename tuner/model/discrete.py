@@ -23,9 +23,17 @@ q[k+1] = a q[k] − b(1 − a) s[k]. The closed loop has the states [x (2N+2), q
 n = 2N + 3 + D (:func:`closed_loop_matrix`). The first-sample rule (z[−1] = z[0]) and the initial
 pending command θ0 set the initial state only: they do not move the poles.
 
+The ``pid`` structure adds the integrator state P[k] = Q[k−1] (:mod:`tuner.rigside.controller`): Q[k] =
+P[k] + T Σ ki_j z_j[k] and u[k] gains −Q[k]; its integral gains ki_j are fixed (a design variable like τ), so
+they enter Φ0 and p0, not the gain rows. Order n = 2N + 3 + D + 1.
+
 **Characteristic polynomial.** With d(z) = det(zI − A_d), n_j(z) = C_j adj(zI − A_d) B_d::
 
     p(z) = z^D (z − a) d(z) + Σ_j [kp_j (z − a) + kd_j b (z − 1)] n_j(z)
+
+and for the ``pid`` structure, with its controller term T ki_j z/(z − 1), everything times (z − 1)::
+
+    p(z) = z^D (z − 1)(z − a) d(z) + Σ_j [kp_j (z − a)(z − 1) + kd_j b (z − 1)² + ki_j T z (z − a)] n_j(z)
 
 affine in the gains. At T = 0.1 ms every root lies within 0.1 of z = 1 and the coefficients of p(z)
 are too ill-conditioned to carry them. The basis is therefore written in the bilinear (Tustin)
@@ -50,7 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import TunerInputError
-from .plant import LinearModel, servo_realisation
+from .plant import LinearModel, integral_gains, servo_realisation
 from .poles import min_damping as _min_damping_s
 
 __all__ = ["MODEL", "DiscreteBasis", "check_discrete", "sampled_plant", "discrete_basis", "closed_loop_matrix",
@@ -188,25 +196,41 @@ def discrete_basis(lin: LinearModel, *, decay_rate: float = 0.0, sample_time_s: 
     tail = one_minus
     for _ in range(D):
         tail = np.polymul(tail, one_minus)                # (1 − hw)^(D+1)
+    ki = integral_gains(lin)
+    ctl_ki = None
+    if ki is not None:                                    # the pid structure: everything times (z' − 1/r)
+        ctl_i = _lin(h, 1.0, 1.0 / r)
+        first = np.polymul(first, ctl_i)
+        ctl_ki = T * np.polymul(one_plus, ctl_kp)         # (1 − hw)² T z'(z' − a/r)
+        ctl_kp, ctl_kd = np.polymul(ctl_kp, ctl_i), np.polymul(ctl_kd, ctl_i)
     n1 = len(first)
+
+    def row(ctl, nj):
+        q = np.polymul(ctl, nj)
+        return np.concatenate([np.zeros(n1 - len(q)), q])[-n1:]
+
     rows = []
+    p0 = first.copy()
     for j in range(lin.n_balls):
         nj = np.polymul(tail, nums[j])
         for ctl in (ctl_kp, ctl_kd):
-            q = np.polymul(ctl, nj)
-            rows.append(np.concatenate([np.zeros(n1 - len(q)), q])[-n1:])
+            rows.append(row(ctl, nj))
+        if ki is not None:
+            p0 = p0 + ki[j] * row(ctl_ki, nj)
     Q = np.array(rows)
     lead = first[0]
-    return DiscreteBasis(model=MODEL, p0=first / lead, Q=Q / lead, sample_time_s=T, decay_rate=float(decay_rate))
+    return DiscreteBasis(model=MODEL, p0=p0 / lead, Q=Q / lead, sample_time_s=T, decay_rate=float(decay_rate))
 
 
 def _loop_blocks(lin: LinearModel, T: float, tau: float, D: int):
-    """Open-loop pieces: the state w = [x, q, pending], its update without the command, and how the gains act."""
+    """Open-loop pieces: the state w = [x, q, pending (D), P (pid)], its update without the command, and how the
+    gains act."""
     Ad, Bd, Cz = sampled_plant(lin, T)
     m = Ad.shape[0]
     N = lin.n_balls
     a, b = tau / (tau + T), 1.0 / (tau + T)
-    n = m + 1 + D
+    ki = integral_gains(lin)
+    n = m + 1 + D + (ki is not None)
     iq = m
     Phi0 = np.zeros((n, n))
     Phi0[:m, :m] = Ad
@@ -226,6 +250,13 @@ def _loop_blocks(lin: LinearModel, T: float, tau: float, D: int):
         Rrows[2 * j + 1, :m] = b * Cz[j]
         Qrows[2 * j + 1, :m] = -b * (1 - a) * Cz[j]
     Phi0[:, iq] -= col_u          # the −q in u
+    if ki is not None:            # u gets −Q[k] = −P[k] − T Σ ki_j z_j[k]; P[k+1] = Q[k]
+        ip = n - 1
+        krow = T * (ki @ Cz)
+        Phi0[:, ip] -= col_u
+        Phi0[:, :m] -= col_u[:, None] * krow[None, :]
+        Phi0[ip, ip] += 1.0
+        Phi0[ip, :m] += krow
     return Phi0, col_u, Rrows, Qrows, iq
 
 
@@ -289,4 +320,14 @@ def loop_statespace(lin: LinearModel, gains):
     B = col_u[:, None]
     Cl = (K @ R)[None, :].copy()
     Cl[0, iq] += 1.0                          # L's output: gain_row·w + q = −u_controller
+    ki = integral_gains(lin)
+    if ki is not None:                        # the integrator's part of the command, likewise
+        ip = Phi0.shape[0] - 1
+        m = ip - 1 - D
+        _, _, Cz = sampled_plant(lin, T)
+        krow = T * (ki @ Cz)
+        A[:, ip] += col_u
+        A[:, :m] += col_u[:, None] * krow[None, :]
+        Cl[0, ip] += 1.0
+        Cl[0, :m] += krow
     return control.ss(A, B, Cl, np.zeros((1, 1)), dt=T)

@@ -10,6 +10,10 @@ Format (``docs/gains-file.md``)::
     derivative_filter_s: 0.00345   # version 2, optional: τ of s/(τs + 1); absent: the parameter file's
     reference_filter_s: 0.02       # version 2, optional: τ_r of the reference prefilter; absent: the file's
 
+Version 3 (``tuner-gains/3``) is a design of the ``pid`` structure: as version 2, and every ball's entry has
+``ki_rad_per_m_s`` too (its integral gain, rad/(m·s); the file then runs the pid structure whatever the
+parameter file's ``controller.structure``).
+
 :func:`load_design` reads either version into a :class:`~tuner.model.design.Design` (a version-1 file,
 or an absent key: the parameter file's own time constant); :func:`load_gains` returns its gains only.
 :func:`dump_design` writes version 2 (``tune --out``), :func:`dump_gains` version 1.
@@ -28,15 +32,18 @@ from .closed_loop import Gains
 from .design import TIME_CONSTANT_KEYS, Design, check_time_constant
 from .rig import Rig, read_yaml
 
-__all__ = ["GAINS_FORMAT", "DESIGN_FORMAT", "FORMATS", "load_gains", "load_design", "gains_from_mapping",
+__all__ = ["GAINS_FORMAT", "DESIGN_FORMAT", "PID_FORMAT", "FORMATS", "load_gains", "load_design", "gains_from_mapping",
            "design_from_mapping", "dump_gains", "dump_design"]
 
 GAINS_FORMAT = "tuner-gains/1"
 DESIGN_FORMAT = "tuner-gains/2"
+PID_FORMAT = "tuner-gains/3"
 #: the versions this reader reads
-FORMATS = (GAINS_FORMAT, DESIGN_FORMAT)
+FORMATS = (GAINS_FORMAT, DESIGN_FORMAT, PID_FORMAT)
 _KEYS = ("kp_rad_per_m", "kd_rad_s_per_m")
-_TOP = {GAINS_FORMAT: ("format", "rig", "gains"), DESIGN_FORMAT: ("format", "rig", "gains", *TIME_CONSTANT_KEYS)}
+_PID_KEYS = (*_KEYS, "ki_rad_per_m_s")
+_TOP = {GAINS_FORMAT: ("format", "rig", "gains"), DESIGN_FORMAT: ("format", "rig", "gains", *TIME_CONSTANT_KEYS),
+        PID_FORMAT: ("format", "rig", "gains", *TIME_CONSTANT_KEYS)}
 
 
 def gains_from_mapping(data: Any, rig: Rig, source: str = "api") -> Gains:
@@ -73,22 +80,29 @@ def design_from_mapping(data: Any, rig: Rig, source: str = "api") -> Design:
         if name not in rig.ball_names:
             raise GainsError(source, f"gains.{name}", f"must be a ball of rig {rig.name} "
                              f"({', '.join(rig.ball_names)})", show_value=False)
-    kp, kd = [], []
+    kp, kd, ki = [], [], []
+    keys = _PID_KEYS if fmt == PID_FORMAT else _KEYS
     for name in rig.ball_names:
         if name not in g:
             raise GainsError(source, f"gains.{name}", "is required (one entry per ball)", show_value=False)
         e = g[name]
-        if not isinstance(e, dict) or set(e) != set(_KEYS):
-            raise GainsError(source, f"gains.{name}", f"must have exactly the keys {', '.join(_KEYS)}", e)
+        if not isinstance(e, dict) or set(e) != set(keys):
+            extra = " (ki_rad_per_m_s needs format tuner-gains/3)" if isinstance(e, dict) and \
+                "ki_rad_per_m_s" in e and fmt != PID_FORMAT else ""
+            raise GainsError(source, f"gains.{name}", f"must have exactly the keys {', '.join(keys)}{extra}", e)
         vals = []
-        for k in _KEYS:
+        for k in keys:
             v = e[k]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
                 raise GainsError(source, f"gains.{name}.{k}", "must be a finite number", v)
             vals.append(float(v))
         kp.append(vals[0])
         kd.append(vals[1])
-    taus = {k: check_time_constant(data[k], k, source) for k in TIME_CONSTANT_KEYS if k in data}
+        ki += vals[2:]
+    taus: dict[str, Any] = {k: check_time_constant(data[k], k, source) for k in TIME_CONSTANT_KEYS if k in data}
+    if ki:
+        from .design import check_integral_gains
+        taus["integral_gains_rad_per_m_s"] = check_integral_gains(ki, rig.n_balls, source)
     design = Design(Gains(kp=tuple(kp), kd=tuple(kd)), **taus)
     design.check_rig(rig, source)
     return design
@@ -143,8 +157,13 @@ def dump_design(design: Design, rig: Rig) -> str:
     one as ``rig``'s own value; a rig without a controller section has none to write). ``tune --out`` writes it."""
     d = design.resolved(rig)
     data: dict = {"format": DESIGN_FORMAT, "rig": rig.name, "gains": _gains_entries(d.gains, rig)}
+    if d.integral_gains_rad_per_m_s is not None:          # the pid structure: version 3
+        data["format"] = PID_FORMAT
+        for n, k in zip(rig.ball_names, d.integral_gains_rad_per_m_s):
+            data["gains"][n]["ki_rad_per_m_s"] = float(k)
     for key in TIME_CONSTANT_KEYS:
         if getattr(d, key) is not None:
             data[key] = float(getattr(d, key))
-    return _dump(data, "# tuner design file (docs/gains-file.md); kp in rad/m, kd in rad*s/m, derivative filter "
-                       "and reference prefilter time constants in s\n")
+    return _dump(data, "# tuner design file (docs/gains-file.md); kp in rad/m, kd in rad*s/m, "
+                 + ("ki in rad/(m*s), " if d.integral_gains_rad_per_m_s is not None else "")
+                 + "derivative filter and reference prefilter time constants in s\n")

@@ -242,6 +242,22 @@ class LinearModel:
         return ((a43 - a21) ** 2 + (a21 * a44 + a22 * a43) * (a44 - a22)) * b1 ** 2 * b2 ** 2
 
 
+def integral_gains(lin_or_rig) -> np.ndarray | None:
+    """The integral gains ki_j [rad/(m·s)] of the rig's ``pid`` structure (None: the PD law).
+
+    A file that asks for ``structure: pid`` without integral gains has nothing to analyse yet: refused
+    (:class:`TunerInputError`, exit 2), with how to get them.
+    """
+    rig = getattr(lin_or_rig, "rig", lin_or_rig)
+    c = rig.controller
+    if c is None or c.structure != "pid":
+        return None
+    if c.integral_gains_rad_per_m_s is None:
+        raise TunerInputError(rig.source, "controller.integral_gains_rad_per_m_s", "is required for structure pid "
+                              "(give them, or let tuner tune --objective survive choose them)", show_value=False)
+    return np.asarray(c.integral_gains_rad_per_m_s, float)
+
+
 def servo_realisation(rig: Rig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A_s, B_s, C_s) of the servo loop from Δθ_ref to Δθ (see :meth:`LinearModel.statespace`)."""
     sv = rig.servo

@@ -78,12 +78,21 @@ class Sensor:
 @dataclass(frozen=True)
 class ControllerSpec:
     """Digital controller: sample time [s], derivative filter time constant [s], delay [samples],
-    reference prefilter time constant [s] (0: none)."""
+    reference prefilter time constant [s] (0: none), structure (``pd``, or ``pid``: one integrator on
+    Σ_j ki_j (z_j − r_j), :mod:`tuner.rigside.controller`) and the ``pid`` structure's integral gains
+    ki_j [rad/(m·s)] (None: not given; the PD law runs until a design sets them)."""
 
     sample_time_s: float
     derivative_filter_s: float
     computation_delay_samples: int = 1
     reference_filter_s: float = 0.0
+    structure: str = "pd"
+    integral_gains_rad_per_m_s: tuple[float, ...] | None = None
+
+    @property
+    def integral(self) -> tuple[float, ...] | None:
+        """The integral gains the loop runs: the ``pid`` structure's when given, else None (the PD law)."""
+        return self.integral_gains_rad_per_m_s if self.structure == "pid" else None
 
 
 @dataclass(frozen=True)
@@ -209,6 +218,26 @@ class Rig:
             return self
         return dataclasses.replace(self, controller=dataclasses.replace(self.controller,
                                                                         derivative_filter_s=float(tau_s)))
+
+    def with_integral_gains(self, ki: Any) -> Rig:
+        """A copy whose controller runs the ``pid`` structure with the integral gains ``ki`` [rad/(m·s)], one per
+        ball (None: this rig). The integral gains are design variables, as τ is (:meth:`with_derivative_filter`)."""
+        if ki is None or self.controller is None:
+            return self
+        k = tuple(float(x) for x in ki)
+        if self.controller.structure == "pid" and k == self.controller.integral_gains_rad_per_m_s:
+            return self
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller, structure="pid",
+                                                                        integral_gains_rad_per_m_s=k))
+
+    def with_structure(self, structure: str | None) -> Rig:
+        """A copy whose controller has the structure ``structure`` (``pd``/``pid``; None: this rig); ``pd`` drops the
+        integral gains."""
+        if structure is None or self.controller is None or structure == self.controller.structure:
+            return self
+        ki = self.controller.integral_gains_rad_per_m_s if structure == "pid" else None
+        return dataclasses.replace(self, controller=dataclasses.replace(self.controller, structure=structure,
+                                                                        integral_gains_rad_per_m_s=ki))
 
     def with_uncertainty(self, scale: float = 1.0, **rel: float) -> Rig:
         """A copy whose uncertainty box is this one's scaled by ``scale``, then with the relative half-widths
@@ -530,7 +559,9 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
         c = sec["controller"]
         controller = ControllerSpec(sample_time_s=c["sample_time_s"], derivative_filter_s=c["derivative_filter_s"],
                                     computation_delay_samples=c["computation_delay_samples"],
-                                    reference_filter_s=c["reference_filter_s"])
+                                    reference_filter_s=c["reference_filter_s"], structure=c["structure"],
+                                    integral_gains_rad_per_m_s=_integral_gains(
+                                        source, c["integral_gains_rad_per_m_s"], len(balls), c["structure"]))
     unc = Uncertainty(**sec["uncertainty"]) if "uncertainty" in sec else Uncertainty()
     if "tuning" in sec:
         sec["tuning"]["disturbances"] = _disturbances(source, sec["tuning"]["disturbances"],
@@ -572,6 +603,31 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                                      f"is {d:.6g} m", show_value=False)
     _check_equilibrium_box(rig, gaps)
     return rig
+
+
+def _integral_gains(source: str, v: Any, n_balls: int, structure: str) -> tuple[float, ...] | None:
+    """The controller's ``integral_gains_rad_per_m_s``: one finite number per ball, not all zero; only with
+    ``structure: pid``."""
+    from .. import limits
+    key = "controller.integral_gains_rad_per_m_s"
+    if v is None:
+        return None
+    if structure != "pid":
+        raise ParameterError(source, key, "goes with controller.structure: pid (the pd structure has no integrator)",
+                             v)
+    if len(v) != n_balls:
+        raise ParameterError(source, key, f"must have one integral gain per ball ({n_balls}), in ball order", v)
+    out = []
+    for i, x in enumerate(v):
+        ok = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) \
+            and abs(x) <= limits.MAX_GAIN
+        if not ok:
+            raise ParameterError(source, f"{key}[{i}]", f"must be a finite number of rad/(m*s), at most "
+                                 f"{limits.MAX_GAIN:g} in magnitude", x)
+        out.append(float(x))
+    if not any(out):
+        raise ParameterError(source, key, "must not be all zero (that is the pd structure)", v)
+    return tuple(out)
 
 
 def _check_name(source: str, key: str, name: str, ball: bool = False) -> None:

@@ -226,7 +226,8 @@ SENSOR = Section("sensor", "Displacement sensor measuring each ball's air gap.",
     N("resolution_m", "m", "Resolution (quantisation step).", required=True, low=0, low_open=True),
 ))
 
-CONTROLLER = Section("controller", "The digital PD controller Δθ = −Σ (kp_j z_j + kd_j ż_j).", (
+CONTROLLER = Section("controller", "The digital controller Δθ = −Σ (kp_j z_j + kd_j ż_j) (− Q: the pid structure's "
+                     "integrator).", (
     N("sample_time_s", "s", "Sample time T (at most 0.1 s: a levitation loop samples in milliseconds).",
       required=True, low=0, low_open=True, high=0.1),
     N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1).",
@@ -236,6 +237,12 @@ CONTROLLER = Section("controller", "The digital PD controller Δθ = −Σ (kp_j
     N("reference_filter_s", "s", "Time constant τ_r of the reference prefilter 1/(τ_r s + 1) (backward Euler), "
       "outside the loop: it smooths a reference step so that the P term does not kick the servo; 0: none.",
       default=0.0, low=0, high=10),
+    Field("structure", "choice", "", "The control law: pd (the paper's) or pid (pd plus one integrator Q on "
+          "Σ_j ki_j (z_j − r_j), subtracted from the command, with anti-windup; one angle can null one combination "
+          "of the gap errors at DC). tune --structure overrides it.", default="pd", choices=("pd", "pid")),
+    Field("integral_gains_rad_per_m_s", "list", "rad/(m*s)", "The pid structure's integral gains ki_j, one per "
+          "ball in ball order (absent: tune --objective survive chooses them; every other command needs them).",
+          default=None, min_items=1),
 ))
 
 UNCERTAINTY = Section("uncertainty", "Relative half-widths: each value lies in nominal·[1 − r, 1 + r].", (

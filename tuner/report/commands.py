@@ -188,7 +188,8 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
     from ..model.rig import load_rig
     from ..tuning import problem_from_rig, tune
 
-    rig = scaled_box(load_rig(args.params), getattr(args, "box_scale", None))
+    rig = with_structure(scaled_box(load_rig(args.params), getattr(args, "box_scale", None)),
+                         getattr(args, "structure", None))
     prob = problem_from_rig(rig, objective=args.objective, min_damping=args.min_damping, min_decay=args.min_decay,
                             max_natural_frequency=args.max_natural_frequency,
                             max_static_sensitivity=args.max_static_sensitivity, model=args.model, at=args.at,
@@ -267,6 +268,9 @@ def build_design_export(rig, design, *, timestamp: str, spec: dict | None = None
         for key in ("derivative_filter_s", "reference_filter_s"):
             if getattr(rig_d.controller, key) != getattr(rig.controller, key):
                 spec[key] = getattr(rig_d.controller, key)
+        ki = rig_d.controller.integral
+        if ki is not None and ki != rig.controller.integral:
+            spec["integral_gains_rad_per_m_s"] = list(ki)
     return build_export(rig_d, design.gains, timestamp=timestamp, spec=spec, **kwargs)
 
 
@@ -370,6 +374,16 @@ def _rest(rig, r) -> dict:
     for k in ("levitated", "rest_trials", "rest_jitter_median_m"):
         m.pop(k)
     return m
+
+
+def with_structure(rig, structure):
+    """``tune --structure``: the rig with that controller structure (None: the file's ``controller.structure``)."""
+    if structure is None:
+        return rig
+    if rig.controller is None:
+        raise TunerInputError("--structure", "structure", f"needs a controller section in {rig.source} (it has none)",
+                              structure)
+    return rig.with_structure(structure)
 
 
 def scaled_box(rig, scale):

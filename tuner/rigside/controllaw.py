@@ -12,7 +12,8 @@ Per sample, every argument of shape (M, N) is per trial and ball, (M,) per trial
 docstring of :mod:`tuner.rigside.controller` for the law and the trip rule). The state arrays are updated
 in place: ``z_prev``, ``v`` (the filtered derivative), ``pending`` (the delayed command),
 ``saturated`` (consecutive saturated samples), ``trip_code`` (0 running, else a ``TRIP_*`` code,
-latched: the first reason is kept) and ``r_f`` (the filtered reference).
+latched: the first reason is kept), ``r_f`` (the filtered reference) and ``q_int`` (the integrator of the
+``pid`` structure, one per trial).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def trip_reason(code: int, trip_saturated_samples) -> str | None:
 
 
 def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, trip_n, delay, first,
-           z_prev, v, pending, saturated, trip_code, tau_r, r_f):
+           z_prev, v, pending, saturated, trip_code, tau_r, r_f, ki, integral, q_int):
     """One sample of the law: measured gaps ``y`` (N, M) [m] → angle command θ_ref (M,) [rad].
 
     Ball-major: ``y``, ``ref`` (reference [m, up-positive]), ``kp``, ``kd`` (gains [rad/m,
@@ -44,10 +45,16 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
     saturated-sample limit (< 0: never); ``delay`` 0 or 1 sample; ``first``: the first sample
     (z[−1] = z[0]). ``tau_r`` [s]: the reference prefilter's time constant (0: none, the reference acts
     directly); ``r_f`` (N, M) its state, r_f[k] = (τ_r r_f[k−1] + T r[k]) / (τ_r + T), r_f[−1] = r[0].
+    ``integral`` (the ``pid`` structure): ``ki`` (N, M) integral gains [rad/(m·s)] and ``q_int`` (M,) the one
+    integrator, Q[k] = Q[k−1] + T Σ_j ki_j (z_j[k] − r_f_j[k]), Q[−1] = 0, subtracted from the command; a sample
+    whose raw command lies at or beyond an angle limit does not integrate when its increment would drive the
+    command further that way (conditional integration, the anti-windup). ``integral`` False: ``ki`` and
+    ``q_int`` are not touched (the PD law, bit for bit).
     """
     N = y.shape[0]
     pe = np.zeros(0)
     pv = np.zeros(0)
+    pi = np.zeros(0)
     out_of_window = np.zeros(0, np.bool_)
     for j in range(N):
         z = d0[j] - y[j]
@@ -64,11 +71,24 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
             pe = (z - r_f[j]) * kp[j]
             pv = vj * kd[j]
             out_of_window = (y[j] < gap_lo) | (y[j] > gap_hi)
+            if integral:
+                pi = (z - r_f[j]) * ki[j]
         else:
             pe = pe + (z - r_f[j]) * kp[j]
             pv = pv + vj * kd[j]
             out_of_window = out_of_window | (y[j] < gap_lo) | (y[j] > gap_hi)
-    raw = theta0 + (-(pe + pv))
+            if integral:
+                pi = pi + (z - r_f[j]) * ki[j]
+    if integral:
+        step = T * pi
+        trial = q_int + step
+        raw = theta0 + (-(pe + pv + trial))
+        # anti-windup: keep Q where the new increment would push a saturated command further out
+        held = ((raw >= cmd_hi) & (step < 0)) | ((raw <= cmd_lo) & (step > 0))
+        q_int[:] = np.where(held, q_int, trial)
+        raw = theta0 + (-(pe + pv + q_int))
+    else:
+        raw = theta0 + (-(pe + pv))
     cmd = np.clip(raw, cmd_lo, cmd_hi)
     # the trip codes latch (the first reason stays); written as arithmetic on the masks, one pass each
     trip_code[:] = trip_code + TRIP_GAP_WINDOW * (out_of_window & (trip_code == TRIP_NONE))

@@ -10,8 +10,15 @@ Per sample k (period T), for each ball j, with the measured gap y_j[k]::
     v_j[k]  = (τ v_j[k−1] + z_j[k] − z_j[k−1]) / (τ + T)    (filtered derivative, backward Euler of s/(τs+1))
     ρ_j[k]  = (τ_r ρ_j[k−1] + T r_j[k]) / (τ_r + T)        (reference prefilter 1/(τ_r s + 1), ρ_j[−1] = r_j[0];
                                                            τ_r = 0: ρ_j = r_j)
-    u[k]    = −Σ_j (kp_j (z_j[k] − ρ_j[k]) + kd_j v_j[k])
+    u[k]    = −Σ_j (kp_j (z_j[k] − ρ_j[k]) + kd_j v_j[k])  − Q[k]
+    Q[k]    = Q[k−1] + T Σ_j ki_j (z_j[k] − ρ_j[k])          (structure ``pid`` only, Q[−1] = 0; ``pd``: Q = 0)
     θ_ref   = clip(θ0 + u[k − D], θ_min, θ_max)            (D = computation delay, 0 or 1 sample)
+
+**Structures.** ``pd`` is the paper's law. ``pid`` adds **one** integrator on the combination Σ_j ki_j (z_j − ρ_j)
+of the ball errors: one angle can null one combination of the gaps at DC, and this one is chosen by the integral
+gains ki_j [rad/(m·s)] (rad of command per metre-second of error). The integrator does not integrate a sample
+whose raw command θ0 + u lies at or beyond an angle limit when its increment would drive the command further
+that way (conditional integration: no wind-up while the servo is saturated).
 
 **Trip rule** (the file's ``safety``): the controller trips when a measured gap leaves
 the trip window (``gap_window_m`` ∩ ``sensor_range_m``), or when the raw command
@@ -62,21 +69,30 @@ class ControllerConfig:
     trip_saturated_samples: int | None = None
     #: time constant τ_r of the reference prefilter 1/(τ_r s + 1) [s] (0: none)
     reference_filter_s: float = 0.0
+    #: the ``pid`` structure's integral gains ki_j [rad/(m·s)], one per ball (None: the PD law)
+    integral_gains_rad_per_m_s: tuple[float, ...] | None = None
 
     @property
     def n_balls(self) -> int:
         return len(self.kp_rad_per_m)
 
+    @property
+    def structure(self) -> str:
+        """``pd`` or ``pid`` (the law in the module docstring)."""
+        return "pd" if self.integral_gains_rad_per_m_s is None else "pid"
+
 
 class RigController:
     """Vectorised over ``trials`` independent controllers (one per Monte Carlo trial).
 
-    ``kp``, ``kd`` (shape (trials, N)) and ``derivative_filter_s`` (shape (trials,)) optionally
+    ``kp``, ``kd``, ``ki`` (shape (trials, N)) and ``derivative_filter_s`` (shape (trials,)) optionally
     give every trial its own gains and filter τ (a survival envelope of many designs in one run);
-    the rest of ``config`` is shared. Without them every trial runs ``config``'s gains.
+    the rest of ``config`` is shared. Without them every trial runs ``config``'s gains. ``ki`` needs the
+    ``pid`` structure in ``config``.
     """
 
-    def __init__(self, config: ControllerConfig, trials: int = 1, *, kp=None, kd=None, derivative_filter_s=None):
+    def __init__(self, config: ControllerConfig, trials: int = 1, *, kp=None, kd=None, derivative_filter_s=None,
+                 ki=None):
         self.config = config
         self.trials = int(trials)
         n = config.n_balls
@@ -87,6 +103,12 @@ class RigController:
         self._kd = np.broadcast_to(kd_, (self.trials, n)).T.copy()
         self._tau = np.broadcast_to(np.asarray(config.derivative_filter_s if derivative_filter_s is None
                                                else derivative_filter_s, float), (self.trials,)).copy()
+        self._integral = config.integral_gains_rad_per_m_s is not None
+        if ki is not None and not self._integral:
+            raise ValueError("per-trial integral gains need the pid structure (config.integral_gains_rad_per_m_s)")
+        ki_ = np.asarray(config.integral_gains_rad_per_m_s if ki is None else ki, float) if self._integral \
+            else np.zeros(n)
+        self._ki = np.broadcast_to(ki_, (self.trials, n)).T.copy()
         self._d0 = np.asarray(config.setpoint_gaps_m, float)
         self.reset()
 
@@ -99,6 +121,7 @@ class RigController:
         self._pending = np.full(self.trials, self.config.theta0_rad)
         self._saturated = np.zeros(self.trials, np.int64)
         self._trip_code = np.zeros(self.trials, np.int64)
+        self._q_int = np.zeros(self.trials)
         self.tripped = np.zeros(self.trials, bool)
         self.trip_reason: list[str | None] = [None] * self.trials
 
@@ -112,7 +135,8 @@ class RigController:
         out = pd_law(y.T, ref.T, self._d0, self._kp, self._kd, self._tau, float(c.sample_time_s), float(c.theta0_rad),
                      float(c.angle_limits_rad[0]), float(c.angle_limits_rad[1]), float(window[0]), float(window[1]),
                      trip_n, int(c.computation_delay_samples), self._first, self._z_prev, self._v, self._pending,
-                     self._saturated, self._trip_code, float(c.reference_filter_s), self._r_f)
+                     self._saturated, self._trip_code, float(c.reference_filter_s), self._r_f, self._ki,
+                     self._integral, self._q_int)
         self._first = False
         self.sync_trips()
         return out

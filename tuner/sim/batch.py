@@ -64,12 +64,13 @@ class BatchResult:
 def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
               plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
               substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
-              design_plant: np.ndarray | None = None) -> BatchResult:
+              design_plant: np.ndarray | None = None, ki: np.ndarray | None = None) -> BatchResult:
     """Simulate ``runs`` = [(design, kind, ball, signed magnitude), …] of the designs (kp, kd (D, N), τ (D,)) on
     every plant of ``plants`` (default: the nominal rig) at ``phases`` quantisation phases, with each design's rest
     trials on each plant first, unless ``jitter`` (D, P, N) gives the rest jitter already measured (a later round
     of a search); one vectorised simulation. ``config``: the shared controller (sample time, delay, setpoints,
-    limits); the gains and τ are per trial.
+    limits); the gains and τ are per trial, and so are the integral gains ``ki`` (D, N) of a ``pid`` ``config``
+    (None: ``config``'s own).
 
     ``design_plant`` (D,): instead, design d runs on the one plant ``design_plant[d]`` of the set (the plant axis
     of the result then has length 1): a search that pairs each design with a plant (the envelope over plants)."""
@@ -110,7 +111,8 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     s = plants.sample
     sample = PlantSample(s.mass_kg[plant_of], s.force_constant_N_m2[plant_of], s.gap_compensation_m[plant_of],
                          s.damping_N_s_per_m[plant_of], s.theta_offset_rad[plant_of])
-    ctl = RigController(config, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of])
+    ctl = RigController(config, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of],
+                        ki=None if ki is None else np.asarray(ki, float)[design_of])
     r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=sample, record=False, controller=ctl,
                  substeps=substeps)
     rest = rest_ok = None

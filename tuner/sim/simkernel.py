@@ -46,7 +46,7 @@ OK, STRUCK, LOST, TRIPPED, DIVERGED = 0, 1, 2, 3, 4
 
 # rows of the packed state, ball-major: per ball and trial (bs, (rows, N, M)), per trial (ts, (rows, M))
 Z, V, REF, NOFF, FEXT, TSUM, TLO, THI, ZPREV, VF, RF = range(11)
-TH, OM, THREF, FAILT, MAXEXC, MAXW, SAT, MAXZ, TAILV, FSPD, FANG, FCMD, TTR, TTR2, TTRLO, TTRHI, PEND = range(17)
+TH, OM, THREF, FAILT, MAXEXC, MAXW, SAT, MAXZ, TAILV, FSPD, FANG, FCMD, TTR, TTR2, TTRLO, TTRHI, PEND, QINT = range(18)
 BALL_ROWS = ((Z, "z"), (V, "v"), (REF, "ref"), (NOFF, "n_off"), (FEXT, "f_ext"), (TSUM, "tail_sum"),
              (TLO, "tail_lo"), (THI, "tail_hi"))
 TRIAL_ROWS = ((TH, "th"), (OM, "om"), (THREF, "th_ref"), (MAXEXC, "max_exc"), (MAXW, "max_w"), (SAT, "sat"),
@@ -261,7 +261,7 @@ def _tail_command(thr, tr, tr2, trlo, trhi):
 
 
 @_jit(parallel=True)
-def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd, tau,
+def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd, tau, ki,
              st_ptr, st_kind, st_ball, st_value, st_trial, bs, ts, alive, fcode, fball, csat, ctrip,
              rec_z, rec_tr, rec_th):
     """Samples i0 … i1−1 of every trial; every array is ball-major (N, M) or per trial (M,)."""
@@ -289,6 +289,7 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
     trip_n = ip[3]
     delay = ip[4]
     record = ip[5]
+    integral = ip[6] != 0
     N = m.shape[0]
     M = m.shape[1]
     hh = 0.5 * h
@@ -358,7 +359,8 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                     al[q] = False
             new_ref = _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo,
                            cmd_hi, gap_lo, gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1],
-                           bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1])
+                           bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1],
+                           ki[:, b0:b1], integral, ts[QINT, b0:b1])
             any_alive = False
             for q in range(nb):
                 if al[q] and ctrip[b0 + q] != 0:
@@ -494,11 +496,12 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     bs[ZPREV] = ctl._z_prev
     bs[VF] = ctl._v
     bs[RF] = ctl._r_f
-    ts = np.empty((17, M))
+    ts = np.empty((18, M))
     for row, name in TRIAL_ROWS:
         ts[row] = s[name]
     ts[FAILT] = fail_t
     ts[PEND] = ctl._pending
+    ts[QINT] = ctl._q_int
     alive = s["alive"].copy()
     fcode = np.zeros(M, np.int64)
     fball = np.zeros(M, np.int64)
@@ -510,7 +513,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
                   f64)
     ip = np.array([substeps, bool(on_error), tail_from,
                    -1 if cfg.trip_saturated_samples is None else cfg.trip_saturated_samples,
-                   cfg.computation_delay_samples, bool(record)], np.int64)
+                   cfg.computation_delay_samples, bool(record), bool(ctl._integral)], np.int64)
     sched = _step_schedule(pending, n_samples, T)
     rec_z = s["rec_z"] if record else np.empty((0, N))
     rec_tr = s["rec_tr"] if record else np.empty(0)
@@ -521,8 +524,8 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     args = (nblocks, fp, ip, np.ascontiguousarray(d0.ravel(), f64), ball_major(m), ball_major(m * g), ball_major(k),
             ball_major(dd + d0), ball_major(c),
             np.ascontiguousarray(np.broadcast_to(np.asarray(off, f64), (M,))), np.ascontiguousarray(ctl._kp, f64),
-            np.ascontiguousarray(ctl._kd, f64), np.ascontiguousarray(ctl._tau, f64), *sched, bs, ts, alive, fcode,
-            fball, csat, ctrip, rec_z, rec_tr, rec_th)
+            np.ascontiguousarray(ctl._kd, f64), np.ascontiguousarray(ctl._tau, f64),
+            np.ascontiguousarray(ctl._ki, f64), *sched, bs, ts, alive, fcode, fball, csat, ctrip, rec_z, rec_tr, rec_th)
     # chunk ends: after every sample at which the numpy loop reports progress; without progress every
     # CHUNK samples (Ctrl-C is seen between chunks; each chunk ends in a barrier of the threads, which a
     # busy machine makes expensive)
@@ -560,6 +563,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     ctl._v[...] = bs[VF]
     ctl._r_f[...] = bs[RF]
     ctl._pending = ts[PEND].copy()
+    ctl._q_int[...] = ts[QINT]
     ctl._saturated[...] = csat
     ctl._trip_code[...] = ctrip
     if n_samples:

@@ -115,7 +115,14 @@ def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) ->
                             setpoint_gaps_m=tuple(float(x) for x in equilibrium_gaps(rig)),
                             theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits),
                             trip_gap_window_m=window, trip_saturated_samples=TRIP_SATURATED_SAMPLES,
-                            reference_filter_s=ctl.reference_filter_s if ctl else 0.0)
+                            reference_filter_s=ctl.reference_filter_s if ctl else 0.0,
+                            integral_gains_rad_per_m_s=_integral(rig))
+
+
+def _integral(rig: Rig):
+    from ..model.closed_loop import integral_gains
+    ki = integral_gains(rig)
+    return None if ki is None else tuple(float(x) for x in ki)
 
 
 @dataclass

@@ -305,7 +305,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True,
-                      phases: int = PHASES, substeps: int = SUBSTEPS, plants=None) -> Envelope:
+                      phases: int = PHASES, substeps: int = SUBSTEPS, plants=None, integral_gains=None) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     Parameters
@@ -336,6 +336,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         (``worst_plant`` names it; ``per_plant_max_magnitude`` (designs, plants, cases) holds every plant's), the
         rest record the largest jitter over them, and a design that fails at rest on any plant is
         ``fails_at_rest``.
+    integral_gains : ndarray (designs, N), optional
+        The ``pid`` structure's integral gains ki_j [rad/(m·s)] per design (None: the rig's own, if any).
     substeps : int
         RK4 integration steps per controller sample (default 2, as ``tuner simulate``). Near the edge
         the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
@@ -377,6 +379,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     U = D * P                  # the search runs on units: design d on plant p is unit d·P + p
     unit_design, unit_plant = np.repeat(np.arange(D), P), np.tile(np.arange(P), D)
     kpU, kdU, tauU = kp[unit_design], kd[unit_design], tau[unit_design]
+    kiU = None if integral_gains is None else np.atleast_2d(np.asarray(integral_gains, float))[unit_design]
     balls = list(range(rig.n_balls)) if balls is None else list(balls)
     cases = [(k, j, s) for k in kinds for j in balls for s in signs]
     C = len(cases)
@@ -425,7 +428,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             for mval in mags:
                 owner.append((d, c, float(mval)))
                 runs.append((d, kind, j, s * float(mval)))
-        bt = run_batch(rig, config, kpU, kdU, tauU, runs, plants, phases=phases, step_time_s=step_time_s,
+        bt = run_batch(rig, config, kpU, kdU, tauU, runs, plants, ki=kiU, phases=phases, step_time_s=step_time_s,
                        duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant)
         r = bt.result
         rounds += 1
@@ -475,7 +478,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         env.plants = plants.labels
         env.worst_plant = [[plants.labels[worst_p[d, c]] for c in range(C)] for d in range(D)]
         env.per_plant_max_magnitude = maxm_u.reshape(D, P, C)
-    if predict:
+    if predict and kiU is None and config.integral_gains_rad_per_m_s is None:   # the linear prediction is the PD law's
         pred = np.zeros((D, C))
         pb = [[None] * C for _ in range(D)]
         for d in range(D):

@@ -206,7 +206,8 @@ class TuningResult:
         file's) and the file's reference prefilter, written out. ``tune --out`` writes it (``tuner-gains/2``)."""
         if self.gains is None:
             return None
-        rig = self.problem.rig.with_derivative_filter(self.metrics.get("derivative_filter_s"))
+        rig = self.problem.rig.with_derivative_filter(self.metrics.get("derivative_filter_s")).with_integral_gains(
+            self.metrics.get("integral_gains_rad_per_m_s"))
         return Design.of_rig(self.gains, rig)
 
     def to_json(self) -> dict:
@@ -231,11 +232,24 @@ class TuningResult:
             "worst_vertex": m.get("worst_vertex"),
             "robustness_radius": m.get("robustness_radius"),
             "derivative_filter_s": m.get("derivative_filter_s"), "derivative_filter_units": "s",
+            "structure": _structure_of(rig, m),
+            "integral_gains": m.get("integral_gains_rad_per_m_s", _file_integral(rig)),
+            "integral_gain_units": "rad/(m*s)",
             "survival": m.get("survival"),
             "limits": self.limits, "multistart": self.multistart,
             "solver_stats": self.solver_stats, "certificate": self.certificate,
             "proof": self.status == "infeasible", "best_point": self.best_point or None,
         }
+
+
+def _file_integral(rig) -> list | None:
+    ki = None if rig.controller is None else rig.controller.integral
+    return None if ki is None else list(ki)
+
+
+def _structure_of(rig, metrics: dict) -> str:
+    """The structure of a result: ``pid`` when the design or the file has integral gains, else ``pd``."""
+    return "pid" if metrics.get("integral_gains_rad_per_m_s") is not None or _file_integral(rig) else "pd"
 
 
 def static_sensitivity(lin: LinearModel, gains: Gains) -> np.ndarray:
@@ -244,9 +258,16 @@ def static_sensitivity(lin: LinearModel, gains: Gains) -> np.ndarray:
     With u = −Σ kp_i (z_i + n_i) and, at rest, a_j z_j + b_j u = 0 (damping and the
     servo do not act at DC): S_ji = (b_j/a_j) kp_i / (1 − Σ_l kp_l b_l/a_l). A reference
     step of +r on ball i is an offset of −r: the same matrix with the opposite sign.
+
+    The ``pid`` structure's integrator holds Σ ki_i (z_i + n_i) = 0 at rest instead, the angle free:
+    S_ji = −(b_j/a_j) ki_i / Σ_l ki_l b_l/a_l (the gains kp, kd do not enter).
     """
-    kp = np.asarray(gains.kp)
+    from ..model.closed_loop import integral_gains
     ratio = lin.b / lin.a
+    ki = integral_gains(lin)
+    if ki is not None:
+        return -np.outer(ratio, ki) / float(np.dot(ki, ratio))
+    kp = np.asarray(gains.kp)
     den = 1.0 - float(np.dot(kp, ratio))
     return np.outer(ratio, kp) / den
 

@@ -74,12 +74,13 @@ def pool_set(rig, draws: int, seed: int) -> PlantSet:
     return pool
 
 
-def judge(rig, gains, tau: float, plants: PlantSet, phases: int = PHASES) -> list[dict]:
-    """Per plant, the file's acceptance check of the design (gains, τ): ``passed``, ``failures`` (texts) and
-    ``failed_runs`` (the disturbed runs failed; every run when a ball is lost at rest)."""
+def judge(rig, gains, tau: float, plants: PlantSet, phases: int = PHASES, ki=None) -> list[dict]:
+    """Per plant, the file's acceptance check of the design (gains, τ, the pid structure's integral gains ``ki``):
+    ``passed``, ``failures`` (texts) and ``failed_runs`` (the disturbed runs failed; every run when a ball is lost
+    at rest)."""
     from ..sim.survival import check_disturbance_spec, spec_runs
-    from .survive import with_filter
-    res = check_disturbance_spec(with_filter(rig, tau), gains, phases=phases, plants=plants)
+    from .survive import design_rig
+    res = check_disturbance_spec(design_rig(rig, tau, ki), gains, phases=phases, plants=plants)
     per = res.get("per_plant") or [{"plant": plants.labels[0], "passed": res["passed"], "failures": res["failures"]}]
     runs = len(spec_runs(rig)[0]) * phases
     for p in per:
@@ -88,13 +89,13 @@ def judge(rig, gains, tau: float, plants: PlantSet, phases: int = PHASES) -> lis
     return per
 
 
-def certify(rig, gains, tau: float, rigs: int, seed: int, phases: int = PHASES) -> dict:
+def certify(rig, gains, tau: float, rigs: int, seed: int, phases: int = PHASES, ki=None) -> dict:
     """The held-out certificate: the acceptance check on ``rigs`` fresh draws (seed ``CERTIFICATE_SEED_OFFSET +
     seed``); :func:`tuner.sim.certificate.certificate` of the count, with the seed and the first failures."""
     from ..sim.certificate import certificate
     s = CERTIFICATE_SEED_OFFSET + seed
     ps = plant_set(rig, draws=rigs, seed=s, nominal=False)
-    per = judge(rig, gains, tau, ps, phases)
+    per = judge(rig, gains, tau, ps, phases, ki)
     ok = [p["passed"] for p in per]
     out = certificate(int(sum(ok)), rigs)
     out.update({"seed": s, "phases": phases,
@@ -169,17 +170,18 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
         used += max(int(st.get("generations", 0)), 1)
         if not cands:
             break
-        value, K, tau = cands[0]
-        per = judge(rig, Gains.from_vector(K), tau, pool)
+        value, K, tau, ki = cands[0]
+        per = judge(rig, Gains.from_vector(K), tau, pool, ki=ki)
         fails = [i for i, q in enumerate(per) if not q["passed"]]
         order = sorted(fails, key=lambda i: -per[i]["failed_runs"])
         new = [i for i in order if pool.labels[i] not in training.labels][:ADD_PER_ROUND]
         record["rounds"].append({"training": list(training.labels), "generations": int(st.get("generations", 0)),
                                  "search_value": float(value), "gains": K.tolist(), "derivative_filter_s": tau,
+                                 "integral_gains": None if ki is None else ki.tolist(),
                                  "pool_failed": len(fails), "added": [pool.labels[i] for i in new],
                                  "worst": _plant_record(pool, order[0]) | {"failures": per[order[0]]["failures"][:3]}
                                  if order else None})
-        warm = [(c[1], c[2], f"round {len(record['rounds'])} design {q}") for q, c in enumerate(cands[:3])]
+        warm = [(c[1], c[2], f"round {len(record['rounds'])} design {q}", c[3]) for q, c in enumerate(cands[:3])]
         if not fails or not new:
             break
         training = concat_sets(training, pool.take(new))
@@ -199,8 +201,9 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
     if not res.ok:
         return replace(res, method=method, solver_stats=stats)
     tau = res.metrics.get("derivative_filter_s") or rig.controller.derivative_filter_s
-    cert = certify(rig, res.gains, tau, problem.certificate_rigs, seed)
-    per = judge(rig, res.gains, tau, pool)
+    ki = res.metrics.get("integral_gains_rad_per_m_s")
+    cert = certify(rig, res.gains, tau, problem.certificate_rigs, seed, ki=ki)
+    per = judge(rig, res.gains, tau, pool, ki=ki)
     worst = max(range(len(per)), key=lambda i: per[i]["failed_runs"])
     record["pool_failed"] = sum(not q["passed"] for q in per)
     record["worst_pool_plant"] = _plant_record(pool, worst) | {"passed": per[worst]["passed"],
@@ -208,7 +211,7 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
     record["wall_time_s"] = time.perf_counter() - t0
     certificate = {**res.certificate, "held_out": cert}
     if cert["failed"]:
-        bp = best_point(problem, [res.gains.vector])
+        bp = best_point(replace(problem, rig=rig.with_integral_gains(ki)), [res.gains.vector])
         bp["meets_spec"] = False
         bp["fails"] = bp.get("fails", []) + [f"held-out certificate: {f}" for f in cert["first_failures"]]
         return replace(res, status="no_solution_found", gains=None, best_point=bp, method=method, solver_stats=stats,

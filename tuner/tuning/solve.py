@@ -5,6 +5,7 @@ are in :mod:`tuner.tuning.backends`.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import replace
@@ -37,6 +38,11 @@ def place_poles(basis, poles) -> np.ndarray:
     return np.linalg.solve(basis.Q[:, 1:].T, (target - basis.p0)[1:])
 
 
+def _pd_model(lin):
+    from ..model.plant import linearise
+    return linearise(dataclasses.replace(lin.op, rig=lin.rig.with_structure("pd")))
+
+
 def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Diverse starting gains: ideal-model pole placements at random speeds and damping, seeded.
 
@@ -45,7 +51,10 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
     :class:`NoStartError` when none is left.
     """
     lin = problem.nominal()
-    basis = closed_loop_basis(lin, "ideal")
+    # placed on the PD law's ideal model (2N gains, 2N free coefficients); with the pid structure the integrator's
+    # fixed gains then move the poles a little, and the stability ordering below is on the problem's own loop
+    basis = closed_loop_basis(lin if lin.rig.controller is None or lin.rig.controller.integral is None else
+                              _pd_model(lin), "ideal")
     w0 = math.sqrt(float(np.max(lin.a)))
     n = 2 * lin.n_balls
     rng = np.random.default_rng(problem.seed)
@@ -183,6 +192,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
         from ..sim.validation import validate_design
         from .survive import with_filter
         rig_v = problem.rig if tau is None else with_filter(problem.rig, tau)     # the design's own τ
+        rig_v = rig_v.with_integral_gains(res.metrics.get("integral_gains_rad_per_m_s"))   # and integral gains
         v = validate_design(rig_v, res.gains)      # ran: False with the reason when a section is missing
         res = replace(res, certificate={**res.certificate, "simulation": v})
         if v["ran"] and not v["passed"]:

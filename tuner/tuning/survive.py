@@ -65,6 +65,11 @@ VERIFY_CANDIDATES = 6
 #: RK4 steps per controller sample at which every candidate's envelope is verified; its verified value is
 #: the smallest over them (the first is ``tuner survive``'s default, whose envelope the result reports)
 VERIFY_SUBSTEPS = (2, 4)
+#: the pid structure: the integral time T_i [s] of the default start (:func:`default_integral_gains`), the range of
+#: the integral gains relative to the start's largest, and their initial step relative to the gains' steps
+INTEGRAL_TIME_S = 0.1
+INTEGRAL_RANGE = 20.0
+INTEGRAL_STD = 1.0
 #: the range of the derivative filter τ the search explores [s]
 TAU_BOUNDS_S = (2.0e-4, 5.0e-2)
 #: significant decimal digits of every design the search scores (gains, τ), and of a start design
@@ -84,9 +89,34 @@ def with_filter(rig, tau: float):
     return rig.with_derivative_filter(tau)
 
 
-def eigen_check(problem, K: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, list, np.ndarray]:
-    """Per candidate (gains K (P, 2N), τ (P,)): passes the problem's eigenvalue checks, the verified result,
-    and a violation measure (0 when it passes; the search's penalty grows with it).
+def design_rig(rig, tau: float, ki=None):
+    """The rig that runs one candidate: its τ and, for the ``pid`` structure, its integral gains ``ki``."""
+    return with_filter(rig, tau).with_integral_gains(ki)
+
+
+def default_integral_gains(problem, k: np.ndarray, tau: float, integral_time_s: float | None = None) -> np.ndarray:
+    """A start for the ``pid`` structure's integral gains on the PD design (k, τ): equal weights, so that the
+    integrator nulls the sum of the gap errors, with the sign and size that put the integrator's slow pole at
+    −1/T_i at DC (T_i = ``integral_time_s``, default :data:`INTEGRAL_TIME_S`).
+
+    At rest the PD loop responds to the integrator's command −Q with z_j = (b_j/a_j) Q / (1 − Σ kp_l b_l/a_l)
+    (:func:`tuner.tuning.problem.static_sensitivity`'s den), so Q̇ = Σ ki_j z_j = Q Σ ki_j (b_j/a_j) / den:
+    ki_j = −den / (T_i Σ_l b_l/a_l).
+    """
+    lin = problem.rig.with_structure("pd") if problem.rig.controller is not None else problem.rig
+    from ..model.plant import linearise, operating_point
+    L = linearise(operating_point(lin))
+    ratio = L.b / L.a
+    den = 1.0 - float(np.dot(np.asarray(k, float)[0::2], ratio))
+    ti = INTEGRAL_TIME_S if integral_time_s is None else float(integral_time_s)
+    return np.full(problem.rig.n_balls, -den / (ti * float(np.sum(ratio))))
+
+
+def eigen_check(problem, K: np.ndarray, tau: np.ndarray, KI: np.ndarray | None = None
+                ) -> tuple[np.ndarray, list, np.ndarray]:
+    """Per candidate (gains K (P, 2N), τ (P,), and for the ``pid`` structure integral gains KI (P, N)): passes the
+    problem's eigenvalue checks, the verified result, and a violation measure (0 when it passes; the search's
+    penalty grows with it).
 
     The check is :func:`tuner.tuning.problem.verify` of the problem with the candidate's τ, with the
     damping bound of the ``decay`` objective (``survive`` keeps ζ ≥ ζ_min as a constraint). The
@@ -99,7 +129,7 @@ def eigen_check(problem, K: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, li
     base = replace(problem, objective="decay")
     box = np.tile([problem.kp_bound, problem.kd_bound], problem.rig.n_balls)
     for i, (k, t) in enumerate(zip(K, tau)):
-        p = replace(base, rig=with_filter(problem.rig, t))
+        p = replace(base, rig=design_rig(problem.rig, t, None if KI is None else KI[i]))
         with np.errstate(all="ignore"):
             r = verify(TuningResult(status="optimal", problem=p, gains=Gains.from_vector(k)))
             ok[i] = r.ok and np.all(np.isfinite(k))
@@ -153,7 +183,8 @@ def population_envelope(rig, K: np.ndarray, tau: np.ndarray, kinds, *, tolerance
 
 
 def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_s: float = 1.0,
-                  step_time_s: float = 0.1, phases: int | None = None, plants=None) -> tuple[np.ndarray, list]:
+                  step_time_s: float = 0.1, phases: int | None = None, plants=None, ki=None
+                  ) -> tuple[np.ndarray, list]:
     """Per design: survives every ``--survive`` constraint (each ball, both signs, every plant; one batch)?
 
     Same rule as :func:`tuner.survival.check_disturbance_spec` (rest jitter from 8 rest trials,
@@ -175,7 +206,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
                     runs.append((d, c.kind, j, s * c.magnitude))
                     labels.append(f"{c.kind} {'+' if s > 0 else '-'}{c.magnitude:g} on {rig.ball_names[j]}")
     b = run_batch(rig, controller_config(rig, Gains.from_vector(K[0])), K[:, 0::2], K[:, 1::2], tau, runs, plants,
-                  phases=phases, step_time_s=step_time_s, duration_s=duration_s)
+                  phases=phases, step_time_s=step_time_s, duration_s=duration_s, ki=ki)
     names = plants.labels if plants is not None else ("nominal",)
     many = len(names) > 1
     passes = np.array([bool(all(x["levitated"] for x in b.rest[d])) for d in range(D)])
@@ -194,7 +225,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
 
 def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *, ladder=None,
                   duration_s: float = 0.6, step_time_s: float = 0.1, phases: int = 1,
-                  plants=None, graded: bool = False) -> tuple[np.ndarray, dict]:
+                  plants=None, graded: bool = False, ki=None) -> tuple[np.ndarray, dict]:
     """The search's cheap objective: survival on a fixed geometric ladder of magnitudes, one batch.
 
     For every design, kind, ball and sign the magnitudes ``ref_k · ladder`` are simulated together
@@ -220,7 +251,7 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     runs = [(d, k, j, s * float(m * ref[ki])) for d in range(D) for ki, k, j, s in cases for m in ladder]
     b = run_batch(rig, controller_config(rig, Gains.from_vector(K[0])), K[:, 0::2], K[:, 1::2],
                   np.broadcast_to(np.asarray(tau, float), (D,)), runs, plants, phases=phases,
-                  step_time_s=step_time_s, duration_s=duration_s)
+                  step_time_s=step_time_s, duration_s=duration_s, ki=ki)
     P = b.jitter.shape[1]
     ok = b.survived.all(axis=2).reshape(D, len(cases), len(ladder), P).transpose(0, 3, 1, 2)   # (D, P, cases, L)
     run = np.cumprod(ok, axis=3)                          # survived every rung up to this one
@@ -308,6 +339,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     search_deadline = deadline - min(0.25 * problem.time_limit_s, 60.0)
     rig = problem.rig
     require_sections(rig)
+    pid = rig.controller.structure == "pid"
     constraints = parse_survive(constraints)
     kinds = target_kinds(rig, constraints) if kinds is None else tuple(kinds)
     ref = reference_magnitudes(rig, kinds, constraints)
@@ -327,10 +359,22 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         taus = [tau0]
     else:
         taus = list(start_taus_s or (tau0, 0.8 * tau0, 0.6 * tau0))
-    starts = [(np.asarray(k, float), tau0 if fixed_filter else float(t), lab) for k, t, lab in extra_starts]
+    starts = [(np.asarray(k, float), tau0 if fixed_filter else float(t), lab, *ki_) for k, t, lab, *ki_
+              in extra_starts]
     if nlp is not None:
-        starts += _nlp_starts(problem, taus, default_variants(problem) if variants is None else variants,
+        nlp_problem = replace(problem, rig=rig.with_structure("pd")) if pid else problem   # PD starts, then ki
+        starts += _nlp_starts(nlp_problem, taus, default_variants(problem) if variants is None else variants,
                               search_deadline, nlp)
+    if pid:     # every start gets integral gains: its own, the file's, or the default on its PD gains
+        given = rig.controller.integral_gains_rad_per_m_s
+        starts = [(k, t, lab, np.asarray(rest[0], float) if rest and rest[0] is not None else
+                   round_significant(np.asarray(given, float) if given is not None
+                                     else default_integral_gains(problem, k, t), START_DIGITS))
+                  for k, t, lab, *rest in starts]
+        rig = rig.with_integral_gains(starts[0][3]) if starts else rig
+        problem = replace(problem, rig=rig)       # every later analysis of the problem runs a pid loop
+    else:
+        starts = [(k, t, lab, None) for k, t, lab, *_ in starts]
     if not starts:
         out_of_time = time.perf_counter() + 1 >= search_deadline        # _nlp_starts stops 1 s before it
         return TuningResult(status="time_limit" if out_of_time else "no_solution_found",
@@ -340,22 +384,25 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                                     "problem's constraints"), solver_stats=stats)
     K0 = np.array([s[0] for s in starts])
     T0 = np.array([s[1] for s in starts])
-    ok0, _, _ = eigen_check(problem, K0, T0)
+    I0 = np.array([s[3] for s in starts]) if pid else None
+    ok0, _, _ = eigen_check(problem, K0, T0, I0)
     keep = np.flatnonzero(ok0)
     best = {"value": -math.inf, "K": None, "tau": None, "label": None}
     history = []           # (value, K, tau) of every feasible simulated candidate
 
-    def evaluate(K, T, label=None):
+    def evaluate(K, T, KI, label=None):
         nonlocal n_eval
         K, T = round_significant(K, DESIGN_DIGITS), round_significant(T, DESIGN_DIGITS)
-        ok, _, viol = eigen_check(problem, K, T)
+        KI = None if KI is None else round_significant(KI, DESIGN_DIGITS)
+        ok, _, viol = eigen_check(problem, K, T, KI)
         viol = round_significant(viol, 6)      # CMA-ES ranks the infeasible by it: no rounding noise in the order
         vals = -1.0 - viol             # out of spec: below every feasible value, graded by the violation
         stats["candidates_evaluated"] += len(K)
         idx = np.flatnonzero(ok)
         if idx.size:
+            KIi = None if KI is None else KI[idx]
             v, det = ladder_scores(rig, K[idx], T[idx], kinds, ref, duration_s=search_duration_s,
-                                   phases=search_phases, plants=plants, graded=plants is not None)
+                                   phases=search_phases, plants=plants, graded=plants is not None, ki=KIi)
             v = v * unit
             raw = v.copy()
             if jitter_bound:            # tuning.max_rest_jitter_m: a design more restless is out of spec
@@ -366,21 +413,22 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
             stats["trial_seconds"] += det["trial_seconds"]
             if constraints:
                 passes, _ = survive_check(rig, K[idx], T[idx], constraints, duration_s=search_duration_s,
-                                          phases=search_phases, plants=plants)
+                                          phases=search_phases, plants=plants, ki=KIi)
                 v = np.where(passes, v, np.minimum(v, 0.0) - 0.5)     # infeasible: below any feasible value
             vals[idx] = v
             for i, vi, ri in zip(idx, v, raw):
-                history.append((float(vi), K[i].copy(), float(T[i]), float(ri)))
+                history.append((float(vi), K[i].copy(), float(T[i]), float(ri), None if KI is None else KI[i].copy()))
                 if vi > best["value"]:
                     best.update(value=float(vi), K=K[i].copy(), tau=float(T[i]), label=label)
         n_eval += len(K)
         return vals, ok
 
     if keep.size:
-        v0, _ = evaluate(K0[keep], T0[keep], "start")
+        v0, _ = evaluate(K0[keep], T0[keep], None if I0 is None else I0[keep], "start")
         for i, v in zip(keep, v0):
             stats["start_designs"].append({"label": starts[i][2], "gains": K0[i].tolist(), "derivative_filter_s": T0[i],
-                                    "start_value": float(v), "best_value": float(v)})
+                                           "integral_gains": None if I0 is None else I0[i].tolist(),
+                                           "start_value": float(v), "best_value": float(v)})
     if progress is not None:
         progress(0, generations or 0)
     # -- 2. CMA-ES from the best starts (restarts while time is left)
@@ -401,9 +449,16 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         x0 = list(k0 / scale) + ([] if fixed_filter else [math.log10(t_start)])
         lo = list(-box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[0])])
         hi = list(box / scale) + ([] if fixed_filter else [math.log10(TAU_BOUNDS_S[1])])
+        nt = len(x0)
+        if pid:               # the integral gains, relative to the start's (one scale: their ratio is the combination)
+            i0 = np.asarray(st["integral_gains"], float)
+            iscale = max(float(np.max(np.abs(i0))), 1e-9)
+            x0 += list(i0 / iscale)
+            lo += [-INTEGRAL_RANGE] * N
+            hi += [INTEGRAL_RANGE] * N
         sig = sigma0
         opts = {"seed": rng_seed + rank, "popsize": popsize, "bounds": [lo, hi], "verbose": -9, "tolflatfitness": 5,
-                "CMA_stds": [1.0] * (2 * N) + ([] if fixed_filter else [1.5])}
+                "CMA_stds": [1.0] * (2 * N) + ([] if fixed_filter else [1.5]) + ([INTEGRAL_STD] * N if pid else [])}
         es = cma.CMAEvolutionStrategy(x0, sig, opts)
         best_here = st["start_value"]
         while not es.stop():
@@ -412,7 +467,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
             X = np.array(es.ask())
             K = X[:, :2 * N] * scale
             T = np.full(len(X), t_start) if fixed_filter else 10.0 ** X[:, 2 * N]
-            vals, _ = evaluate(K, T, st["label"])
+            vals, _ = evaluate(K, T, X[:, nt:] * iscale if pid else None, st["label"])
             es.tell(list(X), list(-vals))
             best_here = max(best_here, float(np.max(vals)))
             gen_total += 1
@@ -427,11 +482,11 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     # -- 3. verify the best few by the full envelope at the stated tolerance
     hist = sorted(history, key=lambda h: -h[0])
     cands, seen = [], set()
-    for v, K, T, _ in hist:
-        key = (tuple(np.round(K, 6)), round(T, 9))
+    for v, K, T, _, KI in hist:
+        key = (tuple(np.round(K, 6)), round(T, 9), None if KI is None else tuple(np.round(KI, 6)))
         if v > 0 and key not in seen:
             seen.add(key)
-            cands.append((v, K, T))
+            cands.append((v, K, T, KI))
         if len(cands) >= VERIFY_CANDIDATES:
             break
     if search_only:
@@ -453,18 +508,20 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                             solver_stats=stats, best_point=bp)
     Kc = np.array([c[1] for c in cands])
     Tc = np.array([c[2] for c in cands])
+    Ic = np.array([c[3] for c in cands]) if pid else None
     n0 = VERIFY_SUBSTEPS[0]
     env = survival_envelope(rig, Kc, kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc, predict=False,
-                            substeps=n0, plants=plants)
+                            substeps=n0, plants=plants, integral_gains=Ic)
     stats["trial_seconds"] += env.trial_seconds
     passes = np.ones(len(Kc), bool)
     if constraints:
-        passes, fails = survive_check(rig, Kc, Tc, constraints, plants=plants)
+        passes, fails = survive_check(rig, Kc, Tc, constraints, plants=plants, ki=Ic)
     spec_ok = np.ones(len(Kc), bool)
     if rig.tuning.disturbances:         # the file's acceptance check (tune runs it again): prefer who passes it
         from ..sim.survival import check_disturbance_spec
-        spec_ok = np.array([check_disturbance_spec(with_filter(rig, t), Gains.from_vector(k), plants=plants)["passed"]
-                            for k, t in zip(Kc, Tc)])
+        spec_ok = np.array([check_disturbance_spec(design_rig(rig, t, None if Ic is None else Ic[q]),
+                                                   Gains.from_vector(k), plants=plants)["passed"]
+                            for q, (k, t) in enumerate(zip(Kc, Tc))])
     prefer = spec_ok | ~np.any(spec_ok)
 
     def ranked(v, q):
@@ -489,7 +546,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         batch = todo[:2]
         for n in VERIFY_SUBSTEPS[1:]:
             e = survival_envelope(rig, Kc[batch], kinds=kinds, tolerance=tolerance, derivative_filter_s=Tc[batch],
-                                  predict=False, substeps=n, plants=plants)
+                                  predict=False, substeps=n, plants=plants,
+                                  integral_gains=None if Ic is None else Ic[batch])
             stats["trial_seconds"] += e.trial_seconds
             for b, (q, x) in enumerate(zip(batch, score_envelope(e, kinds, ref))):
                 by_step[q][n] = float(x)
@@ -500,7 +558,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     i = int(np.argmax(np.where(done, vv, -np.inf))) if done.any() else int(np.argmax(vv))
     stats["verify_substeps"] = list(VERIFY_SUBSTEPS)
     stats["verified"] = [{"search_value": c[0], "verified_value": float(vv[q]), "gains": c[1].tolist(),
-                          "derivative_filter_s": c[2], "passes_file_spec": bool(spec_ok[q]),
+                          "derivative_filter_s": c[2], "integral_gains": None if c[3] is None else c[3].tolist(),
+                          "passes_file_spec": bool(spec_ok[q]),
                           "value_by_substeps": {str(n): x for n, x in by_step[q].items()},
                           "every_step_run": bool(done[q])}
                          for q, c in enumerate(cands)]
@@ -512,7 +571,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                                    f"verifying runs; best worst-case magnitude reached {_best_reached(history)}",
                             solver_stats=stats, best_point=bp)
     K, T = Kc[i], float(Tc[i])
-    _, res, _ = eigen_check(problem, K[None, :], np.array([T]))
+    KIw = None if Ic is None else Ic[i]
+    _, res, _ = eigen_check(problem, K[None, :], np.array([T]), None if KIw is None else KIw[None, :])
     r = res[0]
     survival = {"kinds": list(kinds), "objective": float(vv[i]),
                 "worst": {k: e for k, e in env.worst(i).items()},
@@ -521,7 +581,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                 "worst_by_substeps": {str(n): e.worst(b) for n, (e, b) in step_env[i].items()},
                 "below_spec": below_spec(rig, env.entries(i))}
     return replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats,
-                   metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival},
+                   metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival,
+                            **({} if KIw is None else {"integral_gains_rad_per_m_s": [float(x) for x in KIw]})},
                    certificate={**r.certificate, "survival": {
                        "envelope_tolerance": tolerance, "duration_s": env.duration_s,
                        "constraints": [c.label() for c in constraints]}})
