@@ -1421,7 +1421,9 @@ def render_results_readme(J: dict) -> str:
           + robust_commands() + " (about 13 minutes a scale, one command per controller structure): per box scale of "
           "the calibrated file, `tune --structure S --robust-rigs 200` with its held-out certificate on 299 fresh "
           "rigs, and the main job's nominal design on the same rigs (`validate --spec`); a certified design and its "
-          "exported controller where one was found (docs/robust.md, docs/structures.md) |", "",
+          "exported controller where one was found (docs/robust.md, docs/structures.md) |",
+          "| `truth.json`, `truth.md` | `python scripts/truth_rig.py` (seconds): the rig behind the synthetic lift-off "
+          "data (known exactly): how far the calibrated model is from it, and every design above on it |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1489,6 +1491,10 @@ def startup_findings() -> str:
     if robust.exists():
         import robust_results       # scripts/robust_results.py, which makes robust.json
         lines += robust_results.findings(json.loads(robust.read_text()))
+    truth = STARTUP.parent / "truth.json"
+    if truth.exists():
+        import truth_rig            # scripts/truth_rig.py, which makes truth.json
+        lines += truth_rig.findings(json.loads(truth.read_text()))
     return "\n" + "\n".join(lines)
 
 

@@ -49,7 +49,7 @@ def test_every_committed_json_file_is_checked_here():
     assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
     assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
                                                                          "calibration-plan.json",
-                                                                         "robust.json"}   # checked below
+                                                                         "robust.json", "truth.json"}   # below
 
 
 def test_markdown_is_rendered_from_the_committed_json():
@@ -573,3 +573,29 @@ def test_robust_certificates_still_hold():
             assert c["failed"] == 0
         else:
             assert abs(c["passed"] - r["certificate"]["passed"]) <= max(1, 0.01 * r["certificate"]["rigs"])
+
+
+def _truth_results():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("truth_rig", ROOT / "scripts" / "truth_rig.py")
+    tr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tr)
+    return tr, json.loads((RESULTS / "rig-as-built" / "truth.json").read_text())
+
+
+def test_truth_rig_results_still_hold():
+    """truth.md is rendered from truth.json; the mismatch of the calibrated model and each design's verdict on the rig
+    behind the lift-off data, recomputed (a verdict near its edge could tip on another machine: the failed-run count
+    may move by one run, the passed flag of a design with a margin may not)."""
+    tr, J = _truth_results()
+    assert (RESULTS / "rig-as-built" / "truth.md").read_text() == tr.render(J)
+    m = tr.mismatch()
+    for a, b in zip(m["balls"], J["mismatch"]["balls"]):
+        assert a["distance_rel"] == pytest.approx(b["distance_rel"], rel=1e-9, abs=1e-12)
+        assert a["rest_gap_rel"] == pytest.approx(b["rest_gap_rel"], rel=1e-6, abs=1e-12)
+    assert m["angle_gain_rel"] == pytest.approx(J["mismatch"]["angle_gain_rel"], rel=1e-9)
+    rows = {r["design_file"] + r["parameter_file"]: r for r in tr.judge_all()}
+    assert set(rows) == {r["design_file"] + r["parameter_file"] for r in J["designs"]}    # every committed design
+    for r in J["designs"]:
+        got = rows[r["design_file"] + r["parameter_file"]]
+        assert abs(got["failed_runs"] - r["failed_runs"]) <= 1, r["design"]

@@ -1,0 +1,173 @@
+"""Make results/rig-as-built/truth.json and truth.md: the designs on the rig behind the example lift-off data.
+
+Run (a few seconds):
+
+    .venv/bin/python scripts/truth_rig.py [--render-only]
+
+`problems/sun2018-liftoff.yaml` is synthetic: it was made from one rig drawn from `problems/sun2018.yaml`'s
+uncertainty box, `tuner.model.plants.sample_uncertainty(rig, 1, seed=2026)` (its header; tests/test_calibration.py
+rebuilds the file from that call). That rig is the example's *rig as built*, known exactly, so the whole route of
+docs/calibration.md can be judged on it: calibrate, tune for the calibrated box, run on the rig itself.
+
+Two things are recorded:
+
+1. **How far the calibrated model is from the rig**, in the three quantities the linearised dynamics of each ball
+   depend on: the rest gap at the commanded θ0 (s_j), the magnet-to-ball distance G_j = Δd_j + s_j that sets the
+   open-loop stiffness a_j = 2g/G_j, and the angle gain's factor cot(θ0 + δ) (b_j = 2g cot θ; δ the magnet's offset
+   against the servo). The calibrated file's box is printed beside them: the fit absorbs δ into C_j and Δd_j
+   (docs/calibration.md), so the box states no θ0 tolerance, and its force-constant tolerance moves G_j by half its
+   half-width.
+2. **Each design on the rig itself**: the parameter file's acceptance check (the ±10 µm sensor and reference
+   specification at 4 quantisation phases, and rest), `tuner.tuning.robust.judge` on a plant set of this one rig,
+   with the calibrated file's setpoints (or, for the uncalibrated row, the paper file's).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "rig-as-built"
+PAPER = "problems/sun2018.yaml"
+CAL = "results/rig-as-built/sun2018-calibrated.yaml"
+SEED = 2026
+DESIGNS = [  # (label, parameter file the controller is built from, design file)
+    ("the main job's nominal design, the paper file's setpoints (no calibration)", PAPER,
+     "results/sun2018/gains/full-default.yaml"),
+    ("the main job's nominal design, calibrated setpoints", CAL, "results/sun2018/gains/full-default.yaml"),
+]
+
+
+def robust_designs() -> list[tuple[str, str, str]]:
+    """Every robust design committed in results/rig-as-built (robust-gains-*.yaml), with the calibrated file."""
+    out = []
+    for p in sorted(OUT.glob("robust-gains-*.yaml")):
+        tag = p.stem.removeprefix("robust-gains-")
+        structure, scale = (tag.split("-", 1) if "-" in tag else ("pd", tag))
+        out.append((f"robust `{structure}` design of the calibrated box {scale.replace('x', '×')}", CAL,
+                    str(p.relative_to(ROOT))))
+    return out
+
+
+def truth_plant():
+    import tuner
+    from tuner.model.plants import sample_uncertainty
+    return sample_uncertainty(tuner.load_rig(ROOT / PAPER), 1, seed=SEED)
+
+
+def mismatch() -> dict:
+    """Per ball: the calibrated model's s_j, G_j and cot factor against the rig's, and the box's half-widths."""
+    import tuner
+    t = truth_plant()
+    cal = tuner.load_rig(ROOT / CAL)
+    th0, delta, g = cal.magnet.theta0_rad, float(t.theta_offset_rad[0]), cal.gravity_m_s2
+    balls = []
+    for j, b in enumerate(cal.balls):
+        C = math.sqrt(float(t.force_constant_N_m2[0, j]) / (float(t.mass_kg[0, j]) * g))
+        s_true = C * math.sin(th0 + delta) - float(t.gap_compensation_m[0, j])
+        Cc = math.sqrt(b.force_constant_N_m2 / (b.mass_kg * g))
+        s_cal = Cc * math.sin(th0) - b.gap_compensation_m
+        G_true, G_cal = s_true + float(t.gap_compensation_m[0, j]), s_cal + b.gap_compensation_m
+        balls.append({"ball": b.name, "rest_gap_m": {"rig": s_true, "calibrated": s_cal},
+                      "rest_gap_rel": s_true / s_cal - 1, "distance_m": {"rig": G_true, "calibrated": G_cal},
+                      "distance_rel": G_true / G_cal - 1})
+    u = cal.uncertainty
+    return {"magnet_offset_deg": math.degrees(delta),
+            "angle_gain_rel": math.tan(th0) / math.tan(th0 + delta) - 1, "balls": balls,
+            "box": {"equilibrium_gap_rel": u.equilibrium_gap_rel, "force_constant_rel": u.force_constant_rel,
+                    "distance_rel_from_k": math.sqrt(1 + u.force_constant_rel) - 1, "theta0_rel": u.theta0_rel},
+            "rig": {"mass_kg": t.mass_kg[0].tolist(), "force_constant_N_m2": t.force_constant_N_m2[0].tolist(),
+                    "gap_compensation_m": t.gap_compensation_m[0].tolist(), "theta_offset_rad": delta}}
+
+
+def judge_all() -> list[dict]:
+    import tuner
+    from tuner.model.gainsfile import load_design
+    from tuner.model.plants import PlantSet
+    from tuner.tuning.robust import judge
+    ps = PlantSet(truth_plant(), ("the rig behind the lift-off data",))
+    rows = []
+    for label, params, design in DESIGNS + robust_designs():
+        rig = tuner.load_rig(ROOT / params)
+        d = load_design(ROOT / design, rig)
+        r = d.apply(rig)
+        per = judge(r, d.gains, r.controller.derivative_filter_s, ps, ki=r.controller.integral)[0]
+        rows.append({"design": label, "parameter_file": params, "design_file": design,
+                     "structure": r.controller.structure, "passed": per["passed"],
+                     "failed_runs": 0 if per["passed"] else per["failed_runs"], "failures": per["failures"][:4]})
+    return rows
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:+.3g} %"
+
+
+def render(J: dict) -> str:
+    m = J["mismatch"]
+    box = m["box"]
+    L = ["# The designs on the rig behind the example lift-off data", "",
+         f"Made by `{J['command']}`. `problems/sun2018-liftoff.yaml` is synthetic: it was made from one rig drawn "
+         f"from `problems/sun2018.yaml`'s uncertainty box (`sample_uncertainty(rig, 1, seed={J['seed']})`, the "
+         "file's header), so that rig is known exactly: it is the example's rig as built.", "",
+         "## How far the calibrated model is from it", "",
+         f"The rig's magnet sits {m['magnet_offset_deg']:.4g}° off the servo's angle. The calibration fits each ball's "
+         "C_j and Δd_j on the servo's angles and absorbs the offset into them (docs/calibration.md), so the "
+         "calibrated model keeps the rest gaps at θ0 but not the two slopes of the linearised dynamics:", "",
+         "| ball | rest gap at θ0: rig − model | box: rest gap | distance G = Δd + s (stiffness 2g/G): rig − model "
+         "| box: G through k |",
+         "|---|---|---|---|---|"]
+    for b in m["balls"]:
+        L.append(f"| {b['ball']} | {pct(b['rest_gap_rel'])} | ±{100 * box['equilibrium_gap_rel']:.3g} % | "
+                 f"{pct(b['distance_rel'])} | ±{100 * box['distance_rel_from_k']:.3g} % |")
+    L += ["", f"The angle gain b_j = 2g cot θ is {pct(m['angle_gain_rel'])} off on every ball; the box states no θ0 "
+          f"tolerance (theta0_rel {box['theta0_rel']:g}). The rig lies inside the box in its rest gaps, outside it in "
+          "G and in the angle gain: the box's certificate is a statement about rigs like the calibrated model, "
+          "not yet about this rig. A fit of the offset (a third unknown shared by the balls) would close it.", "",
+          "## Each design on the rig itself", "",
+          "The parameter file's acceptance check (±10 µm sensor and reference steps on each ball, both signs, 4 "
+          "quantisation phases, and rest), run on this one rig.", "",
+          "| design | structure | parameter file (setpoints) | passed | failed runs | first failures |",
+          "|---|---|---|---|---|---|"]
+    for r in J["designs"]:
+        L.append(f"| {r['design']} (`{r['design_file']}`) | `{r['structure']}` | `{r['parameter_file']}` | "
+                 f"{'yes' if r['passed'] else 'no'} | {r['failed_runs']} | "
+                 f"{'; '.join(r['failures'][:2]) if r['failures'] else ''} |")
+    return "\n".join(L) + "\n"
+
+
+def findings(J: dict) -> list[str]:
+    """The README bullet of truth.json (rendered, never typed)."""
+    m = J["mismatch"]
+    held = [r["design"] for r in J["designs"] if r["passed"]]
+    lost = [r["design"] for r in J["designs"] if not r["passed"]]
+    dist = ", ".join(pct(b["distance_rel"]) for b in m["balls"])
+    return [f"- The rig behind the example lift-off data (`results/rig-as-built/truth.md`, known exactly): the "
+            f"calibrated model has its rest gaps to {max(abs(b['rest_gap_rel']) for b in m['balls']) * 100:.2g} % but "
+            f"its distances G_j off by {dist} and its angle gain by {pct(m['angle_gain_rel'])} (the fit absorbs the "
+            f"magnet's {m['magnet_offset_deg']:.3g}° offset; the box covers G by "
+            f"±{100 * m['box']['distance_rel_from_k']:.2g} % and the angle gain not at all); on the rig itself "
+            + (f"the acceptance check passes {len(held)} of {len(J['designs'])} designs" +
+               (f" and fails {'; '.join(lost)}" if lost else "")) + "."]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--render-only", action="store_true", help="re-render truth.md from truth.json")
+    a = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    path = OUT / "truth.json"
+    if a.render_only:
+        J = json.loads(path.read_text())
+    else:
+        J = {"command": "python scripts/truth_rig.py", "seed": SEED, "mismatch": mismatch(), "designs": judge_all()}
+        path.write_text(json.dumps(J, indent=1) + "\n")
+    (OUT / "truth.md").write_text(render(J))
+    print(f"wrote {OUT / 'truth.md'}" if a.render_only else f"wrote {path} and {OUT / 'truth.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
