@@ -173,6 +173,9 @@ EXPORT = ["export", P, G, "--timestamp", "t"]
 CASES = [
     # -- never hang, never explode: the YAML loader
     Case("alias-bomb", ["model", "{d}/bomb.yaml"], with_files(bomb__yaml=bomb), fragment="expands to more than"),
+    Case("flat-list-400-kb", ["model", "{d}/flat.yaml"],
+         with_files(flat__yaml=lambda: "name: [" + ",".join(["1"] * 200_000) + "]\n"),
+         fragment="past 100000 values"),          # refused while composing: no alias, no word about aliases
     Case("alias-recursive", ["model", "{d}/rec.yaml"], with_files(rec__yaml="name: &a [*a]\n"),
          fragment="alias inside its own anchor"),
     Case("alias-count", ["model", "{d}/al.yaml"],
@@ -677,3 +680,35 @@ def test_a_bad_bound_names_its_option_not_the_api(capsys):
     assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--max-static-sensitivity=-5"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--max-static-sensitivity" in err and "api" not in err
+
+
+def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
+    """SIGKILL during a write leaves ``.NAME.<pid>.<random>.tmp`` (nothing can catch it); the next write of the same
+    path removes it when that process is gone, and keeps a live writer's."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tuner.fileio import atomic_write_text
+
+    target = tmp_path / "out.yaml"
+    code = ("import os, sys, time\n"
+            "from tuner import fileio\n"
+            "real = os.fsync\n"
+            "def hang(fd):\n"
+            "    sys.stdout.write('writing\\n'); sys.stdout.flush(); time.sleep(60)\n"
+            "os.fsync = hang\n"
+            f"fileio.atomic_write_text({str(target)!r}, 'x' * 1000)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "writing"
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    p.stdout.close()
+    left = [q.name for q in tmp_path.iterdir()]
+    assert len(left) == 1 and left[0].startswith(f".out.yaml.{p.pid}.") and left[0].endswith(".tmp")
+    live = tmp_path / f".out.yaml.{os.getppid()}.abc.tmp"        # a running process's (this test's parent)
+    live.write_text("")
+    time.sleep(0.01)
+    atomic_write_text(target, "new\n")
+    assert sorted(q.name for q in tmp_path.iterdir()) == sorted([live.name, "out.yaml"])

@@ -75,8 +75,9 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, force: bool = False, op
     target = check_target(path, force=force, option=option, inputs=inputs)
     key = option.lstrip("-")
     tmp = None
+    remove_stale_temporaries(target)
     try:
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
         try:
             umask = os.umask(0)
             os.umask(umask)
@@ -108,6 +109,40 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, force: bool = False, op
             except OSError:
                 pass
     return target
+
+
+def remove_stale_temporaries(target: Path) -> list[Path]:
+    """Remove the temporaries a killed writer left beside ``target`` (``.NAME.<pid>.<random>.tmp``, written by
+    :func:`atomic_write_bytes`) whose process no longer runs; a live writer's are kept. Returns what it removed.
+
+    A SIGKILL cannot be caught, so the one place to clean up is the next write of the same path."""
+    prefix = f".{target.name}."
+    removed = []
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return removed
+    for name in names:
+        if not (name.startswith(prefix) and name.endswith(".tmp")):
+            continue
+        pid_text = name[len(prefix):].split(".", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid_text), 0)
+            continue                    # the writer still runs
+        except ProcessLookupError:
+            pass
+        except (PermissionError, OverflowError, OSError):
+            continue                    # another user's process, or not a pid: leave it
+        p = target.parent / name
+        try:
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
+                removed.append(p)
+        except OSError:
+            pass
+    return removed
 
 
 def atomic_write_text(path: str | Path, text: str, *, force: bool = False, option: str = "--out",

@@ -306,9 +306,14 @@ class _Loader(yaml.SafeLoader):
         super().__init__(stream)
         self._depth = 0
         self._aliases = 0
+        self._nodes = 0
 
     def compose_node(self, parent, index):
         mark = self.peek_event().start_mark
+        self._nodes += 1
+        if self._nodes > limits.MAX_YAML_NODES:       # before the rest is scanned: a long flat list ends here
+            raise YAMLRefused(f"line {mark.line + 1}", f"brings the file past {limits.MAX_YAML_NODES} values (at "
+                              f"most {limits.MAX_YAML_NODES} per file)", mark)
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > limits.MAX_YAML_ALIASES:
