@@ -621,7 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--structure", choices=("pd", "pid"),
                    help="the control law (default: the file's controller.structure, else pd): pd, the paper's; pid, "
                         "pd plus one integrator on sum_j ki_j (z_j - r_j) with anti-windup. --objective survive tunes "
-                        "the integral gains with the others (start: the file's, else equal gains with a 0.1 s "
+                        "the integral gains with the others (start: the file's, else equal gains with a 0.3 s "
                         "integral time); the other objectives keep the file's controller.integral_gains_rad_per_m_s")
     t.add_argument("--certificate-rigs", type=int, metavar="N",
                    help="fresh draws of the robust mode's held-out certificate (default: the file's "

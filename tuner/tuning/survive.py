@@ -67,7 +67,7 @@ VERIFY_CANDIDATES = 6
 VERIFY_SUBSTEPS = (2, 4)
 #: the pid structure: the integral time T_i [s] of the default start (:func:`default_integral_gains`), the range of
 #: the integral gains relative to the start's largest, and their initial step relative to the gains' steps
-INTEGRAL_TIME_S = 0.1
+INTEGRAL_TIME_S = 0.3
 INTEGRAL_RANGE = 20.0
 INTEGRAL_STD = 1.0
 #: the range of the derivative filter τ the search explores [s]
