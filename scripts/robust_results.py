@@ -160,7 +160,8 @@ def findings(J: dict) -> list[str]:
         best = largest_certified(J, x)
         tail = (f"; the largest box certified here for the `{x}` structure is ×{best:g} (299 of 299: P(fail) ≤ 1 % "
                 "at 95 %)") if best is not None else f"; no box here reaches 299 of 299 for the `{x}` structure"
-        out.append(f"- Robust `{x}` for the rig as built (`tune --structure {x} --robust-rigs 200`, "
+        flag = "" if x == "pd" else f"--structure {x} "
+        out.append(f"- Robust `{x}` for the rig as built (`tune {flag}--robust-rigs 200`, "
                    "`results/rig-as-built/robust.md`; training set grown by an adversary over the box's vertices and "
                    "200 draws, certified on 299 fresh rigs by the ±10 µm spec at 4 phases), on the calibrated example "
                    "box scaled: " + "; ".join(parts) + tail + ".")
