@@ -25,6 +25,9 @@ Model (SI, angles in rad):
               u = -sum (kp_j (z_j - rho_j) + kd_j v_j) - q
               anti-windup (conditional integration): when theta0 + u lies at/beyond an end of the angle
               range and the sample's increment drives it further that way, the increment is undone (q = q_prev)
+            (this is the law of tuner-controller format 1.3, structure "pid": Q[k] = Q[k-1] + T sum ki (z - rho),
+             u = -sum(kp (z - rho) + kd v) - Q; checked line by line by pid/check_pid.py)
+  magnet angle offset (simulate(..., theta_offset=...); None: none): lift uses sin^2(theta + offset)
   trip:     measured gap outside the sensor range (and trip window) or raw command at/beyond
             an end of the angle range for > 50 consecutive samples -> latched, command 0 rad.
 """
@@ -110,7 +113,8 @@ class Rig:
 # ----------------------------------------------------------------------------- simulator
 def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
              duration=1.0, t_dist=0.1, substeps=4, quantise=True, record=False,
-             z_init=None, rest_fraction=0.1, quant_mode="round", kick_mode="impulse", ki=None):
+             z_init=None, rest_fraction=0.1, quant_mode="round", kick_mode="impulse", ki=None,
+             theta_offset=None):
     """Vectorised closed-loop simulation of N trials.
 
     kp, kd: (nb, N) gains; tau: (N,); kind: list of N strings in {sensor, reference,
@@ -119,6 +123,9 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
     ki: None (no integrator: the PD law) or (nb, N) integral gains, rad/(m s), on the weighted error sum
     q = sum_j ki_j integral (z_j - rho_j), subtracted from u like the P term (same sign convention as kp),
     with conditional-integration anti-windup at the angle range (see the module docstring).
+    theta_offset: None (none: bit for bit as before) or (N,) magnet angle offsets, rad, added to the servo
+    angle in the lift law only: F = k sin^2(theta + offset) / (G - z)^2 (the controller, the limits and the
+    servo see theta itself).
     Returns dict with fail code (N,), fail time, rest peak-to-peak (nb, N), bound_by.
     """
     nb = rig.nb
@@ -188,8 +195,10 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
     first_limit = np.zeros(N, int)    # 0 none, 1 speed limit, 2 angle range (after the disturbance)
     tr = {"t": [], "z": [], "y": [], "th": [], "thref": []} if record else None
 
+    th_off = None if theta_offset is None else np.broadcast_to(np.asarray(theta_offset, float), (N,)).copy()
+
     def acc(z, w, th, om, f):
-        s2 = np.sin(th) ** 2
+        s2 = np.sin(th) ** 2 if th_off is None else np.sin(th + th_off) ** 2
         F = k * s2 / (G - z) ** 2
         zdd = (F - m * g - c * w + f) / m
         if rig.servo:
