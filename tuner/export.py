@@ -178,15 +178,17 @@ EXPORT_MODEL = "discrete"
 DISCRETE_MARGIN = 1e-9
 
 
-def _recheck(basis, model: str) -> dict:
+def _recheck(basis, model: str, integral: bool = False) -> dict:
+    pid = ("; the integral gains ki_j are fixed inside p0 (the pid structure), so the recheck holds for this file's "
+           "ki only") if integral else ""
     if model == "full":
         return {"model": "full", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(),
                 "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers); "
-                        "every root of c must have a negative real part"}
+                        "every root of c must have a negative real part" + pid}
     return {"model": "discrete", "p0": basis.p0.tolist(), "Q": basis.Q.tolist(), "margin": DISCRETE_MARGIN,
             "rule": "coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled "
                     "loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with "
-                    "T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin"}
+                    "T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin" + pid}
 
 
 def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
@@ -232,7 +234,7 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
                                 "or beyond an end of angle_range_rad for more than trip_saturated_samples "
                                 "consecutive samples"},
         "rig_units": _rig_units(rig, gains),
-        "stability_recheck": _recheck(basis, model),
+        "stability_recheck": _recheck(basis, model, ki is not None),
     })
 
 

@@ -117,7 +117,7 @@ def remove_stale_temporaries(target: Path) -> list[Path]:
 
     A SIGKILL cannot be caught, so the one place to clean up is the next write of the same path."""
     prefix = f".{target.name}."
-    removed = []
+    removed: list[Path] = []
     try:
         names = os.listdir(target.parent)
     except OSError:
