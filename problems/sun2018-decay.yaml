@@ -47,7 +47,7 @@ uncertainty:                    # plausible tolerances, not from the paper
   gap_compensation_rel: 0.05
   theta0_rel: 0.01
 tuning:
-  # the main job before the survival objective (issue 14), kept for the tests and as a design example;
+  # the main job before the survival objective, kept for the tests and as a design example;
   # problems/sun2018.yaml is the same rig with the survival spec of the shipped design
   model: full                   # tune with the filter and the sampling delay (see derivative_filter_s)
   min_damping: 0.3

@@ -78,8 +78,15 @@ def pct(x: float) -> str:
 
 
 def _commands(J: dict) -> dict:
-    """The command of each structure's rows (rows made before the pid structure have one ``command``: the PD's)."""
-    return {**({"pd": J["command"]} if "command" in J else {}), **J.get("commands", {})}
+    """The distinct script commands that made the rows, in row order (a row records its own ``script_command``;
+    rows made before that are the PD's, made by the file's ``command``)."""
+    out: dict = {}
+    for e in J["scales"]:
+        c = e.get("script_command") or (J.get("command") if structure_of(e) == "pd" else None) \
+            or J.get("commands", {}).get(structure_of(e))
+        if c:
+            out.setdefault(c, c)
+    return out
 
 
 def structure_of(e: dict) -> str:
@@ -182,12 +189,9 @@ def main(argv=None) -> int:
         cmd = ("python scripts/robust_results.py" + ("" if a.structure == "pd" else f" --structure {a.structure}")
                + ("" if a.scales == "1,0.5,0.25" else f" --scales {a.scales}")
                + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}"))
-        J.setdefault("commands", {})[a.structure] = cmd
-        if a.structure == "pd":
-            J.pop("command", None)
         for s in scales:
             print(f"{a.structure} box x{s:g} …", file=sys.stderr, flush=True)
-            row = one_scale(s, a.structure, a.time_limit)
+            row = one_scale(s, a.structure, a.time_limit) | {"script_command": cmd}
             J["scales"] = [e for e in J["scales"] if (structure_of(e), e["box_scale"]) != (a.structure, s)] + [row]
             path.write_text(json.dumps(J, indent=1) + "\n")
     (OUT / "robust.md").write_text(render(J))
