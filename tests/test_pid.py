@@ -364,3 +364,18 @@ def test_structure_and_integral_gains_in_the_tune_json(tmp_path):
                           "--json", "--no-simulate", "--objective", "decay"], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 2 and "integral_gains_rad_per_m_s is required" in out.stderr
+
+
+def test_default_integral_gains_have_the_sign_the_loop_needs():
+    """The search's start (equal weights, the DC pole at −1/T_i): stable by the sampled loop's eigenvalues for a slow
+    integrator, and the opposite sign unstable (the sign follows den = 1 − Σ kp b/a, not kp)."""
+    from tuner.tuning.survive import default_integral_gains
+
+    class P:
+        rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    for T_i in (1.0, 0.3):
+        ki = default_integral_gains(P, DESIGN.vector, T_i)
+        assert ki[0] == ki[1] and ki[0] < 0
+        for sign, stable in ((1, True), (-1, False)):
+            lin = linearise(operating_point(P.rig.with_integral_gains(sign * ki)))
+            assert (np.max(np.abs(discrete.poles_z(lin, DESIGN))) < 1) == stable, (T_i, sign)

@@ -94,8 +94,8 @@ def design_rig(rig, tau: float, ki=None):
     return with_filter(rig, tau).with_integral_gains(ki)
 
 
-def default_integral_gains(problem, k: np.ndarray, tau: float, integral_time_s: float | None = None) -> np.ndarray:
-    """A start for the ``pid`` structure's integral gains on the PD design (k, τ): equal weights, so that the
+def default_integral_gains(problem, k: np.ndarray, integral_time_s: float | None = None) -> np.ndarray:
+    """A start for the ``pid`` structure's integral gains on the PD gains k: equal weights, so that the
     integrator nulls the sum of the gap errors, with the sign and size that put the integrator's slow pole at
     −1/T_i at DC (T_i = ``integral_time_s``, default :data:`INTEGRAL_TIME_S`).
 
@@ -369,7 +369,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         given = rig.controller.integral_gains_rad_per_m_s
         starts = [(k, t, lab, np.asarray(rest[0], float) if rest and rest[0] is not None else
                    round_significant(np.asarray(given, float) if given is not None
-                                     else default_integral_gains(problem, k, t), START_DIGITS))
+                                     else default_integral_gains(problem, k), START_DIGITS))
                   for k, t, lab, *rest in starts]
         rig = rig.with_integral_gains(starts[0][3]) if starts else rig
         problem = replace(problem, rig=rig)       # every later analysis of the problem runs a pid loop
