@@ -128,7 +128,9 @@ def render(J: dict) -> str:
           "not yet about this rig. A fit of the offset (a third unknown shared by the balls) would close it.", "",
           "## Each design on the rig itself", "",
           "The parameter file's acceptance check (±10 µm sensor and reference steps on each ball, both signs, 4 "
-          "quantisation phases, and rest), run on this one rig.", "",
+          "quantisation phases, and rest), run on this one rig. Failed runs count the 32 disturbed runs and the rest "
+          "runs as one more; a design that loses a ball at rest counts all 33. An independent simulator "
+          "(`scripts/independent/truth/`, no `tuner` import) recomputed both tables and agrees.", "",
           "| design | structure | parameter file (setpoints) | passed | failed runs | first failures |",
           "|---|---|---|---|---|---|"]
     for r in J["designs"]:
