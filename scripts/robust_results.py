@@ -104,8 +104,8 @@ def render(J: dict) -> str:
     structures = sorted({structure_of(e) for e in rows}, key=lambda x: (x != "pd", x))
     scales = sorted({e["box_scale"] for e in rows}, reverse=True)
     lines = ["# Robust designs on the calibrated example rig, structure by structure", "",
-             "Made by " + " and ".join(f"`{c}`" for c in _commands(J).values()) + " (one run per structure, "
-             "about 13 minutes a scale; each row's two commands are in `robust.json`). The box is "
+             "Made by " + ", ".join(f"`{c}`" for c in _commands(J).values()) + " (about 13 minutes a scale; "
+             "each row's script command and its two tuner commands are in `robust.json`). The box is "
              "`sun2018-calibrated.yaml`'s (the fit of the "
              "synthetic lift-off data at 3σ: force constants and rest gaps at θ0, docs/calibration.md) scaled by the "
              "first column; every count is on the same 299 fresh rigs of that box (seed 2 000 003, never seen by the "

@@ -130,7 +130,8 @@ def render(J: dict) -> str:
           "The parameter file's acceptance check (±10 µm sensor and reference steps on each ball, both signs, 4 "
           "quantisation phases, and rest), run on this one rig. Failed runs count the 32 disturbed runs and the rest "
           "runs as one more; a design that loses a ball at rest counts all 33. An independent simulator "
-          "(`scripts/independent/truth/`, no `tuner` import) recomputed both tables and agrees.", "",
+          "(`scripts/independent/truth/check_truth.py`, no `tuner` import) recomputes both tables from this file's "
+          "JSON; its report `check_truth.json` beside it says per design whether it agrees.", "",
           "| design | structure | parameter file (setpoints) | passed | failed runs | first failures |",
           "|---|---|---|---|---|---|"]
     for r in J["designs"]:

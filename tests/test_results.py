@@ -599,3 +599,14 @@ def test_truth_rig_results_still_hold():
     for r in J["designs"]:
         got = rows[r["design_file"] + r["parameter_file"]]
         assert abs(got["failed_runs"] - r["failed_runs"]) <= 1, r["design"]
+
+
+def test_every_committed_robust_controller_verifies():
+    """Each exported robust controller (pd 1.2, pid 1.3) passes `verify --params` against the calibrated file and
+    states no failed validation."""
+    from tuner.export import verify_file
+    files = sorted((RESULTS / "rig-as-built").glob("robust-controller-*.yaml"))
+    assert files
+    for f in files:
+        rep = verify_file(f, rig=_load_calibrated())
+        assert rep["ok"] and rep["reasons"] == [] and rep["forced"] is False, (f.name, rep["reasons"])

@@ -19,6 +19,10 @@ The box (docs/parameter-file.md, docs/calibration.md): per rig, per ball, indepe
 m_j in m·[1 ± s·mass_rel], k_j in k·[1 ± s·force_constant_rel], s_j in s0·[1 ± s·equilibrium_gap_rel]
 with s0 = sin(theta0) sqrt(k/(m g)) - dd (nominal); then dd_j = sin(theta0) sqrt(k_j/(m_j g)) - s_j.
 
+Format 1.3 (structure "pid") controller files are read too: their per-ball ki_rad_per_m_s drive sim.simulate's
+`ki=` integrator (the file's difference_equations, anti_windup and trip_rule texts are compared with the law
+simulated, EQUATIONS_1_3 below; the checksum is checked as for 1.2). Format 1.2 files run exactly as before.
+
 Optional integrator (a feasibility experiment, not part of the exported controller): --ki ki1,ki2 or --ti TI
 (ki_j = kp_j / TI; with --ti-equal ki_1 = ki_2 = mean(kp) / TI; --ti-sign -1 flips the sign) adds q[k] = q[k-1] + T sum_j ki_j (z_j - rho_j)
 to the law, u = -sum_j (kp_j (z_j - rho_j) + kd_j v_j) - q, with conditional-integration anti-windup at the
@@ -111,9 +115,70 @@ def load(params_path, ctrl_path):
     }
     notes["consistency"] = checks
     notes["setpoint_minus_nominal_equilibrium_m"] = (setp - rig.d_eq).tolist()
+    if str(cf.get("format_version")) == "1.3":
+        notes.update(load_integrator_13(cf, rig, kp, kd, setp))
+        checks = dict(checks, **notes["format_1_3_checks"])
     if not all(checks.values()) or not notes["checksum_ok"]:
         print("WARNING: consistency check failed: %s" % json.dumps(notes), file=sys.stderr)
     return p, cf, rig, kp, kd, setp, tau, tau_r, notes
+
+
+# format 1.3 (structure "pid"): the law sim.simulate(..., ki=) runs, in the file's own words. The file's
+# difference_equations must be exactly these lines (the same list as pid/check_pid.py's EXPECTED_EQUATIONS).
+EQUATIONS_1_3 = [
+    "z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)",
+    "v_j[k] = (tau*v_j[k-1] + z_j[k] - z_j[k-1]) / (tau + T)   (v_j[-1] = 0, z_j[-1] = z_j[0])",
+    "rho_j[k] = (tau_r*rho_j[k-1] + T*r_j[k]) / (tau_r + T)   (r: reference, m; rho_j[-1] = r_j[0]; "
+    "tau_r = reference_filter.time_constant_s, 0: rho = r)",
+    "Q[k] = Q[k-1] + T*sum_j ki_j*(z_j[k] - rho_j[k])   (Q[-1] = 0; not updated when theta0 + u[k] computed with "
+    "the update would lie at or beyond an angle limit and the update drives it further: anti-windup)",
+    "u[k] = -sum_j (kp_j*(z_j[k] - rho_j[k]) + kd_j*v_j[k]) - Q[k]",
+    "theta_ref[k + D] = clip(theta0 + u[k], angle_min, angle_max)  (D = computation_delay_samples)",
+]
+ANTI_WINDUP_1_3 = ("conditional integration: a sample whose raw command theta0 + u[k] (with the new Q) lies at or "
+                   "beyond an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further "
+                   "that way")
+TRIP_RULE = ("trip (angle command 0 rad from that sample on, latched) when any measured gap leaves gap_window_m or "
+             "sensor_range_m, or when the raw angle command theta0 + u[k] lies at or beyond an end of "
+             "angle_range_rad for more than trip_saturated_samples consecutive samples")
+
+
+def load_integrator_13(cf, rig, kp, kd, setp):
+    """Format 1.3, structure pid: per-ball ki_rad_per_m_s (ball order of the parameter file) and checks that the
+    file states the law simulated here (sim.simulate's ki=: Q[k] = Q[k-1] + T sum_j ki_j (z_j - rho_j), Q[-1] = 0,
+    u = -sum_j (kp_j (z_j - rho_j) + kd_j v_j) - Q, conditional integration at the angle range)."""
+    names = rig.names
+    byname = {b["name"]: b for b in cf["balls"]}
+    ki = np.array([float(byname[n]["ki_rad_per_m_s"]) for n in names])
+    ig = cf.get("integral") or {}
+    ru = cf.get("rig_units") or {}
+    rgu = {g["name"]: g for g in ru.get("gains", [])}
+    vpm, apr = float(ru.get("sensor_V_per_m", float("nan"))), float(ru.get("angle_command_per_rad", float("nan")))
+    oc = cf["provenance"]["objective_and_constraints"]
+    c = {
+        "format_1_3_tuner_controller": cf.get("format") == "tuner-controller",
+        "structure_pid": ig.get("structure") == "pid",
+        "checksum_algorithm_sha256": cf["checksum"].get("algorithm") == "sha256",
+        "difference_equations_are_the_simulated_law": list(cf.get("difference_equations", [])) == EQUATIONS_1_3,
+        "anti_windup_is_conditional_integration": ig.get("anti_windup") == ANTI_WINDUP_1_3,
+        "integral_initial_state_0": float(ig.get("initial_state", 1.0)) == 0.0,
+        "trip_rule_text": cf["safety"].get("trip_rule") == TRIP_RULE,
+        "derivative_filter_backward_euler": "v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)"
+                                            in cf["derivative_filter"]["discretisation"],
+        "reference_filter_backward_euler": "rho[k] = (tau_r*rho[k-1] + T*r[k]) / (tau_r + T), rho[-1] = r[0]"
+                                           in cf["reference_filter"]["discretisation"],
+        "ki_finite": bool(np.all(np.isfinite(ki))),
+        "provenance_ki_equals_balls_ki": list(map(float, oc.get("integral_gains_rad_per_m_s", []))) == ki.tolist(),
+        "setpoints_equal_listed_equilibrium_gaps": [float(x) for x in cf["operating_point"]["equilibrium_gaps_m"]]
+                                                   == setp.tolist(),
+        "rig_unit_gains": bool(rgu) and all(
+            math.isclose(float(rgu[n]["kp"]), kp[j] * apr / vpm, rel_tol=1e-9)
+            and math.isclose(float(rgu[n]["kd"]), kd[j] * apr / vpm, rel_tol=1e-9)
+            and math.isclose(float(rgu[n]["ki"]), ki[j] * apr / vpm, rel_tol=1e-9) for j, n in enumerate(names)),
+    }
+    return {"format_version": "1.3", "file_ki_rad_per_m_s": ki.tolist(), "format_1_3_checks": c,
+            "box_scale_in_file": oc.get("box_scale"),
+            "held_out_certificate_in_file": (oc.get("robust") or {}).get("held_out_certificate")}
 
 
 def draw_rigs(p, rig, n, seed, scale):
@@ -297,6 +362,10 @@ def main(argv=None):
             ap.error("need %d integral gains" % rig.nb)
     elif a.ti is not None:
         ki = a.ti_sign * (np.full(rig.nb, float(np.mean(kp)) / a.ti) if a.ti_equal else kp / a.ti)
+    if "file_ki_rad_per_m_s" in notes:            # a format-1.3 pid controller: its own integrator
+        if ki is not None:
+            ap.error("the controller file (format 1.3) carries its own ki; --ki / --ti are for PD files")
+        ki = np.array(notes["file_ki_rad_per_m_s"], float)
     trials = trial_list(p, rig)
     rigs, box = draw_rigs(p, rig, a.rigs, a.seed, a.scale)
     if a.vertices:
@@ -309,6 +378,7 @@ def main(argv=None):
               "integrator": None if ki is None else {
                   "ki_rad_per_m_s": ki.tolist(), "ti_s": a.ti, "ti_equal": bool(a.ti_equal and a.ti is not None),
                   "ti_sign": a.ti_sign if a.ti is not None else None,
+                  **({"source": "controller file (format 1.3, structure pid)"} if "file_ki_rad_per_m_s" in notes else {}),
                   "law": "q[k] = q[k-1] + T sum_j ki_j (z_j - rho_j), q[-1] = 0; u = -sum_j (kp_j (z_j - rho_j) + "
                          "kd_j v_j) - q; conditional integration: the increment is undone when theta0 + u is at/beyond "
                          "an end of the angle range and the increment drives it further"}}

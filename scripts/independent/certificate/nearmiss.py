@@ -24,7 +24,9 @@ for n in subs:
     R.d_eq = certify.PerTrial(S); R.tau_r = tau_r
     out = sim.simulate(R, np.repeat(kp[:, None], N, 1), np.repeat(kd[:, None], N, 1), tau,
                        kind=[t[1] for t in trials], ball=np.array([t[2] for t in trials]),
-                       mag=np.array([t[3] for t in trials]), phase=np.array([t[4] for t in trials]), substeps=n)
+                       mag=np.array([t[3] for t in trials]), phase=np.array([t[4] for t in trials]), substeps=n,
+                       ki=None if not rep.get("integrator") else
+                       np.repeat(np.asarray(rep["integrator"]["ki_rad_per_m_s"], float)[:, None], N, 1))
     print("draw %d, %d RK4 steps: m %s k %s s_eq %s" % (draw, n, r["m"], r["k"], r["s_eq"]))
     order = np.argsort(-out["pp"].max(0))
     for t in order[:5]:
