@@ -45,13 +45,13 @@ def _set(d, path, v):
     d[path[-1]] = v
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.tuples(st.sampled_from(LEAVES), st.one_of(st.sampled_from(EXTREMES),
-                                                             st.floats(allow_nan=True, allow_infinity=True),
-                                                             st.integers(-10 ** 30, 10 ** 30))),
-                min_size=1, max_size=3),
-       st.integers(0, 2))
-def test_mutated_parameter_files_exit_0_or_2_with_one_line(tmp_path_factory, capsys, changes, which):
+MUTATIONS = st.lists(st.tuples(st.sampled_from(LEAVES), st.one_of(st.sampled_from(EXTREMES),
+                                                                 st.floats(allow_nan=True, allow_infinity=True),
+                                                                 st.integers(-10 ** 30, 10 ** 30))),
+                     min_size=1, max_size=3)
+
+
+def _run(tmp_path_factory, capsys, changes, which):
     d = copy.deepcopy(BASE)
     for path, v in changes:
         _set(d, path, v)
@@ -59,7 +59,7 @@ def test_mutated_parameter_files_exit_0_or_2_with_one_line(tmp_path_factory, cap
     try:
         text = yaml.safe_dump(d, sort_keys=False)
     except (OverflowError, ValueError):
-        pytest.skip("not representable in YAML")
+        return
     p.write_text(text)
     argv = (["validate", str(p), "--gains", GAINS, "--trials", "2", "--json"] if which == 0 else
             ["check", str(p), "--gains", GAINS, "--model", "discrete", "--json"])
@@ -68,3 +68,16 @@ def test_mutated_parameter_files_exit_0_or_2_with_one_line(tmp_path_factory, cap
     assert code in (0, 2, 3), (changes, code, err)
     if code == 2:
         assert err and "\n" not in err and "Traceback" not in err, (changes, err)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(MUTATIONS, st.integers(0, 2))
+def test_mutated_parameter_files_exit_0_or_2_with_one_line(tmp_path_factory, capsys, changes, which):
+    _run(tmp_path_factory, capsys, changes, which)
+
+
+@pytest.mark.slow
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(MUTATIONS, st.integers(0, 2))
+def test_many_mutated_parameter_files(tmp_path_factory, capsys, changes, which):
+    _run(tmp_path_factory, capsys, changes, which)
