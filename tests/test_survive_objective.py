@@ -315,8 +315,8 @@ def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monke
     assert surv["substeps"] == 2 and set(surv["worst_by_substeps"]) == {"2", "4"}
     assert surv["worst_by_substeps"]["4"]["sensor"]["max_magnitude"] == pytest.approx(10.5e-6)
     assert surv["worst"]["sensor"]["max_magnitude"] == pytest.approx(11e-6)
-    from tuner.cli import _print_tune
-    _print_tune({**res.to_json(), "file": str(SUN)})
+    from tuner.report.text import print_tune
+    print_tune({**res.to_json(), "file": str(SUN)})
     text = capsys.readouterr().out
     assert "sensor 11 µm" in text and "at 2 RK4 steps a sample" in text
     assert "worst case by integration step" in text and "2: sensor 11 µm" in text and "4: sensor 10.5 µm" in text

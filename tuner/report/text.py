@@ -141,6 +141,9 @@ def print_tune(rep: dict) -> None:
     if rep.get("derivative_filter_s") is not None:
         print(f"derivative filter τ = {rep['derivative_filter_s'] * 1e3:.4g} ms (tuned; the file has "
               f"{rep.get('file_derivative_filter_s', 0) * 1e3:.4g} ms)")
+    if rep.get("structure") == "pid" and rep.get("integral_gains"):
+        print("structure pid: integral gains " + ", ".join(f"ki{j + 1} = {fmt(k)}" for j, k in
+                                                        enumerate(rep["integral_gains"])) + " rad/(m·s)")
     surv = rep.get("survival")
     if surv:
         print("survives (worst case, each ball, both signs): " + ", ".join(
