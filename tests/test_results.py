@@ -522,12 +522,17 @@ def test_calibration_plan_still_holds():
     assert abs(rep["uncalibrated"]["passed"] - J["uncalibrated"]["passed"]) <= tol
 
 
-def _robust_results():
+def _script_and_json(script: str, name: str):
+    """The results script ``scripts/<script>.py`` as a module, and the JSON it committed to rig-as-built."""
     import importlib.util
-    spec = importlib.util.spec_from_file_location("robust_results", ROOT / "scripts" / "robust_results.py")
-    rr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rr)
-    return rr, json.loads((RESULTS / "rig-as-built" / "robust.json").read_text())
+    spec = importlib.util.spec_from_file_location(script, ROOT / "scripts" / f"{script}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod, json.loads((RESULTS / "rig-as-built" / name).read_text())
+
+
+def _robust_results():
+    return _script_and_json("robust_results", "robust.json")
 
 
 def test_robust_markdown_is_rendered_from_its_json():
@@ -576,11 +581,7 @@ def test_robust_certificates_still_hold():
 
 
 def _truth_results():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("truth_rig", ROOT / "scripts" / "truth_rig.py")
-    tr = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tr)
-    return tr, json.loads((RESULTS / "rig-as-built" / "truth.json").read_text())
+    return _script_and_json("truth_rig", "truth.json")
 
 
 def test_truth_rig_results_still_hold():
