@@ -99,9 +99,11 @@ def _design_from_gains_option(text: str, tau, rig):
 
 def _design_file_source(path, design) -> str:
     """How a gains file's design is named in a report: the file, and the time constants it carries."""
-    names = (("derivative_filter_s", "derivative filter τ"), ("reference_filter_s", "reference prefilter τ_r"))
+    names = (("derivative_filter_s", "derivative filter τ"), ("reference_filter_s", "reference prefilter τ_r"),
+             ("integral_gains_rad_per_m_s", "pid integral gains"))
     own = [what for key, what in names if getattr(design, key) is not None]
-    return f"gains file {path}" + (f" (its own {' and '.join(own)})" if own else "")
+    return f"gains file {path}" + (f" (its own {', '.join(own[:-1]) + ' and ' if len(own) > 1 else ''}{own[-1]})"
+                                   if own else "")
 
 
 def design_arg(args, rig):
