@@ -808,8 +808,8 @@ def check_against_rig(content: dict, rig) -> list[str]:
 
 
 def _with_file_filter(rig, content):
-    """The rig with the file's derivative filter τ and reference prefilter τ_r where the file declares them part
-    of the design (else the rig's own).
+    """The rig with the file's derivative filter τ, reference prefilter τ_r and (pid) integral gains where the file
+    declares them part of the design (else the rig's own).
 
     ``tune --objective survive`` tunes τ with the gains; its export records the τ in
     ``provenance.objective_and_constraints.derivative_filter_s``, and the export of a design

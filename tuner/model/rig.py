@@ -613,7 +613,6 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
 def _integral_gains(source: str, v: Any, n_balls: int, structure: str) -> tuple[float, ...] | None:
     """The controller's ``integral_gains_rad_per_m_s``: one finite number per ball, not all zero; only with
     ``structure: pid``."""
-    from .. import limits
     key = "controller.integral_gains_rad_per_m_s"
     if v is None:
         return None
