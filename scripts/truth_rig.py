@@ -14,9 +14,9 @@ Two things are recorded:
 1. **How far the calibrated model is from the rig**, in the three quantities the linearised dynamics of each ball
    depend on: the rest gap at the commanded θ0 (s_j), the magnet-to-ball distance G_j = Δd_j + s_j that sets the
    open-loop stiffness a_j = 2g/G_j, and the angle gain's factor cot(θ0 + δ) (b_j = 2g cot θ; δ the magnet's offset
-   against the servo). The calibrated file's box is printed beside them: the fit absorbs δ into C_j and Δd_j
-   (docs/calibration.md), so the box states no θ0 tolerance, and its force-constant tolerance moves G_j by half its
-   half-width.
+   against the servo). The calibrated file's box is printed beside them, as the range each quantity spans over the
+   box's vertices: the fit estimates δ with the parameter file's θ0 tolerance as its prior (docs/calibration.md), and
+   the box carries δ's uncertainty as its θ0 tolerance.
 2. **Each design on the rig itself**: the parameter file's acceptance check (the ±10 µm sensor and reference
    specification at 4 quantisation phases, and rest), `tuner.tuning.robust.judge` on a plant set of this one rig,
    with the calibrated file's setpoints (or, for the uncalibrated row, the paper file's).
@@ -59,24 +59,43 @@ def truth_plant():
 
 
 def mismatch() -> dict:
-    """Per ball: the calibrated model's s_j, G_j and cot factor against the rig's, and the box's half-widths."""
+    """Per ball: the calibrated model's s_j, G_j and cot factor against the rig's, and the box's ranges of each over
+    its vertices (the rig is inside the box in a quantity when it lies in that range)."""
+    import numpy as np
+
     import tuner
+    from tuner.model.plants import box_vertices
     t = truth_plant()
     cal = tuner.load_rig(ROOT / CAL)
     th0, delta, g = cal.magnet.theta0_rad, float(t.theta_offset_rad[0]), cal.gravity_m_s2
+    dcal = cal.magnet.offset_rad
+    V = box_vertices(cal)
+    Cv = np.sqrt(V.force_constant_N_m2 / (V.mass_kg * g))
+    Gv = Cv * np.sin(th0 + V.theta_offset_rad)[:, None]          # Δd + s at each vertex
+    sv = Gv - V.gap_compensation_m
     balls = []
     for j, b in enumerate(cal.balls):
         C = math.sqrt(float(t.force_constant_N_m2[0, j]) / (float(t.mass_kg[0, j]) * g))
         s_true = C * math.sin(th0 + delta) - float(t.gap_compensation_m[0, j])
         Cc = math.sqrt(b.force_constant_N_m2 / (b.mass_kg * g))
-        s_cal = Cc * math.sin(th0) - b.gap_compensation_m
+        s_cal = Cc * math.sin(th0 + dcal) - b.gap_compensation_m
         G_true, G_cal = s_true + float(t.gap_compensation_m[0, j]), s_cal + b.gap_compensation_m
+        rest_box = [float(sv[:, j].min() / s_cal - 1), float(sv[:, j].max() / s_cal - 1)]
+        dist_box = [float(Gv[:, j].min() / G_cal - 1), float(Gv[:, j].max() / G_cal - 1)]
         balls.append({"ball": b.name, "rest_gap_m": {"rig": s_true, "calibrated": s_cal},
                       "rest_gap_rel": s_true / s_cal - 1, "distance_m": {"rig": G_true, "calibrated": G_cal},
-                      "distance_rel": G_true / G_cal - 1})
+                      "distance_rel": G_true / G_cal - 1, "rest_gap_box_rel": rest_box, "distance_box_rel": dist_box,
+                      "rest_gap_inside": rest_box[0] <= s_true / s_cal - 1 <= rest_box[1],
+                      "distance_inside": dist_box[0] <= G_true / G_cal - 1 <= dist_box[1]})
     u = cal.uncertainty
-    return {"magnet_offset_deg": math.degrees(delta),
-            "angle_gain_rel": math.tan(th0) / math.tan(th0 + delta) - 1, "balls": balls,
+    gain = math.tan(th0 + dcal) / math.tan(th0 + delta) - 1
+    gain_box = [float(np.min(math.tan(th0 + dcal) / np.tan(th0 + V.theta_offset_rad)) - 1),
+                float(np.max(math.tan(th0 + dcal) / np.tan(th0 + V.theta_offset_rad)) - 1)]
+    return {"magnet_offset_deg": math.degrees(delta), "calibrated_offset_deg": math.degrees(dcal),
+            "offset_box_deg": math.degrees(u.theta0_rel * th0),
+            "offset_inside": abs(delta - dcal) <= u.theta0_rel * th0,
+            "angle_gain_rel": gain, "angle_gain_box_rel": gain_box,
+            "angle_gain_inside": gain_box[0] <= gain <= gain_box[1], "balls": balls,
             "box": {"equilibrium_gap_rel": u.equilibrium_gap_rel, "force_constant_rel": u.force_constant_rel,
                     "distance_rel_from_k": math.sqrt(1 + u.force_constant_rel) - 1, "theta0_rel": u.theta0_rel},
             "rig": {"mass_kg": t.mass_kg[0].tolist(), "force_constant_N_m2": t.force_constant_N_m2[0].tolist(),
@@ -107,25 +126,32 @@ def pct(x: float) -> str:
 
 def render(J: dict) -> str:
     m = J["mismatch"]
-    box = m["box"]
     L = ["# The designs on the rig behind the example lift-off data", "",
          f"Made by `{J['command']}`. `problems/sun2018-liftoff.yaml` is synthetic: it was made from one rig drawn "
          f"from `problems/sun2018.yaml`'s uncertainty box (`sample_uncertainty(rig, 1, seed={J['seed']})`, the "
          "file's header), so that rig is known exactly: it is the example's rig as built.", "",
          "## How far the calibrated model is from it", "",
          f"The rig's magnet sits {m['magnet_offset_deg']:.4g}° off the servo's angle. The calibration fits each ball's "
-         "C_j and Δd_j on the servo's angles and absorbs the offset into them (docs/calibration.md), so the "
-         "calibrated model keeps the rest gaps at θ0 but not the two slopes of the linearised dynamics:", "",
-         "| ball | rest gap at θ0: rig − model | box: rest gap | distance G = Δd + s (stiffness 2g/G): rig − model "
-         "| box: G through k |",
+         "C_j and Δd_j and the shared offset δ, with the parameter file's θ0 tolerance as δ's prior "
+         f"(docs/calibration.md): it puts δ at {m['calibrated_offset_deg']:.3g}°, its box at "
+         f"±{m['offset_box_deg']:.3g}° ({'inside' if m['offset_inside'] else 'outside'}). The three quantities the "
+         "linearised dynamics of each ball depend on, rig against calibrated model, beside the range the box's "
+         "vertices span:", "",
+         "| ball | rest gap at θ0: rig − model | box | distance G = Δd + s (stiffness 2g/G): rig − model | box |",
          "|---|---|---|---|---|"]
+
+    def rng(r):
+        return f"{pct(r[0])} … {pct(r[1])}"
     for b in m["balls"]:
-        L.append(f"| {b['ball']} | {pct(b['rest_gap_rel'])} | ±{100 * box['equilibrium_gap_rel']:.3g} % | "
-                 f"{pct(b['distance_rel'])} | ±{100 * box['distance_rel_from_k']:.3g} % |")
-    L += ["", f"The angle gain b_j = 2g cot θ is {pct(m['angle_gain_rel'])} off on every ball; the box states no θ0 "
-          f"tolerance (theta0_rel {box['theta0_rel']:g}). The rig lies inside the box in its rest gaps, outside it in "
-          "G and in the angle gain: the box's certificate is a statement about rigs like the calibrated model, "
-          "not yet about this rig. A fit of the offset (a third unknown shared by the balls) would close it.", "",
+        L.append(f"| {b['ball']} | {pct(b['rest_gap_rel'])} | {rng(b['rest_gap_box_rel'])} | "
+                 f"{pct(b['distance_rel'])} | {rng(b['distance_box_rel'])} |")
+    inside = [b["rest_gap_inside"] and b["distance_inside"] for b in m["balls"]] + [m["angle_gain_inside"],
+                                                                                   m["offset_inside"]]
+    L += ["", f"The angle gain b_j = 2g cot(θ0 + δ) is {pct(m['angle_gain_rel'])} off on every ball (box "
+          f"{rng(m['angle_gain_box_rel'])}). "
+          + ("The rig lies inside the calibrated box in every quantity: the box's certificate covers it."
+             if all(inside) else "The rig lies outside the calibrated box in at least one quantity (above): the box's "
+             "certificate is a statement about rigs like the calibrated model, not about this rig."), "",
           "## Each design on the rig itself", "",
           "The parameter file's acceptance check (±10 µm sensor and reference steps on each ball, both signs, 4 "
           "quantisation phases, and rest), run on this one rig. Failed runs count the 32 disturbed runs and the rest "
@@ -147,11 +173,15 @@ def findings(J: dict) -> list[str]:
     held = [r["design"] for r in J["designs"] if r["passed"]]
     lost = [r["design"] for r in J["designs"] if not r["passed"]]
     dist = ", ".join(pct(b["distance_rel"]) for b in m["balls"])
+    inside = all(b["rest_gap_inside"] and b["distance_inside"] for b in m["balls"]) and m["angle_gain_inside"] \
+        and m["offset_inside"]
     return [f"- The rig behind the example lift-off data (`results/rig-as-built/truth.md`, known exactly): the "
-            f"calibrated model has its rest gaps to {max(abs(b['rest_gap_rel']) for b in m['balls']) * 100:.2g} % but "
-            f"its distances G_j off by {dist} and its angle gain by {pct(m['angle_gain_rel'])} (the fit absorbs the "
-            f"magnet's {m['magnet_offset_deg']:.3g}° offset; the box covers G by "
-            f"±{100 * m['box']['distance_rel_from_k']:.2g} % and the angle gain not at all); on the rig itself "
+            f"calibration puts the magnet's offset at {m['calibrated_offset_deg']:.2g}° ± {m['offset_box_deg']:.2g}° "
+            f"(the rig's: {m['magnet_offset_deg']:.3g}°); the calibrated model has its rest gaps to "
+            f"{max(abs(b['rest_gap_rel']) for b in m['balls']) * 100:.2g} %, its distances G_j off by {dist} and its "
+            f"angle gain by {pct(m['angle_gain_rel'])}; the rig is "
+            + ("inside the calibrated box in every quantity" if inside else "outside the calibrated box in at least "
+               "one quantity") + "; on the rig itself "
             + (f"the acceptance check passes {len(held)} of {len(J['designs'])} designs" +
                (f" and fails {'; '.join(lost)}" if lost else "")) + "."]
 

@@ -66,7 +66,7 @@ def test_the_fit_agrees_with_curve_fit_on_the_lift_law(shipped_rig):
     P = _truth(shipped_rig, 7, offset=False)
     raw = liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, seed=3)
     data = parse_calibration_data(raw, shipped_rig)
-    cal = calibrate(shipped_rig, data)
+    cal = calibrate(shipped_rig, data, fit_offset=False)
     g = shipped_rig.gravity_m_s2
     for j, b in enumerate(shipped_rig.balls):
         pts = [p for p in raw["points"] if p["ball"] == b.name]
@@ -91,13 +91,13 @@ def test_the_fit_agrees_with_curve_fit_on_the_lift_law(shipped_rig):
 
 
 def test_stated_uncertainties_cover_the_truth(shipped_rig):
-    """Over 400 seeded calibrations of one rig (two points a ball: no χ² scaling), the true Δd lies within one
-    stated standard uncertainty about 68 % of the time and within two about 95 %."""
+    """Over 400 seeded calibrations of one rig without offset, δ kept (two points a ball: no χ² scaling), the true
+    Δd lies within one stated standard uncertainty about 68 % of the time and within two about 95 %."""
     P = _truth(shipped_rig, 11, offset=False)
     z = []
     for seed in range(400):
         data = parse_calibration_data(liftoff_points(shipped_rig, P, GAPS[::2], 0.01, 2e-6, seed), shipped_rig)
-        f = calibrate(shipped_rig, data).balls[0]
+        f = calibrate(shipped_rig, data, fit_offset=False).balls[0]
         z.append((f.gap_compensation_m - P.gap_compensation_m[0, 0]) / f.gap_compensation_sd_m)
     z = np.abs(np.array(z))
     assert 0.62 < np.mean(z < 1) < 0.74
@@ -230,7 +230,7 @@ def test_the_equilibrium_gap_uncertainty_covers_the_truth(shipped_rig):
     z, ratio = [], []
     for seed in range(400):
         data = parse_calibration_data(liftoff_points(shipped_rig, P, GAPS[::2], 0.01, 2e-6, seed), shipped_rig)
-        f = calibrate(shipped_rig, data).balls[1]
+        f = calibrate(shipped_rig, data, fit_offset=False).balls[1]
         z.append((f.equilibrium_gap_m(th) - true) / f.equilibrium_gap_sd_m(th))
         ratio.append(f.equilibrium_gap_sd_m(th) / f.gap_compensation_sd_m)
     z = np.abs(np.array(z))
@@ -241,18 +241,209 @@ def test_the_equilibrium_gap_uncertainty_covers_the_truth(shipped_rig):
 
 def test_the_calibrated_box_varies_the_equilibrium_gaps(shipped_rig, tmp_path, capsys):
     """The calibrated file's box: force constants and equilibrium gaps at coverage × their uncertainties, no Δd
-    or θ0 tolerance of its own (the offset is inside the fit), and a start-up bound far inside the window."""
+    tolerance of its own, the fitted magnet offset with its tolerance (at most the file's), and a start-up bound far
+    inside the window."""
     P = _truth(shipped_rig, 2026)
     path = _write(tmp_path, liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, seed=1, mass_rel=0.001))
     out = tmp_path / "cal.yaml"
     assert main(["calibrate", str(PROBLEMS / "sun2018.yaml"), path, "--out", str(out), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    u = tuner.load_rig(out).uncertainty
-    assert u.gap_compensation_rel == 0 and u.theta0_rel == 0
-    th = shipped_rig.magnet.theta0_rad
+    cal_rig = tuner.load_rig(out)
+    u = cal_rig.uncertainty
+    assert u.gap_compensation_rel == 0 and 0 < u.theta0_rel <= shipped_rig.uncertainty.theta0_rel
+    mo = rep["magnet_offset"]
+    assert mo["fitted"] and math.radians(mo["offset_deg"]) == pytest.approx(cal_rig.magnet.offset_rad, rel=1e-12)
+    assert u.theta0_rel == pytest.approx(min(3 * math.radians(mo["sd_deg"]), shipped_rig.magnet.theta0_rad * 0.01)
+                                         / shipped_rig.magnet.theta0_rad, rel=1e-9)
+    th = shipped_rig.magnet.theta0_rad + cal_rig.magnet.offset_rad
     want = max(3 * b["equilibrium_gap_rel_sd"] for b in rep["balls"])
     assert u.equilibrium_gap_rel == pytest.approx(want, rel=1e-12) and 0 < want < 0.01
     for b in rep["balls"]:
         C = math.sqrt(b["force_constant_N_m2"] / (shipped_rig.balls[rep["balls"].index(b)].mass_kg * 9.81))
         assert b["equilibrium_gap_m"] == pytest.approx(C * math.sin(th) - b["gap_compensation_m"], rel=1e-12)
     assert rep["startup"]["worst_window_fraction"] < 0.2
+
+
+# --- the magnet's offset δ: a shared unknown of the fit, a parameter of the rig model --------------------------------
+
+def _with_offset(rig, offset_deg: float, theta0_deg: float | None = None):
+    """The parameter file with ``magnet.offset_deg`` (and θ0) changed, loaded through the file's own checks."""
+    from tuner.model.rig import read_yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data["magnet"]["offset_deg"] = offset_deg
+    if theta0_deg is not None:
+        data["magnet"]["theta0_deg"] = theta0_deg
+    return tuner.rig_from_mapping(data)
+
+
+def test_exact_points_recover_the_offset_and_the_linear_model(shipped_rig):
+    """Without noise, three gaps a ball: the joint fit returns δ, k/m and Δd of a rig with the magnet 0.3° off the
+    servo, and the calibrated rig's linear model is the true rig's, built here from finite differences of the lift
+    law at the magnet's angle θ0 + δ. The fit that keeps δ = 0 absorbs it and misses the angle gain b by about 1 %."""
+    P = _truth(shipped_rig, 2026)
+    delta = float(P.theta_offset_rad[0])
+    assert abs(delta) > 1e-3
+    data = parse_calibration_data(liftoff_points(shipped_rig, P, GAPS, 1e-12, 1e-15), shipped_rig)
+    cal = calibrate(shipped_rig, data)
+    assert cal.offset_fitted and cal.offset_rad == pytest.approx(delta, rel=1e-6)
+    g = shipped_rig.gravity_m_s2
+    th = shipped_rig.magnet.theta0_rad + delta
+    lin = tuner.linearise(tuner.operating_point(cal.rig(shipped_rig)))
+    for j, f in enumerate(cal.balls):
+        k, m, dd = P.force_constant_N_m2[0, j], P.mass_kg[0, j], P.gap_compensation_m[0, j]
+        assert f.C_m ** 2 * g == pytest.approx(k / m, rel=1e-8)
+        assert f.gap_compensation_m == pytest.approx(dd, rel=1e-8)
+        s = math.sqrt(k / (m * g)) * math.sin(th) - dd            # the true rest gap
+        h = 1e-7
+
+        def F(theta, gap):
+            return k * math.sin(theta) ** 2 / (dd + gap) ** 2
+        a = (F(th, s - h) - F(th, s + h)) / (2 * h) / m            # z up: the gap shrinks
+        b = (F(th + h, s) - F(th - h, s)) / (2 * h) / m
+        assert lin.a[j] == pytest.approx(a, rel=1e-6) and lin.b[j] == pytest.approx(b, rel=1e-6)
+        assert lin.op.gaps_m[j] == pytest.approx(s, rel=1e-9)
+    kept = tuner.linearise(tuner.operating_point(calibrate(shipped_rig, data, fit_offset=False).rig(shipped_rig)))
+    assert abs(kept.b[0] / lin.b[0] - 1) > 5e-3
+
+
+def test_the_offset_fit_agrees_with_curve_fit_in_angle_space(shipped_rig):
+    """Another estimator: scipy's curve_fit of θ_i = asin((Δd_j + s_i)/C_j) − δ in (C_j, Δd_j, δ), every angle with
+    the gap's uncertainty carried to it, and the prior on δ as one more observation; estimates and standard
+    uncertainties agree with the joint fit in gap space."""
+    from scipy.optimize import curve_fit
+
+    P = _truth(shipped_rig, 2026)
+    raw = liftoff_points(shipped_rig, P, (3.5e-3, 3.0e-3, 2.4e-3, 2.0e-3, 1.6e-3, 1.2e-3), 0.01, 2e-6, seed=5)
+    data = parse_calibration_data(raw, shipped_rig)
+    cal = calibrate(shipped_rig, data)
+    b, s, th = data.ball, data.gap_m, data.angle_rad
+    prior_sd = shipped_rig.uncertainty.theta0_rel * shipped_rig.magnet.theta0_rad / math.sqrt(3)
+
+    def model(i, C1, D1, C2, D2, d):
+        i = i.astype(int)
+        C, D = np.array([C1, C2])[b], np.array([D1, D2])[b]
+        pred = np.arcsin(np.clip((D + s) / C, -1, 1)) - d
+        return np.where(i < s.size, pred[np.minimum(i, s.size - 1)], d)
+    x0 = [cal.balls[0].C_m * 1.001, cal.balls[0].gap_compensation_m, cal.balls[1].C_m * 0.999,
+          cal.balls[1].gap_compensation_m, 0.0]
+    C = np.array([f.C_m for f in cal.balls])[b]
+    sig = np.append(np.sqrt(math.radians(0.01) ** 2 + (2e-6 / (C * np.cos(th + cal.offset_rad))) ** 2), prior_sd)
+    popt, pcov = curve_fit(model, np.arange(s.size + 1, dtype=float), np.append(th, 0.0), p0=x0, sigma=sig,
+                           absolute_sigma=True)
+    chi2 = max(1.0, cal.chi2_reduced or 1.0)
+    assert popt[4] == pytest.approx(cal.offset_rad, abs=0.01 * cal.offset_sd_rad)     # first-order equivalent
+    assert math.sqrt(pcov[4, 4] * chi2) == pytest.approx(cal.offset_sd_rad, rel=0.02)
+    for j, f in enumerate(cal.balls):
+        assert popt[2 * j] == pytest.approx(f.C_m, abs=0.01 * f.C_sd_m)
+        assert popt[2 * j + 1] == pytest.approx(f.gap_compensation_m, abs=0.01 * f.gap_compensation_sd_m)
+        assert math.sqrt(pcov[2 * j, 2 * j] * chi2) == pytest.approx(f.C_sd_m, rel=0.02)
+
+
+def test_a_fitted_offset_and_rest_gap_cover_the_truth(shipped_rig):
+    """Over 300 rigs drawn from the file's box (δ uniform within θ0's tolerance, the prior's range) and their own
+    seeded lift-off errors, the stated standard uncertainties of δ, of C and of the rest gap cover the truth about
+    68 % and 95 % of the time (δ's prior is a Gaussian of the uniform's standard deviation: its 1σ share runs a
+    little low, its 2σ share high)."""
+    g, th = shipped_rig.gravity_m_s2, shipped_rig.magnet.theta0_rad
+    zd, zs, zc = [], [], []
+    for seed in range(300):
+        P = sample_uncertainty(shipped_rig, 1, seed)
+        cal = calibrate(shipped_rig, parse_calibration_data(liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6,
+                                                                           seed + 7), shipped_rig), by_scatter=False)
+        zd.append((cal.offset_rad - P.theta_offset_rad[0]) / cal.offset_sd_rad)
+        f = cal.balls[1]
+        C = math.sqrt(P.force_constant_N_m2[0, 1] / (P.mass_kg[0, 1] * g))
+        true = C * math.sin(th + P.theta_offset_rad[0]) - P.gap_compensation_m[0, 1]
+        zs.append((f.equilibrium_gap_m(th) - true) / f.equilibrium_gap_sd_m(th))
+        zc.append((f.C_m - C) / f.C_sd_m)
+    for z in (zd, zs, zc):
+        z = np.abs(np.array(z))
+        assert 0.55 < np.mean(z < 1) < 0.78
+        assert 0.91 < np.mean(z < 2) <= 1.0
+
+
+def test_finer_points_over_more_gaps_sharpen_the_offset(shipped_rig):
+    """δ shows only in the curvature of sin over the angles the points span: the example's three gaps at 0.01° leave
+    it at its prior; ten gaps at 0.001° and 0.2 µm fix it to a few hundredths of a degree, and the calibrated box
+    then shrinks with the data (not held up by an offset the model cannot represent)."""
+    P = _truth(shipped_rig, 2026)
+    prior_sd = shipped_rig.uncertainty.theta0_rel * shipped_rig.magnet.theta0_rad / math.sqrt(3)
+    coarse = calibrate(shipped_rig, parse_calibration_data(liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, 1),
+                                                           shipped_rig))
+    fine_gaps = tuple(np.linspace(1.0e-3, 3.5e-3, 10))
+    fine = calibrate(shipped_rig, parse_calibration_data(liftoff_points(shipped_rig, P, fine_gaps, 0.001, 2e-7, 1),
+                                                         shipped_rig))
+    assert coarse.offset_sd_rad > 0.8 * prior_sd
+    assert fine.offset_sd_rad < 0.25 * prior_sd
+    assert abs(fine.offset_rad - P.theta_offset_rad[0]) < 4 * fine.offset_sd_rad
+    assert fine.force_constant_rel < 0.2 * coarse.force_constant_rel
+    assert fine.equilibrium_gap_rel < 0.2 * coarse.equilibrium_gap_rel
+
+
+def test_a_point_can_state_its_own_uncertainty(shipped_rig):
+    """A levitation log's averaged rest point, 100× more precise than the lift-off points, pulls the fit's rest gap
+    to it: that ball's rest-gap uncertainty drops at least fivefold; the per-point keys are checked like the file's."""
+    P = _truth(shipped_rig, 2026)
+    raw = liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, seed=1)
+    base = calibrate(shipped_rig, parse_calibration_data(raw, shipped_rig))
+    g, th = shipped_rig.gravity_m_s2, shipped_rig.magnet.theta0_rad
+    C = math.sqrt(P.force_constant_N_m2[0, 0] / (P.mass_kg[0, 0] * g))
+    rest = C * math.sin(th + P.theta_offset_rad[0]) - P.gap_compensation_m[0, 0]
+    raw["points"].append({"ball": "left", "gap_m": rest, "angle_deg": math.degrees(th), "source": "log",
+                          "angle_sd_deg": 1e-4, "gap_sd_m": 2e-8})
+    data = parse_calibration_data(raw, shipped_rig)
+    assert np.isnan(data.point_gap_sd_m[0]) and data.point_gap_sd_m[-1] == 2e-8
+    logged = calibrate(shipped_rig, data).balls[0]
+    assert logged.equilibrium_gap_sd_m(th) < 0.2 * base.balls[0].equilibrium_gap_sd_m(th)
+    assert abs(logged.equilibrium_gap_m(th) - rest) < 3 * logged.equilibrium_gap_sd_m(th)
+    raw["points"][-1]["gap_sd_m"] = -1e-8
+    with pytest.raises(ParameterError, match=r"points\[6\]\.gap_sd_m"):
+        parse_calibration_data(raw, shipped_rig)
+
+
+def test_fix_offset_keeps_the_files_offset(shipped_rig, tmp_path, capsys):
+    """`--fix-offset` is the fit of each ball's line at the file's δ: no θ0 tolerance in the calibrated box; the
+    CLI refuses nothing it would not refuse otherwise."""
+    P = _truth(shipped_rig, 2026)
+    path = _write(tmp_path, liftoff_points(shipped_rig, P, GAPS, 0.01, 2e-6, seed=1))
+    out = tmp_path / "cal.yaml"
+    assert main(["calibrate", str(PROBLEMS / "sun2018.yaml"), path, "--fix-offset", "--out", str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["magnet_offset"]["fitted"] is False
+    rig = tuner.load_rig(out)
+    assert rig.uncertainty.theta0_rel == 0 and rig.magnet.offset_rad == 0
+
+
+def test_an_offset_rig_is_the_servo_shifted_rig(shipped_rig):
+    """The model's offset is the magnet's angle against the servo: a rig with δ = 0.5° at θ0 = 40° has the linear
+    model of the rig at θ0 = 40.5° without offset, and the nonlinear simulation of a sensor step gives both the same
+    ball motion (the servo commands differ by δ, the magnet's angles not at all)."""
+    from tuner.sim.simulate import Step, controller_config, simulate
+
+    a = _with_offset(shipped_rig, 0.5)
+    b = _with_offset(shipped_rig, 0.0, theta0_deg=shipped_rig.magnet.theta0_rad * 180 / math.pi + 0.5)
+    la, lb = (tuner.linearise(tuner.operating_point(r)) for r in (a, b))
+    np.testing.assert_allclose(la.A, lb.A, rtol=1e-12)
+    np.testing.assert_allclose(la.B, lb.B, rtol=1e-12)
+    gains = tuner.Gains.from_vector([-3433.0, -33.4, 4226.0, 37.0])
+    ra, rb = (simulate(r, controller_config(r, gains), steps=[Step("sensor", 0, 1e-5)], duration_s=0.3, quantise=False)
+              for r in (a, b))
+    assert ra.levitated[0] and rb.levitated[0]
+    np.testing.assert_allclose(ra.z, rb.z, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ra.theta - rb.theta, math.radians(-0.5), atol=1e-12)
+
+
+@pytest.mark.parametrize("offset, theta0", [(10.5, None), (-10.5, None), (9.0, 85.0)])
+def test_a_bad_offset_is_one_line(shipped_rig, tmp_path, capsys, offset, theta0):
+    from tuner.model.rig import read_yaml
+    data = read_yaml(PROBLEMS / "sun2018.yaml")
+    data["magnet"]["offset_deg"] = offset
+    if theta0 is not None:
+        data["magnet"]["theta0_deg"] = theta0
+        data["magnet"]["angle_range_deg"] = [0, 89.9]
+        data["servo"]["angle_limits_deg"] = [0, 89.9]
+    p = tmp_path / "rig.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert main(["check", str(p), "--gains", "-3433,-33.4,4226,37"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "magnet.offset_deg" in err and "Traceback" not in err

@@ -186,7 +186,7 @@ def _ab(lin: LinearModel, ratio: np.ndarray, theta_f: np.ndarray):
     g = rig.gravity_m_s2
     th0 = rig.magnet.theta0_rad
     km = np.array([b.force_constant_N_m2 / b.mass_kg for b in rig.balls])
-    th = th0 * theta_f
+    th = th0 * theta_f + rig.magnet.offset_rad         # the lift law's angle: the servo's θ0 plus the magnet's offset
     if lin.op.at == "stated":
         s = np.asarray(lin.op.gaps_m, float) + np.array([b.gap_compensation_m for b in rig.balls])
         km_r = km[None, :] * ratio

@@ -50,8 +50,9 @@ AT_CHOICES = ("equilibrium", "stated")
 
 
 def equilibrium_gaps(rig: Rig, theta0: float | None = None) -> np.ndarray:
-    """Air gaps d_j [m] at which every ball's lift equals its weight, for θ0 [rad]."""
-    th = rig.magnet.theta0_rad if theta0 is None else theta0
+    """Air gaps d_j [m] at which every ball's lift equals its weight, for the servo at θ0 [rad] (default the file's;
+    the lift law sees θ0 + the magnet's offset)."""
+    th = (rig.magnet.theta0_rad if theta0 is None else theta0) + rig.magnet.offset_rad
     return np.array([equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2, th)
                      for b in rig.balls])
 
@@ -63,7 +64,7 @@ class OperatingPoint:
     Attributes
     ----------
     at : "equilibrium" or "stated"
-    theta0_rad : magnet angle [rad]
+    theta0_rad : the servo's operating angle θ0 [rad] (the magnet's is ``lift_angle_rad``, θ0 + offset)
     gaps_m : air gap d_j of each ball [m]
     lift_N : lift of each ball at ``gaps_m`` [N]
     weight_N : m_j g [N]
@@ -83,6 +84,11 @@ class OperatingPoint:
     equilibrium_mismatch: np.ndarray
 
     @property
+    def lift_angle_rad(self) -> float:
+        """The magnet's angle θ0 + δ [rad], the angle of the lift law."""
+        return self.theta0_rad + self.rig.magnet.offset_rad
+
+    @property
     def residual_force_N(self) -> np.ndarray:
         """Net force F_j − m_j g at the operating point (zero at a true equilibrium)."""
         return self.lift_N - self.weight_N
@@ -93,7 +99,7 @@ def operating_point(rig: Rig, at: str = "equilibrium") -> OperatingPoint:
     (``"stated"``); anything else is refused (:class:`~tuner.errors.TunerInputError`)."""
     if at not in AT_CHOICES:
         raise TunerInputError("--at", "at", f"must be one of {', '.join(AT_CHOICES)}", at)
-    th = rig.magnet.theta0_rad
+    th = rig.magnet.lift_angle_rad
     k = np.array([b.force_constant_N_m2 for b in rig.balls])
     dd = np.array([b.gap_compensation_m for b in rig.balls])
     m = np.array([b.mass_kg for b in rig.balls])
@@ -109,7 +115,7 @@ def operating_point(rig: Rig, at: str = "equilibrium") -> OperatingPoint:
         gaps = stated
     else:
         gaps = eq
-    return OperatingPoint(rig=rig, at=at, theta0_rad=th, gaps_m=gaps, lift_N=lift(k, dd, th, gaps),
+    return OperatingPoint(rig=rig, at=at, theta0_rad=rig.magnet.theta0_rad, gaps_m=gaps, lift_N=lift(k, dd, th, gaps),
                           weight_N=weight, equilibrium_gaps_m=eq, stated_gaps_m=stated,
                           equilibrium_mismatch=mismatch)
 
@@ -286,5 +292,5 @@ def linearise(op: OperatingPoint) -> LinearModel:
     dd = np.array([b.gap_compensation_m for b in rig.balls])
     m = np.array([b.mass_kg for b in rig.balls])
     c = np.array([b.damping_N_s_per_m for b in rig.balls])
-    dFdz, dFdth = lift_derivatives(k, dd, op.theta0_rad, op.gaps_m)
+    dFdz, dFdth = lift_derivatives(k, dd, op.lift_angle_rad, op.gaps_m)
     return LinearModel(op=op, a=dFdz / m, b=dFdth / m, gamma=c / m, names=rig.ball_names)

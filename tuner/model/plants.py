@@ -44,7 +44,7 @@ def nominal_sample(rig: Rig, trials: int = 1) -> PlantSample:
     def col(attr):
         return np.tile([getattr(b, attr) for b in rig.balls], (trials, 1)).astype(float)
     return PlantSample(col("mass_kg"), col("force_constant_N_m2"), col("gap_compensation_m"),
-                       col("damping_N_s_per_m"), np.zeros(trials))
+                       col("damping_N_s_per_m"), np.full(trials, rig.magnet.offset_rad))
 
 
 def sample_uncertainty(rig: Rig, trials: int, seed: int = 0) -> PlantSample:
@@ -59,7 +59,7 @@ def sample_uncertainty(rig: Rig, trials: int, seed: int = 0) -> PlantSample:
     m = nom.mass_kg * draw(u.mass_rel, (trials, n))
     k = nom.force_constant_N_m2 * draw(u.force_constant_rel, (trials, n))
     third = draw(u.equilibrium_gap_rel or u.gap_compensation_rel, (trials, n))
-    off = rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1)
+    off = rig.magnet.offset_rad + rig.magnet.theta0_rad * (draw(u.theta0_rel, trials) - 1)
     dd = (gap_compensations(rig, m, k, third, off) if u.equilibrium_gap_rel else nom.gap_compensation_m * third)
     return PlantSample(m, k, dd, nom.damping_N_s_per_m, off)
 
@@ -124,7 +124,7 @@ def box_vertices(rig: Rig):
     S = np.array(list(itertools.product((-1.0, 1.0), repeat=3 * n + 1)))
     m = nom.mass_kg[0] * (1 + u.mass_rel * S[:, 0:n])
     k = nom.force_constant_N_m2[0] * (1 + u.force_constant_rel * S[:, n:2 * n])
-    off = rig.magnet.theta0_rad * u.theta0_rel * S[:, 3 * n]
+    off = rig.magnet.offset_rad + rig.magnet.theta0_rad * u.theta0_rel * S[:, 3 * n]
     dd = (gap_compensations(rig, m, k, 1 + u.equilibrium_gap_rel * S[:, 2 * n:3 * n], off) if u.equilibrium_gap_rel
           else nom.gap_compensation_m[0] * (1 + u.gap_compensation_rel * S[:, 2 * n:3 * n]))
     return PlantSample(m, k, dd, np.tile(nom.damping_N_s_per_m[0], (len(S), 1)), off)

@@ -48,10 +48,17 @@ class Ball:
 
 @dataclass(frozen=True)
 class Magnet:
-    """Operating angle θ0 and allowed angle range, in radians."""
+    """Operating angle θ0 (the servo's), allowed angle range, and the magnet's angle offset δ against the servo,
+    in radians: the lift law sees the magnet at θ + δ when the servo is at θ (0 unless a calibration measured it)."""
 
     theta0_rad: float
     angle_range_rad: tuple[float, float] = (0.0, math.pi / 2)
+    offset_rad: float = 0.0
+
+    @property
+    def lift_angle_rad(self) -> float:
+        """The magnet's angle θ0 + δ at the operating point: the angle of the lift law."""
+        return self.theta0_rad + self.offset_rad
 
 
 @dataclass(frozen=True)
@@ -542,11 +549,15 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                        damping_N_s_per_m=b["damping_N_s_per_m"]) for b in raw_balls)
 
     mg = sec["magnet"]
-    magnet = Magnet(theta0_rad=math.radians(mg["theta0_deg"]), angle_range_rad=_deg_pair(mg["angle_range_deg"]))
+    magnet = Magnet(theta0_rad=math.radians(mg["theta0_deg"]), angle_range_rad=_deg_pair(mg["angle_range_deg"]),
+                    offset_rad=math.radians(mg["offset_deg"]))
     lo, hi = magnet.angle_range_rad
     if not lo < magnet.theta0_rad < hi:
         raise ParameterError(source, "magnet.theta0_deg", f"must lie inside magnet.angle_range_deg "
                              f"({mg['angle_range_deg'][0]:g}, {mg['angle_range_deg'][1]:g})", mg["theta0_deg"])
+    if not 0 < magnet.lift_angle_rad < math.pi / 2:
+        raise ParameterError(source, "magnet.offset_deg", "must leave the magnet's angle θ0 + offset inside (0°, 90°), "
+                             f"where the lift rises (θ0 = {mg['theta0_deg']:g}°)", mg["offset_deg"])
 
     servo = None
     if "servo" in sec:
@@ -587,7 +598,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
 
     # Every ball must hang below its yoke with a positive gap at the equilibrium of θ0.
     gaps = [equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2,
-                            magnet.theta0_rad) for b in balls]
+                            magnet.lift_angle_rad) for b in balls]
     for j, d in enumerate(gaps):
         if not d > 0:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
@@ -655,7 +666,7 @@ def check_box(rig: Rig) -> None:
         if not 0 <= v < 1:
             raise ParameterError(rig.source, f"uncertainty.{key}", "must be in [0, 1)", v)
     gaps = [equilibrium_gap(b.force_constant_N_m2, b.gap_compensation_m, b.mass_kg, rig.gravity_m_s2,
-                            rig.magnet.theta0_rad) for b in rig.balls]
+                            rig.magnet.lift_angle_rad) for b in rig.balls]
     _check_equilibrium_box(rig, gaps)
 
 
@@ -668,7 +679,7 @@ def _check_equilibrium_box(rig: Rig, gaps) -> None:
         raise ParameterError(rig.source, "uncertainty.equilibrium_gap_rel", "varies the equilibrium gaps instead "
                              "of the gap compensations: give it or gap_compensation_rel, not both; "
                              "gap_compensation_rel is", u.gap_compensation_rel)
-    th = rig.magnet.theta0_rad * (1 - u.theta0_rel)          # the smallest lift of the box (θ0 < 90°)
+    th = rig.magnet.theta0_rad * (1 - u.theta0_rel) + rig.magnet.offset_rad   # the smallest lift of the box
     for j, (b, s) in enumerate(zip(rig.balls, gaps)):
         C = math.sqrt(b.force_constant_N_m2 * (1 - u.force_constant_rel) / (b.mass_kg * (1 + u.mass_rel)
                                                                               * rig.gravity_m_s2))

@@ -204,6 +204,9 @@ MAGNET = Section("magnet", "The rotating magnet.", (
       low=0, high=90, low_open=True, high_open=True),
     Field("angle_range_deg", "pair", "deg", "Allowed magnet angle range [low, high].", default=(0.0, 90.0),
           low=-360, high=360),
+    N("offset_deg", "deg", "The magnet's angle offset δ against the servo: the lift law sees the magnet at θ + δ "
+      "when the servo is at θ (tuner calibrate fits it; θ0 + δ must lie in (0°, 90°)).", default=0.0,
+      low=-10, high=10),
 ))
 
 SERVO = Section("servo", "Servo loop J θ̈ = kp3 e + kd3 ė with e = θ_ref − θ (or ė → −θ̇).", (

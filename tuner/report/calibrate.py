@@ -28,14 +28,14 @@ FACTOR_BISECTIONS = 30
 
 
 def precision_needed(rig: Rig, data: CalibrationData, coverage: float, impossible=analytic_impossible,
-                     bisections: int = FACTOR_BISECTIONS, progress=None) -> dict:
+                     bisections: int = FACTOR_BISECTIONS, progress=None, fit_offset: bool | None = None) -> dict:
     """The largest factor f on both standard uncertainties of ``data`` (the same points) for which every vertex of the
     calibrated box is possible by ``impossible``'s bound: the precision the measurements need. The box at f is
     the stated uncertainties' (f × σ carried through the fit), not the points' scatter, which f does not change."""
     from ..model.rig import check_box
 
     def bad(f: float) -> bool:
-        cal_rig = calibrate(rig, data.scaled(f), coverage, by_scatter=False).rig(rig)
+        cal_rig = calibrate(rig, data.scaled(f), coverage, by_scatter=False, fit_offset=fit_offset).rig(rig)
         try:
             check_box(cal_rig)          # a box the file could not state (a half-width >= 1, a rig without Δd > 0)
         except ParameterError:
@@ -70,33 +70,42 @@ def calibrated_yaml(params: str | Path, cal: Calibration, rig: Rig, command: str
         b["force_constant_N_m2"] = float(fit.force_constant_N_m2)
         b["gap_compensation_m"] = float(fit.gap_compensation_m)
     data.pop("magnetic_circuit", None)
+    data["magnet"]["offset_deg"] = math.degrees(cal.offset_rad)
     data["uncertainty"] = {"mass_rel": cal.mass_rel, "force_constant_rel": cal.force_constant_rel,
-                           "equilibrium_gap_rel": cal.equilibrium_gap_rel, "theta0_rel": 0.0}
+                           "equilibrium_gap_rel": cal.equilibrium_gap_rel, "theta0_rel": cal.theta0_rel}
     body = yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
     rig_from_mapping(yaml.safe_load(body), source="the calibrated file")      # never write a file load_rig refuses
+    if cal.offset_fitted:
+        offset = ("the magnet's offset against the servo fitted (magnet.offset_deg) and theta0_rel its\n"
+                  f"# {cal.coverage:g} standard uncertainties (at most the original file's tolerance)")
+    else:
+        offset = ("the magnet's offset kept at the original file's (not fitted: no theta0\n"
+                  "# tolerance to start from, or --fix-offset)")
     head = (f"# Calibrated by `{command}` (tuner {__version__}) from {params}: force constants and gap\n"
             f"# compensations fitted to the data file's equilibrium points; the uncertainty box is {cal.coverage:g}\n"
             "# standard uncertainties of the fit in the force constants and the equilibrium gaps at theta0 (the\n"
-            "# gap compensations follow from them), the masses' tolerance as stated, no theta0 tolerance (an offset\n"
-            "# of the magnet against the servo is inside the fit). The comments of the original file are not kept.\n")
+            "# gap compensations follow from them), the masses' tolerance as stated; " + offset + ".\n"
+            "# The comments of the original file are not kept.\n")
     return head + body
 
 
-def _fit_files(params, data_path, coverage) -> tuple[Rig, CalibrationData, Calibration]:
+def _fit_files(params, data_path, coverage, fit_offset: bool | None = None) -> tuple[Rig, CalibrationData, Calibration]:
     if isinstance(coverage, bool) or not (isinstance(coverage, (int, float)) and math.isfinite(coverage)
                                           and 0 < coverage <= 10):
         raise TunerInputError("--coverage", "coverage", "must be a number in (0, 10] (standard uncertainties)",
                               coverage)
     rig = load_rig(params)
     data = read_calibration_data(data_path, rig)
-    return rig, data, calibrate(rig, data, coverage)
+    return rig, data, calibrate(rig, data, coverage, fit_offset=fit_offset)
 
 
 def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: float = 3.0, speed: bool = False,
-                     progress=None, fitted: tuple[Rig, CalibrationData, Calibration] | None = None) -> dict:
+                     progress=None, fitted: tuple[Rig, CalibrationData, Calibration] | None = None,
+                     fit_offset: bool | None = None) -> dict:
     """The report of ``tuner calibrate`` (no file written); ``progress(fraction)`` through the speed-limited
     search (minutes); ``fitted``: the (rig, data, calibration) of these files, already computed."""
-    rig, data, cal = fitted or _fit_files(params, data_path, coverage)
+    rig, data, cal = fitted or _fit_files(params, data_path, coverage, fit_offset)
+    fit_offset = cal.offset_fitted
     cal_rig = cal.rig(rig)
     th = rig.magnet.theta0_rad
     balls = []
@@ -115,17 +124,24 @@ def calibrate_report(params: str | Path, data_path: str | Path, *, coverage: flo
         "params": str(params), "data": str(data_path), "coverage": float(coverage),
         "angle_sd_deg": math.degrees(data.angle_sd_rad), "gap_sd_m": data.gap_sd_m,
         "balls": balls,
+        "magnet_offset": {"fitted": cal.offset_fitted, "offset_deg": math.degrees(cal.offset_rad),
+                          "sd_deg": math.degrees(cal.offset_sd_rad),
+                          "prior_sd_deg": math.degrees(rig.uncertainty.theta0_rel * rig.magnet.theta0_rad)
+                          / math.sqrt(3) if cal.offset_fitted else None,
+                          "file_offset_deg": math.degrees(rig.magnet.offset_rad)},
+        "chi2_reduced": cal.chi2_reduced,
         "uncertainty": dict(cal_rig.uncertainty.__dict__),
         "file_uncertainty": dict(rig.uncertainty.__dict__),
         "startup": {"vertices": box_vertices(cal_rig).trials,
                     "worst_window_fraction": worst_vertex_fraction(cal_rig),
                     "any_command_possible": not analytic_impossible(cal_rig)},
-        "precision_needed": {"any_command": precision_needed(rig, data, coverage)},
+        "precision_needed": {"any_command": precision_needed(rig, data, coverage, fit_offset=fit_offset)},
     }
     if speed and rig.servo is not None and rig.servo.max_speed_rad_s:
         rep["startup"]["speed_limited_possible"] = not speed_impossible(cal_rig)
         rep["precision_needed"]["speed_limited"] = precision_needed(rig, data, coverage, speed_impossible,
-                                                                    bisections=12, progress=progress)
+                                                                    bisections=12, progress=progress,
+                                                                    fit_offset=fit_offset)
     return rep
 
 
@@ -144,6 +160,12 @@ def print_report(rep: dict) -> None:
               f"equilibrium gap {b['equilibrium_gap_m'] * 1e3:.6g} mm +- {_pct(b['equilibrium_gap_rel_sd'])}; "
               f"{b['points']} points, correlation {b['correlation']:.3f}, residual {b['residual_rms_m'] * 1e6:.3g} um"
               + chi)
+    mo = rep["magnet_offset"]
+    if mo["fitted"]:
+        print(f"  magnet offset: {mo['offset_deg']:.4g} deg +- {mo['sd_deg']:.3g} deg (prior from the file's theta0 "
+              f"tolerance: {mo['file_offset_deg']:g} +- {mo['prior_sd_deg']:.3g} deg)")
+    else:
+        print(f"  magnet offset: kept at the file's {mo['file_offset_deg']:g} deg (not fitted)")
     u = rep["uncertainty"]
     print("  calibrated box: " + ", ".join(f"{k.replace('_rel', '')} {_pct(v)}" for k, v in u.items() if v))
     s = rep["startup"]
@@ -168,12 +190,14 @@ def add_parser(sub) -> None:
     import argparse
 
     sp = sub.add_parser(
-        "calibrate", help="fit force constants and gap compensations to lift-off angles or a levitation log",
+        "calibrate", help="fit force constants, gap compensations and the magnet offset to lift-off angles or a log",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Each point of DATA is a ball in equilibrium at a gap and a servo angle: the angle at which it "
         "lifts off a stop at a known gap (measurable before anything levitates), or a rest point of a levitation "
-        "log. The lift law k sin^2(theta)/(gap_compensation + gap)^2 = m g is linear in sqrt(k/(m g)) and the gap "
-        "compensation, fitted per ball by weighted least squares with the data file's measurement uncertainties. "
+        "log. The lift law k sin^2(theta + offset)/(gap_compensation + gap)^2 = m g gives gap = C sin(theta + offset) "
+        "- gap_compensation with C = sqrt(k/(m g)) per ball and the magnet's offset shared by every ball, fitted by "
+        "weighted least squares with the data file's measurement uncertainties (the offset only when the parameter "
+        "file gives theta0 a tolerance, its prior; points over a wide range of angles determine it). "
         "--out writes the parameter file with the calibrated values and an uncertainty box of --coverage standard "
         "uncertainties. The report says whether every rig of that box can be lifted from the setpoints (the "
         "start-up bound of tuner startup) and how precise the same measurements must be for that.",
@@ -188,6 +212,9 @@ def add_parser(sub) -> None:
                     help="half-width of the calibrated box in standard uncertainties (default 3)")
     sp.add_argument("--speed", action="store_true",
                     help="also judge the calibrated box and the precision within the servo's speed limit (minutes)")
+    sp.add_argument("--fix-offset", action="store_true",
+                    help="keep the file's magnet offset instead of fitting it (by default it is fitted when the file "
+                         "gives theta0 a tolerance, which is the fit's prior on it)")
     sp.add_argument("--force", action="store_true", help="replace an existing --out file (never an input)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -199,7 +226,7 @@ def run(args, argv: list[str], progress=None) -> dict:
     inputs = (args.params, args.data)
     if args.out:
         check_target(args.out, force=args.force, option="--out", inputs=inputs)
-    fitted = _fit_files(args.params, args.data, args.coverage)
+    fitted = _fit_files(args.params, args.data, args.coverage, False if args.fix_offset else None)
     rep = calibrate_report(args.params, args.data, coverage=args.coverage, speed=args.speed, progress=progress,
                            fitted=fitted)
     if args.out:

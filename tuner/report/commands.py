@@ -43,7 +43,7 @@ def model_report(path: str, at: str) -> dict:
     s = np.array([b.gap_compensation_m for b in rig.balls]) + op.gaps_m
     out = {
         "rig": rig.name, "file": str(path), "at": at,
-        "theta0_deg": math.degrees(op.theta0_rad),
+        "theta0_deg": math.degrees(op.theta0_rad), "magnet_offset_deg": math.degrees(rig.magnet.offset_rad),
         "gravity_m_s2": g,
         "balls": [{
             "name": b.name, "a": float(lin.a[j]), "b": float(lin.b[j]), "gamma": float(lin.gamma[j]),
@@ -60,7 +60,7 @@ def model_report(path: str, at: str) -> dict:
         "n_states": 2 * lin.n_balls,
         "A": lin.A, "B": lin.B,
         "invariants": {
-            "two_g_cot_theta0": 2 * g / math.tan(op.theta0_rad),
+            "two_g_cot_theta0": 2 * g / math.tan(op.lift_angle_rad),
             "a_times_effective_gap_over_2g": [float(x) for x in lin.a * s / (2 * g)],
             "holds": bool(at == "equilibrium" or np.allclose(op.equilibrium_mismatch, 0, atol=1e-12)),
         },
