@@ -93,3 +93,47 @@ def test_tuner_model_needs_no_python_control():
             "print(rc, 'control' in sys.modules, 'scipy.signal' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.stdout.split() == ["0", "False", "False"], r.stdout + r.stderr
+
+
+def test_the_readme_command_table_names_every_flag():
+    """Each subcommand has a row in the README's command table, and the row names every long option its parser
+    has (the table is the user's first reference: a flag missing there is a flag nobody finds)."""
+    import argparse
+    import re
+
+    from tuner import cli
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `tuner ([a-z-]+) (.*?)` \|", readme, re.M)}
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = {}
+    for name, sp in sub.choices.items():
+        assert name in rows, f"no README row for tuner {name}"
+        flags = {o for a in sp._actions for o in a.option_strings if o.startswith("--") and o != "--help"}
+        lost = sorted(f for f in flags if not re.search(re.escape(f) + r"(?![\w-])", rows[name]))
+        if lost:
+            missing[name] = lost
+    assert not missing, missing
+
+
+def test_the_readme_file_map_names_every_module():
+    """Every module of the package is named in the README's file map, in the bullet of its folder."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    files = text[text.index("## Files"):]
+    bullets = re.split(r"\n- ", files)
+    missing = []
+    for path in sorted((root / "tuner").rglob("*.py")):
+        rel = path.relative_to(root / "tuner")
+        if rel.name == "__init__.py":
+            continue
+        folder = "tuner/" + (str(rel.parent) + "/" if str(rel.parent) != "." else "")
+        home = [b for b in bullets if b.startswith(f"`{folder}") or (folder == "tuner/" and b.startswith("`tuner/"))]
+        if folder.startswith("tuner/tuning/backends"):
+            home = [b for b in bullets if b.startswith("`tuner/tuning/")]
+        if f"`tuner/{rel}`" not in files and not any(f"`{rel.name}`" in b or f"`{folder}{rel.name}`" in b
+                                                     for b in home):
+            missing.append(str(rel))
+    assert not missing, missing
