@@ -9,8 +9,13 @@ Usage:
     python sim.py PARAMS --controller CONTROLLER.yaml --json      (gains and tau from the file)
 
 Model (SI, angles in rad):
-  ball j:   m_j z''_j = k_j sin^2(theta) / (G_j - z_j)^2 - m_j g - c_j z'_j + f_j(t)
+  ball j:   m_j z''_j = k_j sin^2(theta + delta) / (G_j - z_j)^2 - m_j g - c_j z'_j + f_j(t)
             G_j = dd_j + d_j (equilibrium), gap_j = d_j - z_j, z up-positive
+            theta: the SERVO angle (what the controller commands; theta0, the servo and angle limits are servo
+            angles); delta: the magnet's angle offset against the servo, the parameter file's
+            magnet.offset_deg (default 0), seen by the lift law only
+  rest:     k_j sin^2(theta0 + delta) / (dd_j + d_j)^2 = m_j g  ->  d_j = sin(theta0 + delta) sqrt(k_j/(m_j g)) - dd_j
+            (the controller's setpoints; the linear coefficients a_j, b_j are taken at theta0 + delta)
   servo:    J theta'' = kp3 (theta_ref - theta) + kd3 (theta_ref' - theta')
             theta_ref a ZOH staircase: each step Delta gives theta' += kd3 Delta / J
             (derivative_on=error; none for derivative_on=measurement); speed clipped to
@@ -27,7 +32,9 @@ Model (SI, angles in rad):
               range and the sample's increment drives it further that way, the increment is undone (q = q_prev)
             (this is the law of tuner-controller format 1.3, structure "pid": Q[k] = Q[k-1] + T sum ki (z - rho),
              u = -sum(kp (z - rho) + kd v) - Q; checked line by line by pid/check_pid.py)
-  magnet angle offset (simulate(..., theta_offset=...); None: none): lift uses sin^2(theta + offset)
+  magnet angle offset (simulate(..., theta_offset=...); None: the parameter file's delta = rig.offset, which for
+            a file without magnet.offset_deg is 0 and runs bit for bit as before): lift uses sin^2(theta + offset),
+            the offset being the rig's whole offset against the servo (not one relative to the file's delta)
   trip:     measured gap outside the sensor range (and trip window) or raw command at/beyond
             an end of the angle range for > 50 consecutive samples -> latched, command 0 rad.
 """
@@ -68,7 +75,12 @@ class Rig:
         self.c = np.array([float(b.get("damping_N_s_per_m", 0.0)) for b in balls])
         self.stated_gap = [b.get("gap_m") for b in balls]
         mag = p["magnet"]
-        self.theta0 = float(mag["theta0_deg"]) * DEG
+        self.theta0 = float(mag["theta0_deg"]) * DEG          # servo operating angle (the controller's bias)
+        # the magnet's angle offset delta against the servo (docs/parameter-file.md magnet.offset_deg, default 0):
+        # F_j = k_j sin^2(theta + delta) / (dd_j + gap_j)^2 with theta the servo angle
+        self.offset = float(mag.get("offset_deg", 0.0)) * DEG
+        if self.offset != 0.0 and not 0.0 < self.theta0 + self.offset < math.pi / 2:
+            raise SystemExit("theta0 + magnet offset must lie in (0, 90) deg")
         ar = mag.get("angle_range_deg", [0.0, 90.0])
         self.angle_range = (float(ar[0]) * DEG, float(ar[1]) * DEG)
         sv = p.get("servo")
@@ -97,14 +109,16 @@ class Rig:
         # reference prefilter rho = r / (tau_r s + 1), backward Euler (added by the coordinator at stop 13)
         self.tau_r = float(co.get("reference_filter_s", 0.0))
         self.D = int(co.get("computation_delay_samples", 1))
-        # operating point: k sin^2(theta0) / G^2 = m g  ->  G = sin(theta0) sqrt(k/(m g))
-        self.G = math.sin(self.theta0) * np.sqrt(self.k / (self.m * self.g))
+        # operating point: k sin^2(theta0 + delta) / G^2 = m g  ->  G = sin(theta0 + delta) sqrt(k/(m g))
+        # (delta = 0: theta0 + 0.0 is theta0 itself, so every number below is bit for bit as before)
+        thm = self.theta0 + self.offset
+        self.G = math.sin(thm) * np.sqrt(self.k / (self.m * self.g))
         self.d_eq = self.G - self.dd
         if np.any(self.d_eq <= 0):
             raise SystemExit("no positive equilibrium gap at theta0")
         # linear coefficients at the equilibrium
-        self.a = 2 * self.k * math.sin(self.theta0) ** 2 / (self.G ** 3 * self.m)
-        self.b = self.k * math.sin(2 * self.theta0) / (self.G ** 2 * self.m)
+        self.a = 2 * self.k * math.sin(thm) ** 2 / (self.G ** 3 * self.m)
+        self.b = self.k * math.sin(2 * thm) / (self.G ** 2 * self.m)
 
     def ball_index(self, name):
         return self.names.index(name)
@@ -123,9 +137,10 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
     ki: None (no integrator: the PD law) or (nb, N) integral gains, rad/(m s), on the weighted error sum
     q = sum_j ki_j integral (z_j - rho_j), subtracted from u like the P term (same sign convention as kp),
     with conditional-integration anti-windup at the angle range (see the module docstring).
-    theta_offset: None (none: bit for bit as before) or (N,) magnet angle offsets, rad, added to the servo
-    angle in the lift law only: F = k sin^2(theta + offset) / (G - z)^2 (the controller, the limits and the
-    servo see theta itself).
+    theta_offset: None (the rig's own offset, rig.offset = the parameter file's magnet.offset_deg; 0 or absent:
+    no offset, bit for bit as before) or (N,) magnet angle offsets, rad (each trial's whole offset against the
+    servo), added to the servo angle in the lift law only: F = k sin^2(theta + offset) / (G - z)^2 (the
+    controller, the limits and the servo see theta itself).
     Returns dict with fail code (N,), fail time, rest peak-to-peak (nb, N), bound_by.
     """
     nb = rig.nb
@@ -195,7 +210,11 @@ def simulate(rig, kp, kd, tau, kind=None, ball=None, mag=None, phase=None,
     first_limit = np.zeros(N, int)    # 0 none, 1 speed limit, 2 angle range (after the disturbance)
     tr = {"t": [], "z": [], "y": [], "th": [], "thref": []} if record else None
 
-    th_off = None if theta_offset is None else np.broadcast_to(np.asarray(theta_offset, float), (N,)).copy()
+    if theta_offset is None:
+        _rig_off = float(getattr(rig, "offset", 0.0))
+        th_off = None if _rig_off == 0.0 else np.full(N, _rig_off)
+    else:
+        th_off = np.broadcast_to(np.asarray(theta_offset, float), (N,)).copy()
 
     def acc(z, w, th, om, f):
         s2 = np.sin(th) ** 2 if th_off is None else np.sin(th + th_off) ** 2
@@ -572,7 +591,7 @@ def main(argv=None):
     report = {
         "params": a.params, "rig": rig.name, "ball_order": rig.names,
         "gains": gains, "ki_rad_per_m_s": ki, "tau_s": tau, "sample_time_s": rig.T, "delay_samples": rig.D,
-        "operating_point": {"theta0_rad": rig.theta0,
+        "operating_point": {"theta0_rad": rig.theta0, "magnet_offset_rad": rig.offset,
                             "equilibrium_gaps_m": rig.d_eq.tolist(),
                             "a_1_s2": rig.a.tolist(), "b_m_s2_rad": rig.b.tolist()},
         "rest": rest, "envelope": env,

@@ -115,7 +115,8 @@ for ns in (2, 4, 8):
     rep['rest_pp_um_substeps_%d' % ns] = (out['pp'] * 1e6).tolist()
 
 # --- energy: open loop, fixed theta, RK4 over 20 ms, E = 1/2 m w^2 + m g z - k s^2/(G - z)
-j = 0; m = rig.m[j]; k = rig.k[j]; Gj = rig.G[j]; s2 = math.sin(rig.theta0) ** 2; g = rig.g
+# (s = sin(theta0 + offset): the file's magnet.offset_deg, default 0)
+j = 0; m = rig.m[j]; k = rig.k[j]; Gj = rig.G[j]; s2 = math.sin(rig.theta0 + rig.offset) ** 2; g = rig.g
 def f(y):
     z, w = y; return np.array([w, (k * s2 / (Gj - z) ** 2 - m * g) / m])
 for h in (2.5e-5, 1.25e-5):

@@ -11,13 +11,19 @@ every ball over the last 10 % within tuning.max_rest_jitter_m.
 Imports nothing from `tuner`. The simulator is scripts/independent/sim.py's `simulate`, used unchanged:
 the per-trial rig (masses, force constants, gap compensations) is passed through a rig object whose
 parameter arrays are per trial, and the ball coordinate z is measured from the controller's setpoint
-(the nominal rig's equilibrium gap): true gap = setpoint - z, lift = k sin^2(theta)/(dd + setpoint - z)^2,
+(the nominal rig's equilibrium gap): true gap = setpoint - z, lift = k sin^2(theta + delta)/(dd + setpoint - z)^2,
 so z = 0 at t = 0 puts every ball at the setpoint at rest, as docs/survival.md ("What a run starts from")
-says, while the rig's own equilibrium lies elsewhere.
+says, while the rig's own equilibrium lies elsewhere. theta is the servo angle (what the controller commands);
+delta is the rig's magnet angle offset against the servo (sim.simulate's theta_offset=, the lift law only).
 
 The box (docs/parameter-file.md, docs/calibration.md): per rig, per ball, independently and uniformly,
 m_j in m·[1 ± s·mass_rel], k_j in k·[1 ± s·force_constant_rel], s_j in s0·[1 ± s·equilibrium_gap_rel]
-with s0 = sin(theta0) sqrt(k/(m g)) - dd (nominal); then dd_j = sin(theta0) sqrt(k_j/(m_j g)) - s_j.
+with s0 = sin(theta0 + delta0) sqrt(k/(m g)) - dd the file's nominal rest gap (delta0 = magnet.offset_deg,
+default 0); one offset for the rig, delta in delta0 + theta0·[± s·theta0_rel] (theta0 in rad; theta0_rel
+default 0: delta = delta0 and no number is drawn for it); then dd_j = sin(theta0 + delta) sqrt(k_j/(m_j g)) - s_j.
+The rig's rest gap at the servo's theta0 is then s_j exactly. Vertices: every combination of the ± ends of
+m_j, k_j, s_j of each ball and (when theta0_rel > 0) of the rig's offset, 2^(3 nb + 1) rigs (2^(3 nb) without
+a theta0 tolerance, as before).
 
 Format 1.3 (structure "pid") controller files are read too: their per-ball ki_rad_per_m_s drive sim.simulate's
 `ki=` integrator (the file's difference_equations, anti_windup and trip_rule texts are compared with the law
@@ -181,38 +187,66 @@ def load_integrator_13(cf, rig, kp, kd, setp):
             "held_out_certificate_in_file": (oc.get("robust") or {}).get("held_out_certificate")}
 
 
+def box_rig(rig, rel, um, uk, us, uo):
+    """One rig of the box from its unit coordinates (each in [-1, 1]): um, uk, us (nb,) for the masses, force
+    constants and rest gaps of the balls, uo (scalar) for the rig's magnet offset. rel: the scaled box
+    (mass_rel, force_constant_rel, equilibrium_gap_rel, theta0_rel). The rest gap s_j is the file's nominal rest
+    gap (with its offset delta0) times (1 + equilibrium_gap_rel·us_j); the offset delta = delta0 + theta0
+    theta0_rel uo; dd_j follows from the lift law balancing the weight at theta0: k_j sin^2(theta0 + delta) /
+    (dd_j + s_j)^2 = m_j g."""
+    m = rig.m * (1 + rel["mass_rel"] * np.asarray(um, float))
+    k = rig.k * (1 + rel["force_constant_rel"] * np.asarray(uk, float))
+    s = rig.d_eq * (1 + rel["equilibrium_gap_rel"] * np.asarray(us, float))   # rig.d_eq: nominal rest gap at theta0
+    off = rig.offset + rig.theta0 * rel["theta0_rel"] * float(uo) if rel["theta0_rel"] else rig.offset
+    dd = math.sin(rig.theta0 + off) * np.sqrt(k / (m * rig.g)) - s
+    return {"m": m, "k": k, "s_eq": s, "dd": dd, "offset": off}
+
+
+def box_rel(p, scale):
+    u = p.get("uncertainty") or {}
+    assert float(u.get("gap_compensation_rel", 0.0)) == 0.0, "a gap_compensation_rel box is not supported here"
+    return {"mass_rel": scale * float(u.get("mass_rel", 0.0)),
+            "force_constant_rel": scale * float(u.get("force_constant_rel", 0.0)),
+            "equilibrium_gap_rel": scale * float(u.get("equilibrium_gap_rel", 0.0)),
+            "theta0_rel": scale * float(u.get("theta0_rel", 0.0))}, float(u.get("theta0_rel", 0.0)) != 0.0
+
+
 def draw_rigs(p, rig, n, seed, scale):
-    u = p["uncertainty"]
-    assert float(u.get("gap_compensation_rel", 0.0)) == 0.0 and float(u.get("theta0_rel", 0.0)) == 0.0
-    rm = scale * float(u.get("mass_rel", 0.0))
-    rk = scale * float(u.get("force_constant_rel", 0.0))
-    rs = scale * float(u.get("equilibrium_gap_rel", 0.0))
+    """n rigs drawn from the scaled box. RNG numpy.random.default_rng(seed); per rig: m (nb), k (nb), s (nb)
+    uniform(-1, 1), then, only when the file has a theta0 tolerance, one more uniform(-1, 1) for the rig's offset
+    (so a file without one draws exactly the rigs it drew before)."""
+    rel, has_th = box_rel(p, scale)
     nb = rig.nb
     rng = np.random.default_rng(seed)
-    st = math.sin(rig.theta0)
-    s_nom = st * np.sqrt(rig.k / (rig.m * rig.g)) - rig.dd        # == rig.d_eq
     out = []
     for i in range(n):
-        m = rig.m * (1 + rm * rng.uniform(-1, 1, nb))
-        k = rig.k * (1 + rk * rng.uniform(-1, 1, nb))
-        s = s_nom * (1 + rs * rng.uniform(-1, 1, nb))
-        dd = st * np.sqrt(k / (m * rig.g)) - s
-        out.append({"draw": i, "m": m, "k": k, "s_eq": s, "dd": dd})
-    return out, {"mass_rel": rm, "force_constant_rel": rk, "equilibrium_gap_rel": rs}
+        um = rng.uniform(-1, 1, nb)
+        uk = rng.uniform(-1, 1, nb)
+        us = rng.uniform(-1, 1, nb)
+        uo = rng.uniform(-1, 1) if has_th else 0.0
+        r = box_rig(rig, rel, um, uk, us, uo)
+        r["draw"] = i
+        out.append(r)
+    box = {"mass_rel": rel["mass_rel"], "force_constant_rel": rel["force_constant_rel"],
+           "equilibrium_gap_rel": rel["equilibrium_gap_rel"], "theta0_rel": rel["theta0_rel"],
+           "nominal_offset_rad": rig.offset, "offset_half_width_rad": rig.theta0 * rel["theta0_rel"]}
+    return out, box
 
 
 def vertex_rigs(p, rig, scale):
-    """Every vertex of the scaled box (2^(3 nb) rigs; theta0 has no tolerance here)."""
+    """Every vertex of the scaled box: itertools.product((-1, 1)) over (m_1..m_nb, k_1..k_nb, s_1..s_nb[, offset]),
+    the last factor fastest; the offset factor only when the file has a theta0 tolerance (2^(3 nb + 1) rigs;
+    without one 2^(3 nb), the same rigs in the same order as before)."""
     import itertools
-    u = p["uncertainty"]
-    rel = np.array([float(u.get("mass_rel", 0.0)), float(u.get("force_constant_rel", 0.0)),
-                    float(u.get("equilibrium_gap_rel", 0.0))]) * scale
-    st = math.sin(rig.theta0)
+    rel, has_th = box_rel(p, scale)
+    nb = rig.nb
     out = []
-    for i, sg in enumerate(itertools.product((-1.0, 1.0), repeat=3 * rig.nb)):
-        sg = np.array(sg).reshape(3, rig.nb)
-        m = rig.m * (1 + rel[0] * sg[0]); k = rig.k * (1 + rel[1] * sg[1]); s = rig.d_eq * (1 + rel[2] * sg[2])
-        out.append({"draw": i, "m": m, "k": k, "s_eq": s, "dd": st * np.sqrt(k / (m * rig.g)) - s})
+    for i, sg in enumerate(itertools.product((-1.0, 1.0), repeat=3 * nb + (1 if has_th else 0))):
+        sg = np.array(sg)
+        r = box_rig(rig, rel, sg[0:nb], sg[nb:2 * nb], sg[2 * nb:3 * nb], sg[3 * nb] if has_th else 0.0)
+        r["draw"] = i
+        r["signs"] = sg.tolist()
+        out.append(r)
     return out
 
 
@@ -246,13 +280,15 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps, ki=Non
     R.G = PerTrial(DD + S)          # lift denominator dd + gap, gap = setpoint - z
     R.d_eq = PerTrial(S)            # controller setpoint, true gap at z = 0, strike at z >= setpoint
     R.tau_r = tau_r
+    OFF = np.repeat(np.array([float(r.get("offset", rig.offset)) for r in rigs]), nt)   # each rig's magnet offset
     kind = [t[1] for t in trials] * len(rigs)
     ball = np.array([t[2] for t in trials] * len(rigs))
     mag = np.array([t[3] for t in trials] * len(rigs))
     phase = np.array([t[4] for t in trials] * len(rigs))
     out = sim.simulate(R, np.repeat(kp[:, None], N, 1), np.repeat(kd[:, None], N, 1), tau,
                        kind=kind, ball=ball, mag=mag, phase=phase, duration=1.0, t_dist=0.1,
-                       substeps=substeps, ki=None if ki is None else np.repeat(np.asarray(ki, float)[:, None], N, 1))
+                       substeps=substeps, ki=None if ki is None else np.repeat(np.asarray(ki, float)[:, None], N, 1),
+                       theta_offset=None if (not np.any(OFF) and rig.offset == 0.0) else OFF)
     fail = out["fail"].reshape(len(rigs), nt)
     tfail = out["tfail"].reshape(len(rigs), nt)
     pp = out["pp"].reshape(nb, len(rigs), nt)
@@ -271,7 +307,7 @@ def run_rigs(rig, kp, kd, setp, tau, tau_r, rigs, trials, band, substeps, ki=Non
         ok_pp = pp[:, i, :][:, fail[i] == 0]
         results.append({"draw": r["draw"], "passed": not bad, "failures": bad,
                         "m_kg": r["m"].tolist(), "k_N_m2": r["k"].tolist(), "s_eq_m": r["s_eq"].tolist(),
-                        "dd_m": r["dd"].tolist(),
+                        "dd_m": r["dd"].tolist(), "offset_rad": float(r.get("offset", rig.offset)),
                         "max_rest_window_pp_m": float(ok_pp.max()) if ok_pp.size else None,
                         "max_rest_window_pp_at_rest_m": float(np.nanmax(np.where(fail[i, :8] == 0, pp[:, i, :8], np.nan)))
                         if np.any(fail[i, :8] == 0) else None})
@@ -371,7 +407,8 @@ def main(argv=None):
     if a.vertices:
         rigs = vertex_rigs(p, rig, a.scale)
     report = {"vertices": a.vertices, "params": a.params, "controller": a.controller, "gains_file": a.gains_file, "scale": a.scale, "box": box, "seed": a.seed,
-              "rng": "numpy.random.default_rng(seed); per rig: m (nb), k (nb), s_eq (nb) uniform(-1, 1)",
+              "rng": "numpy.random.default_rng(seed); per rig: m (nb), k (nb), s_eq (nb) uniform(-1, 1)"
+                     + (", then the magnet offset (1) uniform(-1, 1)" if box["theta0_rel"] else ""),
               "substeps": a.substeps, "rest_band_m": band, "gains": [kp.tolist(), kd.tolist()],
               "tau_s": tau, "tau_r_s": tau_r, "setpoints_m": setp.tolist(), "notes": notes,
               "runs_per_rig": len(trials), "numpy": np.__version__,
@@ -383,7 +420,8 @@ def main(argv=None):
                          "kd_j v_j) - q; conditional integration: the increment is undone when theta0 + u is at/beyond "
                          "an end of the angle range and the increment drives it further"}}
     if a.nominal:
-        nom = {"draw": -1, "m": rig.m.copy(), "k": rig.k.copy(), "s_eq": rig.d_eq.copy(), "dd": rig.dd.copy()}
+        nom = {"draw": -1, "m": rig.m.copy(), "k": rig.k.copy(), "s_eq": rig.d_eq.copy(), "dd": rig.dd.copy(),
+               "offset": rig.offset}
         report["nominal"] = run_rigs(rig, kp, kd, setp, tau, tau_r, [nom], trials, band, a.substeps, ki)[0]
         print("nominal rig: passed=%s  %s" % (report["nominal"]["passed"], report["nominal"]["failures"]), flush=True)
     results = []

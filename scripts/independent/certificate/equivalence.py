@@ -34,7 +34,7 @@ print("fail codes equal:", np.array_equal(a["fail"], b["fail"]), " max |pp diff|
       " max pp (m):", a["pp"].max())
 # a rig whose rest gap is 20 um below the setpoint on the left ball: final mean position must differ
 s_eq = rig.d_eq * np.array([1 - 20e-6 / rig.d_eq[0], 1.0])
-dd = np.sin(rig.theta0) * np.sqrt(rig.k / (rig.m * rig.g)) - s_eq
+dd = np.sin(rig.theta0 + rig.offset) * np.sqrt(rig.k / (rig.m * rig.g)) - s_eq   # offset: magnet.offset_deg
 res = certify.run_rigs(rig, kp, kd, setp, tau, tau_r, [{"draw": 0, "m": rig.m, "k": rig.k, "s_eq": s_eq, "dd": dd}],
                        trials[:1], band, 2)
 print("rig with left rest gap -20 um, rest run:", res[0]["passed"], res[0]["failures"])

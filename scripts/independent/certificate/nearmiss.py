@@ -26,7 +26,8 @@ for n in subs:
                        kind=[t[1] for t in trials], ball=np.array([t[2] for t in trials]),
                        mag=np.array([t[3] for t in trials]), phase=np.array([t[4] for t in trials]), substeps=n,
                        ki=None if not rep.get("integrator") else
-                       np.repeat(np.asarray(rep["integrator"]["ki_rad_per_m_s"], float)[:, None], N, 1))
+                       np.repeat(np.asarray(rep["integrator"]["ki_rad_per_m_s"], float)[:, None], N, 1),
+                       theta_offset=None if (r["offset"] == 0.0 and rig.offset == 0.0) else np.full(N, r["offset"]))
     print("draw %d, %d RK4 steps: m %s k %s s_eq %s" % (draw, n, r["m"], r["k"], r["s_eq"]))
     order = np.argsort(-out["pp"].max(0))
     for t in order[:5]:

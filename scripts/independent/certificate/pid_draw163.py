@@ -19,7 +19,7 @@ r = rigs[163]
 res = rig.res
 
 
-def run(m, k, dd, kind, ball, mag, phases, substeps):
+def run(m, k, dd, kind, ball, mag, phases, substeps, off=rig.offset):
     N = len(phases)
     R = sim.Rig.__new__(sim.Rig); R.__dict__.update(rig.__dict__)
     S = np.repeat(setp[:, None], N, 1)
@@ -28,7 +28,8 @@ def run(m, k, dd, kind, ball, mag, phases, substeps):
     R.d_eq = certify.PerTrial(S); R.tau_r = tau_r
     out = sim.simulate(R, np.repeat(kp[:, None], N, 1), np.repeat(kd[:, None], N, 1), tau, kind=[kind] * N,
                        ball=np.full(N, ball), mag=np.full(N, mag), phase=np.asarray(phases), substeps=substeps,
-                       ki=np.repeat(ki[:, None], N, 1))
+                       ki=np.repeat(ki[:, None], N, 1),
+                       theta_offset=None if (off == 0.0 and rig.offset == 0.0) else np.full(N, off))
     return [sim.FAIL_NAMES[int(f)] for f in out["fail"]], out["pp"]
 
 
@@ -37,7 +38,7 @@ ph32 = np.arange(32) / 32 * res
 for n in (2, 4, 8):
     for kind, b, mag in (("sensor", 1, 1e-5), ("sensor", 1, -1e-5), ("sensor", 0, 1e-5), ("sensor", 0, -1e-5),
                          ("reference", 1, 1e-5), ("reference", 1, -1e-5)):
-        f, pp = run(r["m"], r["k"], r["dd"], kind, b, mag, ph32, n)
+        f, pp = run(r["m"], r["k"], r["dd"], kind, b, mag, ph32, n, r["offset"])
         key = "%s %+g on %s, %d steps" % (kind, mag, rig.names[b], n)
         nf = sum(x is not None for x in f) + sum(1 for i, x in enumerate(f) if x is None and pp[:, i].max() > 1.5e-4)
         rep[key] = {"failed_of_32_phases": nf, "fails": [x for x in f if x]}
@@ -45,8 +46,9 @@ for n in (2, 4, 8):
 frac = {}
 for fr in (0.0, 0.25, 0.5, 0.75, 0.9, 1.0, 1.1):
     m = rig.m + fr * (r["m"] - rig.m); k = rig.k + fr * (r["k"] - rig.k); s = rig.d_eq + fr * (r["s_eq"] - rig.d_eq)
-    dd = np.sin(rig.theta0) * np.sqrt(k / (m * rig.g)) - s
-    f, pp = run(m, k, dd, "sensor", 1, 1e-5, ph32, 2)
+    off = rig.offset + fr * (r["offset"] - rig.offset)
+    dd = np.sin(rig.theta0 + off) * np.sqrt(k / (m * rig.g)) - s
+    f, pp = run(m, k, dd, "sensor", 1, 1e-5, ph32, 2, off)
     frac[fr] = sum(x is not None for x in f)
     print("fraction %.2f of draw 163's offset: sensor +10 um on right fails at %d of 32 phases (2 steps)" % (fr, frac[fr]),
           flush=True)

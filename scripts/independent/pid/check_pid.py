@@ -2,7 +2,10 @@
 """Independent check of an exported tuner-controller v1.3 "pid" file (one integrator) on a given set of rigs.
 
 What it checks (imports nothing from `tuner`; simulator: ../sim.py's `simulate`, whose integrator option `ki=`
-implements the format-1.3 law, plus its `theta_offset=` option for a magnet angle offset):
+implements the format-1.3 law, plus its `theta_offset=` option for a magnet angle offset). The parameter file's
+magnet.offset_deg (default 0; the magnet's angle offset delta against the servo, F = k sin^2(theta + delta)/(dd + gap)^2
+with theta the servo angle) sets the nominal rest gaps (the setpoints), the linearisation and the nominal rig's lift;
+a verdict rig's theta_offset_rad is its whole offset against the servo (absent: the file's):
 
 1. The file: format / version / structure, the SHA-256 checksum over the canonical JSON of every key except
    `checksum` (sorted keys, separators (",", ":")), that its `difference_equations`, `integral.anti_windup`
@@ -234,9 +237,10 @@ def linear_poles(rig, C, with_integrator=True):
     nb = rig.nb
     T = C["T"]
     th0 = C["th0"]
+    thm = th0 + rig.offset          # the magnet's angle at rest: servo theta0 + the file's offset (magnet.offset_deg)
     G = rig.G
-    a = 2 * rig.k * math.sin(th0) ** 2 / (G ** 3 * rig.m)
-    b = rig.k * math.sin(2 * th0) / (G ** 2 * rig.m)
+    a = 2 * rig.k * math.sin(thm) ** 2 / (G ** 3 * rig.m)
+    b = rig.k * math.sin(2 * thm) / (G ** 2 * rig.m)
     n = 2 * nb + 2
     A = np.zeros((n, n)); B = np.zeros((n, 1))
     for j in range(nb):
@@ -286,10 +290,10 @@ def linear_poles(rig, C, with_integrator=True):
 def dc_loop_gain(rig, C):
     """S = sum_j kp_j b_j / a_j: the PD loop's static gain from delta theta back to the command (S = 1: the PD
     loop alone has a pole at s = 0, a line of equilibria, which only the integrator fixes)."""
-    th0 = C["th0"]
+    thm = C["th0"] + rig.offset     # the magnet's angle at rest (servo theta0 + magnet.offset_deg)
     G = rig.G
-    a = 2 * rig.k * math.sin(th0) ** 2 / (G ** 3 * rig.m)
-    b = rig.k * math.sin(2 * th0) / (G ** 2 * rig.m)
+    a = 2 * rig.k * math.sin(thm) ** 2 / (G ** 3 * rig.m)
+    b = rig.k * math.sin(2 * thm) / (G ** 2 * rig.m)
     return float(np.sum(C["kp"] * b / a)), float(np.sum(C["ki"] * b / a))
 
 
@@ -342,13 +346,14 @@ def judge(rig, C, rigs, trials, band, substeps):
     M = np.repeat(np.array([r["mass_kg"] for r in rigs], float).T, nt, 1)
     K = np.repeat(np.array([r["force_constant_N_m2"] for r in rigs], float).T, nt, 1)
     DD = np.repeat(np.array([r["gap_compensation_m"] for r in rigs], float).T, nt, 1)
-    off = np.repeat(np.array([float(r.get("theta_offset_rad", 0.0)) for r in rigs]), nt)
+    # each rig's whole magnet offset against the servo; a rig that states none has the parameter file's
+    off = np.repeat(np.array([float(r.get("theta_offset_rad", rig.offset)) for r in rigs]), nt)
     R = nominal_sim_rig(rig, C, N, M, K, DD)
     out = sim.simulate(R, np.repeat(C["kp"][:, None], N, 1), np.repeat(C["kd"][:, None], N, 1), C["tau"],
                        kind=[t[1] for t in trials] * nr, ball=np.array([t[2] for t in trials] * nr),
                        mag=np.array([t[3] for t in trials] * nr), phase=np.array([t[4] for t in trials] * nr),
                        duration=1.0, t_dist=0.1, substeps=substeps, ki=np.repeat(C["ki"][:, None], N, 1),
-                       theta_offset=None if not np.any(off) else off)
+                       theta_offset=None if (not np.any(off) and rig.offset == 0.0) else off)
     fail = out["fail"].reshape(nr, nt)
     tfail = out["tfail"].reshape(nr, nt)
     pp = out["pp"].reshape(nb, nr, nt)
@@ -416,7 +421,7 @@ def main(argv=None):
         V = json.load(fh)
     trials = trial_list(p, rig)
     nom_rig = {"label": "nominal (parameter file)", "mass_kg": rig.m.tolist(), "force_constant_N_m2": rig.k.tolist(),
-               "gap_compensation_m": rig.dd.tolist(), "theta_offset_rad": 0.0}
+               "gap_compensation_m": rig.dd.tolist(), "theta_offset_rad": rig.offset}
     nominal = judge(rig, C, [nom_rig], trials, band, a.substeps)[0]
     print("nominal rig: passed=%s %s (largest rest-window p-p %.1f um, at rest %.1f um)" % (
         nominal["passed"], nominal["failures"][:2], 1e6 * (nominal["max_rest_window_pp_m"] or np.nan),
