@@ -1,4 +1,4 @@
-"""Wall time of a 299-rig certificate of one design (issue 27) against the same check on the nominal rig alone.
+"""Wall time of a 299-rig certificate of one design against the same check on the nominal rig alone.
 
 Run: .venv/bin/python benchmarks/bench_certificate.py [--rigs 299] [--repeat 3]
 
@@ -9,7 +9,7 @@ main job's design (results/sun2018/gains/full-default.yaml, its τ and prefilter
 vectorised batch. The baseline in the same run: the same acceptance check on the nominal rig only (one plant,
 what `tune` checks without the robust mode). Prints the machine, the medians, the per-rig cost against the
 baseline's (1.0 = the batch costs no more per rig than one rig alone), the simulated trial-seconds and the
-certificate's count. Target (issue 27): ≤ 60 s for 299 rigs on this 2-core machine.
+certificate's count. Target: ≤ 60 s for 299 rigs on this 2-core machine.
 """
 from __future__ import annotations
 

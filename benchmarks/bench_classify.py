@@ -14,7 +14,7 @@ both verdicts occur):
 
 Each figure is the median of ``--repeat`` runs, measured idle and with one other core busy (a
 ``while True: pass`` process started by the benchmark and ended after it), as ``--load`` asks. Prints
-the CPU, the BLAS and its thread count first. Targets (issues 3 and 11): ≥ 5e7 points/s on the servo
+the CPU, the BLAS and its thread count first. Targets: ≥ 5e7 points/s on the servo
 model and ≥ 100× batched eigenvalues; disagreements only within 1e-9 of the boundary. ``--huge`` also
 streams 1e9 points through ``volume_fraction`` and reports its peak traced memory.
 """

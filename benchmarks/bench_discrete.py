@@ -3,17 +3,17 @@
 Run: .venv/bin/python benchmarks/bench_discrete.py [--points 10000000] [--eig 200000] [--repeat 5]
      [--load both|idle|busy]
 
-Both methods classify the *same* gain sets in the same run (the issue's design of sun2018 with 1 %
-Gaussian perturbations, so that both verdicts occur):
+Both methods classify the *same* gain sets in the same run (the decay design of problems/sun2018-decay.yaml,
+results/sun2018/gains/decay-full-S50.yaml, with 1 % Gaussian perturbations, so that both verdicts occur):
 
 * ``tuner.discrete.classify`` — the Routh test on the bilinear image of the z-polynomial (for a batch this
   large the compiled kernel, :mod:`tuner.analysis.routhkernel`);
-* the same test on the numpy path (``engine="numpy"``, chunks of 8192 points: what ``classify`` ran before
-  the kernel), with its verdicts compared point by point;
+* the same test on the numpy path (``engine="numpy"``, chunks of 8192 points: the path ``classify`` takes
+  for batches under 8192 points), with its verdicts compared point by point;
 * the fair baseline — ``numpy.linalg.eigvals`` of the stacked discrete closed-loop matrices Φ(K) of the
   first ``--eig`` points in one call (built beforehand, not timed; verdict max |z| < 1).
 
-Median of ``--repeat`` runs, idle and/or with one other core busy. Targets (issue 13): ≥ 3e7 points/s and
+Median of ``--repeat`` runs, idle and/or with one other core busy. Targets: ≥ 3e7 points/s and
 ≥ 100× batched eigvals. Disagreements are reported with their distance |ln max|z|| / T from the boundary.
 """
 from __future__ import annotations

@@ -3,19 +3,19 @@
 Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3] [--repeat 3] [--no-ivp]
      [--no-fresh-compile]
 
-Compiled vs numpy (issue 14): the same 1000 trials through ``simulate(engine="numba")`` (tuner.sim.simkernel,
+Compiled vs numpy: the same 1000 trials through ``simulate(engine="numba")`` (tuner.sim.simkernel,
 the trials spread over every core numba may use) and ``simulate(engine="numpy")`` (the reference loop),
 medians of --repeat each, the ratio, the compiled run on one thread too, and the largest difference
 between the two runs: trial 0's whole trajectory (recorded) and every trial's peak, mean-at-end and last
 displacement. Compilation is not in those times: the first call of the process (which compiles, or
 loads numba's disk cache) is timed apart, and a compile from nothing is timed in a subprocess with an
-empty NUMBA_CACHE_DIR. Target (issue 14): ≤ 1 s on both cores, trajectories equal to 1e-9 m.
+empty NUMBA_CACHE_DIR. Target: ≤ 1 s on both cores, trajectories equal to 1e-9 m.
 
-1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the file's default design, a
-small uncertainty box, no quantisation so that both integrators see the same smooth problem). The
-baseline integrates the same continuous model with solve_ivp (RK45) between samples (the zero-order
-hold changes the input at every sample, so each sample is one solve_ivp call), one trial at a time,
-with the same RigController; it runs on --baseline trials and is scaled to the full count.
+1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the decay design of
+problems/sun2018-decay.yaml, a small uncertainty box, no quantisation so that both integrators see the
+same smooth problem). The baseline integrates the same continuous model with solve_ivp (RK45) between
+samples (the zero-order hold changes the input at every sample, so each sample is one solve_ivp call), one
+trial at a time, with the same RigController; it runs on --baseline trials and is scaled to the full count.
 
 The baseline's tolerance matches the vectorised run's accuracy: on trial 0 a reference trajectory is
 computed with DOP853 at rtol 1e-12; the vectorised run's error is its largest |z − z_ref|; the
@@ -23,7 +23,7 @@ baseline uses the loosest rtol of 1e-3, 1e-4, … whose own error against the re
 (atol = rtol × the largest magnitude of each state component), so it is neither more accurate (and
 slower) nor less accurate than the run it is compared with. Prints the machine and the BLAS, the
 wall time (median of --repeat), the calibration, the ratio, and the largest difference between the
-two trajectories. Targets (issue 5): ≤ 10 s, ≥ 100× the per-trial loop (the numpy loop's figures).
+two trajectories. Targets: ≤ 10 s, ≥ 100× the per-trial loop (the numpy loop's figures).
 """
 from __future__ import annotations
 
@@ -128,7 +128,7 @@ print(time.perf_counter() - t)
 
 
 def compiled_vs_numpy(rig, cfg, P, args):
-    """The issue-14 comparison: engine="numba" vs engine="numpy" on the same trials, in this run."""
+    """The compiled-vs-numpy comparison: engine="numba" vs engine="numpy" on the same trials, in this run."""
     import numba
     from tuner.sim import simkernel
     ROOT = Path(__file__).resolve().parents[1]
@@ -176,7 +176,8 @@ def main():
     ap.add_argument("--baseline", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=1.0)
-    ap.add_argument("--no-ivp", dest="ivp", action="store_false", help="skip the solve_ivp baseline (issue 5)")
+    ap.add_argument("--no-ivp", dest="ivp", action="store_false",
+                    help="skip the solve_ivp baseline (the numpy loop vs a per-trial solve_ivp loop)")
     ap.add_argument("--no-fresh-compile", dest="fresh_compile", action="store_false",
                     help="skip timing a compile from an empty cache")
     args = ap.parse_args()

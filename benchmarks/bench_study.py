@@ -1,4 +1,4 @@
-"""A design study serially in one process against the same study on 1 and 2 Dask workers, in one run (issue 15).
+"""A design study serially in one process against the same study on 1 and 2 Dask workers, in one run.
 
 Each point: the paper's rig (problems/sun2018-decay.yaml) with θ0 and the sensor resolution swept, tuned
 (decay on the sampled loop, 4 starts), its survival envelope (sensor and reference, 5 %) and its static
@@ -7,7 +7,7 @@ the serial run and over 1 worker, the overhead per point (wall × workers − Σ
 Σ compute, each worker's resident memory (sampled every second) at the start, the middle (half the points
 done) and the end of the study and its growth, the machine's load average at the start and the end (the
 machine may be shared: a 2-worker speedup is bounded by the idle cores), that every table is equal (every
-value but the timing), and a one-line verdict against the issue's targets (≥ 1.8×, ≤ 5 %, flat memory: each
+value but the timing), and a one-line verdict against the targets (≥ 1.8×, ≤ 5 %, flat memory: each
 worker's growth over the second half ≤ ``--flat-percent`` of its middle RSS).
 
     .venv/bin/python benchmarks/bench_study.py [--points 200] [--repeat 1] [--flat-percent 2]

@@ -1,15 +1,16 @@
-"""Wall time of one design's full survival envelope (issue 14), compiled simulation vs numpy loop.
+"""Wall time of one design's full survival envelope, compiled simulation vs numpy loop.
 
 Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--phases 4] [--repeat 3] [--numpy-repeat 1]
 
-The design of issue 14 (results/sun2018/gains/full-default.yaml) on problems/sun2018.yaml: 4 kinds ×
-2 balls × 2 signs at 2 %, every case in one vectorised simulation per round (tuner.sim.survival). The
-same envelope runs with every simulation on ``engine="numba"`` and on ``engine="numpy"`` in this run;
-the two envelopes must be identical. Prints the machine and the BLAS, the wall times (medians), the
-ratio, the rounds, the trials and the simulated trial-seconds, and the linear predictor's share. The
-first compiled call of the process (compile or disk-cache load) is timed apart and not counted.
-Target (issue 14): ≤ 3 s for the envelope. ``--phases`` (default: the envelope's, 4) runs every magnitude at that
-many quantisation phases (docs/survival.md); the issue's target was set for one phase.
+The decay design of problems/sun2018-decay.yaml (results/sun2018/gains/decay-full-S50.yaml) on
+problems/sun2018.yaml: 4 kinds × 2 balls × 2 signs at 2 %, every case in one vectorised simulation per round
+(tuner.sim.survival). The same envelope runs with every simulation on ``engine="numba"`` and on
+``engine="numpy"`` in this run; the two envelopes must be identical. Prints the machine and the BLAS, the
+wall times (medians), the ratio, the rounds, the trials and the simulated trial-seconds, and the linear
+predictor's share. The first compiled call of the process (compile or disk-cache load) is timed apart and
+not counted. Target: ≤ 3 s for the envelope at one quantisation phase per magnitude (``--phases 1``).
+``--phases`` (default: the envelope's, 4) runs every magnitude at that many quantisation phases
+(docs/survival.md).
 """
 from __future__ import annotations
 

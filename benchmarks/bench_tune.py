@@ -6,10 +6,10 @@ Problems: the paper rig, servo model, maximise the decay rate α subject to ζ �
 feasible set) ζ ≥ 0.7, gains in the
 file's box. DE minimises the eigenvalue-based penalty  −α(K) + 1e3·max(0, ζ_min − ζ(K))·ω0  over the
 same box. Prints the machine, the BLAS and its threads, then the optimum each reaches, its wall time
-(median of --repeat runs), the gap to the best optimum any method found, and the time ratio. Target
-(issue 4): within 0.5 % of the best, at ≥ 20× less wall time than DE. The tuner runs with each NLP formulation asked (``factor`` is what
-``tuner tune`` uses; ``routh`` is the barrier continuation it falls back to), each timed the same way
-(the whole ``tune`` call: start points, NLP construction, multi-start, eigenvalue verification).
+(median of --repeat runs), the gap to the best optimum any method found, and the time ratio. Target:
+within 0.5 % of the best, at ≥ 20× less wall time than DE. The tuner runs with each NLP formulation asked
+(``factor`` is what ``tuner tune`` uses; ``routh`` is the barrier continuation it falls back to), each timed
+the same way (the whole ``tune`` call: start points, NLP construction, multi-start, eigenvalue verification).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Resident memory of one process evaluating design-study points one after another, without Dask (issue 15).
+"""Resident memory of one process evaluating design-study points one after another, without Dask.
 
     NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/mem_point.py 120
 

@@ -1,9 +1,9 @@
-"""The JSON of the commands on the shipped files stays what it was recorded as (tests/golden/): first
-from the flat package before the layout move (#12), which changed nothing; re-recorded once when the
-default model became the sampled loop (#13) and the shipped design the survival-tuned one (#14), and
-whenever that design changes (stop 16: the search's verification at two integration steps).
-New keys may appear beside the recorded ones (the JSON is an interface: keys are added, never
-changed). After a deliberate change of these outputs, re-record the files and say why in the commit."""
+"""The JSON of the commands on the shipped files (problems/sun2018.yaml, the published gains, the shipped
+controller results/sun2018/controller.yaml) stays what tests/golden/ records. The recording follows the
+default model (the sampled loop) and the shipped design: simulate.json and verify_p.json change whenever
+results/sun2018/controller.yaml does. New keys may appear beside the recorded ones (the JSON is an interface:
+keys are added, never changed). After a deliberate change of these outputs, re-record the files and say why in
+the commit."""
 from __future__ import annotations
 
 import json

@@ -27,7 +27,9 @@ from tuner.model.closed_loop import Gains
 
 from conftest import PROBLEMS, placed_gains, random_gains, rigs
 
-DESIGN = (-3372.39, -36.9985, 4125.44, 40.191)    # the issue's gains (the default tune of sun2018)
+# the decay design of problems/sun2018-decay.yaml (its tuning spec: full model, ζ ≥ 0.3, S ≤ 50;
+# results/sun2018/gains/decay-full-S50.yaml)
+DESIGN = (-3372.39, -36.9985, 4125.44, 40.191)
 
 
 def reference_loop(rig, gains, T=None, tau=None, D=None):
@@ -180,7 +182,8 @@ def test_compiled_classifier_gives_the_numpy_verdicts(rig, seed, alpha):
 @pytest.mark.parametrize("D,tau", [(1, 5e-3), (0, 5e-3), (1, 0.0)])
 @pytest.mark.parametrize("alpha", [0.0, 25.0])
 def test_compiled_classifier_on_the_paper_rig(D, tau, alpha):
-    """The benchmark's points (the issue's design perturbed by 1 %: about half stable) on three controllers."""
+    """The points of benchmarks/bench_discrete.py (the decay design perturbed by 1 %: about half stable) on three
+    controllers."""
     rig = dataclasses.replace(_paper(), controller=ControllerSpec(1e-4, tau, D))
     basis = discrete.discrete_basis(linearise(operating_point(rig)), decay_rate=alpha)
     K = np.asarray(DESIGN) * (1 + 0.01 * np.random.default_rng(1).standard_normal((100_000, 4)))
@@ -196,7 +199,8 @@ def test_classify_engine_is_checked():
 
 
 def test_done_when_figure_and_check_cli():
-    """The issue's figure: the sampled loop of the default design decays at ≈ 27.8 1/s, not the Padé 29.3."""
+    """The sampled loop of the decay design decays at ≈ 27.8 1/s, not the Padé model's 29.3; `tuner check
+    --model discrete` reports the same."""
     rig = _paper()
     g = Gains.from_vector(DESIGN)
     T = rig.controller.sample_time_s

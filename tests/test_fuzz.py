@@ -1,4 +1,4 @@
-"""Fuzz the parameter file (#29): hypothesis over its numeric leaves, with extremes.
+"""Fuzz the parameter file: hypothesis over its numeric leaves, with extremes.
 
 Every mutated file either runs (exit 0) or is refused with exit 2 and one line on stderr; never a traceback, never
 the catch-all's exit 1 ("a bug in tuner"). The command is ``check`` on the discrete model (the operating point,

@@ -1,4 +1,4 @@
-"""Hostile input and faults (issue 16), through the installed CLI in a subprocess with a time limit.
+"""Hostile input and faults, through the installed CLI in a subprocess with a time limit.
 
 Every case of the table runs ``python -m tuner …`` in a fresh temporary directory holding copies of
 its inputs and asserts: the exit status; for a refusal, exactly one line on stderr, no traceback and
@@ -362,7 +362,7 @@ def test_non_finite_trials_are_failures_in_validate(tmp_path):
 ], ids=["validate", "export-with-monte-carlo"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
-    """Ctrl-C, and a kill (SIGTERM, #29: it left a half-written .NAME.tmp), stop as one: exit 130, one line."""
+    """Ctrl-C and a kill (SIGTERM) stop as one: exit 130, one line, no half-written .NAME.tmp left behind."""
     _paper(tmp_path)
     before = snapshot(tmp_path)
     proc = subprocess.Popen([sys.executable, "-m", "tuner", *args], cwd=tmp_path, stdout=subprocess.PIPE,
@@ -542,7 +542,7 @@ def test_readme_gains_get_one_verdict_from_check_and_export(tmp_path):
 
 
 def test_an_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
-    """The catch-all (#29): an exception no command expects is a bug, reported in one line naming the command and
+    """The catch-all: an exception no command expects is a bug, reported in one line naming the command and
     the error, exit 1; TUNER_TRACEBACK=1 shows it whole; an OSError is the user's file, one line, exit 2."""
     from tuner.cli import main
     from tuner.report import commands
@@ -571,8 +571,8 @@ def test_an_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
     (lambda d: d["sensor"].update(range_m=[0.0, 2.0e-3]), "balls[0]"),                  # left rests at 2.3 mm
 ])
 def test_a_rig_that_cannot_run_is_refused_at_load(tmp_path, capsys, edit, key):
-    """No false statements (#29): θ0 outside the servo's limits, or a ball resting outside the sensor's range, was
-    tuned 'optimal' with --no-simulate; now one line naming the key, exit 2."""
+    """No false statements: θ0 outside the servo's limits, or a ball resting outside the sensor's range, is refused
+    at load (not tuned 'optimal' with --no-simulate): one line naming the key, exit 2."""
     from tuner.cli import main
     from tuner.model.rig import read_yaml
     data = read_yaml(PROBLEMS / "sun2018.yaml")
@@ -590,7 +590,7 @@ def test_a_rig_that_cannot_run_is_refused_at_load(tmp_path, capsys, edit, key):
     (["--objective", "decay", "--timestamp", "2026-01-01T00:00:00Z"], "--timestamp"),
 ])
 def test_an_option_that_would_be_ignored_is_refused(capsys, argv, key):
-    """Silently ignored options (#29): one line naming the option, exit 2, before any work."""
+    """An option the command would ignore is refused: one line naming the option, exit 2, before any work."""
     from tuner.cli import main
     assert main(["tune", str(PROBLEMS / "sun2018.yaml"), *argv]) == 2
     err = capsys.readouterr().err
@@ -599,7 +599,8 @@ def test_an_option_that_would_be_ignored_is_refused(capsys, argv, key):
 
 @pytest.mark.parametrize("target", ["", "newdir/"])
 def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, target):
-    """`--out ""` was silently ignored and `--out newdir/` wrote a file named newdir (#29)."""
+    """`--out ""` and `--out newdir/` name no file: refused in one line, exit 2, nothing written (no file named
+    newdir)."""
     from tuner.cli import main
     monkeypatch.chdir(tmp_path)
     assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--out", target]) == 2
@@ -611,7 +612,8 @@ def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, 
 @pytest.mark.parametrize("gains", ["1_000,-36,4125,40", "-3372,,4125,40", "-3372;-36;4125;40", "-٣٣٧٢,-36,4125,40",
                                    "0x10,-36,4125,40"])
 def test_gains_are_plain_comma_separated_numbers(capsys, gains):
-    """--gains accepted 1_000, Arabic digits, ';' and empty fields (#29): one line, exit 2."""
+    """--gains takes plain comma-separated numbers: 1_000, Arabic digits, ';', empty fields and hex are refused in
+    one line, exit 2."""
     from tuner.cli import main
     assert main(["check", str(PROBLEMS / "sun2018.yaml"), f"--gains={gains}"]) == 2
     err = capsys.readouterr().err
@@ -621,8 +623,8 @@ def test_gains_are_plain_comma_separated_numbers(capsys, gains):
 @pytest.mark.parametrize("where, name", [("ball", "l:e"), ("ball", "each"), ("ball", "a,b"), ("ball", "left\x1b[31m"),
                                          ("rig", "sun\u202e2018"), ("rig", "two\nlines"), ("ball", "\x07")])
 def test_names_that_cannot_be_printed_or_addressed_are_refused(tmp_path, capsys, where, name):
-    """Text (#29): control characters were printed raw, 'l:e' could not be named by --step, 'each' collided with
-    `ball: each`: one line naming the key, exit 2, the name shown escaped."""
+    """Names: control characters (which would reach the terminal raw), 'l:e' (which --step cannot name) and 'each'
+    (which collides with `ball: each`) are refused: one line naming the key, exit 2, the name shown escaped."""
     from tuner.cli import main
     from tuner.model.rig import read_yaml
     data = read_yaml(PROBLEMS / "sun2018.yaml")
@@ -640,7 +642,7 @@ def test_names_that_cannot_be_printed_or_addressed_are_refused(tmp_path, capsys,
 
 
 def test_verify_of_a_missing_file_is_bad_input(tmp_path, capsys):
-    """`verify missing.yaml` exited 3 with nothing on stderr (#29): exit 2, one line."""
+    """`verify missing.yaml` is bad input: exit 2, one line naming the file (not exit 3 with nothing on stderr)."""
     from tuner.cli import main
     assert main(["verify", str(tmp_path / "missing.yaml")]) == 2
     err = capsys.readouterr().err
@@ -655,7 +657,8 @@ def test_verify_of_a_missing_file_is_bad_input(tmp_path, capsys):
     ["startup", str(PROBLEMS / "sun2018.yaml"), "--seed", "1.5"],
 ])
 def test_out_of_range_seeds_are_one_line_exit_2(capsys, argv):
-    """Out-of-range seeds were tracebacks in tune, validate, region, export (#29)."""
+    """Out-of-range seeds (negative, too large, not an integer) in tune, validate, region and
+    startup: one line naming --seed, exit 2, no traceback."""
     from tuner.cli import main
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -674,7 +677,8 @@ def test_the_api_refuses_a_negative_seed(shipped_rig):
     ("balls", "damping_N_s_per_m", 1e300), ("balls", "mass_kg", 5e-324), (None, "gravity_m_s2", 1e-300),
 ])
 def test_physically_impossible_magnitudes_are_one_line(tmp_path, capsys, section, key, value):
-    """Tracebacks (singular matrix, overflow) or false proofs (#29) on magnitudes no rig has: the schema bounds them."""
+    """Magnitudes no rig has would give tracebacks (singular matrix, overflow) or false proofs: the schema bounds
+    them, one line naming the key, exit 2."""
     from tuner.cli import main
     from tuner.model.rig import read_yaml
     data = read_yaml(PROBLEMS / "sun2018.yaml")
@@ -689,7 +693,7 @@ def test_physically_impossible_magnitudes_are_one_line(tmp_path, capsys, section
 
 
 def test_survive_duration_is_bounded(capsys):
-    """survive --duration 200 ran for minutes with no progress (#29): bounded up front, one line."""
+    """survive --duration is bounded up front (200 s would run for minutes with no progress): one line, exit 2."""
     from tuner.cli import main
     assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--gains=-3372.39,-36.9985,4125.44,40.191",
                  "--duration", "200"]) == 2
@@ -699,7 +703,7 @@ def test_survive_duration_is_bounded(capsys):
 
 @pytest.mark.parametrize("value", ["0", "-1", "two"])
 def test_a_bad_numba_thread_count_is_one_line(tmp_path, value):
-    """NUMBA_NUM_THREADS=0 or -1 was a traceback (#29): one line naming the variable, exit 2."""
+    """NUMBA_NUM_THREADS=0, -1 or a word: one line naming the variable, exit 2, no traceback."""
     env = {**os.environ, "NUMBA_NUM_THREADS": value}
     proc = subprocess.run([sys.executable, "-m", "tuner", "model", str(PROBLEMS / "sun2018.yaml")], cwd=tmp_path,
                           capture_output=True, text=True, env=env, timeout=60)
@@ -707,7 +711,7 @@ def test_a_bad_numba_thread_count_is_one_line(tmp_path, value):
 
 
 def test_a_bad_bound_names_its_option_not_the_api(capsys):
-    """"api:" was blamed for a command-line flag (#29)."""
+    """A bad command-line bound is blamed on its flag, not on "api:"."""
     from tuner.cli import main
     assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--max-static-sensitivity=-5"]) == 2
     err = capsys.readouterr().err

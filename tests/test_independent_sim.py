@@ -20,8 +20,8 @@ from tuner.sim.survival import survival_envelope
 
 from conftest import PROBLEMS, ROOT
 
-# the shipped design of stop 14 (full-default, results/sun2018/controller.yaml), rounded: fixed here so that the
-# edge probed below does not move when the results are regenerated
+# a survival-tuned design of problems/sun2018.yaml, rounded: fixed here rather than read from
+# results/sun2018/controller.yaml so that the edge probed below does not move when the results are regenerated
 GAINS = (-3594.08, -35.985, 4410.70, 39.857)
 TAU_S = 3.606e-3
 SUN = str(PROBLEMS / "sun2018.yaml")
@@ -99,8 +99,8 @@ def test_the_two_simulators_agree_trial_by_trial_at_the_edge(rig, ind):
 
 @pytest.mark.slow      # ~18 s (over the 10 s of a default test)
 def test_tuner_survive_agrees_with_the_independent_bisection(rig, ind):
-    """The issue's done-when on the same discretisation: the sensor-offset envelope (4 phases, the CLI's default;
-    2 %) of tuner and the independent checker's own bisection agree within the tolerance in every case."""
+    """On the same discretisation, the sensor-offset envelope (4 phases, the CLI's default; 2 %) of tuner and the
+    independent checker's own bisection agree within the tolerance in every case."""
     env = survival_envelope(rig, tuner.Gains.from_vector(GAINS), kinds=("sensor",), tolerance=0.02,
                             derivative_filter_s=TAU_S, phases=4, predict=False)
     ev = ind.Evaluator(ind.Rig(SUN), list(GAINS), TAU_S, substeps=2)

@@ -190,9 +190,9 @@ def _close(a, b) -> bool:
 
 @pytest.mark.slow
 def test_committed_agreement_at_the_cli_default_still_holds():
-    """The issue's done-when as a user meets it: at `tuner survive`'s default phases and step, the independent
-    simulator's own bisection of the shipped design's sensor offsets gives the committed limits, within the
-    tolerance of tuner's."""
+    """The agreement survival.json records, as a user meets it: at `tuner survive`'s default phases and step, the
+    independent simulator's own bisection of the shipped design's sensor offsets gives the committed limits, within
+    the tolerance of tuner's."""
     import json
 
     from tuner.sim.survival import PHASES

@@ -1,8 +1,8 @@
 """The compiled simulation (tuner.sim.simkernel, engine="numba") against the numpy loop (engine="numpy").
 
 The numpy loop is the reference: every scenario runs through both engines, and the trajectories
-must agree to 1e-9 m (issue 14), the verdicts (levitated, failure mode and time) exactly, and the
-statistics and the controller's final state to rounding. The scenarios are random (hypothesis
+must agree to 1e-9 m (the target of benchmarks/bench_simulate.py), the verdicts (levitated, failure mode and
+time) exactly, and the statistics and the controller's final state to rounding. The scenarios are random (hypothesis
 seeds): every disturbance kind, per-trial gains and filters, saturated servo speed, torque and
 angle, quantisation, computation delay, derivative on the error or the measurement, and each
 failure mode, which the targeted tests below force one by one.
@@ -47,7 +47,7 @@ def both(rig, cfg, *, kp=None, kd=None, tau=None, trials=1, **kw):
 
 def assert_same(a, b, ca=None, cb=None):
     if a.z is not None:
-        np.testing.assert_allclose(b.z, a.z, rtol=0, atol=1e-9)              # the issue's 1e-9 m
+        np.testing.assert_allclose(b.z, a.z, rtol=0, atol=1e-9)              # the agreement target, 1e-9 m
         np.testing.assert_allclose(b.theta_ref, a.theta_ref, rtol=0, atol=1e-9)
         np.testing.assert_allclose(b.theta, a.theta, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(b.t, a.t)

@@ -77,7 +77,7 @@ def _values(df):
      "must be an integer"),
     ({"tuning": {"objective": "survive", "survive_popsize": 1}}, "tuning.survive_popsize", "must be >= 2"),
     ({"tuning": {**CHEAP, "survive_generations": 3}}, "tuning.survive_generations", "goes with objective: survive"),
-    ({"sweep": [{"key": "tuning.min_damping", "values": [0.1, 0.9]}]}, "sweep[0].key",       # CHEAP sets it (#29)
+    ({"sweep": [{"key": "tuning.min_damping", "values": [0.1, 0.9]}]}, "sweep[0].key",       # CHEAP sets it
      "which the study's tuning section sets too"),
     ({"metrics": ["decay", "beauty"]}, "metrics[1]", "must be one of"),
     ({"target": {"column": "survive_sensor_m", "at_least": 6e-5}}, "target.column", "numeric result column"),
@@ -511,7 +511,7 @@ def test_local_workers_are_capped_at_the_points_and_the_cpus():
 
 
 def test_a_corrupt_manifest_is_named_as_such(tmp_path):
-    """A study.json that is not a manifest was reported as "another study (None)" (#29)."""
+    """A study.json that is not a manifest is named as such (not as "another study (None)"): one line, exit 2."""
     out = tmp_path / "out"
     out.mkdir()
     (out / "study.json").write_text("{not json")

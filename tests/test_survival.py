@@ -1,4 +1,4 @@
-"""Survival envelope (issue 14): bisection against independent scalar runs, rest metrics, the file's
+"""Survival envelope: bisection against independent scalar runs, rest metrics, the file's
 disturbance spec, the linear predictors, the CLI's bad input."""
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelo
 
 from conftest import PROBLEMS, ROOT
 
-# the design of issue 14 (tuner tune problems/sun2018-decay.yaml): a 6 µm sensor offset on the right ball strikes
+# the decay design of problems/sun2018-decay.yaml (its tuning spec: full model, ζ ≥ 0.3, S ≤ 50;
+# results/sun2018/gains/decay-full-S50.yaml): a sensor offset of about 6 µm on the right ball brings it down
 REFERENCE = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
 GAINS_ARG = "--gains=-3372.39,-36.9985,4125.44,40.191"
 
@@ -55,7 +56,7 @@ def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
     e = env.entries()[0]
     assert e["converged"] and e["unit"] == "m"
     m = e["max_magnitude"]
-    assert 5.2e-6 < m < 6.2e-6          # issue 14: the largest survived sensor offset is 5.7 µm
+    assert 5.2e-6 < m < 6.2e-6          # the largest survived sensor offset is 5.7 µm
     below = _scalar(paper_rig, "sensor", 1, m * (1 - tol))
     above = _scalar(paper_rig, "sensor", 1, m * (1 + 2 * tol))
     assert below.levitated[0] and below.failure[0] is None
@@ -63,17 +64,17 @@ def test_envelope_agrees_with_independent_scalar_runs(paper_rig):
     first = _scalar(paper_rig, "sensor", 1, e["failing_magnitude"])
     assert e["failing_magnitude"] <= m * (1 + tol)
     # the failure mode of the envelope is that of the plain run at its failing magnitude (here: tripped, the angle
-    # command saturated; with the kick running past the speed limit, before stop 14, it was struck yoke)
+    # command saturated; struck yoke is accepted too)
     assert e["failure_mode"] in ("struck yoke", "tripped") and first.failure[0].startswith(e["failure_mode"])
     assert e["bound_by"] == "speed limit" and first.extras["first_speed_limit_s"][0] < first.failure_time_s[0]
 
 
 @pytest.mark.slow
 def test_reference_design_at_two_percent(paper_rig):
-    """The issue quoted 5.7 µm of sensor offset on the right ball, struck yoke beyond, from a simulator whose servo
-    ran past its speed limit for half a sample after each large kick. With the kick inside the limit (stop 14) the
-    2 % search finds the first failure at 4.56 µm (struck yoke): an island below the 5.6 µm edge the 5 % search of
-    the test above reaches, which is how far one-phase edges move (docs/survival.md, "How far to trust")."""
+    """The reference design at 2 %, one phase, with the servo's kick inside its speed limit: the search finds the
+    first failure of a sensor offset on the right ball at 4.56 µm (struck yoke): an island below the 5.6 µm edge
+    the 5 % search of the test above reaches, which is how far one-phase edges move (docs/survival.md, "How far to
+    trust")."""
     env = survival_envelope(paper_rig, REFERENCE, kinds=("sensor", "reference"), balls=[1], signs=(1,),
                             predict=False, phases=1)
     sensor, reference = env.entries()

@@ -1,4 +1,4 @@
-"""`tune --objective survive` and `--survive KIND:MAGNITUDE` (issue #14 part 4).
+"""`tune --objective survive` and `--survive KIND:MAGNITUDE`.
 
 Expected outcomes come from direct nonlinear simulations (tuner.simulate.simulate with the disturbance on
 each ball and sign, judged by "every ball levitated"), not from the survival code under test.

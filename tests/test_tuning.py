@@ -90,8 +90,8 @@ def test_static_sensitivity_matches_closed_loop_dc_gain(rig, seed):
 def test_ideal_decay_with_a_frequency_bound(paper_rig):
     # every pole inside |λ| ≤ ω_max: α ≤ ω_max, attained by a quadruple real pole at −ω_max (which full
     # state feedback can place and which meets ζ ≥ ζ_min). That optimum is maximally degenerate: the
-    # factored NLP must get within the 0.5 % of the issue, beat the LMI certificate and respect the bound
-    # (its quadruple pole is ill-conditioned, so it caps t below it until the eigenvalues verify).
+    # factored NLP must get within 0.5 % (the target of benchmarks/bench_tune.py), beat the LMI certificate and
+    # respect the bound (its quadruple pole is ill-conditioned, so it caps t below it until the eigenvalues verify).
     prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="decay",
                             min_damping=0.7, max_natural_frequency=200.0, starts=4)
     res = tune(prob)
