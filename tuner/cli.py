@@ -6,7 +6,6 @@ tuning status other than optimal), 130 interrupted (Ctrl-C: one line, nothing wr
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -16,24 +15,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import __version__
 from .errors import TunerError, TunerInputError
-from .limits import seed_arg
 from .report import commands as reports
 from .report import text
+from .report.parsers import build_parser
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 2, 3, 130
 #: an exception tuner did not expect: a bug, reported in one line
 EXIT_BUG = 1
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit 2), as every other bad input."""
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _plain(o, path: str, non_finite: dict):
@@ -144,21 +135,6 @@ def study_progress(label: str = "tuner study"):
     return show
 
 
-def _status_epilog() -> str:
-    """The status table of ``tuner tune --help`` (from :data:`tuner.tuning.STATUS_TABLE`)."""
-    import textwrap
-
-    from .tuning.problem import STATUS_TABLE
-
-    lines = textwrap.wrap("statuses (the JSON key \"status\"; \"reason\" says why, \"solver_stats\" has every "
-                          "solver return status, \"best_point\" the best gains a failed run reached, labelled as not "
-                          "meeting the specification):", 100)
-    for name, (meaning, code, proof) in STATUS_TABLE.items():
-        lines += textwrap.wrap(f"{meaning}. Proof: {proof}.", 100, initial_indent=f"  {name:<20} exit {code}  ",
-                               subsequent_indent=" " * 31)
-    return "\n".join(lines) + "\nexit status: 0 optimal, 2 bad input, 3 any other status (nothing written)"
-
-
 # ---------------------------------------------------------------- simulate / validate
 #: seconds of one simulated trial-second on one core (bench_simulate.py: about 0.77 s per 1000 on two cores)
 TRIAL_SECOND_COST_S = 1.5e-3
@@ -191,306 +167,6 @@ def _validate_estimate(args) -> None:
               "(Ctrl-C stops it, nothing is written)", file=sys.stderr)
 
 
-# ---------------------------------------------------------------- survive
-def _add_design_source(parser, params_help: str) -> None:
-    """PARAMS and the design to run (--gains or --controller) of simulate, validate and survive."""
-    parser.add_argument("params", metavar="PARAMS", help=params_help)
-    parser.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    parser.add_argument("--controller", metavar="FILE", help="gains file (a tuner-gains/2 file runs with its own "
-                        "derivative filter τ and reference prefilter), or exported controller file: that file "
-                        "then runs itself (its sample time, filter, delay, setpoints, limits, trip rule), after the "
-                        "checks of tuner verify --params (a mismatch is refused, exit 2)")
-    _add_derivative_filter_option(parser)
-
-
-def _add_derivative_filter_option(parser) -> None:
-    parser.add_argument("--derivative-filter", type=float, metavar="S",
-                        help="with --gains: the derivative filter time constant τ in s (default: the parameter "
-                             "file's controller.derivative_filter_s), e.g. the τ that tune --objective survive "
-                             "reported with the gains (a tuner-gains/2 file from tune --out carries it)")
-
-
-def _add_study_parser(sub) -> None:
-    st = sub.add_parser(
-        "study", help="a design study: many rigs, each tuned and measured, as tasks on Dask",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Run every point of a study file (docs/studies.md: a base parameter file, swept keys, the "
-        "tuning spec, the metrics) as a task on Dask distributed: a LocalCluster of --workers processes (one thread "
-        "each) by default, the scheduler at --scheduler ADDRESS if given (the same code path), or serially in this "
-        "process with --workers 0. The table (one row a point, units in the column names) goes to --out DIR as "
-        "results.parquet and results.csv, rewritten atomically after every finished point; --resume keeps the "
-        "points DIR already has (keyed by a content hash of the rig and the spec) and computes the rest. A point "
-        "that fails is a row with its status and reason; the study goes on.",
-        epilog="exit status: 0 the study ran (failed points are data), 2 bad input (study file, unreachable "
-        "scheduler, an output directory holding another study's results), 130 interrupted (the points finished so "
-        "far stay in --out: --resume continues).\n"
-        "example:\n  tuner study results/studies/paper-rig/study.yaml --workers 2 --out /tmp/paper-rig")
-    st.add_argument("study", metavar="STUDY", help="study file (YAML)")
-    st.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:port)")
-    st.add_argument("--workers", type=int, metavar="N",
-                    help="worker processes of the local cluster (default: the CPU count); 0: serially, here")
-    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                    help="seconds to wait for --scheduler before giving up (default 10; exit 2)")
-    st.add_argument("--out", metavar="DIR", help="output directory (created; its parent must exist)")
-    st.add_argument("--resume", action="store_true", help="keep the points --out already holds for this study")
-    st.add_argument("--force", action="store_true",
-                    help="replace another study's results in --out (or this study's, without --resume), and plots")
-    st.add_argument("--plot", metavar="DIR", help="write the study's plots (curves, heat maps, Pareto front, "
-                    "sensitivity ranking) and summary.md to DIR")
-    st.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def _add_survive_parser(sub) -> None:
-    sv = sub.add_parser(
-        "survive", help="survival envelope: the largest disturbance of each kind a design survives",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="For every disturbance kind, every ball and both signs, the largest magnitude after which the "
-        "nonlinear closed loop (as tuner simulate: servo limits, sampling, delay, filter, quantisation, sensor range, "
-        "trip rule) keeps every ball levitated and comes back to rest, found by bracketing and bisection to the "
-        "relative --tolerance, all cases in one vectorised simulation per round. Each limit comes with the failure "
-        "mode just beyond it (struck yoke, left the sensor range, tripped, still moving), the constraint reached "
-        "first in that run (gap room, speed limit, angle range, sensor range, rest band) and the prediction of the "
-        "sampled linear loop. Also reports the rest jitter (peak-to-peak ball motion at rest under quantisation) "
-        "and the angle command's noise at rest. Each magnitude runs at --phases quantisation phases (a constant "
-        "sensor offset of p/P of a resolution on every ball from t = 0) and counts as survived only when every "
-        "phase survives: near its edge survival is chaotic, and one phase alone gives an edge that moves by several "
-        "per cent with any detail of the run.",
-        epilog="kinds and units: sensor = sensor offset [m], reference = reference step [m] (both shown in µm), "
-        "force = force step [N], impulse = momentum [N·s]; up-positive.\n"
-        "at rest: over the last 10 % of the run every ball's peak-to-peak stays within the file's "
-        "tuning.max_rest_jitter_m, or, when the file states none, within max(5 % of the smallest "
-        "gap or 10 sensor resolutions, 3 × the design's own rest jitter).\n"
-        "example:\n  tuner survive problems/sun2018.yaml --gains=-3372.39,-36.9985,4125.44,40.191 --kinds sensor")
-    _add_design_source(sv, "parameter file (YAML) with servo, sensor and controller sections")
-    sv.add_argument("--kinds", default=",".join(("sensor", "reference", "force", "impulse")),
-                    help="comma-separated disturbance kinds (default: sensor,reference,force,impulse)")
-    sv.add_argument("--tolerance", type=float, default=0.02, metavar="R",
-                    help="relative tolerance of each limit, in (0, 1) (default 0.02)")
-    sv.add_argument("--duration", type=float, default=1.0, metavar="S",
-                    help="simulated time of each run in s (default 1; the last 10 %% is the rest window)")
-    sv.add_argument("--step-time", type=float, default=0.1, metavar="S",
-                    help="time of the disturbance in s (default 0.1, as tuner simulate)")
-    sv.add_argument("--phases", type=int, default=4, metavar="P",
-                    help="quantisation phases per magnitude, every one must survive (default 4; 1: phase 0 only)")
-    sv.add_argument("--substeps", type=int, default=2, metavar="N",
-                    help="RK4 steps per controller sample (default 2, as tuner simulate); near a limit the outcome "
-                         "of a run changes with it, so a second value shows how much of a limit is integration")
-    sv.add_argument("--rigs", type=int, default=0, metavar="N",
-                    help="also judge the design on N rigs drawn from the file's uncertainty box (seeded by --seed): "
-                         "each limit is the worst over the nominal rig and the draws, with the rig that set it")
-    sv.add_argument("--seed", type=seed_arg, default=0, metavar="S", help="seed of the --rigs draws (default 0)")
-    sv.add_argument("--vertices", action="store_true",
-                    help="also judge it on every vertex of the uncertainty box (2^(3N+1) rigs)")
-    sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
-    sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
-    sv.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-# ---------------------------------------------------------------- export / verify
-# ---------------------------------------------------------------- main
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
-                "Units: SI inside; kp in rad/m, kd in rad·s/m; Δθ = −Σ (kp_j z_j + kd_j ż_j), z up-positive.",
-                formatter_class=argparse.RawDescriptionHelpFormatter,
-                epilog="typical session:\n"
-                       "  tuner model problems/sun2018.yaml                 # operating point, a_j, b_j\n"
-                       "  tuner tune problems/sun2018.yaml --out g.yaml     # optimal, verified gains\n"
-                       "  tuner check problems/sun2018.yaml g.yaml          # verdict, poles, margins\n"
-                       "  tuner simulate problems/sun2018.yaml --controller g.yaml --step reference:left:2e-6 "
-                       "--plot step.png\n"
-                       "  tuner export problems/sun2018.yaml g.yaml --out controller.yaml\n"
-                       "exit status: 0 success (an unstable verdict is data), 2 bad input, 3 refused or no design, "
-                       "130 interrupted\n"
-                       "every reporting command takes --json; each command has its own --help")
-    p.add_argument("--version", action="version", version=f"tuner {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
-    m = sub.add_parser("model", help="operating point and linear model of a rig",
-                       description="Solve the operating point and print the linear model (a_j, b_j, A, B).")
-    m.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    m.add_argument("--at", choices=("equilibrium", "stated"), default="equilibrium",
-                   help="linearise at the true equilibrium of θ0 (default) or at the file's stated gaps")
-    m.add_argument("--json", action="store_true", help="print one JSON object")
-
-    c = sub.add_parser("check", help="exact stability verdict for a gain set",
-                       description="Routh–Hurwitz verdict, each condition, the poles and what would have to change. "
-                       "Exit 0 whether or not the gains are stable.")
-    c.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    c.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): "
-                   "a tuner-gains/2 file is a whole design (gains, derivative filter τ, reference prefilter), checked "
-                   "with its own τ")
-    c.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    _add_derivative_filter_option(c)
-    c.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None,
-                   help="ideal: θ = θ_ref; servo: + PD3 servo loop; full: + derivative filter and sampling delay "
-                   "(Padé); discrete: the sampled loop the rig runs (exact ZOH, the controller's difference "
-                   "equations, poles z, reported as s = ln(z)/T). Default, as for every command: the file's "
-                   "tuning.model, else the richest model the file supports (discrete with a controller section, "
-                   "servo with a servo, else ideal)")
-    c.add_argument("--at", choices=("equilibrium", "stated"), default=None,
-                   help="operating point (default: the file's tuning.at, else equilibrium)")
-    c.add_argument("--json", action="store_true", help="print one JSON object")
-
-    r = sub.add_parser("region", help="map of the stabilising gain region",
-                       description="Classify a grid of gain sets on 2-D slices, compute the exact kp polyhedron "
-                       "(ideal model, N = 2) and the volume fraction of the stabilising set in the gain box.")
-    r.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    r.add_argument("--fix", help='the fixed gains of the slices, e.g. "kd1=-40,kd2=45" or "kp1=...,kp2=..."')
-    r.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), default=None, help="as for check")
-    r.add_argument("--at", choices=("equilibrium", "stated"), default=None,
-                   help="operating point (default: the file's tuning.at, else equilibrium)")
-    r.add_argument("--samples", type=int, default=200_000, help="Monte Carlo samples for the volume fraction")
-    r.add_argument("--seed", type=seed_arg, default=0)
-    r.add_argument("--resolution", type=int, default=400, help="grid points per axis of each slice")
-    r.add_argument("--plot", metavar="FILE.png", help="write the slices as a PNG")
-    r.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
-    r.add_argument("--mark", metavar="GAINS_FILE", action="append",
-                   help="gains file to mark on the plot (repeatable), e.g. the published or tuned gains; a design "
-                        "(tuner-gains/2) whose τ differs from the parameter file's is marked with its τ, and "
-                        "its own verdict on that τ is reported")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
-    t = sub.add_parser("tune", help="optimise the gains (CasADi/IPOPT, CVXPY/Clarabel)",
-                       description="Search the stabilising region for the best damping and decay. Exit 0 when a "
-                       "result meeting the specification was found (and verified by eigenvalues), 3 when none was "
-                       "(with the status, the reason and the best point reached), 2 on bad input. Only the status "
-                       "infeasible is a proof that no gains exist.",
-                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_status_epilog())
-    t.add_argument("params", metavar="PARAMS", help="parameter file (YAML); its tuning section gives the defaults")
-    t.add_argument("--survive", action="append", metavar="KIND:MAGNITUDE",
-                   help="survival constraint of any objective (repeatable): survive KIND (sensor, reference: m; "
-                        "force: N; impulse: N·s) of MAGNITUDE on each ball, both signs, in the nonlinear simulation")
-    t.add_argument("--fixed-filter", action="store_true",
-                   help="--objective survive keeps the file's derivative filter τ (default: τ is tuned too)")
-    t.add_argument("--generations", type=int, metavar="G",
-                   help="--objective survive: end the CMA-ES search after G generations in all (at most "
-                        "max(40, G/3) from each of its three best starts), so that the result does not depend on "
-                        "the machine's speed (default: up to 40 a start, cut by --time-limit)")
-    t.add_argument("--robust-rigs", type=int, metavar="N",
-                   help="--objective survive, robust mode: score the worst over a training set of plants that an "
-                        "adversary grows from the nominal with the rigs failing the file's tuning.disturbances among "
-                        "the box's vertices and N seeded draws, then certify the winner on --certificate-rigs fresh "
-                        "draws (docs/robust.md; default: the file's tuning.robust_rigs, else 0 = nominal only)")
-    t.add_argument("--box-scale", type=float, metavar="S",
-                   help="scale the file's uncertainty box by S before tuning (a design study: the largest tolerance "
-                        "a structure holds; default 1)")
-    t.add_argument("--structure", choices=("pd", "pid"),
-                   help="the control law (default: the file's controller.structure, else pd): pd, the paper's; pid, "
-                        "pd plus one integrator on sum_j ki_j (z_j - r_j) with anti-windup. --objective survive tunes "
-                        "the integral gains with the others (start: the file's, else equal gains with a 0.3 s "
-                        "integral time); the other objectives keep the file's controller.integral_gains_rad_per_m_s")
-    t.add_argument("--certificate-rigs", type=int, metavar="N",
-                   help="fresh draws of the robust mode's held-out certificate (default: the file's "
-                        "tuning.certificate_rigs, else 299: all passing gives P(fail) <= 1 %% at 95 %%)")
-    t.add_argument("--objective", choices=("decay", "damping", "robust", "center", "margin", "radius", "survive"),
-                   help="decay: max α s.t. ζ ≥ ζ_min; damping: max ζ s.t. α ≥ α_min; robust: decay on every "
-                   "vertex of the uncertainty box; center: Chebyshev centre of the kp slice (ideal model); margin: "
-                   "max disk margin at the angle command s.t. ζ ≥ ζ_min and α ≥ α_min; radius: max the uniform "
-                   "relative "
-                   "uncertainty ρ of m, k, θ0 whose box vertices all meet the spec (bisection)")
-    t.add_argument("--min-damping", type=float, metavar="Z", help="ζ_min (default from the file, else 0.5)")
-    t.add_argument("--min-decay", type=float, metavar="A", help="α_min in 1/s (default 0)")
-    t.add_argument("--max-natural-frequency", type=float, metavar="W", help="ω_max in rad/s (optional)")
-    t.add_argument("--max-static-sensitivity", type=float, metavar="S",
-                   help="bound on |steady-state displacement| per unit sensor offset, m/m (optional)")
-    t.add_argument("--min-disk-margin", type=float, metavar="D", help="disk margin at the angle command ≥ D")
-    t.add_argument("--max-noise", type=float, metavar="RAD",
-                   help="RMS angle command from sensor quantisation ≤ RAD (through the discrete PD law)")
-    t.add_argument("--model", choices=("ideal", "servo", "full", "discrete"), help="as for check")
-    t.add_argument("--at", choices=("equilibrium", "stated"), help="operating point (default: equilibrium)")
-    t.add_argument("--method", choices=("auto", "casadi", "cvxpy"), default="auto",
-                   help="casadi: IPOPT multi-start (any model); cvxpy: LMI synthesis (ideal model); auto: casadi, "
-                   "seeded with the LMI design on the ideal model")
-    t.add_argument("--formulation", choices=("auto", "factor", "routh"), default="auto",
-                   help="NLP of the casadi method: factor (the real factors of the closed-loop polynomial, each "
-                   "with its Hurwitz conditions; fast, regular at coalescing poles), routh (barrier continuation "
-                   "on the Routh entries of the whole polynomial; reports which constraint fails), auto: factor, "
-                   "then routh if no factored start verifies")
-    t.add_argument("--starts", type=int, help="multi-start count (default 24)")
-    t.add_argument("--seed", type=seed_arg, default=0, help="seed of the start points")
-    t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s of the whole search (default "
-                   "120): it ends the multi-start and, through IPOPT's own wall-time limit, each solve; status "
-                   "time_limit when it ran out before a verified design")
-    t.add_argument("--out", metavar="FILE", help="write the tuned design as a gains file (YAML, tuner-gains/2: the "
-                   "gains, the derivative filter τ they were tuned with, the reference prefilter), atomically")
-    t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
-    t.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
-    t.add_argument("--no-simulate", action="store_true",
-                   help="skip the nonlinear-simulation check of the result (eigenvalue verification always runs)")
-    t.add_argument("--timestamp", default="unspecified", help="provenance timestamp of --export")
-    t.add_argument("--json", action="store_true", help="print one JSON object")
-    for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),
-                           ("validate", "Monte Carlo over the parameter file's uncertainty box")):
-        sp_ = sub.add_parser(name, help=helptext, description=helptext + ". The PD law runs as the discrete "
-                             "controller (sample time, filter, delay of the file, or of an exported --controller "
-                             "file, with its trip rule) with the servo's limits and the sensor's range and "
-                             "quantisation. A file without a sensor section is simulated with an ideal sensor (no "
-                             "quantisation, no range), and the output says so.")
-        _add_design_source(sp_, "parameter file (YAML)")
-        sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
-                         help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
-                         "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
-        sp_.add_argument("--step-time", type=float, default=0.1, help="time of the steps in s (default 0.1)")
-        sp_.add_argument("--duration", type=float, default=1.0, help="simulated time in s (default 1)")
-        sp_.add_argument("--json", action="store_true", help="print one JSON object")
-        if name == "simulate":
-            sp_.add_argument("--plot", metavar="FILE.png", help="ball positions, angle command and angle vs time")
-            sp_.add_argument("--force", action="store_true",
-                             help="replace an existing regular file (never one of the inputs)")
-            sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
-        else:
-            sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials (rigs drawn "
-                             "from the box; 299 that all pass certify P(fail) <= 1 %% at 95 %%)")
-            sp_.add_argument("--seed", type=seed_arg, default=0, help="seed of the parameter draws")
-            sp_.add_argument("--spec", action="store_true",
-                             help="judge each drawn rig by the file's tuning.disturbances as well (each disturbance, "
-                                  "ball and sign at --phases quantisation phases, and the rest bound), not only at "
-                                  "rest: the certificate of the rig as built")
-            sp_.add_argument("--phases", type=int, default=4, metavar="P",
-                             help="quantisation phases of each disturbance with --spec (default 4)")
-            sp_.add_argument("--box-scale", type=float, metavar="S",
-                             help="draw from the file's uncertainty box scaled by S (default 1)")
-    e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
-                       description="Validate the gains (stability of the sampled loop the rig runs, the nonlinear "
-                       "simulation and, with --trials, a Monte Carlo) and write the versioned controller YAML "
-                       "(docs/export-format.md) atomically, with every check's criterion and value. Exit 3 and "
-                       "nothing written when the gains are unstable or a check fails (unless "
-                       "--allow-failed-validation).")
-    e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): a "
-                   "tuner-gains/2 file's τ and prefilter are validated and written into the controller file")
-    e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    _add_derivative_filter_option(e)
-    e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
-    e.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
-    e.add_argument("--timestamp", default="unspecified",
-                   help="provenance timestamp (caller-supplied, so that the output is reproducible)")
-    e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
-    e.add_argument("--seed", type=seed_arg, default=0)
-    e.add_argument("--min-levitated-fraction", type=float, default=0.95, metavar="F",
-                   help="Monte Carlo criterion: at least this fraction of --trials must levitate (default 0.95)")
-    e.add_argument("--allow-failed-validation", action="store_true",
-                   help="write the file although a validation check fails (the file records forced: true); "
-                   "unstable gains are never written")
-    e.add_argument("--json", action="store_true", help="print one JSON object")
-    _add_survive_parser(sub)
-    _add_study_parser(sub)
-    vf = sub.add_parser("verify", help="check an exported controller file",
-                        description="Refuse a file whose version, units, keys, numbers, checksum or stability "
-                        "re-check is off (integrity only: the checksum detects accidents, anyone can recompute it). "
-                        "With --params, also recompute from the parameter file everything it determines (rig, balls, "
-                        "sample time, filter, delay, servo, θ0, setpoints, safety limits, rig units, the stability "
-                        "polynomial rebuilt from the rig and the file's gains) and refuse every mismatch.")
-    vf.add_argument("file", metavar="FILE", help="exported controller file")
-    vf.add_argument("--params", metavar="PARAMS", help="parameter file the export must match")
-    vf.add_argument("--json", action="store_true", help="print one JSON object")
-    from .report import calibrate as calibrate_cmd
-    from .report import startup as startup_cmd
-    startup_cmd.add_parser(sub)
-    calibrate_cmd.add_parser(sub)
-    calibrate_cmd.add_plan_parser(sub)
-    return p
-
-
 _VALUE_OPTIONS = ("--gains", "--fix", "--step", "--min-decay", "--min-damping")
 
 
@@ -506,6 +182,130 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
             out.append(argv[i])
             i += 1
     return out
+
+
+# ---------------------------------------------------------------- the commands: report, then print
+def _print(args, rep, print_text) -> None:
+    print(_json(rep)) if args.json else print_text(rep)
+
+
+def _model(args, argv) -> int:
+    _print(args, reports.model_report(args.params, args.at), text.print_model)
+    return EXIT_OK
+
+
+def _check(args, argv) -> int:
+    _print(args, reports.check_report(args.params, args.gains, args.gains_file, args.model, args.at,
+                                      derivative_filter=args.derivative_filter), text.print_check)
+    return EXIT_OK
+
+
+def _tune(args, argv) -> int:
+    rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),
+                                  survive_progress=terminal_progress("tuner: CMA-ES generation"))
+    if (rep.get("spec") or {}).get("objective") == "survive" and sys.stderr.isatty():
+        print(file=sys.stderr)              # end the open-ended progress line
+    _print(args, rep, text.print_tune)
+    if ok:
+        return EXIT_OK
+    if rep.get("export_refused"):
+        print(f"tuner: refused: the export of the {rep['status']} design failed: {rep['export_refused']}; "
+              "nothing written", file=sys.stderr)
+    else:
+        print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
+    return EXIT_REFUSED
+
+
+def _simulate(args, argv) -> int:
+    _print(args, reports.simulate_report(args, progress=terminal_progress("simulating")), text.print_simulate)
+    return EXIT_OK
+
+
+def _survive(args, argv) -> int:
+    _print(args, reports.survive_report(args), text.print_survive)
+    return EXIT_OK
+
+
+def _validate(args, argv) -> int:
+    _validate_estimate(args)
+    _print(args, reports.validate_report(args, progress=terminal_progress("Monte Carlo")), text.print_validate)
+    return EXIT_OK
+
+
+def _export_text(rep) -> None:
+    if not rep["ok"]:
+        print(f"refused: {rep['reason']}")
+        return
+    forced = ("; FORCED: validation failed (" + ", ".join(c["name"] for c in rep["checks"] if not c["passed"])
+              + "), recorded in the file") if rep["forced"] else ""
+    print(f"wrote {rep['out']} (model {rep['model']}, checksum {rep['checksum'][:16]}…)" + forced)
+
+
+def _export(args, argv) -> int:
+    rep, ok = reports.export_report(args, progress=terminal_progress("Monte Carlo"))
+    _print(args, rep, _export_text)
+    if not ok:
+        print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
+    return EXIT_OK if ok else EXIT_REFUSED
+
+
+def _study(args, argv) -> int:
+    from .study.summary import study_report
+    try:
+        rep = study_report(args, progress=study_progress())
+    except KeyboardInterrupt:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)
+        kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
+        print(f"tuner: interrupted (Ctrl-C){kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    _print(args, rep, text.print_study)
+    return EXIT_OK
+
+
+def _verify(args, argv) -> int:
+    rep = reports.verify_report(args)
+    _print(args, rep, text.print_verify)
+    return EXIT_OK if rep["ok"] else EXIT_REFUSED
+
+
+def _startup(args, argv) -> int:
+    from .report import startup as startup_cmd
+    _print(args, startup_cmd.run(args, argv, progress=terminal_progress("linear programmes")), startup_cmd.print_report)
+    return EXIT_OK
+
+
+def _calibrate(args, argv) -> int:
+    from .report import calibrate as calibrate_cmd
+    _print(args, calibrate_cmd.run(args, argv, progress=terminal_progress("speed-limited precision")),
+           calibrate_cmd.print_report)
+    return EXIT_OK
+
+
+def _calibrate_plan(args, argv) -> int:
+    from .report import calibrate as calibrate_cmd
+    _print(args, calibrate_cmd.run_plan(args, progress=terminal_progress("rigs")), calibrate_cmd.print_plan)
+    return EXIT_OK
+
+
+def _region(args, argv) -> int:
+    from .report.region import region_report
+    _print(args, region_report(args), lambda rep: print(rep["summary"]))
+    return EXIT_OK
+
+
+#: every subcommand's handler: (parsed arguments, the argument list) -> exit status
+COMMANDS = {"model": _model, "check": _check, "tune": _tune, "simulate": _simulate, "survive": _survive,
+            "validate": _validate, "export": _export, "study": _study, "verify": _verify, "startup": _startup,
+            "calibrate": _calibrate, "calibrate-plan": _calibrate_plan, "region": _region}
+
+
+def _environment_error() -> str | None:
+    threads = os.environ.get("NUMBA_NUM_THREADS")
+    if threads is not None and not (threads.strip().isdigit() and int(threads) >= 1):
+        return ("environment: NUMBA_NUM_THREADS must be a whole number >= 1 (the simulation's threads); got "
+                f"{threads!r}")
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -524,87 +324,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_INPUT
-    threads = os.environ.get("NUMBA_NUM_THREADS")
-    if threads is not None and not (threads.strip().isdigit() and int(threads) >= 1):
-        print(f"tuner: error: environment: NUMBA_NUM_THREADS must be a whole number >= 1 (the simulation's "
-              f"threads); got {threads!r}", file=sys.stderr)
+    bad = _environment_error()
+    if bad:
+        print(f"tuner: error: {bad}", file=sys.stderr)
         return EXIT_INPUT
     from . import interrupt
     old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
     old_sigint = interrupt.install()
     try:
-        if args.command == "model":
-            rep = reports.model_report(args.params, args.at)
-            print(_json(rep)) if args.json else text.print_model(rep)
-        elif args.command == "check":
-            rep = reports.check_report(args.params, args.gains, args.gains_file, args.model, args.at,
-                                       derivative_filter=args.derivative_filter)
-            print(_json(rep)) if args.json else text.print_check(rep)
-        elif args.command == "tune":
-            rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),
-                                          survive_progress=terminal_progress("tuner: CMA-ES generation"))
-            if (rep.get("spec") or {}).get("objective") == "survive" and sys.stderr.isatty():
-                print(file=sys.stderr)              # end the open-ended progress line
-            print(_json(rep)) if args.json else text.print_tune(rep)
-            code = EXIT_OK if ok else EXIT_REFUSED
-            if code != EXIT_OK and rep.get("export_refused"):
-                print(f"tuner: refused: the export of the {rep['status']} design failed: {rep['export_refused']}; "
-                      "nothing written", file=sys.stderr)
-            elif code != EXIT_OK:
-                print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
-            return code
-        elif args.command == "simulate":
-            rep = reports.simulate_report(args, progress=terminal_progress("simulating"))
-            print(_json(rep)) if args.json else text.print_simulate(rep)
-        elif args.command == "survive":
-            rep = reports.survive_report(args)
-            print(_json(rep)) if args.json else text.print_survive(rep)
-        elif args.command == "validate":
-            _validate_estimate(args)
-            rep = reports.validate_report(args, progress=terminal_progress("Monte Carlo"))
-            print(_json(rep)) if args.json else text.print_validate(rep)
-        elif args.command == "export":
-            rep, ok = reports.export_report(args, progress=terminal_progress("Monte Carlo"))
-            code = EXIT_OK if ok else EXIT_REFUSED
-            print(_json(rep)) if args.json else print(
-                f"wrote {rep['out']} (model {rep['model']}, checksum {rep['checksum'][:16]}…)" + (
-                    "; FORCED: validation failed (" + ", ".join(c["name"] for c in rep["checks"] if not c["passed"])
-                    + "), recorded in the file" if rep["forced"] else "") if rep["ok"] else f"refused: {rep['reason']}")
-            if code != EXIT_OK:
-                print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
-            return code
-        elif args.command == "study":
-            from .study.summary import study_report
-            try:
-                rep = study_report(args, progress=study_progress())
-            except KeyboardInterrupt:
-                if sys.stderr.isatty():
-                    print(file=sys.stderr)
-                kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
-                print(f"tuner: interrupted (Ctrl-C){kept}", file=sys.stderr)
-                return EXIT_INTERRUPTED
-            print(_json(rep)) if args.json else text.print_study(rep)
-        elif args.command == "verify":
-            rep = reports.verify_report(args)
-            print(_json(rep)) if args.json else text.print_verify(rep)
-            return EXIT_OK if rep["ok"] else EXIT_REFUSED
-        elif args.command == "startup":
-            from .report import startup as startup_cmd
-            rep = startup_cmd.run(args, argv, progress=terminal_progress("linear programmes"))
-            print(_json(rep)) if args.json else startup_cmd.print_report(rep)
-        elif args.command == "calibrate":
-            from .report import calibrate as calibrate_cmd
-            rep = calibrate_cmd.run(args, argv, progress=terminal_progress("speed-limited precision"))
-            print(_json(rep)) if args.json else calibrate_cmd.print_report(rep)
-        elif args.command == "calibrate-plan":
-            from .report import calibrate as calibrate_cmd
-            rep = calibrate_cmd.run_plan(args, progress=terminal_progress("rigs"))
-            print(_json(rep)) if args.json else calibrate_cmd.print_plan(rep)
-        elif args.command == "region":
-            from .report.region import region_report
-            rep = region_report(args)
-            print(_json(rep)) if args.json else print(rep["summary"])
-        return EXIT_OK
+        return COMMANDS[args.command](args, argv)
     except BrokenPipeError:                 # the reader went away (e.g. `| head`): stop quietly, as a pipe does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE
