@@ -65,7 +65,7 @@ def main():
     ap.add_argument("--huge", action="store_true", help="also stream 1e9 points through volume_fraction")
     args = ap.parse_args()
     print(describe())
-    lin = tuner.model(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    lin = tuner.linear_model(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     loads = ("idle", "busy") if args.load == "both" else (args.load,)
     for model in ("ideal", "servo"):
         basis = closed_loop_basis(lin, model)

@@ -41,7 +41,7 @@ def main():
     ap.add_argument("--load", choices=("both", "idle", "busy"), default="idle")
     args = ap.parse_args()
     print(describe())
-    lin = tuner.model(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    lin = tuner.linear_model(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     basis = discrete.discrete_basis(lin)
     T = basis.sample_time_s
     K = DESIGN * (1 + 0.01 * np.random.default_rng(1).standard_normal((args.points, DESIGN.size)))

@@ -137,3 +137,19 @@ def test_the_readme_file_map_names_every_module():
                                                      for b in home):
             missing.append(str(rel))
     assert not missing, missing
+
+
+def test_tuner_model_is_the_subpackage():
+    """No name of the public API hides a subpackage: ``tuner.model`` is the subpackage, the convenience function
+    is ``tuner.linear_model``."""
+    import importlib
+    import types
+
+    import tuner
+    importlib.import_module("tuner.model.rig")
+    assert isinstance(tuner.model, types.ModuleType) and tuner.model.rig.Rig is tuner.Rig
+    for name in tuner.__all__:
+        assert not (isinstance(getattr(tuner, name), types.FunctionType)
+                    and importlib.util.find_spec(f"tuner.{name}") is not None), name
+    lin = tuner.linear_model(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
+    assert lin.n_balls == 2

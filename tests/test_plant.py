@@ -73,7 +73,7 @@ def test_equilibrium_invariants(rig):
 
 @pytest.mark.parametrize("name,n", [("sun2018", 2), ("sun2018-swapped", 2), ("three-balls", 3)])
 def test_reference_rigs_are_controllable(name, n):
-    lin = tuner.model(PROBLEMS / f"{name}.yaml")
+    lin = tuner.linear_model(PROBLEMS / f"{name}.yaml")
     assert lin.n_balls == n
     assert lin.controllable and lin.controllability_rank() == 2 * n
 

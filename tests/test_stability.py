@@ -208,7 +208,7 @@ def test_verdict_flips_on_both_sides_of_the_boundary(name, model):
     """From a stabilising design, walk towards the published-like unstable corner: just inside the first
     boundary crossed the verdict is stable, just outside unstable, by Hurwitz and by eigenvalues."""
 
-    lin = tuner.model(PROBLEMS / f"{name}.yaml")
+    lin = tuner.linear_model(PROBLEMS / f"{name}.yaml")
     basis = closed_loop_basis(lin, model)
     ref = None
     for w in np.linspace(1.0, 0.2, 81):          # slower ideal-model pole placements until one is stable here

@@ -40,7 +40,7 @@ __all__ = [
     "Rig", "load_rig", "rig_from_mapping", "LinearModel", "OperatingPoint", "equilibrium_gaps", "linearise",
     "operating_point", "Gains", "Design", "load_design", "dump_design", "analyse", "classify", "closed_loop_basis",
     "closed_loop_matrix", "parse_gains",
-    "model", "__version__", *_LAZY_NAMES,
+    "linear_model", "__version__", *_LAZY_NAMES,
 ]
 
 
@@ -76,6 +76,8 @@ def __dir__():
     return sorted(set(globals()) | set(_LAZY))
 
 
-def model(path, at: str = "equilibrium") -> LinearModel:
-    """Load a parameter file and return its linear model at ``at`` ("equilibrium" or "stated")."""
+def linear_model(path, at: str = "equilibrium") -> LinearModel:
+    """Load a parameter file and return its linear model at ``at`` ("equilibrium" or "stated").
+
+    (``tuner.model`` is the subpackage :mod:`tuner.model`: the rig and its linear model.)"""
     return linearise(operating_point(load_rig(path), at=at))
