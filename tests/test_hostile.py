@@ -748,3 +748,23 @@ def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
     time.sleep(0.01)
     atomic_write_text(target, "new\n")
     assert sorted(q.name for q in tmp_path.iterdir()) == sorted([live.name, "out.yaml"])
+
+
+@pytest.mark.parametrize("delay", [0.25, 0.4, 0.8])
+def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path, delay):
+    """SIGINT while `tuner` loads its libraries (numpy, scipy, the stages: the first few tenths of a second) or just
+    after: exit 130, one line, no traceback, nothing written. (The interpreter's own start, the first tens of
+    milliseconds before any tuner code runs, is Python's: `tuner.entry` is reached after about 0.1 s.)"""
+    import signal
+    import time
+
+    _paper(tmp_path)
+    exe = Path(sys.executable).parent / "tuner"
+    proc = subprocess.Popen([str(exe), "simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "5", "--plot",
+                             "out.png"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "Traceback" not in err and err.count("\n") == 1 and "interrupted" in err, err
+    assert not (tmp_path / "out.png").exists()

@@ -48,7 +48,8 @@ def test_a_forbidden_import_breaks_a_contract(tmp_path, module, line, broken):
 
 
 def test_import_tuner_loads_no_heavy_library():
-    code = ("import sys, tuner; print(' '.join(sorted(m for m in ('casadi', 'cvxpy', 'matplotlib', 'control', "
+    """`import tuner` loads no numerical library (numpy included): every name is imported on first use."""
+    code = ("import sys, tuner; print(' '.join(sorted(m for m in ('numpy', 'casadi', 'cvxpy', 'matplotlib', 'control', "
             "'scipy', 'sympy') if m in sys.modules)))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -22,14 +22,18 @@ builders), :mod:`tuner.study` (design studies on Dask) and :mod:`tuner.cli`. doc
 """
 from __future__ import annotations
 
-from .analysis.stability import analyse, classify
+from typing import TYPE_CHECKING
+
 from .errors import GainsError, ParameterError, TunerError, TunerInputError, UncontrollableError
-from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
-from .model.design import Design
-from .model.gainsfile import dump_design, load_design
-from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
-from .model.rig import Rig, load_rig, rig_from_mapping
 from .provenance import __version__
+
+if TYPE_CHECKING:       # every other name is imported on first use (below): ``import tuner`` loads no numpy
+    from .analysis.stability import analyse, classify
+    from .model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+    from .model.design import Design
+    from .model.gainsfile import dump_design, load_design
+    from .model.plant import LinearModel, OperatingPoint, equilibrium_gaps, linearise, operating_point
+    from .model.rig import Rig, load_rig, rig_from_mapping
 
 _LAZY_NAMES = ("tune", "problem_from_rig", "TuningProblem", "TuningResult", "simulate", "controller_config",
                 "monte_carlo", "Step", "validate_design", "survival_envelope", "build_export", "write_export",
@@ -44,9 +48,19 @@ __all__ = [
 ]
 
 
-# The later stages, reachable from ``import tuner`` but imported only when first used, so that
-# ``import tuner`` loads no solver, no plot library and no python-control (tests/test_layout.py).
+# Every stage, reachable from ``import tuner`` but imported only when first used, so that ``import tuner`` loads
+# no numerical library at all (tests/test_layout.py), and ``tuner`` on the command line can turn a Ctrl-C during
+# its imports into one line (tuner/entry.py).
 _LAZY = {
+    "analyse": ("analysis.stability", "analyse"), "classify": ("analysis.stability", "classify"),
+    "Gains": ("model.closed_loop", "Gains"), "closed_loop_basis": ("model.closed_loop", "closed_loop_basis"),
+    "closed_loop_matrix": ("model.closed_loop", "closed_loop_matrix"),
+    "parse_gains": ("model.closed_loop", "parse_gains"), "Design": ("model.design", "Design"),
+    "dump_design": ("model.gainsfile", "dump_design"), "load_design": ("model.gainsfile", "load_design"),
+    "LinearModel": ("model.plant", "LinearModel"), "OperatingPoint": ("model.plant", "OperatingPoint"),
+    "equilibrium_gaps": ("model.plant", "equilibrium_gaps"), "linearise": ("model.plant", "linearise"),
+    "operating_point": ("model.plant", "operating_point"), "Rig": ("model.rig", "Rig"),
+    "load_rig": ("model.rig", "load_rig"), "rig_from_mapping": ("model.rig", "rig_from_mapping"),
     "tune": ("tuning", "tune"), "problem_from_rig": ("tuning", "problem_from_rig"),
     "TuningProblem": ("tuning", "TuningProblem"), "TuningResult": ("tuning", "TuningResult"),
     "simulate": ("sim.simulate", "simulate"), "controller_config": ("sim.simulate", "controller_config"),
@@ -69,6 +83,12 @@ def __getattr__(name):
         value = mod if attr is None else getattr(mod, attr)
         globals()[name] = value
         return value
+    import importlib
+    try:                                # a stage by its name: tuner.model, tuner.sim, …
+        return importlib.import_module(f".{name}", __name__)
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
     raise AttributeError(f"module 'tuner' has no attribute {name!r}")
 
 
@@ -80,4 +100,6 @@ def linear_model(path, at: str = "equilibrium") -> LinearModel:
     """Load a parameter file and return its linear model at ``at`` ("equilibrium" or "stated").
 
     (``tuner.model`` is the subpackage :mod:`tuner.model`: the rig and its linear model.)"""
+    from .model.plant import linearise, operating_point
+    from .model.rig import load_rig
     return linearise(operating_point(load_rig(path), at=at))

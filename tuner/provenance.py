@@ -7,9 +7,7 @@ Only package metadata and ``git`` are read: no numerical library is imported.
 """
 from __future__ import annotations
 
-import subprocess
 from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 
 __all__ = ["__version__", "LIBRARIES", "provenance", "library_versions", "git_commit"]
@@ -23,6 +21,8 @@ LIBRARIES = ("numpy", "scipy", "casadi", "cvxpy", "clarabel", "numba", "llvmlite
 
 def library_versions() -> dict[str, str | None]:
     """The installed version of every library in :data:`LIBRARIES` (None: not installed)."""
+    from importlib import metadata  # here: importing it costs about 0.1 s, which ``tuner`` starts without
+
     out: dict[str, str | None] = {}
     for name in LIBRARIES:
         try:
@@ -37,6 +37,8 @@ def git_commit() -> str:
     """The commit of the checkout this package runs from (``+dirty`` when its code, scripts, problems or
     ``pyproject.toml`` have uncommitted changes; results being written do not count), or ``"not a checkout"``
     (an installed wheel, or no git)."""
+    import subprocess
+
     root = Path(__file__).resolve().parents[1]
     if not (root / ".git").exists():
         return "not a checkout"
