@@ -597,6 +597,18 @@ def test_an_option_that_would_be_ignored_is_refused(capsys, argv, key):
     assert err.count("\n") == 1 and key in err
 
 
+def test_a_monte_carlo_criterion_without_its_monte_carlo_is_refused(tmp_path, capsys):
+    """`export --min-levitated-fraction` judges the Monte Carlo of `--trials`: without it, one line, exit 2, nothing
+    written."""
+    from tuner.cli import main
+    out = tmp_path / "c.yaml"
+    assert main(["export", str(PROBLEMS / "sun2018.yaml"), "--gains", DESIGN_S, "--out", str(out),
+                 "--min-levitated-fraction", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--min-levitated-fraction" in err and "--trials" in err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("target", ["", "newdir/"])
 def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, target):
     """`--out ""` and `--out newdir/` name no file: refused in one line, exit 2, nothing written (no file named

@@ -576,7 +576,7 @@ def survive_report(args) -> dict:
 
 def export_report(args, progress=None) -> tuple[dict, bool]:
     """``tuner export``: the controller file of the design (a gains file's τ and prefilter, or ``--gains``)."""
-    from ..export import ExportRefused, write_export
+    from ..export import MIN_LEVITATED_FRACTION, ExportRefused, write_export
     from ..model.rig import load_rig
 
     rig = load_rig(args.params)
@@ -585,12 +585,16 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
     design, source = design_arg(ns, rig)
     inputs = (args.params, args.gains_file)
     check_outputs(args, ("out",), inputs)
+    if args.min_levitated_fraction is not None and not args.trials:
+        raise TunerInputError("--min-levitated-fraction", "min_levitated_fraction", "is the criterion of the Monte "
+                              "Carlo of --trials N: give --trials or leave it out", args.min_levitated_fraction)
     if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
         from ..sim.simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)
     try:
         content = build_design_export(rig, design, timestamp=args.timestamp, trials=args.trials, seed=args.seed,
-                                      min_levitated_fraction=args.min_levitated_fraction,
+                                      min_levitated_fraction=(MIN_LEVITATED_FRACTION if args.min_levitated_fraction
+                                                              is None else args.min_levitated_fraction),
                                       allow_failed_validation=args.allow_failed_validation,
                                       progress=progress if args.trials else None)
     except ExportRefused as exc:

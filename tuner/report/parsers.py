@@ -311,8 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="provenance timestamp (caller-supplied, so that the output is reproducible)")
     e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
     e.add_argument("--seed", type=seed_arg, default=0)
-    e.add_argument("--min-levitated-fraction", type=float, default=0.95, metavar="F",
-                   help="Monte Carlo criterion: at least this fraction of --trials must levitate (default 0.95)")
+    e.add_argument("--min-levitated-fraction", type=float, default=None, metavar="F",
+                   help="with --trials: the Monte Carlo criterion, at least this fraction of the trials must "
+                        "levitate (default 0.95)")
     e.add_argument("--allow-failed-validation", action="store_true",
                    help="write the file although a validation check fails (the file records forced: true); "
                    "unstable gains are never written")
