@@ -16,8 +16,13 @@ CALIBRATED = ROOT / "results" / "rig-as-built" / "sun2018-calibrated.yaml"
 
 
 def test_the_pool_holds_each_distinct_vertex_once_and_its_own_draws():
-    rig = load_rig(CALIBRATED)                   # no θ0 tolerance: each vertex of the 2^7 appears twice
-    assert rig.uncertainty.theta0_rel == 0
+    fitted = load_rig(CALIBRATED)                # the magnet's offset fitted: a θ0 tolerance, 2^7 distinct vertices
+    assert fitted.uncertainty.theta0_rel > 0
+    pool = robust.pool_set(fitted, 10, seed=4)
+    rows = np.column_stack([pool.sample.force_constant_N_m2, pool.sample.gap_compensation_m, pool.sample.mass_kg,
+                            pool.sample.theta_offset_rad])
+    assert len(np.unique(rows, axis=0)) == pool.size == 2 ** 7 + 10
+    rig = fitted.with_uncertainty(theta0_rel=0.0)   # no θ0 tolerance: each vertex of the 2^7 appears twice
     pool = robust.pool_set(rig, 10, seed=4)
     rows = np.column_stack([pool.sample.force_constant_N_m2, pool.sample.gap_compensation_m, pool.sample.mass_kg])
     assert len(np.unique(rows, axis=0)) == pool.size == 2 ** 6 + 10
