@@ -39,8 +39,8 @@ multi-section (``points`` magnitudes per case per round, geometrically spaced) u
 hi/lo ≤ 1 + ``tolerance``, then checks the grid lo·(1 − tol)^k below the limit down to
 ``check_below``·lo (default half of it): a failure there becomes the new upper end and the search
 goes on. Survival is not monotone in the magnitude (the disturbance meets the quantisation limit
-cycle, which is chaotic: even rounding differences change the outcome; on sun2018 the issue's
-design survives 4.93 and 5.38 µm of sensor offset on the right ball but trips at 4.57 µm), so
+cycle, which is chaotic: even rounding differences change the outcome; on sun2018 the decay design
+of problems/sun2018-decay.yaml survives 4.93 and 5.38 µm of sensor offset on the right ball but trips at 4.57 µm), so
 ``max_magnitude`` is the largest survived magnitude below the smallest failing one found, with
 every magnitude of that grid survived. Islands of failure below ``check_below``·max are not
 searched for. Every case of every design advances in the same round: one vectorised
