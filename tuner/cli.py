@@ -241,9 +241,28 @@ def _export_text(rep) -> None:
     print(f"wrote {rep['out']} (model {rep['model']}, checksum {rep['checksum'][:16]}…)" + forced)
 
 
+def _generated_text(written) -> str:
+    return "wrote " + ", ".join(written)
+
+
+def _export_generated(rep) -> None:
+    _export_text(rep)
+    if rep.get("ok") and rep.get("generated"):
+        print(_generated_text(rep["generated"]))
+
+
+def _codegen(args, argv) -> int:
+    rep = reports.codegen_report(args.controller, out=args.out, ros2_params=args.ros2_params, ros2_node=args.ros2_node,
+                                 force=args.force)
+    _print(args, rep, lambda r: print(f"{_generated_text(r['written'])} (the {r['structure']} law of "
+                                      f"{r['n_balls']} balls, format {r['format_version']}, file checksum "
+                                      f"{r['controller_sha256'][:16]}…, parameter block FNV-1a {r['params_fnv1a64']})"))
+    return EXIT_OK
+
+
 def _export(args, argv) -> int:
     rep, ok = reports.export_report(args, progress=terminal_progress("Monte Carlo"))
-    _print(args, rep, _export_text)
+    _print(args, rep, _export_generated)
     if not ok:
         print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
     return EXIT_OK if ok else EXIT_REFUSED
@@ -296,8 +315,8 @@ def _region(args, argv) -> int:
 
 #: every subcommand's handler: (parsed arguments, the argument list) -> exit status
 COMMANDS = {"model": _model, "check": _check, "tune": _tune, "simulate": _simulate, "survive": _survive,
-            "validate": _validate, "export": _export, "study": _study, "verify": _verify, "startup": _startup,
-            "calibrate": _calibrate, "calibrate-plan": _calibrate_plan, "region": _region}
+            "validate": _validate, "export": _export, "codegen": _codegen, "study": _study, "verify": _verify,
+            "startup": _startup, "calibrate": _calibrate, "calibrate-plan": _calibrate_plan, "region": _region}
 
 
 def _environment_error() -> str | None:

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from .errors import TunerError, TunerInputError
-from .rigside.controller import DISCRETISATION, TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
+from .rigside.controller import DISCRETISATION, ControllerConfig, RigController, config_from_content
 
 __all__ = ["FORMAT", "VERSION", "READS", "UNITS", "ExportRefused", "build_export", "write_export",
            "read_controller", "verify_file", "load_rig_controller", "canonical_checksum", "ControllerRefused",
@@ -522,32 +522,11 @@ def read_controller(path: str | Path, params_sha256: str | None = None, rig=None
     if reasons:
         raise ControllerRefused(str(path), reasons, content)
     try:
-        cfg = _config(content)
+        cfg = config_from_content(content)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ControllerRefused(str(path), [f"cannot build the controller ({exc.__class__.__name__}: {exc})"]) \
             from None
     return ExportedController(content=content, config=cfg)
-
-
-def _config(content: dict) -> ControllerConfig:
-    b = content["balls"]
-    sf = content["safety"]
-    gw, sr = sf["gap_window_m"], sf["sensor_range_m"]
-    n_sat = sf.get("trip_saturated_samples", TRIP_SATURATED_SAMPLES)   # 1.0 files: the 50 of their trip_rule
-    ki = tuple(float(x["ki_rad_per_m_s"]) for x in b) if content.get("format_version") == 1.3 else None
-    return ControllerConfig(
-        integral_gains_rad_per_m_s=ki,
-        sample_time_s=float(content["sample_time_s"]),
-        kp_rad_per_m=tuple(float(x["kp_rad_per_m"]) for x in b),
-        kd_rad_s_per_m=tuple(float(x["kd_rad_s_per_m"]) for x in b),
-        derivative_filter_s=float(content["derivative_filter"]["time_constant_s"]),
-        reference_filter_s=float((content.get("reference_filter") or {}).get("time_constant_s", 0.0)),
-        computation_delay_samples=int(content["servo"]["computation_delay_samples"]),
-        setpoint_gaps_m=tuple(float(x["setpoint_gap_m"]) for x in b),
-        theta0_rad=float(content["operating_point"]["theta0_rad"]),
-        angle_limits_rad=tuple(float(x) for x in sf["angle_range_rad"]),
-        trip_gap_window_m=(max(float(gw[0]), float(sr[0])), min(float(gw[1]), float(sr[1]))),
-        trip_saturated_samples=None if n_sat is None else int(n_sat))
 
 
 #: prose the tool writes beside the numbers; not compared against the parameter file

@@ -7,8 +7,10 @@ the library's ``progress=`` keywords (the CLI passes its terminal reporter).
 
 Exports: :func:`model_report`, :func:`check_report`, :func:`tune_report`, :func:`simulate_report`,
 :func:`validate_report`, :func:`survive_report`, :func:`export_report`, :func:`verify_report`,
-:func:`check_outputs`; :func:`design_arg` (the design a command takes), :func:`out_text` (what ``tune --out``
-writes) and :func:`build_design_export` (the export of a design, for ``tune --export`` and ``export``).
+:func:`codegen_report` (and its pieces, which ``export --c`` shares: :func:`codegen_plan`, :func:`render_codegen`,
+:func:`write_codegen`), :func:`check_outputs`; :func:`design_arg` (the design a command takes), :func:`out_text`
+(what ``tune --out`` writes) and :func:`build_design_export` (the export of a design, for ``tune --export`` and
+``export``).
 """
 from __future__ import annotations
 
@@ -24,7 +26,8 @@ import numpy as np
 from ..errors import TunerInputError
 
 __all__ = ["model_report", "check_report", "tune_report", "simulate_report", "validate_report", "survive_report",
-           "export_report", "verify_report", "check_outputs", "design_arg", "out_text", "build_design_export"]
+           "export_report", "verify_report", "check_outputs", "design_arg", "out_text", "build_design_export",
+           "codegen_report", "codegen_plan", "render_codegen", "write_codegen", "CodegenPlan"]
 
 
 def _finite(x):
@@ -585,6 +588,8 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
     design, source = design_arg(ns, rig)
     inputs = (args.params, args.gains_file)
     check_outputs(args, ("out",), inputs)
+    plan = codegen_plan(c_dir=getattr(args, "c", None), c_option="--c", ros2_params=getattr(args, "ros2_params", None),
+                        ros2_node=getattr(args, "ros2_node", None), force=args.force, inputs=inputs, others=(args.out,))
     if args.min_levitated_fraction is not None and not args.trials:
         raise TunerInputError("--min-levitated-fraction", "min_levitated_fraction", "is the criterion of the Monte "
                               "Carlo of --trials N: give --trials or leave it out", args.min_levitated_fraction)
@@ -599,7 +604,9 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
                                       progress=progress if args.trials else None)
     except ExportRefused as exc:
         return {"ok": False, "reason": str(exc), "out": None, "model": "discrete"}, False
+    rendered = render_codegen(content, plan)             # before anything is written: a refusal writes nothing
     write_export(content, args.out, force=args.force, inputs=inputs)
+    generated = write_codegen(rendered, plan, force=args.force, inputs=inputs)
     v = content["validation"]
     return {"ok": True, "out": str(args.out), "model": v["model"], "checksum": content["checksum"]["value"],
             "decay_rate_1_s": v["decay_rate_1_s"], "min_damping": v["min_damping"],
@@ -607,7 +614,123 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
             "forced": v["forced"], "checks": v["checks"],
             "derivative_filter_s": content["derivative_filter"]["time_constant_s"],
             "reference_filter_s": content["reference_filter"]["time_constant_s"], "time_constant_units": "s",
-            "design_source": source}, True
+            "design_source": source, "generated": generated}, True
+
+
+@dataclasses.dataclass(frozen=True)
+class CodegenPlan:
+    """What a command generates from a controller file: the C files (``tuner_law.h``, ``tuner_law.c``) into
+    ``c_dir`` (given as ``c_option``), the ROS 2 parameter file ``ros2_params`` for ``ros2_node``; made by
+    :func:`codegen_plan`, which checks every target."""
+
+    c_dir: Path | None
+    c_option: str
+    ros2_params: Path | None
+    ros2_node: str
+
+    @property
+    def targets(self) -> list[tuple[Path, str]]:
+        from ..rigside.codegen import HEADER, SOURCE
+
+        c = [(self.c_dir / n, self.c_option) for n in (HEADER, SOURCE)] if self.c_dir is not None else []
+        return c + ([(self.ros2_params, "--ros2-params")] if self.ros2_params is not None else [])
+
+
+def _out_dir(path: str, option: str) -> Path:
+    """``path`` as an output directory: an existing directory, or a new path in an existing directory."""
+    key = option.lstrip("-")
+    d = Path(path)
+    if not str(path):
+        raise TunerInputError(option, key, "must name a directory (not empty)", path)
+    if os.path.lexists(d) and not d.is_dir():
+        raise TunerInputError(option, key, "must be a directory or a new path (it is not a directory)", str(path))
+    if not d.is_dir() and not d.parent.is_dir():
+        raise TunerInputError(option, key, "must be in an existing directory (the directory itself is created)",
+                              str(d.parent))
+    return d
+
+
+def codegen_plan(*, c_dir: str | None, c_option: str, ros2_params: str | None, ros2_node: str | None, force: bool,
+                 inputs: Sequence[str | None], others: Sequence[str | None] = ()) -> CodegenPlan:
+    """The generated files of a command, each checked under the one overwrite rule (:mod:`tuner.fileio`) before
+    any file is written; none may be another output (``others``) or an input."""
+    from ..fileio import check_target
+    from ..rigside.codegen import DEFAULT_ROS2_NODE, valid_ros2_node
+
+    node = DEFAULT_ROS2_NODE if ros2_node is None else ros2_node
+    if ros2_node is not None and ros2_params is None:
+        raise TunerInputError("--ros2-node", "ros2_node", "names the node of --ros2-params: give --ros2-params FILE "
+                              "or leave it out", ros2_node)
+    if not valid_ros2_node(node):
+        raise TunerInputError("--ros2-node", "ros2_node", "must be a ROS 2 node name ([A-Za-z_][A-Za-z0-9_]*, "
+                              "optionally after /namespace/, or /**)", node)
+    plan = CodegenPlan(c_dir=None if c_dir is None else _out_dir(c_dir, c_option), c_option=c_option,
+                       ros2_params=None if ros2_params is None else Path(ros2_params), ros2_node=node)
+    seen = [Path(o).resolve() for o in others if o is not None]
+    for path, option in plan.targets:
+        if option == "--ros2-params" or path.parent.is_dir():     # (a new directory holds no file yet)
+            check_target(path, force=force, option=option, inputs=inputs)
+        if path.resolve() in seen:
+            raise TunerInputError(option, option.lstrip("-"), "must differ from the command's other outputs",
+                                  str(path))
+        seen.append(path.resolve())
+    return plan
+
+
+def render_codegen(content: dict, plan: CodegenPlan) -> dict[Path, tuple[str, str]]:
+    """The text of every file of ``plan`` (path -> (text, option)), generated before any is written.
+
+    A law the generator does not write is refused (:class:`~tuner.errors.TunerError`, exit 3)."""
+    from ..errors import TunerError
+    from ..rigside.codegen import CodegenRefused, generate_c, ros2_parameters
+
+    out: dict[Path, tuple[str, str]] = {}
+    try:
+        if plan.c_dir is not None:
+            out.update({plan.c_dir / name: (text, plan.c_option) for name, text in generate_c(content).items()})
+        if plan.ros2_params is not None:
+            out[plan.ros2_params] = (ros2_parameters(content, plan.ros2_node), "--ros2-params")
+    except CodegenRefused as exc:
+        raise TunerError(f"codegen: {exc}; nothing written") from None
+    return out
+
+
+def write_codegen(rendered: dict[Path, tuple[str, str]], plan: CodegenPlan, *, force: bool,
+                  inputs: Sequence[str | None]) -> list[str]:
+    """Write the files :func:`render_codegen` made (each atomically; the C directory created first)."""
+    from ..fileio import atomic_write_text
+
+    if plan.c_dir is not None and rendered:
+        try:
+            plan.c_dir.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise TunerInputError(plan.c_option, plan.c_option.lstrip("-"), f"must be creatable ({exc.strerror})",
+                                  str(plan.c_dir)) from None
+    return [str(atomic_write_text(path, text, force=force, option=option, inputs=inputs))
+            for path, (text, option) in rendered.items()]
+
+
+def codegen_report(controller: str, *, out: str | None = None, ros2_params: str | None = None,
+                   ros2_node: str | None = None, force: bool = False) -> dict:
+    """``tuner codegen``: the law of an exported controller file (read and checked as ``tuner verify`` reads it)
+    as C99 into ``out`` and as ROS 2 parameters into ``ros2_params``."""
+    from ..export import read_controller
+    from ..rigside.codegen import params_fnv1a64
+
+    if out is None and ros2_params is None:
+        raise TunerInputError("tuner codegen", "--out DIR", "or --ros2-params FILE is required (nothing to write)",
+                              show_value=False)
+    if not os.path.lexists(controller):
+        raise TunerInputError(str(controller), "file", "does not exist", show_value=False)
+    plan = codegen_plan(c_dir=out, c_option="--out", ros2_params=ros2_params, ros2_node=ros2_node, force=force,
+                        inputs=(controller,))
+    exported = read_controller(controller)
+    written = write_codegen(render_codegen(exported.content, plan), plan, force=force, inputs=(controller,))
+    cfg = exported.config
+    return {"ok": True, "controller": str(controller), "written": written, "structure": cfg.structure,
+            "n_balls": cfg.n_balls, "format_version": exported.content["format_version"],
+            "controller_sha256": exported.content["checksum"]["value"],
+            "params_fnv1a64": f"0x{params_fnv1a64(cfg):016x}", "ros2_node": plan.ros2_node if ros2_params else None}
 
 
 def check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -> None:

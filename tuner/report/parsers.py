@@ -57,6 +57,68 @@ def _add_derivative_filter_option(parser) -> None:
                              "reported with the gains (a tuner-gains/2 file from tune --out carries it)")
 
 
+def _add_codegen_outputs(parser) -> None:
+    """The C and ROS 2 outputs of codegen and export (tuner.rigside.codegen)."""
+    parser.add_argument("--ros2-params", metavar="FILE", help="also write the law's constants as a ROS 2 parameter "
+                        "file (NODE: ros__parameters: …, floats in their shortest exact decimal form)")
+    parser.add_argument("--ros2-node", metavar="NAME",
+                        help="with --ros2-params: the node the parameters are for (default tuner_law; "
+                             "/namespace/node or /** allowed)")
+
+
+def _add_export_parser(sub) -> None:
+    e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
+                       description="Validate the gains (stability of the sampled loop the rig runs, the nonlinear "
+                       "simulation and, with --trials, a Monte Carlo) and write the versioned controller YAML "
+                       "(docs/export-format.md) atomically, with every check's criterion and value. Exit 3 and "
+                       "nothing written when the gains are unstable or a check fails (unless "
+                       "--allow-failed-validation).")
+    e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
+    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): a "
+                   "tuner-gains/2 file's τ and prefilter are validated and written into the controller file")
+    e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
+    _add_derivative_filter_option(e)
+    e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
+    e.add_argument("--force", action="store_true", help="replace existing regular files (the controller file, the C "
+                   "and ROS 2 files; never one of the inputs)")
+    e.add_argument("--timestamp", default="unspecified",
+                   help="provenance timestamp (caller-supplied, so that the output is reproducible)")
+    e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
+    e.add_argument("--seed", type=seed_arg, default=0)
+    e.add_argument("--min-levitated-fraction", type=float, default=None, metavar="F",
+                   help="with --trials: the Monte Carlo criterion, at least this fraction of the trials must "
+                        "levitate (default 0.95)")
+    e.add_argument("--allow-failed-validation", action="store_true",
+                   help="write the file although a validation check fails (the file records forced: true); "
+                   "unstable gains are never written")
+    e.add_argument("--c", metavar="DIR", help="also write the law in C99 (tuner_law.h, tuner_law.c; as tuner "
+                   "codegen) into DIR (created; its parent must exist)")
+    _add_codegen_outputs(e)
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _add_codegen_parser(sub) -> None:
+    cg = sub.add_parser(
+        "codegen", help="write the exported law in C99 (and as ROS 2 parameters) for the rig's real-time task",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Read an exported controller file (checked as tuner verify does: integrity) and write the law "
+        "it runs as freestanding C99 into --out DIR: tuner_law.h (every constant the law uses, units in the names, "
+        "as exact hexadecimal doubles; the file's SHA-256 and format version; the boot check's hash of the "
+        "parameter block) and tuner_law.c (tuner_law_init, tuner_law_step: measured gaps and references -> angle "
+        "command, the trip rule, tuner_law_boot_check; no malloc, no libm, the state a struct the caller owns). "
+        "Compiled with -ffp-contract=off on IEEE doubles it gives the commands of the reference controller bit for "
+        "bit (docs/export-format.md, \"Running the law in C\"). Both structures, pd and pid.",
+        epilog="exit status: 0 written, 2 bad input (an unreadable or refused controller file, an existing output "
+        "without --force; nothing written), 3 a law the generator does not write (nothing written).\n"
+        "example:\n  tuner codegen results/sun2018/controller.yaml --out firmware/ --ros2-params law.yaml")
+    cg.add_argument("controller", metavar="CONTROLLER", help="exported controller file (tuner-controller YAML)")
+    cg.add_argument("--out", metavar="DIR", help="directory of tuner_law.h and tuner_law.c (created; its parent "
+                    "must exist)")
+    _add_codegen_outputs(cg)
+    cg.add_argument("--force", action="store_true", help="replace existing regular files (never the input)")
+    cg.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 def _add_study_parser(sub) -> None:
     st = sub.add_parser(
         "study", help="a design study: many rigs, each tuned and measured, as tasks on Dask",
@@ -294,30 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
                              help="quantisation phases of each disturbance with --spec (default 4)")
             sp_.add_argument("--box-scale", type=float, metavar="S",
                              help="draw from the file's uncertainty box scaled by S (default 1)")
-    e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
-                       description="Validate the gains (stability of the sampled loop the rig runs, the nonlinear "
-                       "simulation and, with --trials, a Monte Carlo) and write the versioned controller YAML "
-                       "(docs/export-format.md) atomically, with every check's criterion and value. Exit 3 and "
-                       "nothing written when the gains are unstable or a check fails (unless "
-                       "--allow-failed-validation).")
-    e.add_argument("params", metavar="PARAMS", help="parameter file (YAML)")
-    e.add_argument("gains_file", metavar="GAINS_FILE", nargs="?", help="gains file (YAML, docs/gains-file.md): a "
-                   "tuner-gains/2 file's τ and prefilter are validated and written into the controller file")
-    e.add_argument("--gains", help='"kp1,kd1,kp2,kd2,…" in rad/m and rad·s/m')
-    _add_derivative_filter_option(e)
-    e.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
-    e.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
-    e.add_argument("--timestamp", default="unspecified",
-                   help="provenance timestamp (caller-supplied, so that the output is reproducible)")
-    e.add_argument("--trials", type=int, default=0, help="also run a Monte Carlo of N trials into the file")
-    e.add_argument("--seed", type=seed_arg, default=0)
-    e.add_argument("--min-levitated-fraction", type=float, default=None, metavar="F",
-                   help="with --trials: the Monte Carlo criterion, at least this fraction of the trials must "
-                        "levitate (default 0.95)")
-    e.add_argument("--allow-failed-validation", action="store_true",
-                   help="write the file although a validation check fails (the file records forced: true); "
-                   "unstable gains are never written")
-    e.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_export_parser(sub)
+    _add_codegen_parser(sub)
     _add_survive_parser(sub)
     _add_study_parser(sub)
     vf = sub.add_parser("verify", help="check an exported controller file",

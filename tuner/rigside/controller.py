@@ -43,7 +43,7 @@ import numpy as np
 
 from .controllaw import TRIP_NONE, pd_law, trip_reason
 
-__all__ = ["ControllerConfig", "RigController", "DISCRETISATION", "TRIP_SATURATED_SAMPLES"]
+__all__ = ["ControllerConfig", "RigController", "DISCRETISATION", "TRIP_SATURATED_SAMPLES", "config_from_content"]
 
 #: the trip rule's default: more than this many consecutive saturated samples trips the controller
 TRIP_SATURATED_SAMPLES = 50
@@ -80,6 +80,35 @@ class ControllerConfig:
     def structure(self) -> str:
         """``pd`` or ``pid`` (the law in the module docstring)."""
         return "pd" if self.integral_gains_rad_per_m_s is None else "pid"
+
+
+def config_from_content(content: dict) -> ControllerConfig:
+    """The controller an exported file's content runs (its keys mapped, nothing checked).
+
+    The one reading of a ``tuner-controller`` file into a config, shared by :func:`tuner.export.read_controller`
+    (which checks the file first) and the C generator (:mod:`tuner.rigside.codegen`). The trip window is
+    ``gap_window_m`` ∩ ``sensor_range_m``; a 1.0 file's trip rule is the 50 samples its text states, a file
+    before 1.2 has no reference prefilter (τ_r = 0), and only a 1.3 file carries integral gains.
+    """
+    b = content["balls"]
+    sf = content["safety"]
+    gw, sr = sf["gap_window_m"], sf["sensor_range_m"]
+    n_sat = sf.get("trip_saturated_samples", TRIP_SATURATED_SAMPLES)
+    ki = tuple(float(x["ki_rad_per_m_s"]) for x in b) if content.get("format_version") == 1.3 else None
+    lo, hi = (float(x) for x in sf["angle_range_rad"])
+    return ControllerConfig(
+        integral_gains_rad_per_m_s=ki,
+        sample_time_s=float(content["sample_time_s"]),
+        kp_rad_per_m=tuple(float(x["kp_rad_per_m"]) for x in b),
+        kd_rad_s_per_m=tuple(float(x["kd_rad_s_per_m"]) for x in b),
+        derivative_filter_s=float(content["derivative_filter"]["time_constant_s"]),
+        reference_filter_s=float((content.get("reference_filter") or {}).get("time_constant_s", 0.0)),
+        computation_delay_samples=int(content["servo"]["computation_delay_samples"]),
+        setpoint_gaps_m=tuple(float(x["setpoint_gap_m"]) for x in b),
+        theta0_rad=float(content["operating_point"]["theta0_rad"]),
+        angle_limits_rad=(lo, hi),
+        trip_gap_window_m=(max(float(gw[0]), float(sr[0])), min(float(gw[1]), float(sr[1]))),
+        trip_saturated_samples=None if n_sat is None else int(n_sat))
 
 
 class RigController:
