@@ -268,15 +268,16 @@ def test_a_saturating_walk_is_equal_through_the_anti_windup(law):
         assert np.sum(np.diff(q) == 0) > 10
 
 
-def test_a_nan_reading_gives_the_same_command(law):
-    """A NaN gap is passed through both implementations alike (the law compares, it does not test for NaN)."""
+def test_a_nan_reading_trips_in_both(law):
+    """A NaN gap (a failed sensor) is not inside the trip window: both implementations trip on it (code 1, the gap
+    window), with the same commands on every sample."""
     cfg = law["config"]
     gaps = np.tile(np.asarray(cfg.setpoint_gaps_m), (6, 1))
     gaps[3, 0] = np.nan
     c_out, state = law["law"].run(gaps)
     py_out, ctl = _python(cfg, gaps)
     _assert_same(c_out, py_out, state, ctl, "NaN reading")
-    assert np.isnan(c_out[3 + cfg.computation_delay_samples]) and state.trip_code == 0     # (no trip: both alike)
+    assert state.trip_code == 1 and ctl._trip_code[0] == 1
 
 
 # ---------------------------------------------------------------- the header, the boot check, ROS 2
@@ -408,10 +409,10 @@ def test_codegen_refuses_in_one_line_and_writes_nothing(tmp_path):
     damaged.write_text(PD_FILE.read_text().replace("kp_rad_per_m: -3407.312114", "kp_rad_per_m: -3407.3"))
     rc, _, err = _run(["codegen", damaged, "--out", tmp_path / "c1"])
     assert rc == 2 and "checksum mismatch" in err and len(err.strip().splitlines()) == 1
-    # a law the generator does not write: a two-sample delay (the law holds one pending command)
+    # a law no reader runs: a two-sample delay (the law holds one pending command); the reader refuses the file
     two = _rewritten(tmp_path, lambda c: c["servo"].update(computation_delay_samples=2))
     rc, _, err = _run(["codegen", two, "--out", tmp_path / "c2", "--ros2-params", tmp_path / "p.yaml"])
-    assert rc == 3 and "computation_delay_samples is 2" in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and "computation_delay_samples is 2" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "c1").exists() and not (tmp_path / "c2").exists() and not (tmp_path / "p.yaml").exists()
     rc, _, err = _run(["codegen", PD_FILE, "--ros2-params", tmp_path / "p.yaml", "--ros2-node", "no spaces"])
     assert rc == 2 and "--ros2-node" in err and not (tmp_path / "p.yaml").exists()

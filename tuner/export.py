@@ -466,6 +466,10 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     n_sat = sf.get("trip_saturated_samples") if isinstance(sf, dict) else None
     if n_sat is not None and (isinstance(n_sat, bool) or not isinstance(n_sat, int) or n_sat < 0):
         reasons.append(f"safety.trip_saturated_samples is {n_sat!r}, expected a whole number of samples >= 0 or null")
+    sv = content.get("servo")
+    delay = sv.get("computation_delay_samples") if isinstance(sv, dict) else None
+    if isinstance(delay, bool) or delay not in (0, 1):
+        reasons.append(f"servo.computation_delay_samples is {delay!r}, expected 0 or 1 (the delays the law runs)")
     if reasons:
         return reasons
     ck = content.get("checksum") or {}

@@ -446,7 +446,7 @@ double tuner_law_step(tuner_law_state *state, const double measured_gap_m[TUNER_
             pv = pv + v * p->kd_rad_s_per_m[j];
 {pid_next}\
         }}
-        if (y < p->gap_window_min_m || y > p->gap_window_max_m) {{
+        if (!(y >= p->gap_window_min_m && y <= p->gap_window_max_m)) {{   /* outside, or not a number */
             out_of_window = 1;
         }}
     }}

@@ -52,6 +52,9 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
     ``q_int`` are not touched (the PD law, bit for bit).
     """
     N = y.shape[0]
+    # a gap outside the window trips, and so does one that is no number (a NaN reading: a failed sensor) when the
+    # file has a window; written as "not inside", which is the same for every number
+    windowed = gap_lo > -np.inf or gap_hi < np.inf
     pe = np.zeros(0)
     pv = np.zeros(0)
     pi = np.zeros(0)
@@ -67,16 +70,20 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
             r_f[j] = (tau_r * r_f[j] + T * ref[j]) / (tau_r + T)
         else:
             r_f[j] = ref[j]
+        if windowed:                    # (inline: the compiled simulation compiles this function alone)
+            outside = ~((y[j] >= gap_lo) & (y[j] <= gap_hi))
+        else:
+            outside = (y[j] < gap_lo) | (y[j] > gap_hi)
         if j == 0:
             pe = (z - r_f[j]) * kp[j]
             pv = vj * kd[j]
-            out_of_window = (y[j] < gap_lo) | (y[j] > gap_hi)
+            out_of_window = outside
             if integral:
                 pi = (z - r_f[j]) * ki[j]
         else:
             pe = pe + (z - r_f[j]) * kp[j]
             pv = pv + vj * kd[j]
-            out_of_window = out_of_window | (y[j] < gap_lo) | (y[j] > gap_hi)
+            out_of_window = out_of_window | outside
             if integral:
                 pi = pi + (z - r_f[j]) * ki[j]
     if integral:
