@@ -1422,8 +1422,13 @@ def render_results_readme(J: dict) -> str:
           "the calibrated file, `tune --structure S --robust-rigs 200` with its held-out certificate on 299 fresh "
           "rigs, and the main job's nominal design on the same rigs (`validate --spec`); a certified design and its "
           "exported controller where one was found (docs/robust.md, docs/structures.md) |",
-          "| `truth.json`, `truth.md` | `python scripts/truth_rig.py` (seconds): the rig behind the synthetic lift-off "
-          "data (known exactly): how far the calibrated model is from it, and every design above on it |", "",
+          "| `procedure.json`, `procedure.md`, `liftoff-*.yaml`, `sun2018-calibrated-*.yaml`, `procedure-*.yaml` | "
+          "`python scripts/procedure_results.py` (minutes to half an hour a structure): lift-off procedures "
+          "simulated on the example's rig and calibrated, the least precise one within each structure's certified "
+          "scale, and `tune --robust-rigs 200` on its calibrated file |",
+          "| `truth.json`, `truth.md` | `python scripts/truth_rig.py` (seconds; after the two scripts above): the rig "
+          "behind the synthetic lift-off data (known exactly): how far the calibrated model is from it, and every "
+          "design above on it |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1491,6 +1496,10 @@ def startup_findings() -> str:
     if robust.exists():
         import robust_results       # scripts/robust_results.py, which makes robust.json
         lines += robust_results.findings(json.loads(robust.read_text()))
+    procedure = STARTUP.parent / "procedure.json"
+    if procedure.exists():
+        import procedure_results    # scripts/procedure_results.py, which makes procedure.json
+        lines += procedure_results.findings(json.loads(procedure.read_text()))
     truth = STARTUP.parent / "truth.json"
     if truth.exists():
         import truth_rig            # scripts/truth_rig.py, which makes truth.json

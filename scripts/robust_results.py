@@ -107,14 +107,15 @@ def render(J: dict) -> str:
              "Made by " + ", ".join(f"`{c}`" for c in _commands(J).values()) + " (about 13 minutes a scale; "
              "each row's script command and its two tuner commands are in `robust.json`). The box is "
              "`sun2018-calibrated.yaml`'s (the fit of the "
-             "synthetic lift-off data at 3σ: force constants and rest gaps at θ0, docs/calibration.md) scaled by the "
+             "synthetic lift-off data at 3σ: force constants, rest gaps at θ0 and the magnet's offset, its half-width "
+             "given as theta0_rel, relative to θ0; docs/calibration.md) scaled by the "
              "first column; every count is on the same 299 fresh rigs of that box (seed 2 000 003, never seen by the "
              "search), judged by the file's ±10 µm sensor and reference specification at 4 phases and rest "
              "(docs/robust.md). Structures (docs/structures.md): `pd`, the paper's law; `pid`, the PD plus one "
              "integrator on Σ ki_j (z_j − r_j).", "",
-             "| box scale | k_j | rest gap | " + " | ".join(f"robust `{x}`: passed (95 % interval)" for x in structures)
+             "| box scale | k_j | rest gap | magnet offset (of θ0) | " + " | ".join(f"robust `{x}`: passed (95 % interval)" for x in structures)
              + " | nominal design: passed |",
-             "|---|---|---|" + "---|" * len(structures) + "---|"]
+             "|---|---|---|---|" + "---|" * len(structures) + "---|"]
     for sc in scales:
         at = {structure_of(e): e for e in rows if e["box_scale"] == sc}
         u = next(iter(at.values()))["uncertainty"]
@@ -123,7 +124,7 @@ def render(J: dict) -> str:
                                               f", {at[x]['robust']['status']}")) if x in at else "not run"
                  for x in structures]
         lines.append(f"| ×{sc:g} | ±{pct(u['force_constant_rel'])} | ±{pct(u['equilibrium_gap_rel'])} | "
-                     + " | ".join(cells) + f" | {n['passed']} of {n['rigs']} |")
+                     f"±{pct(u.get('theta0_rel', 0.0))} | " + " | ".join(cells) + f" | {n['passed']} of {n['rigs']} |")
     lines += ["", "| structure | box scale | status | training plants, rounds | static sensitivity [m/m] | search "
               "wall time |", "|---|---|---|---|---|---|"]
     for e in rows:
@@ -162,7 +163,8 @@ def findings(J: dict) -> list[str]:
             c = r["certificate"]
             got = f"{c['passed']} of {c['rigs']}" if c else "none certified"
             parts.append(f"×{e['box_scale']:g} (k ±{pct(u['force_constant_rel'])}, rest gap "
-                         f"±{pct(u['equilibrium_gap_rel'])}): robust `{x}` {got}, the main job's nominal design "
+                         f"±{pct(u['equilibrium_gap_rel'])}, magnet offset ±{pct(u.get('theta0_rel', 0.0))} of θ0): "
+                         f"robust `{x}` {got}, the main job's nominal design "
                          f"{n['passed']} of {n['rigs']}")
         best = largest_certified(J, x)
         tail = (f"; the largest box certified here for the `{x}` structure is ×{best:g} (299 of 299: P(fail) ≤ 1 % "

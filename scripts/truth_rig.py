@@ -49,6 +49,13 @@ def robust_designs() -> list[tuple[str, str, str]]:
         structure, scale = (tag.split("-", 1) if "-" in tag else ("pd", tag))
         out.append((f"robust `{structure}` design of the calibrated box {scale.replace('x', '×')}", CAL,
                     str(p.relative_to(ROOT))))
+    proc = OUT / "procedure.json"                 # scripts/procedure_results.py: a finer calibration's own design
+    if proc.exists():
+        for s in json.loads(proc.read_text())["structures"]:
+            out_file = (s.get("robust") or {}).get("out")
+            if out_file and (ROOT / out_file).exists():
+                out.append((f"robust `{s['structure']}` design of the calibration {s['procedure']} (its own box)",
+                            s["calibrated_file"], out_file))
     return out
 
 

@@ -49,7 +49,8 @@ def test_every_committed_json_file_is_checked_here():
     assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
     assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
                                                                          "calibration-plan.json",
-                                                                         "robust.json", "truth.json"}   # below
+                                                                         "robust.json", "truth.json",
+                                                                         "procedure.json"}   # below
 
 
 def test_markdown_is_rendered_from_the_committed_json():
@@ -606,8 +607,75 @@ def test_every_committed_robust_controller_verifies():
     """Each exported robust controller (pd 1.2, pid 1.3) passes `verify --params` against the calibrated file and
     states no failed validation."""
     from tuner.export import verify_file
+    rr, J = _robust_results()
     files = sorted((RESULTS / "rig-as-built").glob("robust-controller-*.yaml"))
-    assert files
+    assert {f.name for f in files} == {Path(e["robust"]["export"]).name for e in J["scales"]
+                                       if e["robust"]["status"] == "optimal"}
     for f in files:
         rep = verify_file(f, rig=_load_calibrated())
         assert rep["ok"] and rep["reasons"] == [] and rep["forced"] is False, (f.name, rep["reasons"])
+
+
+def _procedure_results():
+    return _script_and_json("procedure_results", "procedure.json")
+
+
+def test_procedure_results_still_hold():
+    """procedure.md is rendered from procedure.json; the plan's fits recomputed (a few least squares, to 1e-9); each
+    structure's data file is the procedure's simulated measurement, its calibrated file what `tuner calibrate` writes
+    from it, the procedure the least precise one within the structure's certified scale; every exported controller
+    verifies against its calibrated file."""
+    import yaml
+
+    import tuner
+    from tuner.export import verify_file
+    from tuner.model.calibration import calibrate, read_calibration_data
+    pr, J = _procedure_results()
+    assert (RESULTS / "rig-as-built" / "procedure.md").read_text() == pr.render(J)
+    rr, R = _robust_results()
+    assert J["certified_scales"] == {x: rr.largest_certified(R, x) for x in ("pd", "pid")}
+    for a, b in zip(pr.plan(), J["plan"], strict=True):
+        assert a["label"] == b["label"]
+        for key, v in a["box"].items():
+            assert v == pytest.approx(b["box"][key], rel=1e-9, abs=1e-15)
+        assert a["scale_equivalent"] == pytest.approx(b["scale_equivalent"], rel=1e-9)
+    paper = tuner.load_rig(ROOT / "problems" / "sun2018.yaml")
+    for st in J["structures"]:
+        if st["procedure"] is None:
+            continue
+        chosen = next(r for r in J["plan"] if r["scale_equivalent"] <= st["certified_scale"])
+        assert st["procedure"] == chosen["label"]
+        proc = next(p for p in pr.PROCEDURES if p[0] == st["procedure"])
+        assert yaml.safe_load((ROOT / st["data"]).read_text()) == pr.data_of(proc)
+        cal_rig = tuner.load_rig(ROOT / st["calibrated_file"])
+        want = calibrate(paper, read_calibration_data(ROOT / st["data"], paper)).rig(paper)
+        for key, v in want.uncertainty.__dict__.items():
+            assert getattr(cal_rig.uncertainty, key) == pytest.approx(v, rel=1e-9, abs=1e-15)
+        assert cal_rig.magnet.offset_rad == pytest.approx(want.magnet.offset_rad, rel=1e-9)
+        export = st["robust"]["export"]
+        assert (export is not None and (ROOT / export).exists()) == (st["robust"]["status"] == "optimal")
+        if export:
+            rep = verify_file(ROOT / export, rig=cal_rig)
+            assert rep["ok"] and rep["reasons"] == [] and rep["forced"] is False, (export, rep["reasons"])
+
+
+@pytest.mark.slow
+def test_procedure_certificates_still_hold():
+    """Each procedure design's held-out certificate recomputed on its own calibrated box (299 rigs, about 15 s); a
+    committed 299 of 299 must hold exactly, other counts within 1 % of the rigs."""
+    import tuner
+    from tuner.model.closed_loop import Gains
+    from tuner.tuning import robust
+    _, J = _procedure_results()
+    for st in J["structures"]:
+        r = st.get("robust") or {}
+        if not r.get("certificate"):
+            continue
+        rig = tuner.load_rig(ROOT / st["calibrated_file"])
+        c = robust.certify(rig, Gains.from_vector(r["gains"]), r["derivative_filter_s"] or
+                           rig.controller.derivative_filter_s, r["certificate"]["rigs"], seed=0,
+                           ki=r.get("integral_gains") if st["structure"] == "pid" else None)
+        if r["certificate"]["failed"] == 0:
+            assert c["failed"] == 0
+        else:
+            assert abs(c["passed"] - r["certificate"]["passed"]) <= max(1, 0.01 * r["certificate"]["rigs"])

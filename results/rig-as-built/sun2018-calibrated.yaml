@@ -1,21 +1,22 @@
 # Calibrated by `tuner calibrate problems/sun2018.yaml problems/sun2018-liftoff.yaml --speed --out results/rig-as-built/sun2018-calibrated.yaml --force` (tuner 0.1.0) from problems/sun2018.yaml: force constants and gap
 # compensations fitted to the data file's equilibrium points; the uncertainty box is 3
 # standard uncertainties of the fit in the force constants and the equilibrium gaps at theta0 (the
-# gap compensations follow from them), the masses' tolerance as stated, no theta0 tolerance (an offset
-# of the magnet against the servo is inside the fit). The comments of the original file are not kept.
+# gap compensations follow from them), the masses' tolerance as stated; the magnet's offset against the servo fitted (magnet.offset_deg) and theta0_rel its
+# 3 standard uncertainties (at most the original file's tolerance).
+# The comments of the original file are not kept.
 name: sun2018
 gravity_m_s2: 9.81
 balls:
 - name: left
   mass_kg: 0.0597
-  force_constant_N_m2: 2.5409372792839726e-05
-  gap_compensation_m: 0.0019193585158782428
+  force_constant_N_m2: 2.5475565116580324e-05
+  gap_compensation_m: 0.001932954066891739
   gap_m: 0.0022
   damping_N_s_per_m: 0.0
 - name: right
   mass_kg: 0.1325
-  force_constant_N_m2: 3.94250921146181e-05
-  gap_compensation_m: 0.001805036437946944
+  force_constant_N_m2: 3.956453464361185e-05
+  gap_compensation_m: 0.0018180111098392545
   gap_m: 0.0018
   damping_N_s_per_m: 0.0
 magnet:
@@ -23,6 +24,7 @@ magnet:
   angle_range_deg:
   - 0
   - 90
+  offset_deg: 0.09331694171010109
 servo:
   inertia_kg_m2: 0.00063
   kp3_N_m_per_rad: 47.56
@@ -44,9 +46,9 @@ controller:
   reference_filter_s: 0.02
 uncertainty:
   mass_rel: 0.001
-  force_constant_rel: 0.010296807764031529
-  equilibrium_gap_rel: 0.0023424433860053627
-  theta0_rel: 0.0
+  force_constant_rel: 0.026378595939559574
+  equilibrium_gap_rel: 0.0024266816634065007
+  theta0_rel: 0.01
 tuning:
   model: discrete
   objective: survive

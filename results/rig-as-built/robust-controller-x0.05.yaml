@@ -3,8 +3,8 @@ format: tuner-controller
 format_version: 1.2
 rig:
   name: sun2018
-  parameter_file_sha256: 47ef201d73bf9ca4fb7fc847f0377ad7d4d78d307a4afe6a6d16fc00007db8bf
-  parameter_values_sha256: 667c858b6cefc53c2e87f196c2bbd92f0a4f0aaea7b72aca5207759a1b08104a
+  parameter_file_sha256: ab82f6fb7c357163353e069d47f8f413206f09b35961134af2f1269c8d2ec5c9
+  parameter_values_sha256: b44b25bb7a13ad57a31b43713935dbd6c98b279289cd5ccae40864f02b36af7f
   ball_order:
   - left
   - right
@@ -22,15 +22,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3255.610278
-  kd_rad_s_per_m: -29.52484046
-  setpoint_gap_m: 0.002314562968396322
+  kp_rad_per_m: -3172.1286
+  kd_rad_s_per_m: -29.61955195
+  setpoint_gap_m: 0.002314701678452682
 - name: right
-  kp_rad_per_m: 4048.720012
-  kd_rad_s_per_m: 32.9615799
-  setpoint_gap_m: 0.0017350299966312273
+  kp_rad_per_m: 3956.004087
+  kd_rad_s_per_m: 32.975727
+  setpoint_gap_m: 0.0017351889099182353
 derivative_filter:
-  time_constant_s: 0.003404185357
+  time_constant_s: 0.003616200967
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -39,8 +39,8 @@ operating_point:
   theta0_rad: 0.6981317007977318
   theta0_deg: 40.0
   equilibrium_gaps_m:
-  - 0.002314562968396322
-  - 0.0017350299966312273
+  - 0.002314701678452682
+  - 0.0017351889099182353
   setpoint: 'the equilibrium gaps: z_j = setpoint_gap_m - measured gap'
 difference_equations:
 - 'z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)'
@@ -72,11 +72,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -65.28971952006043
-    kd: -0.5921066675376591
+    kp: -63.61553407516364
+    kd: -0.5940060615342974
   - name: right
-    kp: 81.19515894916208
-    kd: 0.6610288464659594
+    kp: 79.33578506181468
+    kd: 0.6613125598444507
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -84,7 +84,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 65d4a453f02cdae213f70a385434856c86e4a779
+  git_commit: 9328cdbcef7347071f4966a65199db453dcf0c08+dirty
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -109,14 +109,20 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.003404185357
+    derivative_filter_s: 0.003616200967
     robust:
       training_set:
       - nominal
-      - vertex 8
-      - vertex 12
+      - vertex 46
+      - vertex 79
+      - draw 172 (seed 1000003)
+      - vertex 64
+      - vertex 44
+      - vertex 61
+      - draw 62 (seed 1000003)
+      - draw 36 (seed 1000003)
       pool:
-        vertices: 64
+        vertices: 128
         draws: 200
         seed: 1000003
       held_out_certificate:
@@ -130,17 +136,18 @@ provenance:
         - 0.9877384040924649
         - 1.0
       worst_pool_plant:
-        label: vertex 0
-        passed: true
-        failures: []
-    box_scale: 0.15
+        label: draw 15 (seed 1000003)
+        passed: false
+        failures:
+        - 'sensor +1e-05 m on right (phase 0/4): tripped'
+    box_scale: 0.05
 validation:
   passed: true
   forced: false
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -14.919113958170788
+    value: -18.448062064612035
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -151,33 +158,33 @@ validation:
   - 'monte_carlo: not run (export --trials N runs it)'
   model: discrete
   poles_1_s:
-  - - -126344.23523340054
+  - - -126893.57297959573
     - 0.0
-  - - -437.5202880118758
+  - - -422.98100399098587
     - 0.0
-  - - -99.96402376890077
-    - -60.19056901931248
-  - - -99.96402376890077
-    - 60.19056901931248
-  - - -41.39275762448718
-    - -130.21904738071183
-  - - -41.39275762448718
-    - 130.21904738071183
-  - - -14.919113958171632
-    - -39.03735381480642
-  - - -14.919113958171632
-    - 39.03735381480642
-  decay_rate_1_s: 14.919113958170788
-  min_damping: 0.30293399099117096
+  - - -98.36287798780728
+    - -57.200969474863534
+  - - -98.36287798780728
+    - 57.200969474863534
+  - - -38.355785807257824
+    - -125.11224096760766
+  - - -38.355785807257824
+    - 125.11224096760766
+  - - -18.44806206461137
+    - -37.23047135065188
+  - - -18.44806206461137
+    - 37.23047135065188
+  decay_rate_1_s: 18.448062064612035
+  min_damping: 0.2931063603050787
   margins:
     gain_margin:
-    - 0.8582861275188546
-    - 1.5291401568703826
-    phase_margin_deg: -8.524583615033293
-    crossover_rad_s: 34.536132801957216
-    delay_margin_s: 0.001310457771079345
-    disk_margin: 0.12751934249235408
-    sensitivity_peak: 7.5490984532219505
+    - 0.8565311371176958
+    - 1.4456242880937067
+    phase_margin_deg: 8.268124768343625
+    crossover_rad_s: 118.0344036218673
+    delay_margin_s: 0.001222575755417764
+    disk_margin: 0.14038656597934498
+    sensitivity_peak: 6.939631713796825
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -192,13 +199,13 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 2.9955040654286226e-05
-        right: 2.7365372709650157e-05
+        left: 5.2845019196110284e-05
+        right: 4.802796440478207e-05
       rest_jitter_median_m:
-        left: 1.8198604173534923e-05
-        right: 1.696150273446515e-05
-      angle_noise_rms_rad: 0.009803601105067675
-      angle_noise_peak_to_peak_rad: 0.059806400070772314
+        left: 1.9731023906001766e-05
+        right: 1.8148873355986038e-05
+      angle_noise_rms_rad: 0.01122954873491086
+      angle_noise_peak_to_peak_rad: 0.06299595534846403
       rest_trials: 8
       levitated: true
   monte_carlo:
@@ -207,54 +214,54 @@ stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20749.82691392728
-  - 15195115.627641492
-  - 3985770740.026541
-  - 282376530329.3219
-  - -42175771450041.17
-  - -4057324648504006.0
-  - 1.077873053254715e+17
-  - 1.122535375955594e+19
+  - 20733.084968137733
+  - 14852605.476838747
+  - 3831278590.505125
+  - 261112922621.1974
+  - -40455180208649.85
+  - -3796939152352056.0
+  - 1.0307828211775274e+17
+  - 1.0503031739508914e+19
   Q:
-  - - -4.4843880573353085e-10
-    - 1.786706971961107e-05
-    - 0.36162769663011296
-    - -21311.495339515783
-    - 205533958.1610332
-    - 96717730608.45784
-    - 9080753323863.549
-    - -535376111579605.44
-    - -5.664079053933575e+16
-  - - -1.2982476601169e-07
-    - 0.005210170452825169
-    - 103.18425021836134
-    - -6199632.439045785
-    - 61297692137.741005
-    - 10254237920074.916
-    - -339728322289727.9
-    - -5.664079053933581e+16
+  - - -4.4695845531350643e-10
+    - 1.781557131322292e-05
+    - 0.3601335621781501
+    - -21247.088974749182
+    - 205212797.42123672
+    - 92864881023.59512
+    - 8463937115434.283
+    - -512127205548663.44
+    - -5.299249720207995e+16
+  - - -1.2191324461933307e-07
+    - 0.004892662655239067
+    - 96.8961883760561
+    - -5821826.287005406
+    - 57562208293.48827
+    - 9629224651859.344
+    - -317846061062653.44
+    - -5.299249720208007e+16
     - 0.0
-  - - -4.484384362513083e-10
-    - 1.7867054880305473e-05
-    - 0.3616266248170591
-    - -21311.446916716322
-    - 205533975.4659747
-    - 96698228119.13559
-    - 9267417664717.084
-    - -447638674809127.0
-    - -4.735849782787506e+16
-  - - -1.2982465904515971e-07
-    - 0.0052101661258216695
-    - 103.1839411770274
-    - -6199618.330989685
-    - 61297693063.25166
-    - 10248591606163.768
-    - -284053645082564.9
-    - -4.73584978278751e+16
+  - - -4.469580346722068e-10
+    - 1.7815554456786715e-05
+    - 0.3601325210802725
+    - -21247.040972775598
+    - 205212813.75855857
+    - 92845560617.62537
+    - 8649181648030.711
+    - -428398746498676.3
+    - -4.432867289486962e+16
+  - - -1.2191312988440627e-07
+    - 0.004892658026149912
+    - 96.89590566684356
+    - -5821813.116782816
+    - 57562209157.35235
+    - 9623954545280.977
+    - -265880923065678.78
+    - -4.432867289486971e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 230841448aa6f23bfa5b311555587d4877b03ad9253c6e35ee2e5ff5c04cef8c
+  value: 1f14a6e1286e4ba62178895bb4cd7c250181f13a09a1bc4253566fb89123ad61

@@ -2,7 +2,7 @@
 format: tuner-gains/2
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3255.610278, kd_rad_s_per_m: -29.52484046}
-  right: {kp_rad_per_m: 4048.720012, kd_rad_s_per_m: 32.9615799}
-derivative_filter_s: 0.003404185357
+  left: {kp_rad_per_m: -3172.1286, kd_rad_s_per_m: -29.61955195}
+  right: {kp_rad_per_m: 3956.004087, kd_rad_s_per_m: 32.975727}
+derivative_filter_s: 0.003616200967
 reference_filter_s: 0.02

@@ -3,8 +3,8 @@ format: tuner-controller
 format_version: 1.3
 rig:
   name: sun2018
-  parameter_file_sha256: 47ef201d73bf9ca4fb7fc847f0377ad7d4d78d307a4afe6a6d16fc00007db8bf
-  parameter_values_sha256: 667c858b6cefc53c2e87f196c2bbd92f0a4f0aaea7b72aca5207759a1b08104a
+  parameter_file_sha256: ab82f6fb7c357163353e069d47f8f413206f09b35961134af2f1269c8d2ec5c9
+  parameter_values_sha256: b44b25bb7a13ad57a31b43713935dbd6c98b279289cd5ccae40864f02b36af7f
   ball_order:
   - left
   - right
@@ -23,22 +23,22 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -2817.567512
-  kd_rad_s_per_m: -27.80412091
-  setpoint_gap_m: 0.002314562968396322
-  ki_rad_per_m_s: -92.22301754
+  kp_rad_per_m: -2838.236881
+  kd_rad_s_per_m: -29.40149266
+  setpoint_gap_m: 0.002314701678452682
+  ki_rad_per_m_s: -99.20437598
 - name: right
-  kp_rad_per_m: 3556.902299
-  kd_rad_s_per_m: 30.93255385
-  setpoint_gap_m: 0.0017350299966312273
-  ki_rad_per_m_s: -95.7303426
+  kp_rad_per_m: 3588.953053
+  kd_rad_s_per_m: 32.5876937
+  setpoint_gap_m: 0.0017351889099182353
+  ki_rad_per_m_s: -105.4048109
 integral:
   structure: pid
   combination: 'Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that combination of the ball errors is zero'
   initial_state: 0.0
   anti_windup: 'conditional integration: a sample whose raw command theta0 + u[k] (with the new Q) lies at or beyond an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further that way'
 derivative_filter:
-  time_constant_s: 0.004073917251
+  time_constant_s: 0.003730961415
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -47,8 +47,8 @@ operating_point:
   theta0_rad: 0.6981317007977318
   theta0_deg: 40.0
   equilibrium_gaps_m:
-  - 0.002314562968396322
-  - 0.0017350299966312273
+  - 0.002314701678452682
+  - 0.0017351889099182353
   setpoint: 'the equilibrium gaps: z_j = setpoint_gap_m - measured gap'
 difference_equations:
 - 'z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)'
@@ -81,13 +81,13 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -56.50497967475532
-    kd: -0.5575984533477221
-    ki: -1.8494888620941419
+    kp: -56.91949406358924
+    kd: -0.5896329859303003
+    ki: -1.989496693343717
   - name: right
-    kp: 71.33198805498061
-    kd: 0.6203376916927357
-    ki: -1.9198266021426085
+    kp: 71.9747507201581
+    kd: 0.6535307361130774
+    ki: -2.1138434739042826
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -96,7 +96,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 8468772a9cb32366e97f1465062932263ad53343
+  git_commit: 8f6e647e5548997b0396b055917a1f5c385e04a7+dirty
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -121,17 +121,12 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.004073917251
+    derivative_filter_s: 0.003730961415
     robust:
       training_set:
       - nominal
-      - vertex 56
-      - draw 123 (seed 1000003)
-      - vertex 44
-      - vertex 58
-      - vertex 18
       pool:
-        vertices: 64
+        vertices: 128
         draws: 200
         seed: 1000003
       held_out_certificate:
@@ -145,21 +140,21 @@ provenance:
         - 0.9877384040924649
         - 1.0
       worst_pool_plant:
-        label: draw 147 (seed 1000003)
+        label: vertex 76
         passed: false
         failures:
-        - 'sensor +1e-05 m on right (phase 3/4): left the sensor range'
-    box_scale: 0.15
+        - 'sensor +1e-05 m on right (phase 3/4): struck yoke'
+    box_scale: 0.1
     integral_gains_rad_per_m_s:
-    - -92.22301754
-    - -95.7303426
+    - -99.20437598
+    - -105.4048109
 validation:
   passed: true
   forced: false
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -5.235582978305501
+    value: -13.235660523576266
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -170,35 +165,35 @@ validation:
   - 'monte_carlo: not run (export --trials N runs it)'
   model: discrete
   poles_1_s:
-  - - -128134.09392655565
+  - - -127540.62986434031
     - 0.0
-  - - -394.74272642592337
+  - - -412.40871250194084
     - 0.0
-  - - -90.65199970092075
-    - -48.93397822933354
-  - - -90.65199970092075
-    - 48.93397822933354
-  - - -35.899600350052296
-    - -111.2949858020128
-  - - -35.899600350052296
-    - 111.2949858020128
-  - - -24.964186060132032
-    - -27.191190954443115
-  - - -24.964186060132032
-    - 27.191190954443115
-  - - -5.235582978305501
+  - - -85.96290966696449
+    - -68.53902550873632
+  - - -85.96290966696449
+    - 68.53902550873632
+  - - -40.11666907315424
     - 0.0
-  decay_rate_1_s: 5.235582978305501
-  min_damping: 0.3069872275109086
+  - - -37.04891449433112
+    - -108.8510009974155
+  - - -37.04891449433112
+    - 108.8510009974155
+  - - -13.235660523575044
+    - -2.6311914566731223
+  - - -13.235660523575044
+    - 2.6311914566731223
+  decay_rate_1_s: 13.235660523576266
+  min_damping: 0.3222112254953185
   margins:
     gain_margin:
-    - 0.8720651298197877
-    - 1.230098873053807
-    phase_margin_deg: 7.140695650915205
-    crossover_rad_s: 108.97611718926049
-    delay_margin_s: 0.0011436326894898035
-    disk_margin: 0.1223809891427385
-    sensitivity_peak: 8.074347072363596
+    - 0.8573749763786783
+    - 1.1746399159490062
+    phase_margin_deg: 7.280254852590247
+    crossover_rad_s: 110.68545103932809
+    delay_margin_s: 0.0011479775920761842
+    disk_margin: 0.12372377104284982
+    sensitivity_peak: 7.961881782624896
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -213,13 +208,13 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 3.191301608147542e-05
-        right: 2.946577652189737e-05
+        left: 6.519258482485296e-05
+        right: 5.8994164504743653e-05
       rest_jitter_median_m:
-        left: 2.1431065822214465e-05
-        right: 1.9851395170776002e-05
-      angle_noise_rms_rad: 0.008458344570258448
-      angle_noise_peak_to_peak_rad: 0.052276676534877886
+        left: 2.184253239486353e-05
+        right: 2.0371016417858818e-05
+      angle_noise_rms_rad: 0.009799791308179668
+      angle_noise_peak_to_peak_rad: 0.07348456370790901
       rest_trials: 8
       levitated: true
   monte_carlo:
@@ -227,55 +222,55 @@ validation:
 stability_recheck:
   model: discrete
   p0:
-  - 1.0000000000042142
-  - 20702.810943871442
-  - 14233153.686649244
-  - 3549849467.3860884
-  - 221184650848.6337
-  - -37775729206461.305
-  - -3376069733536873.0
-  - 9.517190956542085e+16
-  - 9.485466199798151e+18
-  - 8.172637420191967e+18
+  - 1.0000000000045726
+  - 20724.806047360984
+  - 14683216.07775294
+  - 3754518166.5610495
+  - 250333677272.96024
+  - -39719089607889.555
+  - -3693234413965965.0
+  - 9.943154551767659e+16
+  - 1.0278876031918348e+19
+  - 9.628159654268684e+18
   Q:
-  - - -4.484388057335309e-10
-    - 1.7888153505035725e-05
-    - 0.36078155517938737
-    - -21328.25265522404
-    - 206540790.09358448
-    - 86762870470.73753
-    - 7415445858716.695
-    - -480203595041509.8
-    - -4.744221995299166e+16
+  - - -4.4695845531350633e-10
+    - 1.781927164682435e-05
+    - 0.35998505916619117
+    - -21250.02998598072
+    - 205389502.5815233
+    - 91117742111.93561
+    - 8171669087901.402
+    - -502479882458331.5
+    - -5.1384059016114184e+16
     - 0.0
-  - - -1.0874098058703527e-07
-    - 0.004364029002099577
-    - 86.42693451010949
-    - -5192800.506494486
-    - 51342832000.02041
-    - 8588930454928.014
-    - -284555805751630.7
-    - -4.7442219952991464e+16
+  - - -1.1821291101789951e-07
+    - 0.004744159643280109
+    - 93.95517714451765
+    - -5645121.126718834
+    - 55815069381.82868
+    - 9336956624326.453
+    - -308198737972320.94
+    - -5.138405901611422e+16
     - 0.0
     - 0.0
-  - - -4.484384362513083e-10
-    - 1.7888138648358564e-05
-    - 0.36078048406904706
-    - -21328.204182235677
-    - 206540805.10735115
-    - 86743367831.11061
-    - 7603027171536.365
-    - -401507830240746.3
-    - -3.966738898237975e+16
+  - - -4.469580346722068e-10
+    - 1.7819254786905688e-05
+    - 0.3599840182088164
+    - -21249.981975426297
+    - 205389518.5191001
+    - 91098421679.74568
+    - 8357073579758.337
+    - -420328678995575.44
+    - -4.298320072462255e+16
     - 0.0
-  - - -1.0874089099207007e-07
-    - 0.0043640253778095585
-    - 86.42667565766766
-    - -5192788.689613149
-    - 51342832775.2264
-    - 8584201112983.0
-    - -237922800514182.88
-    - -3.966738898237958e+16
+  - - -1.1821279976542867e-07
+    - 0.004744155154693934
+    - 93.95490301614798
+    - -5645108.3562413035
+    - 55815070219.47258
+    - 9331846477008.588
+    - -257810855562577.66
+    - -4.298320072462259e+16
     - 0.0
     - 0.0
   margin: 1.0e-09
@@ -283,4 +278,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 297e312f232ea00f83d45f2b8778720f9f64fc9bd92514b39309e0189007bbc6
+  value: 74c7f746ffd8e35733593887028837bc429a32b6f0e73cd54957b951b6234334
