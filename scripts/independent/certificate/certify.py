@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Independent re-run of the held-out certificate of an exported robust controller.
 
-Checks the claim of results/rig-as-built/robust-controller-x0.15.yaml: on random rigs drawn from
+Checks the claim of an exported robust controller (default results/rig-as-built/robust-controller-x0.05.yaml,
+box scale 0.05; earlier the former x0.15 file): on random rigs drawn from
 sun2018-calibrated.yaml's uncertainty box scaled by BOX_SCALE, every rig levitates at rest (8 undisturbed
 runs at 8 quantisation phases k/8 of a resolution, each within the rest band) and survives the parameter
 file's tuning.disturbances (each kind, each ball, both signs, applied at 0.1 s of a 1 s run, each at 4
@@ -362,10 +363,10 @@ def slim(report):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default=os.path.join(REPO, "results/rig-as-built/sun2018-calibrated.yaml"))
-    ap.add_argument("--controller", default=os.path.join(REPO, "results/rig-as-built/robust-controller-x0.15.yaml"))
+    ap.add_argument("--controller", default=os.path.join(REPO, "results/rig-as-built/robust-controller-x0.05.yaml"))
     ap.add_argument("--gains-file", default=None,
                     help="cross-check: run a tuner-gains/2 design (nominal setpoints) instead of --controller")
-    ap.add_argument("--scale", type=float, default=0.15)
+    ap.add_argument("--scale", type=float, default=0.05)
     ap.add_argument("--rigs", type=int, default=299)
     ap.add_argument("--seed", type=int, default=20240917)
     ap.add_argument("--substeps", type=int, default=2, help="RK4 steps a sample (2: the package's default)")

@@ -11,7 +11,7 @@ import sim, certify
 
 p, cf, rig, kp, kd, setp, tau, tau_r, notes = certify.load(
     os.path.join(certify.REPO, "results/rig-as-built/sun2018-calibrated.yaml"),
-    os.path.join(certify.REPO, "results/rig-as-built/robust-controller-x0.15.yaml"))
+    os.path.join(certify.REPO, "results/rig-as-built/robust-controller-x0.05.yaml"))
 trials = certify.trial_list(p, rig)
 N = len(trials)
 kind = [t[1] for t in trials]; ball = np.array([t[2] for t in trials]); mag = np.array([t[3] for t in trials])
