@@ -151,6 +151,7 @@ def one_structure(structure: str, rows: list[dict], certified: float | None, tim
                        "static_sensitivity": t.get("static_sensitivity"),
                        "certificate": (t.get("certificate") or {}).get("held_out"),
                        "training_plants": len(r.get("training", [])), "rounds": len(r.get("rounds", [])),
+                       "pool_failed": r.get("pool_failed"), "pool": r.get("pool"),
                        "wall_time_s": r.get("wall_time_s"), "out": t.get("out"), "export": t.get("export")}}
 
 
@@ -197,8 +198,25 @@ def render(J: dict) -> str:
         L.append(f"- `{s['structure']}` (certified at ×{s['certified_scale']:g}): the procedure {s['procedure']} "
                  f"(`{s['data']}`), calibrated to `{s['calibrated_file']}` (`{s['commands']['calibrate']}`); "
                  f"`{s['commands']['tune']}`: {r['status']}, gains {g}, τ {r['derivative_filter_s']:.4g} s, "
-                 f"{cert}" + ("" if r["status"] == "optimal" else f"; {r['reason']}") + ".")
+                 f"{cert}" + ("" if r["status"] == "optimal" else f"; {r['reason']}") + _worst(r) + ".")
     return "\n".join(L) + "\n"
+
+
+def _worst(r: dict) -> str:
+    """The winner's worst rig of the adversary's pool (the box's vertices and draws), from its exported controller
+    file's provenance: a held-out certificate over random rigs does not cover every vertex."""
+    import yaml
+    if not r.get("export") or not (ROOT / r["export"]).exists():
+        return ""
+    rob = (yaml.safe_load((ROOT / r["export"]).read_text())["provenance"]["objective_and_constraints"]
+           .get("robust") or {})
+    w = rob.get("worst_pool_plant")
+    if not w:
+        return ""
+    if w["passed"]:
+        return "; it passes every rig of the adversary's pool"
+    return (f"; its worst rig of the adversary's pool, {w['label']}, fails ({'; '.join(w['failures'][:1])}): the "
+            "certificate is about random rigs of the box, not its every vertex")
 
 
 def findings(J: dict) -> list[str]:

@@ -125,15 +125,21 @@ def render(J: dict) -> str:
                  for x in structures]
         lines.append(f"| ×{sc:g} | ±{pct(u['force_constant_rel'])} | ±{pct(u['equilibrium_gap_rel'])} | "
                      f"±{pct(u.get('theta0_rel', 0.0))} | " + " | ".join(cells) + f" | {n['passed']} of {n['rigs']} |")
-    lines += ["", "| structure | box scale | status | training plants, rounds | static sensitivity [m/m] | search "
-              "wall time |", "|---|---|---|---|---|---|"]
+    lines += ["", "| structure | box scale | status | training plants, rounds | the winner on the adversary's pool "
+              "(vertices + draws): rigs failed | static sensitivity [m/m] | search wall time |",
+              "|---|---|---|---|---|---|---|"]
     for e in rows:
         r = e["robust"]
         S = r.get("static_sensitivity")
         wall = r.get("wall_time_s")
         lines.append(f"| {structure_of(e)} | ×{e['box_scale']:g} | {r['status']} | {r['training_plants']}, "
-                     f"{r['rounds']} | {'' if S is None else f'{S:.3g}'} | "
+                     f"{r['rounds']} | {_pool(r)} | {'' if S is None else f'{S:.3g}'} | "
                      f"{'' if wall is None else f'{wall / 60:.0f} min'} |")
+    lines += ["", "The held-out certificate is a statement about fresh random rigs of the box (zero failures in 299 "
+              "⇒ P(fail) ≤ 1 % at 95 %); it does not say that every rig of the box passes: a winner may still "
+              "lose a rig of the adversary's pool, a vertex of the box above all (the pool column; the "
+              "search stops adding such rigs when its round budget is spent or its last round's design passed "
+              "the pool, and the final, verified design can differ from that round's)."]
     lines += ["", "Rows whose robust status is `optimal` also wrote `robust-gains-<structure>-x<scale>.yaml` and "
               "`robust-controller-<structure>-x<scale>.yaml` (no structure in the name: pd), the exported controller, "
               "validated unforced.", ""]
@@ -145,6 +151,12 @@ def render(J: dict) -> str:
         elif r["reason"]:
             lines.append(head + f"{r['reason']}.")
     return "\n".join(lines) + "\n"
+
+
+def _pool(r: dict) -> str:
+    p, n = r.get("pool") or {}, r.get("pool_failed")
+    size = (p.get("vertices") or 0) + (p.get("draws") or 0)
+    return "" if n is None else f"{n} of {size}"
 
 
 def largest_certified(J: dict, structure: str) -> float | None:
@@ -162,6 +174,8 @@ def findings(J: dict) -> list[str]:
             r, n, u = e["robust"], e["nominal_design"], e["uncertainty"]
             c = r["certificate"]
             got = f"{c['passed']} of {c['rigs']}" if c else "none certified"
+            if c and not c["failed"] and r.get("pool_failed"):
+                got += f" (its winner loses {_pool(r)} rigs of the adversary's pool)"
             parts.append(f"×{e['box_scale']:g} (k ±{pct(u['force_constant_rel'])}, rest gap "
                          f"±{pct(u['equilibrium_gap_rel'])}, magnet offset ±{pct(u.get('theta0_rel', 0.0))} of θ0): "
                          f"robust `{x}` {got}, the main job's nominal design "
