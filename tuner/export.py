@@ -420,6 +420,20 @@ def _finite_numbers(x, path, reasons):
         reasons.append(f"non-finite number at {path.lstrip('.')}")
 
 
+def _sample_count_reasons(content: dict) -> list[str]:
+    """The whole numbers of samples the law runs: the saturation trip's count and the computation delay."""
+    out = []
+    sf = content.get("safety")
+    n_sat = sf.get("trip_saturated_samples") if isinstance(sf, dict) else None
+    if n_sat is not None and (isinstance(n_sat, bool) or not isinstance(n_sat, int) or n_sat < 0):
+        out.append(f"safety.trip_saturated_samples is {n_sat!r}, expected a whole number of samples >= 0 or null")
+    sv = content.get("servo")
+    delay = sv.get("computation_delay_samples") if isinstance(sv, dict) else None
+    if isinstance(delay, bool) or delay not in (0, 1):
+        out.append(f"servo.computation_delay_samples is {delay!r}, expected 0 or 1 (the delays the law runs)")
+    return out
+
+
 def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     """Every reason to refuse the parsed file (empty: accept)."""
     reasons: list[str] = []
@@ -462,14 +476,7 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     if content.get("units") != (UNITS_PID if fv == 1.3 else UNITS):
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
-    sf = content.get("safety")
-    n_sat = sf.get("trip_saturated_samples") if isinstance(sf, dict) else None
-    if n_sat is not None and (isinstance(n_sat, bool) or not isinstance(n_sat, int) or n_sat < 0):
-        reasons.append(f"safety.trip_saturated_samples is {n_sat!r}, expected a whole number of samples >= 0 or null")
-    sv = content.get("servo")
-    delay = sv.get("computation_delay_samples") if isinstance(sv, dict) else None
-    if isinstance(delay, bool) or delay not in (0, 1):
-        reasons.append(f"servo.computation_delay_samples is {delay!r}, expected 0 or 1 (the delays the law runs)")
+    reasons += _sample_count_reasons(content)
     if reasons:
         return reasons
     ck = content.get("checksum") or {}
