@@ -362,7 +362,8 @@ def test_non_finite_trials_are_failures_in_validate(tmp_path):
 ], ids=["validate", "export-with-monte-carlo"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
-    """Ctrl-C and a kill (SIGTERM) stop as one: exit 130, one line, no half-written .NAME.tmp left behind."""
+    """Ctrl-C and a kill (SIGTERM) stop alike: exit 128 + the signal (130, 143), one line naming it, no half-written
+    .NAME.tmp left behind."""
     _paper(tmp_path)
     before = snapshot(tmp_path)
     proc = subprocess.Popen([sys.executable, "-m", "tuner", *args], cwd=tmp_path, stdout=subprocess.PIPE,
@@ -370,8 +371,9 @@ def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
     time.sleep(2.5)                                   # imports done, the simulation running
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
-    assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err, err
+    assert proc.returncode == 128 + sig, err
+    said = "Ctrl-C" if sig == signal.SIGINT else "SIGTERM"
+    assert err.count("\n") == 1 and f"interrupted ({said})" in err and "Traceback" not in err, err
     assert out == ""
     assert snapshot(tmp_path) == before
 
@@ -780,3 +782,30 @@ def test_ctrl_c_while_the_command_starts_is_one_line(tmp_path, delay):
     assert proc.returncode == 130, (proc.returncode, err)
     assert "Traceback" not in err and err.count("\n") == 1 and "interrupted" in err, err
     assert not (tmp_path / "out.png").exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupt_a_library_turns_into_its_own_error_is_still_an_interrupt(tmp_path, monkeypatch, capsys, sig):
+    """A C extension whose import sees a pending SIGINT raises ``ImportError: initialization failed`` (scipy or numba
+    imported inside a command); that is the user's interrupt, not a bug in tuner: one line, exit 128 + signal."""
+    from tuner import cli
+
+    def command(args, argv):
+        os.kill(os.getpid(), sig)     # the recording handler raises KeyboardInterrupt here ...
+        return 0
+
+    def swallowed(args, argv):
+        try:
+            command(args, argv)
+        except KeyboardInterrupt:      # ... which the library swallows, raising its own error instead
+            raise ImportError("initialization failed") from None
+
+    _paper(tmp_path)
+    monkeypatch.setitem(cli.COMMANDS, "verify", swallowed)
+    assert cli.main(["verify", str(tmp_path / "p.yaml")]) == 128 + sig
+    err = capsys.readouterr().err
+    said = "Ctrl-C" if sig == signal.SIGINT else "SIGTERM"
+    assert err == f"tuner: interrupted ({said}): nothing written\n"
+    monkeypatch.setitem(cli.COMMANDS, "verify", lambda a, v: 1 / 0)    # without an interrupt: still a bug
+    assert cli.main(["verify", str(tmp_path / "p.yaml")]) == 1
+    assert "internal error" in capsys.readouterr().err

@@ -273,11 +273,12 @@ def _study(args, argv) -> int:
     try:
         rep = study_report(args, progress=study_progress())
     except KeyboardInterrupt:
+        from . import interrupt
         if sys.stderr.isatty():
             print(file=sys.stderr)
         kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
-        print(f"tuner: interrupted (Ctrl-C){kept}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"tuner: interrupted ({interrupt.how()}){kept}", file=sys.stderr)
+        return interrupt.exit_status()
     _print(args, rep, text.print_study)
     return EXIT_OK
 
@@ -327,6 +328,14 @@ def _environment_error() -> str | None:
     return None
 
 
+def _interrupted() -> int:
+    from . import interrupt
+    if sys.stderr.isatty():
+        print(file=sys.stderr)          # end a progress line
+    print(f"tuner: interrupted ({interrupt.how()}): nothing written", file=sys.stderr)
+    return interrupt.exit_status()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # the CLI only writes files: the non-interactive backend, chosen without importing matplotlib
     # (importing tuner.report.plots leaves a notebook's backend alone)
@@ -356,10 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE
     except KeyboardInterrupt:
-        if sys.stderr.isatty():
-            print(file=sys.stderr)          # end a progress line
-        print("tuner: interrupted (Ctrl-C): nothing written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except TunerInputError as exc:
         print(f"tuner: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
@@ -371,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"tuner: error: {args.command}: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
     except Exception as exc:                # noqa: BLE001 - a bug: one line, exit 1, the traceback on request
+        if interrupt.requested():           # a library turned the interrupt into its own error (a C extension's
+            return _interrupted()           # import: "ImportError: initialization failed")
         if os.environ.get("TUNER_TRACEBACK"):
             raise
         said = " ".join(str(exc).split())[:300]
