@@ -70,9 +70,8 @@ OVER_THE_CEILING = {
     "tuner/tuning/backends/factor_backend.py::solve_factor": (20, 207),
     "tuner/tuning/problem.py::verify": (29, 54),
     "tuner/tuning/problem.py::_validate": (44, 61),
-    "tuner/tuning/robust.py::solve_robust": (33, 102),
     "tuner/tuning/solve.py::_tune": (28, 90),
-    "tuner/tuning/survive.py::solve_survive": (103, 272),
+    "tuner/tuning/survive.py::solve_survive": (101, 269),
 }
 
 

@@ -87,3 +87,49 @@ def test_validate_draws_from_the_scaled_box(capsys):
     assert rep["box_scale"] == 0.5
     for key, v in rig.uncertainty.__dict__.items():
         assert rep["uncertainty"][key] == pytest.approx(0.5 * v, rel=1e-12)
+
+
+def test_a_verified_winner_that_fails_a_pool_rig_sends_the_search_on(monkeypatch):
+    """The round's best design passes the pool, the verification picks another (at finer integration) that fails
+    a pool rig: that rig joins the training set and the search goes on from the winner, until the verified
+    winner passes the pool; the record says what each verification found. (The search, the adversary and the
+    certificate are stand-ins here: this is the loop's logic; `test_robust_results` runs the real thing.)"""
+    from tuner.model.plants import concat_sets
+    from tuner.tuning import survive
+    from tuner.tuning.problem import TuningResult, problem_from_rig
+
+    rig = load_rig(CALIBRATED)
+    problem = problem_from_rig(rig.with_uncertainty(theta0_rel=0.0), objective="survive", robust_rigs=4,
+                               time_limit_s=600)
+    good, bad = np.array([-2800.0, -30.0, 3500.0, 33.0]), np.array([-2900.0, -31.0, 3600.0, 34.0])
+    calls = {"search": [], "verify": []}
+
+    def fake_survive(p, *, plants, search_only=False, extra_starts=(), generations=None, spec_plants=None, **kw):
+        if search_only:
+            calls["search"].append((list(plants.labels), [s[2] for s in extra_starts]))
+            return [(1.0, good, 0.004, None)], {"generations": generations}
+        calls["verify"].append(list(plants.labels))
+        assert spec_plants.size == plants.size + pool_size      # the preference looks at the whole pool
+        winner = bad if len(calls["verify"]) == 1 else good
+        return TuningResult(status="optimal", problem=p, gains=Gains.from_vector(winner),
+                            metrics={"derivative_filter_s": 0.004}, certificate={})
+
+    def fake_judge(rig_, gains, tau, plants, phases=4, ki=None):
+        fails = np.allclose(gains.vector, bad)
+        return [{"plant": lab, "passed": not (fails and lab == odd), "failures": ["x"] if fails and
+                 lab == odd else [], "failed_runs": int(fails and lab == odd)} for lab in plants.labels]
+
+    pool = robust.pool_set(problem.rig, 4, problem.seed)
+    pool_size, odd = pool.size, pool.labels[3]
+    monkeypatch.setattr(survive, "solve_survive", fake_survive)
+    monkeypatch.setattr(robust, "judge", fake_judge)
+    monkeypatch.setattr(robust, "certify", lambda *a, **k: {"rigs": 3, "failed": 0, "first_failures": []})
+    monkeypatch.setattr(robust, "concat_sets", concat_sets)
+    res = robust.solve_robust(problem)
+    assert res.ok and np.allclose(res.gains.vector, good)
+    assert [len(t) for t, _ in calls["search"]] == [1, 2]           # nominal; then nominal + vertex 3
+    assert calls["search"][1][1][0] == "verified winner"            # the second round starts from the winner
+    assert calls["verify"] == [["nominal"], ["nominal", odd]]
+    rec = res.solver_stats["robust"]
+    assert [v["pool_failed"] for v in rec["verifications"]] == [1, 0]
+    assert rec["verifications"][0]["added"] == [odd] and rec["pool_failed"] == 0

@@ -31,13 +31,15 @@ shrink first, by calibration (``docs/calibration.md``).
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains
 from ..model.plants import PlantSet, box_vertices, concat_sets, plant_set, sample_uncertainty
+from .problem import TuningProblem
 
 __all__ = ["solve_robust", "pool_set", "judge", "certify", "unique_vertices", "export_record", "ROUND_GENERATIONS",
            "ADD_PER_ROUND", "POOL_SEED_OFFSET", "CERTIFICATE_SEED_OFFSET", "DEFAULT_GENERATIONS"]
@@ -117,25 +119,102 @@ def _startup_screen(rig, pool: PlantSet) -> list[int]:
     return [int(i) for i in np.flatnonzero(start_bound(rig, pool.sample).impossible)]
 
 
+@dataclass
+class _Search:
+    """The state of one robust search: the training set, the warm designs of the last round and the budget."""
+    problem: TuningProblem
+    pool: PlantSet
+    training: PlantSet
+    record: dict
+    total: int
+    run: dict                   # solve_survive's options: constraints, fixed_filter, popsize
+    nlp: Callable | None = None
+    progress: Callable[[int, int], None] | None = None
+    t0: float = field(default_factory=time.perf_counter)
+    used: int = 0
+    warm: list = field(default_factory=list)
+
+    def left_s(self) -> float:
+        return self.problem.time_limit_s - (time.perf_counter() - self.t0)
+
+    def can_search(self) -> bool:
+        return self.left_s() > 10 and self.total - self.used > 0
+
+    def worst_new(self, per: list[dict]) -> tuple[list[int], list[int]]:
+        """The pool plants the judged design fails, worst first, and those of them that may join the training set
+        (not in it yet, :data:`ADD_PER_ROUND` at most)."""
+        fails = sorted((i for i, q in enumerate(per) if not q["passed"]), key=lambda i: -per[i]["failed_runs"])
+        return fails, [i for i in fails if self.pool.labels[i] not in self.training.labels][:ADD_PER_ROUND]
+
+    def add(self, new: list[int]) -> None:
+        self.training = concat_sets(self.training, self.pool.take(new))
+
+
+def _rounds(sr: _Search) -> None:
+    """Search rounds until the adversary finds no pool failure of the round's best design, or none it can add, or
+    the budget is spent; ``sr.warm`` holds the last round's best designs."""
+    from .survive import solve_survive
+    rig = sr.problem.rig
+    while sr.can_search():
+        first = not sr.record["rounds"]
+        offset = sr.used
+
+        def round_progress(g, n, _o=offset):
+            if sr.progress is not None:
+                sr.progress(_o + g, sr.total)
+        p = replace(sr.problem, time_limit_s=sr.left_s())
+        cands, st = solve_survive(p, generations=min(ROUND_GENERATIONS, sr.total - sr.used), extra_starts=sr.warm,
+                                  start_taus_s=None if first else [], nlp=sr.nlp if first else None,
+                                  progress=round_progress, plants=sr.training, search_only=True, **sr.run)
+        sr.used += max(int(st.get("generations", 0)), 1)
+        if not cands:
+            return
+        value, K, tau, ki = cands[0]
+        per = judge(rig, Gains.from_vector(K), tau, sr.pool, ki=ki)
+        fails, new = sr.worst_new(per)
+        sr.record["rounds"].append({
+            "training": list(sr.training.labels), "generations": int(st.get("generations", 0)),
+            "search_value": float(value), "gains": K.tolist(), "derivative_filter_s": tau,
+            "integral_gains": None if ki is None else ki.tolist(), "pool_failed": len(fails),
+            "added": [sr.pool.labels[i] for i in new],
+            "worst": _plant_record(sr.pool, fails[0]) | {"failures": per[fails[0]]["failures"][:3]} if fails else None})
+        sr.warm = [(c[1], c[2], f"round {len(sr.record['rounds'])} design {q}", c[3]) for q, c in enumerate(cands[:3])]
+        if not fails or not new:
+            return
+        sr.add(new)
+
+
+def _verify(sr: _Search):
+    """The last round's best designs verified on the final training set (no search: 0 generations), preferring
+    those that pass the file's acceptance check on the whole pool; the result and the winner's judgement on the
+    pool (None when the verification found no design)."""
+    from .survive import solve_survive
+    p = replace(sr.problem, time_limit_s=max(sr.left_s(), 60.0))
+    res = solve_survive(p, generations=0, extra_starts=sr.warm, start_taus_s=[], nlp=None, plants=sr.training,
+                        spec_plants=concat_sets(sr.training, sr.pool), **sr.run)
+    if not res.ok:
+        return res, None, None
+    tau = res.metrics.get("derivative_filter_s") or sr.problem.rig.controller.derivative_filter_s
+    ki = res.metrics.get("integral_gains_rad_per_m_s")
+    return res, (tau, ki), judge(sr.problem.rig, res.gains, tau, sr.pool, ki=ki)
+
+
 def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progress=None, nlp=None,
                  generations: int | None = None, popsize: int | None = None):
     """The robust survive search (module docstring); a TuningResult whose ``solver_stats["robust"]`` holds the
     training set, the rounds and the worst pool plant, and ``certificate["held_out"]`` the certificate."""
     from ..sim.survival import require_sections
-    from .problem import TuningResult, best_point
-    from .survive import solve_survive
+    from .problem import TuningResult
 
-    t0 = time.perf_counter()
     rig = problem.rig
     require_sections(rig)
     if not rig.tuning.disturbances:
         raise TunerInputError(rig.source, "tuning.disturbances", "are required by the robust mode (tuning.robust_rigs:"
                               " the acceptance check the adversary and the certificate apply)", show_value=False)
-    seed = problem.seed
-    pool = pool_set(rig, problem.robust_rigs, seed)
+    pool = pool_set(rig, problem.robust_rigs, problem.seed)
     record: dict = {"pool": {"vertices": sum(lab.startswith("vertex") for lab in pool.labels),
-                             "draws": problem.robust_rigs, "seed": POOL_SEED_OFFSET + seed},
-                    "certificate_rigs": problem.certificate_rigs, "rounds": [], "phases": PHASES}
+                             "draws": problem.robust_rigs, "seed": POOL_SEED_OFFSET + problem.seed},
+                    "certificate_rigs": problem.certificate_rigs, "rounds": [], "verifications": [], "phases": PHASES}
     method = "survive, robust (training set grown by an adversary, NLP starts + CMA-ES)"
     lost = _startup_screen(rig, pool)
     if lost:
@@ -146,69 +225,59 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
                    "lifted from the setpoints by any controller (the start-up bound for the linearised lift law, "
                    f"tuner startup; first: {pool.labels[lost[0]]}), so no design holds the box: shrink it by "
                    "calibration (tuner calibrate, docs/calibration.md)")
-    total = DEFAULT_GENERATIONS if generations is None else generations
-    training = plant_set(rig)
-    warm: list = []
-    used = 0
-    cands: list = []
-    budget = {} if popsize is None else {"popsize": popsize}
+    sr = _Search(problem, pool, plant_set(rig), record, DEFAULT_GENERATIONS if generations is None else generations,
+                 {"constraints": constraints, "fixed_filter": fixed_filter, **({} if popsize is None
+                                                                               else {"popsize": popsize})},
+                 nlp=nlp, progress=progress)
     while True:
-        left = problem.time_limit_s - (time.perf_counter() - t0)
-        gens = min(ROUND_GENERATIONS, total - used)
-        if left <= 10 or gens <= 0:
+        _rounds(sr)
+        if not sr.warm:
+            return _no_round(sr, method)
+        res, design, per = _verify(sr)
+        if per is None:
+            return replace(res, method=method, solver_stats={**(res.solver_stats or {}), "robust": _close(sr)})
+        fails, new = sr.worst_new(per)
+        record["verifications"].append({"gains": res.gains.vector.tolist(), "pool_failed": len(fails),
+                                   "added": [pool.labels[i] for i in new] if sr.can_search() else []})
+        if not fails or not new or not sr.can_search():
             break
-        first = not record["rounds"]
-        offset = used
+        # the verified winner fails pool rigs the round's best passed: they join the training set, the search goes on
+        # from the winner and the last round's designs
+        sr.add(new)
+        winner = (res.gains.vector, design[0], "verified winner", None if design[1] is None else np.array(design[1]))
+        sr.warm = [winner, *sr.warm]
+    return _certified(sr, res, design, per, method)
 
-        def round_progress(g, n, _o=offset):
-            if progress is not None:
-                progress(_o + g, total)
-        p = replace(problem, time_limit_s=left)
-        cands, st = solve_survive(p, constraints=constraints, fixed_filter=fixed_filter, generations=gens,
-                                  extra_starts=warm, start_taus_s=None if first else [], nlp=nlp if first else None,
-                                  progress=round_progress, plants=training, search_only=True, **budget)
-        used += max(int(st.get("generations", 0)), 1)
-        if not cands:
-            break
-        value, K, tau, ki = cands[0]
-        per = judge(rig, Gains.from_vector(K), tau, pool, ki=ki)
-        fails = [i for i, q in enumerate(per) if not q["passed"]]
-        order = sorted(fails, key=lambda i: -per[i]["failed_runs"])
-        new = [i for i in order if pool.labels[i] not in training.labels][:ADD_PER_ROUND]
-        record["rounds"].append({"training": list(training.labels), "generations": int(st.get("generations", 0)),
-                                 "search_value": float(value), "gains": K.tolist(), "derivative_filter_s": tau,
-                                 "integral_gains": None if ki is None else ki.tolist(),
-                                 "pool_failed": len(fails), "added": [pool.labels[i] for i in new],
-                                 "worst": _plant_record(pool, order[0]) | {"failures": per[order[0]]["failures"][:3]}
-                                 if order else None})
-        warm = [(c[1], c[2], f"round {len(record['rounds'])} design {q}", c[3]) for q, c in enumerate(cands[:3])]
-        if not fails or not new:
-            break
-        training = concat_sets(training, pool.take(new))
-    record["training"] = [_plant_record(training, i) for i in range(training.size)]
-    record["generations"] = used
-    if not warm:
-        return TuningResult(status="time_limit" if problem.time_limit_s - (time.perf_counter() - t0) <= 10
-                            else "no_solution_found", problem=problem, method=method, solver_stats={"robust": record},
-                            reason="no solution found: the robust search found no design that levitates on the "
-                                   "training set" if record["rounds"] else "time limit: no round of the robust "
-                                   "search ran")
-    # the last round's best designs, verified on the final training set (no search: 0 generations)
-    p = replace(problem, time_limit_s=max(problem.time_limit_s - (time.perf_counter() - t0), 60.0))
-    res = solve_survive(p, constraints=constraints, fixed_filter=fixed_filter, generations=0, extra_starts=warm,
-                        start_taus_s=[], nlp=None, plants=training, **budget)
-    stats = {**(res.solver_stats or {}), "robust": record}
-    if not res.ok:
-        return replace(res, method=method, solver_stats=stats)
-    tau = res.metrics.get("derivative_filter_s") or rig.controller.derivative_filter_s
-    ki = res.metrics.get("integral_gains_rad_per_m_s")
-    cert = certify(rig, res.gains, tau, problem.certificate_rigs, seed, ki=ki)
-    per = judge(rig, res.gains, tau, pool, ki=ki)
+
+def _close(sr: _Search) -> dict:
+    sr.record["training"] = [_plant_record(sr.training, i) for i in range(sr.training.size)]
+    sr.record["generations"] = sr.used
+    return sr.record
+
+
+def _no_round(sr: _Search, method: str):
+    from .problem import TuningResult
+    record = _close(sr)
+    return TuningResult(status="time_limit" if sr.left_s() <= 10 else "no_solution_found", problem=sr.problem,
+                        method=method, solver_stats={"robust": record},
+                        reason="no solution found: the robust search found no design that levitates on the "
+                               "training set" if record["rounds"] else "time limit: no round of the robust "
+                               "search ran")
+
+
+def _certified(sr: _Search, res, design, per: list[dict], method: str):
+    """The verified winner's held-out certificate and its record; ``optimal`` only when every fresh rig passes."""
+    from .problem import best_point
+    rig, problem, pool = sr.problem.rig, sr.problem, sr.pool
+    tau, ki = design
+    stats = {**(res.solver_stats or {}), "robust": _close(sr)}
+    record = stats["robust"]
+    cert = certify(rig, res.gains, tau, problem.certificate_rigs, problem.seed, ki=ki)
     worst = max(range(len(per)), key=lambda i: per[i]["failed_runs"])
     record["pool_failed"] = sum(not q["passed"] for q in per)
     record["worst_pool_plant"] = _plant_record(pool, worst) | {"passed": per[worst]["passed"],
                                                                "failures": per[worst]["failures"][:3]}
-    record["wall_time_s"] = time.perf_counter() - t0
+    record["wall_time_s"] = time.perf_counter() - sr.t0
     certificate = {**res.certificate, "held_out": cert}
     if cert["failed"]:
         bp = best_point(replace(problem, rig=rig.with_integral_gains(ki)), [res.gains.vector])
@@ -219,7 +288,6 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
                        reason=f"no solution found: the robust winner fails {cert['failed']} of the "
                               f"{cert['rigs']} held-out rigs of the box (first: {cert['first_failures'][0]})")
     return replace(res, method=method, solver_stats=stats, certificate=certificate)
-
 
 
 def export_record(result) -> dict | None:

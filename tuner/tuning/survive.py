@@ -319,7 +319,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                   sigma0: float = 0.02,
                   tolerance: float = 0.02, variants=None, start_taus_s=None, extra_starts=(),
                   progress=None, seed: int | None = None, kinds=None, nlp=None, plants=None,
-                  search_only: bool = False):
+                  search_only: bool = False, spec_plants=None):
     """Maximise the worst survivable magnitude (module docstring); returns a verified TuningResult.
 
     ``nlp``: the NLP solver of the start designs (:func:`tuner.tuning.solve.optimise`); None: no NLP
@@ -327,6 +327,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     set (a :class:`~tuner.model.plants.PlantSet`; default the nominal rig): every score, constraint and
     verification is the worst over it (:mod:`.robust` grows it). ``search_only``: skip the verification and
     return ``(candidates, stats)``, the distinct feasible designs of the search as (value, gains, τ), best first.
+    ``spec_plants``: the plants of the file's acceptance check that the verification prefers its passers by
+    (default ``plants``; the robust mode's adversary's pool).
     """
     import cma
 
@@ -516,12 +518,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     passes = np.ones(len(Kc), bool)
     if constraints:
         passes, fails = survive_check(rig, Kc, Tc, constraints, plants=plants, ki=Ic)
-    spec_ok = np.ones(len(Kc), bool)
-    if rig.tuning.disturbances:         # the file's acceptance check (tune runs it again): prefer who passes it
-        from ..sim.survival import check_disturbance_spec
-        spec_ok = np.array([check_disturbance_spec(design_rig(rig, t, None if Ic is None else Ic[q]),
-                                                   Gains.from_vector(k), plants=plants)["passed"]
-                            for q, (k, t) in enumerate(zip(Kc, Tc))])
+    spec_ok = spec_passers(rig, Kc, Tc, Ic, spec_plants or plants)
     prefer = spec_ok | ~np.any(spec_ok)
 
     def ranked(v, q):
@@ -586,6 +583,16 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                    certificate={**r.certificate, "survival": {
                        "envelope_tolerance": tolerance, "duration_s": env.duration_s,
                        "constraints": [c.label() for c in constraints]}})
+
+
+def spec_passers(rig, K: np.ndarray, tau: np.ndarray, KI: np.ndarray | None, plants) -> np.ndarray:
+    """Which designs pass the file's acceptance check (``tuning.disturbances``, the check `tune` runs again) on
+    ``plants``: the verification prefers them. All, when the file states no disturbances."""
+    if not rig.tuning.disturbances:
+        return np.ones(len(K), bool)
+    from ..sim.survival import check_disturbance_spec
+    return np.array([check_disturbance_spec(design_rig(rig, t, None if KI is None else KI[q]), Gains.from_vector(k),
+                                            plants=plants)["passed"] for q, (k, t) in enumerate(zip(K, tau))])
 
 
 def below_spec(rig, entries) -> list[dict]:
