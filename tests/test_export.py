@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -330,10 +331,13 @@ TAMPER = [
     ("reference filter", _set("reference_filter", "time_constant_s", value=0.05), "reference_filter.time_constant_s"),
     ("servo kp3", _set("servo", "kp3_N_m_per_rad", scale=2), "servo.kp3_N_m_per_rad"),
     ("servo derivative", _set("servo", "derivative_on", value="measurement"), "servo.derivative_on"),
-    ("θ0 rad", _set("operating_point", "theta0_rad", scale=1.1), "operating_point.theta0_rad"),
-    ("θ0 deg", _set("operating_point", "theta0_deg", value=45.0), "operating_point.theta0_deg"),
-    ("setpoint moved", lambda d: d["balls"][0].__setitem__("setpoint_gap_m", 2.5e-3), "balls[0].setpoint_gap_m"),
-    ("equilibrium gaps", lambda d: d["operating_point"]["equilibrium_gaps_m"].__setitem__(1, 1e-3),
+    ("θ0", lambda d: d["operating_point"].update(theta0_rad=0.75, theta0_deg=math.degrees(0.75)),
+     "operating_point.theta0_rad"),
+    ("setpoint moved", lambda d: (d["balls"][0].__setitem__("setpoint_gap_m", 2.5e-3),
+                                  d["operating_point"]["equilibrium_gaps_m"].__setitem__(0, 2.5e-3)),
+     "balls[0].setpoint_gap_m"),
+    ("equilibrium gaps", lambda d: (d["operating_point"]["equilibrium_gaps_m"].__setitem__(1, 1e-3),
+                                    d["balls"][1].__setitem__("setpoint_gap_m", 1e-3)),
      "operating_point.equilibrium_gaps_m[1]"),
     ("ball order", lambda d: d["rig"]["ball_order"].reverse(), "rig.ball_order"),
     ("ball name", _rename, "balls[0].name"),
@@ -355,9 +359,38 @@ TAMPER = [
     ("validation model", _set("validation", "model", value="ideal"), "validation.model"),
     ("another rig", _set("rig", "name", value="sun2019"), "rig.name"),
     ("ball count", lambda d: (d["balls"].pop(), d["rig"]["ball_order"].pop(), _stable_p0_q_for(d),
+                              d["operating_point"]["equilibrium_gaps_m"].pop(),
                               d["stability_recheck"].__setitem__("Q", d["stability_recheck"]["Q"][:2])),
      "balls has 1 ball(s)"),
 ]
+
+
+# (what is forged, edit, fragment of the reason): the reader alone refuses each, checksum recomputed or not
+FORGED_BY_ITS_OWN_RULES = [
+    ("sample time a boolean", _set("sample_time_s", value=True), "sample_time_s is True, expected a number > 0"),
+    ("gain a boolean", lambda d: d["balls"][0].__setitem__("kp_rad_per_m", False), "balls[0].kp_rad_per_m is False"),
+    ("gain a text", lambda d: d["balls"][1].__setitem__("kd_rad_s_per_m", "35.6"), "balls[1].kd_rad_s_per_m is '35.6'"),
+    ("negative filter", _set("derivative_filter", "time_constant_s", value=-1e-3), "expected a number >= 0"),
+    ("angle range reversed", _set("safety", "angle_range_rad", value=[1.5, 0.0]), "low < high"),
+    ("rate limit a boolean", _set("safety", "max_rate_rad_s", value=True), "safety.max_rate_rad_s is True"),
+    ("Q holds a boolean", lambda d: d["stability_recheck"]["Q"][0].__setitem__(0, True), "a list of numbers"),
+    ("θ0 in degrees alone", _set("operating_point", "theta0_deg", value=45.0), "operating_point.theta0_deg is 45.0"),
+    ("a setpoint alone", lambda d: d["balls"][0].__setitem__("setpoint_gap_m", 2.5e-3), "equilibrium_gaps_m differ"),
+    ("trip rule", _set("safety", "trip_rule", value="never trips"), "safety.trip_rule is not what the exporter"),
+    ("filter's text", _set("derivative_filter", "discretisation", value="forward Euler"), "derivative_filter.disc"),
+    ("prefilter's text", _set("reference_filter", "discretisation", value="none"), "reference_filter.disc"),
+    ("setpoint's text", _set("operating_point", "setpoint", value="0"), "operating_point.setpoint"),
+    ("rig units' note", _set("rig_units", "note", value="volts = gap"), "rig_units.note"),
+]
+
+
+@pytest.mark.parametrize("name,edit,fragment", FORGED_BY_ITS_OWN_RULES, ids=[t[0] for t in FORGED_BY_ITS_OWN_RULES])
+def test_the_reader_alone_refuses_values_and_texts_outside_its_rules(exported, tmp_path, name, edit, fragment):
+    """A value the law runs that is no real number (a YAML boolean would run as 1), out of its range, a figure that
+    disagrees with the value it restates, or a text beside the numbers that is not the exporter's: refused by the
+    reader alone, although the checksum was recomputed."""
+    rep = verify_file(_forge(exported, tmp_path, edit))
+    assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
 
 
 @pytest.mark.parametrize("name,edit,fragment", TAMPER, ids=[t[0] for t in TAMPER])

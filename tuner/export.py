@@ -109,6 +109,23 @@ ANTI_WINDUP = ("conditional integration: a sample whose raw command theta0 + u[k
                "an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further that way")
 
 
+COMBINATION = "Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that combination of the ball errors is zero"
+SETPOINT = "the equilibrium gaps: z_j = setpoint_gap_m - measured gap"
+TRIP_RULE = ("trip (angle command 0 rad from that sample on, latched) when any measured gap leaves gap_window_m or "
+             "sensor_range_m, or when the raw angle command theta0 + u[k] lies at or beyond an end of angle_range_rad "
+             "for more than trip_saturated_samples consecutive samples")
+RIG_UNITS_NOTE = "command = angle_command_per_rad * theta; sensor volts = sensor_V_per_m * gap"
+#: the texts beside the numbers, as the exporter writes them (format 1.2 and 1.3): the law they describe is the one
+#: the reader runs, so another text is refused like an edited number (``stability_recheck.rule`` is checked
+#: against :func:`_recheck`'s)
+PROSE = {("derivative_filter", "discretisation"): DISCRETISATION,
+         ("reference_filter", "discretisation"): REFERENCE_DISCRETISATION,
+         ("operating_point", "setpoint"): SETPOINT, ("safety", "trip_rule"): TRIP_RULE,
+         ("rig_units", "note"): RIG_UNITS_NOTE, ("integral", "combination"): COMBINATION,
+         ("integral", "anti_windup"): ANTI_WINDUP, ("integral", "structure"): "pid",
+         ("integral", "initial_state"): 0.0}
+
+
 def difference_equations(version) -> tuple[str, ...]:
     """The law's text the exporter writes for ``version`` (1.3: the pid structure's)."""
     return DIFFERENCE_EQUATIONS_PID if version == 1.3 else DIFFERENCE_EQUATIONS
@@ -209,8 +226,7 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
     integral = None
     if ki is not None:
         balls = [{**b, "ki_rad_per_m_s": float(k)} for b, k in zip(balls, ki)]
-        integral = {"structure": "pid", "combination": "Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that "
-                    "combination of the ball errors is zero", "initial_state": 0.0, "anti_windup": ANTI_WINDUP}
+        integral = {"structure": "pid", "combination": COMBINATION, "initial_state": 0.0, "anti_windup": ANTI_WINDUP}
     return _clean({
         "rig": {"name": rig.name, "parameter_file_sha256": rig.sha256, "parameter_values_sha256": rig.values_sha256,
                 "ball_order": list(rig.ball_names)},
@@ -221,7 +237,7 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
         "reference_filter": {"time_constant_s": cfg.reference_filter_s, "discretisation": REFERENCE_DISCRETISATION},
         "operating_point": {"theta0_rad": cfg.theta0_rad, "theta0_deg": math.degrees(cfg.theta0_rad),
                             "equilibrium_gaps_m": list(cfg.setpoint_gaps_m),
-                            "setpoint": "the equilibrium gaps: z_j = setpoint_gap_m - measured gap"},
+                            "setpoint": SETPOINT},
         "servo": {"kp3_N_m_per_rad": sv.kp3_N_m_per_rad, "kd3_N_m_s_per_rad": sv.kd3_N_m_s_per_rad,
                   "derivative_on": sv.derivative_on, "computation_delay_samples": cfg.computation_delay_samples},
         "safety": {"angle_range_rad": list(cfg.angle_limits_rad),
@@ -229,10 +245,7 @@ def _determined(rig, gains, model: str = EXPORT_MODEL) -> dict:
                    "gap_window_m": [0.0, float(rig.sensor.range_m[1])],
                    "sensor_range_m": list(rig.sensor.range_m),
                    "trip_saturated_samples": cfg.trip_saturated_samples,
-                   "trip_rule": "trip (angle command 0 rad from that sample on, latched) when any measured gap leaves "
-                                "gap_window_m or sensor_range_m, or when the raw angle command theta0 + u[k] lies at "
-                                "or beyond an end of angle_range_rad for more than trip_saturated_samples "
-                                "consecutive samples"},
+                   "trip_rule": TRIP_RULE},
         "rig_units": _rig_units(rig, gains),
         "stability_recheck": _recheck(basis, model, ki is not None),
     })
@@ -389,7 +402,7 @@ def _rig_units(rig, gains) -> dict | None:
                        **({} if ki is None else {"ki": float(ki[j]) * per_rad / ru.sensor_V_per_m})}
                       for j, (n, p, d) in enumerate(zip(rig.ball_names, gains.kp, gains.kd))],
             "gain_units": {"kp": f"{unit}/V", "kd": f"{unit}*s/V", **({} if ki is None else {"ki": f"{unit}/(V*s)"})},
-            "note": "command = angle_command_per_rad * theta; sensor volts = sensor_V_per_m * gap"}
+            "note": RIG_UNITS_NOTE}
 
 
 def write_export(content: dict, path: str | Path, force: bool = False, inputs=(), option: str = "--out") -> Path:
@@ -431,6 +444,76 @@ def _sample_count_reasons(content: dict) -> list[str]:
     delay = sv.get("computation_delay_samples") if isinstance(sv, dict) else None
     if isinstance(delay, bool) or delay not in (0, 1):
         out.append(f"servo.computation_delay_samples is {delay!r}, expected 0 or 1 (the delays the law runs)")
+    return out
+
+
+def _real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+#: what each number the law runs must be (a YAML boolean is no number: ``true`` would run as 1)
+_RULES = {"number": lambda x: True, "number > 0": lambda x: x > 0, "number >= 0": lambda x: x >= 0}
+
+
+def _law_values(c: dict, fv):
+    """(path, value, rule) of every number the reader's law runs, and of the figures that restate them."""
+    def sec(k):
+        return c.get(k) if isinstance(c.get(k), dict) else {}
+    yield "sample_time_s", c.get("sample_time_s"), "number > 0"
+    balls = c.get("balls") if isinstance(c.get("balls"), list) else []
+    keys = (("kp_rad_per_m", "number"), ("kd_rad_s_per_m", "number"), ("setpoint_gap_m", "number > 0"))
+    for i, b in enumerate(balls):
+        for k, rule in keys + ((("ki_rad_per_m_s", "number"),) if fv == 1.3 else ()):
+            yield f"balls[{i}].{k}", b.get(k) if isinstance(b, dict) else None, rule
+    yield "derivative_filter.time_constant_s", sec("derivative_filter").get("time_constant_s"), "number >= 0"
+    if fv in (1.2, 1.3):
+        yield "reference_filter.time_constant_s", sec("reference_filter").get("time_constant_s"), "number >= 0"
+    for k in ("theta0_rad", "theta0_deg"):
+        yield f"operating_point.{k}", sec("operating_point").get(k), "number"
+    for k in ("kp3_N_m_per_rad", "kd3_N_m_s_per_rad"):
+        yield f"servo.{k}", sec("servo").get(k), "number"
+    yield "safety.max_rate_rad_s", sec("safety").get("max_rate_rad_s"), "number > 0"
+    for k in ("angle_range_rad", "gap_window_m", "sensor_range_m"):
+        pair = sec("safety").get(k)
+        yield f"safety.{k}", pair, "pair"
+    yield "operating_point.equilibrium_gaps_m", sec("operating_point").get("equilibrium_gaps_m"), "numbers"
+    for k in ("p0", "Q"):
+        yield f"stability_recheck.{k}", sec("stability_recheck").get(k), "numbers"
+
+
+def _value_reasons(content: dict, fv) -> list[str]:
+    """Every number the law runs is a real number within its rule (not a boolean, not a text), the figures that
+    restate one agree with it (θ0 in degrees, the equilibrium gaps), the sample counts are whole numbers and, in the
+    formats whose texts are fixed (1.2, 1.3), every text beside the numbers is the exporter's (:data:`PROSE`)."""
+    out = _sample_count_reasons(content)
+    for path, x, rule in _law_values(content, fv):
+        if rule == "pair":
+            ok = isinstance(x, list) and len(x) == 2 and all(map(_real, x)) and x[0] < x[1]
+            rule = "two numbers [low, high] with low < high"
+        elif rule == "numbers":
+            ok = _numbers(x)
+            rule = "a list of numbers"
+        else:
+            ok = _real(x) and _RULES[rule](x)
+            rule = "a " + rule
+        if not ok:
+            said = repr(_shown(x))
+            out.append(f"{path} is {said if len(said) <= 60 else said[:57] + '...'}, expected {rule}")
+    if out:
+        return out
+    op = content["operating_point"]
+    if not math.isclose(op["theta0_deg"], math.degrees(op["theta0_rad"]), rel_tol=1e-12, abs_tol=1e-12):
+        out.append(f"operating_point.theta0_deg is {op['theta0_deg']!r}, but theta0_rad {op['theta0_rad']!r} is "
+                   f"{math.degrees(op['theta0_rad'])!r} deg")
+    if op["equilibrium_gaps_m"] != [b["setpoint_gap_m"] for b in content["balls"]]:
+        out.append("operating_point.equilibrium_gaps_m differ from the balls' setpoint_gap_m (the exporter writes the "
+                   "same gaps)")
+    if fv in (1.2, 1.3):
+        for (section, key), text in PROSE.items():
+            if (section != "integral" or fv == 1.3) and isinstance(content.get(section), dict) \
+                    and content[section].get(key) != text:
+                out.append(f"{section}.{key} is not what the exporter writes (the reader runs the law that text "
+                           "states)")
     return out
 
 
@@ -476,7 +559,7 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     if content.get("units") != (UNITS_PID if fv == 1.3 else UNITS):
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
-    reasons += _sample_count_reasons(content)
+    reasons += _value_reasons(content, fv)
     if reasons:
         return reasons
     ck = content.get("checksum") or {}
