@@ -16,7 +16,7 @@ from tuner.export import (UNITS, ExportRefused, build_export, canonical_checksum
 from tuner.sim.simulate import Step, controller_config, simulate
 from tuner.model.closed_loop import Gains
 
-from conftest import PROBLEMS, PUBLISHED
+from conftest import PROBLEMS, PUBLISHED, ROOT
 
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "sun2018" / "controller.yaml"
@@ -132,10 +132,10 @@ def test_export_cli(tmp_path, capsys):
     assert main(["export", params, str(gains), "--out", str(out)]) == 2            # exists, no --force
     assert "already exists" in capsys.readouterr().err
     assert main(["verify", str(out), "--params", params, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"ok": True, "reasons": [], "file": str(out),
-                                                   "checked": "integrity and the parameter file",
-                                                   "validation_passed": True, "forced": False, "failed_checks": [],
-                                                   "notes": []}
+    rep = json.loads(capsys.readouterr().out)
+    assert rep == {"ok": True, "reasons": [], "file": str(out), "checked": "integrity and the parameter file",
+                   "validation_passed": True, "forced": False, "failed_checks": [],
+                   "notes": [], "rerun": {"simulation_passed": True}}
     bad = tmp_path / "bad.yaml"
     assert main(["export", params, "--gains", ",".join(map(str, PUBLISHED)), "--out", str(bad)]) == 3
     assert not bad.exists() and list(tmp_path.glob(".*.tmp")) == []
@@ -558,3 +558,46 @@ def test_a_format_1_0_file_still_reads(exported, tmp_path):
     old = _forge(exported, tmp_path, to_1_0)
     rep = verify_file(old)
     assert rep["ok"] is True, rep["reasons"]
+
+
+def _pass_the_monte_carlo(d):
+    """A forgery that keeps the file consistent with itself: the failed Monte Carlo becomes a pass, every verdict
+    with it (checksum recomputed by _forge)."""
+    v = d["validation"]
+    v["monte_carlo"].update(levitated_fraction=0.97, passed=True, failures={"lost": 6})
+    for c in v["checks"]:
+        if c["name"] == "monte_carlo":
+            c.update(value=0.97, passed=True)
+    v.update(passed=True, forced=False)
+
+
+def _fail_the_simulation(d):
+    v = d["validation"]
+    v["simulation"]["passed"] = False
+    for c in v["checks"]:
+        if c["name"] == "nonlinear_simulation":
+            c.update(passed=False, failures=["sensor +1e-05 m on left (phase 0/4): lost"])
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (_pass_the_monte_carlo, "validation.monte_carlo.levitated_fraction is 0.97; re-run from the parameter file"),
+    (_fail_the_simulation, "validation.simulation.passed is False; re-run from the parameter file: True"),
+], ids=["monte-carlo-passed", "simulation-failed"])
+def test_a_validation_forged_consistently_is_refused_by_its_rerun(tmp_path, shipped_rig, capsys, edit, fragment):
+    """The shipped file (its Monte Carlo fails: forced) with its validation rewritten consistently and the checksum
+    recomputed: integrity alone accepts it, and so does every comparison with the parameter file; re-running the
+    recorded validation (the simulation check, the Monte Carlo with the recorded trials and seed) refuses it."""
+    forged = _forge(ROOT / "results" / "sun2018" / "controller.yaml", tmp_path, edit)
+    assert verify_file(forged)["ok"] is True
+    assert verify_file(forged, rig=shipped_rig, rerun=False)["ok"] is True
+    rep = verify_file(forged, rig=shipped_rig)
+    assert rep["ok"] is False and any(r.startswith(fragment) for r in rep["reasons"]), rep["reasons"]
+    assert main(["verify", str(forged), "--params", str(PROBLEMS / "sun2018.yaml")]) == 3
+
+
+def test_the_shipped_file_survives_its_rerun(shipped_rig):
+    """The re-run of the shipped file's validation agrees with what it records (the Monte Carlo's fraction within
+    the stated tolerance, which a machine's rounding of a chaotic run stays inside)."""
+    rep = verify_file(ROOT / "results" / "sun2018" / "controller.yaml", rig=shipped_rig)
+    assert rep["ok"] is True and rep["rerun"]["simulation_passed"] is True
+    assert abs(rep["rerun"]["monte_carlo_levitated_fraction"] - 0.07) <= rep["rerun"]["monte_carlo_tolerance"]

@@ -956,16 +956,65 @@ def load_rig_controller(path: str | Path, trials: int = 1, params_sha256: str | 
     return RigController(read_controller(path, params_sha256, rig).config, trials=trials)
 
 
-def verify_file(path: str | Path, params_sha256: str | None = None, rig=None) -> dict:
+#: how far a re-run Monte Carlo's levitated fraction may lie from the recorded one (another machine's sine or
+#: compiler can flip a trial whose rig sits at the edge of the box that holds; a forged verdict moves it by far
+#: more): the larger of three trials' worth and three binomial standard deviations
+def _mc_tolerance(p: float, trials: int) -> float:
+    return max(3.0 / trials, 3.0 * math.sqrt(max(p * (1 - p), 0.0) / trials))
+
+
+def rerun_validation(content: dict, rig) -> tuple[list[str], dict]:
+    """Re-run the file's nonlinear validation from the parameter file (``tuner verify --params``): the simulation
+    check (the file's ``tuning.disturbances`` or the rest-and-step check) and, when the file records one, its Monte
+    Carlo with the recorded trials and seed. Returns the reasons the records disagree with the re-run (a verdict,
+    the disturbance spec, or a levitated fraction beyond :func:`_mc_tolerance`) and what the re-run found."""
+    from .model.closed_loop import Gains
+    from .sim.simulate import controller_config, monte_carlo
+    from .sim.validation import validate_design
+
+    rig = _with_file_filter(rig, content)
+    gains = Gains(kp=tuple(float(b["kp_rad_per_m"]) for b in content["balls"]),
+                  kd=tuple(float(b["kd_rad_s_per_m"]) for b in content["balls"]))
+    v = content["validation"]
+    rec = v.get("simulation") if isinstance(v.get("simulation"), dict) else {}
+    sim = validate_design(rig, gains)
+    out: list[str] = []
+    found: dict = {"simulation_passed": bool(sim["passed"])}
+    if rec.get("passed") is not bool(sim["passed"]):
+        first = (sim.get("failures") or ["none"])[0]
+        out.append(f"validation.simulation.passed is {rec.get('passed')!r}; re-run from the parameter file: "
+                   f"{bool(sim['passed'])} (first failure: {first})")
+    if "spec" in sim and (rec.get("spec") != _clean(sim["spec"]) or rec.get("test") != sim.get("test")):
+        out.append("validation.simulation's spec and test are not the parameter file's tuning.disturbances")
+    mc = v.get("monte_carlo") if isinstance(v.get("monte_carlo"), dict) else {}
+    if "trials" in mc:
+        trials, seed = int(mc["trials"]), int(mc["seed"])
+        got = monte_carlo(rig, controller_config(rig, gains), trials, seed)["levitated_fraction"]
+        tol = _mc_tolerance(got, trials)
+        found.update(monte_carlo_levitated_fraction=got, monte_carlo_tolerance=tol)
+        if abs(float(mc["levitated_fraction"]) - got) > tol:
+            out.append(f"validation.monte_carlo.levitated_fraction is {mc['levitated_fraction']!r}; re-run from the "
+                       f"parameter file ({trials} trials, seed {seed}): {got!r} (tolerance {tol:.3g})")
+        elif abs(got - float(mc["min_levitated_fraction"])) > tol and \
+                mc.get("passed") is not (got >= float(mc["min_levitated_fraction"])):
+            out.append(f"validation.monte_carlo.passed is {mc.get('passed')!r}; the re-run's fraction {got!r} "
+                       f"against its minimum {mc['min_levitated_fraction']!r} says otherwise")
+    return out, found
+
+
+def verify_file(path: str | Path, params_sha256: str | None = None, rig=None, rerun: bool = True) -> dict:
     """``{"ok", "reasons", "checked", "validation_passed", "forced", "failed_checks", "notes"}`` for ``tuner verify``.
 
     ``validation_passed``/``forced``/``failed_checks`` say what the file records of its own validation (an
     accepted file can be one written with ``--allow-failed-validation``); ``notes`` what was accepted and why
-    (a parameter file whose bytes differ from the exported one's but whose values all match).
+    (a parameter file whose bytes differ from the exported one's but whose values all match). With ``rig`` and
+    ``rerun`` the validation is re-run from the parameter file (:func:`rerun_validation`; ``rerun``: what it found,
+    else None), so a forged verdict with a recomputed checksum is refused too.
     """
     checked = "integrity only" if rig is None and params_sha256 is None else \
         "integrity and the parameter file's SHA-256" if rig is None else "integrity and the parameter file"
     notes: list[str] = []
+    found = None
     try:
         content = read_controller(path, params_sha256, rig).content
         ok, reasons = True, []
@@ -976,6 +1025,10 @@ def verify_file(path: str | Path, params_sha256: str | None = None, rig=None) ->
                                         "and every value the controller depends on matches; the file records no "
                                         "hash of the parameter values (written before it did), so the values it "
                                         "does not depend on (uncertainty box, tuning section) are not compared"))
+        if rig is not None and rerun:
+            reasons, found = rerun_validation(content, rig)
+            ok = not reasons
     except ControllerRefused as exc:
         ok, reasons, content = False, exc.reasons, exc.content
-    return {"ok": ok, "reasons": reasons, "checked": checked, **validation_summary(content), "notes": notes}
+    return {"ok": ok, "reasons": reasons, "checked": checked, **validation_summary(content), "notes": notes,
+            "rerun": found}
