@@ -190,11 +190,15 @@ def test_a_small_forged_figure_is_still_refused(tmp_path, shipped_rig, edit, fra
     assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
 
 
-def test_committed_controller_matches_the_json_schema():
+@pytest.mark.parametrize("path", sorted((ROOT / "results").rglob("*controller*.yaml")),
+                         ids=lambda p: p.relative_to(ROOT / "results").as_posix())
+def test_every_committed_controller_matches_the_json_schema_and_its_reader(path):
+    """Every controller file in results/ (pd 1.2 and pid 1.3): the schema and the reader both accept it."""
     import jsonschema
 
-    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "export-schema.json").read_text())
-    jsonschema.validate(yaml.safe_load(COMMITTED.read_text()), schema)
+    schema = json.loads((ROOT / "docs" / "export-schema.json").read_text())
+    jsonschema.validate(yaml.safe_load(path.read_text()), schema)
+    assert verify_file(path)["ok"] is True
 
 
 # ---------------------------------------------------------------- the shipped controller is the simulated one
@@ -601,3 +605,21 @@ def test_the_shipped_file_survives_its_rerun(shipped_rig):
     rep = verify_file(ROOT / "results" / "sun2018" / "controller.yaml", rig=shipped_rig)
     assert rep["ok"] is True and rep["rerun"]["simulation_passed"] is True
     assert abs(rep["rerun"]["monte_carlo_levitated_fraction"] - 0.07) <= rep["rerun"]["monte_carlo_tolerance"]
+
+
+@pytest.mark.parametrize("edit", [
+    lambda d: d["balls"][0].__setitem__("ki_rad_per_m_s", 1.0),
+    lambda d: d["safety"].__setitem__("max_rate_rad_s", True),
+    lambda d: d["servo"].__setitem__("kp3_N_m_per_rad", "47.56"),
+    lambda d: d["operating_point"].__setitem__("theta0_rad", False),
+    lambda d: d["safety"].__setitem__("gap_window_m", [0.0]),
+], ids=["ki-in-a-1.2-file", "rate-a-boolean", "servo-gain-a-text", "theta0-a-boolean", "window-one-number"])
+def test_the_schema_refuses_what_the_reader_refuses(exported, tmp_path, edit):
+    """docs/export-schema.json says what the reader enforces: ki only in a 1.3 file, every number a number."""
+    import jsonschema
+
+    forged = _forge(exported, tmp_path, edit)
+    assert verify_file(forged)["ok"] is False
+    schema = json.loads((ROOT / "docs" / "export-schema.json").read_text())
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(yaml.safe_load(forged.read_text()), schema)
