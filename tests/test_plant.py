@@ -141,3 +141,19 @@ def test_statespace_ideal_matches_paper_structure(paper_rig):
 def test_lift_law_is_vectorised():
     out = lift(np.array([1e-5, 2e-5]), 1e-3, math.radians(40), np.array([1e-3, 2e-3]))
     assert out.shape == (2,) and np.all(out > 0)
+
+
+@pytest.mark.parametrize("T", [5e-324, 1e-9, 9.99e-7])
+def test_a_sample_time_below_a_microsecond_is_one_line(tmp_path, T):
+    """A subnormal or sub-microsecond sample time made the sampled model's matrices singular (an internal error,
+    exit 1): the parameter file refuses it, naming the key, the rule and the value."""
+    import re
+    import subprocess
+    import sys
+
+    text = (PROBLEMS / "sun2018.yaml").read_text()
+    (tmp_path / "p.yaml").write_text(re.sub(r"sample_time_s: .*", f"sample_time_s: {T!r}", text, count=1))
+    p = subprocess.run([sys.executable, "-m", "tuner", "check", "p.yaml", "--gains=-3407,-32,4196,35"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert p.returncode == 2 and p.stdout == ""
+    assert p.stderr == f"tuner: error: p.yaml: controller.sample_time_s must be >= 1e-06; got {T!r}\n"

@@ -231,8 +231,8 @@ SENSOR = Section("sensor", "Displacement sensor measuring each ball's air gap.",
 
 CONTROLLER = Section("controller", "The digital controller Δθ = −Σ (kp_j z_j + kd_j ż_j) (− Q: the pid structure's "
                      "integrator).", (
-    N("sample_time_s", "s", "Sample time T (at most 0.1 s: a levitation loop samples in milliseconds).",
-      required=True, low=0, low_open=True, high=0.1),
+    N("sample_time_s", "s", "Sample time T (1 µs … 0.1 s: a levitation loop samples in milliseconds; below a "
+      "microsecond the sampled model's matrices are no longer computable).", required=True, low=1e-6, high=0.1),
     N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1).",
       required=True, low=0),
     Field("computation_delay_samples", "int", "samples", "Computation delay: 0 or 1 sample.", default=1,
