@@ -99,7 +99,7 @@ BAD_PARAMS = [
      "sensor.range_m must have low < high"),
     ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
      "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: -1e-4, derivative_filter_s: 0}\n",
-     "controller.sample_time_s must be > 0"),
+     "controller.sample_time_s must be >= 1e-06"),
     ("name: x\nballs:\n - {name: a, mass_kg: 0.06, force_constant_N_m2: 2.56e-5, gap_compensation_m: 2e-3}\n"
      "magnet: {theta0_deg: 40}\ncontroller: {sample_time_s: 1e-4, derivative_filter_s: 0, reference_filter_s: -0.02}\n",
      "controller.reference_filter_s must be >= 0"),
