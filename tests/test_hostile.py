@@ -809,3 +809,169 @@ def test_an_interrupt_a_library_turns_into_its_own_error_is_still_an_interrupt(t
     monkeypatch.setitem(cli.COMMANDS, "verify", lambda a, v: 1 / 0)    # without an interrupt: still a bug
     assert cli.main(["verify", str(tmp_path / "p.yaml")]) == 1
     assert "internal error" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- options that would be ignored, outputs nowhere to go
+SUN = str(PROBLEMS / "sun2018.yaml")
+LIFTOFF = str(PROBLEMS / "sun2018-liftoff.yaml")
+GAINS_OPT = f"--gains={DESIGN_S}"
+
+
+def tiny_study(d: Path, name: str = "tiny") -> Path:
+    """A study of two points (decay, ideal model, one start): about a second, serially."""
+    (d / "p.yaml").write_text((PROBLEMS / "sun2018.yaml").read_text())
+    p = d / "s.yaml"
+    p.write_text(f"name: {json.dumps(name)}\nbase: p.yaml\ncombine: one_at_a_time\nsweep:\n"
+                 "  - key: magnet.theta0_deg\n    values: [41]\n"
+                 "tuning: {objective: decay, model: ideal, starts: 1, simulate: false}\nmetrics: [decay]\n")
+    return p
+
+
+@pytest.mark.parametrize("argv, option, needs", [
+    (["survive", SUN, GAINS_OPT, "--seed", "5"], "--seed", "--rigs"),
+    (["survive", SUN, GAINS_OPT, "--rigs", "0", "--seed=5"], "--seed", "--rigs"),
+    (["survive", SUN, GAINS_OPT, "--seed", "0"], "--seed", "--rigs"),          # the default, given: still ignored
+    (["survive", SUN, GAINS_OPT, "--se", "5"], "--seed", "--rigs"),            # an abbreviation is the option
+    (["survive", SUN, GAINS_OPT, "--force"], "--force", "--plot"),
+    (["tune", SUN, "--objective", "survive", "--certificate-rigs", "50"], "--certificate-rigs", "--robust-rigs"),
+    (["tune", SUN, "--objective", "survive", "--robust-rigs", "0", "--certificate-rigs", "50"], "--certificate-rigs",
+     "--robust-rigs"),
+    (["tune", SUN, "--objective", "decay", "--force"], "--force", "--out or --export"),
+    (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--seed", "3"], "--seed", "--trials"),
+    (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--trials", "0", "--seed", "3"], "--seed", "--trials"),
+    (["validate", SUN, GAINS_OPT, "--trials", "2", "--phases", "3"], "--phases", "--spec"),
+    (["simulate", SUN, GAINS_OPT, "--force"], "--force", "--plot"),
+    (["region", SUN, "--force"], "--force", "--plot"),
+    (["study", "{d}/s.yaml", "--workers", "0", "--resume"], "--resume", "--out"),
+    (["study", "{d}/s.yaml", "--workers", "0", "--force"], "--force", "--out or --plot"),
+    (["study", "{d}/s.yaml", "--workers", "0", "--connect-timeout", "3"], "--connect-timeout", "--scheduler"),
+    (["startup", SUN, "--force"], "--force", "--markdown or --plot"),
+    (["calibrate", SUN, LIFTOFF, "--force"], "--force", "--out"),
+])
+def test_an_option_that_needs_another_is_refused_without_it(tmp_path, monkeypatch, capsys, argv, option, needs):
+    """An option that does nothing without another one (a seed without its draws, --force without an output, a
+    resume without the directory) is refused before any work: one line naming both, exit 2, nothing written."""
+    from tuner.cli import main
+    tiny_study(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    before = snapshot(tmp_path)
+    assert main([a.replace("{d}", str(tmp_path)) for a in argv]) == 2
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith(f"tuner: error: {option}: ") and f"goes with {needs}" in err, err
+    assert out == "" and snapshot(tmp_path) == before
+
+
+def test_certificate_rigs_with_the_files_robust_mode_is_not_refused(tmp_path):
+    """`tune --certificate-rigs N` sizes the certificate of the file's own robust mode (tuning.robust_rigs) too:
+    not refused without --robust-rigs then."""
+    from tuner.report.parsers import build_parser, refuse_ignored
+    text = (PROBLEMS / "sun2018.yaml").read_text()
+    assert "tuning:\n" in text
+    p = tmp_path / "robust.yaml"
+    p.write_text(text.replace("tuning:\n", "tuning:\n  robust_rigs: 5\n", 1))
+    args = build_parser().parse_args(["tune", str(p), "--objective", "survive", "--certificate-rigs", "50"])
+    refuse_ignored(args, {"certificate_rigs"})           # no refusal
+
+
+def test_every_output_option_is_in_the_table():
+    """Every option that names an output (--out, --plot, --export, --markdown, --c, --ros2-params) of every command
+    is in tuner.report.parsers.OUTPUTS, so that an empty or unwritable path is refused up front."""
+    import argparse
+
+    from tuner.report.parsers import OUTPUTS, build_parser
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        dests = {a.dest for a in parser._actions} & {"out", "plot", "export", "markdown", "c", "ros2_params"}
+        assert dests == {d for d, _ in OUTPUTS.get(name, ())}, name
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["calibrate", SUN, LIFTOFF, "--out", ""], "--out"),
+    (["startup", SUN, "--rigs", "10", "--speed-rigs", "0", "--markdown", ""], "--markdown"),
+    (["startup", SUN, "--rigs", "10", "--speed-rigs", "0", "--plot", ""], "--plot"),
+    (["study", "{d}/s.yaml", "--workers", "0", "--plot", ""], "--plot"),
+    (["study", "{d}/s.yaml", "--workers", "0", "--out", ""], "--out"),
+    (["region", SUN, "--samples", "100", "--resolution", "10", "--plot", ""], "--plot"),
+    (["simulate", SUN, GAINS_OPT, "--duration", "0.15", "--step-time", "0", "--plot", ""], "--plot"),
+    (["survive", SUN, GAINS_OPT, "--kinds", "sensor", "--plot", ""], "--plot"),
+    (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--ros2-params", ""], "--ros2-params"),
+    (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--c", ""], "--c"),
+    (["tune", SUN, "--objective", "decay", "--export", ""], "--export"),
+])
+def test_an_empty_output_path_is_refused(tmp_path, monkeypatch, capsys, argv, option):
+    """An empty output path is not "no output" and not the current directory: one line naming the option, exit 2,
+    nothing written (the report is not printed either)."""
+    from tuner.cli import main
+    tiny_study(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    before = snapshot(tmp_path)
+    assert main([a.replace("{d}", str(tmp_path)) for a in argv]) == 2
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith(f"tuner: error: {option}: ") and "not empty" in err, err
+    assert out == "" and snapshot(tmp_path) == before
+
+
+#: the computation of each command: replaced by a function that fails the test when it runs
+COMPUTATIONS = {"tune": "tuner.tuning.tune", "export": "tuner.report.commands.build_design_export",
+                "codegen": "tuner.export.read_controller", "study": "tuner.study.summary.run_study",
+                "calibrate": "tuner.report.calibrate._fit_files", "startup": "tuner.report.startup.startup_report",
+                "region": "tuner.report.region.linearise", "simulate": "tuner.sim.simulate.simulate",
+                "survive": "tuner.sim.survival.survival_envelope"}
+
+
+def _unwritable_outputs(where: str) -> list:
+    return [
+        ["tune", SUN, "--objective", "decay", "--out", f"{where}/g.yaml"],
+        ["tune", SUN, "--objective", "decay", "--export", f"{where}/c.yaml"],
+        ["export", SUN, GAINS_OPT, "--out", f"{where}/c.yaml"],
+        ["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--c", f"{where}/law"],
+        ["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--ros2-params", f"{where}/law.yaml"],
+        ["codegen", "{d}/c.yaml", "--out", where],
+        ["codegen", "{d}/c.yaml", "--out", f"{where}/law"],
+        ["study", "{d}/s.yaml", "--workers", "0", "--out", f"{where}/st"],
+        ["study", "{d}/s.yaml", "--workers", "0", "--plot", where],
+        ["calibrate", SUN, LIFTOFF, "--out", f"{where}/cal.yaml"],
+        ["startup", SUN, "--markdown", f"{where}/s.md"],
+        ["startup", SUN, "--plot", f"{where}/s.png"],
+        ["region", SUN, "--plot", f"{where}/r.png"],
+        ["simulate", SUN, GAINS_OPT, "--plot", f"{where}/s.png"],
+        ["survive", SUN, GAINS_OPT, "--plot", f"{where}/s.png"],
+    ]
+
+
+def _refused_before_the_computation(tmp_path, monkeypatch, capsys, argv) -> str:
+    from tuner.cli import main
+
+    def computed(*a, **k):
+        raise AssertionError("the computation ran before the output was checked")
+    tiny_study(tmp_path)
+    (tmp_path / "c.yaml").write_text(controller_text())
+    monkeypatch.setattr(COMPUTATIONS[argv[0]], computed)
+    before = snapshot(tmp_path)
+    code = main([a.replace("{d}", str(tmp_path)) for a in argv])
+    out, err = capsys.readouterr()
+    assert code == 2, (code, err)
+    assert err.count("\n") == 1 and "must be writable" in err and out == "", err
+    assert snapshot(tmp_path) == before
+    return err
+
+
+@pytest.mark.parametrize("argv", _unwritable_outputs("/proc"), ids=lambda a: " ".join(a[:1] + a[-2:-1]))
+def test_an_output_nowhere_writable_is_refused_before_the_computation(tmp_path, monkeypatch, capsys, argv):
+    """An output in a directory that takes no new file (/proc: even root cannot create a file there) is refused
+    before the work, not after minutes of it: one line naming the option, exit 2, nothing written."""
+    err = _refused_before_the_computation(tmp_path, monkeypatch, capsys, argv)
+    assert "/proc" in err and not Path("/proc/g.yaml").exists()
+
+
+@pytest.mark.skipif(IS_ROOT, reason="root writes into a directory without write permission")
+@pytest.mark.parametrize("argv", _unwritable_outputs("{d}/ro"), ids=lambda a: " ".join(a[:1] + a[-2:-1]))
+def test_an_output_in_a_read_only_directory_is_refused_before_the_computation(tmp_path, monkeypatch, capsys, argv):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        _refused_before_the_computation(tmp_path, monkeypatch, capsys, argv)
+    finally:
+        ro.chmod(0o755)
+

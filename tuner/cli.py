@@ -18,7 +18,7 @@ import numpy as np
 from .errors import TunerError, TunerInputError
 from .report import commands as reports
 from .report import text
-from .report.parsers import build_parser
+from .report.parsers import build_parser, check_options
 
 __all__ = ["main", "build_parser"]
 
@@ -360,6 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
     old_sigint = interrupt.install()
     try:
+        check_options(args, argv)           # an option ignored without another, an output nowhere to go
         return COMMANDS[args.command](args, argv)
     except BrokenPipeError:                 # the reader went away (e.g. `| head`): stop quietly, as a pipe does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -590,9 +590,6 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
     check_outputs(args, ("out",), inputs)
     plan = codegen_plan(c_dir=getattr(args, "c", None), c_option="--c", ros2_params=getattr(args, "ros2_params", None),
                         ros2_node=getattr(args, "ros2_node", None), force=args.force, inputs=inputs, others=(args.out,))
-    if args.min_levitated_fraction is not None and not args.trials:
-        raise TunerInputError("--min-levitated-fraction", "min_levitated_fraction", "is the criterion of the Monte "
-                              "Carlo of --trials N: give --trials or leave it out", args.min_levitated_fraction)
     if args.trials and rig.controller is not None:      # refuse an absurd Monte Carlo before the validation runs
         from ..sim.simulate import check_trials
         check_trials(args.trials, 1.0, rig.controller.sample_time_s)

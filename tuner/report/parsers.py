@@ -1,16 +1,31 @@
-"""The command line's parsers: every ``tuner`` subcommand, its options with their units and defaults, its help.
+"""The command line's parsers: every ``tuner`` subcommand, its options with their units and defaults, its help;
+and the checks across options, before any command runs (:func:`check_options`).
 
 :func:`build_parser` is what :mod:`tuner.cli` parses with; the commands whose report module owns its options
 (``startup``, ``calibrate``, ``calibrate-plan``) add their own parsers (``add_parser``).
+
+The checks, one table each:
+
+- :data:`DEPENDS`: an option that does nothing without another one (``survive --seed`` without ``--rigs``) is
+  refused, naming both, instead of being silently ignored;
+- :data:`OUTPUTS`: every option that names an output file or directory; an empty path is refused, and the
+  directory the output goes into must accept a new file, found before the computation (not after it).
+
+A refusal is a :class:`~tuner.errors.TunerInputError`: one line, exit 2, nothing written.
 """
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
+from ..errors import TunerInputError
 from ..limits import seed_arg
 from ..provenance import __version__
 
-__all__ = ["build_parser"]
+__all__ = ["build_parser", "check_options", "given_options", "DEPENDS", "OUTPUTS"]
 
 #: a usage error's exit status (tuner.cli.EXIT_INPUT)
 EXIT_INPUT = 2
@@ -375,3 +390,125 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate_cmd.add_parser(sub)
     calibrate_cmd.add_plan_parser(sub)
     return p
+
+
+# ---------------------------------------------------------------- checks across options
+#: per command: (option, the options it needs (any one, with a value), what it does), the options by their dest;
+#: the option counts as given when the command line names it, even with its default value
+#: (not here: ``--step-time`` without ``--step``: simulate checks it against ``--duration`` whether or not a step
+#: is given, so a run shorter than its default needs it)
+DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
+    "tune": (("force", ("out", "export"), "it lets an existing --out or --export file be replaced"),
+             ("certificate_rigs", ("robust_rigs",), "it sizes the certificate of the robust mode (--robust-rigs N > "
+                                                    "0, or the file's tuning.robust_rigs)")),
+    "simulate": (("force", ("plot",), "it lets an existing --plot file be replaced"),),
+    "validate": (("phases", ("spec",), "it sets the quantisation phases of --spec"),),
+    "survive": (("seed", ("rigs",), "it seeds the draws of --rigs N"),
+                ("force", ("plot",), "it lets an existing --plot file be replaced")),
+    "export": (("seed", ("trials",), "it seeds the Monte Carlo of --trials N"),
+               ("min_levitated_fraction", ("trials",), "it is the criterion of the Monte Carlo of --trials N")),
+    "region": (("force", ("plot",), "it lets an existing --plot file be replaced"),),
+    "study": (("resume", ("out",), "it keeps the points --out DIR already holds"),
+              ("force", ("out", "plot"), "it lets the results in --out or the plots in --plot be replaced"),
+              ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler")),
+    "startup": (("force", ("markdown", "plot"), "it lets an existing --markdown or --plot file be replaced"),),
+    "calibrate": (("force", ("out",), "it lets an existing --out file be replaced"),),
+}
+
+#: per command: every option naming an output, and whether it names a file or a directory
+OUTPUTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "tune": (("out", "file"), ("export", "file")),
+    "simulate": (("plot", "file"),),
+    "survive": (("plot", "file"),),
+    "region": (("plot", "file"),),
+    "export": (("out", "file"), ("c", "directory"), ("ros2_params", "file")),
+    "codegen": (("out", "directory"), ("ros2_params", "file")),
+    "study": (("out", "directory"), ("plot", "directory")),
+    "startup": (("markdown", "file"), ("plot", "file")),
+    "calibrate": (("out", "file"),),
+}
+
+
+def _option(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _file_robust_rigs(args) -> int:
+    """``tune``'s robust mode: ``--robust-rigs``, else the parameter file's ``tuning.robust_rigs``."""
+    if args.robust_rigs is not None:
+        return args.robust_rigs
+    from ..model.rig import load_rig
+    return load_rig(args.params).tuning.robust_rigs
+
+
+#: the value that decides whether a needed option is there, where it is not just the option's own value
+EFFECTIVE: dict[str, Callable] = {"robust_rigs": _file_robust_rigs}
+
+
+def _present(args, dest: str) -> bool:
+    value = EFFECTIVE[dest](args) if dest in EFFECTIVE else getattr(args, dest, None)
+    return value is not None and value is not False and value != 0 and value != []
+
+
+def _suppress_defaults(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _suppress_defaults(sub)
+        elif action.dest != "help":
+            action.default = argparse.SUPPRESS
+
+
+def given_options(argv: Sequence[str]) -> set[str]:
+    """The dests the command line ``argv`` gives (its defaults left out, abbreviations and ``--opt=value`` as
+    argparse reads them): the same parse with every default suppressed."""
+    parser = build_parser()
+    _suppress_defaults(parser)
+    return set(vars(parser.parse_known_args(list(argv))[0]))
+
+
+def refuse_ignored(args, given: set[str]) -> None:
+    """Refuse an option of :data:`DEPENDS` given without any option it needs."""
+    for dest, needs, what in DEPENDS.get(args.command, ()):
+        if dest in given and not any(_present(args, n) for n in needs):
+            value = getattr(args, dest)
+            wanted = " or ".join(_option(n) for n in needs)
+            raise TunerInputError(_option(dest), dest, f"goes with {wanted} ({what}) and does nothing without it: "
+                                  f"give {wanted} or leave {_option(dest)} out", value,
+                                  show_value=not isinstance(value, bool))
+
+
+def _probe(directory: Path, name: str) -> str | None:
+    """Why ``directory`` does not take a new file (None: it does): a temporary file is made there and removed,
+    named as :func:`tuner.fileio.atomic_write_bytes` names its own (a leftover is removed by the next write)."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.{os.getpid()}.", suffix=".tmp")
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    os.unlink(tmp)
+    return None
+
+
+def check_output_paths(args) -> None:
+    """Every output option of :data:`OUTPUTS`: not an empty path, and in a directory that takes a new file."""
+    outputs = [(dest, kind, getattr(args, dest)) for dest, kind in OUTPUTS.get(args.command, ())
+               if getattr(args, dest, None) is not None]
+    for dest, kind, value in outputs:
+        if not str(value):
+            raise TunerInputError(_option(dest), dest, f"must name a {kind} (not empty)", value)
+    for dest, kind, value in outputs:
+        path = Path(value)
+        where = path if kind == "directory" and path.is_dir() else path.parent
+        if where.is_dir():      # a missing directory is refused by the command's own check, in its words
+            why = _probe(where, path.name if kind == "file" else "tuner")
+            if why is not None:
+                raise TunerInputError(_option(dest), dest, f"must be writable: {where} takes no new file ({why})",
+                                      str(value))
+
+
+def check_options(args, argv: Sequence[str]) -> None:
+    """:func:`check_output_paths` and :func:`refuse_ignored`, before the command runs."""
+    check_output_paths(args)
+    if args.command in DEPENDS:
+        refuse_ignored(args, given_options(argv))
