@@ -624,10 +624,10 @@ def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, 
 
 
 @pytest.mark.parametrize("gains", ["1_000,-36,4125,40", "-3372,,4125,40", "-3372;-36;4125;40", "-٣٣٧٢,-36,4125,40",
-                                   "0x10,-36,4125,40"])
+                                   "0x10,-36,4125,40", "-3372,-36,4125,40,", "1,2,3,4, ", "1,2,3,4,,"])
 def test_gains_are_plain_comma_separated_numbers(capsys, gains):
-    """--gains takes plain comma-separated numbers: 1_000, Arabic digits, ';', empty fields and hex are refused in
-    one line, exit 2."""
+    """--gains takes plain comma-separated numbers: 1_000, Arabic digits, ';', empty fields (a trailing comma leaves
+    one) and hex are refused in one line, exit 2."""
     from tuner.cli import main
     assert main(["check", str(PROBLEMS / "sun2018.yaml"), f"--gains={gains}"]) == 2
     err = capsys.readouterr().err

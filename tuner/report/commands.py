@@ -90,9 +90,13 @@ def _cli_derivative_filter(tau, rig) -> float:
 def _design_from_gains_option(text: str, tau, rig):
     """The design of ``--gains`` (the parameter file's time constants, or ``--derivative-filter``'s τ) and
     where it came from."""
+    from ..errors import GainsError
     from ..model.closed_loop import parse_gains
     from ..model.design import Design
 
+    if str(text).rsplit(",", 1)[-1].strip() == "":     # "1,2,3,4," or "": no field may be empty
+        raise GainsError("--gains", "gains", "must not have an empty field (comma-separated numbers, no trailing "
+                         "comma)", text)
     gains = parse_gains(text, rig.n_balls)
     if tau is None:
         return Design(gains), "--gains"
