@@ -51,7 +51,7 @@ OVER_THE_CEILING = {
     "tuner/report/parsers.py::build_parser": (3, 201),
     "tuner/report/startup.py::startup_report": (23, 72),
     "tuner/report/text.py::print_tune": (57, 98),
-    "tuner/sim/batch.py::run_batch": (24, 66),
+    "tuner/sim/batch.py::_one_batch": (24, 58),
     "tuner/sim/simkernel.py::_advance": (41, 155),
     "tuner/sim/simkernel.py::run_compiled": (22, 98),
     "tuner/sim/simulate.py::simulate": (41, 227),

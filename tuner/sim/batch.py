@@ -32,6 +32,9 @@ __all__ = ["PlantSet", "BatchResult", "run_batch", "plant_set", "box_vertices", 
 REST_TRIALS = 8
 #: the rest band is this many times the design's own rest jitter (unless the file states a bound)
 REST_JITTER_FACTOR = 3.0
+#: trials of one vectorised simulation; a batch over more plants runs in chunks of plants (about 3 kB a trial
+#: with its step list: 50 000 trials stay near 150 MB, where 10 000 plants in one call took 1.3 GB)
+MAX_BATCH_TRIALS = 50_000
 
 
 @dataclass
@@ -73,7 +76,75 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     (None: ``config``'s own).
 
     ``design_plant`` (D,): instead, design d runs on the one plant ``design_plant[d]`` of the set (the plant axis
-    of the result then has length 1): a search that pairs each design with a plant (the envelope over plants)."""
+    of the result then has length 1): a search that pairs each design with a plant (the envelope over plants).
+
+    A batch of more than :data:`MAX_BATCH_TRIALS` trials runs in chunks of plants, merged into the same result
+    (trials are independent of the trials beside them, so the chunks give the one call's numbers bit for bit)."""
+    per_plant = (0 if jitter is not None else kp.shape[0] * (REST_TRIALS if rest_trials is None else rest_trials)) \
+        + len(runs) * phases
+    if design_plant is None and plants is not None and plants.size * per_plant > MAX_BATCH_TRIALS:
+        chunk = max(1, MAX_BATCH_TRIALS // max(per_plant, 1))
+        parts = [run_batch(rig, config, kp, kd, tau, runs, plants.take(np.arange(a, min(a + chunk, plants.size))),
+                           phases=phases, step_time_s=step_time_s, duration_s=duration_s, substeps=substeps,
+                           jitter=None if jitter is None else jitter[:, a:a + chunk], rest_trials=rest_trials, ki=ki)
+                 for a in range(0, plants.size, chunk)]
+        return _merge(parts, kp.shape[0], len(runs), phases)
+    return _one_batch(rig, config, kp, kd, tau, runs, plants, phases=phases, step_time_s=step_time_s,
+                      duration_s=duration_s, substeps=substeps, jitter=jitter, rest_trials=rest_trials,
+                      design_plant=design_plant, ki=ki)
+
+
+def _merge(parts: list[BatchResult], D: int, n_runs: int, phases: int) -> BatchResult:
+    """The batches of consecutive chunks of plants as the one batch over all of them: every array in the one call's
+    trial order (rest trials design by design, plant by plant; then run by run, plant by plant, phase by phase)."""
+    R = parts[0].rest_trials
+    sizes = [b.survived.shape[1] for b in parts]
+    P = sum(sizes)
+    first, take = _merged_order(parts, sizes, D, R, n_runs, phases)
+    res = _concat_results([b.result for b in parts], take)
+    trial = first + np.arange(n_runs * P * phases).reshape(n_runs, P, phases)
+    rest = None if parts[0].rest is None else [[x for b in parts for x in b.rest[d]] for d in range(D)]
+    rest_ok = None if parts[0].rest_ok is None else np.concatenate([b.rest_ok for b in parts], axis=1)
+    return BatchResult(survived=np.concatenate([b.survived for b in parts], axis=1), rest=rest, rest_ok=rest_ok,
+                       jitter=np.concatenate([b.jitter for b in parts], axis=1), trial=trial, result=res,
+                       trials=len(take), rest_trials=R)
+
+
+def _merged_order(parts, sizes, D: int, R: int, n_runs: int, phases: int) -> tuple[int, np.ndarray]:
+    """The rest trials' count and, for each trial of the merged order, its index in the parts' concatenation."""
+    rest_pos = [(k, (d * n + p) * R + r) for d in range(D) for k, n in enumerate(sizes) for p in range(n)
+                for r in range(R)]
+    run_pos = [(k, int(parts[k].trial[i, p, q])) for i in range(n_runs) for k, n in enumerate(sizes)
+               for p in range(n) for q in range(phases)]
+    offset = np.cumsum([0, *[b.trials for b in parts[:-1]]])
+    return len(rest_pos), np.array([offset[k] + t for k, t in rest_pos + run_pos], int)
+
+
+def _concat_results(results: list, take: np.ndarray) -> SimResult:
+    """The per-trial fields of ``results`` concatenated, then in the order ``take`` (indices into the concatenation)."""
+    from dataclasses import fields, replace
+
+    out = {}
+    for f in fields(SimResult):
+        vals = [getattr(r, f.name) for r in results]
+        if f.name == "failure":
+            flat = [x for v in vals for x in v]
+            out[f.name] = [flat[t] for t in take]
+        elif f.name == "extras":
+            out[f.name] = {k: (np.concatenate([v[k] for v in vals])[take] if isinstance(vals[0][k], np.ndarray)
+                               else vals[0][k]) for k in vals[0]}
+        elif isinstance(vals[0], np.ndarray) and f.name not in ("t", "z", "theta_ref", "theta"):
+            out[f.name] = np.concatenate(vals)[take]
+        else:
+            out[f.name] = vals[0]
+    return replace(results[0], **out)
+
+
+def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
+               plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
+               substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
+               design_plant: np.ndarray | None = None, ki: np.ndarray | None = None) -> BatchResult:
+    """:func:`run_batch` in one vectorised simulation."""
     from ..model.plants import nominal_sample
     from ..rigside.controller import RigController
     from .simulate import Step, simulate
