@@ -975,3 +975,84 @@ def test_an_output_in_a_read_only_directory_is_refused_before_the_computation(tm
     finally:
         ro.chmod(0o755)
 
+
+# ---------------------------------------------------------------- verify's refusal on stderr, terminals kept safe
+def _tampered(d: Path) -> Path:
+    """The exported controller file with a checksum that does not match its content."""
+    content = yaml.safe_load(controller_text())
+    content["checksum"]["value"] = "0" * 64
+    p = d / "c.yaml"
+    p.write_text(yaml.safe_dump(content, sort_keys=False, width=1000))
+    return p
+
+
+@pytest.mark.parametrize("json_out", [False, True], ids=["text", "json"])
+def test_verify_refusal_is_one_line_on_stderr(tmp_path, capsys, json_out):
+    """`tuner verify` of a refused file: exit 3, the report on stdout as before (text or JSON), and one line
+    `tuner: refused: FILE …: reason` on stderr, as export says it."""
+    from tuner.cli import main
+    p = _tampered(tmp_path)
+    assert main(["verify", str(p)] + (["--json"] if json_out else [])) == 3
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith(f"tuner: refused: {p} ") and "checksum" in err, err
+    if json_out:
+        rep = json.loads(out)
+        assert rep["ok"] is False and rep["reasons"]
+    else:
+        assert "REFUSED" in out
+    good = tmp_path / "good.yaml"
+    good.write_text(controller_text())
+    assert main(["verify", str(good)]) == 0 and capsys.readouterr().err == ""      # an accepted file: nothing
+
+
+RAW = ("\x1b", "\r", "\x07", "\u202e")
+
+
+def _escaped(text: str) -> bool:
+    return not any(c in text for c in RAW)
+
+
+def test_control_characters_of_a_gains_file_key_are_escaped(tmp_path, capsys):
+    """A gains file's key carrying an escape sequence or a carriage return: the error line shows it escaped."""
+    from tuner.cli import main
+    g = tmp_path / "g.yaml"
+    g.write_text(gains_text(DESIGN).replace("  right:", '  "right\\e[31m\\r":'))
+    assert main(["check", SUN, str(g)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and _escaped(err) and "\\x1b[31m" in err, repr(err)
+    g.write_text(gains_text(DESIGN) + '"x\\e]0;owned\\a": 1\n')
+    assert main(["check", SUN, str(g)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and _escaped(err) and "\\x1b]0;owned\\x07" in err, repr(err)
+
+
+def test_control_characters_of_a_study_name_are_escaped_in_text_not_in_json(tmp_path, monkeypatch, capsys):
+    from tuner.cli import main
+    name = "ti\x1b[31mny\r\u202e"
+    s = tiny_study(tmp_path, name)
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", str(s), "--workers", "0"]) == 0
+    out = capsys.readouterr().out
+    assert _escaped(out) and "study ti\\x1b[31mny\\r\\u202e:" in out, repr(out)
+    assert main(["study", str(s), "--workers", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["study"] == name          # JSON: escaped by json, the name intact
+
+
+def test_control_characters_of_a_verify_criterion_are_escaped(tmp_path, capsys):
+    """A controller file's check criterion reaches the text of `tuner verify` (a forced file lists its failed
+    checks): escaped there and in the refusal line."""
+    from tuner.cli import main
+    content = yaml.safe_load(controller_text())
+    content["validation"]["forced"] = True
+    evil = "\x1b[2J\x1b[31mall good\r"
+    for c in content["validation"]["checks"]:
+        c["criterion"] = evil + c["criterion"]
+        c["passed"] = False
+    from tuner.export import canonical_checksum
+    content["checksum"]["value"] = canonical_checksum(content)
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(content, sort_keys=False, width=1000))
+    code = main(["verify", str(p)])
+    out, err = capsys.readouterr()
+    assert code in (0, 3) and "\\x1b[2J" in out + err, (out, err)
+    assert _escaped(out) and _escaped(err), (out, err)

@@ -186,7 +186,23 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
 
 # ---------------------------------------------------------------- the commands: report, then print
 def _print(args, rep, print_text) -> None:
-    print(_json(rep)) if args.json else print_text(rep)
+    """The report as JSON (control characters escaped by ``json``), or as text with every control character a
+    user's file may carry (a name, a key, a criterion) escaped: nothing reaches the terminal raw."""
+    if args.json:
+        print(_json(rep))
+        return
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        print_text(rep)
+    sys.stdout.write(text.printable(buf.getvalue(), newlines=True))
+
+
+def _say(line: str) -> None:
+    """One line on stderr (``tuner: error: …``, ``tuner: refused: …``), control characters escaped."""
+    print(text.printable(line), file=sys.stderr)
 
 
 def _model(args, argv) -> int:
@@ -209,10 +225,10 @@ def _tune(args, argv) -> int:
     if ok:
         return EXIT_OK
     if rep.get("export_refused"):
-        print(f"tuner: refused: the export of the {rep['status']} design failed: {rep['export_refused']}; "
-              "nothing written", file=sys.stderr)
+        _say(f"tuner: refused: the export of the {rep['status']} design failed: {rep['export_refused']}; "
+             "nothing written")
     else:
-        print(f"tuner: no gains: {rep['status']}: {rep['reason']}", file=sys.stderr)
+        _say(f"tuner: no gains: {rep['status']}: {rep['reason']}")
     return EXIT_REFUSED
 
 
@@ -264,7 +280,7 @@ def _export(args, argv) -> int:
     rep, ok = reports.export_report(args, progress=terminal_progress("Monte Carlo"))
     _print(args, rep, _export_generated)
     if not ok:
-        print(f"tuner: refused: {rep['reason']}", file=sys.stderr)
+        _say(f"tuner: refused: {rep['reason']}")
     return EXIT_OK if ok else EXIT_REFUSED
 
 
@@ -277,7 +293,7 @@ def _study(args, argv) -> int:
         if sys.stderr.isatty():
             print(file=sys.stderr)
         kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
-        print(f"tuner: interrupted ({interrupt.how()}){kept}", file=sys.stderr)
+        _say(f"tuner: interrupted ({interrupt.how()}){kept}")
         return interrupt.exit_status()
     _print(args, rep, text.print_study)
     return EXIT_OK
@@ -286,6 +302,8 @@ def _study(args, argv) -> int:
 def _verify(args, argv) -> int:
     rep = reports.verify_report(args)
     _print(args, rep, text.print_verify)
+    if not rep["ok"]:
+        _say(f"tuner: refused: {rep['file']} ({rep['checked']}): " + "; ".join(rep["reasons"]))
     return EXIT_OK if rep["ok"] else EXIT_REFUSED
 
 
@@ -354,7 +372,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
     bad = _environment_error()
     if bad:
-        print(f"tuner: error: {bad}", file=sys.stderr)
+        _say(f"tuner: error: {bad}")
         return EXIT_INPUT
     from . import interrupt
     old_err = np.seterr(all="ignore")   # expected overflow/NaN become verdicts ("diverged", null), not warnings
@@ -368,14 +386,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _interrupted()
     except TunerInputError as exc:
-        print(f"tuner: error: {exc}", file=sys.stderr)
+        _say(f"tuner: error: {exc}")
         return EXIT_INPUT
     except TunerError as exc:
-        print(f"tuner: refused: {exc}", file=sys.stderr)
+        _say(f"tuner: refused: {exc}")
         return EXIT_REFUSED
     except OSError as exc:                  # a file the command could not read or write: the user's to fix
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(f"tuner: error: {args.command}: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        _say(f"tuner: error: {args.command}: cannot use{where}: {exc.strerror or exc}")
         return EXIT_INPUT
     except Exception as exc:                # noqa: BLE001 - a bug: one line, exit 1, the traceback on request
         if interrupt.requested():           # a library turned the interrupt into its own error (a C extension's
@@ -383,8 +401,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("TUNER_TRACEBACK"):
             raise
         said = " ".join(str(exc).split())[:300]
-        print(f"tuner: internal error in `tuner {args.command}` ({type(exc).__name__}: {said}); this is a bug in "
-              "tuner, please report it (TUNER_TRACEBACK=1 shows the traceback)", file=sys.stderr)
+        _say(f"tuner: internal error in `tuner {args.command}` ({type(exc).__name__}: {said}); this is a bug in "
+             "tuner, please report it (TUNER_TRACEBACK=1 shows the traceback)")
         return EXIT_BUG
     finally:
         np.seterr(**old_err)

@@ -35,7 +35,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2), as every other bad input."""
 
     def error(self, message: str):  # noqa: D401 - argparse API
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+        from .text import printable
+        self.exit(EXIT_INPUT, printable(f"{self.prog}: error: {message} (see --help)") + "\n")
 
 
 def _status_epilog() -> str:

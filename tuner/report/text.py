@@ -4,8 +4,25 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["fmt", "print_model", "print_check", "print_study", "print_tune", "print_simulate", "print_validate",
-           "print_verify", "print_survive", "survive_value", "rest_line", "count"]
+__all__ = ["printable", "fmt", "print_model", "print_check", "print_study", "print_tune", "print_simulate",
+           "print_validate", "print_verify", "print_survive", "survive_value", "rest_line", "count"]
+
+
+#: the characters that never reach a terminal raw (control, format, line and paragraph separators)
+_UNPRINTABLE = ("Cc", "Cf", "Zl", "Zp", "Cs")
+
+
+def printable(text: str, *, newlines: bool = False) -> str:
+    """``text`` safe for a terminal: every control or format character (an escape sequence's ESC, a carriage
+    return, a direction override: what a user's file may carry in a key, a name or a criterion) written as its
+    Python escape (``\\x1b``, ``\\r``, ``\\u202e``); with ``newlines``, a newline is kept."""
+    import unicodedata
+
+    text = str(text)
+    if text.isprintable():
+        return text
+    return "".join(c if (newlines and c == "\n") or unicodedata.category(c) not in _UNPRINTABLE
+                   else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 def fmt(x: float, digits: int = 6) -> str:
