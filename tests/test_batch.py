@@ -36,7 +36,7 @@ def test_a_batch_in_chunks_of_plants_is_the_one_call_bit_for_bit(monkeypatch, ji
     monkeypatch.setattr(batch, "MAX_BATCH_TRIALS", 2 * per_plant)
     calls = []
     real = batch._one_batch
-    monkeypatch.setattr(batch, "_one_batch", lambda *a, **k: calls.append(a[6].size) or real(*a, **k))
+    monkeypatch.setattr(batch, "_one_batch", lambda **k: calls.append(k["plants"].size) or real(**k))
     parts = _batch(rig, plants, **kw)
     assert calls == [2, 2, 2, 1]
     assert np.array_equal(parts.survived, one.survived) and np.array_equal(parts.trial, one.trial)
@@ -51,3 +51,39 @@ def test_a_batch_in_chunks_of_plants_is_the_one_call_bit_for_bit(monkeypatch, ji
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
     for k, v in b.extras.items():
         assert np.array_equal(a.extras[k], v, equal_nan=True) if isinstance(v, np.ndarray) else a.extras[k] == v
+
+
+def test_chunks_sent_elsewhere_come_back_as_the_one_call(monkeypatch):
+    """Inside chunks_run_by, a batch over 7 plants is cut into 3 chunks that the mapper runs (here: in reverse order,
+    as a cluster may finish them); the merged result is the one call's."""
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    plants = plant_set(rig, draws=6, seed=3)
+    one = _batch(rig, plants)
+    seen = []
+
+    def mapper(fn, jobs):
+        seen.append([j["plants"].size for j in jobs])
+        return [fn(**j) for j in jobs[::-1]][::-1]
+
+    with batch.chunks_run_by(mapper, 3):
+        sent = _batch(rig, plants)
+    assert seen == [[3, 3, 1]] and batch._RUNNER["map"] is None
+    assert np.array_equal(sent.survived, one.survived) and sent.rest == one.rest
+    assert sent.result.failure == one.result.failure
+    assert np.array_equal(sent.result.final_span_m, one.result.final_span_m, equal_nan=True)
+
+
+@pytest.mark.slow       # a 2-worker LocalCluster starts in ~5 s
+def test_the_acceptance_check_on_a_cluster_is_the_serial_one():
+    """check_disturbance_spec over 12 box rigs (rest and the file's 32 runs each, 4 phases) on a LocalCluster of 2
+    workers: the same verdicts, failures and rest figures as serially, bit for bit."""
+    from tuner.sim.survival import check_disturbance_spec
+    from tuner.study.batches import batches_on_cluster
+
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    g = tuner.Gains.from_vector(GAINS[0])
+    ps = plant_set(rig.with_uncertainty(force_constant_rel=0.002, gap_compensation_rel=0.002), draws=12, seed=5)
+    serial = check_disturbance_spec(rig, g, plants=ps)
+    with batches_on_cluster(None, 2, 30.0) as n:
+        on_cluster = check_disturbance_spec(rig, g, plants=ps)
+    assert n == 2 and on_cluster == serial

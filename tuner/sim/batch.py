@@ -16,7 +16,8 @@ rest ones ``[design, plant]``.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,19 +80,41 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     of the result then has length 1): a search that pairs each design with a plant (the envelope over plants).
 
     A batch of more than :data:`MAX_BATCH_TRIALS` trials runs in chunks of plants, merged into the same result
-    (trials are independent of the trials beside them, so the chunks give the one call's numbers bit for bit)."""
+    (trials are independent of the trials beside them, so the chunks give the one call's numbers bit for bit);
+    inside :func:`chunks_run_by` the chunks run where its mapper sends them (a Dask cluster)."""
+    P = 1 if plants is None else plants.size
     per_plant = (0 if jitter is not None else kp.shape[0] * (REST_TRIALS if rest_trials is None else rest_trials)) \
         + len(runs) * phases
-    if design_plant is None and plants is not None and plants.size * per_plant > MAX_BATCH_TRIALS:
-        chunk = max(1, MAX_BATCH_TRIALS // max(per_plant, 1))
-        parts = [run_batch(rig, config, kp, kd, tau, runs, plants.take(np.arange(a, min(a + chunk, plants.size))),
-                           phases=phases, step_time_s=step_time_s, duration_s=duration_s, substeps=substeps,
-                           jitter=None if jitter is None else jitter[:, a:a + chunk], rest_trials=rest_trials, ki=ki)
-                 for a in range(0, plants.size, chunk)]
-        return _merge(parts, kp.shape[0], len(runs), phases)
-    return _one_batch(rig, config, kp, kd, tau, runs, plants, phases=phases, step_time_s=step_time_s,
-                      duration_s=duration_s, substeps=substeps, jitter=jitter, rest_trials=rest_trials,
-                      design_plant=design_plant, ki=ki)
+    chunk = max(1, MAX_BATCH_TRIALS // max(per_plant, 1))
+    if _RUNNER["map"] is not None and design_plant is None:
+        chunk = min(chunk, -(-P // _RUNNER["tasks"]))
+    kw = dict(rig=rig, config=config, kp=kp, kd=kd, tau=tau, runs=runs, phases=phases, step_time_s=step_time_s,
+              duration_s=duration_s, substeps=substeps, rest_trials=rest_trials, ki=ki)
+    if design_plant is not None or P <= chunk:
+        return _one_batch(**kw, plants=plants, jitter=jitter, design_plant=design_plant)
+    assert plants is not None
+    jobs = [{**kw, "plants": plants.take(np.arange(a, min(a + chunk, P))),
+             "jitter": None if jitter is None else jitter[:, a:a + chunk]} for a in range(0, P, chunk)]
+    run = _RUNNER["map"] or (lambda fn, jobs: [fn(**j) for j in jobs])
+    return _merge(run(_one_batch, jobs), kp.shape[0], len(runs), phases)
+
+
+#: where the chunks of a batch run: ``map`` None, here one after another; else ``map(fn, jobs)`` runs ``fn(**job)``
+#: for every job (anywhere, in any order: a Dask cluster, :mod:`tuner.study.cluster`) and returns the results in the
+#: jobs' order; ``tasks``: the chunks a batch over many plants is cut into then
+_RUNNER: dict = {"map": None, "tasks": 1}
+
+
+@contextlib.contextmanager
+def chunks_run_by(mapper: Callable, tasks: int):
+    """Inside the block every batch over more than one plant is cut into about ``tasks`` chunks of plants that
+    ``mapper`` runs (see :data:`_RUNNER`); the merged result is the one call's, bit for bit."""
+    old = dict(_RUNNER)
+    _RUNNER.update(map=mapper, tasks=max(1, int(tasks)))
+    try:
+        yield
+    finally:
+        _RUNNER.update(old)
 
 
 def _merge(parts: list[BatchResult], D: int, n_runs: int, phases: int) -> BatchResult:
