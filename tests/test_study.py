@@ -517,3 +517,21 @@ def test_a_corrupt_manifest_is_named_as_such(tmp_path):
     (out / "study.json").write_text("{not json")
     rc, stdout, err = _cli("study", _tiny(tmp_path), "--workers", "0", "--out", out)
     assert rc == 2 and err.count("\n") == 1 and "cannot be read as a study's manifest" in err and "None" not in err
+
+
+@pytest.mark.slow       # four studies, each interrupted while its 2-worker LocalCluster starts or just after
+@pytest.mark.parametrize("delay", [1.0, 2.0, 3.0, 4.5])
+def test_ctrl_c_while_the_cluster_starts_is_one_line(tmp_path, delay):
+    """SIGINT while the LocalCluster's workers start (Dask's exit hook then met a half-started cluster and printed a
+    traceback after tuner's line): one line, exit 130, at any moment of the start."""
+    import signal
+
+    text = (ROOT / "results" / "studies" / "paper-rig" / "study.yaml").read_text()
+    (tmp_path / "s.yaml").write_text(text.replace("base: ../../../problems/", f"base: {ROOT / 'problems'}/"))
+    p = subprocess.Popen([sys.executable, "-m", "tuner", "study", "s.yaml", "--workers", "2", "--out", "o"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and err.count("\n") == 1 and "interrupted (Ctrl-C)" in err, err
+    assert "Traceback" not in err

@@ -24,6 +24,8 @@ import logging
 import math
 import os
 import re
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -271,8 +273,27 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
             raise StudyError("--scheduler", "scheduler", f"must be a reachable Dask scheduler (no connection "
                              f"within the {connect_timeout_s:g} s connect timeout: {exc.__class__.__name__})",
                              scheduler) from None
-    cluster = local_cluster(workers)
-    return Client(cluster), cluster
+    # a Ctrl-C while the cluster starts would leave a half-started one that Dask's exit hook fails to close (a
+    # traceback after tuner's own line): the signals wait until the cluster and its client exist, and are then
+    # taken as they came, the cluster closed first
+    held = {signal.SIGINT, signal.SIGTERM}
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, held) if threading.current_thread() is threading.main_thread() \
+        else None
+    try:
+        cluster = local_cluster(workers)
+        client = Client(cluster)
+    except BaseException:
+        if before is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        raise
+    try:
+        if before is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, before)      # a pending interrupt is raised here
+    except BaseException:
+        client.close()
+        cluster.close()
+        raise
+    return client, cluster
 
 
 def local_workers(asked: int | None, points: int) -> int:
