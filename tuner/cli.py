@@ -6,6 +6,7 @@ tuning status other than optimal), 130 interrupted (Ctrl-C: one line, nothing wr
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -216,9 +217,19 @@ def _check(args, argv) -> int:
     return EXIT_OK
 
 
+def _on_cluster(args):
+    """The command's simulation batches on the Dask cluster that --workers/--scheduler name (else here)."""
+    if getattr(args, "scheduler", None) is None and getattr(args, "workers", None) is None:
+        return contextlib.nullcontext()           # (no import of the study stage: it loads pandas)
+    from .study.batches import batches_on_cluster
+    return batches_on_cluster(getattr(args, "scheduler", None), getattr(args, "workers", None),
+                              getattr(args, "connect_timeout", 10.0))
+
+
 def _tune(args, argv) -> int:
-    rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),
-                                  survive_progress=terminal_progress("tuner: CMA-ES generation"))
+    with _on_cluster(args):
+        rep, ok = reports.tune_report(args, progress=terminal_progress("tuner: start"),
+                                      survive_progress=terminal_progress("tuner: CMA-ES generation"))
     if (rep.get("spec") or {}).get("objective") == "survive" and sys.stderr.isatty():
         print(file=sys.stderr)              # end the open-ended progress line
     _print(args, rep, text.print_tune)
@@ -238,13 +249,17 @@ def _simulate(args, argv) -> int:
 
 
 def _survive(args, argv) -> int:
-    _print(args, reports.survive_report(args), text.print_survive)
+    with _on_cluster(args):
+        rep = reports.survive_report(args)
+    _print(args, rep, text.print_survive)
     return EXIT_OK
 
 
 def _validate(args, argv) -> int:
     _validate_estimate(args)
-    _print(args, reports.validate_report(args, progress=terminal_progress("Monte Carlo")), text.print_validate)
+    with _on_cluster(args):
+        rep = reports.validate_report(args, progress=terminal_progress("Monte Carlo"))
+    _print(args, rep, text.print_validate)
     return EXIT_OK
 
 

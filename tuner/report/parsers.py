@@ -82,6 +82,17 @@ def _add_codegen_outputs(parser) -> None:
                              "/namespace/node or /** allowed)")
 
 
+def _add_cluster_options(parser, what: str) -> None:
+    """--workers / --scheduler / --connect-timeout of a command whose simulation batches can run on Dask."""
+    g = parser.add_argument_group("on a Dask cluster", f"{what} as chunks of rigs, each a Dask task on a worker (one "
+                                  "thread each); the same numbers as serially, bit for bit (default: serially here, "
+                                  "the simulation on every core)")
+    g.add_argument("--workers", type=int, metavar="N", help="worker processes of a new local cluster (0: serially)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:port)")
+    g.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for --scheduler before giving up (default 10; exit 2)")
+
+
 def _add_export_parser(sub) -> None:
     e = sub.add_parser("export", help="write the controller file the rig's real-time controller loads",
                        description="Validate the gains (stability of the sampled loop the rig runs, the nonlinear "
@@ -209,6 +220,7 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     sv.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cluster_options(sv, "With --rigs or --vertices, the rigs run")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -341,6 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the nonlinear-simulation check of the result (eigenvalue verification always runs)")
     t.add_argument("--timestamp", default="unspecified", help="provenance timestamp of --export")
     t.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cluster_options(t, "The robust mode's judgements over many rigs (the training set, the adversary's pool, "
+                            "the held-out certificate) run")
     for name, helptext in (("simulate", "nonlinear closed-loop simulation of one rig"),
                            ("validate", "Monte Carlo over the parameter file's uncertainty box")):
         sp_ = sub.add_parser(name, help=helptext, description=helptext + ". The PD law runs as the discrete "
@@ -372,6 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
                              help="quantisation phases of each disturbance with --spec (default 4)")
             sp_.add_argument("--box-scale", type=float, metavar="S",
                              help="draw from the file's uncertainty box scaled by S (default 1)")
+            _add_cluster_options(sp_, "With --spec, the drawn rigs run")
     _add_export_parser(sub)
     _add_codegen_parser(sub)
     _add_survive_parser(sub)
@@ -400,11 +415,20 @@ def build_parser() -> argparse.ArgumentParser:
 #: is given, so a run shorter than its default needs it)
 DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
     "tune": (("force", ("out", "export"), "it lets an existing --out or --export file be replaced"),
+             ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler"),
+             ("workers", ("robust_rigs",), "only the robust mode judges designs on many rigs"),
+             ("scheduler", ("robust_rigs",), "only the robust mode judges designs on many rigs"),
              ("certificate_rigs", ("robust_rigs",), "it sizes the certificate of the robust mode (--robust-rigs N > "
                                                     "0, or the file's tuning.robust_rigs)")),
     "simulate": (("force", ("plot",), "it lets an existing --plot file be replaced"),),
-    "validate": (("phases", ("spec",), "it sets the quantisation phases of --spec"),),
+    "validate": (("phases", ("spec",), "it sets the quantisation phases of --spec"),
+                 ("workers", ("spec",), "only --spec runs batches of rigs"),
+                 ("scheduler", ("spec",), "only --spec runs batches of rigs"),
+                 ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler")),
     "survive": (("seed", ("rigs",), "it seeds the draws of --rigs N"),
+                ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler"),
+                ("workers", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
+                ("scheduler", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
                 ("force", ("plot",), "it lets an existing --plot file be replaced")),
     "export": (("seed", ("trials",), "it seeds the Monte Carlo of --trials N"),
                ("min_levitated_fraction", ("trials",), "it is the criterion of the Monte Carlo of --trials N")),

@@ -83,20 +83,47 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     (trials are independent of the trials beside them, so the chunks give the one call's numbers bit for bit);
     inside :func:`chunks_run_by` the chunks run where its mapper sends them (a Dask cluster)."""
     P = 1 if plants is None else plants.size
-    per_plant = (0 if jitter is not None else kp.shape[0] * (REST_TRIALS if rest_trials is None else rest_trials)) \
-        + len(runs) * phases
-    chunk = max(1, MAX_BATCH_TRIALS // max(per_plant, 1))
-    if _RUNNER["map"] is not None and design_plant is None:
-        chunk = min(chunk, -(-P // _RUNNER["tasks"]))
-    kw = dict(rig=rig, config=config, kp=kp, kd=kd, tau=tau, runs=runs, phases=phases, step_time_s=step_time_s,
-              duration_s=duration_s, substeps=substeps, rest_trials=rest_trials, ki=ki)
-    if design_plant is not None or P <= chunk:
-        return _one_batch(**kw, plants=plants, jitter=jitter, design_plant=design_plant)
-    assert plants is not None
-    jobs = [{**kw, "plants": plants.take(np.arange(a, min(a + chunk, P))),
-             "jitter": None if jitter is None else jitter[:, a:a + chunk]} for a in range(0, P, chunk)]
+    D = kp.shape[0]
+    R = REST_TRIALS if rest_trials is None else rest_trials
+    kw = dict(rig=rig, config=config, phases=phases, step_time_s=step_time_s, duration_s=duration_s,
+              substeps=substeps, rest_trials=rest_trials)
+    parts = _chunks(D, P, R, runs, phases, jitter is not None, design_plant is not None)
+    if len(parts) == 1:
+        return _one_batch(kp=kp, kd=kd, tau=tau, runs=runs, plants=plants, jitter=jitter, design_plant=design_plant,
+                          ki=ki, **kw)
+    jobs = []
+    for (d0, d1), (p0, p1), ids in parts:
+        jobs.append({**kw, "kp": kp[d0:d1], "kd": kd[d0:d1], "tau": tau[d0:d1], "ki": None if ki is None else
+                     np.asarray(ki)[d0:d1], "runs": [(runs[i][0] - d0, *runs[i][1:]) for i in ids],
+                     "plants": plants if design_plant is not None or plants is None else
+                     plants.take(np.arange(p0, p1)),
+                     "jitter": None if jitter is None else jitter[d0:d1, p0:p1],
+                     "design_plant": None if design_plant is None else np.asarray(design_plant)[d0:d1]})
     run = _RUNNER["map"] or (lambda fn, jobs: [fn(**j) for j in jobs])
-    return _merge(run(_one_batch, jobs), kp.shape[0], len(runs), phases)
+    return _merge(run(_one_batch, jobs), parts, D, 1 if design_plant is not None else P, runs, phases)
+
+
+def _chunks(D: int, P: int, R: int, runs: Sequence[tuple], phases: int, jitter_given: bool, paired: bool) -> list:
+    """The chunks of a batch, ``((d0, d1), (p0, p1), run indices)`` each: whole when it fits
+    :data:`MAX_BATCH_TRIALS` and no mapper is set, else consecutive plants (or, when each design runs on its own
+    plant, ``paired``, consecutive designs with their runs), about ``_RUNNER["tasks"]`` chunks with a mapper."""
+    everything = [((0, D), (0, P), list(range(len(runs))))]
+    if paired:                              # per design: its rest trials and its runs, one plant each
+        per = np.bincount([r[0] for r in runs], minlength=D) * phases + (0 if jitter_given else R)
+        total, n = int(per.sum()), D
+    else:
+        total, n = P * ((0 if jitter_given else D * R) + len(runs) * phases), P
+    want = -(-total // MAX_BATCH_TRIALS)
+    if _RUNNER["map"] is not None:
+        want = max(want, _RUNNER["tasks"])
+    want = min(want, n)
+    if want <= 1:
+        return everything
+    edges = np.linspace(0, n, want + 1).round().astype(int)
+    if not paired:
+        return [((0, D), (int(a), int(b)), list(range(len(runs)))) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    return [((int(a), int(b)), (0, 1), [i for i, r in enumerate(runs) if a <= r[0] < b])
+            for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
 #: where the chunks of a batch run: ``map`` None, here one after another; else ``map(fn, jobs)`` runs ``fn(**job)``
@@ -117,30 +144,44 @@ def chunks_run_by(mapper: Callable, tasks: int):
         _RUNNER.update(old)
 
 
-def _merge(parts: list[BatchResult], D: int, n_runs: int, phases: int) -> BatchResult:
-    """The batches of consecutive chunks of plants as the one batch over all of them: every array in the one call's
-    trial order (rest trials design by design, plant by plant; then run by run, plant by plant, phase by phase)."""
-    R = parts[0].rest_trials
-    sizes = [b.survived.shape[1] for b in parts]
-    P = sum(sizes)
-    first, take = _merged_order(parts, sizes, D, R, n_runs, phases)
-    res = _concat_results([b.result for b in parts], take)
-    trial = first + np.arange(n_runs * P * phases).reshape(n_runs, P, phases)
-    rest = None if parts[0].rest is None else [[x for b in parts for x in b.rest[d]] for d in range(D)]
-    rest_ok = None if parts[0].rest_ok is None else np.concatenate([b.rest_ok for b in parts], axis=1)
-    return BatchResult(survived=np.concatenate([b.survived for b in parts], axis=1), rest=rest, rest_ok=rest_ok,
-                       jitter=np.concatenate([b.jitter for b in parts], axis=1), trial=trial, result=res,
-                       trials=len(take), rest_trials=R)
+def _merge(results: list[BatchResult], parts: list, D: int, P: int, runs: Sequence[tuple],
+           phases: int) -> BatchResult:
+    """The batches of the chunks ``parts`` (:func:`_chunks`) as the one batch over ``D`` designs and ``P`` plants
+    (the result's plant axis): every array in the one call's trial order (rest trials design by design, plant by
+    plant; then run by run, plant by plant, phase by phase)."""
+    R = results[0].rest_trials
 
+    def part(d: int, p: int) -> int:
+        return next(k for k, ((d0, d1), (p0, p1), _) in enumerate(parts) if d0 <= d < d1 and p0 <= p < p1)
 
-def _merged_order(parts, sizes, D: int, R: int, n_runs: int, phases: int) -> tuple[int, np.ndarray]:
-    """The rest trials' count and, for each trial of the merged order, its index in the parts' concatenation."""
-    rest_pos = [(k, (d * n + p) * R + r) for d in range(D) for k, n in enumerate(sizes) for p in range(n)
-                for r in range(R)]
-    run_pos = [(k, int(parts[k].trial[i, p, q])) for i in range(n_runs) for k, n in enumerate(sizes)
-               for p in range(n) for q in range(phases)]
-    offset = np.cumsum([0, *[b.trials for b in parts[:-1]]])
-    return len(rest_pos), np.array([offset[k] + t for k, t in rest_pos + run_pos], int)
+    local = {(k, i): n for k, (_, _, ids) in enumerate(parts) for n, i in enumerate(ids)}
+    offset = np.cumsum([0, *[b.trials for b in results[:-1]]])
+    take: list[int] = []
+    jitter = np.zeros((D, P) + results[0].jitter.shape[2:])
+    rest = None if results[0].rest is None else [[None] * P for _ in range(D)]
+    rest_ok = None if results[0].rest_ok is None else np.zeros((D, P), bool)
+    for d in range(D):
+        for p in range(P):
+            k = part(d, p)
+            (d0, _), (p0, p1), _ = parts[k]
+            take += [int(offset[k]) + ((d - d0) * (p1 - p0) + (p - p0)) * R + r for r in range(R)]
+            jitter[d, p] = results[k].jitter[d - d0, p - p0]
+            if rest is not None:
+                rest[d][p] = results[k].rest[d - d0][p - p0]
+            if rest_ok is not None:
+                rest_ok[d, p] = results[k].rest_ok[d - d0, p - p0]
+    first = len(take)
+    survived = np.zeros((len(runs), P, phases), bool)
+    for i, run in enumerate(runs):
+        for p in range(P):
+            k = part(run[0], p)
+            p0, n = parts[k][1][0], local[(k, i)]
+            take += [int(offset[k]) + int(results[k].trial[n, p - p0, q]) for q in range(phases)]
+            survived[i, p] = results[k].survived[n, p - p0]
+    take_a = np.asarray(take, int)
+    return BatchResult(survived=survived, rest=rest, rest_ok=rest_ok, jitter=jitter,
+                       trial=first + np.arange(len(runs) * P * phases).reshape(len(runs), P, phases),
+                       result=_concat_results([b.result for b in results], take_a), trials=len(take_a), rest_trials=R)
 
 
 def _concat_results(results: list, take: np.ndarray) -> SimResult:

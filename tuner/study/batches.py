@@ -29,12 +29,13 @@ def _in_one_thread(fn: Callable, job: dict):
 @contextlib.contextmanager
 def batches_on_cluster(scheduler: str | None, workers: int | None, connect_timeout_s: float) -> Iterator[int]:
     """Run the batches of the block on the Dask scheduler at ``scheduler``, else on a new LocalCluster of ``workers``
-    processes (default: the CPUs); yields the number of workers. ``workers == 0`` (and no scheduler): here, serially,
-    as without this block."""
+    processes; yields the number of workers. ``workers`` 0 or None and no scheduler: here, serially, as without this
+    block (yields 0)."""
     from ..sim.batch import chunks_run_by
-    from .run import _client, local_workers
+    from .run import _client, check_cluster_options, local_workers
 
-    if scheduler is None and workers == 0:
+    check_cluster_options(scheduler, workers, connect_timeout_s)
+    if scheduler is None and not workers:
         yield 0
         return
     client, cluster = _client(scheduler, local_workers(workers, 1 << 30), connect_timeout_s)

@@ -296,6 +296,19 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
     return client, cluster
 
 
+def check_cluster_options(scheduler: str | None, workers: int | None, connect_timeout_s: float) -> None:
+    """The rules of --scheduler, --workers and --connect-timeout (``tuner study`` and the batches of ``tune``,
+    ``survive`` and ``validate``): one :class:`StudyError` naming the option."""
+    if scheduler is not None and workers is not None:
+        raise StudyError("--workers", "workers", "goes with the local cluster only (the scheduler has its own "
+                         "workers)", workers)
+    if workers is not None and not (isinstance(workers, int) and 0 <= workers <= 1024):
+        raise StudyError("--workers", "workers", "must be an integer from 0 (serial) to 1024", workers)
+    if not (math.isfinite(connect_timeout_s) and 0 < connect_timeout_s <= MAX_CONNECT_TIMEOUT_S):
+        raise StudyError("--connect-timeout", "connect_timeout", f"must be in (0, {MAX_CONNECT_TIMEOUT_S:g}] s",
+                         connect_timeout_s)
+
+
 def local_workers(asked: int | None, points: int) -> int:
     """The local cluster's size: what was asked (default: the CPUs), at most the points to compute and the CPUs
     (more processes than cores only time-share them, and each worker costs a process and its semaphores)."""
@@ -352,14 +365,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
     """
     if not isinstance(study, Study):
         study = load_study(study)
-    if scheduler is not None and workers is not None:
-        raise StudyError("--workers", "workers", "goes with the local cluster only (the scheduler has its own "
-                         "workers)", workers)
-    if workers is not None and not (isinstance(workers, int) and 0 <= workers <= 1024):
-        raise StudyError("--workers", "workers", "must be an integer from 0 (serial) to 1024", workers)
-    if not (math.isfinite(connect_timeout_s) and 0 < connect_timeout_s <= MAX_CONNECT_TIMEOUT_S):
-        raise StudyError("--connect-timeout", "connect_timeout", f"must be in (0, {MAX_CONNECT_TIMEOUT_S:g}] s",
-                         connect_timeout_s)
+    check_cluster_options(scheduler, workers, connect_timeout_s)
     # a scheduler is reached first: one that is not there is refused before the output directory is touched
     pre = _client(scheduler, 0, connect_timeout_s) if scheduler is not None else None
     try:
