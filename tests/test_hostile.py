@@ -715,13 +715,15 @@ def test_survive_duration_is_bounded(capsys):
     assert err.count("\n") == 1 and "--duration" in err and "at most 20 s" in err
 
 
-@pytest.mark.parametrize("value", ["0", "-1", "two"])
+@pytest.mark.parametrize("value", ["0", "-1", "two", "99999"])
 def test_a_bad_numba_thread_count_is_one_line(tmp_path, value):
-    """NUMBA_NUM_THREADS=0, -1 or a word: one line naming the variable, exit 2, no traceback."""
+    """NUMBA_NUM_THREADS=0, -1, a word or 99999 (numba's thread pool then crashed the process: a segmentation
+    fault): one line naming the variable and its range, exit 2, no traceback."""
     env = {**os.environ, "NUMBA_NUM_THREADS": value}
     proc = subprocess.run([sys.executable, "-m", "tuner", "model", str(PROBLEMS / "sun2018.yaml")], cwd=tmp_path,
                           capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "NUMBA_NUM_THREADS" in proc.stderr
+    assert f"from 1 to {4 * (os.cpu_count() or 1)}" in proc.stderr
 
 
 def test_a_bad_bound_names_its_option_not_the_api(capsys):

@@ -355,9 +355,11 @@ COMMANDS = {"model": _model, "check": _check, "tune": _tune, "simulate": _simula
 
 def _environment_error() -> str | None:
     threads = os.environ.get("NUMBA_NUM_THREADS")
-    if threads is not None and not (threads.strip().isdigit() and int(threads) >= 1):
-        return ("environment: NUMBA_NUM_THREADS must be a whole number >= 1 (the simulation's threads); got "
-                f"{threads!r}")
+    cpus = os.cpu_count() or 1
+    if threads is not None and not (threads.strip().isdigit() and 1 <= int(threads) <= 4 * cpus):
+        # (99999 made numba's thread pool crash the process: a segmentation fault, no message)
+        return (f"environment: NUMBA_NUM_THREADS must be a whole number from 1 to {4 * cpus} (the simulation's "
+                f"threads; this machine has {cpus} CPUs, more threads only time-share them); got {threads!r}")
     return None
 
 
