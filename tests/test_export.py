@@ -623,3 +623,21 @@ def test_the_schema_refuses_what_the_reader_refuses(exported, tmp_path, edit):
     schema = json.loads((ROOT / "docs" / "export-schema.json").read_text())
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(yaml.safe_load(forged.read_text()), schema)
+
+
+def test_commands_that_run_a_forced_file_say_it_failed_its_validation(tmp_path, capsys):
+    """The shipped file was written FORCED (its Monte Carlo fails): simulate, validate and survive --controller say so
+    in their text and JSON (controller.file_validation), codegen in its line and JSON (forced, note)."""
+    shipped = str(ROOT / "results" / "sun2018" / "controller.yaml")
+    params = str(PROBLEMS / "sun2018.yaml")
+    assert main(["simulate", params, "--controller", shipped, "--duration", "0.2", "--json"]) == 0
+    fv = json.loads(capsys.readouterr().out)["controller"]["file_validation"]
+    assert fv["forced"] is True and fv["failed_checks"][0].startswith("monte_carlo: 0.07")
+    assert main(["validate", params, "--controller", shipped, "--trials", "2", "--duration", "0.2"]) == 0
+    assert "note: the controller file FAILED its own validation and was written FORCED" in capsys.readouterr().out
+    assert main(["codegen", shipped, "--out", str(tmp_path / "c"), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["forced"] is True and "FAILED its own validation" in rep["note"]
+    assert main(["simulate", params, "--gains=-3407.312114,-32.18385829,4196.810648,35.663006", "--duration", "0.2",
+                 "--json"]) == 0
+    assert "file_validation" not in json.loads(capsys.readouterr().out)["controller"]     # no file: nothing to say

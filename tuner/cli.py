@@ -287,7 +287,8 @@ def _codegen(args, argv) -> int:
                                  force=args.force)
     _print(args, rep, lambda r: print(f"{_generated_text(r['written'])} (the {r['structure']} law of "
                                       f"{r['n_balls']} balls, format {r['format_version']}, file checksum "
-                                      f"{r['controller_sha256'][:16]}…, parameter block FNV-1a {r['params_fnv1a64']})"))
+                                      f"{r['controller_sha256'][:16]}…, parameter block FNV-1a {r['params_fnv1a64']})"
+                                      + (f"; note: {r['note'][1:-1]}" if r["forced"] else "")))
     return EXIT_OK
 
 

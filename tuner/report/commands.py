@@ -283,6 +283,27 @@ def build_design_export(rig, design, *, timestamp: str, spec: dict | None = None
     return build_export(rig_d, design.gains, timestamp=timestamp, spec=spec, **kwargs)
 
 
+def _forced_note(content: dict) -> str:
+    """What a controller file says of a failed validation of its own (empty when it passed)."""
+    from ..export import validation_summary
+    v = validation_summary(content)
+    return (" (it FAILED its own validation and was written FORCED: " + "; ".join(v["failed_checks"]) + ")"
+            if v["forced"] else "")
+
+
+def _file_validation(args) -> dict:
+    """With ``--controller`` an exported file: ``{"file_validation": {"forced", "failed_checks"}}``, what the file
+    says of its own validation (a forced file FAILED it), for the report's ``controller``; else nothing."""
+    from ..model.rig import read_yaml
+    path = getattr(args, "controller", None)
+    data = read_yaml(path) if path is not None else None
+    if not (isinstance(data, dict) and data.get("format") == "tuner-controller"):
+        return {}
+    from ..export import validation_summary
+    v = validation_summary(data)
+    return {"file_validation": {"forced": v["forced"], "failed_checks": v["failed_checks"]}}
+
+
 def _controller_from_args(args, rig):
     """(gains, controller config, what it came from, the rig it runs on) from --gains or --controller.
 
@@ -312,7 +333,8 @@ def _controller_from_args(args, rig):
         data = read_yaml(args.controller)
         if isinstance(data, dict) and data.get("format") == "tuner-controller":
             from ..export import read_controller
-            cfg = read_controller(args.controller, rig=rig).config
+            exported = read_controller(args.controller, rig=rig)
+            cfg = exported.config
             rig_c = rig.with_derivative_filter(cfg.derivative_filter_s).with_reference_filter(cfg.reference_filter_s)
             return (Gains(kp=cfg.kp_rad_per_m, kd=cfg.kd_rad_s_per_m), cfg,
                     f"exported controller file {args.controller}", rig_c)
@@ -349,7 +371,7 @@ def simulate_report(args, progress=None) -> dict:
         "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
                   for s in steps],
         "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
-        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+        "controller": {"source": source, **_file_validation(args), "sample_time_s": cfg.sample_time_s,
                        "derivative_filter_s": cfg.derivative_filter_s, "reference_filter_s": cfg.reference_filter_s,
                        "computation_delay_samples": cfg.computation_delay_samples,
                        "setpoint_gaps_m": list(cfg.setpoint_gaps_m), "theta0_rad": cfg.theta0_rad,
@@ -430,7 +452,7 @@ def validate_report(args, progress=None) -> dict:
                          duration_s=args.duration, progress=progress)
     from ..model.closed_loop import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
-               "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+               "controller": {"source": source, **_file_validation(args), "sample_time_s": cfg.sample_time_s,
                               "derivative_filter_s": cfg.derivative_filter_s,
                               "reference_filter_s": cfg.reference_filter_s},
                "model": default_model(rig),
@@ -546,7 +568,7 @@ def survive_report(args) -> dict:
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
         "gains": [float(x) for x in gains.vector],
-        "controller": {"source": source, "sample_time_s": cfg.sample_time_s,
+        "controller": {"source": source, **_file_validation(args), "sample_time_s": cfg.sample_time_s,
                        "derivative_filter_s": cfg.derivative_filter_s, "reference_filter_s": cfg.reference_filter_s,
                        "computation_delay_samples": cfg.computation_delay_samples},
         "status": "fails_at_rest" if env.fails_at_rest[0] else "bracketed",
@@ -715,7 +737,7 @@ def codegen_report(controller: str, *, out: str | None = None, ros2_params: str 
                    ros2_node: str | None = None, force: bool = False) -> dict:
     """``tuner codegen``: the law of an exported controller file (read and checked as ``tuner verify`` reads it)
     as C99 into ``out`` and as ROS 2 parameters into ``ros2_params``."""
-    from ..export import read_controller
+    from ..export import read_controller, validation_summary
     from ..rigside.codegen import params_fnv1a64
 
     if out is None and ros2_params is None:
@@ -731,7 +753,8 @@ def codegen_report(controller: str, *, out: str | None = None, ros2_params: str 
     return {"ok": True, "controller": str(controller), "written": written, "structure": cfg.structure,
             "n_balls": cfg.n_balls, "format_version": exported.content["format_version"],
             "controller_sha256": exported.content["checksum"]["value"],
-            "params_fnv1a64": f"0x{params_fnv1a64(cfg):016x}", "ros2_node": plan.ros2_node if ros2_params else None}
+            "params_fnv1a64": f"0x{params_fnv1a64(cfg):016x}", "ros2_node": plan.ros2_node if ros2_params else None,
+            "forced": validation_summary(exported.content)["forced"], "note": _forced_note(exported.content).strip()}
 
 
 def check_outputs(args, options: Sequence[str], inputs: Sequence[str | None]) -> None:

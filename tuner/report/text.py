@@ -205,11 +205,20 @@ def count(items) -> list[tuple[str, int]]:
     return list(out.items())
 
 
+def _forced_line(controller: dict) -> None:
+    """A controller file that FAILED its own validation says so, whatever command runs it."""
+    fv = controller.get("file_validation") or {}
+    if fv.get("forced"):
+        print("  note: the controller file FAILED its own validation and was written FORCED: "
+              + "; ".join(fv["failed_checks"]))
+
+
 def print_simulate(rep: dict) -> None:
     print(f"rig {rep['rig']}: {'LEVITATED' if rep['levitated'] else 'FAILED — ' + str(rep['failure'])}"
           + ("" if rep["levitated"] else f" at t = {rep['failure_time_s']:.4f} s"))
     print(f"  controller: {rep['controller']['source']} (T = {rep['controller']['sample_time_s']:g} s); "
           f"sensor: {rep['sensor']}")
+    _forced_line(rep["controller"])
     def mm(x):
         return "—" if x is None or not math.isfinite(x) else f"{x * 1e3:+.4f} mm"
     for n in rep["final_displacement_m"]:
@@ -238,6 +247,7 @@ def print_validate(rep: dict) -> None:
     print(f"rig {rep['rig']} (model {rep['model']}): {rep['levitated']} of {rep['trials']} {what} "
           f"({rep['levitated_fraction']:.1%}), seed {rep['seed']}, {rep['duration_s']} s each")
     print(f"  controller: {rep['controller']['source']} (T = {rep['controller']['sample_time_s']:g} s)")
+    _forced_line(rep["controller"])
     if rep.get("spec"):
         print(f"  judged by the file's tuning.disturbances ({rep['spec']['test']}); failures on "
               f"{rep['certificate']['failed']} rigs" + (f", first: {rep['spec']['first_failures'][0]}"
@@ -280,6 +290,7 @@ def print_verify(rep: dict) -> None:
 def print_survive(rep: dict) -> None:
     print(f"rig {rep['rig']}: survival envelope of {rep['controller']['source']} (tolerance {rep['tolerance']:.0%}, "
           f"disturbance at {rep['step_time_s']:g} s, {rep['duration_s']:g} s runs)")
+    _forced_line(rep["controller"])
     if rep.get("status") == "fails_at_rest":
         pl = rep.get("plants")
         print("  the design fails at rest, with no disturbance (a ball lost, or more restless than the rest band)" + (
