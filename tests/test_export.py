@@ -361,6 +361,9 @@ TAMPER = [
     ("validation damping", _set("validation", "min_damping", value=0.99), "validation.min_damping"),
     ("validation poles", lambda d: d["validation"]["poles_1_s"][0].__setitem__(0, -1e3), "validation.poles_1_s"),
     ("validation model", _set("validation", "model", value="ideal"), "validation.model"),
+    ("phase margin", lambda d: d["validation"]["margins"].__setitem__(
+        "phase_margin_deg", d["validation"]["margins"]["phase_margin_deg"] * 1.001), "validation.margins.phase_margin"),
+    ("disk margin", lambda d: d["validation"]["margins"].__setitem__("disk_margin", 0.5), "validation.margins.disk"),
     ("another rig", _set("rig", "name", value="sun2019"), "rig.name"),
     ("ball count", lambda d: (d["balls"].pop(), d["rig"]["ball_order"].pop(), _stable_p0_q_for(d),
                               d["operating_point"]["equilibrium_gaps_m"].pop(),

@@ -947,6 +947,33 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
     if not same:
         out.append("validation.poles_1_s differ from the poles recomputed from the parameter file and the file's gains "
                    "(beyond each pole's tolerance from the conditioning of the closed loop)")
+    if isinstance(v.get("margins"), dict):
+        out += _margin_reasons(v["margins"], _margins_summary(lin, gains, v["model"]))
+    return out
+
+
+#: the relative tolerance of a recomputed stability margin: the margins come from the sampled loop's frequency
+#: response (an expm that another BLAS kernel rounds at ~1e-8 relative) and a root search to ~1e-12; a forged
+#: margin moves by far more
+MARGIN_RTOL = 1e-5
+
+
+def _margin_reasons(got: dict, want: dict) -> list[str]:
+    """Each of ``validation.margins`` recomputed from the parameter file and the file's gains (None where the loop
+    has no such crossing), within :data:`MARGIN_RTOL`."""
+    out = []
+    for key, w in want.items():
+        g = got.get(key)
+        ws, gs = np.atleast_1d(np.asarray(w if w is not None else [], float)), None
+        try:
+            gs = np.atleast_1d(np.asarray(g if g is not None else [], float))
+            ok = gs.shape == ws.shape and bool(np.all(np.isclose(gs, ws, rtol=MARGIN_RTOL, atol=1e-12)
+                                                      | (np.isinf(gs) & np.isinf(ws) & (np.sign(gs) == np.sign(ws)))))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            out.append(f"validation.margins.{key} is {_shown(g)!r}; recomputed from the parameter file and the file's "
+                       f"gains: {_shown(w)!r} (relative tolerance {MARGIN_RTOL:g})")
     return out
 
 
