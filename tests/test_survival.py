@@ -497,3 +497,18 @@ def test_survive_bad_plant_set_exit_2(capsys, args, fragment):
     assert main(["survive", params, "--gains", ",".join(map(str, MAIN)), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0], err
+
+
+def test_the_envelope_reports_each_round_to_its_progress_callback():
+    """survival_envelope(progress=...) is called once a round, before its batch, with the round, the largest number
+    of rounds and the cases still open (`tuner survive` shows it as its progress line)."""
+    import tuner
+    from tuner.sim.survival import survival_envelope
+
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    seen = []
+    env = survival_envelope(rig, tuner.Gains.from_vector([-3407.312114, -32.18385829, 4196.810648, 35.663006]),
+                            ["sensor"], 0.1, balls=[0], signs=[1], duration_s=0.5, step_time_s=0.1, predict=False,
+                            phases=1, progress=lambda r, n, k: seen.append((r, n, k)))
+    assert [r for r, _, _ in seen] == list(range(1, len(seen) + 1)) and all(n == 16 and k >= 1 for _, n, k in seen)
+    assert len(seen) == env.rounds

@@ -250,7 +250,9 @@ def _simulate(args, argv) -> int:
 
 def _survive(args, argv) -> int:
     with _on_cluster(args):
-        rep = reports.survive_report(args)
+        rep = reports.survive_report(args, progress=terminal_progress("survive: bisection round"))
+    if sys.stderr.isatty():
+        print(file=sys.stderr)              # end the open-ended progress line
     _print(args, rep, text.print_survive)
     return EXIT_OK
 

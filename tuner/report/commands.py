@@ -532,7 +532,7 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
                                         if p["failures"]][:5]}}
 
 
-def survive_report(args) -> dict:
+def survive_report(args, progress=None) -> dict:
     """The content of ``tuner survive --json``: the survival envelope of one design (tuner.sim.survival)."""
     from ..model.rig import load_rig
     from ..sim.survival import (
@@ -562,6 +562,7 @@ def survive_report(args) -> dict:
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     plants = _plant_set_arg(args, rig)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
+                            progress=None if progress is None else lambda rnd, n, open_cases: progress(rnd, 0),
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
                             substeps=substeps, plants=plants)
     band = rig.tuning.max_rest_jitter_m

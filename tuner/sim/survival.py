@@ -301,11 +301,39 @@ def check_substeps(substeps, source: str = "--substeps") -> int:
     return _check_count(substeps, source, "substeps")
 
 
+def _round_magnitudes(rnd: int, lo, hi, verified, dead, guess, points: int, tolerance: float, n_check: int):
+    """The magnitudes of one round of the envelope's search, ``[(unit, case, magnitudes)]``, and which cases are
+    being checked below their converged limit: round 1 tries guess·2^(−3 … 4); then grow ×2^points or shrink, then
+    multi-section; a converged limit checks the magnitudes just below it (the limit cycle of the quantised loop
+    makes survival non-monotone near the edge)."""
+    todo = []
+    checking = np.zeros(lo.shape, bool)
+    for d in np.flatnonzero(~dead):
+        for c in range(lo.shape[1]):
+            l, h = lo[d, c], hi[d, c]
+            if rnd == 0:
+                mags = guess[c] * 2.0 ** np.arange(-3, points - 3)
+            elif math.isinf(h):
+                mags = l * 2.0 ** np.arange(1, points + 1)
+            elif l == 0:
+                mags = h * 2.0 ** -np.arange(1, points + 1)
+            elif h / l > 1 + tolerance:
+                mags = l * (h / l) ** (np.arange(1, points + 1) / (points + 1))
+            elif not verified[d, c]:
+                mags = l * (1 - tolerance) ** np.arange(1, n_check + 1)
+                checking[d, c] = True
+            else:
+                continue
+            todo.append((d, c, mags))
+    return todo, checking
+
+
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
                       check_below: float = 0.5, max_rounds: int = 16, predict: bool = True,
-                      phases: int = PHASES, substeps: int = SUBSTEPS, plants=None, integral_gains=None) -> Envelope:
+                      phases: int = PHASES, substeps: int = SUBSTEPS, plants=None, integral_gains=None,
+                      progress=None) -> Envelope:
     """The survival envelope of one design or many (see the module docstring).
 
     Parameters
@@ -342,6 +370,8 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         RK4 integration steps per controller sample (default 2, as ``tuner simulate``). Near the edge
         the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
         how far a limit is a property of the rig rather than of the integration.
+    progress : callable, optional
+        ``progress(round, max_rounds, open_cases)`` before each round's batch.
 
     Returns
     -------
@@ -398,30 +428,12 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     dead = np.zeros(U, bool)        # units that do not levitate at rest: no magnitude means anything for them
     rounds = trials = 0
     for rnd in range(max_rounds):
-        todo = []   # (unit, case, magnitudes)
-        checking = np.zeros((U, C), bool)
         hi_before = hi.copy()
-        for d in np.flatnonzero(~dead):
-            for c in range(C):
-                l, h = lo[d, c], hi[d, c]
-                if rnd == 0:
-                    mags = guess[c] * 2.0 ** np.arange(-3, points - 3)
-                elif math.isinf(h):
-                    mags = l * 2.0 ** np.arange(1, points + 1)
-                elif l == 0:
-                    mags = h * 2.0 ** -np.arange(1, points + 1)
-                elif h / l > 1 + tolerance:
-                    mags = l * (h / l) ** (np.arange(1, points + 1) / (points + 1))
-                elif not verified[d, c]:
-                    # converged: check the magnitudes just below the limit too (the limit cycle of the
-                    # quantised loop makes survival non-monotone near the edge)
-                    mags = l * (1 - tolerance) ** np.arange(1, n_check + 1)
-                    checking[d, c] = True
-                else:
-                    continue
-                todo.append((d, c, mags))
+        todo, checking = _round_magnitudes(rnd, lo, hi, verified, dead, guess, points, tolerance, n_check)
         if not todo:
             break
+        if progress is not None:
+            progress(rnd + 1, max_rounds, len(todo))
         runs, owner = [], []
         for d, c, mags in todo:
             kind, j, s = cases[c]
