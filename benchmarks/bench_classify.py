@@ -31,11 +31,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tuner  # noqa: E402
 from _env import busy_core, describe, median_time  # noqa: E402
+
+import tuner  # noqa: E402
 from tuner.analysis.region import GainBox, reference_gains, volume_fraction  # noqa: E402
-from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
 from tuner.analysis.stability import classify  # noqa: E402
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
 
 
 def gain_sets(lin, n, seed):

@@ -26,8 +26,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tuner  # noqa: E402
 from _env import busy_core, describe, median_time  # noqa: E402
+
+import tuner  # noqa: E402
 from tuner.analysis import discrete  # noqa: E402
 
 DESIGN = np.array([-3372.39, -36.9985, 4125.44, 40.191])

@@ -40,11 +40,12 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tuner  # noqa: E402
 from _env import describe, median_time  # noqa: E402
+
+import tuner  # noqa: E402
+from tuner.model.closed_loop import Gains  # noqa: E402
 from tuner.rigside.controller import RigController  # noqa: E402
 from tuner.sim.simulate import PlantSample, controller_config, sample_uncertainty, simulate  # noqa: E402
-from tuner.model.closed_loop import Gains  # noqa: E402
 
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
 
@@ -130,6 +131,7 @@ print(time.perf_counter() - t)
 def compiled_vs_numpy(rig, cfg, P, args):
     """The compiled-vs-numpy comparison: engine="numba" vs engine="numpy" on the same trials, in this run."""
     import numba
+
     from tuner.sim import simkernel
     ROOT = Path(__file__).resolve().parents[1]
     ready = simkernel.kernel_ready()
@@ -141,7 +143,8 @@ def compiled_vs_numpy(rig, cfg, P, args):
     if args.fresh_compile:
         with tempfile.TemporaryDirectory() as d:
             env = {**os.environ, "NUMBA_CACHE_DIR": d}
-            out = subprocess.run([sys.executable, "-c", FRESH_COMPILE.format(path=str(ROOT / "problems" / "sun2018.yaml"))],
+            out = subprocess.run([sys.executable, "-c",
+                                  FRESH_COMPILE.format(path=str(ROOT / "problems" / "sun2018.yaml"))],
                                  env=env, capture_output=True, text=True, cwd=ROOT, check=True).stdout
         print(f"compile from an empty cache (subprocess, NUMBA_CACHE_DIR empty): {float(out):.1f} s wall")
 

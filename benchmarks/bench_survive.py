@@ -25,12 +25,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _env import describe  # noqa: E402
+
 import tuner  # noqa: E402
 import tuner.sim.simulate  # noqa: E402
 from tuner.model.closed_loop import Gains  # noqa: E402
 from tuner.sim.survival import PHASES, linear_peaks, survival_envelope  # noqa: E402
-
-from _env import describe  # noqa: E402
 
 DESIGN = Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))
 
@@ -73,6 +73,7 @@ def main() -> None:
     print(describe())
     rig = tuner.load_rig(ROOT / "problems" / "sun2018.yaml")
     import numba
+
     from tuner.sim import simkernel
     from tuner.sim.simulate import controller_config, simulate
     ready = simkernel.kernel_ready()

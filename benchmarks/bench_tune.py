@@ -25,8 +25,9 @@ from scipy.optimize import differential_evolution
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tuner  # noqa: E402
 from _env import describe  # noqa: E402
+
+import tuner  # noqa: E402
 from tuner.model.closed_loop import Gains, closed_loop_matrix  # noqa: E402
 from tuner.tuning import problem_from_rig, tune  # noqa: E402
 
@@ -81,7 +82,8 @@ def run_case(rig, zmin, args):
     best = np.nanmax(sum((v for _, v, _ in tuned.values()), []) + d_vals)
     td = statistics.median(d_times)
     print(f"[zeta >= {zmin}] differential evolution (popsize {args.de_popsize}, maxiter {args.de_maxiter}): alpha "
-          "per run = " + ", ".join(f"{v:.6g}" for v in d_vals) + f" 1/s (best gap {(best - np.nanmax(d_vals)) / best:.2e}), "
+          "per run = " + ", ".join(f"{v:.6g}" for v in d_vals)
+          + f" 1/s (best gap {(best - np.nanmax(d_vals)) / best:.2e}), "
           f"median wall {td:.2f} s, median {int(statistics.median(d_evals))} evaluations")
     for form, (times, vals, res) in tuned.items():
         tt = statistics.median(times)

@@ -54,7 +54,8 @@ def main() -> None:
         rows = [(e["kind"], e["ball"], e["sign"], e["max_magnitude"], te[(e["kind"], e["ball"], e["sign"])])
                 for e in ienv]
         d = [abs(r[4] / r[3] - 1) for r in rows]
-        print(f"{P} phases, independent at {a.substeps} RK4 steps a sample (tuner {t1 - t0:.0f} s, independent {t2 - t1:.0f} s): "
+        print(f"{P} phases, independent at {a.substeps} RK4 steps a sample "
+              f"(tuner {t1 - t0:.0f} s, independent {t2 - t1:.0f} s): "
               f"{sum(x <= a.tolerance for x in d)} of {len(d)} within {100 * a.tolerance:g} %, "
               f"median {100 * np.median(d):.2f} %, largest {100 * max(d):.1f} %")
         for k, b, s, im, tm in rows:

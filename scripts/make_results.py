@@ -21,22 +21,21 @@ import itertools
 import json
 import math
 import re
+import sys
 import time
 from dataclasses import replace as _replace
 from pathlib import Path
-
-import sys
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import results_extra  # noqa: E402  (scripts/results_extra.py: the survival and discrete sections)
+from tuner.analysis.stability import classify
 from tuner.cli import build_parser  # noqa: E402
-from tuner.report.commands import check_report, model_report, simulate_report
+from tuner.model.closed_loop import Gains, closed_loop_basis
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import Ball, Magnet, Rig, load_rig
-from tuner.model.closed_loop import Gains, closed_loop_basis
-from tuner.analysis.stability import classify
+from tuner.report.commands import check_report, model_report, simulate_report
 
 CHECKOUT = Path(__file__).resolve().parents[1]
 PRINTED = {"a21": 4782.8, "a43": 5427.1, "b1": 23.9, "b2": 23.3}        # section 5.2 of the paper
@@ -193,7 +192,8 @@ COUNTERPART_TEXT = {
     "derived_kp1_bound": "kp1 < −a21²/(b1(a43 − a21))",
     "derived_kp2_bound": "kp2 > a43²/(b2(a43 − a21))",
     "derived_kd1kp2_minus_kd2kp1_positive": "kd1kp2 − kd2kp1 < 0",
-    "eq31_or_eq32_as_printed": "the Hurwitz verdict itself (`tuner.analysis.stability.n2_ideal_conditions` gives its closed form)",
+    "eq31_or_eq32_as_printed": ("the Hurwitz verdict itself (`tuner.analysis.stability.n2_ideal_conditions` gives its "
+                                "closed form)"),
 }
 
 
@@ -201,14 +201,16 @@ def _printed_31(a, b, K):
     a21, a43 = a
     b1, b2 = b
     kp1, kd1, kp2, kd2 = K.T
-    return (kp1 < 0) & (kp2 > 0) & (kd1 < 0) & (kd2 > 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21)) & (kp1 / kd1 < kp2 / kd2)
+    return ((kp1 < 0) & (kp2 > 0) & (kd1 < 0) & (kd2 > 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21))
+            & (kp1 / kd1 < kp2 / kd2))
 
 
 def _printed_32(a, b, K):
     a21, a43 = a
     b1, b2 = b
     kp1, kd1, kp2, kd2 = K.T
-    return (kp1 > 0) & (kp2 < 0) & (kd1 > 0) & (kd2 < 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21)) & (kp1 / kd1 > kp2 / kd2)
+    return ((kp1 > 0) & (kp2 < 0) & (kd1 > 0) & (kd2 < 0) & (kd2 > -b1 * a43 * kd1 / (b2 * a21))
+            & (kp1 / kd1 > kp2 / kd2))
 
 
 from tuner.tuning.solve import place_poles as place_by_basis  # noqa: E402  (the package's one pole placement)
@@ -364,7 +366,8 @@ def symbolic_audit(problems: Path) -> dict:
     e30 = (a21 - a43) * b1 * b2 * ((a21 - a43) * kd1 * kd2 + (b1 * kd1 + b2 * kd2) * (kd1 * kp2 - kd2 * kp1))
     eq30 = {"printed_equals_true_delta3": bool(sp.expand(d3 - e30) == 0)}
     eq24 = {"printed": "a2a3 − a1", "holds": bool(sp.expand(H[:2, :2].det() - (C2 * C3 - C1)) == 0)}
-    eq25 = {"printed": "a1(a2a3 − a1) − a0a3²", "holds": bool(sp.expand(H.det() - (C1 * (C2 * C3 - C1) - C0 * C3 ** 2)) == 0)}
+    eq25 = {"printed": "a1(a2a3 − a1) − a0a3²",
+            "holds": bool(sp.expand(H.det() - (C1 * (C2 * C3 - C1) - C0 * C3 ** 2)) == 0)}
     # eq. (18): the package's linear model with damping c on ball 1
     rig = load_rig(problems / "sun2018.yaml")
     c1 = 0.1
@@ -374,7 +377,8 @@ def symbolic_audit(problems: Path) -> dict:
             "minus_c_over_m": _r(-c1 / rig.balls[0].mass_kg),
             "printed_sign_holds": bool(np.isclose(A_pkg[1, 1], c1 / rig.balls[0].mass_kg)),
             "negative_sign_holds": bool(np.isclose(A_pkg[1, 1], -c1 / rig.balls[0].mass_kg))}
-    return {"eq20": eq20, "controllability": controllable, "eq23": eq23, "eq24": eq24, "eq25": eq25, "eq30": eq30, "eq18": eq18}
+    return {"eq20": eq20, "controllability": controllable, "eq23": eq23, "eq24": eq24, "eq25": eq25, "eq30": eq30,
+            "eq18": eq18}
 
 
 # ---------------------------------------------------------------- tuned designs (tuner tune)
@@ -544,8 +548,8 @@ def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None,
 
 def simulation_results(problems: Path, out: Path, plots: bool = True, starts: int = 12, tr: dict | None = None) -> dict:
     """Section 5.2 reproduced in simulation, the derivative-filter study and Monte Carlo validation."""
-    from tuner.sim.simulate import controller_config, monte_carlo, simulate
     from tuner.analysis.stability import analyse
+    from tuner.sim.simulate import controller_config, monte_carlo, simulate
     from tuner.tuning import problem_from_rig, tune
 
     res: dict = {"step_time_s": STEP_TIME_S, "duration_s": SIM_DURATION_S, "paper_step_m": PAPER_STEP_M,
@@ -631,7 +635,6 @@ def robustness_results(problems: Path, tr: dict, out: Path, plots: bool = True) 
 
     path = problems / "sun2018.yaml"
     rig = load_rig(path)
-    lin = linearise(operating_point(rig))
     designs = {"published": list(PUBLISHED)}
     designs.update({n: d["gains"] for n, d in tr["designs"].items() if d["gains"]})
     taus = {n: d.get("derivative_filter_s") for n, d in tr["designs"].items()}
@@ -740,10 +743,11 @@ def render_coefficients(c: dict) -> str:
 def render_published(p: dict) -> str:
     g = p["gains"]
     lines = ["# sun2018: audit of the published gains", "",
-             ", ".join(f"{k} = {v:.2f}" for k, v in g.items()) + " (section 5.2), through `tuner check --model M --at A "
-             f"--json` with each unit reading's factor applied. Produced by `{COMMAND}`; all poles in "
+             ", ".join(f"{k} = {v:.2f}" for k, v in g.items()) + " (section 5.2), through `tuner check --model M "
+             f"--at A --json` with each unit reading's factor applied. Produced by `{COMMAND}`; all poles in "
              "`published-gains.json`.", "",
-             "| unit reading | at | model | stable | spectral abscissa [1/s] | unstable poles [1/s] | failed conditions |",
+             "| unit reading | at | model | stable | spectral abscissa [1/s] | unstable poles [1/s] | "
+             "failed conditions |",
              "|---|---|---|---|---|---|---|"]
     for r in p["rows"]:
         lines.append(f"| {r['reading']} | {r['at']} | {r['model']} | {'yes' if r['stable'] else '**no**'} | "
@@ -756,7 +760,7 @@ def render_published(p: dict) -> str:
     per_reading = "; ".join(f"{rd}: {_unstable_poles(_row(p, rd)['poles_1_s'])}" for rd in readings)
     kd2b = p["eq29_kd2_boundary_at_published_kd1"]
     lines += ["", f"**Finding: {n_stable} of the {n_rows} rows are stable.** The eigenvalues "
-              f"{'agree with the Hurwitz verdict in every row' if agree else 'disagree with the Hurwitz verdict in some rows'}."
+              f"{'agree with the Hurwitz verdict in every row' if agree else 'disagree with the Hurwitz verdict in some rows'}."  # noqa: E501
               f" Unstable poles at the stated gaps, ideal model, per reading: {per_reading}.", "",
               "Why no uniform choice of units can help: two of the exact conditions are homogeneous in the gains. "
               f"With the ideal actuator at the stated gaps, stability needs |kd1|/kd2 > a21·b2/(a43·b1) = "
@@ -764,15 +768,17 @@ def render_published(p: dict) -> str:
               f"|kp1|/kp2 > the same {rt['required_min_of_abs_kp1_over_kp2_for_large_gains']:.4f} (constant "
               f"coefficient positive). The published ratios are |kd1|/kd2 = {rt['abs_kd1_over_kd2']:.4f} and "
               f"|kp1|/kp2 = {rt['abs_kp1_over_kp2']:.4f}.", "",
-              f"The published gains {'satisfy' if p['printed_eq31_satisfied'] else 'do not satisfy'} the paper's printed "
-              f"condition set (31). At the published kd1 = {g['kd1']:.2f}, the printed (29) asks for kd2 > {kd2b:.5g}, "
-              f"while c1 > 0 needs kd2 < {kd2b:.5g}; the published kd2 = {g['kd2']:.2f} is "
+              f"The published gains {'satisfy' if p['printed_eq31_satisfied'] else 'do not satisfy'} the paper's "
+              f"printed condition set (31). At the published kd1 = {g['kd1']:.2f}, the printed (29) asks for "
+              f"kd2 > {kd2b:.5g}, while c1 > 0 needs kd2 < {kd2b:.5g}; the published kd2 = {g['kd2']:.2f} is "
               f"{'above' if g['kd2'] > kd2b else 'below'} it (see `paper-audit.md` for (29)). "
               + ("With a21 < a43 at the stated gaps the applicable set is (31), not the (32) that section 5.2 cites."
-                 if p["a21_less_than_a43_at_stated"] else "With a21 > a43 at the stated gaps the applicable set is (32)."),
+                 if p["a21_less_than_a43_at_stated"]
+                 else "With a21 > a43 at the stated gaps the applicable set is (32)."),
               "", "The rig did levitate in the experiment, so the printed gains cannot be the ones that ran under any "
               "of these readings on this model: a different scaling per ball or per term, a sign convention on the "
-              "sensor that the paper does not state, or a transcription error are all possible; the paper does not say.",
+              "sensor that the paper does not state, or a transcription error are all possible; "
+              "the paper does not say.",
               ""]
     return "\n".join(lines)
 
@@ -832,11 +838,12 @@ def render_audit(a: dict, c: dict) -> str:
     return "\n".join([
         "# Audit of the paper's printed formulas", "",
         f"Produced by `{COMMAND}`: the symbolic verdicts below come from sympy in that script, the numeric ones "
-        f"from random rigs (linearised, like the paper, at stated gaps within ±{_pct(a['stated_gap_spread_rel'], 0)} of the "
-        "equilibrium, so b1 ≠ b2): "
+        "from random rigs (linearised, like the paper, at stated gaps within "
+        f"±{_pct(a['stated_gap_spread_rel'], 0)} of the equilibrium, so b1 ≠ b2): "
         f"{a['rigs']} random two-ball rigs (seed {a['seed']}), each with {a['samples_per_rig'] // 2} stabilising gain "
         f"sets (pole placement) and {a['samples_per_rig'] // 2} random ones: {a['stable_samples']} stable and "
-        f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test (`tuner.analysis.stability.classify`).", "",
+        f"{a['unstable_samples']} unstable samples, classified by the Hurwitz test "
+        "(`tuner.analysis.stability.classify`).", "",
         "## Model (section 3)", "",
         "| item | printed | verdict |", "|---|---|---|",
         "| eq. (12) lift | F = k sin²θ/(Δd + Σd_j)² | the printed a21, a43 use each ball's own gap: `tuner`'s per-ball "
@@ -844,8 +851,8 @@ def render_audit(a: dict, c: dict) -> str:
         "series-gap form (tests/test_magnetics.py) |",
         "| eq. (5) arc permeance | μ0 α_r φ / ((r + l_g)/r) | not checked here: `tuner` uses the concentric-gap form "
         "μ0 α_r φ / ln((r + l_g)/r) (`arc_permeance: printed` keeps the print; tests/test_magnetics.py) |",
-        "| eq. (10) gap energy | Φ²/Λ | not checked here: the energy of a linear gap is Φ²/(2Λ); tests/test_magnetics.py "
-        "checks that eq. (11) is the gap derivative of the printed (10) |",
+        "| eq. (10) gap energy | Φ²/Λ | not checked here: the energy of a linear gap is Φ²/(2Λ); "
+        "tests/test_magnetics.py checks that eq. (11) is the gap derivative of the printed (10) |",
         "| eq. (15)–(16) | −2k sin²θ0/(…)³ Δz | with z up-positive the slope is positive: `tuner model` gives a21 = "
         f"{c['stated']['a21']:.6g} > 0 at the stated gaps, the sign of the printed a21; the printed − holds for Δz = "
         "change of gap |",
@@ -868,7 +875,8 @@ def render_audit(a: dict, c: dict) -> str:
         f"{'reproduced' if reproduced else '**not reproduced**'} at the stated gaps; see `coefficients.md` |",
         "", "## Closed loop (section 4), N = 2, ideal actuator, c = 0", "",
         "| item | printed | verdict |", "|---|---|---|", *e23_rows,
-        f"| eq. (24) a2a3 − a1 | as printed | {'holds' if sy['eq24']['holds'] else '**wrong**'} (sympy, Hurwitz minor) |",
+        f"| eq. (24) a2a3 − a1 | as printed | {'holds' if sy['eq24']['holds'] else '**wrong**'} "
+        "(sympy, Hurwitz minor) |",
         f"| eq. (25) a1(a2a3 − a1) − a0a3² | as printed | {'holds' if sy['eq25']['holds'] else '**wrong**'} "
         "(sympy, Hurwitz minor, with the true a0) |",
         f"| eq. (30) | as printed | {'equals' if sy['eq30']['printed_equals_true_delta3'] else '**differs from**'} "
@@ -892,9 +900,9 @@ def render_audit(a: dict, c: dict) -> str:
         "(32) to the second); the intermediate steps, which the paper derives for a21 < a43, only over those rigs. "
         "Every statement is evaluated exactly as printed.",
         "", "## Conclusion: \"the smaller ball's gains are negative\"", "",
-        f"Over the {sr['rigs']} random rigs, the lighter ball's kp and kd were *not* both negative at every stabilising "
-        f"sample on {sr['lighter_ball_negative_fails_on_rigs']} rigs; the rule \"the ball with the smaller a_j has "
-        f"negative kp and kd\" failed on {sr['smaller_a_ball_negative_fails_on_rigs']}.", "",
+        f"Over the {sr['rigs']} random rigs, the lighter ball's kp and kd were *not* both negative at every "
+        f"stabilising sample on {sr['lighter_ball_negative_fails_on_rigs']} rigs; the rule \"the ball with the "
+        f"smaller a_j has negative kp and kd\" failed on {sr['smaller_a_ball_negative_fails_on_rigs']}.", "",
         "The sign is set by a_j, not by the mass. At a true equilibrium a_j = 2g/(Δd_j + d_j), so the ball that hangs "
         "with the larger effective gap needs the negative gains; and because Δd_j + d_j = sin θ0·sqrt(k_j/(m_j g)), "
         "that is the ball with the larger k_j/m_j, whatever θ0. On the paper's rig "
@@ -937,9 +945,9 @@ def render_tuning(t: dict) -> str:
              "displacement per metre of sensor offset on any ball.", "",
              "*Status* is what `tuner tune` reports with its nonlinear check (rest with "
              f"{res_um:g} µm quantisation, a {res_um:g} µm reference step on each ball, "
-             "`tuner.sim.validation.validate_design`): a design that is optimal on its linear model but fails the check is "
-             "`verification_failed`, and the CLI refuses it. Its gains and metrics are listed so that the other "
-             "files can study it.", "",
+             "`tuner.sim.validation.validate_design`): a design that is optimal on its linear model but fails the "
+             "check is `verification_failed`, and the CLI refuses it. Its gains and metrics are listed so that "
+             "the other files can study it.", "",
              "| design | spec | status | kp1 | kd1 | kp2 | kd2 | α [1/s] | ζ | S [m/m] | best reached / starts | "
              "nonlinear check |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -960,8 +968,10 @@ def render_tuning(t: dict) -> str:
             lines.append(f"| {name} | {_spec_text(d['spec'])} | {stt} | — | — | — | — | — | — | — | — | "
                          f"{d['reason']} |")
     pb = t["published"]
-    lines.append(f"| published (not tuned; `tuner check`) | servo model | {'stable' if pb['stable'] else '**unstable**'} | "
-                 + " | ".join(f"{x:.6g}" for x in pb["gains"]) + f" | {pb['decay_rate']:.4g} | {pb['min_damping']:.3f} |"
+    lines.append("| published (not tuned; `tuner check`) | servo model | "
+                 f"{'stable' if pb['stable'] else '**unstable**'} | "
+                 + " | ".join(f"{x:.6g}" for x in pb["gains"])
+                 + f" | {pb['decay_rate']:.4g} | {pb['min_damping']:.3f} |"
                  f" {pb['static_sensitivity']:.4g} | — | — |")
     lines += ["", "## What the numbers say", ""]
     d5, d7, dd = D.get("decay-zeta0.5"), D.get("decay-zeta0.7"), D.get("damping-decay20")
@@ -974,8 +984,8 @@ def render_tuning(t: dict) -> str:
         active = d5["min_damping"] <= d5["spec"]["min_damping"] + 1e-3
         lines.append(
             f"- **Limit of the configuration.** With the servo loop the s^{deg - 1} coefficient of the closed-loop "
-            f"polynomial is kd3/J = {ps:.4f} 1/s whatever the gains, so the {deg} poles always sum to −{ps:.4f} 1/s and "
-            f"α ≤ {ps:.4f}/{deg} = {lim:.4f} 1/s. The ζ ≥ {d5['spec']['min_damping']:g} design reaches "
+            f"polynomial is kd3/J = {ps:.4f} 1/s whatever the gains, so the {deg} poles always sum to −{ps:.4f} 1/s "
+            f"and α ≤ {ps:.4f}/{deg} = {lim:.4f} 1/s. The ζ ≥ {d5['spec']['min_damping']:g} design reaches "
             f"{d5['decay_rate']:.4f} 1/s, {(lim - d5['decay_rate']) / lim:.1e} below the bound (relative): its poles "
             f"have Re λ from {min(re_):.4f} to {max(re_):.4f} 1/s and ζ = {d5['min_damping']:.4f} "
             f"({'active' if active else 'not active'}). Its {len(up)} pole pairs lie within {spread:.3g} 1/s of each "
@@ -1035,7 +1045,8 @@ def render_tuning(t: dict) -> str:
         lmi = di.get("lmi_alpha_certified_1_s")
         lines.append(f"- **A degenerate optimum (model study).** With the ideal actuator, ζ ≥ "
                      f"{di['spec']['min_damping']:g} and |λ| ≤ {w:g} rad/s, the bound α ≤ ω_max = {w:g} 1/s is "
-                     f"attained only by a quadruple real pole at −{w:g}. The NLP reaches α = {di['decay_rate']:.3f} 1/s "
+                     f"attained only by a quadruple real pole at −{w:g}. "
+                     f"The NLP reaches α = {di['decay_rate']:.3f} 1/s "
                      f"({100 * di['decay_rate'] / w:.3f} % of the bound): a quadruple pole moves by ε^(1/4) under a "
                      "coefficient error ε, so the solver caps α just below the optimum until the eigenvalues verify."
                      + ("" if lmi is None else f" The LMI synthesis (common Lyapunov matrix, conservative) certifies "
@@ -1068,7 +1079,8 @@ def render_simulation(s: dict, t: dict) -> str:
               "| step | on | size | outcome | final displacement (sim) | linear model | direction of both balls |",
               "|---|---|---|---|---|---|---|"]
         for r in e["rows"]:
-            fin = ", ".join(f"{b} {v * 1e3:+.4f}" for b, v in r["final_displacement_m"].items()) if r["levitated"] else "—"
+            fin = (", ".join(f"{b} {v * 1e3:+.4f}" for b, v in r["final_displacement_m"].items())
+                   if r["levitated"] else "—")
             lin = ", ".join(f"{b} {v * 1e3:+.4f}" for b, v in r["linear_final_displacement_m"].items())
             L.append(f"| {r['kind']} | {r['ball']} | {r['value_m'] * 1e6:.0f} µm | "
                      f"{'levitated' if r['levitated'] else '**' + str(r['failure']) + '**'} | {fin} | {lin} | "
@@ -1102,7 +1114,8 @@ def render_simulation(s: dict, t: dict) -> str:
     gaps = rig["gaps_m"]
     if f0 and f0.get("floor"):
         txt = (f"- **The {step_mm:g} mm step of the paper, with the file's specification.** With "
-               f"{_spec_text(e0['spec'] | {'max_static_sensitivity': None})} and τ = {rig['derivative_filter_s'] * 1e3:g} ms "
+               f"{_spec_text(e0['spec'] | {'max_static_sensitivity': None})} "
+               f"and τ = {rig['derivative_filter_s'] * 1e3:g} ms "
                f"the smallest S for which `tuner tune` still finds a design is {f0['floor']:.3g} (bisection on "
                f"`--max-static-sensitivity`, {f0['starts']} starts per bound, to {_pct(f0['rel_tol'], 0)}), so a "
                f"{step_mm:g} mm step asks for a new rest ≥ {step_mm * f0['floor']:.2g} mm away, against gaps of "
@@ -1140,17 +1153,19 @@ def render_simulation(s: dict, t: dict) -> str:
     if small:
         dev = max(abs(v - r["linear_final_displacement_m"][b]) / abs(r["linear_final_displacement_m"][b])
                   for r in small for b, v in r["final_displacement_m"].items())
-        L.append(f"- At {res_um:g} µm every levitated row settles within {_pct(dev, 0)} of the linear prediction. Either "
-                 "the real rig's parameters differ from the printed ones, or the paper's step was smaller or entered "
-                 "elsewhere than the paper says.")
+        L.append(f"- At {res_um:g} µm every levitated row settles within {_pct(dev, 0)} of the linear prediction. "
+                 "Either the real rig's parameters differ from the printed ones, or the paper's step was smaller or "
+                 "entered elsewhere than the paper says.")
     L += ["", f"## Derivative filter and quantisation (at rest, {s['duration_s']:g} s)", "",
           "| design | τ [ms] | linear full model | nonlinear, quantised | servo at its speed limit [s] |",
           "|---|---|---|---|---|"]
     for f in s["filter_study"]:
-        L.append(f"| {f['design']} | {f['tau_s'] * 1e3:g} | {'stable' if f['linear_full_model_stable'] else 'unstable'} "
+        L.append(f"| {f['design']} | {f['tau_s'] * 1e3:g} | "
+                 f"{'stable' if f['linear_full_model_stable'] else 'unstable'} "
                  f"| {'levitated' if f['levitated_at_rest_with_quantisation'] else '**' + str(f['failure']) + '**'} | "
                  f"{f['servo_saturation_time_s']:.3g} |")
-    lost = [f for f in s["filter_study"] if f["linear_full_model_stable"] and not f["levitated_at_rest_with_quantisation"]]
+    lost = [f for f in s["filter_study"]
+            if f["linear_full_model_stable"] and not f["levitated_at_rest_with_quantisation"]]
     vmax = rig["servo_max_speed_rad_s"]
     L += ["", f"Linear stability is not enough: {len(lost)} rows are stable on the linear full model and lose a ball "
           "at rest (" + ", ".join(f"{f['design']} at τ = {f['tau_s'] * 1e3:g} ms" for f in lost) + "). The "
@@ -1193,18 +1208,20 @@ def render_robustness(r: dict, t: dict) -> str:
          f"Produced by `{COMMAND}` from `tuner check PARAMS --gains … --model M --json` per design. Margins with the "
          "loop broken at the angle command; gain margin = factors on L (the open loop is unstable, so the lower one "
          "matters); ρ = largest uniform relative perturbation of masses, force constants and θ0 that keeps the loop "
-         f"stable (bisection on vertices and {', '.join(str(x) for x in sorted(samples)) or 'no'} samples); noise = RMS "
-         "of the angle command from the sensor's quantisation through the discrete PD "
+         f"stable (bisection on vertices and {', '.join(str(x) for x in sorted(samples)) or 'no'} samples); noise = "
+         "RMS of the angle command from the sensor's quantisation through the discrete PD "
          "law. Undefined metrics (unstable loops) are shown as —.", "",
          "*Status* is what `tuner tune` reports for the design (`tuning.md`); the published gains are not tuned.", "",
-         "| design | status | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | ρ | "
-         "noise [rad] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+         "| design | status | model | α [1/s] | ζ | S | GM low | GM high | PM [deg] | delay margin [ms] | disk | Ms | "
+         "ρ | noise [rad] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         m = x["margins"]
         gl, gh = (m["gain_margin"] or [None, None])
-        L.append(f"| {x['design']} | {status.get(x['design'], '—')} | {x['model']} | {x['decay_rate_1_s']:.4g} | {x['min_damping']:.3f} | "
+        L.append(f"| {x['design']} | {status.get(x['design'], '—')} | {x['model']} | {x['decay_rate_1_s']:.4g} | "
+                 f"{x['min_damping']:.3f} | "
                  f"{x['static_sensitivity']:.3g} | {_f(gl)} | {_f(gh) if m['gain_margin'] else '—'} | "
-                 f"{_f(m['phase_margin_deg'])} | {_f(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3)} | "
+                 f"{_f(m['phase_margin_deg'])} | "
+                 f"{_f(None if m['delay_margin_s'] is None else m['delay_margin_s'] * 1e3)} | "
                  f"{_f(m['disk_margin'])} | {_f(m['sensitivity_peak'])} | {_f(x['robustness_radius'])} | "
                  f"{x['noise_angle_rms_rad']:.3g} |")
     if c:
@@ -1224,9 +1241,10 @@ def render_robustness(r: dict, t: dict) -> str:
                  + (f", the phase margin {min(pm):.3g}–{max(pm):.3g}°" if pm else "")
                  + (f" and ρ {_pct(min(rho), 2)}–{_pct(max(rho), 2)}" if rho else "")
                  + (f"; a loss of loop gain of {_pct(min(gl), 0)}–{_pct(max(gl), 0)} (GM low) or an extra delay of "
-                    f"{min(dl) * 1e3:.2g}–{max(dl) * 1e3:.2g} ms (delay margin) destabilises the loop" if gl and dl else "")
-                 + ". That is the price of one input for two nearly alike balls (a1 ≈ a2). `margins-*.png` show the Nyquist and "
-                 "Bode plots with the margins marked.")
+                    f"{min(dl) * 1e3:.2g}–{max(dl) * 1e3:.2g} ms (delay margin) destabilises the loop"
+                    if gl and dl else "")
+                 + ". That is the price of one input for two nearly alike balls (a1 ≈ a2). `margins-*.png` show the "
+                 "Nyquist and Bode plots with the margins marked.")
     by = {(x["design"], x["model"]): x for x in rows}
     fd, mf, rf = by.get(("full-default", "full")), by.get(("margin-full", "full")), by.get(("radius-full", "full"))
     if fd and mf and fd["margins"]["disk_margin"] and mf["margins"]["disk_margin"]:
@@ -1277,7 +1295,8 @@ def render_findings(J: dict) -> str:
              + "; ".join(f"{rd}: {_unstable_poles(_row(p, rd)['poles_1_s'])} 1/s" for rd in readings) + ".")
     d5 = D.get("decay-zeta0.5")
     if _ok(d5):
-        B.append(f"- With the servo loop the poles' sum is fixed by kd3/J, so α ≤ {d5['limits']['max_decay_rate_1_s']:.4f} "
+        B.append("- With the servo loop the poles' sum is fixed by kd3/J, "
+                 f"so α ≤ {d5['limits']['max_decay_rate_1_s']:.4f} "
                  f"1/s: the ζ ≥ {d5['spec']['min_damping']:g} design reaches {d5['decay_rate']:.4f} 1/s.")
     servo = [d for d in D.values() if _ok(d) and d["spec"]["model"] == "servo" and d.get("simulation")]
     fd = D.get("full-default")
@@ -1285,9 +1304,10 @@ def render_findings(J: dict) -> str:
     e0 = s["experiments"]["sun2018"]
     f0 = _floor(s, e0["spec"]["min_damping"], rig["derivative_filter_s"])
     fb = _floor(s, 0.0, rig["derivative_filter_s"])
-    taus = [f for f in s["static_sensitivity_floors"] if not math.isclose(f["derivative_filter_s"],
-                                                                          rig["derivative_filter_s"]) and f.get("floor")]
-    txt = (f"- The nonlinear simulation is stricter than the eigenvalues: {sum(not d['simulation']['passed'] for d in servo)}"
+    taus = [f for f in s["static_sensitivity_floors"]
+            if not math.isclose(f["derivative_filter_s"], rig["derivative_filter_s"]) and f.get("floor")]
+    txt = ("- The nonlinear simulation is stricter than the eigenvalues: "
+           f"{sum(not d['simulation']['passed'] for d in servo)}"
            f" of the {len(servo)} servo-model designs lose a ball with the {rig['sensor_resolution_m'] * 1e6:g} µm "
            f"quantisation (`tuner tune` reports them `verification_failed`)")
     if fd:
@@ -1297,8 +1317,8 @@ def render_findings(J: dict) -> str:
     txt += "."
     if f0 and f0.get("floor"):
         txt += (f" One input holding two nearly alike balls has a large static sensitivity: at ζ ≥ "
-                f"{e0['spec']['min_damping']:g}, τ = {rig['derivative_filter_s'] * 1e3:g} ms the smallest S `tuner tune` "
-                f"reaches is {f0['floor']:.3g}"
+                f"{e0['spec']['min_damping']:g}, τ = {rig['derivative_filter_s'] * 1e3:g} ms the smallest S "
+                f"`tuner tune` reaches is {f0['floor']:.3g}"
                 + (f" (with bare stability, ζ ≥ 0: {fb['floor']:.3g}" if fb and fb.get("floor") else " (")
                 + "".join(f"; at τ = {f['derivative_filter_s'] * 1e3:g} ms: {f['floor']:.3g}" for f in taus) + ").")
     B.append(txt)
@@ -1333,7 +1353,7 @@ def render_findings(J: dict) -> str:
                  + "".join(f"; beyond it {results_extra.diagnosis_brief(r)}" for r in d["rows"] if r.get("diagnosis"))
                  + (f"; changing the step moves a limit by up to {max(sp) * 100:.2g} % (chaotic edge; worst "
                     "sensor offset " + ", ".join(
-                        f"{min(v for v, r in zip(ic['by_substeps'][str(n)], d['rows']) if r['kind'] == 'sensor') * 1e6:.3g}"
+                        f"{min(v for v, r in zip(ic['by_substeps'][str(n)], d['rows']) if r['kind'] == 'sensor') * 1e6:.3g}"  # noqa: E501
                         for n in ic["step_set"])
                     + f" µm at {', '.join(str(n) for n in ic['step_set'])} steps)" if sp else "")
                  + ". The file's ±" + "/".join(f"{m * 1e6:g}" for m in sorted({r["magnitude"] for r in sc[0]["runs"]}))
@@ -1352,7 +1372,8 @@ def render_findings(J: dict) -> str:
     if "file" in mcs:
         B.append(f"- Monte Carlo over the file's uncertainty box ({_box_text(mcs['file']['box_rel'])}): "
                  f"{_pct(mcs['file']['levitated_fraction'], 1)} of {mcs['file']['trials']} trials levitate"
-                 + (f"; {_pct(mcs['tight']['levitated_fraction'], 1)} in a tight box ({_box_text(mcs['tight']['box_rel'])})"
+                 + (f"; {_pct(mcs['tight']['levitated_fraction'], 1)} in a tight box "
+                    f"({_box_text(mcs['tight']['box_rel'])})"
                     if "tight" in mcs else "") + ".")
     tb = t.get("three_balls")
     if tb:
@@ -1407,10 +1428,10 @@ def render_results_readme(J: dict) -> str:
                                             for n, d in t["designs"].items()) + ".", "",
           "## rig-as-built/ — the rig as built, before any design", "",
           "| file | what |", "|---|---|",
-          "| `startup.md`, `.json`, `.png` | the start-up bound of the file's uncertainty box: which rigs no controller "
-          "lifts from the setpoints, for any command and within the servo's speed limit, the largest box and each "
-          "tolerance alone, and the main job's controller against it; made by the `tuner startup` command written "
-          "at the top of `startup.md` |",
+          "| `startup.md`, `.json`, `.png` | the start-up bound of the file's uncertainty box: which rigs no "
+          "controller lifts from the setpoints, for any command and within the servo's speed limit, the largest box "
+          "and each tolerance alone, and the main job's controller against it; made by the `tuner startup` command "
+          "written at the top of `startup.md` |",
           "| `calibration.json`, `sun2018-calibrated.yaml` | `tuner calibrate problems/sun2018.yaml "
           "problems/sun2018-liftoff.yaml --speed --out results/rig-as-built/sun2018-calibrated.yaml --force --json`: "
           "the fit of the synthetic lift-off data, the calibrated file, the precision the bound needs |",
@@ -1475,15 +1496,14 @@ def robust_commands() -> str:
     robust = STARTUP.parent / "robust.json"
     if not robust.exists():
         return "`python scripts/robust_results.py`"
-    import robust_results       # scripts/robust_results.py, which makes robust.json
+    import robust_results  # scripts/robust_results.py, which makes robust.json
     return " and ".join(f"`{c}`" for c in robust_results._commands(json.loads(robust.read_text())).values())
 
 
 def startup_findings() -> str:
     """The bullets of results/rig-as-built/startup.json (written by the `tuner startup` command in its Markdown)."""
-    from tuner.report.startup import findings
-
     from tuner.report.calibrate import findings as calibration_findings
+    from tuner.report.startup import findings
 
     if not STARTUP.exists():
         return ""
@@ -1494,15 +1514,15 @@ def startup_findings() -> str:
                                       json.loads(plan.read_text()) if plan.exists() else None)
     robust = STARTUP.parent / "robust.json"
     if robust.exists():
-        import robust_results       # scripts/robust_results.py, which makes robust.json
+        import robust_results  # scripts/robust_results.py, which makes robust.json
         lines += robust_results.findings(json.loads(robust.read_text()))
     procedure = STARTUP.parent / "procedure.json"
     if procedure.exists():
-        import procedure_results    # scripts/procedure_results.py, which makes procedure.json
+        import procedure_results  # scripts/procedure_results.py, which makes procedure.json
         lines += procedure_results.findings(json.loads(procedure.read_text()))
     truth = STARTUP.parent / "truth.json"
     if truth.exists():
-        import truth_rig            # scripts/truth_rig.py, which makes truth.json
+        import truth_rig  # scripts/truth_rig.py, which makes truth.json
         lines += truth_rig.findings(json.loads(truth.read_text()))
     return "\n" + "\n".join(lines)
 
@@ -1540,7 +1560,8 @@ def _json_scalar(o):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog=COMMAND, description=__doc__.splitlines()[0])
     ap.add_argument("--problems", default=str(CHECKOUT / "problems"),
-                    help="directory with sun2018.yaml, sun2018-swapped.yaml, three-balls.yaml (default: the checkout's)")
+                    help="directory with sun2018.yaml, sun2018-swapped.yaml, three-balls.yaml "
+                         "(default: the checkout's)")
     ap.add_argument("--out", default=str(CHECKOUT / "results"), help="results directory (default: the checkout's)")
     ap.add_argument("--readme", default=str(CHECKOUT / "README.md"),
                     help="README whose findings block is rewritten ('' to skip; default: the checkout's)")
@@ -1595,8 +1616,8 @@ def main(argv=None) -> int:
         print(f"wrote {out / name}.json")
     write_markdown(root, readme)
     if not args.no_plots:
-        from tuner.report.plots import plot_region_slices
         from tuner.analysis.region import gain_box, reference_gains
+        from tuner.report.plots import plot_region_slices
         from tuner.report.region import polyhedron_report
 
         pub = Gains.from_vector(PUBLISHED)

@@ -113,7 +113,8 @@ def render(J: dict) -> str:
              "search), judged by the file's ±10 µm sensor and reference specification at 4 phases and rest "
              "(docs/robust.md). Structures (docs/structures.md): `pd`, the paper's law; `pid`, the PD plus one "
              "integrator on Σ ki_j (z_j − r_j).", "",
-             "| box scale | k_j | rest gap | magnet offset (of θ0) | " + " | ".join(f"robust `{x}`: passed (95 % interval)" for x in structures)
+             "| box scale | k_j | rest gap | magnet offset (of θ0) | "
+             + " | ".join(f"robust `{x}`: passed (95 % interval)" for x in structures)
              + " | nominal design: passed |",
              "|---|---|---|---|" + "---|" * len(structures) + "---|"]
     for sc in scales:

@@ -35,11 +35,16 @@ import time
 import numpy as np
 
 from tuner.model.rig import load_rig
+from tuner.sim.survival import survival_envelope
 from tuner.tuning import problem_from_rig
 from tuner.tuning.solve import optimise
-from tuner.tuning.survive import (_nlp_starts, default_variants, eigen_check, population_envelope, score_envelope, solve_survive,
-                                  with_filter)
-from tuner.sim.survival import survival_envelope
+from tuner.tuning.survive import (
+    _nlp_starts,
+    default_variants,
+    eigen_check,
+    population_envelope,
+    solve_survive,
+)
 
 KINDS = ("sensor", "reference")
 
@@ -78,19 +83,20 @@ def main():
     rig = load_rig(a.params)
     if a.spec_um:                       # the recommended tuning.disturbances: sensor and reference on each ball
         import dataclasses
+
         from tuner.model.rig import Disturbance
         rig = rig.replace(tuning=dataclasses.replace(rig.tuning, disturbances=(
             Disturbance("sensor", "each", a.spec_um * 1e-6), Disturbance("reference", "each", a.spec_um * 1e-6))))
     if a.max_rest_jitter is not None:
         import dataclasses
         rig = rig.replace(tuning=dataclasses.replace(rig.tuning, max_rest_jitter_m=a.max_rest_jitter))
-    prob = problem_from_rig(rig, min_damping=a.min_damping, min_decay=a.min_decay, max_static_sensitivity=a.max_static_sensitivity,
-                            time_limit_s=a.time_limit, seed=a.seed)
+    prob = problem_from_rig(rig, min_damping=a.min_damping, min_decay=a.min_decay,
+                            max_static_sensitivity=a.max_static_sensitivity, time_limit_s=a.time_limit, seed=a.seed)
     t0 = time.perf_counter()
     out = {}
     if a.stage == "grid":
         taus = [float(x) for x in a.taus.split(",")]
-        decays = [float(x) for x in a.decays.split(",") if x]
+        decays = [float(x) for x in a.decays.split(",") if x]  # noqa: F841  (parsed, never used: kept as it was)
         starts = _nlp_starts(prob, taus, default_variants(prob), time.perf_counter() + a.time_limit, optimise)
         print(f"{len(starts)} NLP designs in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         K = np.array([s[0] for s in starts])
@@ -109,7 +115,8 @@ def main():
         out = {"stage": "grid", "rows": rows, "envelope_wall_s": env.wall_time_s, "trials": env.trials_simulated}
     elif a.stage == "cma":
         prob2 = prob if a.min_damping is not None else prob
-        r = solve_survive(prob2, fixed_filter=a.fixed_filter, popsize=a.popsize, generations=a.generations, kinds=KINDS, nlp=optimise,
+        r = solve_survive(prob2, fixed_filter=a.fixed_filter, popsize=a.popsize, generations=a.generations, kinds=KINDS,
+                          nlp=optimise,
                           start_taus_s=[float(x) for x in a.taus.split(",") if x] if a.taus else (),
                           extra_starts=[(np.array([float(x) for x in d.split(",")][:4]), float(d.split(",")[4]),
                                          "given") for d in a.design],
@@ -117,8 +124,8 @@ def main():
                           progress=lambda i, n: print(f"gen {i}/{n} {time.perf_counter() - t0:.0f} s",
                                                       file=sys.stderr))
         out = {"stage": "cma", "status": r.status, "reason": r.reason, "objective_um": (r.objective_value or 0) * 1e6,
-               "gains": None if r.gains is None else r.gains.vector.tolist(), "metrics": {k: v for k, v in r.metrics.items()
-                                                                                          if k != "static_sensitivity_matrix"},
+               "gains": None if r.gains is None else r.gains.vector.tolist(),
+               "metrics": {k: v for k, v in r.metrics.items() if k != "static_sensitivity_matrix"},
                "solver_stats": r.solver_stats}
         print(json.dumps(out, default=str, indent=1)[:6000])
     else:

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, settings, strategies as st
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
 
 import tuner
-from tuner.model.rig import Ball, Magnet, Rig, Servo, ControllerSpec
+from tuner.model.rig import Ball, ControllerSpec, Magnet, Rig, Servo
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -27,8 +28,8 @@ def pytest_sessionstart(session):
         from tuner.sim import simkernel  # noqa: F401
     except ImportError:
         return
-    from tuner.sim.simulate import controller_config, simulate
     from tuner.model.closed_loop import Gains
+    from tuner.sim.simulate import controller_config, simulate
     rig = tuner.load_rig(PROBLEMS / "sun2018-decay.yaml")
     simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), duration_s=2e-4,
              record=False, engine="numba")

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 import tuner
+from conftest import PROBLEMS
 from tuner.model.plants import plant_set
 from tuner.sim import batch
 from tuner.sim.simulate import controller_config
-
-from conftest import PROBLEMS
 
 GAINS = np.array([[-3407.312114, -32.18385829, 4196.810648, 35.663006], [-3300.0, -31.0, 4100.0, 34.0]])
 
@@ -26,7 +25,8 @@ def _batch(rig, plants, **kw):
 @pytest.mark.parametrize("jitter", [False, True], ids=["with-rest-trials", "jitter-given"])
 def test_a_batch_in_chunks_of_plants_is_the_one_call_bit_for_bit(monkeypatch, jitter):
     """7 plants of the box, 2 designs, 3 runs at 2 phases: in one call, and in 4 chunks of plants (the limit
-    lowered to 2 plants' trials), every verdict, rest record, index and per-trial number is the same, in the same trial order."""
+    lowered to 2 plants' trials), every verdict, rest record, index and per-trial number is the same, in the same
+    trial order."""
     rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
     plants = plant_set(rig, draws=6, seed=3)
     one = _batch(rig, plants)
@@ -54,8 +54,8 @@ def test_a_batch_in_chunks_of_plants_is_the_one_call_bit_for_bit(monkeypatch, ji
 
 
 def test_chunks_sent_elsewhere_come_back_as_the_one_call(monkeypatch):
-    """Inside chunks_run_by, a batch over 7 plants is cut into 3 balanced chunks that the mapper runs (here: in reverse order,
-    as a cluster may finish them); the merged result is the one call's."""
+    """Inside chunks_run_by, a batch over 7 plants is cut into 3 balanced chunks that the mapper runs (here: in
+    reverse order, as a cluster may finish them); the merged result is the one call's."""
     rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
     plants = plant_set(rig, draws=6, seed=3)
     one = _batch(rig, plants)
@@ -110,7 +110,8 @@ def test_cluster_options_that_cannot_act_are_one_line(capsys, argv, fragment):
 
 @pytest.mark.slow       # a 2-worker LocalCluster
 def test_survive_over_rigs_on_a_cluster_prints_the_serial_report(tmp_path):
-    """`tuner survive --rigs 3 --workers 2 --json` prints the serial run's report (its provenance and wall time aside)."""
+    """`tuner survive --rigs 3 --workers 2 --json` prints the serial run's report (its provenance and wall time
+    aside)."""
     import json
     import subprocess
     import sys

@@ -45,14 +45,13 @@ def test_certificate_states_the_scenario_only_when_every_rig_passed():
 def test_validate_spec_certifies_each_drawn_rig_as_the_single_rig_check_does(capsys):
     """validate --spec over 4 box draws: each rig's verdict is the one check_disturbance_spec gives that rig alone
     (the batch does not couple trials), and the certificate is the count's Clopper-Pearson record."""
+    import json
     from pathlib import Path
 
     import tuner
     from tuner.cli import main
     from tuner.sim.batch import plant_set
     from tuner.sim.survival import check_disturbance_spec
-
-    import json
     root = Path(__file__).resolve().parents[1]
     params = str(root / "problems" / "sun2018.yaml")
     design = str(root / "results" / "sun2018" / "gains" / "full-default.yaml")

@@ -8,9 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from tuner.cli import main
-
 from conftest import PROBLEMS, PUBLISHED
+from tuner.cli import main
 
 PAPER = str(PROBLEMS / "sun2018-decay.yaml")
 GAINS = ",".join(str(x) for x in PUBLISHED)
@@ -58,7 +57,8 @@ def test_check_gains_file_and_table(capsys):
 
 def test_check_stable_gains(capsys):
     # full-state-feedback gains placing the ideal poles at −40…−70 1/s
-    code, out, _ = run(capsys, "check", PAPER, "--gains", "-5688.02,-83.7195,6884.58,93.1283", "--model", "ideal", "--json")
+    code, out, _ = run(capsys, "check", PAPER, "--gains", "-5688.02,-83.7195,6884.58,93.1283", "--model", "ideal",
+                       "--json")
     rep = json.loads(out)
     assert code == 0 and rep["stable"] is True and rep["spectral_abscissa"] < 0
 
@@ -138,7 +138,8 @@ def test_stated_needs_gaps(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,fragment", [
     (["check", PAPER, "--gains", "1,2,3"], "must have 4 numbers"),
-    (["check", PAPER, "--gains", "1,2,3,abc"], "kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
+    (["check", PAPER, "--gains", "1,2,3,abc"],
+     "kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
     (["check", PAPER, "--gains", "1,2,3,nan"], "kd2 must be finite"),
     (["check", PAPER, "--gains", GAINS, "--model", "fancy"], "invalid choice: 'fancy'"),
     (["check", PAPER], "gains are required"),

@@ -16,16 +16,16 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.signal import cont2discrete
 
 import tuner
+from conftest import PROBLEMS, placed_gains, random_gains, rigs
 from tuner.analysis import discrete
+from tuner.model.closed_loop import Gains
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import ControllerSpec
-from tuner.model.closed_loop import Gains
-
-from conftest import PROBLEMS, placed_gains, random_gains, rigs
 
 # the decay design of problems/sun2018-decay.yaml (its tuning spec: full model, ζ ≥ 0.3, S ≤ 50;
 # results/sun2018/gains/decay-full-S50.yaml)
@@ -218,8 +218,8 @@ def test_done_when_figure_and_check_cli():
 
 
 def test_full_converges_to_discrete_as_the_sample_time_shrinks():
-    from tuner.model.closed_loop import closed_loop_matrix
     from tuner.analysis.stability import spectral_abscissa
+    from tuner.model.closed_loop import closed_loop_matrix
 
     base = _paper()
     g = Gains.from_vector(DESIGN)
@@ -281,8 +281,8 @@ BAD = (-3346.6788, -36.2736, 4150.599, 38.8959)   # stable on the Padé model, u
 
 def test_bad_gains_are_stable_on_pade_but_not_sampled():
     rig = _paper()
-    from tuner.model.closed_loop import closed_loop_matrix
     from tuner.analysis.stability import spectral_abscissa
+    from tuner.model.closed_loop import closed_loop_matrix
     lin = linearise(operating_point(rig))
     g = Gains.from_vector(BAD)
     assert spectral_abscissa(np.linalg.eigvals(closed_loop_matrix(lin, g, "full"))) < 0
@@ -311,8 +311,9 @@ def test_export_checks_and_records_the_sampled_loop(export_content, tmp_path):
 
 
 def _with_gains(content, gains, recheck_model):
-    from tuner.export import _determined, canonical_checksum
     import copy
+
+    from tuner.export import _determined, canonical_checksum
     c = copy.deepcopy(content)
     for b, kp, kd in zip(c["balls"], gains[0::2], gains[1::2]):
         b["kp_rad_per_m"], b["kd_rad_s_per_m"] = kp, kd
@@ -422,7 +423,8 @@ def test_factor_conditions_are_the_z_plane_regions(re, im, re2, real, alpha, zet
 
 def test_tune_on_the_sampled_loop_beats_the_pade_design():
     """tune --model discrete: verified on an independent sampled loop, better there than the Padé design."""
-    out = _cli("tune", PROBLEMS / "sun2018-decay.yaml", "--model", "discrete", "--no-simulate", "--starts", "4", "--json")
+    out = _cli("tune", PROBLEMS / "sun2018-decay.yaml", "--model", "discrete", "--no-simulate", "--starts", "4",
+               "--json")
     assert out.returncode == 0, out.stderr
     rep = json.loads(out.stdout)
     assert rep["status"] == "optimal" and rep["model"] == "discrete"

@@ -9,14 +9,22 @@ import numpy as np
 import pytest
 import yaml
 
-from tuner.cli import main
-from tuner.rigside.controller import RigController
-from tuner.export import (UNITS, ExportRefused, build_export, canonical_checksum, check_against_rig,
-                          load_rig_controller, read_controller, verify_file, write_export)
-from tuner.sim.simulate import Step, controller_config, simulate
-from tuner.model.closed_loop import Gains
-
 from conftest import PROBLEMS, PUBLISHED, ROOT
+from tuner.cli import main
+from tuner.export import (
+    UNITS,
+    ExportRefused,
+    build_export,
+    canonical_checksum,
+    check_against_rig,
+    load_rig_controller,
+    read_controller,
+    verify_file,
+    write_export,
+)
+from tuner.model.closed_loop import Gains
+from tuner.rigside.controller import RigController
+from tuner.sim.simulate import Step, controller_config, simulate
 
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "sun2018" / "controller.yaml"

@@ -5,16 +5,16 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
+from conftest import rigs
+from tuner.analysis.routh import routh_column
 from tuner.cli import main
 from tuner.tuning import problem_from_rig
 from tuner.tuning import tune as _tune
 from tuner.tuning.backends.factor_backend import factor_conditions, factorise
-from tuner.analysis.routh import routh_column
 from tuner.tuning.polynomial import disk_map, poly_mul, sector_product, shift
-
-from conftest import rigs
 
 INF = math.inf
 
@@ -124,9 +124,9 @@ def test_cli_formulation_option(capsys):
     import json
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["solver_stats"]["formulation"] == "factor"
-    # golden: the ζ ≥ 0.7 optimum, regenerate with `tuner tune problems/sun2018-decay.yaml --model servo --min-damping 0.7
-    # --max-static-sensitivity 1e9 --no-simulate --json` (scipy's differential evolution reaches 26.188, see
-    # benchmarks/bench_tune.py)
+    # golden: the ζ ≥ 0.7 optimum, regenerate with `tuner tune problems/sun2018-decay.yaml --model servo
+    # --min-damping 0.7 --max-static-sensitivity 1e9 --no-simulate --json` (scipy's differential evolution reaches
+    # 26.188, see benchmarks/bench_tune.py)
     assert out["decay_rate"] == pytest.approx(26.195, rel=1e-4)
     assert main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--formulation", "eigen"]) == 2
     assert "--formulation" in capsys.readouterr().err

@@ -12,11 +12,11 @@ import math
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings, strategies as st
-
-from tuner.cli import main
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import PROBLEMS
+from tuner.cli import main
 
 BASE = yaml.safe_load((PROBLEMS / "sun2018.yaml").read_text())
 GAINS = "-3372.39,-36.9985,4125.44,40.191"

@@ -1,17 +1,15 @@
 """Gains files: any ball name round-trips through the writer and the reader; another rig's file is refused."""
 from __future__ import annotations
 
-
 import pytest
 import yaml
 
+from conftest import PROBLEMS
 from tuner.cli import main
 from tuner.errors import GainsError
+from tuner.model.closed_loop import Gains
 from tuner.model.gainsfile import dump_gains, load_gains
 from tuner.model.rig import read_yaml, rig_from_mapping
-from tuner.model.closed_loop import Gains
-
-from conftest import PROBLEMS
 
 # (names with ':' or ',', control characters or line breaks are refused by the loader: tests/test_hostile.py)
 HOSTILE = ['it\'s "quoted"', "# not a comment", "ümlaut–ball ☃", "2e5", "yes", "null",

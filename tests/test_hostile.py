@@ -15,10 +15,10 @@ import stat
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -37,7 +37,8 @@ IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
 
 
 def gains_text(g, extra: str = "") -> str:
-    return (f"format: tuner-gains/1\nrig: sun2018\ngains:\n  left: {{kp_rad_per_m: {g[0]!r}, kd_rad_s_per_m: {g[1]!r}}}\n"
+    return ("format: tuner-gains/1\nrig: sun2018\ngains:\n"
+            f"  left: {{kp_rad_per_m: {g[0]!r}, kd_rad_s_per_m: {g[1]!r}}}\n"
             f"{extra}  right: {{kp_rad_per_m: {g[2]!r}, kd_rad_s_per_m: {g[3]!r}}}\n")
 
 
@@ -59,8 +60,8 @@ def cli(args, cwd, *, timeout=TIMEOUT, preamble: str | None = None, **kw) -> sub
     if preamble is None:
         cmd = [sys.executable, "-m", "tuner", *args]
     else:
-        cmd = [sys.executable, "-c", preamble + "\nimport sys\nfrom tuner.cli import main\nsys.exit(main(sys.argv[1:]))",
-               *args]
+        cmd = [sys.executable, "-c",
+               preamble + "\nimport sys\nfrom tuner.cli import main\nsys.exit(main(sys.argv[1:]))", *args]
     env = {**os.environ, "PYTHONWARNINGS": "default"}      # a leaked warning would show on stderr
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env, **kw)
 
@@ -283,7 +284,8 @@ NEWCOMER = [Case(f"newcomer-params-{i}", ["model", "{d}/bad.yaml"], with_files(b
             for i, (text, frag) in enumerate(BAD_PARAMS)]
 NEWCOMER += [
     Case("newcomer-gains-count", ["check", P, "--gains", "1,2,3"], fragment="must have 4 numbers"),
-    Case("newcomer-gains-word", ["check", P, "--gains", "1,2,3,abc"], fragment="kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
+    Case("newcomer-gains-word", ["check", P, "--gains", "1,2,3,abc"],
+         fragment="kd2 must be a number (plain decimal, e.g. -3372.39 or 1.2e3); got 'abc'"),
     Case("newcomer-gains-nan", ["check", P, "--gains", "1,2,3,nan"], fragment="kd2 must be finite"),
     Case("newcomer-model-choice", ["check", P, "--gains", PUB_S, "--model", "fancy"], fragment="invalid choice"),
     Case("newcomer-no-gains", ["check", P], fragment="gains are required"),
@@ -345,8 +347,10 @@ def test_non_finite_simulation_is_diverged_and_json_is_valid(tmp_path):
 
 def test_non_finite_trials_are_failures_in_validate(tmp_path):
     _paper(tmp_path)
-    exact = PAPER_TEXT.replace("mass_rel: 0.01", "mass_rel: 0").replace("force_constant_rel: 0.05", "force_constant_rel: 0")
-    exact = exact.replace("gap_compensation_rel: 0.05", "gap_compensation_rel: 0").replace("theta0_rel: 0.01", "theta0_rel: 0")
+    exact = (PAPER_TEXT.replace("mass_rel: 0.01", "mass_rel: 0")
+             .replace("force_constant_rel: 0.05", "force_constant_rel: 0"))
+    exact = (exact.replace("gap_compensation_rel: 0.05", "gap_compensation_rel: 0")
+             .replace("theta0_rel: 0.01", "theta0_rel: 0"))
     (tmp_path / "p.yaml").write_text(exact)     # every trial the nominal rig: each levitates until the step
     proc = cli(["validate", "p.yaml", "--gains", DESIGN_S, "--trials", "3", "--duration", "0.15", "--step-time",
                 "0.1", "--step", "force:left:1e308", "--json"], tmp_path)
@@ -403,8 +407,8 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
     master, slave = pty.openpty()
     try:
         proc = subprocess.run([sys.executable, "-m", "tuner", "simulate", "p.yaml", "--gains", DESIGN_S,
-                               "--duration", "0.15", "--step-time", "0", "--json"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=slave,
-                              timeout=TIMEOUT)
+                               "--duration", "0.15", "--step-time", "0", "--json"], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=slave, timeout=TIMEOUT)
         os.close(slave)
         slave = None
         seen = b""
@@ -422,7 +426,8 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
         os.close(master)
     assert proc.returncode == 0 and json.loads(proc.stdout)["levitated"] is True
     assert b"simulating [" in seen and b"100%" in seen
-    piped = cli(["simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "0.15", "--step-time", "0", "--json"], tmp_path)
+    piped = cli(["simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "0.15", "--step-time", "0", "--json"],
+                tmp_path)
     assert piped.returncode == 0 and piped.stderr == ""        # a short run prints nothing into a pipe or a log
 
 

@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 
 import tuner
-from tuner.sim.simulate import Step, controller_config, simulate
-from tuner.sim.batch import run_batch
-from tuner.sim.survival import survival_envelope
-
 from conftest import PROBLEMS, ROOT
+from tuner.sim.batch import run_batch
+from tuner.sim.simulate import Step, controller_config, simulate
+from tuner.sim.survival import survival_envelope
 
 # a survival-tuned design of problems/sun2018.yaml, rounded: fixed here rather than read from
 # results/sun2018/controller.yaml so that the edge probed below does not move when the results are regenerated

@@ -1,5 +1,6 @@
-"""Lint and types as habits: ruff (pycodestyle, pyflakes, isort, pyupgrade) and mypy on the package,
-with their configuration in pyproject.toml; both run here, so the README's test command runs them."""
+"""Lint and types as habits: ruff (pycodestyle, pyflakes, isort, pyupgrade) on the package, the tests, the
+benchmarks and the scripts, and mypy on the package, with their configuration in pyproject.toml; both run here,
+so the README's test command runs them."""
 from __future__ import annotations
 
 import subprocess
@@ -20,7 +21,8 @@ def _run(tool: str, *args: str) -> subprocess.CompletedProcess:
 
 
 def test_ruff_passes_on_the_package():
-    r = _run("ruff", "check", "--no-cache", "tuner")
+    # the package and the code around it, in one run (scripts/independent/ is excluded in pyproject.toml)
+    r = _run("ruff", "check", "--no-cache", "tuner", "tests", "benchmarks", "scripts")
     assert r.returncode == 0, r.stdout + r.stderr
 
 

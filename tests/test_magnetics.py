@@ -7,9 +7,15 @@ import casadi as ca
 import pytest
 
 from tuner import rig_from_mapping
-from tuner.model.magnetics import (MU0, arc_gap_permeance, ball_gap_permeance, circuit_constants, effective_flux,
-                                   lift_from_flux)
-from tuner.model.magnetics import MagneticCircuit
+from tuner.model.magnetics import (
+    MU0,
+    MagneticCircuit,
+    arc_gap_permeance,
+    ball_gap_permeance,
+    circuit_constants,
+    effective_flux,
+    lift_from_flux,
+)
 
 GEOMETRY = dict(magnet_radius_m=10e-3, magnet_axial_thickness_m=10e-3, arc_angle_deg=120.0, yoke_gap_m=0.5e-3,
                 yoke_thickness_m=5e-3, leg_width_m=5e-3, peak_mmf_A=900.0)

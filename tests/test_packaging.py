@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import tomllib
 import warnings
+
+import tomllib
 
 from conftest import ROOT
 

@@ -10,9 +10,8 @@ import pytest
 from hypothesis import given
 
 import tuner
-from tuner.model.plant import equilibrium_gaps, lift, linearise, operating_point
-
 from conftest import PROBLEMS, degenerate_rig, rigs
+from tuner.model.plant import equilibrium_gaps, lift, linearise, operating_point
 
 PRINTED = {"a21": 4782.8, "a43": 5427.1, "b1": 23.9, "b2": 23.3}
 

@@ -5,16 +5,16 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
-
-from tuner.cli import main
-from tuner.model.plant import linearise, operating_point
-from tuner.analysis.region import GainBox, gain_box, kp_polyhedron, reference_gains, slice_grid, volume_fraction
-from tuner.tuning.backends.cvxpy_backend import chebyshev_centre
-from tuner.model.closed_loop import closed_loop_basis
-from tuner.analysis.stability import classify
+from hypothesis import given
+from hypothesis import strategies as st
 
 from conftest import PROBLEMS, placed_gains, rigs
+from tuner.analysis.region import GainBox, gain_box, kp_polyhedron, reference_gains, slice_grid, volume_fraction
+from tuner.analysis.stability import classify
+from tuner.cli import main
+from tuner.model.closed_loop import closed_loop_basis
+from tuner.model.plant import linearise, operating_point
+from tuner.tuning.backends.cvxpy_backend import chebyshev_centre
 
 
 def _inside(poly, P):
@@ -120,8 +120,9 @@ def test_slice_grid_verdict_matches_classify(paper_rig):
 def test_region_cli(tmp_path, capsys):
     png = tmp_path / "r.png"
     # --model servo: the file's default (tuning.model: full) has a far smaller stabilising fraction
-    code = main(["region", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--samples", "20000", "--resolution", "60",
-                 "--plot", str(png), "--mark", str(PROBLEMS / "gains" / "sun2018-published.yaml"), "--json"])
+    code = main(["region", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--samples", "20000",
+                 "--resolution", "60", "--plot", str(png), "--mark", str(PROBLEMS / "gains" / "sun2018-published.yaml"),
+                 "--json"])
     rep = json.loads(capsys.readouterr().out)
     assert code == 0 and png.stat().st_size > 10000
     assert rep["kp_polyhedron"]["chebyshev_centre"] and len(rep["kp_polyhedron"]["vertices"]) >= 3

@@ -7,13 +7,12 @@ import control
 import numpy as np
 import pytest
 
-from tuner.cli import main
-from tuner.rigside.controller import ControllerConfig, RigController
-from tuner.model.plant import linearise, operating_point
-from tuner.analysis.robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
-from tuner.model.closed_loop import Gains, closed_loop_matrix
-
 from conftest import PROBLEMS, PUBLISHED
+from tuner.analysis.robustness import loop_transfer, margins, noise_angle_rms, robustness_radius
+from tuner.cli import main
+from tuner.model.closed_loop import Gains, closed_loop_matrix
+from tuner.model.plant import linearise, operating_point
+from tuner.rigside.controller import ControllerConfig, RigController
 
 FULL = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])       # the file's default design
 SERVO = Gains.from_vector([-14045.66, -139.548, 15598.34, 146.09])     # servo ζ ≥ 0.5 optimum
@@ -168,7 +167,8 @@ def test_discrete_phase_margin_is_every_crossovers_smallest_by_an_independent_de
         w = np.concatenate([np.logspace(-4, 3, 400000), np.linspace(1000, math.pi / T, 200000)])
         z = np.exp(1j * w * T)
         n = A.shape[0]
-        Lw = np.concatenate([(C @ np.linalg.solve(zc[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(zc), n, 1))))
+        Lw = np.concatenate([(C @ np.linalg.solve(zc[:, None, None] * np.eye(n) - A,
+                                                  np.broadcast_to(B, (len(zc), n, 1))))
                              [:, 0, 0] + D[0, 0] for zc in np.array_split(z, 24)])
         gap = np.abs(Lw) - 1
         idx = np.flatnonzero(np.sign(gap[:-1]) * np.sign(gap[1:]) < 0)

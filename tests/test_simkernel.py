@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tuner
-from tuner.rigside.controller import RigController
-from tuner.sim.simulate import (Step, controller_config, nominal_sample, sample_uncertainty, simulate)
-from tuner.model.closed_loop import Gains
-
 from conftest import PROBLEMS
+from tuner.model.closed_loop import Gains
+from tuner.rigside.controller import RigController
+from tuner.sim.simulate import Step, controller_config, nominal_sample, sample_uncertainty, simulate
 
 numba = pytest.importorskip("numba")
 
@@ -232,8 +232,9 @@ def test_engine_choice(paper_rig):
 
 
 def test_rig_controller_runs_the_shared_law(monkeypatch):
-    """One implementation: RigController.step calls tuner.rigside.controllaw.pd_law, the function the kernel compiles."""
-    from tuner.rigside import controller, controllaw
+    """One implementation: RigController.step calls tuner.rigside.controllaw.pd_law, the function the kernel
+    compiles."""
+    from tuner.rigside import controllaw, controller
     from tuner.sim import simkernel
     assert simkernel._law.py_func is controllaw.pd_law
     calls = []
@@ -262,6 +263,7 @@ def test_without_numba_auto_runs_numpy(paper_rig, monkeypatch):
 def test_no_cache_locator_compiles_in_memory(monkeypatch):
     """With no writable cache dir numba refuses cache=True at decoration; _jit then compiles without a cache."""
     from numba.core import caching
+
     from tuner.sim import simkernel
 
     def refuse(cls, py_func, py_file):
@@ -282,7 +284,8 @@ def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
     shutil.copytree(Path(tuner.__file__).parent, tmp_path / "tuner", ignore=shutil.ignore_patterns("__pycache__"))
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     env.pop("NUMBA_CACHE_DIR", None)
-    warm = ("import tuner; from tuner.sim.simulate import simulate, controller_config; from tuner.model.closed_loop import Gains; "
+    warm = ("import tuner; from tuner.sim.simulate import simulate, controller_config; "
+            "from tuner.model.closed_loop import Gains; "
             f"rig = tuner.load_rig({str(PROBLEMS / 'sun2018-decay.yaml')!r}); "
             "simulate(rig, controller_config(rig, Gains(kp=(-3372.39, 4125.44), kd=(-36.9985, 40.191))), "
             "duration_s=2e-4, engine='numba')")

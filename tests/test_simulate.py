@@ -7,15 +7,22 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tuner.cli import main
-from tuner.rigside.controller import ControllerConfig, RigController
-from tuner.model.plant import linearise, operating_point
-from tuner.sim.simulate import (PlantSample, Step, controller_config, linear_final_displacement, monte_carlo,
-                                parse_step, sample_uncertainty, simulate)
-from tuner.sim.validation import validate_design
-from tuner.model.closed_loop import Gains
-
 from conftest import PROBLEMS, PUBLISHED
+from tuner.cli import main
+from tuner.model.closed_loop import Gains
+from tuner.model.plant import linearise, operating_point
+from tuner.rigside.controller import ControllerConfig, RigController
+from tuner.sim.simulate import (
+    PlantSample,
+    Step,
+    controller_config,
+    linear_final_displacement,
+    monte_carlo,
+    parse_step,
+    sample_uncertainty,
+    simulate,
+)
+from tuner.sim.validation import validate_design
 
 # a design tuned on the full model of sun2018.yaml (ζ ≥ 0.3, S ≤ 50); stable with the 5 ms filter
 DESIGN = Gains.from_vector([-3372.39, -36.9984, 4125.44, 40.1909])
@@ -154,8 +161,8 @@ def test_monte_carlo_reports(paper_rig):
 def test_monte_carlo_fraction_follows_the_eigenvalues_without_uncertainty(paper_rig, gains):
     """With a zero-width box every trial is the nominal rig: all levitate if the (full-model) linear loop
     is stable by its eigenvalues, none if it is unstable."""
-    from tuner.model.rig import Uncertainty
     from tuner.model.closed_loop import closed_loop_matrix
+    from tuner.model.rig import Uncertainty
 
     lam = np.linalg.eigvals(closed_loop_matrix(linearise(operating_point(paper_rig)), gains, "full"))
     stable = bool(np.max(lam.real) < 0)

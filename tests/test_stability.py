@@ -1,20 +1,19 @@
 """Closed-loop polynomial and Hurwitz verdicts, checked symbolically and against eigenvalues."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import tuner
-from tuner.model.plant import linearise, operating_point
-from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
-from tuner.analysis.stability import analyse, classify, hurwitz_conditions, n2_ideal_conditions
-from tuner.analysis.routh import routh_first_column
-from tuner.errors import GainsError, TunerInputError
-
 from conftest import PROBLEMS, PUBLISHED, degenerate_rig, placed_gains, random_gains, rigs
+from tuner.analysis.routh import routh_first_column
+from tuner.analysis.stability import analyse, classify, hurwitz_conditions, n2_ideal_conditions
+from tuner.errors import GainsError, TunerInputError
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix, parse_gains
+from tuner.model.plant import linearise, operating_point
 
 
 def _symbolic_ideal_poly(n):

@@ -16,12 +16,11 @@ import numpy as np
 import pytest
 import yaml
 
-from tuner.cli import main
-from tuner.model.plant import linearise, operating_point
-from tuner.model.closed_loop import Gains
-from tuner.tuning import STATUSES, TuningResult, problem_from_rig, tune, verify
-
 from conftest import PROBLEMS, PUBLISHED
+from tuner.cli import main
+from tuner.model.closed_loop import Gains
+from tuner.model.plant import linearise, operating_point
+from tuner.tuning import STATUSES, TuningResult, problem_from_rig, tune, verify
 
 SUN = str(PROBLEMS / "sun2018-decay.yaml")
 INF = math.inf

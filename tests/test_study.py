@@ -344,7 +344,8 @@ def test_a_killed_study_resumes_without_recomputing_what_it_has(tmp_path, monkey
     with pytest.raises(StudyError, match="already holds results of this study"):
         run_study(path, workers=0, out=out)                 # neither --resume nor --force
     df = run_study(path, workers=0, out=out, resume=True)
-    assert len(calls) == 2 and {k: df.attrs[k] for k in ("computed", "reused", "failed", "points")} == {"computed": 2, "reused": 4, "failed": 3, "points": 6}
+    assert len(calls) == 2 and {k: df.attrs[k] for k in ("computed", "reused", "failed", "points")} == {
+        "computed": 2, "reused": 4, "failed": 3, "points": 6}
     calls.clear()
     again = run_study(path, workers=0, out=out, resume=True)
     assert calls == [] and again.attrs["computed"] == 0

@@ -8,16 +8,15 @@ import numpy as np
 import pytest
 
 import tuner
+from conftest import PROBLEMS, ROOT
 from tuner.cli import main
-from tuner.rigside.controller import RigController
+from tuner.model.closed_loop import Gains
 from tuner.model.plant import linearise, operating_point
 from tuner.model.rig import read_yaml
-from tuner.sim.simulate import (Step, controller_config, linear_final_displacement, simulate)
-from tuner.sim.validation import validate_design
-from tuner.model.closed_loop import Gains
+from tuner.rigside.controller import RigController
+from tuner.sim.simulate import Step, controller_config, linear_final_displacement, simulate
 from tuner.sim.survival import SurvivalInputError, linear_peaks, survival_envelope
-
-from conftest import PROBLEMS, ROOT
+from tuner.sim.validation import validate_design
 
 # the decay design of problems/sun2018-decay.yaml (its tuning spec: full model, ζ ≥ 0.3, S ≤ 50;
 # results/sun2018/gains/decay-full-S50.yaml): a sensor offset of about 6 µm on the right ball brings it down
@@ -391,8 +390,8 @@ def test_phases_every_phase_survives_below_the_limit_and_one_fails_at_it(paper_r
 
 
 def test_rest_band_is_the_files_bound_when_it_states_one(paper_rig, shipped_rig):
-    from tuner.sim.simulate import settle_band
     from tuner.sim.batch import rest_band
+    from tuner.sim.simulate import settle_band
     assert shipped_rig.tuning.max_rest_jitter_m == 1.5e-4
     jit = np.array([[1e-5, 9e-5], [2e-4, 3e-5]])
     assert np.array_equal(rest_band(shipped_rig, jit), np.full((2, 2), 1.5e-4))

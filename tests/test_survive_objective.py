@@ -6,7 +6,6 @@ each ball and sign, judged by "every ball levitated"), not from the survival cod
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +13,8 @@ import pytest
 
 from tuner.cli import main
 from tuner.errors import TunerInputError
-from tuner.model.rig import load_rig
 from tuner.model.closed_loop import Gains
+from tuner.model.rig import load_rig
 from tuner.tuning import problem_from_rig, tune
 from tuner.tuning.survive import parse_survive, with_filter
 

@@ -7,19 +7,19 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
-
-from tuner.cli import main
-from tuner.model.plant import linearise, operating_point
-from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
-from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, verify
-from tuner.tuning import tune as _tune
-
-INF = math.inf
-from tuner.analysis.routh import routh_column
-from tuner.tuning.polynomial import disk_map, sector_product, shift
+from hypothesis import given
+from hypothesis import strategies as st
 
 from conftest import PROBLEMS, degenerate_rig, random_gains, rigs
+from tuner.analysis.routh import routh_column
+from tuner.cli import main
+from tuner.model.closed_loop import Gains, closed_loop_basis, closed_loop_matrix
+from tuner.model.plant import linearise, operating_point
+from tuner.tuning import TuningResult, limits, problem_from_rig, static_sensitivity, verify
+from tuner.tuning import tune as _tune
+from tuner.tuning.polynomial import disk_map, sector_product, shift
+
+INF = math.inf
 
 
 def tune(problem, **kw):
@@ -119,7 +119,8 @@ def control_place_quadruple(lin, w):
 
 
 def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
-    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="decay", min_damping=0.5, starts=4))
+    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="decay",
+                                min_damping=0.5, starts=4))
     assert res.ok, res.reason
     lim = res.limits["max_decay_rate_1_s"]
     assert lim == pytest.approx((0.29 / 6.3e-4) / 6)
@@ -131,7 +132,8 @@ def test_servo_decay_reaches_the_pole_sum_limit(paper_rig):
 
 
 def test_damping_objective_beats_random_search(paper_rig):
-    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="damping", min_decay=20.0, starts=4)
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="damping", min_decay=20.0,
+                            starts=4)
     res = tune(prob)
     assert res.ok, res.reason
     best = res.metrics["min_damping"]
@@ -194,7 +196,8 @@ def test_lmi_backend_certifies_and_refuses(paper_rig):
 
 
 def test_robust_design_holds_on_every_vertex(paper_rig):
-    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="robust", min_damping=0.2, starts=3)
+    prob = problem_from_rig(paper_rig, max_static_sensitivity=INF, model="servo", objective="robust", min_damping=0.2,
+                            starts=3)
     res = tune(prob)
     assert res.ok, res.reason
     for lin in prob.plants():
@@ -204,8 +207,8 @@ def test_robust_design_holds_on_every_vertex(paper_rig):
 
 
 def test_center_objective_is_inside_the_polyhedron(paper_rig):
-    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="center", min_damping=0.5,
-                                max_natural_frequency=200.0, starts=2))
+    res = tune(problem_from_rig(paper_rig, max_static_sensitivity=INF, model="ideal", objective="center",
+                                min_damping=0.5, max_natural_frequency=200.0, starts=2))
     assert res.ok and res.certificate["radius_rad_per_m"] > 0
     assert res.metrics["decay_rate_1_s"] > 0
 
@@ -224,8 +227,8 @@ def test_tune_cli_json_and_out(tmp_path, capsys):
 
 def test_tune_cli_infeasible_exit_3_writes_nothing(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
-    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--min-decay", "90", "--out", str(out),
-                 "--json"])
+    code = main(["tune", str(PROBLEMS / "sun2018-decay.yaml"), "--model", "servo", "--min-decay", "90",
+                 "--out", str(out), "--json"])
     cap = capsys.readouterr()
     assert code == 3 and json.loads(cap.out)["status"] == "infeasible" and not out.exists()
     assert list(tmp_path.iterdir()) == [] and "poles' sum" in cap.err
