@@ -175,7 +175,7 @@ def test_cli_survive_objective_time_limit(capsys):
     assert code == 3 and rep["status"] == "time_limit" and rep["gains"] is None
 
 
-# a design found by `scripts/survival_search.py cma` (τ tuned to 3.95 ms; ζ = 0.32 on the full model)
+# a design found by a CMA-ES survival search over (kp1, kd1, kp2, kd2, τ) (τ 3.95 ms; ζ = 0.32 on the full model)
 TUNED = [-3111.885708432631, -29.585196366734994, 3854.058801220121, 32.74556224873126]
 TUNED_TAU = 0.003949768330795124
 
