@@ -138,9 +138,9 @@ def render(J: dict) -> str:
                      f"{'' if wall is None else f'{wall / 60:.0f} min'} |")
     lines += ["", "The held-out certificate is a statement about fresh random rigs of the box (zero failures in 299 "
               "⇒ P(fail) ≤ 1 % at 95 %); it does not say that every rig of the box passes: a winner may still "
-              "lose a rig of the adversary's pool, a vertex or a draw (the pool column; the "
-              "search stops adding such rigs when its round budget is spent or its last round's design passed "
-              "the pool, and the final, verified design can differ from that round's)."]
+              "lose a rig of the adversary's pool, a vertex or a draw (the pool column: the verification prefers "
+              "designs that pass the whole pool, and a verified winner that fails pool rigs sends the search on "
+              "with them, but only while the round budget lasts; docs/robust.md)."]
     lines += ["", "Rows whose robust status is `optimal` also wrote `robust-gains-<structure>-x<scale>.yaml` and "
               "`robust-controller-<structure>-x<scale>.yaml` (no structure in the name: pd), the exported controller, "
               "validated unforced.", ""]

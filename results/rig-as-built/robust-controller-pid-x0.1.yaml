@@ -23,22 +23,22 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -2838.236881
-  kd_rad_s_per_m: -29.40149266
+  kp_rad_per_m: -2803.459877
+  kd_rad_s_per_m: -29.671095
   setpoint_gap_m: 0.002314701678452682
-  ki_rad_per_m_s: -99.20437598
+  ki_rad_per_m_s: -99.85595303
 - name: right
-  kp_rad_per_m: 3588.953053
-  kd_rad_s_per_m: 32.5876937
+  kp_rad_per_m: 3538.758362
+  kd_rad_s_per_m: 32.86474652
   setpoint_gap_m: 0.0017351889099182353
-  ki_rad_per_m_s: -105.4048109
+  ki_rad_per_m_s: -102.7820993
 integral:
   structure: pid
   combination: 'Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that combination of the ball errors is zero'
   initial_state: 0.0
   anti_windup: 'conditional integration: a sample whose raw command theta0 + u[k] (with the new Q) lies at or beyond an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further that way'
 derivative_filter:
-  time_constant_s: 0.003730961415
+  time_constant_s: 0.003940863917
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -81,13 +81,13 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -56.91949406358924
-    kd: -0.5896329859303003
-    ki: -1.989496693343717
+    kp: -56.22205774811511
+    kd: -0.5950397329477493
+    ki: -2.0025637619445518
   - name: right
-    kp: 71.9747507201581
-    kd: 0.6535307361130774
-    ki: -2.1138434739042826
+    kp: 70.96812000673026
+    kd: 0.6590868989720894
+    ki: -2.0612462370964413
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -96,7 +96,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 8f6e647e5548997b0396b055917a1f5c385e04a7+dirty
+  git_commit: 285a93e02c6f38ec74e24195170b18204ba03b6e+dirty
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -121,7 +121,7 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.003730961415
+    derivative_filter_s: 0.003940863917
     robust:
       training_set:
       - nominal
@@ -140,21 +140,20 @@ provenance:
         - 0.9877384040924649
         - 1.0
       worst_pool_plant:
-        label: vertex 76
-        passed: false
-        failures:
-        - 'sensor +1e-05 m on right (phase 3/4): struck yoke'
+        label: vertex 0
+        passed: true
+        failures: []
     box_scale: 0.1
     integral_gains_rad_per_m_s:
-    - -99.20437598
-    - -105.4048109
+    - -99.85595303
+    - -102.7820993
 validation:
   passed: true
   forced: false
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -13.235660523576266
+    value: -6.280765274428404
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -165,35 +164,35 @@ validation:
   - 'monte_carlo: not run (export --trials N runs it)'
   model: discrete
   poles_1_s:
-  - - -127540.62986434031
+  - - -127915.32092688173
     - 0.0
-  - - -412.40871250194084
+  - - -401.8409282170152
     - 0.0
-  - - -85.96290966696449
-    - -68.53902550873632
-  - - -85.96290966696449
-    - 68.53902550873632
-  - - -40.11666907315424
+  - - -65.55721616156954
+    - -58.74180671747907
+  - - -65.55721616156954
+    - 58.74180671747907
+  - - -53.05702166830424
     - 0.0
-  - - -37.04891449433112
-    - -108.8510009974155
-  - - -37.04891449433112
-    - 108.8510009974155
-  - - -13.235660523575044
-    - -2.6311914566731223
-  - - -13.235660523575044
-    - 2.6311914566731223
-  decay_rate_1_s: 13.235660523576266
-  min_damping: 0.3222112254953185
+  - - -42.11456742117129
+    - -104.09616395669909
+  - - -42.11456742117129
+    - 104.09616395669909
+  - - -34.577531886424346
+    - 0.0
+  - - -6.280765274428405
+    - 0.0
+  decay_rate_1_s: 6.280765274428404
+  min_damping: 0.3750428239620759
   margins:
     gain_margin:
-    - 0.8573749763786783
-    - 1.1746399159490062
-    phase_margin_deg: 7.280254852590247
-    crossover_rad_s: 110.68545103932809
-    delay_margin_s: 0.0011479775920761842
-    disk_margin: 0.12372377104284982
-    sensitivity_peak: 7.961881782624896
+    - 0.8807527174179182
+    - 1.2299024978902657
+    phase_margin_deg: 7.033354562635054
+    crossover_rad_s: 106.75798034511864
+    delay_margin_s: 0.0011498456057459526
+    disk_margin: 0.11477303535270451
+    sensitivity_peak: 8.467951949224364
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -208,13 +207,13 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 6.519258482485296e-05
-        right: 5.8994164504743653e-05
+        left: 5.152810392086958e-05
+        right: 4.646874662354927e-05
       rest_jitter_median_m:
-        left: 2.184253239486353e-05
-        right: 2.0371016417858818e-05
-      angle_noise_rms_rad: 0.009799791308179668
-      angle_noise_peak_to_peak_rad: 0.07348456370790901
+        left: 2.1723742800062434e-05
+        right: 2.0534335394862887e-05
+      angle_noise_rms_rad: 0.010679675057767839
+      angle_noise_peak_to_peak_rad: 0.050728039752634624
       rest_trials: 8
       levitated: true
   monte_carlo:
@@ -222,55 +221,55 @@ validation:
 stability_recheck:
   model: discrete
   p0:
-  - 1.0000000000045726
-  - 20724.806047360984
-  - 14683216.07775294
-  - 3754518166.5610495
-  - 250333677272.96024
-  - -39719089607889.555
-  - -3693234413965965.0
-  - 9.943154551767659e+16
-  - 1.0278876031918348e+19
-  - 9.628159654268684e+18
+  - 1.0000000000045284
+  - 20710.895364463053
+  - 14398599.011839883
+  - 3625540976.4972873
+  - 232218017177.57382
+  - -38409709563452.15
+  - -3486739431277101.0
+  - 9.625430108755352e+16
+  - 9.739411714108264e+18
+  - 9.046675771310226e+18
   Q:
-  - - -4.4695845531350633e-10
-    - 1.781927164682435e-05
-    - 0.35998505916619117
-    - -21250.02998598072
-    - 205389502.5815233
-    - 91117742111.93561
-    - 8171669087901.402
-    - -502479882458331.5
-    - -5.1384059016114184e+16
+  - - -4.4695845531350643e-10
+    - 1.7825489144165134e-05
+    - 0.3597355365065059
+    - -21254.97162948665
+    - 205686411.99092305
+    - 88182106380.8743
+    - 7680584802074.716
+    - -486269937053263.1
+    - -4.868147562196404e+16
     - 0.0
-  - - -1.1821291101789951e-07
-    - 0.004744159643280109
-    - 93.95517714451765
-    - -5645121.126718834
-    - 55815069381.82868
-    - 9336956624326.453
-    - -308198737972320.94
-    - -5.138405901611422e+16
+  - - -1.1199541367711996e-07
+    - 0.004494636983594811
+    - 89.01353363858912
+    - -5348211.717319059
+    - 52879433650.767136
+    - 8845872338499.725
+    - -291988792567251.3
+    - -4.868147562196387e+16
     - 0.0
     - 0.0
-  - - -4.469580346722068e-10
-    - 1.7819254786905688e-05
-    - 0.3599840182088164
-    - -21249.981975426297
-    - 205389518.5191001
-    - 91098421679.74568
-    - 8357073579758.337
-    - -420328678995575.44
-    - -4.298320072462255e+16
+  - - -4.469580346722069e-10
+    - 1.782547227839506e-05
+    - 0.3597344957852118
+    - -21254.923604514235
+    - 205686427.25682697
+    - 88162785904.62787
+    - 7866258065989.509
+    - -406768922323636.5
+    - -4.07224668174519e+16
     - 0.0
-  - - -1.1821279976542867e-07
-    - 0.004744155154693934
-    - 93.95490301614798
-    - -5645108.3562413035
-    - 55815070219.47258
-    - 9331846477008.588
-    - -257810855562577.66
-    - -4.298320072462259e+16
+  - - -1.1199530827605686e-07
+    - 0.004494632731089216
+    - 89.0132739282081
+    - -5348199.61851444
+    - 52879434444.35452
+    - 8841030963239.72
+    - -244251098890637.56
+    - -4.072246681745175e+16
     - 0.0
     - 0.0
   margin: 1.0e-09
@@ -278,4 +277,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 74c7f746ffd8e35733593887028837bc429a32b6f0e73cd54957b951b6234334
+  value: ed67fc65ef33e630cb519123fbaa3934fa2ad2b132070c34d143e05bbb26f2ed

@@ -22,15 +22,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3172.1286
-  kd_rad_s_per_m: -29.61955195
+  kp_rad_per_m: -3194.084653
+  kd_rad_s_per_m: -29.57259814
   setpoint_gap_m: 0.002314701678452682
 - name: right
-  kp_rad_per_m: 3956.004087
-  kd_rad_s_per_m: 32.975727
+  kp_rad_per_m: 3981.385603
+  kd_rad_s_per_m: 32.97387427
   setpoint_gap_m: 0.0017351889099182353
 derivative_filter:
-  time_constant_s: 0.003616200967
+  time_constant_s: 0.003569293069
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -72,11 +72,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -63.61553407516364
-    kd: -0.5940060615342974
+    kp: -64.05585230115787
+    kd: -0.5930644251517075
   - name: right
-    kp: 79.33578506181468
-    kd: 0.6613125598444507
+    kp: 79.84479932308307
+    kd: 0.6612754042233177
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -84,7 +84,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 9328cdbcef7347071f4966a65199db453dcf0c08+dirty
+  git_commit: 2caf29ced37b1648c9b8e0709d03c32cc9bae9c4+dirty
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -109,7 +109,7 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.003616200967
+    derivative_filter_s: 0.003569293069
     robust:
       training_set:
       - nominal
@@ -136,10 +136,9 @@ provenance:
         - 0.9877384040924649
         - 1.0
       worst_pool_plant:
-        label: draw 15 (seed 1000003)
-        passed: false
-        failures:
-        - 'sensor +1e-05 m on right (phase 0/4): tripped'
+        label: vertex 0
+        passed: true
+        failures: []
     box_scale: 0.05
 validation:
   passed: true
@@ -147,7 +146,7 @@ validation:
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -18.448062064612035
+    value: -16.930375586634195
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -158,33 +157,33 @@ validation:
   - 'monte_carlo: not run (export --trials N runs it)'
   model: discrete
   poles_1_s:
-  - - -126893.57297959573
+  - - -126729.8533794543
     - 0.0
-  - - -422.98100399098587
+  - - -426.582883442976
     - 0.0
-  - - -98.36287798780728
-    - -57.200969474863534
-  - - -98.36287798780728
-    - 57.200969474863534
-  - - -38.355785807257824
-    - -125.11224096760766
-  - - -38.355785807257824
-    - 125.11224096760766
-  - - -18.44806206461137
-    - -37.23047135065188
-  - - -18.44806206461137
-    - 37.23047135065188
-  decay_rate_1_s: 18.448062064612035
-  min_damping: 0.2931063603050787
+  - - -99.15199935430883
+    - -56.93654165256583
+  - - -99.15199935430883
+    - 56.93654165256583
+  - - -39.053117678437616
+    - -127.90844714593665
+  - - -39.053117678437616
+    - 127.90844714593665
+  - - -16.93037558663433
+    - -37.10951505919213
+  - - -16.93037558663433
+    - 37.10951505919213
+  decay_rate_1_s: 16.930375586634195
+  min_damping: 0.29201323429466514
   margins:
     gain_margin:
-    - 0.8565311371176958
-    - 1.4456242880937067
-    phase_margin_deg: 8.268124768343625
-    crossover_rad_s: 118.0344036218673
-    delay_margin_s: 0.001222575755417764
-    disk_margin: 0.14038656597934498
-    sensitivity_peak: 6.939631713796825
+    - 0.8541936938460102
+    - 1.4533008913377223
+    phase_margin_deg: 8.61957474924219
+    crossover_rad_s: 119.48783961694271
+    delay_margin_s: 0.0012590399155121162
+    disk_margin: 0.13672521597049458
+    sensitivity_peak: 7.019969263259599
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -199,13 +198,13 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 5.2845019196110284e-05
-        right: 4.802796440478207e-05
+        left: 2.5112984313046956e-05
+        right: 2.331549899727689e-05
       rest_jitter_median_m:
-        left: 1.9731023906001766e-05
-        right: 1.8148873355986038e-05
-      angle_noise_rms_rad: 0.01122954873491086
-      angle_noise_peak_to_peak_rad: 0.06299595534846403
+        left: 1.961251156574727e-05
+        right: 1.826882873686438e-05
+      angle_noise_rms_rad: 0.010231468261403625
+      angle_noise_peak_to_peak_rad: 0.056744144596917234
       rest_trials: 8
       levitated: true
   monte_carlo:
@@ -214,54 +213,54 @@ stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20733.084968137733
-  - 14852605.476838747
-  - 3831278590.505125
-  - 261112922621.1974
-  - -40455180208649.85
-  - -3796939152352056.0
-  - 1.0307828211775274e+17
-  - 1.0503031739508914e+19
+  - 20736.620102731016
+  - 14924935.472650323
+  - 3864055681.688809
+  - 265716665912.62094
+  - -40787836723827.83
+  - -3849217630953517.5
+  - 1.0391516915772557e+17
+  - 1.0639156427986778e+19
   Q:
   - - -4.4695845531350643e-10
-    - 1.781557131322292e-05
-    - 0.3601335621781501
-    - -21247.088974749182
-    - 205212797.42123672
-    - 92864881023.59512
-    - 8463937115434.283
-    - -512127205548663.44
-    - -5.299249720207995e+16
-  - - -1.2191324461933307e-07
-    - 0.004892662655239067
-    - 96.8961883760561
-    - -5821826.287005406
-    - 57562208293.48827
-    - 9629224651859.344
-    - -317846061062653.44
-    - -5.299249720208007e+16
+    - 1.781399125492578e-05
+    - 0.36019697360032704
+    - -21245.83315035633
+    - 205137343.56092805
+    - 93610916822.24684
+    - 8588736815037.875
+    - -516246653829802.56
+    - -5.3679307196775304e+16
+  - - -1.2349330291647249e-07
+    - 0.004956074077415988
+    - 98.15201276890878
+    - -5897280.147314104
+    - 58308244092.1399
+    - 9754024351462.92
+    - -321965509343791.94
+    - -5.367930719677532e+16
     - 0.0
-  - - -4.469580346722068e-10
-    - 1.7815554456786715e-05
-    - 0.3601325210802725
-    - -21247.040972775598
-    - 205212813.75855857
-    - 92845560617.62537
-    - 8649181648030.711
-    - -428398746498676.3
-    - -4.432867289486962e+16
-  - - -1.2191312988440627e-07
-    - 0.004892658026149912
-    - 96.89590566684356
-    - -5821813.116782816
-    - 57562209157.35235
-    - 9623954545280.977
-    - -265880923065678.78
-    - -4.432867289486971e+16
+  - - -4.4695803467220684e-10
+    - 1.7813974399976596e-05
+    - 0.360195932442454
+    - -21245.785152046807
+    - 205137360.06894276
+    - 93591596427.47324
+    - 8773913044344.929
+    - -431844699888341.5
+    - -4.490319527451287e+16
+  - - -1.234931866945221e-07
+    - 0.004956069388331459
+    - 98.15172639563954
+    - -5897266.806398662
+    - 58308244967.20009
+    - 9748685941595.176
+    - -269326876455343.5
+    - -4.490319527451289e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 1f14a6e1286e4ba62178895bb4cd7c250181f13a09a1bc4253566fb89123ad61
+  value: 8f01098177081f8b11e7d0669202921286694f30a254db5fc004e3db245a6d8a

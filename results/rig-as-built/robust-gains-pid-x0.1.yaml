@@ -2,7 +2,7 @@
 format: tuner-gains/3
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -2838.236881, kd_rad_s_per_m: -29.40149266, ki_rad_per_m_s: -99.20437598}
-  right: {kp_rad_per_m: 3588.953053, kd_rad_s_per_m: 32.5876937, ki_rad_per_m_s: -105.4048109}
-derivative_filter_s: 0.003730961415
+  left: {kp_rad_per_m: -2803.459877, kd_rad_s_per_m: -29.671095, ki_rad_per_m_s: -99.85595303}
+  right: {kp_rad_per_m: 3538.758362, kd_rad_s_per_m: 32.86474652, ki_rad_per_m_s: -102.7820993}
+derivative_filter_s: 0.003940863917
 reference_filter_s: 0.02
