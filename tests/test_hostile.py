@@ -1063,3 +1063,14 @@ def test_control_characters_of_a_verify_criterion_are_escaped(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert code in (0, 3) and "\\x1b[2J" in out + err, (out, err)
     assert _escaped(out) and _escaped(err), (out, err)
+
+
+@pytest.mark.parametrize("extra", [["--duration", "0.05"], ["--duration", "1", "--step-time", "0.95"]],
+                         ids=["run-shorter-than-the-step", "step-in-the-rest-window"])
+def test_validate_spec_refuses_a_disturbance_after_its_run(tmp_path, capsys, extra):
+    """validate --spec with the disturbance at or after the rest window (it reported "at 0.1 s of 0.05 s"): one line
+    naming --step-time and the rule, exit 2."""
+    from tuner.cli import main
+    code = main(["validate", str(PROBLEMS / "sun2018.yaml"), "--gains", DESIGN_S, "--trials", "3", "--spec", *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--step-time" in err and "0.9 x --duration" in err, err

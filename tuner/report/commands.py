@@ -506,6 +506,11 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
         raise TunerInputError("--trials", "trials", f"must be a whole number in 1 … {limits.MAX_PLANTS} with --spec",
                               n)
     phases = check_phases(args.phases)
+    if not (math.isfinite(args.duration) and math.isfinite(args.step_time)
+            and 0 <= args.step_time < 0.9 * args.duration):
+        raise TunerInputError("--step-time", "step_time", f"must be in [0, 0.9 x --duration) with --spec: the "
+                              f"disturbance comes before the rest window (the last 10 % of each {args.duration:g} s "
+                              "run)", args.step_time)
     ps = plant_set(rig, draws=n, seed=args.seed, nominal=False)
     res = check_disturbance_spec(rig, gains, config=cfg, duration_s=args.duration, step_time_s=args.step_time,
                                  phases=phases, plants=ps)
