@@ -79,9 +79,10 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     ``design_plant`` (D,): instead, design d runs on the one plant ``design_plant[d]`` of the set (the plant axis
     of the result then has length 1): a search that pairs each design with a plant (the envelope over plants).
 
-    A batch of more than :data:`MAX_BATCH_TRIALS` trials runs in chunks of plants, merged into the same result
-    (trials are independent of the trials beside them, so the chunks give the one call's numbers bit for bit);
-    inside :func:`chunks_run_by` the chunks run where its mapper sends them (a Dask cluster)."""
+    A batch of more than :data:`MAX_BATCH_TRIALS` trials runs in chunks of plants (of designs with their own
+    plants, with ``design_plant``), merged into the same result (trials are independent of the trials beside them,
+    so the chunks give the one call's numbers bit for bit); inside :func:`chunks_run_by` the chunks run where its
+    mapper sends them (a Dask cluster)."""
     P = 1 if plants is None else plants.size
     D = kp.shape[0]
     R = REST_TRIALS if rest_trials is None else rest_trials
