@@ -534,13 +534,12 @@ def sensitivity_floors(problems: Path) -> list[dict]:
 
 # ---------------------------------------------------------------- simulation (tuner simulate / validate)
 def _simulate_cli(path: Path, gains, step: str | None, plot: Path | None = None, tau: float | None = None) -> dict:
-    """``tuner simulate PARAMS --gains … [--derivative-filter τ] [--step …] --duration … --step-time … --json``."""
-    argv = ["simulate", str(path), _gains_arg(gains), "--duration", repr(SIM_DURATION_S),
-            "--step-time", repr(STEP_TIME_S), "--json"]
+    """``tuner simulate PARAMS --gains … [--derivative-filter τ] [--step … --step-time …] --duration … --json``."""
+    argv = ["simulate", str(path), _gains_arg(gains), "--duration", repr(SIM_DURATION_S), "--json"]
     if tau is not None:
         argv += ["--derivative-filter", repr(tau)]
     if step:
-        argv += ["--step", step]
+        argv += ["--step", step, "--step-time", repr(STEP_TIME_S)]
     if plot is not None:
         argv += ["--plot", str(plot), "--force"]
     return simulate_report(build_parser().parse_args(argv))

@@ -286,12 +286,11 @@ def test_export_of_a_design_with_its_own_prefilter_verifies(tmp_path, capsys, sh
 def test_simulate_validate_survive_region_run_the_design(tmp_path, capsys, shipped_rig):
     f = tmp_path / "d.yaml"
     f.write_text(out_text(Design(MAIN_GAINS, MAIN_TAU), shipped_rig))
-    code, s, _ = _json(capsys, ["simulate", SUN, "--controller", f, "--duration", "0.05", "--step-time", "0.01",
-                                "--json"])
+    code, s, _ = _json(capsys, ["simulate", SUN, "--controller", f, "--duration", "0.05", "--json"])
     assert code == 0 and s["controller"]["derivative_filter_s"] == MAIN_TAU
     assert s["controller"]["reference_filter_s"] == 0.02 and str(f) in s["controller"]["source"]
     code, v, _ = _json(capsys, ["validate", SUN, "--controller", f, "--trials", "2", "--duration", "0.05",
-                                "--step-time", "0.01", "--json"])
+                                "--json"])
     assert code == 0 and v["controller"]["derivative_filter_s"] == MAIN_TAU
     code, sv, _ = _json(capsys, ["survive", SUN, "--controller", f, "--kinds", "sensor", "--tolerance", "0.5",
                                  "--phases", "1", "--duration", "0.3", "--step-time", "0.05", "--json"])

@@ -14,6 +14,7 @@ import signal
 import stat
 import subprocess
 import sys
+import textwrap
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import PROBLEMS, PUBLISHED
+from conftest import PROBLEMS, PUBLISHED, ROOT
 from test_cli import BAD_PARAMS
 
 PAPER_TEXT = (PROBLEMS / "sun2018-decay.yaml").read_text()
@@ -220,7 +221,7 @@ CASES = [
     # -- never explode: absurd sizes refused up front, with the limit
     Case("simulate-duration-huge", ["simulate", P, "--gains", DESIGN_S, "--duration", "1e9"],
          fragment="duration must be at most 2000000 samples"),
-    Case("simulate-duration-tiny", ["simulate", P, "--gains", DESIGN_S, "--duration", "1e-9", "--step-time", "0"],
+    Case("simulate-duration-tiny", ["simulate", P, "--gains", DESIGN_S, "--duration", "1e-9"],
          fragment="duration must be at least 2 samples"),
     Case("validate-trials-huge", ["validate", P, "--gains", DESIGN_S, "--trials", "1000000000"],
          fragment="trials must be at most 1000000"),
@@ -407,7 +408,7 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
     master, slave = pty.openpty()
     try:
         proc = subprocess.run([sys.executable, "-m", "tuner", "simulate", "p.yaml", "--gains", DESIGN_S,
-                               "--duration", "0.15", "--step-time", "0", "--json"], cwd=tmp_path,
+                               "--duration", "0.15", "--json"], cwd=tmp_path,
                               stdout=subprocess.PIPE, stderr=slave, timeout=TIMEOUT)
         os.close(slave)
         slave = None
@@ -426,7 +427,7 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
         os.close(master)
     assert proc.returncode == 0 and json.loads(proc.stdout)["levitated"] is True
     assert b"simulating [" in seen and b"100%" in seen
-    piped = cli(["simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "0.15", "--step-time", "0", "--json"],
+    piped = cli(["simulate", "p.yaml", "--gains", DESIGN_S, "--duration", "0.15", "--json"],
                 tmp_path)
     assert piped.returncode == 0 and piped.stderr == ""        # a short run prints nothing into a pipe or a log
 
@@ -848,6 +849,8 @@ def tiny_study(d: Path, name: str = "tiny") -> Path:
     (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--trials", "0", "--seed", "3"], "--seed", "--trials"),
     (["validate", SUN, GAINS_OPT, "--trials", "2", "--phases", "3"], "--phases", "--spec"),
     (["simulate", SUN, GAINS_OPT, "--force"], "--force", "--plot"),
+    (["simulate", SUN, GAINS_OPT, "--step-time", "0.5"], "--step-time", "--step"),
+    (["validate", SUN, GAINS_OPT, "--trials", "2", "--step-time", "0.5"], "--step-time", "--step or --spec"),
     (["region", SUN, "--force"], "--force", "--plot"),
     (["study", "{d}/s.yaml", "--workers", "0", "--resume"], "--resume", "--out"),
     (["study", "{d}/s.yaml", "--workers", "0", "--force"], "--force", "--out or --plot"),
@@ -866,6 +869,26 @@ def test_an_option_that_needs_another_is_refused_without_it(tmp_path, monkeypatc
     out, err = capsys.readouterr()
     assert err.count("\n") == 1 and err.startswith(f"tuner: error: {option}: ") and f"goes with {needs}" in err, err
     assert out == "" and snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("argv", [["simulate", SUN, GAINS_OPT, "--duration", "0.05", "--json"],
+                                  ["validate", SUN, GAINS_OPT, "--trials", "2", "--duration", "0.05", "--json"]])
+def test_a_run_shorter_than_the_default_step_time_needs_no_step_time(capsys, argv):
+    """Without --step the step time means nothing: a 50 ms run is not refused for the default --step-time 0.1 (it
+    was: "--step-time must be in [0, duration)", so every short run had to name a step time it did not use)."""
+    from tuner.cli import main
+    assert main(argv) == 0, capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out)["duration_s"] == 0.05
+
+
+@pytest.mark.parametrize("cmd", ["simulate", "validate"])
+def test_a_step_at_or_after_the_end_of_the_run_is_refused(capsys, cmd):
+    """With --step, a step time at or after --duration would never apply the step: refused in one line."""
+    from tuner.cli import main
+    extra = ["--trials", "2"] if cmd == "validate" else []
+    assert main([cmd, SUN, GAINS_OPT, *extra, "--duration", "0.05", "--step", "sensor:left:1e-6"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--step-time" in err and "[0, --duration)" in err, err
 
 
 def test_certificate_rigs_with_the_files_robust_mode_is_not_refused(tmp_path):
@@ -899,7 +922,7 @@ def test_every_output_option_is_in_the_table():
     (["study", "{d}/s.yaml", "--workers", "0", "--plot", ""], "--plot"),
     (["study", "{d}/s.yaml", "--workers", "0", "--out", ""], "--out"),
     (["region", SUN, "--samples", "100", "--resolution", "10", "--plot", ""], "--plot"),
-    (["simulate", SUN, GAINS_OPT, "--duration", "0.15", "--step-time", "0", "--plot", ""], "--plot"),
+    (["simulate", SUN, GAINS_OPT, "--duration", "0.15", "--plot", ""], "--plot"),
     (["survive", SUN, GAINS_OPT, "--kinds", "sensor", "--plot", ""], "--plot"),
     (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--ros2-params", ""], "--ros2-params"),
     (["export", SUN, GAINS_OPT, "--out", "{d}/c.yaml", "--c", ""], "--c"),
@@ -1074,3 +1097,76 @@ def test_validate_spec_refuses_a_disturbance_after_its_run(tmp_path, capsys, ext
     code = main(["validate", str(PROBLEMS / "sun2018.yaml"), "--gains", DESIGN_S, "--trials", "3", "--spec", *extra])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "--step-time" in err and "0.9 x --duration" in err, err
+
+
+# ---------------------------------------------------------------- interrupts where Python cannot take them
+_DEFERRED = '''
+import ctypes, os, signal, sys, time
+sys.path.insert(0, {where!r})
+from tuner import interrupt
+interrupt.install()
+try:
+    import {module}
+    for _ in range(500):
+        time.sleep(0.01)
+    print("never interrupted")
+except KeyboardInterrupt:
+    print("interrupted after", {module}.DONE, interrupt.how())
+    sys.exit(interrupt.exit_status())
+'''
+
+
+@pytest.mark.parametrize("how", ["python", "c-api"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupt_inside_an_import_is_raised_once_the_import_ends(tmp_path, how, sig):
+    """A signal while a module is imported (a pure-Python one, or a C extension whose init runs code through the C
+    API: the CI failure of stop 23, where the interpreter then killed itself with SIGINT at exit, status -2) waits
+    until the import ends: the module is whole, the KeyboardInterrupt comes after, the exit status is 128 + signal,
+    and Python prints nothing."""
+    body = f"os.kill(os.getpid(), {int(sig)}); time.sleep(0.2)"
+    code = {"python": body,
+            "c-api": f"ctypes.pythonapi.PyRun_SimpleString({(f'import os, time; {body}').encode()!r})"}[how]
+    (tmp_path / "slowmod.py").write_text(f"import ctypes, os, time\n{code}\nDONE = 'whole'\n")
+    script = _DEFERRED.format(where=str(tmp_path), module="slowmod")
+    p = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    said = "Ctrl-C" if sig == signal.SIGINT else "SIGTERM"
+    assert (p.returncode, p.stdout, p.stderr) == (128 + sig, f"interrupted after whole {said}\n", "")
+
+
+def test_an_interrupt_inside_a_finaliser_is_raised_outside_it(tmp_path):
+    """A KeyboardInterrupt raised in a finaliser cannot propagate (Python prints "Exception ignored in ..."): it is
+    delivered again once the finaliser returns, and nothing is printed."""
+    (tmp_path / "finmod.py").write_text(textwrap.dedent("""
+        import os, signal, time
+        class Slow:
+            def __del__(self):
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(20):
+                    time.sleep(0.01)
+        Slow()
+        DONE = "whole"
+        """))
+    script = _DEFERRED.format(where=str(tmp_path), module="finmod")
+    p = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert (p.returncode, p.stdout, p.stderr) == (130, "interrupted after whole Ctrl-C\n", "")
+
+
+def test_a_held_block_takes_the_interrupt_as_it_ends():
+    """Inside :func:`tuner.interrupt.held` a signal is recorded, not raised: the block runs to its end, then the
+    KeyboardInterrupt; also with Python's own SIGINT handler in place (the API, no command)."""
+    from tuner import interrupt
+
+    steps = []
+    with pytest.raises(KeyboardInterrupt):
+        with interrupt.held():
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10):
+                time.sleep(0.01)
+            steps.append("end of block")
+    assert steps == ["end of block"]
+    assert not interrupt.requested()       # nothing left behind that a later check() would raise again
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == set()
+    with interrupt.held():
+        steps.append("quiet")      # no signal: no interrupt
+    assert steps == ["end of block", "quiet"]

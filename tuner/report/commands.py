@@ -344,6 +344,13 @@ def _controller_from_args(args, rig):
     return design.gains, controller_config(rig_d, design.gains), source, rig_d
 
 
+def _check_step_time(args, steps) -> None:
+    """With --step, the steps' time must fall inside the run (else the step would never apply)."""
+    if steps and not (math.isfinite(args.step_time) and 0 <= args.step_time < args.duration):
+        raise TunerInputError("--step-time", "step_time", "must be in [0, --duration) (the time of the --step "
+                              "disturbances)", args.step_time)
+
+
 def simulate_report(args, progress=None) -> dict:
     from ..model.plant import linearise, operating_point
     from ..model.rig import load_rig
@@ -354,8 +361,7 @@ def simulate_report(args, progress=None) -> dict:
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
-    if not (math.isfinite(args.step_time) and 0 <= args.step_time < args.duration):
-        raise TunerInputError("--step-time", "step_time", "must be in [0, duration)", args.step_time)
+    _check_step_time(args, steps)
     check_outputs(args, ("plot",), (args.params, args.controller))
     r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
                  progress=progress)
@@ -445,6 +451,7 @@ def validate_report(args, progress=None) -> dict:
     rig = scaled_box(load_rig(args.params), getattr(args, "box_scale", None))
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
+    _check_step_time(args, steps)
     if getattr(args, "spec", False):
         mc = _spec_certificate(rig, gains, cfg, args)
     else:

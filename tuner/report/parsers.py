@@ -366,7 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp_.add_argument("--step", action="append", metavar="KIND:BALL:VALUE",
                          help="disturbance (repeatable): reference|sensor (m, up-positive), force (N, up), "
                          "impulse (N·s, up) on the named ball, e.g. reference:left:2e-6")
-        sp_.add_argument("--step-time", type=float, default=0.1, help="time of the steps in s (default 0.1)")
+        with_ = {"simulate": "only with --step", "validate": "with --step or --spec"}[name]
+        sp_.add_argument("--step-time", type=float, default=0.1,
+                         help=f"time of the --step disturbances in s (default 0.1; {with_})")
         sp_.add_argument("--duration", type=float, default=1.0, help="simulated time in s (default 1)")
         sp_.add_argument("--json", action="store_true", help="print one JSON object")
         if name == "simulate":
@@ -411,8 +413,6 @@ def build_parser() -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- checks across options
 #: per command: (option, the options it needs (any one, with a value), what it does), the options by their dest;
 #: the option counts as given when the command line names it, even with its default value
-#: (not here: ``--step-time`` without ``--step``: simulate checks it against ``--duration`` whether or not a step
-#: is given, so a run shorter than its default needs it)
 DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
     "tune": (("force", ("out", "export"), "it lets an existing --out or --export file be replaced"),
              ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler"),
@@ -420,8 +420,10 @@ DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
              ("scheduler", ("robust_rigs",), "only the robust mode judges designs on many rigs"),
              ("certificate_rigs", ("robust_rigs",), "it sizes the certificate of the robust mode (--robust-rigs N > "
                                                     "0, or the file's tuning.robust_rigs)")),
-    "simulate": (("force", ("plot",), "it lets an existing --plot file be replaced"),),
+    "simulate": (("force", ("plot",), "it lets an existing --plot file be replaced"),
+                 ("step_time", ("step",), "it is the time of the --step disturbances")),
     "validate": (("phases", ("spec",), "it sets the quantisation phases of --spec"),
+                 ("step_time", ("step", "spec"), "it is the time of the --step disturbances, or of --spec's"),
                  ("workers", ("spec",), "only --spec runs batches of rigs"),
                  ("scheduler", ("spec",), "only --spec runs batches of rigs"),
                  ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler")),

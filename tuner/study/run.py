@@ -24,8 +24,6 @@ import logging
 import math
 import os
 import re
-import signal
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import StudyError, TunerInputError
 from ..fileio import atomic_write_bytes, atomic_write_text
 from .spec import UNIT_SUFFIX as _UNIT
@@ -274,25 +273,18 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
                              f"within the {connect_timeout_s:g} s connect timeout: {exc.__class__.__name__})",
                              scheduler) from None
     # a Ctrl-C while the cluster starts would leave a half-started one that Dask's exit hook fails to close (a
-    # traceback after tuner's own line): the signals wait until the cluster and its client exist, and are then
-    # taken as they came, the cluster closed first
-    held = {signal.SIGINT, signal.SIGTERM}
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, held) if threading.current_thread() is threading.main_thread() \
-        else None
+    # traceback after tuner's own line): the interrupt waits until the cluster and its client exist, and is then
+    # raised, the cluster closed first
+    made: list = []
     try:
-        cluster = local_cluster(workers)
-        client = Client(cluster)
+        with interrupt.held():
+            made.append(local_cluster(workers))
+            made.append(Client(made[0]))
     except BaseException:
-        if before is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        for thing in reversed(made):
+            thing.close()
         raise
-    try:
-        if before is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, before)      # a pending interrupt is raised here
-    except BaseException:
-        client.close()
-        cluster.close()
-        raise
+    client, cluster = made
     return client, cluster
 
 
