@@ -6,6 +6,7 @@ each ball and sign, judged by "every ball levitated"), not from the survival cod
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -319,3 +320,35 @@ def test_the_verification_scores_a_candidate_by_its_worst_integration_step(monke
     text = capsys.readouterr().out
     assert "sensor 11 µm" in text and "at 2 RK4 steps a sample" in text
     assert "worst case by integration step" in text and "2: sensor 11 µm" in text and "4: sensor 10.5 µm" in text
+
+
+def test_the_nlp_start_phase_reports_progress():
+    """The survive search's first phase (the NLP decay designs it starts from, minutes on the main job) reports
+    ``progress(i, n)`` before each solve and after the last, n = τ values × (1 + variants)."""
+    from types import SimpleNamespace
+
+    import tuner.tuning.survive as sv
+    prob = problem_from_rig(load_rig(SUN), objective="survive")
+    calls, solved = [], []
+
+    def nlp(p, method):
+        solved.append(p.min_damping)
+        return SimpleNamespace(ok=False)
+    variants = [{"min_damping": 0.5}, {"min_damping": 0.6}]
+    out = sv._nlp_starts(prob, [0.004, 0.003], variants, time.perf_counter() + 60, nlp,
+                         progress=lambda i, n: calls.append((i, n)))
+    assert out == [] and len(solved) == 6
+    assert calls == [(i, 6) for i in range(7)]
+
+
+def test_tune_hands_the_start_progress_to_the_survive_search(monkeypatch):
+    """`tune --objective survive` reports the NLP start designs as `tuner: start i/n` (they were silent)."""
+    import tuner.tuning.survive as sv
+    seen = {}
+
+    def fake(problem, **kw):
+        seen.update(kw)
+        raise TunerInputError("api", "stop", "stopped by the test", show_value=False)
+    monkeypatch.setattr(sv, "solve_survive", fake)
+    assert main(["tune", str(SUN), "--objective", "survive"]) == 2
+    assert callable(seen["start_progress"]) and callable(seen["progress"])

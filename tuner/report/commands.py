@@ -214,7 +214,7 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                               "FILE or leave it out", args.timestamp)
     check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=survive_progress if prob.objective == "survive" else progress,
-               simulate=not args.no_simulate)
+               start_progress=progress, simulate=not args.no_simulate)     # (survive: its NLP start designs)
     rep = res.to_json()
     rep["file"] = str(args.params)
     rep["box_scale"] = getattr(args, "box_scale", None) or 1.0

@@ -82,12 +82,14 @@ def _add_codegen_outputs(parser) -> None:
                              "/namespace/node or /** allowed)")
 
 
-def _add_cluster_options(parser, what: str) -> None:
-    """--workers / --scheduler / --connect-timeout of a command whose simulation batches can run on Dask."""
-    g = parser.add_argument_group("on a Dask cluster", f"{what} as chunks of rigs, each a Dask task on a worker (one "
-                                  "thread each); the same numbers as serially, bit for bit (default: serially here, "
-                                  "the simulation on every core)")
-    g.add_argument("--workers", type=int, metavar="N", help="worker processes of a new local cluster (0: serially)")
+def _add_cluster_options(parser, what: str | None, *, description: str | None = None,
+                         workers: str = "worker processes of a new local cluster (0: serially)") -> None:
+    """--workers / --scheduler / --connect-timeout: of a command whose simulation batches can run on Dask (``what``
+    runs as chunks of rigs), or with its own group ``description`` and ``workers`` help (``tuner study``)."""
+    g = parser.add_argument_group("on a Dask cluster", description or (
+        f"{what} as chunks of rigs, each a Dask task on a worker (one thread each); the same numbers as serially, "
+        "bit for bit (default: serially here, the simulation on every core)"))
+    g.add_argument("--workers", type=int, metavar="N", help=workers)
     g.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:port)")
     g.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to wait for --scheduler before giving up (default 10; exit 2)")
@@ -162,11 +164,9 @@ def _add_study_parser(sub) -> None:
         "far stay in --out: --resume continues).\n"
         "example:\n  tuner study results/studies/paper-rig/study.yaml --workers 2 --out /tmp/paper-rig")
     st.add_argument("study", metavar="STUDY", help="study file (YAML)")
-    st.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:port)")
-    st.add_argument("--workers", type=int, metavar="N",
-                    help="worker processes of the local cluster (default: the CPU count); 0: serially, here")
-    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                    help="seconds to wait for --scheduler before giving up (default 10; exit 2)")
+    _add_cluster_options(st, None, description="Each point is a Dask task: a LocalCluster of --workers processes "
+                         "(one thread each), or the scheduler at --scheduler", workers="worker processes of the "
+                         "local cluster (default: the CPU count); 0: serially, here")
     st.add_argument("--out", metavar="DIR", help="output directory (created; its parent must exist)")
     st.add_argument("--resume", action="store_true", help="keep the points --out already holds for this study")
     st.add_argument("--force", action="store_true",

@@ -130,6 +130,7 @@ class _Search:
     run: dict                   # solve_survive's options: constraints, fixed_filter, popsize
     nlp: Callable | None = None
     progress: Callable[[int, int], None] | None = None
+    start_progress: Callable[[int, int], None] | None = None    # the first round's NLP start designs
     t0: float = field(default_factory=time.perf_counter)
     used: int = 0
     warm: list = field(default_factory=list)
@@ -165,7 +166,8 @@ def _rounds(sr: _Search) -> None:
         p = replace(sr.problem, time_limit_s=sr.left_s())
         cands, st = solve_survive(p, generations=min(ROUND_GENERATIONS, sr.total - sr.used), extra_starts=sr.warm,
                                   start_taus_s=None if first else [], nlp=sr.nlp if first else None,
-                                  progress=round_progress, plants=sr.training, search_only=True, **sr.run)
+                                  start_progress=sr.start_progress if first else None, progress=round_progress,
+                                  plants=sr.training, search_only=True, **sr.run)
         sr.used += max(int(st.get("generations", 0)), 1)
         if not cands:
             return
@@ -200,7 +202,7 @@ def _verify(sr: _Search):
 
 
 def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progress=None, nlp=None,
-                 generations: int | None = None, popsize: int | None = None):
+                 generations: int | None = None, popsize: int | None = None, start_progress=None):
     """The robust survive search (module docstring); a TuningResult whose ``solver_stats["robust"]`` holds the
     training set, the rounds and the worst pool plant, and ``certificate["held_out"]`` the certificate."""
     from ..sim.survival import require_sections
@@ -228,7 +230,7 @@ def solve_robust(problem, *, constraints=(), fixed_filter: bool = False, progres
     sr = _Search(problem, pool, plant_set(rig), record, DEFAULT_GENERATIONS if generations is None else generations,
                  {"constraints": constraints, "fixed_filter": fixed_filter, **({} if popsize is None
                                                                                else {"popsize": popsize})},
-                 nlp=nlp, progress=progress)
+                 nlp=nlp, progress=progress, start_progress=start_progress)
     while True:
         _rounds(sr)
         if not sr.warm:

@@ -154,7 +154,8 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
                        "designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}})
 
 
-def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None) -> TuningResult:
+def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None,
+         start_progress=None) -> TuningResult:
     """Solve a tuning problem and return a verified :class:`TuningResult`.
 
     Parameters
@@ -170,7 +171,11 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
         :func:`tuner.sim.validation.validate_design` (rest with quantisation, a small reference step
         on each ball); else it is returned as ``verification_failed`` without gains.
     progress : callable, optional
-        ``progress(i, n)`` before start i of n and at the end.
+        ``progress(i, n)`` before start i of n and at the end; for ``objective: survive``, after each CMA-ES
+        generation (n = 0: open-ended).
+    start_progress : callable, optional
+        For ``objective: survive``: ``start_progress(i, n)`` before NLP start design i of n and after the last
+        (the decay designs the search begins from: the search's first minutes).
 
     Returns
     -------
@@ -180,7 +185,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
         ``solver_stats``, ``best_point`` (a failed run). Every optimal result is verified by the
         eigenvalues of the closed loop on every plant.
     """
-    res = _tune(problem, method, progress)
+    res = _tune(problem, method, progress, start_progress)
     tau = res.metrics.get("derivative_filter_s") if res.ok else None
     if res.ok and problem.survive and problem.objective != "survive":
         from .survive import reject_unsurvived
@@ -204,7 +209,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
     return res
 
 
-def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> TuningResult:
+def _tune(problem: TuningProblem, method: str = "auto", progress=None, start_progress=None) -> TuningResult:
     """The optimisation itself (no simulation)."""
     if method not in METHODS:
         raise TunerInputError("--method", "method", f"must be one of {', '.join(METHODS)}", method)
@@ -250,9 +255,9 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None) -> Tuning
             from .robust import solve_robust
             return solve_robust(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
                                 progress=progress, nlp=optimise, generations=problem.survive_generations,
-                                popsize=problem.survive_popsize)
+                                popsize=problem.survive_popsize, start_progress=start_progress)
         return solve_survive(problem, constraints=problem.survive, fixed_filter=problem.fixed_filter,
-                             progress=progress, nlp=optimise, **budget)
+                             progress=progress, nlp=optimise, start_progress=start_progress, **budget)
     if method == "cvxpy":
         res = solve_lmi_checked(problem, deadline)
         if not res.ok:

@@ -278,19 +278,23 @@ LADDER = np.array([0.3, 0.5, 0.7, 0.85, 0.93, 1.0, 1.04, 1.08, 1.16, 1.25, 1.35,
 
 
 # ---------------------------------------------------------------- the search
-def _nlp_starts(problem, taus, variants, deadline, nlp) -> list[tuple[np.ndarray, float, str]]:
+def _nlp_starts(problem, taus, variants, deadline, nlp, progress=None) -> list[tuple[np.ndarray, float, str]]:
     """Verified NLP designs (gains, τ, label): per τ, the problem's decay design and ``variants`` of it.
 
     A variant is a dict of TuningProblem overrides (e.g. a higher ζ_min), each at least as strict as
     the problem, so every start meets the problem's constraints. ``nlp(problem, method)`` solves one
     (the orchestrator's optimisation, :func:`tuner.tuning.solve.optimise`; passed in, so that this
-    module does not import the orchestrator that calls it).
+    module does not import the orchestrator that calls it). ``progress(i, n)`` before solve i of n and after
+    the last.
     """
     _tune = nlp
     out = []
-    for tau in taus:
+    total = len(taus) * (1 + len(variants))
+    for t, tau in enumerate(taus):
         rig = with_filter(problem.rig, tau)
-        for kw in [{}] + list(variants):
+        for v, kw in enumerate([{}] + list(variants)):
+            if progress is not None:
+                progress(t * (1 + len(variants)) + v, total)
             left = deadline - time.perf_counter()
             if left <= 1:
                 return out
@@ -303,6 +307,8 @@ def _nlp_starts(problem, taus, variants, deadline, nlp) -> list[tuple[np.ndarray
             if r.ok:
                 label = "decay" + "".join(f" {k}={v:g}" for k, v in kw.items()) + f" τ={tau * 1e3:g} ms"
                 out.append((round_significant(r.gains.vector, START_DIGITS), float(tau), label))
+    if progress is not None and total:
+        progress(total, total)
     return out
 
 
@@ -319,7 +325,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                   sigma0: float = 0.02,
                   tolerance: float = 0.02, variants=None, start_taus_s=None, extra_starts=(),
                   progress=None, seed: int | None = None, kinds=None, nlp=None, plants=None,
-                  search_only: bool = False, spec_plants=None):
+                  search_only: bool = False, spec_plants=None, start_progress=None):
     """Maximise the worst survivable magnitude (module docstring); returns a verified TuningResult.
 
     ``nlp``: the NLP solver of the start designs (:func:`tuner.tuning.solve.optimise`); None: no NLP
@@ -328,7 +334,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     verification is the worst over it (:mod:`.robust` grows it). ``search_only``: skip the verification and
     return ``(candidates, stats)``, the distinct feasible designs of the search as (value, gains, τ), best first.
     ``spec_plants``: the plants of the file's acceptance check that the verification prefers its passers by
-    (default ``plants``; the robust mode's adversary's pool).
+    (default ``plants``; the robust mode's adversary's pool). ``start_progress(i, n)``: NLP start design i of n.
     """
     import cma
 
@@ -366,7 +372,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     if nlp is not None:
         nlp_problem = replace(problem, rig=rig.with_structure("pd")) if pid else problem   # PD starts, then ki
         starts += _nlp_starts(nlp_problem, taus, default_variants(problem) if variants is None else variants,
-                              search_deadline, nlp)
+                              search_deadline, nlp, progress=start_progress)
     if pid:     # every start gets integral gains: its own, the file's, or the default on its PD gains
         given = rig.controller.integral_gains_rad_per_m_s
         starts = [(k, t, lab, np.asarray(rest[0], float) if rest and rest[0] is not None else
