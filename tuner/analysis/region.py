@@ -88,16 +88,16 @@ def kp_polyhedron(lin: LinearModel, kd, box: GainBox | None = None) -> KpPolyhed
         "Delta3": (c3 * (c1 * u2 - c3) - c1 ** 2 * u4, c3 * c1 * w2 - c1 ** 2 * w4),
     }
     names = list(forms)
-    G = [-w for _, w in forms.values()]
-    h = [u for u, _ in forms.values()]
+    rows = [-w for _, w in forms.values()]
+    rhs = [u for u, _ in forms.values()]
     for j in range(2):
         for sgn in (1.0, -1.0):
             row = np.zeros(2)
             row[j] = sgn
-            G.append(row)
-            h.append(box.kp_bound)
+            rows.append(row)
+            rhs.append(box.kp_bound)
             names.append(f"{'kp' + str(j + 1)} {'<=' if sgn > 0 else '>='} {'+' if sgn > 0 else '-'}{box.kp_bound:g}")
-    G, h = np.array(G), np.array(h)
+    G, h = np.array(rows), np.array(rhs)
     reason = None
     if not c1 > 0:
         reason = f"c1 = b1 kd1 + b2 kd2 = {c1:.6g} is not > 0 at this kd: no kp stabilises"
@@ -165,8 +165,8 @@ def slice_grid(lin: LinearModel, model: str, centre: Gains, axes: tuple[int, int
     and ``values["stable"]`` is the verdict.
     """
     basis = closed_loop_basis(lin, model)
-    xs = np.linspace(*ranges[0], resolution)
-    ys = np.linspace(*ranges[1], resolution)
+    xs = np.linspace(ranges[0][0], ranges[0][1], resolution)
+    ys = np.linspace(ranges[1][0], ranges[1][1], resolution)
     X, Y = np.meshgrid(xs, ys)
     K = np.tile(centre.vector, (X.size, 1))
     K[:, axes[0]] = X.ravel()

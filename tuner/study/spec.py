@@ -19,6 +19,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -451,7 +452,7 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
     return study
 
 
-def load_study(path: str | Path) -> Study:
+def load_study(path: str | os.PathLike) -> Study:
     """Load and validate a study file (docs/studies.md); the base file's path is relative to it."""
     p = Path(path)
     data = read_yaml(p)

@@ -141,10 +141,12 @@ def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -
     return out
 
 
-def _fmt(column: str, v) -> str:
+def _fmt(column: str | None, v) -> str:
+    """``v`` in the unit its column name ends in (``_m`` in mm or µm, ``_s`` in ms); None: a plain number."""
     x = _num(v)
     if x is None:
         return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+    column = column or ""
     if column.endswith("_m") and not column.endswith("_per_m"):
         return f"{x * 1e3:.4g} mm" if abs(x) >= 1e-3 else f"{x * 1e6:.4g} µm"
     if column.endswith("_s") and not column.endswith("_1_s") and not column.endswith("_N_s"):
