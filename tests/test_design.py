@@ -212,7 +212,7 @@ def _same_controller(a, b):
 def tuned_tau(monkeypatch, shipped_rig):
     """``tuner.tuning.tune`` replaced by the main job's result (its own τ), so tune_report's --out and --export
     paths run on a τ-carrying result without the minutes of a survive search."""
-    def fake_tune(prob, method="auto", progress=None, simulate=True):
+    def fake_tune(prob, method="auto", progress=None, simulate=True, start_progress=None):
         p = dataclasses.replace(prob, rig=prob.rig.with_derivative_filter(MAIN_TAU))
         m = metrics(p.nominal(), MAIN_GAINS, p.model)
         return TuningResult(status="optimal", problem=prob, gains=MAIN_GAINS, method="fake", poles=m.pop("poles"),
