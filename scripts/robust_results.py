@@ -3,18 +3,20 @@ nominal design, box by box.
 
 Run (about 13 minutes a scale on the 2-core machine):
 
-    .venv/bin/python scripts/robust_results.py [--structure pd|pid] [--scales 1,0.5,0.25] [--time-limit S]
+    .venv/bin/python scripts/robust_results.py [--structure pd|pid] [--scales 1,0.5,0.25] [--time-limit S] \
+        [--robust-rigs N]
     .venv/bin/python scripts/robust_results.py --render-only
 
 For each scale S of the calibrated example rig's box (results/rig-as-built/sun2018-calibrated.yaml, made by
 `tuner calibrate`, see results/README.md), two commands, run as a user runs them:
 
-    tuner tune results/rig-as-built/sun2018-calibrated.yaml --structure STRUCTURE --robust-rigs 200 --box-scale S \
+    tuner tune results/rig-as-built/sun2018-calibrated.yaml --structure STRUCTURE --robust-rigs N --box-scale S \
         --json
     tuner validate results/rig-as-built/sun2018-calibrated.yaml --controller results/sun2018/gains/full-default.yaml \
         --trials 299 --seed 2000003 --spec --box-scale S --json
 
-the robust search (docs/robust.md) with its held-out certificate on 299 fresh rigs, and the main job's nominal
+the robust search (docs/robust.md; its adversary's pool: the box's vertices and N draws, default 200) with its
+held-out certificate on 299 fresh rigs, and the main job's nominal
 design judged by the same acceptance check on the same 299 rigs (the certificate's seed). A scale whose robust
 result is optimal also writes its design and its exported controller (`--out`, `--export`, fixed timestamp).
 The JSON keeps each command and the fields the Markdown shows; a run replaces the rows of its structure and scales
@@ -43,10 +45,10 @@ def run(argv: list[str]) -> tuple[int, dict]:
     return p.returncode, json.loads(p.stdout)
 
 
-def one_scale(s: float, structure: str = "pd", time_limit: float | None = None) -> dict:
+def one_scale(s: float, structure: str = "pd", time_limit: float | None = None, draws: int = 200) -> dict:
     tag = f"x{s:g}" if structure == "pd" else f"{structure}-x{s:g}"
     # the design and the controller file are written only when the result is optimal (exit 0)
-    tune = ["tune", CAL, *(["--structure", structure] if structure != "pd" else []), "--robust-rigs", "200",
+    tune = ["tune", CAL, *(["--structure", structure] if structure != "pd" else []), "--robust-rigs", str(draws),
             "--box-scale", f"{s:g}", *(["--time-limit", f"{time_limit:g}"] if time_limit else []), "--out",
             f"results/rig-as-built/robust-gains-{tag}.yaml", "--export",
             f"results/rig-as-built/robust-controller-{tag}.yaml",
@@ -165,6 +167,12 @@ def largest_certified(J: dict, structure: str) -> float | None:
     return max(ok) if ok else None
 
 
+def pool_draws(J: dict, structure: str) -> str:
+    """The adversary's pool draws of a structure's rows: one number, or each distinct one."""
+    n = sorted({(e["robust"].get("pool") or {}).get("draws", 200) for e in J["scales"] if structure_of(e) == structure})
+    return " or ".join(str(x) for x in n)
+
+
 def findings(J: dict) -> list[str]:
     """The README bullets of robust.json (rendered, never typed): one per structure."""
     out = []
@@ -177,6 +185,9 @@ def findings(J: dict) -> list[str]:
             got = f"{c['passed']} of {c['rigs']}" if c else "none certified"
             if c and not c["failed"] and r.get("pool_failed"):
                 got += f" (its winner loses {_pool(r)} rigs of the adversary's pool)"
+            draws = (r.get("pool") or {}).get("draws", 200)
+            if pool_draws(J, x) != str(draws):
+                got += f" (pool of {draws} draws)"
             parts.append(f"×{e['box_scale']:g} (k ±{pct(u['force_constant_rel'])}, rest gap "
                          f"±{pct(u['equilibrium_gap_rel'])}, magnet offset ±{pct(u.get('theta0_rel', 0.0))} of θ0): "
                          f"robust `{x}` {got}, the main job's nominal design "
@@ -185,10 +196,11 @@ def findings(J: dict) -> list[str]:
         tail = (f"; the largest box certified here for the `{x}` structure is ×{best:g} (299 of 299: P(fail) ≤ 1 % "
                 "at 95 %)") if best is not None else f"; no box here reaches 299 of 299 for the `{x}` structure"
         flag = "" if x == "pd" else f"--structure {x} "
-        out.append(f"- Robust `{x}` for the rig as built (`tune {flag}--robust-rigs 200`, "
+        d = pool_draws(J, x)
+        out.append(f"- Robust `{x}` for the rig as built (`tune {flag}--robust-rigs N`, "
                    "`results/rig-as-built/robust.md`; training set grown by an adversary over the box's vertices and "
-                   "200 draws, certified on 299 fresh rigs by the ±10 µm spec at 4 phases), on the calibrated example "
-                   "box scaled: " + "; ".join(parts) + tail + ".")
+                   f"N = {d} draws, certified on 299 fresh rigs by the ±10 µm spec at 4 phases), on the calibrated "
+                   "example box scaled: " + "; ".join(parts) + tail + ".")
     return out
 
 
@@ -197,6 +209,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scales", default="1,0.5,0.25", help="box scales, comma-separated (default 1,0.5,0.25)")
     ap.add_argument("--structure", choices=("pd", "pid"), default="pd", help="the controller structure (default pd)")
     ap.add_argument("--time-limit", type=float, help="tune --time-limit [s] (default: the file's tuning.time_limit_s)")
+    ap.add_argument("--robust-rigs", type=int, default=200, metavar="N",
+                    help="draws of the adversary's pool, besides the box's vertices (default 200)")
     ap.add_argument("--render-only", action="store_true", help="re-render robust.md from robust.json")
     a = ap.parse_args(argv)
     path = OUT / "robust.json"
@@ -205,10 +219,11 @@ def main(argv=None) -> int:
         scales = [float(x) for x in a.scales.split(",")]
         cmd = ("python scripts/robust_results.py" + ("" if a.structure == "pd" else f" --structure {a.structure}")
                + ("" if a.scales == "1,0.5,0.25" else f" --scales {a.scales}")
-               + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}"))
+               + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}")
+               + ("" if a.robust_rigs == 200 else f" --robust-rigs {a.robust_rigs}"))
         for s in scales:
             print(f"{a.structure} box x{s:g} …", file=sys.stderr, flush=True)
-            row = one_scale(s, a.structure, a.time_limit) | {"script_command": cmd}
+            row = one_scale(s, a.structure, a.time_limit, a.robust_rigs) | {"script_command": cmd}
             J["scales"] = [e for e in J["scales"] if (structure_of(e), e["box_scale"]) != (a.structure, s)] + [row]
             path.write_text(json.dumps(J, indent=1) + "\n")
     (OUT / "robust.md").write_text(render(J))
