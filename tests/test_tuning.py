@@ -304,3 +304,27 @@ def test_radius_objective_enlarges_the_certified_box(paper_rig):
     base = tune(problem_from_rig(paper_rig, starts=2))
     assert robustness_radius(prob.nominal(), res.gains, "full", samples=2000)["value"] > \
         robustness_radius(prob.nominal(), base.gains, "full", samples=2000)["value"]
+
+
+def test_the_tuning_defaults_are_declared_once_in_the_schema():
+    """The parameter file's ``tuning`` keys, :class:`TuningDefaults` and :class:`TuningProblem` take one set of
+    defaults, the schema's (they were typed three times); a problem field of another name maps to its key."""
+    import dataclasses
+
+    from tuner.model import schema
+    from tuner.model.rig import TuningDefaults
+    from tuner.tuning.problem import TuningProblem
+
+    keys = {f.key: f.default for f in schema.TUNING.fields}
+    file_fields = {f.name: f.default for f in dataclasses.fields(TuningDefaults)}
+    assert set(file_fields) == set(keys)
+    for k, v in file_fields.items():
+        assert v == (() if k == "disturbances" else keys[k]), k
+    renamed = {"min_decay": "min_decay_1_s", "max_natural_frequency": "max_natural_frequency_rad_s"}
+    shared = 0
+    for f in dataclasses.fields(TuningProblem):
+        key = renamed.get(f.name, f.name)
+        if key in keys and key not in ("kp_bound_rad_per_m", "kd_bound_rad_s_per_m", "disturbances", "model"):
+            assert f.default == keys[key], f.name
+            shared += 1
+    assert shared == 10

@@ -117,27 +117,31 @@ class Uncertainty:
     equilibrium_gap_rel: float = 0.0
 
 
+_TUNING = schema.TUNING.default
+
+
 @dataclass(frozen=True)
 class TuningDefaults:
-    """The ``tuning`` section: gain box (None: derived from the rig) and tuner defaults."""
+    """The ``tuning`` section: gain box (None: derived from the rig) and tuner defaults. Every default is the
+    schema's (:data:`tuner.model.schema.TUNING`, declared once; ``disturbances``: none given is the empty tuple)."""
 
-    kp_bound_rad_per_m: float | None = None
-    kd_bound_rad_s_per_m: float | None = None
-    objective: str = "decay"
-    model: str | None = None
-    at: str = "equilibrium"
-    min_damping: float = 0.5
-    min_decay_1_s: float = 0.0
-    max_natural_frequency_rad_s: float | None = None
-    max_static_sensitivity: float | None = None
-    starts: int = 24
-    time_limit_s: float = 120.0
+    kp_bound_rad_per_m: float | None = _TUNING("kp_bound_rad_per_m")
+    kd_bound_rad_s_per_m: float | None = _TUNING("kd_bound_rad_s_per_m")
+    objective: str = _TUNING("objective")
+    model: str | None = _TUNING("model")
+    at: str = _TUNING("at")
+    min_damping: float = _TUNING("min_damping")
+    min_decay_1_s: float = _TUNING("min_decay_1_s")
+    max_natural_frequency_rad_s: float | None = _TUNING("max_natural_frequency_rad_s")
+    max_static_sensitivity: float | None = _TUNING("max_static_sensitivity")
+    starts: int = _TUNING("starts")
+    time_limit_s: float = _TUNING("time_limit_s")
     #: the acceptance check's disturbances (empty: the one-step check); see :class:`Disturbance`
     disturbances: tuple = ()
-    max_rest_jitter_m: float | None = None
+    max_rest_jitter_m: float | None = _TUNING("max_rest_jitter_m")
     #: the survive objective's robust mode (tuner.tuning.robust): pool draws; 0 = the nominal rig only
-    robust_rigs: int = 0
-    certificate_rigs: int = 299
+    robust_rigs: int = _TUNING("robust_rigs")
+    certificate_rigs: int = _TUNING("certificate_rigs")
 
 
 @dataclass(frozen=True)

@@ -72,6 +72,10 @@ class Section:
                 return f
         raise KeyError(key)
 
+    def default(self, key: str) -> Any:
+        """The default of ``key``, as declared here (the one declaration the dataclasses take theirs from)."""
+        return self.field(key).default
+
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)

@@ -25,7 +25,7 @@ from ..errors import TunerInputError
 from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
 from ..model.design import Design
 from ..model.plant import LinearModel, linearise, operating_point
-from ..model.rig import Rig
+from ..model.rig import Rig, TuningDefaults
 
 __all__ = ["OBJECTIVES", "FORMULATIONS", "STATUSES", "STATUS_TABLE", "TuningProblem", "TuningResult", "Limits",
            "static_sensitivity", "metrics", "limits", "uncertainty_vertices", "verify", "best_point",
@@ -91,6 +91,10 @@ def parse_survive(items, source: str = "--survive") -> tuple[SurviveConstraint, 
     return tuple(out)
 
 
+#: the parameter file's tuning defaults (declared once, in the schema): a problem's defaults are the file's
+_FILE = TuningDefaults()
+
+
 @dataclass(frozen=True)
 class TuningProblem:
     """What to tune. Rates in 1/s, frequencies in rad/s, gains in rad/m and rad·s/m.
@@ -114,17 +118,17 @@ class TuningProblem:
 
     rig: Rig
     model: str
-    at: str = "equilibrium"
-    objective: str = "decay"
-    min_damping: float = 0.5
-    min_decay: float = 0.0
-    max_natural_frequency: float | None = None
-    max_static_sensitivity: float | None = None
+    at: str = _FILE.at
+    objective: str = _FILE.objective
+    min_damping: float = _FILE.min_damping
+    min_decay: float = _FILE.min_decay_1_s
+    max_natural_frequency: float | None = _FILE.max_natural_frequency_rad_s
+    max_static_sensitivity: float | None = _FILE.max_static_sensitivity
     kp_bound: float = 1e5
     kd_bound: float = 1e3
-    starts: int = 24
+    starts: int = _FILE.starts
     seed: int = 0
-    time_limit_s: float = 120.0
+    time_limit_s: float = _FILE.time_limit_s
     min_disk_margin: float | None = None
     max_noise_rad: float | None = None
     formulation: str = "auto"
@@ -132,8 +136,8 @@ class TuningProblem:
     fixed_filter: bool = False
     survive_generations: int | None = None
     survive_popsize: int | None = None
-    robust_rigs: int = 0
-    certificate_rigs: int = 299
+    robust_rigs: int = _FILE.robust_rigs
+    certificate_rigs: int = _FILE.certificate_rigs
 
     @property
     def noise_terms(self) -> tuple[float, float, float]:
