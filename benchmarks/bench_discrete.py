@@ -6,7 +6,7 @@ Run: .venv/bin/python benchmarks/bench_discrete.py [--points 10000000] [--eig 20
 Both methods classify the *same* gain sets in the same run (the decay design of problems/sun2018-decay.yaml,
 results/sun2018/gains/decay-full-S50.yaml, with 1 % Gaussian perturbations, so that both verdicts occur):
 
-* ``tuner.discrete.classify`` — the Routh test on the bilinear image of the z-polynomial (for a batch this
+* ``tuner.discrete.classify_discrete`` — the Routh test on the bilinear image of the z-polynomial (for a batch this
   large the compiled kernel, :mod:`tuner.analysis.routhkernel`);
 * the same test on the numpy path (``engine="numpy"``, chunks of 8192 points: the path ``classify`` takes
   for batches under 8192 points), with its verdicts compared point by point;
@@ -50,9 +50,10 @@ def main():
     loads = ("idle", "busy") if args.load == "both" else (args.load,)
     for load in loads:
         with busy_core(load == "busy"):
-            discrete.classify(basis, K[:1 << 13])          # compiled (or loaded from the cache) outside the timing
-            t_fast, c_fast, verdict = median_time(lambda: discrete.classify(basis, K), args.repeat)
-            t_np, c_np, verdict_np = median_time(lambda: discrete.classify(basis, K, engine="numpy"), args.repeat)
+            discrete.classify_discrete(basis, K[:1 << 13])      # compiled (or loaded from the cache) outside the timing
+            t_fast, c_fast, verdict = median_time(lambda: discrete.classify_discrete(basis, K), args.repeat)
+            t_np, c_np, verdict_np = median_time(lambda: discrete.classify_discrete(basis, K, engine="numpy"),
+                                                 args.repeat)
             t_eig, c_eig, lam = median_time(lambda: np.linalg.eigvals(Phi), max(1, args.repeat // 2 + 1))
         fast, eig = args.points / t_fast, args.eig / t_eig
         rho = np.max(np.abs(lam), axis=1)

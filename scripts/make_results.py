@@ -391,7 +391,7 @@ TUNED_DESIGNS = {  # name → problem overrides (true equilibrium); inf removes 
                                       max_static_sensitivity=14.72),
     "damping-decay20": dict(model="servo", objective="damping", min_decay=20.0, max_static_sensitivity=math.inf),
     "full-default": dict(),        # the file's tuning section: what `tuner tune problems/sun2018.yaml` returns
-    # the main job's spec before the survival objective (issue 14): decay on the Padé model, ζ ≥ 0.3, S ≤ 50
+    # the decay spec the main job had before the survive objective: decay on the Padé model, ζ ≥ 0.3, S ≤ 50
     "decay-full-S50": dict(model="full", objective="decay", min_damping=0.3, max_static_sensitivity=50.0),
     "margin-full": dict(model="full", objective="margin", min_damping=0.3, max_static_sensitivity=50.0),
     "radius-full": dict(model="full", objective="radius", min_damping=0.05, max_static_sensitivity=math.inf),

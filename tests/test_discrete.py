@@ -131,8 +131,8 @@ def test_paper_rig_sweep(D, T, tau):
     _match(z, ref, 1e-7)
     _match(discrete.discrete_basis(lin).z_roots(g.vector), z, 1e-7)
     stable = bool(np.max(np.abs(ref)) < 1)
-    assert bool(discrete.classify(discrete.discrete_basis(lin), g.vector[None])[0]) == stable
-    assert discrete.analyse(lin, g).stable == stable
+    assert bool(discrete.classify_discrete(discrete.discrete_basis(lin), g.vector[None])[0]) == stable
+    assert discrete.analyse_discrete(lin, g).stable == stable
 
 
 def test_classify_agrees_with_batched_eigenvalues():
@@ -145,7 +145,7 @@ def test_classify_agrees_with_batched_eigenvalues():
     T = rig.controller.sample_time_s
     for alpha in (-10.0, 0.0, 10.0, 20.0):
         for engine in ("numpy", "numba"):      # (400 points: "auto" runs numpy; the compiled kernel too)
-            got = discrete.classify(discrete.discrete_basis(lin, decay_rate=alpha), K, engine=engine)
+            got = discrete.classify_discrete(discrete.discrete_basis(lin, decay_rate=alpha), K, engine=engine)
             want = rho < math.exp(-alpha * T)
             near = np.abs(np.log(rho) / T + alpha) < 1e-6     # on the boundary to round-off: either verdict
             assert np.all((got == want) | near)
@@ -171,11 +171,11 @@ def test_compiled_classifier_gives_the_numpy_verdicts(rig, seed, alpha):
     K[:50] = rng.standard_normal((50, g.size)) * np.abs(g) * 30           # far out: many with c_0 ≤ 0
     K[50, 0] = np.nan
     K[51] = 0.0
-    want = discrete.classify(basis, K, engine="numpy")
-    got = discrete.classify(basis, K, engine="numba")
+    want = discrete.classify_discrete(basis, K, engine="numpy")
+    got = discrete.classify_discrete(basis, K, engine="numba")
     assert np.array_equal(got, want)
-    assert np.array_equal(discrete.classify(basis, K), want)                # auto: the kernel at this size
-    assert np.array_equal(discrete.classify(basis, K[:100], engine="numba"), want[:100])
+    assert np.array_equal(discrete.classify_discrete(basis, K), want)                # auto: the kernel at this size
+    assert np.array_equal(discrete.classify_discrete(basis, K[:100], engine="numba"), want[:100])
     assert not got[50]
 
 
@@ -187,15 +187,15 @@ def test_compiled_classifier_on_the_paper_rig(D, tau, alpha):
     rig = dataclasses.replace(_paper(), controller=ControllerSpec(1e-4, tau, D))
     basis = discrete.discrete_basis(linearise(operating_point(rig)), decay_rate=alpha)
     K = np.asarray(DESIGN) * (1 + 0.01 * np.random.default_rng(1).standard_normal((100_000, 4)))
-    want = discrete.classify(basis, K, engine="numpy")
+    want = discrete.classify_discrete(basis, K, engine="numpy")
     assert 0.005 < want.mean() < 0.995          # (hundreds of points of each verdict)
-    assert np.array_equal(discrete.classify(basis, K, engine="numba"), want)
+    assert np.array_equal(discrete.classify_discrete(basis, K, engine="numba"), want)
 
 
 def test_classify_engine_is_checked():
     lin = linearise(operating_point(_paper()))
     with pytest.raises(tuner.TunerInputError, match="engine"):
-        discrete.classify(discrete.discrete_basis(lin), np.asarray(DESIGN)[None], engine="fortran")
+        discrete.classify_discrete(discrete.discrete_basis(lin), np.asarray(DESIGN)[None], engine="fortran")
 
 
 def test_done_when_figure_and_check_cli():
@@ -229,7 +229,7 @@ def test_full_converges_to_discrete_as_the_sample_time_shrinks():
         lin = linearise(operating_point(rig))
         full = spectral_abscissa(np.linalg.eigvals(closed_loop_matrix(lin, g, "full")))
         disc = math.log(np.max(np.abs(np.linalg.eigvals(reference_loop(rig, g))))) / T
-        assert discrete.analyse(lin, g).spectral_abscissa == pytest.approx(disc, rel=1e-7)
+        assert discrete.analyse_discrete(lin, g).spectral_abscissa == pytest.approx(disc, rel=1e-7)
         gaps.append(abs(full - disc))
     assert all(b < a / 3 for a, b in zip(gaps, gaps[1:])), gaps     # at least O(T): 3x or more per quartering
     assert gaps[-1] < 0.005
@@ -264,7 +264,7 @@ def test_small_signal_simulation_decays_at_the_discrete_rate():
     c = np.linalg.lstsq(A, x[order:], rcond=None)[0]
     s = np.log(np.roots(np.concatenate([[1.0], -c])).astype(complex)) / (10 * T)
     fitted = -np.max(s.real)
-    rate = -discrete.analyse(lin, g).spectral_abscissa
+    rate = -discrete.analyse_discrete(lin, g).spectral_abscissa
     assert fitted == pytest.approx(rate, rel=2e-3)
     assert abs(fitted - rate) < abs(fitted - 29.31) / 10
 
@@ -470,7 +470,7 @@ def test_gain_margins_of_the_sampled_loop():
     rig = _paper()
     lin = linearise(operating_point(rig))
     g = Gains.from_vector(DESIGN)
-    m = discrete.margins(lin, g)
+    m = discrete.discrete_margins(lin, g)
     lo, hi = m["gain_margin"]
     for k, stable in ((lo * (1 - 1e-6), False), (lo * (1 + 1e-6), True), (hi * (1 - 1e-6), True),
                       (hi * (1 + 1e-6), False)):

@@ -25,14 +25,13 @@ from ..model.discrete import (
     z_to_s,
 )
 from ..model.plant import LinearModel
-from .robustness import discrete_margins as margins
-from .stability import analyse_discrete as analyse
-from .stability import classify_discrete as classify
+from .robustness import discrete_margins
+from .stability import analyse_discrete, classify_discrete
 
 __all__ = ["MODEL", "DiscreteBasis", "check_discrete", "sampled_plant", "discrete_basis", "closed_loop_matrix",
-           "closed_loop_matrices", "classify", "poles_z", "z_to_s", "decay_rate", "min_damping", "analyse",
-           "loop_statespace", "margins", "max_sample_time", "check_hints", "pole_product_bound", "factor_conditions",
-           "scaled_root_measures"]
+           "closed_loop_matrices", "classify_discrete", "poles_z", "z_to_s", "decay_rate", "min_damping",
+           "analyse_discrete", "loop_statespace", "discrete_margins", "max_sample_time", "check_hints",
+           "pole_product_bound", "factor_conditions", "scaled_root_measures"]
 
 
 def max_sample_time(lin: LinearModel, gains, *, lo: float = 1e-7, hi: float = 1e-1, rel: float = 1e-4) -> float | None:
@@ -42,7 +41,8 @@ def max_sample_time(lin: LinearModel, gains, *, lo: float = 1e-7, hi: float = 1e
     when the loop is unstable already at ``lo``.
     """
     def ok(T):
-        return bool(classify(discrete_basis(lin, sample_time_s=T), np.asarray(gains.vector, float)[None, :])[0])
+        K = np.asarray(gains.vector, float)[None, :]
+        return bool(classify_discrete(discrete_basis(lin, sample_time_s=T), K)[0])
     if not ok(lo):
         return None
     t_in = lo
