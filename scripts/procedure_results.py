@@ -3,7 +3,7 @@ box a structure's certificate holds, and the robust design of that calibrated bo
 
 Run (the plan in seconds; each structure's robust search a few minutes to half an hour):
 
-    .venv/bin/python scripts/procedure_results.py [--structures pd,pid] [--time-limit S]
+    .venv/bin/python scripts/procedure_results.py [--structures pd,pid] [--time-limit S] [--robust-rigs N]
     .venv/bin/python scripts/procedure_results.py --render-only
 
 `results/rig-as-built/robust.json` says, per controller structure, the largest scale of the example's calibrated
@@ -22,7 +22,8 @@ script answers what a rig owner does with that:
        tuner calibrate problems/sun2018.yaml results/rig-as-built/liftoff-<label>.yaml \\
            --out results/rig-as-built/sun2018-calibrated-<label>.yaml --force --json
 
-3. **The design**: `tuner tune` on that calibrated file in robust mode (`--robust-rigs 200`, the held-out
+3. **The design**: `tuner tune` on that calibrated file in robust mode (`--robust-rigs N`, default 200: the
+   adversary's pool of the box's vertices and N draws; the held-out
    certificate on 299 fresh rigs of *its own* box, unscaled), its design and exported controller written when the
    certificate holds. `scripts/truth_rig.py` then runs it on the example's rig itself.
 """
@@ -112,7 +113,8 @@ def largest_certified() -> dict:
     return {x: mod.largest_certified(J, x) for x in ("pd", "pid")}
 
 
-def one_structure(structure: str, rows: list[dict], certified: float | None, time_limit: float | None) -> dict:
+def one_structure(structure: str, rows: list[dict], certified: float | None, time_limit: float | None,
+                  draws: int = 200) -> dict:
     """Step 2 and 3 of the module docstring for one structure."""
     import yaml
     if certified is None:
@@ -134,7 +136,7 @@ def one_structure(structure: str, rows: list[dict], certified: float | None, tim
     cal_cmd = ["calibrate", PAPER, data, "--out", cal_file, "--force", "--json"]
     _, cal = run(cal_cmd)
     tag = f"{structure}-{label}"
-    tune = ["tune", cal_file, *(["--structure", structure] if structure != "pd" else []), "--robust-rigs", "200",
+    tune = ["tune", cal_file, *(["--structure", structure] if structure != "pd" else []), "--robust-rigs", str(draws),
             *(["--time-limit", f"{time_limit:g}"] if time_limit else []),
             "--out", f"results/rig-as-built/procedure-gains-{tag}.yaml",
             "--export", f"results/rig-as-built/procedure-controller-{tag}.yaml", "--timestamp", TIMESTAMP,
@@ -166,7 +168,9 @@ def needed(plan_rows: list[dict], scale: float) -> str | None:
 
 def render(J: dict) -> str:
     L = ["# The calibration that brings the example rig inside a certified box, and its design", "",
-         f"Made by `{J['command']}`. The rig is the example's (the one behind `problems/sun2018-liftoff.yaml`); each "
+         "Made by " + ", ".join(f"`{c}`" for c in dict.fromkeys(s.get("script_command", J["command"])
+                                                                 for s in J["structures"]) or [J["command"]])
+         + ". The rig is the example's (the one behind `problems/sun2018-liftoff.yaml`); each "
          "procedure measures lift-off angles at stop gaps from 1 mm to 3.5 mm with the stated standard "
          "uncertainties (simulated, seeded), and `tuner calibrate` fits k, Δd and the magnet's offset "
          "(docs/calibration.md). The scale equivalent is the calibrated box's largest half-width ratio to the "
@@ -236,7 +240,10 @@ def findings(J: dict) -> list[str]:
     return ["- The calibration that brings the example rig inside a certified box (`results/rig-as-built/"
             "procedure.md`, lift-off data simulated on the example's rig and calibrated; " + _dominant(J["plan"])
             + "): " + "; ".join(want) + ". Tuned on such a calibrated file "
-            "(`tune --robust-rigs 200`): " + "; ".join(parts) + "."]
+            "(`tune --robust-rigs N`, N = " + " or ".join(sorted({str((s.get("robust") or {}).get("pool", {})
+                                                                    .get("draws", 200)) for s in J["structures"]
+                                                                   if s["procedure"] is not None}))
+            + " draws in the adversary's pool): " + "; ".join(parts) + "."]
 
 
 NAMES = {"force_constant_rel": "the force constants", "equilibrium_gap_rel": "the rest gaps",
@@ -263,6 +270,8 @@ def main(argv=None) -> int:
     ap.add_argument("--structures", default="pd,pid", help="controller structures whose design is tuned on its "
                     "procedure's calibrated file (default pd,pid)")
     ap.add_argument("--time-limit", type=float, help="tune --time-limit [s] (default: the file's tuning.time_limit_s)")
+    ap.add_argument("--robust-rigs", type=int, default=200, metavar="N",
+                    help="draws of the robust search's adversary's pool, besides the box's vertices (default 200)")
     ap.add_argument("--render-only", action="store_true", help="re-render procedure.md from procedure.json")
     a = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
@@ -273,14 +282,21 @@ def main(argv=None) -> int:
         import tuner
         cmd = "python scripts/procedure_results.py" + ("" if a.structures == "pd,pid" else
                                                         f" --structures {a.structures}") \
-            + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}")
+            + ("" if a.time_limit is None else f" --time-limit {a.time_limit:g}") \
+            + ("" if a.robust_rigs == 200 else f" --robust-rigs {a.robust_rigs}")
         certified = largest_certified()
         rows = plan()
+        run_now = a.structures.split(",")
+        # the structures this run does not tune keep their entries (each records the command that made it)
+        old = json.loads(path.read_text()) if path.exists() else {"structures": []}
+        kept = [s | {"script_command": s.get("script_command", old["command"])} for s in old["structures"]
+                if s["structure"] not in run_now and s.get("certified_scale") == certified.get(s["structure"])]
         J = {"command": cmd, "seed": SEED, "noise_seed": NOISE_SEED, "certified_scales": certified,
-             "theta0_rad": tuner.load_rig(ROOT / PAPER).magnet.theta0_rad, "plan": rows, "structures": []}
-        for x in a.structures.split(","):
+             "theta0_rad": tuner.load_rig(ROOT / PAPER).magnet.theta0_rad, "plan": rows, "structures": kept}
+        for x in run_now:
             print(f"{x} …", file=sys.stderr, flush=True)
-            J["structures"].append(one_structure(x, rows, certified.get(x), a.time_limit))
+            J["structures"].append(one_structure(x, rows, certified.get(x), a.time_limit, a.robust_rigs)
+                                   | {"script_command": cmd})
             path.write_text(json.dumps(J, indent=1) + "\n")
         path.write_text(json.dumps(J, indent=1) + "\n")
     (OUT / "procedure.md").write_text(render(J))
