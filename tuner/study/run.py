@@ -284,7 +284,7 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
         for thing in reversed(made):
             thing.close()
         raise
-    client, cluster = made
+    cluster, client = made
     return client, cluster
 
 
