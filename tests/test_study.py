@@ -536,3 +536,26 @@ def test_ctrl_c_while_the_cluster_starts_is_one_line(tmp_path, delay):
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130 and err.count("\n") == 1 and "interrupted (Ctrl-C)" in err, err
     assert "Traceback" not in err
+
+
+def test_the_cluster_client_pair_comes_back_in_order(monkeypatch):
+    """``_client`` returns (client, cluster) for a new LocalCluster (a swap passed every default test and failed
+    every cluster test of the slow suite); the cheap check, with stand-ins for Dask's two objects."""
+    import distributed
+
+    from tuner.study import run
+
+    class FakeCluster:
+        def close(self):
+            pass
+
+    class FakeClient:
+        def __init__(self, cluster):
+            self.cluster = cluster
+
+        def close(self):
+            pass
+    monkeypatch.setattr(run, "local_cluster", lambda workers: FakeCluster())
+    monkeypatch.setattr(distributed, "Client", FakeClient)
+    client, cluster = run._client(None, 2, 10.0)
+    assert isinstance(client, FakeClient) and isinstance(cluster, FakeCluster) and client.cluster is cluster
