@@ -3,8 +3,8 @@ format: tuner-controller
 format_version: 1.3
 rig:
   name: sun2018
-  parameter_file_sha256: b49232a906fffbde8dc82d490f3254b134f23d03f40dadef69fe5adfa215259a
-  parameter_values_sha256: 24e86b315097a25d9cc5ba928584f2ed717f84acd6432a84eeb5abe62994564e
+  parameter_file_sha256: ab82f6fb7c357163353e069d47f8f413206f09b35961134af2f1269c8d2ec5c9
+  parameter_values_sha256: b44b25bb7a13ad57a31b43713935dbd6c98b279289cd5ccae40864f02b36af7f
   ball_order:
   - left
   - right
@@ -23,22 +23,22 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -2766.258569
-  kd_rad_s_per_m: -29.650439
-  setpoint_gap_m: 0.0023141434806692837
-  ki_rad_per_m_s: -99.24351792
+  kp_rad_per_m: -2813.098516
+  kd_rad_s_per_m: -29.80485208
+  setpoint_gap_m: 0.002314701678452682
+  ki_rad_per_m_s: -89.89656384
 - name: right
-  kp_rad_per_m: 3493.344929
-  kd_rad_s_per_m: 32.90541071
-  setpoint_gap_m: 0.001735804805433358
-  ki_rad_per_m_s: -102.0984553
+  kp_rad_per_m: 3545.453227
+  kd_rad_s_per_m: 33.11970585
+  setpoint_gap_m: 0.0017351889099182353
+  ki_rad_per_m_s: -105.3527892
 integral:
   structure: pid
   combination: 'Q integrates T*sum_j ki_j*(z_j - rho_j): at rest that combination of the ball errors is zero'
   initial_state: 0.0
   anti_windup: 'conditional integration: a sample whose raw command theta0 + u[k] (with the new Q) lies at or beyond an end of angle_range_rad keeps Q[k] = Q[k-1] when the update would drive it further that way'
 derivative_filter:
-  time_constant_s: 0.004135363478
+  time_constant_s: 0.004252789396
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -47,8 +47,8 @@ operating_point:
   theta0_rad: 0.6981317007977318
   theta0_deg: 40.0
   equilibrium_gaps_m:
-  - 0.0023141434806692837
-  - 0.001735804805433358
+  - 0.002314701678452682
+  - 0.0017351889099182353
   setpoint: 'the equilibrium gaps: z_j = setpoint_gap_m - measured gap'
 difference_equations:
 - 'z_j[k] = setpoint_gap_m_j - y_j[k]            (y: measured gap, m; z up-positive)'
@@ -81,13 +81,13 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -55.47600316611782
-    kd: -0.5946254866678673
-    ki: -1.9902816663797531
+    kp: -56.415356080264296
+    kd: -0.5977221677268859
+    ki: -1.802832936912975
   - name: right
-    kp: 70.05737515405258
-    kd: 0.6599024000096526
-    ki: -2.0475360810273333
+    kp: 71.10238234796577
+    kd: 0.6641999873712786
+    ki: -2.112800203392174
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -96,7 +96,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 8f6e647e5548997b0396b055917a1f5c385e04a7+dirty
+  git_commit: 435f1ab1d0b953207617861308b40dee518864a9
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -121,15 +121,22 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.004135363478
+    derivative_filter_s: 0.004252789396
     robust:
       training_set:
       - nominal
-      - vertex 76
-      - vertex 74
+      - draw 224 (seed 1000003)
+      - draw 902 (seed 1000003)
+      - vertex 12
+      - vertex 13
+      - vertex 3
+      - vertex 34
+      - vertex 115
+      - draw 10 (seed 1000003)
+      - draw 546 (seed 1000003)
       pool:
         vertices: 128
-        draws: 200
+        draws: 1000
         seed: 1000003
       held_out_certificate:
         rigs: 299
@@ -142,19 +149,21 @@ provenance:
         - 0.9877384040924649
         - 1.0
       worst_pool_plant:
-        label: vertex 0
-        passed: true
-        failures: []
+        label: vertex 115
+        passed: false
+        failures:
+        - 'sensor +1e-05 m on right (phase 3/4): struck yoke'
+    box_scale: 0.15
     integral_gains_rad_per_m_s:
-    - -99.24351792
-    - -102.0984553
+    - -89.89656384
+    - -105.3527892
 validation:
   passed: true
   forced: false
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -6.788781084722939
+    value: -4.903612102235661
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -165,35 +174,35 @@ validation:
   - 'monte_carlo: not run (export --trials N runs it)'
   model: discrete
   poles_1_s:
-  - - -128202.33799515595
+  - - -128136.97709882681
     - 0.0
-  - - -393.3112344336693
+  - - -390.73874611166957
     - 0.0
-  - - -83.0035178362684
+  - - -99.95061050686509
     - 0.0
-  - - -49.76692295057405
-    - -46.93587621200174
-  - - -49.76692295057405
-    - 46.93587621200174
-  - - -43.699347855538754
-    - -109.08496342643957
-  - - -43.699347855538754
-    - 109.08496342643957
-  - - -29.4119652109693
+  - - -48.34818550815929
     - 0.0
-  - - -6.78878108472294
+  - - -41.21801111311901
+    - -116.01963080976307
+  - - -41.21801111311901
+    - 116.01963080976307
+  - - -33.275351901855664
+    - -41.910435010076164
+  - - -33.275351901855664
+    - 41.910435010076164
+  - - -4.903612102235662
     - 0.0
-  decay_rate_1_s: 6.788781084722939
-  min_damping: 0.3718701249379889
+  decay_rate_1_s: 4.903612102235661
+  min_damping: 0.3347687353218401
   margins:
     gain_margin:
-    - 0.8813941899609794
-    - 1.2139337665706253
-    phase_margin_deg: 7.442509946232519
-    crossover_rad_s: 106.34314607607284
-    delay_margin_s: 0.0012214826057643804
-    disk_margin: 0.12145003663598287
-    sensitivity_peak: 7.955317371367159
+    - 0.8838222996405514
+    - 1.262185088889373
+    phase_margin_deg: 7.603985410063075
+    crossover_rad_s: 108.72483742910352
+    delay_margin_s: 0.001220646402582587
+    disk_margin: 0.12317100272937619
+    sensitivity_peak: 7.637958532548242
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -208,13 +217,13 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 6.599789241031136e-05
-        right: 5.932934907748366e-05
+        left: 5.1555154680521637e-05
+        right: 4.722540894040632e-05
       rest_jitter_median_m:
-        left: 2.053732521243163e-05
-        right: 1.9155515456296436e-05
-      angle_noise_rms_rad: 0.008815844446283385
-      angle_noise_peak_to_peak_rad: 0.05656560987793713
+        left: 2.6672673901508996e-05
+        right: 2.4730378691837225e-05
+      angle_noise_rms_rad: 0.009792876500142537
+      angle_noise_peak_to_peak_rad: 0.06089055025774337
       rest_trials: 8
       levitated: true
   monte_carlo:
@@ -222,55 +231,55 @@ validation:
 stability_recheck:
   model: discrete
   p0:
-  - 1.0000000000044633
-  - 20699.25092664925
-  - 14160443.356249906
-  - 3519507294.27981
-  - 218375332905.0735
-  - -36975217279570.0
-  - -3286718519921884.0
-  - 9.186663818720949e+16
-  - 9.11863802612827e+18
-  - 8.423872252045947e+18
+  - 1.0000000000043636
+  - 20692.73042973114
+  - 14026938.579203652
+  - 3457119174.0559497
+  - 208562060183.54462
+  - -36698873348357.01
+  - -3216702561887675.5
+  - 9.213510559060286e+16
+  - 9.032332629242869e+18
+  - 8.038253820586134e+18
   Q:
-  - - -4.433474884990573e-10
-    - 1.7686640001470673e-05
-    - 0.3566220994572104
-    - -21087.358081972205
-    - 204271251.80164328
-    - 85031049347.25606
-    - 7221626817826.272
-    - -464371194463530.9
-    - -4.560121250246587e+16
+  - - -4.4695845531350633e-10
+    - 1.783360811533521e-05
+    - 0.3594097032702005
+    - -21261.424557241724
+    - 206074124.0883985
+    - 84348676214.36461
+    - 7039314055957.213
+    - -465102565006459.75
+    - -4.515237131211229e+16
     - 0.0
-  - - -1.059280731122816e-07
-    - 0.004251140472770895
-    - 84.19124428180415
-    - -5058473.281362639
-    - 50014706293.33137
-    - 8366380420239.448
-    - -273513545103192.84
-    - -4.560121250246569e+16
+  - - -1.0387644250704255e-07
+    - 0.004168803747289483
+    - 82.56060588351208
+    - -4960499.619843638
+    - 49046003484.25747
+    - 8204601592382.228
+    - -270821420520448.06
+    - -4.515237131211214e+16
     - 0.0
     - 0.0
-  - - -4.4334714175420234e-10
-    - 1.768662604426608e-05
-    - 0.3566210580524008
-    - -21087.31113294687
-    - 204271266.174918
-    - 85012159556.4122
-    - 7403380741801.031
-    - -388811515886865.1
-    - -3.818125837878123e+16
+  - - -4.4695803467220684e-10
+    - 1.7833591241924214e-05
+    - 0.3594086628571867
+    - -21261.376513441923
+    - 206074138.47721425
+    - 84329355680.58803
+    - 7225338289477.537
+    - -389062236263527.2
+    - -3.7770341161498616e+16
     - 0.0
-  - - -1.0592799026527039e-07
-    - 0.004251137118211204
-    - 84.19099626266426
-    - -5058462.004673117
-    - 50014707033.191895
-    - 8361866945889.209
-    - -229009071524232.3
-    - -3.818125837878107e+16
+  - - -1.038763447469012e-07
+    - 0.004168799803064105
+    - 82.56036500051897
+    - -4960488.39812713
+    - 49046004220.31471
+    - 8200111186727.754
+    - -226544412830528.4
+    - -3.777034116149849e+16
     - 0.0
     - 0.0
   margin: 1.0e-09
@@ -278,4 +287,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: 5057eaf0df8325c19e82d4c3873b3c0de9490ae51f8f5f4d34a2d456325364ab
+  value: d8fc03130598a8a2a1ee2bee6db3976fc8b980246bbd8c8a050aff5bf72b68e3

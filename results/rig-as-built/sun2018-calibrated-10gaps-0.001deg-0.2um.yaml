@@ -1,4 +1,4 @@
-# Calibrated by `tuner calibrate problems/sun2018.yaml results/rig-as-built/liftoff-20gaps-0.001deg-0.2um.yaml --out results/rig-as-built/sun2018-calibrated-20gaps-0.001deg-0.2um.yaml --force` (tuner 0.1.0) from problems/sun2018.yaml: force constants and gap
+# Calibrated by `tuner calibrate problems/sun2018.yaml results/rig-as-built/liftoff-10gaps-0.001deg-0.2um.yaml --out results/rig-as-built/sun2018-calibrated-10gaps-0.001deg-0.2um.yaml --force` (tuner 0.1.0) from problems/sun2018.yaml: force constants and gap
 # compensations fitted to the data file's equilibrium points; the uncertainty box is 3
 # standard uncertainties of the fit in the force constants and the equilibrium gaps at theta0 (the
 # gap compensations follow from them), the masses' tolerance as stated; the magnet's offset against the servo fitted (magnet.offset_deg) and theta0_rel its
@@ -9,14 +9,14 @@ gravity_m_s2: 9.81
 balls:
 - name: left
   mass_kg: 0.0597
-  force_constant_N_m2: 2.5680526965721298e-05
-  gap_compensation_m: 0.001970789950994438
+  force_constant_N_m2: 2.5678592922318916e-05
+  gap_compensation_m: 0.0019709774091409555
   gap_m: 0.0022
   damping_N_s_per_m: 0.0
 - name: right
   mass_kg: 0.1325
-  force_constant_N_m2: 3.9957027557604673e-05
-  gap_compensation_m: 0.001851910115110101
+  force_constant_N_m2: 3.996752984592976e-05
+  gap_compensation_m: 0.0018526592735576448
   gap_m: 0.0018
   damping_N_s_per_m: 0.0
 magnet:
@@ -24,7 +24,7 @@ magnet:
   angle_range_deg:
   - 0
   - 90
-  offset_deg: 0.3224565794640445
+  offset_deg: 0.3261639840860081
 servo:
   inertia_kg_m2: 0.00063
   kp3_N_m_per_rad: 47.56
@@ -46,9 +46,9 @@ controller:
   reference_filter_s: 0.02
 uncertainty:
   mass_rel: 0.001
-  force_constant_rel: 0.001574960195790434
-  equilibrium_gap_rel: 0.00010253206825423107
-  theta0_rel: 0.0008842134333765615
+  force_constant_rel: 0.00201470940889162
+  equilibrium_gap_rel: 0.00014398352702933004
+  theta0_rel: 0.0011096352804333012
 tuning:
   model: discrete
   objective: survive
