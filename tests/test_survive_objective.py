@@ -78,15 +78,21 @@ def test_cli_bad_generations_one_line_exit_2(value, capsys, tmp_path):
     assert value in err[0] and not out.exists()
 
 
-def test_generations_reaches_the_search(monkeypatch, capsys):
-    """tune --generations G hands G to solve_survive (the budget that makes a survive tune reproducible)."""
+def _stop_the_search(monkeypatch) -> dict:
+    """solve_survive replaced by a stand-in that records its keywords and stops the command (exit 2)."""
     import tuner.tuning.survive as sv
-    seen = {}
+    seen: dict = {}
 
     def fake(problem, **kw):
         seen.update(kw)
         raise TunerInputError("api", "stop", "stopped by the test", show_value=False)
     monkeypatch.setattr(sv, "solve_survive", fake)
+    return seen
+
+
+def test_generations_reaches_the_search(monkeypatch, capsys):
+    """tune --generations G hands G to solve_survive (the budget that makes a survive tune reproducible)."""
+    seen = _stop_the_search(monkeypatch)
     assert main(["tune", str(SUN), "--generations", "7"]) == 2
     assert seen["generations"] == 7
 
@@ -343,12 +349,6 @@ def test_the_nlp_start_phase_reports_progress():
 
 def test_tune_hands_the_start_progress_to_the_survive_search(monkeypatch):
     """`tune --objective survive` reports the NLP start designs as `tuner: start i/n` (they were silent)."""
-    import tuner.tuning.survive as sv
-    seen = {}
-
-    def fake(problem, **kw):
-        seen.update(kw)
-        raise TunerInputError("api", "stop", "stopped by the test", show_value=False)
-    monkeypatch.setattr(sv, "solve_survive", fake)
+    seen = _stop_the_search(monkeypatch)
     assert main(["tune", str(SUN), "--objective", "survive"]) == 2
     assert callable(seen["start_progress"]) and callable(seen["progress"])
