@@ -28,7 +28,9 @@ RETRY_S = 0.02
 """Seconds between re-deliveries of an interrupt that arrived inside an import or a finaliser."""
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_IMPORT_FILES = ("<frozen importlib._bootstrap>", "<frozen importlib._bootstrap_external>")
+#: importlib's own code: frozen (the default) or from its files (``python -X frozen_modules=off``)
+_IMPORT_FILES = ("importlib._bootstrap>", "importlib._bootstrap_external>", os.path.join("importlib", "_bootstrap.py"),
+                 os.path.join("importlib", "_bootstrap_external.py"))
 
 _state: dict = {"requested": False, "signal": None, "held": 0, "arrived": 0, "retry": None, "deferred": False}
 
@@ -53,7 +55,7 @@ def _handler(signum, frame):
 def _importing(frame) -> bool:
     """Whether ``frame`` runs inside an import (importlib's frames below it)."""
     while frame is not None:
-        if frame.f_code.co_filename in _IMPORT_FILES:
+        if frame.f_code.co_filename.endswith(_IMPORT_FILES):
             return True
         frame = frame.f_back
     return False
