@@ -6,11 +6,15 @@ And ``busy_core()``: one single-threaded busy loop in another process for the du
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import platform
 import subprocess
 import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -68,3 +72,24 @@ def median_time(f, repeat: int):
         times.append(time.perf_counter() - t)
         cpu.append(time.process_time() - c)
     return statistics.median(times), statistics.median(cpu), out
+
+
+#: the revision whose code a benchmark's "old path" runs when it compares with an earlier version of the
+#: package (bench_simulate.py: the kernel before issue 28's work, libm's sine per trial and one loop per stage)
+BASELINE_REV = "dccb828"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def tree_at(rev: str):
+    """The ``tuner`` package as of git revision ``rev``, extracted into a temporary directory (yields that directory:
+    put it first on ``PYTHONPATH`` to import the old package). Needs the repository's history (``git archive``)."""
+    try:
+        blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "tuner"], capture_output=True,
+                              check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as e:
+        raise SystemExit(f"benchmarks: cannot extract tuner/ at revision {rev} for the old path: {e}") from None
+    with tempfile.TemporaryDirectory(prefix=f"tuner-{rev}-") as d:
+        with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
+            tar.extractall(d, filter="data")
+        yield Path(d)

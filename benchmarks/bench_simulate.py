@@ -1,7 +1,13 @@
 """Monte Carlo throughput: the compiled simulation vs the numpy loop vs a per-trial scipy solve_ivp loop.
 
 Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3] [--repeat 3] [--no-ivp]
-     [--no-fresh-compile]
+     [--no-fresh-compile] [--against REV | --no-against]
+
+The kernel against its earlier version: the same compiled timing runs in a subprocess on the ``tuner``
+package as of git revision ``--against`` (default ``_env.BASELINE_REV``, the kernel before issue 28's work:
+libm's sine once per trial and stage, one loop per stage and array), extracted with ``git archive``, in the
+same run, and the script prints the speedups on both cores and on one, and the largest difference between
+the two versions' runs (the sine differs by at most an ulp, so the smooth runs agree to rounding).
 
 Compiled vs numpy: the same 1000 trials through ``simulate(engine="numba")`` (tuner.sim.simkernel,
 the trials spread over every core numba may use) and ``simulate(engine="numpy")`` (the reference loop),
@@ -38,9 +44,10 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# the old path's subprocess imports tuner from the tree this script extracted (TUNER_BENCH_TREE), else this checkout
+sys.path.insert(0, os.environ.get("TUNER_BENCH_TREE") or str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _env import describe, median_time  # noqa: E402
+from _env import BASELINE_REV, describe, median_time, tree_at  # noqa: E402
 
 import tuner  # noqa: E402
 from tuner.model.closed_loop import Gains  # noqa: E402
@@ -151,11 +158,8 @@ def compiled_vs_numpy(rig, cfg, P, args):
     def run(engine):
         return lambda: simulate(rig, cfg, plant=P, duration_s=args.duration, record=True, quantise=False,
                                 engine=engine, controller=RigController(cfg, P.trials))
-    t_nb, c_nb, r_nb = timed(run("numba"), args.repeat)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    t_1, c_1, _ = timed(run("numba"), args.repeat)
-    numba.set_num_threads(threads)
+    k = kernel_times(rig, cfg, P, args)
+    t_nb, c_nb, t_1, c_1, r_nb, threads = k["wall"], k["cpu"], k["wall1"], k["cpu1"], k["result"], k["threads"]
     t_np, c_np, r_np = timed(run("numpy"), args.repeat)
     diff = max(float(np.max(np.abs(r_nb.z - r_np.z))),
                float(np.max(np.abs(r_nb.max_displacement_m - r_np.max_displacement_m))),
@@ -170,7 +174,54 @@ def compiled_vs_numpy(rig, cfg, P, args):
           f"{diff:.2e} m (trial 0's trajectory, every trial's peak and final displacement; target 1e-9 m); "
           f"failures and failure times {'identical' if same else 'DIFFERENT'}; target ≤ 1 s: "
           f"{'met' if t_nb <= 1 else 'not met'}")
+    if args.against:
+        against_old(args, k)
     return t_np
+
+
+def kernel_times(rig, cfg, P, args) -> dict:
+    """The compiled run's medians on every thread and on one (the figures the old path repeats)."""
+    import numba
+
+    def run():
+        return simulate(rig, cfg, plant=P, duration_s=args.duration, record=True, quantise=False, engine="numba",
+                        controller=RigController(cfg, P.trials))
+    simulate(rig, cfg, plant=single(P, 0), duration_s=2e-4, engine="numba")        # compiled or loaded: not timed
+    wall, cpu, result = timed(run, args.repeat)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    wall1, cpu1, _ = timed(run, args.repeat)
+    numba.set_num_threads(threads)
+    return dict(wall=wall, cpu=cpu, wall1=wall1, cpu1=cpu1, result=result, threads=threads)
+
+
+def against_old(args, new: dict) -> None:
+    """The same kernel timing on the package as of ``--against``, in a subprocess; the speedups and the difference."""
+    with tree_at(args.against) as tree, tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "old.npz"
+        cmd = [sys.executable, __file__, "--worker", str(out), "--trials", str(args.trials), "--repeat",
+               str(args.repeat), "--duration", str(args.duration)]
+        r = subprocess.run(cmd, env={**os.environ, "TUNER_BENCH_TREE": str(tree)}, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(f"the old path ({args.against}) failed:\n{r.stderr}")
+        old = np.load(out)
+    res = new["result"]
+    diff = max(float(np.max(np.abs(res.z - old["z"]))), float(np.max(np.abs(res.final_displacement_m - old["final"]))))
+    same = np.array_equal(res.levitated, old["levitated"])
+    print(f"old kernel ({args.against}, the same run): {float(old['wall']):.3f} s wall on {new['threads']} threads "
+          f"({float(old['cpu']):.2f} s of CPU), {float(old['wall1']):.3f} s on 1 thread; speedup "
+          f"{float(old['wall']) / new['wall']:.2f}x ({float(old['wall1']) / new['wall1']:.2f}x on 1 thread); largest "
+          f"difference new vs old {diff:.2e} m (trial 0's trajectory, every trial's final displacement), verdicts "
+          f"{'identical' if same else 'DIFFERENT'}; target ≤ 0.2 s and ≥ 3.5x: "
+          f"{'met' if new['wall'] <= 0.2 and float(old['wall']) / new['wall'] >= 3.5 else 'not met'}")
+
+
+def worker(args, rig, cfg, P) -> None:
+    """The old path's side (run by against_old with TUNER_BENCH_TREE set): kernel_times into an npz."""
+    k = kernel_times(rig, cfg, P, args)
+    r = k["result"]
+    np.savez(args.worker, wall=k["wall"], cpu=k["cpu"], wall1=k["wall1"], cpu1=k["cpu1"], z=r.z,
+             final=r.final_displacement_m, levitated=r.levitated)
 
 
 def main():
@@ -183,12 +234,21 @@ def main():
                     help="skip the solve_ivp baseline (the numpy loop vs a per-trial solve_ivp loop)")
     ap.add_argument("--no-fresh-compile", dest="fresh_compile", action="store_false",
                     help="skip timing a compile from an empty cache")
+    ap.add_argument("--against", default=BASELINE_REV, metavar="REV",
+                    help=f"git revision of the old kernel timed in the same run (default {BASELINE_REV}: before "
+                         "issue 28's work)")
+    ap.add_argument("--no-against", dest="against", action="store_const", const=None,
+                    help="skip the old kernel")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    print(describe())
+    if not args.worker:
+        print(describe())
     rig = tuner.load_rig(Path(__file__).resolve().parents[1] / "problems" / "sun2018.yaml")
     rig = rig.replace(uncertainty=rig.uncertainty.__class__(0.001, 0.002, 0.005, 0.0005))  # a box that levitates
     cfg = controller_config(rig, DESIGN)
     P = sample_uncertainty(rig, args.trials, seed=1)
+    if args.worker:
+        return worker(args, rig, cfg, P)
     fast = compiled_vs_numpy(rig, cfg, P, args)
     if not args.ivp:
         return

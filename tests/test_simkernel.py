@@ -278,8 +278,9 @@ def test_no_cache_locator_compiles_in_memory(monkeypatch):
 
 
 @pytest.mark.slow
-def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
-    """numba stamps a cache with the kernel's own file; editing controllaw.py must make it stale too."""
+@pytest.mark.parametrize("edited", ["rigside/controllaw.py", "sim/sine.py"])
+def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path, edited):
+    """numba stamps a cache with the kernel's own file; editing controllaw.py or sine.py must make it stale too."""
     import shutil
     shutil.copytree(Path(tuner.__file__).parent, tmp_path / "tuner", ignore=shutil.ignore_patterns("__pycache__"))
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
@@ -299,7 +300,7 @@ def test_kernel_cache_goes_stale_when_the_law_changes(tmp_path):
     assert run(ready) == "False"
     run(warm)
     assert run(ready) == "True"                       # found in the copy's __pycache__
-    law = tmp_path / "tuner" / "rigside" / "controllaw.py"
+    law = tmp_path / "tuner" / edited
     law.write_text(law.read_text() + "\n# edited\n")
     assert run(ready) == "False"
 

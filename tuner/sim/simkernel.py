@@ -15,16 +15,18 @@ result is assembled by the same code afterwards. The kernel is that loop written
 * within a block every step is a loop over the block's trials through contiguous 0-based views,
   with selects instead of branches, so that LLVM makes SIMD loops of them (AVX-512 where the CPU
   has it). A SIMD lane does the same IEEE operation as a scalar register, so this does not change
-  a result; only ``math.sin`` stays one call per trial, about two thirds of the time at 2 RK4
-  steps a sample (with numba's Intel SVML, which the PyPI llvmlite does not have, the sine loop could
-  vectorise and differ from numpy's by an ulp; ``numba -s`` shows whether SVML is on);
+  a result. The RK4 step is fused into one such loop for the servo (its four stages and the sines of
+  the stage angles) and one per ball, so that stage values stay in registers; the sine is
+  :func:`tuner.sim.sine.sin_scalar`, a polynomial of plain arithmetic that vectorises (a call of
+  libm's ``math.sin`` per trial had been two thirds of the step), and the numpy loop runs the same
+  polynomial on arrays (:func:`tuner.sim.sine.sin_array`), so the engines stay bit for bit equal;
 * a trial that failed is frozen, as in the numpy loop: its next state is computed and discarded.
 
 The loop runs in chunks of samples, so ``progress`` is called at the same samples as the numpy
 loop's and Ctrl-C is seen between chunks. Compiled code is cached on disk (``cache=True``, in
 ``__pycache__`` beside this file, else numba's user-wide cache dir; with no writable place numba
 compiles in memory each process). numba keys its cache on this file's source only; the law lives
-in ``controllaw.py``, so the key here also hashes that file (:func:`_key_cache_on`).
+in ``controllaw.py`` and the sine in ``sine.py``, so the key here also hashes those files (:func:`_key_cache_on`).
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..rigside.controllaw import pd_law, trip_reason
+from .sine import sin_scalar
 
 __all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready"]
 
@@ -82,64 +85,55 @@ def _key_cache_on(dispatcher, *files: Path) -> None:
 
 
 _law = _jit()(pd_law)
+_sin = _jit(inline="always")(sin_scalar)
 
 
 # The loops below run over the trials of one block through 0-based, contiguous 1-D views (one row of a
 # state array, ``x[j, b0:b1]``), with no branch on a trial's data in their bodies (selects instead), so
 # that LLVM turns them into SIMD loops; each trial's arithmetic is the numpy loop's, operation for
 # operation (IEEE operations give the same result in a SIMD lane as in a scalar register; no fused
-# multiply-add without fastmath). Only math.sin stays a scalar call per trial.
-@_jit()
-def _sines(ths, off, sn):
-    """sin(θ + offset) of the stage input."""
-    for q in range(ths.size):
-        sn[q] = math.sin(ths[q] + off[q])
+# multiply-add without fastmath). The RK4 step is fused: one loop over the trials does the servo's four
+# stages (and the sines of the stage angles) and one per ball does the ball's, so that a trial's stage
+# values stay in registers instead of going through arrays (the balls depend on the servo only through
+# the sines; the servo not on the balls).
+@_jit(inline="always")
+def _servo_accel(th, om, thr, kp3, kd3, tmax, J):
+    """dω = clip(kp3 (θ_ref − θ) − kd3 ω, ±tmax) / J."""
+    tq = kp3 * (thr - th) - kd3 * om
+    tq = -tmax if tq < -tmax else (tmax if tq > tmax else tq)
+    return tq / J
 
 
 @_jit()
-def _servo_slope(ths, oms, thr, kth, kom, kp3, kd3, tmax, J):
-    """The servo's slopes at the stage input: dθ = ω, dω = clip(kp3 (θ_ref − θ) − kd3 ω, ±tmax) / J."""
-    for q in range(ths.size):
-        tq = kp3 * (thr[q] - ths[q]) - kd3 * oms[q]
-        tq = -tmax if tq < -tmax else (tmax if tq > tmax else tq)
-        kth[q] = oms[q]
-        kom[q] = tq / J
-
-
-@_jit()
-def _ball_slope(zs, vs, sn, dd, k, m, mg, c, f, kz, kv):
-    """One ball's slopes at the stage input: dz = v, dv = (k sin² / gap² − m g − c v + f) / m."""
-    for q in range(zs.size):
-        s2 = sn[q] * sn[q]
-        gap = dd[q] - zs[q]
-        lift = k[q] * s2 / (gap * gap)
-        kv[q] = (lift - mg[q] - c[q] * vs[q] + f[q]) / m[q]
-        kz[q] = vs[q]
-
-
-@_jit()
-def _next_input(x, coef, kx, xs):
-    """The next stage's input: state + coef · slope."""
-    for q in range(x.size):
-        xs[q] = x[q] + coef * kx[q]
-
-
-@_jit()
-def _rk4(x, k0, k1, k2, k3, h6, alive):
-    """x ← x + h/6 (k0 + 2 k1 + 2 k2 + k3) where alive (a failed trial is frozen)."""
-    for q in range(x.size):
-        nx = x[q] + h6 * (k0[q] + 2 * k1[q] + 2 * k2[q] + k3[q])
-        x[q] = nx if alive[q] else x[q]
-
-
-@_jit()
-def _servo_step(th, om, k0, k1, k2, k3, w0, w1, w2, w3, h6, alive, moved, wmax, th_lo, th_hi):
-    """The servo's RK4 step (where ``moved`` and alive), then the speed and angle limits (every trial)."""
+def _servo_rk4(th, om, thr, off, sn, alive, moved, hh, h, h6, kp3, kd3, tmax, J, wmax, th_lo, th_hi):
+    """The servo's RK4 step with dθ = ω, dω = clip(kp3 (θ_ref − θ) − kd3 ω, ±tmax) / J, the sines
+    sin(θ + offset) of its four stage angles into ``sn`` (4, trials), then the step where ``moved`` and
+    alive, and the speed and angle limits (every trial)."""
     for q in range(th.size):
         a = th[q]
         w = om[q]
-        na = a + h6 * (k0[q] + 2 * k1[q] + 2 * k2[q] + k3[q])
-        nw = w + h6 * (w0[q] + 2 * w1[q] + 2 * w2[q] + w3[q])
+        r = thr[q]
+        o = off[q]
+        sn[0, q] = _sin(a + o)
+        ka0 = w
+        kw0 = _servo_accel(a, w, r, kp3, kd3, tmax, J)
+        a1 = a + hh * ka0
+        w1 = w + hh * kw0
+        sn[1, q] = _sin(a1 + o)
+        ka1 = w1
+        kw1 = _servo_accel(a1, w1, r, kp3, kd3, tmax, J)
+        a2 = a + hh * ka1
+        w2 = w + hh * kw1
+        sn[2, q] = _sin(a2 + o)
+        ka2 = w2
+        kw2 = _servo_accel(a2, w2, r, kp3, kd3, tmax, J)
+        a3 = a + h * ka2
+        w3 = w + h * kw2
+        sn[3, q] = _sin(a3 + o)
+        ka3 = w3
+        kw3 = _servo_accel(a3, w3, r, kp3, kd3, tmax, J)
+        na = a + h6 * (ka0 + 2 * ka1 + 2 * ka2 + ka3)
+        nw = w + h6 * (kw0 + 2 * kw1 + 2 * kw2 + kw3)
         up = moved and alive[q]
         a = na if up else a
         w = nw if up else w
@@ -150,6 +144,48 @@ def _servo_step(th, om, k0, k1, k2, k3, w0, w1, w2, w3, h6, alive, moved, wmax, 
         a = th_lo if lo else (th_hi if hi else a)
         th[q] = a
         om[q] = w
+
+
+@_jit(inline="always")
+def _ball_accel(z, v, s, dd, k, m, mg, c, f):
+    """dv = (k sin² / gap² − m g − c v + f) / m."""
+    gap = dd - z
+    lift = k * (s * s) / (gap * gap)
+    return (lift - mg - c * v + f) / m
+
+
+@_jit()
+def _ball_rk4(z, v, sn, dd, k, m, mg, c, f, alive, hh, h, h6):
+    """One ball's RK4 step, dz = v, dv = (k sin² / gap² − m g − c v + f) / m with the stages' sines ``sn``,
+    where alive (a failed trial is frozen)."""
+    for q in range(z.size):
+        z0 = z[q]
+        v0 = v[q]
+        ddq = dd[q]
+        kq = k[q]
+        mq = m[q]
+        mgq = mg[q]
+        cq = c[q]
+        fq = f[q]
+        kz0 = v0
+        kv0 = _ball_accel(z0, v0, sn[0, q], ddq, kq, mq, mgq, cq, fq)
+        z1 = z0 + hh * kz0
+        v1 = v0 + hh * kv0
+        kz1 = v1
+        kv1 = _ball_accel(z1, v1, sn[1, q], ddq, kq, mq, mgq, cq, fq)
+        z2 = z0 + hh * kz1
+        v2 = v0 + hh * kv1
+        kz2 = v2
+        kv2 = _ball_accel(z2, v2, sn[2, q], ddq, kq, mq, mgq, cq, fq)
+        z3 = z0 + h * kz2
+        v3 = v0 + h * kv2
+        kz3 = v3
+        kv3 = _ball_accel(z3, v3, sn[3, q], ddq, kq, mq, mgq, cq, fq)
+        nz = z0 + h6 * (kz0 + 2 * kz1 + 2 * kz2 + kz3)
+        nv = v0 + h6 * (kv0 + 2 * kv1 + 2 * kv2 + kv3)
+        a = alive[q]
+        z[q] = nz if a else z0
+        v[q] = nv if a else v0
 
 
 @_jit()
@@ -307,15 +343,7 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
         b1 = (b + 1) * M // nblocks
         nb = b1 - b0
         y = np.empty((N, nb))
-        zs = np.empty((N, nb))
-        vs = np.empty((N, nb))
-        ths = np.empty(nb)
-        oms = np.empty(nb)
-        sn = np.empty(nb)
-        kz = np.empty((4, N, nb))
-        kv = np.empty((4, N, nb))
-        kth = np.empty((4, nb))
-        kom = np.empty((4, nb))
+        sn = np.empty((4, nb))
         fin = np.empty(nb, np.bool_)
         sj = np.empty(nb, np.int64)
         lj = np.empty(nb, np.int64)
@@ -370,31 +398,11 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                 any_alive = any_alive or al[q]
             _command(omb, thrb, new_ref, al, kick, wmax, on_error)
             for _ in range(substeps):
+                _servo_rk4(thb, omb, thrb, offb, sn, al, any_alive, hh, h, h6, kp3, kd3, tmax, J, wmax, th_lo, th_hi)
                 if any_alive:                                  # RK4, as the numpy loop's
                     for j in range(N):
-                        zs[j, :] = z[j, b0:b1]
-                        vs[j, :] = v[j, b0:b1]
-                    ths[:] = thb
-                    oms[:] = omb
-                    for st in range(4):
-                        coef = hh if st < 2 else (h if st == 2 else 0.0)
-                        _sines(ths, offb, sn)
-                        _servo_slope(ths, oms, thrb, kth[st], kom[st], kp3, kd3, tmax, J)
-                        if coef != 0:
-                            _next_input(thb, coef, kth[st], ths)
-                            _next_input(omb, coef, kom[st], oms)
-                        for j in range(N):
-                            _ball_slope(zs[j], vs[j], sn, ddd0[j, b0:b1], k[j, b0:b1], m[j, b0:b1], mg[j, b0:b1],
-                                        c[j, b0:b1], f_ext[j, b0:b1], kz[st, j], kv[st, j])
-                            if coef != 0:
-                                _next_input(z[j, b0:b1], coef, kz[st, j], zs[j])
-                                _next_input(v[j, b0:b1], coef, kv[st, j], vs[j])
-                    for j in range(N):
-                        _rk4(z[j, b0:b1], kz[0, j], kz[1, j], kz[2, j], kz[3, j], h6, al)
-                        _rk4(v[j, b0:b1], kv[0, j], kv[1, j], kv[2, j], kv[3, j], h6, al)
-                # the limits apply to every trial, as there
-                _servo_step(thb, omb, kth[0], kth[1], kth[2], kth[3], kom[0], kom[1], kom[2], kom[3], h6, al,
-                            any_alive, wmax, th_lo, th_hi)
+                        _ball_rk4(z[j, b0:b1], v[j, b0:b1], sn, ddd0[j, b0:b1], k[j, b0:b1], m[j, b0:b1],
+                                  mg[j, b0:b1], c[j, b0:b1], f_ext[j, b0:b1], al, hh, h, h6)
             # statistics (numpy loop: masks multiplied by alive, np.maximum's NaN rule)
             _servo_stats(t, T, thb, omb, thrb, al, ts[SAT, b0:b1], ts[FSPD, b0:b1], ts[FANG, b0:b1],
                          ts[FCMD, b0:b1], ts[MAXEXC, b0:b1], ts[MAXW, b0:b1], wthr, th_lo, th_hi, cmd_lo, cmd_hi,
@@ -418,7 +426,8 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                 rec_th[i] = thb[0]
 
 
-_key_cache_on(_advance, Path(__file__), Path(__file__).parents[1] / "rigside" / "controllaw.py")
+_key_cache_on(_advance, Path(__file__), Path(__file__).parents[1] / "rigside" / "controllaw.py",
+              Path(__file__).with_name("sine.py"))
 
 
 def kernel_ready() -> bool:

@@ -42,6 +42,7 @@ from ..model.plant import equilibrium_gaps
 from ..model.plants import PlantSample, nominal_sample, sample_uncertainty
 from ..model.rig import Rig
 from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
+from .sine import sin_array
 
 __all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
            "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "check_samples", "settle_band",
@@ -254,7 +255,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
 
     def deriv(z_, v_, th_, om_):
         gap = dd + d0 - z_
-        lift = k * np.sin(th_ + off)[:, None] ** 2 / gap ** 2
+        lift = k * sin_array(th_ + off)[:, None] ** 2 / gap ** 2
         a = (lift - m * g - c * v_ + f_ext) / m
         torque = np.clip(kp3 * (th_ref - th_) - kd3 * om_, -tmax, tmax)
         return v_, a, om_, torque / J
