@@ -232,20 +232,27 @@ def test_engine_choice(paper_rig):
 
 
 def test_rig_controller_runs_the_shared_law(monkeypatch):
-    """One implementation: RigController.step calls tuner.rigside.controllaw.pd_law, the function the kernel
-    compiles."""
-    from tuner.rigside import controllaw, controller
+    """One implementation: RigController.step calls tuner.rigside.controllaw.pd_law (in Python for a few trials,
+    compiled for many), the function the kernel compiles."""
+    from tuner.rigside import controllaw
     from tuner.sim import simkernel
     assert simkernel._law.py_func is controllaw.pd_law
+    assert simkernel._law is controllaw.compiled_law()
     calls = []
 
     def spy(*args):
         calls.append(args)
-        return controllaw.pd_law(*args)
-    monkeypatch.setattr(controller, "pd_law", spy)
-    c = RigController(controller_config(tuner.load_rig(PROBLEMS / "sun2018-decay.yaml"), DESIGN), trials=3)
+        return controllaw.compiled_law().py_func(*args)
+    monkeypatch.setattr(controllaw, "pd_law", spy)
+    cfg = controller_config(tuner.load_rig(PROBLEMS / "sun2018-decay.yaml"), DESIGN)
+    c = RigController(cfg, trials=3)
     c.step(np.full((3, 2), 5e-3))
     assert len(calls) == 1
+    n = controllaw.COMPILED_FROM
+    many, few = RigController(cfg, trials=n), RigController(cfg, trials=1)
+    for y in 5e-3 + 1e-4 * np.random.default_rng(1).standard_normal((20, 2)):
+        np.testing.assert_array_equal(many.step(np.tile(y, (n, 1))), np.repeat(few.step(y), n))
+    assert len(calls) == 21                  # the one trial ran in Python, the many compiled
 
 
 def test_without_numba_auto_runs_numpy(paper_rig, monkeypatch):

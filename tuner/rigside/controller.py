@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllaw import TRIP_NONE, pd_law, trip_reason
+from .controllaw import TRIP_NONE, law_for, trip_reason
 
 __all__ = ["ControllerConfig", "RigController", "DISCRETISATION", "TRIP_SATURATED_SAMPLES", "config_from_content"]
 
@@ -151,6 +151,7 @@ class RigController:
         self._saturated = np.zeros(self.trials, np.int64)
         self._trip_code = np.zeros(self.trials, np.int64)
         self._q_int = np.zeros(self.trials)
+        self._acc = np.zeros((4, self.trials))          # the law's scratch
         self.tripped = np.zeros(self.trials, bool)
         self.trip_reason: list[str | None] = [None] * self.trials
 
@@ -161,11 +162,13 @@ class RigController:
         ref = np.zeros_like(y) if reference_m is None else np.broadcast_to(np.asarray(reference_m, float), y.shape)
         window = c.trip_gap_window_m if c.trip_gap_window_m is not None else (-np.inf, np.inf)
         trip_n = -1 if c.trip_saturated_samples is None else int(c.trip_saturated_samples)
-        out = pd_law(y.T, ref.T, self._d0, self._kp, self._kd, self._tau, float(c.sample_time_s), float(c.theta0_rad),
-                     float(c.angle_limits_rad[0]), float(c.angle_limits_rad[1]), float(window[0]), float(window[1]),
-                     trip_n, int(c.computation_delay_samples), self._first, self._z_prev, self._v, self._pending,
-                     self._saturated, self._trip_code, float(c.reference_filter_s), self._r_f, self._ki,
-                     self._integral, self._q_int)
+        out = np.empty(self.trials)
+        law_for(self.trials)(np.ascontiguousarray(y.T), np.ascontiguousarray(ref.T), self._d0, self._kp, self._kd,
+                             self._tau, float(c.sample_time_s), float(c.theta0_rad), float(c.angle_limits_rad[0]),
+                             float(c.angle_limits_rad[1]), float(window[0]), float(window[1]), trip_n,
+                             int(c.computation_delay_samples), self._first, self._z_prev, self._v, self._pending,
+                             self._saturated, self._trip_code, float(c.reference_filter_s), self._r_f, self._ki,
+                             self._integral, self._q_int, out, self._acc)
         self._first = False
         self.sync_trips()
         return out

@@ -39,7 +39,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from ..rigside.controllaw import pd_law, trip_reason
+from ..rigside.controllaw import compiled_law, trip_reason
 from .sine import sin_scalar
 
 __all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready"]
@@ -84,7 +84,7 @@ def _key_cache_on(dispatcher, *files: Path) -> None:
     cache_file._source_stamp = (cache_file._source_stamp, h.hexdigest())
 
 
-_law = _jit()(pd_law)
+_law = compiled_law()
 _sin = _jit(inline="always")(sin_scalar)
 
 
@@ -344,6 +344,8 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
         nb = b1 - b0
         y = np.empty((N, nb))
         sn = np.empty((4, nb))
+        new_ref = np.empty(nb)
+        acc = np.empty((4, nb))
         fin = np.empty(nb, np.bool_)
         sj = np.empty(nb, np.int64)
         lj = np.empty(nb, np.int64)
@@ -385,10 +387,10 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                     fball[b0 + q] = sj[q] if sj[q] >= 0 else lj[q]
                     ts[FAILT, b0 + q] = t
                     al[q] = False
-            new_ref = _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo,
-                           cmd_hi, gap_lo, gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1],
-                           bs[VF, :, b0:b1], ts[PEND, b0:b1], csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1],
-                           ki[:, b0:b1], integral, ts[QINT, b0:b1])
+            _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo, cmd_hi, gap_lo,
+                 gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1], bs[VF, :, b0:b1], ts[PEND, b0:b1],
+                 csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1], ki[:, b0:b1], integral, ts[QINT, b0:b1], new_ref,
+                 acc)
             any_alive = False
             for q in range(nb):
                 if al[q] and ctrip[b0 + q] != 0:
