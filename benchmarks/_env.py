@@ -93,3 +93,24 @@ def tree_at(rev: str):
         with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
             tar.extractall(d, filter="data")
         yield Path(d)
+
+
+#: set in the old path's subprocess: the tree whose ``tuner`` a benchmark script imports instead of this checkout's
+TREE_ENV = "TUNER_BENCH_TREE"
+
+
+def package_root() -> str:
+    """Where a benchmark imports ``tuner`` from: the old path's tree in its subprocess, else this checkout."""
+    return os.environ.get(TREE_ENV) or str(ROOT)
+
+
+def run_old(rev: str, script: str, argv: list[str], suffix: str) -> bytes:
+    """Run ``script --worker OUT argv`` on the package as of ``rev`` (:func:`tree_at`) and return OUT's bytes: the
+    old path of a benchmark, in the same run as the new one. Exits with the worker's error when it fails."""
+    with tree_at(rev) as tree, tempfile.TemporaryDirectory() as d:
+        out = Path(d) / f"old{suffix}"
+        r = subprocess.run([sys.executable, script, "--worker", str(out), *argv], env={**os.environ,
+                           TREE_ENV: str(tree)}, capture_output=True, text=True)
+        if r.returncode != 0 or not out.exists():
+            raise SystemExit(f"the old path ({rev}) failed:\n{r.stderr}")
+        return out.read_bytes()

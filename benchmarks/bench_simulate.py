@@ -45,9 +45,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 # the old path's subprocess imports tuner from the tree this script extracted (TUNER_BENCH_TREE), else this checkout
-sys.path.insert(0, os.environ.get("TUNER_BENCH_TREE") or str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _env import BASELINE_REV, describe, median_time, tree_at  # noqa: E402
+from _env import BASELINE_REV, describe, median_time, package_root, run_old  # noqa: E402
+
+sys.path.insert(0, package_root())
 
 import tuner  # noqa: E402
 from tuner.model.closed_loop import Gains  # noqa: E402
@@ -197,14 +198,9 @@ def kernel_times(rig, cfg, P, args) -> dict:
 
 def against_old(args, new: dict) -> None:
     """The same kernel timing on the package as of ``--against``, in a subprocess; the speedups and the difference."""
-    with tree_at(args.against) as tree, tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "old.npz"
-        cmd = [sys.executable, __file__, "--worker", str(out), "--trials", str(args.trials), "--repeat",
-               str(args.repeat), "--duration", str(args.duration)]
-        r = subprocess.run(cmd, env={**os.environ, "TUNER_BENCH_TREE": str(tree)}, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise SystemExit(f"the old path ({args.against}) failed:\n{r.stderr}")
-        old = np.load(out)
+    import io
+    argv = ["--trials", str(args.trials), "--repeat", str(args.repeat), "--duration", str(args.duration)]
+    old = np.load(io.BytesIO(run_old(args.against, __file__, argv, ".npz")))
     res = new["result"]
     diff = max(float(np.max(np.abs(res.z - old["z"]))), float(np.max(np.abs(res.final_displacement_m - old["final"]))))
     same = np.array_equal(res.levitated, old["levitated"])

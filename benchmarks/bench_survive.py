@@ -1,6 +1,7 @@
 """Wall time of one design's full survival envelope, compiled simulation vs numpy loop.
 
 Run: .venv/bin/python benchmarks/bench_survive.py [--tolerance 0.02] [--phases 4] [--repeat 3] [--numpy-repeat 1]
+     [--against REV | --no-against]
 
 The decay design of problems/sun2018-decay.yaml (results/sun2018/gains/decay-full-S50.yaml) on
 problems/sun2018.yaml: 4 kinds × 2 balls × 2 signs at 2 %, every case in one vectorised simulation per round
@@ -10,11 +11,15 @@ wall times (medians), the ratio, the rounds, the trials and the simulated trial-
 predictor's share. The first compiled call of the process (compile or disk-cache load) is timed apart and
 not counted. Target: ≤ 3 s for the envelope at one quantisation phase per magnitude (``--phases 1``).
 ``--phases`` (default: the envelope's, 4) runs every magnitude at that many quantisation phases
-(docs/survival.md).
+(docs/survival.md). ``--against REV`` (default ``_env.BASELINE_REV``, before issue 28's kernel work) times the
+compiled envelope again on the package as of that git revision, in a subprocess of the same run, and prints
+the speedup and whether the two envelopes agree (the sine differs by at most an ulp, which can move a
+bisection's last step). Target (issue 28): ≤ 1 s at 4 phases.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -22,10 +27,10 @@ from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _env import BASELINE_REV, describe, package_root, run_old  # noqa: E402
 
-from _env import describe  # noqa: E402
+sys.path.insert(0, package_root())
 
 import tuner  # noqa: E402
 import tuner.sim.simulate  # noqa: E402
@@ -69,9 +74,19 @@ def main() -> None:
     ap.add_argument("--phases", type=int, default=PHASES, help=f"quantisation phases (default {PHASES})")
     ap.add_argument("--repeat", type=int, default=3, help="compiled runs (median)")
     ap.add_argument("--numpy-repeat", type=int, default=1, help="numpy runs (median; about 20 s each)")
+    ap.add_argument("--against", default=BASELINE_REV, metavar="REV",
+                    help=f"git revision whose compiled envelope is timed in the same run (default {BASELINE_REV})")
+    ap.add_argument("--no-against", dest="against", action="store_const", const=None, help="skip the old path")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    print(describe())
     rig = tuner.load_rig(ROOT / "problems" / "sun2018.yaml")
+    if a.worker:                                   # the old path's side: the compiled envelope into a JSON file
+        from tuner.sim.simulate import controller_config, simulate
+        simulate(rig, controller_config(rig, DESIGN), duration_s=2e-4, engine="numba")
+        t_old, env_old = timed_envelope(rig, "numba", a.tolerance, a.repeat, a.phases)
+        Path(a.worker).write_text(json.dumps({"wall": t_old, "entries": env_old.entries()}))
+        return
+    print(describe())
     import numba
 
     from tuner.sim import simkernel
@@ -94,6 +109,14 @@ def main() -> None:
           f"{env.trial_seconds:g} simulated trial-seconds ({env.duration_s:g} s each at "
           f"{rig.controller.sample_time_s:g} s); linear predictors {t_lin:.2f} s of it; target ≤ 3 s: "
           f"{'met' if t_nb <= 3 else 'not met'}")
+    if a.against:
+        old = json.loads(run_old(a.against, __file__, ["--tolerance", str(a.tolerance), "--phases", str(a.phases),
+                                                       "--repeat", str(a.repeat)], ".json"))
+        now = json.loads(json.dumps(env.entries()))
+        differ = sum(x != y for x, y in zip(now, old["entries"]))
+        print(f"old kernel ({a.against}, the same run): compiled envelope {old['wall']:.2f} s wall (median of "
+              f"{a.repeat}); speedup {old['wall'] / t_nb:.2f}x; {differ} of {len(now)} entries differ; target ≤ 1 s "
+              f"at 4 phases: {'met' if t_nb <= 1 else 'not met'}")
     for e in env.entries():
         print(f"  {e['kind']:<10}{e['ball']:<7}{e['sign']} {e['max_magnitude']:.4g} {e['unit']:<4} "
               f"pred {e['predicted_max_magnitude']:.4g}  {e['failure_mode']} ({e['bound_by']})")

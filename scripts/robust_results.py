@@ -6,6 +6,7 @@ Run (about 13 minutes a scale on the 2-core machine):
     .venv/bin/python scripts/robust_results.py [--structure pd|pid] [--scales 1,0.5,0.25] [--time-limit S] \
         [--robust-rigs N]
     .venv/bin/python scripts/robust_results.py --render-only
+    .venv/bin/python scripts/robust_results.py --nominal-only
 
 For each scale S of the calibrated example rig's box (results/rig-as-built/sun2018-calibrated.yaml, made by
 `tuner calibrate`, see results/README.md), two commands, run as a user runs them:
@@ -21,7 +22,8 @@ design judged by the same acceptance check on the same 299 rigs (the certificate
 result is optimal also writes its design and its exported controller (`--out`, `--export`, fixed timestamp).
 The JSON keeps each command and the fields the Markdown shows; a run replaces the rows of its structure and scales
 and keeps the others (so each structure's rows come from their own recorded command); `--render-only` re-renders
-the Markdown from it.
+the Markdown from it; `--nominal-only` re-runs only each row's validate command (the main job's design changes
+whenever the main job's search does) and records that in the rows.
 """
 from __future__ import annotations
 
@@ -88,6 +90,9 @@ def _commands(J: dict) -> dict:
             or J.get("commands", {}).get(structure_of(e))
         if c:
             out.setdefault(c, c)
+        n = e.get("nominal_design", {}).get("script_command")
+        if n:
+            out.setdefault(n, n + " (the nominal design's column)")
     return out
 
 
@@ -212,10 +217,25 @@ def main(argv=None) -> int:
     ap.add_argument("--robust-rigs", type=int, default=200, metavar="N",
                     help="draws of the adversary's pool, besides the box's vertices (default 200)")
     ap.add_argument("--render-only", action="store_true", help="re-render robust.md from robust.json")
+    ap.add_argument("--nominal-only", action="store_true",
+                    help="re-run only each row's validate command (the main job's nominal design on the row's 299 "
+                         "rigs; after the main job's design changed) and re-render")
     a = ap.parse_args(argv)
     path = OUT / "robust.json"
     J = json.loads(path.read_text()) if path.exists() else {"scales": []}
-    if not a.render_only:
+    if a.nominal_only:
+        done: dict = {}
+        for e in J["scales"]:
+            cmd = e["commands"]["validate"]
+            if cmd not in done:
+                print(f"{cmd} …", file=sys.stderr, flush=True)
+                done[cmd] = run(cmd.split()[1:])[1]
+            v = done[cmd]
+            e["nominal_design"] = {"design": NOMINAL, "passed": v["levitated"], "rigs": v["trials"],
+                                   "interval": v["certificate"]["interval"], "failures": v["failures"],
+                                   "script_command": "python scripts/robust_results.py --nominal-only"}
+        path.write_text(json.dumps(J, indent=1) + "\n")
+    elif not a.render_only:
         scales = [float(x) for x in a.scales.split(",")]
         cmd = ("python scripts/robust_results.py" + ("" if a.structure == "pd" else f" --structure {a.structure}")
                + ("" if a.scales == "1,0.5,0.25" else f" --scales {a.scales}")

@@ -363,7 +363,7 @@ def test_non_finite_trials_are_failures_in_validate(tmp_path):
 # ---------------------------------------------------------------- Ctrl-C and progress
 @pytest.mark.parametrize("args", [
     ["validate", "p.yaml", "--gains", DESIGN_S, "--trials", "2000", "--duration", "5"],
-    ["export", "p.yaml", "g.yaml", "--out", "c.yaml", "--trials", "5000", "--timestamp", "t"],
+    ["export", "p.yaml", "g.yaml", "--out", "c.yaml", "--trials", "50000", "--timestamp", "t"],
 ], ids=["validate", "export-with-monte-carlo"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):

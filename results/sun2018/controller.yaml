@@ -22,15 +22,15 @@ units:
 sample_time_s: 0.0001
 balls:
 - name: left
-  kp_rad_per_m: -3407.312114
-  kd_rad_s_per_m: -32.18385829
+  kp_rad_per_m: -3519.085297
+  kd_rad_s_per_m: -35.80658331
   setpoint_gap_m: 0.002249773755022717
 - name: right
-  kp_rad_per_m: 4196.810648
-  kd_rad_s_per_m: 35.663006
+  kp_rad_per_m: 4324.54143
+  kd_rad_s_per_m: 39.65512699
   setpoint_gap_m: 0.0017924279836103092
 derivative_filter:
-  time_constant_s: 0.003711167176
+  time_constant_s: 0.003482179252
   discretisation: 'backward-euler filtered difference: v[k] = (tau*v[k-1] + z[k] - z[k-1]) / (tau + T)'
 reference_filter:
   time_constant_s: 0.02
@@ -72,11 +72,11 @@ rig_units:
   angle_command_per_rad: 57.29577951308232
   gains:
   - name: left
-    kp: -68.33202786699279
-    kd: -0.6454320085628725
+    kp: -70.57358602192573
+    kd: -0.7180840400583036
   - name: right
-    kp: 84.16504639340711
-    kd: 0.7152046652256675
+    kp: 86.72662662529568
+    kd: 0.795264757641694
   gain_units:
     kp: deg/V
     kd: deg*s/V
@@ -84,7 +84,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: ba6ee325b34d2f8c7cc735cffe4dc6c383132044
+  git_commit: 1304820bcbf10c0ad4e0b646f5af357e10f67600
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -109,14 +109,14 @@ provenance:
     kp_bound_rad_per_m: 200000.0
     kd_bound_rad_s_per_m: 4000.0
     survive: []
-    derivative_filter_s: 0.003711167176
+    derivative_filter_s: 0.003482179252
 validation:
   passed: false
   forced: true
   checks:
   - name: stability
     criterion: spectral abscissa of the discrete model < 0 1/s
-    value: -17.698942687477196
+    value: -19.501514379698087
     passed: true
   - name: nonlinear_simulation
     criterion: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -125,38 +125,38 @@ validation:
     failures: []
   - name: monte_carlo
     criterion: levitated fraction >= 0.95 over 200 trials drawn from the parameter file's uncertainty box (seed 2018, 1 s at rest)
-    value: 0.07
+    value: 0.06
     passed: false
   not_checked: []
   model: discrete
   poles_1_s:
-  - - -126773.2118894489
+  - - -125762.39932794674
     - 0.0
-  - - -420.86319948326343
+  - - -441.4116695680467
     - 0.0
-  - - -98.87185155834696
-    - -48.97677279485324
-  - - -98.87185155834696
-    - 48.97677279485324
-  - - -36.21202356480985
-    - -132.74230865714497
-  - - -36.21202356480985
-    - 132.74230865714497
-  - - -17.69894268747646
-    - -34.57848901713492
-  - - -17.69894268747646
-    - 34.57848901713492
-  decay_rate_1_s: 17.698942687477196
-  min_damping: 0.2631821818470132
+  - - -90.8474631753756
+    - -38.65586742859102
+  - - -90.8474631753756
+    - 38.65586742859102
+  - - -40.7912191622785
+    - -145.33571543615813
+  - - -40.7912191622785
+    - 145.33571543615813
+  - - -19.501514379698488
+    - -36.265380689802846
+  - - -19.501514379698488
+    - 36.265380689802846
+  decay_rate_1_s: 19.501514379698087
+  min_damping: 0.27022709148534957
   margins:
     gain_margin:
-    - 0.8403840045675024
-    - 1.4068598456087877
-    phase_margin_deg: 8.65712442613821
-    crossover_rad_s: 122.97078096334097
-    delay_margin_s: 0.0012287091600725842
-    disk_margin: 0.14831465899426924
-    sensitivity_peak: 6.697743883298752
+    - 0.8320982111508591
+    - 1.4460071985735132
+    phase_margin_deg: 10.103510606218293
+    crossover_rad_s: 129.686068028366
+    delay_margin_s: 0.0013597414800956649
+    disk_margin: 0.1612477991190657
+    sensitivity_peak: 5.895921350537707
   simulation:
     passed: true
     test: the parameter file's tuning.disturbances (32 disturbed runs, each sign, 4 quantisation phases, at 0.1 s of 1 s) and rest (8 runs) with rest jitter <= 0.00015 m
@@ -171,77 +171,77 @@ validation:
       unit: m
     rest:
       rest_jitter_m:
-        left: 2.742231547559665e-05
-        right: 2.5819897859600787e-05
+        left: 2.7817745282365134e-05
+        right: 2.5303243910147218e-05
       rest_jitter_median_m:
-        left: 2.129485061367675e-05
-        right: 1.976851824136654e-05
-      angle_noise_rms_rad: 0.011042130119362786
-      angle_noise_peak_to_peak_rad: 0.058805191837603354
+        left: 2.0259712378586693e-05
+        right: 1.9024393654090996e-05
+      angle_noise_rms_rad: 0.013377411419685766
+      angle_noise_peak_to_peak_rad: 0.06744629548740289
       rest_trials: 8
       levitated: true
   monte_carlo:
     trials: 200
     seed: 2018
-    levitated_fraction: 0.07
+    levitated_fraction: 0.06
     failures:
-      lost: 85
-      struck yoke: 54
-      tripped: 47
+      lost: 88
+      struck yoke: 50
+      tripped: 50
     min_levitated_fraction: 0.95
     passed: false
 stability_recheck:
   model: discrete
   p0:
   - 1.0
-  - 20726.197966336214
-  - 14711757.791811366
-  - 3768721019.6920495
-  - 253065349080.29416
-  - -39564160744923.74
-  - -3674250672990099.5
-  - 1.002901235788756e+17
-  - 1.0121000358540485e+19
+  - 20743.43439186559
+  - 15064420.626407422
+  - 3928534936.406818
+  - 275534116891.65936
+  - -41176100414202.89
+  - -3927621062127384.0
+  - 1.0432400593611902e+17
+  - 1.077713547954071e+19
   Q:
-  - - -4.4843885405043695e-10
-    - 1.787766777429675e-05
-    - 0.3612024095067523
-    - -21319.91628590057
-    - 206039999.6159844
-    - 91712969119.4444
-    - 8260459406561.859
-    - -500248749027619.75
-    - -5.125965987847675e+16
-  - - -1.192286418194661e-07
-    - 0.004784923289492254
-    - 94.76246854741241
-    - -5693625.875258883
-    - 56294659498.86915
-    - 9416840029493.926
-    - -307452598839769.2
-    - -5.125965987847692e+16
+  - - -4.484388540504369e-10
+    - 1.786993829138443e-05
+    - 0.36151261167158855
+    - -21313.77292244202
+    - 205670887.10039786
+    - 95362499987.28868
+    - 8870944462713.238
+    - -520180617518399.56
+    - -5.458277636353978e+16
+  - - -1.2695812473178442e-07
+    - 0.005095125454328504
+    - 100.905832005963
+    - -6062738.390845399
+    - 59944190366.71339
+    - 10027325085645.297
+    - -327384467330548.7
+    - -5.458277636353989e+16
     - 0.0
   - - -4.484384618308468e-10
-    - 1.787765204573053e-05
-    - 0.3612014314157692
-    - -21319.87121530921
-    - 206040014.6416764
-    - 91694829956.07481
-    - 8434502890270.256
-    - -422871359361396.0
-    - -4.333092705469494e+16
-  - - -1.1922853753811625e-07
-    - 0.004784919079935267
-    - 94.76220961677187
-    - -5693613.823276111
-    - 56294660289.50383
-    - 9412017070780.469
-    - -259896498817627.34
-    - -4.333092705469509e+16
+    - 1.786992256957868e-05
+    - 0.36151163330770375
+    - -21313.727868636888
+    - 205670902.9074088
+    - 95344360875.17523
+    - 9044675278455.336
+    - -439720209737667.44
+    - -4.614003110161783e+16
+  - - -1.269580136899708e-07
+    - 0.005095120971869819
+    - 100.90555628908777
+    - -6062725.557543697
+    - 59944191208.60418
+    - 10022189458965.537
+    - -276745349193898.44
+    - -4.614003110161793e+16
     - 0.0
   margin: 1.0e-09
   rule: coefficients c = p0 + [kp1, kd1, kp2, kd2, ...] @ Q (descending powers of w) of the sampled loop's characteristic polynomial in the bilinear variable w, z = (1 + w T/2)/(1 - w T/2) with T = sample_time_s; c[0] must be > 0 and every root z must have |z| < 1 - margin
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: c6bfe6b1e7a111708b43921eb133b02f5ca3cd92edcda57e92610d8c14a2620b
+  value: dce8dac2889c057d2b8d9416c0cbeb1b0b4775b45a9619f37057f1a1914fa52b

@@ -2,7 +2,7 @@
 format: tuner-gains/2
 rig: sun2018
 gains:
-  left: {kp_rad_per_m: -3407.312114, kd_rad_s_per_m: -32.18385829}
-  right: {kp_rad_per_m: 4196.810648, kd_rad_s_per_m: 35.663006}
-derivative_filter_s: 0.003711167176
+  left: {kp_rad_per_m: -3519.085297, kd_rad_s_per_m: -35.80658331}
+  right: {kp_rad_per_m: 4324.54143, kd_rad_s_per_m: 39.65512699}
+derivative_filter_s: 0.003482179252
 reference_filter_s: 0.02
