@@ -189,27 +189,51 @@ def _ball_rk4(z, v, sn, dd, k, m, mg, c, f, alive, hh, h, h6):
 
 
 @_jit()
-def _finite_servo(th, om, fin):
-    for q in range(th.size):
-        fin[q] = math.isfinite(th[q]) and math.isfinite(om[q])
-
-
-@_jit()
-def _finite_ball(z, v, fin):
+def _measure(j, z, v, th, om, noff, d0j, res_q, s_lo, s_hi, y, sj, lj, fin):
+    """Ball j's measured gap (quantised when res_q ≠ 0), the first struck / out-of-range ball so far, and whether
+    the state so far is finite (ball 0 starts each: the servo's angle and speed, then its own state)."""
+    head = j == 0
     for q in range(z.size):
-        fin[q] = fin[q] and math.isfinite(z[q]) and math.isfinite(v[q])
-
-
-@_jit()
-def _measure(j, z, noff, d0j, res_q, s_lo, s_hi, y, sj, lj):
-    """Ball j's measured gap (quantised when res_q ≠ 0) and the first struck / out-of-range ball so far."""
-    for q in range(z.size):
-        gap = d0j - z[q]
+        zq = z[q]
+        gap = d0j - zq
         yy = gap - noff[q]
         yy = np.rint(yy / res_q) * res_q if res_q != 0 else yy
         y[q] = yy
-        sj[q] = j if (sj[q] < 0 and gap <= 0) else sj[q]
-        lj[q] = j if (lj[q] < 0 and (yy < s_lo or yy > s_hi)) else lj[q]
+        s0 = -1 if head else sj[q]
+        l0 = -1 if head else lj[q]
+        f0 = (math.isfinite(th[q]) and math.isfinite(om[q])) if head else fin[q]
+        fin[q] = f0 and math.isfinite(zq) and math.isfinite(v[q])
+        sj[q] = j if (s0 < 0 and gap <= 0) else s0
+        lj[q] = j if (l0 < 0 and (yy < s_lo or yy > s_hi)) else l0
+
+
+@_jit()
+def _fail_checks(al, fin, sj, lj, fcode, fball, fail_t, t):
+    """Diverged (no longer finite) first, then struck a yoke / left the sensor range: the failure code, ball and
+    time of each trial that fails now, and alive ← False (selects: one SIMD loop)."""
+    for q in range(al.size):
+        a = al[q]
+        div = a and not fin[q]
+        hit = a and (not div) and (sj[q] >= 0 or lj[q] >= 0)
+        fcode[q] = DIVERGED if div else ((STRUCK if sj[q] >= 0 else LOST) if hit else fcode[q])
+        fball[q] = (sj[q] if sj[q] >= 0 else lj[q]) if hit else fball[q]
+        fail_t[q] = t if (div or hit) else fail_t[q]
+        al[q] = a and not (div or hit)
+
+
+@_jit()
+def _trip_checks(al, ctrip, fcode, fail_t, t):
+    """A live trial whose controller tripped now fails (code and time); returns whether any trial is still alive."""
+    any_alive = False
+    for q in range(al.size):
+        a = al[q]
+        trip = a and ctrip[q] != 0
+        fcode[q] = TRIPPED if trip else fcode[q]
+        fail_t[q] = t if trip else fail_t[q]
+        a = a and not trip
+        al[q] = a
+        any_alive = any_alive or a
+    return any_alive
 
 
 @_jit()
@@ -371,33 +395,15 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                     else:
                         v[j, r] += st_value[s] / m[j, r]
             # diverged (the state is no longer finite), struck a yoke, left the sensor range
-            _finite_servo(thb, omb, fin)
-            sj[:] = -1
-            lj[:] = -1
             for j in range(N):
-                _finite_ball(z[j, b0:b1], v[j, b0:b1], fin)
-                _measure(j, z[j, b0:b1], bs[NOFF, j, b0:b1], d0[j], res_q, s_lo, s_hi, y[j], sj, lj)
-            for q in range(nb):
-                if al[q] and not fin[q]:
-                    fcode[b0 + q] = DIVERGED
-                    ts[FAILT, b0 + q] = t
-                    al[q] = False
-                if al[q] and (sj[q] >= 0 or lj[q] >= 0):
-                    fcode[b0 + q] = STRUCK if sj[q] >= 0 else LOST
-                    fball[b0 + q] = sj[q] if sj[q] >= 0 else lj[q]
-                    ts[FAILT, b0 + q] = t
-                    al[q] = False
+                _measure(j, z[j, b0:b1], v[j, b0:b1], thb, omb, bs[NOFF, j, b0:b1], d0[j], res_q, s_lo, s_hi, y[j], sj,
+                         lj, fin)
+            _fail_checks(al, fin, sj, lj, fcode[b0:b1], fball[b0:b1], ts[FAILT, b0:b1], t)
             _law(y, bs[REF, :, b0:b1], d0, kp[:, b0:b1], kd[:, b0:b1], tau[b0:b1], T, theta0, cmd_lo, cmd_hi, gap_lo,
                  gap_hi, trip_n, delay, first0 and i == i0, bs[ZPREV, :, b0:b1], bs[VF, :, b0:b1], ts[PEND, b0:b1],
                  csat[b0:b1], ctrip[b0:b1], tau_r, bs[RF, :, b0:b1], ki[:, b0:b1], integral, ts[QINT, b0:b1], new_ref,
                  acc)
-            any_alive = False
-            for q in range(nb):
-                if al[q] and ctrip[b0 + q] != 0:
-                    fcode[b0 + q] = TRIPPED
-                    ts[FAILT, b0 + q] = t
-                    al[q] = False
-                any_alive = any_alive or al[q]
+            any_alive = _trip_checks(al, ctrip[b0:b1], fcode[b0:b1], ts[FAILT, b0:b1], t)
             _command(omb, thrb, new_ref, al, kick, wmax, on_error)
             for _ in range(substeps):
                 _servo_rk4(thb, omb, thrb, offb, sn, al, any_alive, hh, h, h6, kp3, kd3, tmax, J, wmax, th_lo, th_hi)
