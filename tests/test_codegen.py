@@ -406,7 +406,11 @@ def _rewritten(tmp_path: Path, change) -> Path:
 
 def test_codegen_refuses_in_one_line_and_writes_nothing(tmp_path):
     damaged = tmp_path / "damaged.yaml"
-    damaged.write_text(PD_FILE.read_text().replace("kp_rad_per_m: -3407.312114", "kp_rad_per_m: -3407.3"))
+    text = PD_FILE.read_text()
+    changed = re.sub(r"kp_rad_per_m: (-?[0-9.]+)", lambda m: f"kp_rad_per_m: {float(m.group(1)) + 0.01:.6f}", text,
+                     count=1)
+    assert changed != text
+    damaged.write_text(changed)
     rc, _, err = _run(["codegen", damaged, "--out", tmp_path / "c1"])
     assert rc == 2 and "checksum mismatch" in err and len(err.strip().splitlines()) == 1
     # a law no reader runs: a two-sample delay (the law holds one pending command); the reader refuses the file

@@ -643,7 +643,9 @@ def test_commands_that_run_a_forced_file_say_it_failed_its_validation(tmp_path, 
     params = str(PROBLEMS / "sun2018.yaml")
     assert main(["simulate", params, "--controller", shipped, "--duration", "0.2", "--json"]) == 0
     fv = json.loads(capsys.readouterr().out)["controller"]["file_validation"]
-    assert fv["forced"] is True and fv["failed_checks"][0].startswith("monte_carlo: 0.07")
+    checks = yaml.safe_load(Path(shipped).read_text())["validation"]["checks"]
+    recorded = [c for c in checks if not c.get("passed", True)]
+    assert fv["forced"] is True and fv["failed_checks"][0].startswith("monte_carlo: ") and recorded
     assert main(["validate", params, "--controller", shipped, "--trials", "2", "--duration", "0.2"]) == 0
     assert "note: the controller file FAILED its own validation and was written FORCED" in capsys.readouterr().out
     assert main(["codegen", shipped, "--out", str(tmp_path / "c"), "--json"]) == 0

@@ -39,6 +39,9 @@ def compiled_law():
         except ImportError:                      # the hardware side needs only numpy
             _COMPILED.append(pd_law)
         else:
+            from numba.extending import register_jitable
+            for helper in (_ball_terms, _commands):     # callable from the compiled law, still plain Python here
+                register_jitable(helper)
             try:
                 _COMPILED.append(njit(cache=True, error_model="numpy")(pd_law))
             except RuntimeError:                 # numba: no writable cache locator
@@ -84,38 +87,50 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
     loop is a SIMD loop that allocates nothing. The sums over the balls run in the ball order
     (Σ_j = ((term_0 + term_1) + term_2) …), as the generated C does.
     """
-    N = y.shape[0]
-    M = y.shape[1]
     # a gap outside the window trips, and so does one that is no number (a NaN reading: a failed sensor) when the
     # file has a window; written as "not inside", which is the same for every number
     windowed = gap_lo > -np.inf or gap_hi < np.inf
     filtered = tau_r > 0 and not first
+    for j in range(y.shape[0]):
+        _ball_terms(j, y[j], ref[j], d0[j], kp[j], kd[j], ki[j], tau, T, first, filtered, tau_r, windowed, gap_lo,
+                    gap_hi, z_prev[j], v[j], r_f[j], integral, acc)
+    _commands(acc, T, theta0, cmd_lo, cmd_hi, trip_n, delay, integral, pending, saturated, trip_code, q_int, out)
+    return out
+
+
+def _ball_terms(j, y, ref, d0j, kp, kd, ki, tau, T, first, filtered, tau_r, windowed, gap_lo, gap_hi, z_prev, v,
+                r_f, integral, acc):
+    """Ball j's part of one sample, over the trials: its filtered derivative, reference filter and window flag, and
+    its terms added to the sums in ``acc`` (ball 0 starts them)."""
+    head = j == 0
     g_r = tau_r + T
-    for j in range(N):
-        d0j = d0[j]
-        head = j == 0
-        for q in range(M):
-            yq = y[j, q]
-            z = d0j - yq
-            zp = z if first else z_prev[j, q]
-            tq = tau[q]
-            vj = (tq * v[j, q] + (z - zp)) / (tq + T)
-            v[j, q] = vj
-            z_prev[j, q] = z
-            rf = (tau_r * r_f[j, q] + T * ref[j, q]) / g_r if filtered else ref[j, q]
-            r_f[j, q] = rf
-            inside = yq >= gap_lo and yq <= gap_hi
-            outside = (not inside) if windowed else (yq < gap_lo or yq > gap_hi)
-            e = z - rf
-            ep = e * kp[j, q]
-            ev = vj * kd[j, q]
-            acc[0, q] = ep if head else acc[0, q] + ep
-            acc[1, q] = ev if head else acc[1, q] + ev
-            acc[3, q] = (1.0 if outside else 0.0) if head else (1.0 if (outside or acc[3, q] != 0.0) else 0.0)
-            if integral:
-                ei = e * ki[j, q]
-                acc[2, q] = ei if head else acc[2, q] + ei
-    for q in range(M):
+    for q in range(y.size):
+        yq = y[q]
+        z = d0j - yq
+        zp = z if first else z_prev[q]
+        tq = tau[q]
+        vj = (tq * v[q] + (z - zp)) / (tq + T)
+        v[q] = vj
+        z_prev[q] = z
+        rf = (tau_r * r_f[q] + T * ref[q]) / g_r if filtered else ref[q]
+        r_f[q] = rf
+        inside = yq >= gap_lo and yq <= gap_hi
+        outside = (not inside) if windowed else (yq < gap_lo or yq > gap_hi)
+        e = z - rf
+        ep = e * kp[q]
+        ev = vj * kd[q]
+        acc[0, q] = ep if head else acc[0, q] + ep
+        acc[1, q] = ev if head else acc[1, q] + ev
+        acc[3, q] = 1.0 if (outside or (not head and acc[3, q] != 0.0)) else 0.0
+        if integral:
+            ei = e * ki[q]
+            acc[2, q] = ei if head else acc[2, q] + ei
+
+
+def _commands(acc, T, theta0, cmd_lo, cmd_hi, trip_n, delay, integral, pending, saturated, trip_code, q_int, out):
+    """The sample's command of each trial from the sums in ``acc``: the integrator with its anti-windup, the angle
+    limits, the latched trips, the delay; into ``out``."""
+    for q in range(out.size):
         pp = acc[0, q] + acc[1, q]
         if integral:
             step = T * acc[2, q]
@@ -142,4 +157,3 @@ def pd_law(y, ref, d0, kp, kd, tau, T, theta0, cmd_lo, cmd_hi, gap_lo, gap_hi, t
         tripped = code != TRIP_NONE
         out[q] = 0.0 if tripped else o
         pending[q] = 0.0 if tripped else p
-    return out
