@@ -58,7 +58,9 @@ def test_against_numpy_sin():
 
 def test_scalar_array_and_compiled_give_the_same_bits():
     x = _inputs(3)
-    compiled = numba.njit(error_model="numpy")(sin_scalar)
+    from tuner.sim import simkernel
+    compiled = simkernel._sin                         # sin_scalar compiled (sine.kernels registered as jitable)
+    assert compiled.py_func is sin_scalar
     a = sin_array(x)
     assert np.array_equal(a, np.array([sin_scalar(v) for v in x.tolist()]))
     assert np.array_equal(a, np.array([compiled(v) for v in x.tolist()]))

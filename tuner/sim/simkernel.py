@@ -38,9 +38,10 @@ from pathlib import Path
 import numba
 import numpy as np
 from numba import njit, prange
+from numba.extending import register_jitable
 
 from ..rigside.controllaw import compiled_law, trip_reason
-from .sine import sin_scalar
+from . import sine
 
 __all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready"]
 
@@ -85,7 +86,8 @@ def _key_cache_on(dispatcher, *files: Path) -> None:
 
 
 _law = compiled_law()
-_sin = _jit(inline="always")(sin_scalar)
+register_jitable(sine.kernels)       # sin_scalar calls it; still plain Python for the numpy loop
+_sin = _jit(inline="always")(sine.sin_scalar)
 
 
 # The loops below run over the trials of one block through 0-based, contiguous 1-D views (one row of a

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sin_scalar", "sin_array", "SIN_ULP_DOMAIN"]
+__all__ = ["sin_scalar", "sin_array", "kernels", "SIN_ULP_DOMAIN"]
 
 _TWO_OVER_PI = 6.36619772367581382433e-01
 _ROUND = 6755399441055744.0          # 1.5 · 2^52: (v + _ROUND) − _ROUND rounds v to an integer, half to even
@@ -47,8 +47,9 @@ _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.1359
 SIN_ULP_DOMAIN = 1e5
 
 
-def sin_scalar(x: float) -> float:
-    """sin x [x in rad] as the polynomial of the module docstring (a scalar; numba compiles it into the kernel)."""
+def kernels(x):
+    """(sin r, cos r, q) of the module docstring for x [rad], a scalar or an array: the reduction r = x − n π/2 and
+    the two polynomials, plain arithmetic that runs the same on either (q = n − 4·round(n/4), in {−2, …, 2})."""
     n = (x * _TWO_OVER_PI + _ROUND) - _ROUND
     t = x - n * _P1
     u = n * _P2
@@ -62,8 +63,14 @@ def sin_scalar(x: float) -> float:
     hz = 0.5 * z
     w = 1.0 - hz
     c = w + (((1.0 - w) - hz) + (z * pc - r * y))
-    n4 = (n * 0.25 + _ROUND) - _ROUND          # n/4 rounded: q = n − 4 n4 is in {−2, …, 2}, n mod 4 as below
-    q = n - 4.0 * n4
+    n4 = (n * 0.25 + _ROUND) - _ROUND          # n/4 rounded: q = n − 4 n4 is n mod 4, as below
+    return s, c, n - 4.0 * n4
+
+
+def sin_scalar(x: float) -> float:
+    """sin x [x in rad] as the polynomial of the module docstring (a scalar; numba compiles it into the kernel, with
+    :func:`kernels` registered as jitable there)."""
+    s, c, q = kernels(x)
     odd = q == 1.0 or q == -1.0                # quadrants 1 and 3: the cosine
     neg = q == 2.0 or q == -2.0 or q == -1.0   # quadrants 2 and 3: negated
     out = c if odd else s
@@ -74,25 +81,7 @@ def sin_array(x: np.ndarray) -> np.ndarray:
     """sin x for an array [rad]: :func:`sin_scalar`'s operations, in the same order, elementwise (the same bits)."""
     x = np.asarray(x, dtype=np.float64)
     with np.errstate(invalid="ignore"):           # ±inf: inf − inf, NaN as math.sin's
-        return _sin_array(x)
-
-
-def _sin_array(x: np.ndarray) -> np.ndarray:
-    n = (x * _TWO_OVER_PI + _ROUND) - _ROUND
-    t = x - n * _P1
-    u = n * _P2
-    r = t - u
-    y = ((t - r) - u) - n * _P3                 # r + y = x − n π/2 (the tail r's rounding dropped)
-    z = r * r
-    v = z * r
-    ps = _S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))
-    s = r - ((z * (0.5 * y - v * ps) - y) - v * _S1)
-    pc = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    c = w + (((1.0 - w) - hz) + (z * pc - r * y))
-    n4 = (n * 0.25 + _ROUND) - _ROUND
-    q = n - 4.0 * n4
+        s, c, q = kernels(x)
     odd = (q == 1.0) | (q == -1.0)
     neg = (q == 2.0) | (q == -2.0) | (q == -1.0)
     out = np.where(odd, c, s)
