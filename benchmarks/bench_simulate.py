@@ -15,7 +15,8 @@ medians of --repeat each, the ratio, the compiled run on one thread too, and the
 between the two runs: trial 0's whole trajectory (recorded) and every trial's peak, mean-at-end and last
 displacement. Compilation is not in those times: the first call of the process (which compiles, or
 loads numba's disk cache) is timed apart, and a compile from nothing is timed in a subprocess with an
-empty NUMBA_CACHE_DIR. Target: ≤ 1 s on both cores, trajectories equal to 1e-9 m.
+empty NUMBA_CACHE_DIR. Targets (issue 28): ≤ 0.2 s on both cores and ≥ 3.5× the old kernel (printed with the
+old path), trajectories equal to the numpy loop's to 1e-9 m.
 
 1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the decay design of
 problems/sun2018-decay.yaml, a small uncertainty box, no quantisation so that both integrators see the
@@ -173,8 +174,7 @@ def compiled_vs_numpy(rig, cfg, P, args):
           f"levitated")
     print(f"ratio numpy/compiled {t_np / t_nb:.1f}x ({t_np / t_1:.1f}x on 1 thread); largest difference "
           f"{diff:.2e} m (trial 0's trajectory, every trial's peak and final displacement; target 1e-9 m); "
-          f"failures and failure times {'identical' if same else 'DIFFERENT'}; target ≤ 1 s: "
-          f"{'met' if t_nb <= 1 else 'not met'}")
+          f"failures and failure times {'identical' if same else 'DIFFERENT'}")
     if args.against:
         against_old(args, k)
     return t_np
