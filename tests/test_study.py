@@ -26,6 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DECAY = ROOT / "problems" / "sun2018-decay.yaml"
 BIN = Path(sys.executable).parent
 CHEAP = {"objective": "decay", "model": "ideal", "starts": 2, "simulate": False, "min_damping": 0.5}
+# the decay design of the sampled loop (ζ ≥ 0.3, S ≤ 50: results/studies/paper-rig's spec): it levitates
+BOX_TUNING = {"objective": "decay", "model": "discrete", "starts": 2, "simulate": False, "min_damping": 0.3,
+              "max_static_sensitivity": 50}
 
 
 def _write(path: Path, data: dict) -> Path:
@@ -101,7 +104,7 @@ def test_bad_study_file_is_one_line_naming_file_key_and_rule(tmp_path, change, k
 
 def test_unknown_swept_key_fails_before_any_point_runs(tmp_path, monkeypatch):
     calls = []
-    monkeypatch.setattr("tuner.study.run.evaluate_point", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr("tuner.study.run.evaluate_design", lambda *a, **k: calls.append(a))
     path = _tiny(tmp_path)
     import yaml
     data = yaml.safe_load(path.read_text())
@@ -322,13 +325,13 @@ def test_a_killed_study_resumes_without_recomputing_what_it_has(tmp_path, monkey
     path = _tiny(tmp_path)
     out = tmp_path / "out"
     import tuner.study.run as run
-    real = run.evaluate_point
+    real = run.evaluate_design
     calls = []
 
     def counted(*a, **k):
-        calls.append(a[0]["magnet"]["theta0_deg"])
+        calls.extend(m["magnet"]["theta0_deg"] for m in a[0])
         return real(*a, **k)
-    monkeypatch.setattr(run, "evaluate_point", counted)
+    monkeypatch.setattr(run, "evaluate_design", counted)
 
     def kill_after(k):
         def progress(done, failed, total, rate):
@@ -559,3 +562,105 @@ def test_the_cluster_client_pair_comes_back_in_order(monkeypatch):
     monkeypatch.setattr(distributed, "Client", FakeClient)
     client, cluster = run._client(None, 2, 10.0)
     assert isinstance(client, FakeClient) and isinstance(cluster, FakeCluster) and client.cluster is cluster
+
+
+# ---------------------------------------------------------------- the box's scale, shared designs, the certificate
+def _box_study(tmp_path: Path, **extra) -> Path:
+    """θ0 × the box's scale, the decay design on the ideal model; the base file with a small disturbance spec."""
+    import yaml
+    base = yaml.safe_load(DECAY.read_text())
+    base["tuning"]["disturbances"] = [{"kind": "sensor", "ball": "each", "magnitude_m": 2.0e-6}]
+    _write(tmp_path / "base.yaml", base)
+    data = {"name": "box", "base": "base.yaml", "seed": 3,
+            "sweep": [{"key": "magnet.theta0_deg", "values": [40.0, 43.0]},
+                      {"key": "uncertainty.scale", "values": [0.003, 0.3]}],
+            "tuning": BOX_TUNING, "metrics": ["decay", "certificate"], "certificate": {"rigs": 4, "phases": 1},
+            **extra}
+    return _write(tmp_path / "box.yaml", data)
+
+
+def test_the_box_scale_multiplies_every_tolerance_and_shares_the_design(tmp_path):
+    import yaml
+    st = load_study(_box_study(tmp_path))
+    base_u = yaml.safe_load((tmp_path / "base.yaml").read_text())["uncertainty"]
+    pts = st.points()
+    assert [p.values["uncertainty.scale"] for p in pts] == [0.003, 0.3, 0.003, 0.3]
+    for p in pts:
+        assert p.mapping["uncertainty"] == {k: v * p.values["uncertainty.scale"] for k, v in base_u.items()}
+        assert p.mapping["magnet"]["theta0_deg"] == p.values["magnet.theta0_deg"]
+    assert len({p.key for p in pts}) == 4
+    assert pts[0].design_key == pts[1].design_key != pts[2].design_key == pts[3].design_key
+    # a design that reads the box (the robust objective's vertices) is never shared
+    robust = load_study(_box_study(tmp_path, tuning={**BOX_TUNING, "objective": "robust"}))
+    assert len({p.design_key for p in robust.points()}) == 4
+    # one at a time: the base point shows the file's own box, scale 1
+    one = load_study(_box_study(tmp_path, combine="one_at_a_time"))
+    assert one.points()[0].values["uncertainty.scale"] == 1.0
+    assert one.points()[0].mapping["uncertainty"] == base_u
+
+
+@pytest.mark.parametrize("change, key, rule", [
+    ({"sweep": [{"key": "uncertainty.scale", "values": [0.5, 0.0]}]}, "sweep[0].values[1]", "must be a number > 0"),
+    ({"sweep": [{"key": "uncertainty.scale", "values": [True]}]}, "sweep[0].values[0]", "must be a number > 0"),
+    ({"sweep": [{"key": "uncertainty.scale", "logspace": [0.1, 1.0, 3]}], "certificate": {"rigs": 0}},
+     "certificate.rigs", ">= 1"),
+    ({"certificate": {"phases": 65}}, "certificate.phases", "<= 64"),
+    ({"certificate": {"bogus": 1}}, "certificate.bogus", "is not a known key of certificate"),
+])
+def test_bad_scale_or_certificate_is_one_line(tmp_path, change, key, rule):
+    path = _box_study(tmp_path, **change)
+    with pytest.raises(TunerInputError) as exc:
+        load_study(path)
+    assert f"{key} " in str(exc.value) and rule in str(exc.value), str(exc.value)
+
+
+def test_the_scale_needs_an_uncertainty_section(tmp_path):
+    import yaml
+    path = _box_study(tmp_path)
+    base = yaml.safe_load((tmp_path / "base.yaml").read_text())
+    del base["uncertainty"]
+    _write(tmp_path / "base.yaml", base)
+    with pytest.raises(StudyError, match=r"sweep\[1\]\.key needs an uncertainty section"):
+        load_study(path)
+
+
+def test_shared_designs_are_tuned_once_and_every_row_is_the_row_of_the_point_alone(tmp_path, monkeypatch):
+    import tuner.tuning as tuning
+    from tuner.study import evaluate_point
+    real, calls = tuning.tune, []
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+    monkeypatch.setattr(tuning, "tune", counted)
+    st = load_study(_box_study(tmp_path))
+    df = run_study(st, workers=0)
+    assert len(df) == 4 and len(calls) == 2 and df.attrs["designs"] == 2
+    for p in st.points():
+        alone = evaluate_point(p.mapping, st.spec(), st.base_rig.n_balls)
+        row = df.iloc[p.index]
+        for c, v in alone.items():
+            if c != "compute_time_s":
+                assert row[c] == v or (v is None and (row[c] == "" or math.isnan(row[c]))), (c, row[c], v)
+    assert set(df["status"]) == {"optimal"} and (df["cert_rigs"] == 4).all()
+    assert ((df["cert_passed"] <= df["cert_rest_passed"]) & (df["cert_lower"] <= df["cert_fraction"])
+            & (df["cert_fraction"] <= df["cert_upper"])).all()
+    assert (df["cert_epsilon"].notna() == (df["cert_passed"] == 4)).all()
+    assert df["cert_rest_passed"].max() > 0 and df["cert_passed"].max() > df["cert_passed"].min()    # not trivial
+
+
+def test_the_certificate_column_is_what_validate_spec_says(tmp_path):
+    """The study's count against `tuner validate --spec` of the point's design on the point's box (its own code
+    path: the CLI's design, config and plant set)."""
+    st = load_study(_box_study(tmp_path))
+    df = run_study(st, workers=0)
+    for p in st.points():
+        row = df.iloc[p.index]
+        _write(tmp_path / f"p{p.index}.yaml", p.mapping)
+        gains = ",".join(repr(float(row[c])) for c in ("kp1_rad_per_m", "kd1_rad_s_per_m", "kp2_rad_per_m",
+                                                        "kd2_rad_s_per_m"))
+        rc, out, err = _cli("validate", tmp_path / f"p{p.index}.yaml", "--gains", gains, "--spec", "--trials", "4",
+                            "--seed", "3", "--phases", "1", "--json")
+        assert rc in (0, 3), err
+        rep = json.loads(out)
+        assert rep["certificate"]["passed"] == row["cert_passed"], (p.index, rep["certificate"], row.to_dict())

@@ -37,8 +37,8 @@ from ..fileio import atomic_write_bytes, atomic_write_text
 from .spec import UNIT_SUFFIX as _UNIT
 from .spec import Study, load_study, result_columns
 
-__all__ = ["run_study", "evaluate_point", "local_cluster", "RESULT_FILES", "CONNECT_TIMEOUT_S", "FAILED",
-           "WORKER_CONFIG"]
+__all__ = ["run_study", "evaluate_point", "evaluate_design", "local_cluster", "RESULT_FILES", "CONNECT_TIMEOUT_S",
+           "FAILED", "WORKER_CONFIG"]
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 #: the longest --connect-timeout [s] (a larger one only hides a scheduler that is not there)
@@ -78,21 +78,53 @@ def evaluate_point(mapping: dict, spec: dict, n_balls: int, threads: int | None 
                    label: str = "study point") -> dict:
     """One point: the rig of ``mapping`` → tune under ``spec`` → the metrics; never raises for the point's own
     failure (a refused parameter value, a refused spec, an exception): its status and reason say it."""
+    return evaluate_design([mapping], spec, n_balls, threads, [label])[0]
+
+
+def evaluate_design(mappings: list[dict], spec: dict, n_balls: int, threads: int | None = 1,
+                    labels: list[str] | None = None) -> list[dict]:
+    """Points that share one design (:attr:`tuner.study.spec.Point.design_key`: their rigs differ only where the
+    tuning does not look, e.g. the uncertainty box of a nominal objective): tuned once, on the first mapping, then
+    each point's metrics on its own rig. Each row is the row :func:`evaluate_point` gives that point alone; its
+    ``compute_time_s`` is its metrics' time plus an equal share of the tuning's."""
+    labels = labels or [f"study point {i}" for i in range(len(mappings))]
     t0 = time.perf_counter()
+    rows: list[dict] = []
+    times: list[float] = []
     with _one_thread(threads), np.errstate(all="ignore"):
         try:
-            row = _evaluate(mapping, spec, n_balls, label)
-        except TunerInputError as exc:         # the tuner refuses this rig (e.g. an objective its model does not admit)
-            row = _blank(spec, n_balls, "refused", str(exc))
-        except KeyboardInterrupt:
-            raise
+            tuned = _tune(mappings[0], spec, n_balls, labels[0])
         except Exception as exc:  # noqa: BLE001 - a point's failure is its result, never the study's end
-            row = _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
-    row["compute_time_s"] = time.perf_counter() - t0
-    return row
+            tuned = _failed(exc, spec, n_balls)
+        t_tune = time.perf_counter() - t0
+        for mapping, label in zip(mappings, labels):
+            t1 = time.perf_counter()
+            try:
+                rows.append(tuned if isinstance(tuned, dict) else _metrics(tuned, mapping, spec, n_balls, label))
+                rows[-1] = dict(rows[-1])
+            except Exception as exc:  # noqa: BLE001 - as above
+                rows.append(_failed(exc, spec, n_balls))
+            times.append(time.perf_counter() - t1)
+    for row, t in zip(rows, times):
+        row["compute_time_s"] = t + t_tune / len(rows)
+    return rows
 
 
-def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
+def _failed(exc: Exception, spec: dict, n_balls: int) -> dict:
+    if isinstance(exc, TunerInputError):       # the tuner refuses this rig (e.g. an objective its model does not admit)
+        return _blank(spec, n_balls, "refused", str(exc))
+    return _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
+
+
+class _Tuned:
+    """A point's design: the tuning result, its problem, and the row of what tuning alone decides."""
+
+    def __init__(self, res, prob, row: dict):
+        self.res, self.prob, self.row = res, prob, row
+
+
+def _tune(mapping: dict, spec: dict, n_balls: int, label: str):
+    """The design of ``mapping`` (a :class:`_Tuned`), or the finished row when there is nothing more to measure."""
     from ..model.plant import equilibrium_gaps
     from ..model.rig import rig_from_mapping
     from ..tuning import problem_from_rig, tune
@@ -109,26 +141,32 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
     row = _blank(spec, n_balls, res.status, reason)
     row.update({f"effective_gap{j + 1}_m": g for j, g in enumerate(gaps)})
     m = spec["metrics"]
-    met = res.metrics
     if res.gains is None:
         bp = res.best_point or {}
-        if res.status != "verification_failed" or not bp.get("gains"):
-            return row
-        # a design that meets the linear spec but fails the nonlinear check: its linear figures and gains
-        # (they say why, e.g. a static sensitivity of 1e4), no survival (it fails at rest)
-        met = bp.get("metrics") or {}
-        _linear(row, m, met, bp["gains"], n_balls)
+        if res.status == "verification_failed" and bp.get("gains"):
+            # a design that meets the linear spec but fails the nonlinear check: its linear figures and gains
+            # (they say why, e.g. a static sensitivity of 1e4), no survival (it fails at rest)
+            _linear(row, m, bp.get("metrics") or {}, bp["gains"], n_balls)
         return row
-    _linear(row, m, met, res.gains.vector, n_balls)
-    tau = met.get("derivative_filter_s")
-    design_rig = rig.with_derivative_filter(tau)
+    _linear(row, m, res.metrics, res.gains.vector, n_balls)
+    return _Tuned(res, prob, row)
+
+
+def _metrics(tuned: _Tuned, mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
+    """The row of one point that shares ``tuned``'s design: its own rig (the design's τ and integral gains on it)."""
+    from ..model.rig import rig_from_mapping
+    res, row, m = tuned.res, dict(tuned.row), spec["metrics"]
+    met = res.metrics
+    rig = rig_from_mapping(mapping, source=label)
+    design_rig = rig.with_derivative_filter(met.get("derivative_filter_s")).with_integral_gains(
+        met.get("integral_gains_rad_per_m_s"))
     if design_rig.controller is not None:
         row["derivative_filter_s"] = design_rig.controller.derivative_filter_s
     if "disk_margin" in m:
         from ..analysis.robustness import margins
         from ..model.plant import linearise, operating_point
-        dm = margins(linearise(operating_point(design_rig, prob.at)), res.gains, prob.model).get("disk_margin")
-        row["disk_margin"] = dm
+        dm = margins(linearise(operating_point(design_rig, tuned.prob.at)), res.gains, tuned.prob.model)
+        row["disk_margin"] = dm.get("disk_margin")
     if "survival" in m:
         from ..sim.survival import survival_envelope
         s = spec["survival"]
@@ -143,7 +181,25 @@ def _evaluate(mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
         mc = monte_carlo(design_rig, controller_config(design_rig, res.gains), c["trials"], c["seed"],
                          duration_s=c["duration_s"])
         row["mc_levitated_fraction"] = mc["levitated_fraction"]
+    if "certificate" in m:
+        row.update(_certificate(design_rig, res.gains, spec["certificate"]))
     return row
+
+
+def _certificate(design_rig, gains, c: dict) -> dict:
+    """The certificate metric's columns: the file's acceptance check on ``c["rigs"]`` draws of the rig's box."""
+    from ..model.plants import plant_set
+    from ..sim.certificate import certificate
+    from ..tuning.robust import judge
+    ps = plant_set(design_rig, draws=c["rigs"], seed=c["seed"], nominal=False)
+    per = judge(design_rig, gains, design_rig.controller.derivative_filter_s, ps, c["phases"],
+                design_rig.controller.integral)
+    rest = sum(not any(f.startswith("at rest") for f in p["failures"]) for p in per)
+    cert = certificate(int(sum(p["passed"] for p in per)), c["rigs"])
+    first = next((f"{p['plant']}: {p['failures'][0]}" for p in per if p["failures"]), "")
+    return {"cert_rigs": cert["rigs"], "cert_rest_passed": rest, "cert_passed": cert["passed"],
+            "cert_fraction": cert["fraction"], "cert_lower": cert["interval"][0], "cert_upper": cert["interval"][1],
+            "cert_epsilon": (cert["scenario"] or {}).get("epsilon"), "cert_first_failure": first[:300]}
 
 
 def _linear(row: dict, m, met: dict, vector, n_balls: int) -> None:
@@ -393,24 +449,34 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
 
     if pre is not None and not todo:
         pre[0].close()
+    groups: dict[str, list] = {}            # design key → the points to compute that share its design
+    for key, p in todo.items():
+        groups.setdefault(p.design_key or key, []).append(p)
+    state["designs"] = len(groups)
+
+    def task_args(ps: list) -> tuple:
+        return [p.mapping for p in ps], spec, n_balls, 1, [f"{study.source} point {p.index}" for p in ps]
+
     if todo and scheduler is None and workers == 0:
-        for key, p in todo.items():
-            finished(key, evaluate_point(p.mapping, spec, n_balls, label=f"{study.source} point {p.index}"))
+        for ps in groups.values():
+            for p, row in zip(ps, evaluate_design(*task_args(ps))):
+                finished(p.key, row)
     elif todo:
         from distributed import as_completed
-        local = local_workers(workers, len(todo)) if scheduler is None else 0
+        local = local_workers(workers, len(groups)) if scheduler is None else 0
         state["workers"] = local
         client, cluster = pre if pre is not None else _client(None, local, connect_timeout_s)
         try:
-            futures = {client.submit(evaluate_point, p.mapping, spec, n_balls, label=f"{study.source} point {p.index}",
-                                     key=f"tuner-point-{key}", pure=False): key for key, p in todo.items()}
+            futures = {client.submit(evaluate_design, *task_args(ps), key=f"tuner-design-{dk}", pure=False): dk
+                       for dk, ps in groups.items()}
             for fut in as_completed(futures):
-                key = futures[fut]
+                ps = groups[futures[fut]]
                 try:
-                    row = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker or a task error: that point's result
-                    row = _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
-                finished(key, row)
+                    rows = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker or a task error: those points' result
+                    rows = [_blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])] * len(ps)
+                for p, row in zip(ps, rows):
+                    finished(p.key, dict(row))
                 fut.release()
         finally:
             client.close()
@@ -418,6 +484,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
                 cluster.close()
     df = _frame(study, done)
     df.attrs.update(computed=state["computed"], reused=reused, workers=state.get("workers"),
+                    designs=state["designs"],
                     workers_asked=workers,
                     failed=int(df["status"].isin(FAILED).sum()) if len(df) else 0, points=len(points))
     return df

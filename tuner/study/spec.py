@@ -36,10 +36,14 @@ from ..model.schema import Field, Section
 from ..sim.survival import PHASES
 
 __all__ = ["Study", "Point", "load_study", "study_from_mapping", "point_key", "point_rig", "result_columns", "METRICS",
-           "STUDY_SECTIONS", "FORMAT_VERSION"]
+           "STUDY_SECTIONS", "FORMAT_VERSION", "SCALE_KEY", "CERTIFICATE_COLUMNS"]
 
 FORMAT_VERSION = 1            # part of every point key: a change of what a point computes changes it
-METRICS = ("decay", "damping", "static_sensitivity", "disk_margin", "survival", "monte_carlo")
+METRICS = ("decay", "damping", "static_sensitivity", "disk_margin", "survival", "monte_carlo", "certificate")
+#: the pseudo key of a sweep that scales every tolerance of the base file's uncertainty section (1: the file's box)
+SCALE_KEY = "uncertainty.scale"
+#: objectives whose design reads the uncertainty box (the others tune on the nominal rig alone)
+_BOX_OBJECTIVES = ("robust",)
 DEFAULT_METRICS = ["decay", "damping", "static_sensitivity", "survival"]
 _BOOL = (True, False)
 
@@ -64,6 +68,7 @@ STUDY = Section("a study file", "The whole study file.", (
           default=None, min_items=1),
     Field("survival", "section", "", "Options of the survival metric (entries: `survival`)."),
     Field("monte_carlo", "section", "", "Options of the Monte Carlo metric (entries: `monte_carlo`)."),
+    Field("certificate", "section", "", "Options of the certificate metric (entries: `certificate`)."),
     Field("target", "section", "", "The question's threshold (entries: `target`), drawn in the plots and "
           "answered in the summary: which points reach it, and the smallest single change that does."),
 ))
@@ -75,7 +80,8 @@ TARGET = Section("target", "A threshold on one column of the table.", (
 
 SWEEP = Section("sweep[]", "One swept key; give exactly one of values, linspace, logspace, random.", (
     Field("key", "str", "", "A parameter-file path: `magnet.theta0_deg`, `balls[1].gap_compensation_m`, "
-          "`sensor.resolution_m`, `controller.derivative_filter_s`, `servo.derivative_on`, … (the file's units).",
+          "`sensor.resolution_m`, `controller.derivative_filter_s`, `servo.derivative_on`, … (the file's units); "
+          f"or `{SCALE_KEY}`, a factor on every tolerance of the base file's `uncertainty` section (1: its box).",
           required=True),
     Field("values", "list", "", "The values, as written in a parameter file.", min_items=1),
     Field("linspace", "list", "", "[first, last, count]: count evenly spaced values.", min_items=3, max_items=3),
@@ -133,8 +139,19 @@ MONTE_CARLO = Section("monte_carlo", "Monte Carlo over the base file's uncertain
     N("duration_s", "s", "Simulated time of each trial.", default=1.0, low=0, low_open=True),
 ))
 
+CERTIFICATE = Section("certificate", "The file's acceptance check of each point's design on fresh rigs of the "
+                      "point's uncertainty box (`tuner validate --spec`): the count, its Clopper–Pearson interval and, "
+                      "when every rig passes, the scenario bound.", (
+    Field("rigs", "int", "", "Rigs drawn from the box (299 certify P(fail) ≤ 1 % at 95 % when all pass).", default=299,
+          low=1, high=limits.MAX_TRIALS),
+    Field("seed", "int", "", "Seed of the draws (default: the study's seed; the same seed draws the same rigs at "
+          "every scale of the box, scaled).", low=0, high=2**32 - 1),
+    Field("phases", "int", "", "Quantisation phases of every disturbed run.", default=PHASES, low=1, high=64),
+))
+
 STUDY_SECTIONS: dict[str, Section] = {"": STUDY, "sweep[]": SWEEP, "sweep[].random": RANDOM, "tuning": TUNING,
-                                      "survival": SURVIVAL, "monte_carlo": MONTE_CARLO, "target": TARGET}
+                                      "survival": SURVIVAL, "monte_carlo": MONTE_CARLO, "certificate": CERTIFICATE,
+                                      "target": TARGET}
 
 # the study's tuning keys → problem_from_rig's keywords
 _PROBLEM_KEYS = {"objective": "objective", "model": "model", "at": "at", "min_damping": "min_damping",
@@ -144,6 +161,11 @@ _PROBLEM_KEYS = {"objective": "objective", "model": "model", "at": "at", "min_da
                  "survive": "survive", "fixed_filter": "fixed_filter", "survive_generations": "survive_generations",
                  "survive_popsize": "survive_popsize"}
 
+#: the certificate metric's numeric columns: rigs drawn, rigs that levitate at rest, rigs that pass the whole check,
+#: their fraction, its 95 % Clopper–Pearson interval, and the scenario bound ε (P(fail) ≤ ε at 95 %; only when all
+#: passed)
+CERTIFICATE_COLUMNS = ("cert_rigs", "cert_rest_passed", "cert_passed", "cert_fraction", "cert_lower", "cert_upper",
+                       "cert_epsilon")
 UNIT_SUFFIX = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N_s"}     # survive_<kind>_<unit>
 
 
@@ -168,6 +190,8 @@ def result_columns(spec: dict, n_balls: int) -> list[tuple[str, str]]:
             cols += [(f"survive_{k}_{UNIT_SUFFIX[k]}", "float"), (f"survive_{k}_failure", "str")]
     if "monte_carlo" in m:
         cols.append(("mc_levitated_fraction", "float"))
+    if "certificate" in m:
+        cols += [(c, "float") for c in CERTIFICATE_COLUMNS] + [("cert_first_failure", "str")]
     cols.append(("compute_time_s", "float"))
     return cols
 
@@ -185,6 +209,10 @@ class Axis:
     values: tuple
     path: tuple          # (section or None, ball index or None, field key)
 
+    @property
+    def scales_box(self) -> bool:
+        return self.key == SCALE_KEY
+
 
 @dataclass(frozen=True)
 class Point:
@@ -195,6 +223,7 @@ class Point:
     mapping: dict
     key: str
     changed: str = ""        # one_at_a_time: the key this point changes ("" for the base rig)
+    design_key: str = ""     # points with equal design keys share one tuned design (default: the point's key)
 
 
 @dataclass(frozen=True)
@@ -215,6 +244,7 @@ class Study:
     survival: dict
     monte_carlo: dict
     target: tuple | None = None     # (column, at_least)
+    certificate: dict = field(default_factory=dict)
     sha256: str | None = None
     _points: list = field(default_factory=list, repr=False, compare=False)
 
@@ -230,8 +260,18 @@ class Study:
 
     def spec(self) -> dict:
         """What every point computes besides its rig: part of each point's content key."""
-        return {"format": FORMAT_VERSION, "tuning": self.problem_overrides(), "simulate": self.simulate,
-                "metrics": list(self.metrics), "survival": self.survival, "monte_carlo": self.monte_carlo}
+        out = {"format": FORMAT_VERSION, "tuning": self.problem_overrides(), "simulate": self.simulate,
+               "metrics": list(self.metrics), "survival": self.survival, "monte_carlo": self.monte_carlo}
+        if "certificate" in self.metrics:      # only then: the keys of the studies without it stay as they were
+            out["certificate"] = self.certificate
+        return out
+
+    def design_reads_box(self) -> bool:
+        """Whether a point's design depends on its uncertainty box: the robust objective (its vertices) or the
+        survive objective's robust mode (``tuning.robust_rigs`` of the base file)."""
+        from ..tuning import problem_from_rig
+        prob = problem_from_rig(self.base_rig, **self.problem_overrides())
+        return prob.objective in _BOX_OBJECTIVES or (prob.objective == "survive" and prob.robust_rigs > 0)
 
     def points(self) -> list[Point]:
         """Every point, in index order (built once)."""
@@ -245,13 +285,20 @@ class Study:
         else:
             combos = [({}, "")] + [({a.key: v}, a.key) for a in self.axes for v in a.values]
         out = []
+        shared = not self.design_reads_box()
         for i, (vals, changed) in enumerate(combos):
             mapping = copy.deepcopy(self.base_mapping)
             for a in self.axes:
-                if a.key in vals:
+                if a.key in vals and not a.scales_box:
                     _set(mapping, a.path, vals[a.key])
-            shown = {a.key: vals[a.key] if a.key in vals else _get(self.base_mapping, a.path) for a in self.axes}
-            out.append(Point(i, shown, mapping, point_key(mapping, spec), changed))
+            for a in self.axes:     # the box's scale last: it multiplies the tolerances as the point has them
+                if a.key in vals and a.scales_box:
+                    mapping["uncertainty"] = {k: v * vals[a.key] for k, v in mapping["uncertainty"].items()}
+            shown = {a.key: vals[a.key] if a.key in vals else (1.0 if a.scales_box else _get(self.base_mapping, a.path))
+                     for a in self.axes}
+            key = point_key(mapping, spec)
+            design = point_key({k: v for k, v in mapping.items() if k != "uncertainty"}, spec) if shared else key
+            out.append(Point(i, shown, mapping, key, changed, design))
         self._points.extend(out)
         return out
 
@@ -307,6 +354,8 @@ def _axis(source: str, i: int, item: Any, base: dict, base_rig: Rig, seed: int) 
     where = f"sweep[{i}]"
     d = schema.validate_section(source, where, SWEEP, item)
     key = d["key"]
+    if key == SCALE_KEY:
+        return _scale_axis(source, where, d, base, base_rig, seed, i)
     m = _KEY.match(key)
     if m is None:
         raise StudyError(source, f"{where}.key", "must be a parameter-file path such as magnet.theta0_deg or "
@@ -330,14 +379,32 @@ def _axis(source: str, i: int, item: Any, base: dict, base_rig: Rig, seed: int) 
                          f"balls[{base_rig.n_balls - 1}])", key)
     if section is not None and not isinstance(base.get(section), Mapping):
         raise StudyError(source, f"{where}.key", f"needs a {section} section in the base file", key)
+    values = _axis_values(source, where, d, f.kind, seed, i)
+    return Axis(key, tuple(_plain(values)), (section, ball, fkey))
+
+
+def _scale_axis(source: str, where: str, d: dict, base: dict, base_rig: Rig, seed: int, i: int) -> Axis:
+    """The sweep of ``uncertainty.scale``: factors > 0 on every tolerance of the base file's box."""
+    if not (isinstance(base.get("uncertainty"), Mapping) and base["uncertainty"]):
+        raise StudyError(source, f"{where}.key", "needs an uncertainty section in the base file", SCALE_KEY)
+    values = _axis_values(source, where, d, "number", seed, i)
+    for j, v in enumerate(values):
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise StudyError(source, f"{where}.values[{j}]", "must be a number > 0 (a factor on every tolerance)", v)
+    return Axis(SCALE_KEY, tuple(float(v) for v in values), ("uncertainty", None, "scale"))
+
+
+def _axis_values(source: str, where: str, d: dict, kind: str, seed: int, i: int) -> list:
+    """The values of one sweep entry: given, linspace, logspace or seeded random draws."""
+    key = d["key"]
     given = [k for k in ("values", "linspace", "logspace", "random") if d[k] is not None]
     if len(given) != 1:
         raise StudyError(source, where, "must give exactly one of values, linspace, logspace, random",
                          given or None)
     how = given[0]
-    numeric = f.kind in ("number", "int")
+    numeric = kind in ("number", "int")
     if how != "values" and not numeric:
-        raise StudyError(source, f"{where}.{how}", f"needs a numeric key ({key} is {f.kind}): give values", key)
+        raise StudyError(source, f"{where}.{how}", f"needs a numeric key ({key} is {kind}): give values", key)
     if how == "values":
         values = list(d["values"])
     elif how in ("linspace", "logspace"):
@@ -361,9 +428,9 @@ def _axis(source: str, i: int, item: Any, base: dict, base_rig: Rig, seed: int) 
             values = np.exp(rng.uniform(math.log(r["low"]), math.log(r["high"]), r["count"])).tolist()
         else:
             values = rng.uniform(r["low"], r["high"], r["count"]).tolist()
-    if f.kind == "int" and how != "values":
+    if kind == "int" and how != "values":
         values = [int(round(v)) for v in values]
-    return Axis(key, tuple(_plain(values)), (section, ball, fkey))
+    return values
 
 
 def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".") -> Study:
@@ -422,7 +489,11 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
     mc = schema.validate_section(source, "monte_carlo", MONTE_CARLO, top["monte_carlo"] or {})
     if mc["seed"] is None:
         mc["seed"] = seed
-    needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",)}
+    cert = schema.validate_section(source, "certificate", CERTIFICATE, top["certificate"] or {})
+    if cert["seed"] is None:
+        cert["seed"] = seed
+    needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",),
+             "certificate": ("servo", "controller", "sensor")}
     for m_, secs in needs.items():
         for s in secs:
             if m_ in metrics and getattr(base_rig, s) is None:
@@ -438,7 +509,8 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
         target = (t["column"], t["at_least"])
     study = Study(name=top["name"], source=source, base_path=base_path, base_mapping=base, base_rig=base_rig,
                   seed=seed, combine=combine, axes=axes, tuning=tuning, simulate=simulate,
-                  metrics=tuple(dict.fromkeys(metrics)), survival=surv, monte_carlo=mc, target=target)
+                  metrics=tuple(dict.fromkeys(metrics)), survival=surv, monte_carlo=mc, target=target,
+                  certificate=cert)
     # the tuning spec as the tuner reads it, once, on the base rig: a spec it refuses fails here, up front
     from ..tuning import problem_from_rig
     try:
