@@ -664,3 +664,30 @@ def test_the_certificate_column_is_what_validate_spec_says(tmp_path):
         assert rc in (0, 3), err
         rep = json.loads(out)
         assert rep["certificate"]["passed"] == row["cert_passed"], (p.index, rep["certificate"], row.to_dict())
+
+
+def test_tolerance_held_reads_the_largest_scale_every_rig_passed(tmp_path):
+    import pandas as pd
+
+    from tuner.study.summary import make_plots, render_summary, tolerance_held
+    st = load_study(_box_study(tmp_path, sweep=[{"key": "magnet.theta0_deg", "values": [40.0, 43.0]},
+                                                 {"key": "uncertainty.scale", "values": [0.01, 0.1, 1.0]}]))
+    passed = {(40.0, 0.01): 4, (40.0, 0.1): 4, (40.0, 1.0): 1, (43.0, 0.01): 3, (43.0, 0.1): 4, (43.0, 1.0): 0}
+    rows = []
+    for p in st.points():
+        t, s = p.values["magnet.theta0_deg"], p.values["uncertainty.scale"]
+        k = passed[(t, s)]
+        rows.append({"point": p.index, "status": "optimal", "magnet.theta0_deg": t, "uncertainty.scale": s,
+                     "cert_rigs": 4.0, "cert_passed": float(k), "cert_rest_passed": 4.0, "cert_fraction": k / 4,
+                     "cert_lower": 0.0, "cert_upper": 1.0, "cert_epsilon": 0.53 if k == 4 else float("nan"),
+                     "decay_rate_1_s": 1.0})
+    df = pd.DataFrame(rows)
+    groups = tolerance_held(st, df)
+    assert [g["values"] for g in groups] == [{"magnet.theta0_deg": 40.0}, {"magnet.theta0_deg": 43.0}]
+    assert groups[0]["held"] == 0.1                  # 4/4 at 0.01 and 0.1, 1/4 at 1
+    assert groups[1]["held"] is None                 # the smallest scale already fails (4/4 at 0.1 does not count)
+    assert [p["passed"] for p in groups[1]["points"]] == [3, 4, 0]
+    text = render_summary(st, df)
+    assert "## Tolerance held" in text and "| magnet.theta0_deg 40 | ×0.1 | 4 (4) | 4 (4) | 1 (4) |" in text, text
+    assert "| magnet.theta0_deg 43 | none |" in text
+    assert any(f.endswith("certificate.png") for f in make_plots(st, df, tmp_path))

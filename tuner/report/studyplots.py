@@ -13,7 +13,8 @@ import numpy as np
 
 from .plots import save_figure
 
-__all__ = ["plot_curves", "plot_heatmap", "plot_pareto", "plot_sensitivity", "axis_label", "pareto_mask"]
+__all__ = ["plot_curves", "plot_heatmap", "plot_pareto", "plot_sensitivity", "plot_certificate", "axis_label",
+           "pareto_mask"]
 
 _SCALE = {"_m": (1e6, "µm"), "_s": (1e3, "ms")}
 
@@ -134,5 +135,29 @@ def plot_sensitivity(ranking: list[dict], metric: str, path, *, title: str = "",
     ax.set_xlabel(f"gain in {ml}\nper unit relative change of the key (from the base value)")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    return save_figure(fig, path, **write)
+
+
+def plot_certificate(groups: list[dict], scale_key: str, path, *, title: str = "", **write) -> Path:
+    """The certificate's passing fraction against the box's scale, one line per group (the other swept keys), with
+    its 95 % Clopper–Pearson interval as a band; ``groups`` as :func:`tuner.study.summary.tolerance_held` gives."""
+    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    styles = ["-", "--", ":", "-."]
+    for i, g in enumerate(groups):
+        pts = g["points"]
+        x = np.array([p["scale"] for p in pts], float)
+        f = np.array([np.nan if p["fraction"] is None else p["fraction"] for p in pts], float)
+        lo = np.array([np.nan if p["lower"] is None else p["lower"] for p in pts], float)
+        hi = np.array([np.nan if p["upper"] is None else p["upper"] for p in pts], float)
+        line, = ax.plot(x, 100 * f, styles[(i // 10) % len(styles)], marker="o", ms=3, label=g["label"])
+        ax.fill_between(x, 100 * lo, 100 * hi, color=line.get_color(), alpha=0.12, lw=0)
+    ax.set_xscale("log")
+    ax.set_xlabel(f"{scale_key} (factor on every tolerance of the base file's box)")
+    ax.set_ylabel("rigs that pass the file's acceptance check [%]")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path, **write)

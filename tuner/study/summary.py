@@ -15,13 +15,15 @@ from ..errors import StudyError
 from .run import FAILED, run_study
 from .spec import Study, load_study
 
-__all__ = ["study_report", "sensitivity_ranking", "render_summary", "make_plots", "main_metric"]
+__all__ = ["study_report", "sensitivity_ranking", "render_summary", "make_plots", "main_metric", "tolerance_held"]
 
 
 def main_metric(study: Study) -> str | None:
     """The column the plots and the ranking are about: the target's, else the first survival kind's, else decay."""
     if study.target is not None:
         return study.target[0]
+    if "certificate" in study.metrics:
+        return "cert_fraction"
     if "survival" in study.metrics:
         from .spec import UNIT_SUFFIX
         k = study.survival["kinds"][0]
@@ -82,6 +84,36 @@ def sensitivity_ranking(study: Study, df, metric: str) -> list[dict]:
     return out
 
 
+def tolerance_held(study: Study, df) -> list[dict]:
+    """Per combination of the swept keys other than ``uncertainty.scale`` (a *group*, in the table's order): the
+    certificate at every scale, and the largest scale up to which every certificate passed every rig (``held``:
+    None when the smallest scale already fails). Empty unless the study sweeps the scale with the certificate
+    metric."""
+    from .spec import SCALE_KEY
+    if SCALE_KEY not in study.keys or "certificate" not in study.metrics or not len(df):
+        return []
+    others = [k for k in study.keys if k != SCALE_KEY]
+    out = []
+    for combo, sub in (df.groupby(others, sort=False) if others else [((), df)]):
+        combo = combo if isinstance(combo, tuple) else (combo,)
+        sub = sub.sort_values(SCALE_KEY)
+        pts, held, broken = [], None, False
+        for _, r in sub.iterrows():
+            n, k = _num(r["cert_rigs"]), _num(r["cert_passed"])
+            ok = n is not None and k is not None and k == n and r["status"] == "optimal"
+            pts.append({"scale": float(r[SCALE_KEY]), "passed": None if k is None else int(k),
+                        "rest_passed": None if _num(r["cert_rest_passed"]) is None else int(r["cert_rest_passed"]),
+                        "rigs": None if n is None else int(n), "fraction": _num(r["cert_fraction"]),
+                        "lower": _num(r["cert_lower"]), "upper": _num(r["cert_upper"]),
+                        "epsilon": _num(r["cert_epsilon"]), "status": r["status"]})
+            if ok and not broken:
+                held = float(r[SCALE_KEY])
+            broken = broken or not ok
+        label = ", ".join(f"{k} {_fmt(k, v)}" for k, v in zip(others, combo)) or "the base rig"
+        out.append({"values": dict(zip(others, combo)), "label": label, "held": held, "points": pts})
+    return out
+
+
 def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -> list[str]:
     """The study's figures in ``plot_dir``: per swept key its curves (1 key, or one-at-a-time), the heat map of
     the main metric (2 keys, product), the Pareto front (survival vs decay) and the sensitivity ranking."""
@@ -133,6 +165,11 @@ def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -
             out.append(str(sp.plot_pareto(df, "decay_rate_1_s", y, d / f"pareto_{y}.png",
                                           title=f"{study.name}: {y} against decay rate", **w)))
             break
+    held = tolerance_held(study, df)
+    if held:
+        from .spec import SCALE_KEY
+        out.append(str(sp.plot_certificate(held, SCALE_KEY, d / "certificate.png", title=f"{study.name}: the "
+                                           "acceptance check on fresh rigs of the scaled box (95 % intervals)", **w)))
     if metric is not None:
         ranking = sensitivity_ranking(study, df, metric)
         if any(r["gain_per_unit_change"] is not None for r in ranking):
@@ -214,6 +251,7 @@ def render_summary(study: Study, df, command: str = "") -> str:
                 lines.append(f"| {r['point']} | " + " | ".join(_fmt(k, r[k]) for k in study.keys)
                              + f" | {_fmt('x', r['decay_rate_1_s'])} | {_fmt(metric, r[metric])} |")
             lines.append("")
+    lines += _tolerance_lines(study, df)
     ranking = sensitivity_ranking(study, df, metric) if metric else []
     if ranking:
         lines += [f"## Sensitivity ranking: what one change buys in `{metric}`", "",
@@ -240,6 +278,36 @@ def render_summary(study: Study, df, command: str = "") -> str:
             else:
                 lines += ["No single change in this sweep reaches the target.", ""]
     return "\n".join(lines)
+
+
+def _tolerance_lines(study: Study, df) -> list[str]:
+    """The summary's *Tolerance held* section: per group the largest scale every rig passed, and each certificate."""
+    groups = tolerance_held(study, df)
+    if not groups:
+        return []
+    from .spec import SCALE_KEY
+    scales = sorted({p["scale"] for g in groups for p in g["points"]})
+    rigs = sorted({p["rigs"] for g in groups for p in g["points"] if p["rigs"] is not None})
+    lines = [f"## Tolerance held: the acceptance check on fresh rigs of the box × `{SCALE_KEY}`", "",
+             f"Each cell: rigs that pass the base file's acceptance check (its `tuning.disturbances` at "
+             f"{study.certificate['phases']} phases, and rest) of {'/'.join(map(str, rigs))} drawn from the box "
+             f"scaled (seed {study.certificate['seed']}: the same draws, scaled, in every column); in brackets the "
+             "rigs that levitate at rest. *Held up to*: the largest scale up to which every rig of every "
+             "certificate passed.", "",
+             "| design | held up to | " + " | ".join(f"×{s:.3g}" for s in scales) + " |",
+             "|---|---|" + "---|" * len(scales)]
+    for g in groups:
+        by = {p["scale"]: p for p in g["points"]}
+        cells = []
+        for s in scales:
+            p = by.get(s)
+            if p is None or p["passed"] is None:
+                cells.append("—" if p is None else p["status"])
+            else:
+                cells.append(f"{p['passed']} ({p['rest_passed']})")
+        held = "none" if g["held"] is None else f"×{g['held']:.3g}"
+        lines.append(f"| {g['label']} | {held} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def study_report(args, progress=None) -> dict:
