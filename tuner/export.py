@@ -460,7 +460,7 @@ def _law_values(c: dict, fv):
     def sec(k):
         return c.get(k) if isinstance(c.get(k), dict) else {}
     yield "sample_time_s", c.get("sample_time_s"), "number > 0"
-    balls = c.get("balls") if isinstance(c.get("balls"), list) else []
+    balls: list = c["balls"] if isinstance(c.get("balls"), list) else []
     keys = (("kp_rad_per_m", "number"), ("kd_rad_s_per_m", "number"), ("setpoint_gap_m", "number > 0"))
     for i, b in enumerate(balls):
         for k, rule in keys + ((("ki_rad_per_m_s", "number"),) if fv == 1.3 else ()):
@@ -668,9 +668,9 @@ def _compare(got, want, path: str, reasons: list[str]) -> None:
             return
         bad = ~np.isclose(g, w, rtol=1e-12, atol=0.0)
         if bad.any():
-            i = tuple(int(x) for x in np.argwhere(bad)[0])
-            idx = "".join(f"[{x}]" for x in i)
-            reasons.append(f"{path}{idx} is {float(g[i])!r}, the parameter file gives {float(w[i])!r}"
+            at = tuple(int(x) for x in np.argwhere(bad)[0])
+            idx = "".join(f"[{x}]" for x in at)
+            reasons.append(f"{path}{idx} is {float(g[at])!r}, the parameter file gives {float(w[at])!r}"
                            + (f" ({int(bad.sum())} entries differ)" if bad.sum() > 1 else ""))
     elif isinstance(want, list):
         if not isinstance(got, list) or len(got) != len(want):
@@ -727,7 +727,7 @@ def _compare_recheck(got, want: dict, K: np.ndarray, reasons: list[str]) -> None
                                                              else ")"))
 
 
-def _validation_consistency(v) -> list[str]:
+def _validation_consistency(v: Any) -> list[str]:
     """Why the file's validation verdicts disagree with its own checks (empty: they agree).
 
     ``passed`` is true exactly when every check passed, ``forced`` exactly when one failed; each check's verdict
@@ -743,7 +743,7 @@ def _validation_consistency(v) -> list[str]:
     if v.get("passed") is not all(ok) or v.get("forced") is not (not all(ok)):
         out.append(f"validation.passed is {v.get('passed')!r} and validation.forced {v.get('forced')!r}, but "
                    f"{sum(not x for x in ok)} of its {len(checks)} checks failed")
-    mc = v.get("monte_carlo") if isinstance(v.get("monte_carlo"), dict) else {}
+    mc: dict = v["monte_carlo"] if isinstance(v.get("monte_carlo"), dict) else {}
     for i, c in enumerate(checks):
         val = c.get("value")
         if not isinstance(val, (int, float)) or isinstance(val, bool):
@@ -767,7 +767,7 @@ def _validation_consistency(v) -> list[str]:
                        "verdict)")
     if "nonlinear_simulation" in names:
         c = checks[names.index("nonlinear_simulation")]
-        sim = v.get("simulation") if isinstance(v.get("simulation"), dict) else {}
+        sim: dict = v["simulation"] if isinstance(v.get("simulation"), dict) else {}
         if (c.get("passed") is True) is not (not c.get("failures")) or sim.get("passed") is not c.get("passed"):
             out.append("validation.checks (nonlinear_simulation): its verdict, its failures and validation.simulation "
                        "disagree")
@@ -837,7 +837,7 @@ def check_against_rig(content: dict, rig) -> list[str]:
         return reasons + [f"balls: gains unreadable ({exc.__class__.__name__})"]
     rig = _with_file_filter(rig, content)      # τ is a design variable (tune --objective survive), like the gains
     rc = content.get("stability_recheck")
-    rc_model = rc.get("model") if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
+    rc_model: str = rc["model"] if isinstance(rc, dict) and rc.get("model") in ("full", "discrete") else EXPORT_MODEL
     want = _determined(rig, gains, rc_model)
     del want["rig"]["name"], want["rig"]["parameter_file_sha256"]   # reported above / by check_content
     del want["rig"]["parameter_values_sha256"]                        # reported below
@@ -908,7 +908,19 @@ def _with_file_filter(rig, content):
     return rig
 
 
-def _check_validation_figures(v, lin, gains) -> list[str]:
+def _number(x: Any) -> float:
+    """``float(x)`` of a file's value (TypeError for None or a mapping, ValueError for text: the caller's refusal)."""
+    return float(x)
+
+
+def _items(x: Any) -> list:
+    """The entries of a file's list (TypeError when it is none)."""
+    if not isinstance(x, (list, tuple)):
+        raise TypeError("not a list")
+    return list(x)
+
+
+def _check_validation_figures(v: Any, lin, gains) -> list[str]:
     """The validation's eigenvalue figures (model, decay, damping, poles), recomputed from the rig and the
     file's gains. The simulation and Monte Carlo records are not re-run here (that is `tuner validate`)."""
     from .analysis.conditioning import model_tolerances, within
@@ -924,7 +936,7 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
     stab = [(i, c) for i, c in enumerate(v.get("checks") or []) if isinstance(c, dict) and c.get("name") == "stability"]
     for i, c in stab:            # the stability check's figure: the spectral abscissa of the validation's model
         try:
-            ok = abs(float(c.get("value")) - rep.spectral_abscissa) <= tol.decay_rate
+            ok = abs(_number(c.get("value")) - rep.spectral_abscissa) <= tol.decay_rate
         except (TypeError, ValueError):
             ok = False
         if not ok:
@@ -934,14 +946,14 @@ def _check_validation_figures(v, lin, gains) -> list[str]:
                                                                                         tol.min_damping)}
     for key, (w, t) in want.items():
         try:
-            ok = abs(float(v.get(key)) - w) <= t
+            ok = abs(_number(v.get(key)) - w) <= t
         except (TypeError, ValueError):
             ok = False
         if not ok:
             out.append(f"validation.{key} is {v.get(key)!r}; recomputed from the parameter file and the file's "
                        f"gains: {w:.12g} (tolerance {t:.3g}, from the conditioning of the closed loop)")
     try:
-        same, _ = within(np.array([complex(re, im) for re, im in v.get("poles_1_s")]), tol)
+        same, _ = within(np.array([complex(re, im) for re, im in _items(v.get("poles_1_s"))]), tol)
     except (TypeError, ValueError):
         same = False
     if not same:
@@ -1044,7 +1056,8 @@ def verify_file(path: str | Path, params_sha256: str | None = None, rig=None, re
     found = None
     try:
         content = read_controller(path, params_sha256, rig).content
-        ok, reasons = True, []
+        ok = True
+        reasons: list[str] = []
         if rig is not None and rig.sha256 is not None and content["rig"].get("parameter_file_sha256") != rig.sha256:
             notes.append("the parameter file's bytes differ from the exported one's (its SHA-256: comments or "
                          "layout), " + ("and its parsed values are the exported ones (their SHA-256 matches)"

@@ -369,8 +369,9 @@ def simulate_report(args, progress=None) -> dict:
     lin = linearise(operating_point(rig))
     pred = linear_final_displacement(lin, gains, steps)
     res_q = rig.sensor.resolution_m if rig.sensor else 0.0
-    sm = settling_metrics(r.t, r.z, r.final_displacement_m[0], args.step_time if steps else 0.0, res_q)
-    tail = r.theta_ref[int(0.8 * len(r.theta_ref)):]
+    t, z, theta_ref = r.history()
+    sm = settling_metrics(t, z, r.final_displacement_m[0], args.step_time if steps else 0.0, res_q)
+    tail = theta_ref[int(0.8 * len(theta_ref)):]
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
         "gains": [float(x) for x in gains.vector], "model": default_model(rig),
@@ -578,6 +579,9 @@ def survive_report(args, progress=None) -> dict:
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
                             substeps=substeps, plants=plants)
     band = rig.tuning.max_rest_jitter_m
+    per_plant = env.per_plant_max_magnitude
+    if env.fails_at_rest is None or (plants is not None and per_plant is None):
+        raise RuntimeError("survival_envelope returned no rest verdict or no per-plant limits (a bug)")
     out = {
         "rig": rig.name, "file": str(args.params), "gain_names": list(rig.gain_names),
         "gains": [float(x) for x in gains.vector],
@@ -600,7 +604,7 @@ def survive_report(args, progress=None) -> dict:
             "count": plants.size, "draws": args.rigs, "seed": args.seed, "vertices": bool(args.vertices),
             "labels": list(plants.labels),
             "fail_at_rest": _fail_at_rest_count(env),
-            "per_plant_max_magnitude": env.per_plant_max_magnitude[0].tolist()},
+            "per_plant_max_magnitude": None if per_plant is None else per_plant[0].tolist()},
         "tolerance": tol, "phases": phases, "substeps": substeps, "duration_s": env.duration_s,
         "step_time_s": env.step_time_s,
         "rounds": env.rounds, "trials_simulated": env.trials_simulated,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -112,9 +113,9 @@ def region_report(args) -> dict:
     model = args.model or default_model(rig)
     box = gain_box(lin)
     centre = _parse_fix(args.fix, lin, reference_gains(lin))
-    out = {"rig": rig.name, "model": model, "at": at, "gain_names": list(rig.gain_names),
-           "slice_point": [float(x) for x in centre.vector],
-           "box": {"kp_bound_rad_per_m": box.kp_bound, "kd_bound_rad_s_per_m": box.kd_bound}}
+    out: dict[str, Any] = {"rig": rig.name, "model": model, "at": at, "gain_names": list(rig.gain_names),
+                           "slice_point": [float(x) for x in centre.vector],
+                           "box": {"kp_bound_rad_per_m": box.kp_bound, "kd_bound_rad_s_per_m": box.kd_bound}}
     lines = [f"rig {rig.name}, model {model}, at {at}; slices through "
              + ", ".join(f"{n}={v:.6g}" for n, v in zip(rig.gain_names, centre.vector))]
     if rig.n_balls == 2 and np.all(lin.gamma == 0):

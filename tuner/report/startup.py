@@ -80,17 +80,16 @@ def speed_impossible(rig: Rig) -> bool:
 
 
 def largest_scale(rig: Rig, upper: float | None = None, impossible=analytic_impossible, bisections: int = BISECTIONS,
-                  **alone) -> float | None:
-    """The largest factor s of the box (or, with ``alone={field: 1}``, the largest relative tolerance of that one
-    quantity, the others 0) for which no vertex is ``impossible``; None when even ``upper`` has none (default:
-    the largest scale at which every quantity stays positive, below 64)."""
+                  alone: str | None = None) -> float | None:
+    """The largest factor s of the box (or, with ``alone`` naming an uncertainty field, the largest relative
+    tolerance of that one quantity, the others 0) for which no vertex is ``impossible``; None when even ``upper`` has
+    none (default: the largest scale at which every quantity stays positive, below 64)."""
     if upper is None:
         widest = max(rig.uncertainty.__dict__.values()) if not alone else 1.0
         upper = min(64.0, 0.999 / widest) if widest > 0 else 64.0
     def scaled(s: float) -> Rig:
         if alone:
-            (name, _), = alone.items()
-            return rig.with_uncertainty(0.0, **{name: s})
+            return rig.with_uncertainty(0.0, **{alone: s})
         return rig.with_uncertainty(s)
 
     if not impossible(scaled(upper)):
@@ -227,7 +226,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
     else:
         rep["draws"] = None
     rep["largest_box_scale"] = largest_scale(rig0)
-    rep["largest_tolerance_alone"] = ({name: largest_scale(rig0, upper=MAX_ALONE, **{name: 1.0})
+    rep["largest_tolerance_alone"] = ({name: largest_scale(rig0, upper=MAX_ALONE, alone=name)
                                        for name, _ in groups(rig0)} if alone else None)
     rep["max_tolerance_searched"] = MAX_ALONE
     rep["speed_limited"] = None
@@ -246,7 +245,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
                                                     impossible=speed_impossible, bisections=SPEED_BISECTIONS)
             sl["largest_tolerance_alone"] = {
                 name: largest_scale(rig0, upper=MAX_ALONE, impossible=speed_impossible, bisections=SPEED_BISECTIONS,
-                                    **{name: 1.0}) for name, _ in groups(rig0)}
+                                    alone=name) for name, _ in groups(rig0)}
             sl["bisections"] = SPEED_BISECTIONS
         rep["speed_limited"] = sl
     rep["controller"] = None
@@ -254,6 +253,7 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         if D is None:
             raise TunerInputError("--controller", "controller", "needs draws to run on (--rigs > 0)", str(controller))
         sl_ = rep["speed_limited"]
+        assert sb_D is not None                     # computed with D
         rep["controller"] = _controller_summary(rig, controller, D, sb_D,
                                                 keep.get("bound") if sl_ and sl_.get("draws") else None, rig0)
     return rep
@@ -498,7 +498,7 @@ def plot_scale(rig: Rig, rep: dict, path, *, force: bool, inputs=()) -> None:
 
     scales = np.linspace(0.0, max(2.0, 1.5 * rep["box_scale"]), 81)
     worst = [worst_vertex_fraction(rig.with_uncertainty(s)) for s in scales]
-    draws = rep.get("draws")
+    draws: dict = rep.get("draws") or {}
     share = []
     if draws:
         for s in scales:

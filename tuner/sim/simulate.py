@@ -147,6 +147,12 @@ class SimResult:
     theta: np.ndarray | None = None
     extras: dict = field(default_factory=dict)
 
+    def history(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, z, theta_ref) of trial 0; ValueError when the run kept no history (``record=False``)."""
+        if self.t is None or self.z is None or self.theta_ref is None:
+            raise ValueError("this simulation kept no time history (run it with record=True)")
+        return self.t, self.z, self.theta_ref
+
 
 def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
              plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
