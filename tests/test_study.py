@@ -691,3 +691,11 @@ def test_tolerance_held_reads_the_largest_scale_every_rig_passed(tmp_path):
     assert "## Tolerance held" in text and "| magnet.theta0_deg 40 | ×0.1 | 4 (4) | 4 (4) | 1 (4) |" in text, text
     assert "| magnet.theta0_deg 43 | none |" in text
     assert any(f.endswith("certificate.png") for f in make_plots(st, df, tmp_path))
+
+
+def test_a_study_that_may_tune_pid_records_the_integral_gains(tmp_path):
+    st = load_study(_box_study(tmp_path, sweep=[{"key": "controller.structure", "values": ["pd", "pid"]}]))
+    assert st.spec()["integral_columns"] is True
+    assert "integral_columns" not in load_study(_box_study(tmp_path)).spec()      # other studies' keys unchanged
+    cols = [c for c, _ in __import__("tuner.study.spec", fromlist=["x"]).result_columns(st.spec(), 2)]
+    assert cols.index("ki1_rad_per_m_s") == cols.index("kd2_rad_s_per_m") + 1 and "ki2_rad_per_m_s" in cols

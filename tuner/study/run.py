@@ -149,6 +149,11 @@ def _tune(mapping: dict, spec: dict, n_balls: int, label: str):
             _linear(row, m, bp.get("metrics") or {}, bp["gains"], n_balls)
         return row
     _linear(row, m, res.metrics, res.gains.vector, n_balls)
+    ki = res.metrics.get("integral_gains_rad_per_m_s")
+    if ki is None and rig.controller is not None:                # the file's own, when the objective kept them
+        ki = rig.controller.integral
+    if spec.get("integral_columns") and ki is not None:         # the pid structure's integral gains, in file order
+        row.update({f"ki{j + 1}_rad_per_m_s": float(k) for j, k in enumerate(ki)})
     return _Tuned(res, prob, row)
 
 

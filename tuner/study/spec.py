@@ -184,6 +184,8 @@ def result_columns(spec: dict, n_balls: int) -> list[tuple[str, str]]:
         cols.append(("disk_margin", "float"))
     for j in range(n_balls):
         cols += [(f"kp{j + 1}_rad_per_m", "float"), (f"kd{j + 1}_rad_s_per_m", "float")]
+    if spec.get("integral_columns"):
+        cols += [(f"ki{j + 1}_rad_per_m_s", "float") for j in range(n_balls)]
     cols.append(("derivative_filter_s", "float"))
     if "survival" in m:
         for k in spec["survival"]["kinds"]:
@@ -264,7 +266,14 @@ class Study:
                "metrics": list(self.metrics), "survival": self.survival, "monte_carlo": self.monte_carlo}
         if "certificate" in self.metrics:      # only then: the keys of the studies without it stay as they were
             out["certificate"] = self.certificate
+        if self.may_integrate():               # likewise: the integral gains' columns only where a design has them
+            out["integral_columns"] = True
         return out
+
+    def may_integrate(self) -> bool:
+        """Whether a point's design may have integral gains: the base file's structure or a swept one is pid."""
+        base = self.base_rig.controller is not None and self.base_rig.controller.structure == "pid"
+        return base or any(a.key == "controller.structure" and "pid" in a.values for a in self.axes)
 
     def design_reads_box(self) -> bool:
         """Whether a point's design depends on its uncertainty box: the robust objective (its vertices) or the
