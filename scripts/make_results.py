@@ -1523,7 +1523,41 @@ def startup_findings() -> str:
     if truth.exists():
         import truth_rig  # scripts/truth_rig.py, which makes truth.json
         lines += truth_rig.findings(json.loads(truth.read_text()))
-    return "\n" + "\n".join(lines)
+    return "\n" + "\n".join(lines + study_findings())
+
+
+def study_findings() -> list[str]:
+    """The bullet of results/studies/rig-as-built (its committed table, made by the command in its summary.md)."""
+    d = STARTUP.parent.parent / "studies" / "rig-as-built"
+    if not (d / "table" / "results.parquet").exists():
+        return []
+    import pandas as pd
+
+    from tuner.study import load_study
+    from tuner.study.summary import tolerance_held
+    st = load_study(d / "study.yaml")
+    df = pd.read_parquet(d / "table" / "results.parquet")
+    u = st.base_rig.uncertainty
+    spec = ", ".join(f"{x.kind} ±{x.magnitude * 1e6:g} µm" for x in st.base_rig.tuning.disturbances)
+    groups = tolerance_held(st, df)
+    rigs = sorted({p["rigs"] for g in groups for p in g["points"]})
+    scales = sorted({p["scale"] for g in groups for p in g["points"]})
+
+    def held(g) -> str:
+        v = g["values"]
+        name = f"`{v['controller.structure']}` at {v['servo.max_speed_rpm']:g} r/min"
+        if g["held"] is None:
+            best = max(p["passed"] for p in g["points"])
+            return f"{name}: none (at most {best} of {rigs[0]} pass at any scale)"
+        s = g["held"]
+        return f"{name}: ×{s:.3g} (k ±{100 * s * u.force_constant_rel:.3g} %)"
+    return [f"- Tolerance × structure × servo speed (`results/studies/rig-as-built/`, {len(df)} points on Dask: "
+            f"`problems/sun2018.yaml`'s box scaled by {len(scales)} factors from ×{scales[0]:.3g} to "
+            f"×{scales[-1]:.3g}; each structure's survive design of the nominal rig for each servo speed limit, with "
+            f"a CMA-ES budget of {st.tuning['survive_generations']} generations; the file's acceptance check ({spec}, "
+            f"each ball, both signs, {st.certificate['phases']} phases, and rest) on {rigs[0]} fresh rigs of each "
+            "point's box): the largest scale up to which every rig passed — "
+            + "; ".join(held(g) for g in groups) + "."]
 
 
 def readme_block(J: dict) -> str:

@@ -699,3 +699,44 @@ def test_a_study_that_may_tune_pid_records_the_integral_gains(tmp_path):
     assert "integral_columns" not in load_study(_box_study(tmp_path)).spec()      # other studies' keys unchanged
     cols = [c for c, _ in __import__("tuner.study.spec", fromlist=["x"]).result_columns(st.spec(), 2)]
     assert cols.index("ki1_rad_per_m_s") == cols.index("kd2_rad_s_per_m") + 1 and "ki2_rad_per_m_s" in cols
+
+
+@pytest.mark.slow
+def test_the_committed_rig_as_built_study_holds(tmp_path):
+    """results/studies/rig-as-built: each committed design's certificate, recomputed from the table's design (gains,
+    τ, integral gains) on the point's own box, at the scale it holds up to and the first scale it fails. Counts of
+    passing rigs are pass/fail outcomes of chaotic runs, so a rig near its boundary may flip on another machine:
+    within 3 rigs (5 % of 60). The designs themselves are not re-tuned (the survive search is chaotic across machines,
+    docs/reproducibility.md)."""
+    import pandas as pd
+
+    from tuner.model.closed_loop import Gains
+    from tuner.study.run import point_certificate
+    from tuner.study.spec import point_rig
+    from tuner.study.summary import tolerance_held
+    study_dir = ROOT / "results" / "studies" / "rig-as-built"
+    st = load_study(study_dir / "study.yaml")
+    committed = pd.read_parquet(study_dir / "table" / "results.parquet")
+    assert len(committed) == len(st.points()) >= 200 and set(committed["point_key"]) == {p.key for p in st.points()}
+    points = {p.index: p for p in st.points()}
+    checked = 0
+    for g in tolerance_held(st, committed)[::3]:           # every third design: pd and pid, slow and fast servos
+        pts = g["points"]
+        i = next((j for j, p in enumerate(pts) if p["passed"] != p["rigs"]), len(pts))
+        for p in pts[max(i - 1, 0):i + 1]:
+            row = committed[(committed["uncertainty.scale"] == p["scale"])
+                            & (committed["controller.structure"] == g["values"]["controller.structure"])
+                            & (committed["servo.max_speed_rpm"] == g["values"]["servo.max_speed_rpm"])].iloc[0]
+            if row["status"] != "optimal":
+                continue
+            rig = point_rig(points[int(row["point"])])
+            ki = [row["ki1_rad_per_m_s"], row["ki2_rad_per_m_s"]]
+            rig = rig.with_derivative_filter(row["derivative_filter_s"]).with_integral_gains(
+                None if any(math.isnan(k) for k in ki) else ki)
+            gains = Gains(kp=(row["kp1_rad_per_m"], row["kp2_rad_per_m"]), kd=(row["kd1_rad_s_per_m"],
+                                                                            row["kd2_rad_s_per_m"]))
+            again = point_certificate(rig, gains, st.certificate)
+            assert abs(again["cert_passed"] - row["cert_passed"]) <= 3, (g["label"], p["scale"], again, row.to_dict())
+            assert abs(again["cert_rest_passed"] - row["cert_rest_passed"]) <= 3
+            checked += 1
+    assert checked >= 4

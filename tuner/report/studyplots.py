@@ -142,7 +142,7 @@ def plot_sensitivity(ranking: list[dict], metric: str, path, *, title: str = "",
 def plot_certificate(groups: list[dict], scale_key: str, path, *, title: str = "", **write) -> Path:
     """The certificate's passing fraction against the box's scale, one line per group (the other swept keys), with
     its 95 % Clopper–Pearson interval as a band; ``groups`` as :func:`tuner.study.summary.tolerance_held` gives."""
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    fig, ax = plt.subplots(figsize=(7.2, 4.4 + 0.18 * ((len(groups) + 1) // 2)))
     styles = ["-", "--", ":", "-."]
     for i, g in enumerate(groups):
         pts = g["points"]
@@ -157,7 +157,7 @@ def plot_certificate(groups: list[dict], scale_key: str, path, *, title: str = "
     ax.set_ylabel("rigs that pass the file's acceptance check [%]")
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))     # below: the curves stay clear
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path, **write)

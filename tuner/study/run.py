@@ -37,8 +37,8 @@ from ..fileio import atomic_write_bytes, atomic_write_text
 from .spec import UNIT_SUFFIX as _UNIT
 from .spec import Study, load_study, result_columns
 
-__all__ = ["run_study", "evaluate_point", "evaluate_design", "local_cluster", "RESULT_FILES", "CONNECT_TIMEOUT_S",
-           "FAILED", "WORKER_CONFIG"]
+__all__ = ["run_study", "evaluate_point", "evaluate_design", "point_certificate", "local_cluster", "RESULT_FILES",
+           "CONNECT_TIMEOUT_S", "FAILED", "WORKER_CONFIG"]
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 #: the longest --connect-timeout [s] (a larger one only hides a scheduler that is not there)
@@ -187,12 +187,14 @@ def _metrics(tuned: _Tuned, mapping: dict, spec: dict, n_balls: int, label: str)
                          duration_s=c["duration_s"])
         row["mc_levitated_fraction"] = mc["levitated_fraction"]
     if "certificate" in m:
-        row.update(_certificate(design_rig, res.gains, spec["certificate"]))
+        row.update(point_certificate(design_rig, res.gains, spec["certificate"]))
     return row
 
 
-def _certificate(design_rig, gains, c: dict) -> dict:
-    """The certificate metric's columns: the file's acceptance check on ``c["rigs"]`` draws of the rig's box."""
+def point_certificate(design_rig, gains, c: dict) -> dict:
+    """The certificate metric's columns of one design (``design_rig``: the rig with the design's τ and integral
+    gains; ``c``: the study's ``certificate`` options): the file's acceptance check on ``c["rigs"]`` draws of the
+    rig's box (seed ``c["seed"]``)."""
     from ..model.plants import plant_set
     from ..sim.certificate import certificate
     from ..tuning.robust import judge

@@ -15,7 +15,8 @@ from ..errors import StudyError
 from .run import FAILED, run_study
 from .spec import Study, load_study
 
-__all__ = ["study_report", "sensitivity_ranking", "render_summary", "make_plots", "main_metric", "tolerance_held"]
+__all__ = ["study_report", "sensitivity_ranking", "render_summary", "make_plots", "main_metric", "tolerance_held",
+           "tolerance_sentence"]
 
 
 def main_metric(study: Study) -> str | None:
@@ -209,7 +210,8 @@ def render_summary(study: Study, df, command: str = "") -> str:
     if len(failed):
         lines += [f"{len(failed)} point(s) failed (each with its reason in the table), e.g.: "
                   f"{failed.iloc[0]['reason'][:160]}", ""]
-    if metric is not None and metric in df.columns and df[metric].notna().any():
+    by_scale = bool(tolerance_held(study, df))     # a tolerance sweep: the Tolerance held table ranks it
+    if not by_scale and metric is not None and metric in df.columns and df[metric].notna().any():
         ok = df[df[metric].notna()].sort_values(metric, ascending=False)
         lines += [f"## Best points by `{metric}`", "", "| point | " + " | ".join(f"`{k}`" for k in study.keys)
                   + f" | `{metric}` | decay α [1/s] | S [m/m] |", "|---" * (len(study.keys) + 4) + "|"]
@@ -240,7 +242,7 @@ def render_summary(study: Study, df, command: str = "") -> str:
         lines += [f"## Target: `{col}` ≥ {_fmt(col, lim)}", "",
                   f"{len(hit)} of {len(df)} points reach it; the largest `{col}` in the table is "
                   f"{_fmt(col, best)}.", ""]
-    if "decay_rate_1_s" in df.columns and metric in df.columns and metric != "decay_rate_1_s":
+    if not by_scale and "decay_rate_1_s" in df.columns and metric in df.columns and metric != "decay_rate_1_s":
         a, b = df["decay_rate_1_s"].to_numpy(float), df[metric].to_numpy(float)
         front = df[pareto_mask(a, b)].sort_values("decay_rate_1_s")
         if len(front):
@@ -278,6 +280,19 @@ def render_summary(study: Study, df, command: str = "") -> str:
             else:
                 lines += ["No single change in this sweep reaches the target.", ""]
     return "\n".join(lines)
+
+
+def tolerance_sentence(study: Study, df) -> str:
+    """One sentence of what the table holds: per design (the swept keys other than the scale), the largest box scale
+    up to which every certificate rig passed ("none": not even the smallest). Empty without such a sweep."""
+    groups = tolerance_held(study, df)
+    if not groups:
+        return ""
+    rigs = sorted({p["rigs"] for g in groups for p in g["points"] if p["rigs"] is not None})
+    scales = sorted({p["scale"] for g in groups for p in g["points"]})
+    parts = [f"{g['label']}: " + ("none" if g["held"] is None else f"×{g['held']:.3g}") for g in groups]
+    return (f"the largest scale of the box up to which all of {'/'.join(map(str, rigs))} fresh rigs passed, of "
+            f"{len(scales)} scales from ×{scales[0]:.3g} to ×{scales[-1]:.3g} — " + "; ".join(parts))
 
 
 def _tolerance_lines(study: Study, df) -> list[str]:
