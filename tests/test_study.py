@@ -740,3 +740,19 @@ def test_the_committed_rig_as_built_study_holds(tmp_path):
             assert abs(again["cert_rest_passed"] - row["cert_rest_passed"]) <= 3
             checked += 1
     assert checked >= 4
+
+
+def test_shared_designs_on_dask_give_the_serial_table(tmp_path):
+    """A design task, then one metrics task a point that takes its result: the separately started scheduler's table
+    equals the serial one, and each design is tuned once there too (the scheduler ran 2 design tasks)."""
+    import pandas as pd
+    path = _box_study(tmp_path)
+    serial = run_study(path, workers=0)
+    with _separate_scheduler(tmp_path) as addr:
+        df = run_study(path, scheduler=addr)
+        from distributed import Client
+        with Client(addr, timeout=10) as c:
+            keys = c.run_on_scheduler(lambda dask_scheduler: [str(k) for k in dask_scheduler.task_prefixes])
+    assert df.attrs["designs"] == 2 and df.attrs["computed"] == 4
+    pd.testing.assert_frame_equal(_values(df), _values(serial))
+    assert any(k.startswith("tuner-design") for k in keys) and any(k.startswith("tuner-point") for k in keys), keys

@@ -37,8 +37,8 @@ from ..fileio import atomic_write_bytes, atomic_write_text
 from .spec import UNIT_SUFFIX as _UNIT
 from .spec import Study, load_study, result_columns
 
-__all__ = ["run_study", "evaluate_point", "evaluate_design", "point_certificate", "local_cluster", "RESULT_FILES",
-           "CONNECT_TIMEOUT_S", "FAILED", "WORKER_CONFIG"]
+__all__ = ["run_study", "evaluate_point", "evaluate_design", "design_task", "metrics_task", "point_certificate",
+           "local_cluster", "RESULT_FILES", "CONNECT_TIMEOUT_S", "FAILED", "WORKER_CONFIG"]
 
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 #: the longest --connect-timeout [s] (a larger one only hides a scheduler that is not there)
@@ -86,28 +86,50 @@ def evaluate_design(mappings: list[dict], spec: dict, n_balls: int, threads: int
     """Points that share one design (:attr:`tuner.study.spec.Point.design_key`: their rigs differ only where the
     tuning does not look, e.g. the uncertainty box of a nominal objective): tuned once, on the first mapping, then
     each point's metrics on its own rig. Each row is the row :func:`evaluate_point` gives that point alone; its
-    ``compute_time_s`` is its metrics' time plus an equal share of the tuning's."""
+    ``compute_time_s`` is its metrics' time plus an equal share of the tuning's. (On Dask the study runs the same
+    two steps as separate tasks: :func:`design_task`, then one :func:`metrics_task` a point.)"""
     labels = labels or [f"study point {i}" for i in range(len(mappings))]
+    tuned = design_task(mappings[0], spec, n_balls, threads, labels[0])
+    return [metrics_task(tuned, m, spec, n_balls, threads, label, share=len(mappings))
+            for m, label in zip(mappings, labels)]
+
+
+class _Tuned:
+    """A design of a study: the tuning result, its problem, the row of what tuning alone decides, and the tuning's
+    compute time; or (``res`` None) the finished row of a point that has no design to measure."""
+
+    def __init__(self, res, prob, row: dict, seconds: float):
+        self.res, self.prob, self.row, self.seconds = res, prob, row, seconds
+
+
+def design_task(mapping: dict, spec: dict, n_balls: int, threads: int | None = 1,
+                label: str = "study point") -> _Tuned:
+    """The design of the rig of ``mapping`` under ``spec`` (the first step of :func:`evaluate_design`); never
+    raises for the point's own failure."""
     t0 = time.perf_counter()
-    rows: list[dict] = []
-    times: list[float] = []
     with _one_thread(threads), np.errstate(all="ignore"):
         try:
-            tuned = _tune(mappings[0], spec, n_balls, labels[0])
+            tuned = _tune(mapping, spec, n_balls, label)
         except Exception as exc:  # noqa: BLE001 - a point's failure is its result, never the study's end
             tuned = _failed(exc, spec, n_balls)
-        t_tune = time.perf_counter() - t0
-        for mapping, label in zip(mappings, labels):
-            t1 = time.perf_counter()
-            try:
-                rows.append(tuned if isinstance(tuned, dict) else _metrics(tuned, mapping, spec, n_balls, label))
-                rows[-1] = dict(rows[-1])
-            except Exception as exc:  # noqa: BLE001 - as above
-                rows.append(_failed(exc, spec, n_balls))
-            times.append(time.perf_counter() - t1)
-    for row, t in zip(rows, times):
-        row["compute_time_s"] = t + t_tune / len(rows)
-    return rows
+    if isinstance(tuned, dict):
+        return _Tuned(None, None, tuned, time.perf_counter() - t0)
+    tuned.seconds = time.perf_counter() - t0
+    return tuned
+
+
+def metrics_task(tuned: _Tuned, mapping: dict, spec: dict, n_balls: int, threads: int | None = 1,
+                 label: str = "study point", share: int = 1) -> dict:
+    """One point's row from its design (the second step of :func:`evaluate_design`): the metrics on the point's own
+    rig; ``compute_time_s`` is their time plus 1/``share`` of the tuning's."""
+    t0 = time.perf_counter()
+    with _one_thread(threads), np.errstate(all="ignore"):
+        try:
+            row = dict(tuned.row) if tuned.res is None else _metrics(tuned, mapping, spec, n_balls, label)
+        except Exception as exc:  # noqa: BLE001 - as above
+            row = _failed(exc, spec, n_balls)
+    row["compute_time_s"] = time.perf_counter() - t0 + tuned.seconds / share
+    return row
 
 
 def _failed(exc: Exception, spec: dict, n_balls: int) -> dict:
@@ -116,14 +138,7 @@ def _failed(exc: Exception, spec: dict, n_balls: int) -> dict:
     return _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
 
 
-class _Tuned:
-    """A point's design: the tuning result, its problem, and the row of what tuning alone decides."""
-
-    def __init__(self, res, prob, row: dict):
-        self.res, self.prob, self.row = res, prob, row
-
-
-def _tune(mapping: dict, spec: dict, n_balls: int, label: str):
+def _tune(mapping: dict, spec: dict, n_balls: int, label: str) -> _Tuned | dict:
     """The design of ``mapping`` (a :class:`_Tuned`), or the finished row when there is nothing more to measure."""
     from ..model.plant import equilibrium_gaps
     from ..model.rig import rig_from_mapping
@@ -154,7 +169,7 @@ def _tune(mapping: dict, spec: dict, n_balls: int, label: str):
         ki = rig.controller.integral
     if spec.get("integral_columns") and ki is not None:         # the pid structure's integral gains, in file order
         row.update({f"ki{j + 1}_rad_per_m_s": float(k) for j, k in enumerate(ki)})
-    return _Tuned(res, prob, row)
+    return _Tuned(res, prob, row, 0.0)
 
 
 def _metrics(tuned: _Tuned, mapping: dict, spec: dict, n_balls: int, label: str) -> dict:
@@ -461,12 +476,11 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         groups.setdefault(p.design_key or key, []).append(p)
     state["designs"] = len(groups)
 
-    def task_args(ps: list) -> tuple:
-        return [p.mapping for p in ps], spec, n_balls, 1, [f"{study.source} point {p.index}" for p in ps]
-
     if todo and scheduler is None and workers == 0:
         for ps in groups.values():
-            for p, row in zip(ps, evaluate_design(*task_args(ps))):
+            rows = evaluate_design([p.mapping for p in ps], spec, n_balls, 1,
+                                   [f"{study.source} point {p.index}" for p in ps])
+            for p, row in zip(ps, rows):
                 finished(p.key, row)
     elif todo:
         from distributed import as_completed
@@ -474,16 +488,22 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         state["workers"] = local
         client, cluster = pre if pre is not None else _client(None, local, connect_timeout_s)
         try:
-            futures = {client.submit(evaluate_design, *task_args(ps), key=f"tuner-design-{dk}", pure=False): dk
-                       for dk, ps in groups.items()}
+            # per design one task that tunes, then per point one task that measures (they spread over the workers)
+            futures = {}
+            for dk, ps in groups.items():
+                label = f"{study.source} point {ps[0].index}"
+                tuned = client.submit(design_task, ps[0].mapping, spec, n_balls, 1, label, key=f"tuner-design-{dk}",
+                                      pure=False)
+                for p in ps:
+                    futures[client.submit(metrics_task, tuned, p.mapping, spec, n_balls, 1,
+                                          f"{study.source} point {p.index}", len(ps), key=f"tuner-point-{p.key}",
+                                          pure=False)] = p.key
             for fut in as_completed(futures):
-                ps = groups[futures[fut]]
                 try:
-                    rows = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker or a task error: those points' result
-                    rows = [_blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])] * len(ps)
-                for p, row in zip(ps, rows):
-                    finished(p.key, dict(row))
+                    row = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker or a task error: that point's result
+                    row = _blank(spec, n_balls, "error", f"{exc.__class__.__name__}: {exc}"[:500])
+                finished(futures[fut], row)
                 fut.release()
         finally:
             client.close()
