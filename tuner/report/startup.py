@@ -154,9 +154,12 @@ def _speed_summary(rig: Rig, P: PlantSample, index, progress=None, keep: dict | 
             "median_window_fraction": med}
 
 
-def _controller_summary(rig: Rig, path, D: PlantSample, sb: StartBound, speed, file_rig: Rig) -> dict:
+def _controller_summary(rig: Rig, path, D: PlantSample, sb: StartBound | None, speed, file_rig: Rig) -> dict:
     """The exported controller ``path`` on the draws ``D`` (nonlinear simulation, 1 s from the setpoints): how many
-    it levitates, that none of them is one a bound calls impossible, and its peak against the programme's least."""
+    it levitates, that none of them is one a bound calls impossible (``sb``, the bound on ``D``), and its peak against
+    the programme's least."""
+    if sb is None:
+        raise ValueError("the controller summary needs the start-up bound of its draws")
     from ..export import read_controller
     from ..sim.certificate import clopper_pearson
     from ..sim.simulate import simulate
@@ -253,7 +256,6 @@ def startup_report(params: str | Path, *, rigs: int = 1000, seed: int = 0, box_s
         if D is None:
             raise TunerInputError("--controller", "controller", "needs draws to run on (--rigs > 0)", str(controller))
         sl_ = rep["speed_limited"]
-        assert sb_D is not None                     # computed with D
         rep["controller"] = _controller_summary(rig, controller, D, sb_D,
                                                 keep.get("bound") if sl_ and sl_.get("draws") else None, rig0)
     return rep

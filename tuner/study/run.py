@@ -399,6 +399,19 @@ def local_cluster(workers: int, **kwargs):
                             scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR, **kwargs)
 
 
+def _submit(client, groups: dict[str, list], source: str, spec: dict, n_balls: int) -> dict:
+    """Per design one task that tunes, then per point one task that measures, taking the design's result (so that
+    one design's points spread over the workers): future → point key."""
+    futures = {}
+    for dk, ps in groups.items():
+        tuned = client.submit(design_task, ps[0].mapping, spec, n_balls, 1, f"{source} point {ps[0].index}",
+                              key=f"tuner-design-{dk}", pure=False)
+        for p in ps:
+            futures[client.submit(metrics_task, tuned, p.mapping, spec, n_balls, 1, f"{source} point {p.index}",
+                                  len(ps), key=f"tuner-point-{p.key}", pure=False)] = p.key
+    return futures
+
+
 def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
               out: str | os.PathLike | None = None, resume: bool = False, progress: Callable | None = None, *,
               force: bool = False, connect_timeout_s: float = CONNECT_TIMEOUT_S):
@@ -484,20 +497,11 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
                 finished(p.key, row)
     elif todo:
         from distributed import as_completed
-        local = local_workers(workers, len(groups)) if scheduler is None else 0
+        local = local_workers(workers, len(todo)) if scheduler is None else 0
         state["workers"] = local
         client, cluster = pre if pre is not None else _client(None, local, connect_timeout_s)
         try:
-            # per design one task that tunes, then per point one task that measures (they spread over the workers)
-            futures = {}
-            for dk, ps in groups.items():
-                label = f"{study.source} point {ps[0].index}"
-                tuned = client.submit(design_task, ps[0].mapping, spec, n_balls, 1, label, key=f"tuner-design-{dk}",
-                                      pure=False)
-                for p in ps:
-                    futures[client.submit(metrics_task, tuned, p.mapping, spec, n_balls, 1,
-                                          f"{study.source} point {p.index}", len(ps), key=f"tuner-point-{p.key}",
-                                          pure=False)] = p.key
+            futures = _submit(client, groups, study.source, spec, n_balls)
             for fut in as_completed(futures):
                 try:
                     row = fut.result()

@@ -282,27 +282,35 @@ class Study:
         prob = problem_from_rig(self.base_rig, **self.problem_overrides())
         return prob.objective in _BOX_OBJECTIVES or (prob.objective == "survive" and prob.robust_rigs > 0)
 
+    def _combos(self) -> list[tuple[dict, str]]:
+        """(swept values, the key a one-at-a-time point changes) of every point, in index order."""
+        if self.combine == "product":
+            return [(dict(zip(self.keys, vs)), "") for vs in itertools.product(*(a.values for a in self.axes))]
+        if self.combine == "zip":
+            return [(dict(zip(self.keys, vs)), "") for vs in zip(*(a.values for a in self.axes))]
+        return [({}, "")] + [({a.key: v}, a.key) for a in self.axes for v in a.values]
+
+    def _mapping(self, vals: dict) -> dict:
+        """The base file's mapping with the swept ``vals`` set; the box's scale last (it multiplies the tolerances
+        as the point has them)."""
+        mapping = copy.deepcopy(self.base_mapping)
+        for a in self.axes:
+            if a.key in vals and not a.scales_box:
+                _set(mapping, a.path, vals[a.key])
+        for a in self.axes:
+            if a.key in vals and a.scales_box:
+                mapping["uncertainty"] = {k: v * vals[a.key] for k, v in mapping["uncertainty"].items()}
+        return mapping
+
     def points(self) -> list[Point]:
         """Every point, in index order (built once)."""
         if self._points:
             return self._points
         spec = self.spec()
-        if self.combine == "product":
-            combos = [(dict(zip(self.keys, vs)), "") for vs in itertools.product(*(a.values for a in self.axes))]
-        elif self.combine == "zip":
-            combos = [(dict(zip(self.keys, vs)), "") for vs in zip(*(a.values for a in self.axes))]
-        else:
-            combos = [({}, "")] + [({a.key: v}, a.key) for a in self.axes for v in a.values]
         out = []
         shared = not self.design_reads_box()
-        for i, (vals, changed) in enumerate(combos):
-            mapping = copy.deepcopy(self.base_mapping)
-            for a in self.axes:
-                if a.key in vals and not a.scales_box:
-                    _set(mapping, a.path, vals[a.key])
-            for a in self.axes:     # the box's scale last: it multiplies the tolerances as the point has them
-                if a.key in vals and a.scales_box:
-                    mapping["uncertainty"] = {k: v * vals[a.key] for k, v in mapping["uncertainty"].items()}
+        for i, (vals, changed) in enumerate(self._combos()):
+            mapping = self._mapping(vals)
             shown = {a.key: vals[a.key] if a.key in vals else (1.0 if a.scales_box else _get(self.base_mapping, a.path))
                      for a in self.axes}
             key = point_key(mapping, spec)
@@ -403,6 +411,32 @@ def _scale_axis(source: str, where: str, d: dict, base: dict, base_rig: Rig, see
     return Axis(SCALE_KEY, tuple(float(v) for v in values), ("uncertainty", None, "scale"))
 
 
+def _spaced(source: str, where: str, how: str, spec: list) -> list:
+    """``linspace``/``logspace`` [first, last, count] of a sweep entry (``where`` names it)."""
+    a, b, n = spec
+    for j, x in enumerate((a, b)):
+        if not (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)):
+            raise StudyError(source, f"{where}[{j}]", "must be a finite number", x)
+    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= limits.MAX_STUDY_POINTS):
+        raise StudyError(source, f"{where}[2]", f"must be a count from 1 to {limits.MAX_STUDY_POINTS}", n)
+    if how == "logspace" and not (a > 0 and b > 0):
+        raise StudyError(source, where, "must have first and last > 0", [a, b])
+    return (np.linspace(a, b, n) if how == "linspace" else np.geomspace(a, b, n)).tolist()
+
+
+def _drawn(source: str, where: str, spec: Any, seed: int, i: int) -> list:
+    """The seeded draws of a sweep entry's ``random`` section (seeded by the study's seed and the entry's index)."""
+    r = schema.validate_section(source, where, RANDOM, spec)
+    if not r["low"] < r["high"]:
+        raise StudyError(source, where, "must have low < high", [r["low"], r["high"]])
+    if r["log"] and not r["low"] > 0:
+        raise StudyError(source, f"{where}.low", "must be > 0 for log draws", r["low"])
+    rng = np.random.default_rng([seed, i])
+    if r["log"]:
+        return np.exp(rng.uniform(math.log(r["low"]), math.log(r["high"]), r["count"])).tolist()
+    return rng.uniform(r["low"], r["high"], r["count"]).tolist()
+
+
 def _axis_values(source: str, where: str, d: dict, kind: str, seed: int, i: int) -> list:
     """The values of one sweep entry: given, linspace, logspace or seeded random draws."""
     key = d["key"]
@@ -417,29 +451,31 @@ def _axis_values(source: str, where: str, d: dict, kind: str, seed: int, i: int)
     if how == "values":
         values = list(d["values"])
     elif how in ("linspace", "logspace"):
-        a, b, n = d[how]
-        for j, x in enumerate((a, b)):
-            if not (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)):
-                raise StudyError(source, f"{where}.{how}[{j}]", "must be a finite number", x)
-        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= limits.MAX_STUDY_POINTS):
-            raise StudyError(source, f"{where}.{how}[2]", f"must be a count from 1 to {limits.MAX_STUDY_POINTS}", n)
-        if how == "logspace" and not (a > 0 and b > 0):
-            raise StudyError(source, f"{where}.{how}", "must have first and last > 0", [a, b])
-        values = (np.linspace(a, b, n) if how == "linspace" else np.geomspace(a, b, n)).tolist()
+        values = _spaced(source, f"{where}.{how}", how, d[how])
     else:
-        r = schema.validate_section(source, f"{where}.random", RANDOM, d["random"])
-        if not r["low"] < r["high"]:
-            raise StudyError(source, f"{where}.random", "must have low < high", [r["low"], r["high"]])
-        if r["log"] and not r["low"] > 0:
-            raise StudyError(source, f"{where}.random.low", "must be > 0 for log draws", r["low"])
-        rng = np.random.default_rng([seed, i])
-        if r["log"]:
-            values = np.exp(rng.uniform(math.log(r["low"]), math.log(r["high"]), r["count"])).tolist()
-        else:
-            values = rng.uniform(r["low"], r["high"], r["count"]).tolist()
+        values = _drawn(source, f"{where}.random", d["random"], seed, i)
     if kind == "int" and how != "values":
         values = [int(round(v)) for v in values]
     return values
+
+
+def _metric_options(source: str, top: dict, seed: int) -> tuple[dict, dict, dict]:
+    """The validated ``survival``, ``monte_carlo`` and ``certificate`` sections (their seeds default to the study's)."""
+    surv = schema.validate_section(source, "survival", SURVIVAL, top["survival"] or {})
+    from ..sim.survival import SURVIVAL_KINDS
+    surv["kinds"] = list(surv["kinds"] or ["sensor", "reference"])
+    for j, k in enumerate(surv["kinds"]):
+        if k not in SURVIVAL_KINDS:
+            raise StudyError(source, f"survival.kinds[{j}]", "must be one of " + ", ".join(SURVIVAL_KINDS), k)
+    if not surv["step_time_s"] < 0.9 * surv["duration_s"]:
+        raise StudyError(source, "survival.step_time_s", "must be before the rest window (< 0.9 · duration_s)",
+                         surv["step_time_s"])
+    mc = schema.validate_section(source, "monte_carlo", MONTE_CARLO, top["monte_carlo"] or {})
+    cert = schema.validate_section(source, "certificate", CERTIFICATE, top["certificate"] or {})
+    for sec in (mc, cert):
+        if sec["seed"] is None:
+            sec["seed"] = seed
+    return surv, mc, cert
 
 
 def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".") -> Study:
@@ -486,21 +522,7 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
     for j, m_ in enumerate(metrics):
         if m_ not in METRICS:
             raise StudyError(source, f"metrics[{j}]", "must be one of " + ", ".join(METRICS), m_)
-    surv = schema.validate_section(source, "survival", SURVIVAL, top["survival"] or {})
-    from ..sim.survival import SURVIVAL_KINDS
-    surv["kinds"] = list(surv["kinds"] or ["sensor", "reference"])
-    for j, k in enumerate(surv["kinds"]):
-        if k not in SURVIVAL_KINDS:
-            raise StudyError(source, f"survival.kinds[{j}]", "must be one of " + ", ".join(SURVIVAL_KINDS), k)
-    if not surv["step_time_s"] < 0.9 * surv["duration_s"]:
-        raise StudyError(source, "survival.step_time_s", "must be before the rest window (< 0.9 · duration_s)",
-                         surv["step_time_s"])
-    mc = schema.validate_section(source, "monte_carlo", MONTE_CARLO, top["monte_carlo"] or {})
-    if mc["seed"] is None:
-        mc["seed"] = seed
-    cert = schema.validate_section(source, "certificate", CERTIFICATE, top["certificate"] or {})
-    if cert["seed"] is None:
-        cert["seed"] = seed
+    surv, mc, cert = _metric_options(source, top, seed)
     needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",),
              "certificate": ("servo", "controller", "sensor")}
     for m_, secs in needs.items():

@@ -100,13 +100,8 @@ def tolerance_held(study: Study, df) -> list[dict]:
         sub = sub.sort_values(SCALE_KEY)
         pts, held, broken = [], None, False
         for _, r in sub.iterrows():
-            n, k = _num(r["cert_rigs"]), _num(r["cert_passed"])
-            ok = n is not None and k is not None and k == n and r["status"] == "optimal"
-            pts.append({"scale": float(r[SCALE_KEY]), "passed": None if k is None else int(k),
-                        "rest_passed": None if _num(r["cert_rest_passed"]) is None else int(r["cert_rest_passed"]),
-                        "rigs": None if n is None else int(n), "fraction": _num(r["cert_fraction"]),
-                        "lower": _num(r["cert_lower"]), "upper": _num(r["cert_upper"]),
-                        "epsilon": _num(r["cert_epsilon"]), "status": r["status"]})
+            pts.append(_cert_point(r, SCALE_KEY))
+            ok = pts[-1]["rigs"] is not None and pts[-1]["passed"] == pts[-1]["rigs"] and r["status"] == "optimal"
             if ok and not broken:
                 held = float(r[SCALE_KEY])
             broken = broken or not ok
@@ -166,6 +161,13 @@ def make_plots(study: Study, df, plot_dir: str | Path, *, force: bool = False) -
             out.append(str(sp.plot_pareto(df, "decay_rate_1_s", y, d / f"pareto_{y}.png",
                                           title=f"{study.name}: {y} against decay rate", **w)))
             break
+    return out + _ranked_plots(study, df, metric, d, w)
+
+
+def _ranked_plots(study: Study, df, metric: str | None, d: Path, w: dict) -> list[str]:
+    """certificate.png (a tolerance sweep) and sensitivity.png (a one-at-a-time sweep), where the table has them."""
+    from ..report import studyplots as sp
+    out = []
     held = tolerance_held(study, df)
     if held:
         from .spec import SCALE_KEY
@@ -192,6 +194,20 @@ def _fmt(column: str | None, v) -> str:
     return f"{x:.4g}"
 
 
+def _best_lines(study: Study, df, metric: str | None) -> list[str]:
+    """The summary's *Best points* table: the five best rows by ``metric``."""
+    if metric is None or metric not in df.columns or not df[metric].notna().any():
+        return []
+    ok = df[df[metric].notna()].sort_values(metric, ascending=False)
+    lines = [f"## Best points by `{metric}`", "", "| point | " + " | ".join(f"`{k}`" for k in study.keys)
+             + f" | `{metric}` | decay α [1/s] | S [m/m] |", "|---" * (len(study.keys) + 4) + "|"]
+    for _, r in ok.head(5).iterrows():
+        lines.append(f"| {r['point']} | " + " | ".join(_fmt(k, r[k]) for k in study.keys)
+                     + f" | {_fmt(metric, r[metric])} | {_fmt('x', r.get('decay_rate_1_s'))} | "
+                     f"{_fmt('x', r.get('static_sensitivity_m_per_m'))} |")
+    return lines + [""]
+
+
 def render_summary(study: Study, df, command: str = "") -> str:
     """A markdown summary of the table: statuses, the best points, the target, the Pareto front, the ranking."""
     from ..report.studyplots import pareto_mask
@@ -211,15 +227,8 @@ def render_summary(study: Study, df, command: str = "") -> str:
         lines += [f"{len(failed)} point(s) failed (each with its reason in the table), e.g.: "
                   f"{failed.iloc[0]['reason'][:160]}", ""]
     by_scale = bool(tolerance_held(study, df))     # a tolerance sweep: the Tolerance held table ranks it
-    if not by_scale and metric is not None and metric in df.columns and df[metric].notna().any():
-        ok = df[df[metric].notna()].sort_values(metric, ascending=False)
-        lines += [f"## Best points by `{metric}`", "", "| point | " + " | ".join(f"`{k}`" for k in study.keys)
-                  + f" | `{metric}` | decay α [1/s] | S [m/m] |", "|---" * (len(study.keys) + 4) + "|"]
-        for _, r in ok.head(5).iterrows():
-            lines.append(f"| {r['point']} | " + " | ".join(_fmt(k, r[k]) for k in study.keys)
-                         + f" | {_fmt(metric, r[metric])} | {_fmt('x', r.get('decay_rate_1_s'))} | "
-                         f"{_fmt('x', r.get('static_sensitivity_m_per_m'))} |")
-        lines.append("")
+    if not by_scale:
+        lines += _best_lines(study, df, metric)
     if len(df) <= 40:
         gaps = [c for c in df.columns if c.startswith("effective_gap")]
         cols = [c for c in (metric, "survive_reference_m", "decay_rate_1_s", "static_sensitivity_m_per_m",
@@ -280,6 +289,18 @@ def render_summary(study: Study, df, command: str = "") -> str:
             else:
                 lines += ["No single change in this sweep reaches the target.", ""]
     return "\n".join(lines)
+
+
+def _int(v) -> int | None:
+    x = _num(v)
+    return None if x is None else int(x)
+
+
+def _cert_point(r, scale_key: str) -> dict:
+    """One row's certificate, as :func:`tolerance_held` lists it."""
+    return {"scale": float(r[scale_key]), "passed": _int(r["cert_passed"]), "rest_passed": _int(r["cert_rest_passed"]),
+            "rigs": _int(r["cert_rigs"]), "fraction": _num(r["cert_fraction"]), "lower": _num(r["cert_lower"]),
+            "upper": _num(r["cert_upper"]), "epsilon": _num(r["cert_epsilon"]), "status": r["status"]}
 
 
 def tolerance_sentence(study: Study, df) -> str:
