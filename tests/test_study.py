@@ -421,9 +421,10 @@ def test_import_tuner_loads_no_dask_and_run_study_is_public():
 @pytest.mark.parametrize("where", ["local_cluster", "separate_scheduler"])
 def test_the_committed_paper_rig_study_is_reproduced(tmp_path, where):
     """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers and against a
-    separately started scheduler with 2 workers (about a minute each): every value but the timing. Compared
-    exactly, so with the pinned releases only: its survival columns are chaotic in the design, which another
-    release's NLP moves in the last digits (docs/reproducibility.md)."""
+    separately started scheduler with 2 workers (about a minute each): every value but the timing, exactly where
+    the design is reproduced bit for bit (:func:`_same_up_to_the_kernel`). With the pinned releases only: its
+    survival columns are chaotic in the design, which another release's NLP moves in the last digits
+    (docs/reproducibility.md)."""
     import pandas as pd
     study_dir = ROOT / "results" / "studies" / "paper-rig"
     committed = pd.read_parquet(study_dir / "table" / "results.parquet")
@@ -433,7 +434,36 @@ def test_the_committed_paper_rig_study_is_reproduced(tmp_path, where):
             kw = {"scheduler": stack.enter_context(_separate_scheduler(tmp_path))}
         df = run_study(study_dir / "study.yaml", out=tmp_path / "out", **kw)
     assert df.attrs["computed"] == len(committed) > 0
-    pd.testing.assert_frame_equal(_values(df), _values(committed))
+    _same_up_to_the_kernel(_values(df), _values(committed))
+
+
+def _same_up_to_the_kernel(df, committed) -> None:
+    """A recomputed study table against the committed one, as far as another machine can reproduce it (the same
+    releases: the caller is marked pinned).
+
+    Where the point's design is the committed one bit for bit, every column must be equal. Another BLAS kernel moves
+    an IPOPT optimum in its last digits (measured: 1 of 30 paper-rig points by 1.4e-11 relative on an AVX2 machine
+    against the AVX-512 one that made the table); such a row must keep its design to 1e-8 relative, and its
+    survival columns, chaotic in the design (docs/reproducibility.md), are not compared. At most 10 % of rows may
+    move."""
+    import pandas as pd
+    design = [c for c in committed.columns if c.startswith(("kp", "kd", "ki")) or c == "derivative_filter_s"]
+    chaotic = [c for c in committed.columns if c.startswith("survive_") or c.startswith("cert_")]
+    same = ((df[design] == committed[design]) | (df[design].isna() & committed[design].isna())).all(axis=1)
+    moved = committed.index[~same]
+    assert len(moved) <= 0.1 * len(committed), list(moved)
+    for i in moved:
+        np.testing.assert_allclose(df.loc[i, design].to_numpy(float), committed.loc[i, design].to_numpy(float),
+                                   rtol=1e-8, err_msg=f"point {i}")
+    keep = [c for c in committed.columns if c not in chaotic]
+    linear = [c for c in keep if committed[c].dtype.kind == "f"]
+    pd.testing.assert_frame_equal(df.loc[same], committed.loc[same])
+    pd.testing.assert_frame_equal(df.loc[~same, [c for c in keep if c not in linear]],
+                                  committed.loc[~same, [c for c in keep if c not in linear]])
+    # the decay rate and damping of a design within 1e-8 move as a pole of multiplicity up to 3 does: (1e-8)^(1/3)
+    for i in moved:
+        np.testing.assert_allclose(df.loc[i, linear].to_numpy(float), committed.loc[i, linear].to_numpy(float),
+                                   rtol=1e-8 ** (1 / 3), err_msg=f"point {i}")
 
 
 # ---------------------------------------------------------------- the survive objective's budget
