@@ -383,16 +383,23 @@ def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
     assert snapshot(tmp_path) == before
 
 
-@pytest.mark.slow       # the interrupt takes effect at the next progress report (~10 s into a radius run)
+@pytest.mark.slow
 def test_ctrl_c_inside_the_solver_is_not_an_infeasible_verdict(tmp_path):
-    """IPOPT swallows the KeyboardInterrupt of its callback; tuner still stops: exit 130, nothing written."""
+    """IPOPT swallows the KeyboardInterrupt of its callback; tuner still stops at the solver's next iteration
+    (its iteration callback asks for the stop, the multi-start loop raises it), whatever the machine's speed:
+    exit 130, nothing written. (Before, it stopped at the next progress report, over 60 s on a slow machine.)"""
     _paper(tmp_path)
     before = snapshot(tmp_path)
     proc = subprocess.Popen([sys.executable, "-m", "tuner", "tune", "p.yaml", "--objective", "radius", "--out",
                              "t.yaml"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    try:
+        time.sleep(3.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:                # a run that did not stop is killed here, not left to warn in the next test
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err
     # CasADi itself prints a WARNING line when it catches the interrupt; tuner adds exactly one
     ours = [line for line in err.splitlines() if not line.startswith("CasADi")]

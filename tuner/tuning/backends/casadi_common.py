@@ -17,6 +17,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from ... import interrupt
 from ...model.closed_loop import closed_loop_basis
 from ..polynomial import scale_frequency
 from ..problem import TuningProblem, TuningResult
@@ -42,7 +43,9 @@ def ipopt_outcome(status: str) -> str:
 
 
 class _Deadline(ca.Callback):
-    """IPOPT iteration callback that stops the solve (User_Requested_Stop) once ``deadline`` has passed."""
+    """IPOPT iteration callback that stops the solve (User_Requested_Stop) once ``deadline`` has passed, or at the
+    first iteration after a Ctrl-C (:func:`tuner.interrupt.requested`: CasADi swallows a ``KeyboardInterrupt``
+    raised inside the solve, so the solve is stopped here and :func:`multistart` raises it after the solve)."""
 
     def __init__(self, deadline: float, nx: int, ng: int, np_: int):
         ca.Callback.__init__(self)
@@ -65,7 +68,7 @@ class _Deadline(ca.Callback):
         return ca.Sparsity.dense(self.sizes.get(ca.nlpsol_out(i), 0), 1)
 
     def eval(self, arg):
-        return [1 if time.perf_counter() > self.deadline else 0]
+        return [1 if interrupt.requested() or time.perf_counter() > self.deadline else 0]
 
 
 def ipopt_options(base: dict, deadline: float, nx: int, ng: int, np_: int) -> tuple[dict, _Deadline]:
@@ -175,6 +178,7 @@ def multistart(starts: Sequence[np.ndarray], run_start: Callable[[np.ndarray], d
             cut_short = True
             break
         runs.append(run_start(s))
+        interrupt.check()           # a Ctrl-C the solver swallowed stops the search here, not at the next report
         if stop is not None and stop(runs):
             stopped = True
             break
