@@ -60,9 +60,23 @@ class BatchResult:
     #: rest trials of each design on each plant (the first trials of ``result``, design by design, plant by plant)
     rest_trials: int = REST_TRIALS
 
+    @property
+    def rest_runs(self) -> list:
+        """``rest``, which a batch given no ``jitter`` always has (its rest trials ran)."""
+        if self.rest is None:
+            raise ValueError("this batch ran no rest trials (it was given the rest jitter)")
+        return self.rest
+
+    @property
+    def rest_passed(self) -> np.ndarray:
+        """``rest_ok``, which a batch given no ``jitter`` always has."""
+        if self.rest_ok is None:
+            raise ValueError("this batch ran no rest trials (it was given the rest jitter)")
+        return self.rest_ok
+
     def run_survived(self) -> np.ndarray:
         """(runs, plants): survived at every phase."""
-        return self.survived.all(axis=2)
+        return np.asarray(self.survived.all(axis=2))
 
 
 def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
@@ -167,10 +181,11 @@ def _merge(results: list[BatchResult], parts: list, D: int, P: int, runs: Sequen
             (d0, _), (p0, p1), _ = parts[k]
             take += [int(offset[k]) + ((d - d0) * (p1 - p0) + (p - p0)) * R + r for r in range(R)]
             jitter[d, p] = results[k].jitter[d - d0, p - p0]
-            if rest is not None:
-                rest[d][p] = results[k].rest[d - d0][p - p0]
-            if rest_ok is not None:
-                rest_ok[d, p] = results[k].rest_ok[d - d0, p - p0]
+            rest_k, rest_ok_k = results[k].rest, results[k].rest_ok     # None in every part or in none
+            if rest is not None and rest_k is not None:
+                rest[d][p] = rest_k[d - d0][p - p0]
+            if rest_ok is not None and rest_ok_k is not None:
+                rest_ok[d, p] = rest_ok_k[d - d0, p - p0]
     first = len(take)
     survived = np.zeros((len(runs), P, phases), bool)
     for i, run in enumerate(runs):
@@ -189,7 +204,7 @@ def _concat_results(results: list, take: np.ndarray) -> SimResult:
     """The per-trial fields of ``results`` concatenated, then in the order ``take`` (indices into the concatenation)."""
     from dataclasses import fields, replace
 
-    out = {}
+    out: dict[str, object] = {}
     for f in fields(SimResult):
         vals = [getattr(r, f.name) for r in results]
         if f.name == "failure":
@@ -224,7 +239,9 @@ def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray
     else:
         P = plants.size
         plant_index = lambda d, p: p                # noqa: E731
-    steps, design_of, plant_of = [], [], []
+    steps: list = []
+    design_of: list[int] = []
+    plant_of: list[int] = []
     if jitter is None:
         for d in range(D):
             for p in range(P):
@@ -241,14 +258,14 @@ def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray
                 steps += phased(rig, Step(kind, ball, float(mag), step_time_s, trial=t), q, phases)
                 design_of.append(d)
                 plant_of.append(plant_index(d, p))
-    design_of = np.asarray(design_of, int)
-    plant_of = np.asarray(plant_of, int)
-    M = len(design_of)
+    design_idx = np.asarray(design_of, int)
+    plant_idx = np.asarray(plant_of, int)
+    M = len(design_idx)
     s = plants.sample
-    sample = PlantSample(s.mass_kg[plant_of], s.force_constant_N_m2[plant_of], s.gap_compensation_m[plant_of],
-                         s.damping_N_s_per_m[plant_of], s.theta_offset_rad[plant_of])
-    ctl = RigController(config, trials=M, kp=kp[design_of], kd=kd[design_of], derivative_filter_s=tau[design_of],
-                        ki=None if ki is None else np.asarray(ki, float)[design_of])
+    sample = PlantSample(s.mass_kg[plant_idx], s.force_constant_N_m2[plant_idx], s.gap_compensation_m[plant_idx],
+                         s.damping_N_s_per_m[plant_idx], s.theta_offset_rad[plant_idx])
+    ctl = RigController(config, trials=M, kp=kp[design_idx], kd=kd[design_idx], derivative_filter_s=tau[design_idx],
+                        ki=None if ki is None else np.asarray(ki, float)[design_idx])
     r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=sample, record=False, controller=ctl,
                  substeps=substeps)
     rest = rest_ok = None
@@ -258,7 +275,7 @@ def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray
         rest = [[flat[d * P + p] for p in range(P)] for d in range(D)]
         jitter = np.array([[[rest[d][p]["rest_jitter_m"][n] for n in rig.ball_names] for p in range(P)]
                            for d in range(D)])
-    ok = survivable(rig, r, jitter[design_of, 0 if design_plant is not None else plant_of])
+    ok = survivable(rig, r, jitter[design_idx, 0 if design_plant is not None else plant_idx])
     if rest is not None:
         rest_ok = ok[:first].reshape(D, P, R).all(axis=2) & np.array([[x["levitated"] for x in row] for row in rest])
     return BatchResult(survived=ok[trial], rest=rest, rest_ok=rest_ok, jitter=jitter, trial=trial, result=r,
@@ -289,6 +306,11 @@ def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
     return out
 
 
+def _resolution(rig: Rig) -> float:
+    """The sensor's quantisation step [m]; 0 for an ideal sensor (no sensor section: every phase is the same)."""
+    return 0.0 if rig.sensor is None else float(rig.sensor.resolution_m)
+
+
 def rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
     """n rest trials from ``first_trial`` on: sensor offsets k/n of a resolution on the first ball from t = 0.
 
@@ -296,7 +318,7 @@ def rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
     amplitude over a window varies several-fold from phase to phase).
     """
     from .simulate import Step
-    res = rig.sensor.resolution_m
+    res = _resolution(rig)
     return [Step("sensor", 0, k / n * res, 0.0, trial=first_trial + k) for k in range(1, n)]
 
 
@@ -306,7 +328,7 @@ def phased(rig: Rig, step, phase: int, phases: int) -> list:
     from .simulate import Step
     if phase == 0:
         return [step]
-    off = phase / phases * rig.sensor.resolution_m
+    off = phase / phases * _resolution(rig)
     return [step] + [Step("sensor", j, off, 0.0, trial=step.trial) for j in range(rig.n_balls)]
 
 

@@ -476,7 +476,7 @@ def _step_schedule(pending, n_samples: int, T: float):
     As the numpy loop applies them: in order, each at the first sample that satisfies its test and
     not before the step ahead of it.
     """
-    when = []
+    when: list[int] = []
     for s in pending:
         i = max(when[-1] if when else 0, _first_sample(s.time_s, n_samples, T))
         if i >= n_samples:
@@ -551,11 +551,11 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     ends = set(range(CHUNK, n_samples, CHUNK)) | {n_samples}
     if progress is not None:
         ends |= {i + 1 for i in range(0, n_samples, every)}
-    ends = sorted(ends)
+    ends_sorted = sorted(ends)
     first = bool(ctl._first)
     start = 0
     with numba.parallel_chunksize(1):
-        for end in ends:
+        for end in ends_sorted:
             compiled_before = len(_advance.signatures)
             t0 = time.perf_counter()
             _advance(start, end, first, *args)

@@ -100,13 +100,23 @@ def parse_step(text: str, rig: Rig, time_s: float = 0.05) -> Step:
     return Step(kind, rig.ball_names.index(ball), v, time_s)
 
 
+def _scaled(progress: Callable[[float], None] | None, done: float, frac: float) -> Callable[[float], None] | None:
+    """``progress`` for one chunk: its fraction x of the chunk as done + frac·x of the whole."""
+    if progress is None:
+        return None
+    return lambda x: progress(done + frac * x)
+
+
 def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) -> ControllerConfig:
     """The discrete controller for ``gains`` on ``rig``: setpoints at the true equilibrium of θ0."""
     ctl = rig.controller
-    if ctl is None and sample_time_s is None:
+    if sample_time_s:
+        T = sample_time_s
+    elif ctl is not None:
+        T = ctl.sample_time_s
+    else:
         raise TunerInputError(rig.source, "controller", "is required for simulation (sample time, derivative filter)",
                               show_value=False)
-    T = sample_time_s or ctl.sample_time_s
     limits = rig.servo.angle_limits_rad if rig.servo is not None and rig.servo.angle_limits_rad \
         else rig.magnet.angle_range_rad
     window = None if rig.sensor is None else (max(0.0, float(rig.sensor.range_m[0])), float(rig.sensor.range_m[1]))
@@ -114,7 +124,8 @@ def controller_config(rig: Rig, gains, *, sample_time_s: float | None = None) ->
                             derivative_filter_s=ctl.derivative_filter_s if ctl else 0.0,
                             computation_delay_samples=ctl.computation_delay_samples if ctl else 0,
                             setpoint_gaps_m=tuple(float(x) for x in equilibrium_gaps(rig)),
-                            theta0_rad=rig.magnet.theta0_rad, angle_limits_rad=tuple(limits),
+                            theta0_rad=rig.magnet.theta0_rad,
+                            angle_limits_rad=(float(limits[0]), float(limits[1])),
                             trip_gap_window_m=window, trip_saturated_samples=TRIP_SATURATED_SAMPLES,
                             reference_filter_s=ctl.reference_filter_s if ctl else 0.0,
                             integral_gains_rad_per_m_s=_integral(rig))
@@ -229,7 +240,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     om = np.zeros(M)
     th_ref = np.full(M, config.theta0_rad)
     alive = np.ones(M, bool)
-    failure = [None] * M
+    failure: list[str | None] = [None] * M
     fail_t = np.full(M, np.nan)
     ref = np.zeros((M, N))
     n_off = np.zeros((M, N))
@@ -359,7 +370,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                 tail_tr2 += th_ref ** 2
                 tail_tr_lo = np.minimum(tail_tr_lo, th_ref)
                 tail_tr_hi = np.maximum(tail_tr_hi, th_ref)
-            if record:
+            if rec_z is not None and rec_tr is not None and rec_th is not None:     # record
                 rec_z[i] = z[0]
                 rec_tr[i] = th_ref[0]
                 rec_th[i] = th[0]
@@ -513,7 +524,7 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
         done = s / trials
         frac = (sl.stop - sl.start) / trials
         r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=part, record=False,
-                     progress=(lambda x, d=done, fr=frac: progress(d + fr * x)) if progress else None)
+                     progress=_scaled(progress, done, frac))
         ok = r.levitated & (r.final_span_m <= settle_band(rig))
         lev[sl] = ok
         fails += [f or ("still moving at the end" if not o else None) for f, o in zip(r.failure, ok)]

@@ -65,13 +65,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import TunerInputError
 from ..model.closed_loop import Gains
 from ..model.plant import equilibrium_gaps, linearise, operating_point
-from ..model.rig import Rig
+from ..model.rig import ControllerSpec, Rig, Sensor, Servo
 from .batch import REST_TRIALS, rest_metrics, survivable
 
 __all__ = ["SURVIVAL_KINDS", "UNITS", "SurvivalInputError", "Envelope", "survival_envelope", "survivable",
@@ -118,14 +119,27 @@ def check_tolerance(tol, source: str = "--tolerance") -> float:
     return t
 
 
-def require_sections(rig: Rig) -> None:
-    """The envelope simulates the servo, the discrete controller and the sensor: each is required."""
-    for key, why in (("servo", "the actuator's speed and angle limits"),
-                     ("controller", "sample time, derivative filter, delay"),
-                     ("sensor", "range and quantisation")):
-        if getattr(rig, key) is None:
-            raise SurvivalInputError(rig.source, key, f"is required for the survival envelope ({why})",
-                                     show_value=False)
+class Sections(NamedTuple):
+    """The sections a survival run simulates, each present (:func:`require_sections`)."""
+    servo: Servo
+    controller: ControllerSpec
+    sensor: Sensor
+
+
+def require_sections(rig: Rig) -> Sections:
+    """The envelope simulates the servo, the discrete controller and the sensor: each is required.
+
+    Returns them, typed as present."""
+    def missing(key: str, why: str) -> SurvivalInputError:
+        return SurvivalInputError(rig.source, key, f"is required for the survival envelope ({why})", show_value=False)
+
+    if rig.servo is None:
+        raise missing("servo", "the actuator's speed and angle limits")
+    if rig.controller is None:
+        raise missing("controller", "sample time, derivative filter, delay")
+    if rig.sensor is None:
+        raise missing("sensor", "range and quantisation")
+    return Sections(rig.servo, rig.controller, rig.sensor)
 
 
 def _designs(rig: Rig, designs_or_gains, derivative_filter_s):
@@ -148,7 +162,7 @@ def _designs(rig: Rig, designs_or_gains, derivative_filter_s):
     kd = np.array([np.asarray(g.kd, float) for g in items])
     if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd))):
         raise SurvivalInputError("api", "gains", "must be finite", show_value=False)
-    tau = np.broadcast_to(np.asarray(rig.controller.derivative_filter_s if derivative_filter_s is None
+    tau = np.broadcast_to(np.asarray(require_sections(rig).controller.derivative_filter_s if derivative_filter_s is None
                                      else derivative_filter_s, float), (len(items),)).copy()
     if np.any(~np.isfinite(tau) | (tau < 0)):
         raise SurvivalInputError("api", "derivative_filter_s", "must be finite and >= 0", tau.tolist())
@@ -233,13 +247,14 @@ class Envelope:
                  "max_magnitude": mm if math.isfinite(mm) else None, "unit": UNITS[kind],
                  "failing_magnitude": _f(self.failing_magnitude[design, i]),
                  "failure_mode": self.failure_mode[design][i], "bound_by": self.bound_by[design][i],
-                 "converged": bool(self.converged[design, i]),
+                 "converged": self.converged is not None and bool(self.converged[design, i]),
                  "fails_at_rest": bool(self.fails_at_rest is not None and self.fails_at_rest[design])}
             if self.worst_plant is not None:
                 e["worst_plant"] = self.worst_plant[design][i]
             if self.predicted is not None:
                 e["predicted_max_magnitude"] = _f(self.predicted[design, i])
-                e["predicted_bound_by"] = self.predicted_bound_by[design][i]
+                e["predicted_bound_by"] = (None if self.predicted_bound_by is None
+                                           else self.predicted_bound_by[design][i])
             out.append(e)
         return out
 
@@ -422,7 +437,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     if not (0 < check_below < 1):
         raise SurvivalInputError("api", "check_below", "must be in (0, 1)", check_below)
     n_check = max(1, math.ceil(math.log(check_below) / math.log(1 - tolerance)))
-    survived = [[[] for _ in range(C)] for _ in range(U)]
+    survived: list[list[list[float]]] = [[[] for _ in range(C)] for _ in range(U)]
     verified = np.zeros((U, C), bool)
     rest = jit = None
     dead = np.zeros(U, bool)        # units that do not levitate at rest: no magnitude means anything for them
@@ -446,7 +461,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         rounds += 1
         trials += bt.trials
         if rest is None:            # the rest trials of every unit ran in the first round
-            rest, jit = [x[0] for x in bt.rest], bt.jitter
+            rest, jit = [x[0] for x in bt.rest_runs], bt.jitter
         for (d, c, mval), run, idx in zip(owner, bt.survived[:, 0, :], bt.trial[:, 0, :]):
             i = int(idx[int(np.argmin(run))])         # the first failing phase (or phase 0)
             if run.all():
@@ -465,11 +480,13 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                 below = [x for x in survived[d][c] if x < hi[d, c]]
                 lo[d, c] = max(below) if below else 0.0
         if rnd == 0:        # the rest trials (no disturbance) judged by the rule every disturbed run is judged by
-            dead = ~bt.rest_ok[:, 0]
+            dead = ~bt.rest_passed[:, 0]
             for d in np.flatnonzero(dead):
                 lo[d], hi[d], verified[d] = 0.0, 0.0, True
                 mode[d], bound[d] = [FAILS_AT_REST] * C, [None] * C
         verified |= checking & (hi == hi_before)
+    if rest is None:
+        raise ValueError("the envelope ran no round (max_rounds must be >= 1)")
     maxm_u = np.where(np.isinf(hi), np.inf, lo)
     conv_u = verified & (hi <= lo * (1 + tolerance))
     # per design and case: the worst plant (the smallest survived magnitude; the first such plant)
@@ -485,7 +502,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                    tolerance=tolerance,
                    duration_s=duration_s, step_time_s=step_time_s,
                    rounds=rounds, trials_simulated=trials, trial_seconds=trials * duration_s, phases=phases,
-                   substeps=substeps, fails_at_rest=dead.reshape(D, P).any(axis=1))
+                   substeps=substeps, fails_at_rest=np.asarray(dead.reshape(D, P).any(axis=1)))
     if plants is not None:
         env.plants = plants.labels
         env.worst_plant = [[plants.labels[worst_p[d, c]] for c in range(C)] for d in range(D)]
@@ -577,10 +594,11 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     # outputs at sample k: z, Δθ, Δθ̇ (= Cs' x + D·applied), applied command
     Cth = np.zeros(nx)
     Cth[n] = 1.0
-    if rig.servo.derivative_on == "error":
+    servo = require_sections(rig).servo
+    if servo.derivative_on == "error":
         Cw = np.zeros(nx)
         Cw[n + 1] = 1.0
-        Dw = rig.servo.kd3_N_m_s_per_rad / rig.servo.inertia_kg_m2
+        Dw = servo.kd3_N_m_s_per_rad / servo.inertia_kg_m2
     else:
         Cw = np.zeros(nx)
         Cw[n + 1] = 1.0
@@ -603,7 +621,7 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
     """
     from .simulate import controller_config
     kinds = check_kinds(kinds, "api")
-    require_sections(rig)
+    sections = require_sections(rig)
     if config is None:
         config = controller_config(rig, gains)
     tau = config.derivative_filter_s if derivative_filter_s is None else float(derivative_filter_s)
@@ -651,8 +669,8 @@ def linear_peaks(rig: Rig, gains: Gains, *, derivative_filter_s: float | None = 
         W = Phi @ W + GD
     z_end = L["Cz"] @ W[:nx]
     d0 = np.asarray(config.setpoint_gaps_m, float)
-    s_lo, s_hi = rig.sensor.range_m
-    wmax = rig.servo.max_speed_rad_s or math.inf
+    s_lo, s_hi = sections.sensor.range_m
+    wmax = sections.servo.max_speed_rad_s or math.inf
     th_lo, th_hi = config.angle_limits_rad
     th0 = config.theta0_rad
     out = {}
@@ -727,10 +745,10 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     P = b.jitter.shape[1]
     names = plants.labels if plants is not None else ("nominal",)
     bound = rig.tuning.max_rest_jitter_m
-    per_plant = []
+    per_plant: list[dict[str, Any]] = []
     for p in range(P):
-        rest = b.rest[0][p]
-        fails = []
+        rest = b.rest_runs[0][p]
+        fails: list[str] = []
         if not rest["levitated"]:
             fails.append("at rest: " + next((r.failure[i] for i in range(p * REST_TRIALS, (p + 1) * REST_TRIALS)
                                              if r.failure[i]), "lost"))
@@ -746,10 +764,10 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
                     fails.append(f"rest jitter of {n} {v:.3g} m exceeds max_rest_jitter_m {bound:g} m")
         per_plant.append({"plant": names[p], "passed": not fails, "failures": fails})
     failures = [f if P == 1 else f"{pp['plant']}: {f}" for pp in per_plant for f in pp["failures"]]
-    rest = _worst_rest_of(b.rest[0])          # over the plants: the largest jitter, levitated on every one
+    rest = _worst_rest_of(b.rest_runs[0])          # over the plants: the largest jitter, levitated on every one
     n_dist = len(labels) * phases
-    rest_ok = [b.rest[0][p]["levitated"] and (bound is None or max(b.rest[0][p]["rest_jitter_m"].values()) <= bound)
-               for p in range(P)]
+    rest_ok = [r_p["levitated"] and (bound is None or max(r_p["rest_jitter_m"].values()) <= bound)
+               for r_p in b.rest_runs[0][:P]]
     out = {"ran": True, "passed": not failures, "failures": failures, "step_m": None, "duration_s": duration_s,
            "runs": (n_dist + 1) * P, "runs_passed": int(np.sum(b.survived)) + int(np.sum(rest_ok)),
            "disturbed_runs_failed": int(n_dist * P - np.sum(b.survived)),

@@ -34,7 +34,7 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
                           "quantisation)"}
     if rig.tuning.disturbances:      # the file's own disturbance spec (tuning.disturbances)
         return check_disturbance_spec(rig, gains)
-    res = rig.sensor.resolution_m
+    res = rig.sensor.resolution_m if rig.sensor is not None else 0.0     # present: checked above
     steps = [Step("reference", j, step_resolutions * res, 0.2, trial=j) for j in range(rig.n_balls)]
     r = simulate(rig, controller_config(rig, gains), steps=steps, duration_s=duration_s,
                  plant=nominal_sample(rig, rig.n_balls), record=False)
