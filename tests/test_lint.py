@@ -58,7 +58,6 @@ OVER_THE_CEILING = {
     "tuner/sim/simkernel.py::run_compiled": (22, 98),
     "tuner/sim/simulate.py::simulate": (41, 227),
     "tuner/sim/survival.py::survival_envelope": (51, 175),
-    "tuner/sim/survival.py::_sampled_loop": (4, 81),
     "tuner/sim/survival.py::linear_peaks": (26, 91),
     "tuner/sim/survival.py::check_disturbance_spec": (27, 72),
     "tuner/study/run.py::_prepare_out": (22, 35),

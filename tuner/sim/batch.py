@@ -239,9 +239,7 @@ def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray
     else:
         P = plants.size
         plant_index = lambda d, p: p                # noqa: E731
-    steps: list = []
-    design_of: list[int] = []
-    plant_of: list[int] = []
+    steps, design_of, plant_of = [], list[int](), list[int]()
     if jitter is None:
         for d in range(D):
             for p in range(P):

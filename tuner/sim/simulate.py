@@ -100,6 +100,13 @@ def parse_step(text: str, rig: Rig, time_s: float = 0.05) -> Step:
     return Step(kind, rig.ball_names.index(ball), v, time_s)
 
 
+def _record(i: int, into: tuple[np.ndarray | None, ...], values: tuple) -> None:
+    """Sample i of trial 0 into the recorded arrays (each None when the run records nothing)."""
+    for arr, val in zip(into, values):
+        if arr is not None:
+            arr[i] = val
+
+
 def _scaled(progress: Callable[[float], None] | None, done: float, frac: float) -> Callable[[float], None] | None:
     """``progress`` for one chunk: its fraction x of the chunk as done + frac·x of the whole."""
     if progress is None:
@@ -370,10 +377,8 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                 tail_tr2 += th_ref ** 2
                 tail_tr_lo = np.minimum(tail_tr_lo, th_ref)
                 tail_tr_hi = np.maximum(tail_tr_hi, th_ref)
-            if rec_z is not None and rec_tr is not None and rec_th is not None:     # record
-                rec_z[i] = z[0]
-                rec_tr[i] = th_ref[0]
-                rec_th[i] = th[0]
+            if record:
+                _record(i, (rec_z, rec_tr, rec_th), (z[0], th_ref[0], th[0]))
             if progress is not None and (i % every == 0 or i == n_samples - 1):
                 progress((i + 1) / n_samples)
         diverge(n_samples * T)

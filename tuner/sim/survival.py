@@ -439,7 +439,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     n_check = max(1, math.ceil(math.log(check_below) / math.log(1 - tolerance)))
     survived: list[list[list[float]]] = [[[] for _ in range(C)] for _ in range(U)]
     verified = np.zeros((U, C), bool)
-    rest = jit = None
+    rest, jit = list[dict](), None      # per unit: its rest metrics and jitter (from the first round)
     dead = np.zeros(U, bool)        # units that do not levitate at rest: no magnitude means anything for them
     rounds = trials = 0
     for rnd in range(max_rounds):
@@ -460,7 +460,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         r = bt.result
         rounds += 1
         trials += bt.trials
-        if rest is None:            # the rest trials of every unit ran in the first round
+        if not rest:                # the rest trials of every unit ran in the first round
             rest, jit = [x[0] for x in bt.rest_runs], bt.jitter
         for (d, c, mval), run, idx in zip(owner, bt.survived[:, 0, :], bt.trial[:, 0, :]):
             i = int(idx[int(np.argmin(run))])         # the first failing phase (or phase 0)
@@ -485,8 +485,6 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
                 lo[d], hi[d], verified[d] = 0.0, 0.0, True
                 mode[d], bound[d] = [FAILS_AT_REST] * C, [None] * C
         verified |= checking & (hi == hi_before)
-    if rest is None:
-        raise ValueError("the envelope ran no round (max_rounds must be >= 1)")
     maxm_u = np.where(np.isinf(hi), np.inf, lo)
     conv_u = verified & (hi <= lo * (1 + tolerance))
     # per design and case: the worst plant (the smallest survived magnitude; the first such plant)
@@ -595,14 +593,9 @@ def _sampled_loop(rig: Rig, gains: Gains, tau: float, config):
     Cth = np.zeros(nx)
     Cth[n] = 1.0
     servo = require_sections(rig).servo
-    if servo.derivative_on == "error":
-        Cw = np.zeros(nx)
-        Cw[n + 1] = 1.0
-        Dw = servo.kd3_N_m_s_per_rad / servo.inertia_kg_m2
-    else:
-        Cw = np.zeros(nx)
-        Cw[n + 1] = 1.0
-        Dw = 0.0
+    Cw = np.zeros(nx)       # the speed: the servo's state either way; with derivative on the error, plus D·applied
+    Cw[n + 1] = 1.0
+    Dw = servo.kd3_N_m_s_per_rad / servo.inertia_kg_m2 if servo.derivative_on == "error" else 0.0
     return dict(Phi=Phi, G=G, nx=nx, N=N, Cz=Cz, Cth=Cth, Cw=Cw, Dw=Dw, Ux=Ux, Uv=Uv, Uz=Uz, Un=Un, Ur=Ur,
                 Vx=Vx, Vv=Vv, Vz=Vz, Vn=Vn, ip=ip, iv=iv, iz=iz, ir=ir, a_r=a_r, b_r=b_r, delay=delay, m=m)
 
