@@ -418,21 +418,17 @@ def test_import_tuner_loads_no_dask_and_run_study_is_public():
 
 @pytest.mark.slow
 @pytest.mark.pinned
-@pytest.mark.parametrize("where", ["local_cluster", "separate_scheduler"])
-def test_the_committed_paper_rig_study_is_reproduced(tmp_path, where):
-    """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers and against a
-    separately started scheduler with 2 workers (about a minute each): every value but the timing, exactly where
-    the design is reproduced bit for bit (:func:`_same_up_to_the_kernel`). With the pinned releases only: its
-    survival columns are chaotic in the design, which another release's NLP moves in the last digits
-    (docs/reproducibility.md)."""
+def test_the_committed_paper_rig_study_is_reproduced(tmp_path):
+    """results/studies/paper-rig: the committed table, recomputed on a LocalCluster of 2 workers (about a minute on
+    a fast machine, ten on a slow one): every value but the timing, exactly where the design is reproduced bit for
+    bit (:func:`_same_up_to_the_kernel`). With the pinned releases only: its survival columns are chaotic in the
+    design, which another release's NLP moves in the last digits (docs/reproducibility.md). That a separately
+    started scheduler gives the serial table is tested on a small study (``test_a_separately_started_scheduler_…``):
+    the committed one is recomputed once, not once per kind of cluster."""
     import pandas as pd
     study_dir = ROOT / "results" / "studies" / "paper-rig"
     committed = pd.read_parquet(study_dir / "table" / "results.parquet")
-    with contextlib.ExitStack() as stack:
-        kw: dict = {"workers": 2}
-        if where == "separate_scheduler":
-            kw = {"scheduler": stack.enter_context(_separate_scheduler(tmp_path))}
-        df = run_study(study_dir / "study.yaml", out=tmp_path / "out", **kw)
+    df = run_study(study_dir / "study.yaml", out=tmp_path / "out", workers=2)
     assert df.attrs["computed"] == len(committed) > 0
     _same_up_to_the_kernel(_values(df), _values(committed))
 
