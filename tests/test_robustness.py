@@ -178,3 +178,24 @@ def test_discrete_phase_margin_is_every_crossovers_smallest_by_an_independent_de
         got = discrete_margins(lin, g)
         assert got["phase_margin_deg"] == pytest.approx(want, abs=0.05)
         assert got["crossover_rad_s"] == pytest.approx(w[idx[pms.index(want)]], rel=1e-3)
+
+
+def test_the_stacked_response_is_python_controls_bit_for_bit(paper_rig):
+    """tuner.analysis.robustness.response (one stacked LAPACK solve) against python-control's own evaluation of the
+    same state-space loop (one solve per point): equal bit for bit on the margins' grid, at a single point, and at a
+    pole (python-control's inf/nan convention, through its own loop)."""
+    import math
+
+    from tuner.analysis.robustness import response
+    from tuner.model import discrete as sampled
+
+    lin = linearise(operating_point(paper_rig))
+    for g in (FULL, Gains.from_vector([-3519.085297, -35.80658331, 4324.54143, 39.65512699])):
+        L = sampled.loop_statespace(lin, g)
+        z = np.exp(1j * np.linspace(1e-3, math.pi / L.dt, 4000) * L.dt)
+        assert np.array_equal(response(L, z), np.ravel(L(z)))
+        assert np.array_equal(response(L, z[7]), np.ravel(L(z[7])))
+    pole = control.ss([[0.5, 0.0], [0.0, 0.25]], [[1.0], [1.0]], [[1.0, 1.0]], [[0.0]], 1e-3)
+    with pytest.warns(RuntimeWarning, match="singular"):
+        got = response(pole, np.array([0.5, 0.9 + 0.1j]))
+    assert np.isinf(got[0].real) and got[1] == np.ravel(pole(0.9 + 0.1j))[0]

@@ -265,6 +265,26 @@ def robustness_radius(lin: LinearModel, gains: Gains, model: str, samples: int =
             "vertices_suffice_here": bool(abs(rho_v - rho_s) <= tol)}
 
 
+def response(L, z) -> np.ndarray:
+    """The SISO state-space system ``L``'s response C (zI − A)⁻¹ B + D at each point of ``z``, as a 1-D complex array.
+
+    python-control's own evaluation (``L(z)`` without slycot) solves one linear system per point in a Python loop:
+    17 s of the 20 s of ``tuner check`` on a slow machine. Here the same LAPACK solve runs over the whole stack in
+    one call, with the same operands, so the values are python-control's, bit for bit (tested); at a point where
+    zI − A is singular (a pole on the grid) python-control's own loop gives its inf/nan convention instead.
+    """
+    z = np.atleast_1d(np.asarray(z, complex))
+    A, B, C, D = (np.asarray(M) for M in (L.A, L.B, L.C, L.D))
+    n = A.shape[0]
+    if n < 2 or B.shape[1] != 1 or C.shape[0] != 1:
+        return np.ravel(L(z))
+    try:
+        X = np.linalg.solve(z[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(z),) + B.shape))
+    except np.linalg.LinAlgError:
+        return np.ravel(L(z))
+    return (C @ X + D)[:, 0, 0]
+
+
 def discrete_margins(lin: LinearModel, gains) -> dict:
     """Loop margins of the sampled loop: its state-space response on a fixed grid (python-control evaluates it), the
     phase margin from every crossover (:func:`_phase_margin`), the gain margins from the w-polynomial."""
@@ -279,8 +299,7 @@ def discrete_margins(lin: LinearModel, gains) -> dict:
     L = sampled.loop_statespace(lin, gains)
     T = L.dt
     w = np.linspace(1e-3, math.pi / T, 40000)
-    resp = L(np.exp(1j * w * T))
-    Lw = np.ravel(resp)
+    Lw = response(L, np.exp(1j * w * T))
     S = 1 / (1 + Lw)
     Tc = Lw * S
     wx = np.logspace(-3, math.log10(w[-1]), 20000)      # the low frequencies, which the linear grid spaces coarsely
@@ -310,8 +329,8 @@ def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None, float |
     from scipy.optimize import brentq
 
     T = L.dt
-    f = lambda x: float(abs(complex(np.ravel(L(np.exp(1j * x * T)))[0]))) - 1.0
-    g = np.abs(np.ravel(L(np.exp(1j * w * T)))) - 1.0
+    f = lambda x: float(abs(complex(response(L, np.exp(1j * x * T))[0]))) - 1.0
+    g = np.abs(response(L, np.exp(1j * w * T))) - 1.0
     best = None
     delay = math.inf
     for i in np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0):
@@ -327,6 +346,6 @@ def _phase_margin(L, w: np.ndarray) -> tuple[float | None, float | None, float |
 
 def _pm_at(L, wc: float) -> float:
     """Phase margin [deg] at the crossover ``wc``: 180° + ∠L, wrapped to (−180°, 180°]."""
-    v = complex(np.ravel(L(np.exp(1j * wc * L.dt)))[0])
+    v = complex(response(L, np.exp(1j * wc * L.dt))[0])
     pm = (math.degrees(math.atan2(v.imag, v.real)) + 180.0) % 360.0
     return pm - 360.0 if pm > 180.0 else pm
