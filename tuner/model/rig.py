@@ -215,6 +215,24 @@ class Rig:
         """``("kp1", "kd1", "kp2", "kd2", …)`` in file order."""
         return tuple(f"{k}{j + 1}" for j in range(self.n_balls) for k in ("kp", "kd"))
 
+    def need_controller(self, why: str = "the sample time and the derivative filter") -> ControllerSpec:
+        """The controller section, for code that cannot run without it: :class:`ParameterError` naming it if absent."""
+        if self.controller is None:
+            raise ParameterError(self.source, "controller", f"is required here ({why})", show_value=False)
+        return self.controller
+
+    def need_sensor(self, why: str = "its range and quantisation") -> Sensor:
+        """The sensor section (:meth:`need_controller`'s rule)."""
+        if self.sensor is None:
+            raise ParameterError(self.source, "sensor", f"is required here ({why})", show_value=False)
+        return self.sensor
+
+    def need_servo(self, why: str = "the actuator's speed and angle limits") -> Servo:
+        """The servo section (:meth:`need_controller`'s rule)."""
+        if self.servo is None:
+            raise ParameterError(self.source, "servo", f"is required here ({why})", show_value=False)
+        return self.servo
+
     def replace(self, **changes: Any) -> Rig:
         """A copy with fields replaced (the copy is not re-validated against a file)."""
         return dataclasses.replace(self, **changes)

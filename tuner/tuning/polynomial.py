@@ -60,7 +60,7 @@ def sector_product(c: Sequence[Any], phi: Any, cos=math.cos) -> list:
     return out
 
 
-def disk_map(c: Sequence[Any], radius: float) -> list:
+def disk_map(c: Sequence[Any], radius: Any) -> list:
     """Coefficients in w of (1 − w)^n p(R(1 + w)/(1 − w)); Hurwitz iff every root of p has |λ| < R."""
     n = len(c) - 1
     out: list = [0.0]

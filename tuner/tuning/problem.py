@@ -72,6 +72,7 @@ def parse_survive(items, source: str = "--survive") -> tuple[SurviveConstraint, 
     from ..sim.survival import SURVIVAL_KINDS, UNITS
     out = []
     for it in items or ():
+        mag: float | str
         if isinstance(it, SurviveConstraint):
             kind, mag = it.kind, it.magnitude
         else:
@@ -144,9 +145,9 @@ class TuningProblem:
         """(h0, H, q²) of :func:`tuner.analysis.robustness.derivative_filter_response` and the quantisation step²."""
         from ..analysis.robustness import derivative_filter_response
 
-        c = self.rig.controller
+        c = self.rig.need_controller()
         return (*derivative_filter_response(c.sample_time_s, c.derivative_filter_s),
-                self.rig.sensor.resolution_m ** 2)
+                self.rig.need_sensor().resolution_m ** 2)
 
     @property
     def robust(self) -> bool:
@@ -202,6 +203,20 @@ class TuningResult:
     @property
     def ok(self) -> bool:
         return self.status == "optimal"
+
+    @property
+    def verified_value(self) -> float:
+        """``objective_value``, for code that holds a verified candidate (its value set from the eigenvalues)."""
+        if self.objective_value is None:
+            raise ValueError(f"this tuning result ({self.status}) has no objective value")
+        return self.objective_value
+
+    @property
+    def design_gains(self) -> Gains:
+        """``gains``, for code that holds a result with gains (optimal, or a candidate being verified)."""
+        if self.gains is None:
+            raise ValueError(f"this tuning result ({self.status}) has no gains")
+        return self.gains
 
     @property
     def design(self) -> Design | None:
@@ -282,7 +297,7 @@ def metrics(lin: LinearModel, gains: Gains, model: str) -> dict:
     ``discrete``: the poles are s = ln(z)/T of the eigenvalues of the sampled loop's Φ."""
     if model == "discrete":
         from ..model.discrete import poles_z, z_to_s
-        poles = z_to_s(poles_z(lin, gains), lin.rig.controller.sample_time_s)
+        poles = z_to_s(poles_z(lin, gains), lin.rig.need_controller().sample_time_s)
     else:
         poles = np.linalg.eigvals(closed_loop_matrix(lin, gains, model))
     S = static_sensitivity(lin, gains)
@@ -426,8 +441,8 @@ def _point(result: TuningResult, failures: list[str]) -> dict:
     m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)       # JSON has no inf
          for k, v in result.metrics.items() if k != "static_sensitivity_matrix"}
     return {"meets_spec": not failures, "fails": list(failures),
-            "gains": [float(x) for x in result.gains.vector], "metrics": m,
-            "poles": [[float(p.real), float(p.imag)] for p in result.poles]}
+            "gains": [float(x) for x in result.design_gains.vector], "metrics": m,
+            "poles": [[float(p.real), float(p.imag)] for p in (() if result.poles is None else result.poles)]}
 
 
 def best_point(problem: TuningProblem, points) -> dict:
@@ -471,7 +486,7 @@ def problem_from_rig(rig: Rig, **overrides: Any) -> TuningProblem:
     t = rig.tuning
     nominal = linearise(operating_point(rig, overrides.get("at") or t.at))
     box = gain_box(nominal)
-    base = dict(model=t.model or default_model(nominal), at=t.at, objective=t.objective,
+    base: dict[str, Any] = dict(model=t.model or default_model(nominal), at=t.at, objective=t.objective,
                 min_damping=t.min_damping, min_decay=t.min_decay_1_s,
                 max_natural_frequency=t.max_natural_frequency_rad_s,
                 max_static_sensitivity=t.max_static_sensitivity,

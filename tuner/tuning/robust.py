@@ -196,7 +196,7 @@ def _verify(sr: _Search):
                         spec_plants=concat_sets(sr.training, sr.pool), **sr.run)
     if not res.ok:
         return res, None, None
-    tau = res.metrics.get("derivative_filter_s") or sr.problem.rig.controller.derivative_filter_s
+    tau = res.metrics.get("derivative_filter_s") or sr.problem.rig.need_controller().derivative_filter_s
     ki = res.metrics.get("integral_gains_rad_per_m_s")
     return res, (tau, ki), judge(sr.problem.rig, res.gains, tau, sr.pool, ki=ki)
 

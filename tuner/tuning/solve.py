@@ -9,6 +9,7 @@ import dataclasses
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +102,7 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
     decay = _tune(replace(problem, objective="decay"), method=method)
     if not decay.ok:
         return replace(decay, problem=problem, reason="center: the decay design that fixes kd failed: " + decay.reason)
-    kd = decay.gains.kd
+    kd = decay.design_gains.kd
     poly = kp_polyhedron(lin, kd, GainBox(problem.kp_bound, problem.kd_bound))
     c, r, info = chebyshev_centre(poly)
     if poly.empty_reason or not np.all(np.isfinite(c)):
@@ -109,7 +110,7 @@ def _center(problem: TuningProblem, method: str) -> TuningResult:
         return TuningResult(status="solver_failure", problem=problem, method="cvxpy",
                             reason="solver failure: " + (poly.empty_reason or "Chebyshev LP failed")
                                    + " although the decay design's kp lies in the kp polyhedron",
-                            solver_stats=info, best_point=best_point(problem, [decay.gains.vector]))
+                            solver_stats=info, best_point=best_point(problem, [decay.design_gains.vector]))
     g = Gains(kp=tuple(c), kd=kd)
     res = TuningResult(status="optimal", problem=problem, gains=g, objective_value=r, method="cvxpy (LP)",
                        solver_stats=info, certificate={"kind": "Chebyshev disc inside the exact kp polyhedron",
@@ -147,7 +148,7 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
                             reason=f"no solution found (not a proof of infeasibility): no robust design verified "
                                    f"for any box radius tried (the smallest {hi:.3g})")
     rho, res = best
-    sampled = robustness_radius(problem.nominal(), res.gains, problem.model, samples=5000)
+    sampled = robustness_radius(problem.nominal(), res.design_gains, problem.model, samples=5000)
     return replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)",
                    metrics={**res.metrics, "robustness_radius": sampled["value"], "vertex_radius_designed": rho},
                    certificate={**res.certificate, "radius": {
@@ -201,7 +202,7 @@ def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, pr
         v = validate_design(rig_v, res.gains)      # ran: False with the reason when a section is missing
         res = replace(res, certificate={**res.certificate, "simulation": v})
         if v["ran"] and not v["passed"]:
-            point = best_point(problem, [res.gains.vector])
+            point = best_point(problem, [res.design_gains.vector])
             point["fails"] = point.get("fails", []) + ["nonlinear simulation: " + "; ".join(v["failures"])]
             point["meets_spec"] = False
             return replace(res, status="verification_failed", gains=None, best_point=point,
@@ -232,7 +233,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None, start_pro
         # every pole with |ln z| ≤ ω_max T has |z| ≥ e^{−ω_max T}, so |Π z| ≥ e^{−n ω_max T} (survive moves τ: no proof)
         from ..analysis.discrete import pole_product_bound
         most, n = pole_product_bound(nominal, problem.kp_bound, problem.kd_bound)
-        need = math.exp(-n * problem.max_natural_frequency * nominal.rig.controller.sample_time_s)
+        need = math.exp(-n * problem.max_natural_frequency * nominal.rig.need_controller().sample_time_s)
         if most * (1 + 1e-6) < need:          # (a margin for the rounding of the determinants)
             why = (f"every pole inside |ln z|/T <= w_max = {problem.max_natural_frequency:g} rad/s has |z| >= "
                    f"exp(-w_max T), so the product of the {n} poles, det Phi(K), must be >= {need:.4g} in magnitude; "
@@ -248,7 +249,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None, start_pro
         return _radius(problem, method, progress)
     if problem.objective == "survive":
         from .survive import solve_survive
-        budget = {"generations": problem.survive_generations}
+        budget: dict[str, Any] = {"generations": problem.survive_generations}
         if problem.survive_popsize is not None:
             budget["popsize"] = problem.survive_popsize
         if problem.robust_rigs:
@@ -271,7 +272,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None, start_pro
         # only a seed: whatever the LMI says (its infeasibility is never a proof, see cvxpy_backend), the NLP tries
         lmi = solve_lmi_checked(problem, deadline)
         if lmi.ok:
-            extra.append(lmi.gains.vector)
+            extra.append(lmi.design_gains.vector)
     try:
         starts = start_points(problem, extra)
     except NoStartError as exc:              # the search had nowhere to begin: no design, and no proof either

@@ -96,7 +96,7 @@ def _one(A: np.ndarray, B: np.ndarray, x0: np.ndarray, window: np.ndarray, zE: n
         return "infeasible", math.inf, np.full(N, math.nan)
     if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
         return str(prob.status), math.nan, np.full(N, math.nan)
-    z = X.value[0:2 * N:2, :] * s[0:2 * N:2, None] + zE[:, None]
+    z = np.asarray(X.value)[0:2 * N:2, :] * s[0:2 * N:2, None] + zE[:, None]
     return str(prob.status), float(t.value), np.max(np.abs(z), axis=1)
 
 
@@ -112,7 +112,8 @@ def speed_limited_bound(rig: Rig, plants, index=None, *, horizon_s: float = HORI
         raise TunerInputError(rig.source, "servo.max_speed_rpm", "is required for the speed-limited start-up bound",
                               show_value=False)
     wmax = float(sv.max_speed_rad_s)
-    th_range = tuple(float(x) for x in (sv.angle_limits_rad or rig.magnet.angle_range_rad))
+    lo_hi = sv.angle_limits_rad or rig.magnet.angle_range_rad
+    th_range = (float(lo_hi[0]), float(lo_hi[1]))
     sb = start_bound(rig, plants)
     g = rig.gravity_m_s2
     idx = np.arange(plants.mass_kg.shape[0]) if index is None else np.asarray(index, int)

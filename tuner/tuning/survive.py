@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -209,7 +210,7 @@ def survive_check(rig, K: np.ndarray, tau: np.ndarray, constraints, *, duration_
                   phases=phases, step_time_s=step_time_s, duration_s=duration_s, ki=ki)
     names = plants.labels if plants is not None else ("nominal",)
     many = len(names) > 1
-    passes = np.array([bool(all(x["levitated"] for x in b.rest[d])) for d in range(D)])
+    passes = np.array([bool(all(x["levitated"] for x in b.rest_runs[d])) for d in range(D)])
     fails = [[] if passes[d] else ["at rest: lost"] for d in range(D)]
     for i, (d, *_rest) in enumerate(runs):
         for p in range(len(names)):
@@ -257,7 +258,7 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
     run = np.cumprod(ok, axis=3)                          # survived every rung up to this one
     top = np.where(run.any(axis=3), ladder[np.maximum(run.sum(axis=3) - 1, 0)], 0.0).min(axis=1)   # (D, cases)
     vals = top.min(axis=1) + 0.01 * ok.mean(axis=(1, 2, 3))
-    rest_ok = np.array([all(x["levitated"] for x in b.rest[d]) for d in range(D)])
+    rest_ok = np.array([all(x["levitated"] for x in b.rest_runs[d]) for d in range(D)])
     if graded:
         from ..model.plant import equilibrium_gaps
         R = b.rest_trials
@@ -267,7 +268,7 @@ def ladder_scores(rig, K: np.ndarray, tau: np.ndarray, kinds, ref: np.ndarray, *
         vals = np.where(rest_ok, vals, lost)
     else:
         vals = np.where(rest_ok, vals, 0.0)
-    rest = [_worst_rest_of(b.rest[d]) for d in range(D)]
+    rest = [_worst_rest_of(b.rest_runs[d]) for d in range(D)]
     return vals, {"trials": b.trials, "trial_seconds": b.trials * duration_s, "rest": rest, "case_top": top}
 
 
@@ -288,11 +289,11 @@ def _nlp_starts(problem, taus, variants, deadline, nlp, progress=None) -> list[t
     the last.
     """
     _tune = nlp
-    out = []
+    out: list = []
     total = len(taus) * (1 + len(variants))
     for t, tau in enumerate(taus):
         rig = with_filter(problem.rig, tau)
-        for v, kw in enumerate([{}] + list(variants)):
+        for v, kw in enumerate([dict[str, Any]()] + list(variants)):
             if progress is not None:
                 progress(t * (1 + len(variants)) + v, total)
             left = deadline - time.perf_counter()
@@ -377,7 +378,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         given = rig.controller.integral_gains_rad_per_m_s
         starts = [(k, t, lab, np.asarray(rest[0], float) if rest and rest[0] is not None else
                    round_significant(np.asarray(given, float) if given is not None
-                                     else default_integral_gains(problem, k), START_DIGITS))
+                                     else default_integral_gains(problem, np.asarray(k, float)), START_DIGITS))
                   for k, t, lab, *rest in starts]
         rig = rig.with_integral_gains(starts[0][3]) if starts else rig
         problem = replace(problem, rig=rig)       # every later analysis of the problem runs a pid loop
@@ -542,8 +543,8 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
     # better than a fully verified one's cannot win, and is not run at the others (its value is left an upper
     # bound, reported as such)
     while not done.all():
-        best = max(0.0, float(np.max(vv[done]))) if done.any() else 0.0
-        todo = [int(q) for q in np.argsort(-upper, kind="stable") if not done[q] and upper[q] > best]
+        bar = max(0.0, float(np.max(vv[done]))) if done.any() else 0.0
+        todo = [int(q) for q in np.argsort(-upper, kind="stable") if not done[q] and upper[q] > bar]
         if not todo:
             break
         batch = todo[:2]
@@ -558,7 +559,7 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
         for q in batch:
             vv[q] = ranked(min(by_step[q].values()), q)
             done[q] = True
-    i = int(np.argmax(np.where(done, vv, -np.inf))) if done.any() else int(np.argmax(vv))
+    win = int(np.argmax(np.where(done, vv, -np.inf))) if done.any() else int(np.argmax(vv))
     stats["verify_substeps"] = list(VERIFY_SUBSTEPS)
     stats["verified"] = [{"search_value": c[0], "verified_value": float(vv[q]), "gains": c[1].tolist(),
                           "derivative_filter_s": c[2], "integral_gains": None if c[3] is None else c[3].tolist(),
@@ -567,23 +568,23 @@ def solve_survive(problem, *, constraints=(), fixed_filter: bool = False, popsiz
                           "every_step_run": bool(done[q])}
                          for q, c in enumerate(cands)]
     stats["wall_time_s"] = time.perf_counter() - t0
-    if vv[i] <= 0:
+    if vv[win] <= 0:
         bp = best_point(problem, [Kc[0]])
         return TuningResult(status="no_solution_found", problem=problem, method=method,
                             reason="no solution found: the best candidates fail the --survive constraints in the "
                                    f"verifying runs; best worst-case magnitude reached {_best_reached(history)}",
                             solver_stats=stats, best_point=bp)
-    K, T = Kc[i], float(Tc[i])
-    KIw = None if Ic is None else Ic[i]
+    K, T = Kc[win], float(Tc[win])
+    KIw = None if Ic is None else Ic[win]
     _, res, _ = eigen_check(problem, K[None, :], np.array([T]), None if KIw is None else KIw[None, :])
     r = res[0]
-    survival = {"kinds": list(kinds), "objective": float(vv[i]),
-                "worst": {k: e for k, e in env.worst(i).items()},
-                "envelope": env.entries(i), "rest": env.rest[i], "tolerance": tolerance, "phases": env.phases,
+    survival = {"kinds": list(kinds), "objective": float(vv[win]),
+                "worst": {k: e for k, e in env.worst(win).items()},
+                "envelope": env.entries(win), "rest": env.rest[win], "tolerance": tolerance, "phases": env.phases,
                 "substeps": env.substeps,
-                "worst_by_substeps": {str(n): e.worst(b) for n, (e, b) in step_env[i].items()},
-                "below_spec": below_spec(rig, env.entries(i))}
-    return replace(r, problem=problem, objective_value=float(vv[i]), method=method, solver_stats=stats,
+                "worst_by_substeps": {str(n): e.worst(b) for n, (e, b) in step_env[win].items()},
+                "below_spec": below_spec(rig, env.entries(win))}
+    return replace(r, problem=problem, objective_value=float(vv[win]), method=method, solver_stats=stats,
                    metrics={**r.metrics, "derivative_filter_s": None if fixed_filter else T, "survival": survival,
                             **({} if KIw is None else {"integral_gains_rad_per_m_s": [float(x) for x in KIw]})},
                    certificate={**r.certificate, "survival": {

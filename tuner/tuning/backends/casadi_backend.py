@@ -381,14 +381,14 @@ def solve_casadi(problem: TuningProblem, starts: list[np.ndarray], progress=None
                             limits=lim_json, best_point=best_point(p, [r.get("reached", r.get("gains"))
                                                                        for r in runs]))
     best = best_of(candidates, len(runs), stats, lim, stopped_at_limit)
-    top = best.objective_value
+    top = best.verified_value
     form = forms["objective"]
-    ks = best.gains.vector / kscale
+    ks = best.design_gains.vector / kscale
     t = {"damping": math.asin(min(top, 1.0)), "margin": top / 2}.get(p.objective, top / omega)
     par = np.array([alpha_min if p.objective in ("damping", "margin") else 0.0, phi_min, R or 0.0, S or 0.0,
                     B or 0.0, Z or 0.0])
     g = form.values(ks, t, par)
-    cert = {}
+    cert: dict[str, float] = {}
     for name, v in zip(form.names, g):
         cert[name] = min(cert.get(name, np.inf), float(v))
     best = replace(best, certificate={"kind": "Routh first columns of the D-region polynomials at the optimum "

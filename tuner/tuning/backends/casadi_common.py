@@ -189,9 +189,9 @@ def multistart(starts: Sequence[np.ndarray], run_start: Callable[[np.ndarray], d
 
 def best_of(candidates: list[TuningResult], n_runs: int, stats: dict, lim, stopped_at_limit: bool) -> TuningResult:
     """The best verified candidate, with the solver statistics, the limits and the multi-start agreement."""
-    best = max(candidates, key=lambda r: r.objective_value)
-    top = best.objective_value
-    vals = np.array([c.objective_value for c in candidates])
+    best = max(candidates, key=lambda r: r.verified_value)
+    top = best.verified_value
+    vals = np.array([c.verified_value for c in candidates])
     limits_ = {"max_decay_rate_1_s": lim.max_decay, "reason": lim.reason}
     if lim.max_decay:
         limits_["fraction_of_limit"] = best.metrics["decay_rate_1_s"] / lim.max_decay

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -71,9 +72,10 @@ def _check_certificate(cons, X, Y) -> dict:
     Σ⟨Z_i, F_i(X, Y)⟩ = c0 + ⟨g, v⟩ (F_i ⪰ 0 the constraints, v the entries X_ii, X_ij (i < j), Y_k), every
     feasible point has c0 + ⟨g, v⟩ ≥ 0; with c0 < 0 none has ‖X‖_F + ‖Y‖_F < −c0/‖g‖ (scaled units).
     An exact certificate (g = 0) would be a proof; in floating point it is that bound."""
-    Zs = [None if c.dual_value is None else np.atleast_2d(np.asarray(c.dual_value, dtype=float)) for c in cons]
-    if any(Z is None for Z in Zs):
+    duals = [c.dual_value for c in cons]
+    if any(d is None for d in duals):
         return {"certificate": False, "why": "no dual certificate returned"}
+    Zs = [np.atleast_2d(np.asarray(d, dtype=float)) for d in duals]
     zmax = max(float(np.max(np.abs(Z))) for Z in Zs)
     min_eig = min(float(np.min(np.linalg.eigvalsh(0.5 * (Z + Z.T)))) for Z in Zs)
 
@@ -147,15 +149,16 @@ def lmi_feasible(problem: TuningProblem, alpha: float, *, eps: float = 1e-6, tim
     except cp.error.SolverError as exc:
         return "solver_failure", None, {"cvxpy_status": "solver_error", "error": str(exc)}
     status = CLARABEL_STATUS.get(prob.status, "solver_failure")
-    info = {"cvxpy_status": prob.status, "solve_time_s": prob.solver_stats.solve_time,
+    info: dict[str, Any] = {"cvxpy_status": prob.status, "solve_time_s": prob.solver_stats.solve_time,
             "iterations": prob.solver_stats.num_iters, "exact": len(plants) == 1}
     if prob.status in ("infeasible", "infeasible_inaccurate"):
         info["certificate_check"] = _check_certificate(cons, X, Y)
     if status != "optimal":
         return status, None, info
-    Kt = Y.value @ np.linalg.inv(X.value)
+    Xv, Yv = np.asarray(X.value), np.asarray(Y.value)          # solved: both set
+    Kt = Yv @ np.linalg.inv(Xv)
     K = np.ravel((Kt * beta) @ D)           # back to SI: u = −K x
-    info["lyapunov_X_eigs"] = np.linalg.eigvalsh(X.value).tolist()
+    info["lyapunov_X_eigs"] = np.linalg.eigvalsh(Xv).tolist()
     box = np.tile([problem.kp_bound, problem.kd_bound], plants[0].n_balls)
     if np.any(np.abs(K) > box):
         info["outside_box"] = True            # another X might give gains inside the box: not a proof
@@ -257,4 +260,4 @@ def chebyshev_centre(poly: KpPolyhedron) -> tuple[np.ndarray, float, dict]:
     info = {"status": prob.status, "solver": "CLARABEL", "solve_time_s": prob.solver_stats.solve_time}
     if prob.status != "optimal":
         return np.full(2, np.nan), 0.0, info
-    return scale * np.asarray(x.value, float), scale * float(r.value), info
+    return scale * np.asarray(x.value, float), scale * float(np.asarray(r.value)), info

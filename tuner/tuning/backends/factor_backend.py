@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -158,7 +159,7 @@ class _FactorNLP:
         self.discrete = problem.model == "discrete"
         if self.discrete:
             from ...analysis import discrete as dsc
-            self.sample_time_s = problem.rig.controller.sample_time_s
+            self.sample_time_s = problem.rig.need_controller().sample_time_s
             h = omega * self.sample_time_s / 2
         for idx, lin in enumerate(self.plants):
             basis = closed_loop_basis(lin, problem.model)
@@ -238,12 +239,12 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     multi-start and, through IPOPT's wall-time limit and an iteration callback, every solve.
     """
     t_begin, deadline = clock(problem, deadline)
-    log = []                     # IPOPT return status of every solve of the current start
+    log: list[str] = []          # IPOPT return status of every solve of the current start
     p = problem
     nominal = p.nominal()
     omega, kscale = reference_scaling(p, starts[0])
     lim = limits(nominal, p.model, p.max_natural_frequency)
-    bounds = {"alpha": max(p.min_decay, 1e-9 * omega) / omega, "zeta": p.min_damping or None,
+    bounds = {"alpha": (alpha := max(p.min_decay, 1e-9 * omega) / omega), "zeta": p.min_damping or None,
               "radius": p.max_natural_frequency / omega if p.max_natural_frequency else None,
               "sens": p.max_static_sensitivity, "dmargin": p.min_disk_margin / 2 * 1.01 if p.min_disk_margin else None,
               "noise": p.max_noise_rad}
@@ -251,7 +252,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
 
     def spec(margin: float) -> np.ndarray:
         """Every bound moved inwards by the relative ``margin`` (so that the verified result meets it)."""
-        out = [(bounds[k] * (1 + tighten[k] * margin) if bounds[k] is not None else 0.0) for k in _FactorNLP.KEYS]
+        out = [(b * (1 + tighten[k] * margin) if (b := bounds[k]) is not None else 0.0) for k in _FactorNLP.KEYS]
         out[1] = min(out[1], 0.999999)
         return np.array(out)
 
@@ -282,12 +283,12 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
         if p.objective == "damping":
             return m["min_damping"]
         if p.objective == "margin":
-            return res.objective_value
+            return res.verified_value
         return m["worst_vertex"]["decay_rate_1_s"] if p.robust else m["decay_rate_1_s"]
 
     stab = None          # the stabilising NLP, built when a start first needs it
     stab_lbx, stab_ubx = lbx.copy(), ubx.copy()
-    stab_lbx[-1], stab_ubx[-1] = -np.inf, max(2 * bounds["alpha"], _STABLE)
+    stab_lbx[-1], stab_ubx[-1] = -np.inf, max(2 * alpha, _STABLE)
 
     def objective(t: float) -> float:
         return {"damping": t, "margin": 2 * t}.get(p.objective, t * omega)
@@ -412,7 +413,7 @@ def solve_factor(problem: TuningProblem, starts: list[np.ndarray], progress=None
     runs, cut_short, stopped_at_limit = multistart(starts, run_start, deadline=deadline, progress=progress,
                                                    stop=lambda runs: hit_limit[0])
     wall = time.perf_counter() - t_begin
-    stats = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
+    stats: dict[str, Any] = {"solver": "ipopt (casadi), factored closed-loop polynomial", "formulation": "factor",
              "starts": len(runs), "starts_planned": len(starts), "wall_time_s": wall, "time_limit_s": p.time_limit_s,
              "time_limit_reached": cut_short or any(r["outcome"] == "time_limit" for r in runs),
              "omega_ref_rad_s": omega, "iterations": [r["iterations"] for r in runs],
