@@ -442,7 +442,7 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
 def test_a_long_run_into_a_log_prints_a_plain_line_every_interval(monkeypatch, capsys):
     """Not a terminal: one plain line (no carriage return) once LOG_INTERVAL_S has passed, none before; the last
     call closes with a line only when the run printed one; the study reporter follows the same rule."""
-    import tuner.cli as cli_mod
+    import tuner.report.progress as cli_mod
 
     clock = [100.0]
     monkeypatch.setattr("time.monotonic", lambda: clock[0])
