@@ -32,9 +32,11 @@ def _designs():
                  "missing": {"gains": None}}
 
 
+#: the plumbing at its smallest: the failing-fraction grid with 3 magnitudes × 2 phases (its defaults, 61 × 16 runs of
+#: the independent simulator, took 10 of this module's 10.5 minutes on a slow machine)
 SMALL = dict(kinds=("sensor",), tolerance=0.1, duration_s=0.3, taus_s=(5e-3,), resolution_factors=(1.0,),
              independent_phases=2, independent_kinds=("sensor",), step_set=(2, 4), spec_phases=2,
-             below_fractions=(0.9, 1.0))
+             below_fractions=(0.9, 1.0), fraction_phases=2, fraction_points=3)
 
 
 @pytest.fixture(scope="module")
