@@ -442,28 +442,28 @@ def test_progress_on_a_terminal_and_a_heartbeat_in_logs(tmp_path):
 def test_a_long_run_into_a_log_prints_a_plain_line_every_interval(monkeypatch, capsys):
     """Not a terminal: one plain line (no carriage return) once LOG_INTERVAL_S has passed, none before; the last
     call closes with a line only when the run printed one; the study reporter follows the same rule."""
-    import tuner.report.progress as cli_mod
+    import tuner.report.progress as progress
 
     clock = [100.0]
     monkeypatch.setattr("time.monotonic", lambda: clock[0])
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
-    show = cli_mod.terminal_progress("simulating")
+    show = progress.terminal_progress("simulating")
     for x in (0.1, 0.2):
         clock[0] += 4.0
         show(x)
     assert capsys.readouterr().err == ""
-    clock[0] += cli_mod.LOG_INTERVAL_S
+    clock[0] += progress.LOG_INTERVAL_S
     show(0.5)
     clock[0] += 1.0
     show(0.6)
     show(1.0)
     assert capsys.readouterr().err == "simulating 50%\nsimulating 100%\n"
-    quiet = cli_mod.terminal_progress("tuner: start")
+    quiet = progress.terminal_progress("tuner: start")
     quiet(1, 4)
     quiet(4, 4)
     assert capsys.readouterr().err == ""
-    study = cli_mod.study_progress()
-    clock[0] += 2 * cli_mod.LOG_INTERVAL_S
+    study = progress.study_progress()
+    clock[0] += 2 * progress.LOG_INTERVAL_S
     study(3, 0, 10, 0.5)
     study(10, 1, 10, 0.5)
     assert capsys.readouterr().err == ("tuner study: 3/10 points, 0 failed, 0.5 points/s\n"
