@@ -278,11 +278,15 @@ def response(L, z) -> np.ndarray:
     n = A.shape[0]
     if n < 2 or B.shape[1] != 1 or C.shape[0] != 1:
         return np.ravel(L(z))
-    try:
-        X = np.linalg.solve(z[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(z),) + B.shape))
-    except np.linalg.LinAlgError:
-        return np.ravel(L(z))
-    return (C @ X + D)[:, 0, 0]
+    out = np.empty(len(z), complex)
+    for s in range(0, len(z), 4096):      # in chunks: a few MB of stacked matrices at a time, whatever the grid
+        zc = z[s:s + 4096]
+        try:
+            X = np.linalg.solve(zc[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(zc),) + B.shape))
+        except np.linalg.LinAlgError:
+            return np.ravel(L(z))
+        out[s:s + len(zc)] = (C @ X + D)[:, 0, 0]
+    return out
 
 
 def discrete_margins(lin: LinearModel, gains) -> dict:

@@ -305,8 +305,9 @@ def rest_metrics(rig: Rig, result, rows=None) -> list[dict]:
 
 
 def _resolution(rig: Rig) -> float:
-    """The sensor's quantisation step [m]; 0 for an ideal sensor (no sensor section: every phase is the same)."""
-    return 0.0 if rig.sensor is None else float(rig.sensor.resolution_m)
+    """The sensor's quantisation step [m] (the phases are fractions of it: a rig without a sensor section is refused,
+    naming it)."""
+    return float(rig.need_sensor("the quantisation phases of the rest and disturbed runs").resolution_m)
 
 
 def rest_steps(rig: Rig, first_trial: int, n: int = REST_TRIALS) -> list:
