@@ -1160,9 +1160,13 @@ def test_an_interrupt_inside_a_finaliser_is_raised_outside_it(tmp_path):
 
 def test_a_held_block_takes_the_interrupt_as_it_ends():
     """Inside :func:`tuner.interrupt.held` a signal is recorded, not raised: the block runs to its end, then the
-    KeyboardInterrupt; also with Python's own SIGINT handler in place (the API, no command)."""
+    KeyboardInterrupt; also with Python's own SIGINT handler in place (the API, no command). The handler before the
+    block is restored after it: Python's own, or SIG_IGN when the process started with SIGINT ignored (a shell's
+    background job: ``bash -c 'pytest …' &``)."""
     from tuner import interrupt
 
+    before = signal.getsignal(signal.SIGINT)
+    assert before in (signal.default_int_handler, signal.SIG_IGN)
     steps = []
     with pytest.raises(KeyboardInterrupt):
         with interrupt.held():
@@ -1172,7 +1176,7 @@ def test_a_held_block_takes_the_interrupt_as_it_ends():
             steps.append("end of block")
     assert steps == ["end of block"]
     assert not interrupt.requested()       # nothing left behind that a later check() would raise again
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
     assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == set()
     with interrupt.held():
         steps.append("quiet")      # no signal: no interrupt
