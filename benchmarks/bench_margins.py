@@ -12,9 +12,7 @@ equal bit for bit).
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 from unittest import mock
 
@@ -23,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-from _env import describe  # noqa: E402
+from _env import describe, median_time  # noqa: E402
 
 import tuner  # noqa: E402
 from tuner.analysis import robustness  # noqa: E402
@@ -37,15 +35,6 @@ def _python_control(L, z):
     return np.ravel(L(np.atleast_1d(np.asarray(z, complex))))
 
 
-def median_of(f, repeat: int):
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -53,9 +42,9 @@ def main(argv=None) -> int:
     print(describe())
     lin = linearise(operating_point(tuner.load_rig(ROOT / "problems" / "sun2018.yaml")))
     robustness.discrete_margins(lin, DESIGN)           # warm: imports, caches
-    t_new, new = median_of(lambda: robustness.discrete_margins(lin, DESIGN), args.repeat)
+    t_new, _, new = median_time(lambda: robustness.discrete_margins(lin, DESIGN), args.repeat)
     with mock.patch.object(robustness, "response", _python_control):
-        t_old, old = median_of(lambda: robustness.discrete_margins(lin, DESIGN), args.repeat)
+        t_old, _, old = median_time(lambda: robustness.discrete_margins(lin, DESIGN), args.repeat)
     print(f"discrete_margins, stacked response: {t_new:.3f} s (median of {args.repeat})")
     print(f"discrete_margins, python-control's response (baseline): {t_old:.3f} s (median of {args.repeat})")
     print(f"ratio baseline/stacked {t_old / t_new:.1f}x; margins identical: {new == old}")
