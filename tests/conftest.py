@@ -38,20 +38,8 @@ def pytest_sessionstart(session):
 def pinned_mismatch() -> list[str]:
     """The numerical libraries whose installed release is not the one of constraints/pinned.txt (empty: the pinned
     set, the releases the committed results were made with)."""
-    from importlib import metadata
-
-    from tuner.provenance import LIBRARIES
-    pins = dict(line.strip().split("==", 1) for line in (ROOT / "constraints" / "pinned.txt").read_text().splitlines()
-                if "==" in line and not line.startswith("#"))
-    out = []
-    for name in LIBRARIES:
-        try:
-            have = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            have = None
-        if pins.get(name) != have:
-            out.append(f"{name} {have} (pinned {pins.get(name)})")
-    return out
+    from tuner.provenance import differences_from_pins
+    return differences_from_pins(ROOT / "constraints" / "pinned.txt")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -52,3 +52,18 @@ def test_importing_the_plots_does_not_switch_the_backend():
             "print(matplotlib.get_backend())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "svg", out.stdout + out.stderr
+
+
+def test_differences_from_pins_names_each_library_off_its_pin(tmp_path):
+    """What .ci/run and the pinned marker decide by: the libraries whose installed release is not the pinned one."""
+    from tuner.provenance import LIBRARIES, differences_from_pins, library_versions
+
+    have = library_versions()
+    same = tmp_path / "same.txt"
+    same.write_text("# a comment==1\n" + "".join(f"{k}=={v}\n" for k, v in have.items() if v))
+    assert differences_from_pins(same) == [f"{k} None (pinned None)" for k, v in have.items() if v is None]
+    other = tmp_path / "other.txt"
+    other.write_text("".join(f"{k}=={v}\n" for k, v in have.items() if v).replace(f"numpy=={have['numpy']}",
+                                                                                     "numpy==0.0.1"))
+    assert differences_from_pins(other) == [f"numpy {have['numpy']} (pinned 0.0.1)"] + \
+        [f"{k} None (pinned None)" for k in LIBRARIES if have[k] is None]

@@ -10,7 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["__version__", "LIBRARIES", "provenance", "library_versions", "git_commit"]
+__all__ = ["__version__", "LIBRARIES", "provenance", "library_versions", "git_commit", "differences_from_pins"]
 
 #: the package's version (``tuner.__version__``; the one place it is written besides pyproject.toml)
 __version__ = "0.1.0"
@@ -30,6 +30,14 @@ def library_versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+def differences_from_pins(constraints: str | Path) -> list[str]:
+    """The libraries of :data:`LIBRARIES` whose installed release is not the one a constraints file pins
+    (``name==version`` lines; ``#`` comments), as ``"name have (pinned want)"``; empty: the pinned set."""
+    pins = dict(line.strip().split("==", 1) for line in Path(constraints).read_text().splitlines()
+                if "==" in line and not line.lstrip().startswith("#"))
+    return [f"{k} {v} (pinned {pins.get(k)})" for k, v in library_versions().items() if pins.get(k) != v]
 
 
 @lru_cache(maxsize=1)
