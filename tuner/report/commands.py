@@ -574,6 +574,8 @@ def survive_report(args, progress=None) -> dict:
     check_outputs(args, ("plot",), (args.params, args.controller))
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     plants = _plant_set_arg(args, rig)
+    if args.fraction_phases:            # refused before the envelope runs, not after
+        _check_fraction_options(args, len(kinds) * rig.n_balls * 2, plants)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
                             progress=None if progress is None else lambda rnd, n, open_cases: progress(rnd, 0),
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
@@ -612,12 +614,43 @@ def survive_report(args, progress=None) -> dict:
         "units": {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s", "rest_jitter": "m",
                   "angle_noise": "rad"},
     }
+    if args.fraction_phases:
+        out["failing_fraction"] = _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps)
     if args.plot:
         from .plots import plot_survival_envelope
-        out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot,
+        out["plot"] = str(plot_survival_envelope(rig, out["envelope"], args.plot, fraction=out.get("failing_fraction"),
                                                  title=f"{rig.name}: survival envelope", force=args.force,
                                                  inputs=(args.params, args.controller)))
     return out
+
+
+def _check_fraction_options(args, cases: int, plants) -> None:
+    """``--fraction-phases P --fraction-points N``: each in range, and their runs over the rigs bounded."""
+    from .. import limits
+    from ..sim.fraction import check_points
+    from ..sim.survival import check_phases
+
+    check_phases(args.fraction_phases, "--fraction-phases")
+    check_points(args.fraction_points)
+    n = cases * args.fraction_points * args.fraction_phases * (plants.size if plants else 1)
+    if n > limits.MAX_TRIALS:
+        raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-points and the rigs makes {n} "
+                              f"runs, more than {limits.MAX_TRIALS}: fewer phases, points or rigs",
+                              args.fraction_phases)
+
+
+def _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps: int) -> dict:
+    """``survive --fraction-phases P``: the failing fraction of every envelope case on a grid around its limit, and
+    its mean limit (tuner.sim.fraction); a design that fails at rest has none."""
+    from ..sim.fraction import failing_fraction, fraction_grid
+
+    phases, points = int(args.fraction_phases), int(args.fraction_points)
+    if env.fails_at_rest[0]:
+        return {"phases": phases, "entries": [], "status": "fails_at_rest"}
+    grid = fraction_grid(env.max_magnitude[0], env.failing_magnitude[0], points)
+    ff = failing_fraction(rig, cfg, gains.kp, gains.kd, cfg.derivative_filter_s, env.cases, grid, phases=phases,
+                          plants=plants, substeps=substeps, duration_s=env.duration_s, step_time_s=env.step_time_s)
+    return {"status": "measured", **ff.report()}
 
 
 def export_report(args, progress=None) -> tuple[dict, bool]:

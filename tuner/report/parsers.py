@@ -217,7 +217,16 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--seed", type=seed_arg, default=0, metavar="S", help="seed of the --rigs draws (default 0)")
     sv.add_argument("--vertices", action="store_true",
                     help="also judge it on every vertex of the uncertainty box (2^(3N+1) rigs)")
-    sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign")
+    sv.add_argument("--fraction-phases", type=int, default=0, metavar="P",
+                    help="also run every case at P quantisation phases (on every rig of --rigs/--vertices) over a "
+                         "grid from half its limit to twice its first failure: the failing fraction, and the mean "
+                         "limit (the mean over the runs of each run's first failing magnitude, with its standard "
+                         "error), a figure that nearby designs give within that error, where the envelope's edge "
+                         "can jump (default 0: not run; 16 is a good start)")
+    sv.add_argument("--fraction-points", type=int, default=24, metavar="N",
+                    help="grid points of --fraction-phases per case (default 24, about 6 %% apart)")
+    sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign (with "
+                    "--fraction-phases also the failing fraction against the magnitude)")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
     sv.add_argument("--json", action="store_true", help="print one JSON object")
     _add_cluster_options(sv, "With --rigs or --vertices, the rigs run")
@@ -431,7 +440,8 @@ DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
                 ("connect_timeout", ("scheduler",), "it is the time to wait for --scheduler"),
                 ("workers", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
                 ("scheduler", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
-                ("force", ("plot",), "it lets an existing --plot file be replaced")),
+                ("force", ("plot",), "it lets an existing --plot file be replaced"),
+                ("fraction_points", ("fraction_phases",), "it sets the grid of --fraction-phases")),
     "export": (("seed", ("trials",), "it seeds the Monte Carlo of --trials N"),
                ("min_levitated_fraction", ("trials",), "it is the criterion of the Monte Carlo of --trials N")),
     "region": (("force", ("plot",), "it lets an existing --plot file be replaced"),),

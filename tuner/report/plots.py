@@ -204,12 +204,33 @@ def plot_margins(num, den, m: dict, path, title: str = "", **write) -> Path:
     return save_figure(fig, path, **write)
 
 
-def plot_survival_envelope(rig, entries, path, title: str = "", **write) -> Path:
+def _plot_fraction_row(axes, kinds, fraction: dict | None, scale: dict) -> None:
+    """``survive --fraction-phases``: per kind, the failing fraction of each case against the magnitude."""
+    fraction = fraction or {}
+    for ax, kind in zip(axes, kinds):
+        for i, e in enumerate(r for r in fraction["entries"] if r["kind"] == kind):
+            f, unit = scale[e["unit"]]
+            colour = _COLOURS[i % len(_COLOURS)]
+            ax.step(np.asarray(e["magnitudes"]) * f, e["fraction"], where="post", color=colour,
+                    label=f"{e['ball']} {e['sign']}")
+            ax.axvline(e["mean_limit"] * f, color=colour, ls=":", lw=1)
+        ax.set_xlabel(f"magnitude [{unit}] (dotted: mean limit)", fontsize=8)
+        ax.set_ylabel(f"failing fraction of {fraction['runs_per_magnitude']} runs", fontsize=8)
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+
+
+def plot_survival_envelope(rig, entries, path, title: str = "", fraction: dict | None = None, **write) -> Path:
     """One panel per disturbance kind: the survived magnitude per ball and sign (bars), the linear prediction
-    (marks)."""
+    (marks); with ``fraction`` (``survive --fraction-phases``) a second row: the failing fraction against the
+    magnitude per case, its mean limit marked."""
     kinds = list(dict.fromkeys(e["kind"] for e in entries))
     scale = {"m": (1e6, "µm"), "N": (1.0, "N"), "N·s": (1.0, "N·s")}
-    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds) + 1, 3.8), squeeze=False)
+    panels = 1 + bool(fraction and fraction.get("entries"))
+    fig, axes = plt.subplots(panels, len(kinds), figsize=(3.2 * len(kinds) + 1, 3.7 * panels), squeeze=False)
+    if panels == 2:
+        _plot_fraction_row(axes[1], kinds, fraction, scale)
     for ax, kind in zip(axes[0], kinds):
         rows = [e for e in entries if e["kind"] == kind]
         f, unit = scale[rows[0]["unit"]]

@@ -273,6 +273,25 @@ def survive_value(x, unit):
     return {"m": f"{x * 1e6:.3g} µm", "N": f"{x:.3g} N", "N·s": f"{x:.3g} N·s"}[unit]
 
 
+def print_failing_fraction(ff: dict) -> None:
+    """``survive --fraction-phases``: the mean limit of every case (tuner.sim.fraction)."""
+    if ff["status"] == "fails_at_rest":
+        print("  failing fraction: not run (the design fails at rest)")
+        return
+    runs = f"{ff['phases']} phases" + (f" × {ff['plants']} rigs" if ff["plants"] else "")
+    print(f"  failing fraction over {runs}, {ff['points']} magnitudes a case "
+          f"({ff['trials_simulated']} trials, {ff['wall_time_s']:.1f} s): mean limit = mean of each run's first "
+          "failing magnitude")
+    print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'mean limit':>12}{'± s.e.':>10}{'first fails':>13}{'all fail':>11}"
+          "  runs surviving the grid")
+    for e in ff["entries"]:
+        se = e["mean_limit_standard_error"]
+        print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{survive_value(e['mean_limit'], e['unit']):>12}"
+              f"{survive_value(se, e['unit']):>10}{survive_value(e['onset'], e['unit']):>13}"
+              f"{survive_value(e['all_fail'], e['unit']):>11}  {e['censored_runs']}"
+              + (f" (and {e['fail_at_lowest']} failing at the grid's first magnitude)" if e["fail_at_lowest"] else ""))
+
+
 def print_verify(rep: dict) -> None:
     forced = (" — but the file FAILED its own validation and was written FORCED (--allow-failed-validation): "
               + "; ".join(rep["failed_checks"])) if rep.get("forced") else ""
@@ -310,6 +329,8 @@ def print_survive(rep: dict) -> None:
     print("  worst: " + "; ".join(f"{k} {survive_value(w['max_magnitude'], w['unit'])} ({w['ball']} {w['sign']})"
                                   for k, w in rep["worst"].items()))
     print(rest_line(rep["rest"], "at rest", f" (largest of {rep['rest']['rest_trials']} quantisation phases)"))
+    if rep.get("failing_fraction"):
+        print_failing_fraction(rep["failing_fraction"])
     print(f"  {rep['trials_simulated']} trials in {rep['rounds']} vectorised rounds "
           f"({rep['simulated_trial_seconds']:g} simulated trial-seconds), {rep['wall_time_s']:.1f} s")
     if rep.get("plot"):

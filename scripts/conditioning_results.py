@@ -1,0 +1,143 @@
+"""How far each survival figure moves when the design moves by rounding: the envelope's edge against the mean limit.
+
+    .venv/bin/python scripts/conditioning_results.py          # about 8 minutes on a slow 2-core machine
+
+Writes ``results/sun2018/conditioning.json`` and ``conditioning.md``. For each design of ``SETS`` (the main job's
+shipped design and the base point of ``results/studies/paper-rig``), it perturbs the gains at a relative size ε
+(five seeded draws: K·(1 + ε·u), u standard normal; ε = 10⁻¹² is what another BLAS kernel does to an NLP's
+design, 5·10⁻⁸ what rounding it to 7 digits does) and measures, for the design and every perturbation, what
+``tuner survive --kinds sensor,reference --fraction-phases 16`` reports: the 4-phase envelope (bisected to 2 %)
+and the mean limit over 16 phases (each design on the grid its own envelope gives, as the command does), with its
+standard error. ``tests/test_conditioning_results.py`` re-renders the Markdown and recomputes a part of the JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tuner.model.closed_loop import Gains  # noqa: E402
+from tuner.model.rig import load_rig  # noqa: E402
+from tuner.provenance import provenance  # noqa: E402
+from tuner.sim.fraction import failing_fraction, fraction_grid  # noqa: E402
+from tuner.sim.simulate import controller_config  # noqa: E402
+from tuner.sim.survival import survival_envelope  # noqa: E402
+
+OUT = ROOT / "results" / "sun2018"
+KINDS = ("sensor", "reference")
+PHASES, FRACTION_PHASES, POINTS, TOLERANCE, DRAWS, SEED = 4, 16, 24, 0.02, 5, 1
+#: name, what, gains (kp1, kd1, kp2, kd2) [rad/m, rad·s/m], τ [s], perturbation sizes
+SETS = (
+    ("main job", "the main job's design (results/sun2018/gains/full-default.yaml)",
+     (-3519.085297, -35.80658331, 4324.54143, 39.65512699), 0.003482179252, (1e-12,)),
+    ("study base point", "the decay design of results/studies/paper-rig's base point (ζ ≥ 0.3, S ≤ 50)",
+     (-3368.2456699397694, -37.0605110391752, 4120.651727932442, 40.25465140098872), 0.005, (1e-12, 5e-8)),
+)
+
+
+def perturbed(K, eps: float) -> np.ndarray:
+    """The design and its DRAWS perturbations (rows)."""
+    rng = np.random.default_rng(SEED)
+    K = np.asarray(K, float)
+    return np.array([K] + [K * (1 + eps * rng.standard_normal(K.size)) for _ in range(DRAWS)])
+
+
+def measure(rig, designs: np.ndarray, tau: float) -> dict:
+    """The envelope of every design in one call, then each design's failing fraction on its own grid."""
+    env = survival_envelope(rig, designs, KINDS, TOLERANCE, derivative_filter_s=[tau] * len(designs),
+                            phases=PHASES, predict=False)
+    cfg = controller_config(rig, Gains.from_vector(designs[0]))
+    means, ses, grids = [], [], []
+    for d, K in enumerate(designs):
+        g = Gains.from_vector(K)
+        grid = fraction_grid(env.max_magnitude[d], env.failing_magnitude[d], POINTS)
+        ff = failing_fraction(rig, cfg, g.kp, g.kd, tau, env.cases, grid, phases=FRACTION_PHASES)
+        m, s = ff.mean_limit()
+        means.append(m.tolist())
+        ses.append(s.tolist())
+        grids.append([[float(grid[c, 0]), float(grid[c, -1])] for c in range(len(env.cases))])
+    return {"cases": [[k, rig.ball_names[j], "+" if s > 0 else "-"] for k, j, s in env.cases],
+            "envelope_m": env.max_magnitude.tolist(), "mean_limit_m": means, "standard_error_m": ses,
+            "grid_ends_m": grids}
+
+
+def summarise(m: dict) -> list[dict]:
+    env, mean, se = (np.asarray(m[k]) for k in ("envelope_m", "mean_limit_m", "standard_error_m"))
+    rows = []
+    for c, case in enumerate(m["cases"]):
+        z = np.abs(mean[1:, c] - mean[0, c]) / np.hypot(se[0, c], se[1:, c])
+        rows.append({"case": case, "envelope_spread": float((env[:, c].max() - env[:, c].min()) / env[0, c]),
+                     "mean_limit_spread": float((mean[:, c].max() - mean[:, c].min()) / mean[0, c]),
+                     "relative_standard_error": float(se[0, c] / mean[0, c]),
+                     "largest_shift_in_standard_errors": float(z.max())})
+    return rows
+
+
+def _um(x: float) -> str:
+    return f"{x * 1e6:.3g} µm"
+
+
+def render(data: dict) -> str:
+    lines = ["# Which survival figure moves when the design moves by rounding", "",
+             f"Made by `{data['command']}`. Each design's gains are perturbed at a relative size ε ({data['draws']} "
+             f"seeded draws, K·(1 + ε·u), u standard normal, seed {data['seed']}); every design and every "
+             f"perturbation is measured as `tuner survive --kinds sensor,reference --fraction-phases "
+             f"{data['fraction_phases']}` measures it: the envelope at {data['phases']} phases (all must survive), "
+             f"bisected to {data['tolerance']:.0%}, and the mean limit over {data['fraction_phases']} phases "
+             f"(the mean of each phase's first failing magnitude on a grid of {data['points']} magnitudes from "
+             "half its envelope limit to twice its first failure; `docs/survival.md`, \"A figure that does not "
+             "move\"). ε = 10⁻¹² is what another BLAS kernel does to an NLP's design; 5·10⁻⁸ what rounding it to "
+             "7 digits does. Spread = (largest − smallest) / the unperturbed value, over the design and its "
+             "perturbations; shift = the largest |mean limit − the unperturbed one| in combined standard errors.",
+             ""]
+    for s in data["sets"]:
+        lines += [f"## {s['name']}, ε = {s['epsilon']:g}", "", s["what"] + ".", "",
+                  "| case | envelope, unperturbed | envelope spread | mean limit, unperturbed (± s.e.) | "
+                  "mean limit spread | shift |", "|---|---|---|---|---|---|"]
+        m = s["measured"]
+        for c, r in enumerate(s["summary"]):
+            kind, ball, sign = r["case"]
+            lines.append(f"| {kind} {ball} {sign} | {_um(m['envelope_m'][0][c])} | {r['envelope_spread']:.1%} | "
+                         f"{_um(m['mean_limit_m'][0][c])} (± {_um(m['standard_error_m'][0][c])}) | "
+                         f"{r['mean_limit_spread']:.1%} | {r['largest_shift_in_standard_errors']:.2f} |")
+        worst_env = max(r["envelope_spread"] for r in s["summary"])
+        worst_mean = max(r["mean_limit_spread"] for r in s["summary"])
+        worst_z = max(r["largest_shift_in_standard_errors"] for r in s["summary"])
+        lines += ["", f"Largest spread: envelope {worst_env:.1%}, mean limit {worst_mean:.1%}; the mean limit's "
+                  f"largest shift is {worst_z:.2f} combined standard errors.", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args(argv)
+    rig = load_rig(ROOT / "problems" / "sun2018.yaml")
+    t0 = time.perf_counter()
+    sets = []
+    for name, what, K, tau, epsilons in SETS:
+        for eps in epsilons:
+            print(f"{name}, eps {eps:g} ...", file=sys.stderr, flush=True)
+            designs = perturbed(K, eps)
+            m = measure(rig, designs, tau)
+            sets.append({"name": name, "what": what, "epsilon": eps, "tau_s": tau, "designs": designs.tolist(),
+                         "measured": m, "summary": summarise(m)})
+    data = {"command": "python scripts/conditioning_results.py", "phases": PHASES, "fraction_phases": FRACTION_PHASES,
+            "points": POINTS, "tolerance": TOLERANCE, "draws": DRAWS, "seed": SEED, "sets": sets,
+            "wall_time_s": time.perf_counter() - t0, "provenance": provenance()}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "conditioning.json").write_text(json.dumps(data, indent=1) + "\n")
+    (args.out / "conditioning.md").write_text(render(data) + "\n")
+    print(render(data))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,165 @@
+"""The failing fraction of a disturbance, and its mean limit: a survival figure that is well-conditioned in the design.
+
+The survival envelope (:mod:`tuner.sim.survival`) bisects, per case, the largest magnitude that *every*
+quantisation phase survives. Near that edge survival is chaotic: which phase fails first depends on the last
+bits of the run, so the edge is the minimum of a few chaotic numbers and moves with any perturbation of the
+design. Measured on the paper rig's decay design (``results/studies/paper-rig``'s base point), perturbing the
+gains at 5·10⁻⁸ relative moved its 4-phase envelope by up to 57 % in a case (``docs/survival.md``, "A figure
+that does not move").
+
+The statistic here is an average instead of an extreme. Each run (one phase of the quantisation, on one plant)
+is tried at every magnitude of a grid. Its **first failing magnitude** is the smallest grid point at which it
+fails. The **mean limit** of the case is the mean of the first failing magnitudes over the phases and the
+plants. It is the limit to expect for a disturbance that arrives at a random point of the limit cycle, on a
+random rig of the set. It comes with its standard error (the spread of the runs over √runs), the tolerance
+within which a nearby design gives it. A run that survives the whole grid counts at the grid's end
+(``censored_runs``), so the grid must reach where every run fails.
+
+The runs are one :func:`tuner.sim.batch.run_batch` call: the same runs, survival rule and rest band as the
+envelope's.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import TunerInputError
+from ..model.rig import Rig
+from .batch import PlantSet, run_batch
+
+__all__ = ["FailingFraction", "failing_fraction", "fraction_grid", "check_points", "FRACTION_PHASES"]
+
+#: default phases of the failing fraction (the envelope's default is 4: an average needs more)
+FRACTION_PHASES = 16
+#: the most grid points a case may have
+MAX_POINTS = 200
+
+_UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
+
+
+@dataclass
+class FailingFraction:
+    """Per case (kind, ball, sign): which runs fail at which grid magnitude.
+
+    ``magnitudes`` (cases, points) [SI], increasing; ``failed`` (cases, points, plants, phases); ``plants`` the
+    labels of the plant set (None: the nominal rig only)."""
+
+    cases: list
+    ball_names: tuple
+    magnitudes: np.ndarray
+    failed: np.ndarray
+    phases: int
+    plants: tuple | None = None
+    substeps: int = 2
+    trials_simulated: int = 0
+    wall_time_s: float = 0.0
+
+    @property
+    def runs(self) -> int:
+        """Runs per magnitude of a case: phases × plants."""
+        return int(self.failed.shape[2] * self.failed.shape[3])
+
+    def fraction(self) -> np.ndarray:
+        """(cases, points): the fraction of the runs that fail at each magnitude."""
+        return self.failed.mean(axis=(2, 3))
+
+    def first_failure(self) -> np.ndarray:
+        """(cases, runs): each run's first failing magnitude; the grid's last magnitude when it never fails."""
+        C, n = self.magnitudes.shape
+        F = self.failed.reshape(C, n, -1)
+        ever = F.any(axis=1)
+        first = np.take_along_axis(self.magnitudes, np.argmax(F, axis=1), axis=1)
+        return np.where(ever, first, self.magnitudes[:, -1:])
+
+    def mean_limit(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cases,) the mean of the first failing magnitudes and its standard error [SI]."""
+        first = self.first_failure()
+        se = first.std(axis=1, ddof=1) / math.sqrt(first.shape[1]) if first.shape[1] > 1 else np.full(len(first),
+                                                                                                       np.nan)
+        return first.mean(axis=1), se
+
+    def entries(self) -> list[dict]:
+        mean, se = self.mean_limit()
+        frac = self.fraction()
+        C, n = self.magnitudes.shape
+        F = self.failed.reshape(C, n, -1)
+        out = []
+        for c, (kind, ball, sign) in enumerate(self.cases):
+            anyf, allf = F[c].any(axis=1), F[c].all(axis=1)
+            out.append({
+                "kind": kind, "ball": self.ball_names[ball], "sign": "+" if sign > 0 else "-", "unit": _UNITS[kind],
+                "mean_limit": float(mean[c]), "mean_limit_standard_error": _finite(se[c]),
+                "onset": float(self.magnitudes[c][np.argmax(anyf)]) if anyf.any() else None,
+                "all_fail": float(self.magnitudes[c][np.argmax(allf)]) if allf.any() else None,
+                "censored_runs": int((~F[c].any(axis=0)).sum()),
+                "fail_at_lowest": int(F[c][0].sum()),
+                "magnitudes": [float(x) for x in self.magnitudes[c]],
+                "fraction": [float(x) for x in frac[c]]})
+        return out
+
+    def report(self) -> dict:
+        """The JSON object of ``tuner survive --fraction-phases``."""
+        return {"phases": self.phases, "plants": None if self.plants is None else len(self.plants),
+                "runs_per_magnitude": self.runs, "points": int(self.magnitudes.shape[1]),
+                "substeps": self.substeps, "trials_simulated": self.trials_simulated,
+                "wall_time_s": self.wall_time_s, "entries": self.entries(),
+                "statistic": "mean over the runs (phases × plants) of each run's first failing magnitude on the grid "
+                             "(a run that never fails counts at the grid's end: censored); standard error = "
+                             "sample standard deviation / √runs"}
+
+
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def check_points(points, source: str = "--fraction-points") -> int:
+    """An integer number of grid points in [2, MAX_POINTS], else one line naming ``source``."""
+    try:
+        n = int(points)
+    except (TypeError, ValueError, OverflowError):
+        n = None
+    if n is None or n != points or not 2 <= n <= MAX_POINTS:
+        raise TunerInputError(source, "points", f"must be an integer in [2, {MAX_POINTS}]", points)
+    return n
+
+
+def fraction_grid(max_magnitude: np.ndarray, failing_magnitude: np.ndarray, points: int, *,
+                  below: float = 0.5, above: float = 2.0) -> np.ndarray:
+    """(cases, points) geometric grids from ``below`` × the smallest survived magnitude to ``above`` × the
+    smallest failing one of an envelope's cases (a case with no survived magnitude starts at ``below`` × its
+    failing one). The statistic does not depend on where the grid starts, as long as every run survives its first
+    point and fails its last (``fail_at_lowest`` and ``censored_runs`` say whether it did): only on its spacing."""
+    mm = np.asarray(max_magnitude, float)
+    fm = np.asarray(failing_magnitude, float)
+    lo = np.where(mm > 0, mm, fm) * below
+    hi = np.where(np.isfinite(fm), fm, np.where(mm > 0, mm, 0.0)) * above
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo > 0) and np.all(hi > lo)):
+        raise ValueError("an envelope case with no finite, positive limit has no grid (a design that fails at rest?)")
+    return np.exp(np.linspace(np.log(lo), np.log(hi), points, axis=1))
+
+
+def failing_fraction(rig: Rig, config, kp, kd, tau: float, cases: Sequence[tuple], magnitudes: np.ndarray, *,
+                     phases: int = FRACTION_PHASES, plants: PlantSet | None = None, substeps: int = 2,
+                     duration_s: float = 1.0, step_time_s: float = 0.1, ki=None) -> FailingFraction:
+    """Run every case (kind, ball index, sign) of one design (kp, kd [rad/m, rad·s/m], τ [s]; ``ki`` the pid
+    structure's integral gains) at every magnitude of its row of ``magnitudes`` (cases, points) [SI], at
+    ``phases`` quantisation phases, on every plant of ``plants`` (default the nominal rig): one batch."""
+    import time
+    t0 = time.perf_counter()
+    mags = np.asarray(magnitudes, float)
+    if mags.ndim != 2 or mags.shape[0] != len(cases) or not np.all(np.diff(mags, axis=1) > 0):
+        raise ValueError("magnitudes must be (cases, points), increasing along each row")
+    runs = [(0, kind, j, s * float(m)) for (kind, j, s), row in zip(cases, mags) for m in row]
+    bt = run_batch(rig, config, np.atleast_2d(np.asarray(kp, float)), np.atleast_2d(np.asarray(kd, float)),
+                   np.array([float(tau)]), runs, plants, phases=phases, step_time_s=step_time_s,
+                   duration_s=duration_s, substeps=substeps,
+                   ki=None if ki is None else np.atleast_2d(np.asarray(ki, float)))
+    C, n = mags.shape
+    failed = ~bt.survived.reshape(C, n, bt.survived.shape[1], phases)
+    return FailingFraction(cases=list(cases), ball_names=tuple(rig.ball_names), magnitudes=mags, failed=failed,
+                           phases=phases, plants=None if plants is None else plants.labels, substeps=substeps,
+                           trials_simulated=bt.trials, wall_time_s=time.perf_counter() - t0)
