@@ -54,30 +54,40 @@ def measure(rig, designs: np.ndarray, tau: float) -> dict:
     env = survival_envelope(rig, designs, KINDS, TOLERANCE, derivative_filter_s=[tau] * len(designs),
                             phases=PHASES, predict=False)
     cfg = controller_config(rig, Gains.from_vector(designs[0]))
-    means, ses, grids = [], [], []
+    means, ses, grids, areas, area_ses = [], [], [], [], []
     for d, K in enumerate(designs):
         g = Gains.from_vector(K)
         grid = fraction_grid(env.max_magnitude[d], env.failing_magnitude[d], POINTS)
         ff = failing_fraction(rig, cfg, g.kp, g.kd, tau, env.cases, grid, phases=FRACTION_PHASES)
         m, s = ff.mean_limit()
+        a, sa = ff.integrated_limit()
         means.append(m.tolist())
         ses.append(s.tolist())
+        areas.append(a.tolist())
+        area_ses.append(sa.tolist())
         grids.append([[float(grid[c, 0]), float(grid[c, -1])] for c in range(len(env.cases))])
     return {"cases": [[k, rig.ball_names[j], "+" if s > 0 else "-"] for k, j, s in env.cases],
             "envelope_m": env.max_magnitude.tolist(), "mean_limit_m": means, "standard_error_m": ses,
+            "integrated_limit_m": areas, "integrated_standard_error_m": area_ses,
             "grid_ends_m": grids}
 
 
+def _spread(x: np.ndarray) -> float:
+    return float((x.max() - x.min()) / x[0])
+
+
+def _shift(x: np.ndarray, se: np.ndarray) -> float:
+    return float((np.abs(x[1:] - x[0]) / np.hypot(se[0], se[1:])).max())
+
+
 def summarise(m: dict) -> list[dict]:
-    env, mean, se = (np.asarray(m[k]) for k in ("envelope_m", "mean_limit_m", "standard_error_m"))
-    rows = []
-    for c, case in enumerate(m["cases"]):
-        z = np.abs(mean[1:, c] - mean[0, c]) / np.hypot(se[0, c], se[1:, c])
-        rows.append({"case": case, "envelope_spread": float((env[:, c].max() - env[:, c].min()) / env[0, c]),
-                     "mean_limit_spread": float((mean[:, c].max() - mean[:, c].min()) / mean[0, c]),
-                     "relative_standard_error": float(se[0, c] / mean[0, c]),
-                     "largest_shift_in_standard_errors": float(z.max())})
-    return rows
+    env, mean, se, area, area_se = (np.asarray(m[k]) for k in (
+        "envelope_m", "mean_limit_m", "standard_error_m", "integrated_limit_m", "integrated_standard_error_m"))
+    return [{"case": case, "envelope_spread": _spread(env[:, c]), "mean_limit_spread": _spread(mean[:, c]),
+             "largest_shift_in_standard_errors": _shift(mean[:, c], se[:, c]),
+             "integrated_limit_spread": _spread(area[:, c]),
+             "integrated_largest_shift_in_standard_errors": _shift(area[:, c], area_se[:, c])}
+            for c, case in enumerate(m["cases"])]
 
 
 def _um(x: float) -> str:
@@ -95,23 +105,29 @@ def render(data: dict) -> str:
              "half its envelope limit to twice its first failure; `docs/survival.md`, \"A figure that does not "
              "move\"). ε = 10⁻¹² is what another BLAS kernel does to an NLP's design; 5·10⁻⁸ what rounding it to "
              "7 digits does. Spread = (largest − smallest) / the unperturbed value, over the design and its "
-             "perturbations; shift = the largest |mean limit − the unperturbed one| in combined standard errors.",
+             "perturbations; shift = the largest |figure − the unperturbed one| in combined standard errors. The integrated "
+             "limit is the grid's first magnitude plus the integral of each run's survival over the grid, averaged "
+             "over the runs (`tuner.sim.fraction`): the mean limit where every run fails above a threshold, but "
+             "a failing pocket below the edge costs its width, not the rest of the grid.",
              ""]
     for s in data["sets"]:
         lines += [f"## {s['name']}, ε = {s['epsilon']:g}", "", s["what"] + ".", "",
-                  "| case | envelope, unperturbed | envelope spread | mean limit, unperturbed (± s.e.) | "
-                  "mean limit spread | shift |", "|---|---|---|---|---|---|"]
+                  "| case | envelope | spread | mean limit (± s.e.) | spread | shift | integrated limit (± s.e.) | "
+                  "spread | shift |", "|---|---|---|---|---|---|---|---|---|"]
         m = s["measured"]
         for c, r in enumerate(s["summary"]):
             kind, ball, sign = r["case"]
             lines.append(f"| {kind} {ball} {sign} | {_um(m['envelope_m'][0][c])} | {r['envelope_spread']:.1%} | "
                          f"{_um(m['mean_limit_m'][0][c])} (± {_um(m['standard_error_m'][0][c])}) | "
-                         f"{r['mean_limit_spread']:.1%} | {r['largest_shift_in_standard_errors']:.2f} |")
-        worst_env = max(r["envelope_spread"] for r in s["summary"])
-        worst_mean = max(r["mean_limit_spread"] for r in s["summary"])
-        worst_z = max(r["largest_shift_in_standard_errors"] for r in s["summary"])
-        lines += ["", f"Largest spread: envelope {worst_env:.1%}, mean limit {worst_mean:.1%}; the mean limit's "
-                  f"largest shift is {worst_z:.2f} combined standard errors.", ""]
+                         f"{r['mean_limit_spread']:.1%} | {r['largest_shift_in_standard_errors']:.2f} | "
+                         f"{_um(m['integrated_limit_m'][0][c])} (± {_um(m['integrated_standard_error_m'][0][c])}) | "
+                         f"{r['integrated_limit_spread']:.1%} | "
+                         f"{r['integrated_largest_shift_in_standard_errors']:.2f} |")
+        worst = {k: max(r[k] for r in s["summary"]) for k in s["summary"][0] if k != "case"}
+        lines += ["", f"Largest spread: envelope {worst['envelope_spread']:.1%}, mean limit "
+                  f"{worst['mean_limit_spread']:.1%}, integrated limit {worst['integrated_limit_spread']:.1%}; "
+                  f"largest shift: mean limit {worst['largest_shift_in_standard_errors']:.2f}, integrated limit "
+                  f"{worst['integrated_largest_shift_in_standard_errors']:.2f} combined standard errors.", ""]
     return "\n".join(lines)
 
 

@@ -133,3 +133,25 @@ def test_a_verified_winner_that_fails_a_pool_rig_sends_the_search_on(monkeypatch
     rec = res.solver_stats["robust"]
     assert [v["pool_failed"] for v in rec["verifications"]] == [1, 0]
     assert rec["verifications"][0]["added"] == [odd] and rec["pool_failed"] == 0
+
+
+@pytest.mark.parametrize("report", sorted((ROOT / "scripts" / "independent" / "certificate").glob("procedure-*.json")),
+                         ids=lambda p: p.stem)
+def test_independent_certificates_are_of_the_shipped_controllers(report):
+    """The independent re-runs of the calibrated route's certificates (scripts/independent/certificate/README.md)
+    are of the controller files as committed: the same gains, τ, setpoints and integral gains, the same box; and
+    every rig passed. A re-export that changes a design makes this fail until the check is run again."""
+    import yaml
+
+    rep = json.loads(report.read_text())
+    ctl = yaml.safe_load((ROOT / rep["controller"]).read_text())
+    balls = ctl["balls"]
+    assert rep["gains"] == [[b["kp_rad_per_m"] for b in balls], [b["kd_rad_s_per_m"] for b in balls]]
+    assert rep["tau_s"] == ctl["derivative_filter"]["time_constant_s"]
+    assert rep["setpoints_m"] == [b["setpoint_gap_m"] for b in balls]
+    if "ki_rad_per_m_s" in balls[0]:
+        assert rep["integrator"]["ki_rad_per_m_s"] == [b["ki_rad_per_m_s"] for b in balls]
+    unc = load_rig(ROOT / rep["params"]).uncertainty
+    assert rep["box"]["force_constant_rel"] == unc.force_constant_rel and rep["scale"] == 1
+    assert rep["notes"]["checksum_ok"] and all(rep["notes"]["consistency"].values())
+    assert rep["rigs_run"] == rep["passed"] == (128 if rep["vertices"] else 299) and rep["failed"] == 0

@@ -81,8 +81,23 @@ class FailingFraction:
                                                                                                        np.nan)
         return first.mean(axis=1), se
 
+    def integrated_limit(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cases,) the integrated limit and its standard error [SI]: per run, the grid's first magnitude plus the
+        integral (trapezoid rule) of its survival (1 survived, 0 failed) over the grid; the mean over the runs.
+        For a run that fails at every magnitude above a threshold it is that threshold (to the grid's spacing),
+        as the first failure is; a failing pocket below the edge takes away its width instead of the rest of the
+        grid, so one chaotic run flips it by one cell over the runs, not by the distance to the edge."""
+        C, n = self.magnitudes.shape
+        alive = 1.0 - self.failed.reshape(C, n, -1)
+        cells = np.diff(self.magnitudes, axis=1)[:, :, None]
+        per_run = self.magnitudes[:, :1] + (0.5 * (alive[:, 1:] + alive[:, :-1]) * cells).sum(axis=1)
+        se = (per_run.std(axis=1, ddof=1) / math.sqrt(per_run.shape[1]) if per_run.shape[1] > 1
+              else np.full(C, np.nan))
+        return per_run.mean(axis=1), se
+
     def entries(self) -> list[dict]:
         mean, se = self.mean_limit()
+        area, area_se = self.integrated_limit()
         frac = self.fraction()
         C, n = self.magnitudes.shape
         F = self.failed.reshape(C, n, -1)
@@ -92,6 +107,7 @@ class FailingFraction:
             out.append({
                 "kind": kind, "ball": self.ball_names[ball], "sign": "+" if sign > 0 else "-", "unit": _UNITS[kind],
                 "mean_limit": float(mean[c]), "mean_limit_standard_error": _finite(se[c]),
+                "integrated_limit": float(area[c]), "integrated_limit_standard_error": _finite(area_se[c]),
                 "onset": float(self.magnitudes[c][np.argmax(anyf)]) if anyf.any() else None,
                 "all_fail": float(self.magnitudes[c][np.argmax(allf)]) if allf.any() else None,
                 "censored_runs": int((~F[c].any(axis=0)).sum()),
