@@ -7,8 +7,8 @@ shipped design and the base point of ``results/studies/paper-rig``), it perturbs
 (five seeded draws: K·(1 + ε·u), u standard normal; ε = 10⁻¹² is what another BLAS kernel does to an NLP's
 design, 5·10⁻⁸ what rounding it to 7 digits does) and measures, for the design and every perturbation, what
 ``tuner survive --kinds sensor,reference --fraction-phases 16`` reports: the 4-phase envelope (bisected to 2 %)
-and the mean limit over 16 phases (each design on the grid its own envelope gives, as the command does), with its
-standard error. ``tests/test_conditioning_results.py`` re-renders the Markdown and recomputes a part of the JSON.
+and the mean and integrated limits over 16 phases on the fixed lattice ``tuner survive --fraction-phases`` uses, with
+their standard errors. ``tests/test_conditioning_results.py`` re-renders the Markdown and recomputes a part of the JSON.
 """
 from __future__ import annotations
 
@@ -26,13 +26,13 @@ sys.path.insert(0, str(ROOT))
 from tuner.model.closed_loop import Gains  # noqa: E402
 from tuner.model.rig import load_rig  # noqa: E402
 from tuner.provenance import provenance  # noqa: E402
-from tuner.sim.fraction import failing_fraction, fraction_grid  # noqa: E402
+from tuner.sim.fraction import PER_OCTAVE, failing_fraction, fraction_grid  # noqa: E402
 from tuner.sim.simulate import controller_config  # noqa: E402
-from tuner.sim.survival import survival_envelope  # noqa: E402
+from tuner.sim.survival import first_guess, survival_envelope  # noqa: E402
 
 OUT = ROOT / "results" / "sun2018"
 KINDS = ("sensor", "reference")
-PHASES, FRACTION_PHASES, POINTS, TOLERANCE, DRAWS, SEED = 4, 16, 24, 0.02, 5, 1
+PHASES, FRACTION_PHASES, TOLERANCE, DRAWS, SEED = 4, 16, 0.02, 5, 1
 #: name, what, gains (kp1, kd1, kp2, kd2) [rad/m, rad·s/m], τ [s], perturbation sizes
 SETS = (
     ("main job", "the main job's design (results/sun2018/gains/full-default.yaml)",
@@ -54,10 +54,11 @@ def measure(rig, designs: np.ndarray, tau: float) -> dict:
     env = survival_envelope(rig, designs, KINDS, TOLERANCE, derivative_filter_s=[tau] * len(designs),
                             phases=PHASES, predict=False)
     cfg = controller_config(rig, Gains.from_vector(designs[0]))
+    guess = np.array([first_guess(rig, k, j) for k, j, _ in env.cases])
     means, ses, grids, areas, area_ses = [], [], [], [], []
     for d, K in enumerate(designs):
         g = Gains.from_vector(K)
-        grid = fraction_grid(env.max_magnitude[d], env.failing_magnitude[d], POINTS)
+        grid = fraction_grid(guess, env.max_magnitude[d], env.failing_magnitude[d], PER_OCTAVE)
         ff = failing_fraction(rig, cfg, g.kp, g.kd, tau, env.cases, grid, phases=FRACTION_PHASES)
         m, s = ff.mean_limit()
         a, sa = ff.integrated_limit()
@@ -65,7 +66,7 @@ def measure(rig, designs: np.ndarray, tau: float) -> dict:
         ses.append(s.tolist())
         areas.append(a.tolist())
         area_ses.append(sa.tolist())
-        grids.append([[float(grid[c, 0]), float(grid[c, -1])] for c in range(len(env.cases))])
+        grids.append([[float(grid[c, 0]), float(grid[c, -1]), int(grid.shape[1])] for c in range(len(env.cases))])
     return {"cases": [[k, rig.ball_names[j], "+" if s > 0 else "-"] for k, j, s in env.cases],
             "envelope_m": env.max_magnitude.tolist(), "mean_limit_m": means, "standard_error_m": ses,
             "integrated_limit_m": areas, "integrated_standard_error_m": area_ses,
@@ -97,18 +98,23 @@ def _um(x: float) -> str:
 def render(data: dict) -> str:
     lines = ["# Which survival figure moves when the design moves by rounding", "",
              f"Made by `{data['command']}`. Each design's gains are perturbed at a relative size ε ({data['draws']} "
-             f"seeded draws, K·(1 + ε·u), u standard normal, seed {data['seed']}); every design and every "
-             f"perturbation is measured as `tuner survive --kinds sensor,reference --fraction-phases "
-             f"{data['fraction_phases']}` measures it: the envelope at {data['phases']} phases (all must survive), "
-             f"bisected to {data['tolerance']:.0%}, and the mean limit over {data['fraction_phases']} phases "
-             f"(the mean of each phase's first failing magnitude on a grid of {data['points']} magnitudes from "
-             "half its envelope limit to twice its first failure; `docs/survival.md`, \"A figure that does not "
-             "move\"). ε = 10⁻¹² is what another BLAS kernel does to an NLP's design; 5·10⁻⁸ what rounding it to "
-             "7 digits does. Spread = (largest − smallest) / the unperturbed value, over the design and its "
-             "perturbations; shift = the largest |figure − the unperturbed one| in combined standard errors. The integrated "
-             "limit is the grid's first magnitude plus the integral of each run's survival over the grid, averaged "
-             "over the runs (`tuner.sim.fraction`): the mean limit where every run fails above a threshold, but "
-             "a failing pocket below the edge costs its width, not the rest of the grid.",
+             f"seeded draws, K·(1 + ε·u), u standard normal, seed {data['seed']}); ε = 10⁻¹² is what another BLAS "
+             "kernel does to an NLP's design, 5·10⁻⁸ what rounding it to 7 digits does. Every design and every "
+             "perturbation is measured as `tuner survive --kinds sensor,reference --fraction-phases "
+             f"{data['fraction_phases']}` measures it (`docs/survival.md`, \"A figure that does not move\"):",
+             "",
+             f"- the **envelope**: the largest magnitude all {data['phases']} phases survive, bisected to "
+             f"{data['tolerance']:.0%};",
+             f"- the **mean limit**: over {data['fraction_phases']} phases, the mean of each phase's first failing "
+             f"magnitude on the lattice 2^(k/{data['per_octave']}), from an eighth of the rig's scale of the "
+             "disturbance (or half the envelope's limit) to four times it (or twice the first failure);",
+             "- the **integrated limit**: on the same runs, the lattice's first magnitude plus the integral of each "
+             "run's survival over it, averaged over the runs (`tuner.sim.fraction`): the mean limit where every run "
+             "fails above a threshold, but a failing pocket below the edge costs its width, not the rest of the "
+             "grid.",
+             "",
+             "Spread = (largest − smallest) / the unperturbed value, over the design and its perturbations; shift = "
+             "the largest |figure − the unperturbed one| in combined standard errors (of the runs' spread).",
              ""]
     for s in data["sets"]:
         lines += [f"## {s['name']}, ε = {s['epsilon']:g}", "", s["what"] + ".", "",
@@ -146,7 +152,7 @@ def main(argv=None) -> int:
             sets.append({"name": name, "what": what, "epsilon": eps, "tau_s": tau, "designs": designs.tolist(),
                          "measured": m, "summary": summarise(m)})
     data = {"command": "python scripts/conditioning_results.py", "phases": PHASES, "fraction_phases": FRACTION_PHASES,
-            "points": POINTS, "tolerance": TOLERANCE, "draws": DRAWS, "seed": SEED, "sets": sets,
+            "per_octave": PER_OCTAVE, "tolerance": TOLERANCE, "draws": DRAWS, "seed": SEED, "sets": sets,
             "wall_time_s": time.perf_counter() - t0, "provenance": provenance()}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "conditioning.json").write_text(json.dumps(data, indent=1) + "\n")

@@ -1,6 +1,7 @@
 """The failing fraction and its mean limit (tuner.sim.fraction): the statistics against hand counts, the runs
-against the envelope's own batch, the CLI option and its refusals, and (slow) the claim that the mean limit is
-well-conditioned in the design where the envelope's edge is not."""
+against the envelope's own batch, the lattice, the CLI option and its refusals. The claim that the integrated limit
+is well-conditioned in the design is measured in results/sun2018/conditioning.md and checked by
+tests/test_conditioning_results.py."""
 from __future__ import annotations
 
 import json
@@ -12,7 +13,7 @@ from conftest import PROBLEMS
 from tuner.cli import main
 from tuner.model.closed_loop import Gains
 from tuner.sim.batch import run_batch
-from tuner.sim.fraction import FailingFraction, failing_fraction, fraction_grid
+from tuner.sim.fraction import FailingFraction, failing_fraction, fraction_grid, lattice
 from tuner.sim.simulate import controller_config
 
 # results/studies/paper-rig's base point: the decay design of problems/sun2018.yaml (ζ ≥ 0.3, S ≤ 50), τ 5 ms
@@ -43,6 +44,13 @@ def test_statistics_against_a_hand_count():
     mean, se = ff.mean_limit()
     np.testing.assert_allclose(mean, first.mean(axis=1), rtol=1e-15)
     np.testing.assert_allclose(se, [np.std(f, ddof=1) / np.sqrt(10) for f in first], rtol=1e-12)
+    area, area_se = ff.integrated_limit()
+    alive = 1.0 - failed.reshape(3, 7, 10)
+    by_hand = np.array([[mags[c, 0] + sum(0.5 * (alive[c, i, r] + alive[c, i + 1, r]) * (mags[c, i + 1] - mags[c, i])
+                                          for i in range(6)) for r in range(10)] for c in range(3)])
+    np.testing.assert_allclose(area, by_hand.mean(axis=1), rtol=1e-14)
+    np.testing.assert_allclose(area_se, by_hand.std(axis=1, ddof=1) / np.sqrt(10), rtol=1e-12)
+    assert area[2] == pytest.approx(mags[2, -1], rel=1e-14)           # a case that never fails: the grid's end
     e = ff.entries()
     assert ff.runs == 10 and e[2]["censored_runs"] == 10 and e[2]["onset"] is None and e[2]["unit"] == "N"
     for c in range(2):
@@ -54,13 +62,19 @@ def test_statistics_against_a_hand_count():
     assert e[1]["ball"] == "b" and e[1]["sign"] == "-"
 
 
-def test_grid_spans_the_envelope_geometrically():
-    g = fraction_grid(np.array([4e-6, 0.0, 5e-6]), np.array([5e-6, 3e-6, np.inf]), 5)
-    np.testing.assert_allclose(g[:, 0], [2e-6, 1.5e-6, 2.5e-6])
-    np.testing.assert_allclose(g[:, -1], [1e-5, 6e-6, 1e-5])
-    np.testing.assert_allclose(np.diff(np.log(g), axis=1), np.diff(np.log(g), axis=1)[:, :1] * np.ones((1, 4)))
+def test_grid_is_a_fixed_lattice_reaching_past_the_envelope():
+    guess = np.array([1e-5, 1e-5, 0.02])
+    g = fraction_grid(guess, np.array([4e-6, 3e-5, 0.0]), np.array([5e-6, 1e-4, 0.01]), 12)
+    k = np.log2(g) * 12
+    np.testing.assert_allclose(k, np.round(k), atol=1e-9)            # every point on the lattice 2^(k/12)
+    np.testing.assert_allclose(np.diff(k, axis=1), 1, atol=1e-9)
+    assert np.all(g[:, 0] <= np.fmin(guess / 8, 0.5 * np.array([4e-6, 3e-5, 0.01])))
+    assert np.all(g[:, -1] >= np.fmax(4 * guess, 2 * np.array([5e-6, 1e-4, 0.01])))
+    g2 = fraction_grid(guess, np.array([4.1e-6, 3.2e-5, 0.0]), np.array([5.2e-6, 1.1e-4, 0.01]), 12)
+    assert set(g2[0]) & set(g[0]) and set(g2[1]) & set(g[1])         # a nearby envelope: the same points
+    assert lattice(np.array([12, 24]), 12).tolist() == [2.0, 4.0]
     with pytest.raises(ValueError, match="no grid"):
-        fraction_grid(np.array([0.0]), np.array([0.0]), 5)       # a design that fails at rest
+        fraction_grid(np.array([0.0]), np.array([0.0]), np.array([0.0]), 12)
 
 
 def test_runs_are_the_envelopes_batch(paper_rig):
@@ -79,51 +93,28 @@ def test_runs_are_the_envelopes_batch(paper_rig):
 def test_cli_reports_the_fraction(capsys, tmp_path):
     plot = tmp_path / "ff.png"
     assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--gains=" + ",".join(map(str, BASE)), "--kinds",
-                 "sensor", "--tolerance", "0.2", "--phases", "1", "--fraction-phases", "2", "--fraction-points", "4",
-                 "--plot", str(plot), "--json"]) == 0
+                 "sensor", "--tolerance", "0.2", "--phases", "1", "--fraction-phases", "2",
+                 "--fraction-per-octave", "2", "--plot", str(plot), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     ff = rep["failing_fraction"]
-    assert ff["status"] == "measured" and ff["phases"] == 2 and ff["points"] == 4 and ff["runs_per_magnitude"] == 2
+    assert ff["status"] == "measured" and ff["phases"] == 2 and ff["per_octave"] == 2 and ff["runs_per_magnitude"] == 2
     assert [(e["ball"], e["sign"]) for e in ff["entries"]] == [(e["ball"], e["sign"]) for e in rep["envelope"]]
     for e, env in zip(ff["entries"], rep["envelope"]):
-        assert e["magnitudes"][0] == pytest.approx(0.5 * env["max_magnitude"], rel=1e-12)
-        assert e["magnitudes"][-1] == pytest.approx(2 * env["failing_magnitude"], rel=1e-12)
-        assert e["magnitudes"][0] <= e["mean_limit"] <= e["magnitudes"][-1] and e["unit"] == "m"
+        assert e["magnitudes"][0] <= 0.5 * env["max_magnitude"] and e["magnitudes"][-1] >= 2 * env["failing_magnitude"]
+        assert len(e["magnitudes"]) == ff["points"] and e["unit"] == "m"
+        assert e["magnitudes"][0] <= e["integrated_limit"] <= e["magnitudes"][-1]
+        assert e["magnitudes"][0] <= e["mean_limit"] <= e["magnitudes"][-1]
     assert plot.stat().st_size > 0
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--fraction-points", "5"], "goes with --fraction-phases"),
+    (["--fraction-per-octave", "5"], "goes with --fraction-phases"),
     (["--fraction-phases", "65"], "--fraction-phases"),
-    (["--fraction-phases", "4", "--fraction-points", "1"], "--fraction-points"),
-    (["--fraction-phases", "64", "--fraction-points", "200", "--rigs", "100"], "more than 1000000"),
+    (["--fraction-phases", "4", "--fraction-per-octave", "0"], "--fraction-per-octave"),
+    (["--fraction-phases", "64", "--fraction-per-octave", "48", "--rigs", "100"], "more than 1000000"),
 ])
 def test_cli_refuses_bad_fraction_options(capsys, args, needle):
     assert main(["survive", str(PROBLEMS / "sun2018.yaml"), "--gains=" + ",".join(map(str, BASE)), "--kinds",
                  "sensor", *args]) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
-
-
-@pytest.mark.slow
-def test_mean_limit_is_well_conditioned_where_the_envelope_is_not(paper_rig):
-    """docs/survival.md, "A figure that does not move": the base point's design perturbed at 1e-12 relative (the
-    rounding another BLAS kernel gives an NLP's design). The mean limit over 16 phases moves by less than 3 of its
-    combined standard errors in every case (the 4-phase envelope of the same cases moved by up to 49 % there:
-    results/sun2018/conditioning.md)."""
-    rng = np.random.default_rng(1)
-    designs = [BASE] + [BASE * (1 + 1e-12 * rng.standard_normal(4)) for _ in range(5)]
-    pick = [0, 2, 4]                  # the perturbations that moved the envelope most (measured: docs/survival.md)
-    cases = [("sensor", 1, -1), ("reference", 1, 1)]
-    mags = np.tile(np.geomspace(2e-6, 2e-5, 41), (2, 1))
-    g0 = Gains.from_vector(BASE)
-    cfg = controller_config(paper_rig, g0)
-    stats = []
-    for i in pick:
-        g = Gains.from_vector(designs[i])
-        ff = failing_fraction(paper_rig, cfg, g.kp, g.kd, 0.005, cases, mags, phases=16)
-        assert all(e["censored_runs"] == 0 and e["fail_at_lowest"] == 0 for e in ff.entries())
-        stats.append(ff.mean_limit())
-    for (m0, s0), (m1, s1) in zip(stats[:1] * 2, stats[1:]):
-        assert np.all(np.abs(m1 - m0) <= 3 * np.hypot(s0, s1)), (m0, m1, s0, s1)
-        assert np.all(np.abs(m1 / m0 - 1) < 0.15)

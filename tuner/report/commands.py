@@ -625,31 +625,35 @@ def survive_report(args, progress=None) -> dict:
 
 
 def _check_fraction_options(args, cases: int, plants) -> None:
-    """``--fraction-phases P --fraction-points N``: each in range, and their runs over the rigs bounded."""
+    """``--fraction-phases P --fraction-per-octave N``: each in range, and their runs over the rigs bounded."""
     from .. import limits
-    from ..sim.fraction import check_points
+    from ..sim.fraction import check_per_octave
     from ..sim.survival import check_phases
 
     check_phases(args.fraction_phases, "--fraction-phases")
-    check_points(args.fraction_points)
-    n = cases * args.fraction_points * args.fraction_phases * (plants.size if plants else 1)
+    check_per_octave(args.fraction_per_octave)
+    # a lattice over at least 5 octaves (guess/8 … 4·guess), more when the envelope reaches beyond
+    n = cases * 5 * args.fraction_per_octave * args.fraction_phases * (plants.size if plants else 1)
     if n > limits.MAX_TRIALS:
-        raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-points and the rigs makes {n} "
-                              f"runs, more than {limits.MAX_TRIALS}: fewer phases, points or rigs",
-                              args.fraction_phases)
+        raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-per-octave and the rigs "
+                              f"makes at least {n} runs, more than {limits.MAX_TRIALS}: fewer phases, points an "
+                              "octave or rigs", args.fraction_phases)
 
 
 def _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps: int) -> dict:
     """``survive --fraction-phases P``: the failing fraction of every envelope case on a grid around its limit, and
     its mean limit (tuner.sim.fraction); a design that fails at rest has none."""
     from ..sim.fraction import failing_fraction, fraction_grid
+    from ..sim.survival import first_guess
 
-    phases, points = int(args.fraction_phases), int(args.fraction_points)
+    phases, per_octave = int(args.fraction_phases), int(args.fraction_per_octave)
     if env.fails_at_rest[0]:
         return {"phases": phases, "entries": [], "status": "fails_at_rest"}
-    grid = fraction_grid(env.max_magnitude[0], env.failing_magnitude[0], points)
+    guess = np.array([first_guess(rig, k, j) for k, j, _ in env.cases])
+    grid = fraction_grid(guess, env.max_magnitude[0], env.failing_magnitude[0], per_octave)
     ff = failing_fraction(rig, cfg, gains.kp, gains.kd, cfg.derivative_filter_s, env.cases, grid, phases=phases,
-                          plants=plants, substeps=substeps, duration_s=env.duration_s, step_time_s=env.step_time_s)
+                          plants=plants, substeps=substeps, duration_s=env.duration_s, step_time_s=env.step_time_s,
+                          per_octave=per_octave)
     return {"status": "measured", **ff.report()}
 
 

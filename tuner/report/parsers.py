@@ -218,13 +218,16 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--vertices", action="store_true",
                     help="also judge it on every vertex of the uncertainty box (2^(3N+1) rigs)")
     sv.add_argument("--fraction-phases", type=int, default=0, metavar="P",
-                    help="also run every case at P quantisation phases (on every rig of --rigs/--vertices) over a "
-                         "grid from half its limit to twice its first failure: the failing fraction, and the mean "
-                         "limit (the mean over the runs of each run's first failing magnitude, with its standard "
-                         "error), a figure that nearby designs give within that error, where the envelope's edge "
-                         "can jump (default 0: not run; 16 is a good start)")
-    sv.add_argument("--fraction-points", type=int, default=24, metavar="N",
-                    help="grid points of --fraction-phases per case (default 24, about 6 %% apart)")
+                    help="also run every case at P quantisation phases (on every rig of --rigs/--vertices) at every "
+                         "magnitude of a fixed lattice around it (from an eighth of the rig's own scale of the "
+                         "disturbance, or half the envelope's limit, to four times that scale, or twice its first "
+                         "failure): the failing fraction, the integrated limit (the mean over the runs of the "
+                         "magnitude each survives, with its standard error: the figure to compare designs by, where "
+                         "the envelope's edge can jump) and the mean limit (of each run's first failure) "
+                         "(default 0: not run; 16 is a good start)")
+    sv.add_argument("--fraction-per-octave", type=int, default=12, metavar="N",
+                    help="lattice points per octave of magnitude for --fraction-phases (default 12, 2^(1/12): about "
+                         "6 %% apart)")
     sv.add_argument("--plot", metavar="FILE.png", help="bar chart of the envelope per kind, ball and sign (with "
                     "--fraction-phases also the failing fraction against the magnitude)")
     sv.add_argument("--force", action="store_true", help="replace an existing regular file (never one of the inputs)")
@@ -441,7 +444,7 @@ DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
                 ("workers", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
                 ("scheduler", ("rigs", "vertices"), "only the rigs of --rigs or --vertices run as batches of rigs"),
                 ("force", ("plot",), "it lets an existing --plot file be replaced"),
-                ("fraction_points", ("fraction_phases",), "it sets the grid of --fraction-phases")),
+                ("fraction_per_octave", ("fraction_phases",), "it sets the lattice of --fraction-phases")),
     "export": (("seed", ("trials",), "it seeds the Monte Carlo of --trials N"),
                ("min_levitated_fraction", ("trials",), "it is the criterion of the Monte Carlo of --trials N")),
     "region": (("force", ("plot",), "it lets an existing --plot file be replaced"),),

@@ -213,8 +213,9 @@ def _plot_fraction_row(axes, kinds, fraction: dict | None, scale: dict) -> None:
             colour = _COLOURS[i % len(_COLOURS)]
             ax.step(np.asarray(e["magnitudes"]) * f, e["fraction"], where="post", color=colour,
                     label=f"{e['ball']} {e['sign']}")
-            ax.axvline(e["mean_limit"] * f, color=colour, ls=":", lw=1)
-        ax.set_xlabel(f"magnitude [{unit}] (dotted: mean limit)", fontsize=8)
+            ax.axvline(e["integrated_limit"] * f, color=colour, ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"magnitude [{unit}] (dotted: integrated limit)", fontsize=8)
         ax.set_ylabel(f"failing fraction of {fraction['runs_per_magnitude']} runs", fontsize=8)
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)

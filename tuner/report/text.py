@@ -274,22 +274,23 @@ def survive_value(x, unit):
 
 
 def print_failing_fraction(ff: dict) -> None:
-    """``survive --fraction-phases``: the mean limit of every case (tuner.sim.fraction)."""
+    """``survive --fraction-phases``: the integrated and the mean limit of every case (tuner.sim.fraction)."""
     if ff["status"] == "fails_at_rest":
         print("  failing fraction: not run (the design fails at rest)")
         return
     runs = f"{ff['phases']} phases" + (f" × {ff['plants']} rigs" if ff["plants"] else "")
-    print(f"  failing fraction over {runs}, {ff['points']} magnitudes a case "
-          f"({ff['trials_simulated']} trials, {ff['wall_time_s']:.1f} s): mean limit = mean of each run's first "
-          "failing magnitude")
-    print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'mean limit':>12}{'± s.e.':>10}{'first fails':>13}{'all fail':>11}"
-          "  runs surviving the grid")
+    print(f"  failing fraction over {runs}, {ff['points']} magnitudes a case, {ff['per_octave']} an octave "
+          f"({ff['trials_simulated']} trials, {ff['wall_time_s']:.1f} s); integrated limit = mean over the runs of the "
+          "magnitude each survives, mean limit = mean of each run's first failure")
+    print(f"  {'kind':<10}{'ball':<8}{'sign':<6}{'integrated':>12}{'± s.e.':>10}{'mean limit':>12}{'first fails':>13}"
+          f"{'all fail':>11}")
     for e in ff["entries"]:
-        se = e["mean_limit_standard_error"]
-        print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{survive_value(e['mean_limit'], e['unit']):>12}"
-              f"{survive_value(se, e['unit']):>10}{survive_value(e['onset'], e['unit']):>13}"
-              f"{survive_value(e['all_fail'], e['unit']):>11}  {e['censored_runs']}"
-              + (f" (and {e['fail_at_lowest']} failing at the grid's first magnitude)" if e["fail_at_lowest"] else ""))
+        flags = ([f"{e['censored_runs']} runs survive the whole grid"] if e["censored_runs"] else []) + (
+            [f"{e['fail_at_lowest']} fail at its first magnitude"] if e["fail_at_lowest"] else [])
+        print(f"  {e['kind']:<10}{e['ball']:<8}{e['sign']:<6}{survive_value(e['integrated_limit'], e['unit']):>12}"
+              f"{survive_value(e['integrated_limit_standard_error'], e['unit']):>10}"
+              f"{survive_value(e['mean_limit'], e['unit']):>12}{survive_value(e['onset'], e['unit']):>13}"
+              f"{survive_value(e['all_fail'], e['unit']):>11}" + (f"  ({'; '.join(flags)})" if flags else ""))
 
 
 def print_verify(rep: dict) -> None:

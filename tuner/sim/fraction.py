@@ -1,19 +1,22 @@
-"""The failing fraction of a disturbance, and its mean limit: a survival figure that is well-conditioned in the design.
+"""The failing fraction of a disturbance, and its integrated limit: a survival figure well-conditioned in the design.
 
 The survival envelope (:mod:`tuner.sim.survival`) bisects, per case, the largest magnitude that *every*
 quantisation phase survives. Near that edge survival is chaotic: which phase fails first depends on the last
-bits of the run, so the edge is the minimum of a few chaotic numbers and moves with any perturbation of the
-design. Measured on the paper rig's decay design (``results/studies/paper-rig``'s base point), perturbing the
-gains at 5·10⁻⁸ relative moved its 4-phase envelope by up to 57 % in a case (``docs/survival.md``, "A figure
-that does not move").
+bits of the run, so the edge is the minimum of a few chaotic numbers, and a design perturbed by rounding can move
+it by tens of per cent (``results/sun2018/conditioning.md``: ``scripts/conditioning_results.py``).
 
-The statistic here is an average instead of an extreme. Each run (one phase of the quantisation, on one plant)
-is tried at every magnitude of a grid. Its **first failing magnitude** is the smallest grid point at which it
-fails. The **mean limit** of the case is the mean of the first failing magnitudes over the phases and the
-plants. It is the limit to expect for a disturbance that arrives at a random point of the limit cycle, on a
-random rig of the set. It comes with its standard error (the spread of the runs over √runs), the tolerance
-within which a nearby design gives it. A run that survives the whole grid counts at the grid's end
-(``censored_runs``), so the grid must reach where every run fails.
+Here every run (one phase of the quantisation, on one plant) is tried at every magnitude of a grid on a fixed
+lattice, 2^(k/12) by default (:func:`fraction_grid`: the same points for every design). Per case:
+
+- the **failing fraction** at each magnitude: the share of the runs (phases × plants) that fail there;
+- the **integrated limit**: per run, the grid's first magnitude plus the integral of its survival (1 or 0) over
+  the grid, averaged over the runs, with its standard error (the runs' spread over √runs). For a run that fails at
+  every magnitude above a threshold this is the threshold; a failing pocket below the edge costs its width. It is a
+  sum of many run outcomes, so one chaotic outcome moves it by one cell over the runs: the figure to compare
+  designs by;
+- the **mean limit**: the mean of each run's first failing magnitude (a run that never fails counts at the grid's
+  end: ``censored_runs``). It is the more conservative (a pocket ends a run's count), and the less well-conditioned;
+- ``onset`` (the smallest magnitude at which any run fails) and ``all_fail`` (the smallest at which all do).
 
 The runs are one :func:`tuner.sim.batch.run_batch` call: the same runs, survival rule and rest band as the
 envelope's.
@@ -30,12 +33,15 @@ from ..errors import TunerInputError
 from ..model.rig import Rig
 from .batch import PlantSet, run_batch
 
-__all__ = ["FailingFraction", "failing_fraction", "fraction_grid", "check_points", "FRACTION_PHASES"]
+__all__ = ["FailingFraction", "failing_fraction", "fraction_grid", "lattice", "check_per_octave", "FRACTION_PHASES",
+           "PER_OCTAVE"]
 
 #: default phases of the failing fraction (the envelope's default is 4: an average needs more)
 FRACTION_PHASES = 16
-#: the most grid points a case may have
-MAX_POINTS = 200
+#: default lattice points per octave of magnitude (2^(1/12): about 6 % apart)
+PER_OCTAVE = 12
+#: the most lattice points per octave
+MAX_PER_OCTAVE = 48
 
 _UNITS = {"sensor": "m", "reference": "m", "force": "N", "impulse": "N·s"}
 
@@ -54,6 +60,7 @@ class FailingFraction:
     phases: int
     plants: tuple | None = None
     substeps: int = 2
+    per_octave: int | None = None
     trials_simulated: int = 0
     wall_time_s: float = 0.0
 
@@ -120,11 +127,15 @@ class FailingFraction:
         """The JSON object of ``tuner survive --fraction-phases``."""
         return {"phases": self.phases, "plants": None if self.plants is None else len(self.plants),
                 "runs_per_magnitude": self.runs, "points": int(self.magnitudes.shape[1]),
+                "per_octave": self.per_octave,
                 "substeps": self.substeps, "trials_simulated": self.trials_simulated,
                 "wall_time_s": self.wall_time_s, "entries": self.entries(),
-                "statistic": "mean over the runs (phases × plants) of each run's first failing magnitude on the grid "
-                             "(a run that never fails counts at the grid's end: censored); standard error = "
-                             "sample standard deviation / √runs"}
+                "statistic": {
+                    "integrated_limit": "per run (a phase on a plant): the grid's first magnitude plus the trapezoid "
+                                        "integral of its survival (1 or 0) over the grid; the mean over the runs",
+                    "mean_limit": "the mean over the runs of each run's first failing magnitude (a run that never "
+                                  "fails counts at the grid's end: censored)",
+                    "standard_error": "the runs' sample standard deviation / √runs"}}
 
 
 def _finite(x) -> float | None:
@@ -132,38 +143,55 @@ def _finite(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def check_points(points, source: str = "--fraction-points") -> int:
-    """An integer number of grid points in [2, MAX_POINTS], else one line naming ``source``."""
+def check_per_octave(value, source: str = "--fraction-per-octave") -> int:
+    """Lattice points per octave, an integer in [1, MAX_PER_OCTAVE], else one line naming ``source``."""
     try:
-        n = int(points)
+        n = int(value)
     except (TypeError, ValueError, OverflowError):
         n = None
-    if n is None or n != points or not 2 <= n <= MAX_POINTS:
-        raise TunerInputError(source, "points", f"must be an integer in [2, {MAX_POINTS}]", points)
+    if n is None or n != value or not 1 <= n <= MAX_PER_OCTAVE:
+        raise TunerInputError(source, "per_octave", f"must be an integer in [1, {MAX_PER_OCTAVE}]", value)
     return n
 
 
-def fraction_grid(max_magnitude: np.ndarray, failing_magnitude: np.ndarray, points: int, *,
-                  below: float = 0.5, above: float = 2.0) -> np.ndarray:
-    """(cases, points) geometric grids from ``below`` × the smallest survived magnitude to ``above`` × the
-    smallest failing one of an envelope's cases (a case with no survived magnitude starts at ``below`` × its
-    failing one). The statistic does not depend on where the grid starts, as long as every run survives its first
-    point and fails its last (``fail_at_lowest`` and ``censored_runs`` say whether it did): only on its spacing."""
+def lattice(k: np.ndarray, per_octave: int) -> np.ndarray:
+    """The lattice magnitudes 2^(k/per_octave) [SI], rounded to 12 significant digits so that every platform's
+    power function gives the same numbers."""
+    return np.array([float(f"{math.pow(2.0, int(x) / per_octave):.12g}") for x in np.ravel(k)]).reshape(np.shape(k))
+
+
+def fraction_grid(guess: np.ndarray, max_magnitude: np.ndarray, failing_magnitude: np.ndarray,
+                  per_octave: int = PER_OCTAVE, *, below: float = 1 / 8, above: float = 4.0) -> np.ndarray:
+    """(cases, points) grids on the fixed lattice 2^(k/per_octave) [SI], the same points for every design.
+
+    Each case's grid runs from the lower of ``below`` × ``guess`` (the rig's own scale of the disturbance,
+    :func:`tuner.sim.survival.first_guess`) and half the envelope's limit, to the higher of ``above`` × ``guess`` and
+    twice its first failure; every case gets the most points any case needs (the extra ones above). Only the ends
+    depend on the design's envelope, which near its edge is chaotic, and they move only into magnitudes where every
+    run survives (below) or fails (above), where the integrated limit does not change: so nearby designs measure
+    the same figure (``fail_at_lowest`` and ``censored_runs`` say whether the ends were far enough)."""
+    g = np.asarray(guess, float)
     mm = np.asarray(max_magnitude, float)
     fm = np.asarray(failing_magnitude, float)
-    lo = np.where(mm > 0, mm, fm) * below
-    hi = np.where(np.isfinite(fm), fm, np.where(mm > 0, mm, 0.0)) * above
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo > 0) and np.all(hi > lo)):
-        raise ValueError("an envelope case with no finite, positive limit has no grid (a design that fails at rest?)")
-    return np.exp(np.linspace(np.log(lo), np.log(hi), points, axis=1))
+    edge = np.where(mm > 0, mm, fm)
+    lo = np.fmin(g * below, 0.5 * edge)
+    hi = np.fmax(g * above, 2.0 * np.where(np.isfinite(fm), fm, np.where(np.isfinite(mm), mm, 0.0)))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo > 0)):
+        raise ValueError("a case with no finite, positive scale has no grid")
+    k_lo = np.floor(per_octave * np.log2(lo)).astype(int)
+    k_hi = np.ceil(per_octave * np.log2(hi)).astype(int)
+    n = int((k_hi - k_lo).max()) + 1
+    return lattice(k_lo[:, None] + np.arange(n)[None, :], per_octave)
 
 
 def failing_fraction(rig: Rig, config, kp, kd, tau: float, cases: Sequence[tuple], magnitudes: np.ndarray, *,
                      phases: int = FRACTION_PHASES, plants: PlantSet | None = None, substeps: int = 2,
-                     duration_s: float = 1.0, step_time_s: float = 0.1, ki=None) -> FailingFraction:
+                     duration_s: float = 1.0, step_time_s: float = 0.1, ki=None,
+                     per_octave: int | None = None) -> FailingFraction:
     """Run every case (kind, ball index, sign) of one design (kp, kd [rad/m, rad·s/m], τ [s]; ``ki`` the pid
     structure's integral gains) at every magnitude of its row of ``magnitudes`` (cases, points) [SI], at
-    ``phases`` quantisation phases, on every plant of ``plants`` (default the nominal rig): one batch."""
+    ``phases`` quantisation phases, on every plant of ``plants`` (default the nominal rig): one batch.
+    ``per_octave`` only labels the result (the lattice :func:`fraction_grid` made ``magnitudes`` on)."""
     import time
     t0 = time.perf_counter()
     mags = np.asarray(magnitudes, float)
@@ -178,4 +206,5 @@ def failing_fraction(rig: Rig, config, kp, kd, tau: float, cases: Sequence[tuple
     failed = ~bt.survived.reshape(C, n, bt.survived.shape[1], phases)
     return FailingFraction(cases=list(cases), ball_names=tuple(rig.ball_names), magnitudes=mags, failed=failed,
                            phases=phases, plants=None if plants is None else plants.labels, substeps=substeps,
+                           per_octave=per_octave,
                            trials_simulated=bt.trials, wall_time_s=time.perf_counter() - t0)

@@ -169,7 +169,10 @@ def _designs(rig: Rig, designs_or_gains, derivative_filter_s):
     return kp, kd, tau
 
 
-def _first_guess(rig: Rig, kind: str, ball: int) -> float:
+def first_guess(rig: Rig, kind: str, ball: int) -> float:
+    """The scale of a disturbance of ``kind`` on ``ball`` from the rig alone [SI]: 0.5 % of the ball's gap (sensor,
+    reference), 2 % of its weight (force), the momentum of a 0.5 % gap change at its open-loop rate (impulse). The
+    envelope's first round brackets around it; the failing fraction's lattice spans it."""
     d = float(equilibrium_gaps(rig)[ball])
     b = rig.balls[ball]
     if kind in ("sensor", "reference"):
@@ -428,7 +431,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     balls = list(range(rig.n_balls)) if balls is None else list(balls)
     cases = [(k, j, s) for k in kinds for j in balls for s in signs]
     C = len(cases)
-    guess = np.array([_first_guess(rig, k, j) for k, j, _ in cases])
+    guess = np.array([first_guess(rig, k, j) for k, j, _ in cases])
     lo = np.zeros((U, C))
     hi = np.full((U, C), np.inf)
     mode: list[list[str | None]] = [[None] * C for _ in range(U)]

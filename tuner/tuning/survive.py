@@ -155,12 +155,12 @@ def target_kinds(rig, constraints=()) -> tuple[str, ...]:
 
 def reference_magnitudes(rig, kinds, constraints=()) -> np.ndarray:
     """Per kind, the magnitude the objective is measured against (see the module docstring)."""
-    from ..sim.survival import _first_guess
+    from ..sim.survival import first_guess
     out = []
     for k in kinds:
         m = [d.magnitude for d in rig.tuning.disturbances if d.kind == k] + [c.magnitude for c in constraints
                                                                              if c.kind == k]
-        out.append(max(m) if m else min(_first_guess(rig, k, j) for j in range(rig.n_balls)))
+        out.append(max(m) if m else min(first_guess(rig, k, j) for j in range(rig.n_balls)))
     return np.array(out)
 
 
