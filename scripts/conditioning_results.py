@@ -77,8 +77,13 @@ def _spread(x: np.ndarray) -> float:
     return float((x.max() - x.min()) / x[0])
 
 
-def _shift(x: np.ndarray, se: np.ndarray) -> float:
-    return float((np.abs(x[1:] - x[0]) / np.hypot(se[0], se[1:])).max())
+def _shift(x: np.ndarray, se: np.ndarray) -> float | None:
+    """The largest |x_i − x_0| in combined standard errors (0 where nothing moved, inf where a figure with no spread
+    over its runs moved)."""
+    d, s = np.abs(x[1:] - x[0]), np.hypot(se[0], se[1:])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = float(np.where(d == 0, 0.0, d / s).max())
+    return z if np.isfinite(z) else None          # None: moved, with no spread over the runs to measure it by
 
 
 def summarise(m: dict) -> list[dict]:
@@ -89,6 +94,10 @@ def summarise(m: dict) -> list[dict]:
              "integrated_limit_spread": _spread(area[:, c]),
              "integrated_largest_shift_in_standard_errors": _shift(area[:, c], area_se[:, c])}
             for c, case in enumerate(m["cases"])]
+
+
+def _z(x: float | None) -> str:
+    return "∞ (no spread over the runs)" if x is None else f"{x:.2f}"
 
 
 def _um(x: float) -> str:
@@ -125,22 +134,31 @@ def render(data: dict) -> str:
             kind, ball, sign = r["case"]
             lines.append(f"| {kind} {ball} {sign} | {_um(m['envelope_m'][0][c])} | {r['envelope_spread']:.1%} | "
                          f"{_um(m['mean_limit_m'][0][c])} (± {_um(m['standard_error_m'][0][c])}) | "
-                         f"{r['mean_limit_spread']:.1%} | {r['largest_shift_in_standard_errors']:.2f} | "
+                         f"{r['mean_limit_spread']:.1%} | {_z(r['largest_shift_in_standard_errors'])} | "
                          f"{_um(m['integrated_limit_m'][0][c])} (± {_um(m['integrated_standard_error_m'][0][c])}) | "
                          f"{r['integrated_limit_spread']:.1%} | "
-                         f"{r['integrated_largest_shift_in_standard_errors']:.2f} |")
-        worst = {k: max(r[k] for r in s["summary"]) for k in s["summary"][0] if k != "case"}
+                         f"{_z(r['integrated_largest_shift_in_standard_errors'])} |")
+        worst = {k: max((r[k] for r in s["summary"]), key=lambda v: np.inf if v is None else v)
+                 for k in s["summary"][0] if k != "case"}
         lines += ["", f"Largest spread: envelope {worst['envelope_spread']:.1%}, mean limit "
                   f"{worst['mean_limit_spread']:.1%}, integrated limit {worst['integrated_limit_spread']:.1%}; "
-                  f"largest shift: mean limit {worst['largest_shift_in_standard_errors']:.2f}, integrated limit "
-                  f"{worst['integrated_largest_shift_in_standard_errors']:.2f} combined standard errors.", ""]
+                  f"largest shift: mean limit {_z(worst['largest_shift_in_standard_errors'])}, integrated limit "
+                  f"{_z(worst['integrated_largest_shift_in_standard_errors'])} combined standard errors.", ""]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--render-only", action="store_true",
+                    help="re-summarise and re-render the JSON in --out from its measurements (no simulation)")
     args = ap.parse_args(argv)
+    if args.render_only:
+        data = json.loads((args.out / "conditioning.json").read_text())
+        for s in data["sets"]:
+            s["summary"] = summarise(s["measured"])
+        _write(args.out, data)
+        return 0
     rig = load_rig(ROOT / "problems" / "sun2018.yaml")
     t0 = time.perf_counter()
     sets = []
@@ -154,11 +172,15 @@ def main(argv=None) -> int:
     data = {"command": "python scripts/conditioning_results.py", "phases": PHASES, "fraction_phases": FRACTION_PHASES,
             "per_octave": PER_OCTAVE, "tolerance": TOLERANCE, "draws": DRAWS, "seed": SEED, "sets": sets,
             "wall_time_s": time.perf_counter() - t0, "provenance": provenance()}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "conditioning.json").write_text(json.dumps(data, indent=1) + "\n")
-    (args.out / "conditioning.md").write_text(render(data) + "\n")
-    print(render(data))
+    _write(args.out, data)
     return 0
+
+
+def _write(out: Path, data: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "conditioning.json").write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    (out / "conditioning.md").write_text(render(data) + "\n")
+    print(render(data))
 
 
 if __name__ == "__main__":

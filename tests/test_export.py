@@ -591,7 +591,7 @@ def _fail_the_simulation(d):
     v["simulation"]["passed"] = False
     for c in v["checks"]:
         if c["name"] == "nonlinear_simulation":
-            c.update(passed=False, failures=["sensor +1e-05 m on left (phase 0/4): lost"])
+            c.update(passed=False, failures=["sensor +1e-05 m on left (phase 0/4): lost"], value=32 / 33)
 
 
 @pytest.mark.parametrize("edit, fragment", [
@@ -654,3 +654,33 @@ def test_commands_that_run_a_forced_file_say_it_failed_its_validation(tmp_path, 
     assert main(["simulate", params, "--gains=-3407.312114,-32.18385829,4196.810648,35.663006", "--duration", "0.2",
                  "--json"]) == 0
     assert "file_validation" not in json.loads(capsys.readouterr().out)["controller"]     # no file: nothing to say
+
+
+# hostile round 2, second audit: what the first fixes left open (checksum recomputed in every case)
+@pytest.mark.parametrize("edit,fragment,reader_alone", [
+    (lambda d: d["rig_units"]["gains"][0].__setitem__("ki", 1.0), "rig_units: an integral gain", True),
+    (lambda d: d["rig_units"]["gain_units"].__setitem__("ki", "deg/(V*s)"), "rig_units: an integral gain", True),
+    (lambda d: d["validation"].__setitem__("monte_carlo", {"trials": 1}), "validation.monte_carlo.seed is missing",
+     True),
+    (lambda d: d["validation"]["monte_carlo"].__setitem__("levitated_fraction", 7), "levitated_fraction is 7", True),
+    (lambda d: d["validation"]["checks"][1].__setitem__("value", 0.0), "its value 0.0", True),
+    (lambda d: d["validation"]["checks"][0].__setitem__("criterion", "nothing"), "checks (stability)", True),
+    (lambda d: d["validation"].__setitem__("not_checked", ["everything"]), "validation.not_checked", True),
+    (lambda d: d["validation"]["checks"][1].__setitem__("criterion", "nothing"), "its criterion is not the check",
+     False),
+    (lambda d: d["validation"]["simulation"]["rest"]["rest_jitter_m"].__setitem__("left", 1e-6),
+     "validation.simulation.rest.rest_jitter_m", False),
+    (lambda d: d["validation"]["simulation"]["rest"].__setitem__("levitated", False),
+     "validation.simulation.rest.levitated", False),
+], ids=["rig-unit ki in a pd file", "rig-unit ki unit", "Monte Carlo record cut", "fraction 7", "simulation value 0",
+        "stability criterion", "not_checked", "simulation criterion", "rest jitter", "rest verdict"])
+def test_the_second_audits_forgeries_are_refused(tmp_path, shipped_rig, capsys, edit, fragment, reader_alone):
+    forged = _forge(COMMITTED, tmp_path, edit)
+    rep = verify_file(forged, rig=shipped_rig)
+    assert rep["ok"] is False and any(fragment in r for r in rep["reasons"]), rep["reasons"]
+    if reader_alone:
+        assert verify_file(forged)["ok"] is False
+    params = str(ROOT / "problems" / "sun2018.yaml")
+    assert main(["verify", str(forged), "--params", params]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 1

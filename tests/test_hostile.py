@@ -624,7 +624,7 @@ def test_a_monte_carlo_criterion_without_its_monte_carlo_is_refused(tmp_path, ca
     assert not out.exists()
 
 
-@pytest.mark.parametrize("target", ["", "newdir/"])
+@pytest.mark.parametrize("target", ["", "newdir/", "newdir/.", ".", "newdir/.."])
 def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, target):
     """`--out ""` and `--out newdir/` name no file: refused in one line, exit 2, nothing written (no file named
     newdir)."""
@@ -634,6 +634,27 @@ def test_an_output_that_names_no_file_is_refused(tmp_path, monkeypatch, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out" in err and "must name a file" in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("text, where", [("47:56", "servo.kp3_N_m_per_rad"), ("0x2F", "servo.kp3_N_m_per_rad"),
+                                         ("4_7.56", "servo.kp3_N_m_per_rad"), ("0o57", "servo.kp3_N_m_per_rad")])
+def test_yaml_1_1_number_forms_are_not_numbers(tmp_path, capsys, text, where):
+    """YAML 1.1 reads 47:56 as 2876 (base 60), 0x2F as 47 and 4_7.56 as 47.56: a parameter or gains file holding one
+    is refused in one line naming the key, not run with a number the engineer did not write."""
+    from tuner.cli import main
+    src = (PROBLEMS / "sun2018.yaml").read_text()
+    assert "kp3_N_m_per_rad: 47.56" in src
+    p = tmp_path / "rig.yaml"
+    p.write_text(src.replace("kp3_N_m_per_rad: 47.56", f"kp3_N_m_per_rad: {text}"))
+    assert main(["model", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and where in err and repr(text) in err
+    g = tmp_path / "g.yaml"
+    g.write_text((ROOT / "results" / "sun2018" / "gains" / "full-default.yaml").read_text()
+                 .replace("kp_rad_per_m: -3519.085297", "kp_rad_per_m: -3519:5"))
+    assert main(["check", str(PROBLEMS / "sun2018.yaml"), str(g)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gains.left.kp_rad_per_m" in err
 
 
 @pytest.mark.parametrize("gains", ["1_000,-36,4125,40", "-3372,,4125,40", "-3372;-36;4125;40", "-٣٣٧٢,-36,4125,40",

@@ -311,14 +311,11 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     if not rep.stable:
         raise ExportRefused(f"gains are unstable on the {model} model (spectral abscissa "
                             f"{rep.spectral_abscissa:.6g} 1/s): nothing written")
-    checks = [{"name": "stability", "criterion": f"spectral abscissa of the {model} model < 0 1/s",
+    checks = [{"name": "stability", "criterion": _stability_criterion(model),
                "value": rep.spectral_abscissa, "passed": True}]
     sim = validate_design(rig, gains)
     n_sim = rig.n_balls
-    checks.append({"name": "nonlinear_simulation",
-                   "criterion": sim.get("test") or f"all {n_sim} trials levitated and at rest at the end "
-                                f"(trial j: rest with quantisation, a {sim['step_m']:.3g} m reference step on ball j "
-                                f"at 0.2 s, {sim['duration_s']} s)",
+    checks.append({"name": "nonlinear_simulation", "criterion": _simulation_criterion(sim, n_sim),
                    "value": (n_sim - len(sim["failures"])) / n_sim if "spec" not in sim else
                    sim["runs_passed"] / sim["runs"], "passed": bool(sim["passed"]),
                    "failures": sim["failures"]})
@@ -333,7 +330,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
         checks.append({"name": "monte_carlo", "criterion": _mc_criterion(min_levitated_fraction, trials, seed),
                        "value": mc["levitated_fraction"], "passed": ok})
     else:
-        not_checked.append("monte_carlo: not run (export --trials N runs it)")
+        not_checked.append(NOT_RUN_MC)
     failed = [c for c in checks if not c["passed"]]
     if failed and not allow_failed_validation:
         raise ExportRefused("the file's own validation fails: " + "; ".join(_failed_text(c) for c in failed)
@@ -554,6 +551,13 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
                                                         for b in balls_):
         reasons.append(f"balls: ki_rad_per_m_s needs format_version 1.3 (a {fv} reader would run the law without "
                        "its integrator)")
+    ru = content.get("rig_units")
+    if fv != 1.3 and isinstance(ru, dict) and (
+            any(isinstance(g, dict) and "ki" in g for g in (ru.get("gains") if isinstance(ru.get("gains"), list)
+                                                           else [])) or
+            (isinstance(ru.get("gain_units"), dict) and "ki" in ru["gain_units"])):
+        reasons.append(f"rig_units: an integral gain (gains[].ki, gain_units.ki) needs format_version 1.3 (a {fv} "
+                       "reader runs the law without its integrator)")
     if fv != 1:                      # a 1.0 file records no checks (its validation is the older summary)
         reasons += _validation_consistency(content.get("validation"))
     if content.get("units") != (UNITS_PID if fv == 1.3 else UNITS):
@@ -642,11 +646,20 @@ def _differs(got, want) -> bool:
     return True
 
 
+#: sections the parameter file determines key by key: a key it does not give is refused there (the rig-unit gains
+#: the hardware reads: an integral gain in a pd rig's file, say)
+_CLOSED = {"rig_units"}
+
+
 def _compare(got, want, path: str, reasons: list[str]) -> None:
     if isinstance(want, dict):
         if not isinstance(got, dict):
             reasons.append(f"{path} is not a mapping; the parameter file determines it")
             return
+        for k in got if path.split(".")[0].split("[")[0] in _CLOSED else ():
+            if k not in want and k not in _PROSE:
+                reasons.append(f"{f'{path}.{k}' if path else k} is in the file, but the parameter file determines no "
+                               "such value (the exporter writes none for this rig)")
         for k, w in want.items():
             sub = f"{path}.{k}" if path else k
             if k in _PROSE:
@@ -771,11 +784,71 @@ def _validation_consistency(v: Any) -> list[str]:
         if (c.get("passed") is True) is not (not c.get("failures")) or sim.get("passed") is not c.get("passed"):
             out.append("validation.checks (nonlinear_simulation): its verdict, its failures and validation.simulation "
                        "disagree")
+        val = c.get("value")
+        if not (isinstance(val, (int, float)) and not isinstance(val, bool) and 0 <= val <= 1) or \
+                (val == 1) is not (c.get("passed") is True):
+            out.append(f"validation.checks (nonlinear_simulation): its value {val!r} (the share of runs that passed) "
+                       f"does not agree with its verdict passed {c.get('passed')!r}")
+    if "stability" in names and v.get("model") in ("full", "discrete") and \
+            checks[names.index("stability")].get("criterion") != _stability_criterion(v["model"]):
+        out.append("validation.checks (stability): its criterion is not the exporter's for the model "
+                   f"{v['model']!r}")
+    if v.get("not_checked") != ([] if "monte_carlo" in names else [NOT_RUN_MC]) and "not_checked" in v:
+        out.append(f"validation.not_checked is {v.get('not_checked')!r}: the exporter lists exactly what it did not "
+                   "run")
+    out += _mc_record_shape(v.get("monte_carlo"))
     if "passed" in mc and ("monte_carlo" not in names or mc["passed"] is not ok[names.index("monte_carlo")]):
         out.append(f"validation.monte_carlo says passed {mc['passed']!r}, its check in validation.checks "
                    + ("is missing" if "monte_carlo" not in names else f"says {ok[names.index('monte_carlo')]}"))
     if "stability" not in names:
         out.append("validation.checks has no stability check (the export never waives it)")
+    return out
+
+
+#: the check the export did not run without --trials (``validation.not_checked``)
+NOT_RUN_MC = "monte_carlo: not run (export --trials N runs it)"
+#: the Monte Carlo record's keys and what each must be (a record without ``trials`` is the "not run" note)
+_MC_RECORD = {"trials": "a whole number >= 1", "seed": "a whole number >= 0", "levitated_fraction": "a number in [0, 1]",
+              "min_levitated_fraction": "a number in [0, 1]", "passed": "true or false",
+              "failures": "a mapping of failure modes to counts"}
+
+
+def _simulation_criterion(sim: dict, n_balls: int) -> str:
+    """The nonlinear simulation check's criterion, as the exporter writes it (from :func:`validate_design`'s
+    result)."""
+    return sim.get("test") or (f"all {n_balls} trials levitated and at rest at the end (trial j: rest with "
+                               f"quantisation, a {sim['step_m']:.3g} m reference step on ball j at 0.2 s, "
+                               f"{sim['duration_s']} s)")
+
+
+def _stability_criterion(model: str) -> str:
+    return f"spectral abscissa of the {model} model < 0 1/s"
+
+
+def _mc_record_shape(mc: Any) -> list[str]:
+    """Why ``validation.monte_carlo`` is not a record the exporter writes (empty: it is one): the "not run" note, or
+    every key of :data:`_MC_RECORD` with a value of its kind."""
+    if not isinstance(mc, dict):
+        return ["validation.monte_carlo must be a mapping"]
+    if "trials" not in mc:
+        return [] if set(mc) == {"note"} else ["validation.monte_carlo without trials must be the exporter's "
+                                               "\"not run\" note"]
+    out = []
+    for key, rule in _MC_RECORD.items():
+        x = mc.get(key)
+        number = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+        ok = {"trials": isinstance(x, int) and not isinstance(x, bool) and x >= 1,
+              "seed": isinstance(x, int) and not isinstance(x, bool) and x >= 0,
+              "levitated_fraction": number and 0 <= x <= 1, "min_levitated_fraction": number and 0 <= x <= 1,
+              "passed": isinstance(x, bool),
+              "failures": isinstance(x, dict) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0
+                                                      for n in x.values())}[key]
+        if not ok:
+            out.append(f"validation.monte_carlo.{key} is {'missing' if key not in mc else repr(_shown(x))}, "
+                       f"expected {rule}")
+    extra = sorted(set(mc) - set(_MC_RECORD))
+    if extra:
+        out.append("validation.monte_carlo has keys the exporter does not write: " + ", ".join(map(str, extra)))
     return out
 
 
@@ -1025,6 +1098,14 @@ def rerun_validation(content: dict, rig) -> tuple[list[str], dict]:
                    f"{bool(sim['passed'])} (first failure: {first})")
     if "spec" in sim and (rec.get("spec") != _clean(sim["spec"]) or rec.get("test") != sim.get("test")):
         out.append("validation.simulation's spec and test are not the parameter file's tuning.disturbances")
+    checks = [c for c in v.get("checks", []) if isinstance(c, dict) and c.get("name") == "nonlinear_simulation"]
+    if checks and checks[0].get("criterion") != _simulation_criterion(sim, rig.n_balls):
+        out.append("validation.checks (nonlinear_simulation): its criterion is not the check the parameter file "
+                   "gives (re-run: " + _simulation_criterion(sim, rig.n_balls) + ")")
+    if checks and sim["passed"] and checks[0].get("value") != 1.0:
+        out.append(f"validation.checks (nonlinear_simulation): its value is {checks[0].get('value')!r}; the re-run "
+                   "passed every run (1.0)")
+    out += _rest_record_differs(rec.get("rest"), sim.get("rest"))
     mc = v.get("monte_carlo") if isinstance(v.get("monte_carlo"), dict) else {}
     if "trials" in mc:
         trials, seed = int(mc["trials"]), int(mc["seed"])
@@ -1039,6 +1120,45 @@ def rerun_validation(content: dict, rig) -> tuple[list[str], dict]:
             out.append(f"validation.monte_carlo.passed is {mc.get('passed')!r}; the re-run's fraction {got!r} "
                        f"against its minimum {mc['min_levitated_fraction']!r} says otherwise")
     return out, found
+
+
+#: how far a recorded rest figure may lie from the re-run's: a largest peak-to-peak over a few runs of the quantised
+#: limit cycle is a chaotic statistic (docs/survival.md), so it is compared loosely; a forged figure is caught when
+#: it is off by more than this fraction
+REST_FIGURE_RTOL = 0.25
+
+
+def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
+    """Why the recorded rest metrics of the simulation check are not the re-run's (within
+    :data:`REST_FIGURE_RTOL`; the levitated verdict exactly)."""
+    if rerun is None:
+        return [] if rec is None else ["validation.simulation.rest is recorded, but the parameter file's check has "
+                                       "no rest runs"]
+    if not isinstance(rec, dict):
+        return ["validation.simulation.rest is missing or not a mapping; the re-run has rest metrics"]
+    out = []
+
+    def close(a, b) -> bool:
+        return isinstance(a, (int, float)) and not isinstance(a, bool) and \
+            math.isclose(float(a), float(b), rel_tol=REST_FIGURE_RTOL, abs_tol=1e-12)
+
+    for key, want in rerun.items():
+        got = rec.get(key)
+        if isinstance(want, dict):
+            bad = [n for n, w in want.items() if isinstance(w, (int, float)) and not isinstance(w, bool)
+                   and not close((got or {}).get(n) if isinstance(got, dict) else None, w)]
+            if bad or not isinstance(got, dict) or set(got) != set(want):
+                out.append(f"validation.simulation.rest.{key} differs from the re-run's {json.dumps(_clean(want))}")
+        elif isinstance(want, bool) or not isinstance(want, (int, float)):
+            if got != want:
+                out.append(f"validation.simulation.rest.{key} is {_shown(got)!r}; the re-run gives {_shown(want)!r}")
+        elif not close(got, want):
+            out.append(f"validation.simulation.rest.{key} is {_shown(got)!r}; the re-run gives {_shown(want)!r} "
+                       f"(compared to {REST_FIGURE_RTOL:.0%}: a chaotic statistic)")
+    extra = sorted(set(rec) - set(rerun))
+    if extra:
+        out.append("validation.simulation.rest has keys the re-run does not: " + ", ".join(map(str, extra)))
+    return out
 
 
 def verify_file(path: str | Path, params_sha256: str | None = None, rig=None, rerun: bool = True) -> dict:

@@ -38,7 +38,8 @@ def check_target(path: str | Path, *, force: bool, option: str = "--out",
     """Refuse ``path`` as an output unless the rules of this module allow writing it (nothing is written)."""
     target = Path(path)
     key = option.lstrip("-")
-    if not str(path) or target.name in ("", ".", "..") or str(path).endswith(("/", os.sep)):
+    last = str(path).replace(os.sep, "/").rsplit("/", 1)[-1]      # as written: pathlib drops a trailing "/."
+    if not str(path) or target.name in ("", ".", "..") or last in ("", ".", ".."):
         raise TunerInputError(option, key, "must name a file (not empty, not a directory)", str(path))
     parent = target.parent
     if not parent.is_dir():

@@ -323,7 +323,8 @@ def _line(node) -> int:
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads ``2e5`` and ``1.0E+3`` as floats (YAML 1.2), as engineers write them.
+    """SafeLoader with YAML 1.2's decimal numbers: ``2e5`` and ``1.0E+3`` are floats, as engineers write them, and
+    YAML 1.1's base-60, hex, octal and underscored forms are not numbers (:data:`_INT`, :data:`_FLOAT`).
 
     It also refuses, while composing and before any value is built: nesting deeper than
     ``MAX_YAML_DEPTH``, more than ``MAX_YAML_ALIASES`` aliases, an alias inside its own anchor, a
@@ -415,23 +416,30 @@ def _check_expansion(root) -> None:
         stack.extend((c, False) for c in _children(node))
 
 
+#: YAML 1.2's core schema, decimal only: an integer is digits with an optional sign, a float digits with a point
+#: and/or an exponent (or .inf/.nan). YAML 1.1's other number forms (base 60 ``47:56`` = 2876, ``0x2F``, ``0o17``,
+#: ``1_000``, a leading zero read as octal) are not numbers here: they stay text, which every numeric key refuses.
+_INT = re.compile(r"^[-+]?[0-9]+$")
+_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9]+[eE][-+]?[0-9]+
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X)
+
+
 def _construct_int(loader, node):
-    digits = sum(ch.isdigit() for ch in str(node.value))
+    text = str(node.value)
+    digits = sum(ch.isdigit() for ch in text)
     if digits > limits.MAX_INT_DIGITS:
         raise YAMLRefused(f"line {_line(node)}", f"has an integer of {digits} digits (at most "
                           f"{limits.MAX_INT_DIGITS})", node.start_mark)
-    return yaml.SafeLoader.construct_yaml_int(loader, node)
+    return int(text, 10)          # decimal, a leading zero included (YAML 1.1 would read 010 as 8)
 
 
-_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-    |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
+_Loader.yaml_implicit_resolvers = {
+    k: [(tag, rx) for tag, rx in v if tag not in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
