@@ -514,6 +514,17 @@ def _value_reasons(content: dict, fv) -> list[str]:
     return out
 
 
+def _rig_units_version(ru: Any, fv) -> list[str]:
+    """An integral gain among the rig-unit gains of a file that is not format 1.3 (the pid structure's)."""
+    ru = ru if isinstance(ru, dict) else {}
+    ru_gains = ru["gains"] if isinstance(ru.get("gains"), list) else []
+    if fv != 1.3 and (any(isinstance(g, dict) and "ki" in g for g in ru_gains) or
+                      (isinstance(ru.get("gain_units"), dict) and "ki" in ru["gain_units"])):
+        return [f"rig_units: an integral gain (gains[].ki, gain_units.ki) needs format_version 1.3 (a {fv} "
+                "reader runs the law without its integrator)"]
+    return []
+
+
 def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
     """Every reason to refuse the parsed file (empty: accept)."""
     reasons: list[str] = []
@@ -551,15 +562,8 @@ def check_content(content: Any, params_sha256: str | None = None) -> list[str]:
                                                         for b in balls_):
         reasons.append(f"balls: ki_rad_per_m_s needs format_version 1.3 (a {fv} reader would run the law without "
                        "its integrator)")
-    ru = content.get("rig_units")
-    if fv != 1.3 and isinstance(ru, dict) and (
-            any(isinstance(g, dict) and "ki" in g for g in (ru.get("gains") if isinstance(ru.get("gains"), list)
-                                                           else [])) or
-            (isinstance(ru.get("gain_units"), dict) and "ki" in ru["gain_units"])):
-        reasons.append(f"rig_units: an integral gain (gains[].ki, gain_units.ki) needs format_version 1.3 (a {fv} "
-                       "reader runs the law without its integrator)")
-    if fv != 1:                      # a 1.0 file records no checks (its validation is the older summary)
-        reasons += _validation_consistency(content.get("validation"))
+    reasons += _rig_units_version(content.get("rig_units"), fv) + (   # a 1.0 file records no checks (its validation
+        _validation_consistency(content.get("validation")) if fv != 1 else [])  # is the older summary)
     if content.get("units") != (UNITS_PID if fv == 1.3 else UNITS):
         reasons.append("unit names differ from this reader's: " + json.dumps(content.get("units"), sort_keys=True))
     _finite_numbers(content, "", reasons)
@@ -651,15 +655,23 @@ def _differs(got, want) -> bool:
 _CLOSED = {"rig_units"}
 
 
+def _a_mapping(got, want: dict, path: str, reasons: list[str]) -> bool:
+    """Whether ``got`` is a mapping (else a reason); in a section of :data:`_CLOSED` also every key of it the
+    parameter file does not determine (a reason each)."""
+    if not isinstance(got, dict):
+        reasons.append(f"{path} is not a mapping; the parameter file determines it")
+        return False
+    for k in got if path.split(".")[0].split("[")[0] in _CLOSED else ():
+        if k not in want and k not in _PROSE:
+            reasons.append(f"{f'{path}.{k}' if path else k} is in the file, but the parameter file determines no "
+                           "such value (the exporter writes none for this rig)")
+    return True
+
+
 def _compare(got, want, path: str, reasons: list[str]) -> None:
     if isinstance(want, dict):
-        if not isinstance(got, dict):
-            reasons.append(f"{path} is not a mapping; the parameter file determines it")
+        if not _a_mapping(got, want, path, reasons):
             return
-        for k in got if path.split(".")[0].split("[")[0] in _CLOSED else ():
-            if k not in want and k not in _PROSE:
-                reasons.append(f"{f'{path}.{k}' if path else k} is in the file, but the parameter file determines no "
-                               "such value (the exporter writes none for this rig)")
         for k, w in want.items():
             sub = f"{path}.{k}" if path else k
             if k in _PROSE:
@@ -740,6 +752,27 @@ def _compare_recheck(got, want: dict, K: np.ndarray, reasons: list[str]) -> None
                                                              else ")"))
 
 
+def _checks_as_written(v: dict, checks: list, names: list) -> list[str]:
+    """The checks' values and texts as the exporter writes them: the simulation check's value (the share of its
+    runs that passed: 1 exactly when it passed), the stability criterion, ``not_checked``, the Monte Carlo record."""
+    out = []
+    if "nonlinear_simulation" in names:
+        c = checks[names.index("nonlinear_simulation")]
+        val = c.get("value")
+        if not (isinstance(val, (int, float)) and not isinstance(val, bool) and 0 <= val <= 1) or \
+                (val == 1) is not (c.get("passed") is True):
+            out.append(f"validation.checks (nonlinear_simulation): its value {val!r} (the share of runs that passed) "
+                       f"does not agree with its verdict passed {c.get('passed')!r}")
+    if "stability" in names and v.get("model") in ("full", "discrete") and \
+            checks[names.index("stability")].get("criterion") != _stability_criterion(v["model"]):
+        out.append("validation.checks (stability): its criterion is not the exporter's for the model "
+                   f"{v['model']!r}")
+    if "not_checked" in v and v.get("not_checked") != ([] if "monte_carlo" in names else [NOT_RUN_MC]):
+        out.append(f"validation.not_checked is {v.get('not_checked')!r}: the exporter lists exactly what it did not "
+                   "run")
+    return out + _mc_record_shape(v.get("monte_carlo"))
+
+
 def _validation_consistency(v: Any) -> list[str]:
     """Why the file's validation verdicts disagree with its own checks (empty: they agree).
 
@@ -750,8 +783,7 @@ def _validation_consistency(v: Any) -> list[str]:
     if not isinstance(v, dict) or not isinstance(v.get("checks"), list) or \
             not all(isinstance(c, dict) for c in v["checks"]):
         return ["validation.checks must be a list of checks"]
-    out = []
-    checks = v["checks"]
+    out, checks = [], v["checks"]
     ok = [c.get("passed") is True for c in checks]
     if v.get("passed") is not all(ok) or v.get("forced") is not (not all(ok)):
         out.append(f"validation.passed is {v.get('passed')!r} and validation.forced {v.get('forced')!r}, but "
@@ -784,19 +816,7 @@ def _validation_consistency(v: Any) -> list[str]:
         if (c.get("passed") is True) is not (not c.get("failures")) or sim.get("passed") is not c.get("passed"):
             out.append("validation.checks (nonlinear_simulation): its verdict, its failures and validation.simulation "
                        "disagree")
-        val = c.get("value")
-        if not (isinstance(val, (int, float)) and not isinstance(val, bool) and 0 <= val <= 1) or \
-                (val == 1) is not (c.get("passed") is True):
-            out.append(f"validation.checks (nonlinear_simulation): its value {val!r} (the share of runs that passed) "
-                       f"does not agree with its verdict passed {c.get('passed')!r}")
-    if "stability" in names and v.get("model") in ("full", "discrete") and \
-            checks[names.index("stability")].get("criterion") != _stability_criterion(v["model"]):
-        out.append("validation.checks (stability): its criterion is not the exporter's for the model "
-                   f"{v['model']!r}")
-    if v.get("not_checked") != ([] if "monte_carlo" in names else [NOT_RUN_MC]) and "not_checked" in v:
-        out.append(f"validation.not_checked is {v.get('not_checked')!r}: the exporter lists exactly what it did not "
-                   "run")
-    out += _mc_record_shape(v.get("monte_carlo"))
+    out += _checks_as_written(v, checks, names)       # values and texts as the exporter writes them
     if "passed" in mc and ("monte_carlo" not in names or mc["passed"] is not ok[names.index("monte_carlo")]):
         out.append(f"validation.monte_carlo says passed {mc['passed']!r}, its check in validation.checks "
                    + ("is missing" if "monte_carlo" not in names else f"says {ok[names.index('monte_carlo')]}"))
@@ -808,9 +828,9 @@ def _validation_consistency(v: Any) -> list[str]:
 #: the check the export did not run without --trials (``validation.not_checked``)
 NOT_RUN_MC = "monte_carlo: not run (export --trials N runs it)"
 #: the Monte Carlo record's keys and what each must be (a record without ``trials`` is the "not run" note)
-_MC_RECORD = {"trials": "a whole number >= 1", "seed": "a whole number >= 0", "levitated_fraction": "a number in [0, 1]",
-              "min_levitated_fraction": "a number in [0, 1]", "passed": "true or false",
-              "failures": "a mapping of failure modes to counts"}
+_MC_RECORD = {"trials": "a whole number >= 1", "seed": "a whole number >= 0",
+              "levitated_fraction": "a number in [0, 1]", "min_levitated_fraction": "a number in [0, 1]",
+              "passed": "true or false", "failures": "a mapping of failure modes to counts"}
 
 
 def _simulation_criterion(sim: dict, n_balls: int) -> str:
@@ -825,6 +845,18 @@ def _stability_criterion(model: str) -> str:
     return f"spectral abscissa of the {model} model < 0 1/s"
 
 
+def _mc_value_ok(key: str, x: Any) -> bool:
+    """A Monte Carlo record's value of its kind (:data:`_MC_RECORD`)."""
+    whole = isinstance(x, int) and not isinstance(x, bool)
+    if key in ("trials", "seed"):
+        return whole and x >= (1 if key == "trials" else 0)
+    if key in ("levitated_fraction", "min_levitated_fraction"):
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and 0 <= x <= 1
+    if key == "passed":
+        return isinstance(x, bool)
+    return isinstance(x, dict) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in x.values())
+
+
 def _mc_record_shape(mc: Any) -> list[str]:
     """Why ``validation.monte_carlo`` is not a record the exporter writes (empty: it is one): the "not run" note, or
     every key of :data:`_MC_RECORD` with a value of its kind."""
@@ -835,16 +867,9 @@ def _mc_record_shape(mc: Any) -> list[str]:
                                                "\"not run\" note"]
     out = []
     for key, rule in _MC_RECORD.items():
-        x = mc.get(key)
-        number = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-        ok = {"trials": isinstance(x, int) and not isinstance(x, bool) and x >= 1,
-              "seed": isinstance(x, int) and not isinstance(x, bool) and x >= 0,
-              "levitated_fraction": number and 0 <= x <= 1, "min_levitated_fraction": number and 0 <= x <= 1,
-              "passed": isinstance(x, bool),
-              "failures": isinstance(x, dict) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0
-                                                      for n in x.values())}[key]
+        ok = _mc_value_ok(key, mc.get(key))
         if not ok:
-            out.append(f"validation.monte_carlo.{key} is {'missing' if key not in mc else repr(_shown(x))}, "
+            out.append(f"validation.monte_carlo.{key} is {'missing' if key not in mc else repr(_shown(mc[key]))}, "
                        f"expected {rule}")
     extra = sorted(set(mc) - set(_MC_RECORD))
     if extra:
@@ -1098,13 +1123,7 @@ def rerun_validation(content: dict, rig) -> tuple[list[str], dict]:
                    f"{bool(sim['passed'])} (first failure: {first})")
     if "spec" in sim and (rec.get("spec") != _clean(sim["spec"]) or rec.get("test") != sim.get("test")):
         out.append("validation.simulation's spec and test are not the parameter file's tuning.disturbances")
-    checks = [c for c in v.get("checks", []) if isinstance(c, dict) and c.get("name") == "nonlinear_simulation"]
-    if checks and checks[0].get("criterion") != _simulation_criterion(sim, rig.n_balls):
-        out.append("validation.checks (nonlinear_simulation): its criterion is not the check the parameter file "
-                   "gives (re-run: " + _simulation_criterion(sim, rig.n_balls) + ")")
-    if checks and sim["passed"] and checks[0].get("value") != 1.0:
-        out.append(f"validation.checks (nonlinear_simulation): its value is {checks[0].get('value')!r}; the re-run "
-                   "passed every run (1.0)")
+    out += _simulation_check_differs(v, sim, rig.n_balls)
     out += _rest_record_differs(rec.get("rest"), sim.get("rest"))
     mc = v.get("monte_carlo") if isinstance(v.get("monte_carlo"), dict) else {}
     if "trials" in mc:
@@ -1120,6 +1139,22 @@ def rerun_validation(content: dict, rig) -> tuple[list[str], dict]:
             out.append(f"validation.monte_carlo.passed is {mc.get('passed')!r}; the re-run's fraction {got!r} "
                        f"against its minimum {mc['min_levitated_fraction']!r} says otherwise")
     return out, found
+
+
+def _simulation_check_differs(v: dict, sim: dict, n_balls: int) -> list[str]:
+    """Why the nonlinear simulation check of ``validation.checks`` is not the re-run's (criterion; value 1 when the
+    re-run passed)."""
+    checks = [c for c in v.get("checks", []) if isinstance(c, dict) and c.get("name") == "nonlinear_simulation"]
+    if not checks:
+        return []
+    out = []
+    if checks[0].get("criterion") != _simulation_criterion(sim, n_balls):
+        out.append("validation.checks (nonlinear_simulation): its criterion is not the check the parameter file "
+                   "gives (re-run: " + _simulation_criterion(sim, n_balls) + ")")
+    if sim["passed"] and checks[0].get("value") != 1.0:
+        out.append(f"validation.checks (nonlinear_simulation): its value is {checks[0].get('value')!r}; the re-run "
+                   "passed every run (1.0)")
+    return out
 
 
 #: how far a recorded rest figure may lie from the re-run's: a largest peak-to-peak over a few runs of the quantised
