@@ -168,7 +168,7 @@ def test_derivative_filter_option_goes_with_gains_only(tmp_path, capsys):
     code, _, err = _json(capsys, ["check", SUN, f, "--derivative-filter", "0.003"])
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--derivative-filter" in err
     code, _, err = _json(capsys, ["check", SUN, "--gains", "1,2,3,4", "--derivative-filter", "-1"])
-    assert code == 2 and "finite time constant >= 0" in err
+    assert code == 2 and "finite number of seconds >= 0" in err and "--derivative-filter" in err
 
 
 # ---------------------------------------------------------------- tune, then check / export on its --out file

@@ -723,6 +723,8 @@ def test_the_api_refuses_a_negative_seed(shipped_rig):
 @pytest.mark.parametrize("section, key, value", [
     ("controller", "sample_time_s", 1.5), ("servo", "inertia_kg_m2", 1e-300), ("servo", "kp3_N_m_per_rad", 1e300),
     ("balls", "damping_N_s_per_m", 1e300), ("balls", "mass_kg", 5e-324), (None, "gravity_m_s2", 1e-300),
+    ("controller", "derivative_filter_s", 1e-310), ("controller", "derivative_filter_s", 1e20),
+    ("sensor", "resolution_m", 1.0),
 ])
 def test_physically_impossible_magnitudes_are_one_line(tmp_path, capsys, section, key, value):
     """Magnitudes no rig has would give tracebacks (singular matrix, overflow) or false proofs: the schema bounds

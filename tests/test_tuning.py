@@ -306,6 +306,29 @@ def test_radius_objective_enlarges_the_certified_box(paper_rig):
         robustness_radius(prob.nominal(), base.gains, "full", samples=2000)["value"]
 
 
+def test_radius_bisection_shares_one_time_limit(paper_rig, monkeypatch):
+    """--time-limit bounds the whole bisection on ρ (each step gets what is left; it was the full limit a step,
+    8 × in all): with a step that takes 40 % of the limit, two steps get 100 and 60 s, a third 20 s, then the
+    bisection stops, with a time_limit status when no step verified."""
+    import time
+
+    from tuner.tuning import solve
+
+    clock = [1000.0]
+    given = []
+
+    def fake(problem, method):
+        given.append(problem.time_limit_s)
+        clock[0] += 40.0
+        return solve.TuningResult(status="no_solution_found", problem=problem, method="fake", reason="fake")
+
+    monkeypatch.setattr(time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(solve, "_tune", fake)
+    res = solve._radius(problem_from_rig(paper_rig, objective="radius", time_limit_s=100.0), "casadi")
+    assert given == pytest.approx([100.0, 60.0, 20.0]) and res.status == "time_limit"
+    assert "3 of 8 bisection steps" in res.reason
+
+
 def test_the_tuning_defaults_are_declared_once_in_the_schema():
     """The parameter file's ``tuning`` keys, :class:`TuningDefaults` and :class:`TuningProblem` take one set of
     defaults, the schema's (they were typed three times); a problem field of another name maps to its key."""

@@ -44,6 +44,10 @@ def check_time_constant(value: Any, key: str, source: str = "api") -> float:
     if (f.low is not None and (x <= f.low if f.low_open else x < f.low)) or \
             (f.high is not None and (x >= f.high if f.high_open else x > f.high)):
         raise GainsError(source, key, rule, value)
+    from .rig import MIN_FILTER_S
+    if key == "derivative_filter_s" and 0 < x < MIN_FILTER_S:
+        raise GainsError(source, key, f"must be 0 (no filter) or at least {MIN_FILTER_S:g} s (as the parameter file's "
+                         f"controller.{key})", value)
     return x
 
 

@@ -322,6 +322,10 @@ def _line(node) -> int:
     return node.start_mark.line + 1
 
 
+#: the shortest derivative filter τ [s] other than 0 (no filter): 1/τ stays a representable pole
+MIN_FILTER_S = 1e-9
+
+
 class _Loader(yaml.SafeLoader):
     """SafeLoader with YAML 1.2's decimal numbers: ``2e5`` and ``1.0E+3`` are floats, as engineers write them, and
     YAML 1.1's base-60, hex, octal and underscored forms are not numbers (:data:`_INT`, :data:`_FLOAT`).
@@ -634,6 +638,10 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
                                  f"theta0 (k sin²θ0/(m g) must exceed Δd²); its equilibrium gap would be {d:.6g} m",
                                  show_value=False)
+    if controller is not None and 0 < controller.derivative_filter_s < MIN_FILTER_S:
+        raise ParameterError(source, "controller.derivative_filter_s", f"must be 0 (no filter) or at least "
+                             f"{MIN_FILTER_S:g} s (a shorter τ puts a pole beyond any floating-point model)",
+                             controller.derivative_filter_s)
     if servo is not None and servo.angle_limits_rad is not None:
         lo, hi = servo.angle_limits_rad
         if not lo < magnet.theta0_rad < hi:
@@ -642,6 +650,9 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
                                  "angle", round(math.degrees(magnet.theta0_rad), 9))
     if sensor is not None:
         lo, hi = sensor.range_m
+        if not sensor.resolution_m < hi - lo:
+            raise ParameterError(source, "sensor.resolution_m", f"must be smaller than the width of sensor.range_m "
+                                 f"({hi - lo:g} m): a reading would not resolve the gap", sensor.resolution_m)
         for j, d in enumerate(gaps):
             if not lo < d < hi:
                 raise ParameterError(source, f"balls[{j}]", f"must rest inside sensor.range_m ({lo:g}, {hi:g}) m: "

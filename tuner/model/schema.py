@@ -237,8 +237,8 @@ CONTROLLER = Section("controller", "The digital controller Δθ = −Σ (kp_j z_
                      "integrator).", (
     N("sample_time_s", "s", "Sample time T (1 µs … 0.1 s: a levitation loop samples in milliseconds; below a "
       "microsecond the sampled model's matrices are no longer computable).", required=True, low=1e-6, high=0.1),
-    N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1).",
-      required=True, low=0),
+    N("derivative_filter_s", "s", "Time constant τ of the first-order derivative filter s/(τs + 1): 0 (no filter) "
+      "or 1 ns … 1 s (a levitation loop's derivative filter is a few samples long).", required=True, low=0, high=1),
     Field("computation_delay_samples", "int", "samples", "Computation delay: 0 or 1 sample.", default=1,
           low=0, high=1),
     N("reference_filter_s", "s", "Time constant τ_r of the reference prefilter 1/(τ_r s + 1) (backward Euler), "

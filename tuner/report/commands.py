@@ -78,13 +78,17 @@ def model_report(path: str, at: str) -> dict:
 
 
 def _cli_derivative_filter(tau, rig) -> float:
-    """The value of ``--derivative-filter`` (with ``--gains``): a finite τ >= 0 s, for a rig with a controller."""
-    if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
-        raise TunerInputError("--derivative-filter", "derivative_filter", "must be a finite time constant >= 0 s",
-                              tau)
+    """The value of ``--derivative-filter`` (with ``--gains``): the parameter file's rule for τ (0, or 1 ns … 1 s),
+    for a rig with a controller; a refusal names the option."""
+    from ..errors import GainsError
+    from ..model.design import check_time_constant
+
     if rig.controller is None:
         raise TunerInputError(rig.source, "controller", "is required for --derivative-filter", show_value=False)
-    return float(tau)
+    try:
+        return check_time_constant(tau, "derivative_filter_s", "--derivative-filter")
+    except GainsError as exc:
+        raise TunerInputError("--derivative-filter", "derivative_filter", exc.rule, tau) from None
 
 
 def _design_from_gains_option(text: str, tau, rig):

@@ -131,28 +131,39 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
     from ..analysis.robustness import robustness_radius
     from ..model.rig import Uncertainty
 
-    lo, hi, best = 0.0, 0.5, None
+    import time
+
+    deadline = time.monotonic() + problem.time_limit_s      # the whole bisection's budget, not each step's
+    lo, hi, best, steps = 0.0, 0.5, None, 0
     for i in range(iterations):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
         rho = 0.5 * (lo + hi) if best is not None or i else 0.05
         rig = problem.rig.replace(uncertainty=Uncertainty(mass_rel=rho, force_constant_rel=rho, theta0_rel=rho))
-        res = _tune(replace(problem, rig=rig, objective="robust"), method)
+        res = _tune(replace(problem, rig=rig, objective="robust", time_limit_s=left), method)
+        steps += 1
         if progress is not None:
             progress(i + 1, iterations)
         if res.ok:
             best, lo = (rho, res), rho
         else:
             hi = rho
+    timed_out = steps < iterations
     if best is None:
-        return TuningResult(status="no_solution_found", problem=problem,
+        return TuningResult(status="time_limit" if timed_out else "no_solution_found", problem=problem,
                             method="casadi (bisection on the vertex design)",
-                            reason=f"no solution found (not a proof of infeasibility): no robust design verified "
-                                   f"for any box radius tried (the smallest {hi:.3g})")
+                            reason=(f"--time-limit ({problem.time_limit_s:g} s) ran out after {steps} of {iterations} "
+                                    "bisection steps with no robust design verified" if timed_out else
+                                    "no solution found (not a proof of infeasibility): no robust design verified "
+                                    f"for any box radius tried (the smallest {hi:.3g})"))
     rho, res = best
     sampled = robustness_radius(problem.nominal(), res.design_gains, problem.model, samples=5000)
     return replace(res, problem=problem, objective_value=rho, method="casadi (bisection on the vertex design)",
                    metrics={**res.metrics, "robustness_radius": sampled["value"], "vertex_radius_designed": rho},
                    certificate={**res.certificate, "radius": {
-                       "designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled}})
+                       "designed_on_vertices": rho, "bisection_bracket": [lo, hi], "sampled": sampled,
+                       "bisection_steps": steps, "stopped_by_time_limit": timed_out}})
 
 
 def tune(problem: TuningProblem, method: str = "auto", simulate: bool = True, progress=None,
