@@ -638,28 +638,34 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
             raise ParameterError(source, f"balls[{j}]", "must have a positive air gap at the equilibrium of "
                                  f"theta0 (k sin²θ0/(m g) must exceed Δd²); its equilibrium gap would be {d:.6g} m",
                                  show_value=False)
-    if controller is not None and 0 < controller.derivative_filter_s < MIN_FILTER_S:
+    _check_operation(source, rig, gaps)
+    _check_equilibrium_box(rig, gaps)
+    return rig
+
+
+def _check_operation(source: str, rig: Rig, gaps) -> None:
+    """What the sections say together about a rig that can run: a derivative filter τ a model can hold, θ0 inside
+    the servo's limits, a sensor resolution below its range, every ball resting inside that range."""
+    if rig.controller is not None and 0 < rig.controller.derivative_filter_s < MIN_FILTER_S:
         raise ParameterError(source, "controller.derivative_filter_s", f"must be 0 (no filter) or at least "
                              f"{MIN_FILTER_S:g} s (a shorter τ puts a pole beyond any floating-point model)",
-                             controller.derivative_filter_s)
-    if servo is not None and servo.angle_limits_rad is not None:
-        lo, hi = servo.angle_limits_rad
-        if not lo < magnet.theta0_rad < hi:
+                             rig.controller.derivative_filter_s)
+    if rig.servo is not None and rig.servo.angle_limits_rad is not None:
+        lo, hi = rig.servo.angle_limits_rad
+        if not lo < rig.magnet.theta0_rad < hi:
             raise ParameterError(source, "magnet.theta0_deg", f"must lie inside servo.angle_limits_deg "
                                  f"({math.degrees(lo):g}, {math.degrees(hi):g}): the servo cannot hold the operating "
-                                 "angle", round(math.degrees(magnet.theta0_rad), 9))
-    if sensor is not None:
-        lo, hi = sensor.range_m
-        if not sensor.resolution_m < hi - lo:
+                                 "angle", round(math.degrees(rig.magnet.theta0_rad), 9))
+    if rig.sensor is not None:
+        lo, hi = rig.sensor.range_m
+        if not rig.sensor.resolution_m < hi - lo:
             raise ParameterError(source, "sensor.resolution_m", f"must be smaller than the width of sensor.range_m "
-                                 f"({hi - lo:g} m): a reading would not resolve the gap", sensor.resolution_m)
+                                 f"({hi - lo:g} m): a reading would not resolve the gap", rig.sensor.resolution_m)
         for j, d in enumerate(gaps):
             if not lo < d < hi:
                 raise ParameterError(source, f"balls[{j}]", f"must rest inside sensor.range_m ({lo:g}, {hi:g}) m: "
                                      "the controller could not read the ball at its equilibrium; equilibrium gap "
                                      f"is {d:.6g} m", show_value=False)
-    _check_equilibrium_box(rig, gaps)
-    return rig
 
 
 def _integral_gains(source: str, v: Any, n_balls: int, structure: str) -> tuple[float, ...] | None:

@@ -128,10 +128,10 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
     sampled radius of the final gains as the check.
     """
 
+    import time
+
     from ..analysis.robustness import robustness_radius
     from ..model.rig import Uncertainty
-
-    import time
 
     deadline = time.monotonic() + problem.time_limit_s      # the whole bisection's budget, not each step's
     lo, hi, best, steps = 0.0, 0.5, None, 0
