@@ -401,9 +401,8 @@ def test_ctrl_c_inside_the_solver_is_not_an_infeasible_verdict(tmp_path):
             proc.kill()
             proc.communicate()
     assert proc.returncode == 130, err
-    # CasADi itself prints a WARNING line when it catches the interrupt; tuner adds exactly one
-    ours = [line for line in err.splitlines() if not line.startswith("CasADi")]
-    assert ours == ["tuner: interrupted (Ctrl-C): nothing written"], err
+    # one line: the interrupt is only recorded inside the solve, so CasADi catches none (it printed a WARNING line)
+    assert err.splitlines() == ["tuner: interrupted (Ctrl-C): nothing written"], err
     assert out == "" and snapshot(tmp_path) == before
 
 
@@ -1204,3 +1203,12 @@ def test_a_held_block_takes_the_interrupt_as_it_ends():
     with interrupt.held():
         steps.append("quiet")      # no signal: no interrupt
     assert steps == ["end of block", "quiet"]
+
+
+def test_validate_refuses_a_bad_phase_count_before_its_estimate(capsys):
+    """`validate --spec --phases 1000000` printed its time estimate, then refused: one line only, exit 2."""
+    from tuner.cli import main
+    assert main(["validate", str(PROBLEMS / "sun2018.yaml"), "--gains", DESIGN_S, "--trials", "2", "--spec",
+                 "--phases", "1000000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--phases" in err and "minutes" not in err

@@ -75,6 +75,8 @@ def _validate_estimate(args) -> None:
         rig = load_rig(args.params)
         n = int(args.trials)
         if getattr(args, "spec", False):
+            from .sim.survival import check_phases
+            check_phases(args.phases)       # (a bad count: refused by the command, in one line, not estimated)
             if not 1 <= n <= limits.MAX_PLANTS:
                 return                      # refused by the command, in one line, before anything runs
         else:

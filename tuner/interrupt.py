@@ -22,7 +22,7 @@ import signal
 import sys
 import threading
 
-__all__ = ["install", "restore", "requested", "check", "how", "exit_status", "held", "RETRY_S"]
+__all__ = ["install", "restore", "requested", "check", "how", "exit_status", "held", "recorded", "RETRY_S"]
 
 RETRY_S = 0.02
 """Seconds between re-deliveries of an interrupt that arrived inside an import or a finaliser."""
@@ -133,6 +133,18 @@ def restore(previous) -> None:
             signal.signal(sig, handler)
         if signal.getsignal(signal.SIGINT) is not _handler:
             _state.update(requested=False, signal=None, deferred=False)
+
+
+@contextlib.contextmanager
+def recorded():
+    """A block in which SIGINT and SIGTERM are only recorded, for :func:`check` to raise after it: code that a
+    ``KeyboardInterrupt`` would reach only through a library's callbacks (IPOPT's iteration callback, which CasADi
+    reports as a WARNING and swallows), and that stops itself when :func:`requested` turns true."""
+    _state["held"] += 1
+    try:
+        yield
+    finally:
+        _state["held"] -= 1
 
 
 @contextlib.contextmanager

@@ -177,8 +177,9 @@ def multistart(starts: Sequence[np.ndarray], run_start: Callable[[np.ndarray], d
         if time.perf_counter() > deadline:
             cut_short = True
             break
-        runs.append(run_start(s))
-        interrupt.check()           # a Ctrl-C the solver swallowed stops the search here, not at the next report
+        with interrupt.recorded():  # a Ctrl-C inside the solve is only recorded: _Deadline stops IPOPT at once, and
+            runs.append(run_start(s))   # no KeyboardInterrupt reaches CasADi's callbacks (its WARNING lines)
+        interrupt.check()           # raised here, not at the next report
         if stop is not None and stop(runs):
             stopped = True
             break
