@@ -61,7 +61,6 @@ OVER_THE_CEILING = {
     "tuner/sim/survival.py::linear_peaks": (26, 91),
     "tuner/sim/survival.py::check_disturbance_spec": (27, 72),
     "tuner/study/run.py::_prepare_out": (22, 35),
-    "tuner/study/run.py::run_study": (31, 107),
     "tuner/study/spec.py::_axis": (21, 31),
     "tuner/study/spec.py::study_from_mapping": (38, 75),
     "tuner/study/summary.py::sensitivity_ranking": (23, 43),

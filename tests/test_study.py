@@ -567,6 +567,29 @@ def test_ctrl_c_while_the_cluster_starts_is_one_line(tmp_path, delay):
     assert "Traceback" not in err
 
 
+def test_a_run_interrupted_before_any_point_leaves_nothing(tmp_path, monkeypatch):
+    """Ctrl-C before the first point finished left a study.json and an empty table, so the rerun was refused
+    ("already holds results"): now the run removes what it wrote (and the directory it made), says so in its one
+    line, and the rerun starts as the first did. A run that finished a point keeps it (--resume continues)."""
+    from tuner.study import run
+
+    study = _tiny(tmp_path)
+    out = tmp_path / "o"
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(run, "evaluate_design", interrupted)
+    rc, _, err = _cli("study", study, "--workers", "0", "--out", out)
+    assert rc == 130 and err.count("\n") == 1 and "nothing written" in err and not out.exists()
+    out.mkdir()                                        # a directory the user made is kept, empty
+    rc, _, err = _cli("study", study, "--workers", "0", "--out", out)
+    assert rc == 130 and out.is_dir() and list(out.iterdir()) == []
+    monkeypatch.undo()
+    rc, _, err = _cli("study", study, "--workers", "0", "--out", out)
+    assert rc == 0, err
+    assert (out / "study.json").exists()
+
+
 def test_the_cluster_client_pair_comes_back_in_order(monkeypatch):
     """``_client`` returns (client, cluster) for a new LocalCluster (a swap passed every default test and failed
     every cluster test of the slow suite); the cheap check, with stand-ins for Dask's two objects."""

@@ -13,6 +13,7 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -236,7 +237,8 @@ def _study(args, argv) -> int:
         from . import interrupt
         if sys.stderr.isatty():
             print(file=sys.stderr)
-        kept = f"; the points finished so far are in {args.out} (--resume continues)" if args.out else ""
+        kept = "" if not args.out else f"; the points finished so far are in {args.out} (--resume continues)" \
+            if (Path(args.out) / "study.json").exists() else ": no point had finished, nothing written"
         _say(f"tuner: interrupted ({interrupt.how()}){kept}")
         return interrupt.exit_status()
     _print(args, rep, text.print_study)

@@ -451,6 +451,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
     check_cluster_options(scheduler, workers, connect_timeout_s)
     # a scheduler is reached first: one that is not there is refused before the output directory is touched
     pre = _client(scheduler, 0, connect_timeout_s) if scheduler is not None else None
+    created = out is not None and not os.path.lexists(out)
     try:
         d = _prepare_out(out, study, resume, force)
     except BaseException:
@@ -471,6 +472,35 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         _manifest(d, study)
         _write(d, _frame(study, done))
     state = {"computed": 0, "failed": 0, "t0": time.perf_counter()}
+    try:
+        _compute(study, todo, done, reused, keys, spec, n_balls, d, scheduler, workers, connect_timeout_s, pre, state,
+                 progress)
+    except BaseException:          # interrupted or failed before any point finished: leave nothing of this run
+        if d is not None and state["computed"] == 0 and not reused:
+            _remove_own(d, created)
+        raise
+    df = _frame(study, done)
+    df.attrs.update(computed=state["computed"], reused=reused, workers=state.get("workers"),
+                    designs=state["designs"],
+                    workers_asked=workers,
+                    failed=int(df["status"].isin(FAILED).sum()) if len(df) else 0, points=len(points))
+    return df
+
+
+def _remove_own(d: Path, created: bool) -> None:
+    """The files a run wrote before any point finished (its manifest, its empty table), and the directory if the run
+    made it: a rerun then starts as the first did."""
+    for f in RESULT_FILES:
+        with contextlib.suppress(FileNotFoundError):
+            (d / f).unlink()
+    if created:
+        with contextlib.suppress(OSError):
+            d.rmdir()
+
+
+def _compute(study, todo, done, reused, keys, spec, n_balls, d, scheduler, workers, connect_timeout_s, pre, state,
+             progress) -> None:
+    """Compute the points of ``todo`` (serially, or as Dask tasks), each written into ``d`` as it finishes."""
 
     def finished(key: str, row: dict) -> None:
         done[key] = row
@@ -513,9 +543,3 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
             client.close()
             if cluster is not None:
                 cluster.close()
-    df = _frame(study, done)
-    df.attrs.update(computed=state["computed"], reused=reused, workers=state.get("workers"),
-                    designs=state["designs"],
-                    workers_asked=workers,
-                    failed=int(df["status"].isin(FAILED).sum()) if len(df) else 0, points=len(points))
-    return df
