@@ -51,6 +51,10 @@ TABLE = (
     ("rigs a design is judged on at once (`survive --rigs`, `--vertices`)", f"at most {MAX_PLANTS}"),
     ("`startup --rigs`", f"at most {MAX_STARTUP_RIGS}"),
     ("`survive --tolerance`", "at least 1e-3 (relative), below 1"),
+    ("quantisation phases and RK4 steps a sample (`survive --phases`, `--fraction-phases`, `--substeps`; "
+     "`validate --phases`)", "1 to 64"),
+    ("`survive --fraction-per-octave`", "1 to 48; the failing fraction's runs (cases × lattice points × phases × "
+     f"rigs) at most {MAX_TRIALS}"),
     ("`survive --duration`", f"more than 0 s, at most {MAX_SURVIVE_DURATION_S:g} s"),
     ("`study --connect-timeout`", "more than 0 s, at most 3600 s"),
     ("`study --workers` (local cluster)", "0 (serial) to 1024 asked; it runs at most one worker a point to compute "

@@ -201,7 +201,7 @@ def _add_survive_parser(sub) -> None:
     sv.add_argument("--kinds", default=",".join(("sensor", "reference", "force", "impulse")),
                     help="comma-separated disturbance kinds (default: sensor,reference,force,impulse)")
     sv.add_argument("--tolerance", type=float, default=0.02, metavar="R",
-                    help="relative tolerance of each limit, in (0, 1) (default 0.02)")
+                    help="relative tolerance of each limit, in [0.001, 1) (default 0.02)")
     sv.add_argument("--duration", type=float, default=1.0, metavar="S",
                     help="simulated time of each run in s (default 1; the last 10 %% is the rest window)")
     sv.add_argument("--step-time", type=float, default=0.1, metavar="S",
