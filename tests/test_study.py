@@ -316,8 +316,8 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_the_connect_time
     assert rc == 2 and out == "" and err.count("\n") == 1 and "--scheduler" in err and "2 s" in err, err
     assert took < 2 + 8, took
     assert not (tmp_path / "out").exists()      # nothing written: a rerun on a working cluster is not refused
-    with pytest.raises(StudyError, match="reachable Dask scheduler"):
-        run_study(path, scheduler="not an address", connect_timeout_s=1)
+    with pytest.raises(StudyError, match="a Dask scheduler's address.*missing port"):
+        run_study(path, scheduler="not an address", connect_timeout_s=1)      # named as the address it is
 
 
 # ---------------------------------------------------------------- resume and the output directory

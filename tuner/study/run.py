@@ -346,10 +346,14 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
     if scheduler is not None:
         try:
             return Client(scheduler, timeout=connect_timeout_s), None
-        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError or a malformed address: all one line
+        except (ValueError, TypeError) as exc:   # the address itself: no port, an unknown or unconfigured protocol
+            why = " ".join(str(exc).split())[:160]
+            raise StudyError("--scheduler", "scheduler", f"must be a Dask scheduler's address, e.g. "
+                             f"tcp://HOST:8786 ({why})", scheduler) from None
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError: all one line
+            why = " ".join(str(exc).split())[:160] or exc.__class__.__name__
             raise StudyError("--scheduler", "scheduler", f"must be a reachable Dask scheduler (no connection "
-                             f"within the {connect_timeout_s:g} s connect timeout: {exc.__class__.__name__})",
-                             scheduler) from None
+                             f"within the {connect_timeout_s:g} s connect timeout: {why})", scheduler) from None
     # a Ctrl-C while the cluster starts would leave a half-started one that Dask's exit hook fails to close (a
     # traceback after tuner's own line): the interrupt waits until the cluster and its client exist, and is then
     # raised, the cluster closed first
