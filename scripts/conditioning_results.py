@@ -123,8 +123,9 @@ def render(data: dict) -> str:
              "grid.",
              "",
              "Spread = (largest − smallest) / the unperturbed value, over the design and its perturbations; shift = "
-             "the largest |figure − the unperturbed one| in combined standard errors (of the runs' spread).",
-             ""]
+             "the largest |figure − the unperturbed one| in combined standard errors (the runs' spread and the "
+             "lattice's cell, `tuner.sim.fraction.standard_error`).",
+             ""] + ([f"Standard errors: {data['standard_errors']}.", ""] if data.get("standard_errors") else [])
     for s in data["sets"]:
         lines += [f"## {s['name']}, ε = {s['epsilon']:g}", "", s["what"] + ".", "",
                   "| case | envelope | spread | mean limit (± s.e.) | spread | shift | integrated limit (± s.e.) | "

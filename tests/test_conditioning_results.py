@@ -44,32 +44,38 @@ def test_the_mean_limit_holds_where_the_envelope_moves(data):
     somewhere the envelope moved by more than the mean limit did (else the comparison shows nothing)."""
     for s in data["sets"]:
         assert all(r["largest_shift_in_standard_errors"] <= 3 for r in s["summary"]), s["name"]
+        assert all(r["integrated_largest_shift_in_standard_errors"] <= 3 for r in s["summary"]), s["name"]
+        assert max(r["integrated_limit_spread"] for r in s["summary"]) < 0.05, s["name"]
     assert max(r["envelope_spread"] - r["mean_limit_spread"] for s in data["sets"] for r in s["summary"]) > 0.1
 
 
 @pytest.mark.slow
-def test_mean_limits_recompute_within_their_standard_errors(data, paper_rig):
+def test_mean_limits_recompute_within_their_standard_errors(data, shipped_rig):
     """Two designs of the study base point's ε = 1e-12 set, on the grids their envelopes gave (committed): the mean
     limits of every case again, within 3 combined standard errors (bit for bit on the machine that made them; the
     tolerance is the statistic's own, for a machine that rounds differently)."""
     from tuner.model.closed_loop import Gains
-    from tuner.sim.fraction import failing_fraction
+    from tuner.sim.fraction import failing_fraction, lattice
     from tuner.sim.simulate import controller_config
     from tuner.sim.survival import SURVIVAL_KINDS
 
     mod = _script()
     s = next(x for x in data["sets"] if x["name"] == "study base point" and x["epsilon"] == 1e-12)
     m = s["measured"]
-    names = list(paper_rig.ball_names)
+    names = list(shipped_rig.ball_names)
     cases = [(k, names.index(b), 1 if sg == "+" else -1) for k, b, sg in m["cases"]]
     assert {k for k, _, _ in cases} <= set(SURVIVAL_KINDS)
-    cfg = controller_config(paper_rig, Gains.from_vector(s["designs"][0]))
+    cfg = controller_config(shipped_rig, Gains.from_vector(s["designs"][0]))
     for d in (0, 2):
         g = Gains.from_vector(s["designs"][d])
-        ends = np.asarray(m["grid_ends_m"][d])
-        grid = np.exp(np.linspace(np.log(ends[:, 0]), np.log(ends[:, 1]), data["points"], axis=1))
-        ff = failing_fraction(paper_rig, cfg, g.kp, g.kd, s["tau_s"], cases, grid, phases=data["fraction_phases"])
-        mean, se = ff.mean_limit()
-        want, want_se = np.asarray(m["mean_limit_m"][d]), np.asarray(m["standard_error_m"][d])
-        assert np.all(np.abs(mean - want) <= 3 * np.hypot(se, want_se)), (d, mean, want)
+        ends = np.asarray(m["grid_ends_m"][d])                 # each case's lattice: first, last, points
+        N = data["per_octave"]
+        k0 = np.round(N * np.log2(ends[:, 0])).astype(int)
+        grid = lattice(k0[:, None] + np.arange(int(ends[0, 2]))[None, :], N)
+        np.testing.assert_allclose(grid[:, -1], ends[:, 1], rtol=1e-12)
+        ff = failing_fraction(shipped_rig, cfg, g.kp, g.kd, s["tau_s"], cases, grid, phases=data["fraction_phases"])
+        for (got, got_se), key, key_se in ((ff.integrated_limit(), "integrated_limit_m", "integrated_standard_error_m"),
+                                           (ff.mean_limit(), "mean_limit_m", "standard_error_m")):
+            want, want_se = np.asarray(m[key][d]), np.asarray(m[key_se][d])
+            assert np.all(np.abs(got - want) <= 3 * np.hypot(got_se, want_se)), (d, key, got, want)
     assert mod.FRACTION_PHASES == data["fraction_phases"]

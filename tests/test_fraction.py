@@ -43,13 +43,16 @@ def test_statistics_against_a_hand_count():
     np.testing.assert_array_equal(ff.first_failure(), first)
     mean, se = ff.mean_limit()
     np.testing.assert_allclose(mean, first.mean(axis=1), rtol=1e-15)
-    np.testing.assert_allclose(se, [np.std(f, ddof=1) / np.sqrt(10) for f in first], rtol=1e-12)
+    ratio = (mags[:, -1] / mags[:, 0]) ** (1 / 6)
+    np.testing.assert_allclose(se, np.hypot([np.std(f, ddof=1) / np.sqrt(10) for f in first],
+                                            mean * (ratio - 1) / np.sqrt(12 * 10)), rtol=1e-12)
     area, area_se = ff.integrated_limit()
     alive = 1.0 - failed.reshape(3, 7, 10)
     by_hand = np.array([[mags[c, 0] + sum(0.5 * (alive[c, i, r] + alive[c, i + 1, r]) * (mags[c, i + 1] - mags[c, i])
                                           for i in range(6)) for r in range(10)] for c in range(3)])
     np.testing.assert_allclose(area, by_hand.mean(axis=1), rtol=1e-14)
-    np.testing.assert_allclose(area_se, by_hand.std(axis=1, ddof=1) / np.sqrt(10), rtol=1e-12)
+    np.testing.assert_allclose(area_se, np.hypot(by_hand.std(axis=1, ddof=1) / np.sqrt(10),
+                                                 area * (ratio - 1) / np.sqrt(12 * 10)), rtol=1e-12)
     assert area[2] == pytest.approx(mags[2, -1], rel=1e-14)           # a case that never fails: the grid's end
     e = ff.entries()
     assert ff.runs == 10 and e[2]["censored_runs"] == 10 and e[2]["onset"] is None and e[2]["unit"] == "N"

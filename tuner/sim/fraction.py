@@ -33,8 +33,8 @@ from ..errors import TunerInputError
 from ..model.rig import Rig
 from .batch import PlantSet, run_batch
 
-__all__ = ["FailingFraction", "failing_fraction", "fraction_grid", "lattice", "check_per_octave", "FRACTION_PHASES",
-           "PER_OCTAVE"]
+__all__ = ["FailingFraction", "failing_fraction", "fraction_grid", "lattice", "check_per_octave", "standard_error",
+           "FRACTION_PHASES", "PER_OCTAVE"]
 
 #: default phases of the failing fraction (the envelope's default is 4: an average needs more)
 FRACTION_PHASES = 16
@@ -81,26 +81,32 @@ class FailingFraction:
         first = np.take_along_axis(self.magnitudes, np.argmax(F, axis=1), axis=1)
         return np.where(ever, first, self.magnitudes[:, -1:])
 
+    def _standard_error(self, per_run: np.ndarray, value: np.ndarray) -> np.ndarray:
+        """(cases,) the standard error of the mean of ``per_run`` (cases, runs): :func:`standard_error`."""
+        C, n = self.magnitudes.shape
+        sample = per_run.std(axis=1, ddof=1) / math.sqrt(per_run.shape[1]) if per_run.shape[1] > 1 else \
+            np.full(C, np.nan)
+        return standard_error(sample, value, self.magnitudes[:, 0], self.magnitudes[:, -1], n, per_run.shape[1])
+
     def mean_limit(self) -> tuple[np.ndarray, np.ndarray]:
-        """(cases,) the mean of the first failing magnitudes and its standard error [SI]."""
+        """(cases,) the mean of the first failing magnitudes and its standard error [SI] (:func:`standard_error`)."""
         first = self.first_failure()
-        se = first.std(axis=1, ddof=1) / math.sqrt(first.shape[1]) if first.shape[1] > 1 else np.full(len(first),
-                                                                                                       np.nan)
-        return first.mean(axis=1), se
+        mean = first.mean(axis=1)
+        return mean, self._standard_error(first, mean)
 
     def integrated_limit(self) -> tuple[np.ndarray, np.ndarray]:
-        """(cases,) the integrated limit and its standard error [SI]: per run, the grid's first magnitude plus the
-        integral (trapezoid rule) of its survival (1 survived, 0 failed) over the grid; the mean over the runs.
-        For a run that fails at every magnitude above a threshold it is that threshold (to the grid's spacing),
-        as the first failure is; a failing pocket below the edge takes away its width instead of the rest of the
-        grid, so one chaotic run flips it by one cell over the runs, not by the distance to the edge."""
+        """(cases,) the integrated limit and its standard error [SI] (:func:`standard_error`): per run, the grid's
+        first magnitude plus the integral (trapezoid rule) of its survival (1 survived, 0 failed) over the grid; the
+        mean over the runs. For a run that fails at every magnitude above a threshold it is that threshold (to the
+        grid's spacing), as the first failure is; a failing pocket below the edge takes away its width instead of
+        the rest of the grid, so one chaotic run flips it by one cell over the runs, not by the distance to the
+        edge."""
         C, n = self.magnitudes.shape
         alive = 1.0 - self.failed.reshape(C, n, -1)
         cells = np.diff(self.magnitudes, axis=1)[:, :, None]
         per_run = self.magnitudes[:, :1] + (0.5 * (alive[:, 1:] + alive[:, :-1]) * cells).sum(axis=1)
-        se = (per_run.std(axis=1, ddof=1) / math.sqrt(per_run.shape[1]) if per_run.shape[1] > 1
-              else np.full(C, np.nan))
-        return per_run.mean(axis=1), se
+        mean = per_run.mean(axis=1)
+        return mean, self._standard_error(per_run, mean)
 
     def entries(self) -> list[dict]:
         mean, se = self.mean_limit()
@@ -135,7 +141,20 @@ class FailingFraction:
                                         "integral of its survival (1 or 0) over the grid; the mean over the runs",
                     "mean_limit": "the mean over the runs of each run's first failing magnitude (a run that never "
                                   "fails counts at the grid's end: censored)",
-                    "standard_error": "the runs' sample standard deviation / √runs"}}
+                    "standard_error": "the runs' sample standard deviation / √runs, and the grid's cell at the "
+                                      "figure / √(12 runs), in quadrature"}}
+
+
+def standard_error(sample, value, first, last, points: int, runs: int) -> np.ndarray:
+    """The standard error of a mean over ``runs`` runs measured on a geometric grid of ``points`` magnitudes from
+    ``first`` to ``last`` [SI]: the runs' sample standard error (``sample``: their standard deviation over √runs)
+    and the grid's resolution in quadrature. Each run's figure is known only to the grid cell at ``value``,
+    ``value``·(r − 1) with r the grid's ratio, as a uniform rounding: (cell/√12)/√runs. (When every run gives the
+    same figure, the sample term is 0 and the cell is what is left; the conditioning test compares shifts with
+    this.)"""
+    ratio = (np.asarray(last, float) / np.asarray(first, float)) ** (1.0 / (points - 1))
+    cell = np.asarray(value, float) * (ratio - 1.0)
+    return np.hypot(np.asarray(sample, float), cell / math.sqrt(12.0 * runs))
 
 
 def _finite(x) -> float | None:
