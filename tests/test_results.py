@@ -46,7 +46,7 @@ def _load(name):
 
 # ---------------------------------------------------------------- rendered, not typed
 def test_every_committed_json_file_is_checked_here():
-    assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES)
+    assert {p.stem for p in (RESULTS / "sun2018").glob("*.json")} == set(mr.NAMES) | {"conditioning"}  # its own test
     assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
                                                                          "calibration-plan.json",
                                                                          "robust.json", "truth.json",

@@ -1157,15 +1157,16 @@ def _simulation_check_differs(v: dict, sim: dict, n_balls: int) -> list[str]:
     return out
 
 
-#: how far a recorded rest figure may lie from the re-run's: a largest peak-to-peak over a few runs of the quantised
-#: limit cycle is a chaotic statistic (docs/survival.md), so it is compared loosely; a forged figure is caught when
-#: it is off by more than this fraction
-REST_FIGURE_RTOL = 0.25
+#: how far a recorded rest figure may lie from the re-run's, as a factor: a largest peak-to-peak over a few runs of
+#: the quantised limit cycle is a chaotic statistic (docs/survival.md) that a change of the simulation's last bits
+#: moves by tens of per cent (a committed controller's angle noise: 0.051 rad recorded, 0.073 re-run), so it is a
+#: plausibility check only: a figure forged by more than this factor either way is caught
+REST_FIGURE_FACTOR = 2.0
 
 
 def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
     """Why the recorded rest metrics of the simulation check are not the re-run's (within
-    :data:`REST_FIGURE_RTOL`; the levitated verdict exactly)."""
+    :data:`REST_FIGURE_FACTOR`; the levitated verdict and the count of rest runs exactly)."""
     if rerun is None:
         return [] if rec is None else ["validation.simulation.rest is recorded, but the parameter file's check has "
                                        "no rest runs"]
@@ -1174,8 +1175,10 @@ def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
     out = []
 
     def close(a, b) -> bool:
-        return isinstance(a, (int, float)) and not isinstance(a, bool) and \
-            math.isclose(float(a), float(b), rel_tol=REST_FIGURE_RTOL, abs_tol=1e-12)
+        if not isinstance(a, (int, float)) or isinstance(a, bool) or not math.isfinite(a):
+            return False
+        a, b = abs(float(a)), abs(float(b))
+        return a == b or (a > 0 and b > 0 and 1 / REST_FIGURE_FACTOR <= a / b <= REST_FIGURE_FACTOR)
 
     for key, want in rerun.items():
         got = rec.get(key)
@@ -1189,7 +1192,7 @@ def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
                 out.append(f"validation.simulation.rest.{key} is {_shown(got)!r}; the re-run gives {_shown(want)!r}")
         elif not close(got, want):
             out.append(f"validation.simulation.rest.{key} is {_shown(got)!r}; the re-run gives {_shown(want)!r} "
-                       f"(compared to {REST_FIGURE_RTOL:.0%}: a chaotic statistic)")
+                       f"(compared to a factor of {REST_FIGURE_FACTOR:g}: a chaotic statistic)")
     extra = sorted(set(rec) - set(rerun))
     if extra:
         out.append("validation.simulation.rest has keys the re-run does not: " + ", ".join(map(str, extra)))
