@@ -327,3 +327,23 @@ def test_a_trial_does_not_depend_on_the_trials_beside_it(paper_rig):
     for r in runs:
         np.testing.assert_array_equal(r.final_displacement_m, np.repeat(runs[0].final_displacement_m[:1],
                                                                          r.final_displacement_m.shape[0], axis=0))
+
+
+def test_a_batch_of_many_trials_returns_often_with_the_same_numbers(paper_rig, monkeypatch):
+    """The kernel returns after at most CHUNK_TRIAL_SAMPLES trial-samples (a SIGTERM waited 29 s for a 10 000-rig
+    survive on a slow machine): chunked finely, a run gives the numbers of one chunk, bit for bit."""
+    from tuner.sim import simkernel
+
+    cfg = controller_config(paper_rig, DESIGN)
+    P = sample_uncertainty(paper_rig, 12, seed=5)
+    steps = [Step("sensor", 1, 8e-6, 0.01)]
+    runs = []
+    for per_call in (10 ** 9, 12 * 37):              # one chunk; 37-sample chunks
+        monkeypatch.setattr(simkernel, "CHUNK_TRIAL_SAMPLES", per_call)
+        ctl = RigController(cfg, trials=12)
+        runs.append(simulate(paper_rig, cfg, controller=ctl, steps=steps, duration_s=0.05, plant=P, engine="numba"))
+    a, b = runs
+    np.testing.assert_array_equal(a.levitated, b.levitated)
+    assert a.failure == b.failure
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)

@@ -62,6 +62,10 @@ KIND_CODE = {"reference": 0, "sensor": 1, "force": 2, "impulse": 3}
 _COMPILE_SECONDS: list[float] = []
 #: samples per kernel call when no progress is reported (0.2 s of rig time at 0.1 ms)
 CHUNK = 2000
+#: at most this many trial-samples per kernel call: a Ctrl-C or SIGTERM is taken between calls, so a batch of
+#: many trials returns more often (50 000 trials: every 100 samples; about 2 s apart on a slow 2-core machine,
+#: where 2000 samples took 37 s)
+CHUNK_TRIAL_SAMPLES = 5_000_000
 
 
 def _jit(**options):
@@ -546,9 +550,10 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
             np.ascontiguousarray(ctl._kd, f64), np.ascontiguousarray(ctl._tau, f64),
             np.ascontiguousarray(ctl._ki, f64), *sched, bs, ts, alive, fcode, fball, csat, ctrip, rec_z, rec_tr, rec_th)
     # chunk ends: after every sample at which the numpy loop reports progress; without progress every
-    # CHUNK samples (Ctrl-C is seen between chunks; each chunk ends in a barrier of the threads, which a
-    # busy machine makes expensive)
-    ends = set(range(CHUNK, n_samples, CHUNK)) | {n_samples}
+    # CHUNK samples, fewer for many trials (Ctrl-C is seen between chunks; each chunk ends in a barrier of the
+    # threads, which a busy machine makes expensive, so a chunk of few trials stays CHUNK long)
+    chunk = max(10, min(CHUNK, CHUNK_TRIAL_SAMPLES // max(M, 1)))
+    ends = set(range(chunk, n_samples, chunk)) | {n_samples}
     if progress is not None:
         ends |= {i + 1 for i in range(0, n_samples, every)}
     ends_sorted = sorted(ends)
