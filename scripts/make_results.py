@@ -1406,7 +1406,7 @@ RESULTS_FILES = [
     ("discrete.md`, `.json`, `zplane.png", "every design on the Padé (full) and the sampled (discrete) loop, the "
                                            "largest sample time each tolerates, z-plane poles"),
     ("controller.yaml", "the exported controller for the default design (`tuner-controller`, timestamp fixed)"),
-    ("conditioning.md`, `.json", "`python scripts/conditioning_results.py` (about half an hour on a slow 2-core "
+    ("conditioning.md`, `.json", "`python scripts/conditioning_results.py` (about 8 minutes on a slow 2-core "
      "machine; not run by this script): how far the envelope, the mean limit and the integrated limit "
      "(`survive --fraction-phases`) move when a design is perturbed at 1e-12 and 5e-8"),
 ]
