@@ -62,8 +62,9 @@ def _json(obj) -> str:
 
 
 # ---------------------------------------------------------------- simulate / validate
-#: seconds of one simulated trial-second on one core (bench_simulate.py: about 0.77 s per 1000 on two cores)
-TRIAL_SECOND_COST_S = 1.5e-3
+#: seconds of one simulated trial-second on one core, on a fast and on a slow machine (benchmarks/README.md,
+#: bench_simulate.py: 0.231 s per 1000 on two AVX-512 cores, 3.667 s on two shared 2.0 GHz AVX2 cores)
+TRIAL_SECOND_COST_S = (0.46e-3, 7.3e-3)
 
 
 def _validate_estimate(args) -> None:
@@ -89,10 +90,14 @@ def _validate_estimate(args) -> None:
         trial_s = n * per * float(args.duration)
     except Exception:  # noqa: BLE001 - the command itself reports bad input in its own words
         return
-    seconds = trial_s * TRIAL_SECOND_COST_S / max(1, os.cpu_count() or 1)
-    if seconds > 10:
-        print(f"tuner validate: {trial_s:.3g} simulated trial-seconds, roughly {seconds / 60:.2g} minutes here "
-              "(Ctrl-C stops it, nothing is written)", file=sys.stderr)
+    fast, slow = (trial_s * c / max(1, os.cpu_count() or 1) for c in TRIAL_SECOND_COST_S)
+    if slow > 10:
+        print(f"tuner validate: {trial_s:.3g} simulated trial-seconds, {_minutes(fast)} on a fast machine to "
+              f"{_minutes(slow)} on a slow one (Ctrl-C stops it, nothing is written)", file=sys.stderr)
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.2g} minutes"
 
 
 _VALUE_OPTIONS = ("--gains", "--fix", "--step", "--min-decay", "--min-damping")
