@@ -672,8 +672,18 @@ def test_commands_that_run_a_forced_file_say_it_failed_its_validation(tmp_path, 
      "validation.simulation.rest.rest_jitter_m", False),
     (lambda d: d["validation"]["simulation"]["rest"].__setitem__("levitated", False),
      "validation.simulation.rest.levitated", False),
+    (lambda d: (d["validation"]["checks"][-1].update(value=0.97, passed=True),
+                d["validation"].update(passed=True, forced=False,
+                                       monte_carlo={"note": "not run (export --trials N runs it)"})),
+     "is the \"not run\" note", True),
+    (lambda d: d["validation"]["monte_carlo"].__setitem__("min_levitated_fraction", "0.95"),
+     "min_levitated_fraction is '0.95'", True),
+    (lambda d: d["validation"]["simulation"]["rest"].__setitem__("rest_trials", 15), "rest.rest_trials", False),
+    (lambda d: d["validation"]["simulation"]["rest"]["rest_jitter_m"].__setitem__(
+        "left", -d["validation"]["simulation"]["rest"]["rest_jitter_m"]["left"]), "rest.rest_jitter_m", False),
 ], ids=["rig-unit ki in a pd file", "rig-unit ki unit", "Monte Carlo record cut", "fraction 7", "simulation value 0",
-        "stability criterion", "not_checked", "simulation criterion", "rest jitter", "rest verdict"])
+        "stability criterion", "not_checked", "simulation criterion", "rest jitter", "rest verdict",
+        "Monte Carlo whitewashed as not run", "minimum a text", "rest count", "negative jitter"])
 def test_the_second_audits_forgeries_are_refused(tmp_path, shipped_rig, capsys, edit, fragment, reader_alone):
     forged = _forge(COMMITTED, tmp_path, edit)
     rep = verify_file(forged, rig=shipped_rig)

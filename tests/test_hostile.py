@@ -656,6 +656,18 @@ def test_yaml_1_1_number_forms_are_not_numbers(tmp_path, capsys, text, where):
     assert err.count("\n") == 1 and "gains.left.kp_rad_per_m" in err
 
 
+@pytest.mark.parametrize("text", ["!!int 0x2F", "!!int 1:30", "!!float 47:56"])
+def test_a_tagged_yaml_1_1_number_is_refused_in_one_line(tmp_path, capsys, text):
+    """An explicit tag does not bring YAML 1.1's forms back (it was an internal error, exit 1)."""
+    from tuner.cli import main
+    p = tmp_path / "rig.yaml"
+    p.write_text((PROBLEMS / "sun2018.yaml").read_text().replace("kp3_N_m_per_rad: 47.56",
+                                                                 f"kp3_N_m_per_rad: {text}"))
+    assert main(["model", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "decimal digits" in err and "Traceback" not in err
+
+
 @pytest.mark.parametrize("gains", ["1_000,-36,4125,40", "-3372,,4125,40", "-3372;-36;4125;40", "-٣٣٧٢,-36,4125,40",
                                    "0x10,-36,4125,40", "-3372,-36,4125,40,", "1,2,3,4, ", "1,2,3,4,,"])
 def test_gains_are_plain_comma_separated_numbers(capsys, gains):

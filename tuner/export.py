@@ -770,7 +770,11 @@ def _checks_as_written(v: dict, checks: list, names: list) -> list[str]:
     if "not_checked" in v and v.get("not_checked") != ([] if "monte_carlo" in names else [NOT_RUN_MC]):
         out.append(f"validation.not_checked is {v.get('not_checked')!r}: the exporter lists exactly what it did not "
                    "run")
-    return out + _mc_record_shape(v.get("monte_carlo"))
+    mc = v.get("monte_carlo")
+    if "monte_carlo" in names and isinstance(mc, dict) and "trials" not in mc:
+        out.append("validation.monte_carlo is the \"not run\" note, but validation.checks holds a monte_carlo check "
+                   "(the exporter writes the record of the run it checked)")
+    return out + _mc_record_shape(mc)
 
 
 def _validation_consistency(v: Any) -> list[str]:
@@ -788,13 +792,12 @@ def _validation_consistency(v: Any) -> list[str]:
     if v.get("passed") is not all(ok) or v.get("forced") is not (not all(ok)):
         out.append(f"validation.passed is {v.get('passed')!r} and validation.forced {v.get('forced')!r}, but "
                    f"{sum(not x for x in ok)} of its {len(checks)} checks failed")
-    mc: dict = v["monte_carlo"] if isinstance(v.get("monte_carlo"), dict) else {}
+    mc, least = _mc_record_and_minimum(v)
     for i, c in enumerate(checks):
         val = c.get("value")
         if not isinstance(val, (int, float)) or isinstance(val, bool):
             continue
-        want = {"stability": val < 0,
-                "monte_carlo": val >= mc.get("min_levitated_fraction", MIN_LEVITATED_FRACTION)}.get(c.get("name"))
+        want = {"stability": val < 0, "monte_carlo": val >= least}.get(c.get("name"))
         if want is not None and c.get("passed") is not want:
             out.append(f"validation.checks[{i}] ({c.get('name')}) says passed {c.get('passed')!r} for the value "
                        f"{val!r}: its criterion gives {want}")
@@ -802,8 +805,8 @@ def _validation_consistency(v: Any) -> list[str]:
     if "monte_carlo" in names and "passed" in mc:      # the check restates its record: criterion, value, verdict
         c = checks[names.index("monte_carlo")]
         try:
-            want = _mc_criterion(float(mc["min_levitated_fraction"]), int(mc["trials"]), int(mc["seed"]))
-            same = c.get("criterion") == want and c.get("value") == mc.get("levitated_fraction") and \
+            text = _mc_criterion(float(mc["min_levitated_fraction"]), int(mc["trials"]), int(mc["seed"]))
+            same = c.get("criterion") == text and c.get("value") == mc.get("levitated_fraction") and \
                 mc["passed"] is (float(mc["levitated_fraction"]) >= float(mc["min_levitated_fraction"]))
         except (KeyError, TypeError, ValueError):
             same = False
@@ -843,6 +846,15 @@ def _simulation_criterion(sim: dict, n_balls: int) -> str:
 
 def _stability_criterion(model: str) -> str:
     return f"spectral abscissa of the {model} model < 0 1/s"
+
+
+def _mc_record_and_minimum(v: dict) -> tuple[dict, float]:
+    """``validation.monte_carlo`` (a mapping, else empty) and its minimum levitated fraction (the default when it
+    states none; NaN, which no fraction meets, when it states one that is no number in [0, 1]: its shape check
+    names it)."""
+    mc: dict = v["monte_carlo"] if isinstance(v.get("monte_carlo"), dict) else {}
+    least = mc.get("min_levitated_fraction", MIN_LEVITATED_FRACTION)
+    return mc, float(least) if _mc_value_ok("min_levitated_fraction", least) else math.nan
 
 
 def _mc_value_ok(key: str, x: Any) -> bool:
@@ -1175,10 +1187,12 @@ def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
     out = []
 
     def close(a, b) -> bool:
-        if not isinstance(a, (int, float)) or isinstance(a, bool) or not math.isfinite(a):
+        if not isinstance(a, (int, float)) or isinstance(a, bool) or not math.isfinite(a) or a < 0:
             return False
-        a, b = abs(float(a)), abs(float(b))
-        return a == b or (a > 0 and b > 0 and 1 / REST_FIGURE_FACTOR <= a / b <= REST_FIGURE_FACTOR)
+        if isinstance(b, int):
+            return a == b                   # a count (rest_trials): exactly
+        a, b = float(a), float(b)
+        return abs(a - b) <= 1e-15 or (a > 0 and b > 0 and 1 / REST_FIGURE_FACTOR <= a / b <= REST_FIGURE_FACTOR)
 
     for key, want in rerun.items():
         got = rec.get(key)

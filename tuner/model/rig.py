@@ -432,6 +432,9 @@ _FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?
 
 def _construct_int(loader, node):
     text = str(node.value)
+    if not _INT.match(text):            # an explicit !!int tag on another form (0x1, 1:30, 1_0)
+        raise YAMLRefused(f"line {_line(node)}", f"has {text[:30]!r} tagged as an integer; write integers in "
+                          "decimal digits", node.start_mark)
     digits = sum(ch.isdigit() for ch in text)
     if digits > limits.MAX_INT_DIGITS:
         raise YAMLRefused(f"line {_line(node)}", f"has an integer of {digits} digits (at most "
@@ -445,6 +448,17 @@ _Loader.yaml_implicit_resolvers = {
 _Loader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 _Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+
+
+def _construct_float(loader, node):
+    text = str(node.value)
+    if not (_FLOAT.match(text) or _INT.match(text)):     # an explicit !!float tag on another form (1:30, 1_0.5)
+        raise YAMLRefused(f"line {_line(node)}", f"has {text[:30]!r} tagged as a number; write numbers in decimal "
+                          "digits", node.start_mark)
+    return yaml.SafeLoader.construct_yaml_float(loader, node)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
 def safe_load(text: str) -> Any:

@@ -636,12 +636,23 @@ def _check_fraction_options(args, cases: int, plants) -> None:
 
     check_phases(args.fraction_phases, "--fraction-phases")
     check_per_octave(args.fraction_per_octave)
-    # a lattice over at least 5 octaves (guess/8 … 4·guess), more when the envelope reaches beyond
-    n = cases * 5 * args.fraction_per_octave * args.fraction_phases * (plants.size if plants else 1)
+    # a lattice over at least 5 octaves (guess/8 … 4·guess) and its two rounded ends; checked again on the grid
+    # the envelope gives (:func:`_fraction_runs_bounded`)
+    n = cases * (5 * args.fraction_per_octave + 2) * args.fraction_phases * (plants.size if plants else 1)
     if n > limits.MAX_TRIALS:
         raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-per-octave and the rigs "
                               f"makes at least {n} runs, more than {limits.MAX_TRIALS}: fewer phases, points an "
                               "octave or rigs", args.fraction_phases)
+
+
+def _fraction_runs_bounded(n: int, phases: int) -> None:
+    """The failing fraction's runs on the grid the envelope gave (it reaches past the rig's scale when the envelope
+    does): at most :data:`tuner.limits.MAX_TRIALS`."""
+    from .. import limits
+    if n > limits.MAX_TRIALS:
+        raise TunerInputError("--fraction-phases", "fraction_phases", f"makes {n} runs on the lattice this design's "
+                              f"envelope needs, more than {limits.MAX_TRIALS}: fewer phases, points an octave or rigs",
+                              phases)
 
 
 def _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps: int) -> dict:
@@ -655,6 +666,7 @@ def _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps: int) -> d
         return {"phases": phases, "entries": [], "status": "fails_at_rest"}
     guess = np.array([first_guess(rig, k, j) for k, j, _ in env.cases])
     grid = fraction_grid(guess, env.max_magnitude[0], env.failing_magnitude[0], per_octave)
+    _fraction_runs_bounded(grid.size * phases * (plants.size if plants else 1), phases)
     ff = failing_fraction(rig, cfg, gains.kp, gains.kd, cfg.derivative_filter_s, env.cases, grid, phases=phases,
                           plants=plants, substeps=substeps, duration_s=env.duration_s, step_time_s=env.step_time_s,
                           per_octave=per_octave)

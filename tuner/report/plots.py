@@ -225,11 +225,12 @@ def _plot_fraction_row(axes, kinds, fraction: dict | None, scale: dict) -> None:
 def plot_survival_envelope(rig, entries, path, title: str = "", fraction: dict | None = None, **write) -> Path:
     """One panel per disturbance kind: the survived magnitude per ball and sign (bars), the linear prediction
     (marks); with ``fraction`` (``survive --fraction-phases``) a second row: the failing fraction against the
-    magnitude per case, its mean limit marked."""
+    magnitude per case, its integrated limit marked."""
     kinds = list(dict.fromkeys(e["kind"] for e in entries))
     scale = {"m": (1e6, "µm"), "N": (1.0, "N"), "N·s": (1.0, "N·s")}
     panels = 1 + bool(fraction and fraction.get("entries"))
-    fig, axes = plt.subplots(panels, len(kinds), figsize=(3.2 * len(kinds) + 1, 3.7 * panels), squeeze=False)
+    fig, axes = plt.subplots(panels, len(kinds), figsize=(3.2 * len(kinds) + 1, (3.8, 7.4)[panels - 1]),
+                             squeeze=False)
     if panels == 2:
         _plot_fraction_row(axes[1], kinds, fraction, scale)
     for ax, kind in zip(axes[0], kinds):

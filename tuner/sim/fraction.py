@@ -10,8 +10,9 @@ lattice, 2^(k/12) by default (:func:`fraction_grid`: the same points for every d
 
 - the **failing fraction** at each magnitude: the share of the runs (phases × plants) that fail there;
 - the **integrated limit**: per run, the grid's first magnitude plus the integral of its survival (1 or 0) over
-  the grid, averaged over the runs, with its standard error (the runs' spread over √runs). For a run that fails at
-  every magnitude above a threshold this is the threshold; a failing pocket below the edge costs its width. It is a
+  the grid, averaged over the runs, with its standard error (:func:`standard_error`). For a run that fails at
+  every magnitude above a threshold this is the middle of the cell where it first fails; a failing pocket below
+  the edge costs its width. It is a
   sum of many run outcomes, so one chaotic outcome moves it by one cell over the runs: the figure to compare
   designs by;
 - the **mean limit**: the mean of each run's first failing magnitude (a run that never fails counts at the grid's
@@ -97,10 +98,10 @@ class FailingFraction:
     def integrated_limit(self) -> tuple[np.ndarray, np.ndarray]:
         """(cases,) the integrated limit and its standard error [SI] (:func:`standard_error`): per run, the grid's
         first magnitude plus the integral (trapezoid rule) of its survival (1 survived, 0 failed) over the grid; the
-        mean over the runs. For a run that fails at every magnitude above a threshold it is that threshold (to the
-        grid's spacing), as the first failure is; a failing pocket below the edge takes away its width instead of
-        the rest of the grid, so one chaotic run flips it by one cell over the runs, not by the distance to the
-        edge."""
+        mean over the runs. For a run that fails at every magnitude above a threshold it is the middle of the cell
+        where it first fails (half a cell below its first failure); a failing pocket below the edge takes away its
+        width instead of the rest of the grid, so one chaotic run flips it by one cell over the runs, not by the
+        distance to the edge."""
         C, n = self.magnitudes.shape
         alive = 1.0 - self.failed.reshape(C, n, -1)
         cells = np.diff(self.magnitudes, axis=1)[:, :, None]

@@ -68,6 +68,13 @@ CHUNK = 2000
 CHUNK_TRIAL_SAMPLES = 5_000_000
 
 
+def _chunk_ends(n_samples: int, trials: int) -> set[int]:
+    """The samples after which a kernel call returns: every CHUNK samples, or fewer so that a call holds at most
+    CHUNK_TRIAL_SAMPLES trial-samples (at least 10 samples), and the last."""
+    chunk = max(10, min(CHUNK, CHUNK_TRIAL_SAMPLES // max(trials, 1)))
+    return set(range(chunk, n_samples, chunk)) | {n_samples}
+
+
 def _jit(**options):
     """njit with numpy's error model and an on-disk cache, without one when no cache dir is writable."""
     def deco(f):
@@ -552,8 +559,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     # chunk ends: after every sample at which the numpy loop reports progress; without progress every
     # CHUNK samples, fewer for many trials (Ctrl-C is seen between chunks; each chunk ends in a barrier of the
     # threads, which a busy machine makes expensive, so a chunk of few trials stays CHUNK long)
-    chunk = max(10, min(CHUNK, CHUNK_TRIAL_SAMPLES // max(M, 1)))
-    ends = set(range(chunk, n_samples, chunk)) | {n_samples}
+    ends = _chunk_ends(n_samples, M)
     if progress is not None:
         ends |= {i + 1 for i in range(0, n_samples, every)}
     ends_sorted = sorted(ends)

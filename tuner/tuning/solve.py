@@ -142,13 +142,15 @@ def _radius(problem: TuningProblem, method: str, progress=None, iterations: int 
         rho = 0.5 * (lo + hi) if best is not None or i else 0.05
         rig = problem.rig.replace(uncertainty=Uncertainty(mass_rel=rho, force_constant_rel=rho, theta0_rel=rho))
         res = _tune(replace(problem, rig=rig, objective="robust", time_limit_s=left), method)
-        steps += 1
         if progress is not None:
             progress(i + 1, iterations)
         if res.ok:
             best, lo = (rho, res), rho
+        elif res.status == "time_limit":
+            break                   # cut short by the shared budget: no verdict on this ρ, the bracket stays
         else:
             hi = rho
+        steps += 1
     timed_out = steps < iterations
     if best is None:
         return TuningResult(status="time_limit" if timed_out else "no_solution_found", problem=problem,
