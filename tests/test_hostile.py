@@ -378,7 +378,8 @@ def test_ctrl_c_is_one_line_exit_130_nothing_written(tmp_path, args, sig):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 128 + sig, err
     said = "Ctrl-C" if sig == signal.SIGINT else "SIGTERM"
-    assert err.count("\n") == 1 and f"interrupted ({said})" in err and "Traceback" not in err, err
+    lines = [x for x in err.splitlines() if not x.startswith("tuner validate: ")]   # its estimate, before the run
+    assert len(lines) == 1 and f"interrupted ({said})" in lines[0] and "Traceback" not in err, err
     assert out == ""
     assert snapshot(tmp_path) == before
 

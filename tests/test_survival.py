@@ -356,7 +356,7 @@ def test_simulate_derivative_filter_option(capsys):
     r = simulate(rig2, controller_config(rig2, REFERENCE), steps=[Step("sensor", 1, 4e-6, 0.1)],
                  duration_s=0.3)
     assert short["final_displacement_m"]["right"] == pytest.approx(float(r.final_displacement_m[0, 1]), rel=1e-9)
-    for bad, needle in ((["--derivative-filter", "-1"], "must be a finite time constant"),):
+    for bad, needle in ((["--derivative-filter", "-1"], "must be a finite number of seconds"),):
         assert main(args + bad) == 2
         assert needle in capsys.readouterr().err
 
