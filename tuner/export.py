@@ -883,10 +883,13 @@ def _mc_record_shape(mc: Any) -> list[str]:
         if not ok:
             out.append(f"validation.monte_carlo.{key} is {'missing' if key not in mc else repr(_shown(mc[key]))}, "
                        f"expected {rule}")
-    extra = sorted(set(mc) - set(_MC_RECORD))
-    if extra:
-        out.append("validation.monte_carlo has keys the exporter does not write: " + ", ".join(map(str, extra)))
-    return out
+    return out + _extra_keys_reason(mc, _MC_RECORD, "validation.monte_carlo", "the exporter does not write")
+
+
+def _extra_keys_reason(record: dict, known, where: str, why: str) -> list[str]:
+    """One reason naming the keys of ``record`` outside ``known`` (empty: none)."""
+    extra = sorted(map(str, set(record) - set(known)))
+    return [f"{where} has keys {why}: " + ", ".join(extra)] if extra else []
 
 
 def validation_summary(content: dict) -> dict:
@@ -1207,10 +1210,7 @@ def _rest_record_differs(rec: Any, rerun: Any) -> list[str]:
         elif not close(got, want):
             out.append(f"validation.simulation.rest.{key} is {_shown(got)!r}; the re-run gives {_shown(want)!r} "
                        f"(compared to a factor of {REST_FIGURE_FACTOR:g}: a chaotic statistic)")
-    extra = sorted(set(rec) - set(rerun))
-    if extra:
-        out.append("validation.simulation.rest has keys the re-run does not: " + ", ".join(map(str, extra)))
-    return out
+    return out + _extra_keys_reason(rec, rerun, "validation.simulation.rest", "the re-run does not")
 
 
 def verify_file(path: str | Path, params_sha256: str | None = None, rig=None, rerun: bool = True) -> dict:
