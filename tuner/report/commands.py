@@ -630,19 +630,15 @@ def survive_report(args, progress=None) -> dict:
 
 def _check_fraction_options(args, cases: int, plants) -> None:
     """``--fraction-phases P --fraction-per-octave N``: each in range, and their runs over the rigs bounded."""
-    from .. import limits
     from ..sim.fraction import check_per_octave
     from ..sim.survival import check_phases
 
     check_phases(args.fraction_phases, "--fraction-phases")
     check_per_octave(args.fraction_per_octave)
-    # a lattice over at least 5 octaves (guess/8 … 4·guess) and its two rounded ends; checked again on the grid
-    # the envelope gives (:func:`_fraction_runs_bounded`)
-    n = cases * (5 * args.fraction_per_octave + 2) * args.fraction_phases * (plants.size if plants else 1)
-    if n > limits.MAX_TRIALS:
-        raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-per-octave and the rigs "
-                              f"makes at least {n} runs, more than {limits.MAX_TRIALS}: fewer phases, points an "
-                              "octave or rigs", args.fraction_phases)
+    # the least lattice: 5 octaves (guess/8 … 4·guess) and its two rounded ends; checked again on the grid the
+    # envelope gives
+    _fraction_runs_bounded(cases * (5 * args.fraction_per_octave + 2) * args.fraction_phases
+                           * (plants.size if plants else 1), args.fraction_phases)
 
 
 def _fraction_runs_bounded(n: int, phases: int) -> None:
@@ -650,9 +646,9 @@ def _fraction_runs_bounded(n: int, phases: int) -> None:
     does): at most :data:`tuner.limits.MAX_TRIALS`."""
     from .. import limits
     if n > limits.MAX_TRIALS:
-        raise TunerInputError("--fraction-phases", "fraction_phases", f"makes {n} runs on the lattice this design's "
-                              f"envelope needs, more than {limits.MAX_TRIALS}: fewer phases, points an octave or rigs",
-                              phases)
+        raise TunerInputError("--fraction-phases", "fraction_phases", f"with --fraction-per-octave and the rigs makes "
+                              f"at least {n} runs on the lattice, more than {limits.MAX_TRIALS}: fewer phases, points "
+                              "an octave or rigs", phases)
 
 
 def _failing_fraction_of(rig, env, gains, cfg, plants, args, substeps: int) -> dict:
