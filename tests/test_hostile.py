@@ -599,6 +599,30 @@ def test_a_rig_that_cannot_run_is_refused_at_load(tmp_path, capsys, edit, key):
     assert err.count("\n") == 1 and key in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("where, key", [
+    ("file", "tuning.max_static_sensitivity"), ("file", "tuning.max_natural_frequency_rad_s"),
+    ("option", "--max-static-sensitivity"), ("option", "--max-natural-frequency"),
+])
+def test_a_bound_too_large_to_bind_is_refused_not_reported_unsolvable(tmp_path, capsys, where, key):
+    """A finite ω_max or S bound of 1e300 made every NLP start fail (Restoration_Failed, Invalid_Number_Detected),
+    and `tune` said no_solution_found for a problem that is solvable. It is refused up front, naming where it was
+    given; inf on the command line (or no key) is no bound."""
+    from tuner.cli import main
+    from tuner.model.rig import read_yaml
+    argv = ["--objective", "decay", "--no-simulate"]
+    p = PROBLEMS / "sun2018.yaml"
+    if where == "file":
+        data = read_yaml(p)
+        data["tuning"][key.split(".")[1]] = 1e300
+        p = tmp_path / "rig.yaml"
+        p.write_text(yaml.safe_dump(data))
+    else:
+        argv += [key, "1e300"]
+    assert main(["tune", str(p), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and key in err and "1e+300" in err and "Traceback" not in err
+
+
 @pytest.mark.parametrize("argv, key", [
     (["--objective", "decay", "--generations", "5"], "--generations"),
     (["--objective", "decay", "--fixed-filter"], "--fixed-filter"),
@@ -1225,3 +1249,23 @@ def test_validate_refuses_a_bad_phase_count_before_its_estimate(capsys):
                  "--phases", "1000000"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--phases" in err and "minutes" not in err
+
+
+def test_a_scheduler_that_does_not_answer_is_reported_as_awaited(monkeypatch):
+    """`--connect-timeout 3600` waited in silence, and a peer that accepts and never speaks held Dask's Client for
+    ever (its handshake read has no timeout): after CONNECT_NOTICE_S without an answer ``waiting`` is called once
+    (the CLI prints it as one line), and the connect ends as a StudyError at the timeout."""
+    import socket
+
+    from tuner.errors import StudyError
+    from tuner.study import run
+
+    monkeypatch.setattr(run, "CONNECT_NOTICE_S", 0.2)
+    said: list = []
+    with socket.socket() as silent:          # listens and never speaks: the Dask handshake waits
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(1)
+        port = silent.getsockname()[1]
+        with pytest.raises(StudyError, match="sent nothing"):
+            run._client(f"tcp://127.0.0.1:{port}", 0, 2.0, waiting=said.append)
+    assert len(said) == 1 and f"127.0.0.1:{port}" in said[0] and "at most 2 s" in said[0]

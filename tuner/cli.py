@@ -149,13 +149,18 @@ def _check(args, argv) -> int:
     return EXIT_OK
 
 
+def _waiting(args):
+    """The notice of a scheduler that has not answered within a few seconds (one line on stderr)."""
+    return lambda text: _say(f"tuner {args.command}: {text}")
+
+
 def _on_cluster(args):
     """The command's simulation batches on the Dask cluster that --workers/--scheduler name (else here)."""
     if getattr(args, "scheduler", None) is None and getattr(args, "workers", None) is None:
         return contextlib.nullcontext()           # (no import of the study stage: it loads pandas)
     from .study.batches import batches_on_cluster
     return batches_on_cluster(getattr(args, "scheduler", None), getattr(args, "workers", None),
-                              getattr(args, "connect_timeout", 10.0))
+                              getattr(args, "connect_timeout", 10.0), waiting=_waiting(args))
 
 
 def _tune(args, argv) -> int:
@@ -237,7 +242,7 @@ def _export(args, argv) -> int:
 def _study(args, argv) -> int:
     from .study.summary import study_report
     try:
-        rep = study_report(args, progress=study_progress())
+        rep = study_report(args, progress=study_progress(), waiting=_waiting(args))
     except KeyboardInterrupt:
         from . import interrupt
         if sys.stderr.isatty():

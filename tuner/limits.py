@@ -8,7 +8,7 @@ from __future__ import annotations
 __all__ = ["seed_arg", "MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
            "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS",
-           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "MAX_SURVIVE_DURATION_S", "TABLE",
+           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "MAX_SURVIVE_DURATION_S", "MAX_SPEC_BOUND", "TABLE",
            "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
@@ -30,6 +30,7 @@ MAX_PLANTS = 10_000               # rigs a design is judged on at once (survive 
 MAX_STARTUP_RIGS = 200_000        # startup --rigs (analytic: a few arrays per rig)
 MAX_STARTUP_BALLS = 5             # tuner startup: the box has 2^(3N+1) vertices, each scale bisected
 MAX_SURVIVE_DURATION_S = 20.0     # survive --duration: every case of every round runs that long
+MAX_SPEC_BOUND = 1e9              # a finite ω_max [rad/s] or S bound [m/m]: beyond, the NLP cannot tell it from none
 
 TABLE = (
     ("any YAML file (parameter, gains, controller file)", f"at most {MAX_FILE_BYTES} bytes"),
@@ -59,6 +60,9 @@ TABLE = (
     ("`study --connect-timeout`", "more than 0 s, at most 3600 s"),
     ("`study --workers` (local cluster)", "0 (serial) to 1024 asked; it runs at most one worker a point to compute "
      "and one a CPU, and says so"),
+    ("a bound on ω_max or S (`tuning.max_natural_frequency_rad_s`, `tuning.max_static_sensitivity`, "
+     "`--max-natural-frequency`, `--max-static-sensitivity`)", f"at most {MAX_SPEC_BOUND:g} (rad/s, m/m): beyond, "
+     "the NLP's scaling cannot tell it from no bound; omit it (or give `inf` on the command line) for none"),
     ("balls of a rig for `tuner startup` (its box has 2^(3N+1) vertices)", f"at most {MAX_STARTUP_BALLS}"),
 )
 

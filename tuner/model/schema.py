@@ -299,10 +299,11 @@ TUNING = Section("tuning", "Defaults of `tuner tune` (each overridable on the co
     N("min_damping", "1", "ζ_min: every closed-loop pole has damping ratio ≥ ζ_min.", default=0.5, low=0, high=1,
       high_open=True),
     N("min_decay_1_s", "1/s", "α_min: every closed-loop pole has Re λ ≤ −α_min.", default=0.0, low=0),
-    N("max_natural_frequency_rad_s", "rad/s", "ω_max: every closed-loop pole has |λ| ≤ ω_max (optional).",
-      default=None, low=0, low_open=True),
+    N("max_natural_frequency_rad_s", "rad/s", "ω_max: every closed-loop pole has |λ| ≤ ω_max (optional; omit it "
+      "for no bound).", default=None, low=0, low_open=True, high=limits.MAX_SPEC_BOUND),
     N("max_static_sensitivity", "m/m", "Bound on every ball's steady-state displacement per metre of sensor "
-      "offset (or reference step) on any ball (optional).", default=None, low=0, low_open=True),
+      "offset (or reference step) on any ball (optional; omit it for no bound).", default=None, low=0, low_open=True,
+      high=limits.MAX_SPEC_BOUND),
     Field("starts", "int", "", "Multi-start count of the NLP.", default=24, low=1, high=10000),
     N("time_limit_s", "s", "Wall-time limit of one tuning run.", default=120.0, low=0, low_open=True),
     Field("disturbances", "list", "", "The disturbances a design must survive, each with both signs, in the "

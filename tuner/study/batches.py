@@ -27,10 +27,11 @@ def _in_one_thread(fn: Callable, job: dict):
 
 
 @contextlib.contextmanager
-def batches_on_cluster(scheduler: str | None, workers: int | None, connect_timeout_s: float) -> Iterator[int]:
+def batches_on_cluster(scheduler: str | None, workers: int | None, connect_timeout_s: float,
+                       waiting: Callable[[str], None] | None = None) -> Iterator[int]:
     """Run the batches of the block on the Dask scheduler at ``scheduler``, else on a new LocalCluster of ``workers``
     processes; yields the number of workers. ``workers`` 0 or None and no scheduler: here, serially, as without this
-    block (yields 0)."""
+    block (yields 0). ``waiting(text)``: once, when the scheduler has not answered within 5 s."""
     from ..sim.batch import chunks_run_by
     from .run import _client, check_cluster_options, local_workers
 
@@ -38,7 +39,7 @@ def batches_on_cluster(scheduler: str | None, workers: int | None, connect_timeo
     if scheduler is None and not workers:
         yield 0
         return
-    client, cluster = _client(scheduler, local_workers(workers, 1 << 30), connect_timeout_s)
+    client, cluster = _client(scheduler, local_workers(workers, 1 << 30), connect_timeout_s, waiting)
     try:
         n = max(1, len(client.scheduler_info().get("workers", {})))
 

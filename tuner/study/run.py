@@ -43,6 +43,8 @@ __all__ = ["run_study", "evaluate_point", "evaluate_design", "design_task", "met
 CONNECT_TIMEOUT_S = 10.0              # default: a scheduler that does not answer within it is an input error
 #: the longest --connect-timeout [s] (a larger one only hides a scheduler that is not there)
 MAX_CONNECT_TIMEOUT_S = 3600.0
+#: a scheduler that has not answered within this many seconds is reported as awaited (``waiting=``)
+CONNECT_NOTICE_S = 5.0
 #: Dask settings of the LocalCluster's workers. The worker's statistical profiler (on by default, a sample
 #: every 10 ms) keeps one profile tree per second of the last 1000 s: with it a worker grew by about 0.3 MB a
 #: point over its first 50 points of the paper rig's study, without it not (benchmarks/README.md, "Worker
@@ -339,12 +341,47 @@ def _manifest(d: Path, study: Study) -> None:
 
 
 # ---------------------------------------------------------------- the run
-def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
-    """(client, cluster): a Client of the scheduler at ``scheduler`` or of a new LocalCluster of processes."""
+def _answers(scheduler: str, timeout_s: float) -> None:
+    """A ``tcp://`` scheduler must send its first byte within ``timeout_s``, else TimeoutError.
+
+    A Dask scheduler writes its handshake as soon as it accepts a connection, and the client reads it with no
+    timeout (``distributed.comm.core.connect``, distributed 2025.x): a peer that accepts and never speaks (a proxy,
+    another service on the port, a stopped process) held ``Client(…, timeout=…)`` for ever. Other protocols (tls,
+    ws, ucx) are left to Dask's own timeout."""
+    import socket
+
+    from distributed.comm import parse_address, parse_host_port
+
+    protocol, loc = parse_address(scheduler)
+    if protocol != "tcp":
+        return
+    host, port = parse_host_port(loc)
+    with socket.create_connection((host, port), timeout=timeout_s) as sock:
+        sock.settimeout(timeout_s)
+        try:
+            first = sock.recv(1)
+        except TimeoutError:
+            raise TimeoutError("it accepted the connection and sent nothing (not a Dask scheduler?)") from None
+    if not first:
+        raise ConnectionError("it closed the connection without a word (not a Dask scheduler?)")
+
+
+def _client(scheduler: str | None, workers: int, connect_timeout_s: float,
+            waiting: Callable[[str], None] | None = None):
+    """(client, cluster): a Client of the scheduler at ``scheduler`` or of a new LocalCluster of processes.
+    ``waiting(text)`` is called once if the scheduler has not answered within :data:`CONNECT_NOTICE_S`."""
     from distributed import Client
 
     if scheduler is not None:
+        notice = None
+        if waiting is not None and connect_timeout_s > CONNECT_NOTICE_S:
+            import threading
+            notice = threading.Timer(CONNECT_NOTICE_S, waiting, (f"waiting for the scheduler at {scheduler} (at most "
+                                                                 f"{connect_timeout_s:g} s, --connect-timeout)",))
+            notice.daemon = True
+            notice.start()
         try:
+            _answers(scheduler, connect_timeout_s)
             return Client(scheduler, timeout=connect_timeout_s), None
         except (ValueError, TypeError) as exc:   # the address itself: no port, an unknown or unconfigured protocol
             why = " ".join(str(exc).split())[:160]
@@ -354,6 +391,9 @@ def _client(scheduler: str | None, workers: int, connect_timeout_s: float):
             why = " ".join(str(exc).split())[:160] or exc.__class__.__name__
             raise StudyError("--scheduler", "scheduler", f"must be a reachable Dask scheduler (no connection "
                              f"within the {connect_timeout_s:g} s connect timeout: {why})", scheduler) from None
+        finally:
+            if notice is not None:
+                notice.cancel()
     # a Ctrl-C while the cluster starts would leave a half-started one that Dask's exit hook fails to close (a
     # traceback after tuner's own line): the interrupt waits until the cluster and its client exist, and is then
     # raised, the cluster closed first
@@ -418,7 +458,8 @@ def _submit(client, groups: dict[str, list], source: str, spec: dict, n_balls: i
 
 def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
               out: str | os.PathLike | None = None, resume: bool = False, progress: Callable | None = None, *,
-              force: bool = False, connect_timeout_s: float = CONNECT_TIMEOUT_S):
+              force: bool = False, connect_timeout_s: float = CONNECT_TIMEOUT_S,
+              waiting: Callable[[str], None] | None = None):
     """Run every point of a study and return its table (pandas DataFrame, one row per point, by index).
 
     Parameters
@@ -439,6 +480,8 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         Replace the results of another study (or of this one, without ``resume``) in ``out``.
     connect_timeout_s : float
         A scheduler that does not answer within it raises StudyError.
+    waiting : callable, optional
+        ``waiting(text)``, once, when the scheduler has not answered within ``CONNECT_NOTICE_S`` (5 s).
 
     Returns
     -------
@@ -454,7 +497,7 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         study = load_study(study)
     check_cluster_options(scheduler, workers, connect_timeout_s)
     # a scheduler is reached first: one that is not there is refused before the output directory is touched
-    pre = _client(scheduler, 0, connect_timeout_s) if scheduler is not None else None
+    pre = _client(scheduler, 0, connect_timeout_s, waiting) if scheduler is not None else None
     created = out is not None and not os.path.lexists(out)
     try:
         d = _prepare_out(out, study, resume, force)

@@ -346,13 +346,13 @@ def _tolerance_lines(study: Study, df) -> list[str]:
     return lines + [""]
 
 
-def study_report(args, progress=None) -> dict:
-    """The content of ``tuner study --json``."""
+def study_report(args, progress=None, waiting=None) -> dict:
+    """The content of ``tuner study --json`` (``waiting``: see :func:`tuner.study.run.run_study`)."""
     study = load_study(args.study)
     if args.plot is not None and not Path(args.plot).is_dir():
         raise StudyError("--plot", "plot", "must be an existing directory", str(args.plot))
     df = run_study(study, scheduler=args.scheduler, workers=args.workers, out=args.out, resume=args.resume,
-                   progress=progress, force=args.force, connect_timeout_s=args.connect_timeout)
+                   progress=progress, force=args.force, connect_timeout_s=args.connect_timeout, waiting=waiting)
     counts = {str(k): int(v) for k, v in df["status"].value_counts().items()}
     rep = {"study": study.name, "file": str(args.study), "base": str(study.base_path), "points": df.attrs["points"],
            "computed": df.attrs["computed"], "reused": df.attrs["reused"], "failed": df.attrs["failed"],

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..analysis.stability import min_damping, spectral_abscissa
 from ..errors import TunerInputError
+from ..limits import MAX_SPEC_BOUND
 from ..model.closed_loop import Gains, closed_loop_matrix, default_model, gain_box
 from ..model.design import Design
 from ..model.plant import LinearModel, linearise, operating_point
@@ -528,8 +529,8 @@ def _validate(p: TuningProblem, source=lambda field, option, key: (option, key))
         refuse("min_decay", "--min-decay", "min_decay", "must be a finite number >= 0 (1/s)", p.min_decay)
     for key, option, v in (("max_natural_frequency", "--max-natural-frequency", p.max_natural_frequency),
                            ("max_static_sensitivity", "--max-static-sensitivity", p.max_static_sensitivity)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            refuse(key, option, key, "must be > 0", v)
+        if v is not None and not (math.isfinite(v) and 0 < v <= MAX_SPEC_BOUND):
+            refuse(key, option, key, f"must be in (0, {MAX_SPEC_BOUND:g}] (omit it, or give inf, for none)", v)
     if p.min_disk_margin is not None and not 0 < p.min_disk_margin < 2:
         raise TunerInputError("--min-disk-margin", "min_disk_margin", "must be in (0, 2)", p.min_disk_margin)
     if p.max_noise_rad is not None and not (math.isfinite(p.max_noise_rad) and p.max_noise_rad > 0):
