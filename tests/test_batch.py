@@ -53,6 +53,26 @@ def test_a_batch_in_chunks_of_plants_is_the_one_call_bit_for_bit(monkeypatch, ji
         assert np.array_equal(a.extras[k], v, equal_nan=True) if isinstance(v, np.ndarray) else a.extras[k] == v
 
 
+@pytest.mark.parametrize("chunked", [False, True], ids=["one-call", "in-chunks"])
+def test_a_long_batch_reports_its_progress_and_the_same_numbers(monkeypatch, chunked):
+    """A batch of many trial-seconds (`survive --rigs 10000`) reported nothing inside a round: past
+    PROGRESS_TRIAL_SECONDS it reports fractions that rise to 1 (chunk by chunk when it runs in chunks), with the
+    numbers of the batch run without a reporter; below it, nothing (a short batch adds no kernel calls)."""
+    rig = tuner.load_rig(PROBLEMS / "sun2018.yaml")
+    plants = plant_set(rig, draws=6, seed=3)
+    quiet = _batch(rig, plants)
+    if chunked:
+        monkeypatch.setattr(batch, "MAX_BATCH_TRIALS", 2 * (2 * batch.REST_TRIALS + 3 * 2))
+    seen: list = []
+    _batch(rig, plants, progress=seen.append)
+    assert seen == []                                   # 7 × 22 trials × 0.3 s: below the threshold
+    monkeypatch.setattr(batch, "PROGRESS_TRIAL_SECONDS", 1.0)
+    told = _batch(rig, plants, progress=seen.append)
+    assert len(seen) >= (8 if chunked else 2) and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+    assert np.array_equal(told.survived, quiet.survived) and told.rest == quiet.rest
+    assert np.array_equal(told.result.final_span_m, quiet.result.final_span_m, equal_nan=True)
+
+
 def test_chunks_sent_elsewhere_come_back_as_the_one_call(monkeypatch):
     """Inside chunks_run_by, a batch over 7 plants is cut into 3 balanced chunks that the mapper runs (here: in
     reverse order, as a cluster may finish them); the merged result is the one call's."""

@@ -1269,3 +1269,22 @@ def test_a_scheduler_that_does_not_answer_is_reported_as_awaited(monkeypatch):
         with pytest.raises(StudyError, match="sent nothing"):
             run._client(f"tcp://127.0.0.1:{port}", 0, 2.0, waiting=said.append)
     assert len(said) == 1 and f"127.0.0.1:{port}" in said[0] and "at most 2 s" in said[0]
+
+
+def test_the_write_probe_leaves_the_directory_as_it_was(tmp_path):
+    """Checking that an output directory takes a new file made and removed a file there, and changed the
+    directory's modification time: the probe puts its times back, and a directory the permission bits refuse is
+    refused without touching it."""
+    from tuner.report.parsers import _probe
+    d = tmp_path / "out"
+    d.mkdir()
+    os.utime(d, ns=(1_000_000_000, 2_000_000_000))
+    assert _probe(d, "g.yaml") is None
+    st = os.stat(d)
+    assert (st.st_atime_ns, st.st_mtime_ns) == (1_000_000_000, 2_000_000_000) and not list(d.iterdir())
+    if not IS_ROOT:
+        d.chmod(0o555)
+        try:
+            assert "Permission denied" in _probe(d, "g.yaml")
+        finally:
+            d.chmod(0o755)

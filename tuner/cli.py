@@ -232,7 +232,7 @@ def _codegen(args, argv) -> int:
 
 
 def _export(args, argv) -> int:
-    rep, ok = reports.export_report(args, progress=terminal_progress("Monte Carlo"))
+    rep, ok = reports.export_report(args, progress=terminal_progress("export: validation"))
     _print(args, rep, _export_generated)
     if not ok:
         _say(f"tuner: refused: {rep['reason']}")

@@ -273,7 +273,8 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
     allow_failed_validation : bool
         Write even when a check fails (recorded as ``validation.forced: true``); never for unstable gains.
     progress : callable, optional
-        ``progress(fraction)`` as the Monte Carlo advances.
+        ``progress(fraction)`` as the acceptance check of a long disturbance spec advances, then as the Monte
+        Carlo does (each from 0 to 1).
 
     Returns
     -------
@@ -313,7 +314,7 @@ def build_export(rig, gains, *, timestamp: str, spec: dict | None = None, trials
                             f"{rep.spectral_abscissa:.6g} 1/s): nothing written")
     checks = [{"name": "stability", "criterion": _stability_criterion(model),
                "value": rep.spectral_abscissa, "passed": True}]
-    sim = validate_design(rig, gains)
+    sim = validate_design(rig, gains, progress=progress)
     n_sim = rig.n_balls
     checks.append({"name": "nonlinear_simulation", "criterion": _simulation_criterion(sim, n_sim),
                    "value": (n_sim - len(sim["failures"])) / n_sim if "spec" not in sim else

@@ -549,6 +549,14 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
                                         if p["failures"]][:5]}}
 
 
+def _round_progress(show):
+    """The envelope's ``progress(round, max_rounds, open_cases[, fraction])`` as ``show(text, 0)`` of
+    :func:`tuner.report.progress.terminal_progress`: "3" at a round's start, "3, 45 % of its runs" inside it."""
+    def report(rnd, max_rounds, open_cases, fraction=None):
+        show(f"{rnd}" if fraction is None else f"{rnd}, {int(100 * fraction):3d} % of its runs", 0)
+    return report
+
+
 def survive_report(args, progress=None) -> dict:
     """The content of ``tuner survive --json``: the survival envelope of one design (tuner.sim.survival)."""
     from ..model.rig import load_rig
@@ -581,7 +589,7 @@ def survive_report(args, progress=None) -> dict:
     if args.fraction_phases:            # refused before the envelope runs, not after
         _check_fraction_options(args, len(kinds) * rig.n_balls * 2, plants)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,
-                            progress=None if progress is None else lambda rnd, n, open_cases: progress(rnd, 0),
+                            progress=None if progress is None else _round_progress(progress),
                             derivative_filter_s=cfg.derivative_filter_s, config=cfg, phases=phases,
                             substeps=substeps, plants=plants)
     band = rig.tuning.max_rest_jitter_m
@@ -690,7 +698,7 @@ def export_report(args, progress=None) -> tuple[dict, bool]:
                                       min_levitated_fraction=(MIN_LEVITATED_FRACTION if args.min_levitated_fraction
                                                               is None else args.min_levitated_fraction),
                                       allow_failed_validation=args.allow_failed_validation,
-                                      progress=progress if args.trials else None)
+                                      progress=progress)
     except ExportRefused as exc:
         return {"ok": False, "reason": str(exc), "out": None, "model": "discrete"}, False
     rendered = render_codegen(content, plan)             # before anything is written: a refusal writes nothing

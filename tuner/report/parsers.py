@@ -16,6 +16,8 @@ A refusal is a :class:`~tuner.errors.TunerInputError`: one line, exit 2, nothing
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -519,14 +521,21 @@ def refuse_ignored(args, given: set[str]) -> None:
 
 
 def _probe(directory: Path, name: str) -> str | None:
-    """Why ``directory`` does not take a new file (None: it does): a temporary file is made there and removed,
-    named as :func:`tuner.fileio.atomic_write_bytes` names its own (a leftover is removed by the next write)."""
+    """Why ``directory`` does not take a new file (None: it does). The permission bits are asked first
+    (``os.access``, nothing touched); where they allow it, a temporary file is made there and removed, named as
+    :func:`tuner.fileio.atomic_write_bytes` names its own (a leftover is removed by the next write), and the
+    directory's access and modification times are put back (where the user owns it: ``os.utime``)."""
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return os.strerror(errno.EACCES)
+    before = os.stat(directory)
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.{os.getpid()}.", suffix=".tmp")
     except OSError as exc:
         return exc.strerror or str(exc)
     os.close(fd)
     os.unlink(tmp)
+    with contextlib.suppress(OSError):
+        os.utime(directory, ns=(before.st_atime_ns, before.st_mtime_ns))
     return None
 
 

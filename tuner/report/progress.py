@@ -50,8 +50,8 @@ def terminal_progress(label: str):
                 log(f"{label} {int(100 * x)}%", final=x >= 1)
             return
         if n is not None:           # a count; n = 0: open-ended (e.g. CMA-ES generations)
-            print(f"\r{label} {x}" + (f"/{n}" if n else ""), end="" if (not n or x < n) else "\n", file=sys.stderr,
-                  flush=True)
+            print(f"\r{label} {x}" + (f"/{n}" if n else "") + "\x1b[K", end="" if (not n or x < n) else "\n",
+                  file=sys.stderr, flush=True)        # (ESC [K: the rest of a longer line before is cleared)
             return
         pct = int(100 * x)
         if pct != state["last"]:

@@ -36,6 +36,8 @@ REST_JITTER_FACTOR = 3.0
 #: trials of one vectorised simulation; a batch over more plants runs in chunks of plants (about 3 kB a trial
 #: with its step list: 50 000 trials stay near 150 MB, where 10 000 plants in one call took 1.3 GB)
 MAX_BATCH_TRIALS = 50_000
+#: a batch of fewer trial-seconds reports no progress (about 10 s on a slow 2-core machine)
+PROGRESS_TRIAL_SECONDS = 3000.0
 
 
 @dataclass
@@ -82,7 +84,8 @@ class BatchResult:
 def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
               plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
               substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
-              design_plant: np.ndarray | None = None, ki: np.ndarray | None = None) -> BatchResult:
+              design_plant: np.ndarray | None = None, ki: np.ndarray | None = None,
+              progress: Callable[[float], None] | None = None) -> BatchResult:
     """Simulate ``runs`` = [(design, kind, ball, signed magnitude), …] of the designs (kp, kd (D, N), τ (D,)) on
     every plant of ``plants`` (default: the nominal rig) at ``phases`` quantisation phases, with each design's rest
     trials on each plant first, unless ``jitter`` (D, P, N) gives the rest jitter already measured (a later round
@@ -96,16 +99,24 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
     A batch of more than :data:`MAX_BATCH_TRIALS` trials runs in chunks of plants (of designs with their own
     plants, with ``design_plant``), merged into the same result (trials are independent of the trials beside them,
     so the chunks give the one call's numbers bit for bit); inside :func:`chunks_run_by` the chunks run where its
-    mapper sends them (a Dask cluster)."""
+    mapper sends them (a Dask cluster).
+
+    ``progress(fraction)``: as the batch advances, for a batch of at least :data:`PROGRESS_TRIAL_SECONDS`
+    trial-seconds run here, chunk by chunk (a smaller one ends within seconds, and its report would only add
+    kernel calls); none with a mapper (the cluster's chunks come back together). The numbers do not depend on
+    it."""
     P = 1 if plants is None else plants.size
     D = kp.shape[0]
     R = REST_TRIALS if rest_trials is None else rest_trials
     kw = dict(rig=rig, config=config, phases=phases, step_time_s=step_time_s, duration_s=duration_s,
               substeps=substeps, rest_trials=rest_trials)
     parts = _chunks(D, P, R, runs, phases, jitter is not None, design_plant is not None)
+    if progress is not None and _trials(D, P, R, runs, phases, jitter is not None, design_plant is not None) \
+            * duration_s < PROGRESS_TRIAL_SECONDS:
+        progress = None
     if len(parts) == 1:
         return _one_batch(kp=kp, kd=kd, tau=tau, runs=runs, plants=plants, jitter=jitter, design_plant=design_plant,
-                          ki=ki, **kw)
+                          ki=ki, progress=progress, **kw)
     jobs = []
     for (d0, d1), (p0, p1), ids in parts:
         jobs.append({**kw, "kp": kp[d0:d1], "kd": kd[d0:d1], "tau": tau[d0:d1], "ki": None if ki is None else
@@ -114,8 +125,17 @@ def run_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
                      plants.take(np.arange(p0, p1)),
                      "jitter": None if jitter is None else jitter[d0:d1, p0:p1],
                      "design_plant": None if design_plant is None else np.asarray(design_plant)[d0:d1]})
-    run = _RUNNER["map"] or (lambda fn, jobs: [fn(**j) for j in jobs])
+    run = _RUNNER["map"] or (lambda fn, jobs: [fn(**j, progress=None if progress is None else
+                                                   (lambda x, i=i: progress((i + x) / len(jobs))))
+                                                for i, j in enumerate(jobs)])
     return _merge(run(_one_batch, jobs), parts, D, 1 if design_plant is not None else P, runs, phases)
+
+
+def _trials(D: int, P: int, R: int, runs: Sequence[tuple], phases: int, jitter_given: bool, paired: bool) -> int:
+    """The trials of a whole batch (rest trials and phased runs)."""
+    if paired:
+        return D * (0 if jitter_given else R) + len(runs) * phases
+    return P * ((0 if jitter_given else D * R) + len(runs) * phases)
 
 
 def _chunks(D: int, P: int, R: int, runs: Sequence[tuple], phases: int, jitter_given: bool, paired: bool) -> list:
@@ -127,7 +147,7 @@ def _chunks(D: int, P: int, R: int, runs: Sequence[tuple], phases: int, jitter_g
         per = np.bincount([r[0] for r in runs], minlength=D) * phases + (0 if jitter_given else R)
         total, n = int(per.sum()), D
     else:
-        total, n = P * ((0 if jitter_given else D * R) + len(runs) * phases), P
+        total, n = _trials(D, P, R, runs, phases, jitter_given, False), P
     want = -(-total // MAX_BATCH_TRIALS)
     if _RUNNER["map"] is not None:
         want = max(want, _RUNNER["tasks"])
@@ -223,7 +243,8 @@ def _concat_results(results: list, take: np.ndarray) -> SimResult:
 def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
                plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
                substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
-               design_plant: np.ndarray | None = None, ki: np.ndarray | None = None) -> BatchResult:
+               design_plant: np.ndarray | None = None, ki: np.ndarray | None = None,
+               progress: Callable[[float], None] | None = None) -> BatchResult:
     """:func:`run_batch` in one vectorised simulation."""
     from ..model.plants import nominal_sample
     from ..rigside.controller import RigController
@@ -265,7 +286,7 @@ def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray
     ctl = RigController(config, trials=M, kp=kp[design_idx], kd=kd[design_idx], derivative_filter_s=tau[design_idx],
                         ki=None if ki is None else np.asarray(ki, float)[design_idx])
     r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=sample, record=False, controller=ctl,
-                 substeps=substeps)
+                 substeps=substeps, progress=progress)
     rest = rest_ok = None
     if jitter is None:
         groups = [list(range((d * P + p) * R, (d * P + p + 1) * R)) for d in range(D) for p in range(P)]

@@ -389,7 +389,9 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
         how far a limit is a property of the rig rather than of the integration.
     progress : callable, optional
-        ``progress(round, max_rounds, open_cases)`` before each round's batch.
+        ``progress(round, max_rounds, open_cases)`` before each round's batch, and
+        ``progress(round, max_rounds, open_cases, fraction)`` inside a round's batch as it advances (a batch of
+        many trial-seconds: :data:`tuner.sim.batch.PROGRESS_TRIAL_SECONDS`).
 
     Returns
     -------
@@ -458,8 +460,10 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             for mval in mags:
                 owner.append((d, c, float(mval)))
                 runs.append((d, kind, j, s * float(mval)))
+        inside = None if progress is None else \
+            (lambda x, r=rnd + 1, n=len(todo): progress(r, max_rounds, n, x))
         bt = run_batch(rig, config, kpU, kdU, tauU, runs, plants, ki=kiU, phases=phases, step_time_s=step_time_s,
-                       duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant)
+                       duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant, progress=inside)
         r = bt.result
         rounds += 1
         trials += bt.trials
@@ -712,9 +716,9 @@ def spec_runs(rig: Rig, design: int = 0) -> tuple[list, list]:
 
 def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
                            step_time_s: float = 0.1, phases: int = PHASES, substeps: int = SUBSTEPS,
-                           plants=None) -> dict:
+                           plants=None, progress=None) -> dict:
     """The acceptance check of ``tuning.disturbances`` / ``tuning.max_rest_jitter_m`` (one vectorised batch,
-    :func:`tuner.sim.batch.run_batch`).
+    :func:`tuner.sim.batch.run_batch`, which calls ``progress(fraction)`` as a long one advances).
 
     On each plant of ``plants`` (a :class:`tuner.sim.batch.PlantSet`; default the nominal rig): the
     REST_TRIALS rest trials, then each disturbance (on each ball for ``each``) with each sign at
@@ -736,7 +740,7 @@ def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: f
     kd = np.asarray(gains.kd, float)[None, :]
     tau = np.array([config.derivative_filter_s])
     b = run_batch(rig, config, kp, kd, tau, runs, plants, phases=phases, step_time_s=step_time_s,
-                  duration_s=duration_s, substeps=substeps)
+                  duration_s=duration_s, substeps=substeps, progress=progress)
     r = b.result
     P = b.jitter.shape[1]
     names = plants.labels if plants is not None else ("nominal",)

@@ -16,7 +16,7 @@ from .survival import check_disturbance_spec
 __all__ = ["validate_design"]
 
 
-def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: float = 1.0) -> dict:
+def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: float = 1.0, progress=None) -> dict:
     """The nonlinear check ``tuner tune`` runs before it reports success.
 
     N trials in one vectorised run: trial j holds the rig at rest with the sensor's
@@ -24,7 +24,8 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
     at 0.2 s. Passes when every trial stays levitated and is at rest at the end (:func:`settle_band`).
     A file with ``tuning.disturbances`` is checked against them instead
     (:func:`tuner.sim.survival.check_disturbance_spec`: each disturbance with each sign must be
-    survived, and the rest jitter must meet ``tuning.max_rest_jitter_m``).
+    survived, and the rest jitter must meet ``tuning.max_rest_jitter_m``; ``progress(fraction)`` as a long one
+    advances).
     """
     missing = [k for k in ("servo", "controller", "sensor") if getattr(rig, k) is None]
     if missing:
@@ -33,7 +34,7 @@ def validate_design(rig: Rig, gains, duration_s: float = 0.6, step_resolutions: 
                           "section (the check simulates the servo, the discrete controller and the sensor's "
                           "quantisation)"}
     if rig.tuning.disturbances:      # the file's own disturbance spec (tuning.disturbances)
-        return check_disturbance_spec(rig, gains)
+        return check_disturbance_spec(rig, gains, progress=progress)
     res = rig.sensor.resolution_m if rig.sensor is not None else 0.0     # present: checked above
     steps = [Step("reference", j, step_resolutions * res, 0.2, trial=j) for j in range(rig.n_balls)]
     r = simulate(rig, controller_config(rig, gains), steps=steps, duration_s=duration_s,
