@@ -64,7 +64,7 @@ tuning:
   kd_bound_rad_s_per_m: 4.0e3   # the published gains (|kp| ≤ 1.2e5, |kd| ≤ 1.6e3)
   time_limit_s: 900
   # What the shipped design must survive, each ball, both signs, at every quantisation phase
-  # (docs/survival.md): issue 14's ±10 µm of sensor offset and of reference step.
+  # (docs/survival.md): ±10 µm of sensor offset and of reference step.
   disturbances:
     - {kind: sensor, ball: each, magnitude_m: 1.0e-5}
     - {kind: reference, ball: each, magnitude_m: 1.0e-5}
