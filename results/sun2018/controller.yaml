@@ -3,7 +3,7 @@ format: tuner-controller
 format_version: 1.2
 rig:
   name: sun2018
-  parameter_file_sha256: 7d95400328ff820c9af7439a04b8a32c5285cfde14f54d7d5e263243819a150c
+  parameter_file_sha256: 2c36e28edd6a13283ae4b44f21db01fa397248a8aaa2bc28a9b79b466390a257
   parameter_values_sha256: 9a7830cd7f4739973f78a4b1736e77b45df1e272adfd1fdf8d5e91d876fff73c
   ball_order:
   - left
@@ -84,7 +84,7 @@ rig_units:
 provenance:
   tool: tuner
   tool_version: 0.1.0
-  git_commit: 1304820bcbf10c0ad4e0b646f5af357e10f67600
+  git_commit: ba260f6f952ef0bda4c1617c0c23c95f9eed53b6
   libraries:
     numpy: 2.4.6
     scipy: 1.17.1
@@ -244,4 +244,4 @@ stability_recheck:
 checksum:
   algorithm: sha256
   over: canonical JSON of every other key (sorted keys, no spaces)
-  value: dce8dac2889c057d2b8d9416c0cbeb1b0b4775b45a9619f37057f1a1914fa52b
+  value: df48b6127997d94f3aa416680ee4bae3966fd26b6db1c89a50df74ff757d06d1
