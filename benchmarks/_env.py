@@ -75,7 +75,7 @@ def median_time(f, repeat: int):
 
 
 #: the revision whose code a benchmark's "old path" runs when it compares with an earlier version of the
-#: package (bench_simulate.py: the kernel before issue 28's work, libm's sine per trial and one loop per stage)
+#: package (bench_simulate.py: the old kernel: libm's sine per trial and one loop per stage)
 BASELINE_REV = "dccb828"
 ROOT = Path(__file__).resolve().parents[1]
 

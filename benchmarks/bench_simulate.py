@@ -4,7 +4,7 @@ Run: .venv/bin/python benchmarks/bench_simulate.py [--trials 1000] [--baseline 3
      [--no-fresh-compile] [--against REV | --no-against]
 
 The kernel against its earlier version: the same compiled timing runs in a subprocess on the ``tuner``
-package as of git revision ``--against`` (default ``_env.BASELINE_REV``, the kernel before issue 28's work:
+package as of git revision ``--against`` (default ``_env.BASELINE_REV``, the old kernel:
 libm's sine once per trial and stage, one loop per stage and array), extracted with ``git archive``, in the
 same run, and the script prints the speedups on both cores and on one, and the largest difference between
 the two versions' runs (the sine differs by at most an ulp, so the smooth runs agree to rounding).
@@ -15,7 +15,7 @@ medians of --repeat each, the ratio, the compiled run on one thread too, and the
 between the two runs: trial 0's whole trajectory (recorded) and every trial's peak, mean-at-end and last
 displacement. Compilation is not in those times: the first call of the process (which compiles, or
 loads numba's disk cache) is timed apart, and a compile from nothing is timed in a subprocess with an
-empty NUMBA_CACHE_DIR. Targets (issue 28): ≤ 0.2 s on both cores and ≥ 3.5× the old kernel (printed with the
+empty NUMBA_CACHE_DIR. Targets: ≤ 0.2 s on both cores and ≥ 3.5× the old kernel (printed with the
 old path), trajectories equal to the numpy loop's to 1e-9 m.
 
 1000 trials × 1 s of rig time at a 0.1 ms sample time (the paper rig, the decay design of
@@ -232,7 +232,7 @@ def main():
                     help="skip timing a compile from an empty cache")
     ap.add_argument("--against", default=BASELINE_REV, metavar="REV",
                     help=f"git revision of the old kernel timed in the same run (default {BASELINE_REV}: before "
-                         "issue 28's work)")
+                         "the vectorisable sine)")
     ap.add_argument("--no-against", dest="against", action="store_const", const=None,
                     help="skip the old kernel")
     ap.add_argument("--worker", help=argparse.SUPPRESS)

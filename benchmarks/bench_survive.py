@@ -11,10 +11,10 @@ wall times (medians), the ratio, the rounds, the trials and the simulated trial-
 predictor's share. The first compiled call of the process (compile or disk-cache load) is timed apart and
 not counted. Target: ≤ 3 s for the envelope at one quantisation phase per magnitude (``--phases 1``).
 ``--phases`` (default: the envelope's, 4) runs every magnitude at that many quantisation phases
-(docs/survival.md). ``--against REV`` (default ``_env.BASELINE_REV``, before issue 28's kernel work) times the
+(docs/survival.md). ``--against REV`` (default ``_env.BASELINE_REV``, the old kernel) times the
 compiled envelope again on the package as of that git revision, in a subprocess of the same run, and prints
 the speedup and whether the two envelopes agree (the sine differs by at most an ulp, which can move a
-bisection's last step). Target (issue 28): ≤ 1 s at 4 phases.
+bisection's last step). Target: ≤ 1 s at 4 phases.
 """
 from __future__ import annotations
 

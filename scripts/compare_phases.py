@@ -1,4 +1,4 @@
-"""The shipped design's envelope in tuner and in the independent simulator at several phase counts (#14).
+"""The shipped design's envelope in tuner and in the independent simulator at several phase counts.
 
     .venv/bin/python scripts/compare_phases.py [--phases 8 16 32] [--controller results/sun2018/controller.yaml]
 

@@ -1186,7 +1186,7 @@ except KeyboardInterrupt:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupt_inside_an_import_is_raised_once_the_import_ends(tmp_path, how, sig):
     """A signal while a module is imported (a pure-Python one, or a C extension whose init runs code through the C
-    API: the CI failure of stop 23, where the interpreter then killed itself with SIGINT at exit, status -2) waits
+    API, where the interpreter otherwise killed itself with SIGINT at exit, status -2) waits
     until the import ends: the module is whole, the KeyboardInterrupt comes after, the exit status is 128 + signal,
     and Python prints nothing."""
     body = f"os.kill(os.getpid(), {int(sig)}); time.sleep(0.2)"
