@@ -44,6 +44,7 @@ class Ball:
     gap_compensation_m: float
     gap_m: float | None = None
     damping_N_s_per_m: float = 0.0
+    stop_gap_m: float | None = None       # where it rests on its mechanical stop (the lift-off start)
 
 
 @dataclass(frozen=True)
@@ -594,7 +595,7 @@ def rig_from_mapping(data: Any, source: str = "api") -> Rig:
 
     balls = tuple(Ball(name=b["name"], mass_kg=b["mass_kg"], force_constant_N_m2=b["force_constant_N_m2"],
                        gap_compensation_m=b["gap_compensation_m"], gap_m=b["gap_m"],
-                       damping_N_s_per_m=b["damping_N_s_per_m"]) for b in raw_balls)
+                       damping_N_s_per_m=b["damping_N_s_per_m"], stop_gap_m=b["stop_gap_m"]) for b in raw_balls)
 
     mg = sec["magnet"]
     magnet = Magnet(theta0_rad=math.radians(mg["theta0_deg"]), angle_range_rad=_deg_pair(mg["angle_range_deg"]),

@@ -201,6 +201,8 @@ BALL = Section("a ball", "One entry of `balls`.", (
     N("gap_m", "m", "Stated air gap d_j at the operating point (optional; needed for `--at stated`).",
       low=0, low_open=True),
     N("damping_N_s_per_m", "N·s/m", "Air damping c_j (at most 1e3).", default=0.0, low=0, high=1e3),
+    N("stop_gap_m", "m", "Gap at which the ball rests on its mechanical stop with the magnet off (optional): where "
+      "`simulate --lift-off` and `validate --lift-off` start it.", low=0, low_open=True, high=1.0),
 ))
 
 MAGNET = Section("magnet", "The rotating magnet.", (

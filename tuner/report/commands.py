@@ -18,6 +18,7 @@ import argparse
 import dataclasses
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -355,6 +356,42 @@ def _check_step_time(args, steps) -> None:
                               "disturbances)", args.step_time)
 
 
+def lift_off_arg(args, rig):
+    """``--lift-off [--stop-gaps G1,G2,…] [--start-angle DEG]``: (the simulator's Start or None, its JSON record)."""
+    if not getattr(args, "lift_off", False):
+        return None, {"from": "setpoints", "text": "each ball at its setpoint, the magnet at θ0, at rest"}
+    from ..sim.simulate import Start
+    if args.stop_gaps is not None:
+        gaps = parse_numbers(args.stop_gaps, "--stop-gaps", "stop_gaps", rig.n_balls, "m")
+    elif all(b.stop_gap_m is not None for b in rig.balls):
+        gaps = [b.stop_gap_m for b in rig.balls]
+    else:
+        raise TunerInputError("--lift-off", "lift_off", "needs each ball's stop: give --stop-gaps G1,G2,… (m) or "
+                              f"balls[].stop_gap_m in {rig.source}", show_value=False)
+    theta = None if args.start_angle is None else math.radians(args.start_angle)
+    record = {"from": "stops", "stop_gaps_m": dict(zip(rig.ball_names, map(float, gaps))),
+              "start_angle_deg": args.start_angle if args.start_angle is not None else
+              math.degrees(rig.magnet.theta0_rad),
+              "text": "each ball at rest on its stop, the controller engaged at t = 0"}
+    return Start(np.array(gaps, float), theta), record
+
+
+def parse_numbers(text: str, option: str, key: str, n: int, unit: str) -> list[float]:
+    """``"a,b,…"``: exactly ``n`` finite decimal numbers (in ``unit``), else one line naming the option."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts if _DECIMAL.fullmatch(p)]
+    except ValueError:
+        values = []
+    if len(parts) != n or len(values) != n or not all(math.isfinite(v) for v in values):
+        raise TunerInputError(option, key, f"must be {n} finite decimal numbers in {unit}, comma-separated, in the "
+                              "file's ball order", text)
+    return values
+
+
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
 def simulate_report(args, progress=None) -> dict:
     from ..model.plant import linearise, operating_point
     from ..model.rig import load_rig
@@ -367,8 +404,9 @@ def simulate_report(args, progress=None) -> dict:
         raise TunerInputError("--duration", "duration", "must be > 0 s", args.duration)
     _check_step_time(args, steps)
     check_outputs(args, ("plot",), (args.params, args.controller))
+    start, start_record = lift_off_arg(args, rig)
     r = simulate(rig, cfg, steps=steps, duration_s=args.duration, quantise=not args.no_quantisation,
-                 progress=progress)
+                 progress=progress, start=start)
     from ..model.closed_loop import default_model
     lin = linearise(operating_point(rig))
     pred = linear_final_displacement(lin, gains, steps)
@@ -381,7 +419,7 @@ def simulate_report(args, progress=None) -> dict:
         "gains": [float(x) for x in gains.vector], "model": default_model(rig),
         "steps": [{"kind": s.kind, "ball": rig.ball_names[s.ball], "value": s.value, "time_s": s.time_s}
                   for s in steps],
-        "duration_s": args.duration, "sample_time_s": cfg.sample_time_s,
+        "duration_s": args.duration, "sample_time_s": cfg.sample_time_s, "start": start_record,
         "controller": {"source": source, **_file_validation(args), "sample_time_s": cfg.sample_time_s,
                        "derivative_filter_s": cfg.derivative_filter_s, "reference_filter_s": cfg.reference_filter_s,
                        "computation_delay_samples": cfg.computation_delay_samples,
@@ -457,18 +495,22 @@ def validate_report(args, progress=None) -> dict:
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     steps = [parse_step(s, rig, args.step_time) for s in (args.step or [])]
     _check_step_time(args, steps)
+    start, start_record = lift_off_arg(args, rig)
     if getattr(args, "spec", False):
+        if start is not None:
+            raise TunerInputError("--lift-off", "lift_off", "does not go with --spec (the disturbance spec's runs "
+                                  "start at the setpoints): leave one out", show_value=False)
         mc = _spec_certificate(rig, gains, cfg, args)
     else:
         mc = monte_carlo(rig, cfg, args.trials, args.seed, steps=steps,
-                         duration_s=args.duration, progress=progress)
+                         duration_s=args.duration, progress=progress, start=start)
     from ..model.closed_loop import default_model
     mc.update({"rig": rig.name, "file": str(args.params), "gains": [float(x) for x in gains.vector],
                "controller": {"source": source, **_file_validation(args), "sample_time_s": cfg.sample_time_s,
                               "derivative_filter_s": cfg.derivative_filter_s,
                               "reference_filter_s": cfg.reference_filter_s},
                "model": default_model(rig),
-               "duration_s": args.duration, "uncertainty": rig.uncertainty.__dict__,
+               "duration_s": args.duration, "start": start_record, "uncertainty": rig.uncertainty.__dict__,
                "box_scale": getattr(args, "box_scale", None) or 1.0})
     return mc
 

@@ -237,6 +237,34 @@ def _add_survive_parser(sub) -> None:
     _add_cluster_options(sv, "With --rigs or --vertices, the rigs run")
 
 
+def _add_lift_off_options(sp_) -> None:
+    """``simulate`` and ``validate``: the lift-off start from the mechanical stops."""
+    sp_.add_argument("--lift-off", action="store_true",
+                     help="start every ball at rest on its mechanical stop (the file's balls[].stop_gap_m, or "
+                          "--stop-gaps), the controller engaged at t = 0, as a real rig starts; a ball still or "
+                          "again on its stop at the end has failed (default: each ball at its setpoint)")
+    sp_.add_argument("--stop-gaps", metavar="G1,G2,…", help="with --lift-off: the gap of each ball on its stop "
+                     "in m, in the file's ball order")
+    sp_.add_argument("--start-angle", type=float, metavar="DEG", help="with --lift-off: the servo's angle at "
+                     "rest at t = 0 in degrees (default θ0)")
+
+
+def _add_validate_options(sp_) -> None:
+    """``validate``'s own options."""
+    sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials (rigs drawn "
+                     "from the box; 299 that all pass certify P(fail) <= 1 %% at 95 %%)")
+    sp_.add_argument("--seed", type=seed_arg, default=0, help="seed of the parameter draws")
+    sp_.add_argument("--spec", action="store_true",
+                     help="judge each drawn rig by the file's tuning.disturbances as well (each disturbance, "
+                          "ball and sign at --phases quantisation phases, and the rest bound), not only at "
+                          "rest: the certificate of the rig as built")
+    sp_.add_argument("--phases", type=int, default=4, metavar="P",
+                     help="quantisation phases of each disturbance with --spec (default 4)")
+    sp_.add_argument("--box-scale", type=float, metavar="S",
+                     help="draw from the file's uncertainty box scaled by S (default 1)")
+    _add_cluster_options(sp_, "With --spec, the drawn rigs run")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tuner", description="Tune PD gains of a flux-path permanent-magnet suspension rig. "
                 "Units: SI inside; kp in rad/m, kd in rad·s/m; Δθ = −Σ (kp_j z_j + kd_j ż_j), z up-positive.",
@@ -384,6 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp_.add_argument("--step-time", type=float, default=0.1,
                          help=f"time of the --step disturbances in s (default 0.1; {with_})")
         sp_.add_argument("--duration", type=float, default=1.0, help="simulated time in s (default 1)")
+        _add_lift_off_options(sp_)
         sp_.add_argument("--json", action="store_true", help="print one JSON object")
         if name == "simulate":
             sp_.add_argument("--plot", metavar="FILE.png", help="ball positions, angle command and angle vs time")
@@ -391,18 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
                              help="replace an existing regular file (never one of the inputs)")
             sp_.add_argument("--no-quantisation", action="store_true", help="ideal sensor (no quantisation)")
         else:
-            sp_.add_argument("--trials", type=int, required=True, help="number of Monte Carlo trials (rigs drawn "
-                             "from the box; 299 that all pass certify P(fail) <= 1 %% at 95 %%)")
-            sp_.add_argument("--seed", type=seed_arg, default=0, help="seed of the parameter draws")
-            sp_.add_argument("--spec", action="store_true",
-                             help="judge each drawn rig by the file's tuning.disturbances as well (each disturbance, "
-                                  "ball and sign at --phases quantisation phases, and the rest bound), not only at "
-                                  "rest: the certificate of the rig as built")
-            sp_.add_argument("--phases", type=int, default=4, metavar="P",
-                             help="quantisation phases of each disturbance with --spec (default 4)")
-            sp_.add_argument("--box-scale", type=float, metavar="S",
-                             help="draw from the file's uncertainty box scaled by S (default 1)")
-            _add_cluster_options(sp_, "With --spec, the drawn rigs run")
+            _add_validate_options(sp_)
     _add_export_parser(sub)
     _add_codegen_parser(sub)
     _add_survive_parser(sub)
@@ -435,8 +453,12 @@ DEPENDS: dict[str, tuple[tuple[str, tuple[str, ...], str], ...]] = {
              ("certificate_rigs", ("robust_rigs",), "it sizes the certificate of the robust mode (--robust-rigs N > "
                                                     "0, or the file's tuning.robust_rigs)")),
     "simulate": (("force", ("plot",), "it lets an existing --plot file be replaced"),
-                 ("step_time", ("step",), "it is the time of the --step disturbances")),
+                 ("step_time", ("step",), "it is the time of the --step disturbances"),
+                 ("stop_gaps", ("lift_off",), "it places the stops the balls start on"),
+                 ("start_angle", ("lift_off",), "it is the servo's angle on the stops")),
     "validate": (("phases", ("spec",), "it sets the quantisation phases of --spec"),
+                 ("stop_gaps", ("lift_off",), "it places the stops the balls start on"),
+                 ("start_angle", ("lift_off",), "it is the servo's angle on the stops"),
                  ("step_time", ("step", "spec"), "it is the time of the --step disturbances, or of --spec's"),
                  ("workers", ("spec",), "only --spec runs batches of rigs"),
                  ("scheduler", ("spec",), "only --spec runs batches of rigs"),

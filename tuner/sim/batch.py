@@ -243,8 +243,7 @@ def _concat_results(results: list, take: np.ndarray) -> SimResult:
 def _one_batch(rig: Rig, config, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, runs: Sequence[tuple],
                plants: PlantSet | None = None, *, phases: int = 1, step_time_s: float = 0.1, duration_s: float = 1.0,
                substeps: int = 2, jitter: np.ndarray | None = None, rest_trials: int | None = None,
-               design_plant: np.ndarray | None = None, ki: np.ndarray | None = None,
-               progress: Callable[[float], None] | None = None) -> BatchResult:
+               design_plant: np.ndarray | None = None, ki: np.ndarray | None = None, progress=None) -> BatchResult:
     """:func:`run_batch` in one vectorised simulation."""
     from ..model.plants import nominal_sample
     from ..rigside.controller import RigController

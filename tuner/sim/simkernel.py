@@ -49,10 +49,10 @@ __all__ = ["run_compiled", "compile_seconds", "available_threads", "kernel_ready
 OK, STRUCK, LOST, TRIPPED, DIVERGED = 0, 1, 2, 3, 4
 
 # rows of the packed state, ball-major: per ball and trial (bs, (rows, N, M)), per trial (ts, (rows, M))
-Z, V, REF, NOFF, FEXT, TSUM, TLO, THI, ZPREV, VF, RF = range(11)
+Z, V, REF, NOFF, FEXT, TSUM, TLO, THI, ZPREV, VF, RF, ZSTOP = range(12)
 TH, OM, THREF, FAILT, MAXEXC, MAXW, SAT, MAXZ, TAILV, FSPD, FANG, FCMD, TTR, TTR2, TTRLO, TTRHI, PEND, QINT = range(18)
 BALL_ROWS = ((Z, "z"), (V, "v"), (REF, "ref"), (NOFF, "n_off"), (FEXT, "f_ext"), (TSUM, "tail_sum"),
-             (TLO, "tail_lo"), (THI, "tail_hi"))
+             (TLO, "tail_lo"), (THI, "tail_hi"), (ZSTOP, "z_stop"))
 TRIAL_ROWS = ((TH, "th"), (OM, "om"), (THREF, "th_ref"), (MAXEXC, "max_exc"), (MAXW, "max_w"), (SAT, "sat"),
               (MAXZ, "max_z"), (TAILV, "tail_v"), (FSPD, "first_speed"), (FANG, "first_angle"), (FCMD, "first_cmd"),
               (TTR, "tail_tr"), (TTR2, "tail_tr2"), (TTRLO, "tail_tr_lo"), (TTRHI, "tail_tr_hi"))
@@ -168,9 +168,9 @@ def _ball_accel(z, v, s, dd, k, m, mg, c, f):
 
 
 @_jit()
-def _ball_rk4(z, v, sn, dd, k, m, mg, c, f, alive, hh, h, h6):
+def _ball_rk4(z, v, sn, dd, k, m, mg, c, f, alive, hh, h, h6, zs):
     """One ball's RK4 step, dz = v, dv = (k sin² / gap² − m g − c v + f) / m with the stages' sines ``sn``,
-    where alive (a failed trial is frozen)."""
+    where alive (a failed trial is frozen); a ball below its stop ``zs`` lands on it (z ← zs, v ← 0)."""
     for q in range(z.size):
         z0 = z[q]
         v0 = v[q]
@@ -196,6 +196,9 @@ def _ball_rk4(z, v, sn, dd, k, m, mg, c, f, alive, hh, h, h6):
         kv3 = _ball_accel(z3, v3, sn[3, q], ddq, kq, mq, mgq, cq, fq)
         nz = z0 + h6 * (kz0 + 2 * kz1 + 2 * kz2 + kz3)
         nv = v0 + h6 * (kv0 + 2 * kv1 + 2 * kv2 + kv3)
+        below = nz < zs[q]
+        nz = zs[q] if below else nz
+        nv = 0.0 if below else nv
         a = alive[q]
         z[q] = nz if a else z0
         v[q] = nv if a else v0
@@ -423,7 +426,7 @@ def _advance(i0, i1, first0, nblocks, fp, ip, d0, m, mg, k, ddd0, c, off, kp, kd
                 if any_alive:                                  # RK4, as the numpy loop's
                     for j in range(N):
                         _ball_rk4(z[j, b0:b1], v[j, b0:b1], sn, ddd0[j, b0:b1], k[j, b0:b1], m[j, b0:b1],
-                                  mg[j, b0:b1], c[j, b0:b1], f_ext[j, b0:b1], al, hh, h, h6)
+                                  mg[j, b0:b1], c[j, b0:b1], f_ext[j, b0:b1], al, hh, h, h6, bs[ZSTOP, j, b0:b1])
             # statistics (numpy loop: masks multiplied by alive, np.maximum's NaN rule)
             _servo_stats(t, T, thb, omb, thrb, al, ts[SAT, b0:b1], ts[FSPD, b0:b1], ts[FANG, b0:b1],
                          ts[FCMD, b0:b1], ts[MAXEXC, b0:b1], ts[MAXW, b0:b1], wthr, th_lo, th_hi, cmd_lo, cmd_hi,
@@ -520,7 +523,7 @@ def run_compiled(ctl, pending, *, n_samples, T, h, substeps, g, J, kp3, kd3, on_
     def ball_major(a):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, f64), (M, N)).T)
 
-    bs = np.empty((11, N, M))
+    bs = np.empty((12, N, M))
     for row, name in BALL_ROWS:
         bs[row] = s[name].T
     bs[ZPREV] = ctl._z_prev

@@ -44,10 +44,9 @@ from ..model.rig import Rig
 from ..rigside.controller import TRIP_SATURATED_SAMPLES, ControllerConfig, RigController
 from .sine import sin_array
 
-__all__ = ["Step", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty", "SimResult",
-           "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "check_samples", "settle_band",
-           "check_trials",
-           "settling_metrics"]
+__all__ = ["Step", "Start", "ON_STOP", "parse_step", "KINDS", "PlantSample", "nominal_sample", "sample_uncertainty",
+           "SimResult", "simulate", "controller_config", "linear_final_displacement", "monte_carlo", "check_samples",
+           "settle_band", "check_trials", "settling_metrics"]
 
 KINDS = ("reference", "sensor", "force", "impulse")
 DIVERGED = "diverged: the state became NaN or infinite"
@@ -78,6 +77,75 @@ class Step:
     value: float
     time_s: float = 0.05
     trial: int | None = None      # None: every trial; else only that trial of a vectorised run
+
+
+@dataclass(frozen=True)
+class Start:
+    """A lift-off start: every ball at rest on its mechanical stop, the controller engaged at t = 0.
+
+    ``stop_gaps_m`` (N,) or (trials, N): the gap at which each ball rests on its stop [m] (the stop is there for
+    the whole run: a ball that falls lands on it, inelastically, and lies there while the lift is below its
+    weight); ``theta_rad``: the servo's angle at rest at t = 0 (None: θ0, the servo holding the operating angle).
+    A trial whose ball still (or again) touches its stop in the last 10 % of the run has failed: it did not lift
+    off, or fell back (``"on its stop: BALL"``)."""
+
+    stop_gaps_m: np.ndarray
+    theta_rad: float | None = None
+
+
+ON_STOP = "on its stop"
+
+
+def _apply_start(start: Start | None, config: ControllerConfig, z: np.ndarray, th: np.ndarray,
+                 th_ref: np.ndarray) -> np.ndarray:
+    """The start's initial state into ``z``, ``th``, ``th_ref`` (in place); returns each ball's floor z_stop
+    (trials, N) [m] (−inf: no stop, the run as without a start)."""
+    if start is None:
+        return np.full(z.shape, -np.inf)
+    gaps = np.broadcast_to(np.asarray(start.stop_gaps_m, float), z.shape)
+    if not (np.all(np.isfinite(gaps)) and np.all(gaps > 0)):
+        raise TunerInputError("--stop-gaps", "stop_gaps_m", "must be finite gaps > 0 m", gaps.tolist())
+    theta = config.theta0_rad if start.theta_rad is None else float(start.theta_rad)
+    lo, hi = config.angle_limits_rad
+    if not (math.isfinite(theta) and lo <= theta <= hi):
+        raise TunerInputError("--start-angle", "start_angle", "must be within the servo's angle limits "
+                              f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]", math.degrees(theta))
+    z_stop = np.asarray(config.setpoint_gaps_m, float)[None, :] - gaps
+    z[...] = z_stop
+    th[...] = theta
+    th_ref[...] = theta
+    return np.ascontiguousarray(z_stop)
+
+
+def _on_stops(z: np.ndarray, v: np.ndarray, z_stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A ball below its stop lands on it: z ← z_stop, ż ← 0 (selects, as the compiled kernel's)."""
+    below = z < z_stop
+    return np.where(below, z_stop, z), np.where(below, 0.0, v)
+
+
+def _resting_on_stops(rig: Rig, z_stop: np.ndarray, tail_lo: np.ndarray, alive: np.ndarray, failure: list,
+                      fail_t: np.ndarray, t_end: float) -> None:
+    """A live trial with a ball on its stop in the last 10 % of the run fails (``ON_STOP``), at ``t_end``."""
+    resting = alive[:, None] & (tail_lo <= z_stop)
+    for idx in np.flatnonzero(resting.any(axis=1)):
+        failure[idx] = f"{ON_STOP}: {rig.ball_names[int(np.argmax(resting[idx]))]}"
+        fail_t[idx] = t_end
+    alive &= ~resting.any(axis=1)
+
+
+def _apply_steps(pending: list, t: float, ref, n_off, f_ext, v, m) -> None:
+    """The disturbances due at ``t`` (popped from the sorted ``pending``), in place."""
+    while pending and pending[0].time_s <= t + 1e-12:
+        s = pending.pop(0)
+        rows = slice(None) if s.trial is None else slice(s.trial, s.trial + 1)
+        if s.kind == "reference":
+            ref[rows, s.ball] += s.value
+        elif s.kind == "sensor":
+            n_off[rows, s.ball] += s.value
+        elif s.kind == "force":
+            f_ext[rows, s.ball] += s.value
+        else:  # impulse: momentum change
+            v[rows, s.ball] += s.value / m[rows, s.ball]
 
 
 def parse_step(text: str, rig: Rig, time_s: float = 0.05) -> Step:
@@ -175,7 +243,7 @@ class SimResult:
 def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), duration_s: float = 1.0,
              plant: PlantSample | None = None, record: bool = True, substeps: int = 2, quantise: bool = True,
              progress: Callable[[float], None] | None = None, controller: RigController | None = None,
-             engine: str = "auto") -> SimResult:
+             engine: str = "auto", start: Start | None = None) -> SimResult:
     """Run the nonlinear closed loop with the rig-side controller (see the module docstring).
 
     Parameters
@@ -206,6 +274,8 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
         imports, the controller is a plain :class:`RigController`, and the kernel is compiled already
         (in this process or numba's disk cache) or the run is large enough to pay for compiling it
         (``AUTO_COMPILE_TRIAL_SAMPLES``). The result is the same either way.
+    start : Start, optional
+        A lift-off from the mechanical stops (default: every ball at its setpoint, the magnet at θ0).
 
     Returns
     -------
@@ -274,6 +344,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     rec_z = np.empty((n_samples, N)) if record else None
     rec_tr = np.empty(n_samples) if record else None
     rec_th = np.empty(n_samples) if record else None
+    z_stop = _apply_start(start, config, z, th, th_ref)
     pending = sorted(steps, key=lambda s: s.time_s)
     compiled = _use_compiled(engine, ctl, pending, M, N, n_samples)
 
@@ -302,7 +373,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             on_error=on_error, wmax=wmax, tmax=tmax, th_lo=th_lo, th_hi=th_hi, res_q=res_q, s_lo=s_lo, s_hi=s_hi,
             d0=d0, m=m, k=k, dd=dd, c=c, off=off, tail_from=tail_from, record=record, progress=progress,
             every=every, ball_names=rig.ball_names, failure=failure, fail_t=fail_t, diverged_text=DIVERGED, state=dict(
-                z=z, v=v, th=th, om=om, th_ref=th_ref, alive=alive, ref=ref, n_off=n_off, f_ext=f_ext,
+                z=z, v=v, z_stop=z_stop, th=th, om=om, th_ref=th_ref, alive=alive, ref=ref, n_off=n_off, f_ext=f_ext,
                 max_exc=max_exc, max_w=max_w, sat=sat, max_z=max_z, tail_sum=tail_sum, tail_v=tail_v,
                 tail_lo=tail_lo, tail_hi=tail_hi, first_speed=first_speed, first_angle=first_angle,
                 first_cmd=first_cmd, tail_tr=tail_tr, tail_tr2=tail_tr2, tail_tr_lo=tail_tr_lo,
@@ -311,17 +382,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
     with np.errstate(all="ignore"):
         for i in range(0 if compiled else n_samples):
             t = i * T
-            while pending and pending[0].time_s <= t + 1e-12:
-                s = pending.pop(0)
-                rows = slice(None) if s.trial is None else slice(s.trial, s.trial + 1)
-                if s.kind == "reference":
-                    ref[rows, s.ball] += s.value
-                elif s.kind == "sensor":
-                    n_off[rows, s.ball] += s.value
-                elif s.kind == "force":
-                    f_ext[rows, s.ball] += s.value
-                else:  # impulse: momentum change
-                    v[rows, s.ball] += s.value / m[rows, s.ball]
+            _apply_steps(pending, t, ref, n_off, f_ext, v, m)
             diverge(t)
             gap = d0 - z
             y = gap - n_off                        # an up-positive offset n on z reads as a smaller gap
@@ -350,8 +411,9 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
                 k3 = deriv(z + 0.5 * h * k2[0], v + 0.5 * h * k2[1], th + 0.5 * h * k2[2], om + 0.5 * h * k2[3])
                 k4 = deriv(z + h * k3[0], v + h * k3[1], th + h * k3[2], om + h * k3[3])
                 a_ = alive[:, None]
-                z = np.where(a_, z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), z)
-                v = np.where(a_, v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), v)
+                zn, vn = _on_stops(z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                                   v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), z_stop)
+                z, v = np.where(a_, zn, z), np.where(a_, vn, v)
                 th = np.where(alive, th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), th)
                 om = np.where(alive, om + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]), om)
                 om = np.clip(om, -wmax, wmax)
@@ -382,6 +444,7 @@ def simulate(rig: Rig, config: ControllerConfig, *, steps: Sequence[Step] = (), 
             if progress is not None and (i % every == 0 or i == n_samples - 1):
                 progress((i + 1) / n_samples)
         diverge(n_samples * T)
+        _resting_on_stops(rig, z_stop, tail_lo, alive, failure, fail_t, n_samples * T)
         final = tail_sum / max(tail_n, 1)
         tr_mean = tail_tr / max(tail_n, 1)
         extras = {"first_speed_limit_s": first_speed, "first_angle_limit_s": first_angle,
@@ -490,7 +553,8 @@ def check_trials(trials: int, duration_s: float, sample_time_s: float) -> None:
 
 
 def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, *, steps: Sequence[Step] = (),
-                duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None) -> dict:
+                duration_s: float = 1.0, chunk: int = 1000, progress: Callable[[float], None] | None = None,
+                start: Start | None = None) -> dict:
     """Levitated fraction over ``trials`` rigs drawn from the uncertainty box (vectorised, in chunks).
 
     Parameters
@@ -509,6 +573,8 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
         Trials per vectorised run (memory bound).
     progress : callable, optional
         ``progress(fraction)``.
+    start : Start, optional
+        Every trial's start (:func:`simulate`): the lift-off from the stops (the same stops on every rig).
 
     Returns
     -------
@@ -529,7 +595,7 @@ def monte_carlo(rig: Rig, config: ControllerConfig, trials: int, seed: int = 0, 
         done = s / trials
         frac = (sl.stop - sl.start) / trials
         r = simulate(rig, config, steps=steps, duration_s=duration_s, plant=part, record=False,
-                     progress=_scaled(progress, done, frac))
+                     progress=_scaled(progress, done, frac), start=start)
         ok = r.levitated & (r.final_span_m <= settle_band(rig))
         lev[sl] = ok
         fails += [f or ("still moving at the end" if not o else None) for f, o in zip(r.failure, ok)]

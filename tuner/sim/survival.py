@@ -346,6 +346,13 @@ def _round_magnitudes(rnd: int, lo, hi, verified, dead, guess, points: int, tole
     return todo, checking
 
 
+def _within(progress, rnd: int, max_rounds: int, open_cases: int):
+    """The envelope's ``progress`` inside round ``rnd``'s batch: ``progress(rnd, max_rounds, open_cases, x)``."""
+    if progress is None:
+        return None
+    return lambda x: progress(rnd, max_rounds, open_cases, x)
+
+
 def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVAL_KINDS, tolerance: float = 0.02, *,
                       balls: Sequence[int] | None = None, signs: Sequence[int] = (1, -1), duration_s: float = 1.0,
                       step_time_s: float = 0.1, derivative_filter_s=None, config=None, points: int = 8,
@@ -389,9 +396,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
         the outcome of a run changes with it (module docstring, "Phases"): compare two values to see
         how far a limit is a property of the rig rather than of the integration.
     progress : callable, optional
-        ``progress(round, max_rounds, open_cases)`` before each round's batch, and
-        ``progress(round, max_rounds, open_cases, fraction)`` inside a round's batch as it advances (a batch of
-        many trial-seconds: :data:`tuner.sim.batch.PROGRESS_TRIAL_SECONDS`).
+        ``progress(round, max_rounds, open_cases[, fraction])`` before each round's batch, and inside a long one.
 
     Returns
     -------
@@ -407,8 +412,7 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
     import time
 
     from .simulate import controller_config
-    kinds = check_kinds(kinds, "api")
-    tolerance = check_tolerance(tolerance, "api")
+    kinds, tolerance = check_kinds(kinds, "api"), check_tolerance(tolerance, "api")
     phases = check_phases(phases, "api")
     substeps = check_substeps(substeps, "api")
     require_sections(rig)
@@ -460,10 +464,9 @@ def survival_envelope(rig: Rig, designs_or_gains, kinds: Sequence[str] = SURVIVA
             for mval in mags:
                 owner.append((d, c, float(mval)))
                 runs.append((d, kind, j, s * float(mval)))
-        inside = None if progress is None else \
-            (lambda x, r=rnd + 1, n=len(todo): progress(r, max_rounds, n, x))
         bt = run_batch(rig, config, kpU, kdU, tauU, runs, plants, ki=kiU, phases=phases, step_time_s=step_time_s,
-                       duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant, progress=inside)
+                       duration_s=duration_s, substeps=substeps, jitter=jit, design_plant=unit_plant,
+                       progress=_within(progress, rnd + 1, max_rounds, len(todo)))
         r = bt.result
         rounds += 1
         trials += bt.trials
