@@ -1451,7 +1451,10 @@ def render_results_readme(J: dict) -> str:
           "scale, and `tune --robust-rigs 200` on its calibrated file |",
           "| `truth.json`, `truth.md` | `python scripts/truth_rig.py` (seconds; after the two scripts above): the rig "
           "behind the synthetic lift-off data (known exactly): how far the calibrated model is from it, and every "
-          "design above on it |", "",
+          "design above on it |",
+          "| `start-from-stops.json`, `.md`, `.png` | `python scripts/start_from_stops.py` (seconds): each shipped "
+          "controller file engaged with both balls on stops below their setpoints (`simulate --lift-off`), the "
+          "servo at θ0 or at 0°: from which stops it lifts the balls and holds them |", "",
           "## Headline findings", "", render_findings(J) + startup_findings(), ""]
     return "\n".join(L)
 
@@ -1526,6 +1529,10 @@ def startup_findings() -> str:
     if truth.exists():
         import truth_rig  # scripts/truth_rig.py, which makes truth.json
         lines += truth_rig.findings(json.loads(truth.read_text()))
+    stops = STARTUP.parent / "start-from-stops.json"
+    if stops.exists():
+        import start_from_stops  # scripts/start_from_stops.py, which makes start-from-stops.json
+        lines += start_from_stops.findings(json.loads(stops.read_text()))
     return "\n" + "\n".join(lines + study_findings())
 
 

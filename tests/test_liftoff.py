@@ -117,3 +117,26 @@ def test_a_bad_lift_off_is_one_line(capsys, argv, fragment):
     assert main(["simulate", str(PROBLEMS / "sun2018.yaml"), "--gains", "-3519,-35.8,4324,39.6", *argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and fragment in err, err
+
+
+def test_the_committed_start_from_stops_results_hold():
+    """results/rig-as-built/start-from-stops.md is the rendering of its JSON, and the main job's twelve runs
+    recomputed give the committed verdicts, failure modes and times (the kernel's arithmetic has no BLAS and no
+    fused operations: the same on any machine)."""
+    import importlib.util
+    import json
+    spec = importlib.util.spec_from_file_location("start_from_stops", ROOT / "scripts/start_from_stops.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    data = json.loads((ROOT / "results/rig-as-built/start-from-stops.json").read_text())
+    assert (ROOT / "results/rig-as-built/start-from-stops.md").read_text() == mod.render(data)
+    name, params, controller = mod.CONTROLLERS[0]
+    again, _ = mod.runs(name, params, controller)
+    committed = [r for r in data["runs"] if r["controller"] == name]
+    assert len(again) == len(committed) == len(mod.OFFSETS_M) * len(mod.START_ANGLES_DEG)
+    for a, c in zip(again, committed):
+        assert (a["offset_m"], a["start_angle_deg"], a["levitated"], a["failure"]) == \
+            (c["offset_m"], c["start_angle_deg"], c["levitated"], c["failure"])
+        assert (a["failure_time_s"] is None) == (c["failure_time_s"] is None)
+        if a["failure_time_s"] is not None:
+            assert a["failure_time_s"] == pytest.approx(c["failure_time_s"], abs=1e-9)

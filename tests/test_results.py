@@ -50,7 +50,8 @@ def test_every_committed_json_file_is_checked_here():
     assert {p.name for p in (RESULTS / "rig-as-built").glob("*.json")} == {"startup.json", "calibration.json",
                                                                          "calibration-plan.json",
                                                                          "robust.json", "truth.json",
-                                                                         "procedure.json"}   # below
+                                                                         "procedure.json",  # below
+                                                                         "start-from-stops.json"}  # test_liftoff
 
 
 def test_markdown_is_rendered_from_the_committed_json():
