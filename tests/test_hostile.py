@@ -584,6 +584,9 @@ def test_an_unexpected_exception_is_one_line_exit_1(monkeypatch, capsys):
 @pytest.mark.parametrize("edit, key", [
     (lambda d: d["servo"].update(angle_limits_deg=[45, 90]), "magnet.theta0_deg"),       # θ0 = 40° below it
     (lambda d: d["sensor"].update(range_m=[0.0, 2.0e-3]), "balls[0]"),                  # left rests at 2.3 mm
+    (lambda d: d["balls"][0].update(gap_m=1e300), "balls[0].gap_m"),                     # "uncontrollable", exit 1
+    (lambda d: d["balls"][0].update(gap_m=1e-2), "balls[0].gap_m"),                      # beyond the 3.5 mm sensor
+    (lambda d: d["sensor"].update(resolution_m=5e-324), "sensor.resolution_m"),          # the reading overflowed
 ])
 def test_a_rig_that_cannot_run_is_refused_at_load(tmp_path, capsys, edit, key):
     """No false statements: θ0 outside the servo's limits, or a ball resting outside the sensor's range, is refused
@@ -1288,3 +1291,64 @@ def test_the_write_probe_leaves_the_directory_as_it_was(tmp_path):
             assert "Permission denied" in _probe(d, "g.yaml")
         finally:
             d.chmod(0o755)
+
+
+@pytest.mark.parametrize("layer, ok", [("bogus", False), ("workqueue", True)])
+def test_an_unknown_numba_threading_layer_is_one_line(monkeypatch, capsys, layer, ok):
+    """NUMBA_THREADING_LAYER=bogus was exit 1, "internal error … this is a bug": it is the environment's error."""
+    from tuner.cli import _environment_error
+    monkeypatch.setenv("NUMBA_THREADING_LAYER", layer)
+    err = _environment_error()
+    assert (err is None) == ok and (ok or ("NUMBA_THREADING_LAYER" in err and "bogus" in err))
+
+
+def test_startup_with_fewer_rigs_than_the_speed_default_runs(capsys):
+    """`startup --rigs 50` was refused for --speed-rigs 200, a default the user never gave: it defaults to --rigs."""
+    from tuner.cli import main
+    assert main(["startup", str(PROBLEMS / "sun2018.yaml"), "--rigs", "3", "--no-speed-limit", "--json"]) == 0
+    assert main(["startup", str(PROBLEMS / "sun2018.yaml"), "--rigs", "3", "--speed-rigs", "5", "--no-speed-limit"]) \
+        == 2
+    assert "--speed-rigs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, key", [
+    ({"metrics": ["decay", "monte_carlo"], "monte_carlo": {"trials": 1000000, "duration_s": 100}},
+     "monte_carlo.trials"),
+    ({"metrics": ["decay", "certificate"], "certificate": {"rigs": 1000000}}, "certificate.rigs"),
+])
+def test_a_study_metric_beyond_the_limits_is_refused_with_the_file(tmp_path, capsys, extra, key):
+    """A study whose Monte Carlo broke the trials × samples limit tuned every point, then refused each row, and
+    exited 0 ("0 failed"); a certificate of 10⁶ rigs ran unbounded. Both are refused with the file, nothing
+    written."""
+    from test_study import _tiny
+    from tuner.cli import main
+    path = _tiny(tmp_path, **extra)
+    assert main(["study", str(path), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and key in err and not (tmp_path / "o").exists()
+
+
+def test_a_study_interrupted_while_its_first_table_is_written_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C about 0.9 s into a study (pandas writing the first, empty table) left study.json, said "the points
+    finished so far are in …" with none finished, and the rerun was refused."""
+    from test_study import _tiny
+    from tuner.cli import main
+    from tuner.study import run
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(run, "_write", interrupted)
+    path = _tiny(tmp_path)
+    assert main(["study", str(path), "--workers", "0", "--out", str(tmp_path / "o")]) == 130
+    err = capsys.readouterr().err
+    assert "no point had finished, nothing written" in err and not (tmp_path / "o").exists()
+
+
+def test_a_manifest_whose_name_is_not_text_is_not_a_study(tmp_path, capsys):
+    """`{"name": 5}` in study.json was "the results of another study (5)"; it is a manifest tuner cannot read."""
+    from test_study import _tiny
+    from tuner.cli import main
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "study.json").write_text('{"name": 5}')
+    assert main(["study", str(_tiny(tmp_path)), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "cannot be read as a study's manifest" in capsys.readouterr().err

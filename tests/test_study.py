@@ -180,7 +180,7 @@ def test_serial_table_one_row_a_point_units_in_names_refused_values_recorded(tmp
     assert list(df["point"]) == list(range(6)) and df.attrs["computed"] == 6 and df.attrs["failed"] == 3
     bad = df[df["sensor.resolution_m"] < 0]
     assert set(bad["status"]) == {"invalid_parameters"}
-    assert all("sensor.resolution_m must be > 0" in r for r in bad["reason"])
+    assert all("sensor.resolution_m must be >= 1e-12" in r for r in bad["reason"])
     good = df[df["sensor.resolution_m"] > 0]
     assert set(good["status"]) == {"optimal"}
     for _, r in good.iterrows():           # the swept θ0 reached the rig: the decay rate of its gains, by numpy

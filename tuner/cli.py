@@ -301,7 +301,15 @@ def _environment_error() -> str | None:
         # (99999 made numba's thread pool crash the process: a segmentation fault, no message)
         return (f"environment: NUMBA_NUM_THREADS must be a whole number from 1 to {4 * cpus} (the simulation's "
                 f"threads; this machine has {cpus} CPUs, more threads only time-share them); got {threads!r}")
+    layer = os.environ.get("NUMBA_THREADING_LAYER")
+    if layer is not None and layer not in NUMBA_THREADING_LAYERS:
+        return (f"environment: NUMBA_THREADING_LAYER must be one of {', '.join(NUMBA_THREADING_LAYERS)} (numba's "
+                f"threading layer; unset it for numba's default); got {layer!r}")
     return None
+
+
+#: the values numba accepts for NUMBA_THREADING_LAYER (numba's documentation, "The threading layers")
+NUMBA_THREADING_LAYERS = ("default", "safe", "forksafe", "threadsafe", "tbb", "omp", "workqueue")
 
 
 def _interrupted() -> int:

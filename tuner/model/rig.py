@@ -681,6 +681,17 @@ def _check_operation(source: str, rig: Rig, gaps) -> None:
                 raise ParameterError(source, f"balls[{j}]", f"must rest inside sensor.range_m ({lo:g}, {hi:g}) m: "
                                      "the controller could not read the ball at its equilibrium; equilibrium gap "
                                      f"is {d:.6g} m", show_value=False)
+        _check_stated_gaps(source, rig, lo, hi)
+
+
+def _check_stated_gaps(source: str, rig: Rig, lo: float, hi: float) -> None:
+    """A stated gap (``balls[].gap_m``, the operating point of ``--at stated``) the sensor cannot read is refused:
+    the linear model there would describe a rig no controller of this sensor could hold (at 1e300 m its model was
+    an "uncontrollable" proof that was not one)."""
+    for j, b in enumerate(rig.balls):
+        if b.gap_m is not None and not lo < b.gap_m < hi:
+            raise ParameterError(source, f"balls[{j}].gap_m", f"must lie inside sensor.range_m ({lo:g}, {hi:g}) m "
+                                 "(the operating point of --at stated must be readable)", b.gap_m)
 
 
 def _integral_gains(source: str, v: Any, n_balls: int, structure: str) -> tuple[float, ...] | None:

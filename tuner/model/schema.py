@@ -198,8 +198,8 @@ BALL = Section("a ball", "One entry of `balls`.", (
     N("force_constant_N_m2", "N·m²", "Force constant k_j of the lift law F_j = k_j sin²θ / (Δd_j + d_j)². "
       "Required unless `magnetic_circuit` is given.", low=0, low_open=True),
     N("gap_compensation_m", "m", "Gap compensation Δd_j. Required unless `magnetic_circuit` is given.", low=0),
-    N("gap_m", "m", "Stated air gap d_j at the operating point (optional; needed for `--at stated`).",
-      low=0, low_open=True),
+    N("gap_m", "m", "Stated air gap d_j at the operating point (optional; needed for `--at stated`; within the "
+      "sensor's range when the file has a sensor).", low=0, low_open=True, high=1.0),
     N("damping_N_s_per_m", "N·s/m", "Air damping c_j (at most 1e3).", default=0.0, low=0, high=1e3),
     N("stop_gap_m", "m", "Gap at which the ball rests on its mechanical stop with the magnet off (optional): where "
       "`simulate --lift-off` and `validate --lift-off` start it.", low=0, low_open=True, high=1.0),
@@ -232,7 +232,8 @@ SERVO = Section("servo", "Servo loop J θ̈ = kp3 e + kd3 ė with e = θ_ref −
 
 SENSOR = Section("sensor", "Displacement sensor measuring each ball's air gap.", (
     Field("range_m", "pair", "m", "Measurable gap range [low, high].", required=True, low=0),
-    N("resolution_m", "m", "Resolution (quantisation step).", required=True, low=0, low_open=True),
+    N("resolution_m", "m", "Resolution (quantisation step; at least 1e-12 m: finer is not a sensor, and a subnormal "
+      "step overflows the quantised reading).", required=True, low=1e-12),
 ))
 
 CONTROLLER = Section("controller", "The digital controller Δθ = −Σ (kp_j z_j + kd_j ż_j) (− Q: the pid structure's "

@@ -450,9 +450,9 @@ def add_parser(sub) -> None:
     sp.add_argument("--seed", type=limits.seed_arg, default=0, metavar="S", help="seed of the draws (default 0)")
     sp.add_argument("--box-scale", type=float, default=1.0, metavar="S",
                     help="scale the file's uncertainty box by S (default 1; 0.5 halves every tolerance)")
-    sp.add_argument("--speed-rigs", type=int, default=200, metavar="N",
+    sp.add_argument("--speed-rigs", type=int, default=None, metavar="N",
                     help="draws (the first N of --rigs) also judged within the servo's speed limit, one linear "
-                         "programme each, about 0.1 s (default 200; 0: vertices only)")
+                         "programme each, about 0.1 s (default 200, or --rigs if fewer; 0: vertices only)")
     sp.add_argument("--no-speed-limit", action="store_true",
                     help="skip the speed-limited bound (only the analytic one, for any command)")
     sp.add_argument("--speed-scales", action="store_true",
@@ -479,7 +479,8 @@ def run(args, argv: list[str], progress=None) -> dict:
         check_plot_target(args.plot, force=args.force, option="--plot", inputs=inputs)
     command = "tuner " + " ".join(a for a in argv if a != "--json")
     rep = startup_report(args.params, rigs=args.rigs, seed=args.seed, box_scale=args.box_scale,
-                         speed_limit=not args.no_speed_limit, speed_rigs=args.speed_rigs,
+                         speed_limit=not args.no_speed_limit,
+                         speed_rigs=min(200, max(args.rigs, 0)) if args.speed_rigs is None else args.speed_rigs,
                          speed_scales=args.speed_scales, controller=args.controller, progress=progress)
     rep["command"] = command
     if args.plot:

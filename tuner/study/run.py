@@ -259,6 +259,7 @@ def _prepare_out(out, study: Study, resume: bool, force: bool) -> Path | None:
             name = json.loads(manifest.read_text(encoding="utf-8")).get("name")
         except (OSError, ValueError, AttributeError):
             name = None
+        name = name if isinstance(name, str) else None      # {"name": 5} is not a study's manifest either
         if name is None and not force:
             raise StudyError("--out", "out", "holds a study.json that cannot be read as a study's manifest (corrupt "
                              "or not tuner's); use --force to replace the results there", str(out))
@@ -515,11 +516,11 @@ def run_study(study: Study | str | os.PathLike, scheduler: str | None = None, wo
         if p.key not in done and p.key not in todo:
             todo[p.key] = p
     spec, n_balls = study.spec(), study.base_rig.n_balls
-    if d is not None:
-        _manifest(d, study)
-        _write(d, _frame(study, done))
     state = {"computed": 0, "failed": 0, "t0": time.perf_counter()}
     try:
+        if d is not None:      # (inside: a Ctrl-C while the first table is written leaves no manifest behind)
+            _manifest(d, study)
+            _write(d, _frame(study, done))
         _compute(study, todo, done, reused, keys, spec, n_balls, d, scheduler, workers, connect_timeout_s, pre, state,
                  progress)
     except BaseException:          # interrupted or failed before any point finished: leave nothing of this run

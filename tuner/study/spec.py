@@ -143,7 +143,7 @@ CERTIFICATE = Section("certificate", "The file's acceptance check of each point'
                       "point's uncertainty box (`tuner validate --spec`): the count, its Clopper–Pearson interval and, "
                       "when every rig passes, the scenario bound.", (
     Field("rigs", "int", "", "Rigs drawn from the box (299 certify P(fail) ≤ 1 % at 95 % when all pass).", default=299,
-          low=1, high=limits.MAX_TRIALS),
+          low=1, high=limits.MAX_PLANTS),
     Field("seed", "int", "", "Seed of the draws (default: the study's seed; the same seed draws the same rigs at "
           "every scale of the box, scaled).", low=0, high=2**32 - 1),
     Field("phases", "int", "", "Quantisation phases of every disturbed run.", default=PHASES, low=1, high=64),
@@ -478,6 +478,20 @@ def _metric_options(source: str, top: dict, seed: int) -> tuple[dict, dict, dict
     return surv, mc, cert
 
 
+def _check_monte_carlo_size(source: str, metrics, mc: dict, rig) -> None:
+    """A Monte Carlo metric beyond the limits of ``tuner validate`` is refused with the file, not point by point
+    after every point was tuned (it was: each point's row said ``refused``, and the study exited 0)."""
+    if "monte_carlo" not in metrics or rig.controller is None:
+        return
+    from ..errors import TunerInputError
+    from ..sim.simulate import check_trials
+    try:
+        check_trials(mc["trials"], mc["duration_s"], rig.controller.sample_time_s)
+    except TunerInputError as exc:
+        key = "monte_carlo.duration_s" if exc.key == "duration" else "monte_carlo.trials"
+        raise StudyError(source, key, exc.rule, exc.value) from None
+
+
 def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".") -> Study:
     """Validate a parsed study mapping; ``base`` is resolved against ``base_dir``.
 
@@ -529,6 +543,7 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
         for s in secs:
             if m_ in metrics and getattr(base_rig, s) is None:
                 raise StudyError(source, "metrics", f"{m_} needs a {s} section in the base file", m_)
+    _check_monte_carlo_size(source, metrics, mc, base_rig)
     target = None
     if top["target"] is not None:
         t = schema.validate_section(source, "target", TARGET, top["target"])
