@@ -240,6 +240,15 @@ def _linear(row: dict, m, met: dict, vector, n_balls: int) -> None:
 
 
 # ---------------------------------------------------------------- the output directory and the table
+def _manifest_name(manifest: Path) -> str | None:
+    """The study name a ``study.json`` records (None: not readable as a study's manifest; ``{"name": 5}`` neither)."""
+    try:
+        name = json.loads(manifest.read_text(encoding="utf-8")).get("name")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return name if isinstance(name, str) else None
+
+
 def _prepare_out(out, study: Study, resume: bool, force: bool) -> Path | None:
     """Check (and create) the output directory before any point runs; refuse another study's results."""
     if out is None:
@@ -255,11 +264,7 @@ def _prepare_out(out, study: Study, resume: bool, force: bool) -> Path | None:
     manifest = d / "study.json"
     ours = [f for f in RESULT_FILES if (d / f).exists()]
     if manifest.exists():
-        try:
-            name = json.loads(manifest.read_text(encoding="utf-8")).get("name")
-        except (OSError, ValueError, AttributeError):
-            name = None
-        name = name if isinstance(name, str) else None      # {"name": 5} is not a study's manifest either
+        name = _manifest_name(manifest)
         if name is None and not force:
             raise StudyError("--out", "out", "holds a study.json that cannot be read as a study's manifest (corrupt "
                              "or not tuner's); use --force to replace the results there", str(out))

@@ -478,9 +478,16 @@ def _metric_options(source: str, top: dict, seed: int) -> tuple[dict, dict, dict
     return surv, mc, cert
 
 
-def _check_monte_carlo_size(source: str, metrics, mc: dict, rig) -> None:
-    """A Monte Carlo metric beyond the limits of ``tuner validate`` is refused with the file, not point by point
-    after every point was tuned (it was: each point's row said ``refused``, and the study exited 0)."""
+def _check_metric_needs(source: str, metrics, mc: dict, rig) -> None:
+    """Each metric's sections in the base file; a Monte Carlo metric beyond the limits of ``tuner validate`` is
+    refused with the file, not point by point after every point was tuned (it was: each point's row said
+    ``refused``, and the study exited 0)."""
+    needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",),
+             "certificate": ("servo", "controller", "sensor")}
+    for m_, secs in needs.items():
+        for s in secs:
+            if m_ in metrics and getattr(rig, s) is None:
+                raise StudyError(source, "metrics", f"{m_} needs a {s} section in the base file", m_)
     if "monte_carlo" not in metrics or rig.controller is None:
         return
     from ..errors import TunerInputError
@@ -537,13 +544,7 @@ def study_from_mapping(data: Any, source: str = "api", base_dir: str | Path = ".
         if m_ not in METRICS:
             raise StudyError(source, f"metrics[{j}]", "must be one of " + ", ".join(METRICS), m_)
     surv, mc, cert = _metric_options(source, top, seed)
-    needs = {"survival": ("servo", "controller", "sensor"), "monte_carlo": ("controller",),
-             "certificate": ("servo", "controller", "sensor")}
-    for m_, secs in needs.items():
-        for s in secs:
-            if m_ in metrics and getattr(base_rig, s) is None:
-                raise StudyError(source, "metrics", f"{m_} needs a {s} section in the base file", m_)
-    _check_monte_carlo_size(source, metrics, mc, base_rig)
+    _check_metric_needs(source, metrics, mc, base_rig)
     target = None
     if top["target"] is not None:
         t = schema.validate_section(source, "target", TARGET, top["target"])
