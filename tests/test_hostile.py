@@ -1352,3 +1352,19 @@ def test_a_manifest_whose_name_is_not_text_is_not_a_study(tmp_path, capsys):
     (tmp_path / "o" / "study.json").write_text('{"name": 5}')
     assert main(["study", str(_tiny(tmp_path)), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
     assert "cannot be read as a study's manifest" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["survive", "{P}", "--controller", "{C}", "--duration", "20", "--phases", "64", "--substeps", "64"],
+    ["survive", "{P}", "--controller", "{C}", "--rigs", "10000", "--vertices"],
+    ["validate", "{P}", "--controller", "{C}", "--trials", "10000", "--spec", "--phases", "64", "--duration", "20"],
+], ids=["survive-long", "survive-many-rigs", "validate-spec"])
+def test_a_simulation_whose_options_multiply_past_the_limit_is_refused_up_front(capsys, argv):
+    """Each option's own limit held, their product did not: survive ran for days with no estimate, validate --spec
+    printed an estimate of 6300 minutes and started. Both refuse within a second, one line (no estimate first)."""
+    from tuner.cli import main
+    t0 = time.perf_counter()
+    ctrl = ROOT / "results/sun2018/controller.yaml"
+    assert main([a.format(P=PROBLEMS / "sun2018.yaml", C=ctrl) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "simulated trial-seconds" in err and time.perf_counter() - t0 < 30

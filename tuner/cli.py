@@ -90,6 +90,8 @@ def _validate_estimate(args) -> None:
         trial_s = n * per * float(args.duration)
     except Exception:  # noqa: BLE001 - the command itself reports bad input in its own words
         return
+    if not trial_s <= limits.MAX_TRIAL_SECONDS:
+        return                              # refused by the command, in one line
     fast, slow = (trial_s * c / max(1, os.cpu_count() or 1) for c in TRIAL_SECOND_COST_S)
     if slow > 10:
         print(f"tuner validate: {trial_s:.3g} simulated trial-seconds, {_minutes(fast)} on a fast machine to "

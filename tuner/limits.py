@@ -8,8 +8,8 @@ from __future__ import annotations
 __all__ = ["seed_arg", "MAX_FILE_BYTES", "MAX_YAML_DEPTH", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_INT_DIGITS",
            "MAX_GAIN", "MAX_BALLS", "MAX_SIM_SAMPLES", "MAX_TRIALS", "MAX_TRIAL_SAMPLES", "MAX_REGION_SAMPLES",
            "MAX_REGION_RESOLUTION", "MAX_STARTS", "MAX_TIME_LIMIT_S", "MAX_STUDY_POINTS", "MAX_PLANTS",
-           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "MAX_SURVIVE_DURATION_S", "MAX_SPEC_BOUND", "TABLE",
-           "render_markdown"]
+           "MAX_STARTUP_RIGS", "MAX_STARTUP_BALLS", "MAX_SURVIVE_DURATION_S", "MAX_SPEC_BOUND", "MAX_TRIAL_SECONDS",
+           "TABLE", "render_markdown"]
 
 MAX_FILE_BYTES = 1 << 20          # any YAML file the tool reads (parameter, gains, controller)
 MAX_YAML_DEPTH = 64               # nesting of mappings and lists
@@ -30,6 +30,7 @@ MAX_PLANTS = 10_000               # rigs a design is judged on at once (survive 
 MAX_STARTUP_RIGS = 200_000        # startup --rigs (analytic: a few arrays per rig)
 MAX_STARTUP_BALLS = 5             # tuner startup: the box has 2^(3N+1) vertices, each scale bisected
 MAX_SURVIVE_DURATION_S = 20.0     # survive --duration: every case of every round runs that long
+MAX_TRIAL_SECONDS = 5_000_000    # simulated trial-seconds of one survive or validate --spec (estimated up front)
 MAX_SPEC_BOUND = 1e9              # a finite ω_max [rad/s] or S bound [m/m]: beyond, the NLP cannot tell it from none
 
 TABLE = (
@@ -57,6 +58,9 @@ TABLE = (
     ("`survive --fraction-per-octave`", "1 to 48; the failing fraction's runs (cases × lattice points × phases × "
      f"rigs) at most {MAX_TRIALS}"),
     ("`survive --duration`", f"more than 0 s, at most {MAX_SURVIVE_DURATION_S:g} s"),
+    ("simulation of one `survive` (its envelope's trial-seconds, estimated from cases × phases × rigs × duration × "
+     "RK4 steps a sample / 2) or one `validate --spec` (rigs × runs × duration)", f"at most {MAX_TRIAL_SECONDS:.0e} "
+     "trial-seconds (about 20 minutes on a fast 2-core machine, hours on a slow one)"),
     ("`study --connect-timeout`", "more than 0 s, at most 3600 s"),
     ("`study --workers` (local cluster)", "0 (serial) to 1024 asked; it runs at most one worker a point to compute "
      "and one a CPU, and says so"),

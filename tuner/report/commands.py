@@ -540,11 +540,28 @@ def _fail_at_rest_count(env) -> int:
     return int(np.sum(np.all(env.per_plant_max_magnitude[0] == 0, axis=1)))
 
 
+def _check_survive_size(cases: int, phases: int, plants, duration_s: float, substeps: int) -> None:
+    """``survive``'s envelope, sized before it runs (:data:`tuner.sim.survival.TYPICAL_RUNS_PER_CASE_PHASE`)."""
+    from ..sim.survival import TYPICAL_RUNS_PER_CASE_PHASE
+    check_simulation_size(TYPICAL_RUNS_PER_CASE_PHASE * cases * phases * (1 if plants is None else plants.size)
+                          * duration_s * substeps / 2, "--kinds, --phases, --rigs, --vertices, --duration, --substeps")
+
+
+def check_simulation_size(trial_seconds: float, options: str) -> None:
+    """Refuse a command whose simulation is estimated beyond ``limits.MAX_TRIAL_SECONDS`` (one line, before it
+    runs; each limit of its options alone held, their product did not)."""
+    from .. import limits
+    if not trial_seconds <= limits.MAX_TRIAL_SECONDS:
+        raise TunerInputError(options, "simulation", f"must stay within {limits.MAX_TRIAL_SECONDS:.0e} simulated "
+                              f"trial-seconds together (this run: about {trial_seconds:.2g}; fewer rigs, phases, RK4 "
+                              "steps or a shorter duration)", show_value=False)
+
+
 def _spec_certificate(rig, gains, cfg, args) -> dict:
     """``validate --spec``: every drawn rig judged by the file's disturbance specification at rest and disturbed
     (:func:`tuner.sim.survival.check_disturbance_spec` on the plant set of the draws, one batch)."""
     from .. import limits
-    from ..sim.batch import plant_set
+    from ..sim.batch import REST_TRIALS, plant_set
     from ..sim.certificate import certificate
     from ..sim.survival import check_disturbance_spec, check_phases, require_sections
 
@@ -560,6 +577,8 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
         raise TunerInputError("--trials", "trials", f"must be a whole number in 1 … {limits.MAX_PLANTS} with --spec",
                               n)
     phases = check_phases(args.phases)
+    each = sum(rig.n_balls if d.ball == "each" else 1 for d in rig.tuning.disturbances)
+    check_simulation_size(n * (REST_TRIALS + 2 * each * phases) * args.duration, "--trials, --phases, --duration")
     if not (math.isfinite(args.duration) and math.isfinite(args.step_time)
             and 0 <= args.step_time < 0.9 * args.duration):
         raise TunerInputError("--step-time", "step_time", f"must be in [0, 0.9 x --duration) with --spec: the "
@@ -628,6 +647,7 @@ def survive_report(args, progress=None) -> dict:
     check_outputs(args, ("plot",), (args.params, args.controller))
     gains, cfg, source, rig = _controller_from_args(args, rig)     # the rig that runs the design
     plants = _plant_set_arg(args, rig)
+    _check_survive_size(len(kinds) * rig.n_balls * 2, phases, plants, args.duration, substeps)
     if args.fraction_phases:            # refused before the envelope runs, not after
         _check_fraction_options(args, len(kinds) * rig.n_balls * 2, plants)
     env = survival_envelope(rig, gains, kinds, tol, duration_s=args.duration, step_time_s=args.step_time,

@@ -346,6 +346,12 @@ def _round_magnitudes(rnd: int, lo, hi, verified, dead, guess, points: int, tole
     return todo, checking
 
 
+#: trial-runs an envelope simulates per case (kind, ball, sign) and phase, for its whole bisection: the figure that
+#: sizes a run before it starts (measured: bench_survive.py's envelope, 5236 trial-seconds for 16 cases at 4
+#: phases, 2 % tolerance)
+TYPICAL_RUNS_PER_CASE_PHASE = 82
+
+
 def _within(progress, rnd: int, max_rounds: int, open_cases: int):
     """The envelope's ``progress`` inside round ``rnd``'s batch: ``progress(rnd, max_rounds, open_cases, x)``."""
     if progress is None:
