@@ -630,6 +630,7 @@ def test_a_bound_too_large_to_bind_is_refused_not_reported_unsolvable(tmp_path, 
     (["--objective", "decay", "--generations", "5"], "--generations"),
     (["--objective", "decay", "--fixed-filter"], "--fixed-filter"),
     (["--objective", "decay", "--timestamp", "2026-01-01T00:00:00Z"], "--timestamp"),
+    (["--objective", "survive", "--method", "cvxpy"], "--method"),
 ])
 def test_an_option_that_would_be_ignored_is_refused(capsys, argv, key):
     """An option the command would ignore is refused: one line naming the option, exit 2, before any work."""
@@ -1368,3 +1369,14 @@ def test_a_simulation_whose_options_multiply_past_the_limit_is_refused_up_front(
     assert main([a.format(P=PROBLEMS / "sun2018.yaml", C=ctrl) for a in argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "simulated trial-seconds" in err and time.perf_counter() - t0 < 30
+
+
+def test_a_yaml_date_or_binary_value_is_shown_as_written(tmp_path, capsys):
+    """`theta0_deg: 2001-12-14` was refused with "got datetime.date(2001, 12, 14)", `!!binary` with "got b'ABC'"."""
+    from tuner.cli import main
+    for text, shown in (("2001-12-14", "got 2001-12-14 (a date or time)"), ("!!binary QUJD", "binary data (3 bytes)")):
+        p = tmp_path / "d.yaml"
+        p.write_text(PAPER_TEXT.replace("theta0_deg: 40", f"theta0_deg: {text}"))
+        assert main(["model", str(p)]) == 2
+        err = capsys.readouterr().err
+        assert shown in err and "datetime" not in err, err

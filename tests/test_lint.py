@@ -49,7 +49,6 @@ OVER_THE_CEILING = {
     "tuner/model/rig.py::rig_from_mapping": (43, 130),
     "tuner/model/schema.py::validate_value": (21, 38),
     "tuner/report/calibrate.py::plan_report": (30, 66),
-    "tuner/report/commands.py::tune_report": (21, 66),
     "tuner/report/parsers.py::build_parser": (3, 185),
     "tuner/report/startup.py::startup_report": (23, 72),
     "tuner/report/text.py::print_tune": (57, 98),

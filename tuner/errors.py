@@ -47,7 +47,13 @@ class TunerInputError(TunerError, ValueError):
 
 
 def _short_repr(value: object, limit: int = 100) -> str:
-    """``repr`` cut to ``limit`` characters: a message never carries a whole (expanded) tree."""
+    """``repr`` cut to ``limit`` characters: a message never carries a whole (expanded) tree. A value of a type a
+    user never writes as such (a YAML date, binary data) is shown as what was written, not as a Python repr."""
+    import datetime
+    if isinstance(value, (datetime.date, datetime.time)):
+        return f"{value.isoformat()} (a date or time)"
+    if isinstance(value, (bytes, bytearray)):
+        return f"binary data ({len(value)} bytes)"
     r = repr(value)
     return r if len(r) <= limit else r[:limit - 1] + "…"
 

@@ -193,6 +193,16 @@ def check_rig(rig, gains, model: str | None, at: str | None, path: str | Path | 
     return out
 
 
+def _refuse_ignored_tune_options(args, prob) -> None:
+    """``tune``'s options that would do nothing: ``--timestamp`` without ``--export``, ``--method`` with survive."""
+    if getattr(args, "timestamp", "unspecified") != "unspecified" and not args.export:
+        raise TunerInputError("--timestamp", "timestamp", "is the provenance timestamp of --export: give --export "
+                              "FILE or leave it out", args.timestamp)
+    if prob.objective == "survive" and getattr(args, "method", "auto") != "auto":
+        raise TunerInputError("--method", "method", "does not go with the survive objective (its NLP starts and "
+                              "CMA-ES search choose their own solvers): leave --method out", args.method)
+
+
 def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]:
     """``tuner tune``: the result's JSON (plus file, export keys) and whether it succeeded.
 
@@ -214,9 +224,7 @@ def tune_report(args, progress=None, survive_progress=None) -> tuple[dict, bool]
                             robust_rigs=getattr(args, "robust_rigs", None),
                             certificate_rigs=getattr(args, "certificate_rigs", None))
     from ..fileio import atomic_write_text
-    if getattr(args, "timestamp", "unspecified") != "unspecified" and not args.export:
-        raise TunerInputError("--timestamp", "timestamp", "is the provenance timestamp of --export: give --export "
-                              "FILE or leave it out", args.timestamp)
+    _refuse_ignored_tune_options(args, prob)
     check_outputs(args, ("out", "export"), (args.params,))     # refuse before a long run
     res = tune(prob, method=args.method, progress=survive_progress if prob.objective == "survive" else progress,
                start_progress=progress, simulate=not args.no_simulate)     # (survive: its NLP start designs)
