@@ -1380,3 +1380,18 @@ def test_a_yaml_date_or_binary_value_is_shown_as_written(tmp_path, capsys):
         assert main(["model", str(p)]) == 2
         err = capsys.readouterr().err
         assert shown in err and "datetime" not in err, err
+
+
+def test_the_time_limit_counts_the_start_points(capsys):
+    """`tune --starts 10000 --time-limit 5` took 13–16 s placing its start points, then said "0 of 10000 starts run
+    in 0.113 s of the 5 s limit". The placing stops at the deadline, and the time reported is the tuning's."""
+    import re as _re
+
+    from tuner.cli import main
+    t0 = time.perf_counter()
+    assert main(["tune", str(PROBLEMS / "sun2018.yaml"), "--objective", "decay", "--starts", "10000",
+                 "--time-limit", "2", "--no-simulate"]) == 3
+    wall = time.perf_counter() - t0
+    err = capsys.readouterr().err
+    said = float(_re.search(r"starts run in ([0-9.]+) s of the 2 s limit", err).group(1))
+    assert said >= 2 and said <= wall and wall < 30, (said, wall, err)

@@ -44,12 +44,14 @@ def _pd_model(lin):
     return linearise(dataclasses.replace(lin.op, rig=lin.rig.with_structure("pd")))
 
 
-def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) -> list[np.ndarray]:
+def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None,
+                 deadline: float | None = None) -> list[np.ndarray]:
     """Diverse starting gains: ideal-model pole placements at random speeds and damping, seeded.
 
     The first start is the reference design (poles at −ω0·(1, 1.25, 1.5, …), ω0 = sqrt(max a)).
     Starts outside the gain box are dropped; for the servo model, stable starts come first. Raises
-    :class:`NoStartError` when none is left.
+    :class:`NoStartError` when none is left. No more candidates are placed after ``deadline``
+    (time.perf_counter() seconds: 10 000 starts took 13 s to place, past a 5 s limit).
     """
     lin = problem.nominal()
     # placed on the PD law's ideal model (2N gains, 2N free coefficients); with the pid structure the integrator's
@@ -67,6 +69,8 @@ def start_points(problem: TuningProblem, extra: list[np.ndarray] | None = None) 
             cands.append(place_poles(basis, -wm * r * (1 - 0.02 * np.arange(n))))
     tries = 0
     while len(cands) < 6 * problem.starts and tries < 50 * problem.starts:
+        if deadline is not None and tries % 64 == 63 and time.perf_counter() > deadline:
+            break
         tries += 1
         k = n // 2
         re = -w0 * rng.uniform(0.3, 2.5, k)
@@ -287,7 +291,7 @@ def _tune(problem: TuningProblem, method: str = "auto", progress=None, start_pro
         if lmi.ok:
             extra.append(lmi.design_gains.vector)
     try:
-        starts = start_points(problem, extra)
+        starts = start_points(problem, extra, deadline)
     except NoStartError as exc:              # the search had nowhere to begin: no design, and no proof either
         return TuningResult(status="no_solution_found", problem=problem, method=method,
                             reason=f"no solution found (not a proof of infeasibility): {exc}")

@@ -155,9 +155,13 @@ def gain_only_entries(problem: TuningProblem, idx: int, lin, basis, K, c, omega:
 
 
 def clock(problem: TuningProblem, deadline: float | None) -> tuple[float, float]:
-    """(now, the deadline): ``deadline`` (time.perf_counter() seconds), by default now + the problem's time limit."""
+    """(the start of the time limit, the deadline) in time.perf_counter() seconds: ``deadline`` and the time limit
+    before it (the tuning began then: its start points count against the limit), by default now and now + the
+    problem's time limit."""
+    if deadline is not None:
+        return deadline - problem.time_limit_s, deadline
     t_begin = time.perf_counter()
-    return t_begin, t_begin + problem.time_limit_s if deadline is None else deadline
+    return t_begin, t_begin + problem.time_limit_s
 
 
 def multistart(starts: Sequence[np.ndarray], run_start: Callable[[np.ndarray], dict], *, deadline: float,
