@@ -44,6 +44,8 @@ START_ANGLES_DEG = (None, 0.0)
 DURATION_S = 1.0
 #: the run the figure shows: controller, offset, start angle
 PLOTTED = (0, 0.1e-3, None)
+#: the Monte Carlo over each file's own uncertainty box (`tuner validate --lift-off`): rigs, seed, offsets [m]
+BOX_TRIALS, BOX_SEED, BOX_OFFSETS_M = 200, 1, (0.05e-3, 0.1e-3)
 
 
 def runs(name: str, params: str, controller: str, record_one=None) -> tuple[list[dict], object]:
@@ -92,8 +94,36 @@ def findings(data: dict) -> list[str]:
     return [f"- Start from the mechanical stops (`results/rig-as-built/start-from-stops.md`, `simulate --lift-off`, "
             f"{len(names)} shipped controllers, nominal rig, both balls on stops below their setpoints): "
             + "; ".join(f"servo at {a:g}°: {summary(rows, a)}" for a in angles)
-            + ". Every other result starts at the setpoints; farther stops need a start-up procedure the tool does "
+            + "." + _box_sentence(data.get("box") or [])
+            + " Every other result starts at the setpoints; farther stops need a start-up procedure the tool does "
             "not design."]
+
+
+def _box_sentence(box: list[dict]) -> str:
+    if not box:
+        return ""
+    parts = []
+    for off in sorted({b["offset_m"] for b in box}):
+        parts.append(f"from stops {off * 1e3:g} mm below, " + ", ".join(
+            f"{b['controller']} {b['levitated']} of {b['trials']}" for b in box if b["offset_m"] == off))
+    return " On the rigs of each file's own box (servo at θ0): " + "; ".join(parts) + "."
+
+
+def box_runs(name: str, params: str, controller: str) -> list[dict]:
+    """``validate --lift-off --trials BOX_TRIALS`` of one controller at each of ``BOX_OFFSETS_M`` (servo at θ0): the
+    same stops (the nominal setpoints + the offset) on every rig of the file's box."""
+    from tuner.sim.simulate import monte_carlo
+    rig = load_rig(ROOT / params)
+    cfg = read_controller(ROOT / controller, rig=rig).config
+    rig_c = rig.with_derivative_filter(cfg.derivative_filter_s).with_reference_filter(cfg.reference_filter_s)
+    out = []
+    for off in BOX_OFFSETS_M:
+        mc = monte_carlo(rig_c, cfg, BOX_TRIALS, BOX_SEED, duration_s=DURATION_S,
+                         start=Start(np.array(cfg.setpoint_gaps_m) + off))
+        out.append({"controller": name, "offset_m": off, "trials": BOX_TRIALS, "seed": BOX_SEED,
+                    "levitated": int(mc["levitated"]), "failures": mc["failures"],
+                    "interval": mc["certificate"]["interval"]})
+    return out
 
 
 def render(data: dict) -> str:
@@ -123,6 +153,20 @@ def render(data: dict) -> str:
                              f"{r['failure'].split(' for more')[0]} at {r['failure_time_s'] * 1e3:.1f} ms")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
+    box = data.get("box") or []
+    if box:
+        lines += ["## On the rigs of each file's box", "",
+                  f"`tuner validate --lift-off --trials {box[0]['trials']} --seed {box[0]['seed']}`: the same stops "
+                  "(the nominal setpoints + the offset) on every rig drawn from the file's own uncertainty box, the "
+                  "servo at θ0. A rig of the box rests elsewhere than the nominal one, so the stops sit at other "
+                  "distances from its own equilibrium.", "",
+                  "| controller | stops below the setpoints | rigs that levitate | 95 % interval | failures |",
+                  "|---|---|---|---|---|"]
+        for b in box:
+            fails = ", ".join(f"{k} {v}" for k, v in sorted(b["failures"].items())) or "none"
+            lines.append(f"| {b['controller']} | {b['offset_m'] * 1e3:g} mm | {b['levitated']} of {b['trials']} | "
+                         f"{b['interval'][0]:.3f} – {b['interval'][1]:.3f} | {fails} |")
+        lines.append("")
     lines += ["## What it means", ""]
     lines += [f"- Servo at {ang:g}°: {summary(rows, ang)}." for ang in angles]
     lines += ["", "The designs are tuned and certified for the neighbourhood of the operating point. Engaged on stops "
@@ -150,8 +194,9 @@ def main(argv=None) -> int:
             rows, sh = runs(name, params, controller, record_one=PLOTTED[1:] if i == PLOTTED[0] else None)
             all_runs += rows
             shown = sh or shown
+        box = [b for name, params, controller in CONTROLLERS for b in box_runs(name, params, controller)]
         data = {"command": ".venv/bin/python scripts/start_from_stops.py", "duration_s": DURATION_S,
-                "runs": all_runs, "provenance": provenance()}
+                "runs": all_runs, "box": box, "provenance": provenance()}
         (OUT / "start-from-stops.json").write_text(json.dumps(data, indent=1) + "\n")
         if not args.no_plot and shown is not None:
             from tuner.report.plots import plot_time_response

@@ -120,9 +120,9 @@ def test_a_bad_lift_off_is_one_line(capsys, argv, fragment):
 
 
 def test_the_committed_start_from_stops_results_hold():
-    """results/rig-as-built/start-from-stops.md is the rendering of its JSON, and the main job's twelve runs
-    recomputed give the committed verdicts, failure modes and times (the kernel's arithmetic has no BLAS and no
-    fused operations: the same on any machine)."""
+    """results/rig-as-built/start-from-stops.md is the rendering of its JSON, and the main job's twelve runs and its
+    two Monte Carlo runs over the box recomputed give the committed verdicts, failure modes, times and counts (the
+    kernel's arithmetic has no BLAS and no fused operations: the same on any machine)."""
     import importlib.util
     import json
     spec = importlib.util.spec_from_file_location("start_from_stops", ROOT / "scripts/start_from_stops.py")
@@ -140,3 +140,5 @@ def test_the_committed_start_from_stops_results_hold():
         assert (a["failure_time_s"] is None) == (c["failure_time_s"] is None)
         if a["failure_time_s"] is not None:
             assert a["failure_time_s"] == pytest.approx(c["failure_time_s"], abs=1e-9)
+    box = mod.box_runs(name, params, controller)           # 2 × 200 rigs of its box, from the stops
+    assert box == [b for b in data["box"] if b["controller"] == name]
