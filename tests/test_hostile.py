@@ -727,6 +727,7 @@ def test_names_that_cannot_be_printed_or_addressed_are_refused(tmp_path, capsys,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and ("balls[0].name" if where == "ball" else ": name ") in err
     assert not any(c in err for c in "\x1b\x07\u202e")
+    assert "\\\\" not in err                  # escaped once: 'left\x1b[31m', not 'left\\x1b[31m'
 
 
 def test_verify_of_a_missing_file_is_bad_input(tmp_path, capsys):

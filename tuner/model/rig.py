@@ -725,7 +725,7 @@ def _check_name(source: str, key: str, name: str, ball: bool = False) -> None:
     import unicodedata
     if not name.strip() or any(unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") for c in name):
         raise ParameterError(source, key, "must be printable text (no control, format or line-break characters)",
-                             name.encode("unicode_escape").decode("ascii"))
+                             name)          # (repr escapes the control characters, once)
     if ball and (set(name) & {":", ","} or name == "each"):
         raise ParameterError(source, key, "must not contain ':' or ',' nor be 'each' (they address balls on the "
                              "command line and in tuning.disturbances)", name)
