@@ -385,8 +385,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--starts", type=int, help="multi-start count (default 24)")
     t.add_argument("--seed", type=seed_arg, default=0, help="seed of the start points")
     t.add_argument("--time-limit", type=float, metavar="S", help="wall-time limit in s of the whole search (default "
-                   "120): it ends the multi-start and, through IPOPT's own wall-time limit, each solve; status "
-                   "time_limit when it ran out before a verified design")
+                   "120): it ends the placing of start points, the multi-start and, through IPOPT's own wall-time "
+                   "limit, each solve; with --objective survive it ends the search a quarter of the limit (at most "
+                   "60 s) early, and the verification of the winners in the nonlinear simulation then runs to its "
+                   "end (it is not cut: a minute or more on a slow machine); status time_limit when it ran out "
+                   "before a verified design")
     t.add_argument("--out", metavar="FILE", help="write the tuned design as a gains file (YAML, tuner-gains/2: the "
                    "gains, the derivative filter τ they were tuned with, the reference prefilter), atomically")
     t.add_argument("--export", metavar="FILE", help="also write the controller file for the rig (as tuner export)")
