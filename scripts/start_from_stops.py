@@ -163,7 +163,7 @@ def render(data: dict) -> str:
                   "| controller | stops below the setpoints | rigs that levitate | 95 % interval | failures |",
                   "|---|---|---|---|---|"]
         for b in box:
-            fails = ", ".join(f"{k} {v}" for k, v in sorted(b["failures"].items())) or "none"
+            fails = ", ".join(f"{v} {k}" for k, v in sorted(b["failures"].items())) or "none"
             lines.append(f"| {b['controller']} | {b['offset_m'] * 1e3:g} mm | {b['levitated']} of {b['trials']} | "
                          f"{b['interval'][0]:.3f} – {b['interval'][1]:.3f} | {fails} |")
         lines.append("")
