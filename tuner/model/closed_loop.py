@@ -75,6 +75,15 @@ class Gains:
 _PLAIN_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
 
 
+def plain_numbers(text: str) -> list[float] | None:
+    """``"a,b,…"`` as floats when every field is a plain decimal number (as ``--gains`` takes them: ASCII digits, an
+    optional sign, point and exponent; no ``_``, no empty field), else None."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if not all(_PLAIN_NUMBER.fullmatch(p) for p in parts):
+        return None
+    return [float(p) for p in parts]
+
+
 def parse_gains(text: str, n_balls: int, source: str = "--gains") -> Gains:
     """Parse ``"kp1,kd1,kp2,kd2,…"`` (SI: rad/m, rad·s/m): comma-separated plain decimal numbers (ASCII digits, an
     optional sign, point and exponent; no empty field, no ``_``, no other separator)."""

@@ -307,10 +307,11 @@ def plan_report(params: str | Path, design_path: str | Path, *, stops_m, angle_s
 
 
 def _floats(text: str, option: str) -> list[float]:
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise TunerInputError(option, option.lstrip("-"), "must be comma-separated numbers in m", text) from None
+    from ..model.closed_loop import plain_numbers
+    values = plain_numbers(text.rstrip().rstrip(","))
+    if values is None:
+        raise TunerInputError(option, option.lstrip("-"), "must be comma-separated plain decimal numbers in m", text)
+    return values
 
 
 def add_plan_parser(sub) -> None:

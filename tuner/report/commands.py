@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import math
 import os
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -386,18 +385,12 @@ def lift_off_arg(args, rig):
 
 def parse_numbers(text: str, option: str, key: str, n: int, unit: str) -> list[float]:
     """``"a,b,…"``: exactly ``n`` finite decimal numbers (in ``unit``), else one line naming the option."""
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        values = [float(p) for p in parts if _DECIMAL.fullmatch(p)]
-    except ValueError:
-        values = []
-    if len(parts) != n or len(values) != n or not all(math.isfinite(v) for v in values):
+    from ..model.closed_loop import plain_numbers
+    values = plain_numbers(text) or []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
         raise TunerInputError(option, key, f"must be {n} finite decimal numbers in {unit}, comma-separated, in the "
                               "file's ball order", text)
     return values
-
-
-_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 
 def simulate_report(args, progress=None) -> dict:
