@@ -8,6 +8,7 @@ import io
 import json
 import math
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -302,8 +303,11 @@ def test_the_local_clusters_workers_keep_no_profile_history():
         assert client.submit(busy, 2.5, pure=False).result()
         cfg = client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
         history = client.run(lambda dask_worker: len(dask_worker.profile_history))
+        sigint = client.run(lambda: int(__import__("signal").getsignal(__import__("signal").SIGINT)))
     assert list(cfg.values()) == [False]
     assert list(history.values()) == [0]
+    # and a terminal's Ctrl-C is the parent's: each worker printed its own KeyboardInterrupt traceback before
+    assert list(sigint.values()) == [int(signal.SIG_IGN)]
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_the_connect_timeout(tmp_path):

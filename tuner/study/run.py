@@ -49,7 +49,9 @@ CONNECT_NOTICE_S = 5.0
 #: every 10 ms) keeps one profile tree per second of the last 1000 s: with it a worker grew by about 0.3 MB a
 #: point over its first 50 points of the paper rig's study, without it not (benchmarks/README.md, "Worker
 #: memory"). The study reads no profiles, so its workers run without the profiler.
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 # a worker ignores a terminal's Ctrl-C: the parent takes it and closes the cluster (workersignals.py)
+                 "distributed.worker.preload": ["tuner.study.workersignals"]}
 RESULT_FILES = ("results.parquet", "results.csv", "study.json")
 _WALL = re.compile(r" in [0-9.eE+-]+ s of the ([0-9.eE+-]+ s limit)")
 FAILED = ("invalid_parameters", "error")      # statuses counted as failed points (no tuning ran to an end)
