@@ -83,11 +83,11 @@ def _validate_estimate(args) -> None:
                 return                      # refused by the command, in one line, before anything runs
         else:
             check_trials(n, float(args.duration), rig.controller.sample_time_s if rig.controller else 1e-4)
-        per = 1
         if getattr(args, "spec", False):
-            each = sum(rig.n_balls if d.ball == "each" else 1 for d in rig.tuning.disturbances)
-            per = 8 + 2 * each * int(args.phases)
-        trial_s = n * per * float(args.duration)
+            from .sim.survival import spec_trial_seconds
+            trial_s = spec_trial_seconds(rig, n, int(args.phases), float(args.duration))
+        else:
+            trial_s = n * float(args.duration)
     except Exception:  # noqa: BLE001 - the command itself reports bad input in its own words
         return
     if not trial_s <= limits.MAX_TRIAL_SECONDS:

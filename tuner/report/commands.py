@@ -562,9 +562,9 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
     """``validate --spec``: every drawn rig judged by the file's disturbance specification at rest and disturbed
     (:func:`tuner.sim.survival.check_disturbance_spec` on the plant set of the draws, one batch)."""
     from .. import limits
-    from ..sim.batch import REST_TRIALS, plant_set
+    from ..sim.batch import plant_set
     from ..sim.certificate import certificate
-    from ..sim.survival import check_disturbance_spec, check_phases, require_sections
+    from ..sim.survival import check_disturbance_spec, check_phases, require_sections, spec_trial_seconds
 
     require_sections(rig)
     if not rig.tuning.disturbances:
@@ -578,8 +578,7 @@ def _spec_certificate(rig, gains, cfg, args) -> dict:
         raise TunerInputError("--trials", "trials", f"must be a whole number in 1 … {limits.MAX_PLANTS} with --spec",
                               n)
     phases = check_phases(args.phases)
-    each = sum(rig.n_balls if d.ball == "each" else 1 for d in rig.tuning.disturbances)
-    check_simulation_size(n * (REST_TRIALS + 2 * each * phases) * args.duration, "--trials, --phases, --duration")
+    check_simulation_size(spec_trial_seconds(rig, n, phases, args.duration), "--trials, --phases, --duration")
     if not (math.isfinite(args.duration) and math.isfinite(args.step_time)
             and 0 <= args.step_time < 0.9 * args.duration):
         raise TunerInputError("--step-time", "step_time", f"must be in [0, 0.9 x --duration) with --spec: the "

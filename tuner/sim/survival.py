@@ -723,6 +723,12 @@ def spec_runs(rig: Rig, design: int = 0) -> tuple[list, list]:
     return runs, labels
 
 
+def spec_trial_seconds(rig: Rig, rigs: int, phases: int, duration_s: float) -> float:
+    """Simulated trial-seconds of the acceptance check on ``rigs`` plants: each plant's rest trials and every
+    disturbed run of :func:`spec_runs` at ``phases`` phases, ``duration_s`` each (``validate --spec``'s size)."""
+    return rigs * (REST_TRIALS + len(spec_runs(rig)[0]) * phases) * duration_s
+
+
 def check_disturbance_spec(rig: Rig, gains: Gains, *, config=None, duration_s: float = 1.0,
                            step_time_s: float = 0.1, phases: int = PHASES, substeps: int = SUBSTEPS,
                            plants=None, progress=None) -> dict:
